@@ -1,0 +1,1 @@
+"""Serial drivers for the VN-100 and NMEA GNSS pucks (the only code that imports pyserial)."""

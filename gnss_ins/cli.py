@@ -1,0 +1,130 @@
+"""The ``gnss-ins`` command line: parse arguments, call one library function, report.
+
+Known errors (:class:`~gnss_ins.errors.GnssInsError`) become one line on stderr and exit
+status 2; the library itself never prints or exits.
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+import json
+import sys
+import tempfile
+from collections.abc import Sequence
+from pathlib import Path
+
+from gnss_ins import __version__
+from gnss_ins.config import Config, load_config
+from gnss_ins.errors import ConfigError, GnssInsError
+
+EXIT_ERROR = 2
+DEMO_BAG = Path(__file__).resolve().parent.parent / "data" / "sample_circles.bag"
+
+
+def _add_read_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", type=Path, help="TOML config file (default: built-in defaults)")
+    p.add_argument(
+        "--msg-dir",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="folder with <pkg>/msg/*.msg for ROS2 sqlite3 bags (repeatable)",
+    )
+    for role in ("imu", "mag", "gps"):
+        p.add_argument(
+            f"--{role}-topic",
+            metavar="TOPIC",
+            help=f"use this topic for the {role} stream when several qualify",
+        )
+    p.add_argument(
+        "--time-order",
+        choices=("error", "sort"),
+        help="backwards time stamps: fail (default) or sort them (counted)",
+    )
+
+
+def _config(args: argparse.Namespace) -> Config:
+    cfg = load_config(args.config)
+    if args.time_order:
+        cfg = dataclasses.replace(
+            cfg, read=dataclasses.replace(cfg.read, time_order=args.time_order)
+        )
+    return cfg
+
+
+def _topics(args: argparse.Namespace) -> dict[str, str]:
+    return {r: t for r in ("imu", "mag", "gps") if (t := getattr(args, f"{r}_topic"))}
+
+
+def _cmd_inspect(args: argparse.Namespace) -> int:
+    from gnss_ins.inspect import format_text, inspect_inputs
+
+    report = inspect_inputs(args.files, _config(args), args.msg_dir, _topics(args))
+    print(json.dumps(report, indent=2) if args.json else format_text(report))
+    return 0
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from gnss_ins.inspect import format_text, inspect_inputs
+
+    if DEMO_BAG.exists():
+        print(f"gnss-ins demo: inspecting the sample drive {DEMO_BAG}\n")
+        print(format_text(inspect_inputs([DEMO_BAG])))
+        return 0
+    from gnss_ins.io.sample import make_sample_recording
+    from gnss_ins.io.writer import write_bag
+
+    with tempfile.TemporaryDirectory() as tmp:
+        bag = Path(tmp) / "sample_circles.bag"
+        write_bag(make_sample_recording(), bag)
+        print(f"gnss-ins demo: inspecting a freshly generated sample drive {bag}\n")
+        print(format_text(inspect_inputs([bag])))
+    return 0
+
+
+def build_parser() -> argparse.ArgumentParser:
+    parser = argparse.ArgumentParser(
+        prog="gnss-ins",
+        description="Read, inspect and smooth low-cost IMU + GNSS car drives.",
+    )
+    parser.add_argument("--version", action="version", version=f"gnss-ins {__version__}")
+    sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
+
+    p = sub.add_parser("inspect", help="show the streams, rates, gaps and decisions of recordings")
+    p.add_argument(
+        "files",
+        nargs="+",
+        type=Path,
+        metavar="FILE",
+        help=".bag, .mcap, .db3, rosbag2 folder or .csv",
+    )
+    p.add_argument("--json", action="store_true", help="print one JSON object")
+    _add_read_options(p)
+    p.set_defaults(func=_cmd_inspect)
+
+    p = sub.add_parser("demo", help="run the tool on the bundled sample drive")
+    p.set_defaults(func=_cmd_demo)
+    return parser
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    parser = build_parser()
+    args = parser.parse_args(argv)
+    try:
+        code: int = args.func(args)
+    except ConfigError as err:
+        print(f"gnss-ins: config error: {err}", file=sys.stderr)
+        return EXIT_ERROR
+    except GnssInsError as err:
+        print(f"gnss-ins: error: {err}", file=sys.stderr)
+        return EXIT_ERROR
+    except KeyboardInterrupt:
+        print("gnss-ins: interrupted", file=sys.stderr)
+        return 130
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,645 @@
+"""From native streams to plain series: every decision a reader makes, with its evidence.
+
+Given the streams the bag and CSV readers found (:mod:`gnss_ins.io.native`), this module
+
+1. picks one stream per role (IMU, magnetometer, GPS), failing when two candidates exist;
+2. chooses each stream's **time base**: the header stamps when they are present and within
+   ``max_header_offset_s`` of the receive time, else the receive time (header stamps that are
+   zero, UTC seconds-of-day or hours off are common in the lab recordings);
+3. checks time order (backwards stamps are an error unless ``time_order = "sort"``), drops
+   exact duplicate messages and non-finite samples, counting each;
+4. decides the **IMU frame** (FRD or FLU) from the sign of gravity on z at rest and converts
+   to body FLU;
+5. decides the **magnetometer unit** (gauss or tesla) from the field's magnitude (Earth's field
+   is 0.2–0.7 G = 20–70 µT), cross-checked with the raw ``$VNYMR`` line (always gauss);
+6. parses the raw ``$VNYMR`` / ``$GPGGA`` lines, validates checksums and counts lines whose
+   fields disagree with the decoded message; takes the sensor's attitude, and the GPS fix
+   quality, satellites and HDOP, from them;
+7. measures rates and gaps.
+
+Nothing is dropped without a count in the :class:`~gnss_ins.recording.StreamReport`.
+"""
+
+from __future__ import annotations
+
+from collections import Counter
+from collections.abc import Sequence
+from typing import TypeVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gnss_ins.config import Config
+from gnss_ins.conventions import GAUSS_TO_TESLA, frd_to_flu
+from gnss_ins.errors import InputError, RawLineError, TimestampError, TopicError
+from gnss_ins.io.lines import LineStatus, parse_gga, parse_vnymr, unwrap_raw
+from gnss_ins.io.native import NativeGps, NativeImu, NativeMag, NativeRawLines, NativeStream
+from gnss_ins.recording import Decision, ReadReport, Recording, StreamReport
+from gnss_ins.series import AttitudeSeries, GnssSeries, ImuSeries, MagSeries
+from gnss_ins.stationary import stationary_mask
+
+Int64Array = NDArray[np.int64]
+FloatArray = NDArray[np.float64]
+
+ROLE_OPTION = {"imu": "--imu-topic", "mag": "--mag-topic", "gps": "--gps-topic"}
+_TOL_ACCEL = 1.5e-3  # m/s²: $VNYMR prints 3 decimals
+_TOL_GYRO = 1.5e-5  # rad/s: 6 decimals (teams' drivers round differently)
+_TOL_MAG_G = 1.5e-4  # gauss: 4 decimals
+_TOL_DEG = 1e-5  # degrees of latitude/longitude (~1 m; float32 messages hold ~4e-6)
+
+
+# ---------------------------------------------------------------------------------------
+# Selection
+
+
+S = TypeVar("S", NativeImu, NativeMag, NativeGps, NativeImu | NativeMag)
+
+
+def _select(role: str, cands: Sequence[S]) -> S | None:
+    if len(cands) > 1:
+        listed = "; ".join(c.origin.label() for c in cands)
+        raise TopicError(
+            f"{len(cands)} candidate {role} streams: {listed}; choose one with "
+            f"{ROLE_OPTION[role]} TOPIC"
+        )
+    return cands[0] if cands else None
+
+
+def _attach_raw(stream: NativeImu | NativeGps, raws: list[NativeRawLines]) -> str:
+    """Give a stream without raw lines the lines of a raw-line stream with equal stamps."""
+    if stream.raw is not None or not raws:
+        return ""
+    own = stream.header_ns if stream.header_ns is not None else stream.recv_ns
+    for r in raws:
+        key = r.header_ns if r.header_ns is not None else r.recv_ns
+        lookup = dict(zip(key.tolist(), r.lines, strict=True))
+        lines = [lookup.get(int(t), "") for t in own]
+        if any(lines):
+            stream.raw = lines
+            stream.raw_field = f"{r.origin.topic}.line"
+            return r.origin.topic
+    return ""
+
+
+# ---------------------------------------------------------------------------------------
+# Time
+
+
+def choose_time_base(
+    label: str, recv_ns: Int64Array, header_ns: Int64Array | None, cfg: Config
+) -> tuple[Int64Array, Decision]:
+    """Pick header stamps or receive time for one stream (see module docstring)."""
+    mode = cfg.read.time_base
+    if header_ns is None:
+        if mode == "header":
+            raise TimestampError(
+                f"{label}: read.time_base = 'header' but this layout has no header stamps; "
+                "use 'receive' or 'auto'"
+            )
+        return recv_ns, Decision("time_base", "receive", "the layout has no header stamps")
+    if mode != "auto":
+        value = header_ns if mode == "header" else recv_ns
+        return value, Decision("time_base", mode, "forced by read.time_base", overridden=True)
+    zeros = int(np.count_nonzero(header_ns == 0))
+    if zeros > 0:
+        return recv_ns, Decision(
+            "time_base", "receive", f"{zeros} of {len(header_ns)} header stamps are zero"
+        )
+    offset_s = float(np.median(header_ns - recv_ns)) / 1e9
+    if abs(offset_s) > cfg.read.max_header_offset_s:
+        kind = (
+            "UTC seconds-of-day"
+            if int(np.max(header_ns)) < 86_400 * 10**9
+            else f"{offset_s / 3600:+.2f} h from receive time"
+        )
+        return recv_ns, Decision(
+            "time_base",
+            "receive",
+            f"header stamps are {kind} (median offset {offset_s:+.3f} s, "
+            f"limit {cfg.read.max_header_offset_s} s)",
+        )
+    if len(header_ns) > 3 and not np.any(header_ns % 10**9) and np.any(recv_ns % 10**9):
+        return recv_ns, Decision(
+            "time_base", "receive", "header stamps are whole seconds (nanoseconds all zero)"
+        )
+    backwards = int(np.count_nonzero(np.diff(header_ns) < 0))
+    if backwards and not np.any(np.diff(recv_ns) < 0):
+        return recv_ns, Decision(
+            "time_base", "receive", f"header stamps go backwards {backwards} times"
+        )
+    return header_ns, Decision(
+        "time_base",
+        "header",
+        f"header stamps are within {offset_s * 1e3:+.1f} ms (median) of receive time",
+    )
+
+
+def order_index(
+    label: str, stamp_ns: Int64Array, rows: FloatArray, cfg: Config, counts: Counter[str]
+) -> NDArray[np.intp]:
+    """Indices that put a stream in strictly increasing time order.
+
+    Exact duplicate messages (equal stamp and equal values) are dropped and counted.
+    Backwards steps and equal stamps with different values are a
+    :class:`TimestampError` unless ``read.time_order = "sort"``, which sorts (stable) and
+    keeps the first sample of each stamp, counting both.
+    """
+    idx = np.arange(len(stamp_ns))
+    d = np.diff(stamp_ns)
+    backwards = int(np.count_nonzero(d < 0))
+    if backwards:
+        i = int(np.argmax(d < 0)) + 1
+        if cfg.read.time_order == "error":
+            raise TimestampError(
+                f"{label}: time stamps go backwards {backwards} times (first at row {i}: "
+                f'{stamp_ns[i]} after {stamp_ns[i - 1]} ns); set read.time_order = "sort" '
+                "(or pass --time-order sort) to sort them, counted in the report"
+            )
+        idx = np.argsort(stamp_ns, kind="stable")
+        counts["reordered"] += backwards
+    s = stamp_ns[idx]
+    same = np.flatnonzero(np.diff(s) == 0) + 1
+    if same.size:
+        r = rows[idx]
+        identical = np.all(
+            (r[same] == r[same - 1]) | (np.isnan(r[same]) & np.isnan(r[same - 1])), axis=1
+        )
+        n_ident = int(np.count_nonzero(identical))
+        n_diff = int(same.size - n_ident)
+        if n_diff and cfg.read.time_order == "error":
+            j = int(same[~identical][0])
+            raise TimestampError(
+                f"{label}: {n_diff} samples share a time stamp with a different sample "
+                f'(first at row {int(idx[j])}: {s[j]} ns); set read.time_order = "sort" '
+                "(or pass --time-order sort) to keep the first of each, counted"
+            )
+        if n_ident:
+            counts["duplicate_messages_dropped"] += n_ident
+        if n_diff:
+            counts["same_stamp_dropped"] += n_diff
+        keep = np.ones(len(idx), dtype=bool)
+        keep[same] = False
+        idx = idx[keep]
+    return idx
+
+
+def gap_summary(stamp_ns: Int64Array, cfg: Config) -> tuple[float, float, dict[str, object]]:
+    """(duration s, median rate Hz, gaps) of a strictly increasing stamp array."""
+    if len(stamp_ns) < 2:
+        return 0.0, 0.0, {"count": 0, "largest": []}
+    d = np.diff(stamp_ns).astype(np.float64) / 1e9
+    med = float(np.median(d))
+    big = np.flatnonzero(d > cfg.read.gap_factor * med)
+    order = big[np.argsort(d[big])[::-1]][:3]
+    largest = [
+        {
+            "at_s": round(float(stamp_ns[i] - stamp_ns[0]) / 1e9, 3),
+            "length_s": round(float(d[i]), 3),
+        }
+        for i in order
+    ]
+    return (
+        float(stamp_ns[-1] - stamp_ns[0]) / 1e9,
+        1.0 / med if med > 0 else 0.0,
+        {
+            "count": int(big.size),
+            "threshold_s": round(cfg.read.gap_factor * med, 4),
+            "largest": largest,
+        },
+    )
+
+
+# ---------------------------------------------------------------------------------------
+# Raw lines
+
+
+def _raw_status_counts(statuses: list[LineStatus]) -> Counter[str]:
+    c: Counter[str] = Counter()
+    for s in statuses:
+        c[f"raw_{s.value}"] += 1
+    return c
+
+
+def _check_fraction(label: str, what: str, bad: int, total: int, limit: float, key: str) -> None:
+    if total and bad / total > limit and bad > 2:  # a single glitch is counted, not fatal
+        raise RawLineError(
+            f"{label}: {bad} of {total} raw lines {what} ({100 * bad / total:.1f} %, limit "
+            f"{100 * limit:.1f} %); the raw field may not hold sensor lines or the data are "
+            f"corrupted: check the file, or raise read.{key} to accept it"
+        )
+
+
+# ---------------------------------------------------------------------------------------
+# IMU
+
+
+def _decide_frame(
+    label: str, imu: NativeImu, stamps: Int64Array, cfg: Config
+) -> tuple[str, Decision]:
+    if cfg.read.imu_frame != "auto":
+        return cfg.read.imu_frame, Decision(
+            "imu_frame", cfg.read.imu_frame, "forced by read.imu_frame", overridden=True
+        )
+    rest = stationary_mask(stamps, imu.accel, imu.gyro, cfg.stationary)
+    where = "at rest" if rest.any() else "over the whole recording (no rest detected)"
+    z = float(np.mean(imu.accel[rest, 2] if rest.any() else imu.accel[:, 2]))
+    if z < -5.0:
+        return "frd", Decision("imu_frame", "frd", f"mean accel z {z:+.2f} m/s² {where}")
+    if z > 5.0:
+        return "flu", Decision("imu_frame", "flu", f"mean accel z {z:+.2f} m/s² {where}")
+    raise InputError(
+        f"{label}: cannot tell the IMU axes: mean accel z is {z:+.2f} m/s² {where} (expected "
+        'about -9.8 for FRD or +9.8 for FLU); set read.imu_frame = "frd" or "flu"'
+    )
+
+
+def _decide_mag_unit(
+    label: str, mag: FloatArray, raw_gauss: FloatArray | None, cfg: Config
+) -> Decision:
+    norm = np.linalg.norm(mag, axis=1)
+    med = float(np.median(norm)) if norm.size else 0.0
+    if cfg.read.mag_unit != "auto":
+        return Decision("mag_unit", cfg.read.mag_unit, "forced by read.mag_unit", overridden=True)
+    by_size = "gauss" if med > 1e-2 else "tesla" if 1e-6 < med < 1e-3 else ""
+    if raw_gauss is not None and len(raw_gauss):
+        raw_norm = float(np.median(np.linalg.norm(raw_gauss, axis=1)))
+        if raw_norm > 0:
+            ratio = med / raw_norm
+            by_raw = "gauss" if 0.5 < ratio < 2 else "tesla" if 0.5e-4 < ratio < 2e-4 else ""
+            if by_raw:
+                agree = "agrees" if by_raw == by_size else f"overrides magnitude ({by_size or '?'})"
+                return Decision(
+                    "mag_unit",
+                    by_raw,
+                    f"median |B| {med:.4g} in the file vs {raw_norm:.4g} G in $VNYMR "
+                    f"(ratio {ratio:.3g}); magnitude {agree}",
+                )
+    if not by_size:
+        raise InputError(
+            f"{label}: cannot tell the magnetometer unit: median |B| = {med:.3g} is neither "
+            'gauss (0.2-0.7) nor tesla (2e-5-7e-5); set read.mag_unit = "gauss" or "tesla"'
+        )
+    return Decision("mag_unit", by_size, f"median |B| = {med:.4g} (Earth: 0.2-0.7 G, 20-70 µT)")
+
+
+def _imu(
+    imu: NativeImu, cfg: Config, report: ReadReport
+) -> tuple[ImuSeries, MagSeries | None, AttitudeSeries | None, str, Decision | None]:
+    label = imu.origin.label()
+    counts: Counter[str] = Counter(imu.skipped)
+    stamps, tdec = choose_time_base(label, imu.recv_ns, imu.header_ns, cfg)
+    n_msgs = len(stamps)
+    mag = imu.mag if imu.mag is not None else np.full((n_msgs, 3), np.nan)
+    ypr = imu.ypr_deg if imu.ypr_deg is not None else np.full((n_msgs, 3), np.nan)
+    rows = np.hstack([imu.accel, imu.gyro, mag, ypr])
+    idx = order_index(label, stamps, rows, cfg, counts)
+    finite = np.all(np.isfinite(imu.accel[idx]), axis=1) & np.all(
+        np.isfinite(imu.gyro[idx]), axis=1
+    )
+    if not finite.all():
+        counts["nonfinite_dropped"] += int(np.count_nonzero(~finite))
+    idx = idx[finite]
+    # A driver that failed to parse a line publishes zeros: no real IMU reads zero specific
+    # force and zero rate at once.
+    zero = np.all(imu.accel[idx] == 0, axis=1) & np.all(imu.gyro[idx] == 0, axis=1)
+    if zero.any():
+        counts["all_zero_dropped"] += int(np.count_nonzero(zero))
+        idx = idx[~zero]
+    if idx.size == 0:
+        raise InputError(f"{label}: no IMU sample has finite, non-zero accel and gyro values")
+    st = stamps[idx]
+    accel, gyro = imu.accel[idx], imu.gyro[idx]
+    raw = [imu.raw[i] for i in idx] if imu.raw is not None else None
+
+    frame, fdec = _decide_frame(label, NativeImu(imu.origin, st, None, accel, gyro), st, cfg)
+
+    # Raw lines: parse, count, and convert the decoded values to the file's frame.
+    parsed = [parse_vnymr(unwrap_raw(r)) for r in raw] if raw is not None else []
+    counts.update(_raw_status_counts([p[1] for p in parsed]))
+    good = np.array([p[1].usable for p in parsed], dtype=bool)
+    raw_vals = np.full((len(idx), 12), np.nan)
+    for k, (line, status) in enumerate(parsed):
+        if line is not None and status.usable:
+            raw_vals[k] = (
+                line.yaw_deg,
+                line.pitch_deg,
+                line.roll_deg,
+                *line.mag_gauss,
+                *line.accel_mps2,
+                *line.gyro_radps,
+            )
+    n_raw = int(sum(1 for p in parsed if p[1] != LineStatus.EMPTY))
+    _check_fraction(
+        label,
+        "fail their checksum",
+        counts["raw_bad_checksum"],
+        n_raw,
+        cfg.read.max_bad_checksum_fraction,
+        "max_bad_checksum_fraction",
+    )
+
+    def to_file_frame(v: FloatArray) -> FloatArray:
+        return v if frame == "frd" else frd_to_flu(v)
+
+    mag_out: MagSeries | None = None
+    mdec: Decision | None = None
+    if imu.mag is not None:
+        m = mag[idx]
+        mfin = np.all(np.isfinite(m), axis=1)
+        raw_g = to_file_frame(raw_vals[good, 3:6]) if good.any() else None
+        mdec = _decide_mag_unit(label, m[mfin], raw_g, cfg)
+        m_t = m * (GAUSS_TO_TESLA if mdec.value == "gauss" else 1.0)
+        if good.any():
+            msg_g = m_t[good] / GAUSS_TO_TESLA
+            bad_mag = np.any(
+                np.abs(msg_g - to_file_frame(raw_vals[good, 3:6])) > _TOL_MAG_G, axis=1
+            )
+            counts["raw_mismatch_mag"] += int(np.count_nonzero(bad_mag))
+        if not mfin.all():
+            counts["mag_nonfinite_dropped"] += int(np.count_nonzero(~mfin))
+        m_flu = m_t[mfin] if frame == "flu" else frd_to_flu(m_t[mfin])
+        mag_out = MagSeries(st[mfin], m_flu)
+    if good.any():
+        da = np.abs(accel[good] - to_file_frame(raw_vals[good, 6:9])) > _TOL_ACCEL
+        dg = np.abs(gyro[good] - to_file_frame(raw_vals[good, 9:12])) > _TOL_GYRO
+        counts["raw_mismatch_accel"] += int(np.count_nonzero(np.any(da, axis=1)))
+        counts["raw_mismatch_gyro"] += int(np.count_nonzero(np.any(dg, axis=1)))
+        worst = max(
+            counts["raw_mismatch_accel"], counts["raw_mismatch_gyro"], counts["raw_mismatch_mag"]
+        )
+        _check_fraction(
+            label,
+            "disagree with the decoded accel/gyro/mag fields",
+            worst,
+            int(good.sum()),
+            cfg.read.max_raw_mismatch_fraction,
+            "max_raw_mismatch_fraction",
+        )
+
+    # The sensor's own attitude: from the raw lines, else from yaw/pitch/roll columns.
+    att: AttitudeSeries | None = None
+    att_src = ""
+    if good.any():
+        att = AttitudeSeries(st[good], raw_vals[good, 0], raw_vals[good, 1], raw_vals[good, 2])
+        att_src = f"raw $VNYMR ({imu.raw_field})"
+    elif imu.ypr_deg is not None:
+        y = imu.ypr_deg[idx]
+        ok = np.all(np.isfinite(y), axis=1)
+        att = AttitudeSeries(st[ok], y[ok, 0], y[ok, 1], y[ok, 2])
+        att_src = "yaw/pitch/roll columns"
+
+    accel_flu = accel if frame == "flu" else frd_to_flu(accel)
+    gyro_flu = gyro if frame == "flu" else frd_to_flu(gyro)
+    raw_kept = tuple(unwrap_raw(r) for r in raw) if raw is not None else ()
+    series = ImuSeries(st, accel_flu, gyro_flu, raw_kept)
+    dur, rate, gaps = gap_summary(st, cfg)
+    rep = StreamReport(
+        role="imu",
+        source=imu.origin.source,
+        topic=imu.origin.topic,
+        msgtype=imu.origin.msgtype,
+        messages=n_msgs + sum(imu.skipped.values()),
+        samples=len(series),
+        duration_s=dur,
+        rate_hz=rate,
+        gaps=gaps,
+        counts=dict(counts),
+        decisions=[tdec, fdec],
+        raw_field=imu.raw_field,
+    )
+    report.streams.append(rep)
+    if mag_out is not None and mdec is not None:
+        mdur, mrate, mgaps = gap_summary(mag_out.stamp_ns, cfg)
+        report.streams.append(
+            StreamReport(
+                role="mag",
+                source=imu.origin.source,
+                topic=imu.origin.topic,
+                msgtype=imu.origin.msgtype,
+                messages=n_msgs,
+                samples=len(mag_out),
+                duration_s=mdur,
+                rate_hz=mrate,
+                gaps=mgaps,
+                decisions=[tdec, fdec, mdec],
+                counts={
+                    k: v for k, v in counts.items() if k.startswith(("mag", "raw_mismatch_mag"))
+                },
+            )
+        )
+    return series, mag_out, att, att_src, fdec
+
+
+def _mag(
+    mag: NativeMag, frame: str, fdec: Decision | None, cfg: Config, report: ReadReport
+) -> MagSeries:
+    label = mag.origin.label()
+    counts: Counter[str] = Counter(mag.skipped)
+    stamps, tdec = choose_time_base(label, mag.recv_ns, mag.header_ns, cfg)
+    idx = order_index(label, stamps, mag.mag, cfg, counts)
+    fin = np.all(np.isfinite(mag.mag[idx]), axis=1)
+    counts["nonfinite_dropped"] += int(np.count_nonzero(~fin))
+    idx = idx[fin]
+    mdec = _decide_mag_unit(label, mag.mag[idx], None, cfg)
+    m_t = mag.mag[idx] * (GAUSS_TO_TESLA if mdec.value == "gauss" else 1.0)
+    series = MagSeries(stamps[idx], m_t if frame == "flu" else frd_to_flu(m_t))
+    dur, rate, gaps = gap_summary(series.stamp_ns, cfg)
+    decisions = [tdec, mdec] + ([fdec] if fdec else [])
+    report.streams.append(
+        StreamReport(
+            role="mag",
+            source=mag.origin.source,
+            topic=mag.origin.topic,
+            msgtype=mag.origin.msgtype,
+            messages=len(stamps),
+            samples=len(series),
+            duration_s=dur,
+            rate_hz=rate,
+            gaps=gaps,
+            counts={k: v for k, v in counts.items() if v},
+            decisions=decisions,
+        )
+    )
+    return series
+
+
+# ---------------------------------------------------------------------------------------
+# GPS
+
+
+def _gps(gps: NativeGps, cfg: Config, report: ReadReport) -> GnssSeries:
+    label = gps.origin.label()
+    counts: Counter[str] = Counter(gps.skipped)
+    stamps, tdec = choose_time_base(label, gps.recv_ns, gps.header_ns, cfg)
+    n_msgs = len(stamps)
+    lat, lon, alt = gps.lat_deg.copy(), gps.lon_deg.copy(), gps.alt_m.copy()
+    hdop, fix = gps.hdop.copy(), gps.fix_quality.copy()
+    sats = np.full(n_msgs, -1, dtype=np.int64)
+    raw = [unwrap_raw(r) for r in gps.raw] if gps.raw is not None else None
+    if raw is not None:
+        statuses: list[LineStatus] = []
+        mism = 0
+        for k, text in enumerate(raw):
+            gga, status = parse_gga(text)
+            statuses.append(status)
+            if gga is None or not status.usable:
+                continue
+            fix[k] = gga.fix_quality
+            sats[k] = gga.num_sats
+            if np.isnan(hdop[k]):
+                hdop[k] = gga.hdop
+            if np.isnan(lat[k]) and not np.isnan(gga.lat_deg):
+                lat[k], lon[k] = gga.lat_deg, gga.lon_deg
+                counts["position_from_raw"] += 1
+            elif np.isfinite(gga.lat_deg) and (
+                abs(gga.lat_deg - lat[k]) > _TOL_DEG or abs(gga.lon_deg - lon[k]) > _TOL_DEG
+            ):
+                mism += 1
+        counts.update(_raw_status_counts(statuses))
+        counts["raw_mismatch_position"] += mism
+        n_raw = sum(1 for s in statuses if s != LineStatus.EMPTY)
+        _check_fraction(
+            label,
+            "fail their checksum",
+            counts["raw_bad_checksum"],
+            n_raw,
+            cfg.read.max_bad_checksum_fraction,
+            "max_bad_checksum_fraction",
+        )
+        _check_fraction(
+            label,
+            "disagree with the decoded latitude/longitude",
+            mism,
+            n_raw,
+            cfg.read.max_raw_mismatch_fraction,
+            "max_raw_mismatch_fraction",
+        )
+    rows = np.column_stack([lat, lon, alt, hdop, fix.astype(np.float64)])
+    idx = order_index(label, stamps, rows, cfg, counts)
+    has_fix = np.isfinite(lat[idx]) & np.isfinite(lon[idx]) & ~((lat[idx] == 0) & (lon[idx] == 0))
+    counts["no_position_dropped"] += int(np.count_nonzero(~has_fix))
+    idx = idx[has_fix]
+    if idx.size == 0:
+        raise InputError(f"{label}: no GPS message holds a position (no fix in the whole file)")
+    series = GnssSeries(
+        stamps[idx],
+        lat[idx],
+        lon[idx],
+        alt[idx],
+        fix[idx],
+        hdop[idx],
+        sats[idx],
+        tuple(raw[i] for i in idx) if raw is not None else (),
+    )
+    dur, rate, gaps = gap_summary(series.stamp_ns, cfg)
+    fixes = Counter(int(f) for f in series.fix_quality)
+    decisions = [
+        tdec,
+        Decision(
+            "fix_quality",
+            "from raw GGA"
+            if raw is not None
+            else "from message status"
+            if np.any(gps.fix_quality >= 0)
+            else "unknown",
+            f"histogram {dict(sorted(fixes.items()))}",
+        ),
+    ]
+    report.streams.append(
+        StreamReport(
+            role="gps",
+            source=gps.origin.source,
+            topic=gps.origin.topic,
+            msgtype=gps.origin.msgtype,
+            messages=n_msgs + sum(gps.skipped.values()),
+            samples=len(series),
+            duration_s=dur,
+            rate_hz=rate,
+            gaps=gaps,
+            counts={k: v for k, v in counts.items() if v},
+            decisions=decisions,
+            raw_field=gps.raw_field,
+        )
+    )
+    report.notes.extend(f"{label}: {n}" for n in gps.notes)
+    return series
+
+
+# ---------------------------------------------------------------------------------------
+
+
+def assemble(
+    streams: Sequence[NativeStream],
+    cfg: Config,
+    sources: Sequence[str],
+    other_topics: Sequence[str] = (),
+    require: Sequence[str] = ("imu", "gps"),
+) -> Recording:
+    """Decide, check and convert native streams into a :class:`Recording`.
+
+    Args:
+        streams: every stream the readers found in the inputs.
+        cfg: the reading configuration.
+        sources: the input paths (for the report).
+        other_topics: topics that play no role (for the report).
+        require: roles that must be present ("imu", "mag", "gps"); missing ones are a
+            :class:`TopicError` that lists what was found.
+    """
+    imus = [s for s in streams if isinstance(s, NativeImu)]
+    mags = [s for s in streams if isinstance(s, NativeMag)]
+    gpss = [s for s in streams if isinstance(s, NativeGps)]
+    raws = [s for s in streams if isinstance(s, NativeRawLines)]
+    vn_raws = [r for r in raws if any(x.lstrip("b'\"[").startswith("$VN") for x in r.lines[:50])]
+    gp_raws = [r for r in raws if r not in vn_raws]
+    imu_n = _select("imu", imus)
+    mag_cands: list[NativeImu | NativeMag] = [*mags]
+    if imu_n is not None and imu_n.mag is not None:
+        mag_cands.append(imu_n)
+    mag_n = _select("mag", mag_cands)
+    gps_n = _select("gps", gpss)
+    found = "; ".join(s.origin.label() for s in streams) or "nothing"
+    for role, present in (("imu", imu_n), ("mag", mag_n), ("gps", gps_n)):
+        if role in require and present is None:
+            raise TopicError(
+                f"no {role.upper() if role != 'mag' else 'magnetometer'} stream in "
+                f"{', '.join(sources)} (found: {found}); add the file that holds it"
+            )
+    report = ReadReport(sources=list(sources), other_topics=list(other_topics))
+    imu = mag = att = None
+    gnss = None
+    fdec: Decision | None = None
+    frame = "flu"
+    if imu_n is not None:
+        used = _attach_raw(imu_n, vn_raws)
+        imu, mag, att, att_src, fdec = _imu(imu_n, cfg, report)
+        frame = fdec.value if fdec else "flu"
+        if used:
+            report.notes.append(f"IMU raw lines taken from {used}")
+        if att is not None:
+            report.streams.append(
+                StreamReport(
+                    role="attitude",
+                    source=imu_n.origin.source,
+                    topic=imu_n.origin.topic,
+                    msgtype=imu_n.origin.msgtype,
+                    messages=len(imu),
+                    samples=len(att),
+                    duration_s=float(att.stamp_ns[-1] - att.stamp_ns[0]) / 1e9 if len(att) else 0.0,
+                    rate_hz=gap_summary(att.stamp_ns, cfg)[1],
+                    decisions=[
+                        Decision(
+                            "attitude_source", att_src, "VN-100 yaw/pitch/roll, NED, magnetic north"
+                        )
+                    ],
+                )
+            )
+    if isinstance(mag_n, NativeMag):
+        mag = _mag(mag_n, frame, fdec, cfg, report)
+    if gps_n is not None:
+        used = _attach_raw(gps_n, gp_raws)
+        if used:
+            report.notes.append(f"GPS raw lines taken from {used}")
+        gnss = _gps(gps_n, cfg, report)
+    if imu is None and mag is None and gnss is None:
+        raise TopicError(f"no IMU, magnetometer or GPS stream in {', '.join(sources)}")
+    return Recording(imu=imu, mag=mag, gnss=gnss, attitude=att, report=report)

@@ -1,0 +1,492 @@
+"""Read ROS1 ``.bag``, ROS2 ``.mcap`` and ROS2 sqlite3 ``.db3`` recordings through rosbags.
+
+No ROS installation is needed. Streams are found by **message structure**, never by topic
+or type name:
+
+* IMU: a message that is, or contains, an Imu-shaped message (``angular_velocity`` and
+  ``linear_acceleration`` vectors). If the same message also contains a
+  MagneticField-shaped one (``magnetic_field`` vector) it is the lab's composite message
+  and carries the magnetometer too; a top-level string field is its raw ``$VNYMR`` line.
+* Magnetometer: a stand-alone MagneticField-shaped message.
+* GPS: a message with ``latitude`` and ``longitude`` numbers (any capitalisation):
+  ``sensor_msgs/NavSatFix`` or a lab message with altitude (number or string), hdop, UTM
+  fields and a raw ``$GPGGA`` string.
+* Raw lines: a message holding only a header and one string (our writer's ``RawLine``).
+
+ROS2 sqlite3 bags from humble carry no message definitions: pass the folders holding
+``<package>/msg/<Type>.msg`` as ``msg_dirs``.
+"""
+
+from __future__ import annotations
+
+import math
+import struct
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from operator import attrgetter
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from rosbags.highlevel import AnyReader, AnyReaderError
+from rosbags.interfaces import Nodetype
+from rosbags.rosbag1 import ReaderError as Ros1ReaderError
+from rosbags.rosbag2 import ReaderError as Ros2ReaderError
+from rosbags.serde import SerdeError
+from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+from rosbags.typesys.base import TypesysError
+
+from gnss_ins.errors import BagError
+from gnss_ins.io.native import (
+    NativeGps,
+    NativeImu,
+    NativeMag,
+    NativeRawLines,
+    NativeStream,
+    StreamOrigin,
+)
+
+Fielddefs = dict[str, Any]
+
+_NUMERIC = {
+    "float32",
+    "float64",
+    "int8",
+    "int16",
+    "int32",
+    "int64",
+    "uint8",
+    "uint16",
+    "uint32",
+    "uint64",
+}
+_RAW_NAME_HINTS = ("raw", "vnymr", "gpgga", "nmea", "read", "line", "sentence", "data")
+
+
+def register_msg_dirs(msg_dirs: Sequence[Path]) -> dict[str, Any]:
+    """Parse every ``<pkg>/msg/<Type>.msg`` below the given folders into rosbags types."""
+    types: dict[str, Any] = {}
+    for root in msg_dirs:
+        if not root.is_dir():
+            raise BagError(f"--msg-dir {root}: not a folder; give the folder holding <pkg>/msg/")
+        found = sorted(root.rglob("*.msg"))
+        if not found:
+            raise BagError(f"--msg-dir {root}: no .msg files below it; expected <pkg>/msg/*.msg")
+        for msg in found:
+            if msg.parent.name != "msg":
+                continue
+            name = f"{msg.parent.parent.name}/msg/{msg.stem}"
+            try:
+                types.update(get_types_from_msg(msg.read_text(encoding="utf-8"), name))
+            except (TypesysError, UnicodeDecodeError) as err:
+                raise BagError(f"{msg}: not a valid .msg definition ({err})") from None
+    return types
+
+
+# ---------------------------------------------------------------------------------------
+# Structure: what a message type looks like.
+
+
+@dataclass(frozen=True)
+class _Field:
+    name: str
+    kind: str  # "msg", "base", "array", "sequence"
+    type: str  # msgtype for "msg", base type name for "base"
+
+
+def _fields(defs: Fielddefs, msgtype: str) -> list[_Field]:
+    out = []
+    for name, (node, detail) in defs[msgtype][1]:
+        if node == Nodetype.NAME:
+            out.append(_Field(name, "msg", detail))
+        elif node == Nodetype.BASE:
+            out.append(_Field(name, "base", detail[0]))
+        elif node == Nodetype.ARRAY:
+            out.append(_Field(name, "array", ""))
+        else:
+            out.append(_Field(name, "sequence", ""))
+    return out
+
+
+def _is_vector3(defs: Fielddefs, msgtype: str) -> bool:
+    names = {f.name for f in _fields(defs, msgtype) if f.kind == "base" and f.type in _NUMERIC}
+    return {"x", "y", "z"} <= names
+
+
+def _vec_field(defs: Fielddefs, msgtype: str, name: str) -> bool:
+    for f in _fields(defs, msgtype):
+        if f.name == name and f.kind == "msg" and _is_vector3(defs, f.type):
+            return True
+    return False
+
+
+def _is_imu_shaped(defs: Fielddefs, msgtype: str) -> bool:
+    return _vec_field(defs, msgtype, "angular_velocity") and _vec_field(
+        defs, msgtype, "linear_acceleration"
+    )
+
+
+def _is_mag_shaped(defs: Fielddefs, msgtype: str) -> bool:
+    return _vec_field(defs, msgtype, "magnetic_field")
+
+
+def _is_header(defs: Fielddefs, msgtype: str) -> bool:
+    names = {f.name for f in _fields(defs, msgtype)}
+    return "stamp" in names and "frame_id" in names
+
+
+def _header_name(defs: Fielddefs, msgtype: str) -> str | None:
+    for f in _fields(defs, msgtype):
+        if f.kind == "msg" and _is_header(defs, f.type):
+            return f.name
+    return None
+
+
+def _string_fields(defs: Fielddefs, msgtype: str) -> list[str]:
+    return [f.name for f in _fields(defs, msgtype) if f.kind == "base" and f.type == "string"]
+
+
+def _pick_raw(names: list[str], exclude: set[str]) -> str | None:
+    cands = [n for n in names if n.lower() not in exclude]
+    if not cands:
+        return None
+    for hint in _RAW_NAME_HINTS:
+        for n in cands:
+            if hint in n.lower():
+                return n
+    return cands[0] if len(cands) == 1 else None
+
+
+@dataclass
+class _Plan:
+    """How to pull one role's columns out of a message type."""
+
+    role: str  # "imu", "mag", "gps", "raw"
+    header: str | None = None  # attribute path of the header used for stamps
+    alt_header: str | None = None  # a second header (inner message) to fall back on
+    imu: str = ""  # path prefix of the Imu-shaped part ("" = top level)
+    mag: str | None = None  # path of the MagneticField-shaped part
+    raw: str | None = None
+    lat: str = ""
+    lon: str = ""
+    alt: str | None = None
+    hdop: str | None = None
+    status: str | None = None  # NavSatFix status.status
+    getters: dict[str, Callable[[Any], Any]] = field(default_factory=dict)
+
+
+def _join(prefix: str, name: str) -> str:
+    return f"{prefix}.{name}" if prefix else name
+
+
+def plan_for(defs: Fielddefs, msgtype: str) -> _Plan | None:
+    """Decide, from the type's structure alone, which role a message plays."""
+    fields = _fields(defs, msgtype)
+    top_header = _header_name(defs, msgtype)
+    sub = {f.name: f.type for f in fields if f.kind == "msg"}
+
+    # IMU: the message itself, or one of its fields, is Imu-shaped.
+    imu_path: str | None = "" if _is_imu_shaped(defs, msgtype) else None
+    if imu_path is None:
+        imu_path = next((n for n, t in sub.items() if _is_imu_shaped(defs, t)), None)
+    if imu_path is not None:
+        plan = _Plan(role="imu", imu=imu_path, header=top_header)
+        if imu_path:
+            inner = _header_name(defs, sub[imu_path])
+            plan.alt_header = _join(imu_path, inner) if inner else None
+        if _is_mag_shaped(defs, msgtype):
+            plan.mag = "magnetic_field"
+        else:
+            mag = next((n for n, t in sub.items() if _is_mag_shaped(defs, t)), None)
+            plan.mag = _join(mag, "magnetic_field") if mag else None
+        plan.raw = _pick_raw(_string_fields(defs, msgtype), exclude=set())
+        return plan
+
+    if _is_mag_shaped(defs, msgtype):
+        return _Plan(role="mag", mag="magnetic_field", header=top_header)
+
+    numeric = {f.name.lower(): f.name for f in fields if f.kind == "base" and f.type in _NUMERIC}
+    strings = {f.name.lower(): f.name for f in fields if f.kind == "base" and f.type == "string"}
+    if "latitude" in numeric and "longitude" in numeric:
+        plan = _Plan(
+            role="gps", header=top_header, lat=numeric["latitude"], lon=numeric["longitude"]
+        )
+        plan.alt = numeric.get("altitude") or strings.get("altitude")
+        plan.hdop = numeric.get("hdop")
+        status = next((n for n, t in sub.items() if "status" in n.lower()), None)
+        if status and "status" in {f.name for f in _fields(defs, sub[status])}:
+            plan.status = f"{status}.status"
+        known = {"altitude", "letter", "utc", "zone", "frame_id"}
+        plan.raw = _pick_raw(list(strings.values()), exclude=known)
+        return plan
+
+    non_header = [f for f in fields if f.name != top_header]
+    if (
+        top_header
+        and len(non_header) == 1
+        and non_header[0].kind == "base"
+        and non_header[0].type == "string"
+    ):
+        return _Plan(role="raw", header=top_header, raw=non_header[0].name)
+    return None
+
+
+# ---------------------------------------------------------------------------------------
+# Reading.
+
+
+def _stamp_getter(path: str | None) -> Callable[[Any], int] | None:
+    if path is None:
+        return None
+    get = attrgetter(path + ".stamp")
+
+    def stamp(msg: Any) -> int:
+        s = get(msg)
+        return int(s.sec) * 1_000_000_000 + int(s.nanosec)
+
+    return stamp
+
+
+def _vec(get: Callable[[Any], Any]) -> Callable[[Any], tuple[float, float, float]]:
+    def value(msg: Any) -> tuple[float, float, float]:
+        v = get(msg)
+        return (float(v.x), float(v.y), float(v.z))
+
+    return value
+
+
+def _number(value: Any) -> float:
+    """A float from a number or a string such as ``"23.6,M"`` (NaN when neither)."""
+    if isinstance(value, str):
+        head = value.strip().split(",")[0].strip()
+        try:
+            return float(head)
+        except ValueError:
+            return math.nan
+    return float(value)
+
+
+_ROS_STATUS_TO_FIX = {-1: 0, 0: 1, 1: 2, 2: 4}
+
+
+class _Collector:
+    """Accumulates one connection's columns."""
+
+    def __init__(self, plan: _Plan, origin: StreamOrigin) -> None:
+        self.plan = plan
+        self.origin = origin
+        self.recv: list[int] = []
+        self.header: list[int] = []
+        self.alt_header: list[int] = []
+        self.cols: dict[str, list[Any]] = {}
+        self.get_header = _stamp_getter(plan.header)
+        self.get_alt_header = _stamp_getter(plan.alt_header)
+        p = plan
+        g: dict[str, Callable[[Any], Any]] = {}
+        if p.role == "imu":
+            g["accel"] = _vec(attrgetter(_join(p.imu, "linear_acceleration")))
+            g["gyro"] = _vec(attrgetter(_join(p.imu, "angular_velocity")))
+        if p.mag:
+            g["mag"] = _vec(attrgetter(p.mag))
+        if p.role == "gps":
+            g["lat"] = attrgetter(p.lat)
+            g["lon"] = attrgetter(p.lon)
+            if p.alt:
+                g["alt"] = attrgetter(p.alt)
+            if p.hdop:
+                g["hdop"] = attrgetter(p.hdop)
+            if p.status:
+                g["status"] = attrgetter(p.status)
+        if p.raw:
+            g["raw"] = attrgetter(p.raw)
+        self.getters = g
+        for k in g:
+            self.cols[k] = []
+
+    def add(self, recv_ns: int, msg: Any) -> None:
+        self.recv.append(recv_ns)
+        if self.get_header:
+            self.header.append(self.get_header(msg))
+        if self.get_alt_header:
+            self.alt_header.append(self.get_alt_header(msg))
+        for k, get in self.getters.items():
+            self.cols[k].append(get(msg))
+
+    def _header_ns(self) -> np.ndarray[Any, np.dtype[np.int64]] | None:
+        main = np.asarray(self.header, dtype=np.int64) if self.get_header else None
+        alt = np.asarray(self.alt_header, dtype=np.int64) if self.get_alt_header else None
+        if main is None:
+            return alt
+        if alt is not None and np.count_nonzero(main == 0) > np.count_nonzero(alt == 0):
+            return alt
+        return main
+
+    def native(self) -> NativeStream:
+        recv = np.asarray(self.recv, dtype=np.int64)
+        header = self._header_ns()
+        c = self.cols
+        raw = [str(x) for x in c["raw"]] if "raw" in c else None
+        raw_field = self.plan.raw or ""
+        if self.plan.role == "imu":
+            return NativeImu(
+                origin=self.origin,
+                recv_ns=recv,
+                header_ns=header,
+                accel=np.asarray(c["accel"], dtype=np.float64).reshape(-1, 3),
+                gyro=np.asarray(c["gyro"], dtype=np.float64).reshape(-1, 3),
+                mag=np.asarray(c["mag"], dtype=np.float64).reshape(-1, 3) if "mag" in c else None,
+                raw=raw,
+                raw_field=raw_field,
+            )
+        if self.plan.role == "mag":
+            return NativeMag(
+                origin=self.origin,
+                recv_ns=recv,
+                header_ns=header,
+                mag=np.asarray(c["mag"], dtype=np.float64).reshape(-1, 3),
+            )
+        if self.plan.role == "gps":
+            n = len(recv)
+            notes = []
+            alt_values = c.get("alt")
+            if alt_values and isinstance(alt_values[0], str):
+                notes.append(
+                    f"altitude field '{self.plan.alt}' is a string (e.g. "
+                    f"{alt_values[0]!r}): its leading number is used"
+                )
+            fix = (
+                np.array([_ROS_STATUS_TO_FIX.get(int(s), -1) for s in c["status"]], np.int64)
+                if "status" in c
+                else np.full(n, -1, dtype=np.int64)
+            )
+            return NativeGps(
+                origin=self.origin,
+                recv_ns=recv,
+                header_ns=header,
+                lat_deg=np.asarray(c["lat"], dtype=np.float64),
+                lon_deg=np.asarray(c["lon"], dtype=np.float64),
+                alt_m=np.array([_number(a) for a in alt_values], dtype=np.float64)
+                if alt_values is not None
+                else np.full(n, np.nan),
+                hdop=np.asarray(c["hdop"], dtype=np.float64) if "hdop" in c else np.full(n, np.nan),
+                fix_quality=fix,
+                raw=raw,
+                raw_field=raw_field,
+                notes=notes,
+            )
+        return NativeRawLines(origin=self.origin, recv_ns=recv, header_ns=header, lines=raw or [])
+
+
+@dataclass
+class BagContents:
+    """The streams found in one bag, and the topics that play no role."""
+
+    streams: list[NativeStream]
+    other_topics: list[str]
+
+
+def _open_target(path: Path) -> Path:
+    """The path rosbags should open: a ROS1 file, an mcap/db3 file, or a rosbag2 folder."""
+    if path.is_dir():
+        if (path / "metadata.yaml").exists():
+            return path
+        found = sorted(list(path.glob("*.mcap")) + list(path.glob("*.db3")))
+        if len(found) == 1:
+            return found[0]
+        raise BagError(
+            f"{path}: a folder without metadata.yaml and with {len(found)} bag files; "
+            "give the .mcap/.db3 file itself"
+        )
+    return path
+
+
+def _nearby_msg_dir(path: Path) -> Path | None:
+    for parent in (path.parent, path.parent.parent):
+        if (parent / "msg").is_dir():
+            return parent / "msg"
+    return None
+
+
+def read_bag(
+    path: Path,
+    msg_dirs: Sequence[Path] = (),
+    topics: dict[str, str] | None = None,
+) -> BagContents:
+    """Read every stream of one bag into native streams.
+
+    Args:
+        path: a ROS1 ``.bag`` file, a ROS2 ``.mcap`` or ``.db3`` file, or a rosbag2 folder.
+        msg_dirs: folders with ``<pkg>/msg/*.msg`` for bags without definitions.
+        topics: optional ``{role: topic}`` to read only the chosen topic for a role
+            (other candidates of that role are then listed as unused).
+
+    Raises:
+        BagError: unreadable, truncated or empty bag, or missing message definitions.
+    """
+    target = _open_target(path)
+    is_ros1 = target.suffix == ".bag"
+    store = get_typestore(Stores.ROS1_NOETIC if is_ros1 else Stores.ROS2_HUMBLE)
+    if msg_dirs:
+        store.register(register_msg_dirs(msg_dirs))
+    try:
+        with AnyReader([target], default_typestore=store) as reader:
+            return _read_open(path, reader, topics or {})
+    except BagError:
+        raise
+    except FileNotFoundError:
+        raise BagError(f"{path}: no such file or folder") from None
+    except (
+        AnyReaderError,
+        Ros1ReaderError,
+        Ros2ReaderError,
+        SerdeError,
+        struct.error,
+        KeyError,
+        IndexError,
+        ValueError,
+        EOFError,
+        OSError,
+    ) as err:
+        detail = str(err) or type(err).__name__
+        raise BagError(
+            f"{path}: cannot read the bag ({detail}); it may be truncated or corrupted: "
+            "copy it again, or reindex it (rosbag reindex / ros2 bag reindex)"
+        ) from None
+
+
+def _read_open(path: Path, reader: AnyReader, topics: dict[str, str]) -> BagContents:
+    defs: Fielddefs = reader.typestore.fielddefs
+    collectors: dict[int, _Collector] = {}
+    other: list[str] = []
+    missing: list[str] = []
+    for conn in reader.connections:
+        if conn.msgtype not in defs:
+            missing.append(f"{conn.topic} ({conn.msgtype})")
+            continue
+        try:
+            plan = plan_for(defs, conn.msgtype)
+        except KeyError as err:
+            missing.append(f"{conn.topic} ({conn.msgtype} needs {err})")
+            continue
+        if plan is None:
+            other.append(f"{conn.topic} ({conn.msgtype})")
+            continue
+        chosen = topics.get(plan.role)
+        if chosen is not None and chosen != conn.topic:
+            other.append(f"{conn.topic} ({conn.msgtype}, {plan.role} not chosen)")
+            continue
+        collectors[conn.id] = _Collector(plan, StreamOrigin(str(path), conn.topic, conn.msgtype))
+    if missing:
+        near = _nearby_msg_dir(path)
+        hint = f" (a msg folder exists at {near})" if near else ""
+        raise BagError(
+            f"{path}: no message definition for {', '.join(missing)}; the bag does not embed "
+            f"its types: pass --msg-dir DIR with DIR/<pkg>/msg/<Type>.msg{hint}"
+        )
+    if reader.message_count == 0:
+        raise BagError(f"{path}: the bag holds no messages; record again or pick another file")
+    conns = [c for c in reader.connections if c.id in collectors]
+    for conn, stamp, data in reader.messages(connections=conns):
+        msg = reader.deserialize(data, conn.msgtype)
+        collectors[conn.id].add(int(stamp), msg)
+    return BagContents([c.native() for c in collectors.values() if c.recv], other)

@@ -1,0 +1,58 @@
+"""The CLI: one line and exit 2 for known errors; inspect text and JSON; the demo."""
+
+from __future__ import annotations
+
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from gnss_ins.cli import main
+from tests.bagfactory import lab_rows, write_lab_bag
+
+
+def test_inspect_json(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bag = write_lab_bag(tmp_path / "lab.bag", lab_rows(n_imu=400, n_gps=10))
+    assert main(["inspect", str(bag), "--json"]) == 0
+    report = json.loads(capsys.readouterr().out)
+    (inp,) = report["inputs"]
+    roles = {s["role"]: s for s in inp["streams"]}
+    assert set(roles) == {"imu", "mag", "gps", "attitude"}
+    assert roles["imu"]["samples"] == 400 and roles["gps"]["samples"] == 10
+    assert roles["imu"]["rate_hz"] == pytest.approx(40.0)
+    decisions = {d["name"]: d["value"] for d in roles["mag"]["decisions"]}
+    assert decisions["mag_unit"] == "gauss" and decisions["imu_frame"] == "frd"
+    assert inp["gps_fix_histogram"] == {"1": 10}
+    assert inp["stationary_intervals"][0]["duration_s"] > 8
+
+
+def test_inspect_text(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    bag = write_lab_bag(tmp_path / "lab.bag", lab_rows())
+    assert main(["inspect", str(bag)]) == 0
+    out = capsys.readouterr().out
+    assert "imu_frame: frd (mean accel z -9.81" in out
+    assert "mag_unit: gauss" in out and "GPS fix quality: {'1': 5}" in out
+
+
+def test_known_error_is_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["inspect", str(tmp_path / "missing.bag")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("gnss-ins: error: ") and "missing.bag" in err
+
+
+def test_bad_config_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    cfg = tmp_path / "c.toml"
+    cfg.write_text("[read]\nbogus = 1\n")
+    bag = write_lab_bag(tmp_path / "lab.bag", lab_rows())
+    assert main(["inspect", str(bag), "--config", str(cfg)]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "unknown key read.bogus" in err
+
+
+def test_console_script_demo_runs() -> None:
+    out = subprocess.run(
+        [sys.executable, "-m", "gnss_ins.cli", "demo"], capture_output=True, text=True, check=True
+    ).stdout
+    assert "sample" in out and "imu_frame: flu" in out and "GPS fix quality" in out
