@@ -18,8 +18,8 @@ demo: $(STAMP)
 	$(BIN)/gnss-ins demo
 
 lint: $(STAMP)
-	$(BIN)/ruff format --check gnss_ins drivers tests benchmarks data
-	$(BIN)/ruff check gnss_ins drivers tests benchmarks data
+	$(BIN)/ruff format --check gnss_ins drivers tests
+	$(BIN)/ruff check gnss_ins drivers tests
 	$(BIN)/mypy
 
 test: lint

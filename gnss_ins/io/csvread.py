@@ -30,7 +30,11 @@ Detection
     ``csv/ros2-headerless`` and its column count is checked. Otherwise columns are mapped by
     their normalised names (lower case, ``/`` and spaces folded) against patterns such as
     ``(linear_acceleration|accel|acc)[._]?x`` (see ``_IMU_AXES`` and ``_GPS_ROLES``), so a
-    new team's CSV with similar names is read without new code. The raw-line column is found
+    new team's CSV with similar names is read without new code. Complete accel + gyro
+    columns make an IMU stream, latitude + longitude a GPS stream, both a merged file (each
+    row goes to the sensor whose cells it fills); neither is an unknown layout. The layout
+    name is then ``csv/merged`` for both, ``csv/ros1-flattened`` for dotted names,
+    ``csv/compact`` with yaw/pitch/roll columns, else ``csv/tidy``. The raw-line column is found
     by content (cells that unwrap to ``$VN...`` or ``$GP...``, in any wrapping
     :func:`~gnss_ins.io.lines.unwrap_raw` knows), falling back to names like ``raw`` or
     ``vnymr_read``.
@@ -58,6 +62,7 @@ number, anything else NaN; the latter two are counted in ``notes``.
 from __future__ import annotations
 
 import csv
+import io
 import math
 import re
 from collections import Counter
@@ -75,7 +80,14 @@ from gnss_ins.io.lines import unwrap_raw
 from gnss_ins.io.native import NativeGps, NativeImu, NativeStream, StreamOrigin
 from gnss_ins.series import FIX_UNKNOWN
 
-__all__ = ["GPS_TOPIC", "IMU_TOPIC", "KNOWN_LAYOUTS", "read_csv"]
+__all__ = [
+    "GPS_TOPIC",
+    "IMU_TOPIC",
+    "KNOWN_LAYOUTS",
+    "exact_int",
+    "ns_from_seconds_text",
+    "read_csv",
+]
 
 IMU_TOPIC: Final = "csv:imu"
 GPS_TOPIC: Final = "csv:gps"
@@ -262,7 +274,7 @@ def _read_rows(path: Path) -> list[list[str]]:
             f"{path}: the file is empty ({len(data)} bytes, no header or data rows); "
             "expected a CSV with one row per sample; re-export the recording"
         )
-    reader = csv.reader(text.splitlines(keepends=True), strict=True)
+    reader = csv.reader(io.StringIO(text, newline=""), strict=True)
     try:
         return list(reader)
     except csv.Error as exc:
@@ -327,6 +339,13 @@ class _RawCol:
     name: str
 
 
+_FIX_AMBIGUOUS = "rename or drop the extra columns so that each quantity has one column"
+_FIX_MISSING = (
+    "add the missing column, or rename it: columns are matched by name, e.g. 'gyro_z', "
+    "'imu.angular_velocity.z', 'acc_z', 'latitude'"
+)
+
+
 class _Mapper:
     """Find each role's column in one header, failing loudly on ambiguity."""
 
@@ -335,17 +354,14 @@ class _Mapper:
         self.header = list(header)
         self.names = [_normalise(h) for h in header]
 
-    def _error(self, what: str) -> CsvError:
-        return CsvError(
-            f"{self.path}: {what} in the header {_show_header(self.header)!r}; "
-            "rename or drop the extra columns so each quantity has one column"
-        )
+    def error(self, what: str, fix: str = _FIX_AMBIGUOUS) -> CsvError:
+        return CsvError(f"{self.path}: {what} in the header {_show_header(self.header)!r}; {fix}")
 
     def one(self, pattern: re.Pattern[str]) -> int | None:
         hits = [i for i, n in enumerate(self.names) if pattern.search(n)]
         if len(hits) > 1:
             cols = ", ".join(repr(self.header[i]) for i in hits)
-            raise self._error(f"several columns match {pattern.pattern!r}: {cols}")
+            raise self.error(f"several columns match {pattern.pattern!r}: {cols}")
         return hits[0] if hits else None
 
     def axes(self, what: str, pattern: re.Pattern[str]) -> tuple[int, int, int] | None:
@@ -359,10 +375,12 @@ class _Mapper:
         for axis, hits in found.items():
             if len(hits) > 1:
                 cols = ", ".join(repr(self.header[i]) for i in hits)
-                raise self._error(f"several {what} {axis} columns ({cols})")
+                raise self.error(f"several {what} {axis} columns ({cols})")
         missing = [axis for axis, hits in found.items() if not hits]
         if missing:
-            raise self._error(f"{what} columns for axes x, y, z expected, {missing} missing")
+            raise self.error(
+                f"{what} columns for axes x, y, z expected, {missing} missing", _FIX_MISSING
+            )
         return found["x"][0], found["y"][0], found["z"][0]
 
     def ypr(self) -> tuple[int, int, int] | None:
@@ -370,7 +388,9 @@ class _Mapper:
         if yaw is None and pitch is None and roll is None:
             return None
         if yaw is None or pitch is None or roll is None:
-            raise self._error("yaw, pitch and roll columns expected together, one is missing")
+            raise self.error(
+                "yaw, pitch and roll columns expected together, one is missing", _FIX_MISSING
+            )
         return yaw, pitch, roll
 
     def imu(self) -> _ImuCols | None:
@@ -380,7 +400,9 @@ class _Mapper:
             return None
         if accel is None or gyro is None:
             have, lack = ("accel", "gyro") if gyro is None else ("gyro", "accel")
-            raise self._error(f"{have} columns but no {lack} columns (an IMU needs both)")
+            raise self.error(
+                f"{have} columns but no {lack} columns (an IMU needs both)", _FIX_MISSING
+            )
         return _ImuCols(accel, gyro, self.axes("mag", _IMU_AXES["mag"]), self.ypr())
 
     def gps(self) -> _GpsCols | None:
@@ -389,7 +411,9 @@ class _Mapper:
         if lat is None and lon is None:
             return None
         if lat is None or lon is None:
-            raise self._error("a latitude column without a longitude column, or the reverse")
+            raise self.error(
+                "a latitude column without a longitude column, or the reverse", _FIX_MISSING
+            )
         return _GpsCols(
             lat,
             lon,
@@ -403,10 +427,11 @@ class _Mapper:
         hits = [(i, m) for i, n in enumerate(self.names) if (m := _RECV_TIME.fullmatch(n))]
         if len(hits) > 1:
             cols = ", ".join(repr(self.header[i]) for i, _ in hits)
-            raise self._error(f"several receive-time columns ({cols})")
+            raise self.error(f"several receive-time columns ({cols})")
         if hits:
             i, m = hits[0]
-            unit: Literal["s", "ns", "auto"] = "ns" if m["unit"] == "_ns" else "auto"
+            units: dict[str | None, Literal["s", "ns", "auto"]] = {"_ns": "ns", "_s": "s"}
+            unit = units.get(m["unit"], "auto")
             return _TimeCols((i,), (self.header[i],), unit)
         return self._pair(stream)
 
@@ -427,7 +452,7 @@ class _Mapper:
                 continue
             if len(parts["sec"]) != 1 or len(parts["nsec"]) != 1:
                 cols = ", ".join(repr(self.header[i]) for i in parts["sec"] + parts["nsec"])
-                raise self._error(f"a seconds + nanoseconds pair expected, found {cols}")
+                raise self.error(f"a seconds + nanoseconds pair expected, found {cols}")
             s, ns = parts["sec"][0], parts["nsec"][0]
             return _TimeCols((s, ns), (self.header[s], self.header[ns]), "pair")
         return None
@@ -448,7 +473,7 @@ class _Mapper:
             return None
         if len(parts["sec"]) != 1 or len(parts["nsec"]) != 1:
             cols = ", ".join(repr(self.header[i]) for i in parts["sec"] + parts["nsec"])
-            raise self._error(f"header stamp seconds + nanoseconds expected, found {cols}")
+            raise self.error(f"header stamp seconds + nanoseconds expected, found {cols}")
         s, ns = parts["sec"][0], parts["nsec"][0]
         return _TimeCols((s, ns), (self.header[s], self.header[ns]), "pair")
 
@@ -481,7 +506,7 @@ def _find_raw(
             named = [c for c in cols if _RAW_NAME.search(mapper.names[c])]
             if len(named) != 1:
                 shown = ", ".join(repr(mapper.header[c]) for c in cols)
-                raise mapper._error(f"several raw {kind} line columns ({shown})")
+                raise mapper.error(f"several raw {kind} line columns ({shown})")
             cols = named
         if cols:
             found[kind] = _RawCol(cols[0], mapper.header[cols[0]])
@@ -499,16 +524,6 @@ def _find_raw(
 
 
 @dataclass
-class _Skips:
-    """Counts of rows not turned into samples (keys as in the module docstring)."""
-
-    counts: Counter[str] = field(default_factory=Counter)
-
-    def add(self, key: str, n: int = 1) -> None:
-        self.counts[key] += n
-
-
-@dataclass
 class _ImuRows:
     recv_ns: list[int] = field(default_factory=list)
     header_ns: list[int] = field(default_factory=list)
@@ -517,7 +532,7 @@ class _ImuRows:
     mag: list[list[float]] = field(default_factory=list)
     ypr: list[list[float]] = field(default_factory=list)
     raw: list[str] = field(default_factory=list)
-    skips: _Skips = field(default_factory=_Skips)
+    skipped: Counter[str] = field(default_factory=Counter)  # rows not turned into samples
 
 
 @dataclass
@@ -530,7 +545,7 @@ class _GpsRows:
     hdop: list[float] = field(default_factory=list)
     fix: list[int] = field(default_factory=list)
     raw: list[str] = field(default_factory=list)
-    skips: _Skips = field(default_factory=_Skips)
+    skipped: Counter[str] = field(default_factory=Counter)  # rows not turned into samples
     alt_text: int = 0  # altitudes written as text like "23.6,M"
     bad_optional: Counter[str] = field(default_factory=Counter)
 
@@ -570,10 +585,10 @@ def _add_imu(out: _ImuRows, spec: _ImuSpec, row: Sequence[str]) -> None:
         mag = _opt_floats(row, c.mag) if c.mag is not None else []
         ypr = _opt_floats(row, c.ypr) if c.ypr is not None else []
     except ValueError:
-        out.skips.add("unparsable_rows")
+        out.skipped["unparsable_rows"] += 1
         return
     if not all(math.isfinite(v) for v in accel + gyro):
-        out.skips.add("nonfinite_rows")
+        out.skipped["nonfinite_rows"] += 1
         return
     out.recv_ns.append(recv)
     out.header_ns.append(header)
@@ -611,7 +626,7 @@ def _add_gps(out: _GpsRows, spec: _GpsSpec, row: Sequence[str]) -> None:
         lat = float(row[c.lat]) if row[c.lat].strip() else float("nan")
         lon = float(row[c.lon]) if row[c.lon].strip() else float("nan")
     except ValueError:
-        out.skips.add("unparsable_rows")
+        out.skipped["unparsable_rows"] += 1
         return
     alt = _optional_number(out, "altitude", row[c.alt], float) if c.alt is not None else np.nan
     hdop = _optional_number(out, "hdop", row[c.hdop], float) if c.hdop is not None else np.nan
@@ -639,13 +654,12 @@ def _vec3(values: list[list[float]]) -> NDArray[np.float64]:
     return np.asarray(values, dtype=np.float64).reshape(len(values), 3)
 
 
-def _skipped(local: _Skips, file_level: _Skips) -> dict[str, int]:
-    merged = local.counts + file_level.counts
-    return {k: v for k, v in sorted(merged.items()) if v}
+def _skipped(stream_level: Counter[str], file_level: Counter[str]) -> dict[str, int]:
+    return dict(sorted((stream_level + file_level).items()))  # Counter "+" drops zeros
 
 
 def _imu_stream(
-    path: Path, layout: str, spec: _ImuSpec, rows: _ImuRows, file_skips: _Skips
+    path: Path, layout: str, spec: _ImuSpec, rows: _ImuRows, file_skips: Counter[str]
 ) -> NativeImu:
     return NativeImu(
         origin=StreamOrigin(source=str(path), topic=IMU_TOPIC, msgtype=layout),
@@ -657,12 +671,17 @@ def _imu_stream(
         ypr_deg=_vec3(rows.ypr) if spec.cols.ypr is not None else None,
         raw=rows.raw if spec.raw is not None else None,
         raw_field=spec.raw.name if spec.raw is not None else "",
-        skipped=_skipped(rows.skips, file_skips),
+        skipped=_skipped(rows.skipped, file_skips),
     )
 
 
 def _gps_stream(
-    path: Path, layout: str, spec: _GpsSpec, rows: _GpsRows, file_skips: _Skips, notes: list[str]
+    path: Path,
+    layout: str,
+    spec: _GpsSpec,
+    rows: _GpsRows,
+    file_skips: Counter[str],
+    notes: list[str],
 ) -> NativeGps:
     notes = list(notes)
     if rows.alt_text:
@@ -671,7 +690,8 @@ def _gps_stream(
             "took the leading number"
         )
     for key, n in sorted(rows.bad_optional.items()):
-        notes.append(f"{key}: {n} values did not parse; set to NaN (fix_quality: -1)")
+        unknown = "-1 (unknown)" if key == "fix_quality" else "NaN"
+        notes.append(f"{key}: {n} values did not parse; set to {unknown}")
     return NativeGps(
         origin=StreamOrigin(source=str(path), topic=GPS_TOPIC, msgtype=layout),
         recv_ns=_i64(rows.recv_ns),
@@ -683,7 +703,7 @@ def _gps_stream(
         fix_quality=_i64(rows.fix),
         raw=rows.raw if spec.raw is not None else None,
         raw_field=spec.raw.name if spec.raw is not None else "",
-        skipped=_skipped(rows.skips, file_skips),
+        skipped=_skipped(rows.skipped, file_skips),
         notes=notes,
     )
 
@@ -724,6 +744,23 @@ def _times(mapper: _Mapper, stream: str) -> tuple[_TimeCols, _TimeCols | None, l
     return recv, header, notes
 
 
+def _probes(imu: _ImuSpec | None, gps: _GpsSpec | None) -> tuple[list[int], list[int]]:
+    """Columns whose content makes a merged file's row an IMU / a GPS sample.
+
+    The sensor's own numbers, plus its time columns when the two sensors do not share them.
+    """
+    if imu is None or gps is None:
+        return [], []
+    imu_cols = [*imu.cols.accel, *imu.cols.gyro, *(imu.cols.mag or ()), *(imu.cols.ypr or ())]
+    g = gps.cols
+    gps_cols = [c for c in (g.lat, g.lon, g.alt, g.hdop, g.fix) if c is not None]
+    imu_time, gps_time = set(imu.recv.cols), set(gps.recv.cols)
+    if not imu_time & gps_time:
+        imu_cols += sorted(imu_time)
+        gps_cols += sorted(gps_time)
+    return imu_cols, gps_cols
+
+
 def _read_with_header(path: Path, rows: list[list[str]], leading_blank: int) -> list[NativeStream]:
     header, data = rows[0], rows[1:]
     mapper = _Mapper(path, header)
@@ -749,19 +786,17 @@ def _read_with_header(path: Path, rows: list[list[str]], leading_blank: int) -> 
         recv, hdr, gps_notes = _times(mapper, "gps")
         gps_spec = _GpsSpec(gps_cols, recv, hdr, raw.get("gps"))
 
-    file_skips = _Skips()
-    file_skips.add("blank_rows", leading_blank)
+    file_skips: Counter[str] = Counter(blank_rows=leading_blank)
     imu_rows, gps_rows = _ImuRows(), _GpsRows()
     merged = imu_spec is not None and gps_spec is not None
-    imu_probe = imu_cols.accel + imu_cols.gyro if imu_cols is not None else ()
-    gps_probe = (gps_cols.lat, gps_cols.lon) if gps_cols is not None else ()
+    imu_probe, gps_probe = _probes(imu_spec, gps_spec)
     width = len(header)
     for row in data:
         if _is_blank(row):
-            file_skips.add("blank_rows")
+            file_skips["blank_rows"] += 1
             continue
         if len(row) != width:
-            file_skips.add("wrong_column_count_rows")
+            file_skips["wrong_column_count_rows"] += 1
             continue
         to_imu = imu_spec is not None and (not merged or any(row[i].strip() for i in imu_probe))
         to_gps = gps_spec is not None and (not merged or any(row[i].strip() for i in gps_probe))
@@ -770,12 +805,12 @@ def _read_with_header(path: Path, rows: list[list[str]], leading_blank: int) -> 
         if gps_spec is not None and to_gps:
             _add_gps(gps_rows, gps_spec, row)
         if not to_imu and not to_gps:
-            file_skips.add("rows_without_samples")
+            file_skips["rows_without_samples"] += 1
 
     out: list[NativeStream] = []
-    if imu_spec is not None and (imu_rows.recv_ns or imu_rows.skips.counts or not merged):
+    if imu_spec is not None and (imu_rows.recv_ns or imu_rows.skipped or not merged):
         out.append(_imu_stream(path, layout, imu_spec, imu_rows, file_skips))
-    if gps_spec is not None and (gps_rows.recv_ns or gps_rows.skips.counts or not merged):
+    if gps_spec is not None and (gps_rows.recv_ns or gps_rows.skipped or not merged):
         out.append(_gps_stream(path, layout, gps_spec, gps_rows, file_skips, gps_notes))
     _require_samples(path, header, out, len(data))
     return out
@@ -825,14 +860,15 @@ def _read_headerless(path: Path, rows: list[list[str]], leading_blank: int) -> l
         _RawCol(_HL_RAW, f"column {_HL_RAW + 1}"),
         raw_join=True,
     )
-    file_skips = _Skips()
-    file_skips.add("blank_rows", leading_blank)
+    file_skips: Counter[str] = Counter(blank_rows=leading_blank)
     gps_rows = _GpsRows()
     for row in rows:
         if _is_blank(row):
-            file_skips.add("blank_rows")
-        elif len(row) not in _HL_COLUMN_COUNTS or _raw_kind(row[_HL_RAW]) != "gps":
-            file_skips.add("wrong_column_count_rows")
+            file_skips["blank_rows"] += 1
+        elif len(row) not in _HL_COLUMN_COUNTS:
+            file_skips["wrong_column_count_rows"] += 1
+        elif _raw_kind(row[_HL_RAW]) != "gps":
+            gps_rows.skipped["unparsable_rows"] += 1  # no sentence where the GGA belongs
         else:
             _add_gps(gps_rows, spec, row)
     notes = ["recv_ns is the message header stamp (sec, nanosec): the file has no receive time"]

@@ -360,12 +360,13 @@ def test_headerless_row_with_other_count_is_counted(tmp_path: Path) -> None:
     path = _write(
         tmp_path,
         _headerless_row(1763554077, 1, GGA, quoted=False)
-        + "1763554078,2,GPS1_Frame,42.3,-71.1\n"
-        + _headerless_row(1763554079, 3, GGA, quoted=False),
+        + "1763554078,2,GPS1_Frame,42.3,-71.1\n"  # truncated
+        + _headerless_row(1763554079, 3, "no sentence", quoted=True)
+        + _headerless_row(1763554080, 4, GGA, quoted=False),
     )
     gps = _gps(read_csv(path))
-    assert len(gps.recv_ns) == 2
-    assert gps.skipped == {"wrong_column_count_rows": 1}
+    assert gps.recv_ns.tolist() == [1763554077_000000001, 1763554080_000000004]
+    assert gps.skipped == {"unparsable_rows": 1, "wrong_column_count_rows": 1}
 
 
 # --- malformed files --------------------------------------------------------------------
