@@ -33,7 +33,14 @@ from gnss_ins.config import Config
 from gnss_ins.conventions import GAUSS_TO_TESLA, frd_to_flu
 from gnss_ins.errors import InputError, RawLineError, TimestampError, TopicError
 from gnss_ins.io.lines import LineStatus, parse_gga, parse_vnymr, unwrap_raw
-from gnss_ins.io.native import NativeGps, NativeImu, NativeMag, NativeRawLines, NativeStream
+from gnss_ins.io.native import (
+    NativeGps,
+    NativeImu,
+    NativeMag,
+    NativeRawLines,
+    NativeStream,
+    StreamOrigin,
+)
 from gnss_ins.recording import Decision, ReadReport, Recording, StreamReport
 from gnss_ins.series import AttitudeSeries, GnssSeries, ImuSeries, MagSeries
 from gnss_ins.stationary import stationary_mask
@@ -206,6 +213,34 @@ def gap_summary(stamp_ns: Int64Array, cfg: Config) -> tuple[float, float, dict[s
             "threshold_s": round(cfg.read.gap_factor * med, 4),
             "largest": largest,
         },
+    )
+
+
+def stream_report(
+    role: str,
+    origin: StreamOrigin,
+    messages: int,
+    stamp_ns: Int64Array,
+    cfg: Config,
+    counts: Counter[str] | dict[str, int],
+    decisions: list[Decision],
+    raw_field: str = "",
+) -> StreamReport:
+    """The report of one role's series: counts, rate, duration and gaps from its stamps."""
+    dur, rate, gaps = gap_summary(stamp_ns, cfg)
+    return StreamReport(
+        role=role,
+        source=origin.source,
+        topic=origin.topic,
+        msgtype=origin.msgtype,
+        messages=messages,
+        samples=len(stamp_ns),
+        duration_s=dur,
+        rate_hz=rate,
+        gaps=gaps,
+        counts={k: v for k, v in counts.items() if v},
+        decisions=decisions,
+        raw_field=raw_field,
     )
 
 
@@ -392,39 +427,23 @@ def _imu(
     gyro_flu = gyro if frame == "flu" else frd_to_flu(gyro)
     raw_kept = tuple(unwrap_raw(r) for r in raw) if raw is not None else ()
     series = ImuSeries(st, accel_flu, gyro_flu, raw_kept)
-    dur, rate, gaps = gap_summary(st, cfg)
-    rep = StreamReport(
-        role="imu",
-        source=imu.origin.source,
-        topic=imu.origin.topic,
-        msgtype=imu.origin.msgtype,
-        messages=n_msgs + sum(imu.skipped.values()),
-        samples=len(series),
-        duration_s=dur,
-        rate_hz=rate,
-        gaps=gaps,
-        counts=dict(counts),
-        decisions=[tdec, fdec],
-        raw_field=imu.raw_field,
+    report.streams.append(
+        stream_report(
+            "imu",
+            imu.origin,
+            n_msgs + sum(imu.skipped.values()),
+            st,
+            cfg,
+            counts,
+            [tdec, fdec],
+            imu.raw_field,
+        )
     )
-    report.streams.append(rep)
     if mag_out is not None and mdec is not None:
-        mdur, mrate, mgaps = gap_summary(mag_out.stamp_ns, cfg)
+        mag_counts = {k: v for k, v in counts.items() if k.startswith(("mag", "raw_mismatch_mag"))}
         report.streams.append(
-            StreamReport(
-                role="mag",
-                source=imu.origin.source,
-                topic=imu.origin.topic,
-                msgtype=imu.origin.msgtype,
-                messages=n_msgs,
-                samples=len(mag_out),
-                duration_s=mdur,
-                rate_hz=mrate,
-                gaps=mgaps,
-                decisions=[tdec, fdec, mdec],
-                counts={
-                    k: v for k, v in counts.items() if k.startswith(("mag", "raw_mismatch_mag"))
-                },
+            stream_report(
+                "mag", imu.origin, n_msgs, mag_out.stamp_ns, cfg, mag_counts, [tdec, fdec, mdec]
             )
         )
     return series, mag_out, att, att_src, fdec
@@ -443,22 +462,9 @@ def _mag(
     mdec = _decide_mag_unit(label, mag.mag[idx], None, cfg)
     m_t = mag.mag[idx] * (GAUSS_TO_TESLA if mdec.value == "gauss" else 1.0)
     series = MagSeries(stamps[idx], m_t if frame == "flu" else frd_to_flu(m_t))
-    dur, rate, gaps = gap_summary(series.stamp_ns, cfg)
     decisions = [tdec, mdec] + ([fdec] if fdec else [])
     report.streams.append(
-        StreamReport(
-            role="mag",
-            source=mag.origin.source,
-            topic=mag.origin.topic,
-            msgtype=mag.origin.msgtype,
-            messages=len(stamps),
-            samples=len(series),
-            duration_s=dur,
-            rate_hz=rate,
-            gaps=gaps,
-            counts={k: v for k, v in counts.items() if v},
-            decisions=decisions,
-        )
+        stream_report("mag", mag.origin, len(stamps), series.stamp_ns, cfg, counts, decisions)
     )
     return series
 
@@ -531,7 +537,6 @@ def _gps(gps: NativeGps, cfg: Config, report: ReadReport) -> GnssSeries:
         sats[idx],
         tuple(raw[i] for i in idx) if raw is not None else (),
     )
-    dur, rate, gaps = gap_summary(series.stamp_ns, cfg)
     fixes = Counter(int(f) for f in series.fix_quality)
     decisions = [
         tdec,
@@ -546,19 +551,15 @@ def _gps(gps: NativeGps, cfg: Config, report: ReadReport) -> GnssSeries:
         ),
     ]
     report.streams.append(
-        StreamReport(
-            role="gps",
-            source=gps.origin.source,
-            topic=gps.origin.topic,
-            msgtype=gps.origin.msgtype,
-            messages=n_msgs + sum(gps.skipped.values()),
-            samples=len(series),
-            duration_s=dur,
-            rate_hz=rate,
-            gaps=gaps,
-            counts={k: v for k, v in counts.items() if v},
-            decisions=decisions,
-            raw_field=gps.raw_field,
+        stream_report(
+            "gps",
+            gps.origin,
+            n_msgs + sum(gps.skipped.values()),
+            series.stamp_ns,
+            cfg,
+            counts,
+            decisions,
+            gps.raw_field,
         )
     )
     report.notes.extend(f"{label}: {n}" for n in gps.notes)
@@ -616,22 +617,11 @@ def assemble(
         if used:
             report.notes.append(f"IMU raw lines taken from {used}")
         if att is not None:
+            source = Decision(
+                "attitude_source", att_src, "VN-100 yaw/pitch/roll, NED, magnetic north"
+            )
             report.streams.append(
-                StreamReport(
-                    role="attitude",
-                    source=imu_n.origin.source,
-                    topic=imu_n.origin.topic,
-                    msgtype=imu_n.origin.msgtype,
-                    messages=len(imu),
-                    samples=len(att),
-                    duration_s=float(att.stamp_ns[-1] - att.stamp_ns[0]) / 1e9 if len(att) else 0.0,
-                    rate_hz=gap_summary(att.stamp_ns, cfg)[1],
-                    decisions=[
-                        Decision(
-                            "attitude_source", att_src, "VN-100 yaw/pitch/roll, NED, magnetic north"
-                        )
-                    ],
-                )
+                stream_report("attitude", imu_n.origin, len(imu), att.stamp_ns, cfg, {}, [source])
             )
     if isinstance(mag_n, NativeMag):
         mag = _mag(mag_n, frame, fdec, cfg, report)

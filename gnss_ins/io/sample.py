@@ -6,7 +6,7 @@ level (pitch and roll 0). The series are the truth plus small seeded Gaussian no
 raw ``$VNYMR`` lines say the same values in the sensor's frame (FRD) and units (gauss),
 rounded to the format's precision, and the GGA sentences the fixes.
 
-Run ``python -m gnss_ins.io.sample`` to write ``data/sample_circles.bag`` (45 s: 60 s of
+Run ``python -m gnss_ins.io.sample`` to write ``data/sample_circles.bag`` (30 s: 60 s of
 uncompressed messages would make 1.9 MB).
 """
 
@@ -128,7 +128,7 @@ def main(argv: list[str] | None = None) -> None:
     """Write the sample drive as a ROS1 bag (``data/sample_circles.bag`` by default)."""
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("path", nargs="?", type=Path, default=Path("data/sample_circles.bag"))
-    parser.add_argument("--duration-s", type=float, default=45.0)
+    parser.add_argument("--duration-s", type=float, default=30.0)
     parser.add_argument("--overwrite", action="store_true")
     args = parser.parse_args(argv)
     write_bag(make_sample_recording(args.duration_s), args.path, "ros1", overwrite=args.overwrite)

@@ -130,8 +130,8 @@ def test_raw_lines_cross_checked(real_dir: Path) -> None:
     rep = rec.report.stream("imu")
     assert rep is not None
     assert rep.counts["raw_ok"] == 26857
-    assert rep.counts["raw_mismatch_accel"] == 0
-    assert rep.counts["raw_mismatch_gyro"] == 0
+    assert rep.counts.get("raw_mismatch_accel", 0) == 0
+    assert rep.counts.get("raw_mismatch_gyro", 0) == 0
     assert rec.attitude is not None and len(rec.attitude) == 26857
     gps = rec.report.stream("gps")
     assert gps is not None and gps.counts["raw_ok"] == 664
