@@ -106,7 +106,16 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("demo", help="run the tool on the bundled sample drive")
     p.set_defaults(func=_cmd_demo)
+
+    _add_optional_commands(sub)
     return parser
+
+
+def _add_optional_commands(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """Commands whose parsers live with their code (the drivers own pyserial)."""
+    from drivers.cli import add_parsers as add_driver_parsers
+
+    add_driver_parsers(sub)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
