@@ -9,11 +9,14 @@ from __future__ import annotations
 
 import dataclasses
 import tomllib
+from collections.abc import Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, get_type_hints
+from typing import Any, TypeVar, get_args, get_origin, get_type_hints
 
 from gnss_ins.errors import ConfigError
+
+T = TypeVar("T")
 
 CHOICES: dict[str, tuple[str, ...]] = {
     "read.time_base": ("auto", "header", "receive"),
@@ -55,17 +58,37 @@ class Config:
     stationary: StationaryConfig = field(default_factory=StationaryConfig)
 
 
-def _coerce(path: str, key: str, value: Any, typ: Any) -> Any:
+def _number(path: str, key: str, value: Any, meta: Mapping[str, Any]) -> float:
+    if isinstance(value, bool) or not isinstance(value, int | float):
+        raise ConfigError(f"{path}: {key} = {value!r} must be a number")
+    number = float(value)
+    # Numbers are non-negative unless the field says ``signed`` or gives its own ``min``.
+    lo = meta["min"] if "min" in meta else (None if meta.get("signed") else 0.0)
+    if lo is not None and number < lo:
+        raise ConfigError(f"{path}: {key} = {number!r} must be at least {lo}")
+    hi = meta.get("max")
+    if hi is not None and number > hi:
+        raise ConfigError(f"{path}: {key} = {number!r} must be at most {hi}")
+    return number
+
+
+def _coerce(path: str, key: str, value: Any, typ: Any, meta: Mapping[str, Any]) -> Any:
+    """Check one TOML value against the dataclass field's type and metadata."""
+    origin = get_origin(typ)
+    if origin is tuple:
+        args = get_args(typ)
+        if not isinstance(value, list):
+            raise ConfigError(f"{path}: {key} = {value!r} must be an array")
+        if args[-1] is not Ellipsis and len(value) != len(args):
+            raise ConfigError(f"{path}: {key} must have {len(args)} elements, got {len(value)}")
+        inner = args[0]
+        return tuple(_coerce(path, f"{key}[{i}]", v, inner, meta) for i, v in enumerate(value))
     if typ is float:
-        if isinstance(value, bool) or not isinstance(value, int | float):
-            raise ConfigError(f"{path}: {key} = {value!r} must be a number")
-        value = float(value)
-        if value < 0:
-            raise ConfigError(f"{path}: {key} = {value!r} must not be negative")
-        return value
+        return _number(path, key, value, meta)
     if typ is int:
         if isinstance(value, bool) or not isinstance(value, int):
             raise ConfigError(f"{path}: {key} = {value!r} must be an integer")
+        _number(path, key, value, meta)
         return value
     if typ is bool:
         if not isinstance(value, bool):
@@ -74,33 +97,60 @@ def _coerce(path: str, key: str, value: Any, typ: Any) -> Any:
     if typ is str:
         if not isinstance(value, str):
             raise ConfigError(f"{path}: {key} = {value!r} must be a string")
-        if key in CHOICES and value not in CHOICES[key]:
-            raise ConfigError(f"{path}: {key} = {value!r} must be one of {', '.join(CHOICES[key])}")
+        choices = meta.get("choices") or CHOICES.get(key)
+        if choices and value not in choices:
+            raise ConfigError(f"{path}: {key} = {value!r} must be one of {', '.join(choices)}")
         return value
     raise ConfigError(f"{path}: {key} has an unsupported type {typ}")  # pragma: no cover
 
 
+def dataclass_from_dict(cls: type[T], data: Mapping[str, Any], path: str, prefix: str = "") -> T:
+    """Build the frozen dataclass ``cls`` from a TOML table, validating every key.
+
+    Fields that are dataclasses are TOML sections (nested to any depth); tuples are arrays;
+    field metadata may give ``min``/``max``, ``signed`` (negative numbers allowed) and
+    ``choices``. Unknown keys and bad values raise :class:`ConfigError` naming the file and
+    the dotted key.
+    """
+    hints = get_type_hints(cls)
+    meta = {f.name: f.metadata for f in dataclasses.fields(cls)}  # type: ignore[arg-type]
+    values: dict[str, Any] = {}
+    for key, value in data.items():
+        dotted = f"{prefix}{key}"
+        if key not in hints:
+            where = f"section [{prefix[:-1]}]" if prefix else "the top level"
+            kind = "section" if isinstance(value, dict) else "key"
+            raise ConfigError(
+                f"{path}: unknown {kind} {dotted} in {where}; known: {', '.join(hints)}"
+            )
+        typ = hints[key]
+        if isinstance(typ, type) and dataclasses.is_dataclass(typ):
+            if not isinstance(value, dict):
+                raise ConfigError(f"{path}: [{dotted}] must be a table, got {value!r}")
+            values[key] = dataclass_from_dict(typ, value, path, f"{dotted}.")
+        else:
+            values[key] = _coerce(path, dotted, value, typ, meta[key])
+    return cls(**values)
+
+
 def config_from_dict(data: dict[str, Any], path: str = "<config>") -> Config:
     """Build a :class:`Config` from a parsed TOML table, validating every key."""
-    sections: dict[str, Any] = {}
-    hints = get_type_hints(Config)
-    for name, table in data.items():
-        if name not in hints:
-            known = ", ".join(hints)
-            raise ConfigError(f"{path}: unknown section [{name}]; known sections: {known}")
-        if not isinstance(table, dict):
-            raise ConfigError(f"{path}: [{name}] must be a table, got {table!r}")
-        cls = hints[name]
-        fields = get_type_hints(cls)
-        values = {}
-        for key, value in table.items():
-            if key not in fields:
-                raise ConfigError(
-                    f"{path}: unknown key {name}.{key}; known keys: {', '.join(fields)}"
-                )
-            values[key] = _coerce(path, f"{name}.{key}", value, fields[key])
-        sections[name] = cls(**values)
-    return Config(**sections)
+    return dataclass_from_dict(Config, data, path)
+
+
+def read_toml(path: str | Path) -> dict[str, Any]:
+    """Parse a TOML file, turning I/O and syntax problems into :class:`ConfigError`."""
+    p = Path(path)
+    try:
+        text = p.read_text(encoding="utf-8")
+    except OSError as err:
+        raise ConfigError(
+            f"{p}: cannot read config file ({err.strerror}); check the path"
+        ) from None
+    try:
+        return tomllib.loads(text)
+    except tomllib.TOMLDecodeError as err:
+        raise ConfigError(f"{p}: not valid TOML ({err}); fix the syntax") from None
 
 
 def load_config(path: str | Path | None) -> Config:
@@ -126,17 +176,29 @@ def config_to_dict(cfg: Config) -> dict[str, Any]:
     return dataclasses.asdict(cfg)
 
 
-def config_to_toml(cfg: Config) -> str:
-    """The resolved config as TOML text."""
+def _toml_value(value: Any) -> str:
+    if isinstance(value, bool):
+        return "true" if value else "false"
+    if isinstance(value, str):
+        return '"' + value.replace("\\", "\\\\").replace('"', '\\"') + '"'
+    if isinstance(value, list | tuple):
+        return "[" + ", ".join(_toml_value(v) for v in value) + "]"
+    return repr(value)
+
+
+def config_to_toml(cfg: Any) -> str:
+    """A frozen config dataclass (nested sections allowed) as TOML text."""
     lines: list[str] = []
-    for section, table in config_to_dict(cfg).items():
-        lines.append(f"[{section}]")
-        for key, value in table.items():
-            if isinstance(value, str):
-                lines.append(f'{key} = "{value}"')
-            elif isinstance(value, bool):
-                lines.append(f"{key} = {'true' if value else 'false'}")
-            else:
-                lines.append(f"{key} = {value!r}")
+
+    def emit(table: dict[str, Any], name: str) -> None:
+        scalars = {k: v for k, v in table.items() if not isinstance(v, dict)}
+        if name:
+            lines.append(f"[{name}]")
+        lines.extend(f"{k} = {_toml_value(v)}" for k, v in scalars.items())
         lines.append("")
-    return "\n".join(lines)
+        for k, v in table.items():
+            if isinstance(v, dict):
+                emit(v, f"{name}.{k}" if name else k)
+
+    emit(dataclasses.asdict(cfg), "")
+    return "\n".join(lines).lstrip("\n")

@@ -12,6 +12,11 @@ Frames
       :func:`frd_to_flu`.
     * **Heading**: degrees clockwise from (true, unless named ``magnetic``) north, in
       [0, 360). ENU yaw (counter-clockwise from east) is ``90 - heading``.
+    * **Pitch and roll** (``pitch_deg``, ``roll_deg``): the aerospace / VN-100 convention,
+      pitch nose-up positive, roll right-side-down positive, of the body relative to level.
+    * **Lever arms** are body-frame vectors named ``body_p_<point>``: ``body_p_antenna`` is
+      the GNSS antenna's position relative to the IMU; ``x_c`` is the IMU's distance ahead
+      of the car's centre of rotation (the rear axle), along body x.
 
 Units
     SI everywhere: metres, seconds, radians (``*_deg`` names say degrees), m/s², rad/s;
@@ -110,3 +115,29 @@ def enu_yaw_rad_from_heading(heading_deg: ArrayLike) -> NDArray[np.float64]:
 def seconds_since(stamp_ns: NDArray[np.int64], t0_ns: int) -> NDArray[np.float64]:
     """Float seconds since ``t0_ns`` (integer ns), for use inside the maths only."""
     return (np.asarray(stamp_ns, dtype=np.int64) - np.int64(t0_ns)).astype(np.float64) / NS_PER_S
+
+
+def vn_ypr_from_enu_R_flu(
+    enu_R_flu: NDArray[np.float64],
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """The VN-100 convention's (yaw, pitch, roll) in degrees from body FLU -> ENU rotations.
+
+    Inverse of :func:`enu_R_flu_from_vn_ypr`: yaw is clockwise from the reference north in
+    (-180, 180], pitch nose-up positive, roll right-side-down positive. Accepts (3, 3) or
+    (N, 3, 3).
+    """
+    ned_R_frd = ENU_R_NED.T @ np.asarray(enu_R_flu, dtype=np.float64) @ FLU_R_FRD.T
+    yaw = np.degrees(np.arctan2(ned_R_frd[..., 1, 0], ned_R_frd[..., 0, 0]))
+    pitch = np.degrees(np.arcsin(np.clip(-ned_R_frd[..., 2, 0], -1.0, 1.0)))
+    roll = np.degrees(np.arctan2(ned_R_frd[..., 2, 1], ned_R_frd[..., 2, 2]))
+    return yaw, pitch, roll
+
+
+def normal_gravity_mps2(lat_deg: float, height_m: float = 0.0) -> float:
+    """Magnitude of normal gravity on the WGS-84 ellipsoid (Somigliana, with the free-air
+    height correction), m/s². About 9.8035 at 42.3° N: the value the simulator uses and the
+    estimators must assume. Source: NIMA TR8350.2, eqs. 4-1 and 4-3.
+    """
+    s2 = np.sin(np.radians(lat_deg)) ** 2
+    g0 = 9.7803253359 * (1 + 0.00193185265241 * s2) / np.sqrt(1 - 0.00669437999013 * s2)
+    return float(g0 - 3.086e-6 * height_m)

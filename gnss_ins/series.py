@@ -159,3 +159,49 @@ class AttitudeSeries:
 
     def __len__(self) -> int:
         return len(self.stamp_ns)
+
+
+@dataclass(frozen=True, eq=False)
+class Trajectory:
+    """A trajectory of the IMU: what estimators produce and the simulator's truth.
+
+    Attributes:
+        stamp_ns: (N,) int64.
+        enu_m: (N, 3) IMU position in the local ENU frame of the origin below.
+        lat_deg, lon_deg, alt_m: (N,) the same positions, geodetic.
+        vel_enu_mps: (N, 3) IMU velocity in ENU.
+        heading_deg: (N,) body x clockwise from true north, [0, 360).
+        pitch_deg, roll_deg: (N,) nose-up and right-side-down positive.
+        origin: (lat_deg, lon_deg, alt_m) of the ENU origin.
+    """
+
+    stamp_ns: NDArray[np.int64]
+    enu_m: NDArray[np.float64]
+    lat_deg: NDArray[np.float64]
+    lon_deg: NDArray[np.float64]
+    alt_m: NDArray[np.float64]
+    vel_enu_mps: NDArray[np.float64]
+    heading_deg: NDArray[np.float64]
+    pitch_deg: NDArray[np.float64]
+    roll_deg: NDArray[np.float64]
+    origin: tuple[float, float, float]
+
+    def __post_init__(self) -> None:
+        _check_stamps("Trajectory", self.stamp_ns)
+        _check_vec3("Trajectory", "enu_m", self.enu_m)
+        _check_vec3("Trajectory", "vel_enu_mps", self.vel_enu_mps)
+        _check_len(
+            "Trajectory",
+            len(self.stamp_ns),
+            enu_m=self.enu_m,
+            lat_deg=self.lat_deg,
+            lon_deg=self.lon_deg,
+            alt_m=self.alt_m,
+            vel_enu_mps=self.vel_enu_mps,
+            heading_deg=self.heading_deg,
+            pitch_deg=self.pitch_deg,
+            roll_deg=self.roll_deg,
+        )
+
+    def __len__(self) -> int:
+        return len(self.stamp_ns)

@@ -34,11 +34,14 @@ def test_partial_file_overrides(tmp_path: Path) -> None:
 @pytest.mark.parametrize(
     ("text", "match"),
     [
-        ("[reed]\nx = 1\n", r"c\.toml: unknown section \[reed\]"),
-        ("[read]\ntime_ordr = 'sort'\n", r"c\.toml: unknown key read\.time_ordr"),
+        ("[reed]\nx = 1\n", r"c\.toml: unknown section reed in the top level"),
+        (
+            "[read]\ntime_ordr = 'sort'\n",
+            r"c\.toml: unknown key read\.time_ordr in section \[read\]",
+        ),
         ("[read]\ntime_order = 'later'\n", r"read\.time_order = 'later' must be one of error"),
         ("[read]\ngap_factor = 'big'\n", r"read\.gap_factor = 'big' must be a number"),
-        ("[read]\ngap_factor = -1\n", r"read\.gap_factor = -1\.0 must not be negative"),
+        ("[read]\ngap_factor = -1\n", r"read\.gap_factor = -1\.0 must be at least 0"),
         ("[read]\ngap_factor = true\n", r"must be a number"),
         ("read = 3\n", r"\[read\] must be a table"),
         ("[read\n", r"not valid TOML"),

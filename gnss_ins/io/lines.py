@@ -1,4 +1,4 @@
-"""Pure parsers and formatters for the sensors' ASCII lines: VN-100 ``$VNYMR`` and NMEA GGA.
+"""Pure parsers and formatters for the sensors' lines: VN-100 ``$VNYMR``, NMEA GGA, RMC, GSA.
 
 Wire formats: ``../shared/docs/SENSORS.md``. ``$<body>*<CS>\\r\\n`` where CS is two hex
 digits, the XOR of every byte between ``$`` and ``*`` (VectorNav also allows a four-digit
@@ -13,6 +13,7 @@ The recordings keep raw lines in several wrappings (:func:`unwrap_raw`): plain, 
 from __future__ import annotations
 
 import ast
+import datetime
 import math
 from dataclasses import dataclass
 from enum import StrEnum
@@ -260,4 +261,220 @@ def format_gga(
         f"{talker}GGA,{int(hh):02d}{int(mm):02d}{ss:06.3f},{lat},{ns},{lon},{ew},{fix_quality},"
         f"{num_sats:02d},{hdop:.1f},{alt_m:.1f},M,{geoid_sep_m:.1f},M,,0000"
     )
+    return with_checksum(body)
+
+
+# ---------------------------------------------------------------------------------------
+# RMC (date, speed and course over ground) and GSA (dilution of precision).
+
+KNOTS_TO_MPS = 1852.0 / 3600.0
+"""Multiply knots (nautical miles per hour) by this to get m/s."""
+
+_NS_PER_DAY = 86_400 * 1_000_000_000
+_EPOCH_ORDINAL = datetime.date(1970, 1, 1).toordinal()
+
+
+def _finite_or_nan(text: str) -> float:
+    """NaN for an empty field; else the number, which must be finite (else ValueError)."""
+    if not text.strip():
+        return math.nan
+    value = float(text)
+    if not math.isfinite(value):
+        raise ValueError(f"non-finite field {text!r}")
+    return value
+
+
+def _nmea_time(text: str) -> float:
+    """``hhmmss[.sss]`` -> seconds of the UTC day; NaN when empty; ValueError when invalid."""
+    t = text.strip()
+    if not t:
+        return math.nan
+    if len(t) < 6 or not t[:6].isdigit() or (len(t) > 6 and t[6] != "."):
+        raise ValueError(f"bad NMEA time {text!r}")
+    hh, mm, ss = int(t[0:2]), int(t[2:4]), float(t[4:])
+    if hh > 23 or mm > 59 or not 0.0 <= ss < 61.0:  # 60.x is a leap second
+        raise ValueError(f"bad NMEA time {text!r}")
+    return hh * 3600 + mm * 60 + ss
+
+
+def _nmea_date(text: str) -> tuple[int, int, int] | None:
+    """``ddmmyy`` -> (year, month, day); None when empty. Years 80-99 are 19xx, else 20xx."""
+    d = text.strip()
+    if not d:
+        return None
+    if len(d) != 6 or not d.isdigit():
+        raise ValueError(f"bad NMEA date {text!r}")
+    day, month, yy = int(d[0:2]), int(d[2:4]), int(d[4:6])
+    year = 1900 + yy if yy >= 80 else 2000 + yy
+    datetime.date(year, month, day)  # ValueError for 31 February and the like
+    return year, month, day
+
+
+def utc_ns_from_date_time(date_ymd: tuple[int, int, int], utc_s_of_day: float) -> int:
+    """Integer ns since the Unix epoch of a UTC date and a time of day (s)."""
+    days = datetime.date(*date_ymd).toordinal() - _EPOCH_ORDINAL
+    return days * _NS_PER_DAY + round(utc_s_of_day * 1e9)
+
+
+@dataclass(frozen=True)
+class RmcLine:
+    """One RMC sentence ("recommended minimum"). NaN, or None for the date, where empty.
+
+    The position is the same fix as the GGA of the same second; RMC adds the date, the
+    speed and the course over ground, and the receiver's validity flag.
+    """
+
+    talker: str
+    utc_s_of_day: float
+    valid: bool  # status "A"; "V" is the receiver's warning that the data are not valid
+    lat_deg: float
+    lon_deg: float
+    speed_mps: float  # speed over ground, converted from knots
+    course_deg: float  # course over ground, degrees clockwise from true north
+    date_ymd: tuple[int, int, int] | None
+    mag_var_deg: float  # magnetic variation, east positive (usually empty)
+    mode: str  # NMEA 2.3+ mode indicator: A autonomous, D differential, E estimated, N not
+    # valid, ...; "" when the sentence has none (NMEA 2.2 and older)
+
+    @property
+    def utc_ns(self) -> int | None:
+        """ns since the Unix epoch of this fix, or None when the date or time is empty."""
+        if self.date_ymd is None or math.isnan(self.utc_s_of_day):
+            return None
+        return utc_ns_from_date_time(self.date_ymd, self.utc_s_of_day)
+
+
+def parse_rmc(line: str | bytes) -> tuple[RmcLine | None, LineStatus]:
+    """Parse a ``$xxRMC`` sentence (any talker). Values are returned with a bad checksum.
+
+    ``$GPRMC,hhmmss.sss,A|V,ddmm.mmmm,N|S,dddmm.mmmm,E|W,knots,course,ddmmyy,magvar,E|W
+    [,mode[,navstatus]]*CS``: 12 fields (NMEA 2.2), 13 (2.3, mode) or 14 (4.10, nav status).
+    """
+    fields, status = split_sentence(line)
+    if status in (LineStatus.EMPTY, LineStatus.MALFORMED):
+        return None, status
+    if len(fields[0]) != 5 or fields[0][2:] != "RMC":
+        return None, LineStatus.WRONG_TYPE
+    if len(fields) not in (12, 13, 14):
+        return None, LineStatus.MALFORMED
+    try:
+        flag = fields[2].strip()
+        if flag not in ("A", "V"):
+            raise ValueError(f"bad RMC status {flag!r}")
+        mag_var = _finite_or_nan(fields[10])
+        var_hemi = fields[11].strip()
+        if var_hemi == "W":
+            mag_var = -mag_var
+        elif var_hemi != "E" and not (var_hemi == "" and math.isnan(mag_var)):
+            raise ValueError(f"bad magnetic variation hemisphere {var_hemi!r}")
+        rmc = RmcLine(
+            talker=fields[0][:2],
+            utc_s_of_day=_nmea_time(fields[1]),
+            valid=flag == "A",
+            lat_deg=_deg_from_nmea(fields[3], fields[4], 2),
+            lon_deg=_deg_from_nmea(fields[5], fields[6], 3),
+            speed_mps=_finite_or_nan(fields[7]) * KNOTS_TO_MPS,
+            course_deg=_finite_or_nan(fields[8]),
+            date_ymd=_nmea_date(fields[9]),
+            mag_var_deg=mag_var,
+            mode=fields[12].strip() if len(fields) > 12 else "",
+        )
+    except ValueError:
+        return None, LineStatus.MALFORMED
+    return rmc, status
+
+
+@dataclass(frozen=True)
+class GsaLine:
+    """One GSA sentence: the fix type, the satellites used, and the dilutions of precision."""
+
+    talker: str
+    mode: str  # "A" automatic 2D/3D switching, "M" manual
+    fix_type: int  # 1 no fix, 2 2D, 3 3D
+    prns: tuple[int, ...]  # satellites used in the fix (at most 12)
+    pdop: float  # NaN where empty
+    hdop: float
+    vdop: float
+    system_id: int  # NMEA 4.10 GNSS system id (1 GPS, 2 GLONASS, ...), -1 when absent
+
+
+def parse_gsa(line: str | bytes) -> tuple[GsaLine | None, LineStatus]:
+    """Parse a ``$xxGSA`` sentence (any talker). Values are returned with a bad checksum.
+
+    ``$GPGSA,A|M,1|2|3,prn1,...,prn12,pdop,hdop,vdop[,systemid]*CS``: 18 fields, or 19 from
+    NMEA 4.10 on.
+    """
+    fields, status = split_sentence(line)
+    if status in (LineStatus.EMPTY, LineStatus.MALFORMED):
+        return None, status
+    if len(fields[0]) != 5 or fields[0][2:] != "GSA":
+        return None, LineStatus.WRONG_TYPE
+    if len(fields) not in (18, 19):
+        return None, LineStatus.MALFORMED
+    try:
+        mode = fields[1].strip()
+        if mode not in ("A", "M"):
+            raise ValueError(f"bad GSA mode {mode!r}")
+        fix_type = int(fields[2])
+        if fix_type not in (1, 2, 3):
+            raise ValueError(f"bad GSA fix type {fix_type}")
+        prns = tuple(int(p) for p in fields[3:15] if p.strip())
+        if any(p <= 0 for p in prns):
+            raise ValueError("satellite numbers are positive")
+        gsa = GsaLine(
+            talker=fields[0][:2],
+            mode=mode,
+            fix_type=fix_type,
+            prns=prns,
+            pdop=_finite_or_nan(fields[15]),
+            hdop=_finite_or_nan(fields[16]),
+            vdop=_finite_or_nan(fields[17]),
+            system_id=int(fields[18], 16) if len(fields) == 19 and fields[18].strip() else -1,
+        )
+    except ValueError:
+        return None, LineStatus.MALFORMED
+    return gsa, status
+
+
+def format_rmc(
+    utc_s_of_day: float,
+    date_ymd: tuple[int, int, int],
+    lat_deg: float,
+    lon_deg: float,
+    speed_mps: float,
+    course_deg: float,
+    valid: bool = True,
+    mode: str = "A",
+    minute_decimals: int = 4,
+    talker: str = "GP",
+) -> str:
+    """An RMC sentence (NMEA 2.3, with mode indicator) with checksum; speed given in m/s."""
+    s = utc_s_of_day % 86400.0
+    hh, rem = divmod(s, 3600.0)
+    mm, ss = divmod(rem, 60.0)
+    lat, ns = _nmea_angle(lat_deg, 2, "N", "S", minute_decimals)
+    lon, ew = _nmea_angle(lon_deg, 3, "E", "W", minute_decimals)
+    year, month, day = date_ymd
+    body = (
+        f"{talker}RMC,{int(hh):02d}{int(mm):02d}{ss:06.3f},{'A' if valid else 'V'},{lat},{ns},"
+        f"{lon},{ew},{speed_mps / KNOTS_TO_MPS:.2f},{round(course_deg, 2) % 360.0:.2f},"
+        f"{day:02d}{month:02d}{year % 100:02d},,,{mode}"
+    )
+    return with_checksum(body)
+
+
+def format_gsa(
+    fix_type: int,
+    prns: tuple[int, ...],
+    pdop: float,
+    hdop: float,
+    vdop: float,
+    mode: str = "A",
+    talker: str = "GP",
+) -> str:
+    """A GSA sentence (NMEA 2.x/3.x layout, 12 satellite slots) with checksum."""
+    if len(prns) > 12:
+        raise ValueError(f"GSA holds at most 12 satellites, got {len(prns)}")
+    slots = [f"{p:02d}" for p in prns] + [""] * (12 - len(prns))
+    body = f"{talker}GSA,{mode},{fix_type},{','.join(slots)},{pdop:.1f},{hdop:.1f},{vdop:.1f}"
     return with_checksum(body)

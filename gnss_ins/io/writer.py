@@ -1,6 +1,7 @@
 """Write a :class:`~gnss_ins.recording.Recording` as a bag of standard ROS messages.
 
-One function, :func:`write_bag`, used by the recorder, the simulator and the demo. The bag
+:func:`write_bag` writes a whole recording (the simulator and the demo);
+:class:`BagStreamWriter` writes the same topics message by message (the recorder). The bag
 is a ROS1 ``.bag`` file, or a ROS2 bag folder stored as mcap or sqlite3, and always embeds
 every message definition (including our one custom type), so any ROS tool, and
 ``rosbags.highlevel.AnyReader`` without a default typestore, can read it.
@@ -28,13 +29,15 @@ NaN.
 
 from __future__ import annotations
 
+import contextlib
 import heapq
+import math
 import shutil
 import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -324,3 +327,296 @@ def _quat_xyzw_from_matrix(R: NDArray[np.float64]) -> NDArray[np.float64]:
     q /= np.linalg.norm(q, axis=1, keepdims=True)
     q[q[:, 3] < 0] *= -1.0
     return q
+
+
+# ---------------------------------------------------------------------------------------
+# Streaming: the recorder's writer, one message at a time.
+
+GPS_VEL_TOPIC = "/gps/vel"
+GPS_TIME_TOPIC = "/gps/time_reference"
+TOPIC_TYPES = {
+    "/imu/data": "sensor_msgs/msg/Imu",
+    "/imu/mag": "sensor_msgs/msg/MagneticField",
+    "/gps/fix": "sensor_msgs/msg/NavSatFix",
+    "/imu/raw": RAW_LINE_MSGTYPE,
+    "/gps/raw": RAW_LINE_MSGTYPE,
+    GPS_VEL_TOPIC: "geometry_msgs/msg/TwistStamped",
+    GPS_TIME_TOPIC: "sensor_msgs/msg/TimeReference",
+}
+"""Every topic a bag of ours may hold, and its type (the first five are :func:`write_bag`'s)."""
+
+Vec3 = tuple[float, float, float]
+QuatXyzw = tuple[float, float, float, float]
+
+
+def enu_q_flu_from_vn_ypr(yaw_deg: float, pitch_deg: float, roll_deg: float) -> QuatXyzw:
+    """The unit quaternion (x, y, z, w), w >= 0, of ``enu_R_flu`` from VN-100 yaw/pitch/roll.
+
+    The same rotation :func:`write_bag` writes for an attitude sample (3-2-1 Euler angles of
+    the FRD sensor frame relative to NED, see
+    :func:`gnss_ins.conventions.enu_R_flu_from_vn_ypr`), for one sample.
+    """
+    enu_R_flu = enu_R_flu_from_vn_ypr(yaw_deg, pitch_deg, roll_deg)
+    x, y, z, w = (float(c) for c in _quat_xyzw_from_matrix(enu_R_flu[np.newaxis])[0])
+    return x, y, z, w
+
+
+class BagStreamWriter:
+    """Write a bag message by message, as a recording arrives; always closed complete.
+
+    The topics, types, frames and stamps are those of :func:`write_bag` (see the module
+    docstring), so the reader (:func:`gnss_ins.io.load.load_recording`) and any ROS tool
+    read the result the same way. Two topics only a live GNSS receiver fills are added:
+
+    * ``/gps/vel``, ``geometry_msgs/msg/TwistStamped``: ``twist.linear.x`` east and
+      ``.y`` north (m/s) from the RMC speed and course over ground (as ROS's
+      ``nmea_navsat_driver`` publishes it);
+    * ``/gps/time_reference``, ``sensor_msgs/msg/TimeReference``: the receiver's UTC time of
+      the fix (RMC date and time) against the host stamp of the sentence.
+
+    A topic's connection is added with its first message, so the bag only names topics
+    that hold data. The bag is written in a hidden staging folder beside ``path`` and moved
+    to ``path`` by :meth:`close`, so ``path`` never holds a half-written bag. Use it as a
+    context manager: leaving the block, even by an exception (Ctrl-C, a lost device, a
+    failed parse upstream), closes the bag with every message written so far.
+
+    Per-topic stamps should increase (the recorder guarantees it); messages of different
+    topics may come in any order: every reader merges topics by time.
+    """
+
+    def __init__(self, path: Path | str, fmt: str = "ros1", *, overwrite: bool = False) -> None:
+        """Check the target and open the staging bag.
+
+        Args:
+            path: as for :func:`write_bag`: a ``.bag`` file for ``ros1``, a bag folder (no
+                ``.bag`` suffix) for ``mcap`` and ``sqlite3``; its parent must exist.
+            fmt: one of :data:`FORMATS`.
+            overwrite: replace an existing ``path`` when the bag is closed.
+
+        Raises:
+            OutputError: as :func:`write_bag` (format, suffix, existing path, missing folder).
+        """
+        self.path = Path(path)
+        self.fmt = fmt
+        self.overwrite = overwrite
+        _check_target(self.path, fmt, overwrite)
+        ros1 = fmt == "ros1"
+        self._ros1 = ros1
+        self._typestore = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_JAZZY)
+        self._typestore.register(get_types_from_msg(RAW_LINE_MSGDEF, RAW_LINE_MSGTYPE))
+        self._msgs = _Messages(self._typestore)
+        self._types = self._typestore.types
+        self.staging_dir = Path(
+            tempfile.mkdtemp(prefix=f".{self.path.name}.", suffix=".partial", dir=self.path.parent)
+        )
+        """Hidden folder beside ``path`` holding the bag until :meth:`close` moves it."""
+        self._tmp = self.staging_dir / self.path.name
+        self._writer: Ros1Writer | Ros2Writer
+        try:
+            if ros1:
+                self._writer = Ros1Writer(self._tmp)
+            else:
+                plugin = StoragePlugin.MCAP if fmt == "mcap" else StoragePlugin.SQLITE3
+                self._writer = Ros2Writer(
+                    self._tmp, version=Ros2Writer.VERSION_LATEST, storage_plugin=plugin
+                )
+            self._writer.open()
+        except BaseException:
+            shutil.rmtree(self.staging_dir, ignore_errors=True)
+            raise
+        self._conns: dict[str, Any] = {}
+        self.counts: dict[str, int] = {}
+        """Messages written per topic."""
+        self._closed = False
+        self._zeros9 = np.zeros(9)
+        self._no_orientation = np.zeros(9)
+        self._no_orientation[0] = -1.0
+
+    def __enter__(self) -> BagStreamWriter:
+        return self
+
+    def __exit__(self, exc_type: type[BaseException] | None, *exc: object) -> None:
+        if exc_type is not None and not self.counts:
+            self.abort()  # nothing to keep; let the original exception through
+            return
+        self.close()
+
+    @property
+    def closed(self) -> bool:
+        return self._closed
+
+    def _write(self, topic: str, stamp_ns: int, msg: Msg) -> None:
+        if self._closed:
+            raise OutputError(f"{self.path} is closed; no more messages can be written to it")
+        msgtype = TOPIC_TYPES[topic]
+        conn = self._conns.get(topic)
+        if conn is None:
+            conn = self._writer.add_connection(topic, msgtype, typestore=self._typestore)
+            self._conns[topic] = conn
+        if self._ros1:
+            data = self._typestore.serialize_ros1(msg, msgtype)
+        else:
+            data = self._typestore.serialize_cdr(msg, msgtype)
+        self._writer.write(conn, int(stamp_ns), data)
+        self.counts[topic] = self.counts.get(topic, 0) + 1
+
+    def _header(self, topic: str, stamp_ns: int, frame_id: str) -> Msg:
+        return self._msgs.header(stamp_ns, frame_id, self.counts.get(topic, 0))
+
+    def _vector3(self, v: Vec3) -> Msg:
+        return self._types["geometry_msgs/msg/Vector3"](x=float(v[0]), y=float(v[1]), z=float(v[2]))
+
+    def write_imu(
+        self,
+        stamp_ns: int,
+        accel_mps2: Vec3,
+        gyro_radps: Vec3,
+        enu_q_flu: QuatXyzw | None = None,
+    ) -> None:
+        """One ``/imu/data`` message.
+
+        Args:
+            stamp_ns: host stamp, ns since the epoch (header and receive time).
+            accel_mps2: specific force in body FLU, m/s².
+            gyro_radps: angular rate in body FLU, rad/s.
+            enu_q_flu: orientation ``enu_R_flu`` as (x, y, z, w), e.g. from
+                :func:`enu_q_flu_from_vn_ypr`; None writes the identity flagged as absent
+                (orientation_covariance[0] = -1, REP 145).
+        """
+        x, y, z, w = enu_q_flu if enu_q_flu is not None else (0.0, 0.0, 0.0, 1.0)
+        msg = self._types["sensor_msgs/msg/Imu"](
+            header=self._header("/imu/data", stamp_ns, IMU_FRAME_ID),
+            orientation=self._types["geometry_msgs/msg/Quaternion"](x=x, y=y, z=z, w=w),
+            orientation_covariance=self._zeros9 if enu_q_flu is not None else self._no_orientation,
+            angular_velocity=self._vector3(gyro_radps),
+            angular_velocity_covariance=self._zeros9,
+            linear_acceleration=self._vector3(accel_mps2),
+            linear_acceleration_covariance=self._zeros9,
+        )
+        self._write("/imu/data", stamp_ns, msg)
+
+    def write_mag(self, stamp_ns: int, field_t: Vec3) -> None:
+        """One ``/imu/mag`` message: the field in body FLU, tesla."""
+        msg = self._types["sensor_msgs/msg/MagneticField"](
+            header=self._header("/imu/mag", stamp_ns, IMU_FRAME_ID),
+            magnetic_field=self._vector3(field_t),
+            magnetic_field_covariance=self._zeros9,
+        )
+        self._write("/imu/mag", stamp_ns, msg)
+
+    def write_fix(
+        self,
+        stamp_ns: int,
+        lat_deg: float,
+        lon_deg: float,
+        alt_m: float,
+        fix_quality: int,
+        hdop: float,
+        vdop: float = math.nan,
+    ) -> None:
+        """One ``/gps/fix`` message (status and covariance as :func:`write_bag`).
+
+        Args:
+            lat_deg, lon_deg: WGS-84 degrees, north and east positive.
+            alt_m: metres above mean sea level, as GGA gives it.
+            fix_quality: the GGA fix indicator.
+            hdop: horizontal dilution of precision, NaN when unknown (covariance UNKNOWN).
+            vdop: vertical dilution (from GSA); when finite the vertical standard deviation
+                is ``vdop * UERE_M`` instead of twice the horizontal one.
+        """
+        status = _NAVSAT_STATUS.get(int(fix_quality), _NAVSAT_STATUS_DEFAULT)
+        if math.isfinite(hdop):
+            var_h_m2 = (hdop * UERE_M) ** 2
+            var_v_m2 = (vdop * UERE_M) ** 2 if math.isfinite(vdop) else 4.0 * var_h_m2
+            cov = np.diag([var_h_m2, var_h_m2, var_v_m2]).ravel()
+            cov_type = _COVARIANCE_TYPE_APPROXIMATED
+        else:
+            cov, cov_type = self._zeros9, _COVARIANCE_TYPE_UNKNOWN
+        msg = self._types["sensor_msgs/msg/NavSatFix"](
+            header=self._header("/gps/fix", stamp_ns, GPS_FRAME_ID),
+            status=self._types["sensor_msgs/msg/NavSatStatus"](status=status, service=_SERVICE_GPS),
+            latitude=float(lat_deg),
+            longitude=float(lon_deg),
+            altitude=float(alt_m),
+            position_covariance=cov,
+            position_covariance_type=cov_type,
+        )
+        self._write("/gps/fix", stamp_ns, msg)
+
+    def write_velocity(self, stamp_ns: int, east_mps: float, north_mps: float) -> None:
+        """One ``/gps/vel`` message: horizontal velocity over ground, ENU, m/s."""
+        twist = self._types["geometry_msgs/msg/Twist"](
+            linear=self._vector3((east_mps, north_mps, 0.0)),
+            angular=self._vector3((0.0, 0.0, 0.0)),
+        )
+        msg = self._types["geometry_msgs/msg/TwistStamped"](
+            header=self._header(GPS_VEL_TOPIC, stamp_ns, GPS_FRAME_ID), twist=twist
+        )
+        self._write(GPS_VEL_TOPIC, stamp_ns, msg)
+
+    def write_time_reference(self, stamp_ns: int, utc_ns: int, source: str = "gps") -> None:
+        """One ``/gps/time_reference`` message: receiver UTC ``utc_ns`` seen at ``stamp_ns``."""
+        sec, nanosec = divmod(int(utc_ns), NS_PER_S)
+        msg = self._types["sensor_msgs/msg/TimeReference"](
+            header=self._header(GPS_TIME_TOPIC, stamp_ns, GPS_FRAME_ID),
+            time_ref=self._types["builtin_interfaces/msg/Time"](sec=sec, nanosec=nanosec),
+            source=source,
+        )
+        self._write(GPS_TIME_TOPIC, stamp_ns, msg)
+
+    def write_raw(self, role: str, stamp_ns: int, line: str) -> None:
+        """One raw line: ``role`` "imu" (``/imu/raw``) or "gps" (``/gps/raw``)."""
+        if role not in ("imu", "gps"):
+            raise ValueError(f"raw line role must be 'imu' or 'gps', got {role!r}")
+        topic = f"/{role}/raw"
+        frame_id = IMU_FRAME_ID if role == "imu" else GPS_FRAME_ID
+        msg = self._types[RAW_LINE_MSGTYPE](
+            header=self._header(topic, stamp_ns, frame_id), line=line
+        )
+        self._write(topic, stamp_ns, msg)
+
+    def close(self) -> Path:
+        """Finish the bag (index, metadata) and move it to ``path``; idempotent.
+
+        Returns:
+            ``path``.
+
+        Raises:
+            OutputError: nothing was written (the staging folder is removed and no bag is
+                left), or ``path`` appeared meanwhile and ``overwrite`` is False (the
+                complete bag is then left in :attr:`staging_dir`, named in the message).
+        """
+        if self._closed:
+            return self.path
+        self._closed = True
+        if not self.counts:
+            self._abort_writer()
+            shutil.rmtree(self.staging_dir, ignore_errors=True)
+            raise OutputError(f"no message was written, so no bag was left at {self.path}")
+        try:
+            self._writer.close()
+        except OSError as err:
+            raise OutputError(
+                f"cannot finish {self.path} ({err}); what was written is in {self.staging_dir}"
+            ) from err
+        if (self.path.exists() or self.path.is_symlink()) and not self.overwrite:
+            raise OutputError(
+                f"{self.path} appeared while recording and is not replaced; the complete bag "
+                f"is {self._tmp}: move it where you want it"
+            )
+        if self.path.is_dir() and not self.path.is_symlink():
+            shutil.rmtree(self.path)
+        self._tmp.replace(self.path)
+        shutil.rmtree(self.staging_dir, ignore_errors=True)
+        return self.path
+
+    def _abort_writer(self) -> None:
+        with contextlib.suppress(Exception):  # nothing of value is left to save: best effort
+            self._writer.abort()
+
+    def abort(self) -> None:
+        """Drop the bag: nothing is left at ``path`` or in the staging folder."""
+        if not self._closed:
+            self._closed = True
+            self._abort_writer()
+        shutil.rmtree(self.staging_dir, ignore_errors=True)

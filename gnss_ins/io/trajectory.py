@@ -1,0 +1,110 @@
+"""The trajectory CSV contract shared by the simulator's truth, the baseline and the smoother.
+
+``trajectory.csv`` starts with exactly :data:`TRAJECTORY_COLUMNS` (position of the IMU; ENU
+relative to the origin given beside it; heading clockwise from true north in [0, 360));
+estimators may append columns (e.g. ``sigma_east_m``).
+"""
+
+from __future__ import annotations
+
+import csv
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gnss_ins.errors import CsvError, OutputError
+from gnss_ins.series import Trajectory
+
+TRAJECTORY_COLUMNS = (
+    "stamp_ns",
+    "east_m",
+    "north_m",
+    "up_m",
+    "lat_deg",
+    "lon_deg",
+    "alt_m",
+    "vel_east_mps",
+    "vel_north_mps",
+    "vel_up_mps",
+    "heading_deg",
+    "pitch_deg",
+    "roll_deg",
+)
+
+
+def write_trajectory_csv(
+    traj: Trajectory,
+    path: Path,
+    extra: dict[str, NDArray[np.float64]] | None = None,
+    *,
+    overwrite: bool = False,
+) -> None:
+    """Write ``traj`` (and extra columns of the same length) as a trajectory CSV."""
+    if path.exists() and not overwrite:
+        raise OutputError(f"{path}: exists already; remove it or choose another output")
+    extra = extra or {}
+    for name, col in extra.items():
+        if len(col) != len(traj):
+            raise ValueError(f"extra column {name} has {len(col)} rows, expected {len(traj)}")
+    cols = [
+        traj.enu_m[:, 0],
+        traj.enu_m[:, 1],
+        traj.enu_m[:, 2],
+        traj.lat_deg,
+        traj.lon_deg,
+        traj.alt_m,
+        traj.vel_enu_mps[:, 0],
+        traj.vel_enu_mps[:, 1],
+        traj.vel_enu_mps[:, 2],
+        np.mod(traj.heading_deg, 360.0),
+        traj.pitch_deg,
+        traj.roll_deg,
+        *extra.values(),
+    ]
+    fmts = ["%.4f"] * 3 + ["%.9f", "%.9f", "%.4f"] + ["%.4f"] * 3 + ["%.4f"] * 3
+    fmts += ["%.6g"] * len(extra)
+    with path.open("w", newline="", encoding="utf-8") as f:
+        f.write(",".join([*TRAJECTORY_COLUMNS, *extra]) + "\n")
+        body = np.column_stack(cols)
+        for stamp, row in zip(traj.stamp_ns.tolist(), body, strict=True):
+            f.write(str(stamp) + "," + ",".join(fm % v for fm, v in zip(fmts, row, strict=True)))
+            f.write("\n")
+
+
+def read_trajectory_csv(
+    path: Path, origin: tuple[float, float, float] = (0.0, 0.0, 0.0)
+) -> tuple[Trajectory, dict[str, NDArray[np.float64]]]:
+    """Read a trajectory CSV back: the trajectory and any extra columns by name."""
+    try:
+        with path.open(newline="", encoding="utf-8") as f:
+            reader = csv.reader(f)
+            header = next(reader, None)
+            rows = list(reader)
+    except OSError as err:
+        raise CsvError(f"{path}: cannot read ({err.strerror})") from None
+    if header is None or tuple(header[: len(TRAJECTORY_COLUMNS)]) != TRAJECTORY_COLUMNS:
+        raise CsvError(
+            f"{path}: not a trajectory CSV: the header must start with "
+            f"{','.join(TRAJECTORY_COLUMNS)}; got {','.join(header or [])[:200]}"
+        )
+    try:
+        stamps = np.array([int(r[0]) for r in rows], dtype=np.int64)
+        data = np.array([[float(x) for x in r[1:]] for r in rows], dtype=np.float64)
+    except (ValueError, IndexError) as err:
+        raise CsvError(f"{path}: a row does not parse ({err})") from None
+    data = data.reshape(len(rows), len(header) - 1)
+    traj = Trajectory(
+        stamps,
+        data[:, 0:3],
+        data[:, 3],
+        data[:, 4],
+        data[:, 5],
+        data[:, 6:9],
+        data[:, 9],
+        data[:, 10],
+        data[:, 11],
+        origin,
+    )
+    extra = {name: data[:, 12 + i] for i, name in enumerate(header[len(TRAJECTORY_COLUMNS) :])}
+    return traj, extra

@@ -1,0 +1,63 @@
+"""``gnss-ins simulate``: one library call that configures, simulates and writes a drive."""
+
+from __future__ import annotations
+
+import dataclasses
+from pathlib import Path
+
+import numpy as np
+
+from gnss_ins.sim.config import SimConfig, load_sim_config
+from gnss_ins.sim.simulate import simulate, write_simulation
+
+
+def resolve_sim_config(
+    scenario: str | None = None,
+    config: Path | None = None,
+    duration_s: float | None = None,
+    seed: int | None = None,
+) -> SimConfig:
+    """The scenario's config file (or ``config``) with the command-line overrides applied."""
+    cfg = load_sim_config(config, scenario)
+    changes: dict[str, object] = {}
+    if duration_s is not None:
+        changes["duration_s"] = duration_s
+    if seed is not None:
+        changes["seed"] = seed
+    if changes:
+        cfg = dataclasses.replace(cfg, scenario=dataclasses.replace(cfg.scenario, **changes))  # type: ignore[arg-type]
+    return cfg
+
+
+def simulate_command(
+    out_dir: Path,
+    *,
+    scenario: str | None = None,
+    config: Path | None = None,
+    duration_s: float | None = None,
+    seed: int | None = None,
+    fmt: str = "ros1",
+    noiseless: bool = False,
+    overwrite: bool = False,
+) -> str:
+    """Simulate and write a drive; returns a short human summary of what was written."""
+    cfg = resolve_sim_config(scenario, config, duration_s, seed)
+    result = simulate(cfg, noiseless=noiseless)
+    paths = write_simulation(result, out_dir, fmt, overwrite=overwrite)
+    rec, truth = result.recording, result.truth
+    if rec.imu is None or rec.gnss is None:  # pragma: no cover (the simulator makes both)
+        raise RuntimeError("simulator produced no IMU or GNSS series")
+    dist = float(np.sum(np.linalg.norm(np.diff(truth.enu_m[:, :2], axis=0), axis=1)))
+    g = result.params["gnss"]
+    return "\n".join(
+        [
+            f"simulated {cfg.scenario.kind} drive: {cfg.scenario.duration_s:.0f} s, {dist:.0f} m, "
+            f"seed {cfg.scenario.seed}{' (noiseless)' if noiseless else ''}",
+            f"  IMU {len(rec.imu)} samples at {cfg.imu.rate_hz:g} Hz; GNSS {len(rec.gnss)} fixes "
+            f"({g['fixes_total'] - g['fixes_written']} withheld by outages, "
+            f"{len(g['outliers'])} outliers), horizontal error RMS "
+            f"{g['horizontal_error_rms_m']:.2f} m without outliers and first fixes",
+            f"  x_c {cfg.vehicle.x_c_m} m, declination {result.params['declination_deg']:.2f}°",
+            *(f"  {name}: {p}" for name, p in paths.items()),
+        ]
+    )

@@ -1,0 +1,396 @@
+"""Simulate a drive: truth from :mod:`gnss_ins.sim.kinematics`, sensors with VN-100 errors.
+
+Sensor models (all seeded; each sensor draws from its own random stream, so switching one
+off leaves the others unchanged, and the trajectory never depends on the noise):
+
+* IMU at ``imu.rate_hz``: gyro = ω + b_g(t) + n_g, accel = f + b_a(t) + n_a (body FLU at the
+  IMU point), where b(t) = b₀ + random walk (b₀ ~ N(0, σ_b) per axis) and n is white with
+  σ = density·√rate, plus vehicle vibration (white, idle level at rest rising with speed).
+  Earth rotation is not simulated (below the VN-100's bias stability).
+  Output in the VN-100 frame (FRD) by default.
+* Magnetometer: m = A·(R_bodyᵀ m_ENU) + b + n, the World Magnetic Model field for the start
+  place and date, soft iron A and hard iron b in body FLU (tesla); written in gauss or tesla.
+* GNSS at ``gnss.rate_hz`` on whole seconds: the antenna (IMU + R·body_p_antenna) plus a
+  first-order Gauss-Markov error (σ, τ per axis group), white error, rare outliers of
+  tens of metres, an offset on the first fixes, outage windows without fixes, and a latency
+  between the fix instant and its receive stamp. HDOP wanders around its mean; satellites
+  follow it.
+* The VN-100's own attitude (yaw from magnetic north): truth + a Gauss-Markov heading
+  error + offset + white noise.
+
+``noiseless=True`` keeps the kinematics, distortions (hard/soft iron), latency and outages,
+and removes every random error, bias, outlier and the first-fix offset.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gnss_ins import __version__
+from gnss_ins.config import config_to_toml
+from gnss_ins.conventions import (
+    GAUSS_TO_TESLA,
+    NS_PER_S,
+    flu_to_frd,
+    heading_deg_from_enu_yaw,
+    normal_gravity_mps2,
+    vn_ypr_from_enu_R_flu,
+)
+from gnss_ins.errors import ConfigError, OutputError
+from gnss_ins.geo import LocalFrame
+from gnss_ins.geomag import EarthField, earth_field
+from gnss_ins.io.lines import format_gga, format_vnymr
+from gnss_ins.io.trajectory import write_trajectory_csv
+from gnss_ins.io.writer import write_bag
+from gnss_ins.recording import ReadReport, Recording
+from gnss_ins.series import AttitudeSeries, GnssSeries, ImuSeries, MagSeries, Trajectory
+from gnss_ins.sim.config import SimConfig
+from gnss_ins.sim.kinematics import Kinematics, Motion, point_kinematics
+from gnss_ins.sim.scenario import build_scenario
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class CleanSensors:
+    """Noise-free sensor values (body FLU, SI, tesla) at the IMU stamps, for tests."""
+
+    gyro_radps: FloatArray
+    accel_mps2: FloatArray
+    mag_t: FloatArray  # distorted by hard/soft iron, noise-free
+    gyro_bias_radps: FloatArray  # (N, 3) the bias actually added
+    accel_bias_mps2: FloatArray
+    antenna_enu_m: FloatArray  # at the GNSS fix instants (before outages are removed)
+    gnss_error_enu_m: FloatArray  # total error added at those instants
+
+
+@dataclass(frozen=True)
+class SimResult:
+    cfg: SimConfig
+    truth: Trajectory  # the IMU, at the IMU stamps
+    recording: Recording  # what the sensors report (as written to the bag)
+    clean: CleanSensors
+    params: dict[str, Any]  # truth.json
+
+
+def _start_ns(cfg: SimConfig) -> tuple[int, datetime]:
+    text = cfg.scenario.start_time_utc
+    try:
+        when = datetime.fromisoformat(text.replace("Z", "+00:00"))
+    except ValueError:
+        raise ConfigError(
+            f"scenario.start_time_utc = {text!r} is not an ISO time such as 2024-03-24T18:00:00"
+        ) from None
+    if when.tzinfo is None:
+        when = when.replace(tzinfo=UTC)
+    return round(when.timestamp()) * NS_PER_S, when
+
+
+def _gauss_markov(
+    rng: np.random.Generator, n: int, dt: float, sigma: float, tau: float, dims: int
+) -> FloatArray:
+    """First-order Gauss-Markov samples, stationary: x_k = φ x_{k-1} + σ√(1-φ²) w."""
+    if sigma == 0.0 or n == 0:
+        return np.zeros((n, dims))
+    phi = np.exp(-dt / tau) if tau > 0 else 0.0
+    w = rng.standard_normal((n, dims)) * sigma
+    x = np.empty((n, dims))
+    x[0] = w[0]
+    q = np.sqrt(1 - phi**2)
+    for k in range(1, n):
+        x[k] = phi * x[k - 1] + q * w[k]
+    return x
+
+
+def _rms_h(err: FloatArray, outliers: NDArray[np.int64], first: int) -> float:
+    """Horizontal RMS of the GNSS errors, leaving out outliers and the first fixes."""
+    keep = np.ones(len(err), dtype=bool)
+    keep[outliers] = False
+    keep[:first] = False
+    return float(np.sqrt(np.mean(np.sum(err[keep, :2] ** 2, axis=1)))) if keep.any() else 0.0
+
+
+def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
+    """Simulate the configured drive (see module docstring)."""
+    sc, imu_c, gn = cfg.scenario, cfg.imu, cfg.gnss
+    if sc.duration_s <= 0 or imu_c.rate_hz <= 0 or gn.rate_hz <= 0:
+        raise ConfigError("scenario.duration_s, imu.rate_hz and gnss.rate_hz must be positive")
+    t0_ns, when = _start_ns(cfg)
+    path, plan = build_scenario(cfg)
+    kin = Kinematics(cfg, path, plan)
+    frame = LocalFrame(sc.start_lat_deg, sc.start_lon_deg, sc.start_alt_m)
+    field: EarthField = earth_field(sc.start_lat_deg, sc.start_lon_deg, sc.start_alt_m, when)
+    g = normal_gravity_mps2(sc.start_lat_deg, sc.start_alt_m)
+    seeds = np.random.SeedSequence(sc.seed).spawn(4)
+    rng_imu, rng_mag, rng_gnss, rng_ahrs = (np.random.default_rng(s) for s in seeds)
+    v = cfg.vehicle
+    r_imu = np.array([v.x_c_m, v.imu_y_m, v.imu_z_m])
+    r_ant = r_imu + np.array(v.body_p_antenna_m)
+
+    # --- IMU and truth -------------------------------------------------------------------
+    n = int(np.floor(sc.duration_s * imu_c.rate_hz)) + 1
+    k = np.arange(n)
+    t = k / imu_c.rate_hz
+    stamps = t0_ns + np.round(k * (NS_PER_S / imu_c.rate_hz)).astype(np.int64)
+    m: Motion = kin.motion(t)
+    f_imu, v_imu, p_imu = point_kinematics(m, r_imu, g)
+    gyro_true = m.omega_body_radps
+    dt = 1.0 / imu_c.rate_hz
+
+    def bias(sigma0: float, walk: float) -> FloatArray:
+        if noiseless:
+            return np.zeros((n, 3))
+        b0 = rng_imu.normal(0.0, sigma0, 3)
+        steps = rng_imu.normal(0.0, walk * np.sqrt(dt), (n, 3))
+        steps[0] = 0.0
+        return b0 + np.cumsum(steps, axis=0)
+
+    b_g = bias(imu_c.gyro_bias_sigma_radps, imu_c.gyro_bias_walk_radps_rts)
+    b_a = bias(imu_c.accel_bias_sigma_mps2, imu_c.accel_bias_walk_mps2_rts)
+    sg = 0.0 if noiseless else imu_c.gyro_noise_density_radps_rthz * np.sqrt(imu_c.rate_hz)
+    sa = 0.0 if noiseless else imu_c.accel_noise_density_mps2_rthz * np.sqrt(imu_c.rate_hz)
+    gyro = gyro_true + b_g + rng_imu.normal(0.0, 1.0, (n, 3)) * sg
+    accel = f_imu + b_a + rng_imu.normal(0.0, 1.0, (n, 3)) * sa
+    if not noiseless:  # vehicle vibration, growing with speed (see VehicleConfig)
+        level = np.clip(m.speed_mps / max(v.vibration_full_speed_mps, 1e-9), 0.0, 1.0)[:, None]
+        va = (
+            v.vibration_idle_accel_mps2
+            + (v.vibration_moving_accel_mps2 - v.vibration_idle_accel_mps2) * level
+        )
+        vg = (
+            v.vibration_idle_gyro_radps
+            + (v.vibration_moving_gyro_radps - v.vibration_idle_gyro_radps) * level
+        )
+        accel = accel + rng_imu.normal(0.0, 1.0, (n, 3)) * va
+        gyro = gyro + rng_imu.normal(0.0, 1.0, (n, 3)) * vg
+
+    # --- magnetometer --------------------------------------------------------------------
+    RT = np.swapaxes(m.enu_R_body, -1, -2)
+    mag_body = (RT @ field.enu_t[:, None])[..., 0]
+    A, b_hi = np.array(cfg.mag.soft_iron), np.array(cfg.mag.hard_iron_t)
+    mag_clean = mag_body @ A.T + b_hi
+    sm = 0.0 if noiseless else cfg.mag.noise_density_t_rthz * np.sqrt(imu_c.rate_hz)
+    mag = mag_clean + rng_mag.normal(0.0, 1.0, (n, 3)) * sm
+
+    # --- the sensor's own attitude --------------------------------------------------------
+    yaw_true, pitch_true, roll_true = vn_ypr_from_enu_R_flu(m.enu_R_body)
+    a_c = cfg.ahrs
+    if noiseless:
+        herr = np.zeros(n)
+        anoise = np.zeros((n, 3))
+    else:
+        herr = (
+            a_c.heading_offset_deg
+            + _gauss_markov(rng_ahrs, n, dt, a_c.heading_sigma_deg, a_c.heading_time_s, 1)[:, 0]
+        )
+        anoise = rng_ahrs.normal(0.0, a_c.noise_deg, (n, 3))
+    yaw_mag = yaw_true - field.declination_deg + herr + anoise[:, 0]
+    yaw_vn = (yaw_mag + 180.0) % 360.0 - 180.0
+    pitch_vn, roll_vn = pitch_true + anoise[:, 1], roll_true + anoise[:, 2]
+
+    # --- GNSS ----------------------------------------------------------------------------
+    n_fix = int(np.floor(sc.duration_s * gn.rate_hz)) + 1
+    tf = np.arange(n_fix) / gn.rate_hz
+    mf = kin.motion(tf)
+    _, _, p_ant = point_kinematics(mf, r_ant, g)
+    dtf = 1.0 / gn.rate_hz
+    if noiseless:
+        err = np.zeros((n_fix, 3))
+        outlier_idx = np.zeros(0, dtype=np.int64)
+        jitter = np.zeros(n_fix)
+    else:
+        gm_h = _gauss_markov(
+            rng_gnss, n_fix, dtf, gn.correlated_sigma_h_m, gn.correlation_time_s, 2
+        )
+        gm_v = _gauss_markov(
+            rng_gnss, n_fix, dtf, gn.correlated_sigma_v_m, gn.correlation_time_s, 1
+        )
+        white = rng_gnss.standard_normal((n_fix, 3)) * [
+            gn.white_sigma_h_m,
+            gn.white_sigma_h_m,
+            gn.white_sigma_v_m,
+        ]
+        err = np.hstack([gm_h, gm_v]) + white
+        is_out = rng_gnss.random(n_fix) < gn.outlier_probability
+        is_out[: gn.first_fix_count] = False
+        outlier_idx = np.flatnonzero(is_out)
+        mag_o = rng_gnss.uniform(gn.outlier_min_m, gn.outlier_max_m, outlier_idx.size)
+        ang = rng_gnss.uniform(0, 2 * np.pi, outlier_idx.size)
+        err[outlier_idx, 0] += mag_o * np.cos(ang)
+        err[outlier_idx, 1] += mag_o * np.sin(ang)
+        err[: gn.first_fix_count] += np.array(gn.first_fix_offset_m)
+        jitter = rng_gnss.uniform(-gn.latency_jitter_s, gn.latency_jitter_s, n_fix)
+    hdop = np.clip(
+        gn.hdop_mean
+        + _gauss_markov(rng_gnss, n_fix, dtf, 0.0 if noiseless else 0.2, 120.0, 1)[:, 0],
+        0.6,
+        9.9,
+    )
+    hdop = np.round(hdop, 1)
+    sats = np.clip(np.round(13.0 - 3.0 * hdop), 4, 12).astype(np.int64)
+    keep = np.ones(n_fix, dtype=bool)
+    for start, length in gn.outages:
+        keep &= ~((tf >= start) & (tf < start + length))
+    meas = p_ant + err
+    lat, lon, alt = frame.to_geodetic(meas)
+    fix_stamps = t0_ns + np.round((tf + gn.latency_s + jitter) * NS_PER_S).astype(np.int64)
+    utc0 = (t0_ns // NS_PER_S) % 86400
+    gga = [
+        format_gga(
+            float(utc0 + tf[j]),
+            float(lat[j]),
+            float(lon[j]),
+            gn.fix_quality,
+            int(sats[j]),
+            float(hdop[j]),
+            float(alt[j]),
+            gn.geoid_separation_m,
+            minute_decimals=5,
+        )
+        for j in range(n_fix)
+    ]
+    kj = np.flatnonzero(keep)
+    gnss = GnssSeries(
+        fix_stamps[kj],
+        lat[kj],
+        lon[kj],
+        alt[kj],
+        np.full(kj.size, gn.fix_quality, dtype=np.int64),
+        hdop[kj],
+        sats[kj],
+        tuple(gga[j] for j in kj),
+    )
+
+    # --- sensor output (VN-100 frame and units) -------------------------------------------
+    out = (lambda x: x) if imu_c.output_frame == "flu" else flu_to_frd
+    mag_scale = 1.0 / GAUSS_TO_TESLA if cfg.mag.unit == "gauss" else 1.0
+    acc_frd, gyr_frd, mag_frd_g = (
+        flu_to_frd(accel),
+        flu_to_frd(gyro),
+        flu_to_frd(mag) / GAUSS_TO_TESLA,
+    )
+    raw = tuple(
+        format_vnymr(
+            (float(yaw_vn[i]), float(pitch_vn[i]), float(roll_vn[i])),
+            tuple(mag_frd_g[i]),
+            tuple(acc_frd[i]),
+            tuple(gyr_frd[i]),
+        )
+        for i in range(n)
+    )
+    recording = Recording(
+        imu=ImuSeries(stamps, out(accel), out(gyro), raw),
+        mag=MagSeries(stamps, out(mag) * mag_scale),
+        gnss=gnss,
+        attitude=AttitudeSeries(stamps, yaw_vn, pitch_vn, roll_vn),
+        report=ReadReport(sources=["simulator"]),
+    )
+
+    # --- truth ---------------------------------------------------------------------------
+    tlat, tlon, talt = frame.to_geodetic(p_imu)
+    heading = heading_deg_from_enu_yaw(np.radians(90.0 - yaw_true))
+    truth = Trajectory(
+        stamps,
+        p_imu,
+        tlat,
+        tlon,
+        talt,
+        v_imu,
+        heading,
+        pitch_true,
+        roll_true,
+        (sc.start_lat_deg, sc.start_lon_deg, sc.start_alt_m),
+    )
+    clean = CleanSensors(gyro_true, f_imu, mag_clean, b_g, b_a, p_ant, err)
+    params: dict[str, Any] = {
+        "gnss_ins_version": __version__,
+        "seed": sc.seed,
+        "noiseless": noiseless,
+        "scenario": sc.kind,
+        "start_time_utc": when.isoformat(),
+        "duration_s": sc.duration_s,
+        "origin": {
+            "lat_deg": sc.start_lat_deg,
+            "lon_deg": sc.start_lon_deg,
+            "alt_m": sc.start_alt_m,
+        },
+        "frames": "vectors in body FLU (x fwd, y left, z up), ENU navigation; bag IMU/mag in "
+        f"{imu_c.output_frame.upper()}, mag unit {cfg.mag.unit}",
+        "x_c_m": v.x_c_m,
+        "body_p_imu_from_cor_m": r_imu.tolist(),
+        "body_p_antenna_m": list(v.body_p_antenna_m),
+        "gravity_mps2": g,
+        "mag": {
+            "hard_iron_t": list(cfg.mag.hard_iron_t),
+            "soft_iron": [list(r) for r in cfg.mag.soft_iron],
+            "model": "measured = soft_iron @ field_body + hard_iron (+ noise), body FLU, tesla",
+            "earth_field_enu_t": field.enu_t.tolist(),
+            "earth_field_model": field.model,
+        },
+        "declination_deg": field.declination_deg,
+        "imu_bias": {
+            "gyro_initial_radps": b_g[0].tolist(),
+            "gyro_mean_radps": b_g.mean(axis=0).tolist(),
+            "accel_initial_mps2": b_a[0].tolist(),
+            "accel_mean_mps2": b_a.mean(axis=0).tolist(),
+        },
+        "gnss": {
+            "latency_s": gn.latency_s,
+            "outages": [{"start_s": s, "duration_s": d} for s, d in gn.outages],
+            "fixes_total": int(n_fix),
+            "fixes_written": int(kj.size),
+            "outliers": [
+                {
+                    "fix_time_s": float(tf[j]),
+                    "stamp_ns": int(fix_stamps[j]),
+                    "error_enu_m": err[j].round(3).tolist(),
+                    "written": bool(keep[j]),
+                }
+                for j in outlier_idx
+            ],
+            "first_fix_offset_m": list(gn.first_fix_offset_m) if not noiseless else [0, 0, 0],
+            "first_fix_count": gn.first_fix_count,
+            "horizontal_error_rms_m": _rms_h(err, outlier_idx, gn.first_fix_count),
+            "horizontal_error_rms_all_m": _rms_h(err, np.zeros(0, np.int64), 0),
+        },
+        "config": dataclasses.asdict(cfg),
+    }
+    return SimResult(cfg, truth, recording, clean, params)
+
+
+def write_simulation(
+    result: SimResult, out_dir: Path, fmt: str = "ros1", *, overwrite: bool = False
+) -> dict[str, Path]:
+    """Write ``drive.bag`` (or ``drive`` for ROS2), ``truth.csv``, ``truth.json`` and
+    ``config.toml`` into ``out_dir``; refuses a non-empty folder unless ``overwrite``."""
+    if out_dir.exists() and any(out_dir.iterdir()):
+        if not overwrite:
+            raise OutputError(
+                f"{out_dir}: folder exists and is not empty; choose another or pass --overwrite"
+            )
+        shutil.rmtree(out_dir)
+    out_dir.mkdir(parents=True, exist_ok=True)
+    bag = out_dir / ("drive.bag" if fmt == "ros1" else "drive")
+    write_bag(result.recording, bag, fmt)
+    truth_csv = out_dir / "truth.csv"
+    extra = {
+        f"gyro_bias_{a}_radps": result.clean.gyro_bias_radps[:, i] for i, a in enumerate("xyz")
+    }
+    extra |= {
+        f"accel_bias_{a}_mps2": result.clean.accel_bias_mps2[:, i] for i, a in enumerate("xyz")
+    }
+    write_trajectory_csv(result.truth, truth_csv, extra)
+    truth_json = out_dir / "truth.json"
+    truth_json.write_text(json.dumps(result.params, indent=2) + "\n", encoding="utf-8")
+    cfg_toml = out_dir / "config.toml"
+    cfg_toml.write_text(config_to_toml(result.cfg), encoding="utf-8")
+    return {"bag": bag, "truth_csv": truth_csv, "truth_json": truth_json, "config": cfg_toml}

@@ -1,0 +1,257 @@
+"""The simulator against its own truth: kinematics, noiseless sensors, error statistics."""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gnss_ins.config import dataclass_from_dict
+from gnss_ins.conventions import GAUSS_TO_TESLA, enu_R_flu_from_vn_ypr, frd_to_flu
+from gnss_ins.errors import ConfigError, OutputError
+from gnss_ins.inspect import inspect_inputs
+from gnss_ins.io.load import load_recording
+from gnss_ins.io.trajectory import TRAJECTORY_COLUMNS, read_trajectory_csv
+from gnss_ins.sim.config import (
+    GnssConfig,
+    ImuConfig,
+    ScenarioConfig,
+    SimConfig,
+    TerrainConfig,
+    VehicleConfig,
+    load_sim_config,
+)
+from gnss_ins.sim.kinematics import Kinematics, point_kinematics
+from gnss_ins.sim.run import simulate_command
+from gnss_ins.sim.scenario import build_scenario
+from gnss_ins.sim.simulate import simulate
+from tests.sim.strapdown import integrate
+
+
+def _cfg(
+    kind: str = "city", duration: float = 120.0, rate: float = 40.0, **sections: object
+) -> SimConfig:
+    base = SimConfig(
+        scenario=dataclasses.replace(ScenarioConfig(), kind=kind, duration_s=duration),
+        imu=dataclasses.replace(ImuConfig(), rate_hz=rate),
+    )
+    return dataclasses.replace(base, **sections)  # type: ignore[arg-type]
+
+
+HILLY = TerrainConfig(grade_max_deg=2.0, roll_per_lateral_accel_deg=0.5)
+
+
+@pytest.mark.parametrize("terrain", [TerrainConfig(), HILLY], ids=["planar", "hilly"])
+def test_kinematics_are_self_consistent(terrain: TerrainConfig) -> None:
+    """v = dp/dt, R·f − g = dv/dt and ω = vee(Rᵀ dR/dt) at a lever-armed point."""
+    cfg = _cfg("city", 200.0, terrain=terrain)
+    path, plan = build_scenario(cfg)
+    kin = Kinematics(cfg, path, plan)
+    dt = 0.002
+    t = np.arange(0.0, 200.0, dt)
+    m = kin.motion(t)
+    g = 9.80
+    f, v, p = point_kinematics(m, np.array([0.3, 0.1, 0.2]), g)
+    v_num = (p[2:] - p[:-2]) / (2 * dt)
+    a_num = (v[2:] - v[:-2]) / (2 * dt)
+    a_f = (m.enu_R_body @ f[..., None])[..., 0][1:-1] + np.array([0.0, 0.0, -g])
+    # Central differences are exact to O(dt²) except at the few kinks of jerk.
+    assert np.percentile(np.abs(v_num - v[1:-1]).max(axis=1), 99.9) < 1e-5
+    assert np.percentile(np.abs(a_num - a_f).max(axis=1), 99.9) < 1e-4
+    Rd = (m.enu_R_body[2:] - m.enu_R_body[:-2]) / (2 * dt)
+    W = np.swapaxes(m.enu_R_body[1:-1], 1, 2) @ Rd
+    w_num = np.stack([W[:, 2, 1], W[:, 0, 2], W[:, 1, 0]], axis=1)
+    assert np.percentile(np.abs(w_num - m.omega_body_radps[1:-1]).max(axis=1), 99.9) < 1e-5
+
+
+def test_steady_circle_has_the_lever_arm_terms() -> None:
+    """On a circle at constant speed the IMU at x_c ahead feels −ω²x_c along x, s·ω across."""
+    cfg = _cfg("circles", 150.0, vehicle=dataclasses.replace(VehicleConfig(), x_c_m=0.5))
+    path, plan = build_scenario(cfg)
+    kin = Kinematics(cfg, path, plan)
+    t = np.array([60.0, 80.0])
+    m = kin.motion(t)
+    f, _, _ = point_kinematics(m, np.array([0.5, 0.0, 0.0]), 9.8)
+    w = 5.0 / 20.0
+    assert f[:, 0] == pytest.approx(-(w**2) * 0.5, abs=1e-9)
+    assert f[:, 1] == pytest.approx(5.0 * w, abs=1e-9)
+    assert f[:, 2] == pytest.approx(9.8, abs=1e-9)
+    assert m.omega_body_radps[:, 2] == pytest.approx(w, abs=1e-12)
+
+
+@pytest.mark.parametrize(("rate", "tol_m"), [(100.0, 0.02), (400.0, 0.002)])
+def test_noiseless_imu_integrates_to_the_truth(rate: float, tol_m: float) -> None:
+    """Strapdown from the true initial state reproduces the truth, converging with rate."""
+    cfg = _cfg("city", 120.0, rate, terrain=HILLY)
+    r = simulate(cfg, noiseless=True)
+    imu, tr = r.recording.imu, r.truth
+    assert imu is not None
+    ts = (imu.stamp_ns - imu.stamp_ns[0]) / 1e9
+    R0 = enu_R_flu_from_vn_ypr(tr.heading_deg[0], tr.pitch_deg[0], tr.roll_deg[0])
+    gyro, accel = frd_to_flu(imu.gyro_radps), frd_to_flu(imu.accel_mps2)  # bag frame is FRD
+    R, v, p = integrate(
+        ts, gyro, accel, R0, tr.vel_enu_mps[0], tr.enu_m[0], r.params["gravity_mps2"]
+    )
+    assert np.max(np.abs(p - tr.enu_m)) < tol_m
+    assert np.max(np.abs(v - tr.vel_enu_mps)) < tol_m / 10
+    heading = np.degrees(np.arctan2(R[:, 0, 0], R[:, 1, 0])) % 360
+    dh = (heading - tr.heading_deg + 180) % 360 - 180
+    assert np.max(np.abs(dh)) < 0.01
+
+
+def test_noiseless_magnetometer_gives_the_true_heading() -> None:
+    cfg = _cfg("circles", 150.0)
+    r = simulate(cfg, noiseless=True)
+    mag = r.recording.mag
+    assert mag is not None
+    m_meas = frd_to_flu(mag.field_t) * GAUSS_TO_TESLA  # written FRD, gauss
+    A = np.array(r.params["mag"]["soft_iron"])
+    b = np.array(r.params["mag"]["hard_iron_t"])
+    m_cal = np.linalg.solve(A, (m_meas - b).T).T
+    heading = (np.degrees(np.arctan2(m_cal[:, 1], m_cal[:, 0])) + r.params["declination_deg"]) % 360
+    dh = (heading - r.truth.heading_deg + 180) % 360 - 180
+    assert np.max(np.abs(dh)) < 1e-6
+    # Uncalibrated, the same drive is off by degrees: the distortion is really there.
+    raw = (np.degrees(np.arctan2(m_meas[:, 1], m_meas[:, 0])) + r.params["declination_deg"]) % 360
+    assert np.max(np.abs((raw - r.truth.heading_deg + 180) % 360 - 180)) > 5
+
+
+def test_imu_noise_and_bias_statistics() -> None:
+    quiet = dataclasses.replace(VehicleConfig(), vibration_idle_accel_mps2=0.0,
+                                vibration_moving_accel_mps2=0.0, vibration_idle_gyro_radps=0.0,
+                                vibration_moving_gyro_radps=0.0)  # fmt: skip
+    cfg = _cfg("circles", 600.0, vehicle=quiet)
+    r = simulate(cfg)
+    imu, c = r.recording.imu, r.clean
+    assert imu is not None
+    gyro, accel = frd_to_flu(imu.gyro_radps), frd_to_flu(imu.accel_mps2)
+    ic = cfg.imu
+    n_g = gyro - c.gyro_radps - c.gyro_bias_radps
+    n_a = accel - c.accel_mps2 - c.accel_bias_mps2
+    sg = ic.gyro_noise_density_radps_rthz * np.sqrt(ic.rate_hz)
+    sa = ic.accel_noise_density_mps2_rthz * np.sqrt(ic.rate_hz)
+    # 24001 samples per axis: the sample std is within ~1 % of σ (3 % allowed).
+    assert np.std(n_g, axis=0) == pytest.approx([sg] * 3, rel=0.03)
+    assert np.std(n_a, axis=0) == pytest.approx([sa] * 3, rel=0.03)
+    assert np.abs(np.mean(n_g, axis=0)).max() < 4 * sg / np.sqrt(len(n_g))
+    # Bias random walk: increments over 1 s have std walk·1 s^½.
+    db = np.diff(c.gyro_bias_radps[:: int(ic.rate_hz)], axis=0)
+    assert np.std(db) == pytest.approx(ic.gyro_bias_walk_radps_rts, rel=0.1)
+    # Biases differ between seeds and are of the configured size (6 draws: loose bound).
+    assert 0 < np.abs(c.gyro_bias_radps[0]).max() < 4 * ic.gyro_bias_sigma_radps
+
+
+def test_gnss_error_statistics() -> None:
+    gn = dataclasses.replace(GnssConfig(), outlier_probability=0.02, first_fix_count=0)
+    cfg = _cfg("circles", 7200.0, rate=1.0, gnss=gn)
+    r = simulate(cfg)
+    err = r.clean.gnss_error_enu_m
+    outliers = {int(o["fix_time_s"]) for o in r.params["gnss"]["outliers"]}
+    clean = np.array([i not in outliers for i in range(len(err))])
+    e = err[clean]
+    sh = np.hypot(gn.correlated_sigma_h_m, gn.white_sigma_h_m)
+    sv = np.hypot(gn.correlated_sigma_v_m, gn.white_sigma_v_m)
+    # 7200 s / 60 s correlation time: ~60 independent values per axis, std within ~25 %.
+    assert np.std(e[:, :2]) == pytest.approx(sh, rel=0.25)
+    assert np.std(e[:, 2]) == pytest.approx(sv, rel=0.3)
+    # Correlation over one step ≈ exp(-1/60) (white part lowers it a little).
+    rho = np.corrcoef(e[:-1, 0], e[1:, 0])[0, 1]
+    expect = (gn.correlated_sigma_h_m**2 * np.exp(-1 / 60)) / sh**2
+    assert rho == pytest.approx(expect, abs=0.03)
+    # Outliers: binomial(7201, 0.02) = 144 ± 12; sizes in the configured range.
+    assert 100 < len(outliers) < 190
+    big = np.hypot(err[~clean, 0], err[~clean, 1])
+    assert big.min() > gn.outlier_min_m - 8 and big.max() < gn.outlier_max_m + 8
+    # Latency: every stamp is the fix instant plus latency within the jitter.
+    gnss = r.recording.gnss
+    assert gnss is not None
+    t0 = r.truth.stamp_ns[0]
+    lag = (gnss.stamp_ns - t0) / 1e9 - np.round((gnss.stamp_ns - t0) / 1e9 - gn.latency_s)
+    assert np.all(np.abs(lag - gn.latency_s) <= gn.latency_jitter_s + 1e-9)
+
+
+def test_outages_and_first_fix_jump() -> None:
+    gn = dataclasses.replace(GnssConfig(), outages=((30.0, 20.0), (80.0, 5.0)))
+    r = simulate(_cfg("circles", 150.0, gnss=gn))
+    gnss = r.recording.gnss
+    assert gnss is not None
+    fix_t = (gnss.stamp_ns - r.truth.stamp_ns[0]) / 1e9 - gn.latency_s
+    assert not np.any((fix_t > 29.9) & (fix_t < 49.9)) and not np.any(
+        (fix_t > 79.9) & (fix_t < 84.9)
+    )
+    assert r.params["gnss"]["fixes_total"] - r.params["gnss"]["fixes_written"] == 25
+    e = r.clean.gnss_error_enu_m
+    assert np.allclose(e[:3, 0] - e[3, 0], gn.first_fix_offset_m[0], atol=15)
+
+
+def test_simulated_bag_reads_through_inspect(tmp_path: Path) -> None:
+    summary = simulate_command(tmp_path / "sim", scenario="city", duration_s=120.0, seed=4)
+    assert "simulated city drive: 120 s" in summary
+    report = inspect_inputs([tmp_path / "sim" / "drive.bag"])
+    streams = {s["role"]: s for s in report["inputs"][0]["streams"]}
+    assert streams["imu"]["samples"] == 4801 and streams["imu"]["rate_hz"] == pytest.approx(40.0)
+    assert streams["gps"]["samples"] == 121
+    dec = {d["name"]: d["value"] for d in streams["mag"]["decisions"]}
+    assert dec["mag_unit"] == "gauss" and dec["imu_frame"] == "frd"
+    assert streams["imu"]["counts"] == {"raw_ok": 4801}
+    assert report["inputs"][0]["stationary_intervals"][0]["start_s"] == 0.0
+    # The reader turns it back into body FLU / tesla equal to the simulator's own output.
+    rec = load_recording([tmp_path / "sim" / "drive.bag"])
+    assert rec.mag is not None and rec.imu is not None
+    assert 40e-6 < np.median(np.linalg.norm(rec.mag.field_t, axis=1)) < 60e-6
+    assert rec.imu.accel_mps2[:40, 2].mean() == pytest.approx(9.80, abs=0.05)
+
+
+def test_outputs_contract(tmp_path: Path) -> None:
+    out = tmp_path / "sim"
+    simulate_command(out, scenario="circles", duration_s=60.0)
+    truth, extra = read_trajectory_csv(out / "truth.csv")
+    assert (out / "truth.csv").read_text().startswith(",".join(TRAJECTORY_COLUMNS))
+    assert len(truth) == 2401 and "gyro_bias_x_radps" in extra
+    assert np.all((truth.heading_deg >= 0) & (truth.heading_deg < 360))
+    params = json.loads((out / "truth.json").read_text())
+    for key in (
+        "x_c_m",
+        "body_p_antenna_m",
+        "mag",
+        "declination_deg",
+        "imu_bias",
+        "gnss",
+        "seed",
+        "config",
+    ):
+        assert key in params
+    assert -15.0 < params["declination_deg"] < -13.0  # Boston, 2024
+    with pytest.raises(OutputError, match="not empty"):
+        simulate_command(out, scenario="circles", duration_s=60.0)
+    simulate_command(out, scenario="circles", duration_s=30.0, overwrite=True)
+
+
+def test_city_loop_returns_near_start_and_obeys_limits() -> None:
+    cfg = load_sim_config(None, "city")
+    r = simulate(cfg, noiseless=True)
+    speed = np.linalg.norm(r.truth.vel_enu_mps, axis=1)
+    assert speed.max() <= cfg.scenario.city.speed_max_mps + 0.5
+    # Each loop closes on its start: the car passes within a sample step of it again.
+    t = (r.truth.stamp_ns - r.truth.stamp_ns[0]) / 1e9
+    later = t > 100.0
+    assert np.min(np.hypot(r.truth.enu_m[later, 0], r.truth.enu_m[later, 1])) < 0.5
+    turns = np.abs(np.diff(np.unwrap(np.radians(r.truth.heading_deg))))
+    assert turns.sum() > np.radians(2 * 360)  # loops of six 90° turns
+    stops = np.flatnonzero(np.diff((speed < 0.01).astype(int)) == 1)
+    assert len(stops) >= 3  # stops at lights
+    assert r.truth.stamp_ns[-1] - r.truth.stamp_ns[0] == int(cfg.scenario.duration_s * 1e9)
+
+
+def test_configs_load_and_reject_unknown_keys(tmp_path: Path) -> None:
+    for name in ("circles", "city"):
+        assert load_sim_config(None, name).scenario.kind == name
+    bad = tmp_path / "bad.toml"
+    bad.write_text("[imu]\nrate = 40\n")
+    with pytest.raises(ConfigError, match=r"bad\.toml: unknown key imu\.rate"):
+        load_sim_config(bad)
+    with pytest.raises(ConfigError, match=r"scenario\.kind = 'highway' must be one of"):
+        dataclass_from_dict(SimConfig, {"scenario": {"kind": "highway"}}, "x.toml")
