@@ -10,7 +10,6 @@ import argparse
 import dataclasses
 import json
 import sys
-import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
@@ -19,7 +18,6 @@ from gnss_ins.config import Config, load_config
 from gnss_ins.errors import ConfigError, GnssInsError
 
 EXIT_ERROR = 2
-DEMO_BAG = Path(__file__).resolve().parent.parent / "data" / "sample_circles.bag"
 
 
 def _add_read_options(p: argparse.ArgumentParser) -> None:
@@ -67,20 +65,9 @@ def _cmd_inspect(args: argparse.Namespace) -> int:
 
 
 def _cmd_demo(args: argparse.Namespace) -> int:
-    from gnss_ins.inspect import format_text, inspect_inputs
+    from gnss_ins.demo import run_demo
 
-    if DEMO_BAG.exists():
-        print(f"gnss-ins demo: inspecting the sample drive {DEMO_BAG}\n")
-        print(format_text(inspect_inputs([DEMO_BAG])))
-        return 0
-    from gnss_ins.io.sample import make_sample_recording
-    from gnss_ins.io.writer import write_bag
-
-    with tempfile.TemporaryDirectory() as tmp:
-        bag = Path(tmp) / "sample_circles.bag"
-        write_bag(make_sample_recording(), bag)
-        print(f"gnss-ins demo: inspecting a freshly generated sample drive {bag}\n")
-        print(format_text(inspect_inputs([bag])))
+    print(run_demo(args.output))
     return 0
 
 
@@ -147,7 +134,14 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--overwrite", action="store_true", help="replace a non-empty output folder")
     p.set_defaults(func=_cmd_simulate)
 
-    p = sub.add_parser("demo", help="run the tool on the bundled sample drive")
+    p = sub.add_parser("demo", help="simulate drives and run the tool on them")
+    p.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        metavar="DIR",
+        help="empty or new folder for the outputs (default: a new temporary folder)",
+    )
     p.set_defaults(func=_cmd_demo)
 
     _add_optional_commands(sub)

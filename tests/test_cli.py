@@ -55,4 +55,5 @@ def test_console_script_demo_runs() -> None:
     out = subprocess.run(
         [sys.executable, "-m", "gnss_ins.cli", "demo"], capture_output=True, text=True, check=True
     ).stdout
-    assert "sample" in out and "imu_frame: flu" in out and "GPS fix quality" in out
+    assert "simulated circles drive" in out and "simulated city drive" in out
+    assert "imu_frame: frd" in out and "mag_unit: gauss" in out and "GPS fix quality" in out
