@@ -255,3 +255,38 @@ def test_configs_load_and_reject_unknown_keys(tmp_path: Path) -> None:
         load_sim_config(bad)
     with pytest.raises(ConfigError, match=r"scenario\.kind = 'highway' must be one of"):
         dataclass_from_dict(SimConfig, {"scenario": {"kind": "highway"}}, "x.toml")
+
+
+def test_flu_tesla_output_reads_back_the_same(tmp_path: Path) -> None:
+    """A bag in FLU / tesla (ROS conventions) reads to the same series as the FRD / gauss one."""
+    from gnss_ins.sim.config import MagConfig
+    from gnss_ins.sim.simulate import write_simulation
+
+    base = _cfg("circles", 40.0)
+    ros = dataclasses.replace(
+        base,
+        imu=dataclasses.replace(base.imu, output_frame="flu"),
+        mag=dataclasses.replace(MagConfig(), unit="tesla"),
+    )
+    recs = []
+    for name, cfg in (("vn", base), ("ros", ros)):
+        write_simulation(simulate(cfg), tmp_path / name)
+        recs.append(load_recording([tmp_path / name / "drive.bag"]))
+    a, b = recs
+    assert a.imu is not None and b.imu is not None and a.mag is not None and b.mag is not None
+    assert np.allclose(a.imu.accel_mps2, b.imu.accel_mps2, atol=1e-12)
+    assert np.allclose(a.mag.field_t, b.mag.field_t, atol=1e-15)
+    mag_rep = b.report.stream("mag")
+    assert mag_rep is not None
+    dec = {d.name: d.value for d in mag_rep.decisions}
+    assert dec["imu_frame"] == "flu" and dec["mag_unit"] == "tesla"
+
+
+def test_magnetometer_noise_statistics() -> None:
+    r = simulate(_cfg("circles", 300.0))
+    mag = r.recording.mag
+    assert mag is not None
+    noise = frd_to_flu(mag.field_t) * GAUSS_TO_TESLA - r.clean.mag_t
+    cfg = r.cfg
+    sigma = cfg.mag.noise_density_t_rthz * np.sqrt(cfg.imu.rate_hz)
+    assert np.std(noise, axis=0) == pytest.approx([sigma] * 3, rel=0.05)

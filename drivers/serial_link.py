@@ -1,0 +1,155 @@
+"""One serial port through pyserial, read as time-stamped lines (the only pyserial user).
+
+:class:`SerialLink` opens the port (8N1, raw, exclusive) and reads whatever has arrived,
+stamping it at once; :class:`SerialDevice` adds the framing and per-line stamps of
+:mod:`drivers.framing` and :mod:`drivers.timing`. A vanished device (USB unplugged, the
+other end of a pseudo-terminal closed) is a :class:`~gnss_ins.errors.DriverError` from
+:meth:`SerialDevice.read`, which the recorder answers by retrying.
+"""
+
+from __future__ import annotations
+
+import os
+import select
+
+import serial
+
+from drivers.framing import LineFramer
+from drivers.timing import HostClock, LineStamper, TimedLine
+from gnss_ins.errors import DriverError
+
+READ_BYTES = 65536
+
+_OPEN_HINT = (
+    "check that the device is plugged in (ls /dev/ttyUSB* /dev/ttyACM*), that no other "
+    "program holds it, and that you may use it (on Linux: the dialout group)"
+)
+
+
+class SerialLink:
+    """A serial port: open, write, read what has arrived, close."""
+
+    def __init__(self, port: str, baud: int) -> None:
+        self.port = port
+        self.baud = baud
+        self._serial: serial.Serial | None = None
+
+    @property
+    def is_open(self) -> bool:
+        return self._serial is not None
+
+    def open(self) -> None:
+        """Open at :attr:`baud`, 8N1, raw, with exclusive access; drop stale input.
+
+        Raises:
+            DriverError: the port cannot be opened or configured.
+        """
+        self.close()
+        try:
+            self._serial = serial.Serial(
+                port=self.port, baudrate=self.baud, timeout=0, write_timeout=1.0, exclusive=True
+            )
+        except (serial.SerialException, OSError, ValueError) as err:
+            raise DriverError(
+                f"cannot open {self.port} at {self.baud} baud ({err}); {_OPEN_HINT}"
+            ) from None
+
+    def _port(self) -> serial.Serial:
+        if self._serial is None:
+            raise DriverError(f"{self.port} is not open; open it first")
+        return self._serial
+
+    def set_baud(self, baud: int) -> None:
+        """Change the host side's baud rate (the device must already have switched)."""
+        try:
+            self._port().baudrate = baud
+        except (serial.SerialException, OSError, ValueError) as err:
+            raise DriverError(f"cannot set {self.port} to {baud} baud ({err})") from None
+        self.baud = baud
+
+    def write(self, data: bytes) -> None:
+        """Send ``data`` and wait until it has left."""
+        try:
+            port = self._port()
+            port.write(data)
+            port.flush()
+        except (serial.SerialException, OSError) as err:
+            raise DriverError(f"{self.port}: write failed ({err}); the device is gone") from None
+
+    def read(self, timeout_s: float) -> bytes:
+        """Whatever has arrived, waiting up to ``timeout_s`` for the first byte (b"" if none).
+
+        Raises:
+            DriverError: the device is gone (readable but no data, or an I/O error).
+        """
+        fd = self._port().fileno()
+        try:
+            ready, _, _ = select.select([fd], [], [], timeout_s)
+            if not ready:
+                return b""
+            data = os.read(fd, READ_BYTES)
+        except OSError as err:
+            raise DriverError(f"{self.port}: read failed ({err}); the device is gone") from None
+        if not data:
+            raise DriverError(f"{self.port}: the device reports data but gives none; it is gone")
+        return data
+
+    def close(self) -> None:
+        if self._serial is not None:
+            serial_port, self._serial = self._serial, None
+            try:
+                serial_port.close()
+            except (serial.SerialException, OSError):
+                pass  # closing a vanished device fails; it is closed all the same
+
+
+class SerialDevice:
+    """A serial device that sends lines: a :class:`SerialLink`, framed and stamped.
+
+    Subclasses (the VN-100) override :meth:`open` to configure the device; the base class
+    only listens.
+    """
+
+    role = "device"
+
+    def __init__(self, port: str, baud: int, clock: HostClock) -> None:
+        self.link = SerialLink(port, baud)
+        self.clock = clock
+        self.framer = LineFramer()
+        self.stamper = LineStamper(clock, baud)
+
+    @property
+    def port(self) -> str:
+        return self.link.port
+
+    def open(self) -> list[TimedLine]:
+        """Open the port; returns lines received while opening (none here).
+
+        Raises:
+            DriverError: the port cannot be opened.
+        """
+        self.link.open()
+        self.framer.reset()
+        self.stamper.baud = self.link.baud
+        return []
+
+    def read(self, timeout_s: float) -> list[TimedLine]:
+        """The complete lines that arrived, each stamped (see :mod:`drivers.timing`).
+
+        Raises:
+            DriverError: the device is gone.
+        """
+        data = self.link.read(timeout_s)
+        if not data:
+            return []
+        read_ns = self.clock.monotonic_ns()
+        framed = self.framer.feed(data)
+        if not framed:
+            return []
+        stamps = self.stamper.stamps(read_ns, len(data), [f.end for f in framed])
+        return [TimedLine(s, f.line) for s, f in zip(stamps, framed, strict=True)]
+
+    def close(self) -> None:
+        """Close the port, counting an unfinished last line as truncated."""
+        self.framer.flush()
+        self.link.close()
