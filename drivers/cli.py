@@ -1,9 +1,307 @@
-"""Parsers of the driver commands (``record``), added to ``gnss-ins`` by gnss_ins.cli."""
+"""The driver commands of ``gnss-ins``: ``record`` and ``replay`` (added by gnss_ins.cli).
+
+This is the CLI layer: it parses arguments, installs the Ctrl-C / SIGTERM handlers, draws the
+live status line on stderr, prints the summary, and calls one library function each
+(:func:`drivers.recorder.record`, :func:`drivers.recorder.recover`,
+:class:`drivers.replay.Replay`). Known errors become one line and exit status 2 in
+:func:`gnss_ins.cli.main`.
+"""
 
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
+import sys
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+from types import FrameType
+from typing import TYPE_CHECKING, TextIO
+
+from gnss_ins.errors import InputError
+
+if TYPE_CHECKING:  # the drivers import pyserial and pyproj: only when a command runs
+    from drivers.replay import Replay
+
+EXIT_NOTHING_RECORDED = 2
+_NON_TTY_STATUS_PERIOD_S = 1.0
 
 
 def add_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """Add the driver subcommands to the ``gnss-ins`` parser (being written: issue 3)."""
+    """Add ``record`` and ``replay`` to the ``gnss-ins`` parser."""
+    p = sub.add_parser(
+        "record",
+        help="record a VN-100 and a GNSS puck to a bag (no ROS needed)",
+        description=(
+            "Record a VN-100 IMU and/or an NMEA GNSS receiver to a new bag until Ctrl-C, "
+            "SIGTERM or --duration. Writes sensor_msgs/Imu, MagneticField, NavSatFix and the "
+            "raw lines; never overwrites a file. A lost device is retried every second."
+        ),
+    )
+    src = p.add_argument_group("devices (or --replay / --recover)")
+    src.add_argument("--imu", metavar="PORT", help="VN-100 serial port, e.g. /dev/ttyUSB0")
+    src.add_argument("--gps", metavar="PORT", help="GNSS receiver serial port, e.g. /dev/ttyUSB1")
+    src.add_argument(
+        "--replay",
+        nargs="+",
+        type=Path,
+        metavar="FILE",
+        help="record from a replay of these recordings (bag/CSV) through pseudo-terminals, "
+        "at their original rate, instead of from devices; stops at the end",
+    )
+    src.add_argument(
+        "--recover",
+        type=Path,
+        metavar="DIR",
+        help="rebuild the bag from the hidden .partial folder a killed recording left",
+    )
+    p.add_argument("-o", "--output", type=Path, required=True, help="the bag to create")
+    p.add_argument(
+        "--format",
+        choices=("ros1", "mcap", "sqlite3"),
+        default="ros1",
+        help="ros1: a .bag file (default); mcap, sqlite3: a ROS2 bag folder",
+    )
+    p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    p.add_argument(
+        "--imu-rate",
+        type=int,
+        metavar="HZ",
+        help="set the VN-100 to output $VNYMR at HZ (1-200); without it nothing is sent",
+    )
+    p.add_argument("--imu-baud", type=int, default=115200, metavar="N", help="default 115200")
+    p.add_argument(
+        "--imu-set-baud",
+        type=int,
+        metavar="N",
+        help="switch the VN-100 (register 5) and the port to N baud after connecting",
+    )
+    p.add_argument("--gps-baud", type=int, default=4800, metavar="N", help="default 4800")
+    p.add_argument(
+        "--status",
+        choices=("auto", "on", "off"),
+        default="auto",
+        help="live status on stderr: auto = when stderr is a terminal (default)",
+    )
+    p.add_argument("--speed", type=float, default=1.0, help="with --replay: time scale")
+    p.add_argument(
+        "--msg-dir",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="with --replay: folder with <pkg>/msg/*.msg for ROS2 sqlite3 bags (repeatable)",
+    )
+    p.set_defaults(func=_cmd_record)
+
+    p = sub.add_parser(
+        "replay",
+        help="play a recording's raw lines on two pseudo-terminals, as the devices would",
+        description=(
+            "Stream a recording's $VNYMR and NMEA lines into two pseudo-terminals at the "
+            "original rate, so `gnss-ins record` (or any driver) can be run without hardware. "
+            "Starts when both ports have been opened, unless --no-wait."
+        ),
+    )
+    p.add_argument("files", nargs="+", type=Path, metavar="FILE", help="bag(s) or CSV file(s)")
+    p.add_argument("--imu-link", type=Path, metavar="PATH", help="symlink to the IMU port")
+    p.add_argument("--gps-link", type=Path, metavar="PATH", help="symlink to the GNSS port")
+    p.add_argument("--speed", type=float, default=1.0, help="time scale (2 = twice as fast)")
+    p.add_argument("--imu-baud", type=int, default=115200, metavar="N", help="wire pacing")
+    p.add_argument("--gps-baud", type=int, default=4800, metavar="N", help="wire pacing")
+    p.add_argument("--no-wait", action="store_true", help="start at once")
+    p.add_argument(
+        "--msg-dir",
+        type=Path,
+        action="append",
+        default=[],
+        metavar="DIR",
+        help="folder with <pkg>/msg/*.msg for ROS2 sqlite3 bags (repeatable)",
+    )
+    p.set_defaults(func=_cmd_replay)
+
+
+# ---------------------------------------------------------------------------------------
+
+
+@contextlib.contextmanager
+def _stop_on_signals(stop: threading.Event, err: TextIO) -> Iterator[None]:
+    """SIGINT and SIGTERM set ``stop`` (the bag is then closed properly) instead of killing."""
+
+    def handler(signum: int, frame: FrameType | None) -> None:
+        if not stop.is_set():
+            err.write(f"\ngnss-ins: {signal.Signals(signum).name}: stopping, closing the bag\n")
+            err.flush()
+        stop.set()
+
+    previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    try:
+        yield
+    finally:
+        for s, h in previous.items():
+            signal.signal(s, h)
+
+
+class _StatusLine:
+    """The live status: redrawn in place on a terminal, else a line a second when asked."""
+
+    def __init__(self, stream: TextIO, mode: str) -> None:
+        self.stream = stream
+        self.tty = stream.isatty()
+        self.enabled = mode == "on" or (mode == "auto" and self.tty)
+        self.shown = False
+        self.last_line_s = 0.0
+
+    def show(self, text: str) -> None:
+        if not self.enabled:
+            return
+        if self.tty:
+            self.stream.write(f"\r{text}\x1b[K")
+            self.shown = True
+        else:
+            now = time.monotonic()
+            if now - self.last_line_s < _NON_TTY_STATUS_PERIOD_S:
+                return
+            self.last_line_s = now
+            self.stream.write(text + "\n")
+        self.stream.flush()
+
+    def clear(self) -> None:
+        if self.shown:
+            self.stream.write("\r\x1b[K")
+            self.stream.flush()
+            self.shown = False
+
+    def message(self, text: str) -> None:
+        self.clear()
+        self.stream.write(text + "\n")
+        self.stream.flush()
+
+
+def _cmd_record(args: argparse.Namespace) -> int:
+    from drivers.recorder import (
+        RecorderEvent,
+        RecorderStatus,
+        RecordOptions,
+        format_status,
+        format_summary,
+        record,
+        recover,
+    )
+    from drivers.vn100 import Vn100Config
+
+    sources = [bool(args.imu or args.gps), bool(args.replay), args.recover is not None]
+    if sum(sources) != 1:
+        raise InputError(
+            "give the devices (--imu PORT and/or --gps PORT), or --replay FILE, or "
+            "--recover DIR: exactly one of these"
+        )
+    if args.recover is not None:
+        summary = recover(args.recover, args.output, args.format)
+        print(format_summary(summary))
+        return 0 if summary.path is not None else EXIT_NOTHING_RECORDED
+
+    err = sys.stderr
+    status = _StatusLine(err, args.status)
+    replay = None
+    if args.replay:
+        from drivers.replay import Replay, replay_script
+
+        script = replay_script(args.replay, args.msg_dir)
+        for note in script.notes:
+            status.message(f"gnss-ins record: replay: {note}")
+        replay = Replay(script, speed=args.speed, imu_baud=args.imu_baud, gps_baud=args.gps_baud)
+        imu_port, gps_port = replay.paths.get("imu"), replay.paths.get("gps")
+    else:
+        imu_port, gps_port = args.imu, args.gps
+
+    options = RecordOptions(
+        output=args.output,
+        fmt=args.format,
+        imu_port=imu_port,
+        gps_port=gps_port,
+        imu_baud=args.imu_baud,
+        gps_baud=args.gps_baud,
+        imu_config=Vn100Config(rate_hz=args.imu_rate, set_baud=args.imu_set_baud),
+        duration_s=args.duration,
+    )
+    stop = threading.Event()
+
+    def on_event(event: RecorderEvent) -> None:
+        if event.kind == "recording":
+            how = "Ctrl-C to stop" if replay is None else "until the replay ends"
+            status.message(f"gnss-ins record: {event.message}; {how}")
+            if replay is not None:
+                replay.begin()
+                threading.Thread(
+                    target=_stop_after_replay, args=(replay, stop), daemon=True
+                ).start()
+        else:
+            status.message(f"gnss-ins record: {event.role}: {event.message}")
+
+    def on_status(s: RecorderStatus) -> None:
+        status.show(format_status(s))
+
+    try:
+        with _stop_on_signals(stop, err):
+            summary = record(options, stop, on_status=on_status, on_event=on_event)
+    finally:
+        status.clear()
+        if replay is not None:
+            replay.close()
+    print(format_summary(summary))
+    if summary.path is None:
+        print(
+            f"gnss-ins: error: no line arrived in {summary.duration_s:.1f} s, so no bag was "
+            "written; check the ports and baud rates",
+            file=err,
+        )
+        return EXIT_NOTHING_RECORDED
+    return 0
+
+
+def _stop_after_replay(replay: Replay, stop: threading.Event) -> None:
+    replay.wait_done(replay.script.duration_s * 2 + 60.0)
+    stop.set()
+
+
+def _cmd_replay(args: argparse.Namespace) -> int:
+    from drivers.replay import Replay, replay_script
+
+    script = replay_script(args.files, args.msg_dir)
+    err = sys.stderr
+    for note in script.notes:
+        print(f"gnss-ins replay: {note}", file=err)
+    stop = threading.Event()
+    with (
+        _stop_on_signals(stop, err),
+        Replay(
+            script,
+            imu_link=args.imu_link,
+            gps_link=args.gps_link,
+            speed=args.speed,
+            imu_baud=args.imu_baud,
+            gps_baud=args.gps_baud,
+        ) as replay,
+    ):
+        for role, path in replay.paths.items():
+            print(f"{role}: {path}", flush=True)
+        if not args.no_wait:
+            print("gnss-ins replay: waiting for a program to open every port", file=err)
+            while not replay.hosts_connected() and not stop.wait(0.1):
+                pass
+        if not stop.is_set():
+            replay.begin()
+            print(
+                f"gnss-ins replay: playing {script.duration_s / args.speed:.1f} s; Ctrl-C to stop",
+                file=err,
+            )
+            done = threading.Thread(target=replay.wait_done, args=(script.duration_s * 2 + 60,))
+            done.start()
+            while done.is_alive() and not stop.wait(0.2):
+                pass
+        for role, (sent, dropped) in replay.counts().items():
+            print(f"gnss-ins replay: {role}: {sent} lines sent, {dropped} dropped", file=err)
+    return 0

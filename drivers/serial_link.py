@@ -9,6 +9,7 @@ other end of a pseudo-terminal closed) is a :class:`~gnss_ins.errors.DriverError
 
 from __future__ import annotations
 
+import contextlib
 import os
 import select
 
@@ -97,10 +98,9 @@ class SerialLink:
     def close(self) -> None:
         if self._serial is not None:
             serial_port, self._serial = self._serial, None
-            try:
+            # Closing a vanished device fails; it is closed all the same.
+            with contextlib.suppress(serial.SerialException, OSError):
                 serial_port.close()
-            except (serial.SerialException, OSError):
-                pass  # closing a vanished device fails; it is closed all the same
 
 
 class SerialDevice:

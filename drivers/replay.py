@@ -1,0 +1,254 @@
+"""Replay a recording's raw lines into pseudo-terminals, at the original rate.
+
+``gnss-ins replay drive.bag`` (and ``gnss-ins record --replay drive.bag``) let anyone
+exercise the drivers without hardware: the IMU's ``$VNYMR`` lines and the GNSS receiver's
+sentences go out on two emulated serial devices (:mod:`drivers.emulator`), each at its
+recorded receive time (scaled by ``speed``), paced by the wire time at the device's baud
+rate.
+
+Where the lines come from (:func:`replay_script`), for each input file:
+
+* a raw-line topic (our own bags' ``/imu/raw`` and ``/gps/raw``: every sentence the receiver
+  sent, RMC and GSA included), else
+* the raw string field of the lab's composite messages or the raw column of a CSV,
+  unwrapped (bytes or list repr); a line that lost its checksum gets one back (the sensor
+  always sends one), counted in the notes;
+* a role with no raw line at all is rebuilt from the samples (``$VNYMR`` from the IMU,
+  magnetometer and attitude series, GGA from the fixes), also said in the notes.
+
+Stamps are the files' receive times (bag receive time, CSV logging time), which keep the
+original rate and gaps; lines are put in time order.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from drivers.emulator import LineEmulator, PtyPort
+from gnss_ins.conventions import GAUSS_TO_TESLA, NS_PER_S, flu_to_frd
+from gnss_ins.errors import InputError
+from gnss_ins.io.lines import format_gga, format_vnymr, split_sentence, unwrap_raw, with_checksum
+from gnss_ins.io.load import load_recording, read_streams
+from gnss_ins.io.native import NativeGps, NativeImu, NativeRawLines, NativeStream
+from gnss_ins.recording import Recording
+
+Script = list[tuple[float, bytes]]
+
+
+@dataclass
+class ReplayScript:
+    """Each role's lines as ``(offset_s, line)`` from the first stamp of either role."""
+
+    imu: Script = field(default_factory=list)
+    gps: Script = field(default_factory=list)
+    notes: list[str] = field(default_factory=list)
+
+    @property
+    def duration_s(self) -> float:
+        ends = [s[-1][0] for s in (self.imu, self.gps) if s]
+        return max(ends) if ends else 0.0
+
+
+def _with_checksum_back(line: str, counts: dict[str, int]) -> str:
+    _, status = split_sentence(line)
+    if "*" not in line and line.startswith("$") and status.usable:
+        counts["checksum_added"] += 1
+        return with_checksum(line[1:])
+    return line
+
+
+def _raw_lines(
+    stamps: Sequence[int], raws: Sequence[str], prefix: tuple[str, ...], counts: dict[str, int]
+) -> list[tuple[int, str]]:
+    out = []
+    for stamp, raw in zip(stamps, raws, strict=True):
+        text = unwrap_raw(raw)
+        if not text.startswith(prefix):
+            counts["empty_or_foreign"] += 1
+            continue
+        out.append((int(stamp), _with_checksum_back(text, counts)))
+    return out
+
+
+def _raw_from_streams(
+    streams: Sequence[NativeStream], role: str, counts: dict[str, int]
+) -> list[tuple[int, str]]:
+    prefix = ("$VN",) if role == "imu" else ("$GP", "$GN", "$GL", "$GA", "$BD", "$P")
+    for s in streams:  # a raw-line topic holds every line: best
+        if isinstance(s, NativeRawLines) and any(
+            unwrap_raw(x).startswith(prefix) for x in s.lines[:20]
+        ):
+            return _raw_lines(s.recv_ns.tolist(), s.lines, prefix, counts)
+    for s in streams:
+        if role == "imu" and isinstance(s, NativeImu) and s.raw:
+            return _raw_lines(s.recv_ns.tolist(), s.raw, prefix, counts)
+        if role == "gps" and isinstance(s, NativeGps) and s.raw:
+            return _raw_lines(s.recv_ns.tolist(), s.raw, prefix, counts)
+    return []
+
+
+def _vec(row: NDArray[np.float64]) -> tuple[float, float, float]:
+    return float(row[0]), float(row[1]), float(row[2])
+
+
+def _gga_without_nan(line: str) -> str:
+    body = line[1:].split("*")[0].replace(",nan,", ",,")
+    return with_checksum(body)
+
+
+def _rebuilt(rec: Recording, role: str) -> list[tuple[int, str]]:
+    """Lines made from the samples when a recording kept no raw line for ``role``."""
+    out: list[tuple[int, str]] = []
+    if role == "imu" and rec.imu is not None:
+        imu = rec.imu
+        mag_at = {int(t): i for i, t in enumerate(rec.mag.stamp_ns)} if rec.mag else {}
+        att = rec.attitude
+        att_at = {int(t): i for i, t in enumerate(att.stamp_ns)} if att is not None else {}
+        accel, gyro = flu_to_frd(imu.accel_mps2), flu_to_frd(imu.gyro_radps)
+        mag_g = flu_to_frd(rec.mag.field_t) / GAUSS_TO_TESLA if rec.mag else None
+        for i, stamp in enumerate(imu.stamp_ns.tolist()):
+            j = mag_at.get(stamp)
+            m = _vec(mag_g[j]) if mag_g is not None and j is not None else (0.0, 0.0, 0.0)
+            k = att_at.get(stamp)
+            ypr = (
+                (float(att.yaw_deg[k]), float(att.pitch_deg[k]), float(att.roll_deg[k]))
+                if att is not None and k is not None
+                else (0.0, 0.0, 0.0)
+            )
+            out.append((stamp, format_vnymr(ypr, m, _vec(accel[i]), _vec(gyro[i]))))
+    if role == "gps" and rec.gnss is not None:
+        g = rec.gnss
+        for i, stamp in enumerate(g.stamp_ns.tolist()):
+            quality = int(g.fix_quality[i])
+            line = format_gga(
+                (stamp / NS_PER_S) % 86_400.0,
+                float(g.lat_deg[i]),
+                float(g.lon_deg[i]),
+                quality if quality >= 0 else 1,
+                max(int(g.num_sats[i]), 0),
+                float(g.hdop[i]),
+                float(g.alt_m[i]) if math.isfinite(g.alt_m[i]) else 0.0,
+            )
+            out.append((stamp, _gga_without_nan(line)))
+    return out
+
+
+def replay_script(paths: Sequence[Path | str], msg_dirs: Sequence[Path | str] = ()) -> ReplayScript:
+    """The lines to replay from one recording (one or more files of the same drive).
+
+    Raises:
+        InputError (and the reader's other errors): unreadable input, or no IMU and no
+            GNSS stream in it.
+    """
+    if not paths:
+        raise InputError("nothing to replay; give a bag or CSV file")
+    dirs = [Path(d) for d in msg_dirs]
+    counts = {"checksum_added": 0, "empty_or_foreign": 0}
+    lines: dict[str, list[tuple[int, str]]] = {"imu": [], "gps": []}
+    notes: list[str] = []
+    streams: list[NativeStream] = []
+    for p in paths:
+        found, _ = read_streams(Path(p), dirs)
+        streams.extend(found)
+    for role in ("imu", "gps"):
+        lines[role] = _raw_from_streams(streams, role, counts)
+    missing = [r for r in ("imu", "gps") if not lines[r]]
+    if missing:
+        rec = load_recording(paths, msg_dirs=dirs, require=())
+        for role in missing:
+            lines[role] = _rebuilt(rec, role)
+            if lines[role]:
+                notes.append(
+                    f"{role}: the recording keeps no raw lines; {len(lines[role])} were "
+                    "rebuilt from the samples"
+                )
+    if not lines["imu"] and not lines["gps"]:
+        raise InputError(f"{', '.join(map(str, paths))}: no IMU or GNSS lines to replay")
+    if counts["checksum_added"]:
+        notes.append(f"{counts['checksum_added']} raw lines had lost their checksum; added")
+    if counts["empty_or_foreign"]:
+        notes.append(f"{counts['empty_or_foreign']} raw fields were empty or not sensor lines")
+    ordered = {role: sorted(ls, key=lambda x: x[0]) for role, ls in lines.items()}
+    t0 = min(ls[0][0] for ls in ordered.values() if ls)
+
+    def items(role: str) -> Script:
+        return [((t - t0) / NS_PER_S, x.encode("ascii", "replace")) for t, x in ordered[role]]
+
+    return ReplayScript(imu=items("imu"), gps=items("gps"), notes=notes)
+
+
+class Replay:
+    """Two emulated devices playing a :class:`ReplayScript` (only the roles it has)."""
+
+    def __init__(
+        self,
+        script: ReplayScript,
+        *,
+        imu_link: Path | None = None,
+        gps_link: Path | None = None,
+        speed: float = 1.0,
+        imu_baud: int = 115200,
+        gps_baud: int = 4800,
+    ) -> None:
+        if not speed > 0:
+            raise InputError(f"--speed must be positive, got {speed}")
+        self.script = script
+        self.ports: dict[str, PtyPort] = {}
+        self.emulators: dict[str, LineEmulator] = {}
+        for role, items, link, baud in (
+            ("imu", script.imu, imu_link, imu_baud),
+            ("gps", script.gps, gps_link, gps_baud),
+        ):
+            if not items:
+                continue
+            port = PtyPort(link)
+            self.ports[role] = port
+            self.emulators[role] = LineEmulator(
+                port, items, baud=baud, speed=speed, autostart=False, buffer_bytes=65536
+            )
+        for emu in self.emulators.values():
+            emu.start()
+
+    @property
+    def paths(self) -> dict[str, str]:
+        return {role: port.path for role, port in self.ports.items()}
+
+    def hosts_connected(self) -> bool:
+        """Whether a program has opened and configured every port (pyserial does)."""
+        return all(p.host_configured() for p in self.ports.values())
+
+    def begin(self) -> None:
+        for emu in self.emulators.values():
+            emu.begin()
+
+    def wait_done(self, timeout_s: float) -> bool:
+        """Wait until every line was written and read by the host (False on timeout)."""
+        deadline = time.monotonic() + timeout_s
+        return all(
+            emu.wait_done(max(deadline - time.monotonic(), 0.0)) for emu in self.emulators.values()
+        )
+
+    def counts(self) -> dict[str, tuple[int, int]]:
+        """Per role: (lines sent, lines dropped because the host did not read)."""
+        return {r: (len(e.sent), e.dropped) for r, e in self.emulators.items()}
+
+    def close(self) -> None:
+        for emu in self.emulators.values():
+            emu.stop()
+        for emu in self.emulators.values():
+            emu.join(timeout=5.0)
+        for port in self.ports.values():
+            port.close()
+
+    def __enter__(self) -> Replay:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()

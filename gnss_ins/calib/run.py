@@ -1,0 +1,207 @@
+"""``gnss-ins calibrate``: read a circles drive, fit the magnetometer, write ``calib.json``.
+
+One library call (:func:`run_calibrate`) for the command; it never prints. The figure
+(raw and corrected field with the fitted ellipse) goes to ``--plots DIR`` when asked.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+from collections.abc import Sequence
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gnss_ins.calib.config import CalibConfig
+from gnss_ins.calib.magcal import MagCalibration, calibrate_magnetometer
+from gnss_ins.config import Config, StationaryConfig
+from gnss_ins.conventions import NS_PER_S
+from gnss_ins.errors import CalibrationError, OutputError
+from gnss_ins.geomag import earth_field
+from gnss_ins.recording import Recording
+from gnss_ins.series import GnssSeries, ImuSeries
+from gnss_ins.stationary import stationary_mask
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+CALIB_FIGURE = "calibration.png"
+
+
+def nearest_index(
+    stamp_from_ns: NDArray[np.int64], stamp_to_ns: NDArray[np.int64]
+) -> NDArray[np.int64]:
+    """Index into ``stamp_from_ns`` of the sample nearest each of ``stamp_to_ns``."""
+    i = np.clip(np.searchsorted(stamp_from_ns, stamp_to_ns), 1, len(stamp_from_ns) - 1)
+    left_closer = (stamp_to_ns - stamp_from_ns[i - 1]) <= (stamp_from_ns[i] - stamp_to_ns)
+    out: NDArray[np.int64] = np.where(left_closer, i - 1, i).astype(np.int64)
+    return out
+
+
+def rotation_span_deg(imu: ImuSeries, rest: BoolArray) -> float:
+    """How far the data turn: max − min of the integrated yaw rate about the vertical, degrees.
+
+    The vertical is the mean specific-force direction at rest (the whole drive when it never
+    rests); the rate's bias is its mean at rest.
+    """
+    accel = imu.accel_mps2[rest] if rest.any() else imu.accel_mps2
+    up = accel.mean(axis=0)
+    up = up / np.linalg.norm(up)
+    rate = imu.gyro_radps @ up
+    if rest.any():
+        rate = rate - rate[rest].mean()
+    t = (imu.stamp_ns - imu.stamp_ns[0]).astype(np.float64) / NS_PER_S
+    yaw = np.concatenate([[0.0], np.cumsum(0.5 * (rate[1:] + rate[:-1]) * np.diff(t))])
+    return float(np.degrees(yaw.max() - yaw.min()))
+
+
+def reference_field(
+    gnss: GnssSeries | None, stamp_ns: int
+) -> tuple[float | None, float | None, str]:
+    """WMM horizontal and total intensity (tesla) at the median GPS position, and a note."""
+    if gnss is None or len(gnss) == 0:
+        return None, None, "no GPS position: soft iron scaled to unit area"
+    good = np.isfinite(gnss.lat_deg) & np.isfinite(gnss.lon_deg)
+    if not good.any():
+        return None, None, "no GPS position: soft iron scaled to unit area"
+    lat, lon = float(np.median(gnss.lat_deg[good])), float(np.median(gnss.lon_deg[good]))
+    alt = float(np.nanmedian(gnss.alt_m)) if np.isfinite(gnss.alt_m).any() else 0.0
+    when = datetime.fromtimestamp(stamp_ns / NS_PER_S, tz=UTC)
+    f = earth_field(lat, lon, alt, when)
+    return (
+        float(np.hypot(f.enu_t[0], f.enu_t[1])),
+        f.total_t,
+        f"WMM ({f.model}) at {lat:.5f}, {lon:.5f} on {when.date()}",
+    )
+
+
+def calibrate_recording(
+    rec: Recording, cfg: CalibConfig, stationary: StationaryConfig, sources: Sequence[str]
+) -> MagCalibration:
+    """Calibrate the magnetometer of a read circles recording (see :mod:`.magcal`)."""
+    if rec.mag is None:
+        raise CalibrationError(f"no magnetometer stream in {', '.join(sources)}")
+    mag = rec.mag
+    use = np.ones(len(mag), dtype=bool)
+    rotation = None
+    if rec.imu is not None and len(rec.imu) > 2:
+        rest = stationary_mask(rec.imu.stamp_ns, rec.imu.accel_mps2, rec.imu.gyro_radps, stationary)
+        rotation = rotation_span_deg(rec.imu, rest)
+        if cfg.moving_only:
+            use = ~rest[nearest_index(rec.imu.stamp_ns, mag.stamp_ns)]
+    horizontal, total, note = reference_field(rec.gnss, int(mag.stamp_ns[0]))
+    cal = calibrate_magnetometer(
+        mag.field_t,
+        cfg,
+        use=use,
+        rotation_deg=rotation,
+        horizontal_t=horizontal,
+        total_t=total,
+        sources=sources,
+    )
+    details = dict(cal.details)
+    details["reference_field"] = note
+    return dataclasses.replace(cal, details=details)
+
+
+@dataclass(frozen=True)
+class CalibrateResult:
+    """What ``gnss-ins calibrate`` computed and wrote."""
+
+    calibration: MagCalibration
+    output: Path
+    figures: tuple[Path, ...]
+
+    def summary(self) -> str:
+        """A short human summary for the command line."""
+        c = self.calibration
+        d = c.details
+        fit = d["fit"]
+        lines = [
+            f"magnetometer calibration ({c.method}) from {len(c.sources)} file(s) -> {self.output}",
+            f"  hard iron [{c.hard_iron_t[0] * 1e6:.2f}, {c.hard_iron_t[1] * 1e6:.2f}] µT; "
+            f"soft iron [[{c.soft_iron[0, 0]:.3f}, {c.soft_iron[0, 1]:.3f}], "
+            f"[{c.soft_iron[1, 0]:.3f}, {c.soft_iron[1, 1]:.3f}]]",
+            f"  fit residual {c.residual_rms_t * 1e6:.2f} µT RMS "
+            f"({c.residual_rms_t / c.radius_t:.1%} of {c.radius_t * 1e6:.2f} µT)",
+        ]
+        if fit.get("axis_ratio") is not None:
+            lines.append(
+                f"  raw ellipse axes {fit['semi_axes_t'][0] * 1e6:.2f} / "
+                f"{fit['semi_axes_t'][1] * 1e6:.2f} µT (ratio {fit['axis_ratio']:.3f}), major axis "
+                f"at {fit['rotation_deg']:.1f}°; corrected ratio {fit['corrected_axis_ratio']:.3f}"
+            )
+        he = d["heading_error_removed"]
+        lines.append(
+            f"  heading error removed: {he['rms_deg']:.1f}° RMS, {he['max_deg']:.1f}° max; "
+            f"turned {d['rotation_turned_deg'] or float('nan'):.0f}°, "
+            f"coverage {d['heading_coverage']:.0%}; samples used {d['samples']['used']} of "
+            f"{d['samples']['total']} ({d['samples']['left_out_at_rest']} at rest, "
+            f"{d['samples']['left_out_outliers']} outliers left out)"
+        )
+        other = "min-max" if c.method != "min-max" else "ellipse"
+        cmp = d["comparison"][other]
+        lines.append(
+            f"  {other} method: axis ratio {cmp['axis_ratio']:.3f}, residual "
+            f"{cmp['residual_rms_t'] * 1e6:.2f} µT, heading differs by "
+            f"{cmp['heading_difference_to_chosen']['rms_deg']:.1f}° RMS"
+        )
+        lines += [f"  figure: {p}" for p in self.figures]
+        return "\n".join(lines)
+
+
+def _check_writable(path: Path, overwrite: bool) -> None:
+    if path.exists() and not overwrite:
+        raise OutputError(f"{path}: exists already; remove it, choose another, or pass --overwrite")
+    if not path.parent.is_dir():
+        raise OutputError(f"{path.parent}: no such folder for the output; create it first")
+
+
+def run_calibrate(
+    paths: Sequence[Path],
+    output: Path,
+    *,
+    plots_dir: Path | None = None,
+    config: Path | None = None,
+    msg_dirs: Sequence[Path] = (),
+    topics: dict[str, str] | None = None,
+    time_order: str | None = None,
+    overwrite: bool = False,
+) -> CalibrateResult:
+    """``gnss-ins calibrate``: calibrate from circles files and write ``calib.json``.
+
+    Args:
+        paths: the circles drive's files (IMU and GPS may be apart).
+        output: the ``calib.json`` to write (refused when it exists, unless ``overwrite``).
+        plots_dir: folder for ``calibration.png`` (created when missing).
+        config: a baseline TOML file (``[read]``, ``[stationary]``, ``[calib]`` are used).
+        msg_dirs, topics, time_order: reading options, as for ``gnss-ins inspect``.
+    """
+    from gnss_ins.baseline.config import load_baseline_config, with_time_order
+    from gnss_ins.io.load import load_recording
+
+    cfg = with_time_order(load_baseline_config(config), time_order)
+    _check_writable(output, overwrite)
+    figure = plots_dir / CALIB_FIGURE if plots_dir is not None else None
+    if figure is not None and figure.exists() and not overwrite:
+        raise OutputError(
+            f"{figure}: exists already; remove it, choose another, or pass --overwrite"
+        )
+    rec = load_recording(
+        paths, Config(cfg.read, cfg.stationary), msg_dirs, topics, require=("mag",)
+    )
+    cal = calibrate_recording(rec, cfg.calib, cfg.stationary, [str(p) for p in paths])
+    output.write_text(json.dumps(cal.to_dict(), indent=2) + "\n", encoding="utf-8")
+    figures: tuple[Path, ...] = ()
+    if figure is not None:
+        from gnss_ins.report.figures import calibration_figure, save_figure
+
+        assert rec.mag is not None  # calibrate_recording checked it
+        figure.parent.mkdir(parents=True, exist_ok=True)
+        save_figure(calibration_figure(rec.mag.field_t, cal), figure)
+        figures = (figure,)
+    return CalibrateResult(cal, output, figures)

@@ -1,0 +1,309 @@
+"""The drive as a smoothing problem: state times, preintegrated IMU, measurements, initial values.
+
+States (pose, velocity, IMU bias) sit at every GNSS fix stamp (withheld fixes included, so
+errors can be read at them) and at ``state_rate_hz`` wherever fixes are missing. Between
+consecutive states the IMU is preintegrated (GTSAM ``PreintegratedCombinedMeasurements``,
+navigation frame ENU with gravity −g·e_z, body FLU), each sample pair averaged over its
+interval (second order). Initial values:
+
+* attitude: roll and pitch from gravity at rest; heading from the gyro, anchored to the GPS
+  course over ±20 s windows where the car moves faster than ``heading_anchor_speed_mps``
+  (headings straight from noisy low-speed course leave the solver stuck);
+* position from the fixes (interpolated where none), velocity from their differences;
+* gyro bias from the mean rate at rest; calibration from the priors.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import gtsam
+import numpy as np
+from numpy.typing import NDArray
+
+from gnss_ins.conventions import normal_gravity_mps2
+from gnss_ins.errors import InputError
+from gnss_ins.geo import LocalFrame
+from gnss_ins.graph.factors import N_CALIB, wrap_rad
+from gnss_ins.recording import Recording
+from gnss_ins.smoother.config import SmootherConfig
+from gnss_ins.stationary import stationary_mask
+
+FloatArray = NDArray[np.float64]
+
+
+@dataclass(frozen=True)
+class MagModel:
+    """Magnetometer calibration used by the heading factor: m = A·m_true + b (body, tesla)."""
+
+    soft_iron: FloatArray = field(default_factory=lambda: np.eye(3))
+    hard_iron_t: FloatArray = field(default_factory=lambda: np.zeros(3))
+    source: str = "none (identity)"
+
+
+@dataclass
+class Problem:
+    """Everything the solver needs, in numpy and GTSAM types."""
+
+    t0_ns: int
+    t_s: FloatArray  # (N,) state times, s since t0_ns
+    frame: LocalFrame
+    gravity_mps2: float
+    z_enu: FloatArray  # (N, 3) fix at the state (NaN where none)
+    fix_used: NDArray[np.bool_]  # (N,) a fix is there and not withheld
+    fix_withheld: NDArray[np.bool_]  # (N,) a fix is there but withheld (outage)
+    hdop: FloatArray  # (N,)
+    omega_radps: FloatArray  # (N, 3) measured rate at the state (bias not removed)
+    accel_mps2: FloatArray  # (N, 3) measured specific force at the state (bias not removed)
+    moving: NDArray[np.bool_]  # (N,) for the non-holonomic factor
+    stationary: NDArray[np.bool_]  # (N,) zero-velocity states
+    mag_t: FloatArray  # (N, 3) averaged magnetometer (NaN where none)
+    mag_model: MagModel
+    declination_rad: float
+    pims: list[gtsam.PreintegratedCombinedMeasurements]
+    imu_gaps: list[tuple[float, float]]  # (at_s, length_s) IMU gaps over 0.5 s
+    init_R: FloatArray  # (N, 3, 3)
+    init_p: FloatArray
+    init_v: FloatArray
+    init_gyro_bias: FloatArray  # (3,)
+    calib_prior: FloatArray  # (N_CALIB,)
+    calib_prior_sigma: FloatArray
+    notes: list[str] = field(default_factory=list)
+
+
+def _state_times(fix_t: FloatArray, t_end: float, rate_hz: float) -> FloatArray:
+    step = 1.0 / rate_hz
+    grid = np.arange(0.0, t_end + 1e-9, step)
+    if fix_t.size:
+        near = np.min(np.abs(grid[:, None] - fix_t[None, :]), axis=1) < 0.6 * step
+        grid = grid[~near]
+    t = np.unique(np.concatenate([fix_t, grid]))
+    return t[(t >= 0.0) & (t <= t_end)]
+
+
+def _preintegrate(
+    imu_t: FloatArray,
+    gyro: FloatArray,
+    accel: FloatArray,
+    t: FloatArray,
+    params: gtsam.PreintegrationCombinedParams,
+    bias: gtsam.imuBias.ConstantBias,
+) -> tuple[list[gtsam.PreintegratedCombinedMeasurements], list[tuple[float, float]]]:
+    """One preintegration per state interval; sample pairs averaged over each interval."""
+    g_mid = (gyro[:-1] + gyro[1:]) / 2
+    a_mid = (accel[:-1] + accel[1:]) / 2
+    pims = []
+    gaps = [
+        (float(imu_t[k]), float(imu_t[k + 1] - imu_t[k]))
+        for k in np.flatnonzero(np.diff(imu_t) > 0.5)
+    ]
+    k = 0
+    nk = len(imu_t) - 1
+    for i in range(len(t) - 1):
+        pim = gtsam.PreintegratedCombinedMeasurements(params, bias)
+        a, b = t[i], t[i + 1]
+        while k < nk - 1 and imu_t[k + 1] <= a:
+            k += 1
+        j = k
+        cur = a
+        while cur < b - 1e-12:
+            if j >= nk:  # past the last sample: hold the last pair
+                end = b
+                gm, am = g_mid[-1], a_mid[-1]
+            elif imu_t[j] > cur:  # before the first sample: hold the first pair
+                end = min(imu_t[j], b)
+                gm, am = g_mid[j], a_mid[j]
+            else:
+                end = min(imu_t[j + 1], b)
+                gm, am = g_mid[j], a_mid[j]
+            if end - cur > 1e-9:
+                pim.integrateMeasurement(am, gm, end - cur)
+            cur = end
+            if j < nk and imu_t[j + 1] <= cur + 1e-12:
+                j += 1
+        pims.append(pim)
+    return pims, gaps
+
+
+def _circular_mean(a: FloatArray, w: FloatArray) -> float:
+    return float(np.arctan2(np.sum(w * np.sin(a)), np.sum(w * np.cos(a))))
+
+
+def build_problem(
+    rec: Recording,
+    cfg: SmootherConfig,
+    *,
+    outages_s: list[tuple[float, float]] | None = None,
+    mag_model: MagModel | None = None,
+    declination_deg: float = 0.0,
+) -> Problem:
+    """Turn a read recording into a :class:`Problem` (see module docstring)."""
+    imu, gnss = rec.imu, rec.gnss
+    if imu is None or len(imu) < 10:
+        raise InputError("the smoother needs an IMU stream (at least 10 samples)")
+    if gnss is None or len(gnss) < 2:
+        raise InputError(
+            "the smoother needs at least 2 GNSS fixes; the recording has "
+            f"{0 if gnss is None else len(gnss)}"
+        )
+    t0 = int(imu.stamp_ns[0])
+    imu_t = (imu.stamp_ns - t0) / 1e9
+    t_end = float(imu_t[-1])
+    fix_t_all = (gnss.stamp_ns - t0) / 1e9
+    inside = (fix_t_all >= 0) & (fix_t_all <= t_end)
+    if np.count_nonzero(inside) < 2:
+        raise InputError(
+            "fewer than 2 GNSS fixes fall inside the IMU's time span; check that "
+            "the IMU and GPS files belong to the same drive"
+        )
+    fix_t = fix_t_all[inside]
+    withheld_fix = np.zeros(len(fix_t), dtype=bool)
+    for start, length in outages_s or []:
+        withheld_fix |= (fix_t >= start) & (fix_t < start + length)
+    if np.count_nonzero(~withheld_fix) < 2:
+        raise InputError("the GPS outages withhold all but fewer than 2 fixes")
+    frame = LocalFrame(
+        float(gnss.lat_deg[inside][0]),
+        float(gnss.lon_deg[inside][0]),
+        float(np.nan_to_num(gnss.alt_m[inside][0])),
+    )
+    alt = np.nan_to_num(gnss.alt_m[inside], nan=frame.alt_m)
+    fix_enu = frame.to_enu(gnss.lat_deg[inside], gnss.lon_deg[inside], alt)
+
+    t = _state_times(fix_t, t_end, cfg.state_rate_hz)
+    n = len(t)
+    idx = np.searchsorted(fix_t, t)
+    idx = np.clip(idx, 0, len(fix_t) - 1)
+    at_fix = np.abs(fix_t[idx] - t) < 1e-9
+    z = np.full((n, 3), np.nan)
+    z[at_fix] = fix_enu[idx[at_fix]]
+    used = at_fix & ~withheld_fix[idx]
+    withheld = at_fix & withheld_fix[idx]
+    hdop_all = gnss.hdop[inside]
+    hdop = np.where(at_fix, hdop_all[idx], np.nan)
+
+    g = normal_gravity_mps2(frame.lat_deg, frame.alt_m)
+    # GNSS velocity from fix differences (withheld fixes left out).
+    good = ~withheld_fix
+    ft, fe = fix_t[good], fix_enu[good]
+    vel_fix = np.gradient(fe, ft, axis=0) if len(ft) > 2 else np.zeros_like(fe)
+    speed_fix = np.linalg.norm(vel_fix[:, :2], axis=1)
+    # At rest by the IMU *and* by GNSS: a car cruising on a smooth road can look still to
+    # the IMU alone.
+    rest = stationary_mask(imu.stamp_ns, imu.accel_mps2, imu.gyro_radps, cfg.stationary)
+    rest &= np.interp(imu_t, ft, speed_fix) < 0.3
+    gyro_bias = imu.gyro_radps[rest].mean(axis=0) if rest.sum() > 20 else np.zeros(3)
+    f_rest = imu.accel_mps2[rest].mean(axis=0) if rest.sum() > 20 else imu.accel_mps2.mean(axis=0)
+    pitch = float(np.arcsin(np.clip(f_rest[0] / np.linalg.norm(f_rest), -1, 1)))
+    roll = float(np.arctan2(f_rest[1], f_rest[2]))
+    beta = -pitch
+    cb, sb, ca, sa = np.cos(beta), np.sin(beta), np.cos(roll), np.sin(roll)
+    Ry = np.array([[cb, 0, sb], [0, 1, 0], [-sb, 0, cb]])
+    Rx = np.array([[1, 0, 0], [0, ca, -sa], [0, sa, ca]])
+    R_tilt = Ry @ Rx
+
+    # Heading: gyro-propagated, anchored to GPS course.
+    w_up = (imu.gyro_radps - gyro_bias) @ R_tilt.T
+    psi_g = np.concatenate([[0.0], np.cumsum((w_up[1:, 2] + w_up[:-1, 2]) / 2 * np.diff(imu_t))])
+    psi_g_fix = np.interp(fix_t, imu_t, psi_g)
+    course = np.arctan2(vel_fix[:, 1], vel_fix[:, 0])
+    anchor = speed_fix > cfg.heading_anchor_speed_mps
+    notes: list[str] = []
+    psi_g_state = np.interp(t, imu_t, psi_g)
+    if anchor.any():
+        off = wrap_rad(course[anchor] - np.interp(ft[anchor], imu_t, psi_g))
+        ta = ft[anchor]
+        offset = np.empty(n)
+        for i in range(n):
+            w = np.exp(-0.5 * ((ta - t[i]) / 20.0) ** 2)
+            if w.sum() < 1e-3:
+                w = (np.abs(ta - t[i]) == np.min(np.abs(ta - t[i]))).astype(float)
+            offset[i] = _circular_mean(off, w)
+        psi = psi_g_state + offset
+    else:
+        psi = psi_g_state
+        notes.append("no GPS course above the anchor speed: initial heading from the gyro only")
+    del psi_g_fix
+    cp, sp = np.cos(psi), np.sin(psi)
+    Rz = np.zeros((n, 3, 3))
+    Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = cp, -sp, sp, cp, 1.0
+    init_R = Rz @ R_tilt
+
+    p_state = np.column_stack([np.interp(t, ft, fe[:, k]) for k in range(3)])
+    v_state = np.column_stack([np.interp(t, ft, vel_fix[:, k]) for k in range(3)])
+    arm = np.array(cfg.gnss.arm_prior_m)
+    p_state = p_state - np.einsum("nij,j->ni", init_R, arm)
+    speed_state = np.interp(t, ft, speed_fix)
+
+    # The rest mask is eroded by one window at each end: the car creeps at the edges.
+    edge = max(1, int(round(cfg.stationary.window_s / max(float(np.median(np.diff(imu_t))), 1e-3))))
+    core = rest.copy()
+    for shift in range(1, edge + 1):
+        core[shift:] &= rest[:-shift]
+        core[:-shift] &= rest[shift:]
+    rest_state = (np.interp(t, imu_t, core.astype(float)) > 0.99) & (speed_state < 0.3)
+    omega = np.column_stack([np.interp(t, imu_t, imu.gyro_radps[:, k]) for k in range(3)])
+    accel = np.column_stack([np.interp(t, imu_t, imu.accel_mps2[:, k]) for k in range(3)])
+    moving = (speed_state > cfg.nhc.min_speed_mps) & ~rest_state
+
+    mag_t = np.full((n, 3), np.nan)
+    if rec.mag is not None and len(rec.mag):
+        mt = (rec.mag.stamp_ns - t0) / 1e9
+        lo = np.searchsorted(mt, t - cfg.mag.average_s / 2)
+        hi = np.searchsorted(mt, t + cfg.mag.average_s / 2)
+        c = np.vstack([np.zeros((1, 3)), np.cumsum(rec.mag.field_t, axis=0)])
+        have = hi > lo
+        mag_t[have] = (c[hi[have]] - c[lo[have]]) / (hi[have] - lo[have])[:, None]
+
+    params = gtsam.PreintegrationCombinedParams.MakeSharedU(g)
+    nz = cfg.imu
+    params.setGyroscopeCovariance(np.eye(3) * nz.gyro_noise_density_radps_rthz**2)
+    params.setAccelerometerCovariance(np.eye(3) * nz.accel_noise_density_mps2_rthz**2)
+    params.setIntegrationCovariance(np.eye(3) * nz.integration_sigma**2)
+    params.setBiasOmegaCovariance(np.eye(3) * nz.gyro_bias_walk_radps_rts**2)
+    params.setBiasAccCovariance(np.eye(3) * nz.accel_bias_walk_mps2_rts**2)
+    bias0 = gtsam.imuBias.ConstantBias(np.zeros(3), gyro_bias)
+    pims, gaps = _preintegrate(imu_t, imu.gyro_radps, imu.accel_mps2, t, params, bias0)
+    if gaps:
+        notes.append(
+            f"{len(gaps)} IMU gaps over 0.5 s (longest {max(gp[1] for gp in gaps):.2f} s): "
+            "bridged by holding the last sample"
+        )
+
+    mm = mag_model or MagModel()
+    c_prior = np.zeros(N_CALIB)
+    c_prior[0:3] = arm
+    c_prior[3] = cfg.gnss.latency_prior_s
+    c_prior[4] = cfg.nhc.x_c_prior_m
+    c_sigma = np.ones(N_CALIB)
+    c_sigma[0:3] = cfg.gnss.arm_prior_sigma_m if cfg.gnss.estimate_arm else 1e-4
+    c_sigma[3] = cfg.gnss.latency_prior_sigma_s if cfg.gnss.estimate_latency else 1e-5
+    c_sigma[4] = cfg.nhc.x_c_prior_sigma_m
+    c_sigma[5:7] = np.radians(cfg.nhc.mount_prior_sigma_deg)
+    c_sigma[7:9] = cfg.mag.hard_iron_prior_sigma_t
+    return Problem(
+        t0_ns=t0,
+        t_s=t,
+        frame=frame,
+        gravity_mps2=g,
+        z_enu=z,
+        fix_used=used,
+        fix_withheld=withheld,
+        hdop=hdop,
+        omega_radps=omega,
+        accel_mps2=accel,
+        moving=moving,
+        stationary=rest_state,
+        mag_t=mag_t,
+        mag_model=mm,
+        declination_rad=float(np.radians(declination_deg)),
+        pims=pims,
+        imu_gaps=gaps,
+        init_R=init_R,
+        init_p=p_state,
+        init_v=v_state,
+        init_gyro_bias=gyro_bias,
+        calib_prior=c_prior,
+        calib_prior_sigma=c_sigma,
+        notes=notes,
+    )

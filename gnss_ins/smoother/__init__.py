@@ -1,0 +1,1 @@
+"""The batch smoother: Python-driven Levenberg-Marquardt over the drive's factor graph."""

@@ -1,0 +1,96 @@
+"""Smoother configuration (``configs/smoother.toml``), loaded into frozen dataclasses.
+
+IMU noise densities are *effective* values for a VN-100 in a moving car: the datasheet's
+white noise (gyro 6e-5 rad/s/√Hz, accel 1.4e-3 m/s²/√Hz) is swamped by engine and road
+vibration (drive1: |accel| std 0.25 m/s² at 40 Hz while moving, i.e. ~0.04 m/s²/√Hz).
+To set them from your own sensor: record 1-2 h at rest, compute the Allan deviation of each
+axis; the white-noise density is the deviation at τ = 1 s (slope −½), the bias random walk
+the value at the slope +½ part extrapolated to τ = 3 s; then inflate the white noise to the
+vibration level seen while driving (the std of |accel| over 1 s windows divided by √rate).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from gnss_ins.config import StationaryConfig, dataclass_from_dict, read_toml
+
+
+@dataclass(frozen=True)
+class ImuNoise:
+    gyro_noise_density_radps_rthz: float = 2.0e-3
+    accel_noise_density_mps2_rthz: float = 0.04
+    gyro_bias_walk_radps_rts: float = 2.0e-5
+    accel_bias_walk_mps2_rts: float = 5.0e-4
+    integration_sigma: float = 1.0e-4
+    gyro_bias_prior_radps: float = 5.0e-3
+    accel_bias_prior_mps2: float = 0.2
+
+
+@dataclass(frozen=True)
+class GnssFactorConfig:
+    sigma_h_m: float = 1.5
+    sigma_v_m: float = 3.0
+    huber_k: float = 2.0  # on the whitened residual norm
+    arm_prior_m: tuple[float, float, float] = field(
+        default=(0.0, 0.0, 0.0), metadata={"signed": True}
+    )
+    arm_prior_sigma_m: float = 1.0
+    latency_prior_s: float = 0.2
+    latency_prior_sigma_s: float = 0.5
+    estimate_latency: bool = True
+    estimate_arm: bool = True
+
+
+@dataclass(frozen=True)
+class NhcConfig:
+    enabled: bool = True
+    sigma_lateral_mps: float = 0.1
+    sigma_vertical_mps: float = 0.1
+    min_speed_mps: float = 1.0
+    x_c_prior_m: float = field(default=0.0, metadata={"signed": True})
+    x_c_prior_sigma_m: float = 1.0
+    mount_prior_sigma_deg: float = 10.0
+
+
+@dataclass(frozen=True)
+class MagFactorConfig:
+    enabled: bool = True
+    sigma_deg: float = 5.0
+    cauchy_k: float = 1.0  # on the whitened residual
+    hard_iron_prior_sigma_t: float = 5.0e-6
+    average_s: float = 0.5  # magnetometer samples averaged around each state
+
+
+@dataclass(frozen=True)
+class ZuptConfig:
+    enabled: bool = True
+    sigma_mps: float = 0.02
+
+
+@dataclass(frozen=True)
+class SolverConfig:
+    max_iterations: int = 40
+    relative_tolerance: float = 1.0e-6
+    initial_lambda: float = 1.0e-3
+    marginals: bool = True
+
+
+@dataclass(frozen=True)
+class SmootherConfig:
+    state_rate_hz: float = 1.0  # states at every fix, and at this rate where fixes are missing
+    heading_anchor_speed_mps: float = 3.0  # GPS course used for initial headings above this
+    imu: ImuNoise = field(default_factory=ImuNoise)
+    gnss: GnssFactorConfig = field(default_factory=GnssFactorConfig)
+    nhc: NhcConfig = field(default_factory=NhcConfig)
+    mag: MagFactorConfig = field(default_factory=MagFactorConfig)
+    zupt: ZuptConfig = field(default_factory=ZuptConfig)
+    solver: SolverConfig = field(default_factory=SolverConfig)
+    stationary: StationaryConfig = field(default_factory=StationaryConfig)
+
+
+def load_smoother_config(path: Path | None) -> SmootherConfig:
+    if path is None:
+        return SmootherConfig()
+    return dataclass_from_dict(SmootherConfig, read_toml(path), str(path))

@@ -1,0 +1,320 @@
+"""The solve: Levenberg-Marquardt driven from Python over GTSAM linearizations.
+
+GTSAM's own optimizer copies all values into every Python ``CustomFactor`` callback, which
+makes it quadratic in the number of states. Here the built-in factors (CombinedImuFactor,
+priors, zero-velocity) stay in C++; the project's factors (:mod:`gnss_ins.graph.factors`)
+are evaluated for all states at once in numpy and added to each linearization as one
+``JacobianFactor`` per state (whitened, with iteratively reweighted robust weights: Huber
+for GNSS, Cauchy for the magnetometer). Each iteration: linearize, add damping λ·I on every
+variable, solve (multifrontal QR/Cholesky in C++), retract, accept if the robust cost drops
+(λ ÷ 10) or retry (λ × 10). Linear in the number of states.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from dataclasses import dataclass, field
+
+import gtsam
+import numpy as np
+from numpy.typing import NDArray
+
+from gnss_ins.errors import SolverError
+from gnss_ins.graph.build import Problem
+from gnss_ins.graph.factors import N_CALIB, gnss_residual, mag_heading_residual, nhc_residual
+from gnss_ins.smoother.config import SmootherConfig
+
+FloatArray = NDArray[np.float64]
+X = gtsam.symbol_shorthand.X
+V = gtsam.symbol_shorthand.V
+B = gtsam.symbol_shorthand.B
+C = gtsam.symbol("c", 0)
+
+
+@dataclass
+class Solution:
+    """The optimised states and calibration, with their uncertainty."""
+
+    R: FloatArray  # (N, 3, 3) enu_R_imu
+    p: FloatArray  # (N, 3) IMU position, ENU
+    v: FloatArray  # (N, 3)
+    bias: FloatArray  # (N, 6) accel, gyro
+    calib: FloatArray  # (N_CALIB,)
+    sigma_p: FloatArray | None  # (N, 3) ENU position σ
+    sigma_heading_rad: FloatArray | None  # (N,)
+    sigma_calib: FloatArray | None  # (N_CALIB,)
+    gnss_weight: FloatArray  # (N,) final robust weight of each state's fix (1 = full)
+    iterations: int
+    initial_cost: float
+    final_cost: float
+    converged: bool
+    history: list[dict[str, float]] = field(default_factory=list)
+    timings_s: dict[str, float] = field(default_factory=dict)
+
+
+def _initial_values(pb: Problem) -> gtsam.Values:
+    vals = gtsam.Values()
+    for i in range(len(pb.t_s)):
+        vals.insert(X(i), gtsam.Pose3(gtsam.Rot3(pb.init_R[i]), pb.init_p[i]))
+        vals.insert(V(i), pb.init_v[i])
+        vals.insert(B(i), gtsam.imuBias.ConstantBias(np.zeros(3), pb.init_gyro_bias))
+    vals.insert(C, pb.calib_prior.copy())
+    return vals
+
+
+def _builtin_graph(pb: Problem, cfg: SmootherConfig) -> gtsam.NonlinearFactorGraph:
+    g = gtsam.NonlinearFactorGraph()
+    n = len(pb.t_s)
+    for i in range(n - 1):
+        g.add(gtsam.CombinedImuFactor(X(i), V(i), X(i + 1), V(i + 1), B(i), B(i + 1), pb.pims[i]))
+    nz = cfg.imu
+    g.add(
+        gtsam.PriorFactorConstantBias(
+            B(0),
+            gtsam.imuBias.ConstantBias(np.zeros(3), pb.init_gyro_bias),
+            gtsam.noiseModel.Diagonal.Sigmas(
+                np.array([nz.accel_bias_prior_mps2] * 3 + [nz.gyro_bias_prior_radps] * 3)
+            ),
+        )
+    )
+    g.add(
+        gtsam.PriorFactorVector(
+            C, pb.calib_prior, gtsam.noiseModel.Diagonal.Sigmas(pb.calib_prior_sigma)
+        )
+    )
+    # A weak prior on the first pose keeps the problem determinate before the first fix.
+    g.add(
+        gtsam.PriorFactorPose3(
+            X(0),
+            gtsam.Pose3(gtsam.Rot3(pb.init_R[0]), pb.init_p[0]),
+            gtsam.noiseModel.Diagonal.Sigmas(np.array([0.5, 0.5, 3.0, 30.0, 30.0, 30.0])),
+        )
+    )
+    if cfg.zupt.enabled:
+        zn = gtsam.noiseModel.Isotropic.Sigma(3, cfg.zupt.sigma_mps)
+        for i in np.flatnonzero(pb.stationary):
+            g.add(gtsam.PriorFactorVector(V(int(i)), np.zeros(3), zn))
+    return g
+
+
+def _arrays(
+    vals: gtsam.Values, n: int
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    R = np.empty((n, 3, 3))
+    p = np.empty((n, 3))
+    v = np.empty((n, 3))
+    bias = np.empty((n, 6))
+    for i in range(n):
+        pose = vals.atPose3(X(i))
+        R[i] = pose.rotation().matrix()
+        p[i] = pose.translation()
+        v[i] = vals.atVector(V(i))
+        bias[i] = vals.atConstantBias(B(i)).vector()
+    return R, p, v, bias, vals.atVector(C)
+
+
+@dataclass
+class _Blocks:
+    """Whitened, weighted rows of the project's factors for every state."""
+
+    rows: list[tuple[int, FloatArray, FloatArray, FloatArray, FloatArray]]  # i, A_x, A_v, A_c, b
+    cost: float
+    gnss_weight: FloatArray
+
+
+def _custom(
+    pb: Problem,
+    cfg: SmootherConfig,
+    R: FloatArray,
+    p: FloatArray,
+    v: FloatArray,
+    bias: FloatArray,
+    c: FloatArray,
+    want_rows: bool,
+) -> _Blocks:
+    n = len(pb.t_s)
+    omega = pb.omega_radps - bias[:, 3:6]
+    parts: list[tuple[NDArray[np.intp], FloatArray, FloatArray, FloatArray, FloatArray]] = []
+    cost = 0.0
+    gw = np.ones(n)
+    # GNSS (Huber on the whitened norm)
+    gi = np.flatnonzero(pb.fix_used)
+    if gi.size:
+        f = pb.accel_mps2[gi] - bias[gi, 0:3]
+        a_nav = np.einsum("nij,nj->ni", R[gi], f) - np.array([0.0, 0.0, pb.gravity_mps2])
+        r, Jp, Jv, Jc = gnss_residual(R[gi], p[gi], v[gi], omega[gi], pb.z_enu[gi], c, a_nav)
+        s = np.array([cfg.gnss.sigma_h_m, cfg.gnss.sigma_h_m, cfg.gnss.sigma_v_m])
+        rw = r / s
+        norm = np.linalg.norm(rw, axis=1)
+        k = cfg.gnss.huber_k
+        w = np.where(norm <= k, 1.0, k / np.maximum(norm, 1e-12))
+        cost += float(np.sum(np.where(norm <= k, 0.5 * norm**2, k * norm - 0.5 * k**2)))
+        gw[gi] = w
+        sw = (np.sqrt(w)[:, None] / s)[:, :, None]
+        parts.append((gi, Jp * sw, Jv * sw, Jc * sw, -(rw * np.sqrt(w)[:, None])))
+    # Non-holonomic (quadratic)
+    if cfg.nhc.enabled:
+        ni = np.flatnonzero(pb.moving)
+        if ni.size:
+            r, Jp, Jv, Jc = nhc_residual(R[ni], v[ni], omega[ni], c)
+            s = np.array([cfg.nhc.sigma_lateral_mps, cfg.nhc.sigma_vertical_mps])
+            rw = r / s
+            cost += float(0.5 * np.sum(rw**2))
+            sw = (1.0 / s)[None, :, None]
+            parts.append((ni, Jp * sw, Jv * sw, Jc * sw, -rw))
+    # Magnetometer heading (Cauchy)
+    if cfg.mag.enabled:
+        mi = np.flatnonzero(np.all(np.isfinite(pb.mag_t), axis=1))
+        if mi.size:
+            A_inv = np.linalg.inv(pb.mag_model.soft_iron)
+            r, Jp, Jc = mag_heading_residual(
+                R[mi], pb.mag_t[mi], A_inv, pb.mag_model.hard_iron_t, pb.declination_rad, c
+            )
+            s = np.radians(cfg.mag.sigma_deg)
+            rw = r / s
+            kk = cfg.mag.cauchy_k
+            w = 1.0 / (1.0 + (rw / kk) ** 2)
+            cost += float(np.sum(0.5 * kk**2 * np.log1p((rw / kk) ** 2)))
+            sw = (np.sqrt(w) / s)[:, None, None]
+            parts.append(
+                (mi, Jp * sw, np.zeros((mi.size, 1, 3)), Jc * sw, -(rw * np.sqrt(w))[:, None])
+            )
+    rows: list[tuple[int, FloatArray, FloatArray, FloatArray, FloatArray]] = []
+    if want_rows and parts:
+        per: dict[int, list[tuple[FloatArray, FloatArray, FloatArray, FloatArray]]] = {}
+        for idx, Ax, Av, Ac, b in parts:
+            for j, i in enumerate(idx.tolist()):
+                per.setdefault(i, []).append((Ax[j], Av[j], Ac[j], b[j]))
+        for i, blocks in per.items():
+            rows.append(
+                (
+                    i,
+                    np.vstack([q[0] for q in blocks]),
+                    np.vstack([q[1] for q in blocks]),
+                    np.vstack([q[2] for q in blocks]),
+                    np.concatenate([q[3] for q in blocks]),
+                )
+            )
+    return _Blocks(rows, cost, gw)
+
+
+_DIMS = {"x": 6, "v": 3, "b": 6}
+
+
+def solve(
+    pb: Problem, cfg: SmootherConfig, progress: Callable[[str], None] | None = None
+) -> Solution:
+    """Optimise the problem (see module docstring). ``progress`` receives one line per step."""
+    say = progress or (lambda _line: None)
+    timings: dict[str, float] = {}
+    t_start = time.perf_counter()
+    n = len(pb.t_s)
+    vals = _initial_values(pb)
+    graph = _builtin_graph(pb, cfg)
+    timings["build_s"] = time.perf_counter() - t_start
+    unit = {m: gtsam.noiseModel.Unit.Create(m) for m in range(1, 8)}
+
+    def total_cost(values: gtsam.Values) -> tuple[float, tuple[FloatArray, ...]]:
+        arrs = _arrays(values, n)
+        blk = _custom(pb, cfg, *arrs, want_rows=False)
+        return graph.error(values) + blk.cost, arrs
+
+    def linear_system(
+        values: gtsam.Values, arrs: tuple[FloatArray, ...], lam: float
+    ) -> gtsam.GaussianFactorGraph:
+        gfg = graph.linearize(values)
+        blk = _custom(pb, cfg, *arrs, want_rows=True)
+        for i, Ax, Av, Ac, b in blk.rows:
+            gfg.add(gtsam.JacobianFactor(X(i), Ax, V(i), Av, C, Ac, b, unit[len(b)]))
+        if lam > 0:
+            sq = np.sqrt(lam)
+            for i in range(n):
+                gfg.add(gtsam.JacobianFactor(X(i), sq * np.eye(6), np.zeros(6), unit[6]))
+                gfg.add(gtsam.JacobianFactor(V(i), sq * np.eye(3), np.zeros(3), unit[3]))
+                gfg.add(gtsam.JacobianFactor(B(i), sq * np.eye(6), np.zeros(6), unit[6]))
+            gfg.add(
+                gtsam.JacobianFactor(
+                    C,
+                    sq * np.eye(N_CALIB),
+                    np.zeros(N_CALIB),
+                    gtsam.noiseModel.Unit.Create(N_CALIB),
+                )
+            )
+        return gfg
+
+    t_opt = time.perf_counter()
+    cost, arrs = total_cost(vals)
+    initial_cost = cost
+    lam = cfg.solver.initial_lambda
+    history: list[dict[str, float]] = [{"iteration": 0, "cost": cost, "lambda": lam}]
+    say(f"iteration 0: cost {cost:.6g}")
+    converged = False
+    it = 0
+    for it in range(1, cfg.solver.max_iterations + 1):
+        accepted = False
+        for _ in range(12):
+            gfg = linear_system(vals, arrs, lam * 1.0)
+            try:
+                delta = gfg.optimize()
+            except RuntimeError as err:  # indeterminate system
+                raise SolverError(
+                    f"the linear system is indeterminate ({err}); the drive may "
+                    "lack GNSS fixes or IMU data over a long stretch"
+                ) from None
+            new_vals = vals.retract(delta)
+            new_cost, new_arrs = total_cost(new_vals)
+            if np.isfinite(new_cost) and new_cost < cost:
+                accepted = True
+                break
+            lam *= 10.0
+        if not accepted:
+            say(f"iteration {it}: no decrease at λ={lam:.1e}; stopping")
+            converged = True  # at a (local) minimum to numerical precision
+            break
+        rel = (cost - new_cost) / max(cost, 1e-12)
+        step = float(
+            np.sqrt(sum(np.sum(delta.at(X(i)) ** 2) for i in range(0, n, max(1, n // 50))))
+        )
+        vals, arrs, cost = new_vals, new_arrs, new_cost
+        lam = max(lam / 10.0, 1e-9)
+        history.append({"iteration": it, "cost": cost, "lambda": lam, "relative_decrease": rel})
+        say(f"iteration {it}: cost {cost:.6g} (−{100 * rel:.3g} %), λ {lam:.1e}, step {step:.3g}")
+        if rel < cfg.solver.relative_tolerance:
+            converged = True
+            break
+    timings["optimize_s"] = time.perf_counter() - t_opt
+    R, p, v, bias, c = arrs
+    blk = _custom(pb, cfg, R, p, v, bias, c, want_rows=False)
+
+    sigma_p = sigma_h = sigma_c = None
+    if cfg.solver.marginals:
+        t_m = time.perf_counter()
+        gfg = linear_system(vals, arrs, 0.0)
+        marg = gtsam.Marginals(gfg, vals)
+        sigma_p = np.empty((n, 3))
+        sigma_h = np.empty(n)
+        for i in range(n):
+            cov = marg.marginalCovariance(X(i))
+            Ri = R[i]
+            sigma_p[i] = np.sqrt(np.clip(np.diag(Ri @ cov[3:6, 3:6] @ Ri.T), 0, None))
+            sigma_h[i] = float(np.sqrt(max((Ri @ cov[0:3, 0:3] @ Ri.T)[2, 2], 0.0)))
+        sigma_c = np.sqrt(np.clip(np.diag(marg.marginalCovariance(C)), 0, None))
+        timings["marginals_s"] = time.perf_counter() - t_m
+    return Solution(
+        R,
+        p,
+        v,
+        bias,
+        c,
+        sigma_p,
+        sigma_h,
+        sigma_c,
+        blk.gnss_weight,
+        it,
+        initial_cost,
+        cost,
+        converged,
+        history,
+        timings,
+    )
