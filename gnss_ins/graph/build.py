@@ -236,7 +236,7 @@ def build_problem(
     speed_state = np.interp(t, ft, speed_fix)
 
     # The rest mask is eroded by one window at each end: the car creeps at the edges.
-    edge = max(1, int(round(cfg.stationary.window_s / max(float(np.median(np.diff(imu_t))), 1e-3))))
+    edge = max(1, round(cfg.stationary.window_s / max(float(np.median(np.diff(imu_t))), 1e-3)))
     core = rest.copy()
     for shift in range(1, edge + 1):
         core[shift:] &= rest[:-shift]

@@ -30,8 +30,15 @@ class ImuNoise:
 
 @dataclass(frozen=True)
 class GnssFactorConfig:
-    sigma_h_m: float = 1.5
-    sigma_v_m: float = 3.0
+    # GNSS error = a first-order Gauss-Markov part (estimated, one 3-vector per fix) plus
+    # white noise. Modelling the correlated part lets the IMU shape the trajectory where
+    # a white-noise model would follow the fixes' wander.
+    sigma_h_m: float = 0.5  # white part, per horizontal axis
+    sigma_v_m: float = 1.0
+    correlated: bool = True
+    correlated_sigma_h_m: float = 1.5
+    correlated_sigma_v_m: float = 3.0
+    correlation_time_s: float = 60.0
     huber_k: float = 2.0  # on the whitened residual norm
     arm_prior_m: tuple[float, float, float] = field(
         default=(0.0, 0.0, 0.0), metadata={"signed": True}

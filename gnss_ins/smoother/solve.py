@@ -1,13 +1,20 @@
-"""The solve: Levenberg-Marquardt driven from Python over GTSAM linearizations.
+r"""The solve: Levenberg-Marquardt driven from Python over GTSAM linearizations.
 
 GTSAM's own optimizer copies all values into every Python ``CustomFactor`` callback, which
 makes it quadratic in the number of states. Here the built-in factors (CombinedImuFactor,
 priors, zero-velocity) stay in C++; the project's factors (:mod:`gnss_ins.graph.factors`)
-are evaluated for all states at once in numpy and added to each linearization as one
-``JacobianFactor`` per state (whitened, with iteratively reweighted robust weights: Huber
-for GNSS, Cauchy for the magnetometer). Each iteration: linearize, add damping λ·I on every
-variable, solve (multifrontal QR/Cholesky in C++), retract, accept if the robust cost drops
-(λ ÷ 10) or retry (λ × 10). Linear in the number of states.
+are evaluated for all states at once in numpy and added to each linearization as whitened
+``JacobianFactor``\ s with iteratively reweighted robust weights (Huber for GNSS, Cauchy for
+the magnetometer). Each iteration: linearize, add damping λ·I on every variable, solve
+(multifrontal elimination in C++), retract, accept if the robust cost drops (λ ÷ 10) or
+retry (λ × 10). Linear in the number of states.
+
+Each used fix j also has a GNSS error state E_j (3-vector): the correlated part of the
+receiver's error, a first-order Gauss-Markov process, E_{j+1} − φE_j ~ N(0, σ²(1 − φ²)),
+φ = exp(−Δt/τ), E_first ~ N(0, σ²); the GNSS factor then carries only white noise. The
+GNSS rows use the keys X, C, E (the Python JacobianFactor takes at most three keys), so
+their small velocity term −δ·I (through the latency δ) is left out of the Jacobian; the
+cost that decides each step is exact.
 """
 
 from __future__ import annotations
@@ -26,10 +33,13 @@ from gnss_ins.graph.factors import N_CALIB, gnss_residual, mag_heading_residual,
 from gnss_ins.smoother.config import SmootherConfig
 
 FloatArray = NDArray[np.float64]
+StateArrays = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
+# R, p, v, bias, c, e (GNSS correlated error per state, zero where no fix)
 X = gtsam.symbol_shorthand.X
 V = gtsam.symbol_shorthand.V
 B = gtsam.symbol_shorthand.B
 C = gtsam.symbol("c", 0)
+E = gtsam.symbol_shorthand.E
 
 
 @dataclass
@@ -53,13 +63,16 @@ class Solution:
     timings_s: dict[str, float] = field(default_factory=dict)
 
 
-def _initial_values(pb: Problem) -> gtsam.Values:
+def _initial_values(pb: Problem, cfg: SmootherConfig) -> gtsam.Values:
     vals = gtsam.Values()
     for i in range(len(pb.t_s)):
         vals.insert(X(i), gtsam.Pose3(gtsam.Rot3(pb.init_R[i]), pb.init_p[i]))
         vals.insert(V(i), pb.init_v[i])
         vals.insert(B(i), gtsam.imuBias.ConstantBias(np.zeros(3), pb.init_gyro_bias))
     vals.insert(C, pb.calib_prior.copy())
+    if cfg.gnss.correlated:
+        for i in np.flatnonzero(pb.fix_used).tolist():
+            vals.insert(E(i), np.zeros(3))
     return vals
 
 
@@ -93,14 +106,12 @@ def _builtin_graph(pb: Problem, cfg: SmootherConfig) -> gtsam.NonlinearFactorGra
     )
     if cfg.zupt.enabled:
         zn = gtsam.noiseModel.Isotropic.Sigma(3, cfg.zupt.sigma_mps)
-        for i in np.flatnonzero(pb.stationary):
-            g.add(gtsam.PriorFactorVector(V(int(i)), np.zeros(3), zn))
+        for i in np.flatnonzero(pb.stationary).tolist():
+            g.add(gtsam.PriorFactorVector(V(i), np.zeros(3), zn))
     return g
 
 
-def _arrays(
-    vals: gtsam.Values, n: int
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+def _arrays(vals: gtsam.Values, n: int, fix_idx: NDArray[np.intp]) -> StateArrays:
     R = np.empty((n, 3, 3))
     p = np.empty((n, 3))
     v = np.empty((n, 3))
@@ -111,39 +122,54 @@ def _arrays(
         p[i] = pose.translation()
         v[i] = vals.atVector(V(i))
         bias[i] = vals.atConstantBias(B(i)).vector()
-    return R, p, v, bias, vals.atVector(C)
+    e = np.zeros((n, 3))
+    for i in fix_idx.tolist():
+        e[i] = vals.atVector(E(i))
+    return R, p, v, bias, vals.atVector(C), e
 
 
 @dataclass
 class _Blocks:
-    """Whitened, weighted rows of the project's factors for every state."""
+    """Whitened, weighted rows of the project's factors."""
 
-    rows: list[tuple[int, FloatArray, FloatArray, FloatArray, FloatArray]]  # i, A_x, A_v, A_c, b
+    # (state i, A_x, A_v, A_c, b): non-holonomic + magnetometer rows, keys X_i, V_i, C
+    xvc: list[tuple[int, FloatArray, FloatArray, FloatArray, FloatArray]]
+    # (state i, A_x, A_c, A_e, b): GNSS rows, keys X_i, C, E_i
+    xce: list[tuple[int, FloatArray, FloatArray, FloatArray, FloatArray]]
+    # (state i, state j, A_i, A_j, b): Gauss-Markov rows on E_i, E_j (i = -1: prior on E_j)
+    ee: list[tuple[int, int, FloatArray, FloatArray, FloatArray]]
     cost: float
     gnss_weight: FloatArray
 
 
-def _custom(
-    pb: Problem,
-    cfg: SmootherConfig,
-    R: FloatArray,
-    p: FloatArray,
-    v: FloatArray,
-    bias: FloatArray,
-    c: FloatArray,
-    want_rows: bool,
-) -> _Blocks:
+def _gm_terms(pb: Problem, cfg: SmootherConfig) -> tuple[NDArray[np.intp], FloatArray, FloatArray]:
+    """Used-fix indices, φ between consecutive ones, and the per-axis innovation σ."""
+    gi = np.flatnonzero(pb.fix_used)
+    g = cfg.gnss
+    sig = np.array([g.correlated_sigma_h_m, g.correlated_sigma_h_m, g.correlated_sigma_v_m])
+    dt = np.diff(pb.t_s[gi])
+    phi = np.exp(-dt / g.correlation_time_s)
+    q = sig[None, :] * np.sqrt(1.0 - phi[:, None] ** 2)
+    return gi, phi, q
+
+
+def _custom(pb: Problem, cfg: SmootherConfig, arrs: StateArrays, want_rows: bool) -> _Blocks:
+    R, p, v, bias, c, e = arrs
     n = len(pb.t_s)
     omega = pb.omega_radps - bias[:, 3:6]
-    parts: list[tuple[NDArray[np.intp], FloatArray, FloatArray, FloatArray, FloatArray]] = []
     cost = 0.0
     gw = np.ones(n)
-    # GNSS (Huber on the whitened norm)
+    xvc: list[tuple[int, FloatArray, FloatArray, FloatArray, FloatArray]] = []
+    xce: list[tuple[int, FloatArray, FloatArray, FloatArray, FloatArray]] = []
+    ee: list[tuple[int, int, FloatArray, FloatArray, FloatArray]] = []
+    # GNSS (Huber on the whitened norm), with the correlated error state E added.
     gi = np.flatnonzero(pb.fix_used)
     if gi.size:
         f = pb.accel_mps2[gi] - bias[gi, 0:3]
         a_nav = np.einsum("nij,nj->ni", R[gi], f) - np.array([0.0, 0.0, pb.gravity_mps2])
-        r, Jp, Jv, Jc = gnss_residual(R[gi], p[gi], v[gi], omega[gi], pb.z_enu[gi], c, a_nav)
+        r, Jp, _, Jc = gnss_residual(R[gi], p[gi], v[gi], omega[gi], pb.z_enu[gi], c, a_nav)
+        if cfg.gnss.correlated:
+            r = r + e[gi]
         s = np.array([cfg.gnss.sigma_h_m, cfg.gnss.sigma_h_m, cfg.gnss.sigma_v_m])
         rw = r / s
         norm = np.linalg.norm(rw, axis=1)
@@ -151,8 +177,30 @@ def _custom(
         w = np.where(norm <= k, 1.0, k / np.maximum(norm, 1e-12))
         cost += float(np.sum(np.where(norm <= k, 0.5 * norm**2, k * norm - 0.5 * k**2)))
         gw[gi] = w
-        sw = (np.sqrt(w)[:, None] / s)[:, :, None]
-        parts.append((gi, Jp * sw, Jv * sw, Jc * sw, -(rw * np.sqrt(w)[:, None])))
+        if want_rows:
+            sw = (np.sqrt(w)[:, None] / s)[:, :, None]
+            Ax, Ac, Ae = Jp * sw, Jc * sw, np.eye(3)[None] * sw
+            b = -(rw * np.sqrt(w)[:, None])
+            xce = [(i, Ax[j], Ac[j], Ae[j], b[j]) for j, i in enumerate(gi.tolist())]
+        if cfg.gnss.correlated and gi.size:
+            _, phi, q = _gm_terms(pb, cfg)
+            sig0 = np.array([cfg.gnss.correlated_sigma_h_m] * 2 + [cfg.gnss.correlated_sigma_v_m])
+            innov = (e[gi[1:]] - phi[:, None] * e[gi[:-1]]) / q
+            first = e[gi[0]] / sig0
+            cost += float(0.5 * (np.sum(innov**2) + np.sum(first**2)))
+            if want_rows:
+                ee.append((-1, int(gi[0]), np.zeros((3, 3)), np.diag(1.0 / sig0), -first))
+                for j in range(len(gi) - 1):
+                    ee.append(
+                        (
+                            int(gi[j]),
+                            int(gi[j + 1]),
+                            np.diag(-phi[j] / q[j]),
+                            np.diag(1.0 / q[j]),
+                            -innov[j],
+                        )
+                    )
+    per: dict[int, list[tuple[FloatArray, FloatArray, FloatArray, FloatArray]]] = {}
     # Non-holonomic (quadratic)
     if cfg.nhc.enabled:
         ni = np.flatnonzero(pb.moving)
@@ -161,42 +209,42 @@ def _custom(
             s = np.array([cfg.nhc.sigma_lateral_mps, cfg.nhc.sigma_vertical_mps])
             rw = r / s
             cost += float(0.5 * np.sum(rw**2))
-            sw = (1.0 / s)[None, :, None]
-            parts.append((ni, Jp * sw, Jv * sw, Jc * sw, -rw))
+            if want_rows:
+                sw = (1.0 / s)[None, :, None]
+                Ax, Av, Ac = Jp * sw, Jv * sw, Jc * sw
+                for j, i in enumerate(ni.tolist()):
+                    per.setdefault(i, []).append((Ax[j], Av[j], Ac[j], -rw[j]))
     # Magnetometer heading (Cauchy)
     if cfg.mag.enabled:
         mi = np.flatnonzero(np.all(np.isfinite(pb.mag_t), axis=1))
         if mi.size:
-            A_inv = np.linalg.inv(pb.mag_model.soft_iron)
+            A_inv: FloatArray = np.linalg.inv(pb.mag_model.soft_iron).astype(np.float64)
             r, Jp, Jc = mag_heading_residual(
                 R[mi], pb.mag_t[mi], A_inv, pb.mag_model.hard_iron_t, pb.declination_rad, c
             )
-            s = np.radians(cfg.mag.sigma_deg)
-            rw = r / s
+            s_m = float(np.radians(cfg.mag.sigma_deg))
+            rw = r / s_m
             kk = cfg.mag.cauchy_k
             w = 1.0 / (1.0 + (rw / kk) ** 2)
             cost += float(np.sum(0.5 * kk**2 * np.log1p((rw / kk) ** 2)))
-            sw = (np.sqrt(w) / s)[:, None, None]
-            parts.append(
-                (mi, Jp * sw, np.zeros((mi.size, 1, 3)), Jc * sw, -(rw * np.sqrt(w))[:, None])
+            if want_rows:
+                sw = (np.sqrt(w) / s_m)[:, None, None]
+                Ax, Ac = Jp * sw, Jc * sw
+                b = -(rw * np.sqrt(w))
+                zero = np.zeros((1, 3))
+                for j, i in enumerate(mi.tolist()):
+                    per.setdefault(i, []).append((Ax[j], zero, Ac[j], b[j : j + 1]))
+    for i, blocks in per.items():
+        xvc.append(
+            (
+                i,
+                np.vstack([q[0] for q in blocks]),
+                np.vstack([q[1] for q in blocks]),
+                np.vstack([q[2] for q in blocks]),
+                np.concatenate([q[3] for q in blocks]),
             )
-    rows: list[tuple[int, FloatArray, FloatArray, FloatArray, FloatArray]] = []
-    if want_rows and parts:
-        per: dict[int, list[tuple[FloatArray, FloatArray, FloatArray, FloatArray]]] = {}
-        for idx, Ax, Av, Ac, b in parts:
-            for j, i in enumerate(idx.tolist()):
-                per.setdefault(i, []).append((Ax[j], Av[j], Ac[j], b[j]))
-        for i, blocks in per.items():
-            rows.append(
-                (
-                    i,
-                    np.vstack([q[0] for q in blocks]),
-                    np.vstack([q[1] for q in blocks]),
-                    np.vstack([q[2] for q in blocks]),
-                    np.concatenate([q[3] for q in blocks]),
-                )
-            )
-    return _Blocks(rows, cost, gw)
+        )
+    return _Blocks(xvc, xce, ee, cost, gw)
 
 
 _DIMS = {"x": 6, "v": 3, "b": 6}
@@ -210,23 +258,34 @@ def solve(
     timings: dict[str, float] = {}
     t_start = time.perf_counter()
     n = len(pb.t_s)
-    vals = _initial_values(pb)
+    fix_idx = np.flatnonzero(pb.fix_used) if cfg.gnss.correlated else np.zeros(0, dtype=np.intp)
+    vals = _initial_values(pb, cfg)
     graph = _builtin_graph(pb, cfg)
     timings["build_s"] = time.perf_counter() - t_start
     unit = {m: gtsam.noiseModel.Unit.Create(m) for m in range(1, 8)}
 
-    def total_cost(values: gtsam.Values) -> tuple[float, tuple[FloatArray, ...]]:
-        arrs = _arrays(values, n)
-        blk = _custom(pb, cfg, *arrs, want_rows=False)
+    def total_cost(values: gtsam.Values) -> tuple[float, StateArrays]:
+        arrs = _arrays(values, n, fix_idx)
+        blk = _custom(pb, cfg, arrs, want_rows=False)
         return graph.error(values) + blk.cost, arrs
 
     def linear_system(
-        values: gtsam.Values, arrs: tuple[FloatArray, ...], lam: float
+        values: gtsam.Values, arrs: StateArrays, lam: float
     ) -> gtsam.GaussianFactorGraph:
         gfg = graph.linearize(values)
-        blk = _custom(pb, cfg, *arrs, want_rows=True)
-        for i, Ax, Av, Ac, b in blk.rows:
+        blk = _custom(pb, cfg, arrs, want_rows=True)
+        for i, Ax, Av, Ac, b in blk.xvc:
             gfg.add(gtsam.JacobianFactor(X(i), Ax, V(i), Av, C, Ac, b, unit[len(b)]))
+        for i, Ax, Ac, Ae, b in blk.xce:
+            if cfg.gnss.correlated:
+                gfg.add(gtsam.JacobianFactor(X(i), Ax, C, Ac, E(i), Ae, b, unit[3]))
+            else:
+                gfg.add(gtsam.JacobianFactor(X(i), Ax, C, Ac, b, unit[3]))
+        for i, j, Ai, Aj, b in blk.ee:
+            if i < 0:
+                gfg.add(gtsam.JacobianFactor(E(j), Aj, b, unit[3]))
+            else:
+                gfg.add(gtsam.JacobianFactor(E(i), Ai, E(j), Aj, b, unit[3]))
         if lam > 0:
             sq = np.sqrt(lam)
             for i in range(n):
@@ -241,6 +300,8 @@ def solve(
                     gtsam.noiseModel.Unit.Create(N_CALIB),
                 )
             )
+            for i in fix_idx.tolist():
+                gfg.add(gtsam.JacobianFactor(E(i), sq * np.eye(3), np.zeros(3), unit[3]))
         return gfg
 
     t_opt = time.perf_counter()
@@ -284,8 +345,8 @@ def solve(
             converged = True
             break
     timings["optimize_s"] = time.perf_counter() - t_opt
-    R, p, v, bias, c = arrs
-    blk = _custom(pb, cfg, R, p, v, bias, c, want_rows=False)
+    R, p, v, bias, c, _ = arrs
+    blk = _custom(pb, cfg, arrs, want_rows=False)
 
     sigma_p = sigma_h = sigma_c = None
     if cfg.solver.marginals:

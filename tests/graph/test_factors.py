@@ -80,19 +80,20 @@ def test_gnss_jacobians(seed: int) -> None:
     R, p, v, w = _states(5, seed)
     c = _calib(seed)
     z = p + np.random.default_rng(seed).normal(0, 2, p.shape)
-    r, Jp, Jv, Jc = gnss_residual(R, p, v, w, z, c)
-    assert np.allclose(
-        Jp, _num_pose(lambda RR, pp: gnss_residual(RR, pp, v, w, z, c)[0], R, p), atol=1e-6
-    )
-    assert np.allclose(
-        Jv, _num_vec(lambda vv: gnss_residual(R, p, vv, w, z, c)[0], v, 5), atol=1e-6
-    )
+    a = np.random.default_rng(seed + 9).normal(0, 3, p.shape)  # a constant input
+    _, Jp, Jv, Jc = gnss_residual(R, p, v, w, z, c, a)
+    num = _num_pose(lambda RR, pp: gnss_residual(RR, pp, v, w, z, c, a)[0], R, p)
+    assert np.allclose(Jp, num, atol=1e-6)
+    num_v = _num_vec(lambda vv: gnss_residual(R, p, vv, w, z, c, a)[0], v, 5)
+    assert np.allclose(Jv, num_v, atol=1e-6)
     h = 1e-6
     for k in range(N_CALIB):
         cp, cm = c.copy(), c.copy()
         cp[k] += h
         cm[k] -= h
-        num = (gnss_residual(R, p, v, w, z, cp)[0] - gnss_residual(R, p, v, w, z, cm)[0]) / (2 * h)
+        num = (gnss_residual(R, p, v, w, z, cp, a)[0] - gnss_residual(R, p, v, w, z, cm, a)[0]) / (
+            2 * h
+        )
         assert np.allclose(Jc[:, :, k], num, atol=1e-6), k
 
 
@@ -117,7 +118,7 @@ def test_gnss_residual_value() -> None:
 def test_nhc_jacobians(seed: int) -> None:
     R, _, v, w = _states(5, seed)
     c = _calib(seed)
-    r, Jp, Jv, Jc = nhc_residual(R, v, w, c)
+    _, Jp, Jv, Jc = nhc_residual(R, v, w, c)
     num = _num_pose(lambda RR, pp: nhc_residual(RR, v, w, c)[0], R, np.zeros((5, 3)))
     assert np.allclose(Jp, num, atol=1e-6)
     assert np.allclose(Jv, _num_vec(lambda vv: nhc_residual(R, vv, w, c)[0], v, 5), atol=1e-6)
@@ -155,7 +156,7 @@ def test_mag_heading_jacobians(seed: int) -> None:
     b = rng.normal(0, 5e-6, 3)
     m = rng.normal(0, 3e-5, (5, 3))
     decl = np.radians(-14.1)
-    r, Jp, Jc = mag_heading_residual(R, m, A_inv, b, decl, c)
+    _, Jp, Jc = mag_heading_residual(R, m, A_inv, b, decl, c)
     num = _num_pose(
         lambda RR, pp: mag_heading_residual(RR, m, A_inv, b, decl, c)[0], R, np.zeros((5, 3))
     )

@@ -1,0 +1,1 @@
+"""Evaluation: estimated trajectories against truth or withheld fixes."""

@@ -1,0 +1,244 @@
+"""``gnss-ins smooth``: read, build, solve, and write the run folder.
+
+The run folder (shared with the baseline): ``trajectory.csv`` (the contract's columns, then
+``sigma_east_m, sigma_north_m, sigma_heading_deg``), ``summary.json``, ``config.toml``
+(resolved), and with ``--truth`` an ``eval.json``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import shutil
+import time
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gnss_ins import __version__
+from gnss_ins.config import Config, config_to_toml
+from gnss_ins.conventions import heading_deg_from_enu_yaw, vn_ypr_from_enu_R_flu
+from gnss_ins.errors import OutputError
+from gnss_ins.eval.metrics import trajectory_errors
+from gnss_ins.geomag import earth_field
+from gnss_ins.graph.build import MagModel, Problem, build_problem
+from gnss_ins.graph.factors import CALIB
+from gnss_ins.io.load import load_recording
+from gnss_ins.io.trajectory import read_trajectory_csv, write_trajectory_csv
+from gnss_ins.recording import Recording
+from gnss_ins.series import Trajectory
+from gnss_ins.smoother.config import SmootherConfig, load_smoother_config
+from gnss_ins.smoother.solve import Solution, solve
+
+
+@dataclass
+class SmoothResult:
+    problem: Problem
+    solution: Solution
+    trajectory: Trajectory
+    summary: dict[str, Any]
+    out_dir: Path | None
+
+
+def solution_trajectory(pb: Problem, sol: Solution) -> Trajectory:
+    """The optimised states as a trajectory of the IMU (heading of the IMU's x axis)."""
+    stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
+    lat, lon, alt = pb.frame.to_geodetic(sol.p)
+    yaw, pitch, roll = vn_ypr_from_enu_R_flu(sol.R)
+    heading = heading_deg_from_enu_yaw(np.radians(90.0 - yaw))
+    origin = (pb.frame.lat_deg, pb.frame.lon_deg, pb.frame.alt_m)
+    return Trajectory(stamps, sol.p, lat, lon, alt, sol.v, heading, pitch, roll, origin)
+
+
+def smooth_recording(
+    rec: Recording,
+    cfg: SmootherConfig,
+    *,
+    outages_s: list[tuple[float, float]] | None = None,
+    mag_model: MagModel | None = None,
+    declination_deg: float | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> tuple[Problem, Solution, Trajectory, dict[str, float]]:
+    """Smooth one read recording; returns the problem, solution, trajectory and timings."""
+    say = progress or (lambda _l: None)
+    t = time.perf_counter()
+    if declination_deg is None:
+        g = rec.gnss
+        if g is None or len(g) == 0:
+            declination_deg = 0.0
+        else:
+            when = datetime.fromtimestamp(int(g.stamp_ns[0]) / 1e9, tz=UTC)
+            alt = float(np.nan_to_num(g.alt_m[0]))
+            declination_deg = earth_field(
+                float(g.lat_deg[0]), float(g.lon_deg[0]), alt, when
+            ).declination_deg
+    pb = build_problem(
+        rec, cfg, outages_s=outages_s, mag_model=mag_model, declination_deg=declination_deg
+    )
+    t_pre = time.perf_counter() - t
+    say(f"preintegrated {len(pb.pims)} intervals between {len(pb.t_s)} states")
+    sol = solve(pb, cfg, progress=say)
+    traj = solution_trajectory(pb, sol)
+    timings = {"preintegration_s": t_pre, **sol.timings_s}
+    return pb, sol, traj, timings
+
+
+def _summary(
+    pb: Problem,
+    sol: Solution,
+    cfg: SmootherConfig,
+    inputs: Sequence[str],
+    outages: list[tuple[float, float]],
+    timings: dict[str, float],
+    read_cfg: Config,
+) -> dict[str, Any]:
+    c = sol.calib
+    sc = sol.sigma_calib if sol.sigma_calib is not None else np.full(len(CALIB), np.nan)
+    down = np.flatnonzero(pb.fix_used & (sol.gnss_weight < 0.5))
+    stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
+    withheld = np.flatnonzero(pb.fix_withheld)
+    ant = sol.p + np.einsum("nij,j->ni", sol.R, c[0:3]) - c[3] * sol.v
+    werr = (
+        np.hypot(*(ant[withheld, :2] - pb.z_enu[withheld, :2]).T) if withheld.size else np.zeros(0)
+    )
+    return {
+        "estimator": "smoother",
+        "gnss_ins_version": __version__,
+        "origin": {
+            "lat_deg": pb.frame.lat_deg,
+            "lon_deg": pb.frame.lon_deg,
+            "alt_m": pb.frame.alt_m,
+        },
+        "x_c_m": float(c[4]),
+        "x_c_sigma_m": float(sc[4]),
+        "gnss_antenna_lever_arm_m": c[0:3].tolist(),
+        "gnss_antenna_lever_arm_sigma_m": sc[0:3].tolist(),
+        "imu_mounting_rpy_deg": [0.0, float(np.degrees(c[6])), float(np.degrees(c[5]))],
+        "imu_mounting_sigma_deg": [
+            float("nan"),
+            float(np.degrees(sc[6])),
+            float(np.degrees(sc[5])),
+        ],
+        "gnss_latency_s": float(c[3]),
+        "gnss_latency_sigma_s": float(sc[3]),
+        "mag_calibration": {
+            "source": pb.mag_model.source,
+            "hard_iron_t": (pb.mag_model.hard_iron_t + np.array([c[7], c[8], 0.0])).tolist(),
+            "soft_iron": pb.mag_model.soft_iron.tolist(),
+            "hard_iron_correction_t": [float(c[7]), float(c[8])],
+        },
+        "imu_bias": {
+            "accel_mps2_mean": sol.bias[:, 0:3].mean(axis=0).tolist(),
+            "gyro_radps_mean": sol.bias[:, 3:6].mean(axis=0).tolist(),
+        },
+        "declination_deg": float(np.degrees(pb.declination_rad)),
+        "converged": sol.converged,
+        "iterations": sol.iterations,
+        "initial_cost": sol.initial_cost,
+        "final_cost": sol.final_cost,
+        "states": len(pb.t_s),
+        "fixes_used": int(pb.fix_used.sum()),
+        "gps_fixes_downweighted": [
+            {"stamp_ns": int(stamps[i]), "weight": float(sol.gnss_weight[i])} for i in down
+        ],
+        "gps_outages": [{"start_s": s, "duration_s": d} for s, d in outages],
+        "withheld_fix_error_m": {
+            "median": float(np.median(werr)) if werr.size else None,
+            "max": float(np.max(werr)) if werr.size else None,
+            "n": int(werr.size),
+        },
+        "imu_gaps": [{"at_s": a, "length_s": b} for a, b in pb.imu_gaps],
+        "notes": pb.notes,
+        "timings_s": timings,
+        "iteration_history": sol.history,
+        "inputs": list(inputs),
+        "config": dataclasses.asdict(cfg),
+        "read_config": dataclasses.asdict(read_cfg),
+    }
+
+
+def parse_outage(text: str) -> tuple[float, float]:
+    """``START_S:DURATION_S`` -> (start, duration)."""
+    from gnss_ins.errors import ConfigError
+
+    try:
+        a, b = text.split(":")
+        start, dur = float(a), float(b)
+    except ValueError:
+        raise ConfigError(
+            f"--gps-outage {text!r}: expected START_S:DURATION_S, e.g. 120:30"
+        ) from None
+    if start < 0 or dur <= 0:
+        raise ConfigError(f"--gps-outage {text!r}: start must be >= 0 and duration > 0")
+    return start, dur
+
+
+def run_smooth(
+    inputs: Sequence[Path],
+    out_dir: Path,
+    *,
+    config: Path | None = None,
+    read_cfg: Config | None = None,
+    msg_dirs: Sequence[Path] = (),
+    topics: dict[str, str] | None = None,
+    calib: Path | None = None,
+    outages: Sequence[tuple[float, float]] = (),
+    truth: Path | None = None,
+    overwrite: bool = False,
+    progress: Callable[[str], None] | None = None,
+) -> SmoothResult:
+    """The ``smooth`` command: read the drive, smooth it, write the run folder."""
+    if out_dir.exists() and any(out_dir.iterdir()):
+        if not overwrite:
+            raise OutputError(
+                f"{out_dir}: folder exists and is not empty; choose another or pass --overwrite"
+            )
+        shutil.rmtree(out_dir)
+    cfg = load_smoother_config(config)
+    rcfg = read_cfg or Config()
+    say = progress or (lambda _l: None)
+    t = time.perf_counter()
+    rec = load_recording(list(inputs), rcfg, msg_dirs, topics)
+    t_read = time.perf_counter() - t
+    n_imu = len(rec.imu) if rec.imu else 0
+    say(f"read {n_imu} IMU samples and {len(rec.gnss) if rec.gnss else 0} fixes")
+    mag_model = None
+    if calib is not None:
+        from gnss_ins.calib.magcal import load_calibration
+
+        mc = load_calibration(calib)
+        mag_model = MagModel(mc.soft_iron, mc.hard_iron_t, f"{calib} ({mc.method})")
+    pb, sol, traj, timings = smooth_recording(
+        rec, cfg, outages_s=list(outages), mag_model=mag_model, progress=say
+    )
+    timings = {"reading_s": t_read, **timings}
+    t = time.perf_counter()
+    out_dir.mkdir(parents=True, exist_ok=True)
+    extra = {}
+    if sol.sigma_p is not None and sol.sigma_heading_rad is not None:
+        extra = {
+            "sigma_east_m": sol.sigma_p[:, 0],
+            "sigma_north_m": sol.sigma_p[:, 1],
+            "sigma_heading_deg": np.degrees(sol.sigma_heading_rad),
+        }
+    write_trajectory_csv(traj, out_dir / "trajectory.csv", extra)
+    (out_dir / "config.toml").write_text(config_to_toml(cfg), encoding="utf-8")
+    timings["writing_s"] = time.perf_counter() - t
+    summary = _summary(pb, sol, cfg, [str(p) for p in inputs], list(outages), timings, rcfg)
+    if truth is not None:
+        truth_traj, _ = read_trajectory_csv(truth)
+        tj = truth.parent / "truth.json"
+        if tj.exists():
+            o = json.loads(tj.read_text())["origin"]
+            truth_traj = dataclasses.replace(
+                truth_traj, origin=(o["lat_deg"], o["lon_deg"], o["alt_m"])
+            )
+        ev = trajectory_errors(traj, truth_traj, list(outages), pb.t0_ns)
+        (out_dir / "eval.json").write_text(json.dumps(ev, indent=2) + "\n", encoding="utf-8")
+        summary["eval"] = ev
+    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    return SmoothResult(pb, sol, traj, summary, out_dir)

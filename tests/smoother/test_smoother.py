@@ -1,0 +1,199 @@
+"""The smoother against simulated truth: noiseless recovery, noisy accuracy, degenerate input."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gnss_ins.errors import InputError, OutputError
+from gnss_ins.eval.metrics import trajectory_errors
+from gnss_ins.graph.build import MagModel
+from gnss_ins.io.load import load_recording
+from gnss_ins.io.trajectory import TRAJECTORY_COLUMNS, read_trajectory_csv
+from gnss_ins.recording import ReadReport, Recording
+from gnss_ins.series import GnssSeries
+from gnss_ins.sim.run import resolve_sim_config
+from gnss_ins.sim.simulate import SimResult, simulate, write_simulation
+from gnss_ins.smoother.config import SmootherConfig
+from gnss_ins.smoother.run import parse_outage, run_smooth, smooth_recording
+
+
+def _sim(
+    tmp_path: Path, kind: str, duration: float, seed: int, noiseless: bool
+) -> tuple[SimResult, Recording]:
+    r = simulate(resolve_sim_config(kind, duration_s=duration, seed=seed), noiseless=noiseless)
+    write_simulation(r, tmp_path / "sim")
+    return r, load_recording([tmp_path / "sim" / "drive.bag"])
+
+
+def _true_mag(r: SimResult) -> MagModel:
+    return MagModel(
+        np.array(r.params["mag"]["soft_iron"]), np.array(r.params["mag"]["hard_iron_t"]), "truth"
+    )
+
+
+def test_noiseless_drive_comes_back(tmp_path: Path) -> None:
+    r, rec = _sim(tmp_path, "city", 300.0, 2, noiseless=True)
+    _, sol, traj, _ = smooth_recording(
+        rec, SmootherConfig(), mag_model=_true_mag(r), declination_deg=r.params["declination_deg"]
+    )
+    assert sol.converged
+    ev = trajectory_errors(traj, r.truth)
+    # Limited by the 1 Hz preintegration of a 40 Hz IMU and the first-order latency model.
+    assert ev["horizontal"]["rmse_m"] < 0.05
+    assert ev["heading_rmse_deg"] < 0.05
+    assert sol.calib[4] == pytest.approx(r.params["x_c_m"], abs=0.01)  # x_c
+    assert sol.calib[3] == pytest.approx(0.25, abs=0.015)  # latency
+    assert sol.calib[0:2] == pytest.approx(r.params["body_p_antenna_m"][0:2], abs=0.06)
+
+
+@pytest.mark.parametrize("seed", [3, 5])
+def test_noisy_city_drive_beats_raw_gps(tmp_path: Path, seed: int) -> None:
+    r, rec = _sim(tmp_path, "city", 600.0, seed, noiseless=False)
+    _, sol, traj, _ = smooth_recording(
+        rec, SmootherConfig(), mag_model=_true_mag(r), declination_deg=r.params["declination_deg"]
+    )
+    ev = trajectory_errors(traj, r.truth)
+    err = r.clean.gnss_error_enu_m[r.cfg.gnss.first_fix_count :]
+    raw = float(np.sqrt(np.mean(np.sum(err[:, :2] ** 2, axis=1))))
+    raw_rel = np.linalg.norm(err[10:, :2] - err[:-10, :2], axis=1)
+    assert ev["horizontal"]["rmse_m"] < 0.8 * raw
+    assert ev["heading_rmse_deg"] < 0.6
+    # The shape: the error's change over 10 s, well below the raw fixes' own.
+    assert ev["relative_10s_rms_m"] < 0.5 * float(np.sqrt(np.mean(raw_rel**2)))
+    assert 0.1 < sol.calib[4] < 0.5  # x_c (truth 0.30)
+
+
+def test_outage_is_bridged(tmp_path: Path) -> None:
+    r, rec = _sim(tmp_path, "city", 400.0, 4, noiseless=False)
+    outage = [(200.0, 30.0)]
+    _, _, traj, _ = smooth_recording(
+        rec,
+        SmootherConfig(),
+        outages_s=outage,
+        mag_model=_true_mag(r),
+        declination_deg=r.params["declination_deg"],
+    )
+    ev = trajectory_errors(traj, r.truth, outage)
+    assert ev["outages"][0]["n"] >= 29
+    assert ev["outages"][0]["max_m"] < 8.0
+
+
+def test_run_folder_contract(tmp_path: Path) -> None:
+    r = simulate(resolve_sim_config("city", duration_s=150.0, seed=1))
+    write_simulation(r, tmp_path / "sim")
+    out = tmp_path / "run"
+    res = run_smooth(
+        [tmp_path / "sim" / "drive.bag"],
+        out,
+        outages=[(60.0, 20.0)],
+        truth=tmp_path / "sim" / "truth.csv",
+    )
+    header = (out / "trajectory.csv").read_text().split("\n", 1)[0].split(",")
+    assert tuple(header[:13]) == TRAJECTORY_COLUMNS
+    assert header[13:] == ["sigma_east_m", "sigma_north_m", "sigma_heading_deg"]
+    traj, extra = read_trajectory_csv(out / "trajectory.csv")
+    assert np.all(np.diff(traj.stamp_ns) > 0) and np.max(np.diff(traj.stamp_ns)) <= 1_050_000_000
+    assert np.all(extra["sigma_east_m"] > 0)
+    s = json.loads((out / "summary.json").read_text())
+    for key in (
+        "estimator",
+        "origin",
+        "x_c_m",
+        "x_c_sigma_m",
+        "mag_calibration",
+        "gnss_antenna_lever_arm_m",
+        "imu_mounting_rpy_deg",
+        "gnss_latency_s",
+        "imu_bias",
+        "declination_deg",
+        "converged",
+        "iterations",
+        "initial_cost",
+        "final_cost",
+        "gps_fixes_downweighted",
+        "gps_outages",
+        "timings_s",
+        "inputs",
+        "config",
+    ):
+        assert key in s, key
+    assert s["estimator"] == "smoother" and s["gps_outages"] == [
+        {"start_s": 60.0, "duration_s": 20.0}
+    ]
+    assert s["withheld_fix_error_m"]["n"] == 20
+    assert json.loads((out / "eval.json").read_text())["outages"][0]["n"] >= 19
+    assert res.summary["converged"]
+    with pytest.raises(OutputError, match="not empty"):
+        run_smooth([tmp_path / "sim" / "drive.bag"], out)
+
+
+def test_outliers_are_downweighted(tmp_path: Path) -> None:
+    r, rec = _sim(tmp_path, "city", 300.0, 6, noiseless=False)
+    _, sol, _, _ = smooth_recording(
+        rec, SmootherConfig(), mag_model=_true_mag(r), declination_deg=r.params["declination_deg"]
+    )
+    # The first fixes are 64 m off (a cold start): their weights collapse.
+    assert np.all(sol.gnss_weight[np.flatnonzero(~np.isnan(sol.gnss_weight))][:3] < 0.2)
+
+
+def test_degenerate_inputs(tmp_path: Path) -> None:
+    _, rec = _sim(tmp_path, "circles", 60.0, 1, noiseless=True)
+    g = rec.gnss
+    assert g is not None
+    one = Recording(
+        rec.imu,
+        rec.mag,
+        GnssSeries(
+            g.stamp_ns[:1],
+            g.lat_deg[:1],
+            g.lon_deg[:1],
+            g.alt_m[:1],
+            g.fix_quality[:1],
+            g.hdop[:1],
+            g.num_sats[:1],
+        ),
+        None,
+        ReadReport(["x"]),
+    )
+    with pytest.raises(InputError, match="at least 2 GNSS fixes"):
+        smooth_recording(one, SmootherConfig(), declination_deg=0.0)
+    with pytest.raises(InputError, match="withhold all"):
+        smooth_recording(rec, SmootherConfig(), outages_s=[(0.0, 1000.0)], declination_deg=0.0)
+    # Stationary only: the first 10 s of the circles drive. Converges, speed stays ~0.
+    imu = rec.imu
+    assert imu is not None
+    from gnss_ins.series import ImuSeries
+
+    k = int(np.searchsorted(imu.stamp_ns, imu.stamp_ns[0] + 9_000_000_000))
+    kg = int(np.searchsorted(g.stamp_ns, imu.stamp_ns[k - 1]))
+    still = Recording(
+        ImuSeries(imu.stamp_ns[:k], imu.accel_mps2[:k], imu.gyro_radps[:k]),
+        None,
+        GnssSeries(
+            g.stamp_ns[:kg],
+            g.lat_deg[:kg],
+            g.lon_deg[:kg],
+            g.alt_m[:kg],
+            g.fix_quality[:kg],
+            g.hdop[:kg],
+            g.num_sats[:kg],
+        ),
+        None,
+        ReadReport(["x"]),
+    )
+    _, sol, _, _ = smooth_recording(still, SmootherConfig(), declination_deg=0.0)
+    assert np.abs(sol.v).max() < 0.05
+
+
+def test_parse_outage() -> None:
+    assert parse_outage("120:30") == (120.0, 30.0)
+    from gnss_ins.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="START_S:DURATION_S"):
+        parse_outage("120")
+    with pytest.raises(ConfigError, match="duration > 0"):
+        parse_outage("10:0")
