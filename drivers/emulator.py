@@ -14,9 +14,9 @@
   VN-100): when the host does not read and the buffer is full, new lines are dropped and
   counted, as a real sensor drops them (there is no flow control on these links).
 
-Lines come from a script of ``(offset_s, bytes)`` items (:func:`script_at_rate`, or the
-replay of a recording in :mod:`drivers.replay`), or, with a :class:`Vn100Model`, from a list
-of ``$VNYMR`` lines repeated at the model's output rate.
+Lines come from a script of ``(offset_s, bytes)`` items, written exactly as given
+(:func:`script_at_rate`, or the replay of a recording in :mod:`drivers.replay`), or, with a
+:class:`Vn100Model`, from a list of ``$VNYMR`` lines repeated at the model's output rate.
 """
 
 from __future__ import annotations
@@ -247,10 +247,10 @@ def _reply(head: str, register: int, value: str, override: Override | None) -> b
 
 
 def script_at_rate(
-    lines: Iterable[bytes], rate_hz: float, start_s: float = 0.0
+    lines: Iterable[str | bytes], rate_hz: float, start_s: float = 0.0
 ) -> list[tuple[float, bytes]]:
-    """``(offset_s, line)`` items, one every ``1 / rate_hz`` s from ``start_s``."""
-    return [(start_s + k / rate_hz, line) for k, line in enumerate(lines)]
+    """``(offset_s, line + CRLF)`` items, one every ``1 / rate_hz`` s from ``start_s``."""
+    return [(start_s + k / rate_hz, crlf(line)) for k, line in enumerate(lines)]
 
 
 def crlf(line: str | bytes) -> bytes:
@@ -264,7 +264,8 @@ class LineEmulator(threading.Thread):
 
     Args:
         port: where to write.
-        script: ``(offset_s, bytes)`` items in time order (each written whole); offsets are
+        script: ``(offset_s, bytes)`` items in time order, each written whole and exactly
+            as given (end lines with :func:`crlf`; leave it off to cut a line); offsets are
             from :meth:`begin` (or from the thread's start when ``autostart``).
         model: a VN-100: answer its commands and, after the script, stream ``stream_lines``
             (cycled) at its output rate until stopped, or ``stream_count`` of them.
@@ -301,6 +302,9 @@ class LineEmulator(threading.Thread):
         self.sent: list[bytes] = []
         """Every line fully handed to the port, in order (dropped ones excluded)."""
         self.dropped = 0
+        """Lines lost: the device buffer overflowed (see :meth:`_admit`) or the host did not
+        read (the pty's buffer and then the device's filled up)."""
+        self.dropped_wire = 0
         self.garbled = 0
         self.script_done = threading.Event()
         self._stop_event = threading.Event()
@@ -310,6 +314,7 @@ class LineEmulator(threading.Thread):
         self._out = bytearray()
         self._framer = LineFramer()
         self._t0 = 0.0
+        self._wire_free = 0.0
         self._lock = threading.Lock()
         self._requests: list[tuple[str, threading.Event]] = []
         self._generation = port.generation
@@ -358,20 +363,26 @@ class LineEmulator(threading.Thread):
             time.sleep(0.01)
         return False
 
-    def _items(self) -> Iterator[tuple[float, bytes]]:
+    def _items(self) -> Iterator[tuple[float, bytes | None]]:
+        """The script, then (with a model) the stream at the model's rate.
+
+        ``None`` for the line means "nothing to send yet, look again then": the model's
+        output is off, and commands are still served meanwhile.
+        """
         yield from self.script
         if self.model is None or not self.stream_lines:
             return
         t = self.script[-1][0] if self.script else 0.0
         source = itertools.cycle(self.stream_lines)
-        for _ in itertools.count() if self.stream_count is None else range(self.stream_count):
+        sent = 0
+        while self.stream_count is None or sent < self.stream_count:
             rate = self.model.rate_hz
-            while rate <= 0.0:  # output off: wait for a command to turn it on
-                if self._stop_event.wait(0.01):
-                    return
-                rate = self.model.rate_hz
-                t = (time.monotonic() - self._t0) * self.speed
+            if rate <= 0.0:
+                t = (time.monotonic() - self._t0) * self.speed + 0.01
+                yield t, None
+                continue
             t += 1.0 / rate
+            sent += 1
             yield t, next(source)
 
     def _wire_baud(self) -> int | None:
@@ -380,11 +391,9 @@ class LineEmulator(threading.Thread):
     def run(self) -> None:
         self._go.wait()
         self._t0 = time.monotonic()
-        wire_free = self._t0
+        self._wire_free = self._t0
         items = self._items()
-        item = next(items, None)
-        if item is None:
-            self.script_done.set()
+        nxt = self._admit(items)
         while not self._stop_event.is_set():
             self._do_requests()
             if self.port.generation != self._generation:
@@ -392,22 +401,44 @@ class LineEmulator(threading.Thread):
                 self._out.clear()  # the unplugged device's buffer is gone with it
                 self._framer.reset()
             now = time.monotonic()
-            due = self._t0 + item[0] / self.speed if item is not None else now + 0.05
-            wait = max(0.0, min(max(due, wire_free) - now, 0.05))
+            wait = max(0.0, min((nxt[0] if nxt else now + 0.05) - now, 0.05))
             if self.port.plugged:
                 self._serve_commands(wait)
                 self._pump()
             elif self._stop_event.wait(wait):
                 break
-            now = time.monotonic()
-            if item is not None and now >= due and now >= wire_free:
-                data = crlf(item[1])
-                self._emit(data)
-                baud = self._wire_baud()
-                wire_free = now + (len(data) * BITS_PER_BYTE_8N1 / baud if baud else 0.0)
-                item = next(items, None)
-                if item is None:
-                    self.script_done.set()
+            if nxt is not None and time.monotonic() >= nxt[0]:
+                if nxt[1] is not None:
+                    self._emit(nxt[1])
+                nxt = self._admit(items)
+
+    def _admit(
+        self, items: Iterator[tuple[float, bytes | None]]
+    ) -> tuple[float, bytes | None] | None:
+        """The next line and when its last byte is on the wire; drop what cannot fit.
+
+        A line due while the wire is still busy waits in the device's output buffer; when
+        that buffer would overflow, the line is dropped (``dropped_wire``), as the sensor
+        does when asked for more than its baud rate carries.
+        """
+        for offset_s, payload in items:
+            due = self._t0 + offset_s / self.speed
+            if payload is None:
+                return due, None
+            data = payload
+            baud = self._wire_baud()
+            if not baud:
+                return due, data
+            start = max(due, self._wire_free)
+            waiting_bytes = (start - due) * baud / BITS_PER_BYTE_8N1
+            if waiting_bytes + len(data) > self.buffer_bytes:
+                self.dropped += 1
+                self.dropped_wire += 1
+                continue
+            self._wire_free = start + len(data) * BITS_PER_BYTE_8N1 / baud
+            return self._wire_free, data
+        self.script_done.set()
+        return None
 
     def _serve_commands(self, wait_s: float) -> None:
         fd = self.port.master_fd

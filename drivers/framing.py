@@ -15,8 +15,8 @@ Kinds (:data:`FRAMING_KINDS`):
 * ``binary``: bytes outside printable ASCII (line noise, a wrong baud rate, a binary
   protocol), either before a sentence or inside one.
 * ``garbage``: printable text before a sentence's ``$``, or a whole line without one.
-* ``overlong``: more than ``max_line_bytes`` without a line end; the run is dropped up to
-  the next sentence start or line end and counted once.
+* ``overlong``: a line longer than ``max_line_bytes``, or as many bytes without a line
+  end; the run is dropped up to the next sentence start or line end and counted once.
 
 Blank lines (``\\r\\n\\r\\n``) carry nothing and are not counted. Checksums and fields are
 checked later, by the sentence parsers (:mod:`gnss_ins.io.lines`), which count their own kinds.
@@ -100,6 +100,10 @@ class LineFramer:
         first, self._first = self._first, False
         discarding, self._discarding = self._discarding, False
         if not seg:
+            return
+        if len(seg) > self.max_line_bytes:
+            if not discarding:
+                self.counts["overlong"] += 1
             return
         start = seg.rfind(b"$")
         junk, sentence = (seg, b"") if start < 0 else (seg[:start], seg[start:])

@@ -114,6 +114,7 @@ class StreamSummary:
     samples: int  # IMU samples, or GNSS fixes
     raw_lines: int  # lines kept in the raw topic
     dropped: dict[str, int]  # lines or pieces dropped, by kind
+    stamps_repaired: int  # stamps set 1 ns after the previous one (see drivers.timing)
     gap_count: int
     largest_gaps: list[Gap]
     outages: list[Outage]
@@ -443,8 +444,6 @@ class _Recorder:
         decoder_counts = self.vn.counts if role == "imu" else self.nmea.counts
         out = {k: v for k, v in dev.framer.counts.items() if v}
         out.update({k: v for k, v in decoder_counts.items() if v})
-        if dev.stamper.repaired:
-            out["stamps_repaired"] = dev.stamper.repaired
         return out
 
     def status(self) -> RecorderStatus:
@@ -490,6 +489,7 @@ class _Recorder:
                     samples=st.samples,
                     raw_lines=st.raw_lines,
                     dropped=self.dropped(role),
+                    stamps_repaired=st.device.stamper.repaired,
                     gap_count=st.gap_count,
                     largest_gaps=list(st.gaps),
                     outages=outages,
@@ -692,6 +692,8 @@ def format_summary(summary: RecordSummary) -> str:
         what = "samples (IMU + magnetometer)" if s.role == "imu" else "fixes"
         lines.append(f"  {s.role} {s.port}: {s.samples} {what}, {s.raw_lines} raw lines")
         lines.append(f"    dropped: {_counts(s.dropped)}")
+        if s.stamps_repaired:
+            lines.append(f"    stamps repaired (1 ns after the previous): {s.stamps_repaired}")
         if s.role == "gps":
             lines.append(f"    sentences: {_counts(s.sentences)}")
             quality = {_FIX_NAMES.get(q, str(q)): n for q, n in s.fix_quality.items()}

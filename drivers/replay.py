@@ -31,7 +31,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from drivers.emulator import LineEmulator, PtyPort
+from drivers.emulator import LineEmulator, PtyPort, crlf
 from gnss_ins.conventions import GAUSS_TO_TESLA, NS_PER_S, flu_to_frd
 from gnss_ins.errors import InputError
 from gnss_ins.io.lines import format_gga, format_vnymr, split_sentence, unwrap_raw, with_checksum
@@ -44,7 +44,7 @@ Script = list[tuple[float, bytes]]
 
 @dataclass
 class ReplayScript:
-    """Each role's lines as ``(offset_s, line)`` from the first stamp of either role."""
+    """Each role's lines as ``(offset_s, line + CRLF)`` from the first stamp of either role."""
 
     imu: Script = field(default_factory=list)
     gps: Script = field(default_factory=list)
@@ -179,7 +179,7 @@ def replay_script(paths: Sequence[Path | str], msg_dirs: Sequence[Path | str] = 
     t0 = min(ls[0][0] for ls in ordered.values() if ls)
 
     def items(role: str) -> Script:
-        return [((t - t0) / NS_PER_S, x.encode("ascii", "replace")) for t, x in ordered[role]]
+        return [((t - t0) / NS_PER_S, crlf(x.encode("ascii", "replace"))) for t, x in ordered[role]]
 
     return ReplayScript(imu=items("imu"), gps=items("gps"), notes=notes)
 
@@ -210,8 +210,9 @@ class Replay:
                 continue
             port = PtyPort(link)
             self.ports[role] = port
+            # Time runs ``speed`` times faster, wire time too: pace at ``baud * speed``.
             self.emulators[role] = LineEmulator(
-                port, items, baud=baud, speed=speed, autostart=False, buffer_bytes=65536
+                port, items, baud=round(baud * speed), speed=speed, autostart=False
             )
         for emu in self.emulators.values():
             emu.start()

@@ -4,7 +4,7 @@ GTSAM's own optimizer copies all values into every Python ``CustomFactor`` callb
 makes it quadratic in the number of states. Here the built-in factors (CombinedImuFactor,
 priors, zero-velocity) stay in C++; the project's factors (:mod:`gnss_ins.graph.factors`)
 are evaluated for all states at once in numpy and added to each linearization as whitened
-``JacobianFactor``\ s with iteratively reweighted robust weights (Huber for GNSS, Cauchy for
+``JacobianFactor`` rows with iteratively reweighted robust weights (Huber for GNSS, Cauchy for
 the magnetometer). Each iteration: linearize, add damping λ·I on every variable, solve
 (multifrontal elimination in C++), retract, accept if the robust cost drops (λ ÷ 10) or
 retry (λ × 10). Linear in the number of states.
