@@ -88,6 +88,47 @@ def _cmd_simulate(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_smooth(args: argparse.Namespace) -> int:
+    from gnss_ins.smoother.run import parse_outage, run_smooth
+
+    progress = (lambda line: print(f"  {line}", file=sys.stderr)) if not args.quiet else None
+    res = run_smooth(
+        args.files,
+        args.output,
+        config=args.smoother_config,
+        read_cfg=_config(args),
+        msg_dirs=args.msg_dir,
+        topics=_topics(args),
+        calib=args.calib,
+        outages=[parse_outage(o) for o in args.gps_outage],
+        truth=args.truth,
+        overwrite=args.overwrite,
+        progress=progress,
+    )
+    s = res.summary
+    print(
+        f"smoothed {s['states']} states in {s['iterations']} iterations "
+        f"({'converged' if s['converged'] else 'NOT converged'}); x_c {s['x_c_m']:.3f} ± "
+        f"{s['x_c_sigma_m']:.3f} m, GNSS latency {s['gnss_latency_s']:.3f} s, antenna arm "
+        f"{[round(v, 2) for v in s['gnss_antenna_lever_arm_m']]} m"
+    )
+    if "eval" in s:
+        ev = s["eval"]
+        print(
+            f"against truth: horizontal RMSE {ev['horizontal']['rmse_m']:.2f} m, heading RMSE "
+            f"{ev['heading_rmse_deg']:.2f}°"
+        )
+    print(f"run folder: {args.output}")
+    return 0
+
+
+def _cmd_eval(args: argparse.Namespace) -> int:
+    from gnss_ins.eval.run import run_eval
+
+    print(run_eval(args.run_folder, args.truth, overwrite=args.overwrite))
+    return 0
+
+
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="gnss-ins",
@@ -133,6 +174,32 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument("--overwrite", action="store_true", help="replace a non-empty output folder")
     p.set_defaults(func=_cmd_simulate)
+
+    p = sub.add_parser("smooth", help="batch-optimize a drive in one GTSAM factor graph")
+    p.add_argument("files", nargs="+", type=Path, metavar="DRIVE_FILE")
+    p.add_argument("-o", "--output", type=Path, required=True, metavar="OUT", help="run folder")
+    p.add_argument("--smoother-config", type=Path, metavar="F", help="smoother TOML file")
+    p.add_argument("--calib", type=Path, help="calib.json from gnss-ins calibrate")
+    p.add_argument(
+        "--gps-outage",
+        action="append",
+        default=[],
+        metavar="START_S:DURATION_S",
+        help="withhold the fixes in this window (repeatable; s from the first IMU sample)",
+    )
+    p.add_argument(
+        "--truth", type=Path, help="truth.csv of a simulated drive: also write eval.json"
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace a non-empty run folder")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    _add_read_options(p)
+    p.set_defaults(func=_cmd_smooth)
+
+    p = sub.add_parser("eval", help="errors of a run folder against a simulated truth")
+    p.add_argument("run_folder", type=Path, metavar="RUN_FOLDER")
+    p.add_argument("--truth", type=Path, required=True, help="truth.csv (truth.json beside it)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing eval.json")
+    p.set_defaults(func=_cmd_eval)
 
     p = sub.add_parser("demo", help="simulate drives and run the tool on them")
     p.add_argument(

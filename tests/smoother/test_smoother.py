@@ -197,3 +197,49 @@ def test_parse_outage() -> None:
         parse_outage("120")
     with pytest.raises(ConfigError, match="duration > 0"):
         parse_outage("10:0")
+
+
+def test_cli_smooth_and_eval(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    from gnss_ins.cli import main
+
+    write_simulation(
+        simulate(resolve_sim_config("circles", duration_s=120.0, seed=2)), tmp_path / "sim"
+    )
+    out = tmp_path / "run"
+    assert (
+        main(
+            [
+                "smooth",
+                str(tmp_path / "sim" / "drive.bag"),
+                "-o",
+                str(out),
+                "--quiet",
+                "--gps-outage",
+                "60:20",
+            ]
+        )
+        == 0
+    )
+    assert "x_c" in capsys.readouterr().out
+    assert main(["eval", str(out), "--truth", str(tmp_path / "sim" / "truth.csv")]) == 0
+    text = capsys.readouterr().out
+    assert "horizontal RMSE" in text and "outage 60+20 s" in text
+    ev = json.loads((out / "eval.json").read_text())
+    assert ev["parameters"]["x_c_m"]["true"] == 0.3
+    # Known errors: one line, exit 2.
+    assert main(["eval", str(out), "--truth", str(tmp_path / "sim" / "truth.csv")]) == 2
+    assert "exists already" in capsys.readouterr().err
+    assert (
+        main(
+            [
+                "smooth",
+                str(tmp_path / "sim" / "drive.bag"),
+                "-o",
+                str(tmp_path / "r2"),
+                "--gps-outage",
+                "60",
+            ]
+        )
+        == 2
+    )
+    assert "START_S:DURATION_S" in capsys.readouterr().err

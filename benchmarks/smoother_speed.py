@@ -1,0 +1,45 @@
+"""Smoother speed: simulate a city drive, then time `run_smooth` end to end.
+
+Usage: python benchmarks/smoother_speed.py [--minutes 60] [--minutes 15] [--keep DIR]
+Prints the time split (reading, preintegration, building, optimizing, marginals, writing)
+and the peak resident memory. Timings are machine-dependent: run on an idle machine.
+"""
+
+from __future__ import annotations
+
+import argparse
+import resource
+import tempfile
+import time
+from pathlib import Path
+
+from gnss_ins.sim.run import resolve_sim_config
+from gnss_ins.sim.simulate import simulate, write_simulation
+from gnss_ins.smoother.run import run_smooth
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--minutes", type=float, action="append", default=[])
+    args = ap.parse_args()
+    for minutes in args.minutes or [15.0, 60.0]:
+        with tempfile.TemporaryDirectory() as tmp:
+            root = Path(tmp)
+            cfg = resolve_sim_config("city", duration_s=minutes * 60.0, seed=11)
+            t = time.perf_counter()
+            write_simulation(simulate(cfg), root / "sim")
+            t_sim = time.perf_counter() - t
+            t = time.perf_counter()
+            res = run_smooth([root / "sim" / "drive.bag"], root / "run")
+            total = time.perf_counter() - t
+            split = ", ".join(f"{k} {v:.2f}" for k, v in res.summary["timings_s"].items())
+            peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
+            print(
+                f"{minutes:.0f} min drive: {res.summary['states']} states, "
+                f"{res.summary['iterations']} iterations, smooth {total:.2f} s ({split}); "
+                f"simulate+write {t_sim:.1f} s; peak RSS so far {peak_mb:.0f} MB"
+            )
+
+
+if __name__ == "__main__":
+    main()
