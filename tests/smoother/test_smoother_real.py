@@ -1,0 +1,31 @@
+"""The smoother on the real drive1 (freecode23): converges, bridges an outage, plausible sensors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gnss_ins.io.load import load_recording
+from gnss_ins.smoother.config import SmootherConfig
+from gnss_ins.smoother.run import smooth_recording
+
+
+@pytest.mark.real
+def test_drive1_outage_and_calibration(real_dir: Path) -> None:
+    rec = load_recording([real_dir / "freecode23-2024-03-24" / "drive1" / "drive1.bag"])
+    pb, sol, traj, _ = smooth_recording(rec, SmootherConfig(), outages_s=[(200.0, 30.0)])
+    assert sol.converged
+    assert len(traj) >= 660 and np.max(np.diff(traj.stamp_ns)) < 1.6e9
+    w = np.flatnonzero(pb.fix_withheld)
+    assert len(w) >= 28
+    c = sol.calib
+    ant = sol.p[w] + np.einsum("nij,j->ni", sol.R[w], c[0:3]) - c[3] * sol.v[w]
+    err = np.hypot(*(ant[:, :2] - pb.z_enu[w, :2]).T)
+    assert np.median(err) < 3.0  # measured 0.88 m
+    # Physically plausible, and the ~7° mounting the data README reports.
+    assert 0.0 < c[4] < 1.0  # x_c
+    assert np.linalg.norm(c[0:3]) < 2.5  # antenna arm
+    assert 0.0 < c[3] < 1.5  # GNSS latency
+    assert -9.0 < np.degrees(c[5]) < -5.0  # mounting yaw
