@@ -46,7 +46,8 @@ def main() -> None:
         err = np.hypot(*(ant[:, :2] - pb.z_enu[w, :2]).T)
         rows.append((start, float(np.median(err)), float(err.max()), c.copy()))
         print(
-            f"outage {start:.0f}+{args.duration:.0f} s: withheld-fix error median {np.median(err):.2f} m, "
+            f"outage {start:.0f}+{args.duration:.0f} s: withheld-fix error "
+            f"median {np.median(err):.2f} m, "
             f"max {err.max():.2f} m; x_c {c[4]:.3f} m, mounting yaw {np.degrees(c[5]):.2f}°, "
             f"pitch {np.degrees(c[6]):.2f}°, arm {np.round(c[0:3], 2).tolist()} m, "
             f"latency {c[3]:.3f} s, converged {sol.converged}"
@@ -55,7 +56,8 @@ def main() -> None:
     cal = np.array([r[3] for r in rows])
     print(
         f"median of the per-run medians: {med:.2f} m; x_c spread {np.ptp(cal[:, 4]):.3f} m, "
-        f"latency spread {np.ptp(cal[:, 3]):.3f} s, mounting-yaw spread {np.degrees(np.ptp(cal[:, 5])):.2f}°"
+        f"latency spread {np.ptp(cal[:, 3]):.3f} s, "
+        f"mounting-yaw spread {np.degrees(np.ptp(cal[:, 5])):.2f}°"
     )
 
 
