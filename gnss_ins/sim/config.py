@@ -72,8 +72,9 @@ class VehicleConfig:
     imu_y_m: float = field(default=0.0, metadata=SIGNED)  # IMU left of the car's centre line
     imu_z_m: float = field(default=0.0, metadata=SIGNED)  # IMU above the rear axle
     body_p_antenna_m: Vec3 = field(default=(-0.40, 0.0, 0.90), metadata=SIGNED)
-    # Engine and road vibration felt by the IMU (white, per sample, per axis): the idle
-    # level at rest, rising linearly to the moving level at vibration_full_speed_mps.
+    # Engine and road vibration felt by the IMU (per-sample std, per axis; oscillatory, so it
+    # integrates to no velocity): the idle level at rest, rising linearly to the moving
+    # level at vibration_full_speed_mps.
     # Measured on drive1: |accel| std over 1 s is 0.05 m/s² at rest, 0.25-0.28 when moving.
     vibration_idle_accel_mps2: float = 0.04
     vibration_moving_accel_mps2: float = 0.25

@@ -5,7 +5,8 @@ off leaves the others unchanged, and the trajectory never depends on the noise):
 
 * IMU at ``imu.rate_hz``: gyro = ω + b_g(t) + n_g, accel = f + b_a(t) + n_a (body FLU at the
   IMU point), where b(t) = b₀ + random walk (b₀ ~ N(0, σ_b) per axis) and n is white with
-  σ = density·√rate, plus vehicle vibration (white, idle level at rest rising with speed).
+  σ = density·√rate, plus vehicle vibration (oscillatory: zero-mean velocity; idle level
+  at rest rising with speed).
   Earth rotation is not simulated (below the VN-100's bias stability).
   Output in the VN-100 frame (FRD) by default.
 * Magnetometer: m = A·(R_bodyᵀ m_ENU) + b + n, the World Magnetic Model field for the start
@@ -111,6 +112,17 @@ def _gauss_markov(
     return x
 
 
+def _oscillation(rng: np.random.Generator, n: int) -> FloatArray:
+    """Unit-variance vibration that integrates to nothing: (w_k − w_{k−1}) / √2.
+
+    Engine and road vibration shake the IMU about a mean position: it raises the spread of
+    the samples (what rest detection sees) without a velocity random walk.
+    """
+    w = rng.standard_normal((n + 1, 3))
+    out: FloatArray = (w[1:] - w[:-1]) / np.sqrt(2.0)
+    return out
+
+
 def _rms_h(err: FloatArray, outliers: NDArray[np.int64], first: int) -> float:
     """Horizontal RMS of the GNSS errors, leaving out outliers and the first fixes."""
     keep = np.ones(len(err), dtype=bool)
@@ -162,16 +174,10 @@ def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
     accel = f_imu + b_a + rng_imu.normal(0.0, 1.0, (n, 3)) * sa
     if not noiseless:  # vehicle vibration, growing with speed (see VehicleConfig)
         level = np.clip(m.speed_mps / max(v.vibration_full_speed_mps, 1e-9), 0.0, 1.0)[:, None]
-        va = (
-            v.vibration_idle_accel_mps2
-            + (v.vibration_moving_accel_mps2 - v.vibration_idle_accel_mps2) * level
-        )
-        vg = (
-            v.vibration_idle_gyro_radps
-            + (v.vibration_moving_gyro_radps - v.vibration_idle_gyro_radps) * level
-        )
-        accel = accel + rng_imu.normal(0.0, 1.0, (n, 3)) * va
-        gyro = gyro + rng_imu.normal(0.0, 1.0, (n, 3)) * vg
+        idle_a, moving_a = v.vibration_idle_accel_mps2, v.vibration_moving_accel_mps2
+        idle_g, moving_g = v.vibration_idle_gyro_radps, v.vibration_moving_gyro_radps
+        accel = accel + _oscillation(rng_imu, n) * (idle_a + (moving_a - idle_a) * level)
+        gyro = gyro + _oscillation(rng_imu, n) * (idle_g + (moving_g - idle_g) * level)
 
     # --- magnetometer --------------------------------------------------------------------
     RT = np.swapaxes(m.enu_R_body, -1, -2)

@@ -1,0 +1,270 @@
+"""`gnss-ins record` and `gnss-ins replay` as processes: signals, recovery, replay, errors."""
+
+from __future__ import annotations
+
+import io
+import queue
+import re
+import signal
+import subprocess
+import sys
+import threading
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+from drivers.cli import _StatusLine
+from drivers.emulator import LineEmulator, PtyPort, Vn100Model, script_at_rate
+from drivers.recorder import RecordOptions
+from gnss_ins.cli import main
+from gnss_ins.io.sample import make_sample_recording
+from gnss_ins.io.writer import write_bag
+from tests.drivers.conftest import WAIT_S, RealLines, burst
+from tests.drivers.test_recorder import MakeHarness, raw, read_topics
+
+STATUS_IMU = re.compile(r"IMU\s+[\d.]+ Hz (\d+)")
+
+
+class Proc:
+    """A ``gnss-ins`` subprocess whose stderr lines are collected as they come."""
+
+    def __init__(self, *args: str) -> None:
+        self.p = subprocess.Popen(
+            [sys.executable, "-m", "gnss_ins.cli", *args],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+        )
+        self.lines: queue.Queue[str] = queue.Queue()
+        self.err: list[str] = []
+        threading.Thread(target=self._pump, daemon=True).start()
+
+    def _pump(self) -> None:
+        assert self.p.stderr is not None
+        for line in self.p.stderr:
+            self.lines.put(line)
+
+    def wait_line(self, pattern: str) -> re.Match[str]:
+        while True:
+            try:
+                line = self.lines.get(timeout=WAIT_S)
+            except queue.Empty:
+                self.p.kill()
+                raise AssertionError(f"no stderr line matching {pattern!r}: {self.err}") from None
+            self.err.append(line)
+            if m := re.search(pattern, line):
+                return m
+
+    def finish(self) -> tuple[int, str]:
+        out, _ = self.p.communicate(timeout=WAIT_S)
+        return self.p.returncode, out
+
+
+@pytest.fixture
+def streaming(
+    tmp_path: Path, real_lines: RealLines
+) -> Iterator[tuple[LineEmulator, LineEmulator, list[str]]]:
+    """A VN-100 streaming real lines at 40 Hz until stopped, and a puck at 2 bursts/s."""
+    vn = [line.encode() for line in real_lines.vnymr[:200]]
+    ei = LineEmulator(
+        PtyPort(tmp_path / "imu"), model=Vn100Model(), stream_lines=vn, autostart=False
+    )
+    gps_lines = [s for g in real_lines.gga[:4] for s in burst(g)]
+    eg = LineEmulator(
+        PtyPort(tmp_path / "gps"), script_at_rate(gps_lines, 6.0), baud=4800, autostart=False
+    )
+    for e in (ei, eg):
+        e.start()
+    yield ei, eg, gps_lines
+    for e in (ei, eg):
+        e.stop()
+        e.join(5.0)
+        e.port.close()
+
+
+def start_recording(ei: LineEmulator, eg: LineEmulator, out: Path, *extra: str) -> tuple[Proc, int]:
+    proc = Proc(
+        "record",
+        "--imu",
+        ei.port.path,
+        "--gps",
+        eg.port.path,
+        "-o",
+        str(out),
+        "--status",
+        "on",
+        *extra,
+    )
+    proc.wait_line(r"gnss-ins record: recording IMU .* Ctrl-C to stop")
+    ei.begin()
+    eg.begin()
+    while True:  # until the status shows a second of IMU data
+        seen = int(proc.wait_line(STATUS_IMU.pattern).group(1))
+        if seen >= 40:
+            return proc, seen
+
+
+def sent_lines(emu: LineEmulator) -> list[str]:
+    return [b.decode().strip() for b in emu.sent]
+
+
+@pytest.mark.parametrize(
+    ("sig", "fmt", "name"), [("SIGINT", "ros1", "d.bag"), ("SIGTERM", "mcap", "d")]
+)
+def test_a_signal_closes_a_complete_bag(
+    tmp_path: Path,
+    streaming: tuple[LineEmulator, LineEmulator, list[str]],
+    sig: str,
+    fmt: str,
+    name: str,
+) -> None:
+    ei, eg, gps_lines = streaming
+    out = tmp_path / name
+    proc, seen = start_recording(ei, eg, out, "--format", fmt)
+    proc.p.send_signal(getattr(signal, sig))
+    code, stdout = proc.finish()
+    assert code == 0, proc.err
+    topics = read_topics(out)
+    imu = raw(topics, "imu")
+    # Every line read before the signal is in the bag, in order, once: a prefix of what
+    # the sensor sent (it kept sending after the signal).
+    assert len(imu) >= seen and imu == sent_lines(ei)[: len(imu)]
+    gps = raw(topics, "gps")
+    assert gps == gps_lines[: len(gps)]
+    assert re.search(rf"imu {re.escape(ei.port.path)}: {len(imu)} samples", stdout)
+    assert f"wrote {out} ({fmt})" in stdout
+
+
+def test_a_killed_recording_is_recovered_from_its_journal(
+    tmp_path: Path, streaming: tuple[LineEmulator, LineEmulator, list[str]]
+) -> None:
+    ei, eg, gps_lines = streaming
+    out = tmp_path / "k.bag"
+    proc, seen = start_recording(ei, eg, out)
+    proc.p.kill()
+    proc.finish()
+    assert not out.exists()  # never a half-written bag at the target
+    (partial,) = tmp_path.glob(".k.bag.*.partial")
+    recovered = tmp_path / "recovered.bag"
+    assert main(["record", "--recover", str(partial), "-o", str(recovered)]) == 0
+    topics = read_topics(recovered)
+    imu = raw(topics, "imu")
+    assert len(imu) >= seen and imu == sent_lines(ei)[: len(imu)]
+    assert raw(topics, "gps") == gps_lines[: len(raw(topics, "gps"))]
+    assert len(topics["/imu/data"]) == len(imu)
+
+
+def test_recover_needs_a_journal(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(["record", "--recover", str(tmp_path), "-o", str(tmp_path / "r.bag")]) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and "no lines.journal in it" in err
+
+
+@pytest.fixture(scope="module")
+def sample_bag(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, list[str], list[str]]:
+    rec = make_sample_recording(3.0, seed=4)
+    path = tmp_path_factory.mktemp("sample") / "sample.bag"
+    write_bag(rec, path)
+    assert rec.imu is not None and rec.gnss is not None
+    return path, list(rec.imu.raw), list(rec.gnss.raw)
+
+
+def test_record_replay_records_every_line_of_a_recording(
+    tmp_path: Path, sample_bag: tuple[Path, list[str], list[str]]
+) -> None:
+    path, imu_lines, gps_lines = sample_bag
+    out = tmp_path / "again.bag"
+    proc = Proc("record", "--replay", str(path), "-o", str(out), "--speed", "3")
+    code, stdout = proc.finish()
+    assert code == 0, stdout
+    topics = read_topics(out)
+    assert raw(topics, "imu") == imu_lines and raw(topics, "gps") == gps_lines
+    assert "stop requested" in stdout and "dropped: none" in stdout
+
+
+def test_replay_command_feeds_a_recorder(
+    tmp_path: Path, sample_bag: tuple[Path, list[str], list[str]], harness: MakeHarness
+) -> None:
+    path, imu_lines, gps_lines = sample_bag
+    links = tmp_path / "imu", tmp_path / "gps"
+    proc = Proc(
+        "replay",
+        str(path),
+        "--imu-link",
+        str(links[0]),
+        "--gps-link",
+        str(links[1]),
+        "--speed",
+        "3",
+    )
+    proc.wait_line(r"waiting for a program to open every port")
+    out = tmp_path / "fed.bag"
+    h = harness(RecordOptions(out, imu_port=str(links[0]), gps_port=str(links[1])))
+    h.wait_event("recording")
+    code, stdout = proc.finish()  # the replay ends once the recorder has read everything
+    assert code == 0 and f"imu: {links[0]}" in stdout
+    h.finish()
+    topics = read_topics(out)
+    assert raw(topics, "imu") == imu_lines and raw(topics, "gps") == gps_lines
+    assert not links[0].exists()  # the replay removed its links
+
+
+def one_error_line(capsys: pytest.CaptureFixture[str], *args: str) -> str:
+    assert main(list(args)) == 2
+    err = capsys.readouterr().err
+    assert err.count("\n") == 1 and err.startswith("gnss-ins: error: "), err
+    return err
+
+
+def test_cli_errors_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    existing = tmp_path / "x.bag"
+    existing.write_bytes(b"")
+    err = one_error_line(capsys, "record", "--imu", "/dev/null", "-o", str(existing))
+    assert "exists already" in err
+    err = one_error_line(capsys, "record", "-o", str(tmp_path / "y.bag"))
+    assert "exactly one of these" in err
+    err = one_error_line(
+        capsys, "record", "--imu", "a", "--replay", "b", "-o", str(tmp_path / "y.bag")
+    )
+    assert "exactly one of these" in err
+    err = one_error_line(
+        capsys, "record", "--imu", str(tmp_path / "ttyUSB7"), "-o", str(tmp_path / "y.bag")
+    )
+    assert "cannot open" in err and "ttyUSB7" in err
+    err = one_error_line(
+        capsys, "record", "--imu", "p", "--imu-rate", "30", "-o", str(tmp_path / "y.bag")
+    )
+    assert "--imu-rate 30: the VN-100 outputs at" in err
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["x.bag"]
+
+
+def test_nothing_received_prints_the_summary_and_fails(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    port = PtyPort(tmp_path / "gps")
+    try:
+        code = main(
+            ["record", "--gps", port.path, "-o", str(tmp_path / "n.bag"), "--duration", "0.3"]
+        )
+    finally:
+        port.close()
+    out, err = capsys.readouterr()
+    assert code == 2 and "no bag written" in out and "no line arrived" in err
+
+
+class FakeTty(io.StringIO):
+    def isatty(self) -> bool:
+        return True
+
+
+def test_status_line_redraws_in_place_on_a_terminal() -> None:
+    tty = FakeTty()
+    s = _StatusLine(tty, "auto")
+    s.show("one")
+    s.show("two")
+    s.message("event")
+    assert tty.getvalue() == "\rone\x1b[K\rtwo\x1b[K\r\x1b[Kevent\n"
+    plain = io.StringIO()
+    _StatusLine(plain, "auto").show("hidden")  # not a terminal, not asked: nothing
+    assert plain.getvalue() == ""
