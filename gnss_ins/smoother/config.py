@@ -79,7 +79,7 @@ class ZuptConfig:
 @dataclass(frozen=True)
 class SolverConfig:
     max_iterations: int = 40
-    relative_tolerance: float = 1.0e-6
+    relative_tolerance: float = 1.0e-5
     initial_lambda: float = 1.0e-3
     marginals: bool = True
 

@@ -286,7 +286,7 @@ def solve(
                 gfg.add(gtsam.JacobianFactor(E(j), Aj, b, unit[3]))
             else:
                 gfg.add(gtsam.JacobianFactor(E(i), Ai, E(j), Aj, b, unit[3]))
-        if lam > 0:
+        if lam >= 1e-6:  # below this the damping changes nothing: skip building it
             sq = np.sqrt(lam)
             for i in range(n):
                 gfg.add(gtsam.JacobianFactor(X(i), sq * np.eye(6), np.zeros(6), unit[6]))
