@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import json
 from pathlib import Path
 
@@ -243,3 +244,67 @@ def test_cli_smooth_and_eval(tmp_path: Path, capsys: pytest.CaptureFixture[str])
         == 2
     )
     assert "START_S:DURATION_S" in capsys.readouterr().err
+
+
+def _cut_gnss(rec: Recording, keep: np.ndarray) -> Recording:
+    g = rec.gnss
+    assert g is not None
+    return dataclasses.replace(
+        rec,
+        gnss=GnssSeries(
+            g.stamp_ns[keep],
+            g.lat_deg[keep],
+            g.lon_deg[keep],
+            g.alt_m[keep],
+            g.fix_quality[keep],
+            g.hdop[keep],
+            g.num_sats[keep],
+        ),
+    )
+
+
+def test_gps_only_at_the_start_and_outage_at_the_end(tmp_path: Path) -> None:
+    """Fixes only in the first 40 s of 120 s: the solve still converges and reports the rest
+    as dead reckoning (σ growing after the last fix)."""
+    r, rec = _sim(tmp_path, "city", 120.0, 3, noiseless=False)
+    g = rec.gnss
+    assert g is not None
+    t = (g.stamp_ns - g.stamp_ns[0]) / 1e9
+    early = _cut_gnss(rec, t < 40.0)
+    pb, sol, traj, _ = smooth_recording(
+        early, SmootherConfig(), mag_model=_true_mag(r), declination_deg=r.params["declination_deg"]
+    )
+    assert sol.converged and len(traj) >= 119  # states continue at 1 Hz without fixes
+    assert sol.sigma_p is not None
+    last_fix = int(np.flatnonzero(pb.fix_used)[-1])
+    assert sol.sigma_p[-1, 0] > 3 * sol.sigma_p[last_fix, 0]
+    # The same as an outage covering the end, through the outage option.
+    _, sol2, _, _ = smooth_recording(
+        rec,
+        SmootherConfig(),
+        outages_s=[(100.0, 100.0)],
+        mag_model=_true_mag(r),
+        declination_deg=r.params["declination_deg"],
+    )
+    assert sol2.converged
+
+
+def test_imu_gap_is_bridged_and_reported(tmp_path: Path) -> None:
+    from gnss_ins.series import ImuSeries
+
+    r, rec = _sim(tmp_path, "city", 150.0, 3, noiseless=False)
+    imu = rec.imu
+    assert imu is not None
+    t = (imu.stamp_ns - imu.stamp_ns[0]) / 1e9
+    keep = (t < 60.0) | (t > 65.0)  # a 5 s hole
+    gap = dataclasses.replace(
+        rec, imu=ImuSeries(imu.stamp_ns[keep], imu.accel_mps2[keep], imu.gyro_radps[keep])
+    )
+    pb, sol, traj, _ = smooth_recording(
+        gap, SmootherConfig(), mag_model=_true_mag(r), declination_deg=r.params["declination_deg"]
+    )
+    assert len(pb.imu_gaps) == 1 and pb.imu_gaps[0][1] == pytest.approx(5.05, abs=0.01)
+    assert any("IMU gaps" in n for n in pb.notes)
+    assert sol.converged
+    ev = trajectory_errors(traj, r.truth)
+    assert ev["horizontal"]["max_m"] < 15.0  # GNSS holds the gap
