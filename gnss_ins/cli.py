@@ -100,8 +100,10 @@ def _cmd_smooth(args: argparse.Namespace) -> int:
         msg_dirs=args.msg_dir,
         topics=_topics(args),
         calib=args.calib,
+        calib_from=args.calib_from,
         outages=[parse_outage(o) for o in args.gps_outage],
         truth=args.truth,
+        baseline=not args.no_baseline,
         overwrite=args.overwrite,
         progress=progress,
     )
@@ -127,6 +129,79 @@ def _cmd_eval(args: argparse.Namespace) -> int:
 
     print(run_eval(args.run_folder, args.truth, overwrite=args.overwrite))
     return 0
+
+
+def _cmd_calibrate(args: argparse.Namespace) -> int:
+    from gnss_ins.calib.run import run_calibrate
+
+    result = run_calibrate(
+        args.files,
+        args.output,
+        plots_dir=args.plots,
+        config=args.config,
+        msg_dirs=args.msg_dir,
+        topics=_topics(args),
+        time_order=args.time_order,
+        overwrite=args.overwrite,
+    )
+    print(result.summary())
+    return 0
+
+
+def _cmd_baseline(args: argparse.Namespace) -> int:
+    from gnss_ins.baseline.run import run_baseline
+
+    run = run_baseline(
+        args.files,
+        args.output,
+        calib=args.calib,
+        calib_from=args.calib_from or (),
+        config=args.config,
+        gps_outages=args.gps_outage,
+        msg_dirs=args.msg_dir,
+        topics=_topics(args),
+        time_order=args.time_order,
+        overwrite=args.overwrite,
+    )
+    print(run.text())
+    return 0
+
+
+def _add_baseline_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
+    """``calibrate`` and ``baseline``: their --config is a baseline TOML file
+    (configs/baseline.toml, a superset of configs/default.toml)."""
+    p = sub.add_parser("calibrate", help="magnetometer hard / soft iron from a circles drive")
+    p.add_argument("files", nargs="+", type=Path, metavar="CIRCLES_FILE", help="circles drive")
+    p.add_argument(
+        "-o", "--output", type=Path, required=True, metavar="FILE", help="calib.json to write"
+    )
+    p.add_argument("--plots", type=Path, metavar="DIR", help="write calibration.png here")
+    p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    _add_read_options(p)
+    p.set_defaults(func=_cmd_calibrate)
+
+    p = sub.add_parser("baseline", help="complementary filter and dead reckoning of a drive")
+    p.add_argument("files", nargs="+", type=Path, metavar="DRIVE_FILE", help="the drive")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--calib", type=Path, metavar="FILE", help="calib.json from calibrate")
+    which.add_argument(
+        "--calib-from",
+        nargs="+",
+        type=Path,
+        metavar="CIRCLES_FILE",
+        help="calibrate from these circles files first (default: from the drive itself)",
+    )
+    p.add_argument("-o", "--output", type=Path, required=True, metavar="OUT", help="the run folder")
+    p.add_argument(
+        "--gps-outage",
+        action="append",
+        default=[],
+        metavar="START_S:DURATION_S",
+        help="withhold the GPS fixes in this window (s from the first message; repeatable)",
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace a previous run's outputs")
+    _add_read_options(p)
+    p.set_defaults(func=_cmd_baseline)
 
 
 def build_parser() -> argparse.ArgumentParser:
@@ -179,7 +254,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("files", nargs="+", type=Path, metavar="DRIVE_FILE")
     p.add_argument("-o", "--output", type=Path, required=True, metavar="OUT", help="run folder")
     p.add_argument("--smoother-config", type=Path, metavar="F", help="smoother TOML file")
-    p.add_argument("--calib", type=Path, help="calib.json from gnss-ins calibrate")
+    cal = p.add_mutually_exclusive_group()
+    cal.add_argument("--calib", type=Path, help="calib.json from gnss-ins calibrate")
+    cal.add_argument(
+        "--calib-from",
+        type=Path,
+        nargs="+",
+        default=[],
+        metavar="CIRCLES_FILE",
+        help="calibrate the magnetometer from these circles files first",
+    )
+    p.add_argument(
+        "--no-baseline",
+        action="store_true",
+        help="do not run the complementary baseline for comparison",
+    )
     p.add_argument(
         "--gps-outage",
         action="append",
@@ -211,6 +300,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.set_defaults(func=_cmd_demo)
 
+    _add_baseline_parsers(sub)
     _add_optional_commands(sub)
     return parser
 

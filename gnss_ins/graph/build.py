@@ -45,13 +45,15 @@ class MagModel:
 class Problem:
     """Everything the solver needs, in numpy and GTSAM types."""
 
-    t0_ns: int
+    t0_ns: int  # the first IMU sample
+    first_message_ns: int  # the first message of any stream: outage windows count from here
     t_s: FloatArray  # (N,) state times, s since t0_ns
     frame: LocalFrame
     gravity_mps2: float
     z_enu: FloatArray  # (N, 3) fix at the state (NaN where none)
     fix_used: NDArray[np.bool_]  # (N,) a fix is there and not withheld
     fix_withheld: NDArray[np.bool_]  # (N,) a fix is there but withheld (outage)
+    fix_rejected: NDArray[np.bool_]  # (N,) a fix left out as a gross error (second pass)
     hdop: FloatArray  # (N,)
     omega_radps: FloatArray  # (N, 3) measured rate at the state (bias not removed)
     accel_mps2: FloatArray  # (N, 3) measured specific force at the state (bias not removed)
@@ -157,9 +159,14 @@ def build_problem(
             "the IMU and GPS files belong to the same drive"
         )
     fix_t = fix_t_all[inside]
+    firsts = [t0, int(gnss.stamp_ns[0])] + (
+        [int(rec.mag.stamp_ns[0])] if rec.mag is not None and len(rec.mag) else []
+    )
+    first_ns = min(firsts)
+    shift = (t0 - first_ns) / 1e9  # outage windows are in seconds from the first message
     withheld_fix = np.zeros(len(fix_t), dtype=bool)
     for start, length in outages_s or []:
-        withheld_fix |= (fix_t >= start) & (fix_t < start + length)
+        withheld_fix |= (fix_t + shift >= start) & (fix_t + shift < start + length)
     if np.count_nonzero(~withheld_fix) < 2:
         raise InputError("the GPS outages withhold all but fewer than 2 fixes")
     frame = LocalFrame(
@@ -283,12 +290,14 @@ def build_problem(
     c_sigma[7:9] = cfg.mag.hard_iron_prior_sigma_t
     return Problem(
         t0_ns=t0,
+        first_message_ns=first_ns,
         t_s=t,
         frame=frame,
         gravity_mps2=g,
         z_enu=z,
         fix_used=used,
         fix_withheld=withheld,
+        fix_rejected=np.zeros(n, dtype=bool),
         hdop=hdop,
         omega_radps=omega,
         accel_mps2=accel,

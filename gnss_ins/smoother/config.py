@@ -40,6 +40,9 @@ class GnssFactorConfig:
     correlated_sigma_v_m: float = 3.0
     correlation_time_s: float = 60.0
     huber_k: float = 2.0  # on the whitened residual norm
+    # After a first solve, fixes farther than this from the smoothed antenna are dropped and
+    # the drive is solved again (cold-start jumps, multipath); 0 disables the second pass.
+    reject_m: float = 15.0
     arm_prior_m: tuple[float, float, float] = field(
         default=(0.0, 0.0, 0.0), metadata={"signed": True}
     )

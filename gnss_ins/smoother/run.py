@@ -18,12 +18,14 @@ from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from gnss_ins import __version__
 from gnss_ins.config import Config, config_to_toml
 from gnss_ins.conventions import heading_deg_from_enu_yaw, vn_ypr_from_enu_R_flu
-from gnss_ins.errors import OutputError
+from gnss_ins.errors import GnssInsError, OutputError
 from gnss_ins.eval.metrics import trajectory_errors
+from gnss_ins.geo import LocalFrame
 from gnss_ins.geomag import earth_field
 from gnss_ins.graph.build import MagModel, Problem, build_problem
 from gnss_ins.graph.factors import CALIB
@@ -82,9 +84,31 @@ def smooth_recording(
     t_pre = time.perf_counter() - t
     say(f"preintegrated {len(pb.pims)} intervals between {len(pb.t_s)} states")
     sol = solve(pb, cfg, progress=say)
-    traj = solution_trajectory(pb, sol)
     timings = {"preintegration_s": t_pre, **sol.timings_s}
+    bad = gross_errors(pb, sol, cfg.gnss.reject_m)
+    if bad.size:
+        say(
+            f"{bad.size} fixes are more than {cfg.gnss.reject_m:g} m from the smoothed antenna: "
+            "left out, solving again"
+        )
+        pb.fix_used[bad] = False
+        pb.fix_rejected[bad] = True
+        sol = solve(pb, cfg, progress=say)
+        timings["second_pass_s"] = sum(sol.timings_s.values())
+    traj = solution_trajectory(pb, sol)
     return pb, sol, traj, timings
+
+
+def gross_errors(pb: Problem, sol: Solution, limit_m: float) -> NDArray[np.intp]:
+    """Used fixes whose horizontal distance to the smoothed antenna exceeds ``limit_m``."""
+    if limit_m <= 0:
+        return np.zeros(0, dtype=np.intp)
+    used = np.flatnonzero(pb.fix_used)
+    c = sol.calib
+    ant = sol.p[used] + np.einsum("nij,j->ni", sol.R[used], c[0:3]) - c[3] * sol.v[used]
+    d = np.hypot(*(ant[:, :2] - pb.z_enu[used, :2]).T)
+    out: NDArray[np.intp] = used[d > limit_m]
+    return out
 
 
 def _summary(
@@ -142,6 +166,7 @@ def _summary(
         "final_cost": sol.final_cost,
         "states": len(pb.t_s),
         "fixes_used": int(pb.fix_used.sum()),
+        "gps_fixes_rejected": [int(stamps[i]) for i in np.flatnonzero(pb.fix_rejected)],
         "gps_fixes_downweighted": [
             {"stamp_ns": int(stamps[i]), "weight": float(sol.gnss_weight[i])} for i in down
         ],
@@ -186,12 +211,18 @@ def run_smooth(
     msg_dirs: Sequence[Path] = (),
     topics: dict[str, str] | None = None,
     calib: Path | None = None,
+    calib_from: Sequence[Path] = (),
     outages: Sequence[tuple[float, float]] = (),
     truth: Path | None = None,
+    baseline: bool = True,
     overwrite: bool = False,
     progress: Callable[[str], None] | None = None,
 ) -> SmoothResult:
-    """The ``smooth`` command: read the drive, smooth it, write the run folder."""
+    """The ``smooth`` command: read the drive, smooth it, write the run folder.
+
+    With ``baseline`` (the default) the complementary baseline runs on the same data into
+    ``OUT/baseline/`` and ``comparison.json`` / ``report.html`` compare the two.
+    """
     if out_dir.exists() and any(out_dir.iterdir()):
         if not overwrite:
             raise OutputError(
@@ -207,11 +238,32 @@ def run_smooth(
     n_imu = len(rec.imu) if rec.imu else 0
     say(f"read {n_imu} IMU samples and {len(rec.gnss) if rec.gnss else 0} fixes")
     mag_model = None
+    calib_json: Path | None = calib
     if calib is not None:
         from gnss_ins.calib.magcal import load_calibration
 
         mc = load_calibration(calib)
         mag_model = MagModel(mc.soft_iron, mc.hard_iron_t, f"{calib} ({mc.method})")
+    elif calib_from:
+        from gnss_ins.calib.config import CalibConfig
+        from gnss_ins.calib.run import calibrate_recording
+
+        circles = load_recording(list(calib_from), rcfg, msg_dirs, topics, require=("imu",))
+        mc = calibrate_recording(
+            circles, CalibConfig(), rcfg.stationary, [str(c) for c in calib_from]
+        )
+        mag_model = MagModel(
+            mc.soft_iron,
+            mc.hard_iron_t,
+            f"calibrated from {', '.join(map(str, calib_from))} ({mc.method})",
+        )
+        out_dir.mkdir(parents=True, exist_ok=True)
+        calib_json = out_dir / "calib.json"
+        calib_json.write_text(json.dumps(mc.to_dict(), indent=2) + "\n", encoding="utf-8")
+        say(
+            f"magnetometer calibrated from the circles: {mc.method}, "
+            f"residual {mc.residual_rms_t * 1e6:.2f} µT"
+        )
     pb, sol, traj, timings = smooth_recording(
         rec, cfg, outages_s=list(outages), mag_model=mag_model, progress=say
     )
@@ -229,6 +281,7 @@ def run_smooth(
     (out_dir / "config.toml").write_text(config_to_toml(cfg), encoding="utf-8")
     timings["writing_s"] = time.perf_counter() - t
     summary = _summary(pb, sol, cfg, [str(p) for p in inputs], list(outages), timings, rcfg)
+    truth_traj = None
     if truth is not None:
         truth_traj, _ = read_trajectory_csv(truth)
         tj = truth.parent / "truth.json"
@@ -237,8 +290,98 @@ def run_smooth(
             truth_traj = dataclasses.replace(
                 truth_traj, origin=(o["lat_deg"], o["lon_deg"], o["alt_m"])
             )
-        ev = trajectory_errors(traj, truth_traj, list(outages), pb.t0_ns)
+        ev = trajectory_errors(traj, truth_traj, list(outages), pb.first_message_ns)
         (out_dir / "eval.json").write_text(json.dumps(ev, indent=2) + "\n", encoding="utf-8")
         summary["eval"] = ev
+    base_traj = None
+    if baseline:
+        from gnss_ins.baseline.run import run_baseline
+
+        say("running the complementary baseline on the same data")
+        t = time.perf_counter()
+        try:
+            brun = run_baseline(
+                list(inputs),
+                out_dir / "baseline",
+                calib=calib_json,
+                gps_outages=[f"{a}:{b}" for a, b in outages],
+                msg_dirs=msg_dirs,
+                topics=topics,
+                overwrite=True,
+            )
+        except GnssInsError as err:  # the smoother's result stands without its comparison
+            summary["baseline_error"] = str(err)
+            say(f"baseline not run: {err}")
+        else:
+            bo = brun.summary["origin"]
+            base_traj, _ = read_trajectory_csv(
+                out_dir / "baseline" / "trajectory.csv", (bo["lat_deg"], bo["lon_deg"], bo["alt_m"])
+            )
+            summary["timings_s"]["baseline_s"] = time.perf_counter() - t
+            comparison = compare_runs(pb, sol, traj, base_traj, truth_traj, list(outages))
+            text = json.dumps(comparison, indent=2) + "\n"
+            (out_dir / "comparison.json").write_text(text, encoding="utf-8")
+            summary["comparison"] = comparison
+    from gnss_ins.smoother.report import write_smoother_report
+
+    write_smoother_report(out_dir, pb, sol, traj, base_traj, truth_traj, summary, list(outages))
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
     return SmoothResult(pb, sol, traj, summary, out_dir)
+
+
+def _at(
+    traj: Trajectory, frame: LocalFrame, stamps: NDArray[np.int64]
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Positions (ENU of ``frame``) and headings of ``traj`` interpolated at ``stamps``."""
+    e = frame.to_enu(traj.lat_deg, traj.lon_deg, traj.alt_m)
+    t = (traj.stamp_ns - traj.stamp_ns[0]).astype(np.float64)
+    q = (stamps - traj.stamp_ns[0]).astype(np.float64)
+    pos = np.column_stack([np.interp(q, t, e[:, k]) for k in range(3)])
+    head = np.degrees(np.interp(q, t, np.unwrap(np.radians(traj.heading_deg)))) % 360.0
+    return pos, head
+
+
+def compare_runs(
+    pb: Problem,
+    sol: Solution,
+    traj: Trajectory,
+    base: Trajectory,
+    truth: Trajectory | None,
+    outages: list[tuple[float, float]],
+) -> dict[str, Any]:
+    """Smoother vs baseline (``comparison.json``): their differences, their errors at the
+    withheld fixes, and with a truth both errors."""
+    frame = pb.frame
+    stamps = traj.stamp_ns
+    inside = (stamps >= base.stamp_ns[0]) & (stamps <= base.stamp_ns[-1])
+    bp, bh = _at(base, frame, stamps[inside])
+    d = np.hypot(*(sol.p[inside, :2] - bp[:, :2]).T)
+    dh = (traj.heading_deg[inside] - bh + 180.0) % 360.0 - 180.0
+    out: dict[str, Any] = {
+        "horizontal_difference_m": {"rms": float(np.sqrt(np.mean(d**2))), "max": float(d.max())},
+        "heading_difference_deg": {
+            "rms": float(np.sqrt(np.mean(dh**2))),
+            "max": float(np.abs(dh).max()),
+        },
+    }
+    w = np.flatnonzero(pb.fix_withheld)
+    if w.size:
+        c = sol.calib
+        ant = sol.p[w] + np.einsum("nij,j->ni", sol.R[w], c[0:3]) - c[3] * sol.v[w]
+        e_s = np.hypot(*(ant[:, :2] - pb.z_enu[w, :2]).T)
+        wp, _ = _at(base, frame, stamps[w])
+        e_b = np.hypot(*(wp[:, :2] - pb.z_enu[w, :2]).T)
+        out["withheld_fix_error_m"] = {
+            "smoother": {"median": float(np.median(e_s)), "max": float(e_s.max())},
+            "baseline": {"median": float(np.median(e_b)), "max": float(e_b.max())},
+            "n": int(w.size),
+            "note": "horizontal distance to each withheld fix: the smoother's predicted antenna; "
+            "the baseline's IMU position (it has no lever arm)",
+        }
+    if truth is not None:
+        t0 = pb.first_message_ns
+        out["truth"] = {
+            "smoother": trajectory_errors(traj, truth, outages, t0),
+            "baseline": trajectory_errors(base, truth, outages, t0),
+        }
+    return out

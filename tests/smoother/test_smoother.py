@@ -132,13 +132,16 @@ def test_run_folder_contract(tmp_path: Path) -> None:
         run_smooth([tmp_path / "sim" / "drive.bag"], out)
 
 
-def test_outliers_are_downweighted(tmp_path: Path) -> None:
+def test_cold_start_fixes_are_rejected(tmp_path: Path) -> None:
+    """The first three fixes are 64 m off (a cold start): the second pass leaves them out."""
     r, rec = _sim(tmp_path, "city", 300.0, 6, noiseless=False)
-    _, sol, _, _ = smooth_recording(
+    pb, _, traj, _ = smooth_recording(
         rec, SmootherConfig(), mag_model=_true_mag(r), declination_deg=r.params["declination_deg"]
     )
-    # The first fixes are 64 m off (a cold start): their weights collapse.
-    assert np.all(sol.gnss_weight[np.flatnonzero(~np.isnan(sol.gnss_weight))][:3] < 0.2)
+    fixes = np.flatnonzero(pb.fix_used | pb.fix_rejected)
+    assert pb.fix_rejected[fixes[:3]].all()
+    assert pb.fix_rejected.sum() <= 3 + len(r.params["gnss"]["outliers"])
+    assert trajectory_errors(traj, r.truth)["horizontal"]["max_m"] < 8.0
 
 
 def test_degenerate_inputs(tmp_path: Path) -> None:
@@ -308,3 +311,31 @@ def test_imu_gap_is_bridged_and_reported(tmp_path: Path) -> None:
     assert sol.converged
     ev = trajectory_errors(traj, r.truth)
     assert ev["horizontal"]["max_m"] < 15.0  # GNSS holds the gap
+
+
+def test_comparison_with_the_baseline_and_report(tmp_path: Path) -> None:
+    write_simulation(
+        simulate(resolve_sim_config("circles", duration_s=150.0, seed=1)), tmp_path / "cal"
+    )
+    write_simulation(
+        simulate(resolve_sim_config("city", duration_s=240.0, seed=2)), tmp_path / "sim"
+    )
+    out = tmp_path / "run"
+    res = run_smooth(
+        [tmp_path / "sim" / "drive.bag"],
+        out,
+        calib_from=[tmp_path / "cal" / "drive.bag"],
+        outages=[(120.0, 30.0)],
+        truth=tmp_path / "sim" / "truth.csv",
+    )
+    comp = json.loads((out / "comparison.json").read_text())
+    w = comp["withheld_fix_error_m"]
+    assert w["n"] == 30 and w["smoother"]["median"] < w["baseline"]["median"]
+    assert (
+        comp["truth"]["smoother"]["horizontal"]["rmse_m"]
+        < comp["truth"]["baseline"]["horizontal"]["rmse_m"]
+    )
+    assert (out / "baseline" / "trajectory.csv").exists() and (out / "calib.json").exists()
+    page = (out / "report.html").read_text()
+    assert page.count("data:image/png;base64,") >= 4 and "http" not in page.split("<body>")[1]
+    assert res.summary["mag_calibration"]["source"].startswith("calibrated from")
