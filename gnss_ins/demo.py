@@ -1,30 +1,76 @@
 """``gnss-ins demo``: the whole tool on simulated drives, with no data of your own.
 
-Today: simulates a circles (calibration) drive and a city drive with known truth, and reads
-the city bag back through the same reader and report as ``gnss-ins inspect``. Later stages
-(calibrate, baseline, smooth, eval) join here as they land.
+Simulates a circles (calibration) drive and a city drive with known truth, calibrates the
+magnetometer from the circles, smooths the city drive with a 30 s GPS outage (the
+complementary baseline runs on the same data for comparison), evaluates both against the
+truth, and prints where the report is and a five-line summary. About 15 s here.
 """
 
 from __future__ import annotations
 
+import json
 import tempfile
 from pathlib import Path
 
-from gnss_ins.inspect import format_text, inspect_inputs
-from gnss_ins.sim.run import simulate_command
+import numpy as np
 
-CIRCLES_S = 90.0
-CITY_S = 240.0
+from gnss_ins.calib.run import run_calibrate
+from gnss_ins.sim.run import resolve_sim_config
+from gnss_ins.sim.simulate import simulate, write_simulation
+from gnss_ins.smoother.run import run_smooth
+
+CIRCLES_S = 150.0
+CITY_S = 300.0
+OUTAGE = (150.0, 30.0)
 
 
 def run_demo(out_dir: Path | None = None, seed: int = 1) -> str:
     """Run the demo into ``out_dir`` (a new temporary folder when None); return the text."""
     root = out_dir or Path(tempfile.mkdtemp(prefix="gnss-ins-demo-"))
-    parts = [f"gnss-ins demo: outputs in {root}", ""]
-    parts.append(
-        simulate_command(root / "circles", scenario="circles", duration_s=CIRCLES_S, seed=seed)
+    circles = simulate(resolve_sim_config("circles", duration_s=CIRCLES_S, seed=seed))
+    write_simulation(circles, root / "circles")
+    city = simulate(resolve_sim_config("city", duration_s=CITY_S, seed=seed + 1))
+    write_simulation(city, root / "city")
+    cal = run_calibrate([root / "circles" / "drive.bag"], root / "calib.json")
+    run = run_smooth(
+        [root / "city" / "drive.bag"],
+        root / "run",
+        calib=cal.output,
+        outages=[OUTAGE],
+        truth=root / "city" / "truth.csv",
     )
-    parts.append(simulate_command(root / "city", scenario="city", duration_s=CITY_S, seed=seed))
-    parts += ["", "Reading the simulated city drive back (gnss-ins inspect):", ""]
-    parts.append(format_text(inspect_inputs([root / "city" / "drive.bag"])))
-    return "\n".join(parts)
+    s = run.summary
+    comp = s.get("comparison", {})
+    ts, tb = comp.get("truth", {}).get("smoother"), comp.get("truth", {}).get("baseline")
+    err = city.clean.gnss_error_enu_m[city.cfg.gnss.first_fix_count :]
+    raw = float(np.sqrt(np.mean(np.sum(err[:, :2] ** 2, axis=1))))
+    field = float(np.linalg.norm(city.params["mag"]["earth_field_enu_t"]))
+    hard_err = np.linalg.norm(
+        cal.calibration.hard_iron_t[:2] - np.array(city.params["mag"]["hard_iron_t"][:2])
+    )
+    lines = [
+        f"gnss-ins demo: simulated a {CIRCLES_S:.0f} s circles and a {CITY_S:.0f} s city "
+        f"drive in {root}",
+        f"  calibration: hard iron off by {100 * hard_err / field:.1f} % of |B|; smoother x_c "
+        f"{s['x_c_m']:.3f} m (true {city.params['x_c_m']}), GNSS latency "
+        f"{s['gnss_latency_s']:.2f} s (true {city.cfg.gnss.latency_s})",
+    ]
+    if ts and tb:
+        lines.append(
+            f"  horizontal RMSE: smoother {ts['horizontal']['rmse_m']:.2f} m, baseline "
+            f"{tb['horizontal']['rmse_m']:.2f} m, raw GPS {raw:.2f} m; heading RMSE "
+            f"smoother {ts['heading_rmse_deg']:.2f}°, baseline {tb['heading_rmse_deg']:.2f}°"
+        )
+        lines.append(
+            f"  {OUTAGE[1]:.0f} s GPS outage: max error smoother "
+            f"{ts['outages'][0]['max_m']:.2f} m, baseline {tb['outages'][0]['max_m']:.2f} m"
+        )
+    else:
+        lines.append(f"  baseline not compared: {s.get('baseline_error', 'unknown')}")
+    lines.append(
+        f"  report: {root / 'run' / 'report.html'} (summary.json, comparison.json beside it)"
+    )
+    (root / "demo.json").write_text(
+        json.dumps({"summary": lines}, indent=2) + "\n", encoding="utf-8"
+    )
+    return "\n".join(lines)

@@ -55,5 +55,7 @@ def test_console_script_demo_runs() -> None:
     out = subprocess.run(
         [sys.executable, "-m", "gnss_ins.cli", "demo"], capture_output=True, text=True, check=True
     ).stdout
-    assert "simulated circles drive" in out and "simulated city drive" in out
-    assert "imu_frame: frd" in out and "mag_unit: gauss" in out and "GPS fix quality" in out
+    assert "gnss-ins demo: simulated a 150 s circles and a 300 s city drive" in out
+    assert "horizontal RMSE: smoother" in out and "GPS outage: max error smoother" in out
+    report = out.strip().splitlines()[-1].split("report: ")[1].split(" ")[0]
+    assert open(report).read().startswith("<!DOCTYPE html>")
