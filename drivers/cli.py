@@ -23,6 +23,7 @@ from typing import TYPE_CHECKING, TextIO
 from gnss_ins.errors import InputError
 
 if TYPE_CHECKING:  # the drivers import pyserial and pyproj: only when a command runs
+    from drivers.recorder import RecorderStatus
     from drivers.replay import Replay
 
 EXIT_NOTHING_RECORDED = 2
@@ -183,7 +184,6 @@ class _StatusLine:
 def _cmd_record(args: argparse.Namespace) -> int:
     from drivers.recorder import (
         RecorderEvent,
-        RecorderStatus,
         RecordOptions,
         format_status,
         format_summary,
@@ -206,6 +206,11 @@ def _cmd_record(args: argparse.Namespace) -> int:
     err = sys.stderr
     status = _StatusLine(err, args.status)
     replay = None
+    if args.replay and (args.imu_rate is not None or args.imu_set_baud is not None):
+        raise InputError(
+            "--imu-rate and --imu-set-baud configure a real VN-100; a replay does not answer "
+            "commands: leave them out with --replay"
+        )
     if args.replay:
         from drivers.replay import Replay, replay_script
 
@@ -235,13 +240,15 @@ def _cmd_record(args: argparse.Namespace) -> int:
             status.message(f"gnss-ins record: {event.message}; {how}")
             if replay is not None:
                 replay.begin()
-                threading.Thread(
-                    target=_stop_after_replay, args=(replay, stop), daemon=True
-                ).start()
+                watch = (replay, stop, latest)
+                threading.Thread(target=_stop_after_replay, args=watch, daemon=True).start()
         else:
             status.message(f"gnss-ins record: {event.role}: {event.message}")
 
+    latest: list[RecorderStatus] = []
+
     def on_status(s: RecorderStatus) -> None:
+        latest[:] = [s]
         status.show(format_status(s))
 
     try:
@@ -262,8 +269,16 @@ def _cmd_record(args: argparse.Namespace) -> int:
     return 0
 
 
-def _stop_after_replay(replay: Replay, stop: threading.Event) -> None:
+def _stop_after_replay(replay: Replay, stop: threading.Event, latest: list[RecorderStatus]) -> None:
+    """Stop the recording once the recorder has read every byte the replay wrote."""
     replay.wait_done(replay.script.duration_s * 2 + 60.0)
+    deadline = time.monotonic() + 30.0
+    while time.monotonic() < deadline and not stop.is_set():
+        read = {s.role: s.bytes_read for s in latest[0].streams} if latest else {}
+        written = {role: e.bytes_written for role, e in replay.emulators.items()}
+        if all(read.get(role) == n for role, n in written.items()):
+            break
+        time.sleep(0.02)
     stop.set()
 
 
@@ -298,7 +313,9 @@ def _cmd_replay(args: argparse.Namespace) -> int:
                 f"gnss-ins replay: playing {script.duration_s / args.speed:.1f} s; Ctrl-C to stop",
                 file=err,
             )
-            done = threading.Thread(target=replay.wait_done, args=(script.duration_s * 2 + 60,))
+            done = threading.Thread(
+                target=replay.wait_done, args=(script.duration_s * 2 + 60,), daemon=True
+            )
             done.start()
             while done.is_alive() and not stop.wait(0.2):
                 pass

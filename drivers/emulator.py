@@ -275,6 +275,7 @@ class LineEmulator(threading.Thread):
         buffer_bytes: the device's output buffer; lines that do not fit are dropped.
         speed: time scale of the script (2.0 plays twice as fast).
         autostart: start writing when the thread starts, else wait for :meth:`begin`.
+        pacing: False writes each line when due, as fast as the pty takes it (no wire time).
     """
 
     def __init__(
@@ -289,6 +290,7 @@ class LineEmulator(threading.Thread):
         buffer_bytes: int = VN100_OUTPUT_BUFFER_BYTES,
         speed: float = 1.0,
         autostart: bool = True,
+        pacing: bool = True,
     ) -> None:
         super().__init__(daemon=True, name=f"emulator {port.path}")
         self.port = port
@@ -299,6 +301,7 @@ class LineEmulator(threading.Thread):
         self.baud = baud
         self.buffer_bytes = buffer_bytes
         self.speed = speed
+        self.pacing = pacing
         self.sent: list[bytes] = []
         """Every line fully handed to the port, in order (dropped ones excluded)."""
         self.dropped = 0
@@ -306,6 +309,8 @@ class LineEmulator(threading.Thread):
         read (the pty's buffer and then the device's filled up)."""
         self.dropped_wire = 0
         self.garbled = 0
+        self.bytes_written = 0
+        """Bytes the port accepted (compare with the host's count to know it read them)."""
         self.script_done = threading.Event()
         self._stop_event = threading.Event()
         self._go = threading.Event()
@@ -314,10 +319,16 @@ class LineEmulator(threading.Thread):
         self._out = bytearray()
         self._framer = LineFramer()
         self._t0 = 0.0
+        self._last_write = 0.0
         self._wire_free = 0.0
         self._lock = threading.Lock()
         self._requests: list[tuple[str, threading.Event]] = []
         self._generation = port.generation
+
+    @property
+    def pending_bytes(self) -> int:
+        """Bytes in the device's buffer not yet accepted by the port."""
+        return len(self._out)
 
     def begin(self) -> None:
         """Start the script now (when created with ``autostart=False``)."""
@@ -352,13 +363,23 @@ class LineEmulator(threading.Thread):
         self._stop_event.set()
         self._go.set()
 
-    def wait_done(self, timeout_s: float = 30.0) -> bool:
-        """Wait until the script (and a counted stream) is written and read by the host."""
+    def wait_done(self, timeout_s: float = 30.0, settle_s: float = 0.1) -> bool:
+        """Wait until the script is written and the host has read it (False on timeout).
+
+        A pty hands bytes to the host's side asynchronously, so "nothing unread" must hold
+        for ``settle_s`` after the last write. A host in the same process can be exact
+        instead: compare its byte count with :attr:`bytes_written`.
+        """
+        deadline = time.monotonic() + timeout_s
         if not self.script_done.wait(timeout_s):
             return False
-        deadline = time.monotonic() + timeout_s
-        while time.monotonic() < deadline:
-            if not self._out and self.port.unread_bytes() == 0:
+        quiet_since: float | None = None
+        while (now := time.monotonic()) < deadline:
+            if self._out or self.port.unread_bytes() or now - self._last_write < settle_s:
+                quiet_since = None
+            elif quiet_since is None:
+                quiet_since = now
+            elif now - quiet_since >= settle_s:
                 return True
             time.sleep(0.01)
         return False
@@ -386,20 +407,26 @@ class LineEmulator(threading.Thread):
             yield t, next(source)
 
     def _wire_baud(self) -> int | None:
+        if not self.pacing:
+            return None
         return self.model.baud if self.model is not None else self.baud
 
     def run(self) -> None:
-        self._go.wait()
+        while not self._go.is_set():  # before the script: answer commands all the same
+            self._do_requests()
+            self._housekeeping()
+            if self.port.plugged:
+                self._serve_commands(0.02)
+                self._pump()
+            else:
+                self._go.wait(0.02)
         self._t0 = time.monotonic()
         self._wire_free = self._t0
         items = self._items()
         nxt = self._admit(items)
         while not self._stop_event.is_set():
             self._do_requests()
-            if self.port.generation != self._generation:
-                self._generation = self.port.generation
-                self._out.clear()  # the unplugged device's buffer is gone with it
-                self._framer.reset()
+            self._housekeeping()
             now = time.monotonic()
             wait = max(0.0, min((nxt[0] if nxt else now + 0.05) - now, 0.05))
             if self.port.plugged:
@@ -411,6 +438,12 @@ class LineEmulator(threading.Thread):
                 if nxt[1] is not None:
                     self._emit(nxt[1])
                 nxt = self._admit(items)
+
+    def _housekeeping(self) -> None:
+        if self.port.generation != self._generation:
+            self._generation = self.port.generation
+            self._out.clear()  # the unplugged device's buffer is gone with it
+            self._framer.reset()
 
     def _admit(
         self, items: Iterator[tuple[float, bytes | None]]
@@ -482,3 +515,5 @@ class LineEmulator(threading.Thread):
         with contextlib.suppress(BlockingIOError, OSError):
             written = os.write(self.port.master_fd, self._out)
             del self._out[:written]
+            self.bytes_written += written
+            self._last_write = time.monotonic()

@@ -162,6 +162,8 @@ class NmeaDecoder:
         self.fixes = 0
         self.fix_quality: Counter[int] = Counter()
         self.last_fix: GnssFix | None = None
+        self.last_gga: GgaLine | None = None
+        """The latest valid GGA, with or without a fix (for a live status)."""
         self._date: tuple[int, int, int] | None = None
         self._date_time_s = math.nan
         self._pdop = self._vdop = math.nan
@@ -203,6 +205,7 @@ class NmeaDecoder:
             self.counts["malformed"] += 1
             return _NOTHING
         self.sentences["GGA"] += 1
+        self.last_gga = gga
         if gga.fix_quality == 0 or math.isnan(gga.lat_deg) or math.isnan(gga.lon_deg):
             self.counts["no_fix"] += 1
             return NmeaResult(raw=raw)

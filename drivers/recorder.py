@@ -22,16 +22,16 @@ Nothing is printed: progress goes to ``on_status`` (a few times a second) and ``
 (device lost, back, warnings); the result is a :class:`RecordSummary`, which
 :func:`format_summary` and :func:`format_status` turn into text for the CLI.
 
-Gaps: a step between consecutive samples of a stream longer than ``gap_factor`` times the
-median of the recent steps (the reader's rule, :mod:`gnss_ins.io.assemble`) is a gap; the
-time a device was away is an outage, reported apart.
+Gaps: a step between consecutive samples of a stream longer than ``gap_factor`` (the
+reader's, :mod:`gnss_ins.io.assemble`) times the mean of the last 64 steps is a gap (the
+mean, unlike the median, is not fooled by lines that arrive in bursts); the time a device
+was away is an outage, reported apart.
 """
 
 from __future__ import annotations
 
 import contextlib
 import queue
-import statistics
 import threading
 from collections import deque
 from collections.abc import Callable
@@ -153,6 +153,7 @@ class StreamStatus:
     dropped: int
     gaps: int
     away_s: float | None  # seconds since the device was lost, None when connected
+    bytes_read: int = 0  # received from the device so far (lets a test wait for a drain)
     fix_quality: int | None = None
     num_sats: int | None = None
     hdop: float | None = None
@@ -279,6 +280,7 @@ class _Stream:
         self.first_ns: int | None = None
         self.last_ns: int | None = None
         self.steps_ns: deque[int] = deque(maxlen=_RECENT_STEPS)
+        self.steps_sum_ns = 0
         self.recent_ns: deque[int] = deque()
         self.gap_count = 0
         self.gaps: list[Gap] = []
@@ -302,16 +304,18 @@ class _Stream:
         if self.after_outage:  # the step across an outage is the outage, not a gap
             self.after_outage = False
             return
-        typical = (
-            statistics.median(self.steps_ns) if len(self.steps_ns) >= _MIN_STEPS_FOR_GAPS else None
-        )
-        if typical is not None and step > self.gap_factor * typical:
+        steps = self.steps_ns
+        if len(steps) >= _MIN_STEPS_FOR_GAPS and step > self.gap_factor * (
+            self.steps_sum_ns / len(steps)
+        ):
             self.gap_count += 1
             self.gaps.append(Gap((last - t0_ns) / NS_PER_S, step / NS_PER_S))
             self.gaps.sort(key=lambda g: -g.length_s)
             del self.gaps[_LARGEST_GAPS_KEPT:]
-            return  # keep gaps out of the typical step
-        self.steps_ns.append(step)
+        if len(steps) == steps.maxlen:
+            self.steps_sum_ns -= steps[0]
+        steps.append(step)
+        self.steps_sum_ns += step
 
     def rate_hz(self, now_ns: int) -> float:
         recent = [t for t in self.recent_ns if t >= now_ns - RATE_WINDOW_S * NS_PER_S]
@@ -455,7 +459,7 @@ class _Recorder:
                 if st.lost_mono_ns is not None
                 else None
             )
-            fix = self.nmea.last_fix if role == "gps" else None
+            gga = self.nmea.last_gga if role == "gps" else None
             out.append(
                 StreamStatus(
                     role=role,
@@ -465,9 +469,10 @@ class _Recorder:
                     dropped=sum(self.dropped(role).values()),
                     gaps=st.gap_count,
                     away_s=away,
-                    fix_quality=fix.fix_quality if fix else None,
-                    num_sats=fix.num_sats if fix else None,
-                    hdop=fix.hdop if fix else None,
+                    bytes_read=st.device.bytes_read,
+                    fix_quality=gga.fix_quality if gga else None,
+                    num_sats=gga.num_sats if gga else None,
+                    hdop=gga.hdop if gga else None,
                 )
             )
         return RecorderStatus(self.clock.elapsed_s(), tuple(out))
@@ -705,8 +710,8 @@ def format_summary(summary: RecordSummary) -> str:
         gaps = ", ".join(f"{g.length_s:.3f} s at {_hms(g.start_s)}" for g in s.largest_gaps)
         lines.append(f"    gaps: {s.gap_count}" + (f" (largest: {gaps})" if gaps else ""))
         for o in s.outages:
-            length = f"{o.length_s:.1f} s" if o.length_s is not None else "until the end"
-            lines.append(f"    device lost at {_hms(o.start_s)} for {length}: {o.reason}")
+            length = f"for {o.length_s:.1f} s" if o.length_s is not None else "until the end"
+            lines.append(f"    device lost at {_hms(o.start_s)} {length}: {o.reason}")
         if s.last_error:
             lines.append(f"    last retry: {s.last_error}")
     if summary.messages:

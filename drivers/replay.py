@@ -159,7 +159,11 @@ def replay_script(paths: Sequence[Path | str], msg_dirs: Sequence[Path | str] = 
         streams.extend(found)
     for role in ("imu", "gps"):
         lines[role] = _raw_from_streams(streams, role, counts)
-    missing = [r for r in ("imu", "gps") if not lines[r]]
+    present = {
+        "imu": any(isinstance(s, NativeImu) for s in streams),
+        "gps": any(isinstance(s, NativeGps) for s in streams),
+    }
+    missing = [r for r in ("imu", "gps") if not lines[r] and present[r]]
     if missing:
         rec = load_recording(paths, msg_dirs=dirs, require=())
         for role in missing:

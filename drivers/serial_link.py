@@ -117,6 +117,8 @@ class SerialDevice:
         self.clock = clock
         self.framer = LineFramer()
         self.stamper = LineStamper(clock, baud)
+        self.bytes_read = 0
+        """Bytes received since the device was made (all openings)."""
 
     @property
     def port(self) -> str:
@@ -131,6 +133,7 @@ class SerialDevice:
         self.link.open()
         self.framer.reset()
         self.stamper.baud = self.link.baud
+        self.stamper.opened(self.clock.monotonic_ns())
         return []
 
     def read(self, timeout_s: float) -> list[TimedLine]:
@@ -143,6 +146,7 @@ class SerialDevice:
         if not data:
             return []
         read_ns = self.clock.monotonic_ns()
+        self.bytes_read += len(data)
         framed = self.framer.feed(data)
         if not framed:
             return []

@@ -8,9 +8,13 @@ monotonic clock against UTC, a few ppm, is not corrected).
 
 A read returns every byte that has arrived since the last one, possibly several lines.
 Each line is then stamped at the estimated arrival of its last byte: the read time minus the
-wire time of the bytes that followed it in the chunk (10 bits a byte at 8N1). Within one
-device, stamps increase strictly: a stamp that would not is set 1 ns after the previous one
-and counted (``stamps_repaired``).
+wire time of the bytes that followed it in the chunk (10 bits a byte at 8N1). Those bytes
+all arrived after the previous read (or after the port was opened), so when the wire times
+reach back further (bytes delivered in a burst, as a pty or a USB adapter does), the
+read's stamps are compressed, keeping their order and proportions, into the interval
+between the previous read and this one. Within one device, stamps increase strictly: a
+stamp that still would not is set 1 ns after the previous one and counted
+(``stamps_repaired``).
 """
 
 from __future__ import annotations
@@ -62,6 +66,11 @@ class LineStamper:
         self.baud = baud
         self.last_ns = -1
         self.repaired = 0
+        self._since_mono_ns: int | None = None
+
+    def opened(self, mono_ns: int) -> None:
+        """The port was (re)opened at ``mono_ns``: nothing read later arrived before."""
+        self._since_mono_ns = mono_ns
 
     def stamps(self, read_mono_ns: int, chunk_len: int, ends: Sequence[int]) -> list[int]:
         """Epoch stamps of lines ending at byte offsets ``ends`` of a chunk of ``chunk_len``.
@@ -72,9 +81,16 @@ class LineStamper:
             ends: for each line, the offset just past its line end within the chunk.
         """
         ns_per_byte = BITS_PER_BYTE_8N1 * NS_PER_S / self.baud
+        back_ns = [round((chunk_len - end) * ns_per_byte) for end in ends]
+        since = self._since_mono_ns
+        self._since_mono_ns = read_mono_ns
+        if since is not None and back_ns and read_mono_ns - back_ns[0] < since:
+            room = max(read_mono_ns - since, 0)
+            scale = room / back_ns[0]
+            back_ns = [round(b * scale) for b in back_ns]
         out = []
-        for end in ends:
-            stamp = self.clock.epoch_ns(read_mono_ns - round((chunk_len - end) * ns_per_byte))
+        for back in back_ns:
+            stamp = self.clock.epoch_ns(read_mono_ns - back)
             if stamp <= self.last_ns:
                 stamp = self.last_ns + 1
                 self.repaired += 1

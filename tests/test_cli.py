@@ -58,4 +58,4 @@ def test_console_script_demo_runs() -> None:
     assert "gnss-ins demo: simulated a 150 s circles and a 300 s city drive" in out
     assert "horizontal RMSE: smoother" in out and "GPS outage: max error smoother" in out
     report = out.strip().splitlines()[-1].split("report: ")[1].split(" ")[0]
-    assert open(report).read().startswith("<!DOCTYPE html>")
+    assert Path(report).read_text().startswith("<!DOCTYPE html>")

@@ -30,8 +30,8 @@ class YawConfig:
     the heading below the cut-off, the gyro above it.
     """
 
-    mag_lowpass_hz: float = field(default=0.005, metadata={"min": 1e-5})
-    gyro_highpass_hz: float = field(default=0.005, metadata={"min": 1e-5})
+    mag_lowpass_hz: float = field(default=0.002, metadata={"min": 1e-5})
+    gyro_highpass_hz: float = field(default=0.002, metadata={"min": 1e-5})
     # True heading = magnetic + declination: from the World Magnetic Model at the first fix
     # and the drive's date ("wmm"), or declination_deg as given ("config").
     declination: str = field(default="wmm", metadata={"choices": ("wmm", "config")})
@@ -47,14 +47,21 @@ class YawConfig:
 class VelocityConfig:
     """Forward velocity from the accelerometer, corrected on stationary intervals."""
 
-    moving_min_speed_mps: float = 1.0  # slower than this (GPS) does not count as driving
+    moving_min_speed_mps: float = 1.0  # slower than this does not count as driving
+    # Cut this much from both ends of every stationary interval before using it (the rest
+    # test's centred window marks the first and last half window of motion as rest).
+    rest_trim_s: float = 1.0
+    # ... and keep only the part where the low-passed horizontal acceleration stays this
+    # close to the interval's median (a smooth straight start passes the rest test).
+    rest_accel_tol_mps2: float = 0.1
+    rest_min_s: float = 0.5  # shorter quiet stretches are not used as rest
 
 
 @dataclass(frozen=True)
 class DynamicsConfig:
     """ω·Ẋ against the observed lateral acceleration, and x_c."""
 
-    lowpass_hz: float = field(default=1.0, metadata={"min": 0.01})  # accel and rate filter
+    lowpass_hz: float = field(default=0.5, metadata={"min": 0.01})  # accel and rate filter
     min_speed_mps: float = 2.0  # samples slower than this are left out
     velocity: str = field(default="imu", metadata={"choices": ("imu", "gps")})  # Ẋ from
     se_lag_s: float = 10.0  # residual correlation allowed for in x_c's standard error
@@ -66,10 +73,13 @@ class GpsConfig:
 
     min_fix_quality: int = 1  # fixes below are left out (counted); -1 (unknown) is kept
     max_gap_s: float = 2.5  # between fixes further apart, dead reckoning bridges the gap
-    gate_m: float = 25.0  # a fix this far from dead reckoning since the last one is left out
+    gate_m: float = 10.0  # a fix this far from dead reckoning since the last one is left out
     gate_mps: float = 1.0  # ... the gate grows by this much per second since the last fix
     course_min_speed_mps: float = 3.0  # GPS course (heading check) only above this speed
-    latency_s: float = 0.0  # fix stamps are this late (subtracted)
+    # The fixes' stamps are late (receiver and USB latency): "estimate" finds the lag from
+    # GPS speed changes against the IMU's forward acceleration; "config" uses latency_s.
+    latency: str = field(default="estimate", metadata={"choices": ("estimate", "config")})
+    latency_s: float = field(default=0.0, metadata=SIGNED)
 
 
 @dataclass(frozen=True)

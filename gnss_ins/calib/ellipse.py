@@ -112,7 +112,7 @@ def fit_ellipse(xy: FloatArray) -> EllipseFit:
         )
     mean = pts.mean(axis=0)
     scale = float(np.sqrt(np.mean(np.sum((pts - mean) ** 2, axis=1))))
-    if not np.isfinite(scale) or scale == 0.0:
+    if not np.isfinite(scale) or scale <= 1e-9 * float(np.max(np.abs(pts))):
         raise CalibrationError("the magnetometer samples do not move: no ellipse to fit")
     x, y = ((pts - mean) / scale).T
     D1 = np.stack([x * x, x * y, y * y], axis=1)
@@ -218,7 +218,7 @@ def fit_ellipsoid(xyz: FloatArray) -> EllipsoidFit:
         )
     mean = pts.mean(axis=0)
     scale = float(np.sqrt(np.mean(np.sum((pts - mean) ** 2, axis=1))))
-    if scale == 0.0:
+    if not np.isfinite(scale) or scale <= 1e-9 * float(np.max(np.abs(pts))):
         raise CalibrationError("the magnetometer samples do not move: no ellipsoid to fit")
     x, y, z = ((pts - mean) / scale).T
     D = np.stack(

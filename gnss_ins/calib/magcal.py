@@ -2,7 +2,8 @@
 
 Model (body FLU, tesla, as the simulator's ``truth.json`` states it)::
 
-    measured = soft_iron @ field_body + hard_iron        corrected = soft_iron⁻¹ (measured − hard_iron)
+    measured = soft_iron @ field_body + hard_iron
+    corrected = soft_iron⁻¹ (measured − hard_iron)
 
 The 2-D methods fit the horizontal components (x, y) of a level circles drive (see
 :mod:`gnss_ins.calib.ellipse`) and leave z alone (``hard_iron[2] = 0``, identity third row
@@ -41,7 +42,10 @@ from gnss_ins.errors import CalibrationError, InputError
 FloatArray = NDArray[np.float64]
 
 FRAME = "body FLU (x forward, y left, z up), tesla"
-MODEL = "measured = soft_iron @ field_body + hard_iron; corrected = inv(soft_iron) @ (measured - hard_iron)"
+MODEL = (
+    "measured = soft_iron @ field_body + hard_iron; "
+    "corrected = inv(soft_iron) @ (measured - hard_iron)"
+)
 SECTORS = 36
 MIN_SAMPLES = 50
 CALIB_FORMAT = "gnss-ins magnetometer calibration"
@@ -51,6 +55,17 @@ def wrap_deg(angle_deg: FloatArray | float) -> FloatArray:
     """Angles wrapped to (−180, 180]."""
     a = np.asarray(angle_deg, dtype=np.float64)
     out: FloatArray = 180.0 - np.mod(180.0 - a, 360.0)
+    return out
+
+
+def ellipse_points(
+    centre: Sequence[float], semi_axes: Sequence[float], rotation_deg: float, n: int = 361
+) -> FloatArray:
+    """(n, 2) points of an ellipse: centre, (major, minor) semi-axes, major-axis angle."""
+    a = np.linspace(0.0, 2.0 * np.pi, n)
+    c, s = np.cos(np.radians(rotation_deg)), np.sin(np.radians(rotation_deg))
+    u = np.stack([semi_axes[0] * np.cos(a), semi_axes[1] * np.sin(a)], axis=1)
+    out: FloatArray = np.asarray(centre[:2], dtype=np.float64) + u @ np.array([[c, -s], [s, c]]).T
     return out
 
 
@@ -86,7 +101,14 @@ class MagCalibration:
     def correct(self, field_t: FloatArray) -> FloatArray:
         """Corrected field (N, 3) from measured samples (N, 3), body FLU, tesla."""
         m = np.asarray(field_t, dtype=np.float64) - self.hard_iron_t
-        out: FloatArray = np.linalg.solve(self.soft_iron, m.T).T
+        out: FloatArray = np.asarray(np.linalg.solve(self.soft_iron, m.T).T, dtype=np.float64)
+        return out
+
+    def ellipse_points(self, n: int = 361) -> FloatArray:
+        """(n, 2) x, y points of the ellipse this calibration maps onto its circle, tesla."""
+        a = np.linspace(0.0, 2.0 * np.pi, n)
+        u = self.radius_t * np.stack([np.cos(a), np.sin(a), np.zeros_like(a)], axis=1)
+        out: FloatArray = (u @ self.soft_iron.T + self.hard_iron_t)[:, :2]
         return out
 
     def heading_deg(self, field_t: FloatArray) -> FloatArray:

@@ -12,6 +12,7 @@ from collections.abc import Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -32,12 +33,11 @@ BoolArray = NDArray[np.bool_]
 CALIB_FIGURE = "calibration.png"
 
 
-def nearest_index(
-    stamp_from_ns: NDArray[np.int64], stamp_to_ns: NDArray[np.int64]
-) -> NDArray[np.int64]:
-    """Index into ``stamp_from_ns`` of the sample nearest each of ``stamp_to_ns``."""
-    i = np.clip(np.searchsorted(stamp_from_ns, stamp_to_ns), 1, len(stamp_from_ns) - 1)
-    left_closer = (stamp_to_ns - stamp_from_ns[i - 1]) <= (stamp_from_ns[i] - stamp_to_ns)
+def nearest_index(stamp_from: NDArray[Any], stamp_to: NDArray[Any]) -> NDArray[np.int64]:
+    """Index into the sorted ``stamp_from`` (≥ 2 samples) of the sample nearest each of
+    ``stamp_to`` (integer nanoseconds or float seconds alike)."""
+    i = np.clip(np.searchsorted(stamp_from, stamp_to), 1, len(stamp_from) - 1)
+    left_closer = (stamp_to - stamp_from[i - 1]) <= (stamp_from[i] - stamp_to)
     out: NDArray[np.int64] = np.where(left_closer, i - 1, i).astype(np.int64)
     return out
 
@@ -195,13 +195,13 @@ def run_calibrate(
         paths, Config(cfg.read, cfg.stationary), msg_dirs, topics, require=("mag",)
     )
     cal = calibrate_recording(rec, cfg.calib, cfg.stationary, [str(p) for p in paths])
+    field = rec.mag.field_t if rec.mag is not None else np.zeros((0, 3))
     output.write_text(json.dumps(cal.to_dict(), indent=2) + "\n", encoding="utf-8")
     figures: tuple[Path, ...] = ()
     if figure is not None:
-        from gnss_ins.report.figures import calibration_figure, save_figure
+        from gnss_ins.report.figures import magcal_figure, save_figure
 
-        assert rec.mag is not None  # calibrate_recording checked it
         figure.parent.mkdir(parents=True, exist_ok=True)
-        save_figure(calibration_figure(rec.mag.field_t, cal), figure)
+        save_figure(magcal_figure(field, cal, "the circles drive"), figure)
         figures = (figure,)
     return CalibrateResult(cal, output, figures)

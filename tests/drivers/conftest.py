@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import queue
 import threading
+import time
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -16,7 +17,13 @@ from pathlib import Path
 import pytest
 
 from drivers.emulator import LineEmulator
-from drivers.recorder import RecorderEvent, RecordOptions, RecordSummary, record
+from drivers.recorder import (
+    RecorderEvent,
+    RecorderStatus,
+    RecordOptions,
+    RecordSummary,
+    record,
+)
 from gnss_ins.io.lines import format_gsa, format_rmc, parse_gga
 from gnss_ins.io.load import load_recording
 
@@ -60,11 +67,18 @@ class Harness:
     summary: RecordSummary | None = None
     error: BaseException | None = None
     thread: threading.Thread | None = None
+    status: RecorderStatus | None = None
 
     def start(self) -> Harness:
         def run() -> None:
             try:
-                self.summary = record(self.options, self.stop, on_event=self.events.put)
+                self.summary = record(
+                    self.options,
+                    self.stop,
+                    on_event=self.events.put,
+                    on_status=self._on_status,
+                    status_period_s=0.02,
+                )
             except BaseException as err:  # handed to the test thread
                 self.error = err
 
@@ -85,6 +99,42 @@ class Harness:
             if e.kind == kind and (role is None or e.role == role):
                 return e
             self.seen.append(e)
+
+    def _on_status(self, status: RecorderStatus) -> None:
+        self.status = status
+
+    def wait_drained(self, **roles: list[LineEmulator]) -> None:
+        """Wait until the emulators' scripts are written and the recorder has read every
+        byte they wrote (exact: byte counts on both sides, no timing involved)."""
+        deadline = time.monotonic() + WAIT_S
+        for emus in roles.values():
+            for emu in emus:
+                assert emu.script_done.wait(WAIT_S), f"{emu.port.path}: script not done"
+        while time.monotonic() < deadline:
+            if self.error is not None:
+                raise self.error
+            read = {s.role: s.bytes_read for s in self.status.streams} if self.status else {}
+            if all(
+                all(e.pending_bytes == 0 for e in emus)
+                and read.get(role) == sum(e.bytes_written for e in emus)
+                for role, emus in roles.items()
+            ):
+                return
+            time.sleep(0.01)
+        raise AssertionError(f"the recorder did not read everything within {WAIT_S} s: {read}")
+
+    def wait_samples(self, **counts: int) -> None:
+        """Wait until the recorder has made this many samples (IMU) or fixes (GPS)."""
+        deadline = time.monotonic() + WAIT_S
+        got: dict[str, int] = {}
+        while time.monotonic() < deadline:
+            if self.error is not None:
+                raise self.error
+            got = {s.role: s.samples for s in self.status.streams} if self.status else {}
+            if all(got.get(role) == n for role, n in counts.items()):
+                return
+            time.sleep(0.01)
+        raise AssertionError(f"expected {counts} samples within {WAIT_S} s, got {got}")
 
     def finish(self) -> RecordSummary:
         self.stop.set()

@@ -204,6 +204,7 @@ def test_replay_command_feeds_a_recorder(
     h.wait_event("recording")
     code, stdout = proc.finish()  # the replay ends once the recorder has read everything
     assert code == 0 and f"imu: {links[0]}" in stdout
+    h.wait_samples(imu=len(imu_lines), gps=len(gps_lines))
     h.finish()
     topics = read_topics(out)
     assert raw(topics, "imu") == imu_lines and raw(topics, "gps") == gps_lines
@@ -236,6 +237,10 @@ def test_cli_errors_are_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[s
         capsys, "record", "--imu", "p", "--imu-rate", "30", "-o", str(tmp_path / "y.bag")
     )
     assert "--imu-rate 30: the VN-100 outputs at" in err
+    err = one_error_line(
+        capsys, "record", "--replay", "b.bag", "--imu-rate", "40", "-o", str(tmp_path / "y.bag")
+    )
+    assert "a replay does not answer commands" in err
     assert sorted(p.name for p in tmp_path.iterdir()) == ["x.bag"]
 
 
@@ -268,3 +273,81 @@ def test_status_line_redraws_in_place_on_a_terminal() -> None:
     plain = io.StringIO()
     _StatusLine(plain, "auto").show("hidden")  # not a terminal, not asked: nothing
     assert plain.getvalue() == ""
+
+
+def test_status_and_summary_text() -> None:
+    from drivers.recorder import (
+        Gap,
+        Outage,
+        RecorderStatus,
+        RecordSummary,
+        StreamStatus,
+        StreamSummary,
+        format_status,
+        format_summary,
+    )
+
+    status = RecorderStatus(
+        83.0,
+        (
+            StreamStatus("imu", True, 3320, 40.0, 2, 0, None),
+            StreamStatus(
+                "gps", True, 83, 1.0, 0, 1, None, fix_quality=0, num_sats=3, hdop=float("nan")
+            ),
+        ),
+    )
+    assert format_status(status) == (
+        "00:01:23  IMU  40.0 Hz 3320 | dropped 2 gaps 0  "
+        "GPS   1.0 Hz 83 fix none 3 sats | dropped 0 gaps 1"
+    )
+    lost = RecorderStatus(5.0, (StreamStatus("gps", False, 4, 0.0, 0, 0, 3.4),))
+    assert format_status(lost) == "00:00:05  GPS LOST 3 s, retrying | dropped 0 gaps 0"
+    imu = StreamSummary(
+        "imu",
+        "/dev/ttyUSB0",
+        40,
+        40,
+        {"bad_checksum": 1},
+        0,
+        1,
+        [Gap(12.0, 0.3)],
+        [Outage(20.0, 1.5, "read failed")],
+        1,
+        2,
+        vn100_replies=["$VNWRG,07,40*59"],
+    )
+    gps = StreamSummary(
+        "gps",
+        "/dev/ttyUSB1",
+        2,
+        6,
+        {},
+        0,
+        0,
+        [],
+        [Outage(30.0, None, "gone")],
+        1,
+        2,
+        sentences={"GGA": 2},
+        fix_quality={1: 1, 2: 1},
+        last_error="cannot open",
+    )
+    text = format_summary(
+        RecordSummary(Path("d.bag"), "ros1", 61.0, "stop requested", (imu, gps), {"/imu/raw": 40})
+    )
+    assert text.splitlines() == [
+        "wrote d.bag (ros1): 00:01:01 recorded, stop requested",
+        "  imu /dev/ttyUSB0: 40 samples (IMU + magnetometer), 40 raw lines",
+        "    dropped: bad_checksum 1",
+        "    VN-100 replies: $VNWRG,07,40*59",
+        "    gaps: 1 (largest: 0.300 s at 00:00:12)",
+        "    device lost at 00:00:20 for 1.5 s: read failed",
+        "  gps /dev/ttyUSB1: 2 fixes, 6 raw lines",
+        "    dropped: none",
+        "    sentences: GGA 2",
+        "    fix quality: GPS 1, DGPS 1",
+        "    gaps: 0",
+        "    device lost at 00:00:30 until the end: gone",
+        "    last retry: cannot open",
+        "  messages: /imu/raw 40",
+    ]

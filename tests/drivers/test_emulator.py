@@ -72,6 +72,9 @@ def test_port_unplug_and_replug_under_the_same_link(tmp_path: Path) -> None:
     first = port.slave_name
     assert Path(port.path).resolve() == Path(first) and port.plugged
     os.write(port.master_fd, b"abc")
+    deadline = time.monotonic() + 10.0  # the kernel hands the bytes over asynchronously
+    while port.unread_bytes() != 3 and time.monotonic() < deadline:
+        time.sleep(0.01)
     assert port.unread_bytes() == 3
     port.unplug()
     assert not link.exists() and not port.plugged and port.unread_bytes() == 0

@@ -23,7 +23,7 @@ from gnss_ins.errors import DriverError, InputError, OutputError
 from gnss_ins.io.lines import with_checksum
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.writer import GPS_TIME_TOPIC, GPS_VEL_TOPIC
-from tests.drivers.conftest import WAIT_S, Harness, RealLines, burst
+from tests.drivers.conftest import Harness, RealLines, burst
 
 MakeHarness = Callable[[RecordOptions], Harness]
 
@@ -104,7 +104,7 @@ def test_every_valid_line_once_in_order_and_bad_lines_counted_exactly(
     h.wait_event("recording")
     ei.begin()
     eg.begin()
-    assert ei.wait_done(WAIT_S) and eg.wait_done(WAIT_S)
+    h.wait_drained(imu=[ei], gps=[eg])
     summary = h.finish()
 
     assert ei.dropped == eg.dropped == 0  # the emulators' own check: the host kept up
@@ -158,8 +158,7 @@ def test_every_valid_line_once_in_order_and_bad_lines_counted_exactly(
 def test_lost_device_keeps_the_bag_complete_and_the_other_stream_going(
     tmp_path: Path, real_lines: RealLines, harness: MakeHarness, emulators: list[LineEmulator]
 ) -> None:
-    vn = real_lines.vnymr[:100]
-    first, second = vn[:40], vn[40:]
+    first = real_lines.vnymr[:40]
     ei = emulator(emulators, tmp_path, "imu", script_at_rate(first, 40.0), 115200)
     gps_lines = [s for g in real_lines.gga[:3] for s in burst(g)]
     eg = emulator(emulators, tmp_path, "gps", script_at_rate(gps_lines, 5.0), 4800)
@@ -170,11 +169,11 @@ def test_lost_device_keeps_the_bag_complete_and_the_other_stream_going(
     h.wait_event("recording")
     ei.begin()
     eg.begin()
-    assert ei.wait_done(WAIT_S)
-    ei.port.unplug()  # the emulator is idle: its script is done
+    h.wait_drained(imu=[ei])
+    ei.unplug()
     lost = h.wait_event("lost", "imu")
-    assert "imu" in lost.message or "read failed" in lost.message or "gone" in lost.message
-    assert eg.wait_done(WAIT_S)  # the GPS goes on meanwhile
+    assert lost.message.startswith(f"{ei.port.path} lost (") and "gone" in lost.message
+    h.wait_drained(gps=[eg])  # the GPS goes on meanwhile
     summary = h.finish()
 
     topics = read_topics(out)
@@ -184,7 +183,6 @@ def test_lost_device_keeps_the_bag_complete_and_the_other_stream_going(
     assert imu is not None and len(imu.outages) == 1
     assert imu.outages[0].length_s is None and "gone" in imu.outages[0].reason
     assert "cannot open" in imu.last_error  # the retries, still failing at the end
-    assert len(second) == 60  # never sent: the device did not come back
     back = load_recording([out])
     assert back.imu is not None and len(back.imu) == 40
 
@@ -214,7 +212,7 @@ def test_device_back_after_a_loss_is_reconfigured_and_the_outage_reported(
     assert model.commands == ["$VNWRG,06,14*59", "$VNWRG,07,40*59"]
     ei.begin()
     eg.begin()
-    assert ei.wait_done(WAIT_S)
+    h.wait_drained(imu=[ei])
     sent_before = list(ei.sent)
     ei.unplug()
     h.wait_event("lost", "imu")
@@ -228,7 +226,7 @@ def test_device_back_after_a_loss_is_reconfigured_and_the_outage_reported(
     back_event = h.wait_event("back", "imu")
     assert "back after" in back_event.message
     again.begin()
-    assert again.wait_done(WAIT_S) and eg.wait_done(WAIT_S)
+    h.wait_drained(imu=[ei, again], gps=[eg])
     summary = h.finish()
 
     assert model.commands == ["$VNWRG,06,14*59", "$VNWRG,07,40*59"] * 2  # sent again
@@ -326,33 +324,41 @@ def test_nothing_received_leaves_no_bag(tmp_path: Path) -> None:
 
 
 def test_status_and_warning_for_swapped_ports(
-    tmp_path: Path, real_lines: RealLines, emulators: list[LineEmulator]
+    tmp_path: Path, real_lines: RealLines, harness: MakeHarness, emulators: list[LineEmulator]
 ) -> None:
-    # The GNSS port is given the VN-100: the recorder says so (and records nothing wrong).
+    # The GNSS port is given the VN-100: the recorder says so, and keeps nothing of it.
     ei = emulator(emulators, tmp_path, "imu", script_at_rate(real_lines.vnymr[:10], 40.0), 115200)
-    events: list[str] = []
-    statuses: list[Any] = []
-    stop = threading.Event()
-
-    def on_event(e: Any) -> None:
-        events.append(e.message)
-        if e.kind == "recording":
-            ei.begin()
-
-    def waiter() -> None:
-        ei.wait_done(WAIT_S)
-        stop.set()
-
-    threading.Thread(target=waiter, daemon=True).start()
-    summary = record(
-        RecordOptions(tmp_path / "s.bag", gps_port=ei.port.path),
-        stop,
-        on_event=on_event,
-        on_status=statuses.append,
-        status_period_s=0.05,
-    )
-    assert any("are --imu and --gps swapped?" in m for m in events)
+    h = harness(RecordOptions(tmp_path / "s.bag", gps_port=ei.port.path))
+    h.wait_event("recording")
+    ei.begin()
+    h.wait_drained(gps=[ei])
+    warning = h.wait_event("warning", "gps")
+    summary = h.finish()
+    assert "are --imu and --gps swapped?" in warning.message
     gps = summary.stream("gps")
     assert gps is not None and gps.dropped == {"vn100_line": 10} and summary.path is None
-    assert statuses and statuses[-1].streams[0].role == "gps"
-    assert math.isfinite(statuses[-1].elapsed_s)
+    assert h.status is not None and h.status.streams[0].role == "gps"
+    assert math.isfinite(h.status.elapsed_s) and h.status.streams[0].samples == 0
+    assert list(tmp_path.iterdir()) == [tmp_path / "imu"]  # no bag, no staging
+
+
+def test_gaps_are_steps_long_against_the_mean_not_bursts() -> None:
+    from drivers.recorder import _Stream
+
+    class Dev:
+        port = "x"
+
+    st = _Stream("imu", Dev(), gap_factor=2.5)  # type: ignore[arg-type]
+    t, ms = 0, 1_000_000
+    # Lines read in bursts (1 ms apart, then 3 ms: mean 1.5 ms). A median rule (1 ms) would
+    # call every 3 ms step a gap; against the mean (threshold 3.75 ms) none is.
+    for _ in range(40):
+        for step in (1, 1, 1, 3):
+            t += step * ms
+            st.sample(t, 0)
+    assert st.gap_count == 0
+    t += 50 * ms  # a real silence
+    st.sample(t, 0)
+    t += 2 * ms
+    st.sample(t, 0)
+    assert st.gap_count == 1 and st.gaps[0].length_s == 0.05
