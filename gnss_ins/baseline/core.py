@@ -1,0 +1,594 @@
+"""The baseline on one read drive: every step of the classic pipeline, no files touched.
+
+In order (each step's maths is in its module):
+
+1. stationary intervals (:mod:`gnss_ins.stationary`) → gyro and accelerometer biases, the
+   vertical (mean specific force at rest), the start position (:mod:`.gps`);
+2. yaw (:mod:`.yaw`): raw and calibrated magnetometer heading + declination, gyro heading,
+   the complementary filter; the IMU's mounting yaw (:mod:`.dynamics`);
+3. forward velocity (:mod:`.velocity`): integrated, corrected, and GPS speed;
+4. ω·Ẋ against ÿ_obs and x_c (:mod:`.dynamics`);
+5. dead reckoning, its alignment on the first straight stretch, the 2-m time, and the usable
+   estimate (GPS where available, dead reckoning from the last fix elsewhere)
+   (:mod:`.deadreckon`).
+
+Times are float seconds since the drive's first message inside; every output carries the
+integer-nanosecond stamps.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gnss_ins.baseline.config import BaselineConfig
+from gnss_ins.baseline.deadreckon import (
+    Alignment,
+    align_first_straight,
+    dead_reckon,
+    fuse_with_gps,
+    gate_fixes,
+    interp_rows,
+    straight_runs,
+    within_time_s,
+)
+from gnss_ins.baseline.dynamics import (
+    Agreement,
+    MountYaw,
+    XcFit,
+    agreement,
+    fit_x_c,
+    to_car_frame,
+)
+from gnss_ins.baseline.filters import lowpass, sample_rate_hz
+from gnss_ins.baseline.gps import (
+    GpsFixes,
+    Outage,
+    course_deg,
+    estimate_latency_s,
+    prepare_gps,
+)
+from gnss_ins.baseline.velocity import (
+    corrected_velocity,
+    gps_speed,
+    held_bias,
+    integrated_velocity,
+    quiet_runs,
+    robust_bias,
+    runs,
+    trim_runs,
+)
+from gnss_ins.baseline.yaw import (
+    complementary_heading_deg,
+    gyro_heading_deg,
+    unwrap_deg,
+    wrap180,
+)
+from gnss_ins.calib.magcal import MagCalibration, magnetic_heading_deg
+from gnss_ins.conventions import NS_PER_S
+from gnss_ins.errors import CalibrationError, InputError
+from gnss_ins.geo import LocalFrame
+from gnss_ins.geomag import earth_field
+from gnss_ins.recording import Recording
+from gnss_ins.series import Trajectory
+from gnss_ins.stationary import stationary_mask
+
+FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
+
+START_AT_REST_S = 2.0  # a stationary interval beginning this soon: the drive starts at rest
+LATERAL_BIAS_FLOOR_MPS2 = 0.05  # smallest robust sigma of the per-stop lateral means
+XC_PASSES = 6  # passes of speed ↔ (x_c, mounting yaw); each shrinks the change about 4-fold
+
+
+@dataclass(frozen=True)
+class HeadingSeries:
+    """The heading estimates of the IMU's x axis, true north, unwrapped degrees, at IMU times."""
+
+    raw_mag: FloatArray
+    calibrated_mag: FloatArray
+    gyro: FloatArray
+    complementary: FloatArray
+    aligned: FloatArray  # complementary + the alignment rotation (what the outputs use)
+
+
+@dataclass(frozen=True)
+class BaselineResult:
+    """Everything the baseline computed on one drive (the run folder is written from this)."""
+
+    stamp_ns: NDArray[np.int64]  # IMU stamps
+    t_s: FloatArray  # seconds since the first message
+    t0_ns: int
+    frame: LocalFrame
+    rest: BoolArray
+    heading: HeadingSeries
+    yaw_rate_radps: FloatArray  # bias-free, about the vertical
+    declination_deg: float
+    declination_source: str
+    mount: MountYaw
+    speed_integrated_mps: FloatArray
+    speed_corrected_mps: FloatArray
+    gps: GpsFixes
+    gps_speed_t_s: FloatArray
+    gps_speed_mps: FloatArray
+    gps_course_t_s: FloatArray
+    gps_course_deg: FloatArray
+    omega_xdot_mps2: FloatArray  # filtered
+    y_obs_mps2: FloatArray  # filtered
+    omega_dot_radps2: FloatArray
+    dynamics_used: BoolArray
+    agreement: Agreement
+    x_c: XcFit
+    alignment: Alignment
+    dr_en_m: FloatArray  # pure dead reckoning (aligned), (N, 2)
+    fused_en_m: FloatArray  # the usable estimate, (N, 2)
+    fixes_used: BoolArray  # over gps: available fixes that passed the gate (the estimate's)
+    fixes_reference: BoolArray  # over gps: valid fixes that pass the gate (the checks')
+    trajectory: Trajectory  # the usable estimate on the output grid
+    dead_reckoning: Trajectory  # pure dead reckoning on the output grid
+    numbers: dict[str, Any] = field(default_factory=dict)
+
+
+def _circular_mean_deg(a: FloatArray) -> float:
+    r = np.radians(a)
+    return float(np.degrees(np.arctan2(np.sin(r).mean(), np.cos(r).mean())))
+
+
+def _heading_stats(diff_deg: FloatArray) -> dict[str, float | int]:
+    d = wrap180(diff_deg)
+    if d.size == 0:
+        return {"rms_deg": float("nan"), "mean_deg": float("nan"), "std_deg": float("nan"), "n": 0}
+    return {
+        "rms_deg": float(np.sqrt(np.mean(d**2))),
+        "mean_deg": float(np.mean(d)),
+        "std_deg": float(np.std(d)),
+        "n": int(d.size),
+    }
+
+
+def _interp_vec(t_new: NDArray[np.int64], t: NDArray[np.int64], v: FloatArray) -> FloatArray:
+    return np.stack([np.interp(t_new, t, v[:, j]) for j in range(v.shape[1])], axis=1)
+
+
+def _declination(cfg: BaselineConfig, frame: LocalFrame, t0_ns: int) -> tuple[float, str]:
+    if cfg.yaw.declination == "config":
+        return cfg.yaw.declination_deg, "config (yaw.declination_deg)"
+    when = datetime.fromtimestamp(t0_ns / NS_PER_S, tz=UTC)
+    f = earth_field(frame.lat_deg, frame.lon_deg, frame.alt_m, when)
+    return f.declination_deg, f"World Magnetic Model ({f.model}) at the start on {when.date()}"
+
+
+def compute_baseline(
+    rec: Recording,
+    cal: MagCalibration,
+    cfg: BaselineConfig,
+    outages: Sequence[Outage] = (),
+) -> BaselineResult:
+    """Run the baseline on a read drive (see the module docstring).
+
+    Raises:
+        InputError: no IMU, magnetometer or usable GPS.
+        CalibrationError: no stationary interval (the biases cannot be measured).
+    """
+    imu, mag = rec.imu, rec.mag
+    if imu is None or mag is None or len(imu) < 10 or len(mag) < 10:
+        raise InputError("the baseline needs the IMU and magnetometer streams of the drive")
+    firsts = [int(imu.stamp_ns[0]), int(mag.stamp_ns[0])]
+    if rec.gnss is not None and len(rec.gnss):
+        firsts.append(int(rec.gnss.stamp_ns[0]))
+    t0_ns = min(firsts)
+    t = (imu.stamp_ns - t0_ns).astype(np.float64) / NS_PER_S
+    fs = sample_rate_hz(t)
+
+    # 1. rest, biases, vertical, start --------------------------------------------------
+    st = cfg.stationary
+    rest_detected = stationary_mask(imu.stamp_ns, imu.accel_mps2, imu.gyro_radps, st)
+    rest_runs = trim_runs(t, runs(rest_detected), cfg.velocity.rest_trim_s)
+    rest_runs = quiet_runs(
+        t,
+        lowpass(imu.accel_mps2[:, :2], fs, cfg.dynamics.lowpass_hz, order=2),
+        rest_runs,
+        cfg.velocity.rest_accel_tol_mps2,
+        min_s=cfg.velocity.rest_min_s,
+    )
+    rest = np.zeros(len(t), dtype=bool)
+    for s, e in rest_runs:
+        rest[s:e] = True
+    if not rest_runs:
+        raise CalibrationError(
+            f"no stationary interval in the drive (at rest for ≥ {st.min_duration_s:g} s: mean "
+            f"|gyro| < {st.gyro_max_radps:g} rad/s and std |accel| < {st.accel_std_max_mps2:g} "
+            "m/s²); the baseline measures the gyro and accelerometer biases at rest: record a "
+            "few seconds standing still, or relax the [stationary] thresholds"
+        )
+    up = imu.accel_mps2[rest].mean(axis=0)
+    up = up / np.linalg.norm(up)
+    rate_raw = imu.gyro_radps @ up
+    rate_bias = robust_bias(rate_raw, rest_runs)
+    omega = rate_raw - rate_bias.bias
+    accel_xy = imu.accel_mps2[:, :2] - held_bias(imu.accel_mps2[:, :2], rest_runs)
+    raw_runs = runs(rest_detected)
+    starts_at_rest = bool(raw_runs) and t[raw_runs[0][0]] - t[0] <= START_AT_REST_S
+    first_rest = (float(t[rest_runs[0][0]]), float(t[rest_runs[0][1] - 1]))
+    window = first_rest if starts_at_rest else None
+    gcfg = cfg.gps
+    latency = gcfg.latency_s if gcfg.latency == "config" else 0.0
+    gps, frame = prepare_gps(rec.gnss, t0_ns, gcfg, outages, window, latency)
+    latency_corr = float("nan")
+    if gcfg.latency == "estimate":
+        a = gps.available
+        gs_t, gs_v = gps_speed(gps.t_s[a], gps.enu_m[a, :2], gcfg.max_gap_s)
+        a_x = lowpass(accel_xy[:, 0], fs, cfg.dynamics.lowpass_hz, order=2)
+        latency, latency_corr = estimate_latency_s(t, a_x, gs_t, gs_v, gcfg.max_gap_s)
+        gps, frame = prepare_gps(rec.gnss, t0_ns, gcfg, outages, window, latency)
+    avail = gps.available
+    fix_t, fix_en = gps.t_s[avail], gps.enu_m[avail, :2]
+    gs_t, gs_v = gps_speed(fix_t, fix_en, gcfg.max_gap_s)
+    gps_speed_imu = np.interp(t, gs_t, gs_v) if gs_t.size else np.zeros_like(t)
+
+    # 2. yaw ---------------------------------------------------------------------------
+    decl, decl_source = _declination(cfg, frame, t0_ns)
+    mag_imu = _interp_vec(imu.stamp_ns, mag.stamp_ns, mag.field_t)
+    h_raw = magnetic_heading_deg(mag_imu) + decl
+    h_cal = cal.heading_deg(mag_imu) + decl
+    s0, e0 = rest_runs[0] if starts_at_rest else (0, max(1, int(fs * 2)))
+    h0 = _circular_mean_deg(h_cal[s0:e0])
+    h_gyro = gyro_heading_deg(t, omega, h0)
+    h_comp = complementary_heading_deg(
+        h_cal, h_gyro, fs, cfg.yaw.mag_lowpass_hz, cfg.yaw.gyro_highpass_hz
+    )
+    dyn = cfg.dynamics
+    omega_lp = lowpass(omega, fs, dyn.lowpass_hz, order=2)
+    rate_degps = np.degrees(omega_lp)
+    omega_dot = np.gradient(omega_lp, t)
+    # 3. forward velocity and 4. ω·Ẋ, x_c ----------------------------------------------------
+    # The IMU x_c ahead of the axle feels ẍ_obs = Ẍ − ω²·x_c and ÿ_obs = ωẊ + ω̇·x_c: the
+    # speed integrates ẍ_obs + ω²·x_c with x_c from the previous pass, and each pass turns
+    # the car frame by the mounting-yaw correction fitted with x_c (XC_PASSES, from 0; the
+    # last pass fits x_c alone in the final frame).
+    # Forward accel is biased per stop (the zero-velocity update absorbs what is left);
+    # lateral by one robust value (the camber at a stop says nothing about the road).
+    v_start = 0.0 if starts_at_rest else float(gps_speed_imu[0])
+    lag = round(dyn.se_lag_s * fs)
+    estimate_mount = cfg.yaw.mount_yaw == "estimate"
+    mount_deg = 0.0 if estimate_mount else cfg.yaw.mount_yaw_deg
+    x_c_used, mount_se = 0.0, float("nan")
+    for k in range(XC_PASSES):
+        a_car = to_car_frame(accel_xy, mount_deg)
+        a_fwd = a_car[:, 0]
+        lat_raw = to_car_frame(imu.accel_mps2[:, :2], mount_deg)[:, 1]
+        lat_bias = robust_bias(lat_raw, rest_runs, floor=LATERAL_BIAS_FLOOR_MPS2)
+        y_obs = lowpass(lat_raw - lat_bias.bias, fs, dyn.lowpass_hz, order=2)
+        a_axle = a_fwd + omega_lp**2 * x_c_used
+        v_int = integrated_velocity(t, a_axle)
+        v_corr = corrected_velocity(t, a_axle, rest_runs, v_start)
+        xdot = v_corr if dyn.velocity == "imu" else gps_speed_imu
+        omega_xdot = lowpass(omega * xdot, fs, dyn.lowpass_hz, order=2)
+        use = (xdot >= dyn.min_speed_mps) & ~rest
+        last = k == XC_PASSES - 1
+        fwd_lp = lowpass(a_fwd, fs, dyn.lowpass_hz, order=2) if estimate_mount else None
+        xc = fit_x_c(y_obs - omega_xdot, omega_dot, use, lag, None if last else fwd_lp)
+        if not np.isfinite(xc.x_c_m):
+            break
+        x_c_used = xc.x_c_m
+        if not last:
+            mount_deg += float(np.degrees(xc.mount_rad))
+            mount_se = float(np.degrees(xc.mount_se_rad))
+    if estimate_mount and np.isfinite(xc.x_c_m):
+        mount = MountYaw(mount_deg, True, mount_se, "fitted with x_c to the lateral acceleration")
+    elif estimate_mount:
+        mount = MountYaw(0.0, False, float("nan"), "not enough motion to fit it")
+    else:
+        mount = MountYaw(mount_deg, False, float("nan"), "config (yaw.mount_yaw_deg)")
+    agree = agreement(omega_xdot, y_obs, use)
+
+    # 5. dead reckoning -------------------------------------------------------------------
+    dcfg = cfg.dead_reckoning
+    start_en = np.zeros(2)  # the origin: where the car stands, or the first fix
+    t_start = float(t[0]) if starts_at_rest else float(max(t[0], fix_t[0]))
+
+    def reckon(speed: FloatArray, heading_deg: FloatArray) -> FloatArray:
+        """Dead reckoning that is at the origin at ``t_start``."""
+        en = dead_reckon(t, speed, heading_deg, start_en)
+        out: FloatArray = en - interp_rows(np.array([t_start]), t, en)[0]
+        return out
+
+    dr0 = reckon(v_corr, h_comp - mount.yaw_deg)
+
+    def gated(mask: BoolArray) -> BoolArray:
+        """The fixes of ``mask`` that pass the gate (their own chain from the start)."""
+        idx = np.flatnonzero(mask & (gps.t_s >= t[0]) & (gps.t_s <= t[-1]))
+        ok = gate_fixes(
+            t, dr0, gps.t_s[idx], gps.enu_m[idx, :2], t_start, start_en, gcfg.gate_m, gcfg.gate_mps
+        )
+        out = np.zeros(len(gps.t_s), dtype=bool)
+        out[idx[ok]] = True
+        return out
+
+    used = gated(gps.available)  # what the estimate uses
+    reference = gated(gps.valid)  # what it is checked against (withheld fixes included)
+    use_t, use_en = gps.t_s[used], gps.enu_m[used, :2]
+    segments = straight_runs(
+        t,
+        v_corr,
+        rate_degps,
+        dcfg.straight_min_speed_mps,
+        cfg.yaw.straight_max_rate_degps,
+        dcfg.straight_min_s,
+    )
+    align = align_first_straight(t, dr0, segments, use_t, use_en)
+    scale = align.scale if (dcfg.apply_scale and align.found) else 1.0
+    h_aligned = h_comp + align.rotation_deg
+    speed_dr = v_corr * scale
+    dr = reckon(speed_dr, h_aligned - mount.yaw_deg)
+    ref_t, ref_en = gps.t_s[reference], gps.enu_m[reference, :2]
+    dr_err = np.linalg.norm(interp_rows(ref_t, t, dr) - ref_en, axis=1)
+    within = within_time_s(ref_t, dr_err, dcfg.within_m, float(t[-1]))
+    moving_idx = np.flatnonzero(v_corr > cfg.velocity.moving_min_speed_mps)
+    first_move = float(t[moving_idx[0]]) if moving_idx.size else float(t[-1])
+    fused = fuse_with_gps(t, dr, use_t, use_en, t_start, start_en)
+
+    # Heading against GPS course while moving -------------------------------------------
+    c_t, c_deg = course_deg(use_t, use_en, gcfg.course_min_speed_mps, gcfg.max_gap_s)
+
+    def vs_course(h: FloatArray, minus_mount: bool = True) -> dict[str, float | int]:
+        hh = h - (mount.yaw_deg if minus_mount else 0.0)
+        return _heading_stats(np.interp(c_t, t, hh) - c_deg)
+
+    heading = HeadingSeries(h_raw, h_cal, h_gyro, h_comp, h_aligned)
+    heading_vs_course = {
+        "raw_mag": vs_course(unwrap_deg(h_raw)),
+        "calibrated_mag": vs_course(unwrap_deg(h_cal)),
+        "gyro": vs_course(h_gyro),
+        "complementary": vs_course(h_comp),
+        "complementary_imu_axis": vs_course(h_comp, minus_mount=False),
+        "aligned": vs_course(h_aligned),
+    }
+
+    # The outputs -------------------------------------------------------------------------
+    alt_fix = gps.enu_m[used, 2]
+    up_now = np.where(fused.last_fix >= 0, alt_fix[np.maximum(fused.last_fix, 0)], 0.0)
+    h_rad = np.radians(h_aligned - mount.yaw_deg)
+    vel_enu = np.stack([speed_dr * np.sin(h_rad), speed_dr * np.cos(h_rad), np.zeros_like(t)], 1)
+    pitch, roll = _pitch_roll(
+        imu.accel_mps2, omega_lp, v_corr, t, fs, mount.yaw_deg, dyn.lowpass_hz
+    )
+    grid = _output_grid(imu.stamp_ns, cfg.output.rate_hz)
+    traj = _trajectory(
+        grid,
+        imu.stamp_ns,
+        frame,
+        np.column_stack([fused.en_m, up_now]),
+        vel_enu,
+        h_aligned,
+        pitch,
+        roll,
+    )
+    dr_traj = _trajectory(
+        grid,
+        imu.stamp_ns,
+        frame,
+        np.column_stack([dr, np.zeros_like(t)]),
+        vel_enu,
+        h_aligned,
+        pitch,
+        roll,
+    )
+
+    outage_report = _outages(outages, gps, reference, t, fused.en_m)
+    dr_end_err = float(np.linalg.norm(dr[-1] - ref_en[-1])) if len(ref_en) else float("nan")
+    numbers: dict[str, Any] = {
+        "duration_s": float(t[-1] - t[0]),
+        "distance_gps_m": _moving_distance(use_t, use_en, cfg.velocity.moving_min_speed_mps),
+        "distance_dead_reckoning_m": float(np.sum(np.linalg.norm(np.diff(dr, axis=0), axis=1))),
+        "stationary_intervals": [
+            {"start_s": float(t[s]), "end_s": float(t[e - 1])} for s, e in rest_runs
+        ],
+        "starts_at_rest": bool(starts_at_rest),
+        "vertical_in_body": up.tolist(),
+        "lateral_accel_bias": {
+            "bias_mps2": lat_bias.bias,
+            "intervals_left_out": list(lat_bias.rejected),
+        },
+        "yaw_rate_bias": {
+            "bias_radps": rate_bias.bias,
+            "interval_means_radps": list(rate_bias.interval_means),
+            "intervals_left_out": list(rate_bias.rejected),
+        },
+        "gps": {
+            "latency_s": latency,
+            "latency_source": gcfg.latency,
+            "latency_correlation": latency_corr,
+            "messages": len(gps.t_s),
+            "valid": int(gps.valid.sum()),
+            "left_out_quality_or_position": int((~gps.valid).sum()),
+            "withheld_by_outages": int(gps.withheld.sum()),
+            "left_out_by_gate": int(gps.available.sum() - used.sum()),
+            "withheld_left_out_by_gate": int((gps.withheld & ~reference).sum()),
+            "used": int(used.sum()),
+        },
+        "heading_vs_gps_course": heading_vs_course,
+        "mount_yaw": {
+            "yaw_deg": mount.yaw_deg,
+            "estimated": mount.estimated,
+            "se_deg": mount.se_deg,
+            "note": mount.note,
+        },
+        "velocity": {
+            "integrated_end_mps": float(v_int[-1]),
+            "corrected_vs_gps_rms_mps": _speed_rms(t, v_corr, gs_t, gs_v),
+            "integrated_vs_gps_rms_mps": _speed_rms(t, v_int, gs_t, gs_v),
+        },
+        "alignment": {
+            "found": align.found,
+            "rotation_deg": align.rotation_deg,
+            "scale": align.scale,
+            "scale_applied": bool(dcfg.apply_scale and align.found),
+            "start_s": align.start_s,
+            "end_s": align.end_s,
+            "fixes": align.fixes,
+            "note": align.note,
+        },
+        "dead_reckoning": {
+            "within_m": dcfg.within_m,
+            "within_s": within,
+            "within_after_first_motion_s": max(within - first_move, 0.0),
+            "first_motion_s": first_move,
+            "end_error_m": dr_end_err,
+            "max_error_m": float(dr_err.max()) if dr_err.size else float("nan"),
+            "distance_ratio_gps_over_dr": None,
+        },
+        "x_c": {
+            "x_c_m": xc.x_c_m,
+            "se_m": xc.se_m,
+            "se_independent_samples_m": xc.se_naive_m,
+            "intercept_mps2": xc.intercept_mps2,
+            "samples": xc.samples,
+            "velocity": dyn.velocity,
+        },
+        "gps_outages": outage_report,
+    }
+    dist_dr = numbers["distance_dead_reckoning_m"]
+    numbers["dead_reckoning"]["distance_ratio_gps_over_dr"] = (
+        numbers["distance_gps_m"] / dist_dr if dist_dr > 0 else None
+    )
+    return BaselineResult(
+        imu.stamp_ns,
+        t,
+        t0_ns,
+        frame,
+        rest,
+        heading,
+        omega,
+        decl,
+        decl_source,
+        mount,
+        v_int,
+        v_corr,
+        gps,
+        gs_t,
+        gs_v,
+        c_t,
+        c_deg,
+        omega_xdot,
+        y_obs,
+        omega_dot,
+        use,
+        agree,
+        xc,
+        align,
+        dr,
+        fused.en_m,
+        used,
+        reference,
+        traj,
+        dr_traj,
+        numbers,
+    )
+
+
+def _moving_distance(t: FloatArray, en: FloatArray, min_speed_mps: float) -> float:
+    """Length of a fix track over the steps faster than ``min_speed_mps`` (at rest a
+    receiver's noise would add length)."""
+    step = np.linalg.norm(np.diff(en, axis=0), axis=1)
+    return float(np.sum(step[step / np.diff(t) >= min_speed_mps])) if len(t) > 1 else 0.0
+
+
+def _speed_rms(t: FloatArray, v: FloatArray, gs_t: FloatArray, gs_v: FloatArray) -> float:
+    if gs_t.size == 0:
+        return float("nan")
+    inside = (gs_t >= t[0]) & (gs_t <= t[-1])
+    return float(np.sqrt(np.mean((np.interp(gs_t[inside], t, v) - gs_v[inside]) ** 2)))
+
+
+def _pitch_roll(
+    accel: FloatArray,
+    omega: FloatArray,
+    speed: FloatArray,
+    t: FloatArray,
+    fs: float,
+    mount_yaw_deg: float,
+    cutoff_hz: float,
+) -> tuple[FloatArray, FloatArray]:
+    """Quasi-static pitch and roll: the low-passed specific force minus the car's own
+    acceleration (v̇ forwards, ω·v to the left) is gravity's reaction."""
+    c, s = np.cos(np.radians(mount_yaw_deg)), np.sin(np.radians(mount_yaw_deg))
+    fwd = np.gradient(lowpass(speed, fs, cutoff_hz), t)
+    left = omega * speed
+    g = lowpass(accel, fs, cutoff_hz, order=2)
+    g[:, 0] -= c * fwd - s * left
+    g[:, 1] -= s * fwd + c * left
+    pitch = np.degrees(np.arctan2(g[:, 0], np.hypot(g[:, 1], g[:, 2])))
+    roll = np.degrees(np.arctan2(g[:, 1], g[:, 2]))
+    return pitch, roll
+
+
+def _output_grid(stamp_ns: NDArray[np.int64], rate_hz: float) -> NDArray[np.int64]:
+    """Uniform stamps at ``rate_hz`` from the first to the last IMU stamp (both included)."""
+    first, last = int(stamp_ns[0]), int(stamp_ns[-1])
+    step = NS_PER_S / rate_hz
+    n = int(np.floor((last - first) / step))
+    grid = first + np.round(np.arange(n + 1) * step).astype(np.int64)
+    if grid[-1] < last:
+        grid = np.append(grid, np.int64(last))
+    return grid
+
+
+def _trajectory(
+    grid: NDArray[np.int64],
+    stamp_ns: NDArray[np.int64],
+    frame: LocalFrame,
+    enu: FloatArray,
+    vel_enu: FloatArray,
+    heading_unwrapped_deg: FloatArray,
+    pitch: FloatArray,
+    roll: FloatArray,
+) -> Trajectory:
+    """A :class:`Trajectory` on the output grid (linear interpolation, heading unwrapped)."""
+    p = _interp_vec(grid, stamp_ns, enu)
+    lat, lon, alt = frame.to_geodetic(p)
+    return Trajectory(
+        grid,
+        p,
+        lat,
+        lon,
+        alt,
+        _interp_vec(grid, stamp_ns, vel_enu),
+        np.mod(np.interp(grid, stamp_ns, heading_unwrapped_deg), 360.0),
+        np.interp(grid, stamp_ns, pitch),
+        np.interp(grid, stamp_ns, roll),
+        (frame.lat_deg, frame.lon_deg, frame.alt_m),
+    )
+
+
+def _outages(
+    outages: Sequence[Outage],
+    gps: GpsFixes,
+    reference: BoolArray,
+    t: FloatArray,
+    fused_en: FloatArray,
+) -> list[dict[str, Any]]:
+    """Each window, how many fixes it withheld, and the estimate's error at them."""
+    out: list[dict[str, Any]] = []
+    for o in outages:
+        inside = gps.withheld & o.covers(gps.t_recorded_s)
+        hit = inside & reference
+        entry: dict[str, Any] = {
+            "start_s": o.start_s,
+            "duration_s": o.duration_s,
+            "fixes_withheld": int(inside.sum()),
+        }
+        if hit.any():
+            err = np.linalg.norm(
+                interp_rows(gps.t_s[hit], t, fused_en) - gps.enu_m[hit, :2], axis=1
+            )
+            entry["error_max_m"] = float(err.max())
+            entry["error_end_m"] = float(err[-1])
+            entry["error_rms_m"] = float(np.sqrt(np.mean(err**2)))
+        out.append(entry)
+    return out

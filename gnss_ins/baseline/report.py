@@ -1,0 +1,461 @@
+"""The baseline run folder's figures and report page, from a :class:`BaselineResult`.
+
+This module turns the result into the plain arrays and tables that :mod:`gnss_ins.report`
+draws; it imports matplotlib only through that package.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gnss_ins.baseline.calibration import CalibrationSource
+from gnss_ins.baseline.config import BaselineConfig
+from gnss_ins.baseline.core import BaselineResult
+from gnss_ins.baseline.deadreckon import interp_rows
+from gnss_ins.baseline.filters import lowpass, lowpass_gain, sample_rate_hz
+from gnss_ins.baseline.yaw import unwrap_deg, wrap180
+from gnss_ins.recording import Recording
+from gnss_ins.report import figures as fg
+from gnss_ins.report.html import Section, Table, write_report
+
+FloatArray = NDArray[np.float64]
+
+
+def write_figures(
+    res: BaselineResult,
+    cal: CalibrationSource,
+    drive: Recording,
+    folder: Path,
+    cfg: BaselineConfig,
+) -> dict[str, Path]:
+    """Draw and save every figure; returns {name: png path}."""
+    dpi = cfg.output.figure_dpi
+    out: dict[str, Path] = {}
+    t = res.t_s
+
+    def save(name: str, fig: Any) -> None:
+        out[name] = fg.save_figure(fig, folder / f"{name}.png", dpi)
+
+    c = cal.calibration
+    field = cal.fitted_field_t
+    if field is None:
+        field = drive.mag.field_t if drive.mag is not None else np.zeros((0, 3))
+    what = {
+        "file": "the drive, with the calibration from file",
+        "circles": "the circles drive",
+        "drive": "the drive itself (fallback)",
+    }[cal.kind]
+    save("calibration", fg.magcal_figure(field, c, what))
+    h = res.heading
+    estimates = {
+        "raw magnetometer": h.raw_mag,
+        "calibrated magnetometer": h.calibrated_mag,
+        "gyro (integrated yaw rate)": h.gyro,
+        "complementary": h.complementary,
+    }
+    save("headings", fg.heading_figure(t, estimates, res.gps_course_t_s, res.gps_course_deg))
+    mount = res.mount.yaw_deg
+    errors = {
+        name: wrap180(np.interp(res.gps_course_t_s, t, unwrap_deg(v)) - mount - res.gps_course_deg)
+        for name, v in estimates.items()
+    }
+    save("heading_errors", fg.heading_error_figure(res.gps_course_t_s, errors))
+    fs = sample_rate_hz(t)
+    f_hz = np.logspace(-4.5, np.log10(fs / 2.0) - 1e-3, 400)
+    ycfg = cfg.yaw
+    lp = lowpass_gain(f_hz, fs, ycfg.mag_lowpass_hz)
+    hp = 1.0 - lowpass_gain(f_hz, fs, ycfg.gyro_highpass_hz)
+    mag_u = h.gyro + unwrap_deg(wrap180(h.calibrated_mag - h.gyro))
+    mag_part = lowpass(mag_u, fs, ycfg.mag_lowpass_hz)
+    save(
+        "filter_response",
+        fg.filter_figure(
+            f_hz,
+            lp,
+            hp,
+            t,
+            mag_part,
+            h.complementary - mag_part,
+            ycfg.mag_lowpass_hz,
+            ycfg.gyro_highpass_hz,
+        ),
+    )
+    save(
+        "velocity",
+        fg.velocity_figure(
+            t,
+            res.speed_integrated_mps,
+            res.speed_corrected_mps,
+            res.gps_speed_t_s,
+            res.gps_speed_mps,
+            res.rest,
+        ),
+    )
+    a = res.agreement
+    save(
+        "omega_xdot",
+        fg.omega_xdot_figure(
+            t,
+            res.omega_xdot_mps2,
+            res.y_obs_mps2,
+            res.dynamics_used,
+            a.correlation,
+            a.rms_difference_mps2,
+        ),
+    )
+    x = res.x_c
+    save(
+        "x_c",
+        fg.x_c_figure(
+            res.omega_dot_radps2,
+            res.y_obs_mps2 - res.omega_xdot_mps2,
+            res.dynamics_used,
+            x.x_c_m,
+            x.se_m,
+            x.intercept_mps2,
+        ),
+    )
+    g = res.gps
+    ref_t, ref_en = g.t_s[res.fixes_reference], g.enu_m[res.fixes_reference, :2]
+    err = np.linalg.norm(interp_rows(ref_t, t, res.dr_en_m) - ref_en, axis=1)
+    dr = res.numbers["dead_reckoning"]
+    save(
+        "dead_reckoning",
+        fg.dead_reckoning_figure(res.dr_en_m, ref_en, ref_t, err, dr["within_m"], dr["within_s"]),
+    )
+    rejected = g.available & ~res.fixes_used & (g.t_s >= t[0]) & (g.t_s <= t[-1])
+    tracks = []
+    for o in res.numbers["gps_outages"]:
+        inside = (t >= o["start_s"]) & (t < o["start_s"] + o["duration_s"])
+        if inside.any():
+            tracks.append(res.fused_en_m[inside])
+    save(
+        "trajectory",
+        fg.trajectory_figure(
+            res.fused_en_m,
+            g.enu_m[res.fixes_used, :2],
+            g.enu_m[g.withheld & g.valid, :2],
+            g.enu_m[rejected, :2],
+            tracks,
+        ),
+    )
+    return out
+
+
+def _f(value: Any, fmt: str, unit: str = "") -> str:
+    if isinstance(value, bool) or value is None:
+        return "n/a" if value is None else str(value)
+    if isinstance(value, int | float):
+        return format(value, fmt) + unit
+    return str(value)
+
+
+def write_html(
+    path: Path, res: BaselineResult, summary: dict[str, Any], figures: dict[str, Path]
+) -> Path:
+    """The report page: every number of the summary that matters, every figure."""
+    s, d = summary, summary["details"]
+    mc = s["mag_calibration"]
+    fit = mc.get("fit", {})
+    h = d["heading_vs_gps_course"]
+    dr = d["dead_reckoning"]
+    xc = d["x_c"]
+    gps = d["gps"]
+    mount = d["mount_yaw"]
+    al = d["alignment"]
+    within = s["dead_reckoning_within"]
+    agree = s["omega_xdot_agreement"]
+    lp_hz, hp_hz = s["config"]["yaw"]["mag_lowpass_hz"], s["config"]["yaw"]["gyro_highpass_hz"]
+    fixes = f"{gps['used']} / {gps['left_out_by_gate']} / {gps['withheld_by_outages']}"
+    sections = [
+        Section(
+            "Summary",
+            [
+                "The classic pipeline of the course lab, done carefully: magnetometer "
+                "calibration, complementary-filter heading, forward velocity with "
+                "zero-velocity updates, dead reckoning, ω·Ẋ against the lateral "
+                "accelerometer, and x_c. Positions are of the IMU in a local ENU frame at the "
+                "origin below; headings are clockwise from true north."
+            ],
+            [
+                Table(
+                    "Run",
+                    [
+                        ("drive", ", ".join(s["inputs"]["drive"])),
+                        ("calibration", s["inputs"]["calibration"]["description"]),
+                        ("GPS outages", ", ".join(s["inputs"]["gps_outages"]) or "none"),
+                        ("duration", _f(d["duration_s"], ".1f", " s")),
+                        ("GPS distance (moving)", _f(d["distance_gps_m"], ".0f", " m")),
+                        (
+                            "origin",
+                            f"{s['origin']['lat_deg']:.7f}, {s['origin']['lon_deg']:.7f}, "
+                            f"{s['origin']['alt_m']:.1f} m",
+                        ),
+                        (
+                            "declination",
+                            _f(s["declination_deg"], ".2f", "°") + f" ({s['declination_source']})",
+                        ),
+                        ("gnss-ins", s["version"]),
+                    ],
+                ),
+                Table(
+                    "Key numbers",
+                    [
+                        (
+                            "calibration residual",
+                            _f(mc["fit_residual_relative"], ".2%", " of the field"),
+                        ),
+                        ("raw ellipse axis ratio", _f(fit.get("axis_ratio"), ".3f")),
+                        (
+                            "complementary vs GPS course (RMS, moving)",
+                            _f(h["complementary"]["rms_deg"], ".2f", "°"),
+                        ),
+                        (
+                            "dead reckoning within " + _f(within["radius_m"], "g", " m"),
+                            _f(within["time_s"], ".1f", " s")
+                            + " from the start, "
+                            + _f(within["after_first_motion_s"], ".1f", " s")
+                            + " after the first motion",
+                        ),
+                        ("dead reckoning end error", _f(dr["end_error_m"], ".1f", " m")),
+                        (
+                            "ω·Ẋ vs ÿ_obs",
+                            "correlation "
+                            + _f(agree["correlation"], ".3f")
+                            + ", RMS difference "
+                            + _f(agree["rms_difference_mps2"], ".3f", " m/s²"),
+                        ),
+                        ("x_c", _f(s["x_c_m"], ".3f") + " ± " + _f(s["x_c_se_m"], ".3f", " m")),
+                        (
+                            "IMU mounting yaw",
+                            _f(mount["yaw_deg"], ".2f", "°") + " (" + mount["note"] + ")",
+                        ),
+                        (
+                            "GPS latency",
+                            _f(gps["latency_s"], ".2f", " s") + f" ({gps['latency_source']})",
+                        ),
+                    ],
+                ),
+            ],
+        ),
+        Section(
+            "Magnetometer calibration",
+            [
+                f"Method {mc['method']}; model: {mc['model']}. The soft iron is the symmetric "
+                "factor of the distortion (a rotation would look like a heading offset)."
+            ],
+            [
+                Table(
+                    "Calibration",
+                    [
+                        (
+                            "hard iron",
+                            _f(mc["hard_iron_t"][0] * 1e6, ".2f")
+                            + ", "
+                            + _f(mc["hard_iron_t"][1] * 1e6, ".2f", " µT"),
+                        ),
+                        (
+                            "soft iron",
+                            "; ".join(
+                                ", ".join(f"{v:.4f}" for v in row) for row in mc["soft_iron"]
+                            ),
+                        ),
+                        ("fit residual", _f(mc["fit_residual_rms_t"] * 1e6, ".3f", " µT RMS")),
+                        (
+                            "ellipse semi-axes",
+                            ", ".join(_f(v * 1e6, ".2f") for v in fit.get("semi_axes_t", []))
+                            + " µT",
+                        ),
+                        ("major axis rotation", _f(fit.get("rotation_deg"), ".1f", "°")),
+                        (
+                            "heading error removed",
+                            _f(mc["heading_error_removed"]["rms_deg"], ".1f", "° RMS, ")
+                            + _f(mc["heading_error_removed"]["max_deg"], ".1f", "° max"),
+                        ),
+                        ("rotation in the data", _f(mc.get("rotation_turned_deg"), ".0f", "°")),
+                        (
+                            "samples used",
+                            _f(mc["samples"]["used"], "d")
+                            + " of "
+                            + _f(mc["samples"]["total"], "d"),
+                        ),
+                        (
+                            "3-D ellipsoid",
+                            "fitted"
+                            if mc["ellipsoid"].get("hard_iron_t")
+                            else mc["ellipsoid"].get("reason", ""),
+                        ),
+                    ],
+                ),
+                Table(
+                    "Comparison of the methods",
+                    [
+                        (
+                            name,
+                            "axis ratio "
+                            + _f(v["axis_ratio"], ".3f")
+                            + ", residual "
+                            + _f(v["residual_rms_t"] * 1e6, ".2f", " µT")
+                            + ", heading differs "
+                            + _f(v["heading_difference_to_chosen"]["rms_deg"], ".2f", "° RMS"),
+                        )
+                        for name, v in mc.get("comparison", {}).items()
+                    ],
+                ),
+            ],
+            [(figures["calibration"], "Raw (left) and corrected (right) magnetometer, x–y.")],
+        ),
+        Section(
+            "Heading",
+            [
+                "Each estimate against the GPS course (direction between successive fixes, "
+                "while moving) on the car's axis: the IMU heading minus the mounting yaw. The "
+                "complementary filter is a zero-phase first-order low-pass on the calibrated "
+                f"magnetometer heading (cut-off {lp_hz:g} Hz) plus the matching high-pass on the "
+                f"gyro heading ({hp_hz:g} Hz); with equal cut-offs the two gains add up to one "
+                "at every frequency."
+            ],
+            [
+                Table(
+                    "Estimate − GPS course (RMS / mean / std, degrees)",
+                    [
+                        (
+                            name,
+                            _f(v["rms_deg"], ".2f")
+                            + " / "
+                            + _f(v["mean_deg"], ".2f")
+                            + " / "
+                            + _f(v["std_deg"], ".2f")
+                            + f"  (n = {v['n']})",
+                        )
+                        for name, v in h.items()
+                    ],
+                )
+            ],
+            [
+                (figures["headings"], "Every heading estimate over the GPS course."),
+                (figures["heading_errors"], "Estimate minus GPS course."),
+                (figures["filter_response"], "The complementary filter's responses and parts."),
+            ],
+        ),
+        Section(
+            "Forward velocity",
+            [
+                "The forward acceleration (IMU turned by the mounting yaw) minus its mean on the "
+                "last stationary interval, integrated; corrected by closing every moving "
+                "segment on zero at the next stop (linear drift removal) and never negative."
+            ],
+            [
+                Table(
+                    "Velocity",
+                    [
+                        (
+                            "corrected − GPS speed",
+                            _f(d["velocity"]["corrected_vs_gps_rms_mps"], ".2f", " m/s RMS"),
+                        ),
+                        (
+                            "integrated − GPS speed",
+                            _f(d["velocity"]["integrated_vs_gps_rms_mps"], ".2f", " m/s RMS"),
+                        ),
+                        ("stationary intervals", str(len(d["stationary_intervals"]))),
+                        (
+                            "GPS / dead-reckoned distance",
+                            _f(dr["distance_ratio_gps_over_dr"], ".3f"),
+                        ),
+                    ],
+                )
+            ],
+            [(figures["velocity"], "Forward speed before and after correction, and GPS speed.")],
+        ),
+        Section(
+            "ω·Ẋ, ÿ_obs and x_c",
+            [
+                "ÿ_obs = ω·Ẋ + ω̇·x_c for an IMU x_c ahead of the centre of rotation; x_c and "
+                "a constant are fitted by least squares over the moving samples, with a "
+                "Newey-West standard error (the filtered samples are correlated)."
+            ],
+            [
+                Table(
+                    "Agreement and x_c",
+                    [
+                        ("correlation", _f(agree["correlation"], ".3f")),
+                        ("RMS difference", _f(agree["rms_difference_mps2"], ".3f", " m/s²")),
+                        ("slope ÿ_obs / ω·Ẋ", _f(agree["slope"], ".3f")),
+                        ("x_c", _f(xc["x_c_m"], ".3f") + " ± " + _f(xc["se_m"], ".3f", " m")),
+                        (
+                            "x_c standard error if samples were independent",
+                            _f(xc["se_independent_samples_m"], ".4f", " m"),
+                        ),
+                        ("samples", _f(xc["samples"], "d")),
+                    ],
+                )
+            ],
+            [
+                (figures["omega_xdot"], "ω·Ẋ against ÿ_obs."),
+                (figures["x_c"], "The x_c fit."),
+            ],
+        ),
+        Section(
+            "Dead reckoning and the estimate",
+            [
+                "Dead reckoning: the corrected speed along the complementary heading, from the "
+                "start, turned to match GPS on the first straight stretch. The estimate in "
+                "trajectory.csv is the last accepted GPS fix plus the dead-reckoned "
+                "displacement since it."
+            ],
+            [
+                Table(
+                    "Dead reckoning",
+                    [
+                        (
+                            "alignment",
+                            (
+                                _f(al["rotation_deg"], ".2f", "° on ")
+                                + _f(al["start_s"], ".1f")
+                                + "–"
+                                + _f(al["end_s"], ".1f", " s")
+                            )
+                            if al["found"]
+                            else al["note"],
+                        ),
+                        (
+                            "scale GPS / DR (first straight)",
+                            _f(al["scale"], ".3f")
+                            + (" (applied)" if al["scale_applied"] else " (not applied)"),
+                        ),
+                        (
+                            "within " + _f(within["radius_m"], "g", " m"),
+                            _f(within["time_s"], ".1f", " s"),
+                        ),
+                        ("end error", _f(dr["end_error_m"], ".1f", " m")),
+                        ("largest error", _f(dr["max_error_m"], ".1f", " m")),
+                        ("GPS fixes used / gated out / withheld", fixes),
+                    ]
+                    + [
+                        (
+                            f"outage {o['start_s']:g} s + {o['duration_s']:g} s",
+                            f"{o['fixes_withheld']} fixes withheld; estimate error max "
+                            + _f(o.get("error_max_m"), ".1f", " m")
+                            + ", at the end "
+                            + _f(o.get("error_end_m"), ".1f", " m"),
+                        )
+                        for o in s["gps_outages"]
+                    ],
+                )
+            ],
+            [
+                (figures["dead_reckoning"], "Dead reckoning against GPS."),
+                (figures["trajectory"], "The estimate written to trajectory.csv."),
+            ],
+        ),
+    ]
+    return write_report(
+        path,
+        "gnss-ins baseline: " + ", ".join(Path(p).name for p in s["inputs"]["drive"]),
+        sections,
+        footer=f"Written by gnss-ins {s['version']}; the configuration is in config.toml.",
+    )

@@ -1,0 +1,248 @@
+"""``gnss-ins baseline``: one library call that reads a drive, runs the baseline and writes
+the run folder.
+
+The run folder (shared with the smoother)::
+
+    trajectory.csv      the usable estimate (gnss_ins.io.trajectory contract), ≥ 1 row per s
+    dead_reckoning.csv  pure dead reckoning from the start, same columns
+    summary.json        estimator, origin, x_c, calibration, declination, the 2-m time,
+                        the ω·Ẋ agreement, the GPS outages, inputs, config, version, details
+    config.toml         the resolved configuration
+    calib.json          the magnetometer calibration that was used
+    figures/*.png       every figure of the report
+    report.html         one self-contained page (figures embedded)
+
+Nothing is written until every number is computed, and an existing non-empty folder is
+refused unless ``overwrite`` (then only the files above are replaced).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gnss_ins import __version__
+from gnss_ins.baseline.calibration import CalibrationSource, resolve_calibration
+from gnss_ins.baseline.config import BaselineConfig, load_baseline_config, with_time_order
+from gnss_ins.baseline.core import BaselineResult, compute_baseline
+from gnss_ins.baseline.gps import Outage, parse_outage
+from gnss_ins.config import Config, config_to_toml
+from gnss_ins.errors import InputError, OutputError
+from gnss_ins.io.load import load_recording
+from gnss_ins.io.trajectory import write_trajectory_csv
+
+FloatArray = NDArray[np.float64]
+
+OUTPUT_FILES = (
+    "trajectory.csv",
+    "dead_reckoning.csv",
+    "summary.json",
+    "config.toml",
+    "calib.json",
+    "report.html",
+)
+FIGURES = (
+    "calibration",
+    "headings",
+    "heading_errors",
+    "filter_response",
+    "velocity",
+    "omega_xdot",
+    "x_c",
+    "dead_reckoning",
+    "trajectory",
+)
+
+
+def jsonable(value: Any) -> Any:
+    """Plain JSON data: numpy scalars and arrays to Python, NaN and infinities to None."""
+    if isinstance(value, dict):
+        return {str(k): jsonable(v) for k, v in value.items()}
+    if isinstance(value, list | tuple):
+        return [jsonable(v) for v in value]
+    if isinstance(value, np.ndarray):
+        return jsonable(value.tolist())
+    if isinstance(value, np.bool_):
+        return bool(value)
+    if isinstance(value, np.integer):
+        return int(value)
+    if isinstance(value, float | np.floating):
+        f = float(value)
+        return f if math.isfinite(f) else None
+    return value
+
+
+@dataclass(frozen=True)
+class BaselineRun:
+    """What ``gnss-ins baseline`` computed and wrote."""
+
+    result: BaselineResult
+    summary: dict[str, Any]
+    out_dir: Path
+    files: tuple[Path, ...]
+
+    def text(self) -> str:
+        """A short human summary for the command line."""
+        s, d = self.summary, self.summary["details"]
+        h = d["heading_vs_gps_course"]
+        within = s["dead_reckoning_within"]
+        agree = s["omega_xdot_agreement"]
+        mc = s["mag_calibration"]
+
+        def f(v: Any, fmt: str) -> str:
+            return format(v, fmt) if isinstance(v, int | float) else "n/a"
+
+        lines = [
+            f"baseline of {', '.join(s['inputs']['drive'])} -> {self.out_dir}",
+            f"  {f(d['duration_s'], '.0f')} s, GPS {f(d['distance_gps_m'], '.0f')} m; origin "
+            f"{s['origin']['lat_deg']:.6f}, {s['origin']['lon_deg']:.6f}; declination "
+            f"{s['declination_deg']:.2f}°; GPS latency {f(d['gps']['latency_s'], '.2f')} s",
+            f"  magnetometer: {mc['method']} ({s['inputs']['calibration']['kind']}), residual "
+            f"{f(mc['fit_residual_relative'], '.1%')}",
+            "  heading vs GPS course while moving (RMS): raw mag "
+            f"{f(h['raw_mag']['rms_deg'], '.1f')}°, "
+            f"calibrated {f(h['calibrated_mag']['rms_deg'], '.1f')}°, gyro "
+            f"{f(h['gyro']['rms_deg'], '.1f')}°, complementary "
+            f"{f(h['complementary']['rms_deg'], '.1f')}°; IMU mounting yaw "
+            f"{f(d['mount_yaw']['yaw_deg'], '.1f')}°",
+            f"  ω·Ẋ vs ÿ_obs: correlation {f(agree['correlation'], '.3f')}, RMS difference "
+            f"{f(agree['rms_difference_mps2'], '.3f')} m/s²; x_c = {f(s['x_c_m'], '.3f')} ± "
+            f"{f(s['x_c_se_m'], '.3f')} m",
+            f"  dead reckoning within {within['radius_m']:g} m of GPS for "
+            f"{f(within['time_s'], '.1f')} s ({f(within['after_first_motion_s'], '.1f')} s "
+            f"after the first motion); end error {f(d['dead_reckoning']['end_error_m'], '.0f')} m",
+        ]
+        for o in s["gps_outages"]:
+            lines.append(
+                f"  GPS outage {o['start_s']:g} s + {o['duration_s']:g} s: {o['fixes_withheld']} "
+                f"fixes withheld, estimate error max {f(o.get('error_max_m'), '.1f')} m"
+            )
+        lines.append(f"  report: {self.out_dir / 'report.html'}")
+        return "\n".join(lines)
+
+
+def _prepare_folder(out_dir: Path, overwrite: bool) -> None:
+    if out_dir.exists() and not out_dir.is_dir():
+        raise OutputError(f"{out_dir}: exists and is not a folder; choose another output")
+    if out_dir.is_dir() and any(out_dir.iterdir()) and not overwrite:
+        raise OutputError(
+            f"{out_dir}: folder exists and is not empty; choose another or pass --overwrite"
+        )
+
+
+def _remove_previous(out_dir: Path) -> None:
+    """Remove the files a previous run wrote (and only those)."""
+    for name in OUTPUT_FILES:
+        (out_dir / name).unlink(missing_ok=True)
+    for name in FIGURES:
+        (out_dir / "figures" / f"{name}.png").unlink(missing_ok=True)
+
+
+def build_summary(
+    res: BaselineResult,
+    cal: CalibrationSource,
+    cfg: BaselineConfig,
+    drive: Sequence[Path],
+    outages: Sequence[Outage],
+) -> dict[str, Any]:
+    """The content of ``summary.json``."""
+    n = res.numbers
+    dr = n["dead_reckoning"]
+    summary: dict[str, Any] = jsonable(
+        {
+            "estimator": "baseline",
+            "version": __version__,
+            "origin": {
+                "lat_deg": res.frame.lat_deg,
+                "lon_deg": res.frame.lon_deg,
+                "alt_m": res.frame.alt_m,
+            },
+            "x_c_m": res.x_c.x_c_m,
+            "x_c_se_m": res.x_c.se_m,
+            "mag_calibration": cal.calibration.to_dict(),
+            "declination_deg": res.declination_deg,
+            "declination_source": res.declination_source,
+            "dead_reckoning_within": {
+                "radius_m": dr["within_m"],
+                "time_s": dr["within_s"],
+                "after_first_motion_s": dr["within_after_first_motion_s"],
+            },
+            "omega_xdot_agreement": res.agreement.to_dict(),
+            "gps_outages": n["gps_outages"],
+            "inputs": {
+                "drive": [str(p) for p in drive],
+                "calibration": {"kind": cal.kind, "description": cal.description},
+                "gps_outages": [f"{o.start_s:g}:{o.duration_s:g}" for o in outages],
+            },
+            "config": dataclasses.asdict(cfg),
+            "details": n,
+        }
+    )
+    return summary
+
+
+def run_baseline(
+    paths: Sequence[Path],
+    out_dir: Path,
+    *,
+    calib: Path | None = None,
+    calib_from: Sequence[Path] = (),
+    config: Path | None = None,
+    gps_outages: Sequence[str | Outage] = (),
+    msg_dirs: Sequence[Path] = (),
+    topics: dict[str, str] | None = None,
+    time_order: str | None = None,
+    overwrite: bool = False,
+) -> BaselineRun:
+    """``gnss-ins baseline``: the classic pipeline on a drive, written to a run folder.
+
+    Args:
+        paths: the drive's files (IMU and GPS may be apart).
+        out_dir: the run folder (new or empty, unless ``overwrite``).
+        calib: a ``calib.json`` from ``gnss-ins calibrate``; or
+        calib_from: circles files to calibrate from; neither: the drive calibrates itself.
+        config: a baseline TOML file (``configs/baseline.toml`` documents every key).
+        gps_outages: ``START_S:DURATION_S`` windows (seconds from the first message) whose
+            fixes are withheld from the estimate.
+        msg_dirs, topics, time_order: reading options, as for ``gnss-ins inspect``.
+        overwrite: replace the outputs of a previous run in ``out_dir``.
+    """
+    cfg = with_time_order(load_baseline_config(config), time_order)
+    outages = [o if isinstance(o, Outage) else parse_outage(o) for o in gps_outages]
+    if calib is not None and calib_from:
+        raise InputError("give either --calib FILE or --calib-from FILES, not both")
+    _prepare_folder(out_dir, overwrite)
+    drive = load_recording(
+        paths, Config(cfg.read, cfg.stationary), msg_dirs, topics, require=("imu", "mag", "gps")
+    )
+    cal = resolve_calibration(drive, cfg, calib, calib_from, msg_dirs, topics)
+    res = compute_baseline(drive, cal.calibration, cfg, outages)
+    summary = build_summary(res, cal, cfg, paths, outages)
+
+    from gnss_ins.baseline.report import write_figures, write_html
+
+    if out_dir.is_dir():
+        _remove_previous(out_dir)
+    (out_dir / "figures").mkdir(parents=True, exist_ok=True)
+    files = [out_dir / "trajectory.csv", out_dir / "dead_reckoning.csv"]
+    write_trajectory_csv(res.trajectory, files[0])
+    write_trajectory_csv(res.dead_reckoning, files[1])
+    for name, text in (
+        ("summary.json", json.dumps(summary, indent=2) + "\n"),
+        ("config.toml", config_to_toml(cfg)),
+        ("calib.json", json.dumps(jsonable(cal.calibration.to_dict()), indent=2) + "\n"),
+    ):
+        (out_dir / name).write_text(text, encoding="utf-8")
+        files.append(out_dir / name)
+    figures = write_figures(res, cal, drive, out_dir / "figures", cfg)
+    files += figures.values()
+    files.append(write_html(out_dir / "report.html", res, summary, figures))
+    return BaselineRun(res, summary, out_dir, tuple(files))

@@ -1,0 +1,39 @@
+"""Simulated drives (bags + truth) shared by the baseline tests."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from gnss_ins.baseline.config import BaselineConfig
+from gnss_ins.calib.magcal import MagCalibration
+from gnss_ins.calib.run import calibrate_recording
+from gnss_ins.io.load import load_recording
+from gnss_ins.recording import Recording
+from tests.baseline.simdata import sim_config, write_sim
+
+
+@pytest.fixture(scope="session")
+def sim_circles_bl(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
+    """150 s of left circles: the calibration drive of the simulated city drive."""
+    return write_sim(tmp_path_factory.mktemp("circles_bl"), sim_config("circles", 150.0))
+
+
+@pytest.fixture(scope="session")
+def sim_city(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
+    """600 s of city blocks (turns, stops, 15 m/s), x_c = 0.30 m, GPS latency 0.25 s."""
+    return write_sim(tmp_path_factory.mktemp("city"), sim_config("city", 600.0))
+
+
+@pytest.fixture(scope="session")
+def sim_city_rec(sim_city: tuple[Path, dict[str, Any]]) -> Recording:
+    return load_recording([sim_city[0]])
+
+
+@pytest.fixture(scope="session")
+def sim_cal(sim_circles_bl: tuple[Path, dict[str, Any]]) -> MagCalibration:
+    cfg = BaselineConfig()
+    rec = load_recording([sim_circles_bl[0]], require=("mag",))
+    return calibrate_recording(rec, cfg.calib, cfg.stationary, [str(sim_circles_bl[0])])
