@@ -261,8 +261,8 @@ def _cmd_record(args: argparse.Namespace) -> int:
     print(format_summary(summary))
     if summary.path is None:
         print(
-            f"gnss-ins: error: no line arrived in {summary.duration_s:.1f} s, so no bag was "
-            "written; check the ports and baud rates",
+            f"gnss-ins: error: no valid line was recorded in {summary.duration_s:.1f} s, so no "
+            "bag was written; check the ports, the baud rates and the drops above",
             file=err,
         )
         return EXIT_NOTHING_RECORDED

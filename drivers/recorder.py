@@ -542,7 +542,7 @@ def record(
     """Record until ``stop`` is set or ``options.duration_s`` has passed (module docstring).
 
     Returns:
-        The summary; its ``path`` is None when no line at all arrived (no bag is left).
+        The summary; its ``path`` is None when no valid line arrived (no bag is left).
 
     Raises:
         OutputError: the output exists, or its folder does not (checked first).
@@ -606,12 +606,10 @@ def record(
             if rec.journal is not None:
                 rec.journal.close()
             path: Path | None = None
-            if failed and not writer.counts:
-                writer.abort()
-            elif writer.counts:
+            if writer.counts:
                 path = writer.close()
             else:
-                writer.abort()
+                writer.abort()  # nothing arrived: leave nothing behind
     return rec.summary(path, stop_reason, readers)
 
 
@@ -624,12 +622,13 @@ def _loop(
     status_period_s: float,
 ) -> str:
     clock = rec.clock
-    next_status = clock.elapsed_s()
+    start = next_status = clock.elapsed_s()  # the duration counts from here, once configured
+    end = start + options.duration_s if options.duration_s is not None else None
     while True:
         elapsed = clock.elapsed_s()
         if stop.is_set():
             return "stop requested"
-        if options.duration_s is not None and elapsed >= options.duration_s:
+        if end is not None and elapsed >= end:
             return "duration reached"
         if elapsed >= next_status:
             if rec.journal is not None:
@@ -638,8 +637,8 @@ def _loop(
                 on_status(rec.status())
             next_status = elapsed + status_period_s
         wait = next_status - elapsed
-        if options.duration_s is not None:
-            wait = min(wait, options.duration_s - elapsed)
+        if end is not None:
+            wait = min(wait, end - elapsed)
         try:
             item = q.get(timeout=max(wait, 0.0))
         except queue.Empty:

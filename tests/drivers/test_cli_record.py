@@ -255,7 +255,7 @@ def test_nothing_received_prints_the_summary_and_fails(
     finally:
         port.close()
     out, err = capsys.readouterr()
-    assert code == 2 and "no bag written" in out and "no line arrived" in err
+    assert code == 2 and "no bag written" in out and "no valid line was recorded" in err
 
 
 class FakeTty(io.StringIO):
