@@ -18,8 +18,8 @@ demo: $(STAMP)
 	$(BIN)/gnss-ins demo
 
 lint: $(STAMP)
-	$(BIN)/ruff format --check gnss_ins drivers tests
-	$(BIN)/ruff check gnss_ins drivers tests
+	$(BIN)/ruff format --check gnss_ins drivers tests benchmarks
+	$(BIN)/ruff check gnss_ins drivers tests benchmarks
 	$(BIN)/mypy
 
 test: lint

@@ -90,7 +90,10 @@ def read_bag_lines(path: Path) -> list[str]:
 
     with AnyReader([path]) as reader:
         conns = [c for c in reader.connections if c.topic == "/imu/raw"]
-        return [reader.deserialize(d, c.msgtype).line for c, _, d in reader.messages(conns)]
+        return [
+            str(getattr(reader.deserialize(d, c.msgtype), "line"))  # noqa: B009 (typed as object)
+            for c, _, d in reader.messages(conns)
+        ]
 
 
 def record_once(lines: list[bytes], rate_hz: float, seconds: float, pacing: bool) -> Run:

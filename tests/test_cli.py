@@ -59,3 +59,11 @@ def test_console_script_demo_runs() -> None:
     assert "horizontal RMSE: smoother" in out and "GPS outage: max error smoother" in out
     report = out.strip().splitlines()[-1].split("report: ")[1].split(" ")[0]
     assert Path(report).read_text().startswith("<!DOCTYPE html>")
+
+
+def test_bundled_sample_bag_inspects(capsys: pytest.CaptureFixture[str]) -> None:
+    bag = Path(__file__).resolve().parents[1] / "data" / "sample_circles.bag"
+    assert main(["inspect", str(bag), "--json"]) == 0
+    (inp,) = json.loads(capsys.readouterr().out)["inputs"]
+    roles = {s["role"]: s["samples"] for s in inp["streams"]}
+    assert roles["imu"] == 1200 and roles["gps"] == 30
