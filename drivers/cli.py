@@ -20,6 +20,7 @@ from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, TextIO
 
+from gnss_ins.cli import add_msg_dir_option
 from gnss_ins.errors import InputError
 
 if TYPE_CHECKING:  # the drivers import pyserial and pyproj: only when a command runs
@@ -113,14 +114,7 @@ def add_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> Non
     p.add_argument("--imu-baud", type=int, default=115200, metavar="N", help="wire pacing")
     p.add_argument("--gps-baud", type=int, default=4800, metavar="N", help="wire pacing")
     p.add_argument("--no-wait", action="store_true", help="start at once")
-    p.add_argument(
-        "--msg-dir",
-        type=Path,
-        action="append",
-        default=[],
-        metavar="DIR",
-        help="folder with <pkg>/msg/*.msg for ROS2 sqlite3 bags (repeatable)",
-    )
+    add_msg_dir_option(p)
     p.set_defaults(func=_cmd_replay)
 
 

@@ -20,8 +20,8 @@ from gnss_ins.errors import ConfigError, GnssInsError
 EXIT_ERROR = 2
 
 
-def _add_read_options(p: argparse.ArgumentParser) -> None:
-    p.add_argument("--config", type=Path, help="TOML config file (default: built-in defaults)")
+def add_msg_dir_option(p: argparse.ArgumentParser) -> None:
+    """``--msg-dir DIR`` (repeatable), shared by every command that reads bags."""
     p.add_argument(
         "--msg-dir",
         type=Path,
@@ -30,6 +30,11 @@ def _add_read_options(p: argparse.ArgumentParser) -> None:
         metavar="DIR",
         help="folder with <pkg>/msg/*.msg for ROS2 sqlite3 bags (repeatable)",
     )
+
+
+def _add_read_options(p: argparse.ArgumentParser) -> None:
+    p.add_argument("--config", type=Path, help="TOML config file (default: built-in defaults)")
+    add_msg_dir_option(p)
     for role in ("imu", "mag", "gps"):
         p.add_argument(
             f"--{role}-topic",

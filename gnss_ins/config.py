@@ -157,18 +157,7 @@ def load_config(path: str | Path | None) -> Config:
     """Load a TOML config file (None: the built-in defaults)."""
     if path is None:
         return Config()
-    p = Path(path)
-    try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as err:
-        raise ConfigError(
-            f"{p}: cannot read config file ({err.strerror}); check the path"
-        ) from None
-    try:
-        data = tomllib.loads(text)
-    except tomllib.TOMLDecodeError as err:
-        raise ConfigError(f"{p}: not valid TOML ({err}); fix the syntax") from None
-    return config_from_dict(data, str(p))
+    return config_from_dict(read_toml(path), str(path))
 
 
 def config_to_dict(cfg: Config) -> dict[str, Any]:
