@@ -39,6 +39,7 @@ class MagModel:
     soft_iron: FloatArray = field(default_factory=lambda: np.eye(3))
     hard_iron_t: FloatArray = field(default_factory=lambda: np.zeros(3))
     source: str = "none (identity)"
+    sigma_deg: float | None = None  # heading σ from the calibration's residual, if known
 
 
 @dataclass
@@ -288,6 +289,7 @@ def build_problem(
     c_sigma[4] = cfg.nhc.x_c_prior_sigma_m
     c_sigma[5:7] = np.radians(cfg.nhc.mount_prior_sigma_deg)
     c_sigma[7:9] = cfg.mag.hard_iron_prior_sigma_t
+    c_sigma[9:12] = cfg.mag.soft_iron_prior_sigma
     return Problem(
         t0_ns=t0,
         first_message_ns=first_ns,

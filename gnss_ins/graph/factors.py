@@ -6,7 +6,7 @@ One global calibration vector ``c`` (:data:`CALIB`) holds everything constant ov
 
     c[0:3]  body_p_antenna (m, IMU frame)        c[3]  GNSS latency δ (s)
     c[4]    x_c (m)                              c[5:7] mounting yaw, pitch (rad)
-    c[7:9]  hard-iron correction (T, body x, y)
+    c[7:9]  hard-iron correction (T, body x, y)  c[9:12] soft-iron correction s_xx, s_yy, s_xy
 
 Factors (residual r; Jacobians J_pose (m×6), J_vel (m×3), J_calib (m×9)):
 
@@ -20,7 +20,8 @@ vehicle's x, so the centre's velocity in vehicle axes is M·u − (M·ω) × (x_
 u = Rᵀ v; its y and z components are zero:
     r = S (M Rᵀ v − (M ω) × x_c e_x),   S = rows y, z
 
-Magnetometer heading. The calibrated field m_c = A⁻¹ (m − b − [c7, c8, 0]) rotated to ENU,
+Magnetometer heading. The calibrated field m_c = (I + S) A⁻¹ (m − b − [c7, c8, 0]) (A, b
+from the calibration, S the symmetric horizontal correction of c[9:12]) rotated to ENU,
 n = R m_c, points to magnetic north, at azimuth D (declination) east of true north:
     r = wrap(atan2(n_E, n_N) − D)
 """
@@ -32,10 +33,29 @@ from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
 
-CALIB = ("arm_x_m", "arm_y_m", "arm_z_m", "latency_s", "x_c_m", "mount_yaw_rad",
-         "mount_pitch_rad", "hard_iron_dx_t", "hard_iron_dy_t")  # fmt: skip
+CALIB = (
+    "arm_x_m",
+    "arm_y_m",
+    "arm_z_m",
+    "latency_s",
+    "x_c_m",
+    "mount_yaw_rad",
+    "mount_pitch_rad",
+    "hard_iron_dx_t",
+    "hard_iron_dy_t",
+    "soft_iron_dxx",
+    "soft_iron_dyy",
+    "soft_iron_dxy",
+)
 N_CALIB = len(CALIB)
-ARM, LATENCY, XC, MOUNT, HARD = slice(0, 3), 3, 4, slice(5, 7), slice(7, 9)
+ARM, LATENCY, XC, MOUNT, HARD, SOFT = slice(0, 3), 3, 4, slice(5, 7), slice(7, 9), slice(9, 12)
+
+
+def soft_iron_correction(c: FloatArray) -> FloatArray:
+    """I + S, S the symmetric horizontal soft-iron correction (c[9:12] = s_xx, s_yy, s_xy)."""
+    sxx, syy, sxy = c[SOFT]
+    out: FloatArray = np.array([[1.0 + sxx, sxy, 0.0], [sxy, 1.0 + syy, 0.0], [0.0, 0.0, 1.0]])
+    return out
 
 
 def skew(v: FloatArray) -> FloatArray:
@@ -137,10 +157,11 @@ def mag_heading_residual(
     declination_rad: float,
     c: FloatArray,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Magnetometer heading factor for N states: (r (N,), J_pose (N,1,6), J_calib (N,1,9))."""
+    """Magnetometer heading factor for N states: (r (N,), J_pose (N,1,6), J_calib (N,1,12))."""
     n = len(m_t)
     b = b_t + np.array([c[HARD][0], c[HARD][1], 0.0])
-    mc = (m_t - b) @ A_inv.T
+    K = soft_iron_correction(c) @ A_inv
+    mc = (m_t - b) @ K.T
     nav = _mv(R, mc)
     e, nn = nav[:, 0], nav[:, 1]
     r = wrap_rad(np.arctan2(e, nn) - declination_rad)
@@ -149,6 +170,15 @@ def mag_heading_residual(
     J_pose = np.zeros((n, 1, 6))
     J_pose[:, 0, 0:3] = (g[:, None, :] @ (-R @ skew(mc)))[:, 0, :]
     J_cal = np.zeros((n, 1, N_CALIB))
-    dn_db = -R @ A_inv  # (N, 3, 3)
+    dn_db = -R @ K  # (N, 3, 3)
     J_cal[:, 0, HARD] = (g[:, None, :] @ dn_db)[:, 0, 0:2]
+    # Soft-iron correction: n = R (I + S) u with u = A⁻¹ (m − b); ∂S/∂(sxx, syy, sxy) below.
+    u = (m_t - b) @ A_inv.T
+    for k, dS in (
+        (9, [[1, 0, 0], [0, 0, 0], [0, 0, 0]]),
+        (10, [[0, 0, 0], [0, 1, 0], [0, 0, 0]]),
+        (11, [[0, 1, 0], [1, 0, 0], [0, 0, 0]]),
+    ):
+        dn = _mv(R, u @ np.array(dS, dtype=np.float64).T)
+        J_cal[:, 0, k] = np.sum(g * dn, axis=1)
     return r, J_pose, J_cal

@@ -70,6 +70,12 @@ class MagFactorConfig:
     sigma_deg: float = 5.0
     cauchy_k: float = 1.0  # on the whitened residual
     hard_iron_prior_sigma_t: float = 5.0e-6
+    soft_iron_prior_sigma: float = 0.1  # on the entries of the horizontal correction S
+    # With a calibration, σ = max(sigma_deg_floor, factor × its relative fit residual in
+    # degrees) instead of sigma_deg.
+    sigma_from_calibration: bool = True
+    sigma_deg_floor: float = 2.0
+    sigma_calibration_factor: float = 2.0
     average_s: float = 0.5  # magnetometer samples averaged around each state
 
 

@@ -28,7 +28,7 @@ from gnss_ins.eval.metrics import trajectory_errors
 from gnss_ins.geo import LocalFrame
 from gnss_ins.geomag import earth_field
 from gnss_ins.graph.build import MagModel, Problem, build_problem
-from gnss_ins.graph.factors import CALIB
+from gnss_ins.graph.factors import CALIB, soft_iron_correction
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.trajectory import read_trajectory_csv, write_trajectory_csv
 from gnss_ins.recording import Recording
@@ -151,6 +151,13 @@ def _summary(
         "gnss_latency_sigma_s": float(sc[3]),
         "mag_calibration": {
             "source": pb.mag_model.source,
+            "heading_sigma_deg": pb.mag_model.sigma_deg
+            if pb.mag_model.sigma_deg is not None
+            else cfg.mag.sigma_deg,
+            "soft_iron_estimated": (
+                pb.mag_model.soft_iron @ np.linalg.inv(soft_iron_correction(c))
+            ).tolist(),
+            "soft_iron_correction": [float(v) for v in c[9:12]],
             "hard_iron_t": (pb.mag_model.hard_iron_t + np.array([c[7], c[8], 0.0])).tolist(),
             "soft_iron": pb.mag_model.soft_iron.tolist(),
             "hard_iron_correction_t": [float(c[7]), float(c[8])],
@@ -184,6 +191,16 @@ def _summary(
         "config": dataclasses.asdict(cfg),
         "read_config": dataclasses.asdict(read_cfg),
     }
+
+
+def _mag_sigma_deg(cfg: SmootherConfig, residual_relative: float) -> float | None:
+    """Heading σ from a calibration's relative fit residual (radians of heading per unit)."""
+    if not cfg.mag.sigma_from_calibration:
+        return None
+    return max(
+        cfg.mag.sigma_deg_floor,
+        cfg.mag.sigma_calibration_factor * float(np.degrees(residual_relative)),
+    )
 
 
 def parse_outage(text: str) -> tuple[float, float]:
@@ -243,7 +260,12 @@ def run_smooth(
         from gnss_ins.calib.magcal import load_calibration
 
         mc = load_calibration(calib)
-        mag_model = MagModel(mc.soft_iron, mc.hard_iron_t, f"{calib} ({mc.method})")
+        mag_model = MagModel(
+            mc.soft_iron,
+            mc.hard_iron_t,
+            f"{calib} ({mc.method})",
+            _mag_sigma_deg(cfg, mc.residual_rms_t / mc.radius_t),
+        )
     elif calib_from:
         from gnss_ins.calib.config import CalibConfig
         from gnss_ins.calib.run import calibrate_recording
@@ -255,7 +277,8 @@ def run_smooth(
         mag_model = MagModel(
             mc.soft_iron,
             mc.hard_iron_t,
-            f"calibrated from {', '.join(map(str, calib_from))} ({mc.method})",
+            sigma_deg=_mag_sigma_deg(cfg, mc.residual_rms_t / mc.radius_t),
+            source=f"calibrated from {', '.join(map(str, calib_from))} ({mc.method})",
         )
         out_dir.mkdir(parents=True, exist_ok=True)
         calib_json = out_dir / "calib.json"

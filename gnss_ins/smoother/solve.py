@@ -222,7 +222,10 @@ def _custom(pb: Problem, cfg: SmootherConfig, arrs: StateArrays, want_rows: bool
             r, Jp, Jc = mag_heading_residual(
                 R[mi], pb.mag_t[mi], A_inv, pb.mag_model.hard_iron_t, pb.declination_rad, c
             )
-            s_m = float(np.radians(cfg.mag.sigma_deg))
+            sig = (
+                pb.mag_model.sigma_deg if pb.mag_model.sigma_deg is not None else cfg.mag.sigma_deg
+            )
+            s_m = float(np.radians(sig))
             rw = r / s_m
             kk = cfg.mag.cauchy_k
             w = 1.0 / (1.0 + (rw / kk) ** 2)

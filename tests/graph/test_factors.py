@@ -40,6 +40,7 @@ def _calib(seed: int) -> np.ndarray:
     c[4] = 0.35
     c[5:7] = np.radians([6.0, -2.0])
     c[7:9] = rng.normal(0, 3e-6, 2)
+    c[9:12] = rng.normal(0, 0.05, 3)
     return c
 
 
@@ -161,8 +162,7 @@ def test_mag_heading_jacobians(seed: int) -> None:
         lambda RR, pp: mag_heading_residual(RR, m, A_inv, b, decl, c)[0], R, np.zeros((5, 3))
     )
     assert np.allclose(Jp, num, atol=1e-5)
-    for k in (7, 8):
-        h = 1e-11
+    for k, h in ((7, 1e-11), (8, 1e-11), (9, 1e-6), (10, 1e-6), (11, 1e-6)):
         cp, cm = c.copy(), c.copy()
         cp[k] += h
         cm[k] -= h
@@ -170,7 +170,7 @@ def test_mag_heading_jacobians(seed: int) -> None:
             mag_heading_residual(R, m, A_inv, b, decl, cp)[0]
             - mag_heading_residual(R, m, A_inv, b, decl, cm)[0]
         ) / (2 * h)
-        assert np.allclose(Jc[:, 0, k], d, rtol=1e-4, atol=1e-3), k
+        assert np.allclose(Jc[:, 0, k], d, rtol=1e-4, atol=1e-4), k
 
 
 @pytest.mark.parametrize("heading_deg", [0.0, 90.0, 179.99, 180.01, 271.0])

@@ -339,3 +339,23 @@ def test_comparison_with_the_baseline_and_report(tmp_path: Path) -> None:
     page = (out / "report.html").read_text()
     assert page.count("data:image/png;base64,") >= 4 and "http" not in page.split("<body>")[1]
     assert res.summary["mag_calibration"]["source"].startswith("calibrated from")
+
+
+def test_magnetometer_calibration_fitted_in_the_graph(tmp_path: Path) -> None:
+    """No calib.json: the hard iron and the soft iron's shape come out of the graph."""
+    from gnss_ins.graph.factors import soft_iron_correction
+
+    r, rec = _sim(tmp_path, "city", 600.0, 3, noiseless=False)
+    _, sol, _, _ = smooth_recording(
+        rec, SmootherConfig(), declination_deg=r.params["declination_deg"]
+    )
+    field = float(np.linalg.norm(r.params["mag"]["earth_field_enu_t"]))
+    hard = np.array(r.params["mag"]["hard_iron_t"][:2])
+    assert np.linalg.norm(sol.calib[7:9] - hard) < 0.01 * field
+
+    def shape(A: np.ndarray) -> np.ndarray:
+        a = A[:2, :2]
+        return a / np.sqrt(abs(np.linalg.det(a)))  # heading sees the shape, not the scale
+
+    est = np.linalg.inv(soft_iron_correction(sol.calib))
+    assert np.abs(shape(est) - shape(np.array(r.params["mag"]["soft_iron"]))).max() < 0.01
