@@ -1,8 +1,10 @@
 """Smoother speed: simulate a city drive, then time `run_smooth` end to end.
 
-Usage: python benchmarks/smoother_speed.py [--minutes 60] [--minutes 15] [--keep DIR]
-Prints the time split (reading, preintegration, building, optimizing, marginals, writing)
-and the peak resident memory. Timings are machine-dependent: run on an idle machine.
+Usage: python benchmarks/smoother_speed.py [--minutes 60] [--minutes 15]
+Prints the time split (reading, preintegration, building, optimizing, marginals, the second
+pass after dropping gross GNSS errors, writing) and the peak resident memory. The baseline
+comparison is off (`baseline=False`): this times the smoother. Timings depend on the
+machine: run on an idle one.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ def main() -> None:
             write_simulation(simulate(cfg), root / "sim")
             t_sim = time.perf_counter() - t
             t = time.perf_counter()
-            res = run_smooth([root / "sim" / "drive.bag"], root / "run")
+            res = run_smooth([root / "sim" / "drive.bag"], root / "run", baseline=False)
             total = time.perf_counter() - t
             split = ", ".join(f"{k} {v:.2f}" for k, v in res.summary["timings_s"].items())
             peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

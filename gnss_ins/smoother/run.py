@@ -93,7 +93,7 @@ def smooth_recording(
         )
         pb.fix_used[bad] = False
         pb.fix_rejected[bad] = True
-        sol = solve(pb, cfg, progress=say)
+        sol = solve(pb, cfg, progress=say, warm=sol)
         timings["second_pass_s"] = sum(sol.timings_s.values())
     traj = solution_trajectory(pb, sol)
     return pb, sol, traj, timings

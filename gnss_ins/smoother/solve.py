@@ -51,6 +51,7 @@ class Solution:
     v: FloatArray  # (N, 3)
     bias: FloatArray  # (N, 6) accel, gyro
     calib: FloatArray  # (N_CALIB,)
+    gnss_error: FloatArray  # (N, 3) the correlated GNSS error state (0 where no fix)
     sigma_p: FloatArray | None  # (N, 3) ENU position σ
     sigma_heading_rad: FloatArray | None  # (N,)
     sigma_calib: FloatArray | None  # (N_CALIB,)
@@ -63,16 +64,22 @@ class Solution:
     timings_s: dict[str, float] = field(default_factory=dict)
 
 
-def _initial_values(pb: Problem, cfg: SmootherConfig) -> gtsam.Values:
+def _initial_values(pb: Problem, cfg: SmootherConfig, warm: Solution | None) -> gtsam.Values:
+    """The problem's initial values, or a previous solution's (a warm start)."""
     vals = gtsam.Values()
     for i in range(len(pb.t_s)):
-        vals.insert(X(i), gtsam.Pose3(gtsam.Rot3(pb.init_R[i]), pb.init_p[i]))
-        vals.insert(V(i), pb.init_v[i])
-        vals.insert(B(i), gtsam.imuBias.ConstantBias(np.zeros(3), pb.init_gyro_bias))
-    vals.insert(C, pb.calib_prior.copy())
+        if warm is None:
+            vals.insert(X(i), gtsam.Pose3(gtsam.Rot3(pb.init_R[i]), pb.init_p[i]))
+            vals.insert(V(i), pb.init_v[i])
+            vals.insert(B(i), gtsam.imuBias.ConstantBias(np.zeros(3), pb.init_gyro_bias))
+        else:
+            vals.insert(X(i), gtsam.Pose3(gtsam.Rot3(warm.R[i]), warm.p[i]))
+            vals.insert(V(i), warm.v[i])
+            vals.insert(B(i), gtsam.imuBias.ConstantBias(warm.bias[i, 0:3], warm.bias[i, 3:6]))
+    vals.insert(C, pb.calib_prior.copy() if warm is None else warm.calib.copy())
     if cfg.gnss.correlated:
         for i in np.flatnonzero(pb.fix_used).tolist():
-            vals.insert(E(i), np.zeros(3))
+            vals.insert(E(i), np.zeros(3) if warm is None else warm.gnss_error[i])
     return vals
 
 
@@ -104,6 +111,27 @@ def _builtin_graph(pb: Problem, cfg: SmootherConfig) -> gtsam.NonlinearFactorGra
             gtsam.noiseModel.Diagonal.Sigmas(np.array([0.5, 0.5, 3.0, 30.0, 30.0, 30.0])),
         )
     )
+    if cfg.gnss.correlated and pb.fix_used.any():
+        # The Gauss-Markov rows are linear in E: kept in C++ as linear factors (exact).
+        gi, phi, q = _gm_terms(pb, cfg)
+        g0 = cfg.gnss
+        sig0 = np.array([g0.correlated_sigma_h_m] * 2 + [g0.correlated_sigma_v_m])
+        zero = gtsam.Values()
+        for i in gi.tolist():
+            zero.insert(E(i), np.zeros(3))
+        unit3 = gtsam.noiseModel.Unit.Create(3)
+        first = gtsam.JacobianFactor(E(int(gi[0])), np.diag(1.0 / sig0), np.zeros(3), unit3)
+        g.add(gtsam.LinearContainerFactor(first, zero))
+        for j in range(len(gi) - 1):
+            jf = gtsam.JacobianFactor(
+                E(int(gi[j])),
+                np.diag(-phi[j] / q[j]),
+                E(int(gi[j + 1])),
+                np.diag(1.0 / q[j]),
+                np.zeros(3),
+                unit3,
+            )
+            g.add(gtsam.LinearContainerFactor(jf, zero))
     if cfg.zupt.enabled:
         zn = gtsam.noiseModel.Isotropic.Sigma(3, cfg.zupt.sigma_mps)
         for i in np.flatnonzero(pb.stationary).tolist():
@@ -136,8 +164,6 @@ class _Blocks:
     xvc: list[tuple[int, FloatArray, FloatArray, FloatArray, FloatArray]]
     # (state i, A_x, A_c, A_e, b): GNSS rows, keys X_i, C, E_i
     xce: list[tuple[int, FloatArray, FloatArray, FloatArray, FloatArray]]
-    # (state i, state j, A_i, A_j, b): Gauss-Markov rows on E_i, E_j (i = -1: prior on E_j)
-    ee: list[tuple[int, int, FloatArray, FloatArray, FloatArray]]
     cost: float
     gnss_weight: FloatArray
 
@@ -161,7 +187,6 @@ def _custom(pb: Problem, cfg: SmootherConfig, arrs: StateArrays, want_rows: bool
     gw = np.ones(n)
     xvc: list[tuple[int, FloatArray, FloatArray, FloatArray, FloatArray]] = []
     xce: list[tuple[int, FloatArray, FloatArray, FloatArray, FloatArray]] = []
-    ee: list[tuple[int, int, FloatArray, FloatArray, FloatArray]] = []
     # GNSS (Huber on the whitened norm), with the correlated error state E added.
     gi = np.flatnonzero(pb.fix_used)
     if gi.size:
@@ -182,24 +207,6 @@ def _custom(pb: Problem, cfg: SmootherConfig, arrs: StateArrays, want_rows: bool
             Ax, Ac, Ae = Jp * sw, Jc * sw, np.eye(3)[None] * sw
             b = -(rw * np.sqrt(w)[:, None])
             xce = [(i, Ax[j], Ac[j], Ae[j], b[j]) for j, i in enumerate(gi.tolist())]
-        if cfg.gnss.correlated and gi.size:
-            _, phi, q = _gm_terms(pb, cfg)
-            sig0 = np.array([cfg.gnss.correlated_sigma_h_m] * 2 + [cfg.gnss.correlated_sigma_v_m])
-            innov = (e[gi[1:]] - phi[:, None] * e[gi[:-1]]) / q
-            first = e[gi[0]] / sig0
-            cost += float(0.5 * (np.sum(innov**2) + np.sum(first**2)))
-            if want_rows:
-                ee.append((-1, int(gi[0]), np.zeros((3, 3)), np.diag(1.0 / sig0), -first))
-                for j in range(len(gi) - 1):
-                    ee.append(
-                        (
-                            int(gi[j]),
-                            int(gi[j + 1]),
-                            np.diag(-phi[j] / q[j]),
-                            np.diag(1.0 / q[j]),
-                            -innov[j],
-                        )
-                    )
     per: dict[int, list[tuple[FloatArray, FloatArray, FloatArray, FloatArray]]] = {}
     # Non-holonomic (quadratic)
     if cfg.nhc.enabled:
@@ -247,14 +254,17 @@ def _custom(pb: Problem, cfg: SmootherConfig, arrs: StateArrays, want_rows: bool
                 np.concatenate([q[3] for q in blocks]),
             )
         )
-    return _Blocks(xvc, xce, ee, cost, gw)
+    return _Blocks(xvc, xce, cost, gw)
 
 
 _DIMS = {"x": 6, "v": 3, "b": 6}
 
 
 def solve(
-    pb: Problem, cfg: SmootherConfig, progress: Callable[[str], None] | None = None
+    pb: Problem,
+    cfg: SmootherConfig,
+    progress: Callable[[str], None] | None = None,
+    warm: Solution | None = None,
 ) -> Solution:
     """Optimise the problem (see module docstring). ``progress`` receives one line per step."""
     say = progress or (lambda _line: None)
@@ -262,7 +272,7 @@ def solve(
     t_start = time.perf_counter()
     n = len(pb.t_s)
     fix_idx = np.flatnonzero(pb.fix_used) if cfg.gnss.correlated else np.zeros(0, dtype=np.intp)
-    vals = _initial_values(pb, cfg)
+    vals = _initial_values(pb, cfg, warm)
     graph = _builtin_graph(pb, cfg)
     timings["build_s"] = time.perf_counter() - t_start
     unit = {m: gtsam.noiseModel.Unit.Create(m) for m in range(1, 8)}
@@ -284,11 +294,6 @@ def solve(
                 gfg.add(gtsam.JacobianFactor(X(i), Ax, C, Ac, E(i), Ae, b, unit[3]))
             else:
                 gfg.add(gtsam.JacobianFactor(X(i), Ax, C, Ac, b, unit[3]))
-        for i, j, Ai, Aj, b in blk.ee:
-            if i < 0:
-                gfg.add(gtsam.JacobianFactor(E(j), Aj, b, unit[3]))
-            else:
-                gfg.add(gtsam.JacobianFactor(E(i), Ai, E(j), Aj, b, unit[3]))
         if lam >= 1e-6:  # below this the damping changes nothing: skip building it
             sq = np.sqrt(lam)
             for i in range(n):
@@ -348,7 +353,7 @@ def solve(
             converged = True
             break
     timings["optimize_s"] = time.perf_counter() - t_opt
-    R, p, v, bias, c, _ = arrs
+    R, p, v, bias, c, e = arrs
     blk = _custom(pb, cfg, arrs, want_rows=False)
 
     sigma_p = sigma_h = sigma_c = None
@@ -371,6 +376,7 @@ def solve(
         v,
         bias,
         c,
+        e,
         sigma_p,
         sigma_h,
         sigma_c,
