@@ -18,12 +18,19 @@ from gnss_ins.series import Trajectory
 FloatArray = NDArray[np.float64]
 
 
-def truth_at(truth: Trajectory, stamp_ns: NDArray[np.int64]) -> tuple[FloatArray, FloatArray]:
-    """Truth (ENU position in the truth's frame, heading deg) at the given stamps."""
-    t = (truth.stamp_ns - truth.stamp_ns[0]).astype(np.float64)
-    q = (stamp_ns - truth.stamp_ns[0]).astype(np.float64)
-    pos = np.column_stack([np.interp(q, t, truth.enu_m[:, k]) for k in range(3)])
-    head = np.degrees(np.interp(q, t, np.unwrap(np.radians(truth.heading_deg)))) % 360.0
+def trajectory_at(
+    traj: Trajectory, stamp_ns: NDArray[np.int64], frame: LocalFrame | None = None
+) -> tuple[FloatArray, FloatArray]:
+    """A trajectory's position (ENU) and heading (deg) interpolated at the given stamps.
+
+    Positions are in ``frame`` (from the geodetic columns) or, when None, in the
+    trajectory's own ENU frame; headings are interpolated unwrapped.
+    """
+    enu = traj.enu_m if frame is None else frame.to_enu(traj.lat_deg, traj.lon_deg, traj.alt_m)
+    t = (traj.stamp_ns - traj.stamp_ns[0]).astype(np.float64)
+    q = (stamp_ns - traj.stamp_ns[0]).astype(np.float64)
+    pos = np.column_stack([np.interp(q, t, enu[:, k]) for k in range(3)])
+    head = np.degrees(np.interp(q, t, np.unwrap(np.radians(traj.heading_deg)))) % 360.0
     return pos, head
 
 
@@ -52,7 +59,7 @@ def trajectory_errors(
     stamps = est.stamp_ns[inside]
     frame = LocalFrame(*truth.origin)
     e = frame.to_enu(est.lat_deg[inside], est.lon_deg[inside], est.alt_m[inside])
-    tp, th = truth_at(truth, stamps)
+    tp, th = trajectory_at(truth, stamps)
     d = e - tp
     horiz = np.hypot(d[:, 0], d[:, 1])
     dh = (est.heading_deg[inside] - th + 180.0) % 360.0 - 180.0

@@ -11,6 +11,7 @@ import numpy as np
 from gnss_ins.errors import InputError, OutputError
 from gnss_ins.eval.metrics import trajectory_errors
 from gnss_ins.io.trajectory import read_trajectory_csv
+from gnss_ins.series import Trajectory
 
 
 def _read_json(path: Path) -> dict[str, Any]:
@@ -25,16 +26,22 @@ def _read_json(path: Path) -> dict[str, Any]:
     return data
 
 
+def load_truth(truth_csv: Path) -> tuple[Trajectory, dict[str, Any]]:
+    """A simulated truth: ``truth.csv`` with its origin from the ``truth.json`` beside it."""
+    truth_json = _read_json(truth_csv.parent / "truth.json")
+    o = truth_json["origin"]
+    truth, _ = read_trajectory_csv(truth_csv, (o["lat_deg"], o["lon_deg"], o["alt_m"]))
+    return truth, truth_json
+
+
 def run_eval(run_folder: Path, truth_csv: Path, *, overwrite: bool = False) -> str:
     """Compare ``run_folder/trajectory.csv`` with the truth; write ``eval.json``; return text."""
     summary = _read_json(run_folder / "summary.json")
-    truth_json = _read_json(truth_csv.parent / "truth.json")
     o = summary["origin"]
     est, _ = read_trajectory_csv(
         run_folder / "trajectory.csv", (o["lat_deg"], o["lon_deg"], o["alt_m"])
     )
-    to = truth_json["origin"]
-    truth, _ = read_trajectory_csv(truth_csv, (to["lat_deg"], to["lon_deg"], to["alt_m"]))
+    truth, truth_json = load_truth(truth_csv)
     outages = [(w["start_s"], w["duration_s"]) for w in summary.get("gps_outages", [])]
     ev: dict[str, Any] = trajectory_errors(est, truth, outages)
     ev["estimator"] = summary.get("estimator")

@@ -213,7 +213,6 @@ def build_problem(
     # Heading: gyro-propagated, anchored to GPS course.
     w_up = (imu.gyro_radps - gyro_bias) @ R_tilt.T
     psi_g = np.concatenate([[0.0], np.cumsum((w_up[1:, 2] + w_up[:-1, 2]) / 2 * np.diff(imu_t))])
-    psi_g_fix = np.interp(fix_t, imu_t, psi_g)
     course = np.arctan2(vel_fix[:, 1], vel_fix[:, 0])
     anchor = speed_fix > cfg.heading_anchor_speed_mps
     notes: list[str] = []
@@ -231,7 +230,6 @@ def build_problem(
     else:
         psi = psi_g_state
         notes.append("no GPS course above the anchor speed: initial heading from the gyro only")
-    del psi_g_fix
     cp, sp = np.cos(psi), np.sin(psi)
     Rz = np.zeros((n, 3, 3))
     Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = cp, -sp, sp, cp, 1.0

@@ -269,15 +269,15 @@ def _check_fraction(label: str, what: str, bad: int, total: int, limit: float, k
 
 
 def _decide_frame(
-    label: str, imu: NativeImu, stamps: Int64Array, cfg: Config
+    label: str, stamps: Int64Array, accel: FloatArray, gyro: FloatArray, cfg: Config
 ) -> tuple[str, Decision]:
     if cfg.read.imu_frame != "auto":
         return cfg.read.imu_frame, Decision(
             "imu_frame", cfg.read.imu_frame, "forced by read.imu_frame", overridden=True
         )
-    rest = stationary_mask(stamps, imu.accel, imu.gyro, cfg.stationary)
+    rest = stationary_mask(stamps, accel, gyro, cfg.stationary)
     where = "at rest" if rest.any() else "over the whole recording (no rest detected)"
-    z = float(np.mean(imu.accel[rest, 2] if rest.any() else imu.accel[:, 2]))
+    z = float(np.mean(accel[rest, 2] if rest.any() else accel[:, 2]))
     if z < -5.0:
         return "frd", Decision("imu_frame", "frd", f"mean accel z {z:+.2f} m/s² {where}")
     if z > 5.0:
@@ -346,7 +346,7 @@ def _imu(
     accel, gyro = imu.accel[idx], imu.gyro[idx]
     raw = [imu.raw[i] for i in idx] if imu.raw is not None else None
 
-    frame, fdec = _decide_frame(label, NativeImu(imu.origin, st, None, accel, gyro), st, cfg)
+    frame, fdec = _decide_frame(label, st, accel, gyro, cfg)
 
     # Raw lines: parse, count, and convert the decoded values to the file's frame.
     parsed = [parse_vnymr(unwrap_raw(r)) for r in raw] if raw is not None else []

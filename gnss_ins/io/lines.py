@@ -239,6 +239,17 @@ def _nmea_angle(deg: float, deg_digits: int, pos: str, neg: str, decimals: int) 
     return f"{d:0{deg_digits}d}{minutes:0{3 + decimals}.{decimals}f}", hemi
 
 
+def _time_and_position(
+    utc_s_of_day: float, lat_deg: float, lon_deg: float, minute_decimals: int
+) -> tuple[str, str, str, str, str]:
+    """The hhmmss.sss, latitude, N/S, longitude, E/W fields of a GGA or RMC sentence."""
+    hh, rem = divmod(utc_s_of_day % 86400.0, 3600.0)
+    mm, ss = divmod(rem, 60.0)
+    lat, ns = _nmea_angle(lat_deg, 2, "N", "S", minute_decimals)
+    lon, ew = _nmea_angle(lon_deg, 3, "E", "W", minute_decimals)
+    return f"{int(hh):02d}{int(mm):02d}{ss:06.3f}", lat, ns, lon, ew
+
+
 def format_gga(
     utc_s_of_day: float,
     lat_deg: float,
@@ -252,13 +263,9 @@ def format_gga(
     talker: str = "GP",
 ) -> str:
     """A GGA sentence with checksum. ``minute_decimals`` 4 is the puck's own format."""
-    s = utc_s_of_day % 86400.0
-    hh, rem = divmod(s, 3600.0)
-    mm, ss = divmod(rem, 60.0)
-    lat, ns = _nmea_angle(lat_deg, 2, "N", "S", minute_decimals)
-    lon, ew = _nmea_angle(lon_deg, 3, "E", "W", minute_decimals)
+    hms, lat, ns, lon, ew = _time_and_position(utc_s_of_day, lat_deg, lon_deg, minute_decimals)
     body = (
-        f"{talker}GGA,{int(hh):02d}{int(mm):02d}{ss:06.3f},{lat},{ns},{lon},{ew},{fix_quality},"
+        f"{talker}GGA,{hms},{lat},{ns},{lon},{ew},{fix_quality},"
         f"{num_sats:02d},{hdop:.1f},{alt_m:.1f},M,{geoid_sep_m:.1f},M,,0000"
     )
     return with_checksum(body)
@@ -449,14 +456,10 @@ def format_rmc(
     talker: str = "GP",
 ) -> str:
     """An RMC sentence (NMEA 2.3, with mode indicator) with checksum; speed given in m/s."""
-    s = utc_s_of_day % 86400.0
-    hh, rem = divmod(s, 3600.0)
-    mm, ss = divmod(rem, 60.0)
-    lat, ns = _nmea_angle(lat_deg, 2, "N", "S", minute_decimals)
-    lon, ew = _nmea_angle(lon_deg, 3, "E", "W", minute_decimals)
+    hms, lat, ns, lon, ew = _time_and_position(utc_s_of_day, lat_deg, lon_deg, minute_decimals)
     year, month, day = date_ymd
     body = (
-        f"{talker}RMC,{int(hh):02d}{int(mm):02d}{ss:06.3f},{'A' if valid else 'V'},{lat},{ns},"
+        f"{talker}RMC,{hms},{'A' if valid else 'V'},{lat},{ns},"
         f"{lon},{ew},{speed_mps / KNOTS_TO_MPS:.2f},{round(course_deg, 2) % 360.0:.2f},"
         f"{day:02d}{month:02d}{year % 100:02d},,,{mode}"
     )

@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.signal import lfilter
 
 from gnss_ins import __version__
 from gnss_ins.config import config_to_toml
@@ -104,11 +105,11 @@ def _gauss_markov(
         return np.zeros((n, dims))
     phi = np.exp(-dt / tau) if tau > 0 else 0.0
     w = rng.standard_normal((n, dims)) * sigma
+    q = np.sqrt(1 - phi**2)
     x = np.empty((n, dims))
     x[0] = w[0]
-    q = np.sqrt(1 - phi**2)
-    for k in range(1, n):
-        x[k] = phi * x[k - 1] + q * w[k]
+    if n > 1:  # the recursion as an IIR filter, started from x[0]
+        x[1:], _ = lfilter([q], [1.0, -phi], w[1:], axis=0, zi=phi * w[0][None, :])
     return x
 
 

@@ -9,6 +9,7 @@ from typing import Any
 import numpy as np
 
 from gnss_ins import __version__
+from gnss_ins.eval.metrics import trajectory_at
 from gnss_ins.graph.build import Problem
 from gnss_ins.report.comparison import overlay_figure, series_figure
 from gnss_ins.report.figures import save_figure
@@ -72,14 +73,10 @@ def write_smoother_report(
         )
         paths.append((p, "Per-state 1σ from the marginal covariances; outages shaded."))
     if truth is not None:
-        tt = (truth.stamp_ns - pb.first_message_ns) / 1e9
-        te = frame.to_enu(truth.lat_deg, truth.lon_deg, truth.alt_m)
-        truth_p = np.column_stack([np.interp(t, tt, te[:, k]) for k in range(2)])
+        truth_p = trajectory_at(truth, traj.stamp_ns, frame)[0][:, :2]
         errs = [("smoother", np.hypot(*(sol.p[:, :2] - truth_p).T))]
         if base is not None:
-            be = frame.to_enu(base.lat_deg, base.lon_deg, base.alt_m)
-            bt = (base.stamp_ns - pb.first_message_ns) / 1e9
-            bp = np.column_stack([np.interp(t, bt, be[:, k]) for k in range(2)])
+            bp = trajectory_at(base, traj.stamp_ns, frame)[0][:, :2]
             errs.append(("baseline", np.hypot(*(bp - truth_p).T)))
         p = save_figure(
             series_figure(t, errs, "horizontal error (m)", "Error against the truth", outages),

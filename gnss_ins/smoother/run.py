@@ -24,8 +24,8 @@ from gnss_ins import __version__
 from gnss_ins.config import Config, config_to_toml
 from gnss_ins.conventions import heading_deg_from_enu_yaw, vn_ypr_from_enu_R_flu
 from gnss_ins.errors import GnssInsError, OutputError
-from gnss_ins.eval.metrics import trajectory_errors
-from gnss_ins.geo import LocalFrame
+from gnss_ins.eval.metrics import trajectory_at, trajectory_errors
+from gnss_ins.eval.run import load_truth
 from gnss_ins.geomag import earth_field
 from gnss_ins.graph.build import MagModel, Problem, build_problem
 from gnss_ins.graph.factors import CALIB, soft_iron_correction
@@ -34,7 +34,7 @@ from gnss_ins.io.trajectory import read_trajectory_csv, write_trajectory_csv
 from gnss_ins.recording import Recording
 from gnss_ins.series import Trajectory
 from gnss_ins.smoother.config import SmootherConfig, load_smoother_config
-from gnss_ins.smoother.solve import Solution, solve
+from gnss_ins.smoother.solve import Solution, antenna_enu, solve
 
 
 @dataclass
@@ -83,7 +83,9 @@ def smooth_recording(
     )
     t_pre = time.perf_counter() - t
     say(f"preintegrated {len(pb.pims)} intervals between {len(pb.t_s)} states")
-    sol = solve(pb, cfg, progress=say)
+    # Marginals once, after the last pass: the first pass's would be thrown away.
+    no_marginals = dataclasses.replace(cfg, solver=dataclasses.replace(cfg.solver, marginals=False))
+    sol = solve(pb, no_marginals, progress=say)
     timings = {"preintegration_s": t_pre, **sol.timings_s}
     bad = gross_errors(pb, sol, cfg.gnss.reject_m)
     if bad.size:
@@ -94,7 +96,21 @@ def smooth_recording(
         pb.fix_used[bad] = False
         pb.fix_rejected[bad] = True
         sol = solve(pb, cfg, progress=say, warm=sol)
-        timings["second_pass_s"] = sum(sol.timings_s.values())
+        second = dict(sol.timings_s)
+        timings["marginals_s"] = second.pop("marginals_s", 0.0)
+        timings["second_pass_s"] = sum(second.values())
+    elif cfg.solver.marginals:
+        at_solution = dataclasses.replace(
+            cfg, solver=dataclasses.replace(cfg.solver, max_iterations=0)
+        )
+        marg = solve(pb, at_solution, warm=sol)
+        sol = dataclasses.replace(
+            sol,
+            sigma_p=marg.sigma_p,
+            sigma_heading_rad=marg.sigma_heading_rad,
+            sigma_calib=marg.sigma_calib,
+        )
+        timings["marginals_s"] = marg.timings_s.get("marginals_s", 0.0)
     traj = solution_trajectory(pb, sol)
     return pb, sol, traj, timings
 
@@ -104,10 +120,15 @@ def gross_errors(pb: Problem, sol: Solution, limit_m: float) -> NDArray[np.intp]
     if limit_m <= 0:
         return np.zeros(0, dtype=np.intp)
     used = np.flatnonzero(pb.fix_used)
-    c = sol.calib
-    ant = sol.p[used] + np.einsum("nij,j->ni", sol.R[used], c[0:3]) - c[3] * sol.v[used]
-    d = np.hypot(*(ant[:, :2] - pb.z_enu[used, :2]).T)
+    d = np.hypot(*(antenna_enu(sol, used)[:, :2] - pb.z_enu[used, :2]).T)
     out: NDArray[np.intp] = used[d > limit_m]
+    return out
+
+
+def withheld_fix_errors(pb: Problem, sol: Solution) -> NDArray[np.float64]:
+    """Horizontal distance (m) from the smoothed antenna to each withheld fix."""
+    w = np.flatnonzero(pb.fix_withheld)
+    out: NDArray[np.float64] = np.hypot(*(antenna_enu(sol, w)[:, :2] - pb.z_enu[w, :2]).T)
     return out
 
 
@@ -124,11 +145,7 @@ def _summary(
     sc = sol.sigma_calib if sol.sigma_calib is not None else np.full(len(CALIB), np.nan)
     down = np.flatnonzero(pb.fix_used & (sol.gnss_weight < 0.5))
     stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
-    withheld = np.flatnonzero(pb.fix_withheld)
-    ant = sol.p + np.einsum("nij,j->ni", sol.R, c[0:3]) - c[3] * sol.v
-    werr = (
-        np.hypot(*(ant[withheld, :2] - pb.z_enu[withheld, :2]).T) if withheld.size else np.zeros(0)
-    )
+    werr = withheld_fix_errors(pb, sol)
     return {
         "estimator": "smoother",
         "gnss_ins_version": __version__,
@@ -306,13 +323,7 @@ def run_smooth(
     summary = _summary(pb, sol, cfg, [str(p) for p in inputs], list(outages), timings, rcfg)
     truth_traj = None
     if truth is not None:
-        truth_traj, _ = read_trajectory_csv(truth)
-        tj = truth.parent / "truth.json"
-        if tj.exists():
-            o = json.loads(tj.read_text())["origin"]
-            truth_traj = dataclasses.replace(
-                truth_traj, origin=(o["lat_deg"], o["lon_deg"], o["alt_m"])
-            )
+        truth_traj, _ = load_truth(truth)
         ev = trajectory_errors(traj, truth_traj, list(outages), pb.first_message_ns)
         (out_dir / "eval.json").write_text(json.dumps(ev, indent=2) + "\n", encoding="utf-8")
         summary["eval"] = ev
@@ -352,18 +363,6 @@ def run_smooth(
     return SmoothResult(pb, sol, traj, summary, out_dir)
 
 
-def _at(
-    traj: Trajectory, frame: LocalFrame, stamps: NDArray[np.int64]
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Positions (ENU of ``frame``) and headings of ``traj`` interpolated at ``stamps``."""
-    e = frame.to_enu(traj.lat_deg, traj.lon_deg, traj.alt_m)
-    t = (traj.stamp_ns - traj.stamp_ns[0]).astype(np.float64)
-    q = (stamps - traj.stamp_ns[0]).astype(np.float64)
-    pos = np.column_stack([np.interp(q, t, e[:, k]) for k in range(3)])
-    head = np.degrees(np.interp(q, t, np.unwrap(np.radians(traj.heading_deg)))) % 360.0
-    return pos, head
-
-
 def compare_runs(
     pb: Problem,
     sol: Solution,
@@ -377,7 +376,7 @@ def compare_runs(
     frame = pb.frame
     stamps = traj.stamp_ns
     inside = (stamps >= base.stamp_ns[0]) & (stamps <= base.stamp_ns[-1])
-    bp, bh = _at(base, frame, stamps[inside])
+    bp, bh = trajectory_at(base, stamps[inside], frame)
     d = np.hypot(*(sol.p[inside, :2] - bp[:, :2]).T)
     dh = (traj.heading_deg[inside] - bh + 180.0) % 360.0 - 180.0
     out: dict[str, Any] = {
@@ -389,10 +388,8 @@ def compare_runs(
     }
     w = np.flatnonzero(pb.fix_withheld)
     if w.size:
-        c = sol.calib
-        ant = sol.p[w] + np.einsum("nij,j->ni", sol.R[w], c[0:3]) - c[3] * sol.v[w]
-        e_s = np.hypot(*(ant[:, :2] - pb.z_enu[w, :2]).T)
-        wp, _ = _at(base, frame, stamps[w])
+        e_s = withheld_fix_errors(pb, sol)
+        wp, _ = trajectory_at(base, stamps[w], frame)
         e_b = np.hypot(*(wp[:, :2] - pb.z_enu[w, :2]).T)
         out["withheld_fix_error_m"] = {
             "smoother": {"median": float(np.median(e_s)), "max": float(e_s.max())},

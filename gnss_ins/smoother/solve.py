@@ -64,6 +64,13 @@ class Solution:
     timings_s: dict[str, float] = field(default_factory=dict)
 
 
+def antenna_enu(sol: Solution, idx: NDArray[np.intp]) -> FloatArray:
+    """The smoothed antenna at the fix instants of states ``idx``: p + R·l − δ·v (ENU)."""
+    c = sol.calib
+    out: FloatArray = sol.p[idx] + np.einsum("nij,j->ni", sol.R[idx], c[0:3]) - c[3] * sol.v[idx]
+    return out
+
+
 def _initial_values(pb: Problem, cfg: SmootherConfig, warm: Solution | None) -> gtsam.Values:
     """The problem's initial values, or a previous solution's (a warm start)."""
     vals = gtsam.Values()
@@ -255,9 +262,6 @@ def _custom(pb: Problem, cfg: SmootherConfig, arrs: StateArrays, want_rows: bool
             )
         )
     return _Blocks(xvc, xce, cost, gw)
-
-
-_DIMS = {"x": 6, "v": 3, "b": 6}
 
 
 def solve(

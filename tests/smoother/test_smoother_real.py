@@ -9,7 +9,7 @@ import pytest
 
 from gnss_ins.io.load import load_recording
 from gnss_ins.smoother.config import SmootherConfig
-from gnss_ins.smoother.run import smooth_recording
+from gnss_ins.smoother.run import smooth_recording, withheld_fix_errors
 
 
 @pytest.mark.real
@@ -18,12 +18,10 @@ def test_drive1_outage_and_calibration(real_dir: Path) -> None:
     pb, sol, traj, _ = smooth_recording(rec, SmootherConfig(), outages_s=[(200.0, 30.0)])
     assert sol.converged
     assert len(traj) >= 660 and np.max(np.diff(traj.stamp_ns)) < 1.6e9
-    w = np.flatnonzero(pb.fix_withheld)
-    assert len(w) >= 28
-    c = sol.calib
-    ant = sol.p[w] + np.einsum("nij,j->ni", sol.R[w], c[0:3]) - c[3] * sol.v[w]
-    err = np.hypot(*(ant[:, :2] - pb.z_enu[w, :2]).T)
+    assert np.count_nonzero(pb.fix_withheld) >= 28
+    err = withheld_fix_errors(pb, sol)
     assert np.median(err) < 3.0  # measured 0.88 m
+    c = sol.calib
     # Physically plausible, and the ~7° mounting the data README reports.
     assert 0.0 < c[4] < 1.0  # x_c
     assert np.linalg.norm(c[0:3]) < 2.5  # antenna arm
