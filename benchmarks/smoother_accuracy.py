@@ -1,29 +1,47 @@
 """Smoother accuracy on simulated city drives: several seeds, correlated and white GPS error.
 
-Usage: python benchmarks/smoother_accuracy.py [--seeds 1 2 3] [--minutes 10]
-Per seed: horizontal RMSE vs the raw fixes' RMSE (first fixes excluded), relative error over
-10 s, heading RMSE, x_c error, hard-iron error as a fraction of the field (calibration
-estimated in the graph, no calib.json), and the maximum error in a 60 s GPS outage.
+Usage: python benchmarks/smoother_accuracy.py [--seeds 1 2 3 4] [--minutes 10]
+    [--config configs/smoother-sim.toml]
+
+Per seed and GPS error model, two runs of the same drive:
+
+* without an outage and without a calibration (hard and soft iron fitted in the graph):
+  horizontal RMSE vs the raw fixes' RMSE (the receiver's first, cold-start fixes excluded),
+  relative error over 10 s, heading RMSE, x_c error, hard-iron error as a fraction of |B|;
+* with a 60 s GPS outage in the middle, the magnetometer calibrated from a simulated circles
+  drive (as a user would): the maximum error inside the outage, smoother and baseline.
 """
 
 from __future__ import annotations
 
 import argparse
 import dataclasses
+from pathlib import Path
 
 import numpy as np
 
+from gnss_ins.baseline.config import BaselineConfig
+from gnss_ins.baseline.core import compute_baseline
+from gnss_ins.baseline.gps import Outage
+from gnss_ins.calib.config import CalibConfig
+from gnss_ins.calib.magcal import MagCalibration
+from gnss_ins.calib.run import calibrate_recording
+from gnss_ins.config import StationaryConfig
 from gnss_ins.conventions import GAUSS_TO_TESLA, frd_to_flu
 from gnss_ins.eval.metrics import trajectory_errors
+from gnss_ins.graph.build import MagModel
 from gnss_ins.recording import Recording
 from gnss_ins.series import ImuSeries, MagSeries
+from gnss_ins.sim.config import SimConfig
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate
-from gnss_ins.smoother.config import SmootherConfig
-from gnss_ins.smoother.run import smooth_recording
+from gnss_ins.smoother.config import SmootherConfig, load_smoother_config
+from gnss_ins.smoother.run import mag_sigma_deg, smooth_recording
+
+SIM_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "smoother-sim.toml"
 
 
-def _as_read(rec: Recording) -> Recording:
+def as_read(rec: Recording) -> Recording:
     """The simulator's output as the reader would give it (FLU, tesla), without a bag."""
     imu, mag = rec.imu, rec.mag
     assert imu is not None and mag is not None
@@ -34,39 +52,37 @@ def _as_read(rec: Recording) -> Recording:
     )
 
 
-# IMU noise matched to the simulator (its vibration is oscillatory, so it does not enter
-# the preintegrated increments); the shipped defaults are tuned on the real drive1.
-SIM_MATCHED = SmootherConfig(
-    imu=dataclasses.replace(
-        SmootherConfig().imu, accel_noise_density_mps2_rthz=0.01, gyro_noise_density_radps_rthz=5e-4
+def white_gps(cfg: SimConfig) -> SimConfig:
+    """The same drive with white GPS error only (σ 1.5 m horizontal, 3 m vertical)."""
+    g = dataclasses.replace(
+        cfg.gnss,
+        correlated_sigma_h_m=0.0,
+        correlated_sigma_v_m=0.0,
+        white_sigma_h_m=1.5,
+        white_sigma_v_m=3.0,
     )
-)
+    return dataclasses.replace(cfg, gnss=g)
 
 
-def run(seed: int, minutes: float, white: bool, base: SmootherConfig) -> dict[str, float]:
+def for_white(scfg: SmootherConfig) -> SmootherConfig:
+    """What a user would set for a receiver with white error."""
+    g = dataclasses.replace(scfg.gnss, correlated=False, sigma_h_m=1.5, sigma_v_m=3.0)
+    return dataclasses.replace(scfg, gnss=g)
+
+
+def circles_calibration(seed: int) -> MagCalibration:
+    """The magnetometer calibrated from a simulated circles drive (the same sensor)."""
+    circles = as_read(simulate(resolve_sim_config("circles", seed=seed)).recording)
+    return calibrate_recording(circles, CalibConfig(), StationaryConfig(), ["circles"])
+
+
+def accuracy(seed: int, minutes: float, white: bool, scfg: SmootherConfig) -> dict[str, float]:
+    """The no-outage run's metrics (see the module docstring)."""
     cfg = resolve_sim_config("city", duration_s=minutes * 60.0, seed=seed)
-    if white:
-        cfg = dataclasses.replace(
-            cfg,
-            gnss=dataclasses.replace(
-                cfg.gnss,
-                correlated_sigma_h_m=0.0,
-                correlated_sigma_v_m=0.0,
-                white_sigma_h_m=1.5,
-                white_sigma_v_m=3.0,
-            ),
-        )
+    cfg = white_gps(cfg) if white else cfg
     r = simulate(cfg)
-    rec = _as_read(r.recording)
-    scfg = base
-    if white:  # what a user would set for a receiver with white error
-        scfg = dataclasses.replace(
-            scfg,
-            gnss=dataclasses.replace(scfg.gnss, correlated=False, sigma_h_m=1.5, sigma_v_m=3.0),
-        )
-    outage = [(minutes * 30.0, 60.0)]
-    _, sol, traj, _ = smooth_recording(rec, scfg, outages_s=outage)
-    ev = trajectory_errors(traj, r.truth, outage)
+    _, sol, traj, _ = smooth_recording(as_read(r.recording), for_white(scfg) if white else scfg)
+    ev = trajectory_errors(traj, r.truth)
     err = r.clean.gnss_error_enu_m[cfg.gnss.first_fix_count :]
     raw = float(np.sqrt(np.mean(np.sum(err[:, :2] ** 2, axis=1))))
     field = float(np.linalg.norm(r.params["mag"]["earth_field_enu_t"]))
@@ -74,41 +90,60 @@ def run(seed: int, minutes: float, white: bool, base: SmootherConfig) -> dict[st
     return {
         "rmse": ev["horizontal"]["rmse_m"],
         "raw": raw,
+        "ratio": ev["horizontal"]["rmse_m"] / raw,
         "rel10": ev["relative_10s_rms_m"],
         "heading": ev["heading_rmse_deg"],
-        "x_c_err": abs(sol.calib[4] - r.params["x_c_m"]),
+        "x_c_err": abs(float(sol.calib[4]) - r.params["x_c_m"]),
         "hard_frac": float(np.linalg.norm(sol.calib[7:9] - hard) / field),
-        "outage_max": ev["outages"][0]["max_m"],
     }
+
+
+def outage(
+    seed: int, minutes: float, white: bool, scfg: SmootherConfig, outage_s: float = 60.0
+) -> dict[str, float]:
+    """Maximum horizontal error inside a GPS outage in the middle, smoother and baseline."""
+    cfg = resolve_sim_config("city", duration_s=minutes * 60.0, seed=seed)
+    cfg = white_gps(cfg) if white else cfg
+    r = simulate(cfg)
+    rec = as_read(r.recording)
+    cal = circles_calibration(seed + 100)
+    scfg = for_white(scfg) if white else scfg
+    model = MagModel(
+        cal.soft_iron,
+        cal.hard_iron_t,
+        "circles",
+        mag_sigma_deg(scfg, cal.residual_rms_t / cal.radius_t),
+    )
+    window = (minutes * 30.0, outage_s)
+    pb, _, traj, _ = smooth_recording(rec, scfg, outages_s=[window], mag_model=model)
+    ev = trajectory_errors(traj, r.truth, [window], pb.first_message_ns)
+    base = compute_baseline(rec, cal, BaselineConfig(), [Outage(*window)])
+    eb = trajectory_errors(base.trajectory, r.truth, [window], pb.first_message_ns)
+    s, b = ev["outages"][0]["max_m"], eb["outages"][0]["max_m"]
+    return {"smoother": s, "baseline": b, "ratio": s / b}
 
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4])
     ap.add_argument("--minutes", type=float, default=10.0)
+    ap.add_argument("--config", type=Path, default=SIM_CONFIG)
     args = ap.parse_args()
-    for label, base in (
-        ("shipped defaults", SmootherConfig()),
-        ("sim-matched IMU noise", SIM_MATCHED),
-    ):
-        for white in (False, True):
+    scfg = load_smoother_config(args.config)
+    print(f"smoother config: {args.config}")
+    for white in (False, True):
+        print("white GPS error" if white else "correlated GPS error (Gauss-Markov 60 s + white)")
+        for seed in args.seeds:
+            m = accuracy(seed, args.minutes, white, scfg)
+            o = outage(seed, args.minutes, white, scfg)
             print(
-                f"{label}: "
-                + (
-                    "white GPS error"
-                    if white
-                    else "correlated GPS error (Gauss-Markov 60 s + white)"
-                )
+                f"  seed {seed}: RMSE {m['rmse']:.2f} m = {m['ratio']:.2f} × raw "
+                f"({m['raw']:.2f} m); rel 10 s {m['rel10']:.2f} m; heading {m['heading']:.2f}°; "
+                f"x_c err {100 * m['x_c_err']:.1f} cm; hard iron {100 * m['hard_frac']:.1f} % "
+                f"of |B|; 60 s outage max {o['smoother']:.2f} m vs baseline "
+                f"{o['baseline']:.2f} m ({o['ratio']:.2f}×)",
+                flush=True,
             )
-            for seed in args.seeds:
-                m = run(seed, args.minutes, white, base)
-                print(
-                    f"  seed {seed}: RMSE {m['rmse']:.2f} m = {m['rmse'] / m['raw']:.2f} × raw "
-                    f"({m['raw']:.2f} m); rel 10 s {m['rel10']:.2f} m; "
-                    f"heading {m['heading']:.2f}°; "
-                    f"x_c err {100 * m['x_c_err']:.1f} cm; hard iron {100 * m['hard_frac']:.1f} % "
-                    f"of |B|; 60 s outage max {m['outage_max']:.2f} m"
-                )
 
 
 if __name__ == "__main__":

@@ -3,7 +3,8 @@
 Simulates a circles (calibration) drive and a city drive with known truth, calibrates the
 magnetometer from the circles, smooths the city drive with a 30 s GPS outage (the
 complementary baseline runs on the same data for comparison), evaluates both against the
-truth, and prints where the report is and a five-line summary. About 15 s here.
+truth, and prints where the report is and a five-line summary. The smoother uses
+``configs/smoother-sim.toml``: the noise levels of the simulator's sensors. About 10 s here.
 """
 
 from __future__ import annotations
@@ -19,6 +20,7 @@ from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
 from gnss_ins.smoother.run import run_smooth
 
+SIM_SMOOTHER_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "smoother-sim.toml"
 CIRCLES_S = 150.0
 CITY_S = 300.0
 OUTAGE = (150.0, 30.0)
@@ -36,6 +38,7 @@ def run_demo(out_dir: Path | None = None, seed: int = 1) -> str:
         [root / "city" / "drive.bag"],
         root / "run",
         calib=cal.output,
+        config=SIM_SMOOTHER_CONFIG,
         outages=[OUTAGE],
         truth=root / "city" / "truth.csv",
     )

@@ -77,9 +77,11 @@ class Problem:
 def _state_times(fix_t: FloatArray, t_end: float, rate_hz: float) -> FloatArray:
     step = 1.0 / rate_hz
     grid = np.arange(0.0, t_end + 1e-9, step)
-    if fix_t.size:
-        near = np.min(np.abs(grid[:, None] - fix_t[None, :]), axis=1) < 0.6 * step
-        grid = grid[~near]
+    if fix_t.size:  # grid points within 0.6 steps of a fix are left to the fix
+        k = np.clip(np.searchsorted(fix_t, grid), 1, len(fix_t) - 1)
+        lo = np.abs(grid - fix_t[k - 1]) if len(fix_t) > 1 else np.abs(grid - fix_t[0])
+        hi = np.abs(grid - fix_t[k]) if len(fix_t) > 1 else lo
+        grid = grid[np.minimum(lo, hi) >= 0.6 * step]
     t = np.unique(np.concatenate([fix_t, grid]))
     return t[(t >= 0.0) & (t <= t_end)]
 
@@ -126,6 +128,18 @@ def _preintegrate(
                 j += 1
         pims.append(pim)
     return pims, gaps
+
+
+def _window_speed(ft: FloatArray, fe: FloatArray, window_s: float) -> FloatArray:
+    """Horizontal speed at each fix from the displacement over a centred window."""
+    if len(ft) < 2:
+        return np.zeros(len(ft))
+    lo = np.clip(ft - window_s / 2, ft[0], ft[-1])
+    hi = np.clip(ft + window_s / 2, ft[0], ft[-1])
+    span = np.maximum(hi - lo, 1e-3)
+    d = np.column_stack([np.interp(hi, ft, fe[:, k]) - np.interp(lo, ft, fe[:, k]) for k in (0, 1)])
+    out: FloatArray = np.hypot(d[:, 0], d[:, 1]) / span
+    return out
 
 
 def _circular_mean(a: FloatArray, w: FloatArray) -> float:
@@ -197,9 +211,12 @@ def build_problem(
     vel_fix = np.gradient(fe, ft, axis=0) if len(ft) > 2 else np.zeros_like(fe)
     speed_fix = np.linalg.norm(vel_fix[:, :2], axis=1)
     # At rest by the IMU *and* by GNSS: a car cruising on a smooth road can look still to
-    # the IMU alone.
+    # the IMU alone. The GNSS speed for this gate is the displacement over a window (a
+    # difference of consecutive fixes is too noisy to tell rest from creeping).
+    zc = cfg.zupt
+    gate_speed = _window_speed(ft, fe, zc.gnss_speed_window_s)
     rest = stationary_mask(imu.stamp_ns, imu.accel_mps2, imu.gyro_radps, cfg.stationary)
-    rest &= np.interp(imu_t, ft, speed_fix) < 0.3
+    rest &= np.interp(imu_t, ft, gate_speed) < zc.gnss_speed_max_mps
     gyro_bias = imu.gyro_radps[rest].mean(axis=0) if rest.sum() > 20 else np.zeros(3)
     f_rest = imu.accel_mps2[rest].mean(axis=0) if rest.sum() > 20 else imu.accel_mps2.mean(axis=0)
     pitch = float(np.arcsin(np.clip(f_rest[0] / np.linalg.norm(f_rest), -1, 1)))
@@ -221,11 +238,15 @@ def build_problem(
         off = wrap_rad(course[anchor] - np.interp(ft[anchor], imu_t, psi_g))
         ta = ft[anchor]
         offset = np.empty(n)
+        lo = np.searchsorted(ta, t - 100.0)  # the Gaussian (σ 20 s) is nil beyond 5σ
+        hi = np.searchsorted(ta, t + 100.0)
         for i in range(n):
-            w = np.exp(-0.5 * ((ta - t[i]) / 20.0) ** 2)
-            if w.sum() < 1e-3:
-                w = (np.abs(ta - t[i]) == np.min(np.abs(ta - t[i]))).astype(float)
-            offset[i] = _circular_mean(off, w)
+            a, b = lo[i], hi[i]
+            w = np.exp(-0.5 * ((ta[a:b] - t[i]) / 20.0) ** 2)
+            if w.sum() < 1e-3:  # no anchor near: the nearest one
+                j = int(np.argmin(np.abs(ta - t[i])))
+                a, b, w = j, j + 1, np.ones(1)
+            offset[i] = _circular_mean(off[a:b], w)
         psi = psi_g_state + offset
     else:
         psi = psi_g_state
@@ -247,7 +268,9 @@ def build_problem(
     for shift in range(1, edge + 1):
         core[shift:] &= rest[:-shift]
         core[:-shift] &= rest[shift:]
-    rest_state = (np.interp(t, imu_t, core.astype(float)) > 0.99) & (speed_state < 0.3)
+    rest_state = (np.interp(t, imu_t, core.astype(float)) > 0.99) & (
+        np.interp(t, ft, gate_speed) < zc.gnss_speed_max_mps
+    )
     omega = np.column_stack([np.interp(t, imu_t, imu.gyro_radps[:, k]) for k in range(3)])
     accel = np.column_stack([np.interp(t, imu_t, imu.accel_mps2[:, k]) for k in range(3)])
     moving = (speed_state > cfg.nhc.min_speed_mps) & ~rest_state

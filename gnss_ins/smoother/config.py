@@ -1,4 +1,5 @@
-"""Smoother configuration (``configs/smoother.toml``), loaded into frozen dataclasses.
+"""Smoother configuration (``configs/smoother.toml``; ``configs/smoother-sim.toml`` for
+simulated drives), loaded into frozen dataclasses.
 
 IMU noise densities are *effective* values for a VN-100 in a moving car: the datasheet's
 white noise (gyro 6e-5 rad/s/√Hz, accel 1.4e-3 m/s²/√Hz) is swamped by engine and road
@@ -83,6 +84,10 @@ class MagFactorConfig:
 class ZuptConfig:
     enabled: bool = True
     sigma_mps: float = 0.02
+    # A state is at rest when the IMU says so and the GNSS displacement over this window
+    # is slower than gnss_speed_max_mps.
+    gnss_speed_window_s: float = 4.0
+    gnss_speed_max_mps: float = 0.5
 
 
 @dataclass(frozen=True)

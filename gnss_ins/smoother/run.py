@@ -83,46 +83,10 @@ def smooth_recording(
     )
     t_pre = time.perf_counter() - t
     say(f"preintegrated {len(pb.pims)} intervals between {len(pb.t_s)} states")
-    # Marginals once, after the last pass: the first pass's would be thrown away.
-    no_marginals = dataclasses.replace(cfg, solver=dataclasses.replace(cfg.solver, marginals=False))
-    sol = solve(pb, no_marginals, progress=say)
+    sol = solve(pb, cfg, progress=say)
     timings = {"preintegration_s": t_pre, **sol.timings_s}
-    bad = gross_errors(pb, sol, cfg.gnss.reject_m)
-    if bad.size:
-        say(
-            f"{bad.size} fixes are more than {cfg.gnss.reject_m:g} m from the smoothed antenna: "
-            "left out, solving again"
-        )
-        pb.fix_used[bad] = False
-        pb.fix_rejected[bad] = True
-        sol = solve(pb, cfg, progress=say, warm=sol)
-        second = dict(sol.timings_s)
-        timings["marginals_s"] = second.pop("marginals_s", 0.0)
-        timings["second_pass_s"] = sum(second.values())
-    elif cfg.solver.marginals:
-        at_solution = dataclasses.replace(
-            cfg, solver=dataclasses.replace(cfg.solver, max_iterations=0)
-        )
-        marg = solve(pb, at_solution, warm=sol)
-        sol = dataclasses.replace(
-            sol,
-            sigma_p=marg.sigma_p,
-            sigma_heading_rad=marg.sigma_heading_rad,
-            sigma_calib=marg.sigma_calib,
-        )
-        timings["marginals_s"] = marg.timings_s.get("marginals_s", 0.0)
     traj = solution_trajectory(pb, sol)
     return pb, sol, traj, timings
-
-
-def gross_errors(pb: Problem, sol: Solution, limit_m: float) -> NDArray[np.intp]:
-    """Used fixes whose horizontal distance to the smoothed antenna exceeds ``limit_m``."""
-    if limit_m <= 0:
-        return np.zeros(0, dtype=np.intp)
-    used = np.flatnonzero(pb.fix_used)
-    d = np.hypot(*(antenna_enu(sol, used)[:, :2] - pb.z_enu[used, :2]).T)
-    out: NDArray[np.intp] = used[d > limit_m]
-    return out
 
 
 def withheld_fix_errors(pb: Problem, sol: Solution) -> NDArray[np.float64]:
@@ -210,7 +174,7 @@ def _summary(
     }
 
 
-def _mag_sigma_deg(cfg: SmootherConfig, residual_relative: float) -> float | None:
+def mag_sigma_deg(cfg: SmootherConfig, residual_relative: float) -> float | None:
     """Heading σ from a calibration's relative fit residual (radians of heading per unit)."""
     if not cfg.mag.sigma_from_calibration:
         return None
@@ -281,7 +245,7 @@ def run_smooth(
             mc.soft_iron,
             mc.hard_iron_t,
             f"{calib} ({mc.method})",
-            _mag_sigma_deg(cfg, mc.residual_rms_t / mc.radius_t),
+            mag_sigma_deg(cfg, mc.residual_rms_t / mc.radius_t),
         )
     elif calib_from:
         from gnss_ins.calib.config import CalibConfig
@@ -294,7 +258,7 @@ def run_smooth(
         mag_model = MagModel(
             mc.soft_iron,
             mc.hard_iron_t,
-            sigma_deg=_mag_sigma_deg(cfg, mc.residual_rms_t / mc.radius_t),
+            sigma_deg=mag_sigma_deg(cfg, mc.residual_rms_t / mc.radius_t),
             source=f"calibrated from {', '.join(map(str, calib_from))} ({mc.method})",
         )
         out_dir.mkdir(parents=True, exist_ok=True)

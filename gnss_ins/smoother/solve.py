@@ -15,6 +15,12 @@ receiver's error, a first-order Gauss-Markov process, E_{j+1} − φE_j ~ N(0, �
 GNSS rows use the keys X, C, E (the Python JacobianFactor takes at most three keys), so
 their small velocity term −δ·I (through the latency δ) is left out of the Jacobian; the
 cost that decides each step is exact.
+
+Gross GNSS errors (cold-start fixes, multipath jumps) are dropped inside the loop: once the
+cost has nearly settled (relative decrease below 1 %) and again at convergence, every used
+fix farther than ``reject_m`` from the smoothed antenna is left out and the iterations go
+on from the current values (their Gauss-Markov error states stay in the chain). The
+elimination ordering (COLAMD) is computed once and reused by every solve.
 """
 
 from __future__ import annotations
@@ -66,8 +72,22 @@ class Solution:
 
 def antenna_enu(sol: Solution, idx: NDArray[np.intp]) -> FloatArray:
     """The smoothed antenna at the fix instants of states ``idx``: p + R·l − δ·v (ENU)."""
-    c = sol.calib
-    out: FloatArray = sol.p[idx] + np.einsum("nij,j->ni", sol.R[idx], c[0:3]) - c[3] * sol.v[idx]
+    return _antenna(sol.R, sol.p, sol.v, sol.calib, idx)
+
+
+def _antenna(
+    R: FloatArray, p: FloatArray, v: FloatArray, c: FloatArray, idx: NDArray[np.intp]
+) -> FloatArray:
+    out: FloatArray = p[idx] + np.einsum("nij,j->ni", R[idx], c[0:3]) - c[3] * v[idx]
+    return out
+
+
+def gross_errors(pb: Problem, arrs: StateArrays, limit_m: float) -> NDArray[np.intp]:
+    """Used fixes whose horizontal distance to the antenna of ``arrs`` exceeds ``limit_m``."""
+    R, p, v, _, c, _ = arrs
+    used = np.flatnonzero(pb.fix_used)
+    d = np.hypot(*(_antenna(R, p, v, c, used)[:, :2] - pb.z_enu[used, :2]).T)
+    out: NDArray[np.intp] = used[d > limit_m]
     return out
 
 
@@ -264,6 +284,18 @@ def _custom(pb: Problem, cfg: SmootherConfig, arrs: StateArrays, want_rows: bool
     return _Blocks(xvc, xce, cost, gw)
 
 
+def _marginals(
+    system: Callable[[float], gtsam.GaussianFactorGraph], vals: gtsam.Values
+) -> gtsam.Marginals:
+    """Marginals of the undamped system; a tiny damping if it is numerically singular."""
+    for lam in (0.0, 1e-6, 1e-4):
+        try:
+            return gtsam.Marginals(system(lam), vals)
+        except RuntimeError:
+            continue
+    raise SolverError("the marginals cannot be computed: the solved system is singular")
+
+
 def solve(
     pb: Problem,
     cfg: SmootherConfig,
@@ -323,18 +355,40 @@ def solve(
     history: list[dict[str, float]] = [{"iteration": 0, "cost": cost, "lambda": lam}]
     say(f"iteration 0: cost {cost:.6g}")
     converged = False
+    checks = 2 if cfg.gnss.reject_m > 0 else 0  # gross-error checks left
+
+    def reject_gross(arrs: StateArrays) -> bool:
+        """Leave out the fixes far from the smoothed antenna; True if any were."""
+        nonlocal checks
+        checks -= 1
+        bad = gross_errors(pb, arrs, cfg.gnss.reject_m)
+        if bad.size:
+            pb.fix_used[bad] = False
+            pb.fix_rejected[bad] = True
+            say(
+                f"{bad.size} fixes are more than {cfg.gnss.reject_m:g} m from the smoothed "
+                "antenna: left out, iterating on"
+            )
+        return bool(bad.size)
+
+    ordering: gtsam.Ordering | None = None
     it = 0
     for it in range(1, cfg.solver.max_iterations + 1):
         accepted = False
         for _ in range(12):
-            gfg = linear_system(vals, arrs, lam * 1.0)
+            gfg = linear_system(vals, arrs, lam)
+            if ordering is None:
+                ordering = gtsam.Ordering.ColamdGaussianFactorGraph(gfg)
             try:
-                delta = gfg.optimize()
-            except RuntimeError as err:  # indeterminate system
-                raise SolverError(
-                    f"the linear system is indeterminate ({err}); the drive may "
-                    "lack GNSS fixes or IMU data over a long stretch"
-                ) from None
+                delta = gfg.optimize(ordering)
+            except RuntimeError as err:  # indeterminate: more damping, or give up
+                if lam >= 1e2:
+                    raise SolverError(
+                        f"the linear system is indeterminate ({err}); the drive may "
+                        "lack GNSS fixes or IMU data over a long stretch"
+                    ) from None
+                lam = max(lam * 10.0, 1e-6)
+                continue
             new_vals = vals.retract(delta)
             new_cost, new_arrs = total_cost(new_vals)
             if np.isfinite(new_cost) and new_cost < cost:
@@ -342,6 +396,9 @@ def solve(
                 break
             lam *= 10.0
         if not accepted:
+            if checks > 0 and reject_gross(arrs):
+                cost, arrs = total_cost(vals)
+                continue
             say(f"iteration {it}: no decrease at λ={lam:.1e}; stopping")
             converged = True  # at a (local) minimum to numerical precision
             break
@@ -353,6 +410,13 @@ def solve(
         lam = max(lam / 10.0, 1e-9)
         history.append({"iteration": it, "cost": cost, "lambda": lam, "relative_decrease": rel})
         say(f"iteration {it}: cost {cost:.6g} (−{100 * rel:.3g} %), λ {lam:.1e}, step {step:.3g}")
+        settling = (checks == 2 and rel < 1e-2) or (
+            checks > 0 and rel < cfg.solver.relative_tolerance
+        )
+        if settling and reject_gross(arrs):
+            cost, arrs = total_cost(vals)
+            history[-1]["cost_after_rejection"] = cost
+            continue
         if rel < cfg.solver.relative_tolerance:
             converged = True
             break
@@ -363,8 +427,7 @@ def solve(
     sigma_p = sigma_h = sigma_c = None
     if cfg.solver.marginals:
         t_m = time.perf_counter()
-        gfg = linear_system(vals, arrs, 0.0)
-        marg = gtsam.Marginals(gfg, vals)
+        marg = _marginals(lambda lam: linear_system(vals, arrs, lam), vals)
         sigma_p = np.empty((n, 3))
         sigma_h = np.empty(n)
         for i in range(n):

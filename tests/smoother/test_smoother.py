@@ -18,7 +18,7 @@ from gnss_ins.recording import ReadReport, Recording
 from gnss_ins.series import GnssSeries
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, simulate, write_simulation
-from gnss_ins.smoother.config import SmootherConfig
+from gnss_ins.smoother.config import SmootherConfig, load_smoother_config
 from gnss_ins.smoother.run import parse_outage, run_smooth, smooth_recording
 
 
@@ -51,36 +51,48 @@ def test_noiseless_drive_comes_back(tmp_path: Path) -> None:
     assert sol.calib[0:2] == pytest.approx(r.params["body_p_antenna_m"][0:2], abs=0.06)
 
 
+SIM_CFG = load_smoother_config(
+    Path(__file__).resolve().parents[2] / "configs" / "smoother-sim.toml"
+)
+
+
 @pytest.mark.parametrize("seed", [3, 5])
-def test_noisy_city_drive_beats_raw_gps(tmp_path: Path, seed: int) -> None:
+def test_noisy_city_drive_meets_the_accuracy_targets(tmp_path: Path, seed: int) -> None:
+    """The issue's targets, with margin (benchmarks/smoother_accuracy.py measures them all)."""
     r, rec = _sim(tmp_path, "city", 600.0, seed, noiseless=False)
-    _, sol, traj, _ = smooth_recording(
-        rec, SmootherConfig(), mag_model=_true_mag(r), declination_deg=r.params["declination_deg"]
-    )
+    _, sol, traj, _ = smooth_recording(rec, SIM_CFG)  # calibration fitted in the graph
     ev = trajectory_errors(traj, r.truth)
     err = r.clean.gnss_error_enu_m[r.cfg.gnss.first_fix_count :]
     raw = float(np.sqrt(np.mean(np.sum(err[:, :2] ** 2, axis=1))))
     raw_rel = np.linalg.norm(err[10:, :2] - err[:-10, :2], axis=1)
+    assert float(np.sqrt(np.mean(raw_rel**2))) > 1.0  # the raw fixes' shape is poor
+    assert ev["relative_10s_rms_m"] < 0.28  # target 0.35
+    assert ev["horizontal"]["rmse_m"] < 0.6 * raw  # target 0.8
+    assert ev["heading_rmse_deg"] < 0.3  # target 0.5
+    assert sol.calib[4] == pytest.approx(r.params["x_c_m"], abs=0.025)  # target 3 cm
+    field = float(np.linalg.norm(r.params["mag"]["earth_field_enu_t"]))
+    hard = np.array(r.params["mag"]["hard_iron_t"])[:2]
+    assert np.linalg.norm(sol.calib[7:9] - hard) < 0.02 * field  # target 3 %
+
+
+def test_sixty_second_outage_is_bridged(tmp_path: Path) -> None:
+    r, rec = _sim(tmp_path, "city", 600.0, 2, noiseless=False)
+    outage = [(300.0, 60.0)]
+    _, _, traj, _ = smooth_recording(rec, SIM_CFG, outages_s=outage, mag_model=_true_mag(r))
+    ev = trajectory_errors(traj, r.truth, outage)
+    assert ev["outages"][0]["n"] >= 59
+    assert ev["outages"][0]["max_m"] < 2.5  # target 3 m (the car drives 370 m in it)
+
+
+def test_shipped_defaults_beat_raw_gps_on_a_simulated_drive(tmp_path: Path) -> None:
+    """configs/smoother.toml (tuned on real drive1) is pessimistic here but still sound."""
+    r, rec = _sim(tmp_path, "city", 400.0, 4, noiseless=False)
+    _, _, traj, _ = smooth_recording(rec, SmootherConfig(), mag_model=_true_mag(r))
+    ev = trajectory_errors(traj, r.truth)
+    err = r.clean.gnss_error_enu_m[r.cfg.gnss.first_fix_count :]
+    raw = float(np.sqrt(np.mean(np.sum(err[:, :2] ** 2, axis=1))))
     assert ev["horizontal"]["rmse_m"] < 0.8 * raw
     assert ev["heading_rmse_deg"] < 0.6
-    # The shape: the error's change over 10 s, well below the raw fixes' own.
-    assert ev["relative_10s_rms_m"] < 0.5 * float(np.sqrt(np.mean(raw_rel**2)))
-    assert 0.1 < sol.calib[4] < 0.5  # x_c (truth 0.30)
-
-
-def test_outage_is_bridged(tmp_path: Path) -> None:
-    r, rec = _sim(tmp_path, "city", 400.0, 4, noiseless=False)
-    outage = [(200.0, 30.0)]
-    _, _, traj, _ = smooth_recording(
-        rec,
-        SmootherConfig(),
-        outages_s=outage,
-        mag_model=_true_mag(r),
-        declination_deg=r.params["declination_deg"],
-    )
-    ev = trajectory_errors(traj, r.truth, outage)
-    assert ev["outages"][0]["n"] >= 29
-    assert ev["outages"][0]["max_m"] < 8.0
 
 
 def test_run_folder_contract(tmp_path: Path) -> None:
