@@ -32,7 +32,13 @@ from numpy.typing import NDArray
 from gnss_ins.config import Config
 from gnss_ins.conventions import GAUSS_TO_TESLA, frd_to_flu
 from gnss_ins.errors import InputError, RawLineError, TimestampError, TopicError
-from gnss_ins.io.lines import LineStatus, parse_gga, parse_vnymr, unwrap_raw
+from gnss_ins.io.lines import (
+    LineStatus,
+    parse_gga,
+    parse_vnymr_many,
+    unwrap_raw,
+    unwrap_raw_many,
+)
 from gnss_ins.io.native import (
     NativeGps,
     NativeImu,
@@ -349,21 +355,13 @@ def _imu(
     frame, fdec = _decide_frame(label, st, accel, gyro, cfg)
 
     # Raw lines: parse, count, and convert the decoded values to the file's frame.
-    parsed = [parse_vnymr(unwrap_raw(r)) for r in raw] if raw is not None else []
-    counts.update(_raw_status_counts([p[1] for p in parsed]))
-    good = np.array([p[1].usable for p in parsed], dtype=bool)
-    raw_vals = np.full((len(idx), 12), np.nan)
-    for k, (line, status) in enumerate(parsed):
-        if line is not None and status.usable:
-            raw_vals[k] = (
-                line.yaw_deg,
-                line.pitch_deg,
-                line.roll_deg,
-                *line.mag_gauss,
-                *line.accel_mps2,
-                *line.gyro_radps,
-            )
-    n_raw = int(sum(1 for p in parsed if p[1] != LineStatus.EMPTY))
+    lines = unwrap_raw_many(raw) if raw is not None else []
+    raw_vals, statuses = parse_vnymr_many(lines)
+    if raw is None:
+        raw_vals = np.full((len(idx), 12), np.nan)
+    counts.update(_raw_status_counts(statuses))
+    good = np.array([s.usable for s in statuses], dtype=bool)
+    n_raw = int(sum(1 for s in statuses if s != LineStatus.EMPTY))
     _check_fraction(
         label,
         "fail their checksum",
@@ -425,7 +423,7 @@ def _imu(
 
     accel_flu = accel if frame == "flu" else frd_to_flu(accel)
     gyro_flu = gyro if frame == "flu" else frd_to_flu(gyro)
-    raw_kept = tuple(unwrap_raw(r) for r in raw) if raw is not None else ()
+    raw_kept = tuple(lines)
     series = ImuSeries(st, accel_flu, gyro_flu, raw_kept)
     report.streams.append(
         stream_report(

@@ -19,13 +19,15 @@ ROS2 sqlite3 bags from humble carry no message definitions: pass the folders hol
 
 from __future__ import annotations
 
+import contextlib
+import functools
 import math
 import struct
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from operator import attrgetter
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
 import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
@@ -37,6 +39,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.base import TypesysError
 
 from gnss_ins.errors import BagError
+from gnss_ins.io.columnar import FastPathError, MessageBatch, decode_columns
 from gnss_ins.io.native import (
     NativeGps,
     NativeImu,
@@ -45,6 +48,10 @@ from gnss_ins.io.native import (
     NativeStream,
     StreamOrigin,
 )
+from gnss_ins.io.ros1raw import Ros1Connection, read_ros1
+
+if TYPE_CHECKING:
+    from rosbags.typesys.store import Typestore
 
 Fielddefs = dict[str, Any]
 
@@ -270,7 +277,7 @@ _ROS_STATUS_TO_FIX = {-1: 0, 0: 1, 1: 2, 2: 4}
 
 
 class _Collector:
-    """Accumulates one connection's columns."""
+    """Accumulates one connection's columns, message by message (rosbags' objects)."""
 
     def __init__(self, plan: _Plan, origin: StreamOrigin) -> None:
         self.plan = plan
@@ -281,24 +288,9 @@ class _Collector:
         self.cols: dict[str, list[Any]] = {}
         self.get_header = _stamp_getter(plan.header)
         self.get_alt_header = _stamp_getter(plan.alt_header)
-        p = plan
         g: dict[str, Callable[[Any], Any]] = {}
-        if p.role == "imu":
-            g["accel"] = _vec(attrgetter(_join(p.imu, "linear_acceleration")))
-            g["gyro"] = _vec(attrgetter(_join(p.imu, "angular_velocity")))
-        if p.mag:
-            g["mag"] = _vec(attrgetter(p.mag))
-        if p.role == "gps":
-            g["lat"] = attrgetter(p.lat)
-            g["lon"] = attrgetter(p.lon)
-            if p.alt:
-                g["alt"] = attrgetter(p.alt)
-            if p.hdop:
-                g["hdop"] = attrgetter(p.hdop)
-            if p.status:
-                g["status"] = attrgetter(p.status)
-        if p.raw:
-            g["raw"] = attrgetter(p.raw)
+        for key, path in _value_paths(plan).items():
+            g[key] = _vec(attrgetter(path)) if key in _VECTORS else attrgetter(path)
         self.getters = g
         for k in g:
             self.cols[k] = []
@@ -312,69 +304,174 @@ class _Collector:
         for k, get in self.getters.items():
             self.cols[k].append(get(msg))
 
-    def _header_ns(self) -> np.ndarray[Any, np.dtype[np.int64]] | None:
+    def native(self) -> NativeStream:
         main = np.asarray(self.header, dtype=np.int64) if self.get_header else None
         alt = np.asarray(self.alt_header, dtype=np.int64) if self.get_alt_header else None
-        if main is None:
-            return alt
-        if alt is not None and np.count_nonzero(main == 0) > np.count_nonzero(alt == 0):
-            return alt
-        return main
-
-    def native(self) -> NativeStream:
         recv = np.asarray(self.recv, dtype=np.int64)
-        header = self._header_ns()
-        c = self.cols
-        raw = [str(x) for x in c["raw"]] if "raw" in c else None
-        raw_field = self.plan.raw or ""
-        if self.plan.role == "imu":
-            return NativeImu(
-                origin=self.origin,
-                recv_ns=recv,
-                header_ns=header,
-                accel=np.asarray(c["accel"], dtype=np.float64).reshape(-1, 3),
-                gyro=np.asarray(c["gyro"], dtype=np.float64).reshape(-1, 3),
-                mag=np.asarray(c["mag"], dtype=np.float64).reshape(-1, 3) if "mag" in c else None,
-                raw=raw,
-                raw_field=raw_field,
+        return _native(self.plan, self.origin, recv, _pick_header(main, alt), self.cols)
+
+
+_VECTORS = ("accel", "gyro", "mag")
+
+
+def _value_paths(plan: _Plan) -> dict[str, str]:
+    """``{column: attribute path}`` of the values a plan reads (vectors: the Vector3)."""
+    p = plan
+    paths: dict[str, str] = {}
+    if p.role == "imu":
+        paths["accel"] = _join(p.imu, "linear_acceleration")
+        paths["gyro"] = _join(p.imu, "angular_velocity")
+    if p.mag:
+        paths["mag"] = p.mag
+    if p.role == "gps":
+        paths["lat"] = p.lat
+        paths["lon"] = p.lon
+        if p.alt:
+            paths["alt"] = p.alt
+        if p.hdop:
+            paths["hdop"] = p.hdop
+        if p.status:
+            paths["status"] = p.status
+    if p.raw:
+        paths["raw"] = p.raw
+    return paths
+
+
+def _pick_header(
+    main: np.ndarray[Any, np.dtype[np.int64]] | None,
+    alt: np.ndarray[Any, np.dtype[np.int64]] | None,
+) -> np.ndarray[Any, np.dtype[np.int64]] | None:
+    """The outer header's stamps, unless the inner message's have fewer zeros."""
+    if main is None:
+        return alt
+    if alt is not None and np.count_nonzero(main == 0) > np.count_nonzero(alt == 0):
+        return alt
+    return main
+
+
+def _native(
+    plan: _Plan,
+    origin: StreamOrigin,
+    recv: np.ndarray[Any, np.dtype[np.int64]],
+    header: np.ndarray[Any, np.dtype[np.int64]] | None,
+    c: dict[str, Any],
+) -> NativeStream:
+    """A native stream from one connection's columns (lists of values, or arrays)."""
+    raw = [str(x) for x in c["raw"]] if "raw" in c else None
+    raw_field = plan.raw or ""
+    if plan.role == "imu":
+        return NativeImu(
+            origin=origin,
+            recv_ns=recv,
+            header_ns=header,
+            accel=np.asarray(c["accel"], dtype=np.float64).reshape(-1, 3),
+            gyro=np.asarray(c["gyro"], dtype=np.float64).reshape(-1, 3),
+            mag=np.asarray(c["mag"], dtype=np.float64).reshape(-1, 3) if "mag" in c else None,
+            raw=raw,
+            raw_field=raw_field,
+        )
+    if plan.role == "mag":
+        return NativeMag(
+            origin=origin,
+            recv_ns=recv,
+            header_ns=header,
+            mag=np.asarray(c["mag"], dtype=np.float64).reshape(-1, 3),
+        )
+    if plan.role == "gps":
+        n = len(recv)
+        notes = []
+        alt_values = c.get("alt")
+        if alt_values and isinstance(alt_values[0], str):
+            notes.append(
+                f"altitude field '{plan.alt}' is a string (e.g. "
+                f"{alt_values[0]!r}): its leading number is used"
             )
-        if self.plan.role == "mag":
-            return NativeMag(
-                origin=self.origin,
-                recv_ns=recv,
-                header_ns=header,
-                mag=np.asarray(c["mag"], dtype=np.float64).reshape(-1, 3),
-            )
-        if self.plan.role == "gps":
-            n = len(recv)
-            notes = []
-            alt_values = c.get("alt")
-            if alt_values and isinstance(alt_values[0], str):
-                notes.append(
-                    f"altitude field '{self.plan.alt}' is a string (e.g. "
-                    f"{alt_values[0]!r}): its leading number is used"
-                )
-            fix = (
-                np.array([_ROS_STATUS_TO_FIX.get(int(s), -1) for s in c["status"]], np.int64)
-                if "status" in c
-                else np.full(n, -1, dtype=np.int64)
-            )
-            return NativeGps(
-                origin=self.origin,
-                recv_ns=recv,
-                header_ns=header,
-                lat_deg=np.asarray(c["lat"], dtype=np.float64),
-                lon_deg=np.asarray(c["lon"], dtype=np.float64),
-                alt_m=np.array([_number(a) for a in alt_values], dtype=np.float64)
-                if alt_values is not None
-                else np.full(n, np.nan),
-                hdop=np.asarray(c["hdop"], dtype=np.float64) if "hdop" in c else np.full(n, np.nan),
-                fix_quality=fix,
-                raw=raw,
-                raw_field=raw_field,
-                notes=notes,
-            )
-        return NativeRawLines(origin=self.origin, recv_ns=recv, header_ns=header, lines=raw or [])
+        fix = (
+            np.array([_ROS_STATUS_TO_FIX.get(int(s), -1) for s in c["status"]], np.int64)
+            if "status" in c
+            else np.full(n, -1, dtype=np.int64)
+        )
+        return NativeGps(
+            origin=origin,
+            recv_ns=recv,
+            header_ns=header,
+            lat_deg=np.asarray(c["lat"], dtype=np.float64),
+            lon_deg=np.asarray(c["lon"], dtype=np.float64),
+            alt_m=np.array([_number(a) for a in alt_values], dtype=np.float64)
+            if alt_values is not None
+            else np.full(n, np.nan),
+            hdop=np.asarray(c["hdop"], dtype=np.float64) if "hdop" in c else np.full(n, np.nan),
+            fix_quality=fix,
+            raw=raw,
+            raw_field=raw_field,
+            notes=notes,
+        )
+    return NativeRawLines(origin=origin, recv_ns=recv, header_ns=header, lines=raw or [])
+
+
+# ---------------------------------------------------------------------------------------
+# The columnar path: a whole connection at once (:mod:`gnss_ins.io.columnar`).
+
+
+def _exact_floats(col: Any) -> np.ndarray[Any, np.dtype[np.float64]]:
+    """A numeric column as float64, as ``float()`` of each value would give it."""
+    if not isinstance(col, np.ndarray) or col.dtype.kind not in "fiu":
+        raise FastPathError("not a numeric field")
+    if col.dtype.kind in "iu" and col.dtype.itemsize > 4:  # may not be exact in float64
+        raise FastPathError("a 64-bit integer field")
+    return col.astype(np.float64)
+
+
+def _stamp_column(
+    cols: dict[str, Any], path: str | None
+) -> np.ndarray[Any, np.dtype[np.int64]] | None:
+    if path is None:
+        return None
+    sec, nsec = cols[f"{path}.stamp.sec"], cols[f"{path}.stamp.nanosec"]
+    for col in (sec, nsec):
+        if not isinstance(col, np.ndarray) or col.dtype.kind not in "iu" or col.dtype.itemsize > 4:
+            raise FastPathError("a header stamp that is not 32-bit integers")
+    out: np.ndarray[Any, np.dtype[np.int64]] = sec.astype(np.int64) * 1_000_000_000 + nsec.astype(
+        np.int64
+    )
+    return out
+
+
+def _columnar_native(
+    plan: _Plan,
+    origin: StreamOrigin,
+    defs: Fielddefs,
+    recv: np.ndarray[Any, np.dtype[np.int64]],
+    batch: MessageBatch,
+    cdr: bool,
+    max_sequence: int,
+) -> NativeStream:
+    """Decode one connection with :func:`decode_columns`; :class:`FastPathError` if it can't."""
+    paths = _value_paths(plan)
+    want = [f"{h}.stamp.{f}" for h in (plan.header, plan.alt_header) if h for f in STAMP_FIELDS]
+    for key, path in paths.items():
+        want += [f"{path}.{a}" for a in "xyz"] if key in _VECTORS else [path]
+    got = decode_columns(defs, origin.msgtype, batch, cdr=cdr, want=want, max_sequence=max_sequence)
+    cols: dict[str, Any] = {}
+    for key, path in paths.items():
+        if key in _VECTORS:
+            cols[key] = np.column_stack([_exact_floats(got[f"{path}.{a}"]) for a in "xyz"])
+        elif key == "raw" or (key == "alt" and isinstance(got[path], list)):
+            cols[key] = got[path]
+        elif key == "status":
+            col = got[path]
+            if not isinstance(col, np.ndarray) or col.dtype.kind not in "iu":
+                raise FastPathError("a status that is not an integer")
+            cols[key] = col.tolist()
+        else:
+            cols[key] = _exact_floats(got[path])
+            if key == "alt":
+                cols[key] = cols[key].tolist()
+    header = _pick_header(_stamp_column(got, plan.header), _stamp_column(got, plan.alt_header))
+    return _native(plan, origin, recv, header, cols)
+
+
+STAMP_FIELDS = ("sec", "nanosec")
 
 
 @dataclass
@@ -407,18 +504,45 @@ def _nearby_msg_dir(path: Path) -> Path | None:
     return None
 
 
+_READ_ERRORS = (
+    AnyReaderError,
+    Ros1ReaderError,
+    Ros2ReaderError,
+    SerdeError,
+    TypesysError,
+    struct.error,
+    KeyError,
+    IndexError,
+    ValueError,
+    EOFError,
+    OSError,
+)
+"""What a damaged bag makes rosbags (or this module's fast paths) raise."""
+
+
 def read_bag(
     path: Path,
     msg_dirs: Sequence[Path] = (),
     topics: dict[str, str] | None = None,
+    *,
+    fast: bool = True,
 ) -> BagContents:
     """Read every stream of one bag into native streams.
+
+    Three ways, each tried only when the one before could not be sure of the result; all
+    give the same streams (``tests/io/test_bagread_fast.py``):
+
+    1. ROS1 bags: :mod:`gnss_ins.io.ros1raw` reads the index and the raw messages, and
+       :mod:`gnss_ins.io.columnar` decodes each connection at once;
+    2. any bag: rosbags' reader yields the raw messages, decoded per connection as in 1;
+    3. the reference: rosbags deserializes every message (also the one that reports damage).
 
     Args:
         path: a ROS1 ``.bag`` file, a ROS2 ``.mcap`` or ``.db3`` file, or a rosbag2 folder.
         msg_dirs: folders with ``<pkg>/msg/*.msg`` for bags without definitions.
         topics: optional ``{role: topic}`` to read only the chosen topic for a role
             (other candidates of that role are then listed as unused).
+        fast: False reads the reference way (3) only.
 
     Raises:
         BagError: unreadable, truncated or empty bag, or missing message definitions.
@@ -428,25 +552,24 @@ def read_bag(
     store = get_typestore(Stores.ROS1_NOETIC if is_ros1 else Stores.ROS2_HUMBLE)
     if msg_dirs:
         store.register(register_msg_dirs(msg_dirs))
+    chosen = topics or {}
+    if fast and is_ros1 and target.is_file():
+        with contextlib.suppress(FastPathError, *_READ_ERRORS):
+            return _read_ros1_raw(path, target, chosen)
+    if fast:
+        with (
+            contextlib.suppress(FastPathError, *_READ_ERRORS),
+            AnyReader([target], default_typestore=store) as reader,
+        ):
+            return _read_open(path, reader, chosen, batched=True)
     try:
         with AnyReader([target], default_typestore=store) as reader:
-            return _read_open(path, reader, topics or {})
+            return _read_open(path, reader, chosen, batched=False)
     except BagError:
         raise
     except FileNotFoundError:
         raise BagError(f"{path}: no such file or folder") from None
-    except (
-        AnyReaderError,
-        Ros1ReaderError,
-        Ros2ReaderError,
-        SerdeError,
-        struct.error,
-        KeyError,
-        IndexError,
-        ValueError,
-        EOFError,
-        OSError,
-    ) as err:
+    except _READ_ERRORS as err:
         detail = str(err) or type(err).__name__
         raise BagError(
             f"{path}: cannot read the bag ({detail}); it may be truncated or corrupted: "
@@ -454,12 +577,28 @@ def read_bag(
         ) from None
 
 
-def _read_open(path: Path, reader: AnyReader, topics: dict[str, str]) -> BagContents:
-    defs: Fielddefs = reader.typestore.fielddefs
-    collectors: dict[int, _Collector] = {}
+class _Conn(Protocol):
+    """What planning needs of a connection (rosbags' or :mod:`gnss_ins.io.ros1raw`'s)."""
+
+    @property
+    def id(self) -> int: ...
+    @property
+    def topic(self) -> str: ...
+    @property
+    def msgtype(self) -> str: ...
+
+
+C = TypeVar("C", bound=_Conn)
+
+
+def _plan_all(
+    path: Path, connections: Sequence[C], defs: Fielddefs, topics: dict[str, str]
+) -> tuple[list[tuple[C, _Plan]], list[str], list[str]]:
+    """(connections that play a role with their plans, unused topics, missing types)."""
+    planned: list[tuple[C, _Plan]] = []
     other: list[str] = []
     missing: list[str] = []
-    for conn in reader.connections:
+    for conn in connections:
         if conn.msgtype not in defs:
             missing.append(f"{conn.topic} ({conn.msgtype})")
             continue
@@ -475,18 +614,111 @@ def _read_open(path: Path, reader: AnyReader, topics: dict[str, str]) -> BagCont
         if chosen is not None and chosen != conn.topic:
             other.append(f"{conn.topic} ({conn.msgtype}, {plan.role} not chosen)")
             continue
-        collectors[conn.id] = _Collector(plan, StreamOrigin(str(path), conn.topic, conn.msgtype))
+        planned.append((conn, plan))
+    return planned, other, missing
+
+
+def _missing_error(path: Path, missing: list[str]) -> BagError:
+    near = _nearby_msg_dir(path)
+    hint = f" (a msg folder exists at {near})" if near else ""
+    return BagError(
+        f"{path}: no message definition for {', '.join(missing)}; the bag does not embed "
+        f"its types: pass --msg-dir DIR with DIR/<pkg>/msg/<Type>.msg{hint}"
+    )
+
+
+def _one_by_one(
+    plan: _Plan,
+    origin: StreamOrigin,
+    recv: np.ndarray[Any, np.dtype[np.int64]],
+    batch: MessageBatch,
+    deserialize: Callable[[bytes], Any],
+) -> NativeStream:
+    collector = _Collector(plan, origin)
+    for i, stamp in enumerate(recv.tolist()):
+        collector.add(stamp, deserialize(batch.message(i)))
+    return collector.native()
+
+
+def _ros1_typestore(connections: Sequence[Ros1Connection]) -> Typestore:
+    """The typestore AnyReader builds for a ROS1 bag: its embedded definitions, checked."""
+    types: dict[str, Any] = {}
+    digests: dict[str, str] = {}
+    for conn in connections:
+        types.update(get_types_from_msg(conn.msgdef, conn.msgtype))
+        if conn.md5sum:
+            digests[conn.msgtype] = conn.md5sum
+    store = get_typestore(Stores.EMPTY)
+    store.register(types)
+    for msgtype, digest in digests.items():
+        if store.generate_msgdef(msgtype)[1] != digest:
+            raise FastPathError(f"{msgtype}: md5sum mismatch")
+    return store
+
+
+def _read_ros1_raw(path: Path, target: Path, topics: dict[str, str]) -> BagContents:
+    """Way 1 of :func:`read_bag`: no rosbags reader at all."""
+    bag = read_ros1(target)
+    if not bag.connections:
+        raise FastPathError("no connections")
+    store = _ros1_typestore(bag.connections)
+    defs: Fielddefs = store.fielddefs
+    planned, other, missing = _plan_all(path, bag.connections, defs, topics)
+    if missing or not any(len(r) for r in bag.recv_ns.values()):
+        raise FastPathError("missing definitions or no messages: rosbags reports those")
+    streams: list[NativeStream] = []
+    for conn, plan in planned:
+        recv, batch = bag.recv_ns[conn.id], bag.messages[conn.id]
+        if not len(recv):
+            continue
+        origin = StreamOrigin(str(path), conn.topic, conn.msgtype)
+        try:
+            streams.append(
+                _columnar_native(plan, origin, defs, recv, batch, False, store.max_sequence_length)
+            )
+        except FastPathError:
+            deserialize = functools.partial(store.deserialize_ros1, typename=conn.msgtype)
+            streams.append(_one_by_one(plan, origin, recv, batch, deserialize))
+    return BagContents(streams, other)
+
+
+def _read_open(
+    path: Path, reader: AnyReader, topics: dict[str, str], *, batched: bool
+) -> BagContents:
+    defs: Fielddefs = reader.typestore.fielddefs
+    planned, other, missing = _plan_all(path, reader.connections, defs, topics)
     if missing:
-        near = _nearby_msg_dir(path)
-        hint = f" (a msg folder exists at {near})" if near else ""
-        raise BagError(
-            f"{path}: no message definition for {', '.join(missing)}; the bag does not embed "
-            f"its types: pass --msg-dir DIR with DIR/<pkg>/msg/<Type>.msg{hint}"
-        )
+        raise _missing_error(path, missing)
     if reader.message_count == 0:
         raise BagError(f"{path}: the bag holds no messages; record again or pick another file")
-    conns = [c for c in reader.connections if c.id in collectors]
+    conns = [c for c, _ in planned]
+    if not batched:
+        collectors = {
+            c.id: _Collector(p, StreamOrigin(str(path), c.topic, c.msgtype)) for c, p in planned
+        }
+        for conn, stamp, data in reader.messages(connections=conns):
+            msg = reader.deserialize(data, conn.msgtype)
+            collectors[conn.id].add(int(stamp), msg)
+        return BagContents([c.native() for c in collectors.values() if c.recv], other)
+
+    stamps: dict[int, list[int]] = {c.id: [] for c in conns}
+    datas: dict[int, list[bytes]] = {c.id: [] for c in conns}
     for conn, stamp, data in reader.messages(connections=conns):
-        msg = reader.deserialize(data, conn.msgtype)
-        collectors[conn.id].add(int(stamp), msg)
-    return BagContents([c.native() for c in collectors.values() if c.recv], other)
+        stamps[conn.id].append(int(stamp))
+        datas[conn.id].append(bytes(data))
+    streams: list[NativeStream] = []
+    for conn, plan in planned:
+        if not stamps[conn.id]:
+            continue
+        origin = StreamOrigin(str(path), conn.topic, conn.msgtype)
+        recv = np.asarray(stamps[conn.id], dtype=np.int64)
+        batch = MessageBatch.from_messages(datas[conn.id])
+        try:
+            stream = _columnar_native(
+                plan, origin, defs, recv, batch, reader.is2, reader.typestore.max_sequence_length
+            )
+        except FastPathError:
+            deserialize = functools.partial(reader.deserialize, typ=conn.msgtype)
+            stream = _one_by_one(plan, origin, recv, batch, deserialize)
+        streams.append(stream)
+    return BagContents(streams, other)

@@ -15,8 +15,12 @@ from __future__ import annotations
 import ast
 import datetime
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from enum import StrEnum
+
+import numpy as np
+from numpy.typing import NDArray
 
 
 class LineStatus(StrEnum):
@@ -147,6 +151,103 @@ def parse_vnymr(line: str | bytes) -> tuple[VnymrLine | None, LineStatus]:
         VnymrLine(v[0], v[1], v[2], (v[3], v[4], v[5]), (v[6], v[7], v[8]), (v[9], v[10], v[11])),
         status,
     )
+
+
+def unwrap_raw_many(values: Sequence[str | bytes]) -> list[str]:
+    """:func:`unwrap_raw` of each value; plain lines (the usual case) cost one ``strip``."""
+    out: list[str] = []
+    for value in values:
+        if isinstance(value, str):
+            text = value.strip()
+            if not text or text[0] not in "b[":  # no wrapping: unwrap_raw would only strip
+                out.append(text)
+                continue
+        out.append(unwrap_raw(value))
+    return out
+
+
+def _plain_vnymr(line: str) -> tuple[str, int] | None:
+    """(body, checksum) when :func:`parse_vnymr` would only check the XOR and the numbers.
+
+    That is: one ASCII ``$VNYMR`` sentence of 13 fields with a two-digit checksum, exactly
+    the tests :func:`split_sentence` makes; anything else returns None.
+    """
+    text = line.strip()
+    if text[:7] != "$VNYMR," or not text.isascii():
+        return None
+    body, star, cs_text = text[1:].partition("*")
+    cs_text = cs_text.strip()
+    if not star or "$" in body or "*" in cs_text or len(cs_text) != 2 or body.count(",") != 12:
+        return None
+    if cs_text.upper() == "XX":
+        return None
+    try:
+        cs = int(cs_text, 16)
+    except ValueError:
+        return None
+    return (body, cs) if cs >= 0 else None
+
+
+def parse_vnymr_many(lines: Sequence[str]) -> tuple[NDArray[np.float64], list[LineStatus]]:
+    """:func:`parse_vnymr` of each line, for a whole recording at once.
+
+    Returns:
+        ``(values, statuses)``: per line, the 12 numbers in :class:`VnymrLine` order (yaw,
+        pitch, roll deg; mag gauss; accel m/s²; gyro rad/s), NaN unless the status is
+        usable, and the status :func:`parse_vnymr` gives it.
+    """
+    n = len(lines)
+    values = np.full((n, 12), np.nan)
+    statuses = [LineStatus.EMPTY] * n
+    rows: list[int] = []
+    bodies: list[str] = []
+    sums: list[int] = []
+    for i, line in enumerate(lines):
+        plain = _plain_vnymr(line) if isinstance(line, str) else None
+        if plain is None:
+            statuses[i] = _parse_one_vnymr(line, values[i])
+        else:
+            rows.append(i)
+            bodies.append(plain[0])
+            sums.append(plain[1])
+    if not rows:
+        return values, statuses
+    try:
+        fields = ",".join(b[6:] for b in bodies).split(",")  # the 12 numbers after VNYMR,
+        nums = np.fromiter(map(float, fields), dtype=np.float64, count=len(fields))
+    except ValueError:  # some field is not a number: let the line parser say which
+        for i in rows:
+            statuses[i] = _parse_one_vnymr(lines[i], values[i])
+        return values, statuses
+    nums = nums.reshape(-1, 12)
+    finite = np.all(np.isfinite(nums), axis=1)
+    data = np.frombuffer("".join(bodies).encode("ascii"), dtype=np.uint8)
+    size = np.fromiter(map(len, bodies), dtype=np.int64, count=len(bodies))
+    start = np.concatenate(([0], np.cumsum(size)[:-1]))
+    good_sum = np.bitwise_xor.reduceat(data, start) == np.asarray(sums)
+    at = np.asarray(rows)
+    use = finite & good_sum
+    values[at[use]] = nums[use]
+    for i, fin, good in zip(rows, finite.tolist(), good_sum.tolist(), strict=True):
+        statuses[i] = (
+            LineStatus.MALFORMED if not fin else LineStatus.OK if good else LineStatus.BAD_CHECKSUM
+        )
+    return values, statuses
+
+
+def _parse_one_vnymr(line: str | bytes, out: NDArray[np.float64]) -> LineStatus:
+    """:func:`parse_vnymr` of one line, its usable values written to ``out`` (12,)."""
+    parsed, status = parse_vnymr(line)
+    if parsed is not None and status.usable:
+        out[:] = (
+            parsed.yaw_deg,
+            parsed.pitch_deg,
+            parsed.roll_deg,
+            *parsed.mag_gauss,
+            *parsed.accel_mps2,
+            *parsed.gyro_radps,
+        )
+    return status
 
 
 @dataclass(frozen=True)
