@@ -15,6 +15,7 @@ interval (second order). Initial values:
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import gtsam
@@ -24,6 +25,7 @@ from numpy.typing import NDArray
 from gnss_ins.conventions import normal_gravity_mps2
 from gnss_ins.errors import InputError
 from gnss_ins.geo import LocalFrame
+from gnss_ins.graph.dense import SubSamples, sub_samples
 from gnss_ins.graph.factors import N_CALIB, wrap_rad
 from gnss_ins.recording import Recording
 from gnss_ins.smoother.config import SmootherConfig
@@ -59,6 +61,7 @@ class Problem:
     omega_radps: FloatArray  # (N, 3) measured rate at the state (bias not removed)
     accel_mps2: FloatArray  # (N, 3) measured specific force at the state (bias not removed)
     moving: NDArray[np.bool_]  # (N,) for the non-holonomic factor
+    nhc_sub: SubSamples | None  # non-holonomic sub-samples between states
     stationary: NDArray[np.bool_]  # (N,) zero-velocity states
     mag_t: FloatArray  # (N, 3) averaged magnetometer (NaN where none)
     mag_model: MagModel
@@ -274,6 +277,16 @@ def build_problem(
     omega = np.column_stack([np.interp(t, imu_t, imu.gyro_radps[:, k]) for k in range(3)])
     accel = np.column_stack([np.interp(t, imu_t, imu.accel_mps2[:, k]) for k in range(3)])
     moving = (speed_state > cfg.nhc.min_speed_mps) & ~rest_state
+    nhc_sub = None
+    if cfg.nhc.enabled and cfg.nhc.rate_hz > cfg.state_rate_hz and n > 1:
+        ss = sub_samples(
+            imu_t, imu.gyro_radps, imu.accel_mps2, t, cfg.nhc.rate_hz, moving[:-1] | moving[1:]
+        )
+        tau = t[ss.state] + ss.dt_s
+        ok = (np.interp(tau, ft, speed_fix) > cfg.nhc.min_speed_mps) & (
+            np.interp(tau, imu_t, core.astype(float)) < 0.01
+        )
+        nhc_sub = dataclasses.replace(ss, use=ok)
 
     mag_t = np.full((n, 3), np.nan)
     if rec.mag is not None and len(rec.mag):
@@ -325,6 +338,7 @@ def build_problem(
         omega_radps=omega,
         accel_mps2=accel,
         moving=moving,
+        nhc_sub=nhc_sub,
         stationary=rest_state,
         mag_t=mag_t,
         mag_model=mm,

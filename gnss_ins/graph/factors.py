@@ -20,6 +20,12 @@ vehicle's x, so the centre's velocity in vehicle axes is M·u − (M·ω) × (x_
 u = Rᵀ v; its y and z components are zero:
     r = S (M Rᵀ v − (M ω) × x_c e_x),   S = rows y, z
 
+Non-holonomic between states (the same constraint at a time τ inside interval i): the IMU
+increments from t_i to τ (ΔR, ΔV, bias-corrected) carry state i forward,
+R(τ) = R_i ΔR, v(τ) = v_i + g (τ − t_i) + R_i ΔV, and r is the factor above at R(τ), v(τ).
+Its Jacobians are taken with respect to state i and c (not the bias: the residual is exact
+at the current bias, the step a Gauss-Newton one with that small term left out).
+
 Magnetometer heading. The calibrated field m_c = (I + S) A⁻¹ (m − b − [c7, c8, 0]) (A, b
 from the calibration, S the symmetric horizontal correction of c[9:12]) rotated to ENU,
 n = R m_c, points to magnetic north, at azimuth D (declination) east of true north:
@@ -142,6 +148,32 @@ def nhc_residual(
         cm[k] -= h
         J_cal[:, :, k] = (value(cp, u) - value(cm, u)) / (2 * h)
     return r, J_pose, J_vel, J_cal
+
+
+def nhc_between_residual(
+    R: FloatArray,
+    v: FloatArray,
+    dR: FloatArray,
+    dV: FloatArray,
+    dt: FloatArray,
+    gravity: FloatArray,
+    omega: FloatArray,
+    c: FloatArray,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Non-holonomic factor at times inside intervals (module docstring), w.r.t. state i.
+
+    Args:
+        R, v: state i's attitude (N,3,3) and velocity (N,3) for each sub-sample.
+        dR, dV: IMU increments from t_i to the sub-sample (N,3,3), (N,3).
+        dt: τ − t_i (N,); gravity: the ENU gravity vector (3,); omega: the rate at τ.
+    """
+    R_tau = R @ dR
+    v_tau = v + dt[:, None] * gravity[None, :] + _mv(R, dV)
+    r, Jp_tau, Jv_tau, J_cal = nhc_residual(R_tau, v_tau, omega, c)
+    J_pose = np.zeros_like(Jp_tau)
+    # R_i Exp(φ) ΔR = R(τ) Exp(ΔRᵀ φ); and v(τ) moves by −R_i [ΔV]× φ.
+    J_pose[:, :, 0:3] = Jp_tau[:, :, 0:3] @ np.swapaxes(dR, -1, -2) - Jv_tau @ R @ skew(dV)
+    return r, J_pose, Jv_tau, J_cal
 
 
 def wrap_rad(a: FloatArray) -> FloatArray:

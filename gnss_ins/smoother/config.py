@@ -57,9 +57,12 @@ class GnssFactorConfig:
 @dataclass(frozen=True)
 class NhcConfig:
     enabled: bool = True
-    sigma_lateral_mps: float = 0.1
-    sigma_vertical_mps: float = 0.1
+    sigma_lateral_mps: float = 0.15  # per sample (at rate_hz)
+    sigma_vertical_mps: float = 0.15
     min_speed_mps: float = 1.0
+    # Also between states, at this rate (turns last seconds: x_c is seen through ω·x_c);
+    # at or below the state rate, only at the states.
+    rate_hz: float = 5.0
     x_c_prior_m: float = field(default=0.0, metadata={"signed": True})
     x_c_prior_sigma_m: float = 1.0
     mount_prior_sigma_deg: float = 10.0

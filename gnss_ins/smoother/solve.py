@@ -35,7 +35,14 @@ from numpy.typing import NDArray
 
 from gnss_ins.errors import SolverError
 from gnss_ins.graph.build import Problem
-from gnss_ins.graph.factors import N_CALIB, gnss_residual, mag_heading_residual, nhc_residual
+from gnss_ins.graph.dense import increments
+from gnss_ins.graph.factors import (
+    N_CALIB,
+    gnss_residual,
+    mag_heading_residual,
+    nhc_between_residual,
+    nhc_residual,
+)
 from gnss_ins.smoother.config import SmootherConfig
 
 FloatArray = NDArray[np.float64]
@@ -195,6 +202,48 @@ class _Blocks:
     gnss_weight: FloatArray
 
 
+class _Rows:
+    """Rows on keys (X_i, V_i, C) from several factors, gathered into one block per state."""
+
+    def __init__(self) -> None:
+        self.parts: list[tuple[NDArray[np.intp], FloatArray, FloatArray, FloatArray, FloatArray]]
+        self.parts = []
+
+    def add(
+        self, idx: NDArray[np.intp], Ax: FloatArray, Av: FloatArray, Ac: FloatArray, b: FloatArray
+    ) -> None:
+        """m rows per state for the states ``idx``: A* of shape (n, m, k), b of (n, m)."""
+        m = b.shape[1]
+        self.parts.append(
+            (
+                np.repeat(idx, m),
+                Ax.reshape(-1, Ax.shape[-1]),
+                Av.reshape(-1, 3),
+                Ac.reshape(-1, Ac.shape[-1]),
+                b.reshape(-1),
+            )
+        )
+
+    def by_state(self) -> list[tuple[int, FloatArray, FloatArray, FloatArray, FloatArray]]:
+        if not self.parts:
+            return []
+        st, Ax, Av, Ac, b = (np.concatenate(k) for k in zip(*self.parts, strict=True))
+        order = np.argsort(st, kind="stable")
+        st, Ax, Av, Ac, b = st[order], Ax[order], Av[order], Ac[order], b[order]
+        cut = np.flatnonzero(np.diff(st)) + 1
+        first = np.concatenate([[0], cut])
+        return list(
+            zip(
+                st[first].tolist(),
+                np.split(Ax, cut),
+                np.split(Av, cut),
+                np.split(Ac, cut),
+                np.split(b, cut),
+                strict=True,
+            )
+        )
+
+
 def _gm_terms(pb: Problem, cfg: SmootherConfig) -> tuple[NDArray[np.intp], FloatArray, FloatArray]:
     """Used-fix indices, φ between consecutive ones, and the per-axis innovation σ."""
     gi = np.flatnonzero(pb.fix_used)
@@ -234,20 +283,30 @@ def _custom(pb: Problem, cfg: SmootherConfig, arrs: StateArrays, want_rows: bool
             Ax, Ac, Ae = Jp * sw, Jc * sw, np.eye(3)[None] * sw
             b = -(rw * np.sqrt(w)[:, None])
             xce = [(i, Ax[j], Ac[j], Ae[j], b[j]) for j, i in enumerate(gi.tolist())]
-    per: dict[int, list[tuple[FloatArray, FloatArray, FloatArray, FloatArray]]] = {}
-    # Non-holonomic (quadratic)
+    rows = _Rows()
+    # Non-holonomic (quadratic), at the moving states and between them.
     if cfg.nhc.enabled:
+        s_nhc = np.array([cfg.nhc.sigma_lateral_mps, cfg.nhc.sigma_vertical_mps])
         ni = np.flatnonzero(pb.moving)
+        parts = []
         if ni.size:
-            r, Jp, Jv, Jc = nhc_residual(R[ni], v[ni], omega[ni], c)
-            s = np.array([cfg.nhc.sigma_lateral_mps, cfg.nhc.sigma_vertical_mps])
-            rw = r / s
+            parts.append((ni, *nhc_residual(R[ni], v[ni], omega[ni], c)))
+        ss = pb.nhc_sub
+        if ss is not None and ss.use.any():
+            dR, dV = increments(ss, bias[:, 0:3], bias[:, 3:6])
+            u = ss.use
+            si = ss.state[u]
+            gvec = np.array([0.0, 0.0, -pb.gravity_mps2])
+            wi = ss.omega_radps[u] - bias[si, 3:6]
+            parts.append(
+                (si, *nhc_between_residual(R[si], v[si], dR[u], dV[u], ss.dt_s[u], gvec, wi, c))
+            )
+        for idx, r, Jp, Jv, Jc in parts:
+            rw = r / s_nhc
             cost += float(0.5 * np.sum(rw**2))
             if want_rows:
-                sw = (1.0 / s)[None, :, None]
-                Ax, Av, Ac = Jp * sw, Jv * sw, Jc * sw
-                for j, i in enumerate(ni.tolist()):
-                    per.setdefault(i, []).append((Ax[j], Av[j], Ac[j], -rw[j]))
+                sw = (1.0 / s_nhc)[None, :, None]
+                rows.add(idx, Jp * sw, Jv * sw, Jc * sw, -rw)
     # Magnetometer heading (Cauchy)
     if cfg.mag.enabled:
         mi = np.flatnonzero(np.all(np.isfinite(pb.mag_t), axis=1))
@@ -266,21 +325,10 @@ def _custom(pb: Problem, cfg: SmootherConfig, arrs: StateArrays, want_rows: bool
             cost += float(np.sum(0.5 * kk**2 * np.log1p((rw / kk) ** 2)))
             if want_rows:
                 sw = (np.sqrt(w) / s_m)[:, None, None]
-                Ax, Ac = Jp * sw, Jc * sw
                 b = -(rw * np.sqrt(w))
-                zero = np.zeros((1, 3))
-                for j, i in enumerate(mi.tolist()):
-                    per.setdefault(i, []).append((Ax[j], zero, Ac[j], b[j : j + 1]))
-    for i, blocks in per.items():
-        xvc.append(
-            (
-                i,
-                np.vstack([q[0] for q in blocks]),
-                np.vstack([q[1] for q in blocks]),
-                np.vstack([q[2] for q in blocks]),
-                np.concatenate([q[3] for q in blocks]),
-            )
-        )
+                rows.add(mi, Jp * sw, np.zeros((len(mi), 1, 3)), Jc * sw, b[:, None])
+    if want_rows:
+        xvc = rows.by_state()
     return _Blocks(xvc, xce, cost, gw)
 
 
@@ -311,31 +359,42 @@ def solve(
     vals = _initial_values(pb, cfg, warm)
     graph = _builtin_graph(pb, cfg)
     timings["build_s"] = time.perf_counter() - t_start
-    unit = {m: gtsam.noiseModel.Unit.Create(m) for m in range(1, 8)}
+    unit: dict[int, gtsam.noiseModel.Unit] = {}
+
+    def unit_model(m: int) -> gtsam.noiseModel.Unit:
+        if m not in unit:
+            unit[m] = gtsam.noiseModel.Unit.Create(m)
+        return unit[m]
+
+    # The rows of the last evaluated values: an accepted step's cost evaluation already has
+    # the rows of the next linearization.
+    last: list[tuple[StateArrays, _Blocks]] = []
 
     def total_cost(values: gtsam.Values) -> tuple[float, StateArrays]:
         arrs = _arrays(values, n, fix_idx)
-        blk = _custom(pb, cfg, arrs, want_rows=False)
+        blk = _custom(pb, cfg, arrs, want_rows=True)
+        last[:] = [(arrs, blk)]
         return graph.error(values) + blk.cost, arrs
 
     def linear_system(
         values: gtsam.Values, arrs: StateArrays, lam: float
     ) -> gtsam.GaussianFactorGraph:
         gfg = graph.linearize(values)
-        blk = _custom(pb, cfg, arrs, want_rows=True)
+        cached = [b for a, b in last if a is arrs]
+        blk = cached[0] if cached else _custom(pb, cfg, arrs, want_rows=True)
         for i, Ax, Av, Ac, b in blk.xvc:
-            gfg.add(gtsam.JacobianFactor(X(i), Ax, V(i), Av, C, Ac, b, unit[len(b)]))
+            gfg.add(gtsam.JacobianFactor(X(i), Ax, V(i), Av, C, Ac, b, unit_model(len(b))))
         for i, Ax, Ac, Ae, b in blk.xce:
             if cfg.gnss.correlated:
-                gfg.add(gtsam.JacobianFactor(X(i), Ax, C, Ac, E(i), Ae, b, unit[3]))
+                gfg.add(gtsam.JacobianFactor(X(i), Ax, C, Ac, E(i), Ae, b, unit_model(3)))
             else:
-                gfg.add(gtsam.JacobianFactor(X(i), Ax, C, Ac, b, unit[3]))
+                gfg.add(gtsam.JacobianFactor(X(i), Ax, C, Ac, b, unit_model(3)))
         if lam >= 1e-6:  # below this the damping changes nothing: skip building it
             sq = np.sqrt(lam)
             for i in range(n):
-                gfg.add(gtsam.JacobianFactor(X(i), sq * np.eye(6), np.zeros(6), unit[6]))
-                gfg.add(gtsam.JacobianFactor(V(i), sq * np.eye(3), np.zeros(3), unit[3]))
-                gfg.add(gtsam.JacobianFactor(B(i), sq * np.eye(6), np.zeros(6), unit[6]))
+                gfg.add(gtsam.JacobianFactor(X(i), sq * np.eye(6), np.zeros(6), unit_model(6)))
+                gfg.add(gtsam.JacobianFactor(V(i), sq * np.eye(3), np.zeros(3), unit_model(3)))
+                gfg.add(gtsam.JacobianFactor(B(i), sq * np.eye(6), np.zeros(6), unit_model(6)))
             gfg.add(
                 gtsam.JacobianFactor(
                     C,
@@ -345,7 +404,7 @@ def solve(
                 )
             )
             for i in fix_idx.tolist():
-                gfg.add(gtsam.JacobianFactor(E(i), sq * np.eye(3), np.zeros(3), unit[3]))
+                gfg.add(gtsam.JacobianFactor(E(i), sq * np.eye(3), np.zeros(3), unit_model(3)))
         return gfg
 
     t_opt = time.perf_counter()

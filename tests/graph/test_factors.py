@@ -13,6 +13,7 @@ from gnss_ins.graph.factors import (
     gnss_residual,
     mag_heading_residual,
     mount_matrix,
+    nhc_between_residual,
     nhc_residual,
     wrap_rad,
 )
@@ -184,3 +185,41 @@ def test_mag_heading_residual_is_zero_at_the_truth(heading_deg: float) -> None:
         R, m[None], np.eye(3), np.zeros(3), np.radians(decl), np.zeros(N_CALIB)
     )
     assert abs(r[0]) < 1e-9
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_nhc_between_jacobians(seed: int) -> None:
+    """W.r.t. state i, through the IMU increments (ΔR, ΔV held fixed: they are data)."""
+    R, _, v, w = _states(5, seed)
+    c = _calib(seed)
+    rng = np.random.default_rng(seed + 20)
+    dR = np.stack([so3_exp(rng.normal(0, 0.3, 3)) for _ in range(5)])
+    dV = rng.normal(0, 2, (5, 3))
+    dt = rng.uniform(0.1, 0.9, 5)
+    g = np.array([0.0, 0.0, -9.8])
+
+    def f(RR: np.ndarray, vv: np.ndarray, cc: np.ndarray) -> np.ndarray:
+        return nhc_between_residual(RR, vv, dR, dV, dt, g, w, cc)[0]
+
+    _, Jp, Jv, Jc = nhc_between_residual(R, v, dR, dV, dt, g, w, c)
+    assert np.allclose(Jp, _num_pose(lambda RR, pp: f(RR, v, c), R, np.zeros((5, 3))), atol=1e-6)
+    assert np.allclose(Jv, _num_vec(lambda vv: f(R, vv, c), v, 5), atol=1e-6)
+    h = 1e-6
+    for k in range(N_CALIB):
+        cp, cm = c.copy(), c.copy()
+        cp[k] += h
+        cm[k] -= h
+        assert np.allclose(Jc[:, :, k], (f(R, v, cp) - f(R, v, cm)) / (2 * h), atol=1e-6), k
+
+
+def test_nhc_between_equals_the_factor_at_the_propagated_state() -> None:
+    R, _, v, w = _states(3, 4)
+    c = _calib(4)
+    dR = np.stack([so3_exp(np.array([0.0, 0.0, 0.2]))] * 3)
+    dV = np.array([[1.0, 0.0, 9.8 * 0.5]] * 3)
+    dt = np.full(3, 0.5)
+    g = np.array([0.0, 0.0, -9.8])
+    r, *_ = nhc_between_residual(R, v, dR, dV, dt, g, w, c)
+    v_tau = v + 0.5 * g + np.einsum("nij,nj->ni", R, dV[0:3])
+    r_ref, *_ = nhc_residual(R @ dR, v_tau, w, c)
+    assert np.allclose(r, r_ref)

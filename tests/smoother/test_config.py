@@ -25,9 +25,12 @@ def test_sim_toml_changes_only_noise_levels() -> None:
     assert dataclasses.replace(sim, imu=default.imu, mag=default.mag, nhc=default.nhc) == default
     assert sim.imu.accel_noise_density_mps2_rthz < default.imu.accel_noise_density_mps2_rthz
     assert sim.mag.sigma_deg < default.mag.sigma_deg
-    assert (
-        dataclasses.replace(sim.nhc, sigma_lateral_mps=0.1, sigma_vertical_mps=0.1) == default.nhc
+    same_sigma = dataclasses.replace(
+        sim.nhc,
+        sigma_lateral_mps=default.nhc.sigma_lateral_mps,
+        sigma_vertical_mps=default.nhc.sigma_vertical_mps,
     )
+    assert same_sigma == default.nhc
 
 
 def test_unknown_key_names_file_and_key(tmp_path: Path) -> None:

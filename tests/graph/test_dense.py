@@ -1,0 +1,74 @@
+"""Non-holonomic sub-samples: their placement and IMU increments against GTSAM's own."""
+
+from __future__ import annotations
+
+import gtsam
+import numpy as np
+import pytest
+
+from gnss_ins.graph.build import _preintegrate
+from gnss_ins.graph.dense import increments, so3_exp, sub_samples
+
+
+def _imu(seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    rng = np.random.default_rng(seed)
+    t = np.cumsum(rng.uniform(0.02, 0.03, 1000))  # ~40 Hz with jitter
+    gyro = np.column_stack([0.3 * np.sin(t), 0.2 * np.cos(0.7 * t), 0.5 * np.sin(0.3 * t)])
+    accel = np.column_stack([np.sin(t), 0.5 * np.cos(t), 9.8 + 0.1 * np.sin(2 * t)])
+    return t, gyro + rng.normal(0, 0.01, gyro.shape), accel + rng.normal(0, 0.05, accel.shape)
+
+
+@pytest.mark.parametrize("rate_hz", [2.0, 5.0, 10.0])
+def test_increments_match_gtsam_preintegration(rate_hz: float) -> None:
+    imu_t, gyro, accel = _imu(int(rate_hz))
+    t = np.arange(1.0, 20.0, 1.0)
+    ss = sub_samples(imu_t, gyro, accel, t, rate_hz, np.ones(len(t) - 1, dtype=bool))
+    assert len(ss) == (len(t) - 1) * (int(rate_hz) - 1)
+    assert np.all((ss.dt_s > 0) & (ss.dt_s < 1.0))
+    ba = np.tile([0.02, -0.01, 0.03], (len(t), 1))
+    bg = np.tile([1e-3, -2e-3, 4e-4], (len(t), 1))
+    dR, dV = increments(ss, ba, bg)
+    params = gtsam.PreintegrationCombinedParams.MakeSharedU(9.8)
+
+    def pim(a: float, b: float, i: int) -> gtsam.PreintegratedCombinedMeasurements:
+        bias = gtsam.imuBias.ConstantBias(ba[i], bg[i])
+        (out,), _ = _preintegrate(imu_t, gyro, accel, np.array([a, b]), params, bias)
+        return out
+
+    for k in range(len(ss)):
+        i = int(ss.state[k])
+        # GTSAM over the same segments: state -> first sub-sample -> ... -> this one.
+        taus = t[i] + ss.dt_s[(ss.state == i) & (ss.dt_s <= ss.dt_s[k] + 1e-12)]
+        R_ref, V_ref = np.eye(3), np.zeros(3)
+        for a, b in zip(np.concatenate([[t[i]], taus[:-1]]), taus, strict=True):
+            seg = pim(a, b, i)
+            V_ref = V_ref + R_ref @ seg.deltaVij()
+            R_ref = R_ref @ seg.deltaRij().matrix()
+        assert np.allclose(dR[k], R_ref, atol=1e-5)  # GTSAM integrates θ in the tangent
+        assert np.allclose(dV[k], V_ref, atol=5e-5)
+        # And close to one preintegration over the whole span (a first-order scheme: the
+        # split at the sub-samples changes it at second order).
+        whole = pim(t[i], t[i] + ss.dt_s[k], i)
+        assert np.allclose(dR[k], whole.deltaRij().matrix(), atol=2e-5)
+        assert np.allclose(dV[k], whole.deltaVij(), atol=5e-3)
+
+
+def test_sub_samples_only_in_selected_intervals_and_before_the_next_state() -> None:
+    imu_t, gyro, accel = _imu(0)
+    t = np.array([0.5, 1.5, 2.0, 3.5, 4.5])
+    pick = np.array([True, True, False, True])
+    ss = sub_samples(imu_t, gyro, accel, t, 4.0, pick)
+    assert set(ss.state.tolist()) == {0, 1, 3}
+    tau = t[ss.state] + ss.dt_s
+    assert np.all(tau < t[ss.state + 1])
+    # Interval 1 (0.5 s long) holds 0.25 s only: 0.5 s would sit on the next state.
+    assert np.allclose(ss.dt_s[ss.state == 1], [0.25])
+
+
+def test_so3_exp_is_a_rotation_and_matches_gtsam() -> None:
+    w = np.random.default_rng(1).normal(0, 1, (20, 3))
+    w[0] = 0.0
+    w[1] = [1e-9, 0, 0]
+    Rs = so3_exp(w)
+    for wi, Ri in zip(w, Rs, strict=True):
+        assert np.allclose(Ri, gtsam.Rot3.Expmap(wi).matrix(), atol=1e-12)
