@@ -20,10 +20,28 @@ def test_drive1_outage_and_calibration(real_dir: Path) -> None:
     assert len(traj) >= 660 and np.max(np.diff(traj.stamp_ns)) < 1.6e9
     assert np.count_nonzero(pb.fix_withheld) >= 28
     err = withheld_fix_errors(pb, sol)
-    assert np.median(err) < 3.0  # measured 0.88 m
+    assert np.median(err) < 3.0  # measured 0.85 m
     c = sol.calib
     # Physically plausible, and the ~7° mounting the data README reports.
     assert 0.0 < c[4] < 1.0  # x_c
     assert np.linalg.norm(c[0:3]) < 2.5  # antenna arm
     assert 0.0 < c[3] < 1.5  # GNSS latency
     assert -9.0 < np.degrees(c[5]) < -5.0  # mounting yaw
+
+
+@pytest.mark.real
+def test_drive1_outage_beats_the_baseline(real_dir: Path, tmp_path: Path) -> None:
+    """The whole command, as a user runs it: calibrated from the circles, baseline alongside."""
+    from gnss_ins.smoother.run import run_smooth
+
+    team = real_dir / "freecode23-2024-03-24"
+    res = run_smooth(
+        [team / "drive1" / "drive1.bag"],
+        tmp_path / "run",
+        calib_from=[team / "circles" / "circle_imu.bag", team / "circles" / "circle_gps.bag"],
+        outages=[(400.0, 30.0)],
+    )
+    w = res.summary["comparison"]["withheld_fix_error_m"]
+    assert w["smoother"]["median"] < 3.0  # measured 0.82 m
+    assert w["smoother"]["median"] < w["baseline"]["median"] / 3  # baseline: 14.5 m
+    assert 0.0 < res.summary["x_c_m"] < 1.0
