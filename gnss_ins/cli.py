@@ -119,6 +119,8 @@ def _cmd_smooth(args: argparse.Namespace) -> int:
         f"{s['x_c_sigma_m']:.3f} m, GNSS latency {s['gnss_latency_s']:.3f} s, antenna arm "
         f"{[round(v, 2) for v in s['gnss_antenna_lever_arm_m']]} m"
     )
+    for warning in s.get("warnings", []):
+        print(f"warning: {warning}")
     if "eval" in s:
         ev = s["eval"]
         print(

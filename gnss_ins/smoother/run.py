@@ -166,12 +166,57 @@ def _summary(
         },
         "imu_gaps": [{"at_s": a, "length_s": b} for a, b in pb.imu_gaps],
         "notes": pb.notes,
+        "warnings": calibration_warnings(c, sc),
         "timings_s": timings,
         "iteration_history": sol.history,
         "inputs": list(inputs),
         "config": dataclasses.asdict(cfg),
         "read_config": dataclasses.asdict(read_cfg),
     }
+
+
+# Physically plausible ranges of the estimated calibration (a car, a puck on its roof).
+PLAUSIBLE = {
+    "x_c_m": (-0.5, 3.0),
+    "gnss_latency_s": (0.0, 1.5),
+    "antenna_distance_m": (0.0, 2.5),
+    "mount_deg": (-20.0, 20.0),
+}
+
+
+def calibration_warnings(c: NDArray[np.float64], sigma: NDArray[np.float64]) -> list[str]:
+    """Plain-language warnings for estimates outside :data:`PLAUSIBLE` or poorly observed.
+
+    A drive without turns of varying rate (circles at a constant speed, a straight road)
+    leaves x_c, the lever arm and the latency nearly interchangeable: the solve still
+    converges, but these numbers then mean little.
+    """
+    out = []
+
+    def outside(name: str, value: float) -> bool:
+        lo, hi = PLAUSIBLE[name]
+        return not lo <= value <= hi
+
+    if outside("x_c_m", float(c[4])):
+        out.append(f"x_c {c[4]:.2f} m is outside the plausible {PLAUSIBLE['x_c_m']} m")
+    if outside("gnss_latency_s", float(c[3])):
+        out.append(
+            f"GNSS latency {c[3]:.2f} s is outside the plausible {PLAUSIBLE['gnss_latency_s']} s"
+        )
+    arm = float(np.linalg.norm(c[0:3]))
+    if outside("antenna_distance_m", arm):
+        out.append(f"the antenna is {arm:.1f} m from the IMU (more than 2.5 m is implausible)")
+    for label, k in (("yaw", 5), ("pitch", 6)):
+        if outside("mount_deg", float(np.degrees(c[k]))):
+            out.append(f"IMU mounting {label} {np.degrees(c[k]):.1f}° is beyond ±20°")
+    if np.isfinite(sigma[4]) and sigma[4] > 0.2:
+        out.append(f"x_c is poorly observed (σ {sigma[4]:.2f} m): the drive needs turns")
+    if out:
+        out.append(
+            "x_c, lever arm and latency are separated by turns and speed changes: "
+            "treat them with care on this drive"
+        )
+    return out
 
 
 def mag_sigma_deg(cfg: SmootherConfig, residual_relative: float) -> float | None:

@@ -45,3 +45,4 @@ def test_drive1_outage_beats_the_baseline(real_dir: Path, tmp_path: Path) -> Non
     assert w["smoother"]["median"] < 3.0  # measured 0.82 m
     assert w["smoother"]["median"] < w["baseline"]["median"] / 3  # baseline: 14.5 m
     assert 0.0 < res.summary["x_c_m"] < 1.0
+    assert res.summary["warnings"] == []  # every estimate plausible and observed
