@@ -5,9 +5,11 @@ makes it quadratic in the number of states. Here the built-in factors (CombinedI
 priors, zero-velocity) stay in C++; the project's factors (:mod:`gnss_ins.graph.factors`)
 are evaluated for all states at once in numpy and added to each linearization as whitened
 ``JacobianFactor`` rows with iteratively reweighted robust weights (Huber for GNSS, Cauchy for
-the magnetometer). Each iteration: linearize, add damping λ·I on every variable, solve
-(multifrontal elimination in C++), retract, accept if the robust cost drops (λ ÷ 10) or
-retry (λ × 10). Linear in the number of states.
+the magnetometer); the non-holonomic rows of the sub-samples between states
+(:mod:`gnss_ins.graph.dense`) join their state's block. The rows computed with an accepted
+step's cost are those of the next linearization. Each iteration: linearize, add damping
+λ·I on every variable, solve (multifrontal elimination in C++), retract, accept if the
+robust cost drops (λ ÷ 10) or retry (λ × 10). Linear in the number of states.
 
 Each used fix j also has a GNSS error state E_j (3-vector): the correlated part of the
 receiver's error, a first-order Gauss-Markov process, E_{j+1} − φE_j ~ N(0, σ²(1 − φ²)),
@@ -98,22 +100,17 @@ def gross_errors(pb: Problem, arrs: StateArrays, limit_m: float) -> NDArray[np.i
     return out
 
 
-def _initial_values(pb: Problem, cfg: SmootherConfig, warm: Solution | None) -> gtsam.Values:
-    """The problem's initial values, or a previous solution's (a warm start)."""
+def _initial_values(pb: Problem, cfg: SmootherConfig) -> gtsam.Values:
+    """The problem's initial values."""
     vals = gtsam.Values()
     for i in range(len(pb.t_s)):
-        if warm is None:
-            vals.insert(X(i), gtsam.Pose3(gtsam.Rot3(pb.init_R[i]), pb.init_p[i]))
-            vals.insert(V(i), pb.init_v[i])
-            vals.insert(B(i), gtsam.imuBias.ConstantBias(np.zeros(3), pb.init_gyro_bias))
-        else:
-            vals.insert(X(i), gtsam.Pose3(gtsam.Rot3(warm.R[i]), warm.p[i]))
-            vals.insert(V(i), warm.v[i])
-            vals.insert(B(i), gtsam.imuBias.ConstantBias(warm.bias[i, 0:3], warm.bias[i, 3:6]))
-    vals.insert(C, pb.calib_prior.copy() if warm is None else warm.calib.copy())
+        vals.insert(X(i), gtsam.Pose3(gtsam.Rot3(pb.init_R[i]), pb.init_p[i]))
+        vals.insert(V(i), pb.init_v[i])
+        vals.insert(B(i), gtsam.imuBias.ConstantBias(np.zeros(3), pb.init_gyro_bias))
+    vals.insert(C, pb.calib_prior.copy())
     if cfg.gnss.correlated:
         for i in np.flatnonzero(pb.fix_used).tolist():
-            vals.insert(E(i), np.zeros(3) if warm is None else warm.gnss_error[i])
+            vals.insert(E(i), np.zeros(3))
     return vals
 
 
@@ -348,7 +345,6 @@ def solve(
     pb: Problem,
     cfg: SmootherConfig,
     progress: Callable[[str], None] | None = None,
-    warm: Solution | None = None,
 ) -> Solution:
     """Optimise the problem (see module docstring). ``progress`` receives one line per step."""
     say = progress or (lambda _line: None)
@@ -356,7 +352,7 @@ def solve(
     t_start = time.perf_counter()
     n = len(pb.t_s)
     fix_idx = np.flatnonzero(pb.fix_used) if cfg.gnss.correlated else np.zeros(0, dtype=np.intp)
-    vals = _initial_values(pb, cfg, warm)
+    vals = _initial_values(pb, cfg)
     graph = _builtin_graph(pb, cfg)
     timings["build_s"] = time.perf_counter() - t_start
     unit: dict[int, gtsam.noiseModel.Unit] = {}
@@ -481,7 +477,7 @@ def solve(
             break
     timings["optimize_s"] = time.perf_counter() - t_opt
     R, p, v, bias, c, e = arrs
-    blk = _custom(pb, cfg, arrs, want_rows=False)
+    blk = last[0][1] if last and last[0][0] is arrs else _custom(pb, cfg, arrs, want_rows=False)
 
     sigma_p = sigma_h = sigma_c = None
     if cfg.solver.marginals:
