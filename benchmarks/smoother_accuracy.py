@@ -3,7 +3,9 @@
 Usage: python benchmarks/smoother_accuracy.py [--seeds 1 2 3 4] [--minutes 10]
     [--config configs/smoother-sim.toml]
 
-Per seed and GPS error model, two runs of the same drive:
+Drives: the level ``city`` scenario with correlated and with white GPS error, and ``hills``
+(the same blocks on 2° grades, with body roll) with correlated error. Per seed and drive,
+two runs:
 
 * without an outage and without a calibration (hard and soft iron fitted in the graph):
   horizontal RMSE vs the raw fixes' RMSE (the receiver's first, cold-start fixes excluded),
@@ -76,9 +78,11 @@ def circles_calibration(seed: int) -> MagCalibration:
     return calibrate_recording(circles, CalibConfig(), StationaryConfig(), ["circles"])
 
 
-def accuracy(seed: int, minutes: float, white: bool, scfg: SmootherConfig) -> dict[str, float]:
+def accuracy(
+    seed: int, minutes: float, white: bool, scfg: SmootherConfig, scenario: str = "city"
+) -> dict[str, float]:
     """The no-outage run's metrics (see the module docstring)."""
-    cfg = resolve_sim_config("city", duration_s=minutes * 60.0, seed=seed)
+    cfg = resolve_sim_config(scenario, duration_s=minutes * 60.0, seed=seed)
     cfg = white_gps(cfg) if white else cfg
     r = simulate(cfg)
     _, sol, traj, _ = smooth_recording(as_read(r.recording), for_white(scfg) if white else scfg)
@@ -99,10 +103,15 @@ def accuracy(seed: int, minutes: float, white: bool, scfg: SmootherConfig) -> di
 
 
 def outage(
-    seed: int, minutes: float, white: bool, scfg: SmootherConfig, outage_s: float = 60.0
+    seed: int,
+    minutes: float,
+    white: bool,
+    scfg: SmootherConfig,
+    scenario: str = "city",
+    outage_s: float = 60.0,
 ) -> dict[str, float]:
     """Maximum horizontal error inside a GPS outage in the middle, smoother and baseline."""
-    cfg = resolve_sim_config("city", duration_s=minutes * 60.0, seed=seed)
+    cfg = resolve_sim_config(scenario, duration_s=minutes * 60.0, seed=seed)
     cfg = white_gps(cfg) if white else cfg
     r = simulate(cfg)
     rec = as_read(r.recording)
@@ -131,11 +140,16 @@ def main() -> None:
     args = ap.parse_args()
     scfg = load_smoother_config(args.config)
     print(f"smoother config: {args.config}")
-    for white in (False, True):
-        print("white GPS error" if white else "correlated GPS error (Gauss-Markov 60 s + white)")
+    drives = (
+        ("city", False, "level city, correlated GPS error (Gauss-Markov 60 s + white)"),
+        ("city", True, "level city, white GPS error"),
+        ("hills", False, "hills (2° grades, body roll), correlated GPS error"),
+    )
+    for scenario, white, label in drives:
+        print(label)
         for seed in args.seeds:
-            m = accuracy(seed, args.minutes, white, scfg)
-            o = outage(seed, args.minutes, white, scfg)
+            m = accuracy(seed, args.minutes, white, scfg, scenario)
+            o = outage(seed, args.minutes, white, scfg, scenario)
             print(
                 f"  seed {seed}: RMSE {m['rmse']:.2f} m = {m['ratio']:.2f} × raw "
                 f"({m['raw']:.2f} m); rel 10 s {m['rel10']:.2f} m; heading {m['heading']:.2f}°; "

@@ -242,7 +242,7 @@ def build_parser() -> argparse.ArgumentParser:
     )
     p.add_argument(
         "--scenario",
-        choices=("circles", "city"),
+        choices=("circles", "city", "hills"),
         help="built-in scenario (configs/sim/NAME.toml); default circles",
     )
     p.add_argument("--config", type=Path, help="simulator TOML file (overrides --scenario)")

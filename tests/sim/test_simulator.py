@@ -249,6 +249,9 @@ def test_city_loop_returns_near_start_and_obeys_limits() -> None:
 def test_configs_load_and_reject_unknown_keys(tmp_path: Path) -> None:
     for name in ("circles", "city"):
         assert load_sim_config(None, name).scenario.kind == name
+    hills = load_sim_config(None, "hills")
+    assert hills.scenario.kind == "city" and hills.terrain.grade_max_deg == 2.0
+    assert hills.scenario == load_sim_config(None, "city").scenario  # the same blocks
     bad = tmp_path / "bad.toml"
     bad.write_text("[imu]\nrate = 40\n")
     with pytest.raises(ConfigError, match=r"bad\.toml: unknown key imu\.rate"):

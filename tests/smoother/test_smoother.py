@@ -371,3 +371,25 @@ def test_magnetometer_calibration_fitted_in_the_graph(tmp_path: Path) -> None:
 
     est = np.linalg.inv(soft_iron_correction(sol.calib))
     assert np.abs(shape(est) - shape(np.array(r.params["mag"]["soft_iron"]))).max() < 0.01
+
+
+def test_sixty_second_outage_on_hills_beats_the_baseline_fivefold(tmp_path: Path) -> None:
+    """On graded roads the baseline's planar dead reckoning drifts; the graph's does not."""
+    from gnss_ins.baseline.config import BaselineConfig
+    from gnss_ins.baseline.core import compute_baseline
+    from gnss_ins.baseline.gps import Outage
+    from gnss_ins.calib.config import CalibConfig
+    from gnss_ins.calib.run import calibrate_recording
+    from gnss_ins.config import StationaryConfig
+
+    circles, circles_rec = _sim(tmp_path / "c", "circles", 150.0, 7, noiseless=False)
+    cal = calibrate_recording(circles_rec, CalibConfig(), StationaryConfig(), ["circles"])
+    r, rec = _sim(tmp_path / "h", "hills", 600.0, 3, noiseless=False)
+    window = (300.0, 60.0)
+    model = MagModel(cal.soft_iron, cal.hard_iron_t, "circles", 1.0)
+    pb, _, traj, _ = smooth_recording(rec, SIM_CFG, outages_s=[window], mag_model=model)
+    ours = trajectory_errors(traj, r.truth, [window], pb.first_message_ns)["outages"][0]
+    base = compute_baseline(rec, cal, BaselineConfig(), [Outage(*window)])
+    theirs = trajectory_errors(base.trajectory, r.truth, [window], pb.first_message_ns)
+    assert ours["max_m"] < 2.5  # target 3 m; measured 1.5 m
+    assert ours["max_m"] < 0.2 * theirs["outages"][0]["max_m"]  # measured 36 m
