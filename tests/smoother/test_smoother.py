@@ -382,7 +382,7 @@ def test_sixty_second_outage_on_hills_beats_the_baseline_fivefold(tmp_path: Path
     from gnss_ins.calib.run import calibrate_recording
     from gnss_ins.config import StationaryConfig
 
-    circles, circles_rec = _sim(tmp_path / "c", "circles", 150.0, 7, noiseless=False)
+    _, circles_rec = _sim(tmp_path / "c", "circles", 150.0, 7, noiseless=False)
     cal = calibrate_recording(circles_rec, CalibConfig(), StationaryConfig(), ["circles"])
     r, rec = _sim(tmp_path / "h", "hills", 600.0, 3, noiseless=False)
     window = (300.0, 60.0)
