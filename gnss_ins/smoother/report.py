@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
@@ -24,6 +23,58 @@ def _fmt(v: Any) -> str:
     if isinstance(v, list):
         return "[" + ", ".join(_fmt(x) for x in v) + "]"
     return str(v)
+
+
+def comparison_rows(comp: dict[str, Any]) -> list[tuple[str, str]]:
+    """``comparison.json`` as (what, smoother / baseline) rows."""
+
+    def pair(a: Any, b: Any, unit: str) -> str:
+        return f"{_fmt(a)} / {_fmt(b)} {unit}"
+
+    rows = [
+        (
+            "difference between them: horizontal RMS / max",
+            pair(
+                comp["horizontal_difference_m"]["rms"], comp["horizontal_difference_m"]["max"], "m"
+            ),
+        ),
+        (
+            "difference between them: heading RMS / max",
+            pair(comp["heading_difference_deg"]["rms"], comp["heading_difference_deg"]["max"], "°"),
+        ),
+    ]
+    w = comp.get("withheld_fix_error_m")
+    if w and w.get("n"):
+        rows.append(
+            (
+                f"error at the {w['n']} withheld fixes, median: smoother / baseline",
+                pair(w["smoother"]["median"], w["baseline"]["median"], "m"),
+            )
+        )
+    truth = comp.get("truth")
+    if truth:
+        sm, bl = truth["smoother"], truth["baseline"]
+        rows.append(
+            (
+                "against truth, horizontal RMSE: smoother / baseline",
+                pair(sm["horizontal"]["rmse_m"], bl["horizontal"]["rmse_m"], "m"),
+            )
+        )
+        rows.append(
+            (
+                "against truth, heading RMSE: smoother / baseline",
+                pair(sm["heading_rmse_deg"], bl["heading_rmse_deg"], "°"),
+            )
+        )
+        for o_s, o_b in zip(sm["outages"], bl["outages"], strict=True):
+            rows.append(
+                (
+                    f"outage {o_s['start_s']:g}+{o_s['duration_s']:g} s, max error: smoother / "
+                    "baseline",
+                    pair(o_s.get("max_m"), o_b.get("max_m"), "m"),
+                )
+            )
+    return rows
 
 
 def write_smoother_report(
@@ -102,11 +153,21 @@ def write_smoother_report(
         )
     ]
     rows.append(("GNSS fixes down-weighted", str(len(s["gps_fixes_downweighted"]))))
-    sections = [Section("Estimate", tables=[Table("Smoother summary", rows)], figures=paths)]
+    rows.append(("GNSS fixes rejected (gross errors)", str(len(s["gps_fixes_rejected"]))))
+    said = [f"Warning: {w}" for w in s.get("warnings", [])] + list(s.get("notes", []))
+    sections = [
+        Section(
+            "Estimate",
+            paragraphs=said,
+            tables=[Table("Smoother summary", rows)],
+            figures=paths,
+        )
+    ]
     if "comparison" in s:
         sections.append(
             Section(
-                "Smoother vs baseline", paragraphs=[json.dumps(s["comparison"], indent=1)[:4000]]
+                "Smoother vs baseline",
+                tables=[Table("Smoother vs baseline", comparison_rows(s["comparison"]))],
             )
         )
     timing = [(k, f"{v:.2f} s") for k, v in s["timings_s"].items()]

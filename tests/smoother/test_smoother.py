@@ -350,6 +350,9 @@ def test_comparison_with_the_baseline_and_report(tmp_path: Path) -> None:
     assert (out / "baseline" / "trajectory.csv").exists() and (out / "calib.json").exists()
     page = (out / "report.html").read_text()
     assert page.count("data:image/png;base64,") >= 4 and "http" not in page.split("<body>")[1]
+    rmse = comp["truth"]["smoother"]["horizontal"]["rmse_m"]
+    assert "against truth, horizontal RMSE" in page and f"{rmse:.4g} / " in page
+    assert "outage 120+30 s, max error" in page
     assert res.summary["mag_calibration"]["source"].startswith("calibrated from")
 
 
