@@ -69,7 +69,8 @@ def test_noisy_city_drive_meets_the_accuracy_targets(tmp_path: Path, seed: int) 
     assert ev["relative_10s_rms_m"] < 0.28  # target 0.35
     assert ev["horizontal"]["rmse_m"] < 0.6 * raw  # target 0.8
     assert ev["heading_rmse_deg"] < 0.3  # target 0.5
-    assert sol.calib[4] == pytest.approx(r.params["x_c_m"], abs=0.025)  # target 3 cm
+    # Target 3 cm; 1.2 cm fails with the non-holonomic factor at the 1 Hz states only.
+    assert sol.calib[4] == pytest.approx(r.params["x_c_m"], abs=0.012)
     field = float(np.linalg.norm(r.params["mag"]["earth_field_enu_t"]))
     hard = np.array(r.params["mag"]["hard_iron_t"])[:2]
     assert np.linalg.norm(sol.calib[7:9] - hard) < 0.02 * field  # target 3 %
