@@ -31,14 +31,13 @@ from gnss_ins.calib.run import calibrate_recording
 from gnss_ins.config import StationaryConfig
 from gnss_ins.conventions import GAUSS_TO_TESLA, frd_to_flu
 from gnss_ins.eval.metrics import trajectory_errors
-from gnss_ins.graph.build import MagModel
 from gnss_ins.recording import Recording
 from gnss_ins.series import ImuSeries, MagSeries
 from gnss_ins.sim.config import SimConfig
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate
 from gnss_ins.smoother.config import SmootherConfig, load_smoother_config
-from gnss_ins.smoother.run import mag_sigma_deg, smooth_recording
+from gnss_ins.smoother.run import mag_model_from, smooth_recording
 
 SIM_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "smoother-sim.toml"
 
@@ -117,12 +116,7 @@ def outage(
     rec = as_read(r.recording)
     cal = circles_calibration(seed + 100)
     scfg = for_white(scfg) if white else scfg
-    model = MagModel(
-        cal.soft_iron,
-        cal.hard_iron_t,
-        "circles",
-        mag_sigma_deg(scfg, cal.residual_rms_t / cal.radius_t),
-    )
+    model = mag_model_from(cal, scfg, "circles")
     window = (minutes * 30.0, outage_s)
     pb, _, traj, _ = smooth_recording(rec, scfg, outages_s=[window], mag_model=model)
     ev = trajectory_errors(traj, r.truth, [window], pb.first_message_ns)

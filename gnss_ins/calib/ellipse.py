@@ -95,6 +95,20 @@ def _shape_from_quadratic(Q: FloatArray) -> tuple[FloatArray, FloatArray, FloatA
     return L, axes, V
 
 
+def _centred(pts: FloatArray, shape: str) -> tuple[FloatArray, float, FloatArray]:
+    """(mean, RMS radius, points centred and scaled to unit RMS radius) for a fit.
+
+    Raises:
+        CalibrationError: the samples do not move (nothing to fit a ``shape`` to).
+    """
+    mean = pts.mean(axis=0)
+    scale = float(np.sqrt(np.mean(np.sum((pts - mean) ** 2, axis=1))))
+    if not np.isfinite(scale) or scale <= 1e-9 * float(np.max(np.abs(pts))):
+        raise CalibrationError(f"the magnetometer samples do not move: no {shape} to fit")
+    unit: FloatArray = (pts - mean) / scale
+    return mean, scale, unit
+
+
 def fit_ellipse(xy: FloatArray) -> EllipseFit:
     """Direct least-squares ellipse fit (see the module docstring).
 
@@ -110,11 +124,8 @@ def fit_ellipse(xy: FloatArray) -> EllipseFit:
         raise CalibrationError(
             f"an ellipse fit needs at least 6 two-axis samples, got shape {pts.shape}"
         )
-    mean = pts.mean(axis=0)
-    scale = float(np.sqrt(np.mean(np.sum((pts - mean) ** 2, axis=1))))
-    if not np.isfinite(scale) or scale <= 1e-9 * float(np.max(np.abs(pts))):
-        raise CalibrationError("the magnetometer samples do not move: no ellipse to fit")
-    x, y = ((pts - mean) / scale).T
+    mean, scale, unit = _centred(pts, "ellipse")
+    x, y = unit.T
     D1 = np.stack([x * x, x * y, y * y], axis=1)
     D2 = np.stack([x, y, np.ones_like(x)], axis=1)
     S1, S2, S3 = D1.T @ D1, D1.T @ D2, D2.T @ D2
@@ -216,11 +227,8 @@ def fit_ellipsoid(xyz: FloatArray) -> EllipsoidFit:
         raise CalibrationError(
             f"an ellipsoid fit needs at least 10 three-axis samples, got {pts.shape}"
         )
-    mean = pts.mean(axis=0)
-    scale = float(np.sqrt(np.mean(np.sum((pts - mean) ** 2, axis=1))))
-    if not np.isfinite(scale) or scale <= 1e-9 * float(np.max(np.abs(pts))):
-        raise CalibrationError("the magnetometer samples do not move: no ellipsoid to fit")
-    x, y, z = ((pts - mean) / scale).T
+    mean, scale, unit = _centred(pts, "ellipsoid")
+    x, y, z = unit.T
     D = np.stack(
         [
             x * x,

@@ -81,10 +81,10 @@ def _state_times(fix_t: FloatArray, t_end: float, rate_hz: float) -> FloatArray:
     step = 1.0 / rate_hz
     grid = np.arange(0.0, t_end + 1e-9, step)
     if fix_t.size:  # grid points within 0.6 steps of a fix are left to the fix
-        k = np.clip(np.searchsorted(fix_t, grid), 1, len(fix_t) - 1)
-        lo = np.abs(grid - fix_t[k - 1]) if len(fix_t) > 1 else np.abs(grid - fix_t[0])
-        hi = np.abs(grid - fix_t[k]) if len(fix_t) > 1 else lo
-        grid = grid[np.minimum(lo, hi) >= 0.6 * step]
+        k = np.searchsorted(fix_t, grid)
+        before = fix_t[np.clip(k - 1, 0, len(fix_t) - 1)]
+        after = fix_t[np.clip(k, 0, len(fix_t) - 1)]
+        grid = grid[np.minimum(np.abs(grid - before), np.abs(grid - after)) >= 0.6 * step]
     t = np.unique(np.concatenate([fix_t, grid]))
     return t[(t >= 0.0) & (t <= t_end)]
 
@@ -271,7 +271,8 @@ def build_problem(
     for shift in range(1, edge + 1):
         core[shift:] &= rest[:-shift]
         core[:-shift] &= rest[shift:]
-    rest_state = (np.interp(t, imu_t, core.astype(float)) > 0.99) & (
+    core_f = core.astype(float)
+    rest_state = (np.interp(t, imu_t, core_f) > 0.99) & (
         np.interp(t, ft, gate_speed) < zc.gnss_speed_max_mps
     )
     omega = np.column_stack([np.interp(t, imu_t, imu.gyro_radps[:, k]) for k in range(3)])
@@ -284,7 +285,7 @@ def build_problem(
         )
         tau = t[ss.state] + ss.dt_s
         ok = (np.interp(tau, ft, speed_fix) > cfg.nhc.min_speed_mps) & (
-            np.interp(tau, imu_t, core.astype(float)) < 0.01
+            np.interp(tau, imu_t, core_f) < 0.01
         )
         nhc_sub = dataclasses.replace(ss, use=ok)
 

@@ -12,7 +12,7 @@ import numpy as np
 from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
-from gnss_ins.report.figures import new_figure
+from gnss_ins.report.figures import new_figure, plot_withheld
 
 FloatArray = NDArray[np.float64]
 
@@ -26,15 +26,7 @@ def overlay_figure(
     fig = new_figure(8.0, 7.0)
     ax = fig.subplots()
     ax.plot(fixes_en_m[:, 0], fixes_en_m[:, 1], ".", ms=2.5, color="0.6", label="GNSS fixes used")
-    if len(withheld_en_m):
-        ax.plot(
-            withheld_en_m[:, 0],
-            withheld_en_m[:, 1],
-            "x",
-            ms=4,
-            color="tab:red",
-            label="GNSS withheld (outage)",
-        )
+    plot_withheld(ax, withheld_en_m, "GNSS withheld (outage)")
     for label, en in tracks:
         ax.plot(en[:, 0], en[:, 1], lw=1.2, label=label)
     ax.set_aspect("equal", adjustable="datalim")

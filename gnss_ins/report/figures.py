@@ -35,6 +35,12 @@ def new_figure(width_in: float = 10.0, height_in: float = 6.0) -> Figure:
     return fig
 
 
+def plot_withheld(ax: Axes, en_m: FloatArray, label: str) -> None:
+    """Fixes withheld by an outage (east, north), as red crosses; nothing if there are none."""
+    if len(en_m):
+        ax.plot(en_m[:, 0], en_m[:, 1], "x", ms=4, color="tab:red", label=label)
+
+
 def save_figure(fig: Figure, path: Path, dpi: int = 100) -> Path:
     """Write ``fig`` as PNG to ``path`` and return the path."""
     fig.savefig(path, dpi=dpi, format="png")
@@ -332,15 +338,7 @@ def trajectory_figure(
     e, n = _thin(en_m[:, 0], en_m[:, 1])
     ax.plot(e, n, lw=1, color="tab:blue", label="estimate (trajectory.csv)")
     ax.plot(used_en_m[:, 0], used_en_m[:, 1], ".", ms=2.5, color="tab:orange", label="GPS used")
-    if len(withheld_en_m):
-        ax.plot(
-            withheld_en_m[:, 0],
-            withheld_en_m[:, 1],
-            "x",
-            ms=4,
-            color="tab:red",
-            label="GPS withheld (outage)",
-        )
+    plot_withheld(ax, withheld_en_m, "GPS withheld (outage)")
     if len(rejected_en_m):
         ax.plot(
             rejected_en_m[:, 0],

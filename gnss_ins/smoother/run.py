@@ -15,7 +15,7 @@ from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -35,6 +35,9 @@ from gnss_ins.recording import Recording
 from gnss_ins.series import Trajectory
 from gnss_ins.smoother.config import SmootherConfig, load_smoother_config
 from gnss_ins.smoother.solve import Solution, antenna_enu, solve
+
+if TYPE_CHECKING:
+    from gnss_ins.calib.magcal import MagCalibration
 
 
 @dataclass
@@ -205,10 +208,14 @@ def calibration_warnings(c: NDArray[np.float64], sigma: NDArray[np.float64]) -> 
         )
     arm = float(np.linalg.norm(c[0:3]))
     if outside("antenna_distance_m", arm):
-        out.append(f"the antenna is {arm:.1f} m from the IMU (more than 2.5 m is implausible)")
+        limit = PLAUSIBLE["antenna_distance_m"][1]
+        out.append(
+            f"the antenna is {arm:.1f} m from the IMU (more than {limit:g} m is implausible)"
+        )
     for label, k in (("yaw", 5), ("pitch", 6)):
         if outside("mount_deg", float(np.degrees(c[k]))):
-            out.append(f"IMU mounting {label} {np.degrees(c[k]):.1f}° is beyond ±20°")
+            limit = PLAUSIBLE["mount_deg"][1]
+            out.append(f"IMU mounting {label} {np.degrees(c[k]):.1f}° is beyond ±{limit:g}°")
     if np.isfinite(sigma[4]) and sigma[4] > 0.2:
         out.append(f"x_c is poorly observed (σ {sigma[4]:.2f} m): the drive needs turns")
     if out:
@@ -217,6 +224,12 @@ def calibration_warnings(c: NDArray[np.float64], sigma: NDArray[np.float64]) -> 
             "treat them with care on this drive"
         )
     return out
+
+
+def mag_model_from(mc: MagCalibration, cfg: SmootherConfig, source: str) -> MagModel:
+    """The heading factor's model from a calibration, σ from its fit residual."""
+    sigma = mag_sigma_deg(cfg, mc.residual_rms_t / mc.radius_t)
+    return MagModel(mc.soft_iron, mc.hard_iron_t, source, sigma)
 
 
 def mag_sigma_deg(cfg: SmootherConfig, residual_relative: float) -> float | None:
@@ -286,12 +299,7 @@ def run_smooth(
         from gnss_ins.calib.magcal import load_calibration
 
         mc = load_calibration(calib)
-        mag_model = MagModel(
-            mc.soft_iron,
-            mc.hard_iron_t,
-            f"{calib} ({mc.method})",
-            mag_sigma_deg(cfg, mc.residual_rms_t / mc.radius_t),
-        )
+        mag_model = mag_model_from(mc, cfg, f"{calib} ({mc.method})")
     elif calib_from:
         from gnss_ins.calib.config import CalibConfig
         from gnss_ins.calib.run import calibrate_recording
@@ -300,11 +308,8 @@ def run_smooth(
         mc = calibrate_recording(
             circles, CalibConfig(), rcfg.stationary, [str(c) for c in calib_from]
         )
-        mag_model = MagModel(
-            mc.soft_iron,
-            mc.hard_iron_t,
-            sigma_deg=mag_sigma_deg(cfg, mc.residual_rms_t / mc.radius_t),
-            source=f"calibrated from {', '.join(map(str, calib_from))} ({mc.method})",
+        mag_model = mag_model_from(
+            mc, cfg, f"calibrated from {', '.join(map(str, calib_from))} ({mc.method})"
         )
         out_dir.mkdir(parents=True, exist_ok=True)
         calib_json = out_dir / "calib.json"

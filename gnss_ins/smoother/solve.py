@@ -27,6 +27,7 @@ elimination ordering (COLAMD) is computed once and reused by every solve.
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -203,8 +204,9 @@ class _Rows:
     """Rows on keys (X_i, V_i, C) from several factors, gathered into one block per state."""
 
     def __init__(self) -> None:
-        self.parts: list[tuple[NDArray[np.intp], FloatArray, FloatArray, FloatArray, FloatArray]]
-        self.parts = []
+        self.parts: list[
+            tuple[NDArray[np.intp], FloatArray, FloatArray, FloatArray, FloatArray]
+        ] = []
 
     def add(
         self, idx: NDArray[np.intp], Ax: FloatArray, Av: FloatArray, Ac: FloatArray, b: FloatArray
@@ -241,6 +243,9 @@ class _Rows:
         )
 
 
+_unit = functools.cache(gtsam.noiseModel.Unit.Create)  # one unit noise model per row count
+
+
 def _gm_terms(pb: Problem, cfg: SmootherConfig) -> tuple[NDArray[np.intp], FloatArray, FloatArray]:
     """Used-fix indices, φ between consecutive ones, and the per-axis innovation σ."""
     gi = np.flatnonzero(pb.fix_used)
@@ -252,13 +257,13 @@ def _gm_terms(pb: Problem, cfg: SmootherConfig) -> tuple[NDArray[np.intp], Float
     return gi, phi, q
 
 
-def _custom(pb: Problem, cfg: SmootherConfig, arrs: StateArrays, want_rows: bool) -> _Blocks:
+def _custom(pb: Problem, cfg: SmootherConfig, arrs: StateArrays) -> _Blocks:
+    """The project's factors at ``arrs``: their robust cost and whitened, weighted rows."""
     R, p, v, bias, c, e = arrs
     n = len(pb.t_s)
     omega = pb.omega_radps - bias[:, 3:6]
     cost = 0.0
     gw = np.ones(n)
-    xvc: list[tuple[int, FloatArray, FloatArray, FloatArray, FloatArray]] = []
     xce: list[tuple[int, FloatArray, FloatArray, FloatArray, FloatArray]] = []
     # GNSS (Huber on the whitened norm), with the correlated error state E added.
     gi = np.flatnonzero(pb.fix_used)
@@ -275,11 +280,10 @@ def _custom(pb: Problem, cfg: SmootherConfig, arrs: StateArrays, want_rows: bool
         w = np.where(norm <= k, 1.0, k / np.maximum(norm, 1e-12))
         cost += float(np.sum(np.where(norm <= k, 0.5 * norm**2, k * norm - 0.5 * k**2)))
         gw[gi] = w
-        if want_rows:
-            sw = (np.sqrt(w)[:, None] / s)[:, :, None]
-            Ax, Ac, Ae = Jp * sw, Jc * sw, np.eye(3)[None] * sw
-            b = -(rw * np.sqrt(w)[:, None])
-            xce = [(i, Ax[j], Ac[j], Ae[j], b[j]) for j, i in enumerate(gi.tolist())]
+        sw = (np.sqrt(w)[:, None] / s)[:, :, None]
+        Ax, Ac, Ae = Jp * sw, Jc * sw, np.eye(3)[None] * sw
+        b = -(rw * np.sqrt(w)[:, None])
+        xce = [(i, Ax[j], Ac[j], Ae[j], b[j]) for j, i in enumerate(gi.tolist())]
     rows = _Rows()
     # Non-holonomic (quadratic), at the moving states and between them.
     if cfg.nhc.enabled:
@@ -301,9 +305,8 @@ def _custom(pb: Problem, cfg: SmootherConfig, arrs: StateArrays, want_rows: bool
         for idx, r, Jp, Jv, Jc in parts:
             rw = r / s_nhc
             cost += float(0.5 * np.sum(rw**2))
-            if want_rows:
-                sw = (1.0 / s_nhc)[None, :, None]
-                rows.add(idx, Jp * sw, Jv * sw, Jc * sw, -rw)
+            sw = (1.0 / s_nhc)[None, :, None]
+            rows.add(idx, Jp * sw, Jv * sw, Jc * sw, -rw)
     # Magnetometer heading (Cauchy)
     if cfg.mag.enabled:
         mi = np.flatnonzero(np.all(np.isfinite(pb.mag_t), axis=1))
@@ -320,13 +323,10 @@ def _custom(pb: Problem, cfg: SmootherConfig, arrs: StateArrays, want_rows: bool
             kk = cfg.mag.cauchy_k
             w = 1.0 / (1.0 + (rw / kk) ** 2)
             cost += float(np.sum(0.5 * kk**2 * np.log1p((rw / kk) ** 2)))
-            if want_rows:
-                sw = (np.sqrt(w) / s_m)[:, None, None]
-                b = -(rw * np.sqrt(w))
-                rows.add(mi, Jp * sw, np.zeros((len(mi), 1, 3)), Jc * sw, b[:, None])
-    if want_rows:
-        xvc = rows.by_state()
-    return _Blocks(xvc, xce, cost, gw)
+            sw = (np.sqrt(w) / s_m)[:, None, None]
+            b = -(rw * np.sqrt(w))
+            rows.add(mi, Jp * sw, np.zeros((len(mi), 1, 3)), Jc * sw, b[:, None])
+    return _Blocks(rows.by_state(), xce, cost, gw)
 
 
 def _marginals(
@@ -355,52 +355,43 @@ def solve(
     vals = _initial_values(pb, cfg)
     graph = _builtin_graph(pb, cfg)
     timings["build_s"] = time.perf_counter() - t_start
-    unit: dict[int, gtsam.noiseModel.Unit] = {}
-
-    def unit_model(m: int) -> gtsam.noiseModel.Unit:
-        if m not in unit:
-            unit[m] = gtsam.noiseModel.Unit.Create(m)
-        return unit[m]
-
     # The rows of the last evaluated values: an accepted step's cost evaluation already has
     # the rows of the next linearization.
-    last: list[tuple[StateArrays, _Blocks]] = []
+    last: tuple[StateArrays, _Blocks] | None = None
+
+    def blocks_at(arrs: StateArrays) -> _Blocks:
+        nonlocal last
+        if last is None or last[0] is not arrs:
+            last = (arrs, _custom(pb, cfg, arrs))
+        return last[1]
 
     def total_cost(values: gtsam.Values) -> tuple[float, StateArrays]:
         arrs = _arrays(values, n, fix_idx)
-        blk = _custom(pb, cfg, arrs, want_rows=True)
-        last[:] = [(arrs, blk)]
-        return graph.error(values) + blk.cost, arrs
+        return graph.error(values) + blocks_at(arrs).cost, arrs
 
     def linear_system(
         values: gtsam.Values, arrs: StateArrays, lam: float
     ) -> gtsam.GaussianFactorGraph:
         gfg = graph.linearize(values)
-        cached = [b for a, b in last if a is arrs]
-        blk = cached[0] if cached else _custom(pb, cfg, arrs, want_rows=True)
+        blk = blocks_at(arrs)
         for i, Ax, Av, Ac, b in blk.xvc:
-            gfg.add(gtsam.JacobianFactor(X(i), Ax, V(i), Av, C, Ac, b, unit_model(len(b))))
+            gfg.add(gtsam.JacobianFactor(X(i), Ax, V(i), Av, C, Ac, b, _unit(len(b))))
         for i, Ax, Ac, Ae, b in blk.xce:
             if cfg.gnss.correlated:
-                gfg.add(gtsam.JacobianFactor(X(i), Ax, C, Ac, E(i), Ae, b, unit_model(3)))
+                gfg.add(gtsam.JacobianFactor(X(i), Ax, C, Ac, E(i), Ae, b, _unit(3)))
             else:
-                gfg.add(gtsam.JacobianFactor(X(i), Ax, C, Ac, b, unit_model(3)))
+                gfg.add(gtsam.JacobianFactor(X(i), Ax, C, Ac, b, _unit(3)))
         if lam >= 1e-6:  # below this the damping changes nothing: skip building it
             sq = np.sqrt(lam)
             for i in range(n):
-                gfg.add(gtsam.JacobianFactor(X(i), sq * np.eye(6), np.zeros(6), unit_model(6)))
-                gfg.add(gtsam.JacobianFactor(V(i), sq * np.eye(3), np.zeros(3), unit_model(3)))
-                gfg.add(gtsam.JacobianFactor(B(i), sq * np.eye(6), np.zeros(6), unit_model(6)))
+                gfg.add(gtsam.JacobianFactor(X(i), sq * np.eye(6), np.zeros(6), _unit(6)))
+                gfg.add(gtsam.JacobianFactor(V(i), sq * np.eye(3), np.zeros(3), _unit(3)))
+                gfg.add(gtsam.JacobianFactor(B(i), sq * np.eye(6), np.zeros(6), _unit(6)))
             gfg.add(
-                gtsam.JacobianFactor(
-                    C,
-                    sq * np.eye(N_CALIB),
-                    np.zeros(N_CALIB),
-                    gtsam.noiseModel.Unit.Create(N_CALIB),
-                )
+                gtsam.JacobianFactor(C, sq * np.eye(N_CALIB), np.zeros(N_CALIB), _unit(N_CALIB))
             )
             for i in fix_idx.tolist():
-                gfg.add(gtsam.JacobianFactor(E(i), sq * np.eye(3), np.zeros(3), unit_model(3)))
+                gfg.add(gtsam.JacobianFactor(E(i), sq * np.eye(3), np.zeros(3), _unit(3)))
         return gfg
 
     t_opt = time.perf_counter()
@@ -410,12 +401,13 @@ def solve(
     history: list[dict[str, float]] = [{"iteration": 0, "cost": cost, "lambda": lam}]
     say(f"iteration 0: cost {cost:.6g}")
     converged = False
-    checks = 2 if cfg.gnss.reject_m > 0 else 0  # gross-error checks left
+    # Gross-error checks still to come: when the relative decrease first falls below each.
+    tol = cfg.solver.relative_tolerance
+    pending = [max(1e-2, tol), tol] if cfg.gnss.reject_m > 0 else []
 
     def reject_gross(arrs: StateArrays) -> bool:
         """Leave out the fixes far from the smoothed antenna; True if any were."""
-        nonlocal checks
-        checks -= 1
+        pending.pop(0)
         bad = gross_errors(pb, arrs, cfg.gnss.reject_m)
         if bad.size:
             pb.fix_used[bad] = False
@@ -451,7 +443,7 @@ def solve(
                 break
             lam *= 10.0
         if not accepted:
-            if checks > 0 and reject_gross(arrs):
+            if pending and reject_gross(arrs):
                 cost, arrs = total_cost(vals)
                 continue
             say(f"iteration {it}: no decrease at λ={lam:.1e}; stopping")
@@ -465,19 +457,16 @@ def solve(
         lam = max(lam / 10.0, 1e-9)
         history.append({"iteration": it, "cost": cost, "lambda": lam, "relative_decrease": rel})
         say(f"iteration {it}: cost {cost:.6g} (−{100 * rel:.3g} %), λ {lam:.1e}, step {step:.3g}")
-        settling = (checks == 2 and rel < 1e-2) or (
-            checks > 0 and rel < cfg.solver.relative_tolerance
-        )
-        if settling and reject_gross(arrs):
+        if pending and rel < pending[0] and reject_gross(arrs):
             cost, arrs = total_cost(vals)
             history[-1]["cost_after_rejection"] = cost
             continue
-        if rel < cfg.solver.relative_tolerance:
+        if rel < tol:
             converged = True
             break
     timings["optimize_s"] = time.perf_counter() - t_opt
     R, p, v, bias, c, e = arrs
-    blk = last[0][1] if last and last[0][0] is arrs else _custom(pb, cfg, arrs, want_rows=False)
+    blk = blocks_at(arrs)
 
     sigma_p = sigma_h = sigma_c = None
     if cfg.solver.marginals:
