@@ -1,4 +1,4 @@
-"""The driver commands of ``gnss-ins``: ``record`` and ``replay`` (added by gnss_ins.cli).
+"""The driver commands of ``gnss-ins``: ``record`` and ``replay`` (collected by gnss_ins.cli).
 
 This is the CLI layer: it parses arguments, installs the Ctrl-C / SIGTERM handlers, draws the
 live status line on stderr, prints the summary, and calls one library function each
@@ -20,7 +20,7 @@ from pathlib import Path
 from types import FrameType
 from typing import TYPE_CHECKING, TextIO
 
-from gnss_ins.cli import add_msg_dir_option
+from gnss_ins.commands.options import SubParsers, add_msg_dir_option
 from gnss_ins.errors import InputError
 
 if TYPE_CHECKING:  # the drivers import pyserial and pyproj: only when a command runs
@@ -31,8 +31,8 @@ EXIT_NOTHING_RECORDED = 2
 _NON_TTY_STATUS_PERIOD_S = 1.0
 
 
-def add_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> None:
-    """Add ``record`` and ``replay`` to the ``gnss-ins`` parser."""
+def add_record_parser(sub: SubParsers) -> None:
+    """Add ``record`` to the ``gnss-ins`` parser."""
     p = sub.add_parser(
         "record",
         help="record a VN-100 and a GNSS puck to a bag (no ROS needed)",
@@ -98,6 +98,9 @@ def add_parsers(sub: argparse._SubParsersAction[argparse.ArgumentParser]) -> Non
     )
     p.set_defaults(func=_cmd_record)
 
+
+def add_replay_parser(sub: SubParsers) -> None:
+    """Add ``replay`` to the ``gnss-ins`` parser."""
     p = sub.add_parser(
         "replay",
         help="play a recording's raw lines on two pseudo-terminals, as the devices would",

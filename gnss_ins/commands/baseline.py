@@ -1,0 +1,53 @@
+"""``gnss-ins baseline``: the complementary filter and dead reckoning of a drive."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from gnss_ins.commands.options import SubParsers, add_read_options, topics
+
+
+def add_parser(sub: SubParsers) -> None:
+    """Its ``--config`` is a baseline TOML file (configs/baseline.toml)."""
+    p = sub.add_parser("baseline", help="complementary filter and dead reckoning of a drive")
+    p.add_argument("files", nargs="+", type=Path, metavar="DRIVE_FILE", help="the drive")
+    which = p.add_mutually_exclusive_group()
+    which.add_argument("--calib", type=Path, metavar="FILE", help="calib.json from calibrate")
+    which.add_argument(
+        "--calib-from",
+        nargs="+",
+        type=Path,
+        metavar="CIRCLES_FILE",
+        help="calibrate from these circles files first (default: from the drive itself)",
+    )
+    p.add_argument("-o", "--output", type=Path, required=True, metavar="OUT", help="the run folder")
+    p.add_argument(
+        "--gps-outage",
+        action="append",
+        default=[],
+        metavar="START_S:DURATION_S",
+        help="withhold the GPS fixes in this window (s from the first message; repeatable)",
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace a previous run's outputs")
+    add_read_options(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from gnss_ins.baseline.run import run_baseline
+
+    result = run_baseline(
+        args.files,
+        args.output,
+        calib=args.calib,
+        calib_from=args.calib_from or (),
+        config=args.config,
+        gps_outages=args.gps_outage,
+        msg_dirs=args.msg_dir,
+        topics=topics(args),
+        time_order=args.time_order,
+        overwrite=args.overwrite,
+    )
+    print(result.text())
+    return 0

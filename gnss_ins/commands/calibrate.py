@@ -1,0 +1,38 @@
+"""``gnss-ins calibrate``: magnetometer hard / soft iron from a circles drive."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from gnss_ins.commands.options import SubParsers, add_read_options, topics
+
+
+def add_parser(sub: SubParsers) -> None:
+    """Its ``--config`` is a baseline TOML file (configs/baseline.toml)."""
+    p = sub.add_parser("calibrate", help="magnetometer hard / soft iron from a circles drive")
+    p.add_argument("files", nargs="+", type=Path, metavar="CIRCLES_FILE", help="circles drive")
+    p.add_argument(
+        "-o", "--output", type=Path, required=True, metavar="FILE", help="calib.json to write"
+    )
+    p.add_argument("--plots", type=Path, metavar="DIR", help="write calibration.png here")
+    p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    add_read_options(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from gnss_ins.calib.run import run_calibrate
+
+    result = run_calibrate(
+        args.files,
+        args.output,
+        plots_dir=args.plots,
+        config=args.config,
+        msg_dirs=args.msg_dir,
+        topics=topics(args),
+        time_order=args.time_order,
+        overwrite=args.overwrite,
+    )
+    print(result.summary())
+    return 0

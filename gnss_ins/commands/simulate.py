@@ -1,0 +1,53 @@
+"""``gnss-ins simulate``: a drive with known truth."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from gnss_ins.commands.options import SubParsers
+
+
+def add_parser(sub: SubParsers) -> None:
+    p = sub.add_parser("simulate", help="simulate a drive with known truth")
+    p.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        required=True,
+        metavar="DIR",
+        help="output folder: drive.bag, truth.csv, truth.json, config.toml",
+    )
+    p.add_argument(
+        "--scenario",
+        choices=("circles", "city", "hills"),
+        help="built-in scenario (configs/sim/NAME.toml); default circles",
+    )
+    p.add_argument("--config", type=Path, help="simulator TOML file (overrides --scenario)")
+    p.add_argument("--duration", type=float, metavar="S", help="drive length, s")
+    p.add_argument("--seed", type=int, help="random seed (layout and every error)")
+    p.add_argument("--format", choices=("ros1", "mcap", "sqlite3"), default="ros1")
+    p.add_argument(
+        "--noiseless",
+        action="store_true",
+        help="no random errors, biases or outliers (distortions and latency kept)",
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace a non-empty output folder")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from gnss_ins.sim.run import simulate_command
+
+    summary = simulate_command(
+        args.output,
+        scenario=args.scenario,
+        config=args.config,
+        duration_s=args.duration,
+        seed=args.seed,
+        fmt=args.format,
+        noiseless=args.noiseless,
+        overwrite=args.overwrite,
+    )
+    print(summary)
+    return 0
