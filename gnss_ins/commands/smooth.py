@@ -3,10 +3,10 @@
 from __future__ import annotations
 
 import argparse
-import sys
 from pathlib import Path
 
 from gnss_ins.commands.options import SubParsers, add_read_options, read_config, topics
+from gnss_ins.progress import Progress
 
 
 def add_parser(sub: SubParsers) -> None:
@@ -48,7 +48,6 @@ def add_parser(sub: SubParsers) -> None:
 def run(args: argparse.Namespace) -> int:
     from gnss_ins.smoother.run import parse_outage, run_smooth
 
-    progress = (lambda line: print(f"  {line}", file=sys.stderr)) if not args.quiet else None
     res = run_smooth(
         args.files,
         args.output,
@@ -62,7 +61,7 @@ def run(args: argparse.Namespace) -> int:
         truth=args.truth,
         baseline=not args.no_baseline,
         overwrite=args.overwrite,
-        progress=progress,
+        progress=Progress(quiet=args.quiet),
     )
     s = res.summary
     print(
