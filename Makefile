@@ -15,7 +15,7 @@ $(STAMP): pyproject.toml
 install: $(STAMP)
 
 demo: $(STAMP)
-	$(BIN)/gnss-ins demo
+	$(BIN)/gnss-ins demo --overwrite
 
 lint: $(STAMP)
 	$(BIN)/ruff format --check gnss_ins drivers tests benchmarks

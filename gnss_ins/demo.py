@@ -5,17 +5,23 @@ magnetometer from the circles, smooths the city drive with a 30 s GPS outage (th
 complementary baseline runs on the same data for comparison), evaluates both against the
 truth, and prints where the report is and a five-line summary. The smoother uses
 ``configs/smoother-sim.toml``: the noise levels of the simulator's sensors. About 10 s here.
+
+Everything goes into one folder (``gnss-ins-demo`` in the current folder by default), which
+must be new or empty; ``overwrite`` replaces a previous demo's folder (one holding
+``demo.json``, written last), never a folder of other files. Each part (the two
+simulations, ``calib.json``, the run folder) is written aside and moved into place.
 """
 
 from __future__ import annotations
 
 import json
-import tempfile
+import shutil
 from pathlib import Path
 
 import numpy as np
 
 from gnss_ins.calib.run import run_calibrate
+from gnss_ins.io.output import check_folder_target, output_error
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
 from gnss_ins.smoother.run import run_smooth
@@ -24,11 +30,25 @@ SIM_SMOOTHER_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "smoothe
 CIRCLES_S = 150.0
 CITY_S = 300.0
 OUTAGE = (150.0, 30.0)
+DEFAULT_FOLDER = Path("gnss-ins-demo")
+MARKER = "demo.json"
+PARTS = ("circles", "city", "calib.json", "run", MARKER)
 
 
-def run_demo(out_dir: Path | None = None, seed: int = 1) -> str:
-    """Run the demo into ``out_dir`` (a new temporary folder when None); return the text."""
-    root = out_dir or Path(tempfile.mkdtemp(prefix="gnss-ins-demo-"))
+def run_demo(out_dir: Path | None = None, seed: int = 1, *, overwrite: bool = False) -> str:
+    """Run the demo into ``out_dir`` (default ``gnss-ins-demo``); return the text."""
+    root = out_dir or DEFAULT_FOLDER
+    check_folder_target(root, overwrite=overwrite, marker=MARKER)
+    try:  # --overwrite: the previous demo's parts (the marker first: it says "complete")
+        for name in PARTS[::-1]:
+            part = root / name
+            if part.is_dir():
+                shutil.rmtree(part)
+            else:
+                part.unlink(missing_ok=True)
+        root.mkdir(parents=True, exist_ok=True)
+    except OSError as err:
+        raise output_error(err, root, "cannot remove the previous demo") from None
     circles = simulate(resolve_sim_config("circles", duration_s=CIRCLES_S, seed=seed))
     write_simulation(circles, root / "circles")
     city = simulate(resolve_sim_config("city", duration_s=CITY_S, seed=seed + 1))
@@ -45,8 +65,8 @@ def run_demo(out_dir: Path | None = None, seed: int = 1) -> str:
     s = run.summary
     comp = s.get("comparison", {})
     ts, tb = comp.get("truth", {}).get("smoother"), comp.get("truth", {}).get("baseline")
-    err = city.clean.gnss_error_enu_m[city.cfg.gnss.first_fix_count :]
-    raw = float(np.sqrt(np.mean(np.sum(err[:, :2] ** 2, axis=1))))
+    gnss_err = city.clean.gnss_error_enu_m[city.cfg.gnss.first_fix_count :]
+    raw = float(np.sqrt(np.mean(np.sum(gnss_err[:, :2] ** 2, axis=1))))
     field = float(np.linalg.norm(city.params["mag"]["earth_field_enu_t"]))
     hard_err = np.linalg.norm(
         cal.calibration.hard_iron_t[:2] - np.array(city.params["mag"]["hard_iron_t"][:2])
@@ -73,7 +93,8 @@ def run_demo(out_dir: Path | None = None, seed: int = 1) -> str:
     lines.append(
         f"  report: {root / 'run' / 'report.html'} (summary.json, comparison.json beside it)"
     )
-    (root / "demo.json").write_text(
-        json.dumps({"summary": lines}, indent=2) + "\n", encoding="utf-8"
-    )
+    try:
+        (root / MARKER).write_text(json.dumps({"summary": lines}, indent=2) + "\n", "utf-8")
+    except OSError as err:
+        raise output_error(err, root / MARKER) from None
     return "\n".join(lines)

@@ -26,7 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gnss_ins.baseline.config import BaselineConfig
+from gnss_ins.baseline.config import BaselineConfig, GpsConfig
 from gnss_ins.baseline.deadreckon import (
     Alignment,
     align_first_straight,
@@ -72,8 +72,10 @@ from gnss_ins.baseline.yaw import (
 from gnss_ins.calib.magcal import MagCalibration, magnetic_heading_deg
 from gnss_ins.conventions import NS_PER_S
 from gnss_ins.errors import CalibrationError, InputError
+from gnss_ins.gaps import refuse_long_gaps
 from gnss_ins.geo import LocalFrame
 from gnss_ins.geomag import earth_field
+from gnss_ins.outage import check_within_drive, empty_window_warnings
 from gnss_ins.recording import Recording
 from gnss_ins.series import Trajectory
 from gnss_ins.stationary import stationary_mask
@@ -182,6 +184,14 @@ def compute_baseline(
     if rec.gnss is not None and len(rec.gnss):
         firsts.append(int(rec.gnss.stamp_ns[0]))
     t0_ns = min(firsts)
+    dcfg = cfg.dead_reckoning
+    refuse_long_gaps(
+        imu.stamp_ns, dcfg.max_imu_gap_s, t0_ns, "the baseline", "dead_reckoning.max_imu_gap_s"
+    )
+    lasts = [int(imu.stamp_ns[-1]), int(mag.stamp_ns[-1])]
+    if rec.gnss is not None and len(rec.gnss):
+        lasts.append(int(rec.gnss.stamp_ns[-1]))
+    check_within_drive(outages, (max(lasts) - t0_ns) / NS_PER_S)
     t = (imu.stamp_ns - t0_ns).astype(np.float64) / NS_PER_S
     fs = sample_rate_hz(t)
 
@@ -227,6 +237,14 @@ def compute_baseline(
         latency, latency_corr = estimate_latency_s(t, a_x, gs_t, gs_v, gcfg.max_gap_s)
         gps, frame = prepare_gps(rec.gnss, t0_ns, gcfg, outages, window, latency)
     avail = gps.available
+    in_span = avail & (gps.t_s >= t[0]) & (gps.t_s <= t[-1])
+    if in_span.sum() < 2:
+        raise InputError(
+            f"the baseline needs at least 2 usable GPS fixes while the IMU runs, and "
+            f"{int(in_span.sum())} of the {len(gps.t_s)} GPS messages are (IMU "
+            f"{t[0]:.1f}-{t[-1]:.1f} s, usable fixes {_span_text(gps.t_s[avail])}); check that "
+            "the IMU and GPS files belong to the same drive, and the --gps-outage windows"
+        )
     fix_t, fix_en = gps.t_s[avail], gps.enu_m[avail, :2]
     gs_t, gs_v = gps_speed(fix_t, fix_en, gcfg.max_gap_s)
     gps_speed_imu = np.interp(t, gs_t, gs_v) if gs_t.size else np.zeros_like(t)
@@ -288,7 +306,6 @@ def compute_baseline(
     agree = agreement(omega_xdot, y_obs, use)
 
     # 5. dead reckoning -------------------------------------------------------------------
-    dcfg = cfg.dead_reckoning
     start_en = np.zeros(2)  # the origin: where the car stands, or the first fix
     t_start = float(t[0]) if starts_at_rest else float(max(t[0], fix_t[0]))
 
@@ -300,18 +317,26 @@ def compute_baseline(
 
     dr0 = reckon(v_corr, h_comp - mount.yaw_deg)
 
-    def gated(mask: BoolArray) -> BoolArray:
+    def gated(mask: BoolArray) -> tuple[BoolArray, tuple[float, ...]]:
         """The fixes of ``mask`` that pass the gate (their own chain from the start)."""
         idx = np.flatnonzero(mask & (gps.t_s >= t[0]) & (gps.t_s <= t[-1]))
-        ok = gate_fixes(
-            t, dr0, gps.t_s[idx], gps.enu_m[idx, :2], t_start, start_en, gcfg.gate_m, gcfg.gate_mps
+        gate = gate_fixes(
+            t,
+            dr0,
+            gps.t_s[idx],
+            gps.enu_m[idx, :2],
+            t_start,
+            start_en,
+            gcfg.gate_m,
+            gcfg.gate_mps,
+            gcfg.reacquire_fixes,
         )
         out = np.zeros(len(gps.t_s), dtype=bool)
-        out[idx[ok]] = True
-        return out
+        out[idx[gate.accepted]] = True
+        return out, gate.reacquired_at_s
 
-    used = gated(gps.available)  # what the estimate uses
-    reference = gated(gps.valid)  # what it is checked against (withheld fixes included)
+    used, reacquired = gated(gps.available)  # what the estimate uses
+    reference, _ = gated(gps.valid)  # what it is checked against (withheld fixes included)
     use_t, use_en = gps.t_s[used], gps.enu_m[used, :2]
     segments = straight_runs(
         t,
@@ -381,7 +406,8 @@ def compute_baseline(
     )
 
     outage_report = _outages(outages, gps, reference, t, fused.en_m)
-    dr_end_err = float(np.linalg.norm(dr[-1] - ref_en[-1])) if len(ref_en) else float("nan")
+    # Both at the reference fixes: the end error is the one at the last of them.
+    dr_end_err = float(dr_err[-1]) if dr_err.size else float("nan")
     numbers: dict[str, Any] = {
         "duration_s": float(t[-1] - t[0]),
         "distance_gps_m": _moving_distance(use_t, use_en, cfg.velocity.moving_min_speed_mps),
@@ -406,9 +432,12 @@ def compute_baseline(
             "latency_correlation": latency_corr,
             "messages": len(gps.t_s),
             "valid": int(gps.valid.sum()),
-            "left_out_quality_or_position": int((~gps.valid).sum()),
+            "left_out_quality_or_position": int((~gps.valid & ~gps.thinned).sum()),
+            "left_out_thinned": int(gps.thinned.sum()),
+            "max_rate_hz": gcfg.max_rate_hz,
             "withheld_by_outages": int(gps.withheld.sum()),
             "left_out_by_gate": int(gps.available.sum() - used.sum()),
+            "reacquired_at_s": list(reacquired),
             "withheld_left_out_by_gate": int((gps.withheld & ~reference).sum()),
             "used": int(used.sum()),
         },
@@ -453,6 +482,9 @@ def compute_baseline(
         },
         "gps_outages": outage_report,
     }
+    numbers["warnings"] = baseline_warnings(numbers, gcfg) + empty_window_warnings(
+        outages, [o["fixes_withheld"] for o in outage_report]
+    )
     dist_dr = numbers["distance_dead_reckoning_m"]
     numbers["dead_reckoning"]["distance_ratio_gps_over_dr"] = (
         numbers["distance_gps_m"] / dist_dr if dist_dr > 0 else None
@@ -490,6 +522,60 @@ def compute_baseline(
         dr_traj,
         numbers,
     )
+
+
+XC_PLAUSIBLE_M = (-0.5, 3.0)  # a car's IMU ahead of its rear axle (as the smoother's)
+XC_MAX_SE_M = 0.5  # a larger standard error: x_c is not determined by this drive
+
+
+def _span_text(t_s: FloatArray) -> str:
+    return f"{t_s[0]:.1f}-{t_s[-1]:.1f} s" if t_s.size else "none"
+
+
+def baseline_warnings(n: dict[str, Any], gcfg: GpsConfig) -> list[str]:
+    """Plain-language warnings for suspect baseline numbers (as the smoother gives)."""
+    out: list[str] = []
+    g = n["gps"]
+    available = g["valid"] - g["withheld_by_outages"]
+    left = g["left_out_by_gate"]
+    if available and left / available > gcfg.max_left_out_fraction:
+        out.append(
+            f"the gate left out {left} of {available} fixes ({left / available:.0%}): the "
+            "estimate follows dead reckoning there; check the calibration (--calib) and "
+            "the [gps] gate"
+        )
+    if g["reacquired_at_s"]:
+        times = ", ".join(f"{v:.0f}" for v in g["reacquired_at_s"][:5])
+        out.append(
+            f"dead reckoning drifted from the GPS and the gate re-acquired it "
+            f"{len(g['reacquired_at_s'])} time(s) (at {times} s)"
+        )
+    xc = n["x_c"]
+    lo, hi = XC_PLAUSIBLE_M
+    if xc["x_c_m"] is not None and np.isfinite(xc["x_c_m"]):
+        if not lo <= xc["x_c_m"] <= hi:
+            out.append(f"x_c {xc['x_c_m']:.2f} m is outside the plausible {XC_PLAUSIBLE_M} m")
+        if np.isfinite(xc["se_m"]) and xc["se_m"] > XC_MAX_SE_M:
+            out.append(
+                f"x_c {xc['x_c_m']:.2f} ± {xc['se_m']:.2f} m is not determined by this drive "
+                "(it needs turns at speed: circles alone do not separate it)"
+            )
+    h = n["heading_vs_gps_course"]
+    rms = {k: h[k]["rms_deg"] for k in ("raw_mag", "calibrated_mag", "gyro", "complementary")}
+    if all(np.isfinite(v) for v in rms.values()):
+        if rms["calibrated_mag"] > rms["raw_mag"]:
+            out.append(
+                f"the calibrated magnetometer heading ({rms['calibrated_mag']:.1f}° RMS vs GPS "
+                f"course) is worse than the raw one ({rms['raw_mag']:.1f}°): the calibration "
+                "does not suit this drive"
+            )
+        if rms["complementary"] > max(rms["calibrated_mag"], rms["gyro"]):
+            out.append(
+                f"the complementary heading ({rms['complementary']:.1f}° RMS) is worse than "
+                f"both its inputs (magnetometer {rms['calibrated_mag']:.1f}°, gyro "
+                f"{rms['gyro']:.1f}°): check the [yaw] cut-offs"
+            )
+    return out
 
 
 def _moving_distance(t: FloatArray, en: FloatArray, min_speed_mps: float) -> float:

@@ -12,9 +12,11 @@
   ``within_m`` of every GPS fix (horizontal distance at the fix times).
 * The usable estimate: at every time, the last accepted GPS fix plus the dead-reckoned
   displacement since it (before the first fix: back from the first one). A fix is accepted
-  when it lies within ``gate_m + gate_mps·Δt`` of that prediction, so an outlier of tens of
-  metres is left out (counted) instead of pulling the track; the chain starts at the
-  start position, so bad first fixes are left out too.
+  when it lies within ``gate_m + gate_mps·Δt`` of that prediction (Δt since the last
+  accepted fix), so an outlier of tens of metres is left out (counted) instead of pulling
+  the track; the chain starts at the start position, so bad first fixes are left out too.
+  When dead reckoning drifts faster than the gate widens, consecutive fixes that agree with
+  each other but not with it re-acquire the GPS (counted, with their times).
 """
 
 from __future__ import annotations
@@ -128,6 +130,14 @@ def within_time_s(
     return float(fix_t_s[over[0]]) if over.size else float(t_end_s)
 
 
+@dataclass(frozen=True)
+class Gate:
+    """Which fixes the gate accepted, and where it re-acquired the GPS."""
+
+    accepted: BoolArray  # (M,)
+    reacquired_at_s: tuple[float, ...]  # the fix time of each re-acquisition
+
+
 def gate_fixes(
     t_s: FloatArray,
     dr_en_m: FloatArray,
@@ -137,28 +147,49 @@ def gate_fixes(
     start_en_m: FloatArray,
     gate_m: float,
     gate_mps: float,
-) -> BoolArray:
+    reacquire_fixes: int = 5,
+) -> Gate:
     """Fixes that agree with dead reckoning from the last accepted one (see the docstring).
+
+    The gate re-acquires: when the last ``reacquire_fixes`` consecutive fixes were all left
+    out but agree with each other (each within ``gate_m`` of their median offset from the
+    dead-reckoned track), the dead reckoning is what drifted, not the GPS; they are
+    accepted and the chain goes on from them.
 
     Args:
         t_s, dr_en_m: a dead-reckoned track (N,), (N, 2) (only its displacements matter).
         fix_t_s, fix_en_m: fixes (M,), (M, 2), in time order.
         start_s, start_en_m: where the chain starts (the start position).
         gate_m, gate_mps: the gate (``gate_m`` ≤ 0 accepts every fix).
+        reacquire_fixes: consecutive consistent left-out fixes that reset the chain (0: never).
     """
     m = len(fix_t_s)
     if gate_m <= 0:
-        return np.ones(m, dtype=bool)
+        return Gate(np.ones(m, dtype=bool), ())
     dr_at_fix = interp_rows(fix_t_s, t_s, dr_en_m)
+    offset = fix_en_m - dr_at_fix  # the fix's position relative to the dead-reckoned track
     anchor_t, anchor_p = start_s, np.asarray(start_en_m, dtype=np.float64)
     anchor_dr = interp_rows(np.array([start_s]), t_s, dr_en_m)[0]
     accepted = np.zeros(m, dtype=bool)
+    reacquired: list[float] = []
+    run = 0  # consecutive fixes left out
     for j in range(m):
         pred = anchor_p + dr_at_fix[j] - anchor_dr
         if np.linalg.norm(fix_en_m[j] - pred) <= gate_m + gate_mps * abs(fix_t_s[j] - anchor_t):
             accepted[j] = True
             anchor_t, anchor_p, anchor_dr = fix_t_s[j], fix_en_m[j], dr_at_fix[j]
-    return accepted
+            run = 0
+            continue
+        run += 1
+        if reacquire_fixes <= 0 or run < reacquire_fixes:
+            continue
+        last = offset[j - reacquire_fixes + 1 : j + 1]
+        if np.all(np.linalg.norm(last - np.median(last, axis=0), axis=1) <= gate_m):
+            accepted[j - reacquire_fixes + 1 : j + 1] = True
+            anchor_t, anchor_p, anchor_dr = fix_t_s[j], fix_en_m[j], dr_at_fix[j]
+            reacquired.append(float(fix_t_s[j - reacquire_fixes + 1]))
+            run = 0
+    return Gate(accepted, tuple(reacquired))
 
 
 @dataclass(frozen=True)

@@ -1,7 +1,9 @@
 """The GPS fixes the baseline uses: quality filter, outage windows, local frame, course.
 
 A fix is *valid* when it has a finite position and a fix quality of at least
-``gps.min_fix_quality`` (quality unknown, −1, is kept). Valid fixes inside a
+``gps.min_fix_quality`` (quality unknown, −1, is kept), and is not thinned: fixes faster
+than ``gps.max_rate_hz`` are left out (counted), as speed and course are differences of
+successive fixes. Valid fixes inside a
 ``--gps-outage START_S:DURATION_S`` window (seconds from the first message of the drive)
 are *withheld*: the estimate never sees them, and the report compares against them. Every
 left-out fix is counted. The origin of the local ENU frame is where the drive starts: the
@@ -22,41 +24,14 @@ from gnss_ins.baseline.config import GpsConfig
 from gnss_ins.baseline.yaw import integrate
 from gnss_ins.conventions import NS_PER_S
 from gnss_ins.errors import InputError
+from gnss_ins.gaps import thin_to_rate
 from gnss_ins.geo import LocalFrame
+from gnss_ins.outage import Outage as Outage  # re-exported: the baseline's windows
+from gnss_ins.outage import parse_outage as parse_outage
 from gnss_ins.series import FIX_UNKNOWN, GnssSeries
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
-
-
-@dataclass(frozen=True)
-class Outage:
-    """A window of withheld GPS fixes, seconds from the first message."""
-
-    start_s: float
-    duration_s: float
-
-    def covers(self, t_s: FloatArray) -> BoolArray:
-        out: BoolArray = (t_s >= self.start_s) & (t_s < self.start_s + self.duration_s)
-        return out
-
-
-def parse_outage(text: str) -> Outage:
-    """``START_S:DURATION_S`` (seconds) as an :class:`Outage`."""
-    parts = text.split(":")
-    try:
-        if len(parts) != 2:
-            raise ValueError
-        start, duration = float(parts[0]), float(parts[1])
-    except ValueError:
-        raise InputError(
-            f"--gps-outage {text!r}: expected START_S:DURATION_S in seconds, e.g. 120:30"
-        ) from None
-    if not (np.isfinite(start) and np.isfinite(duration)) or start < 0 or duration <= 0:
-        raise InputError(
-            f"--gps-outage {text!r}: the start must be ≥ 0 and the duration > 0 seconds"
-        )
-    return Outage(start, duration)
 
 
 @dataclass(frozen=True)
@@ -68,8 +43,9 @@ class GpsFixes:
         t_s: (M,) seconds since the drive's first message (latency removed).
         t_recorded_s: (M,) the same as recorded (what the outage windows apply to).
         enu_m: (M, 3) antenna positions in the local frame (NaN where invalid).
-        valid: (M,) finite position and good enough fix quality.
+        valid: (M,) finite position, good enough fix quality, not thinned.
         withheld: (M,) valid fixes inside an outage window.
+        thinned: (M,) good fixes left out to keep at most ``gps.max_rate_hz``.
     """
 
     stamp_ns: NDArray[np.int64]
@@ -78,6 +54,7 @@ class GpsFixes:
     enu_m: FloatArray
     valid: BoolArray
     withheld: BoolArray
+    thinned: BoolArray
 
     @property
     def available(self) -> BoolArray:
@@ -121,14 +98,16 @@ def prepare_gps(
             "the baseline needs GPS fixes (to align the heading, anchor the position and "
             "check the dead reckoning) and the drive has none; pass the GPS file too"
         )
-    valid = valid_fixes(gnss, cfg)
+    usable = valid_fixes(gnss, cfg)
+    t_recorded: FloatArray = (gnss.stamp_ns - np.int64(t0_ns)).astype(np.float64) / NS_PER_S
+    valid = usable.copy()
+    valid[usable] = thin_to_rate(t_recorded[usable], cfg.max_rate_hz)
     if not valid.any():
         raise InputError(
             f"none of the {len(gnss)} GPS messages has a usable fix (finite position, fix "
             f"quality ≥ gps.min_fix_quality = {cfg.min_fix_quality}); qualities seen: "
             f"{sorted(set(gnss.fix_quality.tolist()))}"
         )
-    t_recorded: FloatArray = (gnss.stamp_ns - np.int64(t0_ns)).astype(np.float64) / NS_PER_S
     stamp = gnss.stamp_ns - np.int64(round(latency_s * NS_PER_S))
     t = (stamp - np.int64(t0_ns)).astype(np.float64) / NS_PER_S
     withheld = np.zeros(len(t), dtype=bool)
@@ -156,7 +135,8 @@ def prepare_gps(
     enu = np.full((len(t), 3), np.nan)
     alt_all = np.where(np.isfinite(gnss.alt_m), gnss.alt_m, frame.alt_m)
     enu[valid] = frame.to_enu(gnss.lat_deg[valid], gnss.lon_deg[valid], alt_all[valid])
-    return GpsFixes(stamp, t, t_recorded, enu, valid, withheld), frame
+    thinned = usable & ~valid
+    return GpsFixes(stamp, t, t_recorded, enu, valid, withheld, thinned), frame
 
 
 def course_deg(

@@ -12,8 +12,9 @@ The run folder (shared with the smoother)::
     figures/*.png       every figure of the report
     report.html         one self-contained page (figures embedded)
 
-Nothing is written until every number is computed, and an existing non-empty folder is
-refused unless ``overwrite`` (then only the files above are replaced).
+The folder is written aside and moved into place when complete (:mod:`gnss_ins.io.output`):
+an existing non-empty folder is refused unless ``overwrite``, and then replaced only when it
+is a previous run folder (it holds ``summary.json``).
 """
 
 from __future__ import annotations
@@ -35,20 +36,15 @@ from gnss_ins.baseline.config import BaselineConfig, load_baseline_config, with_
 from gnss_ins.baseline.core import BaselineResult, compute_baseline
 from gnss_ins.baseline.gps import Outage, parse_outage
 from gnss_ins.config import Config, config_to_toml
-from gnss_ins.errors import InputError, OutputError
+from gnss_ins.errors import InputError
 from gnss_ins.io.load import load_recording
+from gnss_ins.io.output import RunFolder
 from gnss_ins.io.trajectory import write_trajectory_csv
+from gnss_ins.recording import Recording
 
 FloatArray = NDArray[np.float64]
 
-OUTPUT_FILES = (
-    "trajectory.csv",
-    "dead_reckoning.csv",
-    "summary.json",
-    "config.toml",
-    "calib.json",
-    "report.html",
-)
+RUN_MARKER = "summary.json"  # a folder holding it is a previous run (--overwrite may replace)
 FIGURES = (
     "calibration",
     "headings",
@@ -129,23 +125,6 @@ class BaselineRun:
         return "\n".join(lines)
 
 
-def _prepare_folder(out_dir: Path, overwrite: bool) -> None:
-    if out_dir.exists() and not out_dir.is_dir():
-        raise OutputError(f"{out_dir}: exists and is not a folder; choose another output")
-    if out_dir.is_dir() and any(out_dir.iterdir()) and not overwrite:
-        raise OutputError(
-            f"{out_dir}: folder exists and is not empty; choose another or pass --overwrite"
-        )
-
-
-def _remove_previous(out_dir: Path) -> None:
-    """Remove the files a previous run wrote (and only those)."""
-    for name in OUTPUT_FILES:
-        (out_dir / name).unlink(missing_ok=True)
-    for name in FIGURES:
-        (out_dir / "figures" / f"{name}.png").unlink(missing_ok=True)
-
-
 def build_summary(
     res: BaselineResult,
     cal: CalibrationSource,
@@ -195,7 +174,7 @@ def run_baseline(
     *,
     calib: Path | None = None,
     calib_from: Sequence[Path] = (),
-    config: Path | None = None,
+    config: Path | BaselineConfig | None = None,
     gps_outages: Sequence[str | Outage] = (),
     msg_dirs: Sequence[Path] = (),
     topics: dict[str, str] | None = None,
@@ -209,30 +188,44 @@ def run_baseline(
         out_dir: the run folder (new or empty, unless ``overwrite``).
         calib: a ``calib.json`` from ``gnss-ins calibrate``; or
         calib_from: circles files to calibrate from; neither: the drive calibrates itself.
-        config: a baseline TOML file (``configs/baseline.toml`` documents every key).
+        config: a baseline TOML file (``configs/baseline.toml`` documents every key), or
+            the config itself.
         gps_outages: ``START_S:DURATION_S`` windows (seconds from the first message) whose
             fixes are withheld from the estimate.
         msg_dirs, topics, time_order: reading options, as for ``gnss-ins inspect``.
         overwrite: replace the outputs of a previous run in ``out_dir``.
     """
-    cfg = with_time_order(load_baseline_config(config), time_order)
+    base = config if isinstance(config, BaselineConfig) else load_baseline_config(config)
+    cfg = with_time_order(base, time_order)
     outages = [o if isinstance(o, Outage) else parse_outage(o) for o in gps_outages]
     if calib is not None and calib_from:
         raise InputError("give either --calib FILE or --calib-from FILES, not both")
-    _prepare_folder(out_dir, overwrite)
-    drive = load_recording(
-        paths, Config(cfg.read, cfg.stationary), msg_dirs, topics, require=("imu", "mag", "gps")
-    )
-    cal = resolve_calibration(drive, cfg, calib, calib_from, msg_dirs, topics)
-    res = compute_baseline(drive, cal.calibration, cfg, outages)
-    summary = build_summary(res, cal, cfg, paths, outages)
+    with RunFolder(out_dir, overwrite=overwrite, marker=RUN_MARKER) as folder:
+        drive = load_recording(
+            paths, Config(cfg.read, cfg.stationary), msg_dirs, topics, require=("imu", "mag", "gps")
+        )
+        cal = resolve_calibration(drive, cfg, calib, calib_from, msg_dirs, topics)
+        res = compute_baseline(drive, cal.calibration, cfg, outages)
+        summary = build_summary(res, cal, cfg, paths, outages)
+        with folder.writing() as stage:
+            written = write_run_folder(stage, res, cal, drive, cfg, summary)
+    files = tuple(out_dir / p.relative_to(folder.path) for p in written)
+    return BaselineRun(res, summary, out_dir, files)
 
+
+def write_run_folder(
+    stage: Path,
+    res: BaselineResult,
+    cal: CalibrationSource,
+    drive: Recording,
+    cfg: BaselineConfig,
+    summary: dict[str, Any],
+) -> list[Path]:
+    """Write every file of the run folder into ``stage``; returns their paths."""
     from gnss_ins.baseline.report import write_figures, write_html
 
-    if out_dir.is_dir():
-        _remove_previous(out_dir)
-    (out_dir / "figures").mkdir(parents=True, exist_ok=True)
-    files = [out_dir / "trajectory.csv", out_dir / "dead_reckoning.csv"]
+    (stage / "figures").mkdir(parents=True, exist_ok=True)
+    files = [stage / "trajectory.csv", stage / "dead_reckoning.csv"]
     write_trajectory_csv(res.trajectory, files[0])
     write_trajectory_csv(res.dead_reckoning, files[1])
     for name, text in (
@@ -240,9 +233,9 @@ def run_baseline(
         ("config.toml", config_to_toml(cfg)),
         ("calib.json", json.dumps(jsonable(cal.calibration.to_dict()), indent=2) + "\n"),
     ):
-        (out_dir / name).write_text(text, encoding="utf-8")
-        files.append(out_dir / name)
-    figures = write_figures(res, cal, drive, out_dir / "figures", cfg)
+        (stage / name).write_text(text, encoding="utf-8")
+        files.append(stage / name)
+    figures = write_figures(res, cal, drive, stage / "figures", cfg)
     files += figures.values()
-    files.append(write_html(out_dir / "report.html", res, summary, figures))
-    return BaselineRun(res, summary, out_dir, tuple(files))
+    files.append(write_html(stage / "report.html", res, summary, figures))
+    return files

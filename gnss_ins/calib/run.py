@@ -17,12 +17,13 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gnss_ins.calib.config import CalibConfig
+from gnss_ins.calib.config import CalibConfig, load_calibrate_config
 from gnss_ins.calib.magcal import MagCalibration, calibrate_magnetometer
 from gnss_ins.config import Config, StationaryConfig
 from gnss_ins.conventions import NS_PER_S
 from gnss_ins.errors import CalibrationError, OutputError
 from gnss_ins.geomag import earth_field
+from gnss_ins.io.output import StagedFiles, check_file_target
 from gnss_ins.recording import Recording
 from gnss_ins.series import GnssSeries, ImuSeries
 from gnss_ins.stationary import stationary_mask
@@ -154,13 +155,6 @@ class CalibrateResult:
         return "\n".join(lines)
 
 
-def _check_writable(path: Path, overwrite: bool) -> None:
-    if path.exists() and not overwrite:
-        raise OutputError(f"{path}: exists already; remove it, choose another, or pass --overwrite")
-    if not path.parent.is_dir():
-        raise OutputError(f"{path.parent}: no such folder for the output; create it first")
-
-
 def run_calibrate(
     paths: Sequence[Path],
     output: Path,
@@ -178,30 +172,29 @@ def run_calibrate(
         paths: the circles drive's files (IMU and GPS may be apart).
         output: the ``calib.json`` to write (refused when it exists, unless ``overwrite``).
         plots_dir: folder for ``calibration.png`` (created when missing).
-        config: a baseline TOML file (``[read]``, ``[stationary]``, ``[calib]`` are used).
+        config: a calibrate TOML file (sections ``[read]``, ``[stationary]``, ``[calib]``).
         msg_dirs, topics, time_order: reading options, as for ``gnss-ins inspect``.
     """
-    from gnss_ins.baseline.config import load_baseline_config, with_time_order
     from gnss_ins.io.load import load_recording
 
-    cfg = with_time_order(load_baseline_config(config), time_order)
-    _check_writable(output, overwrite)
+    cfg = load_calibrate_config(config)
+    if time_order:
+        cfg = dataclasses.replace(cfg, read=dataclasses.replace(cfg.read, time_order=time_order))
     figure = plots_dir / CALIB_FIGURE if plots_dir is not None else None
-    if figure is not None and figure.exists() and not overwrite:
-        raise OutputError(
-            f"{figure}: exists already; remove it, choose another, or pass --overwrite"
+    if plots_dir is not None and plots_dir.exists() and not plots_dir.is_dir():
+        raise OutputError(f"--plots {plots_dir}: is not a folder; choose a folder for the figure")
+    check_file_target(output, overwrite=overwrite)  # its folder must exist
+    targets = [output] + ([figure] if figure is not None else [])
+    with StagedFiles(targets, overwrite=overwrite, create_folders=figure is not None) as staged:
+        rec = load_recording(
+            paths, Config(cfg.read, cfg.stationary), msg_dirs, topics, require=("mag",)
         )
-    rec = load_recording(
-        paths, Config(cfg.read, cfg.stationary), msg_dirs, topics, require=("mag",)
-    )
-    cal = calibrate_recording(rec, cfg.calib, cfg.stationary, [str(p) for p in paths])
-    field = rec.mag.field_t if rec.mag is not None else np.zeros((0, 3))
-    output.write_text(json.dumps(cal.to_dict(), indent=2) + "\n", encoding="utf-8")
-    figures: tuple[Path, ...] = ()
-    if figure is not None:
-        from gnss_ins.report.figures import magcal_figure, save_figure
+        cal = calibrate_recording(rec, cfg.calib, cfg.stationary, [str(p) for p in paths])
+        field = rec.mag.field_t if rec.mag is not None else np.zeros((0, 3))
+        with staged.writing() as tmp:
+            tmp[0].write_text(json.dumps(cal.to_dict(), indent=2) + "\n", encoding="utf-8")
+            if figure is not None:
+                from gnss_ins.report.figures import magcal_figure, save_figure
 
-        figure.parent.mkdir(parents=True, exist_ok=True)
-        save_figure(magcal_figure(field, cal, "the circles drive"), figure)
-        figures = (figure,)
-    return CalibrateResult(cal, output, figures)
+                save_figure(magcal_figure(field, cal, "the circles drive"), tmp[1])
+    return CalibrateResult(cal, output, (figure,) if figure is not None else ())

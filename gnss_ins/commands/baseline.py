@@ -9,7 +9,8 @@ from gnss_ins.commands.options import SubParsers, add_read_options, topics
 
 
 def add_parser(sub: SubParsers) -> None:
-    """Its ``--config`` is a baseline TOML file (configs/baseline.toml)."""
+    """Its ``--config`` is a baseline TOML file (configs/baseline.toml): [read], [stationary],
+    [calib] and the baseline's own sections."""
     p = sub.add_parser("baseline", help="complementary filter and dead reckoning of a drive")
     p.add_argument("files", nargs="+", type=Path, metavar="DRIVE_FILE", help="the drive")
     which = p.add_mutually_exclusive_group()

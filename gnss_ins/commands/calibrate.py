@@ -9,7 +9,7 @@ from gnss_ins.commands.options import SubParsers, add_read_options, topics
 
 
 def add_parser(sub: SubParsers) -> None:
-    """Its ``--config`` is a baseline TOML file (configs/baseline.toml)."""
+    """Its ``--config`` holds ``[read]``, ``[stationary]`` and ``[calib]``."""
     p = sub.add_parser("calibrate", help="magnetometer hard / soft iron from a circles drive")
     p.add_argument("files", nargs="+", type=Path, metavar="CIRCLES_FILE", help="circles drive")
     p.add_argument(

@@ -15,13 +15,14 @@ def add_parser(sub: SubParsers) -> None:
         "--output",
         type=Path,
         metavar="DIR",
-        help="empty or new folder for the outputs (default: a new temporary folder)",
+        help="empty or new folder for the outputs (default: gnss-ins-demo here)",
     )
+    p.add_argument("--overwrite", action="store_true", help="replace a previous demo's folder")
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from gnss_ins.demo import run_demo
 
-    print(run_demo(args.output))
+    print(run_demo(args.output, overwrite=args.overwrite))
     return 0

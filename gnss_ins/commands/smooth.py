@@ -5,15 +5,16 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gnss_ins.commands.options import SubParsers, add_read_options, read_config, topics
+from gnss_ins.commands.options import SubParsers, add_read_options, topics
 from gnss_ins.progress import Progress
 
 
 def add_parser(sub: SubParsers) -> None:
+    """Its one ``--config`` holds the smoother's, the reader's and the baseline's sections
+    (configs/smoother.toml)."""
     p = sub.add_parser("smooth", help="batch-optimize a drive in one GTSAM factor graph")
     p.add_argument("files", nargs="+", type=Path, metavar="DRIVE_FILE")
     p.add_argument("-o", "--output", type=Path, required=True, metavar="OUT", help="run folder")
-    p.add_argument("--smoother-config", type=Path, metavar="F", help="smoother TOML file")
     cal = p.add_mutually_exclusive_group()
     cal.add_argument("--calib", type=Path, help="calib.json from gnss-ins calibrate")
     cal.add_argument(
@@ -46,18 +47,20 @@ def add_parser(sub: SubParsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gnss_ins.smoother.run import parse_outage, run_smooth
+    from gnss_ins.outage import parse_outage
+    from gnss_ins.smoother.run import run_smooth
 
+    windows = [parse_outage(o) for o in args.gps_outage]
     res = run_smooth(
         args.files,
         args.output,
-        config=args.smoother_config,
-        read_cfg=read_config(args),
+        config=args.config,
+        time_order=args.time_order,
         msg_dirs=args.msg_dir,
         topics=topics(args),
         calib=args.calib,
         calib_from=args.calib_from,
-        outages=[parse_outage(o) for o in args.gps_outage],
+        outages=[(o.start_s, o.duration_s) for o in windows],
         truth=args.truth,
         baseline=not args.no_baseline,
         overwrite=args.overwrite,

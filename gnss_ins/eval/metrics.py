@@ -7,11 +7,13 @@ the truth's ENU frame after converting the estimate's geodetic coordinates.
 
 from __future__ import annotations
 
+from datetime import UTC, datetime
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
+from gnss_ins.errors import InputError
 from gnss_ins.geo import LocalFrame
 from gnss_ins.series import Trajectory
 
@@ -32,6 +34,49 @@ def trajectory_at(
     pos = np.column_stack([np.interp(q, t, enu[:, k]) for k in range(3)])
     head = np.degrees(np.interp(q, t, np.unwrap(np.radians(traj.heading_deg)))) % 360.0
     return pos, head
+
+
+MIN_OVERLAP = 0.5  # less of the estimate inside the truth's time span: a warning
+SAME_DRIVE_RMSE_M = 100.0  # a horizontal RMSE above this: probably another drive's truth
+
+
+def _utc(stamp_ns: int) -> str:
+    return datetime.fromtimestamp(stamp_ns / 1e9, tz=UTC).strftime("%Y-%m-%d %H:%M:%S UTC")
+
+
+def check_overlap(est: Trajectory, truth: Trajectory, est_name: str, truth_name: str) -> float:
+    """The fraction of the estimate's rows inside the truth's time span.
+
+    Raises:
+        InputError: none of them is (the truth of another drive, or of another day).
+    """
+    if len(est.stamp_ns) == 0 or len(truth.stamp_ns) == 0:
+        raise InputError(f"{est_name if len(est.stamp_ns) == 0 else truth_name}: has no rows")
+    inside = (est.stamp_ns >= truth.stamp_ns[0]) & (est.stamp_ns <= truth.stamp_ns[-1])
+    if not inside.any():
+        raise InputError(
+            f"{est_name} ({_utc(int(est.stamp_ns[0]))} to {_utc(int(est.stamp_ns[-1]))}) and "
+            f"{truth_name} ({_utc(int(truth.stamp_ns[0]))} to {_utc(int(truth.stamp_ns[-1]))}) "
+            "have no time in common: give the truth of the same drive"
+        )
+    return float(inside.mean())
+
+
+def same_drive_warnings(ev: dict[str, Any], overlap: float) -> list[str]:
+    """Warnings for an evaluation that does not look like the truth of the same drive."""
+    out = []
+    if overlap < MIN_OVERLAP:
+        out.append(
+            f"only {overlap:.0%} of the estimate lies in the truth's time span: the errors "
+            "cover that part alone"
+        )
+    rmse = ev["horizontal"]["rmse_m"]
+    if np.isfinite(rmse) and rmse > SAME_DRIVE_RMSE_M:
+        out.append(
+            f"the horizontal RMSE is {rmse:.0f} m: is the truth of the same drive (same "
+            "scenario and seed)?"
+        )
+    return out
 
 
 def _stats(err: FloatArray) -> dict[str, float]:

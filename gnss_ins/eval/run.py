@@ -8,8 +8,9 @@ from typing import Any
 
 import numpy as np
 
-from gnss_ins.errors import InputError, OutputError
-from gnss_ins.eval.metrics import trajectory_errors
+from gnss_ins.errors import InputError
+from gnss_ins.eval.metrics import check_overlap, same_drive_warnings, trajectory_errors
+from gnss_ins.io.output import StagedFiles, check_file_target
 from gnss_ins.io.trajectory import read_trajectory_csv
 from gnss_ins.series import Trajectory
 
@@ -42,8 +43,12 @@ def run_eval(run_folder: Path, truth_csv: Path, *, overwrite: bool = False) -> s
         run_folder / "trajectory.csv", (o["lat_deg"], o["lon_deg"], o["alt_m"])
     )
     truth, truth_json = load_truth(truth_csv)
+    out = run_folder / "eval.json"
+    check_file_target(out, overwrite=overwrite)
+    overlap = check_overlap(est, truth, str(run_folder / "trajectory.csv"), str(truth_csv))
     outages = [(w["start_s"], w["duration_s"]) for w in summary.get("gps_outages", [])]
     ev: dict[str, Any] = trajectory_errors(est, truth, outages)
+    ev["warnings"] = same_drive_warnings(ev, overlap)
     ev["estimator"] = summary.get("estimator")
     params: dict[str, Any] = {}
     if "x_c_m" in summary:
@@ -63,10 +68,8 @@ def run_eval(run_folder: Path, truth_csv: Path, *, overwrite: bool = False) -> s
             "error_fraction_of_field": float(np.linalg.norm((est_b - true_b)[:2]) / field),
         }
     ev["parameters"] = params
-    out = run_folder / "eval.json"
-    if out.exists() and not overwrite:
-        raise OutputError(f"{out}: exists already; pass --overwrite to replace it")
-    out.write_text(json.dumps(ev, indent=2) + "\n", encoding="utf-8")
+    with StagedFiles([out], overwrite=overwrite) as staged, staged.writing() as tmp:
+        tmp[0].write_text(json.dumps(ev, indent=2) + "\n", encoding="utf-8")
     h = ev["horizontal"]
     lines = [
         f"{ev['estimator']} vs truth: horizontal RMSE {h['rmse_m']:.3f} m "
@@ -80,5 +83,6 @@ def run_eval(run_folder: Path, truth_csv: Path, *, overwrite: bool = False) -> s
         )
     for name, v in params.items():
         lines.append(f"  {name}: estimated {v['estimated']}, true {v['true']}")
+    lines += [f"warning: {w}" for w in ev["warnings"]]
     lines.append(f"wrote {out}")
     return "\n".join(lines)

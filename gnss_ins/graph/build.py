@@ -1,7 +1,9 @@
 """The drive as a smoothing problem: state times, preintegrated IMU, measurements, initial values.
 
 States (pose, velocity, IMU bias) sit at every GNSS fix stamp (withheld fixes included, so
-errors can be read at them) and at ``state_rate_hz`` wherever fixes are missing. Between
+errors can be read at them; fixes faster than ``gnss.max_rate_hz`` thinned, counted in the
+notes) and at ``state_rate_hz`` wherever fixes are missing. An IMU gap longer than
+``max_imu_gap_s`` is refused with its place (:mod:`gnss_ins.gaps`). Between
 consecutive states the IMU is preintegrated (GTSAM ``PreintegratedCombinedMeasurements``,
 navigation frame ENU with gravity −g·e_z, body FLU), each sample pair averaged over its
 interval (second order). Initial values:
@@ -24,9 +26,11 @@ from numpy.typing import NDArray
 
 from gnss_ins.conventions import normal_gravity_mps2
 from gnss_ins.errors import InputError
+from gnss_ins.gaps import refuse_long_gaps, thin_to_rate
 from gnss_ins.geo import LocalFrame
 from gnss_ins.graph.dense import SubSamples, sub_samples
 from gnss_ins.graph.factors import N_CALIB, wrap_rad
+from gnss_ins.outage import Outage, check_within_drive
 from gnss_ins.recording import Recording
 from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.stationary import stationary_mask
@@ -87,6 +91,23 @@ def _state_times(fix_t: FloatArray, t_end: float, rate_hz: float) -> FloatArray:
         grid = grid[np.minimum(np.abs(grid - before), np.abs(grid - after)) >= 0.6 * step]
     t = np.unique(np.concatenate([fix_t, grid]))
     return t[(t >= 0.0) & (t <= t_end)]
+
+
+def _thinned(
+    fix_t: FloatArray, inside: NDArray[np.bool_], max_rate_hz: float, notes: list[str]
+) -> NDArray[np.bool_]:
+    """The fixes kept at most ``max_rate_hz`` (:func:`~gnss_ins.gaps.thin_to_rate`), noted."""
+    keep = np.zeros(len(fix_t), dtype=bool)
+    idx = np.flatnonzero(inside)
+    keep[idx] = thin_to_rate(fix_t[idx], max_rate_hz)
+    dropped = int(idx.size - keep.sum())
+    if dropped:
+        rate = (idx.size - 1) / max(float(fix_t[idx[-1]] - fix_t[idx[0]]), 1e-9)
+        notes.append(
+            f"GNSS at {rate:.1f} Hz thinned to {max_rate_hz:g} Hz (gnss.max_rate_hz): "
+            f"{dropped} of {idx.size} fixes not used"
+        )
+    return keep
 
 
 def _preintegrate(
@@ -167,21 +188,26 @@ def build_problem(
             f"{0 if gnss is None else len(gnss)}"
         )
     t0 = int(imu.stamp_ns[0])
+    firsts = [t0, int(gnss.stamp_ns[0])] + (
+        [int(rec.mag.stamp_ns[0])] if rec.mag is not None and len(rec.mag) else []
+    )
+    first_ns = min(firsts)
+    refuse_long_gaps(imu.stamp_ns, cfg.max_imu_gap_s, first_ns, "the smoother", "max_imu_gap_s")
     imu_t = (imu.stamp_ns - t0) / 1e9
     t_end = float(imu_t[-1])
     fix_t_all = (gnss.stamp_ns - t0) / 1e9
     inside = (fix_t_all >= 0) & (fix_t_all <= t_end)
     if np.count_nonzero(inside) < 2:
         raise InputError(
-            "fewer than 2 GNSS fixes fall inside the IMU's time span; check that "
-            "the IMU and GPS files belong to the same drive"
+            f"fewer than 2 GNSS fixes ({np.count_nonzero(inside)} of {len(gnss)}) fall inside "
+            "the IMU's time span; check that the IMU and GPS files belong to the same drive"
         )
+    notes: list[str] = []
+    inside &= _thinned(fix_t_all, inside, cfg.gnss.max_rate_hz, notes)
     fix_t = fix_t_all[inside]
-    firsts = [t0, int(gnss.stamp_ns[0])] + (
-        [int(rec.mag.stamp_ns[0])] if rec.mag is not None and len(rec.mag) else []
-    )
-    first_ns = min(firsts)
     shift = (t0 - first_ns) / 1e9  # outage windows are in seconds from the first message
+    last_s = max(t_end + shift, float(gnss.stamp_ns[-1] - first_ns) / 1e9)
+    check_within_drive([Outage(a, b) for a, b in outages_s or []], last_s)
     withheld_fix = np.zeros(len(fix_t), dtype=bool)
     for start, length in outages_s or []:
         withheld_fix |= (fix_t + shift >= start) & (fix_t + shift < start + length)
@@ -235,7 +261,6 @@ def build_problem(
     psi_g = np.concatenate([[0.0], np.cumsum((w_up[1:, 2] + w_up[:-1, 2]) / 2 * np.diff(imu_t))])
     course = np.arctan2(vel_fix[:, 1], vel_fix[:, 0])
     anchor = speed_fix > cfg.heading_anchor_speed_mps
-    notes: list[str] = []
     psi_g_state = np.interp(t, imu_t, psi_g)
     if anchor.any():
         off = wrap_rad(course[anchor] - np.interp(ft[anchor], imu_t, psi_g))

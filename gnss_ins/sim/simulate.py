@@ -27,7 +27,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import shutil
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -47,10 +46,11 @@ from gnss_ins.conventions import (
     normal_gravity_mps2,
     vn_ypr_from_enu_R_flu,
 )
-from gnss_ins.errors import ConfigError, OutputError
+from gnss_ins.errors import ConfigError
 from gnss_ins.geo import LocalFrame
 from gnss_ins.geomag import EarthField, earth_field
 from gnss_ins.io.lines import format_gga, format_vnymr
+from gnss_ins.io.output import RunFolder
 from gnss_ins.io.trajectory import write_trajectory_csv
 from gnss_ins.io.writer import write_bag
 from gnss_ins.recording import ReadReport, Recording
@@ -378,26 +378,23 @@ def write_simulation(
     result: SimResult, out_dir: Path, fmt: str = "ros1", *, overwrite: bool = False
 ) -> dict[str, Path]:
     """Write ``drive.bag`` (or ``drive`` for ROS2), ``truth.csv``, ``truth.json`` and
-    ``config.toml`` into ``out_dir``; refuses a non-empty folder unless ``overwrite``."""
-    if out_dir.exists() and any(out_dir.iterdir()):
-        if not overwrite:
-            raise OutputError(
-                f"{out_dir}: folder exists and is not empty; choose another or pass --overwrite"
-            )
-        shutil.rmtree(out_dir)
-    out_dir.mkdir(parents=True, exist_ok=True)
-    bag = out_dir / ("drive.bag" if fmt == "ros1" else "drive")
-    write_bag(result.recording, bag, fmt)
-    truth_csv = out_dir / "truth.csv"
-    extra = {
-        f"gyro_bias_{a}_radps": result.clean.gyro_bias_radps[:, i] for i, a in enumerate("xyz")
-    }
-    extra |= {
-        f"accel_bias_{a}_mps2": result.clean.accel_bias_mps2[:, i] for i, a in enumerate("xyz")
-    }
-    write_trajectory_csv(result.truth, truth_csv, extra)
-    truth_json = out_dir / "truth.json"
-    truth_json.write_text(json.dumps(result.params, indent=2) + "\n", encoding="utf-8")
-    cfg_toml = out_dir / "config.toml"
-    cfg_toml.write_text(config_to_toml(result.cfg), encoding="utf-8")
+    ``config.toml`` into ``out_dir``; refuses a non-empty folder unless ``overwrite`` (and
+    then replaces only a previous simulation's folder). Written aside and moved into place
+    when complete (:mod:`gnss_ins.io.output`)."""
+    name = "drive.bag" if fmt == "ros1" else "drive"
+    folder = RunFolder(out_dir, overwrite=overwrite, marker="truth.json")
+    with folder, folder.writing() as stage:
+        write_bag(result.recording, stage / name, fmt)
+        extra = {
+            f"gyro_bias_{a}_radps": result.clean.gyro_bias_radps[:, i] for i, a in enumerate("xyz")
+        }
+        extra |= {
+            f"accel_bias_{a}_mps2": result.clean.accel_bias_mps2[:, i] for i, a in enumerate("xyz")
+        }
+        write_trajectory_csv(result.truth, stage / "truth.csv", extra)
+        text = json.dumps(result.params, indent=2) + "\n"
+        (stage / "truth.json").write_text(text, encoding="utf-8")
+        (stage / "config.toml").write_text(config_to_toml(result.cfg), encoding="utf-8")
+    bag, truth_csv = out_dir / name, out_dir / "truth.csv"
+    truth_json, cfg_toml = out_dir / "truth.json", out_dir / "config.toml"
     return {"bag": bag, "truth_csv": truth_csv, "truth_json": truth_json, "config": cfg_toml}

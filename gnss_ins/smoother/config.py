@@ -12,21 +12,38 @@ vibration level seen while driving (the std of |accel| over 1 s windows divided 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from pathlib import Path
+from typing import Any
 
-from gnss_ins.config import StationaryConfig, dataclass_from_dict, read_toml
+from gnss_ins.baseline.config import (
+    BaselineConfig,
+    DeadReckoningConfig,
+    DynamicsConfig,
+    GpsConfig,
+    OutputConfig,
+    VelocityConfig,
+    YawConfig,
+)
+from gnss_ins.calib.config import CalibConfig
+from gnss_ins.config import ReadConfig, StationaryConfig, dataclass_from_dict, read_toml
+
+
+def span(lo: float, hi: float, **more: Any) -> dict[str, Any]:
+    """Field metadata: the sane range of a number (a rate, σ or time constant outside it is
+    a typo or a unit mistake, and 0 would divide by zero or allocate without bound)."""
+    return {"min": lo, "max": hi, **more}
 
 
 @dataclass(frozen=True)
 class ImuNoise:
-    gyro_noise_density_radps_rthz: float = 2.0e-3
-    accel_noise_density_mps2_rthz: float = 0.04
-    gyro_bias_walk_radps_rts: float = 2.0e-5
-    accel_bias_walk_mps2_rts: float = 5.0e-4
-    integration_sigma: float = 1.0e-4
-    gyro_bias_prior_radps: float = 5.0e-3
-    accel_bias_prior_mps2: float = 0.2
+    gyro_noise_density_radps_rthz: float = field(default=2.0e-3, metadata=span(1e-7, 1.0))
+    accel_noise_density_mps2_rthz: float = field(default=0.04, metadata=span(1e-6, 10.0))
+    gyro_bias_walk_radps_rts: float = field(default=2.0e-5, metadata=span(1e-10, 0.1))
+    accel_bias_walk_mps2_rts: float = field(default=5.0e-4, metadata=span(1e-9, 1.0))
+    integration_sigma: float = field(default=1.0e-4, metadata=span(1e-10, 1.0))
+    gyro_bias_prior_radps: float = field(default=5.0e-3, metadata=span(1e-7, 1.0))
+    accel_bias_prior_mps2: float = field(default=0.2, metadata=span(1e-6, 10.0))
 
 
 @dataclass(frozen=True)
@@ -34,77 +51,86 @@ class GnssFactorConfig:
     # GNSS error = a first-order Gauss-Markov part (estimated, one 3-vector per fix) plus
     # white noise. Modelling the correlated part lets the IMU shape the trajectory where
     # a white-noise model would follow the fixes' wander.
-    sigma_h_m: float = 0.5  # white part, per horizontal axis
-    sigma_v_m: float = 1.0
+    sigma_h_m: float = field(default=0.5, metadata=span(1e-3, 1e3))  # white, per axis
+    sigma_v_m: float = field(default=1.0, metadata=span(1e-3, 1e3))
     correlated: bool = True
-    correlated_sigma_h_m: float = 1.5
-    correlated_sigma_v_m: float = 3.0
-    correlation_time_s: float = 60.0
-    huber_k: float = 2.0  # on the whitened residual norm
+    correlated_sigma_h_m: float = field(default=1.5, metadata=span(1e-3, 1e3))
+    correlated_sigma_v_m: float = field(default=3.0, metadata=span(1e-3, 1e3))
+    correlation_time_s: float = field(default=60.0, metadata=span(0.1, 1e6))
+    huber_k: float = field(default=2.0, metadata=span(0.1, 1e3))  # on the whitened norm
     # After a first solve, fixes farther than this from the smoothed antenna are dropped and
     # the drive is solved again (cold-start jumps, multipath); 0 disables the second pass.
-    reject_m: float = 15.0
+    reject_m: float = field(default=15.0, metadata=span(0.0, 1e5))
     arm_prior_m: tuple[float, float, float] = field(
-        default=(0.0, 0.0, 0.0), metadata={"signed": True}
+        default=(0.0, 0.0, 0.0), metadata=span(-10.0, 10.0)
     )
-    arm_prior_sigma_m: float = 1.0
-    latency_prior_s: float = 0.2
-    latency_prior_sigma_s: float = 0.5
+    arm_prior_sigma_m: float = field(default=1.0, metadata=span(1e-3, 100.0))
+    latency_prior_s: float = field(default=0.2, metadata=span(-2.0, 5.0))
+    latency_prior_sigma_s: float = field(default=0.5, metadata=span(1e-4, 10.0))
     estimate_latency: bool = True
     estimate_arm: bool = True
+    # Fixes faster than this are thinned to it (counted in the summary): a state per fix
+    # at 20 Hz would leave one IMU sample pair per interval and an ill-conditioned solve.
+    max_rate_hz: float = field(default=5.0, metadata=span(0.1, 50.0))
 
 
 @dataclass(frozen=True)
 class NhcConfig:
     enabled: bool = True
-    sigma_lateral_mps: float = 0.15  # per sample (at rate_hz)
-    sigma_vertical_mps: float = 0.15
-    min_speed_mps: float = 1.0
+    sigma_lateral_mps: float = field(default=0.15, metadata=span(1e-4, 10.0))  # per sample
+    sigma_vertical_mps: float = field(default=0.15, metadata=span(1e-4, 10.0))
+    min_speed_mps: float = field(default=1.0, metadata=span(0.0, 100.0))
     # Also between states, at this rate (turns last seconds: x_c is seen through ω·x_c);
     # at or below the state rate, only at the states.
-    rate_hz: float = 5.0
-    x_c_prior_m: float = field(default=0.0, metadata={"signed": True})
-    x_c_prior_sigma_m: float = 1.0
-    mount_prior_sigma_deg: float = 10.0
+    rate_hz: float = field(default=5.0, metadata=span(0.0, 100.0))
+    x_c_prior_m: float = field(default=0.0, metadata=span(-10.0, 10.0))
+    x_c_prior_sigma_m: float = field(default=1.0, metadata=span(1e-3, 100.0))
+    mount_prior_sigma_deg: float = field(default=10.0, metadata=span(1e-3, 180.0))
 
 
 @dataclass(frozen=True)
 class MagFactorConfig:
     enabled: bool = True
-    sigma_deg: float = 5.0
-    cauchy_k: float = 1.0  # on the whitened residual
-    hard_iron_prior_sigma_t: float = 5.0e-6
-    soft_iron_prior_sigma: float = 0.1  # on the entries of the horizontal correction S
+    sigma_deg: float = field(default=5.0, metadata=span(1e-3, 180.0))
+    cauchy_k: float = field(default=1.0, metadata=span(1e-3, 1e3))  # on the whitened residual
+    hard_iron_prior_sigma_t: float = field(default=5.0e-6, metadata=span(1e-10, 1e-2))
+    # on the entries of the horizontal correction S
+    soft_iron_prior_sigma: float = field(default=0.1, metadata=span(1e-5, 10.0))
     # With a calibration, σ = max(sigma_deg_floor, factor × its relative fit residual in
     # degrees) instead of sigma_deg.
     sigma_from_calibration: bool = True
-    sigma_deg_floor: float = 2.0
-    sigma_calibration_factor: float = 2.0
-    average_s: float = 0.5  # magnetometer samples averaged around each state
+    sigma_deg_floor: float = field(default=2.0, metadata=span(1e-3, 180.0))
+    sigma_calibration_factor: float = field(default=2.0, metadata=span(1e-3, 1e3))
+    # magnetometer samples averaged around each state
+    average_s: float = field(default=0.5, metadata=span(1e-3, 60.0))
 
 
 @dataclass(frozen=True)
 class ZuptConfig:
     enabled: bool = True
-    sigma_mps: float = 0.02
+    sigma_mps: float = field(default=0.02, metadata=span(1e-5, 10.0))
     # A state is at rest when the IMU says so and the GNSS displacement over this window
     # is slower than gnss_speed_max_mps.
-    gnss_speed_window_s: float = 4.0
-    gnss_speed_max_mps: float = 0.5
+    gnss_speed_window_s: float = field(default=4.0, metadata=span(0.1, 600.0))
+    gnss_speed_max_mps: float = field(default=0.5, metadata=span(0.0, 100.0))
 
 
 @dataclass(frozen=True)
 class SolverConfig:
-    max_iterations: int = 40
-    relative_tolerance: float = 1.0e-5
-    initial_lambda: float = 1.0e-3
+    max_iterations: int = field(default=40, metadata=span(1, 10_000))
+    relative_tolerance: float = field(default=1.0e-5, metadata=span(1e-15, 1.0))
+    initial_lambda: float = field(default=1.0e-3, metadata=span(1e-15, 1e15))
     marginals: bool = True
 
 
 @dataclass(frozen=True)
 class SmootherConfig:
-    state_rate_hz: float = 1.0  # states at every fix, and at this rate where fixes are missing
-    heading_anchor_speed_mps: float = 3.0  # GPS course used for initial headings above this
+    # states at every fix, and at this rate where fixes are missing
+    state_rate_hz: float = field(default=1.0, metadata=span(0.01, 50.0))
+    # GPS course used for initial headings above this
+    heading_anchor_speed_mps: float = field(default=3.0, metadata=span(0.0, 100.0))
+    # IMU gaps longer than this are refused (no IMU constraint across them), naming where
+    max_imu_gap_s: float = field(default=5.0, metadata=span(0.01, 600.0))
     imu: ImuNoise = field(default_factory=ImuNoise)
     gnss: GnssFactorConfig = field(default_factory=GnssFactorConfig)
     nhc: NhcConfig = field(default_factory=NhcConfig)
@@ -115,6 +141,51 @@ class SmootherConfig:
 
 
 def load_smoother_config(path: Path | None) -> SmootherConfig:
+    """The smoother's own settings from a ``smooth`` config file (other sections ignored)."""
+    return load_smooth_config(path).smoother
+
+
+@dataclass(frozen=True)
+class SmoothConfig:
+    """Everything ``gnss-ins smooth`` uses, from its one ``--config`` file.
+
+    The smoother's keys and sections (as in :class:`SmootherConfig`), the reader's
+    ``[read]``, ``[calib]`` (for ``--calib-from``), and the sections of the complementary
+    baseline it runs for comparison (as in ``configs/baseline.toml``). ``[stationary]`` is
+    shared by all. So ``configs/smoother.toml``, ``configs/smoother-sim.toml`` and
+    ``configs/baseline.toml`` are all valid here.
+    """
+
+    state_rate_hz: float = field(default=1.0, metadata=span(0.01, 50.0))
+    heading_anchor_speed_mps: float = field(default=3.0, metadata=span(0.0, 100.0))
+    max_imu_gap_s: float = field(default=5.0, metadata=span(0.01, 600.0))
+    imu: ImuNoise = field(default_factory=ImuNoise)
+    gnss: GnssFactorConfig = field(default_factory=GnssFactorConfig)
+    nhc: NhcConfig = field(default_factory=NhcConfig)
+    mag: MagFactorConfig = field(default_factory=MagFactorConfig)
+    zupt: ZuptConfig = field(default_factory=ZuptConfig)
+    solver: SolverConfig = field(default_factory=SolverConfig)
+    stationary: StationaryConfig = field(default_factory=StationaryConfig)
+    read: ReadConfig = field(default_factory=ReadConfig)
+    calib: CalibConfig = field(default_factory=CalibConfig)
+    yaw: YawConfig = field(default_factory=YawConfig)
+    velocity: VelocityConfig = field(default_factory=VelocityConfig)
+    dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
+    gps: GpsConfig = field(default_factory=GpsConfig)
+    dead_reckoning: DeadReckoningConfig = field(default_factory=DeadReckoningConfig)
+    output: OutputConfig = field(default_factory=OutputConfig)
+
+    @property
+    def smoother(self) -> SmootherConfig:
+        return SmootherConfig(**{f.name: getattr(self, f.name) for f in fields(SmootherConfig)})
+
+    @property
+    def baseline(self) -> BaselineConfig:
+        return BaselineConfig(**{f.name: getattr(self, f.name) for f in fields(BaselineConfig)})
+
+
+def load_smooth_config(path: Path | None) -> SmoothConfig:
+    """Load a ``smooth`` config file (None: the built-in defaults)."""
     if path is None:
-        return SmootherConfig()
-    return dataclass_from_dict(SmootherConfig, read_toml(path), str(path))
+        return SmoothConfig()
+    return dataclass_from_dict(SmoothConfig, read_toml(path), str(path))

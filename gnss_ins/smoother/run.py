@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import dataclasses
 import json
-import shutil
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -24,16 +23,23 @@ from gnss_ins import __version__
 from gnss_ins.config import Config, config_to_toml
 from gnss_ins.conventions import heading_deg_from_enu_yaw, vn_ypr_from_enu_R_flu
 from gnss_ins.errors import GnssInsError, OutputError
-from gnss_ins.eval.metrics import trajectory_at, trajectory_errors
+from gnss_ins.eval.metrics import (
+    check_overlap,
+    same_drive_warnings,
+    trajectory_at,
+    trajectory_errors,
+)
 from gnss_ins.eval.run import load_truth
 from gnss_ins.geomag import earth_field
 from gnss_ins.graph.build import MagModel, Problem, build_problem
 from gnss_ins.graph.factors import CALIB, soft_iron_correction
 from gnss_ins.io.load import load_recording
+from gnss_ins.io.output import RunFolder
 from gnss_ins.io.trajectory import read_trajectory_csv, write_trajectory_csv
+from gnss_ins.outage import Outage, empty_window_warnings, outage
 from gnss_ins.recording import Recording
 from gnss_ins.series import Trajectory
-from gnss_ins.smoother.config import SmootherConfig, load_smoother_config
+from gnss_ins.smoother.config import SmoothConfig, SmootherConfig, load_smooth_config
 from gnss_ins.smoother.solve import Solution, antenna_enu, solve
 
 if TYPE_CHECKING:
@@ -169,13 +175,19 @@ def _summary(
         },
         "imu_gaps": [{"at_s": a, "length_s": b} for a, b in pb.imu_gaps],
         "notes": pb.notes,
-        "warnings": calibration_warnings(c, sc),
+        "warnings": calibration_warnings(c, sc) + _outage_warnings(pb, outages),
         "timings_s": timings,
         "iteration_history": sol.history,
         "inputs": list(inputs),
         "config": dataclasses.asdict(cfg),
         "read_config": dataclasses.asdict(read_cfg),
     }
+
+
+def _outage_warnings(pb: Problem, outages: list[tuple[float, float]]) -> list[str]:
+    t = pb.t_s[pb.fix_withheld] + (pb.t0_ns - pb.first_message_ns) / 1e9
+    windows = [Outage(a, b) for a, b in outages]
+    return empty_window_warnings(windows, [int(o.covers(t).sum()) for o in windows])
 
 
 # Physically plausible ranges of the estimated calibration (a car, a puck on its roof).
@@ -242,28 +254,11 @@ def mag_sigma_deg(cfg: SmootherConfig, residual_relative: float) -> float | None
     )
 
 
-def parse_outage(text: str) -> tuple[float, float]:
-    """``START_S:DURATION_S`` -> (start, duration)."""
-    from gnss_ins.errors import ConfigError
-
-    try:
-        a, b = text.split(":")
-        start, dur = float(a), float(b)
-    except ValueError:
-        raise ConfigError(
-            f"--gps-outage {text!r}: expected START_S:DURATION_S, e.g. 120:30"
-        ) from None
-    if start < 0 or dur <= 0:
-        raise ConfigError(f"--gps-outage {text!r}: start must be >= 0 and duration > 0")
-    return start, dur
-
-
 def run_smooth(
     inputs: Sequence[Path],
     out_dir: Path,
     *,
-    config: Path | None = None,
-    read_cfg: Config | None = None,
+    config: Path | SmoothConfig | None = None,
     msg_dirs: Sequence[Path] = (),
     topics: dict[str, str] | None = None,
     calib: Path | None = None,
@@ -272,108 +267,127 @@ def run_smooth(
     truth: Path | None = None,
     baseline: bool = True,
     overwrite: bool = False,
+    time_order: str | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> SmoothResult:
     """The ``smooth`` command: read the drive, smooth it, write the run folder.
 
-    With ``baseline`` (the default) the complementary baseline runs on the same data into
-    ``OUT/baseline/`` and ``comparison.json`` / ``report.html`` compare the two.
+    ``config`` is the command's one config file (:class:`SmoothConfig`: the smoother's,
+    the reader's and the comparison baseline's sections), or the config itself.
+    ``outages`` are (start_s, duration_s) from the first message (checked: finite, inside
+    the drive). With ``baseline`` (the default) the complementary baseline runs on the same
+    data into ``OUT/baseline/`` and ``comparison.json`` / ``report.html`` compare the two.
     """
-    if out_dir.exists() and any(out_dir.iterdir()):
-        if not overwrite:
-            raise OutputError(
-                f"{out_dir}: folder exists and is not empty; choose another or pass --overwrite"
-            )
-        shutil.rmtree(out_dir)
-    cfg = load_smoother_config(config)
-    rcfg = read_cfg or Config()
+    full = config if isinstance(config, SmoothConfig) else load_smooth_config(config)
+    if time_order:
+        full = dataclasses.replace(full, read=dataclasses.replace(full.read, time_order=time_order))
+    cfg = full.smoother
+    rcfg = Config(full.read, full.stationary)
+    outages = [(o.start_s, o.duration_s) for o in (outage(a, b) for a, b in outages)]
     say = progress or (lambda _l: None)
-    t = time.perf_counter()
-    rec = load_recording(list(inputs), rcfg, msg_dirs, topics)
-    t_read = time.perf_counter() - t
-    n_imu = len(rec.imu) if rec.imu else 0
-    say(f"read {n_imu} IMU samples and {len(rec.gnss) if rec.gnss else 0} fixes")
-    mag_model = None
-    calib_json: Path | None = calib
-    if calib is not None:
-        from gnss_ins.calib.magcal import load_calibration
-
-        mc = load_calibration(calib)
-        mag_model = mag_model_from(mc, cfg, f"{calib} ({mc.method})")
-    elif calib_from:
-        from gnss_ins.calib.config import CalibConfig
-        from gnss_ins.calib.run import calibrate_recording
-
-        circles = load_recording(list(calib_from), rcfg, msg_dirs, topics, require=("imu",))
-        mc = calibrate_recording(
-            circles, CalibConfig(), rcfg.stationary, [str(c) for c in calib_from]
-        )
-        mag_model = mag_model_from(
-            mc, cfg, f"calibrated from {', '.join(map(str, calib_from))} ({mc.method})"
-        )
-        out_dir.mkdir(parents=True, exist_ok=True)
-        calib_json = out_dir / "calib.json"
-        calib_json.write_text(json.dumps(mc.to_dict(), indent=2) + "\n", encoding="utf-8")
-        say(
-            f"magnetometer calibrated from the circles: {mc.method}, "
-            f"residual {mc.residual_rms_t * 1e6:.2f} µT"
-        )
-    pb, sol, traj, timings = smooth_recording(
-        rec, cfg, outages_s=list(outages), mag_model=mag_model, progress=say
-    )
-    timings = {"reading_s": t_read, **timings}
-    t = time.perf_counter()
-    out_dir.mkdir(parents=True, exist_ok=True)
-    extra = {}
-    if sol.sigma_p is not None and sol.sigma_heading_rad is not None:
-        extra = {
-            "sigma_east_m": sol.sigma_p[:, 0],
-            "sigma_north_m": sol.sigma_p[:, 1],
-            "sigma_heading_deg": np.degrees(sol.sigma_heading_rad),
-        }
-    write_trajectory_csv(traj, out_dir / "trajectory.csv", extra)
-    (out_dir / "config.toml").write_text(config_to_toml(cfg), encoding="utf-8")
-    timings["writing_s"] = time.perf_counter() - t
-    summary = _summary(pb, sol, cfg, [str(p) for p in inputs], list(outages), timings, rcfg)
-    truth_traj = None
-    if truth is not None:
-        truth_traj, _ = load_truth(truth)
-        ev = trajectory_errors(traj, truth_traj, list(outages), pb.first_message_ns)
-        (out_dir / "eval.json").write_text(json.dumps(ev, indent=2) + "\n", encoding="utf-8")
-        summary["eval"] = ev
-    base_traj = None
-    if baseline:
-        from gnss_ins.baseline.run import run_baseline
-
-        say("running the complementary baseline on the same data")
+    with RunFolder(out_dir, overwrite=overwrite, marker="summary.json") as folder:
+        stage = folder.path
         t = time.perf_counter()
-        try:
-            brun = run_baseline(
-                list(inputs),
-                out_dir / "baseline",
-                calib=calib_json,
-                gps_outages=[f"{a}:{b}" for a, b in outages],
-                msg_dirs=msg_dirs,
-                topics=topics,
-                overwrite=True,
-            )
-        except GnssInsError as err:  # the smoother's result stands without its comparison
-            summary["baseline_error"] = str(err)
-            say(f"baseline not run: {err}")
-        else:
-            bo = brun.summary["origin"]
-            base_traj, _ = read_trajectory_csv(
-                out_dir / "baseline" / "trajectory.csv", (bo["lat_deg"], bo["lon_deg"], bo["alt_m"])
-            )
-            summary["timings_s"]["baseline_s"] = time.perf_counter() - t
-            comparison = compare_runs(pb, sol, traj, base_traj, truth_traj, list(outages))
-            text = json.dumps(comparison, indent=2) + "\n"
-            (out_dir / "comparison.json").write_text(text, encoding="utf-8")
-            summary["comparison"] = comparison
-    from gnss_ins.smoother.report import write_smoother_report
+        rec = load_recording(list(inputs), rcfg, msg_dirs, topics)
+        t_read = time.perf_counter() - t
+        n_imu = len(rec.imu) if rec.imu else 0
+        say(f"read {n_imu} IMU samples and {len(rec.gnss) if rec.gnss else 0} fixes")
+        mag_model = None
+        calib_json: Path | None = calib
+        calib_text: str | None = None
+        if calib is not None:
+            from gnss_ins.calib.magcal import load_calibration
 
-    write_smoother_report(out_dir, pb, sol, traj, base_traj, truth_traj, summary, list(outages))
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+            mc = load_calibration(calib)
+            mag_model = mag_model_from(mc, cfg, f"{calib} ({mc.method})")
+        elif calib_from:
+            from gnss_ins.calib.run import calibrate_recording
+
+            circles = load_recording(list(calib_from), rcfg, msg_dirs, topics, require=("imu",))
+            mc = calibrate_recording(
+                circles, full.calib, rcfg.stationary, [str(c) for c in calib_from]
+            )
+            mag_model = mag_model_from(
+                mc, cfg, f"calibrated from {', '.join(map(str, calib_from))} ({mc.method})"
+            )
+            calib_json = stage / "calib.json"
+            calib_text = json.dumps(mc.to_dict(), indent=2) + "\n"
+            say(
+                f"magnetometer calibrated from the circles: {mc.method}, "
+                f"residual {mc.residual_rms_t * 1e6:.2f} µT"
+            )
+        pb, sol, traj, timings = smooth_recording(
+            rec, cfg, outages_s=list(outages), mag_model=mag_model, progress=say
+        )
+        timings = {"reading_s": t_read, **timings}
+        truth_traj = None
+        ev: dict[str, Any] | None = None
+        if truth is not None:
+            truth_traj, _ = load_truth(truth)
+            overlap = check_overlap(traj, truth_traj, "the smoothed trajectory", str(truth))
+            ev = trajectory_errors(traj, truth_traj, list(outages), pb.first_message_ns)
+            ev["warnings"] = same_drive_warnings(ev, overlap)
+        with folder.writing():
+            t = time.perf_counter()
+            if calib_text is not None:
+                (stage / "calib.json").write_text(calib_text, encoding="utf-8")
+            extra = {}
+            if sol.sigma_p is not None and sol.sigma_heading_rad is not None:
+                extra = {
+                    "sigma_east_m": sol.sigma_p[:, 0],
+                    "sigma_north_m": sol.sigma_p[:, 1],
+                    "sigma_heading_deg": np.degrees(sol.sigma_heading_rad),
+                }
+            write_trajectory_csv(traj, stage / "trajectory.csv", extra)
+            (stage / "config.toml").write_text(config_to_toml(full), encoding="utf-8")
+            timings["writing_s"] = time.perf_counter() - t
+            summary = _summary(pb, sol, cfg, [str(p) for p in inputs], list(outages), timings, rcfg)
+            if ev is not None:
+                text = json.dumps(ev, indent=2) + "\n"
+                (stage / "eval.json").write_text(text, encoding="utf-8")
+                summary["eval"] = ev
+                summary["warnings"] += ev["warnings"]
+        base_traj = None
+        if baseline:
+            from gnss_ins.baseline.run import run_baseline
+
+            say("running the complementary baseline on the same data")
+            t = time.perf_counter()
+            try:
+                brun = run_baseline(
+                    list(inputs),
+                    stage / "baseline",
+                    calib=calib_json,
+                    config=full.baseline,
+                    gps_outages=[Outage(a, b) for a, b in outages],
+                    msg_dirs=msg_dirs,
+                    topics=topics,
+                )
+            except OutputError:
+                raise
+            except GnssInsError as err:  # the smoother's result stands without its comparison
+                summary["baseline_error"] = str(err)
+                say(f"baseline not run: {err}")
+            else:
+                bo = brun.summary["origin"]
+                base_traj, _ = read_trajectory_csv(
+                    stage / "baseline" / "trajectory.csv",
+                    (bo["lat_deg"], bo["lon_deg"], bo["alt_m"]),
+                )
+                summary["timings_s"]["baseline_s"] = time.perf_counter() - t
+                comparison = compare_runs(pb, sol, traj, base_traj, truth_traj, list(outages))
+                summary["comparison"] = comparison
+                with folder.writing():
+                    text = json.dumps(comparison, indent=2) + "\n"
+                    (stage / "comparison.json").write_text(text, encoding="utf-8")
+        from gnss_ins.smoother.report import write_smoother_report
+
+        with folder.writing():
+            write_smoother_report(
+                stage, pb, sol, traj, base_traj, truth_traj, summary, list(outages)
+            )
+            text = json.dumps(summary, indent=2) + "\n"
+            (stage / "summary.json").write_text(text, encoding="utf-8")
     return SmoothResult(pb, sol, traj, summary, out_dir)
 
 

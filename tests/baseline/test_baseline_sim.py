@@ -185,9 +185,17 @@ def test_run_folder_is_not_overwritten(
     from gnss_ins.calib.run import run_calibrate
 
     run_calibrate([sim_circles_bl[0]], cal)
-    run_baseline([sim_city[0]], out, calib=cal, overwrite=True)
-    assert (out / "mine.txt").read_text() == "keep"  # only our own files are replaced
-    assert json.loads((out / "summary.json").read_text())["inputs"]["calibration"]["kind"] == "file"
+    # --overwrite replaces previous run folders only: a folder of one's own files is kept.
+    with pytest.raises(OutputError, match=r"holds no summary.json"):
+        run_baseline([sim_city[0]], out, calib=cal, overwrite=True)
+    assert [p.name for p in out.iterdir()] == ["mine.txt"]
+    run = tmp_path / "run2"
+    run_baseline([sim_city[0]], run, calib=cal)
+    (run / "trajectory.csv").write_text("stale")
+    run_baseline([sim_city[0]], run, calib=cal, overwrite=True)
+    assert (run / "trajectory.csv").read_text() != "stale"
+    assert json.loads((run / "summary.json").read_text())["inputs"]["calibration"]["kind"] == "file"
+    assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # no staging
 
 
 def test_without_a_calibration_the_drive_calibrates_itself(

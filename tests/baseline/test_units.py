@@ -202,7 +202,9 @@ def test_gate_leaves_out_jumps_and_fusion_hangs_from_the_last_fix() -> None:
     fix = np.stack([np.zeros(tf.size), 5.0 * tf], axis=1)
     fix[10] += [30.0, 0.0]  # an outlier
     fix[:3] += [40.0, -50.0]  # the receiver's first fixes
-    ok = gate_fixes(T, dr, tf, fix, 0.0, np.zeros(2), 10.0, 1.0)
+    gate = gate_fixes(T, dr, tf, fix, 0.0, np.zeros(2), 10.0, 1.0)
+    ok = gate.accepted
+    assert gate.reacquired_at_s == ()
     assert not ok[:3].any() and not ok[10] and ok[3:10].all() and ok[11:].all()
     fused = fuse_with_gps(T, dr, tf[ok], fix[ok], 0.0, np.zeros(2))
     assert np.max(np.abs(fused.en_m[T < 100] - dr[T < 100])) < 1e-9
