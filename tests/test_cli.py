@@ -51,14 +51,26 @@ def test_bad_config_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[st
     assert err.count("\n") == 1 and "unknown key read.bogus" in err
 
 
-def test_console_script_demo_runs() -> None:
-    out = subprocess.run(
-        [sys.executable, "-m", "gnss_ins.cli", "demo"], capture_output=True, text=True, check=True
-    ).stdout
+def test_console_script_demo_runs(tmp_path: Path) -> None:
+    def demo(*extra: str) -> subprocess.CompletedProcess[str]:
+        cmd = [sys.executable, "-m", "gnss_ins.cli", "demo", *extra]
+        return subprocess.run(cmd, capture_output=True, text=True, cwd=tmp_path)
+
+    done = demo()
+    assert done.returncode == 0, done.stderr
+    out = done.stdout
+    # It wrote into ./gnss-ins-demo (not the system temp folder), and says so.
+    assert f"city drive in {Path('gnss-ins-demo')}" in out
+    assert (tmp_path / "gnss-ins-demo" / "demo.json").is_file()
     assert "gnss-ins demo: simulated a 150 s circles and a 300 s city drive" in out
     assert "horizontal RMSE: smoother" in out and "GPS outage: max error smoother" in out
     report = out.strip().splitlines()[-1].split("report: ")[1].split(" ")[0]
-    assert Path(report).read_text().startswith("<!DOCTYPE html>")
+    assert (tmp_path / report).read_text().startswith("<!DOCTYPE html>")
+    # Run again: refused before anything is written, then replaced with --overwrite.
+    again = demo()
+    assert again.returncode == 2 and again.stderr.count("\n") == 1
+    assert "not empty" in again.stderr and "--overwrite" in again.stderr
+    assert demo("--overwrite").returncode == 0
 
 
 def test_bundled_sample_bag_inspects(capsys: pytest.CaptureFixture[str]) -> None:

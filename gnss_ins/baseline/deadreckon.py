@@ -130,6 +130,13 @@ def within_time_s(
     return float(fix_t_s[over[0]]) if over.size else float(t_end_s)
 
 
+def _consistent(t_s: FloatArray, offset_m: FloatArray, tol_m: float) -> bool:
+    """Offsets (k, 2) within ``tol_m`` of their least-squares line in time."""
+    a = np.column_stack([np.ones(len(t_s)), t_s - t_s.mean()])
+    coef, *_ = np.linalg.lstsq(a, offset_m, rcond=None)
+    return bool(np.all(np.linalg.norm(offset_m - a @ coef, axis=1) <= tol_m))
+
+
 @dataclass(frozen=True)
 class Gate:
     """Which fixes the gate accepted, and where it re-acquired the GPS."""
@@ -152,8 +159,9 @@ def gate_fixes(
     """Fixes that agree with dead reckoning from the last accepted one (see the docstring).
 
     The gate re-acquires: when the last ``reacquire_fixes`` consecutive fixes were all left
-    out but agree with each other (each within ``gate_m`` of their median offset from the
-    dead-reckoned track), the dead reckoning is what drifted, not the GPS; they are
+    out but agree with each other (their offsets from the dead-reckoned track lie within
+    ``gate_m`` of a straight line in time: dead reckoning drifts smoothly over a few
+    seconds, outliers jump), the dead reckoning is what drifted, not the GPS; they are
     accepted and the chain goes on from them.
 
     Args:
@@ -183,8 +191,8 @@ def gate_fixes(
         run += 1
         if reacquire_fixes <= 0 or run < reacquire_fixes:
             continue
-        last = offset[j - reacquire_fixes + 1 : j + 1]
-        if np.all(np.linalg.norm(last - np.median(last, axis=0), axis=1) <= gate_m):
+        win = slice(j - reacquire_fixes + 1, j + 1)
+        if _consistent(fix_t_s[win], offset[win], gate_m):
             accepted[j - reacquire_fixes + 1 : j + 1] = True
             anchor_t, anchor_p, anchor_dr = fix_t_s[j], fix_en_m[j], dr_at_fix[j]
             reacquired.append(float(fix_t_s[j - reacquire_fixes + 1]))
