@@ -8,6 +8,7 @@ of range are :class:`~gnss_ins.errors.ConfigError`\\ s naming the file and the k
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -62,6 +63,8 @@ def _number(path: str, key: str, value: Any, meta: Mapping[str, Any]) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ConfigError(f"{path}: {key} = {value!r} must be a number")
     number = float(value)
+    if not math.isfinite(number):  # TOML's nan and inf (i12-read owns the general rule)
+        raise ConfigError(f"{path}: {key} = {number!r} must be a finite number")
     # Numbers are non-negative unless the field says ``signed`` or gives its own ``min``.
     lo = meta["min"] if "min" in meta else (None if meta.get("signed") else 0.0)
     if lo is not None and number < lo:

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 import errno
 import os
-from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -24,8 +23,12 @@ from gnss_ins.sim.simulate import simulate, write_simulation
 def drives(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     """A short simulated city drive and circles drive (bags, truth)."""
     root = tmp_path_factory.mktemp("outputs")
-    city = write_simulation(simulate(resolve_sim_config("city", duration_s=90.0, seed=4)), root / "city")
-    circles = write_simulation(simulate(resolve_sim_config("circles", duration_s=100.0, seed=4)), root / "c")
+    city = write_simulation(
+        simulate(resolve_sim_config("city", duration_s=90.0, seed=4)), root / "city"
+    )
+    circles = write_simulation(
+        simulate(resolve_sim_config("circles", duration_s=100.0, seed=4)), root / "c"
+    )
     return {"city": city["bag"], "truth": city["truth_csv"], "circles": circles["bag"]}
 
 
@@ -89,7 +92,14 @@ def test_calibrate_onto_dev_null_or_a_folder(
     taken = tmp_path / "taken"
     taken.write_text("mine")
     err = _one_line_exit_2(
-        ["calibrate", str(drives["circles"]), "-o", str(tmp_path / "c.json"), "--plots", str(taken)],
+        [
+            "calibrate",
+            str(drives["circles"]),
+            "-o",
+            str(tmp_path / "c.json"),
+            "--plots",
+            str(taken),
+        ],
         capsys,
     )
     assert "is not a folder" in err and taken.read_text() == "mine"
@@ -207,17 +217,16 @@ def test_run_folder_helper(tmp_path: Path) -> None:
         (stage / "summary.json").write_text("{}")
         assert not out.exists()  # nothing in place until the block ends
     assert (out / "summary.json").read_text() == "{}"
-    with pytest.raises(OutputError, match="not empty.*--overwrite"), RunFolder(out):
+    with pytest.raises(OutputError, match=r"not empty.*--overwrite"), RunFolder(out):
         pass  # pragma: no cover
     (tmp_path / "mine").mkdir()
     (tmp_path / "mine" / "notes.txt").write_text("keep")
-    with pytest.raises(OutputError, match="holds no summary.json"):
-        with RunFolder(tmp_path / "mine", overwrite=True, marker="summary.json"):
-            pass  # pragma: no cover
-    boom: Callable[[], None] = lambda: (_ for _ in ()).throw(RuntimeError("boom"))  # noqa: E731
+    mine = RunFolder(tmp_path / "mine", overwrite=True, marker="summary.json")
+    with pytest.raises(OutputError, match=r"holds no summary\.json"), mine:
+        pass  # pragma: no cover
     with pytest.raises(RuntimeError), RunFolder(out, overwrite=True, marker="summary.json") as f:
         (f.path / "summary.json").write_text("new")
-        boom()
+        raise RuntimeError("boom")
     assert (out / "summary.json").read_text() == "{}"  # the previous run is untouched
     with StagedFiles([tmp_path / "a.json"]) as s, s.writing() as tmp:
         tmp[0].write_text("1")

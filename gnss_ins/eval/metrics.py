@@ -37,7 +37,8 @@ def trajectory_at(
 
 
 MIN_OVERLAP = 0.5  # less of the estimate inside the truth's time span: a warning
-SAME_DRIVE_RMSE_M = 100.0  # a horizontal RMSE above this: probably another drive's truth
+SAME_DRIVE_RMSE_M = 50.0  # a horizontal RMSE above this: probably another drive's truth
+SAME_DRIVE_HEADING_DEG = 45.0  # ... or a heading RMSE above this
 
 
 def _utc(stamp_ns: int) -> str:
@@ -70,11 +71,13 @@ def same_drive_warnings(ev: dict[str, Any], overlap: float) -> list[str]:
             f"only {overlap:.0%} of the estimate lies in the truth's time span: the errors "
             "cover that part alone"
         )
-    rmse = ev["horizontal"]["rmse_m"]
-    if np.isfinite(rmse) and rmse > SAME_DRIVE_RMSE_M:
+    rmse, head = ev["horizontal"]["rmse_m"], ev["heading_rmse_deg"]
+    if (np.isfinite(rmse) and rmse > SAME_DRIVE_RMSE_M) or (
+        np.isfinite(head) and head > SAME_DRIVE_HEADING_DEG
+    ):
         out.append(
-            f"the horizontal RMSE is {rmse:.0f} m: is the truth of the same drive (same "
-            "scenario and seed)?"
+            f"the horizontal RMSE is {rmse:.0f} m and the heading RMSE {head:.0f}°: is the "
+            "truth of the same drive (same scenario and seed)?"
         )
     return out
 

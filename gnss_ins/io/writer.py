@@ -133,7 +133,7 @@ def _check_target(path: Path, fmt: str, overwrite: bool) -> None:
         )
     if (path.exists() or path.is_symlink()) and not overwrite:
         raise OutputError(
-            f"{path} exists already; pass overwrite=True to replace it, or choose another name"
+            f"{path} exists already; choose another name, or replace it with --overwrite"
         )
     if not path.parent.is_dir():
         raise OutputError(f"the folder of {path} does not exist; create it first")

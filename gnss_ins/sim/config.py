@@ -15,55 +15,69 @@ from typing import Any
 from gnss_ins.config import dataclass_from_dict, read_toml
 
 SIGNED: dict[str, Any] = {"signed": True}
+
+
+def span(lo: float, hi: float) -> dict[str, Any]:
+    """Field metadata: the sane range of a number (a rate or time constant of 0 divides by
+    zero; a duration of 1e9 s allocates without bound)."""
+    return {"min": lo, "max": hi}
+
+
 Vec3 = tuple[float, float, float]
 Mat3 = tuple[tuple[float, float, float], tuple[float, float, float], tuple[float, float, float]]
 
 
 @dataclass(frozen=True)
 class CirclesConfig:
-    radius_m: float = 20.0
-    speed_mps: float = 5.0
-    lead_in_m: float = 30.0  # straight before and after the circles
-    ramp_m: float = 10.0  # curvature ramp into and out of the circles
+    radius_m: float = field(default=20.0, metadata=span(1.0, 10000.0))
+    speed_mps: float = field(default=5.0, metadata=span(0.1, 100.0))
+    # straight before and after the circles
+    lead_in_m: float = field(default=30.0, metadata=span(0.0, 10000.0))
+    # curvature ramp into and out of the circles
+    ramp_m: float = field(default=10.0, metadata=span(0.1, 1000.0))
     direction: str = field(default="left", metadata={"choices": ("left", "right")})
 
 
 @dataclass(frozen=True)
 class CityConfig:
-    block_min_m: float = 60.0
-    block_max_m: float = 220.0
-    speed_min_mps: float = 8.0
-    speed_max_mps: float = 15.0
-    turn_radius_m: float = 10.0
-    turn_speed_mps: float = 4.5
+    block_min_m: float = field(default=60.0, metadata=span(5.0, 10000.0))
+    block_max_m: float = field(default=220.0, metadata=span(5.0, 10000.0))
+    speed_min_mps: float = field(default=8.0, metadata=span(0.1, 100.0))
+    speed_max_mps: float = field(default=15.0, metadata=span(0.1, 100.0))
+    turn_radius_m: float = field(default=10.0, metadata=span(1.0, 1000.0))
+    turn_speed_mps: float = field(default=4.5, metadata=span(0.1, 100.0))
     stop_probability: float = field(default=0.4, metadata={"max": 1.0})
-    stop_min_s: float = 5.0
-    stop_max_s: float = 25.0
-    launch_m: float = 6.0  # distance from a stop line to the turn
+    stop_min_s: float = field(default=5.0, metadata=span(0.0, 3600.0))
+    stop_max_s: float = field(default=25.0, metadata=span(0.0, 3600.0))
+    # distance from a stop line to the turn
+    launch_m: float = field(default=6.0, metadata=span(0.0, 1000.0))
 
 
 @dataclass(frozen=True)
 class ScenarioConfig:
     kind: str = field(default="circles", metadata={"choices": ("circles", "city")})
-    duration_s: float = 150.0
+    duration_s: float = field(default=150.0, metadata=span(1.0, 86400.0))
     seed: int = 1
     start_time_utc: str = "2024-03-24T18:00:00"
     start_lat_deg: float = field(default=42.3370, metadata=SIGNED)
     start_lon_deg: float = field(default=-71.0897, metadata=SIGNED)
     start_alt_m: float = field(default=10.0, metadata=SIGNED)
     start_heading_deg: float = field(default=90.0, metadata=SIGNED)  # true, clockwise
-    stationary_start_s: float = 10.0
-    stationary_end_s: float = 5.0
-    accel_mps2: float = 1.2  # peak acceleration / deceleration of speed changes
+    stationary_start_s: float = field(default=10.0, metadata=span(0.0, 3600.0))
+    stationary_end_s: float = field(default=5.0, metadata=span(0.0, 3600.0))
+    # peak acceleration / deceleration of speed changes
+    accel_mps2: float = field(default=1.2, metadata=span(0.01, 20.0))
     circles: CirclesConfig = field(default_factory=CirclesConfig)
     city: CityConfig = field(default_factory=CityConfig)
 
 
 @dataclass(frozen=True)
 class TerrainConfig:
-    grade_max_deg: float = 0.0  # road pitch amplitude (0: planar ground)
-    grade_wavelength_m: float = 400.0
-    roll_per_lateral_accel_deg: float = 0.0  # body roll in turns, degrees per m/s²
+    # road pitch amplitude (0: planar ground)
+    grade_max_deg: float = field(default=0.0, metadata=span(0.0, 30.0))
+    grade_wavelength_m: float = field(default=400.0, metadata=span(1.0, 100000.0))
+    # body roll in turns, degrees per m/s²
+    roll_per_lateral_accel_deg: float = field(default=0.0, metadata=span(0.0, 10.0))
 
 
 @dataclass(frozen=True)
@@ -76,29 +90,34 @@ class VehicleConfig:
     # integrates to no velocity): the idle level at rest, rising linearly to the moving
     # level at vibration_full_speed_mps.
     # Measured on drive1: |accel| std over 1 s is 0.05 m/s² at rest, 0.25-0.28 when moving.
-    vibration_idle_accel_mps2: float = 0.04
-    vibration_moving_accel_mps2: float = 0.25
-    vibration_idle_gyro_radps: float = 0.002
-    vibration_moving_gyro_radps: float = 0.02
-    vibration_full_speed_mps: float = 5.0
+    vibration_idle_accel_mps2: float = field(default=0.04, metadata=span(0.0, 10.0))
+    vibration_moving_accel_mps2: float = field(default=0.25, metadata=span(0.0, 10.0))
+    vibration_idle_gyro_radps: float = field(default=0.002, metadata=span(0.0, 1.0))
+    vibration_moving_gyro_radps: float = field(default=0.02, metadata=span(0.0, 1.0))
+    vibration_full_speed_mps: float = field(default=5.0, metadata=span(0.01, 100.0))
 
 
 @dataclass(frozen=True)
 class ImuConfig:
-    rate_hz: float = 40.0
+    rate_hz: float = field(default=40.0, metadata=span(0.01, 2000.0))
     output_frame: str = field(default="frd", metadata={"choices": ("frd", "flu")})
-    gyro_noise_density_radps_rthz: float = 6.1e-5  # 0.0035 °/s/√Hz
-    accel_noise_density_mps2_rthz: float = 1.37e-3  # 0.14 mg/√Hz
-    gyro_bias_sigma_radps: float = 1.0e-3  # turn-on bias, per axis
-    accel_bias_sigma_mps2: float = 0.02
-    gyro_bias_walk_radps_rts: float = 2.0e-6  # bias random walk, per √s
-    accel_bias_walk_mps2_rts: float = 1.0e-4
+    # 0.0035 °/s/√Hz
+    gyro_noise_density_radps_rthz: float = field(default=6.1e-5, metadata=span(0.0, 1.0))
+    # 0.14 mg/√Hz
+    accel_noise_density_mps2_rthz: float = field(default=1.37e-3, metadata=span(0.0, 10.0))
+    # turn-on bias, per axis
+    gyro_bias_sigma_radps: float = field(default=1.0e-3, metadata=span(0.0, 1.0))
+    accel_bias_sigma_mps2: float = field(default=0.02, metadata=span(0.0, 10.0))
+    # bias random walk, per √s
+    gyro_bias_walk_radps_rts: float = field(default=2.0e-6, metadata=span(0.0, 0.1))
+    accel_bias_walk_mps2_rts: float = field(default=1.0e-4, metadata=span(0.0, 1.0))
 
 
 @dataclass(frozen=True)
 class MagConfig:
     unit: str = field(default="gauss", metadata={"choices": ("gauss", "tesla")})
-    noise_density_t_rthz: float = 1.4e-8  # 140 µG/√Hz
+    # 140 µG/√Hz
+    noise_density_t_rthz: float = field(default=1.4e-8, metadata=span(0.0, 0.0001))
     hard_iron_t: Vec3 = field(default=(4.0e-6, -6.0e-6, 2.0e-6), metadata=SIGNED)
     soft_iron: Mat3 = field(
         default=((1.08, 0.05, 0.0), (0.05, 0.93, 0.0), (0.0, 0.0, 1.0)), metadata=SIGNED
@@ -107,31 +126,35 @@ class MagConfig:
 
 @dataclass(frozen=True)
 class GnssConfig:
-    rate_hz: float = 1.0
-    latency_s: float = 0.25  # fix instant -> bag receive time
-    latency_jitter_s: float = 0.005
-    correlated_sigma_h_m: float = 1.5  # Gauss-Markov error, per horizontal axis
-    correlated_sigma_v_m: float = 3.0
-    correlation_time_s: float = 60.0
-    white_sigma_h_m: float = 0.3
-    white_sigma_v_m: float = 0.6
+    rate_hz: float = field(default=1.0, metadata=span(0.01, 2000.0))
+    # fix instant -> bag receive time
+    latency_s: float = field(default=0.25, metadata=span(0.0, 5.0))
+    latency_jitter_s: float = field(default=0.005, metadata=span(0.0, 1.0))
+    # Gauss-Markov error, per horizontal axis
+    correlated_sigma_h_m: float = field(default=1.5, metadata=span(0.0, 1000.0))
+    correlated_sigma_v_m: float = field(default=3.0, metadata=span(0.0, 1000.0))
+    correlation_time_s: float = field(default=60.0, metadata=span(0.1, 1000000.0))
+    white_sigma_h_m: float = field(default=0.3, metadata=span(0.0, 1000.0))
+    white_sigma_v_m: float = field(default=0.6, metadata=span(0.0, 1000.0))
     outlier_probability: float = field(default=0.01, metadata={"max": 1.0})
-    outlier_min_m: float = 15.0
-    outlier_max_m: float = 40.0
-    first_fix_count: int = 3  # the receiver's first fixes are off by ...
+    outlier_min_m: float = field(default=15.0, metadata=span(0.0, 100000.0))
+    outlier_max_m: float = field(default=40.0, metadata=span(0.0, 100000.0))
+    # the receiver's first fixes are off by ...
+    first_fix_count: int = field(default=3, metadata=span(0, 100000))
     first_fix_offset_m: Vec3 = field(default=(40.0, -50.0, 10.0), metadata=SIGNED)
     outages: tuple[tuple[float, float], ...] = ()  # (start_s, duration_s) windows, no fixes
     fix_quality: int = field(default=1, metadata={"max": 6})
-    hdop_mean: float = 1.1
+    hdop_mean: float = field(default=1.1, metadata=span(0.1, 99.0))
     geoid_separation_m: float = field(default=-33.8, metadata=SIGNED)
 
 
 @dataclass(frozen=True)
 class AhrsConfig:
-    heading_sigma_deg: float = 2.0  # Gauss-Markov heading error of the sensor's own AHRS
-    heading_time_s: float = 60.0
+    # Gauss-Markov heading error of the sensor's own AHRS
+    heading_sigma_deg: float = field(default=2.0, metadata=span(0.0, 180.0))
+    heading_time_s: float = field(default=60.0, metadata=span(0.1, 1000000.0))
     heading_offset_deg: float = field(default=1.5, metadata=SIGNED)
-    noise_deg: float = 0.05
+    noise_deg: float = field(default=0.05, metadata=span(0.0, 180.0))
 
 
 @dataclass(frozen=True)

@@ -42,6 +42,8 @@ def simulate_command(
 ) -> str:
     """Simulate and write a drive; returns a short human summary of what was written."""
     cfg = resolve_sim_config(scenario, config, duration_s, seed)
+    # The scenario's name (hills is city blocks on graded roads), or the config file's.
+    name = config.stem if config is not None else scenario or "circles"
     result = simulate(cfg, noiseless=noiseless)
     paths = write_simulation(result, out_dir, fmt, overwrite=overwrite)
     rec, truth = result.recording, result.truth
@@ -51,7 +53,7 @@ def simulate_command(
     g = result.params["gnss"]
     return "\n".join(
         [
-            f"simulated {cfg.scenario.kind} drive: {cfg.scenario.duration_s:.0f} s, {dist:.0f} m, "
+            f"simulated {name} drive: {cfg.scenario.duration_s:.0f} s, {dist:.0f} m, "
             f"seed {cfg.scenario.seed}{' (noiseless)' if noiseless else ''}",
             f"  IMU {len(rec.imu)} samples at {cfg.imu.rate_hz:g} Hz; GNSS {len(rec.gnss)} fixes "
             f"({g['fixes_total'] - g['fixes_written']} withheld by outages, "
