@@ -113,7 +113,7 @@ class DeadReckoningConfig:
     apply_scale: bool = False  # multiply the speed by the GPS / DR distance ratio
     within_m: float = field(default=2.0, metadata=span(0.01, 1e5))  # the "within 2 m" radius
     # a longer IMU gap is refused, naming where (nothing to integrate across it)
-    max_imu_gap_s: float = field(default=5.0, metadata=span(0.01, 600.0))
+    max_imu_gap_s: float = field(default=10.0, metadata=span(0.01, 600.0))
 
 
 @dataclass(frozen=True)

@@ -130,7 +130,7 @@ class SmootherConfig:
     # GPS course used for initial headings above this
     heading_anchor_speed_mps: float = field(default=3.0, metadata=span(0.0, 100.0))
     # IMU gaps longer than this are refused (no IMU constraint across them), naming where
-    max_imu_gap_s: float = field(default=5.0, metadata=span(0.01, 600.0))
+    max_imu_gap_s: float = field(default=10.0, metadata=span(0.01, 600.0))
     imu: ImuNoise = field(default_factory=ImuNoise)
     gnss: GnssFactorConfig = field(default_factory=GnssFactorConfig)
     nhc: NhcConfig = field(default_factory=NhcConfig)
@@ -158,7 +158,7 @@ class SmoothConfig:
 
     state_rate_hz: float = field(default=1.0, metadata=span(0.01, 50.0))
     heading_anchor_speed_mps: float = field(default=3.0, metadata=span(0.0, 100.0))
-    max_imu_gap_s: float = field(default=5.0, metadata=span(0.01, 600.0))
+    max_imu_gap_s: float = field(default=10.0, metadata=span(0.01, 600.0))
     imu: ImuNoise = field(default_factory=ImuNoise)
     gnss: GnssFactorConfig = field(default_factory=GnssFactorConfig)
     nhc: NhcConfig = field(default_factory=NhcConfig)

@@ -293,7 +293,6 @@ def run_smooth(
         n_imu = len(rec.imu) if rec.imu else 0
         say(f"read {n_imu} IMU samples and {len(rec.gnss) if rec.gnss else 0} fixes")
         mag_model = None
-        calib_json: Path | None = calib
         calib_text: str | None = None
         if calib is not None:
             from gnss_ins.calib.magcal import load_calibration
@@ -310,7 +309,6 @@ def run_smooth(
             mag_model = mag_model_from(
                 mc, cfg, f"calibrated from {', '.join(map(str, calib_from))} ({mc.method})"
             )
-            calib_json = stage / "calib.json"
             calib_text = json.dumps(mc.to_dict(), indent=2) + "\n"
             say(
                 f"magnetometer calibrated from the circles: {mc.method}, "
@@ -357,7 +355,8 @@ def run_smooth(
                 brun = run_baseline(
                     list(inputs),
                     stage / "baseline",
-                    calib=calib_json,
+                    calib=calib,  # or the same circles (a path in the staging folder
+                    calib_from=calib_from,  # would be recorded in its summary)
                     config=full.baseline,
                     gps_outages=[Outage(a, b) for a, b in outages],
                     msg_dirs=msg_dirs,

@@ -19,6 +19,30 @@ def test_documented_file_equals_the_defaults() -> None:
     assert load_baseline_config(None) == BaselineConfig()
 
 
+def _keys(table: dict[str, object], prefix: str = "") -> set[str]:
+    out: set[str] = set()
+    for k, v in table.items():
+        out |= _keys(v, f"{prefix}{k}.") if isinstance(v, dict) else {prefix + k}
+    return out
+
+
+@pytest.mark.parametrize(
+    ("name", "cls_path"),
+    [
+        ("baseline.toml", "gnss_ins.baseline.config.BaselineConfig"),
+        ("smoother.toml", "gnss_ins.smoother.config.SmootherConfig"),
+    ],
+)
+def test_documented_files_hold_every_key(name: str, cls_path: str) -> None:
+    import importlib
+    import tomllib
+
+    module, cls = cls_path.rsplit(".", 1)
+    defaults = dataclasses.asdict(getattr(importlib.import_module(module), cls)())
+    documented = tomllib.loads((CONFIGS / name).read_text())
+    assert _keys(documented) == _keys(defaults)
+
+
 def test_default_toml_is_a_valid_baseline_config() -> None:
     """Any file valid for inspect is valid here: [read] and [stationary] mean the same."""
     cfg = load_baseline_config(CONFIGS / "default.toml")

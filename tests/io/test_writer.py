@@ -196,7 +196,9 @@ def test_fix_status_and_covariance_mapping(tmp_path: Path) -> None:
 def test_refuses_to_overwrite(tmp_path: Path, fmt: str, sample: Recording) -> None:
     path = bag_path(tmp_path, fmt)
     write_bag(sample, path, fmt)
-    with pytest.raises(OutputError, match=r"exists already; pass overwrite=True .* another name"):
+    with pytest.raises(
+        OutputError, match=r"exists already; choose another name, or replace it with --overwrite"
+    ):
         write_bag(sample, path, fmt)
 
 
