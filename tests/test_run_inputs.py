@@ -469,3 +469,16 @@ def test_dead_reckoning_end_and_max_errors_agree(
 ) -> None:
     dr = compute_baseline(city_rec, city_cal, BaselineConfig()).numbers["dead_reckoning"]
     assert math.isfinite(dr["end_error_m"]) and dr["end_error_m"] <= dr["max_error_m"]
+
+
+def test_smoother_says_when_it_left_out_many_fixes() -> None:
+    from types import SimpleNamespace
+
+    from gnss_ins.smoother.run import _rejected_warnings
+
+    used = np.ones(100, dtype=bool)
+    rejected = np.zeros(100, dtype=bool)
+    assert _rejected_warnings(SimpleNamespace(fix_used=used, fix_rejected=rejected)) == []  # type: ignore[arg-type]
+    used[:10], rejected[:10] = False, True
+    (w,) = _rejected_warnings(SimpleNamespace(fix_used=used, fix_rejected=rejected))  # type: ignore[arg-type]
+    assert "10 of 100 fixes (10%) were left out" in w

@@ -121,6 +121,7 @@ class BaselineRun:
                 f"  GPS outage {o['start_s']:g} s + {o['duration_s']:g} s: {o['fixes_withheld']} "
                 f"fixes withheld, estimate error max {f(o.get('error_max_m'), '.1f')} m"
             )
+        lines += [f"warning: {w}" for w in d.get("warnings", [])]
         lines.append(f"  report: {self.out_dir / 'report.html'}")
         return "\n".join(lines)
 

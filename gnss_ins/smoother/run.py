@@ -175,13 +175,28 @@ def _summary(
         },
         "imu_gaps": [{"at_s": a, "length_s": b} for a, b in pb.imu_gaps],
         "notes": pb.notes,
-        "warnings": calibration_warnings(c, sc) + _outage_warnings(pb, outages),
+        "warnings": calibration_warnings(c, sc)
+        + _outage_warnings(pb, outages)
+        + _rejected_warnings(pb),
         "timings_s": timings,
         "iteration_history": sol.history,
         "inputs": list(inputs),
         "config": dataclasses.asdict(cfg),
         "read_config": dataclasses.asdict(read_cfg),
     }
+
+
+MAX_REJECTED_FRACTION = 0.05  # more fixes left out as gross errors: a warning
+
+
+def _rejected_warnings(pb: Problem) -> list[str]:
+    n, k = int((pb.fix_used | pb.fix_rejected).sum()), int(pb.fix_rejected.sum())
+    if n and k / n > MAX_REJECTED_FRACTION:
+        return [
+            f"{k} of {n} fixes ({k / n:.0%}) were left out as more than "
+            "gnss.reject_m from the smoothed antenna: check the GPS and the IMU noise settings"
+        ]
+    return []
 
 
 def _outage_warnings(pb: Problem, outages: list[tuple[float, float]]) -> list[str]:

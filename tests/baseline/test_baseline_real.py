@@ -93,3 +93,47 @@ def test_outage_is_bridged_by_dead_reckoning(drive1_run: dict[str, Any]) -> None
     o = s["gps_outages"][0]
     assert (o["start_s"], o["duration_s"]) == OUTAGE
     assert 0.0 < o["error_max_m"] < 100.0
+
+
+def _track_error_at_fixes(out: Path, drive: Path) -> tuple[np.ndarray, np.ndarray]:
+    """(seconds from the first fix, horizontal distance of the estimate to every fix)."""
+    from gnss_ins.geo import LocalFrame
+
+    s = json.loads((out / "summary.json").read_text())
+    o = s["origin"]
+    traj, _ = read_trajectory_csv(out / "trajectory.csv", (o["lat_deg"], o["lon_deg"], o["alt_m"]))
+    g = load_recording([drive]).gnss
+    assert g is not None
+    z = LocalFrame(o["lat_deg"], o["lon_deg"], o["alt_m"]).to_enu(
+        g.lat_deg, g.lon_deg, np.nan_to_num(g.alt_m)
+    )
+    stamps = g.stamp_ns - round(s["details"]["gps"]["latency_s"] * 1e9)
+    p = np.column_stack([np.interp(stamps, traj.stamp_ns, traj.enu_m[:, k]) for k in (0, 1)])
+    return (g.stamp_ns - g.stamp_ns[0]) / 1e9, np.hypot(*(p - z[:, :2]).T)
+
+
+def test_without_a_calibration_the_gate_keeps_the_gps(
+    drive1_run: dict[str, Any], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """The simplest command: before, 434 of 664 fixes were gated out and the track ended
+    1.4 km from the GPS (median 967 m); now every fix is used, within 14 m (median 1.3 m)."""
+    out = tmp_path / "nocal"
+    assert main(["baseline", str(drive1_run["drive"]), "-o", str(out)]) == 0
+    text = capsys.readouterr().out
+    gps = json.loads((out / "summary.json").read_text())["details"]["gps"]
+    assert gps["used"] == gps["valid"] == 664 and gps["reacquired_at_s"]
+    _, err = _track_error_at_fixes(out, drive1_run["drive"])
+    assert np.median(err) < 2.0 and err.max() < 20.0 and err[-1] < 1.0
+    assert "warning: dead reckoning drifted from the GPS and the gate re-acquired it" in text
+
+
+def test_after_an_outage_the_gate_reacquires(drive1_run: dict[str, Any], tmp_path: Path) -> None:
+    """With the circles' calibration and 450:60 withheld: before, 100 fixes after the GPS
+    returned were gated out and the track stayed 84-177 m off for 100 s; now 1.3 m at most."""
+    out = tmp_path / "out450"
+    argv = ["baseline", str(drive1_run["drive"]), "--calib", str(drive1_run["calib"])]
+    assert main([*argv, "--gps-outage", "450:60", "-o", str(out)]) == 0
+    gps = json.loads((out / "summary.json").read_text())["details"]["gps"]
+    assert gps["left_out_by_gate"] == 0 and gps["withheld_by_outages"] == 60
+    t, err = _track_error_at_fixes(out, drive1_run["drive"])
+    assert err[(t > 512) & (t < 612)].max() < 3.0
