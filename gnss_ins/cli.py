@@ -13,7 +13,7 @@ import sys
 from collections.abc import Callable, Sequence
 
 from gnss_ins import __version__
-from gnss_ins.commands import baseline, calibrate, demo, eval, inspect, simulate, smooth
+from gnss_ins.commands import allan, baseline, calibrate, demo, eval, inspect, simulate, smooth
 from gnss_ins.commands.options import SubParsers
 from gnss_ins.errors import ConfigError, GnssInsError
 
@@ -31,6 +31,7 @@ def _command_adders() -> list[Callable[[SubParsers], None]]:
         smooth.add_parser,
         eval.add_parser,
         simulate.add_parser,
+        allan.add_parser,
         driver_cli.add_record_parser,
         driver_cli.add_replay_parser,
         demo.add_parser,

@@ -44,7 +44,7 @@ class CityConfig:
 
 @dataclass(frozen=True)
 class ScenarioConfig:
-    kind: str = field(default="circles", metadata={"choices": ("circles", "city")})
+    kind: str = field(default="circles", metadata={"choices": ("circles", "city", "static")})
     duration_s: float = 150.0
     seed: int = 1
     start_time_utc: str = "2024-03-24T18:00:00"

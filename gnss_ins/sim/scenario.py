@@ -13,6 +13,7 @@ Scenarios:
         the duration allows), a lead-out, stop.
     city: loops around blocks (straights and 90° turns, speeds up to ``speed_max_mps``,
         random stops at intersections), each loop closing on its start.
+    static: parked for the whole duration (a stationary recording for ``gnss-ins allan``).
 """
 
 from __future__ import annotations
@@ -237,6 +238,10 @@ def build_scenario(cfg: SimConfig) -> tuple[Path, SpeedPlan]:
     sc = cfg.scenario
     heading0 = float(np.radians(90.0 - sc.start_heading_deg))
     pl = _Planner(sc.accel_mps2)
+    if sc.kind == "static":
+        pl.hold(sc.duration_s)
+        pl.segments.append(straight(1.0))  # a path to stand on; the car never moves along it
+        return pl.build(heading0)
     pl.hold(sc.stationary_start_s)
     if sc.kind == "circles":
         c = sc.circles

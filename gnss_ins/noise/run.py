@@ -1,0 +1,432 @@
+"""``gnss-ins allan``: the IMU noise model from recordings at rest.
+
+Reads each stationary recording (the whole of it, which must be at rest) and the rest
+intervals of each drive given with ``--stationary-from``, pools their Allan variances
+(:mod:`gnss_ins.noise.allan`), and writes the ``[imu]`` section of the smoother config with
+each value's origin; with ``plots_dir`` also the log-log figures, ``allan.json`` and a report.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import math
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gnss_ins import __version__
+from gnss_ins.config import Config
+from gnss_ins.errors import InputError, OutputError
+from gnss_ins.noise.allan import TERM_NAMES, AxisFit, combined, fit_sensor, segments_of
+from gnss_ins.noise.inertial import ImuNoiseTerms, prediction
+from gnss_ins.smoother.config import ImuNoise
+from gnss_ins.stationary import stationary_mask
+
+FloatArray = NDArray[np.float64]
+
+MIN_REST_FRACTION = 0.9  # a "stationary recording" must be at rest this much of the time
+MIN_TOTAL_S = 10.0  # less than this at rest cannot give even the white noise
+RATE_TOLERANCE = 0.01
+
+# the smoother config's [imu] keys and the Allan term behind each
+IMU_KEYS = {
+    "gyro_noise_density_radps_rthz": ("gyro", "N"),
+    "accel_noise_density_mps2_rthz": ("accel", "N"),
+    "gyro_bias_walk_radps_rts": ("gyro", "K"),
+    "accel_bias_walk_mps2_rts": ("accel", "K"),
+}
+
+
+@dataclass(frozen=True)
+class RestSegment:
+    """Samples at rest, contiguous in time: where they came from and the data."""
+
+    source: str
+    start_s: float  # from the recording's first IMU sample
+    duration_s: float
+    gyro_radps: FloatArray
+    accel_mps2: FloatArray
+
+
+@dataclass(frozen=True)
+class AllanResult:
+    """What ``gnss-ins allan`` found and wrote."""
+
+    rate_hz: float
+    segments: tuple[RestSegment, ...]
+    gyro: tuple[AxisFit, ...]
+    accel: tuple[AxisFit, ...]
+    imu: dict[str, float]  # the determined [imu] values
+    undetermined: dict[str, str]  # [imu] key -> why it could not be determined
+    free_inertial: dict[str, Any]
+    output: Path
+    figures: tuple[Path, ...] = field(default_factory=tuple)
+
+    @property
+    def total_s(self) -> float:
+        return float(sum(s.duration_s for s in self.segments))
+
+    def text(self) -> str:
+        lines = [
+            f"gnss-ins allan: {self.total_s:.0f} s at rest in {len(self.segments)} segment(s) "
+            f"at {self.rate_hz:.1f} Hz",
+        ]
+        for key, value in self.imu.items():
+            lines.append(f"  {key} = {value:.3g}")
+        for key, why in self.undetermined.items():
+            lines.append(f"  {key}: not determined ({why}); the default stays")
+        t = self.free_inertial["time_within_s"]
+        bias = (
+            "" if self.free_inertial["bias_included"] else " (bias instability unknown: left out)"
+        )
+        lines.append(
+            f"  free-inertial: within 2 m for {t['2']:.1f} s, within 10 m for {t['10']:.1f} s{bias}"
+        )
+        lines.append(f"  wrote {self.output}")
+        if self.figures:
+            lines.append(f"  report: {self.figures[-1]}")
+        return "\n".join(lines)
+
+
+def _rest_segments(rec_imu: Any, source: str, mask: NDArray[np.bool_] | None) -> list[RestSegment]:
+    stamps = rec_imu.stamp_ns
+    t0 = int(stamps[0])
+    out = []
+    for s, e in segments_of(stamps, mask):
+        out.append(
+            RestSegment(
+                source,
+                (int(stamps[s]) - t0) / 1e9,
+                (int(stamps[e - 1]) - int(stamps[s])) / 1e9,
+                np.asarray(rec_imu.gyro_radps[s:e], dtype=float),
+                np.asarray(rec_imu.accel_mps2[s:e], dtype=float),
+            )
+        )
+    return out
+
+
+def _erode(mask: NDArray[np.bool_], n: int) -> NDArray[np.bool_]:
+    """Shrink every run of True by n samples at both ends (motion starts inside a window)."""
+    if n <= 0 or not mask.any():
+        return mask
+    m = mask.astype(np.int64)
+    c = np.concatenate([[0], np.cumsum(m)])
+    idx = np.arange(len(mask))
+    lo, hi = np.clip(idx - n, 0, len(mask)), np.clip(idx + n + 1, 0, len(mask))
+    return np.asarray((c[hi] - c[lo]) == (hi - lo), dtype=bool)
+
+
+def read_rest(
+    stationary: Sequence[Path],
+    drives: Sequence[Path],
+    cfg: Config,
+    msg_dirs: Sequence[Path] = (),
+    topics: dict[str, str] | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> list[RestSegment]:
+    """The rest segments of stationary recordings (whole) and of drives (their rest parts)."""
+    from gnss_ins.io.load import load_recording
+
+    say = progress or (lambda _l: None)
+    segments: list[RestSegment] = []
+    for path, whole in [(p, True) for p in stationary] + [(p, False) for p in drives]:
+        say(f"reading {path}")
+        rec = load_recording([path], cfg, msg_dirs, topics, require=("imu",))
+        imu = rec.imu
+        if imu is None:  # load_recording requires it; this narrows the type
+            raise InputError(f"{path}: no IMU stream")
+        if whole:
+            # engine vibration shakes the accelerometer of a parked car: only the gyro says
+            # whether a recording said to be at rest turns
+            still = dataclasses.replace(cfg.stationary, accel_std_max_mps2=math.inf)
+            rest = stationary_mask(imu.stamp_ns, imu.accel_mps2, imu.gyro_radps, still)
+            frac = float(rest.mean()) if rest.size else 0.0
+            if frac < MIN_REST_FRACTION:
+                raise InputError(
+                    f"{path}: the IMU turns (mean |gyro| above {still.gyro_max_radps} rad/s) in "
+                    f"{100 * (1 - frac):.0f} % of the recording (a stationary recording may "
+                    f"turn in {100 * (1 - MIN_REST_FRACTION):.0f} % at most); pass a drive as "
+                    f"--stationary-from {path} to use its rest intervals"
+                )
+            segments += _rest_segments(imu, str(path), None)
+        else:
+            rest = stationary_mask(imu.stamp_ns, imu.accel_mps2, imu.gyro_radps, cfg.stationary)
+            dt = float(np.median(np.diff(imu.stamp_ns))) / 1e9 if len(imu.stamp_ns) > 1 else 1.0
+            mask = _erode(rest, round(cfg.stationary.window_s / dt))
+            found = _rest_segments(imu, str(path), mask)
+            if not found:
+                raise InputError(
+                    f"{path}: no rest interval of 100+ samples found in the drive; "
+                    "park for a minute or give a stationary recording"
+                )
+            segments += found
+    return segments
+
+
+def _rate_of(segments: Sequence[RestSegment], sources: dict[str, float]) -> float:
+    rates = sorted(set(sources.values()))
+    if rates[-1] > rates[0] * (1 + RATE_TOLERANCE):
+        listing = ", ".join(f"{k}: {v:.2f} Hz" for k, v in sources.items())
+        raise InputError(
+            f"the recordings have different IMU rates ({listing}); give recordings of one "
+            "IMU setting"
+        )
+    return float(np.mean(rates))
+
+
+def analyse(segments: Sequence[RestSegment], rate_hz: float) -> tuple[list[AxisFit], list[AxisFit]]:
+    """The gyro and accelerometer fits of pooled rest segments."""
+    gyro = fit_sensor([s.gyro_radps for s in segments], rate_hz, "gyro", "rad/s")
+    accel = fit_sensor([s.accel_mps2 for s in segments], rate_hz, "accel", "m/s²")
+    return gyro, accel
+
+
+def imu_section(
+    gyro: Sequence[AxisFit], accel: Sequence[AxisFit]
+) -> tuple[dict[str, float], dict[str, str]]:
+    """The determined [imu] values (RMS over axes), and why the others are not."""
+    fits = {"gyro": gyro, "accel": accel}
+    values: dict[str, float] = {}
+    why: dict[str, str] = {}
+    for key, (sensor, term) in IMU_KEYS.items():
+        v = combined(fits[sensor], term)
+        if v is not None:
+            values[key] = v
+        else:
+            reasons = {a.terms[term].reason for a in fits[sensor]} - {""}
+            if len(reasons) == 1:
+                why[key] = f"every axis: {reasons.pop()}"
+            else:
+                why[key] = "; ".join(
+                    f"{a.label}: {a.terms[term].reason}"
+                    for a in fits[sensor]
+                    if a.terms[term].reason
+                )
+    return values, why
+
+
+def noise_terms(
+    gyro: Sequence[AxisFit] | None, accel: Sequence[AxisFit] | None, imu: ImuNoise
+) -> ImuNoiseTerms:
+    """The free-inertial model: Allan terms where known, else the config's values."""
+
+    def pick(fits: Sequence[AxisFit] | None, term: str, default: float) -> float:
+        v = combined(fits, term) if fits is not None else None
+        return default if v is None else v
+
+    return ImuNoiseTerms(
+        gyro_white_radps_rthz=pick(gyro, "N", imu.gyro_noise_density_radps_rthz),
+        accel_white_mps2_rthz=pick(accel, "N", imu.accel_noise_density_mps2_rthz),
+        gyro_walk_radps_rts=pick(gyro, "K", imu.gyro_bias_walk_radps_rts),
+        accel_walk_mps2_rts=pick(accel, "K", imu.accel_bias_walk_mps2_rts),
+        gyro_bias_radps=pick(gyro, "B", 0.0),
+        accel_bias_mps2=pick(accel, "B", 0.0),
+    )
+
+
+def imu_toml(res_imu: dict[str, float], why: dict[str, str], total_s: float, n_seg: int) -> str:
+    """The ``[imu]`` section of the smoother config, every value with its origin."""
+    defaults = ImuNoise()
+    lines = [
+        f"# IMU noise from the Allan deviation of {total_s:.0f} s at rest in {n_seg} "
+        f"segment(s) (gnss-ins allan, version {__version__}).",
+        "# Use as the [imu] section of a smoother config (configs/smoother.toml). These are the",
+        "# sensor's values at rest: in a moving car, vibration raises the effective white noise",
+        "# (a VN-100 on drive1: about 10x; configs/smoother.toml holds such moving values).",
+        "# N (white noise) is the deviation at tau = 1 s on the slope -1/2 line; K (bias walk)",
+        "# is the deviation at tau = 3 s on the slope +1/2 line (gnss_ins/noise/allan.py).",
+        "[imu]",
+    ]
+    for key in IMU_KEYS:
+        if key in res_imu:
+            lines.append(f"{key} = {res_imu[key]:.4g}  # from allan")
+        else:
+            lines.append(
+                f"# {key}: not determined, the default {getattr(defaults, key):g} stays "
+                f"({why[key][:200]})"
+            )
+    return "\n".join(lines) + "\n"
+
+
+def _write_text(path: Path, text: str, overwrite: bool) -> None:
+    """Write aside and move into place: never a half-written file."""
+    if path.exists() and not overwrite:
+        raise OutputError(f"{path}: exists already; choose another name or pass --overwrite")
+    if path.is_dir():
+        raise OutputError(f"{path}: is a folder; give the file to write (e.g. imu_noise.toml)")
+    tmp = path.with_name(f".{path.name}.partial")
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(text, encoding="utf-8")
+        tmp.replace(path)
+    except OSError as err:
+        tmp.unlink(missing_ok=True)
+        raise OutputError(f"{path}: cannot write ({err.strerror}); check the folder") from None
+
+
+def _fit_dict(fits: Sequence[AxisFit]) -> list[dict[str, Any]]:
+    return [
+        {
+            "axis": a.label,
+            "unit": a.unit,
+            "tau_s": a.curve.tau_s.tolist(),
+            "adev": a.curve.adev.tolist(),
+            "adev_lo": a.curve.lo.tolist(),
+            "adev_hi": a.curve.hi.tolist(),
+            "edf": a.curve.edf.tolist(),
+            "terms": {
+                k: {
+                    "name": TERM_NAMES[k],
+                    "value": t.value,
+                    "relative_se": t.relative_se,
+                    "undetermined_because": t.reason or None,
+                }
+                for k, t in a.terms.items()
+            },
+        }
+        for a in fits
+    ]
+
+
+def run_allan(
+    stationary: Sequence[Path],
+    output: Path,
+    *,
+    stationary_from: Sequence[Path] = (),
+    plots_dir: Path | None = None,
+    cfg: Config | None = None,
+    imu_defaults: ImuNoise | None = None,
+    msg_dirs: Sequence[Path] = (),
+    topics: dict[str, str] | None = None,
+    overwrite: bool = False,
+    progress: Callable[[str], None] | None = None,
+) -> AllanResult:
+    """``gnss-ins allan``: read, analyse, write ``output`` (and ``plots_dir``)."""
+    if not stationary and not stationary_from:
+        raise InputError("give stationary recordings, or a drive with --stationary-from DRIVE")
+    say = progress or (lambda _l: None)
+    cfg = cfg or Config()
+    if output.exists() and not overwrite:
+        raise OutputError(f"{output}: exists already; choose another name or pass --overwrite")
+    segments = read_rest(stationary, stationary_from, cfg, msg_dirs, topics, say)
+    total = sum(s.duration_s for s in segments)
+    if total < MIN_TOTAL_S:
+        raise InputError(
+            f"only {total:.1f} s at rest in the inputs (at least {MIN_TOTAL_S:.0f} s needed, "
+            "1-2 h to see the bias walk); record longer at rest"
+        )
+    rates = {}
+    for s in segments:
+        n = len(s.gyro_radps)
+        rates[f"{s.source}@{s.start_s:.0f}s"] = (n - 1) / s.duration_s if s.duration_s else 0.0
+    rate = _rate_of(segments, rates)
+    say(f"Allan deviation of {total:.0f} s at rest ({len(segments)} segments, {rate:.1f} Hz)")
+    gyro, accel = analyse(segments, rate)
+    values, why = imu_section(gyro, accel)
+    pred = prediction(noise_terms(gyro, accel, imu_defaults or ImuNoise()))
+    _write_text(output, imu_toml(values, why, total, len(segments)), overwrite)
+    result = AllanResult(
+        rate, tuple(segments), tuple(gyro), tuple(accel), values, why, pred, output
+    )
+    if plots_dir is None:
+        return result
+    return dataclasses.replace(result, figures=write_allan_folder(result, plots_dir, overwrite))
+
+
+def write_allan_folder(res: AllanResult, folder: Path, overwrite: bool) -> tuple[Path, ...]:
+    """``allan_gyro.png``, ``allan_accel.png``, ``allan.json`` and ``report.html``."""
+    from gnss_ins.report.allan import allan_figure
+    from gnss_ins.report.figures import save_figure
+    from gnss_ins.report.html import Section, Table, write_report
+
+    names = ("allan_gyro.png", "allan_accel.png", "allan.json", "report.html")
+    clash = [n for n in names if (folder / n).exists()]
+    if clash and not overwrite:
+        raise OutputError(
+            f"{folder}: holds {', '.join(clash)} already; choose another folder or pass --overwrite"
+        )
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        g = save_figure(allan_figure(res.gyro, "gyroscope"), folder / names[0])
+        a = save_figure(allan_figure(res.accel, "accelerometer"), folder / names[1])
+        doc = {
+            "version": __version__,
+            "rate_hz": res.rate_hz,
+            "total_at_rest_s": res.total_s,
+            "segments": [
+                {"source": s.source, "start_s": s.start_s, "duration_s": s.duration_s}
+                for s in res.segments
+            ],
+            "imu": res.imu,
+            "undetermined": res.undetermined,
+            "free_inertial": res.free_inertial,
+            "gyro": _fit_dict(res.gyro),
+            "accel": _fit_dict(res.accel),
+        }
+        (folder / names[2]).write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+    except OSError as err:
+        raise OutputError(f"{folder}: cannot write the figures ({err.strerror})") from None
+
+    def term_rows(fits: Sequence[AxisFit]) -> list[tuple[str, str]]:
+        rows = []
+        for f in fits:
+            for k, t in f.terms.items():
+                text = (
+                    f"{t.value:.3g} {f.unit}·(s^±½) ± {100 * (t.relative_se or 0):.0f} %"
+                    if t.value is not None
+                    else f"not determined: {t.reason}"
+                )
+                rows.append((f"{f.label} {TERM_NAMES[k]}", text))
+        return rows
+
+    t = res.free_inertial["time_within_s"]
+    sections = [
+        Section(
+            "Inputs",
+            paragraphs=[
+                f"{res.total_s:.0f} s at rest in {len(res.segments)} segment(s) at "
+                f"{res.rate_hz:.1f} Hz: "
+                + "; ".join(
+                    f"{s.source} from {s.start_s:.0f} s for {s.duration_s:.0f} s"
+                    for s in res.segments[:20]
+                )
+            ],
+        ),
+        Section(
+            "The [imu] section written",
+            tables=[
+                Table(
+                    str(res.output),
+                    [(k, f"{v:.4g}") for k, v in res.imu.items()]
+                    + [(k, "not determined: default kept") for k in res.undetermined],
+                )
+            ],
+        ),
+        Section(
+            "How long can this IMU navigate without a fix?",
+            paragraphs=[
+                f"Free inertial, 1-σ horizontal: within 2 m for {t['2']:.1f} s, within 10 m "
+                f"for {t['10']:.1f} s"
+                + ("" if res.free_inertial["bias_included"] else " (bias instability unknown)")
+                + ". A moving car's vibration and a less exact alignment make it shorter."
+            ],
+        ),
+        Section(
+            "Allan deviation",
+            tables=[
+                Table("gyroscope", term_rows(res.gyro)),
+                Table("accelerometer", term_rows(res.accel)),
+            ],
+            figures=[(g, "gyroscope, per axis, 1-σ bands"), (a, "accelerometer, per axis")],
+        ),
+    ]
+    try:
+        report = write_report(folder / names[3], "IMU noise: Allan deviation", sections)
+    except OSError as err:
+        raise OutputError(f"{folder}: cannot write the report ({err.strerror})") from None
+    return (g, a, folder / names[2], report)
