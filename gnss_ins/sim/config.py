@@ -55,7 +55,7 @@ class CityConfig:
 
 @dataclass(frozen=True)
 class ScenarioConfig:
-    kind: str = field(default="circles", metadata={"choices": ("circles", "city")})
+    kind: str = field(default="circles", metadata={"choices": ("circles", "city", "static")})
     duration_s: float = field(default=150.0, metadata=span(1.0, 86400.0))
     seed: int = 1
     start_time_utc: str = "2024-03-24T18:00:00"
