@@ -22,6 +22,7 @@ from numpy.typing import NDArray
 from gnss_ins import __version__
 from gnss_ins.config import Config
 from gnss_ins.errors import InputError, OutputError
+from gnss_ins.io.output import StagedFiles
 from gnss_ins.noise.allan import TERM_NAMES, AxisFit, combined, fit_sensor, segments_of
 from gnss_ins.noise.inertial import ImuNoiseTerms, prediction
 from gnss_ins.smoother.config import ImuNoise
@@ -254,19 +255,11 @@ def imu_toml(res_imu: dict[str, float], why: dict[str, str], total_s: float, n_s
 
 
 def _write_text(path: Path, text: str, overwrite: bool) -> None:
-    """Write aside and move into place: never a half-written file."""
-    if path.exists() and not overwrite:
-        raise OutputError(f"{path}: exists already; choose another name or pass --overwrite")
-    if path.is_dir():
-        raise OutputError(f"{path}: is a folder; give the file to write (e.g. imu_noise.toml)")
-    tmp = path.with_name(f".{path.name}.partial")
-    try:
-        path.parent.mkdir(parents=True, exist_ok=True)
-        tmp.write_text(text, encoding="utf-8")
-        tmp.replace(path)
-    except OSError as err:
-        tmp.unlink(missing_ok=True)
-        raise OutputError(f"{path}: cannot write ({err.strerror}); check the folder") from None
+    """Write aside and move into place (:mod:`gnss_ins.io.output`): never a half-written
+    file, and never onto a folder or a device such as /dev/null."""
+    staged = StagedFiles([path], overwrite=overwrite, create_folders=True)
+    with staged, staged.writing() as tmp:
+        tmp[0].write_text(text, encoding="utf-8")
 
 
 def _fit_dict(fits: Sequence[AxisFit]) -> list[dict[str, Any]]:
