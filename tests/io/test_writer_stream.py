@@ -187,7 +187,7 @@ def test_refuses_an_existing_target_at_open(tmp_path: Path, fmt: str) -> None:
         path.write_bytes(b"")
     else:
         path.mkdir()
-    with pytest.raises(OutputError, match=r"exists already; pass overwrite=True"):
+    with pytest.raises(OutputError, match=r"exists already; choose another name, or replace it with --overwrite"):
         BagStreamWriter(path, fmt)
     assert [p.name for p in tmp_path.iterdir()] == [path.name]
 
