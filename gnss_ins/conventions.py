@@ -133,6 +133,31 @@ def vn_ypr_from_enu_R_flu(
     return yaw, pitch, roll
 
 
+def quat_xyzw_from_matrix(R: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Unit quaternions (x, y, z, w), w >= 0, of rotation matrices of shape (N, 3, 3).
+
+    Shepperd's method: each row is computed from the largest of the trace and the diagonal
+    elements, so it stays accurate near 180° rotations.
+    """
+    m00, m11, m22 = R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]
+    d21, d02, d10 = R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]
+    s01, s02, s12 = R[:, 0, 1] + R[:, 1, 0], R[:, 0, 2] + R[:, 2, 0], R[:, 1, 2] + R[:, 2, 1]
+    trace = m00 + m11 + m22
+    candidates = np.stack(
+        [  # each row: the quaternion scaled by 4w, 4x, 4y or 4z
+            np.stack([d21, d02, d10, 1.0 + trace], axis=1),
+            np.stack([1.0 + m00 - m11 - m22, s01, s02, d21], axis=1),
+            np.stack([s01, 1.0 - m00 + m11 - m22, s12, d02], axis=1),
+            np.stack([s02, s12, 1.0 - m00 - m11 + m22, d10], axis=1),
+        ]
+    )
+    best = np.argmax(np.stack([trace, m00, m11, m22], axis=1), axis=1)
+    q: NDArray[np.float64] = candidates[best, np.arange(len(R))]
+    q /= np.linalg.norm(q, axis=1, keepdims=True)
+    q[q[:, 3] < 0] *= -1.0
+    return q
+
+
 def normal_gravity_mps2(lat_deg: float, height_m: float = 0.0) -> float:
     """Magnitude of normal gravity on the WGS-84 ellipsoid (Somigliana, with the free-air
     height correction), m/s². About 9.8035 at 42.3° N: the value the simulator uses and the

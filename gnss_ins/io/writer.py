@@ -34,7 +34,7 @@ import heapq
 import math
 import shutil
 import tempfile
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -46,7 +46,7 @@ from rosbags.rosbag2 import StoragePlugin
 from rosbags.rosbag2 import Writer as Ros2Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from gnss_ins.conventions import NS_PER_S, enu_R_flu_from_vn_ypr
+from gnss_ins.conventions import NS_PER_S, enu_R_flu_from_vn_ypr, quat_xyzw_from_matrix
 from gnss_ins.errors import OutputError
 from gnss_ins.series import FIX_UNKNOWN
 
@@ -99,11 +99,29 @@ def write_bag(
     _check_target(path, fmt, overwrite)
     if all(s is None for s in (recording.imu, recording.mag, recording.gnss)):
         raise OutputError(f"nothing to write to {path}: the recording has no IMU, mag or GPS")
+    write_topics(path, fmt, lambda msgs: _topics(recording, msgs), overwrite=overwrite)
 
+
+def write_topics(
+    path: Path,
+    fmt: str,
+    make_topics: Callable[[BagMessages], list[BagTopic]],
+    *,
+    overwrite: bool = False,
+) -> None:
+    """Write the topics ``make_topics`` builds (with this format's messages) as one bag.
+
+    The bag is written in a hidden staging folder beside ``path`` and moved into place when
+    complete; its messages are merged by stamp, and each message's receive time is its
+    stamp. ``path``, ``fmt`` and ``overwrite`` as for :func:`write_bag` (whose topics are
+    built this way); every message definition is embedded.
+    """
+    path = Path(path)
+    _check_target(path, fmt, overwrite)
     ros1 = fmt == "ros1"
     typestore = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_JAZZY)
     typestore.register(get_types_from_msg(RAW_LINE_MSGDEF, RAW_LINE_MSGTYPE))
-    topics = _topics(recording, _Messages(typestore))
+    topics = make_topics(BagMessages(typestore))
 
     # Write into a hidden staging folder beside the target, then move the result in place.
     staging = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent))
@@ -140,34 +158,42 @@ def _check_target(path: Path, fmt: str, overwrite: bool) -> None:
 
 
 @dataclass
-class _Topic:
+class BagTopic:
+    """One topic of a bag: its name, message type, and its (stamp_ns, message) in order."""
+
     name: str
     msgtype: str
     messages: Iterator[tuple[int, Msg]]  # (stamp_ns, message), stamps increasing
 
 
-def _topics(recording: Recording, msgs: _Messages) -> list[_Topic]:
-    topics: list[_Topic] = []
+def _topics(recording: Recording, msgs: BagMessages) -> list[BagTopic]:
+    topics: list[BagTopic] = []
     if (imu := recording.imu) is not None:
-        topics.append(_Topic("/imu/data", "sensor_msgs/msg/Imu", msgs.imu(imu, recording.attitude)))
+        topics.append(
+            BagTopic("/imu/data", "sensor_msgs/msg/Imu", msgs.imu(imu, recording.attitude))
+        )
         if any(imu.raw):
             topics.append(
-                _Topic("/imu/raw", RAW_LINE_MSGTYPE, msgs.raw(imu.stamp_ns, imu.raw, IMU_FRAME_ID))
+                BagTopic(
+                    "/imu/raw", RAW_LINE_MSGTYPE, msgs.raw(imu.stamp_ns, imu.raw, IMU_FRAME_ID)
+                )
             )
     if recording.mag is not None:
-        topics.append(_Topic("/imu/mag", "sensor_msgs/msg/MagneticField", msgs.mag(recording.mag)))
+        topics.append(
+            BagTopic("/imu/mag", "sensor_msgs/msg/MagneticField", msgs.mag(recording.mag))
+        )
     if (gnss := recording.gnss) is not None:
-        topics.append(_Topic("/gps/fix", "sensor_msgs/msg/NavSatFix", msgs.navsat(gnss)))
+        topics.append(BagTopic("/gps/fix", "sensor_msgs/msg/NavSatFix", msgs.navsat(gnss)))
         if any(gnss.raw):
             topics.append(
-                _Topic(
+                BagTopic(
                     "/gps/raw", RAW_LINE_MSGTYPE, msgs.raw(gnss.stamp_ns, gnss.raw, GPS_FRAME_ID)
                 )
             )
     return topics
 
 
-def _in_time_order(topics: list[_Topic]) -> Iterator[tuple[int, int, Msg]]:
+def _in_time_order(topics: list[BagTopic]) -> Iterator[tuple[int, int, Msg]]:
     """(stamp_ns, topic index, message) of all topics, merged by stamp."""
 
     def tagged(i: int, messages: Iterator[tuple[int, Msg]]) -> Iterator[tuple[int, int, Msg]]:
@@ -178,7 +204,7 @@ def _in_time_order(topics: list[_Topic]) -> Iterator[tuple[int, int, Msg]]:
     return heapq.merge(*streams, key=lambda item: (item[0], item[1]))
 
 
-def _write_ros1(path: Path, topics: list[_Topic], typestore: Typestore) -> None:
+def _write_ros1(path: Path, topics: list[BagTopic], typestore: Typestore) -> None:
     with Ros1Writer(path) as writer:
         conns = [writer.add_connection(t.name, t.msgtype, typestore=typestore) for t in topics]
         for stamp_ns, i, msg in _in_time_order(topics):
@@ -186,7 +212,7 @@ def _write_ros1(path: Path, topics: list[_Topic], typestore: Typestore) -> None:
 
 
 def _write_ros2(
-    path: Path, topics: list[_Topic], typestore: Typestore, plugin: StoragePlugin
+    path: Path, topics: list[BagTopic], typestore: Typestore, plugin: StoragePlugin
 ) -> None:
     # Both metadata versions rosbags writes (8, 9) store the definitions: mcap as schema
     # records, sqlite3 in its message_definitions table (database schema 4).
@@ -196,8 +222,11 @@ def _write_ros2(
             writer.write(conns[i], stamp_ns, typestore.serialize_cdr(msg, topics[i].msgtype))
 
 
-class _Messages:
-    """Builds the messages of one typestore (ROS1 headers have ``seq``, ROS2 ones do not)."""
+class BagMessages:
+    """Builds the messages of one typestore (ROS1 headers have ``seq``, ROS2 ones do not).
+
+    ``types`` holds the typestore's message classes by name (``nav_msgs/msg/Odometry``, ...).
+    """
 
     def __init__(self, typestore: Typestore) -> None:
         self.types = typestore.types
@@ -300,33 +329,8 @@ def _orientation_at(
     enu_R_flu = enu_R_flu_from_vn_ypr(
         attitude.yaw_deg[jf], attitude.pitch_deg[jf], attitude.roll_deg[jf]
     )
-    quat[found] = _quat_xyzw_from_matrix(enu_R_flu)
+    quat[found] = quat_xyzw_from_matrix(enu_R_flu)
     return quat, found
-
-
-def _quat_xyzw_from_matrix(R: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Unit quaternions (x, y, z, w), w >= 0, of rotation matrices of shape (N, 3, 3).
-
-    Shepperd's method: each row is computed from the largest of the trace and the diagonal
-    elements, so it stays accurate near 180° rotations.
-    """
-    m00, m11, m22 = R[:, 0, 0], R[:, 1, 1], R[:, 2, 2]
-    d21, d02, d10 = R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]
-    s01, s02, s12 = R[:, 0, 1] + R[:, 1, 0], R[:, 0, 2] + R[:, 2, 0], R[:, 1, 2] + R[:, 2, 1]
-    trace = m00 + m11 + m22
-    candidates = np.stack(
-        [  # each row: the quaternion scaled by 4w, 4x, 4y or 4z
-            np.stack([d21, d02, d10, 1.0 + trace], axis=1),
-            np.stack([1.0 + m00 - m11 - m22, s01, s02, d21], axis=1),
-            np.stack([s01, 1.0 - m00 + m11 - m22, s12, d02], axis=1),
-            np.stack([s02, s12, 1.0 - m00 - m11 + m22, d10], axis=1),
-        ]
-    )
-    best = np.argmax(np.stack([trace, m00, m11, m22], axis=1), axis=1)
-    q: NDArray[np.float64] = candidates[best, np.arange(len(R))]
-    q /= np.linalg.norm(q, axis=1, keepdims=True)
-    q[q[:, 3] < 0] *= -1.0
-    return q
 
 
 # ---------------------------------------------------------------------------------------
@@ -357,7 +361,7 @@ def enu_q_flu_from_vn_ypr(yaw_deg: float, pitch_deg: float, roll_deg: float) -> 
     :func:`gnss_ins.conventions.enu_R_flu_from_vn_ypr`), for one sample.
     """
     enu_R_flu = enu_R_flu_from_vn_ypr(yaw_deg, pitch_deg, roll_deg)
-    x, y, z, w = (float(c) for c in _quat_xyzw_from_matrix(enu_R_flu[np.newaxis])[0])
+    x, y, z, w = (float(c) for c in quat_xyzw_from_matrix(enu_R_flu[np.newaxis])[0])
     return x, y, z, w
 
 
@@ -404,7 +408,7 @@ class BagStreamWriter:
         self._ros1 = ros1
         self._typestore = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_JAZZY)
         self._typestore.register(get_types_from_msg(RAW_LINE_MSGDEF, RAW_LINE_MSGTYPE))
-        self._msgs = _Messages(self._typestore)
+        self._msgs = BagMessages(self._typestore)
         self._types = self._typestore.types
         self.staging_dir = Path(
             tempfile.mkdtemp(prefix=f".{self.path.name}.", suffix=".partial", dir=self.path.parent)
