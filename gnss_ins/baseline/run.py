@@ -11,6 +11,8 @@ The run folder (shared with the smoother)::
     calib.json          the magnetometer calibration that was used
     figures/*.png       every figure of the report
     report.html         one self-contained page (figures embedded)
+    trajectory.tum      trajectory.csv for evo, and trajectory.kml for Google Earth
+                        (gnss_ins.io.export; ``gnss-ins export`` writes the other formats)
 
 Nothing is written until every number is computed, and an existing non-empty folder is
 refused unless ``overwrite`` (then only the files above are replaced).
@@ -36,6 +38,7 @@ from gnss_ins.baseline.core import BaselineResult, compute_baseline
 from gnss_ins.baseline.gps import Outage, parse_outage
 from gnss_ins.config import Config, config_to_toml
 from gnss_ins.errors import InputError, OutputError
+from gnss_ins.io.export import DEFAULT_EXPORTS, write_default_exports
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.trajectory import write_trajectory_csv
 
@@ -48,6 +51,7 @@ OUTPUT_FILES = (
     "config.toml",
     "calib.json",
     "report.html",
+    *DEFAULT_EXPORTS,
 )
 FIGURES = (
     "calibration",
@@ -165,6 +169,7 @@ def build_summary(
                 "lon_deg": res.frame.lon_deg,
                 "alt_m": res.frame.alt_m,
             },
+            "first_message_ns": res.t0_ns,
             "x_c_m": res.x_c.x_c_m,
             "x_c_se_m": res.x_c.se_m,
             "mag_calibration": cal.calibration.to_dict(),
@@ -245,4 +250,5 @@ def run_baseline(
     figures = write_figures(res, cal, drive, out_dir / "figures", cfg)
     files += figures.values()
     files.append(write_html(out_dir / "report.html", res, summary, figures))
+    files += write_default_exports(out_dir)
     return BaselineRun(res, summary, out_dir, tuple(files))

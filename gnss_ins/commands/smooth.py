@@ -7,6 +7,7 @@ from pathlib import Path
 
 from gnss_ins.commands.options import SubParsers, add_read_options, read_config, topics
 from gnss_ins.progress import Progress
+from gnss_ins.smoother.config import TRAJECTORY_RATE_HZ
 
 
 def add_parser(sub: SubParsers) -> None:
@@ -39,6 +40,15 @@ def add_parser(sub: SubParsers) -> None:
     p.add_argument(
         "--truth", type=Path, help="truth.csv of a simulated drive: also write eval.json"
     )
+    p.add_argument(
+        "--rate",
+        type=float,
+        default=TRAJECTORY_RATE_HZ,
+        metavar="HZ",
+        help="rows per second of trajectory.csv: between the 1 Hz states from the IMU "
+        f"(default {TRAJECTORY_RATE_HZ:g}; 40 for the VN-100's every sample); states.csv "
+        "keeps the states",
+    )
     p.add_argument("--overwrite", action="store_true", help="replace a non-empty run folder")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     add_read_options(p)
@@ -61,6 +71,7 @@ def run(args: argparse.Namespace) -> int:
         truth=args.truth,
         baseline=not args.no_baseline,
         overwrite=args.overwrite,
+        rate_hz=args.rate,
         progress=Progress(quiet=args.quiet),
     )
     s = res.summary

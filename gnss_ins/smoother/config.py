@@ -118,3 +118,7 @@ def load_smoother_config(path: Path | None) -> SmootherConfig:
     if path is None:
         return SmootherConfig()
     return dataclass_from_dict(SmootherConfig, read_toml(path), str(path))
+
+
+TRAJECTORY_RATE_HZ = 10.0
+"""``smooth --rate`` default: trajectory.csv rows per second (the baseline's rate too)."""

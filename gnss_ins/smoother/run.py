@@ -1,8 +1,11 @@
 """``gnss-ins smooth``: read, build, solve, and write the run folder.
 
-The run folder (shared with the baseline): ``trajectory.csv`` (the contract's columns, then
-``sigma_east_m, sigma_north_m, sigma_heading_deg``), ``summary.json``, ``config.toml``
-(resolved), and with ``--truth`` an ``eval.json``.
+The run folder (shared with the baseline): ``trajectory.csv`` at ``--rate`` (the contract's
+columns, then ``sigma_east_m, sigma_north_m, sigma_up_m, sigma_heading_deg``; between the
+states from the IMU, :mod:`gnss_ins.smoother.trajectory`), ``states.csv`` (the same columns
+at the states), ``trajectory.tum`` and ``trajectory.kml`` (:mod:`gnss_ins.io.export`),
+``summary.json``, ``config.toml`` (resolved), and with ``--truth`` an ``eval.json`` (of
+``trajectory.csv``).
 """
 
 from __future__ import annotations
@@ -22,19 +25,29 @@ from numpy.typing import NDArray
 
 from gnss_ins import __version__
 from gnss_ins.config import Config, config_to_toml
-from gnss_ins.conventions import heading_deg_from_enu_yaw, vn_ypr_from_enu_R_flu
-from gnss_ins.errors import GnssInsError, OutputError
+from gnss_ins.errors import GnssInsError, InputError, OutputError
 from gnss_ins.eval.metrics import trajectory_at, trajectory_errors
 from gnss_ins.eval.run import load_truth
 from gnss_ins.geomag import earth_field
 from gnss_ins.graph.build import MagModel, Problem, build_problem
 from gnss_ins.graph.factors import CALIB, soft_iron_correction
+from gnss_ins.io.export import write_default_exports
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.trajectory import read_trajectory_csv, write_trajectory_csv
 from gnss_ins.recording import Recording
 from gnss_ins.series import Trajectory
-from gnss_ins.smoother.config import SmootherConfig, load_smoother_config
+from gnss_ins.smoother.config import (
+    TRAJECTORY_RATE_HZ,
+    SmootherConfig,
+    load_smoother_config,
+)
 from gnss_ins.smoother.solve import Solution, antenna_enu, solve
+from gnss_ins.smoother.trajectory import (
+    rate_trajectory,
+    state_sigmas,
+    state_stamps,
+    trajectory_of,
+)
 
 if TYPE_CHECKING:
     from gnss_ins.calib.magcal import MagCalibration
@@ -51,12 +64,7 @@ class SmoothResult:
 
 def solution_trajectory(pb: Problem, sol: Solution) -> Trajectory:
     """The optimised states as a trajectory of the IMU (heading of the IMU's x axis)."""
-    stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
-    lat, lon, alt = pb.frame.to_geodetic(sol.p)
-    yaw, pitch, roll = vn_ypr_from_enu_R_flu(sol.R)
-    heading = heading_deg_from_enu_yaw(np.radians(90.0 - yaw))
-    origin = (pb.frame.lat_deg, pb.frame.lon_deg, pb.frame.alt_m)
-    return Trajectory(stamps, sol.p, lat, lon, alt, sol.v, heading, pitch, roll, origin)
+    return trajectory_of(pb, state_stamps(pb), sol.R, sol.p, sol.v)
 
 
 def smooth_recording(
@@ -121,6 +129,7 @@ def _summary(
             "lon_deg": pb.frame.lon_deg,
             "alt_m": pb.frame.alt_m,
         },
+        "first_message_ns": pb.first_message_ns,
         "x_c_m": float(c[4]),
         "x_c_sigma_m": float(sc[4]),
         "gnss_antenna_lever_arm_m": c[0:3].tolist(),
@@ -272,12 +281,14 @@ def run_smooth(
     truth: Path | None = None,
     baseline: bool = True,
     overwrite: bool = False,
+    rate_hz: float = TRAJECTORY_RATE_HZ,
     progress: Callable[[str], None] | None = None,
 ) -> SmoothResult:
     """The ``smooth`` command: read the drive, smooth it, write the run folder.
 
     With ``baseline`` (the default) the complementary baseline runs on the same data into
     ``OUT/baseline/`` and ``comparison.json`` / ``report.html`` compare the two.
+    ``rate_hz``: rows per second of ``trajectory.csv`` (``states.csv`` keeps the states).
     """
     if out_dir.exists() and any(out_dir.iterdir()):
         if not overwrite:
@@ -324,21 +335,18 @@ def run_smooth(
     timings = {"reading_s": t_read, **timings}
     t = time.perf_counter()
     out_dir.mkdir(parents=True, exist_ok=True)
-    extra = {}
-    if sol.sigma_p is not None and sol.sigma_heading_rad is not None:
-        extra = {
-            "sigma_east_m": sol.sigma_p[:, 0],
-            "sigma_north_m": sol.sigma_p[:, 1],
-            "sigma_heading_deg": np.degrees(sol.sigma_heading_rad),
-        }
-    write_trajectory_csv(traj, out_dir / "trajectory.csv", extra)
+    if rec.imu is None:  # build_problem has refused it already
+        raise InputError("the smoother needs an IMU stream")
+    dense = rate_trajectory(pb, sol, rec.imu, rate_hz)
+    write_trajectory_csv(dense.trajectory, out_dir / "trajectory.csv", dense.sigma)
+    write_trajectory_csv(traj, out_dir / "states.csv", state_sigmas(sol))
     (out_dir / "config.toml").write_text(config_to_toml(cfg), encoding="utf-8")
     timings["writing_s"] = time.perf_counter() - t
     summary = _summary(pb, sol, cfg, [str(p) for p in inputs], list(outages), timings, rcfg)
     truth_traj = None
     if truth is not None:
         truth_traj, _ = load_truth(truth)
-        ev = trajectory_errors(traj, truth_traj, list(outages), pb.first_message_ns)
+        ev = trajectory_errors(dense.trajectory, truth_traj, list(outages), pb.first_message_ns)
         (out_dir / "eval.json").write_text(json.dumps(ev, indent=2) + "\n", encoding="utf-8")
         summary["eval"] = ev
     base_traj = None
@@ -374,6 +382,7 @@ def run_smooth(
 
     write_smoother_report(out_dir, pb, sol, traj, base_traj, truth_traj, summary, list(outages))
     (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    write_default_exports(out_dir)
     return SmoothResult(pb, sol, traj, summary, out_dir)
 
 

@@ -1,0 +1,63 @@
+"""``gnss-ins export``: a run folder's trajectory for evo, Google Earth, GIS or Foxglove."""
+
+from __future__ import annotations
+
+import argparse
+from pathlib import Path
+
+from gnss_ins.commands.options import SubParsers
+
+_FORMAT_HELP = (
+    "tum, kitti (evo); kml (Google Earth); gpx; geojson (QGIS); bag (ROS1), "
+    "mcap (a ROS2 bag folder, for Foxglove / RViz)"
+)
+
+
+def add_parser(sub: SubParsers) -> None:
+    from gnss_ins.io.export import DEFAULT_NAMES, FORMATS
+
+    p = sub.add_parser(
+        "export",
+        help="write a run folder's trajectory as TUM, KITTI, KML, GPX, GeoJSON, bag or mcap",
+        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+    )
+    p.add_argument(
+        "run_folder",
+        type=Path,
+        metavar="RUN_FOLDER",
+        help="the folder `gnss-ins smooth` or `gnss-ins baseline` wrote",
+    )
+    p.add_argument("--format", required=True, choices=FORMATS, help=_FORMAT_HELP)
+    p.add_argument(
+        "-o",
+        "--output",
+        type=Path,
+        metavar="FILE",
+        help="output file (a folder for mcap); default: RUN_FOLDER/"
+        + ", ".join(f"{v} ({k})" for k, v in DEFAULT_NAMES.items() if k in ("tum", "mcap"))
+        + ", ...",
+    )
+    p.add_argument(
+        "--truth",
+        type=Path,
+        metavar="TRUTH_CSV",
+        help="truth.csv of a simulated drive (truth.json beside it): also export the truth "
+        "at the run's stamps, in its frame (tum/kitti: to FILE_truth.tum / .kitti)",
+    )
+    p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from gnss_ins.eval.run import load_truth
+    from gnss_ins.io.export import export_run
+
+    truth = load_truth(args.truth)[0] if args.truth is not None else None
+    res = export_run(
+        args.run_folder, args.format, args.output, truth=truth, overwrite=args.overwrite
+    )
+    for note in res.notes:
+        print(f"note: {note}")
+    for path in res.paths:
+        print(f"wrote {path}")
+    return 0
