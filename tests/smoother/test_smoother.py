@@ -108,7 +108,7 @@ def test_run_folder_contract(tmp_path: Path) -> None:
     )
     header = (out / "trajectory.csv").read_text().split("\n", 1)[0].split(",")
     assert tuple(header[:13]) == TRAJECTORY_COLUMNS
-    assert header[13:] == ["sigma_east_m", "sigma_north_m", "sigma_heading_deg"]
+    assert header[13:] == ["sigma_east_m", "sigma_north_m", "sigma_up_m", "sigma_heading_deg"]
     traj, extra = read_trajectory_csv(out / "trajectory.csv")
     assert np.all(np.diff(traj.stamp_ns) > 0) and np.max(np.diff(traj.stamp_ns)) <= 1_050_000_000
     assert np.all(extra["sigma_east_m"] > 0)

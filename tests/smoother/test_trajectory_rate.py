@@ -1,0 +1,155 @@
+"""The trajectory between the states (``smooth --rate``) against a noiseless simulated truth."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from gnss_ins.conventions import enu_R_flu_from_vn_ypr
+from gnss_ins.errors import ConfigError
+from gnss_ins.eval.metrics import trajectory_at
+from gnss_ins.graph.build import MagModel, Problem, build_problem
+from gnss_ins.io.load import load_recording
+from gnss_ins.recording import Recording
+from gnss_ins.sim.run import resolve_sim_config
+from gnss_ins.sim.simulate import SimResult, simulate, write_simulation
+from gnss_ins.smoother.config import SmootherConfig
+from gnss_ins.smoother.run import smooth_recording
+from gnss_ins.smoother.solve import Solution
+from gnss_ins.smoother.trajectory import rate_trajectory, state_stamps
+
+
+@pytest.fixture(scope="module")
+def noiseless(tmp_path_factory: pytest.TempPathFactory) -> tuple[SimResult, Recording]:
+    r = simulate(resolve_sim_config("city", duration_s=200.0, seed=2), noiseless=True)
+    out = tmp_path_factory.mktemp("noiseless")
+    write_simulation(r, out)
+    return r, load_recording([out / "drive.bag"])
+
+
+def _truth_solution(r: SimResult, pb: Problem) -> Solution:
+    """A solution that is the truth at the states (zero bias: the drive is noiseless)."""
+    tr = r.truth
+    j = np.searchsorted(tr.stamp_ns, state_stamps(pb))
+    assert np.array_equal(tr.stamp_ns[j], state_stamps(pb))  # states on IMU samples
+    n = len(j)
+    R = enu_R_flu_from_vn_ypr(tr.heading_deg[j], tr.pitch_deg[j], tr.roll_deg[j])
+    p = pb.frame.to_enu(tr.lat_deg[j], tr.lon_deg[j], tr.alt_m[j])
+    sig = np.linspace(1.0, 2.0, n)
+    return Solution(
+        R,
+        p,
+        tr.vel_enu_mps[j],
+        np.zeros((n, 6)),
+        np.zeros(12),
+        np.zeros((n, 3)),
+        np.column_stack([sig, 2 * sig, 3 * sig]),
+        np.radians(sig),
+        None,
+        np.ones(n),
+        0,
+        0.0,
+        0.0,
+        True,
+    )
+
+
+@pytest.mark.parametrize("rate_hz", [10.0, 40.0])
+def test_the_imu_gives_the_truth_between_exact_states(
+    noiseless: tuple[SimResult, Recording], rate_hz: float
+) -> None:
+    r, rec = noiseless
+    assert rec.imu is not None
+    pb = build_problem(rec, SmootherConfig())
+    sol = _truth_solution(r, pb)
+    rt = rate_trajectory(pb, sol, rec.imu, rate_hz)
+    t = rt.trajectory
+    assert np.all(np.diff(t.stamp_ns) > 0)
+    between = ~rt.at_state
+    assert between.sum() >= (rate_hz - 1.5) * (len(pb.t_s) - 1)
+    # At the states: the states themselves.
+    assert np.array_equal(t.stamp_ns[rt.at_state], state_stamps(pb))
+    assert np.array_equal(t.enu_m[rt.at_state], sol.p)
+    # Between them (rows on IMU samples, so the truth there is exact): mm level.
+    j = np.searchsorted(r.truth.stamp_ns, t.stamp_ns)
+    assert np.array_equal(r.truth.stamp_ns[j], t.stamp_ns)
+    truth_p = pb.frame.to_enu(r.truth.lat_deg[j], r.truth.lon_deg[j], r.truth.alt_m[j])
+    err = np.linalg.norm(t.enu_m - truth_p, axis=1)
+    assert err.max() < 2e-3  # measured 1.4 mm
+    assert np.sqrt(np.mean(err[between] ** 2)) < 4e-4  # measured 0.28 mm
+    dh = (t.heading_deg - r.truth.heading_deg[j] + 180.0) % 360.0 - 180.0
+    assert np.abs(dh).max() < 1e-3
+    assert np.abs(t.vel_enu_mps - r.truth.vel_enu_mps[j]).max() < 2e-3
+    # The same rows from the states by linear interpolation are decimetres off in turns.
+    st = state_stamps(pb)
+    lin = np.column_stack([np.interp(t.stamp_ns, st, sol.p[:, k]) for k in range(3)])
+    assert np.linalg.norm(lin - truth_p, axis=1).max() > 0.2
+    # σ: interpolated linearly between the states' values.
+    s = rt.sigma["sigma_north_m"]
+    assert np.array_equal(s[rt.at_state], sol.sigma_p[:, 1])  # type: ignore[index]
+    i = rt.state[between]
+    lo, hi = sol.sigma_p[i, 1], sol.sigma_p[i + 1, 1]  # type: ignore[index]
+    assert np.all((s[between] >= lo - 1e-12) & (s[between] <= hi + 1e-12))
+
+
+def test_the_smoothed_trajectory_between_states_carries_only_the_states_errors(
+    noiseless: tuple[SimResult, Recording],
+) -> None:
+    """A noiseless drive smoothed: between the states the error is the states' error
+    interpolated, to the millimetre (the motion in between is the IMU's, exactly)."""
+    r, rec = noiseless
+    assert rec.imu is not None
+    mag = MagModel(
+        np.array(r.params["mag"]["soft_iron"]), np.array(r.params["mag"]["hard_iron_t"]), "truth"
+    )
+    pb, sol, _, _ = smooth_recording(
+        rec, SmootherConfig(), mag_model=mag, declination_deg=r.params["declination_deg"]
+    )
+    rt = rate_trajectory(pb, sol, rec.imu, 10.0)
+    t = rt.trajectory
+    truth_p, _ = trajectory_at(r.truth, t.stamp_ns, pb.frame)
+    err = t.enu_m - truth_p
+    st = rt.at_state
+    err_st = np.column_stack([np.interp(t.stamp_ns, t.stamp_ns[st], err[st, k]) for k in (0, 1)])
+    dev = np.hypot(*(err[:, :2] - err_st).T)
+    assert dev.max() < 2e-3  # measured 1.1 mm
+    assert np.sqrt(np.mean(dev**2)) < 5e-4  # measured 0.22 mm
+    assert np.hypot(*err[st, :2].T).max() > 10 * dev.max()  # the states' errors dominate
+
+
+def test_rate_at_most_the_state_rate_gives_the_states(
+    noiseless: tuple[SimResult, Recording],
+) -> None:
+    r, rec = noiseless
+    assert rec.imu is not None
+    pb = build_problem(rec, SmootherConfig())
+    sol = _truth_solution(r, pb)
+    rt = rate_trajectory(pb, sol, rec.imu, 1.0)
+    assert rt.at_state.all() and np.array_equal(rt.trajectory.stamp_ns, state_stamps(pb))
+    for bad in (0.0, -5.0, float("nan")):
+        with pytest.raises(ConfigError, match="--rate"):
+            rate_trajectory(pb, sol, rec.imu, bad)
+
+
+def test_run_folder_keeps_the_states(tmp_path: Path) -> None:
+    """trajectory.csv at --rate passes through every row of states.csv."""
+    from gnss_ins.io.trajectory import read_trajectory_csv
+    from gnss_ins.smoother.run import run_smooth
+
+    write_simulation(simulate(resolve_sim_config("city", duration_s=60.0, seed=3)), tmp_path / "s")
+    out = tmp_path / "run"
+    run_smooth([tmp_path / "s" / "drive.bag"], out, baseline=False, rate_hz=20.0)
+    dense, dx = read_trajectory_csv(out / "trajectory.csv")
+    states, sx = read_trajectory_csv(out / "states.csv")
+    k = np.searchsorted(dense.stamp_ns, states.stamp_ns)
+    assert np.array_equal(dense.stamp_ns[k], states.stamp_ns)
+    assert np.array_equal(dense.enu_m[k], states.enu_m)
+    assert np.array_equal(dense.heading_deg[k], states.heading_deg)
+    assert (
+        list(dx) == list(sx) == ["sigma_east_m", "sigma_north_m", "sigma_up_m", "sigma_heading_deg"]
+    )
+    assert np.array_equal(dx["sigma_east_m"][k], sx["sigma_east_m"])
+    gaps = np.diff(dense.stamp_ns) / 1e9
+    assert np.median(gaps) == pytest.approx(0.05, abs=1e-6) and gaps.max() < 0.08
