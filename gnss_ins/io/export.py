@@ -275,11 +275,16 @@ def kitti_text(track: Track, frame: LocalFrame) -> str:
     return "".join(" ".join(f"{x:.9g}" for x in row) + "\n" for row in M)
 
 
-def _iso(stamp_ns: int, digits: int = 3) -> str:
-    """ISO 8601 UTC with ``digits`` decimals of the second (truncated), e.g. ...T12:00:01.250Z."""
-    sec, ns = divmod(int(stamp_ns), NS_PER_S)
-    base = datetime.fromtimestamp(sec, tz=UTC).strftime("%Y-%m-%dT%H:%M:%S")
-    return f"{base}.{ns // 10 ** (9 - digits):0{digits}d}Z" if digits else f"{base}Z"
+def _iso_all(stamp_ns: NDArray[np.int64]) -> list[str]:
+    """ISO 8601 UTC to the millisecond (truncated), e.g. ``2024-03-24T18:09:00.245Z``."""
+    text = np.datetime_as_string(
+        np.asarray(stamp_ns, dtype=np.int64).astype("datetime64[ns]"), unit="ms", timezone="UTC"
+    )
+    return [str(x) for x in text]
+
+
+def _iso(stamp_ns: int) -> str:
+    return _iso_all(np.array([stamp_ns], dtype=np.int64))[0]
 
 
 def _datetime(stamp_ns: int) -> datetime:
@@ -338,7 +343,7 @@ def kml_text(run: Run, tracks: list[Track]) -> str:
         track = folder.newgxtrack(name=f"{tr.name} trajectory")
         track.altitudemode = simplekml.AltitudeMode.clamptoground
         track.style = style
-        track.newwhen([_iso(s) for s in t.stamp_ns.tolist()])
+        track.newwhen(_iso_all(t.stamp_ns))
         track.newgxcoord(
             list(
                 zip(
@@ -357,8 +362,9 @@ def kml_text(run: Run, tracks: list[Track]) -> str:
             pt.timestamp.when = _iso(a)
         else:
             pt.timespan.begin, pt.timespan.end = _iso(a), _iso(b)
-    out: str = kml.kml()
-    return out
+    # Not pretty-printed: simplekml does that through minidom, 3x slower than the rest.
+    out: str = kml.kml(format=False)
+    return '<?xml version="1.0" encoding="UTF-8"?>\n' + out + "\n"
 
 
 def gpx_text(run: Run, tracks: list[Track]) -> str:
@@ -421,10 +427,11 @@ def geojson_data(run: Run, tracks: list[Track]) -> dict[str, Any]:
             }
         )
         speed = np.linalg.norm(t.vel_enu_mps[:, :2], axis=1)
+        times = _iso_all(t.stamp_ns)
         for k, stamp in enumerate(t.stamp_ns.tolist()):
             props: dict[str, Any] = {
                 "track": tr.name,
-                "time": _iso(stamp),
+                "time": times[k],
                 "stamp_ns": stamp,
                 "heading_deg": _finite(float(t.heading_deg[k]), 4),
                 "speed_mps": _finite(float(speed[k]), 4),

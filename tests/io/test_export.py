@@ -7,6 +7,7 @@ import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from datetime import datetime
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -190,7 +191,7 @@ def test_kml_parses_with_namespaces_and_round_trips(run: RunFolder) -> None:
     """The default trajectory.kml: smoother and baseline, each a gx:Track in its own style,
     and placemarks at the start, the end and the outage."""
     root = ET.parse(run.folder / "trajectory.kml").getroot()
-    assert root.tag == "{%s}kml" % KML["kml"]
+    assert root.tag == f"{{{KML['kml']}}}kml"
     marks = {}
     styles = {}
     for pm in root.iterfind(".//kml:Placemark", KML):
@@ -228,7 +229,7 @@ def test_gpx_parses_with_its_namespace_and_round_trips(run: RunFolder, tmp_path:
     out = tmp_path / "t.gpx"
     export_run(run.folder, "gpx", out)
     root = ET.parse(out).getroot()
-    assert root.tag == "{%s}gpx" % GPX["gpx"] and root.get("version") == "1.1"
+    assert root.tag == f"{{{GPX['gpx']}}}gpx" and root.get("version") == "1.1"
     trks = {t.findtext("gpx:name", namespaces=GPX): t for t in root.iterfind("gpx:trk", GPX)}
     assert set(trks) == {"smoother", "baseline"}
     for name, traj in (("smoother", run.smoother), ("baseline", run.baseline)):
@@ -287,7 +288,7 @@ def test_bag_and_mcap_read_back_with_the_runs_poses_and_stamps(
 ) -> None:
     out = tmp_path / ("t.bag" if fmt == "bag" else "t_mcap")
     export_run(run.folder, fmt, out)
-    got: dict[str, list[tuple[int, object]]] = {}
+    got: dict[str, list[tuple[int, Any]]] = {}
     with AnyReader([out]) as reader:
         types = {c.topic: c.msgtype for c in reader.connections}
         for conn, stamp, raw in reader.messages():
@@ -301,11 +302,11 @@ def test_bag_and_mcap_read_back_with_the_runs_poses_and_stamps(
     t = run.smoother
     odo = got["/smoother/odometry"]
     stamps = np.array([s for s, _ in odo])
-    headers = np.array([m.header.stamp.sec * NS_PER_S + m.header.stamp.nanosec for _, m in odo])  # type: ignore[attr-defined]
+    headers = np.array([m.header.stamp.sec * NS_PER_S + m.header.stamp.nanosec for _, m in odo])
     assert np.array_equal(stamps, t.stamp_ns) and np.array_equal(headers, t.stamp_ns)
     pos = np.array(
         [[m.pose.pose.position.x, m.pose.pose.position.y, m.pose.pose.position.z] for _, m in odo]
-    )  # type: ignore[attr-defined]
+    )
     assert np.array_equal(pos, t.enu_m)
     quat = np.array(
         [
@@ -317,12 +318,12 @@ def test_bag_and_mcap_read_back_with_the_runs_poses_and_stamps(
             ]
             for _, m in odo
         ]
-    )  # type: ignore[attr-defined]
+    )
     q = quat_xyzw_from_matrix(enu_R_flu_from_vn_ypr(t.heading_deg, t.pitch_deg, t.roll_deg))
     assert np.allclose(quat, q, atol=1e-12)
     m = odo[500][1]
-    assert m.header.frame_id == "map" and m.child_frame_id == "imu_link"  # type: ignore[attr-defined]
-    cov = np.array(m.pose.covariance).reshape(6, 6)  # type: ignore[attr-defined]
+    assert m.header.frame_id == "map" and m.child_frame_id == "imu_link"
+    cov = np.array(m.pose.covariance).reshape(6, 6)
     s = {k: v[500] for k, v in run.smoother_sigma.items()}
     assert np.allclose(
         np.diag(cov),
@@ -336,15 +337,19 @@ def test_bag_and_mcap_read_back_with_the_runs_poses_and_stamps(
         ],
     )
     # The twist is in the body frame: forward speed on x.
-    v_body = np.array([m.twist.twist.linear.x, m.twist.twist.linear.y])  # type: ignore[attr-defined]
+    v_body = np.array([m.twist.twist.linear.x, m.twist.twist.linear.y])
     assert v_body[0] == pytest.approx(np.hypot(*t.vel_enu_mps[500, :2]), abs=0.05)
     assert abs(v_body[1]) < 0.3
+    # ... and the body rate about z is the heading's rate of change (clockwise heading).
+    w_z = np.array([m.twist.twist.angular.z for _, m in odo])
+    yaw_rate = -np.gradient(np.unwrap(np.radians(t.heading_deg)), t.stamp_ns / 1e9)
+    assert np.abs(w_z - yaw_rate).max() < 0.01 and np.abs(w_z).max() > 0.3  # turns
     fix = got["/smoother/fix"]
     assert np.array_equal(np.array([s for s, _ in fix]), t.stamp_ns)
-    assert np.array_equal(np.array([f.latitude for _, f in fix]), t.lat_deg)  # type: ignore[attr-defined]
-    assert fix[0][1].position_covariance_type == 2  # type: ignore[attr-defined]
+    assert np.array_equal(np.array([f.latitude for _, f in fix]), t.lat_deg)
+    assert fix[0][1].position_covariance_type == 2
     base_fix = got["/baseline/fix"]
-    assert len(base_fix) == len(run.baseline) and base_fix[0][1].position_covariance_type == 0  # type: ignore[attr-defined]
+    assert len(base_fix) == len(run.baseline) and base_fix[0][1].position_covariance_type == 0
 
 
 # --- run folders, errors, the command ------------------------------------------------------
@@ -361,13 +366,13 @@ def test_every_run_folder_has_tum_and_kml(run: RunFolder) -> None:
 def test_bad_run_folders_and_existing_outputs(run: RunFolder, tmp_path: Path) -> None:
     with pytest.raises(InputError, match="no such run folder"):
         read_run(tmp_path / "nowhere")
-    with pytest.raises(InputError, match="no summary.json"):
+    with pytest.raises(InputError, match=r"no summary\.json"):
         read_run(tmp_path)
     (tmp_path / "summary.json").write_text("{not json")
     with pytest.raises(InputError, match="not valid JSON"):
         read_run(tmp_path)
     (tmp_path / "summary.json").write_text('{"origin": {"lat_deg": 1, "lon_deg": 2, "alt_m": 0}}')
-    with pytest.raises(InputError, match="no trajectory.csv"):
+    with pytest.raises(InputError, match=r"no trajectory\.csv"):
         read_run(tmp_path)
     with pytest.raises(OutputError, match="exists already"):
         export_run(run.folder, "kml")  # the default trajectory.kml is there

@@ -88,9 +88,9 @@ def test_the_imu_gives_the_truth_between_exact_states(
     assert np.linalg.norm(lin - truth_p, axis=1).max() > 0.2
     # σ: interpolated linearly between the states' values.
     s = rt.sigma["sigma_north_m"]
-    assert np.array_equal(s[rt.at_state], sol.sigma_p[:, 1])  # type: ignore[index]
+    assert np.array_equal(s[rt.at_state], sol.sigma_p[:, 1])
     i = rt.state[between]
-    lo, hi = sol.sigma_p[i, 1], sol.sigma_p[i + 1, 1]  # type: ignore[index]
+    lo, hi = sol.sigma_p[i, 1], sol.sigma_p[i + 1, 1]
     assert np.all((s[between] >= lo - 1e-12) & (s[between] <= hi + 1e-12))
 
 
