@@ -6,6 +6,7 @@ import argparse
 from pathlib import Path
 
 from gnss_ins.commands.options import SubParsers
+from gnss_ins.progress import Progress
 
 _FORMAT_HELP = (
     "tum, kitti (evo); kml (Google Earth); gpx; geojson (QGIS); bag (ROS1), "
@@ -45,6 +46,7 @@ def add_parser(sub: SubParsers) -> None:
         "at the run's stamps, in its frame (tum/kitti: to FILE_truth.tum / .kitti)",
     )
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     p.set_defaults(func=run)
 
 
@@ -54,7 +56,12 @@ def run(args: argparse.Namespace) -> int:
 
     truth = load_truth(args.truth)[0] if args.truth is not None else None
     res = export_run(
-        args.run_folder, args.format, args.output, truth=truth, overwrite=args.overwrite
+        args.run_folder,
+        args.format,
+        args.output,
+        truth=truth,
+        overwrite=args.overwrite,
+        progress=Progress(quiet=args.quiet),
     )
     for note in res.notes:
         print(f"note: {note}")

@@ -195,8 +195,8 @@ def read_run(folder: Path) -> Run:
     windows: list[tuple[int, int]] = []
     if outages and not isinstance(first_ns, int):
         notes.append(
-            f"{folder / 'summary.json'} has no first_message_ns (written before gnss-ins "
-            "0.x exported it): the GPS outages are not marked; rerun the estimator to mark them"
+            f"{folder / 'summary.json'} has no first_message_ns (an older run folder): the "
+            "GPS outages are not marked; rerun the estimator to mark them"
         )
     elif isinstance(first_ns, int):
         for w in outages:
@@ -619,6 +619,7 @@ def export_run(
     *,
     truth: Trajectory | None = None,
     overwrite: bool = False,
+    progress: Callable[[str], None] | None = None,
 ) -> Exported:
     """``gnss-ins export``: write the run folder's tracks in ``fmt`` (module docstring).
 
@@ -630,6 +631,7 @@ def export_run(
         truth: a simulated drive's truth (``gnss_ins.eval.run.load_truth``): also exported,
             at the run's stamps and in its frame (TUM / KITTI: to :func:`truth_path`).
         overwrite: replace existing outputs.
+        progress: receives a line per stage.
 
     Raises:
         ConfigError: an unknown format. InputError: the run folder cannot be read, or the
@@ -638,7 +640,12 @@ def export_run(
     """
     if fmt not in FORMATS:
         raise ConfigError(f"unknown export format {fmt!r}; expected one of {', '.join(FORMATS)}")
-    return _export(read_run(folder), fmt, output, truth, overwrite)
+    say = progress or (lambda _line: None)
+    run = read_run(folder)
+    say(f"read {folder}: " + ", ".join(f"{t.name} ({len(t.trajectory)} rows)" for t in run.tracks))
+    out = output if output is not None else run.folder / DEFAULT_NAMES[fmt]
+    say(f"writing {fmt} to {out}")
+    return _export(run, fmt, out, truth, overwrite)
 
 
 def _export(

@@ -43,6 +43,7 @@ from gnss_ins.smoother.config import (
 )
 from gnss_ins.smoother.solve import Solution, antenna_enu, solve
 from gnss_ins.smoother.trajectory import (
+    check_rate,
     rate_trajectory,
     state_sigmas,
     state_stamps,
@@ -290,6 +291,7 @@ def run_smooth(
     ``OUT/baseline/`` and ``comparison.json`` / ``report.html`` compare the two.
     ``rate_hz``: rows per second of ``trajectory.csv`` (``states.csv`` keeps the states).
     """
+    check_rate(rate_hz)
     if out_dir.exists() and any(out_dir.iterdir()):
         if not overwrite:
             raise OutputError(

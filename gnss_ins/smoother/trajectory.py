@@ -81,6 +81,12 @@ def state_sigmas(sol: Solution) -> dict[str, FloatArray]:
     }
 
 
+def check_rate(rate_hz: float) -> None:
+    """Raise :class:`ConfigError` unless ``rate_hz`` is a positive finite number."""
+    if not (np.isfinite(rate_hz) and rate_hz > 0):
+        raise ConfigError(f"--rate {rate_hz}: expected a positive number of rows per second")
+
+
 @dataclass(frozen=True)
 class RateTrajectory:
     """The smoothed trajectory at a rate, with its σ columns and where the states are."""
@@ -119,8 +125,7 @@ def rate_trajectory(pb: Problem, sol: Solution, imu: ImuSeries, rate_hz: float) 
     Raises:
         ConfigError: ``rate_hz`` is not a positive finite number.
     """
-    if not (np.isfinite(rate_hz) and rate_hz > 0):
-        raise ConfigError(f"--rate {rate_hz}: expected a positive number of rows per second")
+    check_rate(rate_hz)
     n = len(pb.t_s)
     t = pb.t_s
     sig_states = state_sigmas(sol)

@@ -383,26 +383,16 @@ def test_bad_run_folders_and_existing_outputs(run: RunFolder, tmp_path: Path) ->
 
 def test_export_command(run: RunFolder, tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     out = tmp_path / "x.tum"
-    assert (
-        main(
-            [
-                "export",
-                str(run.folder),
-                "--format",
-                "tum",
-                "-o",
-                str(out),
-                "--truth",
-                str(run.truth_csv),
-            ]
-        )
-        == 0
-    )
-    text = capsys.readouterr().out
-    assert f"wrote {out}" in text and f"wrote {tmp_path / 'x_truth.tum'}" in text
-    assert "the baseline's is not in it" in text
-    assert main(["export", str(run.folder), "--format", "tum", "-o", str(out)]) == 2
+    truth = ["--truth", str(run.truth_csv)]
+    assert main(["export", str(run.folder), "--format", "tum", "-o", str(out), *truth]) == 0
+    cap = capsys.readouterr()
+    assert f"wrote {out}" in cap.out and f"wrote {tmp_path / 'x_truth.tum'}" in cap.out
+    assert "the baseline's is not in it" in cap.out
+    assert "smoother (1499 rows), baseline (1501 rows)" in cap.err  # progress, on stderr
+    again = ["export", str(run.folder), "--format", "tum", "-o", str(out), "--quiet"]
+    assert main(again) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "exists already" in err[0] and "--overwrite" in err[0]
-    assert main(["export", str(tmp_path / "none"), "--format", "kml"]) == 2
+    assert main(["export", str(tmp_path / "none"), "--format", "kml", "--quiet"]) == 2
     assert "no such run folder" in capsys.readouterr().err
+    assert main([*again, "--overwrite"]) == 0 and capsys.readouterr().err == ""

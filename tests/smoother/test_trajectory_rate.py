@@ -153,3 +153,15 @@ def test_run_folder_keeps_the_states(tmp_path: Path) -> None:
     assert np.array_equal(dx["sigma_east_m"][k], sx["sigma_east_m"])
     gaps = np.diff(dense.stamp_ns) / 1e9
     assert np.median(gaps) == pytest.approx(0.05, abs=1e-6) and gaps.max() < 0.08
+
+
+def test_smooth_refuses_a_bad_rate_before_reading(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from gnss_ins.cli import main
+
+    out = tmp_path / "run"
+    assert main(["smooth", str(tmp_path / "none.bag"), "-o", str(out), "--rate", "0"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--rate 0.0: expected a positive number" in err[0]
+    assert not out.exists()
