@@ -157,7 +157,7 @@ def _read_summary(folder: Path) -> dict[str, Any]:
     return data
 
 
-def _read_track(folder: Path, summary: dict[str, Any]) -> Track:
+def _read_track(folder: Path, summary: dict[str, Any], notes: list[str]) -> Track:
     o = summary["origin"]
     try:
         origin = (float(o["lat_deg"]), float(o["lon_deg"]), float(o["alt_m"]))
@@ -169,10 +169,18 @@ def _read_track(folder: Path, summary: dict[str, Any]) -> Track:
     if not path.is_file():
         raise InputError(f"{folder}: has no trajectory.csv; rerun the estimator")
     traj, extra = read_trajectory_csv(path, origin)
-    if len(traj) == 0:
-        raise InputError(f"{path}: has no rows; nothing to export")
     sigma = {k: v for k, v in extra.items() if k.startswith("sigma_")}
-    return Track(str(summary.get("estimator", folder.name)), traj, sigma)
+    track = Track(str(summary.get("estimator", folder.name)), traj, sigma)
+    cols = [traj.enu_m, traj.lat_deg, traj.lon_deg, traj.alt_m, traj.vel_enu_mps]
+    cols += [traj.heading_deg, traj.pitch_deg, traj.roll_deg]
+    ok = np.all(np.column_stack([np.isfinite(c) for c in cols]), axis=1)
+    if not ok.all():
+        bad = int((~ok).sum())
+        notes.append(f"{path}: {bad} row{'s' * (bad != 1)} with a non-finite value left out")
+        track = _rows(track, ok)
+    if len(track.trajectory) == 0:
+        raise InputError(f"{path}: has no complete rows; nothing to export")
+    return track
 
 
 def read_run(folder: Path) -> Run:
@@ -185,11 +193,12 @@ def read_run(folder: Path) -> Run:
     if not folder.is_dir():
         raise InputError(f"{folder}: no such run folder; give a folder `gnss-ins smooth` wrote")
     summary = _read_summary(folder)
-    own = _read_track(folder, summary)
-    tracks = [own]
     notes: list[str] = []
+    own = _read_track(folder, summary, notes)
+    tracks = [own]
     if (folder / "baseline" / "summary.json").is_file():
-        tracks.append(_read_track(folder / "baseline", _read_summary(folder / "baseline")))
+        base = folder / "baseline"
+        tracks.append(_read_track(base, _read_summary(base), notes))
     outages = summary.get("gps_outages") or []
     first_ns = summary.get("first_message_ns")
     windows: list[tuple[int, int]] = []
@@ -199,9 +208,15 @@ def read_run(folder: Path) -> Run:
             "GPS outages are not marked; rerun the estimator to mark them"
         )
     elif isinstance(first_ns, int):
-        for w in outages:
-            start = first_ns + round(float(w["start_s"]) * NS_PER_S)
-            windows.append((start, start + round(float(w["duration_s"]) * NS_PER_S)))
+        try:
+            for w in outages:
+                start = first_ns + round(float(w["start_s"]) * NS_PER_S)
+                windows.append((start, start + round(float(w["duration_s"]) * NS_PER_S)))
+        except (KeyError, TypeError, ValueError):
+            raise InputError(
+                f"{folder / 'summary.json'}: gps_outages must be a list of "
+                f"{{start_s, duration_s}}, got {outages!r:.200}; rerun the estimator"
+            ) from None
     frame = LocalFrame(*own.trajectory.origin)
     return Run(folder, frame, tracks, windows, notes)
 

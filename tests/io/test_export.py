@@ -374,6 +374,20 @@ def test_bad_run_folders_and_existing_outputs(run: RunFolder, tmp_path: Path) ->
     (tmp_path / "summary.json").write_text('{"origin": {"lat_deg": 1, "lon_deg": 2, "alt_m": 0}}')
     with pytest.raises(InputError, match=r"no trajectory\.csv"):
         read_run(tmp_path)
+    lines = (run.folder / "trajectory.csv").read_text().splitlines()[:11]
+    fields = lines[5].split(",")
+    fields[10] = "nan"  # a heading
+    lines[5] = ",".join(fields)
+    (tmp_path / "trajectory.csv").write_text("\n".join(lines) + "\n")
+    small = read_run(tmp_path)
+    assert len(small.tracks[0].trajectory) == 9
+    assert small.notes == [f"{tmp_path / 'trajectory.csv'}: 1 row with a non-finite value left out"]
+    (tmp_path / "summary.json").write_text(
+        '{"origin": {"lat_deg": 1, "lon_deg": 2, "alt_m": 0}, "first_message_ns": 5, '
+        '"gps_outages": [{"start": 3}]}'
+    )
+    with pytest.raises(InputError, match="gps_outages must be a list"):
+        read_run(tmp_path)
     with pytest.raises(OutputError, match="exists already"):
         export_run(run.folder, "kml")  # the default trajectory.kml is there
     with pytest.raises(OutputError, match="folder does not exist"):
