@@ -14,6 +14,7 @@ from collections.abc import Callable, Sequence
 
 from gnss_ins import __version__
 from gnss_ins.commands import (
+    allan,
     baseline,
     calibrate,
     demo,
@@ -41,6 +42,7 @@ def _command_adders() -> list[Callable[[SubParsers], None]]:
         eval.add_parser,
         export.add_parser,
         simulate.add_parser,
+        allan.add_parser,
         driver_cli.add_record_parser,
         driver_cli.add_replay_parser,
         demo.add_parser,
