@@ -11,6 +11,8 @@ The run folder (shared with the smoother)::
     calib.json          the magnetometer calibration that was used
     figures/*.png       every figure of the report
     report.html         one self-contained page (figures embedded)
+    trajectory.tum      trajectory.csv for evo, and trajectory.kml for Google Earth
+                        (gnss_ins.io.export; ``gnss-ins export`` writes the other formats)
 
 The folder is written aside and moved into place when complete (:mod:`gnss_ins.io.output`):
 an existing non-empty folder is refused unless ``overwrite``, and then replaced only when it
@@ -37,6 +39,7 @@ from gnss_ins.baseline.core import BaselineResult, compute_baseline
 from gnss_ins.baseline.gps import Outage, parse_outage
 from gnss_ins.config import Config, config_to_toml
 from gnss_ins.errors import InputError
+from gnss_ins.io.export import write_default_exports
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.output import RunFolder
 from gnss_ins.io.trajectory import write_trajectory_csv
@@ -145,6 +148,7 @@ def build_summary(
                 "lon_deg": res.frame.lon_deg,
                 "alt_m": res.frame.alt_m,
             },
+            "first_message_ns": res.t0_ns,
             "x_c_m": res.x_c.x_c_m,
             "x_c_se_m": res.x_c.se_m,
             "mag_calibration": cal.calibration.to_dict(),
@@ -239,4 +243,5 @@ def write_run_folder(
     figures = write_figures(res, cal, drive, stage / "figures", cfg)
     files += figures.values()
     files.append(write_html(stage / "report.html", res, summary, figures))
+    files += write_default_exports(stage)
     return files

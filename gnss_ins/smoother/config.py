@@ -189,3 +189,7 @@ def load_smooth_config(path: Path | None) -> SmoothConfig:
     if path is None:
         return SmoothConfig()
     return dataclass_from_dict(SmoothConfig, read_toml(path), str(path))
+
+
+TRAJECTORY_RATE_HZ = 10.0
+"""``smooth --rate`` default: trajectory.csv rows per second (the baseline's rate too)."""

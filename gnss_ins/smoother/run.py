@@ -1,8 +1,12 @@
 """``gnss-ins smooth``: read, build, solve, and write the run folder.
 
-The run folder (shared with the baseline): ``trajectory.csv`` (the contract's columns, then
-``sigma_east_m, sigma_north_m, sigma_heading_deg``), ``summary.json``, ``config.toml``
-(resolved), and with ``--truth`` an ``eval.json``.
+The run folder (shared with the baseline): ``trajectory.csv`` at ``--rate`` (the contract's
+columns, then ``sigma_east_m, sigma_north_m, sigma_up_m, sigma_heading_deg``; between the
+states from the IMU, :mod:`gnss_ins.smoother.trajectory`), ``states.csv`` (the same columns
+at the states), ``trajectory.tum`` and ``trajectory.kml`` (:mod:`gnss_ins.io.export`),
+``summary.json``, ``config.toml`` (resolved), and with ``--truth`` an ``eval.json`` (of
+``trajectory.csv``). It is written aside and moved into place when complete
+(:mod:`gnss_ins.io.output`).
 """
 
 from __future__ import annotations
@@ -21,8 +25,7 @@ from numpy.typing import NDArray
 
 from gnss_ins import __version__
 from gnss_ins.config import Config, config_to_toml
-from gnss_ins.conventions import heading_deg_from_enu_yaw, vn_ypr_from_enu_R_flu
-from gnss_ins.errors import GnssInsError, OutputError
+from gnss_ins.errors import GnssInsError, InputError, OutputError
 from gnss_ins.eval.metrics import (
     check_overlap,
     same_drive_warnings,
@@ -33,14 +36,27 @@ from gnss_ins.eval.run import load_truth
 from gnss_ins.geomag import earth_field
 from gnss_ins.graph.build import MagModel, Problem, build_problem
 from gnss_ins.graph.factors import CALIB, soft_iron_correction
+from gnss_ins.io.export import write_default_exports
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.output import RunFolder
 from gnss_ins.io.trajectory import read_trajectory_csv, write_trajectory_csv
 from gnss_ins.outage import Outage, empty_window_warnings, outage
 from gnss_ins.recording import Recording
 from gnss_ins.series import Trajectory
-from gnss_ins.smoother.config import SmoothConfig, SmootherConfig, load_smooth_config
+from gnss_ins.smoother.config import (
+    TRAJECTORY_RATE_HZ,
+    SmoothConfig,
+    SmootherConfig,
+    load_smooth_config,
+)
 from gnss_ins.smoother.solve import Solution, antenna_enu, solve
+from gnss_ins.smoother.trajectory import (
+    check_rate,
+    rate_trajectory,
+    state_sigmas,
+    state_stamps,
+    trajectory_of,
+)
 
 if TYPE_CHECKING:
     from gnss_ins.calib.magcal import MagCalibration
@@ -57,12 +73,7 @@ class SmoothResult:
 
 def solution_trajectory(pb: Problem, sol: Solution) -> Trajectory:
     """The optimised states as a trajectory of the IMU (heading of the IMU's x axis)."""
-    stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
-    lat, lon, alt = pb.frame.to_geodetic(sol.p)
-    yaw, pitch, roll = vn_ypr_from_enu_R_flu(sol.R)
-    heading = heading_deg_from_enu_yaw(np.radians(90.0 - yaw))
-    origin = (pb.frame.lat_deg, pb.frame.lon_deg, pb.frame.alt_m)
-    return Trajectory(stamps, sol.p, lat, lon, alt, sol.v, heading, pitch, roll, origin)
+    return trajectory_of(pb, state_stamps(pb), sol.R, sol.p, sol.v)
 
 
 def smooth_recording(
@@ -127,6 +138,7 @@ def _summary(
             "lon_deg": pb.frame.lon_deg,
             "alt_m": pb.frame.alt_m,
         },
+        "first_message_ns": pb.first_message_ns,
         "x_c_m": float(c[4]),
         "x_c_sigma_m": float(sc[4]),
         "gnss_antenna_lever_arm_m": c[0:3].tolist(),
@@ -283,6 +295,7 @@ def run_smooth(
     baseline: bool = True,
     overwrite: bool = False,
     time_order: str | None = None,
+    rate_hz: float = TRAJECTORY_RATE_HZ,
     progress: Callable[[str], None] | None = None,
 ) -> SmoothResult:
     """The ``smooth`` command: read the drive, smooth it, write the run folder.
@@ -292,7 +305,9 @@ def run_smooth(
     ``outages`` are (start_s, duration_s) from the first message (checked: finite, inside
     the drive). With ``baseline`` (the default) the complementary baseline runs on the same
     data into ``OUT/baseline/`` and ``comparison.json`` / ``report.html`` compare the two.
+    ``rate_hz``: rows per second of ``trajectory.csv`` (``states.csv`` keeps the states).
     """
+    check_rate(rate_hz)
     full = config if isinstance(config, SmoothConfig) else load_smooth_config(config)
     if time_order:
         full = dataclasses.replace(full, read=dataclasses.replace(full.read, time_order=time_order))
@@ -333,25 +348,22 @@ def run_smooth(
             rec, cfg, outages_s=list(outages), mag_model=mag_model, progress=say
         )
         timings = {"reading_s": t_read, **timings}
+        if rec.imu is None:  # build_problem has refused it already
+            raise InputError("the smoother needs an IMU stream")
+        dense = rate_trajectory(pb, sol, rec.imu, rate_hz)
         truth_traj = None
         ev: dict[str, Any] | None = None
         if truth is not None:
             truth_traj, _ = load_truth(truth)
-            overlap = check_overlap(traj, truth_traj, "the smoothed trajectory", str(truth))
-            ev = trajectory_errors(traj, truth_traj, list(outages), pb.first_message_ns)
+            overlap = check_overlap(dense.trajectory, truth_traj, "the smoothed run", str(truth))
+            ev = trajectory_errors(dense.trajectory, truth_traj, list(outages), pb.first_message_ns)
             ev["warnings"] = same_drive_warnings(ev, overlap)
         with folder.writing():
             t = time.perf_counter()
             if calib_text is not None:
                 (stage / "calib.json").write_text(calib_text, encoding="utf-8")
-            extra = {}
-            if sol.sigma_p is not None and sol.sigma_heading_rad is not None:
-                extra = {
-                    "sigma_east_m": sol.sigma_p[:, 0],
-                    "sigma_north_m": sol.sigma_p[:, 1],
-                    "sigma_heading_deg": np.degrees(sol.sigma_heading_rad),
-                }
-            write_trajectory_csv(traj, stage / "trajectory.csv", extra)
+            write_trajectory_csv(dense.trajectory, stage / "trajectory.csv", dense.sigma)
+            write_trajectory_csv(traj, stage / "states.csv", state_sigmas(sol))
             (stage / "config.toml").write_text(config_to_toml(full), encoding="utf-8")
             timings["writing_s"] = time.perf_counter() - t
             summary = _summary(pb, sol, cfg, [str(p) for p in inputs], list(outages), timings, rcfg)
@@ -402,6 +414,7 @@ def run_smooth(
             )
             text = json.dumps(summary, indent=2) + "\n"
             (stage / "summary.json").write_text(text, encoding="utf-8")
+            write_default_exports(stage)
     return SmoothResult(pb, sol, traj, summary, out_dir)
 
 
