@@ -49,7 +49,7 @@ def add_record_parser(sub: SubParsers) -> None:
         "--replay",
         nargs="+",
         type=Path,
-        metavar="FILE",
+        metavar="RECORDING",
         help="record from a replay of these recordings (bag/CSV) through pseudo-terminals, "
         "at their original rate, instead of from devices; stops at the end",
     )
@@ -59,7 +59,9 @@ def add_record_parser(sub: SubParsers) -> None:
         metavar="DIR",
         help="rebuild the bag from the hidden .partial folder a killed recording left",
     )
-    p.add_argument("-o", "--output", type=Path, required=True, help="the bag to create")
+    p.add_argument(
+        "-o", "--output", type=Path, required=True, metavar="BAG", help="the bag to create"
+    )
     p.add_argument(
         "--format",
         choices=("ros1", "mcap", "sqlite3"),
@@ -87,7 +89,9 @@ def add_record_parser(sub: SubParsers) -> None:
         default="auto",
         help="live status on stderr: auto = when stderr is a terminal (default)",
     )
-    p.add_argument("--speed", type=float, default=1.0, help="with --replay: time scale")
+    p.add_argument(
+        "--speed", type=float, default=1.0, metavar="FACTOR", help="with --replay: time scale"
+    )
     p.add_argument(
         "--msg-dir",
         type=Path,
@@ -110,10 +114,14 @@ def add_replay_parser(sub: SubParsers) -> None:
             "Starts when both ports have been opened, unless --no-wait."
         ),
     )
-    p.add_argument("files", nargs="+", type=Path, metavar="FILE", help="bag(s) or CSV file(s)")
+    p.add_argument(
+        "files", nargs="+", type=Path, metavar="RECORDING", help="bag(s) or CSV file(s) to play"
+    )
     p.add_argument("--imu-link", type=Path, metavar="PATH", help="symlink to the IMU port")
     p.add_argument("--gps-link", type=Path, metavar="PATH", help="symlink to the GNSS port")
-    p.add_argument("--speed", type=float, default=1.0, help="time scale (2 = twice as fast)")
+    p.add_argument(
+        "--speed", type=float, default=1.0, metavar="FACTOR", help="time scale (2 = twice as fast)"
+    )
     p.add_argument("--imu-baud", type=int, default=115200, metavar="N", help="wire pacing")
     p.add_argument("--gps-baud", type=int, default=4800, metavar="N", help="wire pacing")
     p.add_argument("--no-wait", action="store_true", help="start at once")

@@ -14,7 +14,7 @@ from collections.abc import Callable, Sequence
 
 from gnss_ins import __version__
 from gnss_ins.commands import baseline, calibrate, demo, eval, inspect, simulate, smooth
-from gnss_ins.commands.options import SubParsers
+from gnss_ins.commands.options import HelpFormatter, SubParsers
 from gnss_ins.errors import ConfigError, GnssInsError
 
 EXIT_ERROR = 2
@@ -40,12 +40,15 @@ def _command_adders() -> list[Callable[[SubParsers], None]]:
 def build_parser() -> argparse.ArgumentParser:
     parser = argparse.ArgumentParser(
         prog="gnss-ins",
-        description="Read, inspect and smooth low-cost IMU + GNSS car drives.",
+        description="Read, inspect and smooth low-cost IMU + GNSS car drives. Commands in "
+        "the order of a workflow; `gnss-ins COMMAND --help` for each.",
     )
     parser.add_argument("--version", action="version", version=f"gnss-ins {__version__}")
     sub = parser.add_subparsers(dest="command", required=True, metavar="COMMAND")
     for add in _command_adders():
         add(sub)
+    for command in sub.choices.values():  # every command's help shows its defaults
+        command.formatter_class = HelpFormatter
     return parser
 
 

@@ -11,11 +11,13 @@ from __future__ import annotations
 
 import json
 import tempfile
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 from gnss_ins.calib.run import run_calibrate
+from gnss_ins.progress import silent
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
 from gnss_ins.smoother.run import run_smooth
@@ -26,14 +28,21 @@ CITY_S = 300.0
 OUTAGE = (150.0, 30.0)
 
 
-def run_demo(out_dir: Path | None = None, seed: int = 1) -> str:
+def run_demo(
+    out_dir: Path | None = None, seed: int = 1, progress: Callable[[str], None] | None = None
+) -> str:
     """Run the demo into ``out_dir`` (a new temporary folder when None); return the text."""
+    say = progress or silent
     root = out_dir or Path(tempfile.mkdtemp(prefix="gnss-ins-demo-"))
+    say(f"simulating a {CIRCLES_S:g} s circles drive")
     circles = simulate(resolve_sim_config("circles", duration_s=CIRCLES_S, seed=seed))
     write_simulation(circles, root / "circles")
+    say(f"simulating a {CITY_S:g} s city drive")
     city = simulate(resolve_sim_config("city", duration_s=CITY_S, seed=seed + 1))
     write_simulation(city, root / "city")
-    cal = run_calibrate([root / "circles" / "drive.bag"], root / "calib.json")
+    say("calibrating the magnetometer from the circles")
+    cal = run_calibrate([root / "circles" / "drive.bag"], root / "calib.json", progress=say)
+    say(f"smoothing the city drive with a {OUTAGE[1]:g} s GPS outage")
     run = run_smooth(
         [root / "city" / "drive.bag"],
         root / "run",
@@ -41,6 +50,7 @@ def run_demo(out_dir: Path | None = None, seed: int = 1) -> str:
         config=SIM_SMOOTHER_CONFIG,
         outages=[OUTAGE],
         truth=root / "city" / "truth.csv",
+        progress=say,
     )
     s = run.summary
     comp = s.get("comparison", {})

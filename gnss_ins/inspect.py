@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections import Counter
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -17,7 +17,9 @@ import numpy as np
 
 from gnss_ins import __version__
 from gnss_ins.config import Config
+from gnss_ins.io.lines import fix_quality_text
 from gnss_ins.io.load import load_recording
+from gnss_ins.progress import silent
 from gnss_ins.recording import Recording
 from gnss_ins.stationary import stationary_intervals
 
@@ -76,11 +78,14 @@ def inspect_inputs(
     cfg: Config | None = None,
     msg_dirs: Sequence[Path | str] = (),
     topics: dict[str, str] | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """Read each input on its own and summarise it (see module docstring)."""
     cfg = cfg or Config()
+    say = progress or silent
     inputs = []
     for p in paths:
+        say(f"reading {p}")
         rec = load_recording([p], cfg, msg_dirs, topics, require=())
         inputs.append(summarize(rec, cfg) | {"path": str(p)})
     return {"gnss_ins_version": __version__, "inputs": inputs}
@@ -88,7 +93,30 @@ def inspect_inputs(
 
 def _fmt_counts(counts: dict[str, int]) -> str:
     shown = {k: v for k, v in counts.items() if v}
-    return ", ".join(f"{k}={v}" for k, v in sorted(shown.items())) or "none"
+    return ", ".join(f"{k} {v}" for k, v in sorted(shown.items())) or "none"
+
+
+def plural(n: int, word: str) -> str:
+    """``1 interval``, ``3 intervals``."""
+    return f"{n} {word}{'' if n == 1 else 's'}"
+
+
+def physical_lines(phys: dict[str, Any]) -> list[str]:
+    """The physical checks (gravity, field, position) as lines with units."""
+    out = []
+    if "gravity_mps2" in phys:
+        out.append(f"  gravity: {phys['gravity_mps2']:.3f} m/s² (from the {phys['gravity_from']})")
+    if "mag_field_ut" in phys:
+        b = phys["mag_field_ut"]
+        out.append(
+            f"  magnetic field: median {b['median']:.1f} µT "
+            f"(5th–95th percentile {b['p5']:.1f}–{b['p95']:.1f} µT)"
+        )
+    if "position_deg" in phys:
+        p = phys["position_deg"]
+        hdop = f"; HDOP median {phys['hdop_median']:.1f}" if "hdop_median" in phys else ""
+        out.append(f"  position (median): {p['lat_median']:.6f}° N, {p['lon_median']:.6f}° E{hdop}")
+    return out
 
 
 def format_text(report: dict[str, Any]) -> str:
@@ -115,15 +143,16 @@ def format_text(report: dict[str, Any]) -> str:
             if s["role"] != "attitude":
                 lines.append(f"           counts: {_fmt_counts(s['counts'])}")
         if "gps_fix_histogram" in inp:
-            lines.append(f"  GPS fix quality: {inp['gps_fix_histogram']} (-1 = not recorded)")
+            hist = {int(k): v for k, v in inp["gps_fix_histogram"].items()}
+            lines.append(f"  GPS fix quality: {fix_quality_text(hist)}")
         if "stationary_intervals" in inp:
             iv = inp["stationary_intervals"]
-            shown = ", ".join(f"{i['start_s']}-{i['end_s']} s" for i in iv[:8])
+            shown = ", ".join(f"{i['start_s']:.1f}–{i['end_s']:.1f} s" for i in iv[:8])
             more = f" (+{len(iv) - 8} more)" if len(iv) > 8 else ""
-            lines.append(f"  stationary: {len(iv)} intervals{': ' + shown if iv else ''}{more}")
-        phys = inp["physical"]
-        if phys:
-            lines.append(f"  physical: {phys}")
+            lines.append(
+                f"  stationary: {plural(len(iv), 'interval')}{': ' + shown if iv else ''}{more}"
+            )
+        lines += physical_lines(inp["physical"])
         for t in inp["other_topics"]:
             lines.append(f"  unused topic: {t}")
         for n in inp["notes"]:

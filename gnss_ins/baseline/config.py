@@ -97,7 +97,6 @@ class OutputConfig:
     """What the run folder holds."""
 
     rate_hz: float = field(default=10.0, metadata={"min": 1.0})  # trajectory.csv rows per s
-    figure_dpi: int = field(default=100, metadata={"min": 30})
 
 
 @dataclass(frozen=True)

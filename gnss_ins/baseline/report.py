@@ -31,14 +31,14 @@ def write_figures(
     drive: Recording,
     folder: Path,
     cfg: BaselineConfig,
+    settings: fg.FigureSettings | None = None,
 ) -> dict[str, Path]:
-    """Draw and save every figure; returns {name: png path}."""
-    dpi = cfg.output.figure_dpi
+    """Draw and save every figure; returns {name: the image the page shows}."""
     out: dict[str, Path] = {}
     t = res.t_s
 
     def save(name: str, fig: Any) -> None:
-        out[name] = fg.save_figure(fig, folder / f"{name}.png", dpi)
+        out[name] = fg.save_figure(fig, folder / name, settings)
 
     c = cal.calibration
     field = cal.fitted_field_t
@@ -174,14 +174,15 @@ def write_html(
     sections = [
         Section(
             "Summary",
-            [
+            warnings=s["warnings"],
+            paragraphs=[
                 "The classic pipeline of the course lab, done carefully: magnetometer "
                 "calibration, complementary-filter heading, forward velocity with "
                 "zero-velocity updates, dead reckoning, ω·Ẋ against the lateral "
                 "accelerometer, and x_c. Positions are of the IMU in a local ENU frame at the "
                 "origin below; headings are clockwise from true north."
             ],
-            [
+            tables=[
                 Table(
                     "Run",
                     [
@@ -229,7 +230,10 @@ def write_html(
                             + ", RMS difference "
                             + _f(agree["rms_difference_mps2"], ".3f", " m/s²"),
                         ),
-                        ("x_c", _f(s["x_c_m"], ".3f") + " ± " + _f(s["x_c_se_m"], ".3f", " m")),
+                        (
+                            "x_c",
+                            _f(s["x_c_m"], ".3f") + " ± " + _f(s["x_c_sigma_m"], ".3f", " m"),
+                        ),
                         (
                             "IMU mounting yaw",
                             _f(mount["yaw_deg"], ".2f", "°") + " (" + mount["note"] + ")",

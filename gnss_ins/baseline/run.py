@@ -9,7 +9,7 @@ The run folder (shared with the smoother)::
                         the ω·Ẋ agreement, the GPS outages, inputs, config, version, details
     config.toml         the resolved configuration
     calib.json          the magnetometer calibration that was used
-    figures/*.png       every figure of the report
+    figures/*.png       every figure of the report (.svg or .pdf + .png with --figure-format)
     report.html         one self-contained page (figures embedded)
 
 Nothing is written until every number is computed, and an existing non-empty folder is
@@ -19,9 +19,8 @@ refused unless ``overwrite`` (then only the files above are replaced).
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -36,8 +35,12 @@ from gnss_ins.baseline.core import BaselineResult, compute_baseline
 from gnss_ins.baseline.gps import Outage, parse_outage
 from gnss_ins.config import Config, config_to_toml
 from gnss_ins.errors import InputError, OutputError
+from gnss_ins.io.jsonfile import json_text, jsonable, write_summary
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.trajectory import write_trajectory_csv
+from gnss_ins.plausible import PLAUSIBLE, X_C_SIGMA_MAX_M, outside
+from gnss_ins.progress import silent
+from gnss_ins.report.settings import FIGURE_FORMATS, FigureSettings
 
 FloatArray = NDArray[np.float64]
 
@@ -60,24 +63,6 @@ FIGURES = (
     "dead_reckoning",
     "trajectory",
 )
-
-
-def jsonable(value: Any) -> Any:
-    """Plain JSON data: numpy scalars and arrays to Python, NaN and infinities to None."""
-    if isinstance(value, dict):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return jsonable(value.tolist())
-    if isinstance(value, np.bool_):
-        return bool(value)
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        f = float(value)
-        return f if math.isfinite(f) else None
-    return value
 
 
 @dataclass(frozen=True)
@@ -143,7 +128,31 @@ def _remove_previous(out_dir: Path) -> None:
     for name in OUTPUT_FILES:
         (out_dir / name).unlink(missing_ok=True)
     for name in FIGURES:
-        (out_dir / "figures" / f"{name}.png").unlink(missing_ok=True)
+        for fmt in FIGURE_FORMATS:
+            (out_dir / "figures" / f"{name}.{fmt}").unlink(missing_ok=True)
+
+
+def baseline_warnings(res: BaselineResult) -> list[str]:
+    """Plain-language warnings for estimates outside :data:`~gnss_ins.plausible.PLAUSIBLE`
+    or poorly determined (the smoother's limits)."""
+    out = []
+    x, se = res.x_c.x_c_m, res.x_c.se_m
+    if math.isfinite(x) and outside("x_c_m", x):
+        out.append(f"x_c {x:.2f} m is outside the plausible {PLAUSIBLE['x_c_m']} m")
+    if math.isfinite(se) and se > X_C_SIGMA_MAX_M:
+        out.append(f"x_c is poorly determined (σ {se:.2f} m): the drive needs turns")
+    if not math.isfinite(x):
+        out.append("x_c could not be fitted: too few moving samples with turns")
+    mount = float(res.numbers["mount_yaw"]["yaw_deg"])
+    if math.isfinite(mount) and outside("mount_deg", mount):
+        limit = PLAUSIBLE["mount_deg"][1]
+        out.append(f"IMU mounting yaw {mount:.1f}° is beyond ±{limit:g}°")
+    latency = res.numbers["gps"]["latency_s"]
+    if latency is not None and math.isfinite(latency) and outside("gnss_latency_s", latency):
+        out.append(
+            f"GPS latency {latency:.2f} s is outside the plausible {PLAUSIBLE['gnss_latency_s']} s"
+        )
+    return out
 
 
 def build_summary(
@@ -166,7 +175,10 @@ def build_summary(
                 "alt_m": res.frame.alt_m,
             },
             "x_c_m": res.x_c.x_c_m,
-            "x_c_se_m": res.x_c.se_m,
+            "x_c_sigma_m": res.x_c.se_m,
+            "gnss_latency_s": n["gps"]["latency_s"],
+            "imu_mounting_yaw_deg": n["mount_yaw"]["yaw_deg"],
+            "imu_mounting_yaw_sigma_deg": n["mount_yaw"]["se_deg"],
             "mag_calibration": cal.calibration.to_dict(),
             "declination_deg": res.declination_deg,
             "declination_source": res.declination_source,
@@ -182,6 +194,7 @@ def build_summary(
                 "calibration": {"kind": cal.kind, "description": cal.description},
                 "gps_outages": [f"{o.start_s:g}:{o.duration_s:g}" for o in outages],
             },
+            "warnings": baseline_warnings(res),
             "config": dataclasses.asdict(cfg),
             "details": n,
         }
@@ -201,6 +214,8 @@ def run_baseline(
     topics: dict[str, str] | None = None,
     time_order: str | None = None,
     overwrite: bool = False,
+    figures: FigureSettings | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> BaselineRun:
     """``gnss-ins baseline``: the classic pipeline on a drive, written to a run folder.
 
@@ -214,16 +229,22 @@ def run_baseline(
             fixes are withheld from the estimate.
         msg_dirs, topics, time_order: reading options, as for ``gnss-ins inspect``.
         overwrite: replace the outputs of a previous run in ``out_dir``.
+        figures: how the figures are written (format, DPI).
+        progress: called with a line at each stage (the command prints it on stderr).
     """
+    say = progress or silent
     cfg = with_time_order(load_baseline_config(config), time_order)
     outages = [o if isinstance(o, Outage) else parse_outage(o) for o in gps_outages]
     if calib is not None and calib_from:
         raise InputError("give either --calib FILE or --calib-from FILES, not both")
     _prepare_folder(out_dir, overwrite)
+    say(f"reading {', '.join(p.name for p in paths)}")
     drive = load_recording(
         paths, Config(cfg.read, cfg.stationary), msg_dirs, topics, require=("imu", "mag", "gps")
     )
+    say("calibrating the magnetometer" if calib is None else f"reading {calib}")
     cal = resolve_calibration(drive, cfg, calib, calib_from, msg_dirs, topics)
+    say("heading, forward velocity, dead reckoning and x_c")
     res = compute_baseline(drive, cal.calibration, cfg, outages)
     summary = build_summary(res, cal, cfg, paths, outages)
 
@@ -235,14 +256,15 @@ def run_baseline(
     files = [out_dir / "trajectory.csv", out_dir / "dead_reckoning.csv"]
     write_trajectory_csv(res.trajectory, files[0])
     write_trajectory_csv(res.dead_reckoning, files[1])
+    files.append(write_summary(out_dir / "summary.json", summary))
     for name, text in (
-        ("summary.json", json.dumps(summary, indent=2) + "\n"),
         ("config.toml", config_to_toml(cfg)),
-        ("calib.json", json.dumps(jsonable(cal.calibration.to_dict()), indent=2) + "\n"),
+        ("calib.json", json_text(cal.calibration.to_dict())),
     ):
         (out_dir / name).write_text(text, encoding="utf-8")
         files.append(out_dir / name)
-    figures = write_figures(res, cal, drive, out_dir / "figures", cfg)
-    files += figures.values()
-    files.append(write_html(out_dir / "report.html", res, summary, figures))
+    say("drawing the figures and the report")
+    images = write_figures(res, cal, drive, out_dir / "figures", cfg, figures)
+    files += images.values()
+    files.append(write_html(out_dir / "report.html", res, summary, images))
     return BaselineRun(res, summary, out_dir, tuple(files))

@@ -7,8 +7,7 @@ One library call (:func:`run_calibrate`) for the command; it never prints. The f
 from __future__ import annotations
 
 import dataclasses
-import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -23,14 +22,17 @@ from gnss_ins.config import Config, StationaryConfig
 from gnss_ins.conventions import NS_PER_S
 from gnss_ins.errors import CalibrationError, OutputError
 from gnss_ins.geomag import earth_field
+from gnss_ins.io.jsonfile import write_json
+from gnss_ins.progress import silent
 from gnss_ins.recording import Recording
+from gnss_ins.report.settings import FigureSettings
 from gnss_ins.series import GnssSeries, ImuSeries
 from gnss_ins.stationary import stationary_mask
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
-CALIB_FIGURE = "calibration.png"
+CALIB_FIGURE = "calibration"  # .png, .svg or .pdf
 
 
 def nearest_index(stamp_from: NDArray[Any], stamp_to: NDArray[Any]) -> NDArray[np.int64]:
@@ -171,6 +173,8 @@ def run_calibrate(
     topics: dict[str, str] | None = None,
     time_order: str | None = None,
     overwrite: bool = False,
+    figures: FigureSettings | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> CalibrateResult:
     """``gnss-ins calibrate``: calibrate from circles files and write ``calib.json``.
 
@@ -180,28 +184,35 @@ def run_calibrate(
         plots_dir: folder for ``calibration.png`` (created when missing).
         config: a baseline TOML file (``[read]``, ``[stationary]``, ``[calib]`` are used).
         msg_dirs, topics, time_order: reading options, as for ``gnss-ins inspect``.
+        figures: how the figure is written (format, DPI).
+        progress: called with a line at each stage.
     """
+    say = progress or silent
     from gnss_ins.baseline.config import load_baseline_config, with_time_order
     from gnss_ins.io.load import load_recording
 
     cfg = with_time_order(load_baseline_config(config), time_order)
     _check_writable(output, overwrite)
-    figure = plots_dir / CALIB_FIGURE if plots_dir is not None else None
+    fmt = figures.fmt if figures is not None else "png"
+    figure = plots_dir / f"{CALIB_FIGURE}.{fmt}" if plots_dir is not None else None
     if figure is not None and figure.exists() and not overwrite:
         raise OutputError(
             f"{figure}: exists already; remove it, choose another, or pass --overwrite"
         )
+    say(f"reading {', '.join(p.name for p in paths)}")
     rec = load_recording(
         paths, Config(cfg.read, cfg.stationary), msg_dirs, topics, require=("mag",)
     )
+    say(f"fitting the magnetometer ({len(rec.mag) if rec.mag is not None else 0} samples)")
     cal = calibrate_recording(rec, cfg.calib, cfg.stationary, [str(p) for p in paths])
     field = rec.mag.field_t if rec.mag is not None else np.zeros((0, 3))
-    output.write_text(json.dumps(cal.to_dict(), indent=2) + "\n", encoding="utf-8")
-    figures: tuple[Path, ...] = ()
+    write_json(output, cal.to_dict())
+    written: tuple[Path, ...] = ()
     if figure is not None:
         from gnss_ins.report.figures import magcal_figure, save_figure
 
+        say("drawing the figure")
         figure.parent.mkdir(parents=True, exist_ok=True)
-        save_figure(magcal_figure(field, cal, "the circles drive"), figure)
-        figures = (figure,)
-    return CalibrateResult(cal, output, figures)
+        save_figure(magcal_figure(field, cal, "the circles drive"), figure, figures)
+        written = (figure,)
+    return CalibrateResult(cal, output, written)

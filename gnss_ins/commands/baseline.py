@@ -5,15 +5,37 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gnss_ins.commands.options import SubParsers, add_read_options, topics
+from gnss_ins.commands.options import (
+    SubParsers,
+    add_figure_options,
+    add_quiet_option,
+    add_read_options,
+    figure_settings,
+    progress_of,
+    topics,
+)
 
 
 def add_parser(sub: SubParsers) -> None:
     """Its ``--config`` is a baseline TOML file (configs/baseline.toml)."""
-    p = sub.add_parser("baseline", help="complementary filter and dead reckoning of a drive")
-    p.add_argument("files", nargs="+", type=Path, metavar="DRIVE_FILE", help="the drive")
+    p = sub.add_parser(
+        "baseline",
+        help="complementary filter and dead reckoning of a drive",
+        description="The course lab's pipeline done carefully: magnetometer calibration, "
+        "complementary heading, forward velocity, dead reckoning, x_c; writes a run folder "
+        "with trajectory.csv, summary.json and report.html.",
+    )
+    p.add_argument(
+        "files",
+        nargs="+",
+        type=Path,
+        metavar="DRIVE_FILE",
+        help="the drive (IMU and GPS may be in different files)",
+    )
     which = p.add_mutually_exclusive_group()
-    which.add_argument("--calib", type=Path, metavar="FILE", help="calib.json from calibrate")
+    which.add_argument(
+        "--calib", type=Path, metavar="CALIB_JSON", help="calib.json from gnss-ins calibrate"
+    )
     which.add_argument(
         "--calib-from",
         nargs="+",
@@ -21,7 +43,9 @@ def add_parser(sub: SubParsers) -> None:
         metavar="CIRCLES_FILE",
         help="calibrate from these circles files first (default: from the drive itself)",
     )
-    p.add_argument("-o", "--output", type=Path, required=True, metavar="OUT", help="the run folder")
+    p.add_argument(
+        "-o", "--output", type=Path, required=True, metavar="RUN_FOLDER", help="the run folder"
+    )
     p.add_argument(
         "--gps-outage",
         action="append",
@@ -31,6 +55,8 @@ def add_parser(sub: SubParsers) -> None:
     )
     p.add_argument("--overwrite", action="store_true", help="replace a previous run's outputs")
     add_read_options(p)
+    add_figure_options(p)
+    add_quiet_option(p)
     p.set_defaults(func=run)
 
 
@@ -48,6 +74,8 @@ def run(args: argparse.Namespace) -> int:
         topics=topics(args),
         time_order=args.time_order,
         overwrite=args.overwrite,
+        figures=figure_settings(args),
+        progress=progress_of(args),
     )
     print(result.text())
     return 0

@@ -5,19 +5,40 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gnss_ins.commands.options import SubParsers, add_read_options, topics
+from gnss_ins.commands.options import (
+    SubParsers,
+    add_figure_options,
+    add_quiet_option,
+    add_read_options,
+    figure_settings,
+    progress_of,
+    topics,
+)
 
 
 def add_parser(sub: SubParsers) -> None:
     """Its ``--config`` is a baseline TOML file (configs/baseline.toml)."""
-    p = sub.add_parser("calibrate", help="magnetometer hard / soft iron from a circles drive")
-    p.add_argument("files", nargs="+", type=Path, metavar="CIRCLES_FILE", help="circles drive")
-    p.add_argument(
-        "-o", "--output", type=Path, required=True, metavar="FILE", help="calib.json to write"
+    p = sub.add_parser(
+        "calibrate",
+        help="magnetometer hard / soft iron from a circles drive",
+        description="Fit the magnetometer's hard and soft iron on a drive in circles and "
+        "write calib.json for baseline and smooth (--calib).",
     )
-    p.add_argument("--plots", type=Path, metavar="DIR", help="write calibration.png here")
+    p.add_argument(
+        "files",
+        nargs="+",
+        type=Path,
+        metavar="CIRCLES_FILE",
+        help="the circles drive (IMU and GPS may be in different files)",
+    )
+    p.add_argument(
+        "-o", "--output", type=Path, required=True, metavar="CALIB_JSON", help="calib.json to write"
+    )
+    p.add_argument("--plots", type=Path, metavar="DIR", help="write the calibration figure here")
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
     add_read_options(p)
+    add_figure_options(p)
+    add_quiet_option(p)
     p.set_defaults(func=run)
 
 
@@ -33,6 +54,8 @@ def run(args: argparse.Namespace) -> int:
         topics=topics(args),
         time_order=args.time_order,
         overwrite=args.overwrite,
+        figures=figure_settings(args),
+        progress=progress_of(args),
     )
     print(result.summary())
     return 0

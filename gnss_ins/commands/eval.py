@@ -9,9 +9,25 @@ from gnss_ins.commands.options import SubParsers
 
 
 def add_parser(sub: SubParsers) -> None:
-    p = sub.add_parser("eval", help="errors of a run folder against a simulated truth")
-    p.add_argument("run_folder", type=Path, metavar="RUN_FOLDER")
-    p.add_argument("--truth", type=Path, required=True, help="truth.csv (truth.json beside it)")
+    p = sub.add_parser(
+        "eval",
+        help="errors of a run folder against a simulated truth",
+        description="Compare a run folder's trajectory.csv (smoother or baseline) with the "
+        "truth of a simulated drive; write eval.json beside it.",
+    )
+    p.add_argument(
+        "run_folder",
+        type=Path,
+        metavar="RUN_FOLDER",
+        help="a run folder of gnss-ins smooth or baseline (summary.json, trajectory.csv)",
+    )
+    p.add_argument(
+        "--truth",
+        type=Path,
+        required=True,
+        metavar="TRUTH_CSV",
+        help="truth.csv of gnss-ins simulate (truth.json beside it)",
+    )
     p.add_argument("--overwrite", action="store_true", help="replace an existing eval.json")
     p.set_defaults(func=run)
 

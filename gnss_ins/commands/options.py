@@ -1,4 +1,5 @@
-"""Options shared by several commands: reading (config, ``--msg-dir``, topics, time order).
+"""Options shared by several commands: reading (config, ``--msg-dir``, topics, time order),
+``--quiet``, the figure settings, and the help formatter that shows every default.
 
 A leaf module: it imports the config and nothing of the commands, so every command module
 (and :mod:`drivers.cli`) can use it without an import cycle.
@@ -12,6 +13,8 @@ from pathlib import Path
 from typing import TypeAlias
 
 from gnss_ins.config import Config, load_config
+from gnss_ins.progress import Progress
+from gnss_ins.report.settings import DEFAULT_DPI, FIGURE_FORMATS, FigureSettings
 
 ROLES = ("imu", "mag", "gps")
 
@@ -33,13 +36,15 @@ def add_msg_dir_option(p: argparse.ArgumentParser) -> None:
 
 def add_read_options(p: argparse.ArgumentParser) -> None:
     """``--config``, ``--msg-dir``, ``--imu/mag/gps-topic`` and ``--time-order``."""
-    p.add_argument("--config", type=Path, help="TOML config file (default: built-in defaults)")
+    p.add_argument(
+        "--config", type=Path, metavar="TOML", help="TOML config file (default: built-in defaults)"
+    )
     add_msg_dir_option(p)
     for role in ROLES:
         p.add_argument(
             f"--{role}-topic",
             metavar="TOPIC",
-            help=f"use this topic for the {role} stream when several qualify",
+            help=f"use this topic for the {role} stream when several qualify (default: detected)",
         )
     p.add_argument(
         "--time-order",
@@ -61,3 +66,48 @@ def read_config(args: argparse.Namespace) -> Config:
 def topics(args: argparse.Namespace) -> dict[str, str]:
     """The ``--<role>-topic`` choices given, by role."""
     return {r: t for r in ROLES if (t := getattr(args, f"{r}_topic"))}
+
+
+def add_quiet_option(p: argparse.ArgumentParser) -> None:
+    """``--quiet``: no progress lines on stderr (the result on stdout stays)."""
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+
+
+def progress_of(args: argparse.Namespace) -> Progress:
+    """The command's progress lines on stderr, silent with ``--quiet``."""
+    return Progress(quiet=args.quiet)
+
+
+def add_figure_options(p: argparse.ArgumentParser) -> None:
+    """``--figure-format`` and ``--figure-dpi``: how the run folder's figures are written."""
+    p.add_argument(
+        "--figure-format",
+        choices=FIGURE_FORMATS,
+        default="png",
+        help="figure files: png, svg, or pdf (with a PNG copy for report.html)",
+    )
+    p.add_argument(
+        "--figure-dpi",
+        type=int,
+        default=DEFAULT_DPI,
+        metavar="DPI",
+        help="resolution of the PNG figures",
+    )
+
+
+def figure_settings(args: argparse.Namespace) -> FigureSettings:
+    """The :class:`FigureSettings` of ``--figure-format`` and ``--figure-dpi``."""
+    return FigureSettings(dpi=args.figure_dpi, fmt=args.figure_format)
+
+
+class HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Every option's default in its help, unless it has none worth saying (None, False,
+    an empty list) or the help already names it."""
+
+    def _get_help_string(self, action: argparse.Action) -> str:
+        text = action.help or ""
+        if "%(default)" in text or "default" in text:
+            return text
+        if action.default in (None, False, [], argparse.SUPPRESS) or not action.option_strings:
+            return text
+        return text + " (default: %(default)s)"

@@ -5,17 +5,47 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gnss_ins.commands.options import SubParsers, add_read_options, read_config, topics
-from gnss_ins.progress import Progress
+from gnss_ins.commands.options import (
+    SubParsers,
+    add_figure_options,
+    add_quiet_option,
+    add_read_options,
+    figure_settings,
+    progress_of,
+    read_config,
+    topics,
+)
 
 
 def add_parser(sub: SubParsers) -> None:
-    p = sub.add_parser("smooth", help="batch-optimize a drive in one GTSAM factor graph")
-    p.add_argument("files", nargs="+", type=Path, metavar="DRIVE_FILE")
-    p.add_argument("-o", "--output", type=Path, required=True, metavar="OUT", help="run folder")
-    p.add_argument("--smoother-config", type=Path, metavar="F", help="smoother TOML file")
+    p = sub.add_parser(
+        "smooth",
+        help="batch-optimize a drive in one GTSAM factor graph",
+        description="Smooth the whole drive in one factor graph (IMU, GNSS with lever arm "
+        "and latency, non-holonomic, magnetometer, zero velocity), estimating the "
+        "calibration with it; the baseline runs on the same data for comparison. Writes a "
+        "run folder with trajectory.csv, summary.json and report.html.",
+    )
+    p.add_argument(
+        "files",
+        nargs="+",
+        type=Path,
+        metavar="DRIVE_FILE",
+        help="the drive (IMU and GPS may be in different files)",
+    )
+    p.add_argument(
+        "-o", "--output", type=Path, required=True, metavar="RUN_FOLDER", help="the run folder"
+    )
+    p.add_argument(
+        "--smoother-config",
+        type=Path,
+        metavar="TOML",
+        help="smoother TOML file (configs/smoother.toml lists every key; default: built-in)",
+    )
     cal = p.add_mutually_exclusive_group()
-    cal.add_argument("--calib", type=Path, help="calib.json from gnss-ins calibrate")
+    cal.add_argument(
+        "--calib", type=Path, metavar="CALIB_JSON", help="calib.json from gnss-ins calibrate"
+    )
     cal.add_argument(
         "--calib-from",
         type=Path,
@@ -34,14 +64,18 @@ def add_parser(sub: SubParsers) -> None:
         action="append",
         default=[],
         metavar="START_S:DURATION_S",
-        help="withhold the fixes in this window (repeatable; s from the first IMU sample)",
+        help="withhold the GPS fixes in this window (s from the first message; repeatable)",
     )
     p.add_argument(
-        "--truth", type=Path, help="truth.csv of a simulated drive: also write eval.json"
+        "--truth",
+        type=Path,
+        metavar="TRUTH_CSV",
+        help="truth.csv of a simulated drive: also write eval.json",
     )
     p.add_argument("--overwrite", action="store_true", help="replace a non-empty run folder")
-    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     add_read_options(p)
+    add_figure_options(p)
+    add_quiet_option(p)
     p.set_defaults(func=run)
 
 
@@ -61,22 +95,8 @@ def run(args: argparse.Namespace) -> int:
         truth=args.truth,
         baseline=not args.no_baseline,
         overwrite=args.overwrite,
-        progress=Progress(quiet=args.quiet),
+        figures=figure_settings(args),
+        progress=progress_of(args),
     )
-    s = res.summary
-    print(
-        f"smoothed {s['states']} states in {s['iterations']} iterations "
-        f"({'converged' if s['converged'] else 'NOT converged'}); x_c {s['x_c_m']:.3f} ± "
-        f"{s['x_c_sigma_m']:.3f} m, GNSS latency {s['gnss_latency_s']:.3f} s, antenna arm "
-        f"{[round(v, 2) for v in s['gnss_antenna_lever_arm_m']]} m"
-    )
-    for warning in s.get("warnings", []):
-        print(f"warning: {warning}")
-    if "eval" in s:
-        ev = s["eval"]
-        print(
-            f"against truth: horizontal RMSE {ev['horizontal']['rmse_m']:.2f} m, heading RMSE "
-            f"{ev['heading_rmse_deg']:.2f}°"
-        )
-    print(f"run folder: {args.output}")
+    print(res.text())
     return 0

@@ -10,6 +10,7 @@ import numpy as np
 
 from gnss_ins.errors import InputError, OutputError
 from gnss_ins.eval.metrics import trajectory_errors
+from gnss_ins.io.jsonfile import write_json
 from gnss_ins.io.trajectory import read_trajectory_csv
 from gnss_ins.series import Trajectory
 
@@ -66,7 +67,7 @@ def run_eval(run_folder: Path, truth_csv: Path, *, overwrite: bool = False) -> s
     out = run_folder / "eval.json"
     if out.exists() and not overwrite:
         raise OutputError(f"{out}: exists already; pass --overwrite to replace it")
-    out.write_text(json.dumps(ev, indent=2) + "\n", encoding="utf-8")
+    write_json(out, ev)
     h = ev["horizontal"]
     lines = [
         f"{ev['estimator']} vs truth: horizontal RMSE {h['rmse_m']:.3f} m "

@@ -34,6 +34,7 @@ from gnss_ins.conventions import GAUSS_TO_TESLA, frd_to_flu
 from gnss_ins.errors import InputError, RawLineError, TimestampError, TopicError
 from gnss_ins.io.lines import (
     LineStatus,
+    fix_quality_text,
     parse_gga,
     parse_vnymr_many,
     unwrap_raw,
@@ -545,7 +546,7 @@ def _gps(gps: NativeGps, cfg: Config, report: ReadReport) -> GnssSeries:
             else "from message status"
             if np.any(gps.fix_quality >= 0)
             else "unknown",
-            f"histogram {dict(sorted(fixes.items()))}",
+            fix_quality_text(dict(fixes)),
         ),
     ]
     report.streams.append(

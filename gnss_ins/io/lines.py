@@ -582,3 +582,25 @@ def format_gsa(
     slots = [f"{p:02d}" for p in prns] + [""] * (12 - len(prns))
     body = f"{talker}GSA,{mode},{fix_type},{','.join(slots)},{pdop:.1f},{hdop:.1f},{vdop:.1f}"
     return with_checksum(body)
+
+
+# GGA fix quality (field 6), by its number; -1: the recording did not keep it
+GGA_FIX_QUALITY = {
+    -1: "not recorded",
+    0: "no fix",
+    1: "GPS",
+    2: "DGPS",
+    3: "PPS",
+    4: "RTK fixed",
+    5: "RTK float",
+    6: "dead reckoning",
+    7: "manual",
+    8: "simulation",
+}
+
+
+def fix_quality_text(counts: dict[int, int]) -> str:
+    """A fix-quality histogram for people: ``632 GPS (1), 32 DGPS (2)``."""
+    return ", ".join(
+        f"{n} {GGA_FIX_QUALITY.get(q, 'unknown')} ({q})" for q, n in sorted(counts.items())
+    )

@@ -20,12 +20,14 @@ from matplotlib.figure import Figure
 from numpy.typing import NDArray
 
 from gnss_ins.calib.magcal import MagCalibration, ellipse_points
+from gnss_ins.report.settings import DEFAULT_DPI, FIGURE_FORMATS, FigureSettings
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
 MAX_POINTS = 6000  # per line: more only slows the drawing down
 UT = 1e6  # tesla → µT
+__all__ = ["DEFAULT_DPI", "FIGURE_FORMATS", "FigureSettings", "save_figure"]
 
 
 def new_figure(width_in: float = 10.0, height_in: float = 6.0) -> Figure:
@@ -41,13 +43,27 @@ def plot_withheld(ax: Axes, en_m: FloatArray, label: str) -> None:
         ax.plot(en_m[:, 0], en_m[:, 1], "x", ms=4, color="tab:red", label=label)
 
 
-def save_figure(fig: Figure, path: Path, dpi: int = 100) -> Path:
-    """Write ``fig`` as PNG to ``path`` and return the path."""
-    fig.savefig(path, dpi=dpi, format="png")
-    return path
+def save_figure(fig: Figure, path: Path, settings: FigureSettings | None = None) -> Path:
+    """Write ``fig`` to ``path`` (its suffix replaced by the format's) and return the image
+    the report page shows: the file itself for png and svg, a PNG copy beside a pdf."""
+    st = settings or FigureSettings()
+    out = path.with_suffix(f".{st.fmt}")
+    fig.savefig(out, dpi=st.dpi, format=st.fmt, metadata=_METADATA[st.fmt])
+    if st.fmt == "pdf":
+        out = path.with_suffix(".png")
+        fig.savefig(out, dpi=st.dpi, format="png")
+    return out
 
 
-def _thin(*arrays: FloatArray) -> list[FloatArray]:
+# no creation date in svg and pdf: the same run gives the same files
+_METADATA: dict[str, dict[str, str | None]] = {
+    "png": {},
+    "svg": {"Date": None},
+    "pdf": {"CreationDate": None},
+}
+
+
+def thin(*arrays: FloatArray) -> list[FloatArray]:
     """Every k-th sample so that a line has at most MAX_POINTS points."""
     n = len(arrays[0])
     k = max(1, n // MAX_POINTS)
@@ -82,14 +98,14 @@ def calibration_figure(
     """
     fig = new_figure(11.0, 5.5)
     ax_raw, ax_cor = fig.subplots(1, 2)
-    rx, ry = _thin(raw_t[:, 0] * UT, raw_t[:, 1] * UT)
+    rx, ry = thin(raw_t[:, 0] * UT, raw_t[:, 1] * UT)
     ax_raw.plot(rx, ry, ".", ms=1.5, color="tab:blue", alpha=0.5, label="measured")
     ax_raw.plot(ellipse_t[:, 0] * UT, ellipse_t[:, 1] * UT, "r-", lw=1.5, label="ellipse fit")
     if other_ellipse_t is not None:
         ax_raw.plot(
             other_ellipse_t[:, 0] * UT, other_ellipse_t[:, 1] * UT, "k--", lw=1, label=other_label
         )
-    cx, cy = _thin(corrected_t[:, 0] * UT, corrected_t[:, 1] * UT)
+    cx, cy = thin(corrected_t[:, 0] * UT, corrected_t[:, 1] * UT)
     ax_cor.plot(cx, cy, ".", ms=1.5, color="tab:green", alpha=0.5, label="corrected")
     a = np.linspace(0.0, 2.0 * np.pi, 361)
     r = radius_t * UT
@@ -135,7 +151,7 @@ def heading_figure(
     fig = new_figure(11.0, 2.2 * len(headings_deg) + 0.6)
     axes = fig.subplots(len(headings_deg), 1, sharex=True, squeeze=False)[:, 0]
     for ax, (name, h) in zip(axes, headings_deg.items(), strict=True):
-        tt, hh = _thin(t_s, np.mod(h, 360.0))
+        tt, hh = thin(t_s, np.mod(h, 360.0))
         ax.plot(tt, hh, ".", ms=1.0, color="tab:blue", label=name)
         ax.plot(course_t_s, course_deg, ".", ms=2.5, color="tab:orange", label="GPS course")
         ax.set_ylim(0, 360)
@@ -189,7 +205,7 @@ def filter_figure(
     ax_f.grid(True, which="both", alpha=0.3)
     ax_f.legend(fontsize=8)
     ax_f.set_title("Filter responses")
-    tt, mp, gp = _thin(t_s, mag_part_deg, gyro_part_deg)
+    tt, mp, gp = thin(t_s, mag_part_deg, gyro_part_deg)
     ax_t.plot(tt, mp, lw=1, label="low-passed magnetometer heading")
     ax_t.plot(tt, mp + gp, lw=1, label="complementary = low-passed magnetometer + high-passed gyro")
     ax_t.set_xlabel("time since the first message, s")
@@ -216,7 +232,7 @@ def velocity_figure(
         ax.plot(gps_t_s, gps_mps, ".", ms=3, color="tab:orange", label="GPS speed")
         ax.set_ylabel("forward speed, m/s")
         ax.grid(True, alpha=0.3)
-    tt, vi, vc = _thin(t_s, integrated_mps, corrected_mps)
+    tt, vi, vc = thin(t_s, integrated_mps, corrected_mps)
     ax_b.plot(tt, vi, lw=1, color="tab:red", label="integrated accelerometer (bias removed)")
     ax_b.set_ylim(min(-5.0, float(np.nanmin(vi)) * 1.05), max(top, float(np.nanmax(vi)) * 1.05))
     ax_b.set_title("Before correction")
@@ -243,7 +259,7 @@ def omega_xdot_figure(
     ax_t = fig.add_subplot(grid[0, :])
     ax_s = fig.add_subplot(grid[1, 0])
     ax_r = fig.add_subplot(grid[1, 1:])
-    tt, wx, yo = _thin(t_s, omega_xdot, y_obs)
+    tt, wx, yo = thin(t_s, omega_xdot, y_obs)
     ax_t.plot(tt, yo, lw=1, label="ÿ_obs (lateral accelerometer)")
     ax_t.plot(tt, wx, lw=1, label="ω·Ẋ (yaw rate × forward speed)")
     ax_t.set_xlabel("time since the first message, s")
@@ -251,7 +267,7 @@ def omega_xdot_figure(
     ax_t.grid(True, alpha=0.3)
     ax_t.legend(fontsize=8)
     ax_t.set_title(f"ω·Ẋ and ÿ_obs: correlation {correlation:.3f}, RMS difference {rms:.3f} m/s²")
-    p, q = _thin(omega_xdot[use], y_obs[use])
+    p, q = thin(omega_xdot[use], y_obs[use])
     ax_s.plot(p, q, ".", ms=1, alpha=0.4)
     lim = float(np.nanmax(np.abs(np.concatenate([p, q])))) if p.size else 1.0
     ax_s.plot([-lim, lim], [-lim, lim], "k--", lw=1, label="1:1")
@@ -260,7 +276,7 @@ def omega_xdot_figure(
     ax_s.set_aspect("equal", adjustable="datalim")
     ax_s.grid(True, alpha=0.3)
     ax_s.legend(fontsize=8)
-    tr, dr = _thin(t_s, y_obs - omega_xdot)
+    tr, dr = thin(t_s, y_obs - omega_xdot)
     ax_r.plot(tr, dr, lw=0.8, color="tab:gray")
     ax_r.set_xlabel("time since the first message, s")
     ax_r.set_ylabel("ÿ_obs − ω·Ẋ, m/s²")
@@ -279,7 +295,7 @@ def x_c_figure(
     """The x_c fit: ÿ_obs − ω·Ẋ against ω̇ with the least-squares line."""
     fig = new_figure(7.0, 5.5)
     ax = fig.subplots()
-    x, y = _thin(omega_dot[use], residual[use])
+    x, y = thin(omega_dot[use], residual[use])
     ax.plot(x, y, ".", ms=1.5, alpha=0.4, label="samples while moving")
     if x.size and np.isfinite(x_c_m):
         xs = np.linspace(float(x.min()), float(x.max()), 2)
@@ -304,7 +320,7 @@ def dead_reckoning_figure(
     fig = new_figure(12.0, 6.0)
     ax_m, ax_e = fig.subplots(1, 2, width_ratios=[1.2, 1.0])
     ax_m.plot(gps_en_m[:, 0], gps_en_m[:, 1], ".", ms=2.5, color="tab:orange", label="GPS")
-    e, n = _thin(dr_en_m[:, 0], dr_en_m[:, 1])
+    e, n = thin(dr_en_m[:, 0], dr_en_m[:, 1])
     ax_m.plot(e, n, lw=1.2, color="tab:blue", label="dead reckoning")
     ax_m.plot([0.0], [0.0], "k*", ms=10, label="start (origin)")
     ax_m.set_aspect("equal", adjustable="datalim")
@@ -335,7 +351,7 @@ def trajectory_figure(
     """The usable estimate: GPS where available, dead reckoning from the last fix elsewhere."""
     fig = new_figure(8.0, 7.0)
     ax = fig.subplots()
-    e, n = _thin(en_m[:, 0], en_m[:, 1])
+    e, n = thin(en_m[:, 0], en_m[:, 1])
     ax.plot(e, n, lw=1, color="tab:blue", label="estimate (trajectory.csv)")
     ax.plot(used_en_m[:, 0], used_en_m[:, 1], ".", ms=2.5, color="tab:orange", label="GPS used")
     plot_withheld(ax, withheld_en_m, "GPS withheld (outage)")

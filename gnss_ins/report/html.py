@@ -1,7 +1,8 @@
-"""A self-contained HTML report: tables of numbers and PNG figures embedded as data URIs.
+"""A self-contained HTML report: tables of numbers and figures embedded as data URIs.
 
 The page needs no network and no other file: styles are inline, every figure is read from
-its PNG and embedded (base64). Text is escaped; tables are lists of (label, value) rows.
+its PNG or SVG file and embedded (base64). Text is escaped; tables are rows of text whose
+first cell is the label; warnings are drawn in a highlighted box.
 """
 
 from __future__ import annotations
@@ -23,35 +24,50 @@ td, th { border: 1px solid #ccc; padding: 0.25em 0.7em; text-align: left; vertic
 th { background: #f3f3f3; } td.v { font-family: ui-monospace, monospace; }
 figure { margin: 1em 0 2em; } figure img { max-width: 100%; border: 1px solid #ddd; }
 figcaption { color: #555; font-size: 0.9em; } p.note { color: #555; font-size: 0.92em; }
+caption { text-align: left; font-weight: 600; padding-bottom: 0.2em; }
+div.warn { background: #fff4d6; border-left: 5px solid #e0a000; padding: 0.5em 1em;
+           margin: 0.8em 0; } div.warn p { margin: 0.25em 0; }
+nav { font-size: 0.92em; } nav a { margin-right: 1em; }
 """
 
 
 @dataclass(frozen=True)
 class Table:
-    """A two-column table of labelled values (already formatted as text)."""
+    """Rows of text (already formatted); the first cell of a row is its label.
+
+    ``header``: the column titles, when the table has more than label and value.
+    """
 
     caption: str
-    rows: Sequence[tuple[str, str]]
+    rows: Sequence[Sequence[str]]
+    header: Sequence[str] = ()
 
 
 @dataclass(frozen=True)
 class Section:
-    """A heading with paragraphs, tables and figures (PNG files)."""
+    """A heading with warnings (highlighted), paragraphs, tables and figures (PNG/SVG)."""
 
     title: str
     paragraphs: Sequence[str] = ()
     tables: Sequence[Table] = ()
-    figures: Sequence[tuple[Path, str]] = field(default_factory=tuple)  # (png, caption)
+    figures: Sequence[tuple[Path, str]] = field(default_factory=tuple)  # (image, caption)
+    warnings: Sequence[str] = ()
+
+
+MIME = {".png": "image/png", ".svg": "image/svg+xml"}
 
 
 def _img(path: Path) -> str:
+    mime = MIME.get(path.suffix.lower())
+    if mime is None:
+        raise OutputError(f"{path}: a report page shows PNG or SVG figures only")
     try:
         data = base64.b64encode(path.read_bytes()).decode("ascii")
     except OSError as err:
         raise OutputError(
             f"{path}: cannot read the figure for the report ({err.strerror})"
         ) from None
-    return f'<img alt="{html.escape(path.stem)}" src="data:image/png;base64,{data}">'
+    return f'<img alt="{html.escape(path.stem)}" src="data:{mime};base64,{data}">'
 
 
 def render_report(title: str, sections: Sequence[Section], footer: str = "") -> str:
@@ -62,19 +78,30 @@ def render_report(title: str, sections: Sequence[Section], footer: str = "") -> 
         f"<title>{html.escape(title)}</title><style>{STYLE}</style></head><body>",
         f"<h1>{html.escape(title)}</h1>",
     ]
-    for sec in sections:
-        parts.append(f"<h2>{html.escape(sec.title)}</h2>")
+    if len(sections) > 2:
+        links = " ".join(
+            f'<a href="#s{i}">{html.escape(sec.title)}</a>' for i, sec in enumerate(sections)
+        )
+        parts.append(f"<nav>{links}</nav>")
+    for i, sec in enumerate(sections):
+        parts.append(f'<h2 id="s{i}">{html.escape(sec.title)}</h2>')
+        if sec.warnings:
+            said = "".join(f"<p>⚠ {html.escape(w)}</p>" for w in sec.warnings)
+            parts.append(f'<div class="warn">{said}</div>')
         parts += [f"<p>{html.escape(p)}</p>" for p in sec.paragraphs]
         for tab in sec.tables:
             parts.append(f"<table><caption>{html.escape(tab.caption)}</caption>")
-            parts += [
-                f'<tr><th>{html.escape(k)}</th><td class="v">{html.escape(v)}</td></tr>'
-                for k, v in tab.rows
-            ]
+            if tab.header:
+                parts.append(
+                    "<tr>" + "".join(f"<th>{html.escape(h)}</th>" for h in tab.header) + "</tr>"
+                )
+            for label, *values in tab.rows:
+                cells = "".join(f'<td class="v">{html.escape(v)}</td>' for v in values)
+                parts.append(f"<tr><th>{html.escape(label)}</th>{cells}</tr>")
             parts.append("</table>")
-        for png, caption in sec.figures:
+        for image, caption in sec.figures:
             parts.append(
-                f"<figure>{_img(png)}<figcaption>{html.escape(caption)}</figcaption></figure>"
+                f"<figure>{_img(image)}<figcaption>{html.escape(caption)}</figcaption></figure>"
             )
     if footer:
         parts.append(f'<p class="note">{html.escape(footer)}</p>')

@@ -3,10 +3,12 @@
 from __future__ import annotations
 
 import dataclasses
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
+from gnss_ins.progress import silent
 from gnss_ins.sim.config import SimConfig, load_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
 
@@ -39,10 +41,14 @@ def simulate_command(
     fmt: str = "ros1",
     noiseless: bool = False,
     overwrite: bool = False,
+    progress: Callable[[str], None] | None = None,
 ) -> str:
     """Simulate and write a drive; returns a short human summary of what was written."""
+    say = progress or silent
     cfg = resolve_sim_config(scenario, config, duration_s, seed)
+    say(f"simulating {cfg.scenario.duration_s:g} s of {cfg.scenario.kind}")
     result = simulate(cfg, noiseless=noiseless)
+    say(f"writing {out_dir}")
     paths = write_simulation(result, out_dir, fmt, overwrite=overwrite)
     rec, truth = result.recording, result.truth
     if rec.imu is None or rec.gnss is None:  # pragma: no cover (the simulator makes both)

@@ -1,80 +1,155 @@
-"""The smoother's figures and ``report.html`` (drawing lives in :mod:`gnss_ins.report`)."""
+"""The smoother's figures and ``report.html``, written for a researcher reading the run.
+
+Sections: the drive and its inputs (warnings highlighted); the calibration with ±1σ, the
+correlations that matter and the baseline's values beside; the trajectories with a zoom on
+where smoother and baseline differ most and the rejected fixes marked; the GNSS residuals;
+the IMU biases with σ bands; speed; heading error against the GPS course while moving (both
+estimators, the same reference); each GPS outage with both estimators' errors; the
+uncertainty; the truth when given; the solver. Drawing lives in :mod:`gnss_ins.report`;
+times are seconds since the drive's first message, one unit per axis.
+"""
 
 from __future__ import annotations
 
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
 import numpy as np
+from numpy.typing import NDArray
 
 from gnss_ins import __version__
+from gnss_ins.baseline.config import GpsConfig
+from gnss_ins.baseline.gps import course_deg
+from gnss_ins.baseline.velocity import gps_speed
+from gnss_ins.baseline.yaw import unwrap_deg, wrap180
 from gnss_ins.eval.metrics import trajectory_at
 from gnss_ins.graph.build import Problem
-from gnss_ins.report.comparison import overlay_figure, series_figure
-from gnss_ins.report.figures import save_figure
+from gnss_ins.graph.factors import CALIB
+from gnss_ins.report.comparison import (
+    FixSets,
+    bias_figure,
+    outage_figure,
+    residuals_figure,
+    series_figure,
+    speed_figure,
+    trajectory_zoom_figure,
+    uncertainty_figure,
+)
+from gnss_ins.report.figures import heading_error_figure, save_figure
 from gnss_ins.report.html import Section, Table, write_report
+from gnss_ins.report.settings import FigureSettings
 from gnss_ins.series import Trajectory
-from gnss_ins.smoother.solve import Solution
+from gnss_ins.smoother.run import trajectory_withheld_errors, withheld_fix_errors
+from gnss_ins.smoother.solve import Solution, antenna_enu
+
+FloatArray = NDArray[np.float64]
+
+ZOOM_HALF_WINDOW_S = 20.0  # the zoom shows ±20 s around the largest difference
+DOWNWEIGHTED = 0.5  # a robust weight below this: the fix was down-weighted
+UT = 1e6
+
+# (index in CALIB, label, unit, scale from the state's unit, decimals)
+CALIB_ROWS = (
+    (4, "x_c (IMU ahead of the centre of rotation)", "m", 1.0, 3),
+    (3, "GNSS latency", "s", 1.0, 3),
+    (0, "antenna lever arm x (forward)", "m", 1.0, 3),
+    (1, "antenna lever arm y (left)", "m", 1.0, 3),
+    (2, "antenna lever arm z (up)", "m", 1.0, 3),
+    (5, "IMU mounting yaw", "°", float(np.degrees(1.0)), 2),
+    (6, "IMU mounting pitch", "°", float(np.degrees(1.0)), 2),
+    (7, "hard-iron correction x", "µT", UT, 3),
+    (8, "hard-iron correction y", "µT", UT, 3),
+    (9, "soft-iron correction s_xx", "", 1.0, 4),
+    (10, "soft-iron correction s_yy", "", 1.0, 4),
+    (11, "soft-iron correction s_xy", "", 1.0, 4),
+)
+SHORT = {
+    0: "lever arm x",
+    1: "lever arm y",
+    2: "lever arm z",
+    3: "latency",
+    4: "x_c",
+    5: "mounting yaw",
+    6: "mounting pitch",
+    7: "hard iron x",
+    8: "hard iron y",
+    9: "soft iron s_xx",
+    10: "soft iron s_yy",
+    11: "soft iron s_xy",
+}
+CORRELATION_SHOWN = 0.5  # |ρ| at or above this is listed
 
 
-def _fmt(v: Any) -> str:
-    if isinstance(v, float):
-        return f"{v:.4g}"
-    if isinstance(v, list):
-        return "[" + ", ".join(_fmt(x) for x in v) + "]"
-    return str(v)
+def num(v: Any, decimals: int = 3, unit: str = "") -> str:
+    """A number rounded for reading, with its unit; "n/a" for None or NaN."""
+    if v is None or (isinstance(v, float) and not np.isfinite(v)):
+        return "n/a"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, int):
+        return f"{v}{' ' + unit if unit else ''}"
+    text = f"{float(v):.{decimals}f}"
+    if unit in ("°", "%"):
+        return text + unit
+    return text + (f" {unit}" if unit else "")
 
 
-def comparison_rows(comp: dict[str, Any]) -> list[tuple[str, str]]:
-    """``comparison.json`` as (what, smoother / baseline) rows."""
+def correlations(summary: dict[str, Any], cov: FloatArray | None) -> list[tuple[str, str, float]]:
+    """The calibration correlations with |ρ| ≥ CORRELATION_SHOWN, strongest first.
 
-    def pair(a: Any, b: Any, unit: str) -> str:
-        return f"{_fmt(a)} / {_fmt(b)} {unit}"
+    From ``summary["calibration_correlations"]`` when the solver wrote them (a list of
+    {"a", "b", "rho"}), else from the marginal covariance of the calibration.
+    """
+    given = summary.get("calibration_correlations")
+    if isinstance(given, list):
+        out = [
+            (str(c["a"]), str(c["b"]), float(c["rho"]))
+            for c in given
+            if isinstance(c, dict) and {"a", "b", "rho"} <= c.keys() and c["rho"] is not None
+        ]
+    elif cov is not None:
+        s = np.sqrt(np.clip(np.diag(cov), 0, None))
+        out = []
+        for i in range(len(CALIB)):
+            for j in range(i + 1, len(CALIB)):
+                if s[i] > 0 and s[j] > 0:
+                    out.append((SHORT[i], SHORT[j], float(cov[i, j] / (s[i] * s[j]))))
+    else:
+        return []
+    shown = [c for c in out if abs(c[2]) >= CORRELATION_SHOWN]
+    return sorted(shown, key=lambda c: -abs(c[2]))
 
-    rows = [
-        (
-            "difference between them: horizontal RMS / max",
-            pair(
-                comp["horizontal_difference_m"]["rms"], comp["horizontal_difference_m"]["max"], "m"
-            ),
-        ),
-        (
-            "difference between them: heading RMS / max",
-            pair(comp["heading_difference_deg"]["rms"], comp["heading_difference_deg"]["max"], "°"),
-        ),
-    ]
-    w = comp.get("withheld_fix_error_m")
-    if w and w.get("n"):
-        rows.append(
-            (
-                f"error at the {w['n']} withheld fixes, median: smoother / baseline",
-                pair(w["smoother"]["median"], w["baseline"]["median"], "m"),
-            )
-        )
-    truth = comp.get("truth")
-    if truth:
-        sm, bl = truth["smoother"], truth["baseline"]
-        rows.append(
-            (
-                "against truth, horizontal RMSE: smoother / baseline",
-                pair(sm["horizontal"]["rmse_m"], bl["horizontal"]["rmse_m"], "m"),
-            )
-        )
-        rows.append(
-            (
-                "against truth, heading RMSE: smoother / baseline",
-                pair(sm["heading_rmse_deg"], bl["heading_rmse_deg"], "°"),
-            )
-        )
-        for o_s, o_b in zip(sm["outages"], bl["outages"], strict=True):
-            rows.append(
-                (
-                    f"outage {o_s['start_s']:g}+{o_s['duration_s']:g} s, max error: smoother / "
-                    "baseline",
-                    pair(o_s.get("max_m"), o_b.get("max_m"), "m"),
-                )
-            )
-    return rows
+
+@dataclass(frozen=True)
+class _Fixes:
+    """Every fix at a state: index, time (s since the first message), what happened to it."""
+
+    idx: NDArray[np.intp]
+    t_s: FloatArray
+    kind: list[str]
+    residual_enu_m: FloatArray  # fix − smoothed antenna
+
+
+def _fixes(pb: Problem, sol: Solution, t: FloatArray) -> _Fixes:
+    idx = np.flatnonzero(np.isfinite(pb.z_enu[:, 0]))
+    res = pb.z_enu[idx] - antenna_enu(sol, idx)
+    kind = []
+    for i in idx:
+        if pb.fix_withheld[i]:
+            kind.append("withheld")
+        elif pb.fix_rejected[i]:
+            kind.append("rejected")
+        elif sol.gnss_weight[i] < DOWNWEIGHTED:
+            kind.append("down-weighted")
+        else:
+            kind.append("used")
+    return _Fixes(idx, t[idx], kind, res)
+
+
+def _en(pb: Problem, traj: Trajectory) -> FloatArray:
+    out: FloatArray = pb.frame.to_enu(traj.lat_deg, traj.lon_deg, traj.alt_m)
+    return out
 
 
 def write_smoother_report(
@@ -86,95 +161,511 @@ def write_smoother_report(
     truth: Trajectory | None,
     summary: dict[str, Any],
     outages: list[tuple[float, float]],
+    figures: FigureSettings | None = None,
+    base_summary: dict[str, Any] | None = None,
 ) -> Path:
-    """Write ``figures/*.png`` and ``report.html`` into the run folder."""
-    figs = out_dir / "figures"
-    figs.mkdir(exist_ok=True)
-    frame = pb.frame
+    """Write ``figures/*`` and ``report.html`` into the run folder; returns the page."""
+    folder = out_dir / "figures"
+    folder.mkdir(exist_ok=True)
+    s = summary
     shift = (pb.t0_ns - pb.first_message_ns) / 1e9
     t = pb.t_s + shift
-    tracks = [("smoother", sol.p[:, :2])]
-    if base is not None:
-        tracks.append(("baseline", frame.to_enu(base.lat_deg, base.lon_deg, base.alt_m)[:, :2]))
-    if truth is not None:
-        tracks.append(("truth", frame.to_enu(truth.lat_deg, truth.lon_deg, truth.alt_m)[:, :2]))
-    used = pb.z_enu[pb.fix_used][:, :2]
-    withheld = pb.z_enu[pb.fix_withheld][:, :2]
-    paths: list[tuple[Path, str]] = []
-    p = save_figure(overlay_figure(tracks, used, withheld), figs / "trajectories.png")
-    paths.append((p, "The smoother, the baseline (and the truth) over the GNSS fixes."))
-    heading = [("smoother", np.unwrap(traj.heading_deg, period=360.0))]
-    if base is not None:
-        bt = (base.stamp_ns - pb.first_message_ns) / 1e9
-        heading.append(("baseline", np.interp(t, bt, np.unwrap(base.heading_deg, period=360.0))))
-    p = save_figure(
-        series_figure(t, heading, "heading (deg, unwrapped)", "Heading", outages),
-        figs / "heading.png",
+    fx = _fixes(pb, sol, t)
+    by_kind = {k: fx.idx[np.array([x == k for x in fx.kind], dtype=bool)] for k in set(fx.kind)}
+
+    def en_of(kind: str) -> FloatArray:
+        i = by_kind.get(kind, np.zeros(0, dtype=np.intp))
+        out: FloatArray = pb.z_enu[i][:, :2]
+        return out
+
+    fixsets = FixSets(en_of("used"), en_of("withheld"), en_of("rejected"), en_of("down-weighted"))
+    base_en = _en(pb, base) if base is not None else None
+    base_t = (base.stamp_ns - pb.first_message_ns) / 1e9 if base is not None else None
+    truth_en = _en(pb, truth) if truth is not None else None
+
+    def save(name: str, fig: Any) -> Path:
+        return save_figure(fig, folder / name, figures)
+
+    sections: list[Section] = [_drive_section(pb, sol, s, fx)]
+    sections.append(_calibration_section(sol, s, base_summary))
+
+    # -- trajectories, with a zoom on the largest difference
+    tracks: list[tuple[str, FloatArray]] = [("smoother", sol.p[:, :2])]
+    zoom_c, zoom_half, zoom_title = None, 0.0, ""
+    if base is not None and base_en is not None:
+        tracks.append(("baseline", base_en[:, :2]))
+        inside = (traj.stamp_ns >= base.stamp_ns[0]) & (traj.stamp_ns <= base.stamp_ns[-1])
+        if inside.any():
+            bp, _ = trajectory_at(base, traj.stamp_ns[inside], pb.frame)
+            d = np.hypot(*(sol.p[inside, :2] - bp[:, :2]).T)
+            k = int(np.flatnonzero(inside)[int(np.argmax(d))])
+            near = np.abs(t - t[k]) <= ZOOM_HALF_WINDOW_S
+            pts = np.vstack(
+                [sol.p[near, :2], trajectory_at(base, traj.stamp_ns[near], pb.frame)[0][:, :2]]
+            )
+            zoom_c = 0.5 * (pts.min(axis=0) + pts.max(axis=0))
+            zoom_half = max(0.55 * float(np.max(pts.max(axis=0) - pts.min(axis=0))), 10.0)
+            zoom_title = (
+                f"Zoom: the largest difference, {float(d.max()):.1f} m at {t[k]:.0f} s "
+                f"(±{ZOOM_HALF_WINDOW_S:g} s shown)"
+            )
+    if truth_en is not None:
+        tracks.append(("truth", truth_en[:, :2]))
+    traj_fig = save(
+        "trajectory", trajectory_zoom_figure(tracks, fixsets, zoom_c, zoom_half, zoom_title)
     )
-    paths.append((p, "Heading of the IMU x axis, clockwise from true north."))
-    if sol.sigma_p is not None and sol.sigma_heading_rad is not None:
-        sig = [
-            ("σ east (m)", sol.sigma_p[:, 0]),
-            ("σ north (m)", sol.sigma_p[:, 1]),
-            ("σ heading (deg)", np.degrees(sol.sigma_heading_rad)),
-        ]
-        p = save_figure(
-            series_figure(t, sig, "1σ", "Uncertainty from the marginals", outages),
-            figs / "uncertainty.png",
-        )
-        paths.append((p, "Per-state 1σ from the marginal covariances; outages shaded."))
-    if truth is not None:
-        truth_p = trajectory_at(truth, traj.stamp_ns, frame)[0][:, :2]
-        errs = [("smoother", np.hypot(*(sol.p[:, :2] - truth_p).T))]
-        if base is not None:
-            bp = trajectory_at(base, traj.stamp_ns, frame)[0][:, :2]
-            errs.append(("baseline", np.hypot(*(bp - truth_p).T)))
-        p = save_figure(
-            series_figure(t, errs, "horizontal error (m)", "Error against the truth", outages),
-            figs / "error_vs_truth.png",
-        )
-        paths.append((p, "Horizontal error of the IMU position against the simulated truth."))
-    s = summary
-    rows = [
-        (k, _fmt(s[k]))
-        for k in (
-            "x_c_m",
-            "x_c_sigma_m",
-            "gnss_antenna_lever_arm_m",
-            "gnss_latency_s",
-            "imu_mounting_rpy_deg",
-            "declination_deg",
-            "converged",
-            "iterations",
-            "initial_cost",
-            "final_cost",
-            "states",
-            "fixes_used",
-        )
-    ]
-    rows.append(("GNSS fixes down-weighted", str(len(s["gps_fixes_downweighted"]))))
-    rows.append(("GNSS fixes rejected (gross errors)", str(len(s["gps_fixes_rejected"]))))
-    said = [f"Warning: {w}" for w in s.get("warnings", [])] + list(s.get("notes", []))
-    sections = [
+    rows = comparison_rows(s["comparison"]) if "comparison" in s else []
+    sections.append(
         Section(
-            "Estimate",
-            paragraphs=said,
-            tables=[Table("Smoother summary", rows)],
-            figures=paths,
+            "Trajectory",
+            paragraphs=[
+                "Positions of the IMU in the local ENU frame (origin: the first fix). The "
+                "smoother ties every state to the fixes through the antenna lever arm and "
+                "the latency; rejected fixes (gross errors, circled) had no influence, "
+                "down-weighted ones (diamonds) little."
+            ],
+            tables=[Table("Smoother and baseline", rows, ("", "smoother", "baseline"))]
+            if rows
+            else [],
+            figures=[(traj_fig, "Left: the whole drive; right: the zoom (box on the left).")],
         )
-    ]
-    if "comparison" in s:
-        sections.append(
-            Section(
-                "Smoother vs baseline",
-                tables=[Table("Smoother vs baseline", comparison_rows(s["comparison"]))],
+    )
+
+    # -- GNSS residuals
+    res_fig = save("gnss_residuals", residuals_figure(fx.t_s, fx.residual_enu_m, fx.kind, outages))
+    used = np.array([k == "used" for k in fx.kind], dtype=bool)
+    h = np.hypot(fx.residual_enu_m[used, 0], fx.residual_enu_m[used, 1])
+    sections.append(
+        Section(
+            "GNSS residuals",
+            paragraphs=[
+                "Each fix minus the smoothed antenna at its instant. White-looking residuals "
+                "of a metre or two are the receiver's noise; slow wander is its correlated "
+                "error (the smoother models it as a Gauss-Markov state); at a withheld fix "
+                "this is the prediction error of the outage."
+            ],
+            tables=[
+                Table(
+                    "Residuals of the used fixes",
+                    [
+                        (
+                            "horizontal RMS",
+                            num(float(np.sqrt(np.mean(h**2))) if h.size else None, 2, "m"),
+                        ),
+                        (
+                            "horizontal 95th percentile",
+                            num(float(np.percentile(h, 95)) if h.size else None, 2, "m"),
+                        ),
+                        (
+                            "vertical RMS",
+                            num(
+                                float(np.sqrt(np.nanmean(fx.residual_enu_m[used, 2] ** 2)))
+                                if used.any()
+                                else None,
+                                2,
+                                "m",
+                            ),
+                        ),
+                        *(
+                            (f"{k} fixes", str(fx.kind.count(k)))
+                            for k in ("used", "down-weighted", "rejected", "withheld")
+                        ),
+                    ],
+                )
+            ],
+            figures=[(res_fig, "East and north (top) and up (bottom) residuals; outages shaded.")],
+        )
+    )
+
+    # -- IMU biases
+    sb = sol.sigma_bias
+    bias_fig = save(
+        "imu_biases",
+        bias_figure(
+            t,
+            sol.bias[:, 0:3],
+            sb[:, 0:3] if sb is not None else None,
+            np.degrees(sol.bias[:, 3:6]),
+            np.degrees(sb[:, 3:6]) if sb is not None else None,
+        ),
+    )
+    sections.append(
+        Section(
+            "IMU biases",
+            paragraphs=[
+                "The accelerometer and gyro biases of every state (a random walk between "
+                "states), in the IMU's axes, with ±1σ from the marginals. A band that does "
+                "not shrink over the drive means that axis is not observed by it."
+            ],
+            figures=[(bias_fig, "Accelerometer (top) and gyro (bottom) biases with ±1σ.")],
+        )
+    )
+
+    # -- speed and heading against the GPS course
+    fix_t = t[fx.idx[used]]
+    fix_en = pb.z_enu[fx.idx[used]]
+    gcfg = GpsConfig()
+    gs_t, gs_v = gps_speed(fix_t, fix_en[:, :2], gcfg.max_gap_s)
+    speeds = [("smoother", t, np.hypot(sol.v[:, 0], sol.v[:, 1]))]
+    if base is not None and base_t is not None:
+        speeds.append(
+            ("baseline", base_t, np.hypot(base.vel_enu_mps[:, 0], base.vel_enu_mps[:, 1]))
+        )
+    speed_fig = save("speed", speed_figure(t, speeds, gs_t, gs_v, outages))
+    sections.append(
+        Section(
+            "Speed",
+            paragraphs=["Horizontal speed of the IMU; the GNSS points are fix-to-fix speeds."],
+            figures=[(speed_fig, "Speed; outages shaded.")],
+        )
+    )
+    latency = float(sol.calib[3])
+    c_t, c_deg = course_deg(fix_t - latency, fix_en, gcfg.course_min_speed_mps, gcfg.max_gap_s)
+    mount = float(np.degrees(sol.calib[5]))
+    errors = {}
+    head_rows = []
+    if c_t.size:
+        h_s = np.interp(c_t, t, unwrap_deg(traj.heading_deg)) - mount
+        errors["smoother"] = wrap180(h_s - c_deg)
+        if base is not None and base_t is not None:
+            b_mount = (base_summary or {}).get("imu_mounting_yaw_deg") or 0.0
+            h_b = np.interp(c_t, base_t, unwrap_deg(base.heading_deg)) - float(b_mount)
+            errors["baseline"] = wrap180(h_b - c_deg)
+        for name, e in errors.items():
+            head_rows.append(
+                (
+                    name,
+                    num(float(np.sqrt(np.mean(e**2))), 2, "°"),
+                    num(float(np.mean(e)), 2, "°"),
+                    num(float(np.std(e)), 2, "°"),
+                    str(e.size),
+                )
+            )
+    head_figs = []
+    if errors:
+        head_figs.append(
+            (
+                save("heading_error", heading_error_figure(c_t, errors, 20.0)),
+                "Estimate (car axis) − GPS course.",
             )
         )
-    timing = [(k, f"{v:.2f} s") for k, v in s["timings_s"].items()]
-    sections.append(Section("Timings", tables=[Table("Wall time by stage", timing)]))
+    if sol.sigma_p is not None and sol.sigma_heading_rad is not None:
+        unc = uncertainty_figure(t, sol.sigma_p[:, :2], np.degrees(sol.sigma_heading_rad), outages)
+        head_figs.append((save("uncertainty", unc), "Per-state 1σ of position and heading."))
+    sections.append(
+        Section(
+            "Heading",
+            paragraphs=[
+                "The car's heading (the IMU's minus the mounting yaw of each estimator) against "
+                "the GPS course between successive used fixes while moving faster than "
+                f"{gcfg.course_min_speed_mps:g} m/s, the fix times taken back by the smoother's "
+                f"latency ({latency:.3f} s). Both estimators against the same reference; the "
+                "course itself is noisy at low speed."
+            ],
+            tables=[
+                Table(
+                    "Heading − GPS course while moving",
+                    head_rows,
+                    ("", "RMS", "mean", "std", "samples"),
+                )
+            ]
+            if head_rows
+            else [],
+            figures=head_figs,
+        )
+    )
+
+    # -- outages
+    if outages:
+        sections.append(_outage_section(pb, sol, traj, base, t, outages, save))
+
+    # -- truth
+    if truth is not None:
+        truth_p = trajectory_at(truth, traj.stamp_ns, pb.frame)[0][:, :2]
+        errs = [("smoother", np.hypot(*(sol.p[:, :2] - truth_p).T))]
+        if base is not None:
+            bp = trajectory_at(base, traj.stamp_ns, pb.frame)[0][:, :2]
+            errs.append(("baseline", np.hypot(*(bp - truth_p).T)))
+        p = save(
+            "error_vs_truth",
+            series_figure(t, errs, "horizontal error, m", "Error against the truth", outages),
+        )
+        sections.append(
+            Section(
+                "Against the truth (simulated drive)",
+                figures=[(p, "Horizontal error of the IMU position; outages shaded.")],
+            )
+        )
+
+    sections.append(_solver_section(s))
+    drive = ", ".join(Path(p).name for p in s["inputs"]["drive"])
     return write_report(
         out_dir / "report.html",
-        "gnss-ins smoother",
+        f"gnss-ins smoother: {drive}",
         sections,
-        f"gnss-ins {__version__}; inputs: {', '.join(s['inputs'])}",
+        f"Written by gnss-ins {__version__}; the configuration is in config.toml, every number "
+        "in summary.json (and comparison.json).",
     )
+
+
+def _drive_section(pb: Problem, sol: Solution, s: dict[str, Any], fx: _Fixes) -> Section:
+    inputs = s["inputs"]
+    o = s["origin"]
+    duration = float(pb.t_s[-1] - pb.t_s[0]) if len(pb.t_s) > 1 else 0.0
+    dist = float(np.sum(np.hypot(*np.diff(sol.p[:, :2], axis=0).T)))
+    stop = s.get("stop_reason")
+    solver = (
+        f"{'converged' if s['converged'] else 'NOT converged'} in {s['iterations']} iterations"
+        + (f" ({stop})" if stop else "")
+        + f"; cost {s['initial_cost']:.4g} → {s['final_cost']:.4g}"
+    )
+    rows = [
+        ("drive", ", ".join(inputs["drive"])),
+        ("magnetometer calibration", str(inputs["calibration"]["kind"])),
+        ("GPS outages asked", ", ".join(f"{g} s" for g in inputs["gps_outages"]) or "none"),
+        ("duration", num(duration, 1, "s")),
+        ("distance (smoothed)", num(dist, 0, "m")),
+        ("states", f"{s['states']} (1 Hz and at every fix)"),
+        (
+            "GNSS fixes",
+            f"{s['fixes_used']} used, {fx.kind.count('down-weighted')} of them "
+            f"down-weighted; {fx.kind.count('rejected')} rejected; "
+            f"{fx.kind.count('withheld')} withheld",
+        ),
+        ("origin (first fix)", f"{o['lat_deg']:.7f}°, {o['lon_deg']:.7f}°, {o['alt_m']:.1f} m"),
+        ("magnetic declination", num(s["declination_deg"], 2, "°")),
+        ("solver", solver),
+        ("gnss-ins", s["version"]),
+    ]
+    warnings = list(s.get("warnings", []))
+    if s.get("baseline_error"):
+        warnings.append(f"the baseline could not run: {s['baseline_error']}")
+    return Section(
+        "Drive",
+        warnings=warnings,
+        paragraphs=[
+            "A batch factor-graph smoother over the whole drive: IMU preintegration between "
+            "1 Hz states, GNSS with lever arm and latency, non-holonomic, magnetometer heading "
+            "and zero-velocity factors, one calibration vector for the drive. Headings are "
+            "clockwise from true north; times are seconds since the first message.",
+            *s.get("notes", []),
+        ],
+        tables=[Table("Run", rows)],
+    )
+
+
+def _calibration_section(
+    sol: Solution, s: dict[str, Any], base_summary: dict[str, Any] | None
+) -> Section:
+    c = sol.calib
+    sc = sol.sigma_calib if sol.sigma_calib is not None else np.full(len(CALIB), np.nan)
+    b = base_summary or {}
+    base_val = {
+        4: (b.get("x_c_m"), b.get("x_c_sigma_m")),
+        3: (b.get("gnss_latency_s"), None),
+        5: (b.get("imu_mounting_yaw_deg"), b.get("imu_mounting_yaw_sigma_deg")),
+    }
+    rows = []
+    for k, label, unit, scale, dec in CALIB_ROWS:
+        bv, bs = base_val.get(k, (None, None))
+        baseline = (
+            ""
+            if bv is None
+            else num(bv, dec, unit) + (f" ± {num(bs, dec)}" if bs is not None else "")
+        )
+        rows.append(
+            (
+                f"{label}{f', {unit}' if unit else ''}",
+                num(c[k] * scale, dec),
+                num(sc[k] * scale, dec),
+                baseline,
+            )
+        )
+    arm = float(np.linalg.norm(c[0:3]))
+    rows.append(("antenna distance from the IMU, m", num(arm, 3), "", ""))
+    corr = correlations(s, sol.cov_calib)
+    mc = s["mag_calibration"]
+    tables = [
+        Table(
+            "Calibration estimated with the trajectory", rows, ("", "estimate", "±1σ", "baseline")
+        ),
+    ]
+    if corr:
+        tables.append(
+            Table(
+                f"Correlations of the calibration with |ρ| ≥ {CORRELATION_SHOWN:g}",
+                [(f"{a} – {bb}", f"{rho:+.2f}") for a, bb, rho in corr[:10]],
+                ("pair", "ρ"),
+            )
+        )
+    tables.append(
+        Table(
+            "Magnetometer model",
+            [
+                ("calibration", str(mc["source"])),
+                ("heading σ of the magnetometer factor", num(mc["heading_sigma_deg"], 2, "°")),
+                (
+                    "hard iron (with the correction)",
+                    ", ".join(num(v * UT, 2) for v in mc["hard_iron_t"][:2]) + " µT",
+                ),
+            ],
+        )
+    )
+    return Section(
+        "Calibration",
+        paragraphs=[
+            "Estimated jointly with the trajectory; ±1σ from the marginal covariance. x_c, "
+            "the lever arm and the latency are told apart only by turns and speed changes: "
+            "strongly correlated pairs below mean the drive separates them poorly. The "
+            "baseline column is the classic pipeline's own estimate (mounting yaw from the "
+            "lateral accelerometer, x_c from ω·Ẋ against ÿ)."
+        ],
+        tables=tables,
+    )
+
+
+def _outage_section(
+    pb: Problem,
+    sol: Solution,
+    traj: Trajectory,
+    base: Trajectory | None,
+    t: FloatArray,
+    outages: list[tuple[float, float]],
+    save: Any,
+) -> Section:
+    w = np.flatnonzero(pb.fix_withheld)
+    e_s = withheld_fix_errors(pb, sol)
+    e_b = trajectory_withheld_errors(pb, base) if base is not None else None
+    used = np.flatnonzero(pb.fix_used)
+    rows: list[list[str]] = []
+    figs = []
+    for n, (start, length) in enumerate(outages, 1):
+        inside = (t[w] >= start) & (t[w] < start + length)
+        label = f"{start:g} s + {length:g} s"
+        if not inside.any():
+            rows.append([label, "0", "no fix in this window", ""])
+            continue
+        row = [
+            label,
+            str(int(inside.sum())),
+            f"{np.median(e_s[inside]):.2f} / {np.max(e_s[inside]):.2f} m",
+        ]
+        errs = [("smoother", t[w][inside], e_s[inside])]
+        margin = 10.0
+        near = (t >= start - margin) & (t <= start + length + margin)
+        tracks = [("smoother", sol.p[near, :2])]
+        if e_b is not None and base is not None:
+            row.append(f"{np.median(e_b[inside]):.2f} / {np.max(e_b[inside]):.2f} m")
+            errs.append(("baseline", t[w][inside], e_b[inside]))
+            tracks.append(
+                ("baseline", trajectory_at(base, traj.stamp_ns[near], pb.frame)[0][:, :2])
+            )
+        else:
+            row.append("")
+        rows.append(row)
+        fix_near = used[(t[used] >= start - margin) & (t[used] <= start + length + margin)]
+        fig = outage_figure(
+            f"GPS outage {n}: {label}",
+            tracks,
+            pb.z_enu[w[inside], :2],
+            pb.z_enu[fix_near, :2],
+            errs,
+        )
+        figs.append(
+            (
+                save(f"outage_{n}", fig),
+                f"Outage {n}: tracks over the withheld fixes (left), distance to each (right).",
+            )
+        )
+    return Section(
+        "GPS outages",
+        paragraphs=[
+            "The fixes inside each window were withheld from both estimators and kept to "
+            "score them: the smoother's predicted antenna and the baseline's IMU position "
+            "(the baseline has no lever arm) against every withheld fix, horizontally."
+        ],
+        tables=[
+            Table(
+                "Error at the withheld fixes (median / max)",
+                rows,
+                ("window", "fixes", "smoother", "baseline"),
+            )
+        ],
+        figures=figs,
+    )
+
+
+def _solver_section(s: dict[str, Any]) -> Section:
+    def cell(h: dict[str, Any], key: str, fmt: str, scale: float = 1.0) -> str:
+        v = h.get(key)
+        return "" if not isinstance(v, int | float) else format(scale * v, fmt)
+
+    hist = [
+        (
+            str(h.get("iteration", "")),
+            cell(h, "cost", ".6g"),
+            cell(h, "relative_decrease", ".3g", 100.0) + (" %" if "relative_decrease" in h else ""),
+            cell(h, "lambda", ".1e"),
+        )
+        for h in s.get("iteration_history", [])
+    ]
+    timing = [
+        (k.removesuffix("_s").replace("_", " "), f"{v:.2f} s") for k, v in s["timings_s"].items()
+    ]
+    return Section(
+        "Solver",
+        tables=[
+            Table("Levenberg-Marquardt iterations", hist, ("iteration", "cost", "decrease", "λ")),
+            Table("Wall time by stage", timing),
+        ],
+    )
+
+
+def comparison_rows(comp: dict[str, Any]) -> list[tuple[str, str, str]]:
+    """``comparison.json`` as (what, smoother, baseline) rows."""
+    hd, dh = comp["horizontal_difference_m"], comp["heading_difference_deg"]
+    rows = [
+        (
+            "difference between them: horizontal RMS / max",
+            f"{hd['rms']:.2f} / {hd['max']:.2f} m",
+            "",
+        ),
+        ("difference between them: heading RMS / max", f"{dh['rms']:.2f}° / {dh['max']:.2f}°", ""),
+    ]
+    w = comp.get("withheld_fix_error_m")
+    if w and w.get("n"):
+        sm, bl = w["smoother"], w["baseline"]
+        rows.append(
+            (
+                f"error at the {w['n']} withheld fixes: median / max",
+                f"{sm['median']:.2f} / {sm['max']:.2f} m",
+                f"{bl['median']:.2f} / {bl['max']:.2f} m",
+            )
+        )
+    truth = comp.get("truth")
+    if truth:
+        sm, bl = truth["smoother"], truth["baseline"]
+        rows.append(
+            (
+                "against the truth: horizontal RMSE",
+                num(sm["horizontal"]["rmse_m"], 2, "m"),
+                num(bl["horizontal"]["rmse_m"], 2, "m"),
+            )
+        )
+        rows.append(
+            (
+                "against the truth: heading RMSE",
+                num(sm["heading_rmse_deg"], 2, "°"),
+                num(bl["heading_rmse_deg"], 2, "°"),
+            )
+        )
+        for o_s, o_b in zip(sm["outages"], bl["outages"], strict=True):
+            rows.append(
+                (
+                    f"against the truth: outage {o_s['start_s']:g} s + "
+                    f"{o_s['duration_s']:g} s, max",
+                    num(o_s.get("max_m"), 2, "m"),
+                    num(o_b.get("max_m"), 2, "m"),
+                )
+            )
+    return rows

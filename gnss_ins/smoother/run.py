@@ -8,7 +8,6 @@ The run folder (shared with the baseline): ``trajectory.csv`` (the contract's co
 from __future__ import annotations
 
 import dataclasses
-import json
 import shutil
 import time
 from collections.abc import Callable, Sequence
@@ -29,9 +28,12 @@ from gnss_ins.eval.run import load_truth
 from gnss_ins.geomag import earth_field
 from gnss_ins.graph.build import MagModel, Problem, build_problem
 from gnss_ins.graph.factors import CALIB, soft_iron_correction
+from gnss_ins.io.jsonfile import write_json, write_summary
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.trajectory import read_trajectory_csv, write_trajectory_csv
+from gnss_ins.plausible import PLAUSIBLE, X_C_SIGMA_MAX_M, outside
 from gnss_ins.recording import Recording
+from gnss_ins.report.settings import FigureSettings
 from gnss_ins.series import Trajectory
 from gnss_ins.smoother.config import SmootherConfig, load_smoother_config
 from gnss_ins.smoother.solve import Solution, antenna_enu, solve
@@ -47,6 +49,85 @@ class SmoothResult:
     trajectory: Trajectory
     summary: dict[str, Any]
     out_dir: Path | None
+
+    def text(self) -> str:
+        """What ``gnss-ins smooth`` prints: the headline results, the warnings, the report."""
+        return smooth_text(self.summary, self.out_dir)
+
+
+def smooth_text(s: dict[str, Any], out_dir: Path | None) -> str:
+    """The console's summary of a smoother run (from its ``summary.json`` content)."""
+
+    def pm(key: str, dec: int, unit: str) -> str:
+        return _pm(s.get(key), s.get(_sigma_key(key)), dec, unit)
+
+    stop = s.get("stop_reason")
+    state = "converged" if s["converged"] else "NOT converged"
+    lines = [
+        f"smoothed {', '.join(s['inputs']['drive'])}: {s['states']} states, "
+        f"{s['iterations']} iterations, {state}" + (f" ({stop})" if stop else ""),
+    ]
+    arm = s["gnss_antenna_lever_arm_m"]
+    arm_sd = s.get("gnss_antenna_lever_arm_sigma_m") or [None] * 3
+    rpy, rpy_sd = s["imu_mounting_rpy_deg"], s.get("imu_mounting_sigma_deg") or [None] * 3
+    lines.append(
+        f"  x_c {pm('x_c_m', 3, 'm')}; GNSS latency {pm('gnss_latency_s', 3, 's')}; "
+        f"IMU mounting yaw {_pm(rpy[2], rpy_sd[2], 2, '°')}, pitch {_pm(rpy[1], rpy_sd[1], 2, '°')}"
+    )
+    lines.append(
+        "  antenna lever arm (forward, left, up) "
+        + ", ".join(_pm(a, sd, 2, "") for a, sd in zip(arm, arm_sd, strict=True))
+        + " m"
+    )
+    comp = s.get("comparison", {})
+    w = comp.get("withheld_fix_error_m")
+    if w and w.get("n"):
+        lines.append(
+            f"  withheld fixes ({w['n']}), median / max: smoother "
+            f"{w['smoother']['median']:.2f} / {w['smoother']['max']:.2f} m, baseline "
+            f"{w['baseline']['median']:.2f} / {w['baseline']['max']:.2f} m"
+        )
+    elif s.get("withheld_fix_error_m", {}).get("n"):
+        w = s["withheld_fix_error_m"]
+        lines.append(
+            f"  withheld fixes ({w['n']}), median / max: smoother {w['median']:.2f} / "
+            f"{w['max']:.2f} m"
+        )
+    ev = s.get("eval")
+    if ev:
+        text = f"  against the truth: horizontal RMSE smoother {ev['horizontal']['rmse_m']:.2f} m"
+        tb = comp.get("truth", {}).get("baseline")
+        if tb:
+            text += f", baseline {tb['horizontal']['rmse_m']:.2f} m"
+        text += f"; heading RMSE smoother {ev['heading_rmse_deg']:.2f}°"
+        if tb:
+            text += f", baseline {tb['heading_rmse_deg']:.2f}°"
+        lines.append(text)
+    if s.get("baseline_error"):
+        lines.append(f"  baseline not run: {s['baseline_error']}")
+    lines += [f"warning: {w}" for w in s.get("warnings", [])]
+    if out_dir is not None:
+        lines.append(f"report: {out_dir / 'report.html'}")
+    return "\n".join(lines)
+
+
+def _sigma_key(key: str) -> str:
+    """``x_c_m`` -> ``x_c_sigma_m``: the σ beside a value in ``summary.json``."""
+    stem, unit = key.rsplit("_", 1)
+    return f"{stem}_sigma_{unit}"
+
+
+def _pm(value: Any, sigma: Any, decimals: int, unit: str) -> str:
+    """``value ± sigma unit`` rounded; ``n/a`` where missing."""
+
+    def f(v: Any) -> str:
+        ok = isinstance(v, int | float) and np.isfinite(v)
+        return f"{v:.{decimals}f}" if ok else "n/a"
+
+    sep = "" if unit in ("", "°") else " "
+    if not isinstance(sigma, int | float) or not np.isfinite(sigma):
+        return f"{f(value)}{sep}{unit}"
+    return f"{f(value)} ± {f(sigma)}{sep}{unit}"
 
 
 def solution_trajectory(pb: Problem, sol: Solution) -> Trajectory:
@@ -99,6 +180,16 @@ def withheld_fix_errors(pb: Problem, sol: Solution) -> NDArray[np.float64]:
     return out
 
 
+def trajectory_withheld_errors(pb: Problem, traj: Trajectory) -> NDArray[np.float64]:
+    """Horizontal distance (m) from another estimate's IMU position (the baseline has no
+    lever arm) to each withheld fix, at the fix instants."""
+    w = np.flatnonzero(pb.fix_withheld)
+    stamps = pb.t0_ns + np.round(pb.t_s[w] * 1e9).astype(np.int64)
+    wp, _ = trajectory_at(traj, stamps, pb.frame)
+    out: NDArray[np.float64] = np.hypot(*(wp[:, :2] - pb.z_enu[w, :2]).T)
+    return out
+
+
 def _summary(
     pb: Problem,
     sol: Solution,
@@ -115,7 +206,7 @@ def _summary(
     werr = withheld_fix_errors(pb, sol)
     return {
         "estimator": "smoother",
-        "gnss_ins_version": __version__,
+        "version": __version__,
         "origin": {
             "lat_deg": pb.frame.lat_deg,
             "lon_deg": pb.frame.lon_deg,
@@ -125,6 +216,8 @@ def _summary(
         "x_c_sigma_m": float(sc[4]),
         "gnss_antenna_lever_arm_m": c[0:3].tolist(),
         "gnss_antenna_lever_arm_sigma_m": sc[0:3].tolist(),
+        "imu_mounting_yaw_deg": float(np.degrees(c[5])),
+        "imu_mounting_yaw_sigma_deg": float(np.degrees(sc[5])),
         "imu_mounting_rpy_deg": [0.0, float(np.degrees(c[6])), float(np.degrees(c[5]))],
         "imu_mounting_sigma_deg": [
             float("nan"),
@@ -172,19 +265,14 @@ def _summary(
         "warnings": calibration_warnings(c, sc),
         "timings_s": timings,
         "iteration_history": sol.history,
-        "inputs": list(inputs),
+        "inputs": {
+            "drive": list(inputs),
+            "calibration": {"kind": pb.mag_model.source},
+            "gps_outages": [f"{s:g}:{d:g}" for s, d in outages],
+        },
         "config": dataclasses.asdict(cfg),
         "read_config": dataclasses.asdict(read_cfg),
     }
-
-
-# Physically plausible ranges of the estimated calibration (a car, a puck on its roof).
-PLAUSIBLE = {
-    "x_c_m": (-0.5, 3.0),
-    "gnss_latency_s": (0.0, 1.5),
-    "antenna_distance_m": (0.0, 2.5),
-    "mount_deg": (-20.0, 20.0),
-}
 
 
 def calibration_warnings(c: NDArray[np.float64], sigma: NDArray[np.float64]) -> list[str]:
@@ -195,11 +283,6 @@ def calibration_warnings(c: NDArray[np.float64], sigma: NDArray[np.float64]) -> 
     converges, but these numbers then mean little.
     """
     out = []
-
-    def outside(name: str, value: float) -> bool:
-        lo, hi = PLAUSIBLE[name]
-        return not lo <= value <= hi
-
     if outside("x_c_m", float(c[4])):
         out.append(f"x_c {c[4]:.2f} m is outside the plausible {PLAUSIBLE['x_c_m']} m")
     if outside("gnss_latency_s", float(c[3])):
@@ -216,7 +299,7 @@ def calibration_warnings(c: NDArray[np.float64], sigma: NDArray[np.float64]) -> 
         if outside("mount_deg", float(np.degrees(c[k]))):
             limit = PLAUSIBLE["mount_deg"][1]
             out.append(f"IMU mounting {label} {np.degrees(c[k]):.1f}° is beyond ±{limit:g}°")
-    if np.isfinite(sigma[4]) and sigma[4] > 0.2:
+    if np.isfinite(sigma[4]) and sigma[4] > X_C_SIGMA_MAX_M:
         out.append(f"x_c is poorly observed (σ {sigma[4]:.2f} m): the drive needs turns")
     if out:
         out.append(
@@ -272,6 +355,7 @@ def run_smooth(
     truth: Path | None = None,
     baseline: bool = True,
     overwrite: bool = False,
+    figures: FigureSettings | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> SmoothResult:
     """The ``smooth`` command: read the drive, smooth it, write the run folder.
@@ -313,7 +397,7 @@ def run_smooth(
         )
         out_dir.mkdir(parents=True, exist_ok=True)
         calib_json = out_dir / "calib.json"
-        calib_json.write_text(json.dumps(mc.to_dict(), indent=2) + "\n", encoding="utf-8")
+        write_json(calib_json, mc.to_dict())
         say(
             f"magnetometer calibrated from the circles: {mc.method}, "
             f"residual {mc.residual_rms_t * 1e6:.2f} µT"
@@ -339,9 +423,10 @@ def run_smooth(
     if truth is not None:
         truth_traj, _ = load_truth(truth)
         ev = trajectory_errors(traj, truth_traj, list(outages), pb.first_message_ns)
-        (out_dir / "eval.json").write_text(json.dumps(ev, indent=2) + "\n", encoding="utf-8")
+        write_json(out_dir / "eval.json", ev)
         summary["eval"] = ev
     base_traj = None
+    base_summary: dict[str, Any] | None = None
     if baseline:
         from gnss_ins.baseline.run import run_baseline
 
@@ -356,24 +441,37 @@ def run_smooth(
                 msg_dirs=msg_dirs,
                 topics=topics,
                 overwrite=True,
+                figures=figures,
             )
         except GnssInsError as err:  # the smoother's result stands without its comparison
             summary["baseline_error"] = str(err)
             say(f"baseline not run: {err}")
         else:
-            bo = brun.summary["origin"]
+            base_summary = brun.summary
+            bo = base_summary["origin"]
             base_traj, _ = read_trajectory_csv(
                 out_dir / "baseline" / "trajectory.csv", (bo["lat_deg"], bo["lon_deg"], bo["alt_m"])
             )
             summary["timings_s"]["baseline_s"] = time.perf_counter() - t
             comparison = compare_runs(pb, sol, traj, base_traj, truth_traj, list(outages))
-            text = json.dumps(comparison, indent=2) + "\n"
-            (out_dir / "comparison.json").write_text(text, encoding="utf-8")
+            write_json(out_dir / "comparison.json", comparison)
             summary["comparison"] = comparison
     from gnss_ins.smoother.report import write_smoother_report
 
-    write_smoother_report(out_dir, pb, sol, traj, base_traj, truth_traj, summary, list(outages))
-    (out_dir / "summary.json").write_text(json.dumps(summary, indent=2) + "\n", encoding="utf-8")
+    say("drawing the figures and the report")
+    write_smoother_report(
+        out_dir,
+        pb,
+        sol,
+        traj,
+        base_traj,
+        truth_traj,
+        summary,
+        list(outages),
+        figures,
+        base_summary,
+    )
+    write_summary(out_dir / "summary.json", summary)
     return SmoothResult(pb, sol, traj, summary, out_dir)
 
 
@@ -403,8 +501,7 @@ def compare_runs(
     w = np.flatnonzero(pb.fix_withheld)
     if w.size:
         e_s = withheld_fix_errors(pb, sol)
-        wp, _ = trajectory_at(base, stamps[w], frame)
-        e_b = np.hypot(*(wp[:, :2] - pb.z_enu[w, :2]).T)
+        e_b = trajectory_withheld_errors(pb, base)
         out["withheld_fix_error_m"] = {
             "smoother": {"median": float(np.median(e_s)), "max": float(e_s.max())},
             "baseline": {"median": float(np.median(e_b)), "max": float(e_b.max())},

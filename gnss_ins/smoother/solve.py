@@ -78,6 +78,8 @@ class Solution:
     converged: bool
     history: list[dict[str, float]] = field(default_factory=list)
     timings_s: dict[str, float] = field(default_factory=dict)
+    sigma_bias: FloatArray | None = None  # (N, 6) σ of accel, gyro bias (marginals)
+    cov_calib: FloatArray | None = None  # (N_CALIB, N_CALIB) marginal covariance of c
 
 
 def antenna_enu(sol: Solution, idx: NDArray[np.intp]) -> FloatArray:
@@ -468,18 +470,21 @@ def solve(
     R, p, v, bias, c, e = arrs
     blk = blocks_at(arrs)
 
-    sigma_p = sigma_h = sigma_c = None
+    sigma_p = sigma_h = sigma_c = sigma_b = cov_c = None
     if cfg.solver.marginals:
         t_m = time.perf_counter()
         marg = _marginals(lambda lam: linear_system(vals, arrs, lam), vals)
         sigma_p = np.empty((n, 3))
         sigma_h = np.empty(n)
+        sigma_b = np.empty((n, 6))
         for i in range(n):
+            sigma_b[i] = np.sqrt(np.clip(np.diag(marg.marginalCovariance(B(i))), 0, None))
             cov = marg.marginalCovariance(X(i))
             Ri = R[i]
             sigma_p[i] = np.sqrt(np.clip(np.diag(Ri @ cov[3:6, 3:6] @ Ri.T), 0, None))
             sigma_h[i] = float(np.sqrt(max((Ri @ cov[0:3, 0:3] @ Ri.T)[2, 2], 0.0)))
-        sigma_c = np.sqrt(np.clip(np.diag(marg.marginalCovariance(C)), 0, None))
+        cov_c = marg.marginalCovariance(C)
+        sigma_c = np.sqrt(np.clip(np.diag(cov_c), 0, None))
         timings["marginals_s"] = time.perf_counter() - t_m
     return Solution(
         R,
@@ -498,4 +503,6 @@ def solve(
         converged,
         history,
         timings,
+        sigma_b,
+        cov_c,
     )
