@@ -115,7 +115,9 @@ def physical_lines(phys: dict[str, Any]) -> list[str]:
     if "position_deg" in phys:
         p = phys["position_deg"]
         hdop = f"; HDOP median {phys['hdop_median']:.1f}" if "hdop_median" in phys else ""
-        out.append(f"  position (median): {p['lat_median']:.6f}° N, {p['lon_median']:.6f}° E{hdop}")
+        out.append(
+            f"  position (median lat, lon): {p['lat_median']:.6f}°, {p['lon_median']:.6f}°{hdop}"
+        )
     return out
 
 

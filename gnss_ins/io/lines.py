@@ -600,7 +600,7 @@ GGA_FIX_QUALITY = {
 
 
 def fix_quality_text(counts: dict[int, int]) -> str:
-    """A fix-quality histogram for people: ``632 GPS (1), 32 DGPS (2)``."""
+    """A fix-quality histogram for people: ``632 GPS (quality 1), 32 DGPS (quality 2)``."""
     return ", ".join(
-        f"{n} {GGA_FIX_QUALITY.get(q, 'unknown')} ({q})" for q, n in sorted(counts.items())
+        f"{n} {GGA_FIX_QUALITY.get(q, 'unknown')} (quality {q})" for q, n in sorted(counts.items())
     )
