@@ -95,7 +95,7 @@ def main() -> None:
         f"{a['rms_difference_mps2']:.3f} m/s², slope {a['slope']:.3f}"
     )
     print(
-        f"x_c = {s['x_c_m']:.3f} ± {s['x_c_se_m']:.3f} m (independent-samples SE "
+        f"x_c = {s['x_c_m']:.3f} ± {s['x_c_sigma_m']:.3f} m (independent-samples SE "
         f"{d['x_c']['se_independent_samples_m']:.3f})"
     )
     print(

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 from collections import Counter
-from collections.abc import Callable, Sequence
+from collections.abc import Sequence
 from pathlib import Path
 from typing import Any
 
@@ -19,7 +19,6 @@ from gnss_ins import __version__
 from gnss_ins.config import Config
 from gnss_ins.io.lines import fix_quality_text
 from gnss_ins.io.load import load_recording
-from gnss_ins.progress import silent
 from gnss_ins.recording import Recording
 from gnss_ins.stationary import stationary_intervals
 
@@ -78,14 +77,11 @@ def inspect_inputs(
     cfg: Config | None = None,
     msg_dirs: Sequence[Path | str] = (),
     topics: dict[str, str] | None = None,
-    progress: Callable[[str], None] | None = None,
 ) -> dict[str, Any]:
     """Read each input on its own and summarise it (see module docstring)."""
     cfg = cfg or Config()
-    say = progress or silent
     inputs = []
     for p in paths:
-        say(f"reading {p}")
         rec = load_recording([p], cfg, msg_dirs, topics, require=())
         inputs.append(summarize(rec, cfg) | {"path": str(p)})
     return {"gnss_ins_version": __version__, "inputs": inputs}

@@ -33,7 +33,9 @@ def test_inspect_text(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> Non
     assert main(["inspect", str(bag)]) == 0
     out = capsys.readouterr().out
     assert "imu_frame: frd (mean accel z -9.81" in out
-    assert "mag_unit: gauss" in out and "GPS fix quality: {'1': 5}" in out
+    assert "mag_unit: gauss" in out and "GPS fix quality: 5 GPS (quality 1)\n" in out
+    assert "stationary: 1 interval: 0.0–" in out and "gravity: 9.8" in out
+    assert "{" not in out and "1 intervals" not in out  # no dict reprs
 
 
 def test_known_error_is_one_line_exit_2(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -100,7 +100,7 @@ class BaselineRun:
             f"{f(d['mount_yaw']['yaw_deg'], '.1f')}°",
             f"  ω·Ẋ vs ÿ_obs: correlation {f(agree['correlation'], '.3f')}, RMS difference "
             f"{f(agree['rms_difference_mps2'], '.3f')} m/s²; x_c = {f(s['x_c_m'], '.3f')} ± "
-            f"{f(s['x_c_se_m'], '.3f')} m",
+            f"{f(s['x_c_sigma_m'], '.3f')} m",
             f"  dead reckoning within {within['radius_m']:g} m of GPS for "
             f"{f(within['time_s'], '.1f')} s ({f(within['after_first_motion_s'], '.1f')} s "
             f"after the first motion); end error {f(d['dead_reckoning']['end_error_m'], '.0f')} m",

@@ -6,14 +6,7 @@ import argparse
 import json
 from pathlib import Path
 
-from gnss_ins.commands.options import (
-    SubParsers,
-    add_quiet_option,
-    add_read_options,
-    progress_of,
-    read_config,
-    topics,
-)
+from gnss_ins.commands.options import SubParsers, add_read_options, read_config, topics
 
 
 def add_parser(sub: SubParsers) -> None:
@@ -32,15 +25,12 @@ def add_parser(sub: SubParsers) -> None:
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     add_read_options(p)
-    add_quiet_option(p)
     p.set_defaults(func=run)
 
 
 def run(args: argparse.Namespace) -> int:
     from gnss_ins.inspect import format_text, inspect_inputs
 
-    report = inspect_inputs(
-        args.files, read_config(args), args.msg_dir, topics(args), progress=progress_of(args)
-    )
+    report = inspect_inputs(args.files, read_config(args), args.msg_dir, topics(args))
     print(json.dumps(report, indent=2) if args.json else format_text(report))
     return 0

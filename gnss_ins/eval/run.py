@@ -35,6 +35,37 @@ def load_truth(truth_csv: Path) -> tuple[Trajectory, dict[str, Any]]:
     return truth, truth_json
 
 
+def _vec(v: Any, scale: float, decimals: int) -> str:
+    if isinstance(v, list):
+        return "[" + ", ".join(_vec(x, scale, decimals) for x in v) + "]"
+    return "n/a" if v is None else f"{scale * float(v):.{decimals}f}"
+
+
+def parameter_lines(params: dict[str, Any]) -> list[str]:
+    """The estimated calibration against the truth, rounded, with units."""
+    out = []
+    if "x_c_m" in params:
+        v = params["x_c_m"]
+        err = (v["estimated"] - v["true"]) * 1e3 if v["estimated"] is not None else None
+        out.append(
+            f"  x_c: estimated {_vec(v['estimated'], 1.0, 3)} m, true {_vec(v['true'], 1.0, 3)} m"
+            + (f" (error {err:+.0f} mm)" if err is not None else "")
+        )
+    if "gnss_antenna_lever_arm_m" in params:
+        v = params["gnss_antenna_lever_arm_m"]
+        out.append(
+            f"  antenna lever arm (forward, left, up): estimated {_vec(v['estimated'], 1.0, 2)} "
+            f"m, true {_vec(v['true'], 1.0, 2)} m"
+        )
+    if "hard_iron_t" in params:
+        v = params["hard_iron_t"]
+        out.append(
+            f"  hard iron: estimated {_vec(v['estimated'][:2], 1e6, 2)} µT, true "
+            f"{_vec(v['true'][:2], 1e6, 2)} µT (error {v['error_fraction_of_field']:.1%} of |B|)"
+        )
+    return out
+
+
 def run_eval(run_folder: Path, truth_csv: Path, *, overwrite: bool = False) -> str:
     """Compare ``run_folder/trajectory.csv`` with the truth; write ``eval.json``; return text."""
     summary = _read_json(run_folder / "summary.json")
@@ -76,10 +107,9 @@ def run_eval(run_folder: Path, truth_csv: Path, *, overwrite: bool = False) -> s
     ]
     for w in ev["outages"]:
         lines.append(
-            f"  outage {w['start_s']:.0f}+{w['duration_s']:.0f} s: max {w['max_m']:.2f} m, "
+            f"  outage {w['start_s']:g} s + {w['duration_s']:g} s: max {w['max_m']:.2f} m, "
             f"RMSE {w['rmse_m']:.2f} m"
         )
-    for name, v in params.items():
-        lines.append(f"  {name}: estimated {v['estimated']}, true {v['true']}")
+    lines += parameter_lines(params)
     lines.append(f"wrote {out}")
     return "\n".join(lines)

@@ -72,7 +72,7 @@ def test_outputs_match_the_contract(drive1_run: dict[str, Any]) -> None:
     assert s["origin"]["lat_deg"] == pytest.approx(42.3372, abs=1e-3)
     assert s["gps_outages"][0]["fixes_withheld"] >= 55
     assert s["omega_xdot_agreement"]["correlation"] > 0.85
-    assert np.isfinite(s["x_c_m"]) and s["x_c_se_m"] > 0
+    assert np.isfinite(s["x_c_m"]) and s["x_c_sigma_m"] > 0
     assert s["dead_reckoning_within"]["time_s"] > 19.0  # the car stands for the first 19 s
     origin = (s["origin"]["lat_deg"], s["origin"]["lon_deg"], s["origin"]["alt_m"])
     traj, _ = read_trajectory_csv(out / "trajectory.csv", origin)

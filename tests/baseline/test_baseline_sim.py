@@ -129,7 +129,7 @@ def test_run_folder_contract(
     assert {p.stem for p in (out / "figures").iterdir()} == set(FIGURES)
     summary = json.loads((out / "summary.json").read_text())
     for key in (
-        "estimator", "origin", "x_c_m", "x_c_se_m", "mag_calibration", "declination_deg",
+        "estimator", "origin", "x_c_m", "x_c_sigma_m", "mag_calibration", "declination_deg",
         "dead_reckoning_within", "omega_xdot_agreement", "gps_outages", "inputs", "config",
         "version",
     ):  # fmt: skip

@@ -26,12 +26,12 @@ def test_figures_are_png(tmp_path: Path) -> None:
         ),
     }
     for name, fig in figs.items():
-        path = fg.save_figure(fig, tmp_path / f"{name}.png", dpi=40)
+        path = fg.save_figure(fig, tmp_path / name, fg.FigureSettings(dpi=40))
         assert path.read_bytes()[:8] == PNG
 
 
 def test_the_page_embeds_figures_and_escapes_text(tmp_path: Path) -> None:
-    png = fg.save_figure(fg.new_figure(2, 2), tmp_path / "f.png", dpi=20)
+    png = fg.save_figure(fg.new_figure(2, 2), tmp_path / "f", fg.FigureSettings(dpi=30))
     page = render_report(
         "A <title>",
         [Section("S & T", ["x < y"], [Table("numbers", [("a", "1 < 2")])], [(png, "cap")])],

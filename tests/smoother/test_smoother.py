@@ -240,7 +240,8 @@ def test_cli_smooth_and_eval(tmp_path: Path, capsys: pytest.CaptureFixture[str])
     assert "x_c" in capsys.readouterr().out
     assert main(["eval", str(out), "--truth", str(tmp_path / "sim" / "truth.csv")]) == 0
     text = capsys.readouterr().out
-    assert "horizontal RMSE" in text and "outage 60+20 s" in text
+    assert "horizontal RMSE" in text and "outage 60 s + 20 s: max" in text
+    assert "x_c: estimated 0." in text and " m, true 0.300 m (error " in text
     ev = json.loads((out / "eval.json").read_text())
     assert ev["parameters"]["x_c_m"]["true"] == 0.3
     # Known errors: one line, exit 2.
@@ -352,8 +353,8 @@ def test_comparison_with_the_baseline_and_report(tmp_path: Path) -> None:
     page = (out / "report.html").read_text()
     assert page.count("data:image/png;base64,") >= 4 and "http" not in page.split("<body>")[1]
     rmse = comp["truth"]["smoother"]["horizontal"]["rmse_m"]
-    assert "against truth, horizontal RMSE" in page and f"{rmse:.4g} / " in page
-    assert "outage 120+30 s, max error" in page
+    assert "against the truth: horizontal RMSE" in page and f'<td class="v">{rmse:.2f} m<' in page
+    assert "against the truth: outage 120 s + 30 s, max" in page
     assert res.summary["mag_calibration"]["source"].startswith("calibrated from")
 
 
