@@ -75,14 +75,14 @@ def add_record_parser(sub: SubParsers) -> None:
         metavar="HZ",
         help="set the VN-100 to output $VNYMR at HZ (1-200); without it nothing is sent",
     )
-    p.add_argument("--imu-baud", type=int, default=115200, metavar="N", help="default 115200")
+    p.add_argument("--imu-baud", type=int, default=115200, metavar="BAUD", help="default 115200")
     p.add_argument(
         "--imu-set-baud",
         type=int,
-        metavar="N",
-        help="switch the VN-100 (register 5) and the port to N baud after connecting",
+        metavar="BAUD",
+        help="switch the VN-100 (register 5) and the port to BAUD after connecting",
     )
-    p.add_argument("--gps-baud", type=int, default=4800, metavar="N", help="default 4800")
+    p.add_argument("--gps-baud", type=int, default=4800, metavar="BAUD", help="default 4800")
     p.add_argument(
         "--status",
         choices=("auto", "on", "off"),
@@ -122,8 +122,8 @@ def add_replay_parser(sub: SubParsers) -> None:
     p.add_argument(
         "--speed", type=float, default=1.0, metavar="FACTOR", help="time scale (2 = twice as fast)"
     )
-    p.add_argument("--imu-baud", type=int, default=115200, metavar="N", help="wire pacing")
-    p.add_argument("--gps-baud", type=int, default=4800, metavar="N", help="wire pacing")
+    p.add_argument("--imu-baud", type=int, default=115200, metavar="BAUD", help="wire pacing")
+    p.add_argument("--gps-baud", type=int, default=4800, metavar="BAUD", help="wire pacing")
     p.add_argument("--no-wait", action="store_true", help="start at once")
     add_msg_dir_option(p)
     p.set_defaults(func=_cmd_replay)

@@ -35,7 +35,7 @@ def add_parser(sub: SubParsers) -> None:
     p.add_argument(
         "--seed",
         type=int,
-        metavar="N",
+        metavar="SEED",
         help="random seed of the layout and every error (default: the scenario's)",
     )
     p.add_argument(
