@@ -64,19 +64,20 @@ CALIB_ROWS = (
     (10, "soft-iron correction s_yy", "", 1.0, 4),
     (11, "soft-iron correction s_xy", "", 1.0, 4),
 )
-SHORT = {
-    0: "lever arm x",
-    1: "lever arm y",
-    2: "lever arm z",
-    3: "latency",
-    4: "x_c",
-    5: "mounting yaw",
-    6: "mounting pitch",
-    7: "hard iron x",
-    8: "hard iron y",
-    9: "soft iron s_xx",
-    10: "soft iron s_yy",
-    11: "soft iron s_xy",
+SHORT = {  # the calibration's names (CALIB) as a reader says them
+    "arm_x_m": "lever arm x",
+    "arm_y_m": "lever arm y",
+    "arm_z_m": "lever arm z",
+    "latency_s": "latency",
+    "x_c_m": "x_c",
+    "mount_yaw_rad": "mounting yaw",
+    "mount_pitch_rad": "mounting pitch",
+    "hard_iron_dx_t": "hard iron x",
+    "hard_iron_dy_t": "hard iron y",
+    "soft_iron_dxx": "soft iron s_xx",
+    "soft_iron_dyy": "soft iron s_yy",
+    "soft_iron_dxy": "soft iron s_xy",
+    "p_z_m": "IMU height",
 }
 CORRELATION_SHOWN = 0.5  # |ρ| at or above this is listed
 
@@ -96,29 +97,30 @@ def num(v: Any, decimals: int = 3, unit: str = "") -> str:
 
 
 def correlations(summary: dict[str, Any], cov: FloatArray | None) -> list[tuple[str, str, float]]:
-    """The calibration correlations with |ρ| ≥ CORRELATION_SHOWN, strongest first.
+    """The calibration correlations that matter, strongest first, with readers' names.
 
-    From ``summary["calibration_correlations"]`` when the solver wrote them (a list of
-    {"a", "b", "rho"}), else from the marginal covariance of the calibration.
+    From ``summary["calibration_correlations"]`` when the solver chose them (a list of
+    {"a", "b", "r"} by CALIB name), else every pair of the marginal covariance with
+    |ρ| ≥ CORRELATION_SHOWN.
     """
     given = summary.get("calibration_correlations")
+    out: list[tuple[str, str, float]] = []
     if isinstance(given, list):
-        out = [
-            (str(c["a"]), str(c["b"]), float(c["rho"]))
-            for c in given
-            if isinstance(c, dict) and {"a", "b", "rho"} <= c.keys() and c["rho"] is not None
-        ]
-    elif cov is not None:
-        s = np.sqrt(np.clip(np.diag(cov), 0, None))
-        out = []
-        for i in range(len(CALIB)):
-            for j in range(i + 1, len(CALIB)):
-                if s[i] > 0 and s[j] > 0:
-                    out.append((SHORT[i], SHORT[j], float(cov[i, j] / (s[i] * s[j]))))
-    else:
+        for c in given:
+            r = c.get("r", c.get("rho")) if isinstance(c, dict) else None
+            if isinstance(r, int | float) and np.isfinite(r):
+                out.append((SHORT.get(c["a"], c["a"]), SHORT.get(c["b"], c["b"]), float(r)))
+        return sorted(out, key=lambda c: -abs(c[2]))
+    if cov is None:
         return []
-    shown = [c for c in out if abs(c[2]) >= CORRELATION_SHOWN]
-    return sorted(shown, key=lambda c: -abs(c[2]))
+    s = np.sqrt(np.clip(np.diag(cov), 0, None))
+    for i in range(len(CALIB)):
+        for j in range(i + 1, len(CALIB)):
+            if s[i] > 0 and s[j] > 0:
+                r = float(cov[i, j] / (s[i] * s[j]))
+                if abs(r) >= CORRELATION_SHOWN:
+                    out.append((SHORT[CALIB[i]], SHORT[CALIB[j]], r))
+    return sorted(out, key=lambda c: -abs(c[2]))
 
 
 @dataclass(frozen=True)
@@ -465,35 +467,32 @@ def _calibration_section(
         3: (b.get("gnss_latency_s"), None),
         5: (b.get("imu_mounting_yaw_deg"), b.get("imu_mounting_yaw_sigma_deg")),
     }
+    obs = s.get("calibration_observability") or {}
     rows = []
     for k, label, unit, scale, dec in CALIB_ROWS:
         bv, bs = base_val.get(k, (None, None))
-        baseline = (
-            ""
-            if bv is None
-            else num(bv, dec, unit) + (f" ± {num(bs, dec)}" if bs is not None else "")
-        )
-        rows.append(
-            (
-                f"{label}{f', {unit}' if unit else ''}",
-                num(c[k] * scale, dec),
-                num(sc[k] * scale, dec),
-                baseline,
-            )
-        )
+        baseline = "" if bv is None else num(bv, dec) + (f" ± {num(bs, dec)}" if bs else "")
+        row = [
+            f"{label}{f', {unit}' if unit else ''}",
+            num(c[k] * scale, dec),
+            num(sc[k] * scale, dec),
+        ]
+        if obs:
+            ratio = obs.get(CALIB[k])
+            row.append("fixed" if CALIB[k] not in obs else num(ratio, 2))
+        rows.append([*row, baseline])
     arm = float(np.linalg.norm(c[0:3]))
-    rows.append(("antenna distance from the IMU, m", num(arm, 3), "", ""))
-    corr = correlations(s, sol.cov_calib)
+    rows.append(["antenna distance from the IMU, m", num(arm, 3), "", *([""] * bool(obs)), ""])
+    header = ("", "estimate", "±1σ", *(["σ / prior σ"] * bool(obs)), "baseline")
+    corr = correlations(s, sol.calib_covariance)
     mc = s["mag_calibration"]
     tables = [
-        Table(
-            "Calibration estimated with the trajectory", rows, ("", "estimate", "±1σ", "baseline")
-        ),
+        Table("Calibration estimated with the trajectory", rows, header),
     ]
     if corr:
         tables.append(
             Table(
-                f"Correlations of the calibration with |ρ| ≥ {CORRELATION_SHOWN:g}",
+                "Correlations of the calibration (pairs the drive trades against each other)",
                 [(f"{a} – {bb}", f"{rho:+.2f}") for a, bb, rho in corr[:10]],
                 ("pair", "ρ"),
             )
@@ -518,7 +517,15 @@ def _calibration_section(
             "the lever arm and the latency are told apart only by turns and speed changes: "
             "strongly correlated pairs below mean the drive separates them poorly. The "
             "baseline column is the classic pipeline's own estimate (mounting yaw from the "
-            "lateral accelerometer, x_c from ω·Ẋ against ÿ)."
+            "lateral accelerometer, x_c from ω·Ẋ against ÿ).",
+            *(
+                [
+                    "σ / prior σ near 1: the drive adds little to the prior; that number mostly "
+                    "repeats the configuration."
+                ]
+                if obs
+                else []
+            ),
         ],
         tables=tables,
     )

@@ -78,8 +78,8 @@ class Solution:
     converged: bool
     history: list[dict[str, float]] = field(default_factory=list)
     timings_s: dict[str, float] = field(default_factory=dict)
+    calib_covariance: FloatArray | None = None  # (N_CALIB, N_CALIB) from the marginals
     sigma_bias: FloatArray | None = None  # (N, 6) σ of accel, gyro bias (marginals)
-    cov_calib: FloatArray | None = None  # (N_CALIB, N_CALIB) marginal covariance of c
 
 
 def antenna_enu(sol: Solution, idx: NDArray[np.intp]) -> FloatArray:
@@ -503,6 +503,6 @@ def solve(
         converged,
         history,
         timings,
-        sigma_b,
-        cov_c,
+        calib_covariance=cov_c,
+        sigma_bias=sigma_b,
     )

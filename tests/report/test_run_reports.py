@@ -172,8 +172,17 @@ def test_correlations_from_the_covariance_or_the_summary() -> None:
     cov[3, 4] = cov[4, 3] = -0.8  # latency and x_c
     cov[0, 1] = cov[1, 0] = 0.2
     assert correlations({}, cov) == [("latency", "x_c", pytest.approx(-0.8))]
-    given = {"calibration_correlations": [{"a": "x_c", "b": "lever arm x", "rho": 0.93}]}
-    assert correlations(given, cov) == [("x_c", "lever arm x", 0.93)]
+    given = {
+        "calibration_correlations": [
+            {"a": "x_c_m", "b": "arm_x_m", "r": 0.43},
+            {"a": "arm_z_m", "b": "p_z_m", "r": -0.99},
+            {"a": "latency_s", "b": "arm_x_m", "r": None},
+        ]
+    }
+    assert correlations(given, cov) == [
+        ("lever arm z", "IMU height", -0.99),
+        ("x_c", "lever arm x", 0.43),
+    ]
     assert correlations({}, None) == []
 
 
