@@ -146,6 +146,14 @@ def write_figures(
     return out
 
 
+HEADING_LABELS = {
+    "raw_mag": "raw magnetometer",
+    "calibrated_mag": "calibrated magnetometer",
+    "gyro": "gyro (integrated yaw rate)",
+    "complementary": "complementary",
+}
+
+
 def _f(value: Any, fmt: str, unit: str = "") -> str:
     if isinstance(value, bool) or value is None:
         return "n/a" if value is None else str(value)
@@ -328,7 +336,7 @@ def write_html(
                     "Estimate − GPS course (RMS / mean / std, degrees)",
                     [
                         (
-                            name,
+                            HEADING_LABELS.get(name, name),
                             _f(v["rms_deg"], ".2f")
                             + " / "
                             + _f(v["mean_deg"], ".2f")
