@@ -51,6 +51,7 @@ from gnss_ins.smoother.config import SmootherConfig
 FloatArray = NDArray[np.float64]
 StateArrays = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
 # R, p, v, bias, c, e (GNSS correlated error per state, zero where no fix)
+BIAS_SIGMA_STATES = 400  # the bias σ (a slow random walk) is drawn, not used: a sample suffices
 X = gtsam.symbol_shorthand.X
 V = gtsam.symbol_shorthand.V
 B = gtsam.symbol_shorthand.B
@@ -79,7 +80,8 @@ class Solution:
     history: list[dict[str, float]] = field(default_factory=list)
     timings_s: dict[str, float] = field(default_factory=dict)
     calib_covariance: FloatArray | None = None  # (N_CALIB, N_CALIB) from the marginals
-    sigma_bias: FloatArray | None = None  # (N, 6) σ of accel, gyro bias (marginals)
+    # (N, 6) σ of the accel, gyro bias: marginals at ≤ BIAS_SIGMA_STATES states, interpolated
+    sigma_bias: FloatArray | None = None
 
 
 def antenna_enu(sol: Solution, idx: NDArray[np.intp]) -> FloatArray:
@@ -331,6 +333,20 @@ def _custom(pb: Problem, cfg: SmootherConfig, arrs: StateArrays) -> _Blocks:
     return _Blocks(rows.by_state(), xce, cost, gw)
 
 
+def _bias_sigma(marg: gtsam.Marginals, n: int) -> FloatArray | None:
+    """σ of the IMU biases at up to BIAS_SIGMA_STATES states, interpolated between (for the
+    report's bands); None when GTSAM finds a bias block indeterminate (e.g. across an IMU
+    gap: the positions' σ are still given)."""
+    at = np.unique(np.r_[np.arange(0, n, max(1, n // BIAS_SIGMA_STATES)), n - 1])
+    try:
+        sb = np.array([np.diag(marg.marginalCovariance(B(int(i)))) for i in at])
+    except RuntimeError:  # gtsam.IndeterminateLinearSystemException
+        return None
+    sb = np.sqrt(np.clip(sb, 0, None))
+    out: FloatArray = np.column_stack([np.interp(np.arange(n), at, sb[:, k]) for k in range(6)])
+    return out
+
+
 def _marginals(
     system: Callable[[float], gtsam.GaussianFactorGraph], vals: gtsam.Values
 ) -> gtsam.Marginals:
@@ -476,14 +492,13 @@ def solve(
         marg = _marginals(lambda lam: linear_system(vals, arrs, lam), vals)
         sigma_p = np.empty((n, 3))
         sigma_h = np.empty(n)
-        sigma_b = np.empty((n, 6))
         for i in range(n):
-            sigma_b[i] = np.sqrt(np.clip(np.diag(marg.marginalCovariance(B(i))), 0, None))
             cov = marg.marginalCovariance(X(i))
             Ri = R[i]
             sigma_p[i] = np.sqrt(np.clip(np.diag(Ri @ cov[3:6, 3:6] @ Ri.T), 0, None))
             sigma_h[i] = float(np.sqrt(max((Ri @ cov[0:3, 0:3] @ Ri.T)[2, 2], 0.0)))
         cov_c = marg.marginalCovariance(C)
+        sigma_b = _bias_sigma(marg, n)
         sigma_c = np.sqrt(np.clip(np.diag(cov_c), 0, None))
         timings["marginals_s"] = time.perf_counter() - t_m
     return Solution(

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 from pathlib import Path
 
 import numpy as np
@@ -351,7 +352,8 @@ def test_comparison_with_the_baseline_and_report(tmp_path: Path) -> None:
     )
     assert (out / "baseline" / "trajectory.csv").exists() and (out / "calib.json").exists()
     page = (out / "report.html").read_text()
-    assert page.count("data:image/png;base64,") >= 4 and "http" not in page.split("<body>")[1]
+    text = re.sub(r'src="data:[^"]+"', "", page.split("<body>")[1])  # base64 may hold "http"
+    assert page.count("data:image/png;base64,") >= 4 and "http" not in text
     rmse = comp["truth"]["smoother"]["horizontal"]["rmse_m"]
     assert "against the truth: horizontal RMSE" in page and f'<td class="v">{rmse:.2f} m<' in page
     assert "against the truth: outage 120 s + 30 s, max" in page
