@@ -18,11 +18,12 @@ WORKFLOW = [
     "smooth",
     "eval",
     "simulate",
+    "allan",
     "record",
     "replay",
     "demo",
 ]
-SLOW = ("calibrate", "baseline", "smooth", "simulate", "demo")  # seconds to minutes
+SLOW = ("calibrate", "baseline", "smooth", "simulate", "allan", "demo")  # seconds to minutes
 
 # One placeholder per thing, whatever the command.
 PLACEHOLDER = {
@@ -46,6 +47,7 @@ OUTPUT = {
     "smooth": "RUN_FOLDER",
     "simulate": "SIM_FOLDER",
     "record": "BAG",
+    "allan": "NOISE_TOML",
     "demo": "DEMO_FOLDER",
 }
 POSITIONAL = {
@@ -55,6 +57,7 @@ POSITIONAL = {
     "smooth": "DRIVE_FILE",
     "eval": "RUN_FOLDER",
     "replay": "RECORDING",
+    "allan": "STATIONARY_FILE",
 }
 
 
