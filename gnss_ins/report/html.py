@@ -24,7 +24,8 @@ td, th { border: 1px solid #ccc; padding: 0.25em 0.7em; text-align: left; vertic
 th { background: #f3f3f3; } td.v { font-family: ui-monospace, monospace; }
 figure { margin: 1em 0 2em; } figure img { max-width: 100%; border: 1px solid #ddd; }
 figcaption { color: #555; font-size: 0.9em; } p.note { color: #555; font-size: 0.92em; }
-caption { text-align: left; font-weight: 600; padding-bottom: 0.2em; }
+caption { text-align: left; font-weight: 600; padding-bottom: 0.2em; white-space: nowrap; }
+th { white-space: nowrap; }
 div.warn { background: #fff4d6; border-left: 5px solid #e0a000; padding: 0.5em 1em;
            margin: 0.8em 0; } div.warn p { margin: 0.25em 0; }
 nav { font-size: 0.92em; } nav a { margin-right: 1em; }
