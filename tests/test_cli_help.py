@@ -6,6 +6,7 @@ from __future__ import annotations
 
 import argparse
 from collections import defaultdict
+from pathlib import Path
 
 import pytest
 
@@ -144,3 +145,16 @@ def test_help_exits_cleanly(capsys: pytest.CaptureFixture[str]) -> None:
             main([name, "--help"])
         assert done.value.code == 0
         assert capsys.readouterr().out.startswith(f"usage: gnss-ins {name}")
+
+
+def test_progress_on_stderr_unless_quiet(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    args = ["simulate", "--scenario", "city", "--duration", "20", "-o"]
+    assert main([*args, str(tmp_path / "a")]) == 0
+    out, err = capsys.readouterr()
+    assert "s] simulating 20 s of city" in err and "s] writing " in err
+    assert "simulated city drive: 20 s" in out and "wrote drive.bag, truth.csv" in out
+    assert main([*args, str(tmp_path / "b"), "--quiet"]) == 0
+    out, err = capsys.readouterr()
+    assert err == "" and "simulated city drive" in out
