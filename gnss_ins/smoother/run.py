@@ -442,6 +442,7 @@ def run_smooth(
                 topics=topics,
                 overwrite=True,
                 figures=figures,
+                progress=lambda line: say(f"baseline: {line}"),
             )
         except GnssInsError as err:  # the smoother's result stands without its comparison
             summary["baseline_error"] = str(err)
