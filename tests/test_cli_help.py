@@ -18,13 +18,22 @@ WORKFLOW = [
     "baseline",
     "smooth",
     "eval",
+    "export",
     "simulate",
     "allan",
     "record",
     "replay",
     "demo",
 ]
-SLOW = ("calibrate", "baseline", "smooth", "simulate", "allan", "demo")  # seconds to minutes
+SLOW = (
+    "calibrate",
+    "baseline",
+    "smooth",
+    "export",
+    "simulate",
+    "allan",
+    "demo",
+)  # seconds to minutes
 
 # One placeholder per thing, whatever the command.
 PLACEHOLDER = {
@@ -48,6 +57,7 @@ OUTPUT = {
     "smooth": "RUN_FOLDER",
     "simulate": "SIM_FOLDER",
     "record": "BAG",
+    "export": "EXPORT_FILE",
     "allan": "NOISE_TOML",
     "demo": "DEMO_FOLDER",
 }
@@ -57,6 +67,7 @@ POSITIONAL = {
     "baseline": "DRIVE_FILE",
     "smooth": "DRIVE_FILE",
     "eval": "RUN_FOLDER",
+    "export": "RUN_FOLDER",
     "replay": "RECORDING",
     "allan": "STATIONARY_FILE",
 }
@@ -104,9 +115,10 @@ def test_defaults_are_shown(name: str) -> None:
         default = a.default
         if default in (None, False, [], argparse.SUPPRESS) or not a.option_strings:
             continue
+        shown = f"{default:g}" if isinstance(default, float) else str(default)
         assert (
             f"default: {default})" in text
-            or f"default {default}" in text
+            or f"default {shown}" in text
             or ("(default)" in (a.help or ""))
         ), (name, a.option_strings, default)
 
@@ -120,6 +132,7 @@ SHARED = {
     "PORT": {"--imu", "--gps"},  # a serial port
     "PATH": {"--imu-link", "--gps-link"},  # a symlink to create
     "BAUD": {"--imu-baud", "--gps-baud", "--imu-set-baud"},
+    "HZ": {"--rate", "--imu-rate"},  # a rate
 }
 
 

@@ -11,6 +11,8 @@ The run folder (shared with the smoother)::
     calib.json          the magnetometer calibration that was used
     figures/*.png       every figure of the report (.svg or .pdf + .png with --figure-format)
     report.html         one self-contained page (figures embedded)
+    trajectory.tum      trajectory.csv for evo, and trajectory.kml for Google Earth
+                        (gnss_ins.io.export; ``gnss-ins export`` writes the other formats)
 
 Nothing is written until every number is computed, and an existing non-empty folder is
 refused unless ``overwrite`` (then only the files above are replaced).
@@ -35,6 +37,7 @@ from gnss_ins.baseline.core import BaselineResult, compute_baseline
 from gnss_ins.baseline.gps import Outage, parse_outage
 from gnss_ins.config import Config, config_to_toml
 from gnss_ins.errors import InputError, OutputError
+from gnss_ins.io.export import DEFAULT_EXPORTS, write_default_exports
 from gnss_ins.io.jsonfile import json_text, jsonable, write_summary
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.trajectory import write_trajectory_csv
@@ -51,6 +54,7 @@ OUTPUT_FILES = (
     "config.toml",
     "calib.json",
     "report.html",
+    *DEFAULT_EXPORTS,
 )
 FIGURES = (
     "calibration",
@@ -174,6 +178,7 @@ def build_summary(
                 "lon_deg": res.frame.lon_deg,
                 "alt_m": res.frame.alt_m,
             },
+            "first_message_ns": res.t0_ns,
             "x_c_m": res.x_c.x_c_m,
             "x_c_sigma_m": res.x_c.se_m,
             "gnss_latency_s": n["gps"]["latency_s"],
@@ -267,4 +272,5 @@ def run_baseline(
     images = write_figures(res, cal, drive, out_dir / "figures", cfg, figures)
     files += images.values()
     files.append(write_html(out_dir / "report.html", res, summary, images))
+    files += write_default_exports(out_dir)
     return BaselineRun(res, summary, out_dir, tuple(files))

@@ -15,6 +15,7 @@ from gnss_ins.commands.options import (
     read_config,
     topics,
 )
+from gnss_ins.smoother.config import TRAJECTORY_RATE_HZ
 
 
 def add_parser(sub: SubParsers) -> None:
@@ -72,6 +73,15 @@ def add_parser(sub: SubParsers) -> None:
         metavar="TRUTH_CSV",
         help="truth.csv of a simulated drive: also write eval.json",
     )
+    p.add_argument(
+        "--rate",
+        type=float,
+        default=TRAJECTORY_RATE_HZ,
+        metavar="HZ",
+        help="rows per second of trajectory.csv: between the 1 Hz states from the IMU "
+        f"(default {TRAJECTORY_RATE_HZ:g}; 40 for the VN-100's every sample); states.csv "
+        "keeps the states",
+    )
     p.add_argument("--overwrite", action="store_true", help="replace a non-empty run folder")
     add_read_options(p)
     add_figure_options(p)
@@ -95,6 +105,7 @@ def run(args: argparse.Namespace) -> int:
         truth=args.truth,
         baseline=not args.no_baseline,
         overwrite=args.overwrite,
+        rate_hz=args.rate,
         figures=figure_settings(args),
         progress=progress_of(args),
     )
