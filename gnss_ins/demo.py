@@ -16,12 +16,14 @@ from __future__ import annotations
 
 import json
 import shutil
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
 from gnss_ins.calib.run import run_calibrate
 from gnss_ins.io.output import check_folder_target, output_error
+from gnss_ins.progress import silent
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
 from gnss_ins.smoother.run import run_smooth
@@ -35,8 +37,15 @@ MARKER = "demo.json"
 PARTS = ("circles", "city", "calib.json", "run", MARKER)
 
 
-def run_demo(out_dir: Path | None = None, seed: int = 1, *, overwrite: bool = False) -> str:
+def run_demo(
+    out_dir: Path | None = None,
+    seed: int = 1,
+    progress: Callable[[str], None] | None = None,
+    *,
+    overwrite: bool = False,
+) -> str:
     """Run the demo into ``out_dir`` (default ``gnss-ins-demo``); return the text."""
+    say = progress or silent
     root = out_dir or DEFAULT_FOLDER
     check_folder_target(root, overwrite=overwrite, marker=MARKER)
     try:  # --overwrite: the previous demo's parts (the marker first: it says "complete")
@@ -49,11 +58,15 @@ def run_demo(out_dir: Path | None = None, seed: int = 1, *, overwrite: bool = Fa
         root.mkdir(parents=True, exist_ok=True)
     except OSError as err:
         raise output_error(err, root, "cannot remove the previous demo") from None
+    say(f"simulating a {CIRCLES_S:g} s circles drive")
     circles = simulate(resolve_sim_config("circles", duration_s=CIRCLES_S, seed=seed))
     write_simulation(circles, root / "circles")
+    say(f"simulating a {CITY_S:g} s city drive")
     city = simulate(resolve_sim_config("city", duration_s=CITY_S, seed=seed + 1))
     write_simulation(city, root / "city")
-    cal = run_calibrate([root / "circles" / "drive.bag"], root / "calib.json")
+    say("calibrating the magnetometer from the circles")
+    cal = run_calibrate([root / "circles" / "drive.bag"], root / "calib.json", progress=say)
+    say(f"smoothing the city drive with a {OUTAGE[1]:g} s GPS outage")
     run = run_smooth(
         [root / "city" / "drive.bag"],
         root / "run",
@@ -61,6 +74,7 @@ def run_demo(out_dir: Path | None = None, seed: int = 1, *, overwrite: bool = Fa
         config=SIM_SMOOTHER_CONFIG,
         outages=[OUTAGE],
         truth=root / "city" / "truth.csv",
+        progress=say,
     )
     s = run.summary
     comp = s.get("comparison", {})

@@ -14,7 +14,7 @@ import numpy as np
 import pytest
 
 from gnss_ins.baseline.config import BaselineConfig, load_baseline_config
-from gnss_ins.baseline.core import baseline_warnings, compute_baseline
+from gnss_ins.baseline.core import compute_baseline, gps_heading_warnings
 from gnss_ins.baseline.deadreckon import dead_reckon, gate_fixes
 from gnss_ins.calib.config import load_calibrate_config
 from gnss_ins.calib.magcal import MagCalibration
@@ -452,15 +452,13 @@ def _numbers(**over: Any) -> dict[str, Any]:
     [
         ({"gps__left_out_by_gate": 60}, "left out 60 of 600 fixes (10%)"),
         ({"gps__reacquired_at_s": [250.0]}, "re-acquired it 1 time(s) (at 250 s)"),
-        ({"x_c__x_c_m": 4.2, "x_c__se_m": 5.6}, "x_c 4.20 ± 5.60 m is not determined"),
-        ({"x_c__x_c_m": 4.2}, "x_c 4.20 m is outside the plausible"),
         ({"h__calibrated_mag": 31.0}, "calibrated magnetometer heading (31.0° RMS"),
         ({"h__complementary": 9.0}, "complementary heading (9.0° RMS) is worse than both"),
     ],
 )
 def test_suspect_baseline_numbers_are_warned(changes: dict[str, Any], text: str) -> None:
-    assert baseline_warnings(_numbers(), BaselineConfig().gps) == []
-    warnings = baseline_warnings(_numbers(**changes), BaselineConfig().gps)
+    assert gps_heading_warnings(_numbers(), BaselineConfig().gps) == []
+    warnings = gps_heading_warnings(_numbers(**changes), BaselineConfig().gps)
     assert any(text in w for w in warnings), warnings
 
 

@@ -482,7 +482,7 @@ def compute_baseline(
         },
         "gps_outages": outage_report,
     }
-    numbers["warnings"] = baseline_warnings(numbers, gcfg) + empty_window_warnings(
+    numbers["warnings"] = gps_heading_warnings(numbers, gcfg) + empty_window_warnings(
         outages, [o["fixes_withheld"] for o in outage_report]
     )
     dist_dr = numbers["distance_dead_reckoning_m"]
@@ -524,16 +524,13 @@ def compute_baseline(
     )
 
 
-XC_PLAUSIBLE_M = (-0.5, 3.0)  # a car's IMU ahead of its rear axle (as the smoother's)
-XC_MAX_SE_M = 0.5  # a larger standard error: x_c is not determined by this drive
-
-
 def _span_text(t_s: FloatArray) -> str:
     return f"{t_s[0]:.1f}-{t_s[-1]:.1f} s" if t_s.size else "none"
 
 
-def baseline_warnings(n: dict[str, Any], gcfg: GpsConfig) -> list[str]:
-    """Plain-language warnings for suspect baseline numbers (as the smoother gives)."""
+def gps_heading_warnings(n: dict[str, Any], gcfg: GpsConfig) -> list[str]:
+    """Warnings for suspect GPS use and headings (x_c, mounting and latency:
+    :func:`gnss_ins.baseline.run.baseline_warnings`)."""
     out: list[str] = []
     g = n["gps"]
     available = g["valid"] - g["withheld_by_outages"]
@@ -550,16 +547,6 @@ def baseline_warnings(n: dict[str, Any], gcfg: GpsConfig) -> list[str]:
             f"dead reckoning drifted from the GPS and the gate re-acquired it "
             f"{len(g['reacquired_at_s'])} time(s) (at {times} s)"
         )
-    xc = n["x_c"]
-    lo, hi = XC_PLAUSIBLE_M
-    if xc["x_c_m"] is not None and np.isfinite(xc["x_c_m"]):
-        if not lo <= xc["x_c_m"] <= hi:
-            out.append(f"x_c {xc['x_c_m']:.2f} m is outside the plausible {XC_PLAUSIBLE_M} m")
-        if np.isfinite(xc["se_m"]) and xc["se_m"] > XC_MAX_SE_M:
-            out.append(
-                f"x_c {xc['x_c_m']:.2f} ± {xc['se_m']:.2f} m is not determined by this drive "
-                "(it needs turns at speed: circles alone do not separate it)"
-            )
     h = n["heading_vs_gps_course"]
     rms = {k: h[k]["rms_deg"] for k in ("raw_mag", "calibrated_mag", "gyro", "complementary")}
     if all(np.isfinite(v) for v in rms.values()):

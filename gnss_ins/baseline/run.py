@@ -9,7 +9,7 @@ The run folder (shared with the smoother)::
                         the ω·Ẋ agreement, the GPS outages, inputs, config, version, details
     config.toml         the resolved configuration
     calib.json          the magnetometer calibration that was used
-    figures/*.png       every figure of the report
+    figures/*.png       every figure of the report (.svg or .pdf + .png with --figure-format)
     report.html         one self-contained page (figures embedded)
     trajectory.tum      trajectory.csv for evo, and trajectory.kml for Google Earth
                         (gnss_ins.io.export; ``gnss-ins export`` writes the other formats)
@@ -22,9 +22,8 @@ is a previous run folder (it holds ``summary.json``).
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -40,10 +39,14 @@ from gnss_ins.baseline.gps import Outage, parse_outage
 from gnss_ins.config import Config, config_to_toml
 from gnss_ins.errors import InputError
 from gnss_ins.io.export import write_default_exports
+from gnss_ins.io.jsonfile import json_text, jsonable, write_summary
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.output import RunFolder
 from gnss_ins.io.trajectory import write_trajectory_csv
+from gnss_ins.plausible import PLAUSIBLE, X_C_SIGMA_MAX_M, outside
+from gnss_ins.progress import silent
 from gnss_ins.recording import Recording
+from gnss_ins.report.settings import FigureSettings
 
 FloatArray = NDArray[np.float64]
 
@@ -59,24 +62,6 @@ FIGURES = (
     "dead_reckoning",
     "trajectory",
 )
-
-
-def jsonable(value: Any) -> Any:
-    """Plain JSON data: numpy scalars and arrays to Python, NaN and infinities to None."""
-    if isinstance(value, dict):
-        return {str(k): jsonable(v) for k, v in value.items()}
-    if isinstance(value, list | tuple):
-        return [jsonable(v) for v in value]
-    if isinstance(value, np.ndarray):
-        return jsonable(value.tolist())
-    if isinstance(value, np.bool_):
-        return bool(value)
-    if isinstance(value, np.integer):
-        return int(value)
-    if isinstance(value, float | np.floating):
-        f = float(value)
-        return f if math.isfinite(f) else None
-    return value
 
 
 @dataclass(frozen=True)
@@ -114,7 +99,7 @@ class BaselineRun:
             f"{f(d['mount_yaw']['yaw_deg'], '.1f')}°",
             f"  ω·Ẋ vs ÿ_obs: correlation {f(agree['correlation'], '.3f')}, RMS difference "
             f"{f(agree['rms_difference_mps2'], '.3f')} m/s²; x_c = {f(s['x_c_m'], '.3f')} ± "
-            f"{f(s['x_c_se_m'], '.3f')} m",
+            f"{f(s['x_c_sigma_m'], '.3f')} m",
             f"  dead reckoning within {within['radius_m']:g} m of GPS for "
             f"{f(within['time_s'], '.1f')} s ({f(within['after_first_motion_s'], '.1f')} s "
             f"after the first motion); end error {f(d['dead_reckoning']['end_error_m'], '.0f')} m",
@@ -124,9 +109,32 @@ class BaselineRun:
                 f"  GPS outage {o['start_s']:g} s + {o['duration_s']:g} s: {o['fixes_withheld']} "
                 f"fixes withheld, estimate error max {f(o.get('error_max_m'), '.1f')} m"
             )
-        lines += [f"warning: {w}" for w in d.get("warnings", [])]
+        lines += [f"warning: {w}" for w in s.get("warnings", [])]
         lines.append(f"  report: {self.out_dir / 'report.html'}")
         return "\n".join(lines)
+
+
+def baseline_warnings(res: BaselineResult) -> list[str]:
+    """Plain-language warnings for estimates outside :data:`~gnss_ins.plausible.PLAUSIBLE`
+    or poorly determined (the smoother's limits)."""
+    out = []
+    x, se = res.x_c.x_c_m, res.x_c.se_m
+    if math.isfinite(x) and outside("x_c_m", x):
+        out.append(f"x_c {x:.2f} m is outside the plausible {PLAUSIBLE['x_c_m']} m")
+    if math.isfinite(se) and se > X_C_SIGMA_MAX_M:
+        out.append(f"x_c is poorly determined (σ {se:.2f} m): the drive needs turns")
+    if not math.isfinite(x):
+        out.append("x_c could not be fitted: too few moving samples with turns")
+    mount = float(res.numbers["mount_yaw"]["yaw_deg"])
+    if math.isfinite(mount) and outside("mount_deg", mount):
+        limit = PLAUSIBLE["mount_deg"][1]
+        out.append(f"IMU mounting yaw {mount:.1f}° is beyond ±{limit:g}°")
+    latency = res.numbers["gps"]["latency_s"]
+    if latency is not None and math.isfinite(latency) and outside("gnss_latency_s", latency):
+        out.append(
+            f"GPS latency {latency:.2f} s is outside the plausible {PLAUSIBLE['gnss_latency_s']} s"
+        )
+    return out
 
 
 def build_summary(
@@ -150,7 +158,10 @@ def build_summary(
             },
             "first_message_ns": res.t0_ns,
             "x_c_m": res.x_c.x_c_m,
-            "x_c_se_m": res.x_c.se_m,
+            "x_c_sigma_m": res.x_c.se_m,
+            "gnss_latency_s": n["gps"]["latency_s"],
+            "imu_mounting_yaw_deg": n["mount_yaw"]["yaw_deg"],
+            "imu_mounting_yaw_sigma_deg": n["mount_yaw"]["se_deg"],
             "mag_calibration": cal.calibration.to_dict(),
             "declination_deg": res.declination_deg,
             "declination_source": res.declination_source,
@@ -166,6 +177,7 @@ def build_summary(
                 "calibration": {"kind": cal.kind, "description": cal.description},
                 "gps_outages": [f"{o.start_s:g}:{o.duration_s:g}" for o in outages],
             },
+            "warnings": baseline_warnings(res) + list(n["warnings"]),
             "config": dataclasses.asdict(cfg),
             "details": n,
         }
@@ -185,6 +197,8 @@ def run_baseline(
     topics: dict[str, str] | None = None,
     time_order: str | None = None,
     overwrite: bool = False,
+    figures: FigureSettings | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> BaselineRun:
     """``gnss-ins baseline``: the classic pipeline on a drive, written to a run folder.
 
@@ -199,21 +213,28 @@ def run_baseline(
             fixes are withheld from the estimate.
         msg_dirs, topics, time_order: reading options, as for ``gnss-ins inspect``.
         overwrite: replace the outputs of a previous run in ``out_dir``.
+        figures: how the figures are written (format, DPI).
+        progress: called with a line at each stage (the command prints it on stderr).
     """
+    say = progress or silent
     base = config if isinstance(config, BaselineConfig) else load_baseline_config(config)
     cfg = with_time_order(base, time_order)
     outages = [o if isinstance(o, Outage) else parse_outage(o) for o in gps_outages]
     if calib is not None and calib_from:
         raise InputError("give either --calib FILE or --calib-from FILES, not both")
     with RunFolder(out_dir, overwrite=overwrite, marker=RUN_MARKER) as folder:
+        say(f"reading {', '.join(p.name for p in paths)}")
         drive = load_recording(
             paths, Config(cfg.read, cfg.stationary), msg_dirs, topics, require=("imu", "mag", "gps")
         )
+        say("calibrating the magnetometer" if calib is None else f"reading {calib}")
         cal = resolve_calibration(drive, cfg, calib, calib_from, msg_dirs, topics)
+        say("heading, forward velocity, dead reckoning and x_c")
         res = compute_baseline(drive, cal.calibration, cfg, outages)
         summary = build_summary(res, cal, cfg, paths, outages)
+        say("drawing the figures and the report")
         with folder.writing() as stage:
-            written = write_run_folder(stage, res, cal, drive, cfg, summary)
+            written = write_run_folder(stage, res, cal, drive, cfg, summary, figures)
     files = tuple(out_dir / p.relative_to(folder.path) for p in written)
     return BaselineRun(res, summary, out_dir, files)
 
@@ -225,6 +246,7 @@ def write_run_folder(
     drive: Recording,
     cfg: BaselineConfig,
     summary: dict[str, Any],
+    figures: FigureSettings | None = None,
 ) -> list[Path]:
     """Write every file of the run folder into ``stage``; returns their paths."""
     from gnss_ins.baseline.report import write_figures, write_html
@@ -233,15 +255,15 @@ def write_run_folder(
     files = [stage / "trajectory.csv", stage / "dead_reckoning.csv"]
     write_trajectory_csv(res.trajectory, files[0])
     write_trajectory_csv(res.dead_reckoning, files[1])
+    files.append(write_summary(stage / "summary.json", summary))
     for name, text in (
-        ("summary.json", json.dumps(summary, indent=2) + "\n"),
         ("config.toml", config_to_toml(cfg)),
-        ("calib.json", json.dumps(jsonable(cal.calibration.to_dict()), indent=2) + "\n"),
+        ("calib.json", json_text(cal.calibration.to_dict())),
     ):
         (stage / name).write_text(text, encoding="utf-8")
         files.append(stage / name)
-    figures = write_figures(res, cal, drive, stage / "figures", cfg)
-    files += figures.values()
-    files.append(write_html(stage / "report.html", res, summary, figures))
+    images = write_figures(res, cal, drive, stage / "figures", cfg, figures)
+    files += images.values()
+    files.append(write_html(stage / "report.html", res, summary, images))
     files += write_default_exports(stage)
     return files

@@ -7,8 +7,7 @@ One library call (:func:`run_calibrate`) for the command; it never prints. The f
 from __future__ import annotations
 
 import dataclasses
-import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -23,15 +22,18 @@ from gnss_ins.config import Config, StationaryConfig
 from gnss_ins.conventions import NS_PER_S
 from gnss_ins.errors import CalibrationError, OutputError
 from gnss_ins.geomag import earth_field
+from gnss_ins.io.jsonfile import write_json
 from gnss_ins.io.output import StagedFiles, check_file_target
+from gnss_ins.progress import silent
 from gnss_ins.recording import Recording
+from gnss_ins.report.settings import FigureSettings
 from gnss_ins.series import GnssSeries, ImuSeries
 from gnss_ins.stationary import stationary_mask
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
-CALIB_FIGURE = "calibration.png"
+CALIB_FIGURE = "calibration"  # .png, .svg or .pdf
 
 
 def nearest_index(stamp_from: NDArray[Any], stamp_to: NDArray[Any]) -> NDArray[np.int64]:
@@ -165,6 +167,8 @@ def run_calibrate(
     topics: dict[str, str] | None = None,
     time_order: str | None = None,
     overwrite: bool = False,
+    figures: FigureSettings | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> CalibrateResult:
     """``gnss-ins calibrate``: calibrate from circles files and write ``calib.json``.
 
@@ -174,27 +178,34 @@ def run_calibrate(
         plots_dir: folder for ``calibration.png`` (created when missing).
         config: a calibrate TOML file (sections ``[read]``, ``[stationary]``, ``[calib]``).
         msg_dirs, topics, time_order: reading options, as for ``gnss-ins inspect``.
+        figures: how the figure is written (format, DPI).
+        progress: called with a line at each stage.
     """
+    say = progress or silent
     from gnss_ins.io.load import load_recording
 
     cfg = load_calibrate_config(config)
     if time_order:
         cfg = dataclasses.replace(cfg, read=dataclasses.replace(cfg.read, time_order=time_order))
-    figure = plots_dir / CALIB_FIGURE if plots_dir is not None else None
+    fmt = figures.fmt if figures is not None else "png"
+    figure = plots_dir / f"{CALIB_FIGURE}.{fmt}" if plots_dir is not None else None
     if plots_dir is not None and plots_dir.exists() and not plots_dir.is_dir():
         raise OutputError(f"--plots {plots_dir}: is not a folder; choose a folder for the figure")
     check_file_target(output, overwrite=overwrite)  # its folder must exist
     targets = [output] + ([figure] if figure is not None else [])
     with StagedFiles(targets, overwrite=overwrite, create_folders=figure is not None) as staged:
+        say(f"reading {', '.join(p.name for p in paths)}")
         rec = load_recording(
             paths, Config(cfg.read, cfg.stationary), msg_dirs, topics, require=("mag",)
         )
+        say(f"fitting the magnetometer ({len(rec.mag) if rec.mag is not None else 0} samples)")
         cal = calibrate_recording(rec, cfg.calib, cfg.stationary, [str(p) for p in paths])
         field = rec.mag.field_t if rec.mag is not None else np.zeros((0, 3))
         with staged.writing() as tmp:
-            tmp[0].write_text(json.dumps(cal.to_dict(), indent=2) + "\n", encoding="utf-8")
+            write_json(tmp[0], cal.to_dict())
             if figure is not None:
                 from gnss_ins.report.figures import magcal_figure, save_figure
 
-                save_figure(magcal_figure(field, cal, "the circles drive"), tmp[1])
+                say("drawing the figure")
+                save_figure(magcal_figure(field, cal, "the circles drive"), tmp[1], figures)
     return CalibrateResult(cal, output, (figure,) if figure is not None else ())

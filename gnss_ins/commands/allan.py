@@ -5,8 +5,14 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gnss_ins.commands.options import SubParsers, add_read_options, read_config, topics
-from gnss_ins.progress import Progress
+from gnss_ins.commands.options import (
+    SubParsers,
+    add_quiet_option,
+    add_read_options,
+    progress_of,
+    read_config,
+    topics,
+)
 
 
 def add_parser(sub: SubParsers) -> None:
@@ -35,13 +41,18 @@ def add_parser(sub: SubParsers) -> None:
         help="also use the rest intervals of this drive (repeatable)",
     )
     p.add_argument(
-        "-o", "--output", type=Path, required=True, metavar="FILE", help="imu_noise.toml to write"
+        "-o",
+        "--output",
+        type=Path,
+        required=True,
+        metavar="NOISE_TOML",
+        help="imu_noise.toml to write",
     )
     p.add_argument(
         "--plots", type=Path, metavar="DIR", help="write the figures, allan.json, report.html"
     )
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
-    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    add_quiet_option(p)
     add_read_options(p)
     p.set_defaults(func=run)
 
@@ -58,7 +69,7 @@ def run(args: argparse.Namespace) -> int:
         msg_dirs=args.msg_dir,
         topics=topics(args),
         overwrite=args.overwrite,
-        progress=Progress(quiet=args.quiet),
+        progress=progress_of(args),
     )
     print(res.text())
     return 0

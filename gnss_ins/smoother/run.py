@@ -5,14 +5,12 @@ columns, then ``sigma_east_m, sigma_north_m, sigma_up_m, sigma_heading_deg``; be
 states from the IMU, :mod:`gnss_ins.smoother.trajectory`), ``states.csv`` (the same columns
 at the states), ``trajectory.tum`` and ``trajectory.kml`` (:mod:`gnss_ins.io.export`),
 ``summary.json``, ``config.toml`` (resolved), and with ``--truth`` an ``eval.json`` (of
-``trajectory.csv``). It is written aside and moved into place when complete
-(:mod:`gnss_ins.io.output`).
+``trajectory.csv``).
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
 import time
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
@@ -37,11 +35,14 @@ from gnss_ins.geomag import earth_field
 from gnss_ins.graph.build import MagModel, Problem, build_problem
 from gnss_ins.graph.factors import CALIB, soft_iron_correction
 from gnss_ins.io.export import write_default_exports
+from gnss_ins.io.jsonfile import write_json, write_summary
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.output import RunFolder
 from gnss_ins.io.trajectory import read_trajectory_csv, write_trajectory_csv
 from gnss_ins.outage import Outage, empty_window_warnings, outage
+from gnss_ins.plausible import PLAUSIBLE, X_C_SIGMA_MAX_M, outside
 from gnss_ins.recording import Recording
+from gnss_ins.report.settings import FigureSettings
 from gnss_ins.series import Trajectory
 from gnss_ins.smoother.config import (
     TRAJECTORY_RATE_HZ,
@@ -69,6 +70,85 @@ class SmoothResult:
     trajectory: Trajectory
     summary: dict[str, Any]
     out_dir: Path | None
+
+    def text(self) -> str:
+        """What ``gnss-ins smooth`` prints: the headline results, the warnings, the report."""
+        return smooth_text(self.summary, self.out_dir)
+
+
+def smooth_text(s: dict[str, Any], out_dir: Path | None) -> str:
+    """The console's summary of a smoother run (from its ``summary.json`` content)."""
+
+    def pm(key: str, dec: int, unit: str) -> str:
+        return _pm(s.get(key), s.get(_sigma_key(key)), dec, unit)
+
+    stop = s.get("stop_reason")
+    state = "converged" if s["converged"] else "NOT converged"
+    lines = [
+        f"smoothed {', '.join(s['inputs']['drive'])}: {s['states']} states, "
+        f"{s['iterations']} iterations, {state}" + (f" ({stop})" if stop else ""),
+    ]
+    arm = s["gnss_antenna_lever_arm_m"]
+    arm_sd = s.get("gnss_antenna_lever_arm_sigma_m") or [None] * 3
+    rpy, rpy_sd = s["imu_mounting_rpy_deg"], s.get("imu_mounting_sigma_deg") or [None] * 3
+    lines.append(
+        f"  x_c {pm('x_c_m', 3, 'm')}; GNSS latency {pm('gnss_latency_s', 3, 's')}; "
+        f"IMU mounting yaw {_pm(rpy[2], rpy_sd[2], 2, '°')}, pitch {_pm(rpy[1], rpy_sd[1], 2, '°')}"
+    )
+    lines.append(
+        "  antenna lever arm (forward, left, up) "
+        + ", ".join(_pm(a, sd, 2, "") for a, sd in zip(arm, arm_sd, strict=True))
+        + " m"
+    )
+    comp = s.get("comparison", {})
+    w = comp.get("withheld_fix_error_m")
+    if w and w.get("n"):
+        lines.append(
+            f"  withheld fixes ({w['n']}), median / max: smoother "
+            f"{w['smoother']['median']:.2f} / {w['smoother']['max']:.2f} m, baseline "
+            f"{w['baseline']['median']:.2f} / {w['baseline']['max']:.2f} m"
+        )
+    elif s.get("withheld_fix_error_m", {}).get("n"):
+        w = s["withheld_fix_error_m"]
+        lines.append(
+            f"  withheld fixes ({w['n']}), median / max: smoother {w['median']:.2f} / "
+            f"{w['max']:.2f} m"
+        )
+    ev = s.get("eval")
+    if ev:
+        text = f"  against the truth: horizontal RMSE smoother {ev['horizontal']['rmse_m']:.2f} m"
+        tb = comp.get("truth", {}).get("baseline")
+        if tb:
+            text += f", baseline {tb['horizontal']['rmse_m']:.2f} m"
+        text += f"; heading RMSE smoother {ev['heading_rmse_deg']:.2f}°"
+        if tb:
+            text += f", baseline {tb['heading_rmse_deg']:.2f}°"
+        lines.append(text)
+    if s.get("baseline_error"):
+        lines.append(f"  baseline not run: {s['baseline_error']}")
+    lines += [f"warning: {w}" for w in s.get("warnings", [])]
+    if out_dir is not None:
+        lines.append(f"report: {out_dir / 'report.html'}")
+    return "\n".join(lines)
+
+
+def _sigma_key(key: str) -> str:
+    """``x_c_m`` -> ``x_c_sigma_m``: the σ beside a value in ``summary.json``."""
+    stem, unit = key.rsplit("_", 1)
+    return f"{stem}_sigma_{unit}"
+
+
+def _pm(value: Any, sigma: Any, decimals: int, unit: str) -> str:
+    """``value ± sigma unit`` rounded; ``n/a`` where missing."""
+
+    def f(v: Any) -> str:
+        ok = isinstance(v, int | float) and np.isfinite(v)
+        return f"{v:.{decimals}f}" if ok else "n/a"
+
+    sep = "" if unit in ("", "°") else " "
+    if not isinstance(sigma, int | float) or not np.isfinite(sigma):
+        return f"{f(value)}{sep}{unit}"
+    return f"{f(value)} ± {f(sigma)}{sep}{unit}"
 
 
 def solution_trajectory(pb: Problem, sol: Solution) -> Trajectory:
@@ -116,6 +196,16 @@ def withheld_fix_errors(pb: Problem, sol: Solution) -> NDArray[np.float64]:
     return out
 
 
+def trajectory_withheld_errors(pb: Problem, traj: Trajectory) -> NDArray[np.float64]:
+    """Horizontal distance (m) from another estimate's IMU position (the baseline has no
+    lever arm) to each withheld fix, at the fix instants."""
+    w = np.flatnonzero(pb.fix_withheld)
+    stamps = pb.t0_ns + np.round(pb.t_s[w] * 1e9).astype(np.int64)
+    wp, _ = trajectory_at(traj, stamps, pb.frame)
+    out: NDArray[np.float64] = np.hypot(*(wp[:, :2] - pb.z_enu[w, :2]).T)
+    return out
+
+
 def _summary(
     pb: Problem,
     sol: Solution,
@@ -132,7 +222,7 @@ def _summary(
     werr = withheld_fix_errors(pb, sol)
     return {
         "estimator": "smoother",
-        "gnss_ins_version": __version__,
+        "version": __version__,
         "origin": {
             "lat_deg": pb.frame.lat_deg,
             "lon_deg": pb.frame.lon_deg,
@@ -143,6 +233,8 @@ def _summary(
         "x_c_sigma_m": float(sc[4]),
         "gnss_antenna_lever_arm_m": c[0:3].tolist(),
         "gnss_antenna_lever_arm_sigma_m": sc[0:3].tolist(),
+        "imu_mounting_yaw_deg": float(np.degrees(c[5])),
+        "imu_mounting_yaw_sigma_deg": float(np.degrees(sc[5])),
         "imu_mounting_rpy_deg": [0.0, float(np.degrees(c[6])), float(np.degrees(c[5]))],
         "imu_mounting_sigma_deg": [
             float("nan"),
@@ -192,7 +284,11 @@ def _summary(
         + _rejected_warnings(pb),
         "timings_s": timings,
         "iteration_history": sol.history,
-        "inputs": list(inputs),
+        "inputs": {
+            "drive": list(inputs),
+            "calibration": {"kind": pb.mag_model.source},
+            "gps_outages": [f"{s:g}:{d:g}" for s, d in outages],
+        },
         "config": dataclasses.asdict(cfg),
         "read_config": dataclasses.asdict(read_cfg),
     }
@@ -217,15 +313,6 @@ def _outage_warnings(pb: Problem, outages: list[tuple[float, float]]) -> list[st
     return empty_window_warnings(windows, [int(o.covers(t).sum()) for o in windows])
 
 
-# Physically plausible ranges of the estimated calibration (a car, a puck on its roof).
-PLAUSIBLE = {
-    "x_c_m": (-0.5, 3.0),
-    "gnss_latency_s": (0.0, 1.5),
-    "antenna_distance_m": (0.0, 2.5),
-    "mount_deg": (-20.0, 20.0),
-}
-
-
 def calibration_warnings(c: NDArray[np.float64], sigma: NDArray[np.float64]) -> list[str]:
     """Plain-language warnings for estimates outside :data:`PLAUSIBLE` or poorly observed.
 
@@ -234,11 +321,6 @@ def calibration_warnings(c: NDArray[np.float64], sigma: NDArray[np.float64]) -> 
     converges, but these numbers then mean little.
     """
     out = []
-
-    def outside(name: str, value: float) -> bool:
-        lo, hi = PLAUSIBLE[name]
-        return not lo <= value <= hi
-
     if outside("x_c_m", float(c[4])):
         out.append(f"x_c {c[4]:.2f} m is outside the plausible {PLAUSIBLE['x_c_m']} m")
     if outside("gnss_latency_s", float(c[3])):
@@ -255,7 +337,7 @@ def calibration_warnings(c: NDArray[np.float64], sigma: NDArray[np.float64]) -> 
         if outside("mount_deg", float(np.degrees(c[k]))):
             limit = PLAUSIBLE["mount_deg"][1]
             out.append(f"IMU mounting {label} {np.degrees(c[k]):.1f}° is beyond ±{limit:g}°")
-    if np.isfinite(sigma[4]) and sigma[4] > 0.2:
+    if np.isfinite(sigma[4]) and sigma[4] > X_C_SIGMA_MAX_M:
         out.append(f"x_c is poorly observed (σ {sigma[4]:.2f} m): the drive needs turns")
     if out:
         out.append(
@@ -294,17 +376,15 @@ def run_smooth(
     truth: Path | None = None,
     baseline: bool = True,
     overwrite: bool = False,
-    time_order: str | None = None,
+    figures: FigureSettings | None = None,
     rate_hz: float = TRAJECTORY_RATE_HZ,
+    time_order: str | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> SmoothResult:
     """The ``smooth`` command: read the drive, smooth it, write the run folder.
 
-    ``config`` is the command's one config file (:class:`SmoothConfig`: the smoother's,
-    the reader's and the comparison baseline's sections), or the config itself.
-    ``outages`` are (start_s, duration_s) from the first message (checked: finite, inside
-    the drive). With ``baseline`` (the default) the complementary baseline runs on the same
-    data into ``OUT/baseline/`` and ``comparison.json`` / ``report.html`` compare the two.
+    With ``baseline`` (the default) the complementary baseline runs on the same data into
+    ``OUT/baseline/`` and ``comparison.json`` / ``report.html`` compare the two.
     ``rate_hz``: rows per second of ``trajectory.csv`` (``states.csv`` keeps the states).
     """
     check_rate(rate_hz)
@@ -323,7 +403,7 @@ def run_smooth(
         n_imu = len(rec.imu) if rec.imu else 0
         say(f"read {n_imu} IMU samples and {len(rec.gnss) if rec.gnss else 0} fixes")
         mag_model = None
-        calib_text: str | None = None
+        calib_data: dict[str, Any] | None = None
         if calib is not None:
             from gnss_ins.calib.magcal import load_calibration
 
@@ -339,7 +419,7 @@ def run_smooth(
             mag_model = mag_model_from(
                 mc, cfg, f"calibrated from {', '.join(map(str, calib_from))} ({mc.method})"
             )
-            calib_text = json.dumps(mc.to_dict(), indent=2) + "\n"
+            calib_data = mc.to_dict()
             say(
                 f"magnetometer calibrated from the circles: {mc.method}, "
                 f"residual {mc.residual_rms_t * 1e6:.2f} µT"
@@ -360,19 +440,19 @@ def run_smooth(
             ev["warnings"] = same_drive_warnings(ev, overlap)
         with folder.writing():
             t = time.perf_counter()
-            if calib_text is not None:
-                (stage / "calib.json").write_text(calib_text, encoding="utf-8")
+            if calib_data is not None:
+                write_json(stage / "calib.json", calib_data)
             write_trajectory_csv(dense.trajectory, stage / "trajectory.csv", dense.sigma)
             write_trajectory_csv(traj, stage / "states.csv", state_sigmas(sol))
             (stage / "config.toml").write_text(config_to_toml(full), encoding="utf-8")
             timings["writing_s"] = time.perf_counter() - t
             summary = _summary(pb, sol, cfg, [str(p) for p in inputs], list(outages), timings, rcfg)
             if ev is not None:
-                text = json.dumps(ev, indent=2) + "\n"
-                (stage / "eval.json").write_text(text, encoding="utf-8")
+                write_json(stage / "eval.json", ev)
                 summary["eval"] = ev
                 summary["warnings"] += ev["warnings"]
         base_traj = None
+        base_summary: dict[str, Any] | None = None
         if baseline:
             from gnss_ins.baseline.run import run_baseline
 
@@ -388,6 +468,8 @@ def run_smooth(
                     gps_outages=[Outage(a, b) for a, b in outages],
                     msg_dirs=msg_dirs,
                     topics=topics,
+                    figures=figures,
+                    progress=lambda line: say(f"baseline: {line}"),
                 )
             except OutputError:
                 raise
@@ -395,7 +477,8 @@ def run_smooth(
                 summary["baseline_error"] = str(err)
                 say(f"baseline not run: {err}")
             else:
-                bo = brun.summary["origin"]
+                base_summary = brun.summary
+                bo = base_summary["origin"]
                 base_traj, _ = read_trajectory_csv(
                     stage / "baseline" / "trajectory.csv",
                     (bo["lat_deg"], bo["lon_deg"], bo["alt_m"]),
@@ -404,16 +487,24 @@ def run_smooth(
                 comparison = compare_runs(pb, sol, traj, base_traj, truth_traj, list(outages))
                 summary["comparison"] = comparison
                 with folder.writing():
-                    text = json.dumps(comparison, indent=2) + "\n"
-                    (stage / "comparison.json").write_text(text, encoding="utf-8")
+                    write_json(stage / "comparison.json", comparison)
         from gnss_ins.smoother.report import write_smoother_report
 
+        say("drawing the figures and the report")
         with folder.writing():
             write_smoother_report(
-                stage, pb, sol, traj, base_traj, truth_traj, summary, list(outages)
+                stage,
+                pb,
+                sol,
+                traj,
+                base_traj,
+                truth_traj,
+                summary,
+                list(outages),
+                figures,
+                base_summary,
             )
-            text = json.dumps(summary, indent=2) + "\n"
-            (stage / "summary.json").write_text(text, encoding="utf-8")
+            write_summary(stage / "summary.json", summary)
             write_default_exports(stage)
     return SmoothResult(pb, sol, traj, summary, out_dir)
 
@@ -444,8 +535,7 @@ def compare_runs(
     w = np.flatnonzero(pb.fix_withheld)
     if w.size:
         e_s = withheld_fix_errors(pb, sol)
-        wp, _ = trajectory_at(base, stamps[w], frame)
-        e_b = np.hypot(*(wp[:, :2] - pb.z_enu[w, :2]).T)
+        e_b = trajectory_withheld_errors(pb, base)
         out["withheld_fix_error_m"] = {
             "smoother": {"median": float(np.median(e_s)), "max": float(e_s.max())},
             "baseline": {"median": float(np.median(e_b)), "max": float(e_b.max())},
