@@ -52,8 +52,9 @@ def _commands(d: dict[str, Path], out: Path) -> dict[str, list[str]]:
 def _one_line_exit_2(argv: list[str], capsys: pytest.CaptureFixture[str]) -> str:
     assert main(argv) == 2
     err = capsys.readouterr().err
-    assert err.count("\n") == 1, err
-    return err
+    lines = [ln for ln in err.splitlines() if not ln.startswith("  [")]  # progress lines
+    assert len(lines) == 1 and lines[0].startswith("gnss-ins: "), err
+    return lines[0] + "\n"
 
 
 def _no_staging_left(folder: Path) -> None:

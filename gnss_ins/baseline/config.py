@@ -121,7 +121,6 @@ class OutputConfig:
     """What the run folder holds."""
 
     rate_hz: float = field(default=10.0, metadata=span(1.0, 1000.0))  # trajectory.csv rows per s
-    figure_dpi: int = field(default=100, metadata=span(30, 600))
 
 
 @dataclass(frozen=True)

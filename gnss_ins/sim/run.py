@@ -8,6 +8,7 @@ from pathlib import Path
 
 import numpy as np
 
+from gnss_ins.io.output import check_folder_target
 from gnss_ins.progress import silent
 from gnss_ins.sim.config import SimConfig, load_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
@@ -45,6 +46,7 @@ def simulate_command(
 ) -> str:
     """Simulate and write a drive; returns a short human summary of what was written."""
     say = progress or silent
+    check_folder_target(out_dir, overwrite=overwrite, marker="truth.json")  # before the work
     cfg = resolve_sim_config(scenario, config, duration_s, seed)
     # The scenario's name (hills is city blocks on graded roads), or the config file's.
     name = config.stem if config is not None else scenario or "circles"
