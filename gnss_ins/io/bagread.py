@@ -29,6 +29,7 @@ from operator import attrgetter
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
+import apsw
 import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.interfaces import Nodetype
@@ -516,8 +517,22 @@ _READ_ERRORS = (
     ValueError,
     EOFError,
     OSError,
+    OverflowError,  # mcap: a damaged record length seeks past any file (found by fuzzing)
+    AssertionError,  # ROS1: rosbags asserts that a chunk's index matches its messages
+    MemoryError,  # a damaged length field asks for more memory than there is
+    apsw.Error,  # sqlite3 bags: a damaged database page (e.g. apsw.NoMemError)
 )
-"""What a damaged bag makes rosbags (or this module's fast paths) raise."""
+"""What a damaged bag makes rosbags (or this module's fast paths) raise.
+
+Found by inverting 1-64 bytes at random places of mcap, ROS1 and sqlite3 bags
+(``tests/io/test_damaged_bags.py``).
+"""
+
+
+def one_line(text: str, limit: int = 300) -> str:
+    """``text`` on one line (a YAML parser's message spans several), at most ``limit`` chars."""
+    flat = " ".join(text.split())
+    return flat if len(flat) <= limit else flat[: limit - 3] + "..."
 
 
 def read_bag(
@@ -570,7 +585,7 @@ def read_bag(
     except FileNotFoundError:
         raise BagError(f"{path}: no such file or folder") from None
     except _READ_ERRORS as err:
-        detail = str(err) or type(err).__name__
+        detail = one_line(str(err)) or type(err).__name__
         raise BagError(
             f"{path}: cannot read the bag ({detail}); it may be truncated or corrupted: "
             "copy it again, or reindex it (rosbag reindex / ros2 bag reindex)"
