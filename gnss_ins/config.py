@@ -3,11 +3,17 @@
 ``configs/default.toml`` mirrors the defaults below (a test keeps them equal). A user file
 may set any subset of keys; unknown sections or keys and values of the wrong type or out
 of range are :class:`~gnss_ins.errors.ConfigError`\\ s naming the file and the key.
+
+Every number of every config (this module's, and the baseline's, smoother's and simulator's
+built with :func:`dataclass_from_dict`) must be finite: TOML's ``nan`` and ``inf`` are refused
+for all of them. Numbers are non-negative unless the field's metadata says ``signed`` or
+gives its own ``min``; ``max`` bounds from above, ``positive`` refuses 0.
 """
 
 from __future__ import annotations
 
 import dataclasses
+import math
 import tomllib
 from collections.abc import Mapping
 from dataclasses import dataclass, field
@@ -26,27 +32,39 @@ CHOICES: dict[str, tuple[str, ...]] = {
 }
 
 
+POSITIVE: dict[str, Any] = {"positive": True}
+"""Field metadata: a number that must be greater than zero."""
+FRACTION: dict[str, Any] = {"max": 1.0}
+"""Field metadata: a fraction, 0 to 1."""
+
+
 @dataclass(frozen=True)
 class ReadConfig:
     """How recordings are read and what the reader may decide on its own."""
 
     time_base: str = "auto"  # "header" stamps, bag "receive" time, or decide ("auto")
-    max_header_offset_s: float = 2.0  # header stamps further than this from receive: not used
+    # header stamps further than this from receive: not used
+    max_header_offset_s: float = field(default=2.0, metadata=POSITIVE)
     time_order: str = "error"  # backwards stamps: "error", or "sort" (counted)
     mag_unit: str = "auto"  # magnetometer unit in the file: decide, or force
     imu_frame: str = "auto"  # IMU axes in the file: decide from gravity, or force
-    max_bad_checksum_fraction: float = 0.05  # more bad raw lines than this: error
-    max_raw_mismatch_fraction: float = 0.05  # more raw/decoded disagreements: error
-    gap_factor: float = 2.5  # a gap is a step longer than this many median periods
+    # more bad raw lines than this fraction: error
+    max_bad_checksum_fraction: float = field(default=0.05, metadata=FRACTION)
+    # more raw/decoded disagreements than this fraction: error
+    max_raw_mismatch_fraction: float = field(default=0.05, metadata=FRACTION)
+    # a gap is a step longer than this many median periods
+    gap_factor: float = field(default=2.5, metadata={"min": 1.0})
 
 
 @dataclass(frozen=True)
 class StationaryConfig:
     """Detection of intervals at rest (for biases and the gravity check)."""
 
-    window_s: float = 1.0
-    gyro_max_radps: float = 0.02  # mean |gyro| in the window below this
-    accel_std_max_mps2: float = 0.15  # std of |accel| in the window below this
+    window_s: float = field(default=1.0, metadata=POSITIVE)
+    # mean |gyro| in the window below this
+    gyro_max_radps: float = field(default=0.02, metadata=POSITIVE)
+    # std of |accel| in the window below this
+    accel_std_max_mps2: float = field(default=0.15, metadata=POSITIVE)
     min_duration_s: float = 2.0
 
 
@@ -62,6 +80,10 @@ def _number(path: str, key: str, value: Any, meta: Mapping[str, Any]) -> float:
     if isinstance(value, bool) or not isinstance(value, int | float):
         raise ConfigError(f"{path}: {key} = {value!r} must be a number")
     number = float(value)
+    if not math.isfinite(number):
+        raise ConfigError(f"{path}: {key} = {number!r} must be a finite number")
+    if meta.get("positive") and number <= 0:
+        raise ConfigError(f"{path}: {key} = {number!r} must be greater than 0")
     # Numbers are non-negative unless the field says ``signed`` or gives its own ``min``.
     lo = meta["min"] if "min" in meta else (None if meta.get("signed") else 0.0)
     if lo is not None and number < lo:
@@ -146,6 +168,10 @@ def read_toml(path: str | Path) -> dict[str, Any]:
     except OSError as err:
         raise ConfigError(
             f"{p}: cannot read config file ({err.strerror}); check the path"
+        ) from None
+    except UnicodeDecodeError as err:
+        raise ConfigError(
+            f"{p}: not a text file (byte {err.start} is not UTF-8); give a TOML config file"
         ) from None
     try:
         return tomllib.loads(text)

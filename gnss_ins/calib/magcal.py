@@ -49,6 +49,11 @@ MODEL = (
 SECTORS = 36
 MIN_SAMPLES = 50
 CALIB_FORMAT = "gnss-ins magnetometer calibration"
+MAX_FIELD_T = 1e-3
+"""Largest plausible hard iron and field radius, tesla (10 G: four times the VN-100's ±2.5 G
+range; Earth's field is 20-70 µT)."""
+SOFT_IRON_GAIN_RANGE = (0.1, 10.0)
+"""Plausible singular values of the soft-iron matrix (a gain of 10 either way)."""
 
 
 def wrap_deg(angle_deg: FloatArray | float) -> FloatArray:
@@ -165,6 +170,7 @@ def calibration_from_dict(data: Any, where: str) -> MagCalibration:
         )
     if abs(np.linalg.det(soft)) < 1e-6:
         raise CalibrationError(f"{where}: soft_iron is singular (det {np.linalg.det(soft):.3g})")
+    _check_plausible(where, hard, soft, residual, radius)
     if data["method"] not in CALIB_METHODS:
         raise CalibrationError(
             f"{where}: method {data['method']!r} is not one of {', '.join(CALIB_METHODS)}"
@@ -182,6 +188,36 @@ def calibration_from_dict(data: Any, where: str) -> MagCalibration:
     )
 
 
+def _check_plausible(
+    where: str, hard: FloatArray, soft: FloatArray, residual: float, radius: float
+) -> None:
+    """Refuse values no magnetometer calibration can have, naming the key."""
+    fix = "re-run gnss-ins calibrate"
+    if not np.isfinite(radius) or not 0.0 < radius <= MAX_FIELD_T:
+        raise CalibrationError(
+            f"{where}: radius_t = {radius!r} must be a field strength in tesla, above 0 and at "
+            f"most {MAX_FIELD_T:g} (Earth: 2e-5-7e-5); {fix}"
+        )
+    if not np.isfinite(residual) or not 0.0 <= residual < radius:
+        raise CalibrationError(
+            f"{where}: fit_residual_rms_t = {residual!r} must be a finite RMS, at least 0 and "
+            f"below radius_t ({radius:.3g}); {fix}"
+        )
+    b = float(np.linalg.norm(hard))
+    if b > MAX_FIELD_T:
+        raise CalibrationError(
+            f"{where}: hard_iron_t has magnitude {b:.3g} T, more than {MAX_FIELD_T:g} T (a "
+            f"magnetometer saturates far below); the values must be in tesla; {fix}"
+        )
+    gains = np.linalg.svd(soft, compute_uv=False)
+    lo, hi = SOFT_IRON_GAIN_RANGE
+    if gains.min() < lo or gains.max() > hi:
+        raise CalibrationError(
+            f"{where}: soft_iron has gains {gains.min():.3g} to {gains.max():.3g} (singular "
+            f"values), outside the plausible {lo:g} to {hi:g}; {fix}"
+        )
+
+
 def load_calibration(path: Path) -> MagCalibration:
     """Read ``calib.json`` (as written by ``gnss-ins calibrate``)."""
     try:
@@ -189,6 +225,11 @@ def load_calibration(path: Path) -> MagCalibration:
     except OSError as err:
         raise InputError(
             f"{path}: cannot read the calibration ({err.strerror}); check the path"
+        ) from None
+    except UnicodeDecodeError as err:
+        raise CalibrationError(
+            f"{path}: not a calibration file (byte {err.start} is not UTF-8 text); give the "
+            "calib.json written by gnss-ins calibrate"
         ) from None
     try:
         data = json.loads(text)

@@ -21,6 +21,8 @@ def _read_json(path: Path) -> dict[str, Any]:
         raise InputError(f"{path}: cannot read ({err.strerror}); check the path") from None
     except json.JSONDecodeError as err:
         raise InputError(f"{path}: not valid JSON ({err})") from None
+    except UnicodeDecodeError as err:
+        raise InputError(f"{path}: not a JSON text file (byte {err.start} is not UTF-8)") from None
     if not isinstance(data, dict):
         raise InputError(f"{path}: expected a JSON object")
     return data

@@ -83,15 +83,27 @@ def read_trajectory_csv(
             rows = list(reader)
     except OSError as err:
         raise CsvError(f"{path}: cannot read ({err.strerror})") from None
+    except (UnicodeDecodeError, csv.Error) as err:
+        what = f"byte {err.start} is not UTF-8" if isinstance(err, UnicodeDecodeError) else err
+        raise CsvError(
+            f"{path}: not a trajectory CSV ({what}); give the truth.csv or trajectory.csv "
+            "a run or the simulator wrote"
+        ) from None
     if header is None or tuple(header[: len(TRAJECTORY_COLUMNS)]) != TRAJECTORY_COLUMNS:
         raise CsvError(
             f"{path}: not a trajectory CSV: the header must start with "
             f"{','.join(TRAJECTORY_COLUMNS)}; got {','.join(header or [])[:200]}"
         )
+    for i, r in enumerate(rows):
+        if len(r) != len(header):
+            raise CsvError(
+                f"{path}: row {i + 2} has {len(r)} fields, the header {len(header)}; the file "
+                "is damaged or cut: write it again"
+            )
     try:
         stamps = np.array([int(r[0]) for r in rows], dtype=np.int64)
         data = np.array([[float(x) for x in r[1:]] for r in rows], dtype=np.float64)
-    except (ValueError, IndexError) as err:
+    except (ValueError, IndexError, OverflowError) as err:
         raise CsvError(f"{path}: a row does not parse ({err})") from None
     data = data.reshape(len(rows), len(header) - 1)
     traj = Trajectory(

@@ -134,8 +134,34 @@ GOOD: dict[str, Any] = {
         ({"soft_iron": [[1, 0, 0], [0, 0, 0], [0, 0, 1]]}, "soft_iron is singular"),
         ({"method": "magic"}, "method 'magic' is not one of"),
         ({"radius_t": "big"}, "not numeric"),
+        ({"hard_iron_t": [1.0, 0.0, 0.0]}, r"hard_iron_t has magnitude 1 T, more than 0\.001 T"),
+        ({"soft_iron": [[1e6, 0, 0], [0, 1, 0], [0, 0, 1]]}, r"soft_iron has gains 1 to 1e\+06"),
+        ({"soft_iron": [[1e-3, 0, 0], [0, 1e3, 0], [0, 0, 1]]}, r"soft_iron has gains 0\.001"),
+        ({"fit_residual_rms_t": -1e-7}, r"fit_residual_rms_t = -1e-07 must be a finite RMS"),
+        ({"fit_residual_rms_t": float("nan")}, r"fit_residual_rms_t = nan must be a finite"),
+        ({"fit_residual_rms_t": 3e-5}, r"fit_residual_rms_t = 3e-05 .* below radius_t"),
+        ({"radius_t": 0}, r"radius_t = 0\.0 must be a field strength in tesla, above 0"),
+        ({"radius_t": float("nan")}, r"radius_t = nan must be a field strength"),
+        ({"radius_t": 0.5}, r"radius_t = 0\.5 must be a field strength"),
     ],
-    ids=["format", "hard-none", "hard-short", "soft-shape", "soft-singular", "method", "radius"],
+    ids=[
+        "format",
+        "hard-none",
+        "hard-short",
+        "soft-shape",
+        "soft-singular",
+        "method",
+        "radius",
+        "hard-1T",
+        "soft-1e6",
+        "soft-1e-3",
+        "residual-negative",
+        "residual-nan",
+        "residual-above-radius",
+        "radius-0",
+        "radius-nan",
+        "radius-0.5T",
+    ],
 )
 def test_bad_calib_files_are_refused(change: dict[str, Any], match: str) -> None:
     data = {**GOOD, **change}
@@ -152,6 +178,21 @@ def test_unreadable_calib_files(tmp_path: Path) -> None:
     bad.write_text("{not json")
     with pytest.raises(CalibrationError, match="not valid JSON"):
         load_calibration(bad)
+
+
+def test_calib_files_that_are_not_text(tmp_path: Path) -> None:
+    """Non-UTF-8 bytes, or a bag given as --calib: one CalibrationError, no traceback."""
+    latin = tmp_path / "latin.json"
+    latin.write_bytes(b'{"format": "caf\xe9"}')
+    with pytest.raises(CalibrationError, match=r"latin\.json: not a calibration file \(byte 15"):
+        load_calibration(latin)
+    from gnss_ins.io.sample import make_sample_recording
+    from gnss_ins.io.writer import write_bag
+
+    bag = tmp_path / "drive.bag"
+    write_bag(make_sample_recording(2.0), bag)
+    with pytest.raises(CalibrationError, match=r"drive\.bag: not a calibration file"):
+        load_calibration(bag)
 
 
 # --- simulated circles, the whole command --------------------------------------------
