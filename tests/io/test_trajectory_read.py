@@ -43,7 +43,7 @@ def test_nul_bytes_and_short_rows(tmp_path: Path) -> None:
     with pytest.raises(CsvError, match=r"row 3 has 5 fields, the header 13"):
         read_trajectory_csv(path)
     path.write_text(",".join(TRAJECTORY_COLUMNS) + "\n" + ROW + "\0\0\n")
-    with pytest.raises(CsvError, match=r"not a trajectory CSV \(line contains NUL"):
+    with pytest.raises(CsvError, match=r"truth\.csv: a row does not parse"):
         read_trajectory_csv(path)
 
 
