@@ -17,7 +17,9 @@ import numpy as np
 
 from gnss_ins import __version__
 from gnss_ins.config import Config
-from gnss_ins.io.load import load_recording
+from gnss_ins.errors import TopicError
+from gnss_ins.io.assemble import ROLE_OPTION
+from gnss_ins.io.load import load_recording, split_choice
 from gnss_ins.recording import Recording
 from gnss_ins.stationary import stationary_intervals
 
@@ -79,10 +81,29 @@ def inspect_inputs(
 ) -> dict[str, Any]:
     """Read each input on its own and summarise it (see module docstring)."""
     cfg = cfg or Config()
+    chosen = topics or {}
     inputs = []
+    found: set[tuple[str, str]] = set()
+    unused: list[str] = []
     for p in paths:
-        rec = load_recording([p], cfg, msg_dirs, topics, require=())
+        mine = {}
+        for role, value in chosen.items():
+            file, topic = split_choice(value)
+            if file is None or Path(file).resolve() == Path(p).resolve():
+                mine[role] = topic
+        rec = load_recording([p], cfg, msg_dirs, mine, require=(), check_topics=False)
+        found |= {(s.role, s.topic) for s in rec.report.streams}
+        unused += rec.report.other_topics
         inputs.append(summarize(rec, cfg) | {"path": str(p)})
+    for role, value in chosen.items():
+        topic = split_choice(value)[1]
+        if (role, topic) not in found:
+            listed = sorted({f"{t} ({r})" for r, t in found}) + unused
+            raise TopicError(
+                f"{ROLE_OPTION[role]} {value}: no {role} stream on topic {topic} in "
+                f"{', '.join(str(p) for p in paths)}; the topics there are: "
+                f"{'; '.join(listed) or 'none'}"
+            )
     return {"gnss_ins_version": __version__, "inputs": inputs}
 
 

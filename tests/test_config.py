@@ -65,8 +65,14 @@ def test_missing_file(tmp_path: Path) -> None:
         ("[read]\nmax_header_offset_s = nan", r"read\.max_header_offset_s = nan must be a finite"),
         ("[read]\nmax_header_offset_s = inf", r"read\.max_header_offset_s = inf must be a finite"),
         ("[read]\nmax_header_offset_s = 0.0", r"read\.max_header_offset_s = 0\.0 must be greater"),
-        ("[read]\nmax_bad_checksum_fraction = 2.0", r"max_bad_checksum_fraction = 2\.0 .*at most 1"),
-        ("[read]\nmax_raw_mismatch_fraction = 1.5", r"max_raw_mismatch_fraction = 1\.5 .*at most 1"),
+        (
+            "[read]\nmax_bad_checksum_fraction = 2.0",
+            r"max_bad_checksum_fraction = 2\.0 .*at most 1",
+        ),
+        (
+            "[read]\nmax_raw_mismatch_fraction = 1.5",
+            r"max_raw_mismatch_fraction = 1\.5 .*at most 1",
+        ),
         ("[read]\ngap_factor = 0.5", r"read\.gap_factor = 0\.5 must be at least 1"),
         ("[stationary]\nwindow_s = 0", r"stationary\.window_s = 0\.0 must be greater than 0"),
         ("[stationary]\nmin_duration_s = -inf", r"min_duration_s = -inf must be a finite"),

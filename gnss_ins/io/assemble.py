@@ -71,10 +71,16 @@ S = TypeVar("S", NativeImu, NativeMag, NativeGps, NativeImu | NativeMag)
 def _select(role: str, cands: Sequence[S]) -> S | None:
     if len(cands) > 1:
         listed = "; ".join(c.origin.label() for c in cands)
-        raise TopicError(
-            f"{len(cands)} candidate {role} streams: {listed}; choose one with "
-            f"{ROLE_OPTION[role]} TOPIC"
-        )
+        topics = [c.origin.topic for c in cands]
+        if len(set(topics)) == len(topics):
+            how = f"{ROLE_OPTION[role]} TOPIC (e.g. {ROLE_OPTION[role]} {topics[0]})"
+        else:  # the same topic in two files: only the file tells them apart
+            first = cands[0].origin
+            how = (
+                f"{ROLE_OPTION[role]} FILE:TOPIC (e.g. {ROLE_OPTION[role]} "
+                f"{first.source}:{first.topic})"
+            )
+        raise TopicError(f"{len(cands)} candidate {role} streams: {listed}; choose one with {how}")
     return cands[0] if cands else None
 
 
@@ -588,8 +594,10 @@ def assemble(
     mags = [s for s in streams if isinstance(s, NativeMag)]
     gpss = [s for s in streams if isinstance(s, NativeGps)]
     raws = [s for s in streams if isinstance(s, NativeRawLines)]
-    vn_raws = [r for r in raws if any(x.lstrip("b'\"[").startswith("$VN") for x in r.lines[:50])]
-    gp_raws = [r for r in raws if r not in vn_raws]
+    is_vn = [any(x.lstrip("b'\"[").startswith("$VN") for x in r.lines[:50]) for r in raws]
+    vn_raws = [r for r, vn in zip(raws, is_vn, strict=True) if vn]
+    # (not ``r not in vn_raws``: dataclasses holding arrays do not compare)
+    gp_raws = [r for r, vn in zip(raws, is_vn, strict=True) if not vn]
     imu_n = _select("imu", imus)
     mag_cands: list[NativeImu | NativeMag] = [*mags]
     if imu_n is not None and imu_n.mag is not None:

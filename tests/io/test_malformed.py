@@ -210,3 +210,24 @@ def test_sqlite3_without_definitions_names_msg_dir(real_dir: Path) -> None:
         load_recording([bag])
     with pytest.raises(BagError, match="not a folder"):
         load_recording([bag], msg_dirs=[real_dir / "nope"])
+
+
+def test_the_same_file_twice(tmp_path: Path) -> None:
+    """Before: ValueError (truth value ambiguous) from comparing streams holding arrays."""
+    path = write_lab_bag(tmp_path / "drive.bag", lab_rows())
+    with pytest.raises(InputError, match=r"drive\.bag: the same file is given twice"):
+        load_recording([path, path])
+    with pytest.raises(InputError, match=r"the same file is given twice"):
+        load_recording([path, tmp_path / "." / "drive.bag"])
+
+
+def test_two_copies_of_a_file_name_both_candidates(tmp_path: Path) -> None:
+    """Equal content in two files: the raw-line streams must not be compared by value."""
+    from gnss_ins.io.sample import make_sample_recording
+    from gnss_ins.io.writer import write_bag
+
+    a, b = tmp_path / "a.bag", tmp_path / "b.bag"
+    write_bag(make_sample_recording(2.0), a)
+    b.write_bytes(a.read_bytes())
+    with pytest.raises(TopicError, match=r"2 candidate imu streams: .*a\.bag:/imu/data.*b\.bag"):
+        load_recording([a, b])
