@@ -14,7 +14,7 @@ or type name:
 * Raw lines: a message holding only a header and one string (our writer's ``RawLine``).
 
 ROS2 sqlite3 bags from humble carry no message definitions: pass the folders holding
-``<package>/msg/<Type>.msg`` as ``msg_dirs``.
+``<package>/msg/<Type>.msg``, or the ``<Type>.msg`` files in one folder, as ``msg_dirs``.
 """
 
 from __future__ import annotations
@@ -34,6 +34,7 @@ import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.interfaces import Nodetype
 from rosbags.rosbag1 import ReaderError as Ros1ReaderError
+from rosbags.rosbag2 import Reader as Rosbag2Reader
 from rosbags.rosbag2 import ReaderError as Ros2ReaderError
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
@@ -71,24 +72,51 @@ _NUMERIC = {
 _RAW_NAME_HINTS = ("raw", "vnymr", "gpgga", "nmea", "read", "line", "sentence", "data")
 
 
-def register_msg_dirs(msg_dirs: Sequence[Path]) -> dict[str, Any]:
-    """Parse every ``<pkg>/msg/<Type>.msg`` below the given folders into rosbags types."""
+def register_msg_dirs(msg_dirs: Sequence[Path], bag_types: Sequence[str] = ()) -> dict[str, Any]:
+    """Parse the ``.msg`` files below the given folders into rosbags types.
+
+    Two layouts: ``<pkg>/msg/<Type>.msg`` (a workspace) names each type by its folders; a
+    ``<Type>.msg`` anywhere else (files copied out of a workspace into one folder) takes the
+    package of the bag's type of that name (``bag_types``, e.g. ``vn_driver/msg/Vectornav``
+    for ``Vectornav.msg``); a flat file no bag type is named after (a type the others use)
+    goes into each package of the bag's types.
+    """
+    by_stem: dict[str, list[str]] = {}
+    for t in bag_types:
+        by_stem.setdefault(t.rsplit("/", 1)[-1], []).append(t)
+    packages = sorted({t.split("/", 1)[0] for t in bag_types if "/" in t})
     types: dict[str, Any] = {}
     for root in msg_dirs:
         if not root.is_dir():
-            raise BagError(f"--msg-dir {root}: not a folder; give the folder holding <pkg>/msg/")
+            raise BagError(
+                f"--msg-dir {root}: not a folder; give the folder holding <pkg>/msg/<Type>.msg "
+                "or the <Type>.msg files themselves"
+            )
         found = sorted(root.rglob("*.msg"))
         if not found:
-            raise BagError(f"--msg-dir {root}: no .msg files below it; expected <pkg>/msg/*.msg")
+            raise BagError(
+                f"--msg-dir {root}: no .msg files below it; expected <pkg>/msg/<Type>.msg "
+                "or <Type>.msg"
+            )
         for msg in found:
-            if msg.parent.name != "msg":
-                continue
-            name = f"{msg.parent.parent.name}/msg/{msg.stem}"
-            try:
-                types.update(get_types_from_msg(msg.read_text(encoding="utf-8"), name))
-            except (TypesysError, UnicodeDecodeError) as err:
-                raise BagError(f"{msg}: not a valid .msg definition ({err})") from None
+            named = by_stem.get(msg.stem, [])
+            if msg.parent.name == "msg":  # <pkg>/msg/<Type>.msg, or a copied folder named msg
+                names = sorted({f"{msg.parent.parent.name}/msg/{msg.stem}", *named})
+            else:
+                names = named or [f"{pkg}/msg/{msg.stem}" for pkg in packages]
+            for name in names:
+                try:
+                    types.update(get_types_from_msg(msg.read_text(encoding="utf-8"), name))
+                except (TypesysError, UnicodeDecodeError) as err:
+                    raise BagError(f"{msg}: not a valid .msg definition ({err})") from None
     return types
+
+
+def _bag_msgtypes(target: Path) -> list[str]:
+    """The message type names of a rosbag2 bag's connections (to match flat .msg files)."""
+    with contextlib.suppress(*_READ_ERRORS), Rosbag2Reader(target) as reader:
+        return [c.msgtype for c in reader.connections]
+    return []
 
 
 # ---------------------------------------------------------------------------------------
@@ -566,7 +594,7 @@ def read_bag(
     is_ros1 = target.suffix == ".bag"
     store = get_typestore(Stores.ROS1_NOETIC if is_ros1 else Stores.ROS2_HUMBLE)
     if msg_dirs:
-        store.register(register_msg_dirs(msg_dirs))
+        store.register(register_msg_dirs(msg_dirs, [] if is_ros1 else _bag_msgtypes(target)))
     chosen = topics or {}
     if fast and is_ros1 and target.is_file():
         with contextlib.suppress(FastPathError, *_READ_ERRORS):
@@ -638,7 +666,7 @@ def _missing_error(path: Path, missing: list[str]) -> BagError:
     hint = f" (a msg folder exists at {near})" if near else ""
     return BagError(
         f"{path}: no message definition for {', '.join(missing)}; the bag does not embed "
-        f"its types: pass --msg-dir DIR with DIR/<pkg>/msg/<Type>.msg{hint}"
+        f"its types: pass --msg-dir DIR with DIR/<pkg>/msg/<Type>.msg or DIR/<Type>.msg{hint}"
     )
 
 

@@ -231,3 +231,38 @@ def test_two_copies_of_a_file_name_both_candidates(tmp_path: Path) -> None:
     b.write_bytes(a.read_bytes())
     with pytest.raises(TopicError, match=r"2 candidate imu streams: .*a\.bag:/imu/data.*b\.bag"):
         load_recording([a, b])
+
+
+def _sqlite3_without_definitions(tmp_path: Path) -> Path:
+    """A humble-style sqlite3 bag: our writer's bag with its message definitions removed."""
+    import sqlite3
+
+    from gnss_ins.io.sample import make_sample_recording
+    from gnss_ins.io.writer import write_bag
+
+    folder = tmp_path / "drive_db3"
+    write_bag(make_sample_recording(3.0), folder, "sqlite3")
+    (db,) = folder.glob("*.db3")
+    con = sqlite3.connect(db)
+    con.execute("DELETE FROM message_definitions")
+    con.commit()
+    con.close()
+    return folder
+
+
+def test_msg_dir_with_flat_msg_files(tmp_path: Path) -> None:
+    """``--msg-dir`` holding RawLine.msg itself (copied out of a workspace), not <pkg>/msg/."""
+    bag = _sqlite3_without_definitions(tmp_path)
+    with pytest.raises(BagError, match=r"no message definition for /imu/raw \(gnss_ins_msgs/msg/"):
+        load_recording([bag])
+    flat = tmp_path / "copied"
+    flat.mkdir()
+    (flat / "RawLine.msg").write_text("std_msgs/Header header\nstring line\n", encoding="utf-8")
+    rec = load_recording([bag], msg_dirs=[flat])
+    imu = rec.report.stream("imu")
+    assert imu is not None and imu.counts["raw_ok"] == 120
+    nested = tmp_path / "ws" / "gnss_ins_msgs" / "msg"
+    nested.mkdir(parents=True)
+    (nested / "RawLine.msg").write_text("std_msgs/Header header\nstring line\n", encoding="utf-8")
+    rec2 = load_recording([bag], msg_dirs=[tmp_path / "ws"])
+    assert rec2.report.stream("imu").counts["raw_ok"] == 120  # type: ignore[union-attr]
