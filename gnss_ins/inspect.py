@@ -31,6 +31,7 @@ def summarize(rec: Recording, cfg: Config) -> dict[str, Any]:
         "streams": [dataclasses.asdict(s) for s in rec.report.streams],
         "other_topics": rec.report.other_topics,
         "notes": rec.report.notes,
+        "warnings": rec.report.warnings,
     }
     physical: dict[str, Any] = {}
     if rec.imu is not None:
@@ -149,4 +150,6 @@ def format_text(report: dict[str, Any]) -> str:
             lines.append(f"  unused topic: {t}")
         for n in inp["notes"]:
             lines.append(f"  note: {n}")
+        for w in inp.get("warnings", []):
+            lines.append(f"  warning: {w}")
     return "\n".join(lines)

@@ -48,6 +48,7 @@ class ReadReport:
     streams: list[StreamReport] = field(default_factory=list)
     other_topics: list[str] = field(default_factory=list)  # topics not used, with types
     notes: list[str] = field(default_factory=list)
+    warnings: list[str] = field(default_factory=list)  # data the estimators may not suit
 
     def stream(self, role: str) -> StreamReport | None:
         for s in self.streams:

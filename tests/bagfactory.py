@@ -28,6 +28,7 @@ string letter
 float64 hdop
 string gpgga_read
 """
+GPS_MSG_TEXT_ALT = GPS_MSG.replace("float64 altitude", "string altitude")
 T0_NS = 1_711_303_746_000_000_000
 
 
@@ -50,6 +51,7 @@ class GpsRow:
     alt_m: float = 10.0
     hdop: float = 1.2
     raw: str | None = None
+    alt_text: str | None = None  # with LabBag.alt_as_text: the altitude string (else "10.0,M")
 
 
 @dataclass
@@ -58,6 +60,7 @@ class LabBag:
     gps: list[GpsRow] = field(default_factory=list)
     imu_topics: tuple[str, ...] = ("/imu",)
     extra_string_topic: bool = False
+    alt_as_text: bool = False  # the altitude field is a string, as some teams' drivers wrote
 
 
 def lab_rows(n_imu: int = 200, n_gps: int = 5, rate_hz: float = 40.0) -> LabBag:
@@ -87,7 +90,8 @@ def gps_raw(row: GpsRow) -> str:
 def write_lab_bag(path: Path, bag: LabBag) -> Path:
     ts = get_typestore(Stores.ROS1_NOETIC)
     ts.register(get_types_from_msg(VECTORNAV_MSG, "vn_driver/msg/Vectornav"))
-    ts.register(get_types_from_msg(GPS_MSG, "gps_driver/msg/Customgps"))
+    gps_msg = GPS_MSG_TEXT_ALT if bag.alt_as_text else GPS_MSG
+    ts.register(get_types_from_msg(gps_msg, "gps_driver/msg/Customgps"))
     T = ts.types
     Time, Header = T["builtin_interfaces/msg/Time"], T["std_msgs/msg/Header"]
     Vec, Quat = T["geometry_msgs/msg/Vector3"], T["geometry_msgs/msg/Quaternion"]
@@ -132,7 +136,9 @@ def write_lab_bag(path: Path, bag: LabBag) -> Path:
                 header=header(g.header_ns),
                 latitude=g.lat_deg,
                 longitude=g.lon_deg,
-                altitude=g.alt_m,
+                altitude=(g.alt_text if g.alt_text is not None else f"{g.alt_m},M")
+                if bag.alt_as_text
+                else g.alt_m,
                 utm_easting=0.0,
                 utm_northing=0.0,
                 zone=19,

@@ -5,17 +5,23 @@ Given the streams the bag and CSV readers found (:mod:`gnss_ins.io.native`), thi
 1. picks one stream per role (IMU, magnetometer, GPS), failing when two candidates exist;
 2. chooses each stream's **time base**: the header stamps when they are present and within
    ``max_header_offset_s`` of the receive time, else the receive time (header stamps that are
-   zero, UTC seconds-of-day or hours off are common in the lab recordings);
+   zero, UTC seconds-of-day or hours off are common in the lab recordings); and when the
+   receive time is regular, the header's intervals must agree with it (median step within a
+   factor 2, not many more gaps): a driver that scaled the nanoseconds wrong gives stamps
+   that stay near the receive time but step 0.25 ms and jump 0.99 s;
 3. checks time order (backwards stamps are an error unless ``time_order = "sort"``), drops
-   exact duplicate messages and non-finite samples, counting each;
+   exact duplicate messages, non-finite samples and samples beyond the sensor's range
+   (:mod:`gnss_ins.limits`), GPS positions outside ±90°/±180°, counting each;
 4. decides the **IMU frame** (FRD or FLU) from the sign of gravity on z at rest and converts
    to body FLU;
 5. decides the **magnetometer unit** (gauss or tesla) from the field's magnitude (Earth's field
-   is 0.2–0.7 G = 20–70 µT), cross-checked with the raw ``$VNYMR`` line (always gauss);
+   is 0.2–0.7 G = 20–70 µT), cross-checked with the raw ``$VNYMR`` line (always gauss), and
+   refuses a unit that makes the median field implausible (outside 5–150 µT);
 6. parses the raw ``$VNYMR`` / ``$GPGGA`` lines, validates checksums and counts lines whose
    fields disagree with the decoded message; takes the sensor's attitude, and the GPS fix
    quality, satellites and HDOP, from them;
-7. measures rates and gaps.
+7. measures rates and gaps; refuses an IMU slower than the estimators support when the IMU
+   is required, and warns outside the recommended rates (:mod:`gnss_ins.limits`).
 
 Nothing is dropped without a count in the :class:`~gnss_ins.recording.StreamReport`.
 """
@@ -46,6 +52,15 @@ from gnss_ins.io.native import (
     NativeRawLines,
     NativeStream,
     StreamOrigin,
+)
+from gnss_ins.limits import (
+    ACCEL_RANGE_MPS2,
+    EARTH_FIELD_T,
+    GNSS_RATE_HZ,
+    GYRO_RANGE_RADPS,
+    IMU_MIN_RATE_HZ,
+    IMU_RECOMMENDED_RATE_HZ,
+    MAG_UNIT_FIELD_T,
 )
 from gnss_ins.recording import Decision, ReadReport, Recording, StreamReport
 from gnss_ins.series import AttitudeSeries, GnssSeries, ImuSeries, MagSeries
@@ -146,10 +161,43 @@ def choose_time_base(
         return recv_ns, Decision(
             "time_base", "receive", f"header stamps go backwards {backwards} times"
         )
+    disagree = _intervals_disagree(header_ns, recv_ns, cfg)
+    if disagree:
+        return recv_ns, Decision("time_base", "receive", disagree)
     return header_ns, Decision(
         "time_base",
         "header",
         f"header stamps are within {offset_s * 1e3:+.1f} ms (median) of receive time",
+    )
+
+
+def _intervals_disagree(header_ns: Int64Array, recv_ns: Int64Array, cfg: Config) -> str:
+    """Why the header's intervals cannot be right, when the receive time is regular; or "".
+
+    Receive time is regular when its median step is within a factor 1.5 of its mean step (a
+    buffered driver delivers in bursts: median far below mean, and then the header is the
+    better clock). Against a regular receive time the header must step at the same median
+    interval (within a factor 2) and show not many more gaps.
+    """
+    n = len(header_ns)
+    if n < 10 or len(recv_ns) != n:
+        return ""
+    dr = np.diff(recv_ns).astype(np.float64)
+    dh = np.diff(header_ns).astype(np.float64)
+    med_r, mean_r = float(np.median(dr)), float(recv_ns[-1] - recv_ns[0]) / (n - 1)
+    if med_r <= 0 or not med_r / 1.5 <= mean_r <= med_r * 1.5:
+        return ""
+    med_h = float(np.median(dh))
+    gaps_h = int(np.count_nonzero(dh > cfg.read.gap_factor * max(med_h, 1.0)))
+    gaps_r = int(np.count_nonzero(dr > cfg.read.gap_factor * med_r))
+    ratio = med_h / med_r
+    if 0.5 <= ratio <= 2.0 and not (gaps_h > 5 * (gaps_r + 1) and gaps_h > 0.01 * n):
+        return ""
+    hz_h = f"{1e9 / med_h:.0f} Hz" if med_h > 0 else "repeated stamps"
+    return (
+        f"header intervals disagree with receive time: median step {med_h / 1e6:.3g} ms "
+        f"({hz_h}) vs {med_r / 1e6:.3g} ms ({1e9 / med_r:.0f} Hz) received, {gaps_h} gaps vs "
+        f"{gaps_r} (> {cfg.read.gap_factor} median steps); the header stamps are mis-scaled"
     )
 
 
@@ -301,30 +349,54 @@ def _decide_frame(
 
 
 def _decide_mag_unit(
-    label: str, mag: FloatArray, raw_gauss: FloatArray | None, cfg: Config
+    label: str, mag: FloatArray, raw_gauss: FloatArray | None, cfg: Config, report: ReadReport
 ) -> Decision:
+    """The magnetometer unit, checked against the Earth's field (:mod:`gnss_ins.limits`)."""
     norm = np.linalg.norm(mag, axis=1)
     med = float(np.median(norm)) if norm.size else 0.0
+    decision = _mag_unit_from(label, med, raw_gauss, cfg)
+    field_t = med * (GAUSS_TO_TESLA if decision.value == "gauss" else 1.0)
+    lo, hi = MAG_UNIT_FIELD_T
+    if not lo <= field_t <= hi:
+        raise InputError(
+            f"{label}: the magnetometer unit {decision.value} ({decision.evidence}) gives a "
+            f"median |B| of {field_t * 1e6:.4g} µT; the Earth's field is 20-70 µT, so the "
+            f"unit is wrong (µT or nT written as {decision.value}?): convert the file, or set "
+            'read.mag_unit = "gauss" or "tesla" to the unit that gives 20-70 µT'
+        )
+    e_lo, e_hi = EARTH_FIELD_T
+    if not e_lo <= field_t <= e_hi:
+        report.warnings.append(
+            f"{label}: median |B| {field_t * 1e6:.1f} µT is outside the Earth's 20-70 µT "
+            "(a strongly disturbed or uncalibrated magnetometer): check its heading"
+        )
+    return decision
+
+
+def _mag_unit_from(label: str, med: float, raw_gauss: FloatArray | None, cfg: Config) -> Decision:
     if cfg.read.mag_unit != "auto":
         return Decision("mag_unit", cfg.read.mag_unit, "forced by read.mag_unit", overridden=True)
-    by_size = "gauss" if med > 1e-2 else "tesla" if 1e-6 < med < 1e-3 else ""
+    lo, hi = MAG_UNIT_FIELD_T
+    g_lo, g_hi = lo / GAUSS_TO_TESLA, hi / GAUSS_TO_TESLA
+    by_size = "gauss" if g_lo <= med <= g_hi else "tesla" if lo <= med <= hi else ""
     if raw_gauss is not None and len(raw_gauss):
         raw_norm = float(np.median(np.linalg.norm(raw_gauss, axis=1)))
         if raw_norm > 0:
             ratio = med / raw_norm
             by_raw = "gauss" if 0.5 < ratio < 2 else "tesla" if 0.5e-4 < ratio < 2e-4 else ""
             if by_raw:
-                agree = "agrees" if by_raw == by_size else f"overrides magnitude ({by_size or '?'})"
+                agree = "agrees" if by_raw == by_size else f"says {by_size or 'neither unit'}"
                 return Decision(
                     "mag_unit",
                     by_raw,
                     f"median |B| {med:.4g} in the file vs {raw_norm:.4g} G in $VNYMR "
-                    f"(ratio {ratio:.3g}); magnitude {agree}",
+                    f"(ratio {ratio:.3g}); the magnitude alone {agree}",
                 )
     if not by_size:
         raise InputError(
             f"{label}: cannot tell the magnetometer unit: median |B| = {med:.3g} is neither "
-            'gauss (0.2-0.7) nor tesla (2e-5-7e-5); set read.mag_unit = "gauss" or "tesla"'
+            f"gauss ({g_lo:g}-{g_hi:g}) nor tesla ({lo:g}-{hi:g}) for the Earth's 20-70 µT; "
+            'convert the file, or set read.mag_unit = "gauss" or "tesla"'
         )
     return Decision("mag_unit", by_size, f"median |B| = {med:.4g} (Earth: 0.2-0.7 G, 20-70 µT)")
 
@@ -352,8 +424,24 @@ def _imu(
     if zero.any():
         counts["all_zero_dropped"] += int(np.count_nonzero(zero))
         idx = idx[~zero]
+    beyond = np.any(np.abs(imu.accel[idx]) > ACCEL_RANGE_MPS2, axis=1) | np.any(
+        np.abs(imu.gyro[idx]) > GYRO_RANGE_RADPS, axis=1
+    )
+    if beyond.any():
+        n_beyond = int(np.count_nonzero(beyond))
+        counts["beyond_sensor_range_dropped"] += n_beyond
+        worst = float(np.max(np.abs(imu.accel[idx][beyond])))
+        report.notes.append(
+            f"{label}: {n_beyond} samples beyond the sensor's range dropped (|accel| > "
+            f"{ACCEL_RANGE_MPS2:.0f} m/s² or |gyro| > {GYRO_RANGE_RADPS:.1f} rad/s: ±16 g, "
+            f"±2000 °/s; largest |accel| {worst:.3g} m/s²)"
+        )
+        idx = idx[~beyond]
     if idx.size == 0:
-        raise InputError(f"{label}: no IMU sample has finite, non-zero accel and gyro values")
+        raise InputError(
+            f"{label}: no IMU sample has finite, non-zero accel and gyro values within the "
+            "sensor's range"
+        )
     st = stamps[idx]
     accel, gyro = imu.accel[idx], imu.gyro[idx]
     raw = [imu.raw[i] for i in idx] if imu.raw is not None else None
@@ -386,7 +474,7 @@ def _imu(
         m = mag[idx]
         mfin = np.all(np.isfinite(m), axis=1)
         raw_g = to_file_frame(raw_vals[good, 3:6]) if good.any() else None
-        mdec = _decide_mag_unit(label, m[mfin], raw_g, cfg)
+        mdec = _decide_mag_unit(label, m[mfin], raw_g, cfg, report)
         m_t = m * (GAUSS_TO_TESLA if mdec.value == "gauss" else 1.0)
         if good.any():
             msg_g = m_t[good] / GAUSS_TO_TESLA
@@ -463,7 +551,7 @@ def _mag(
     fin = np.all(np.isfinite(mag.mag[idx]), axis=1)
     counts["nonfinite_dropped"] += int(np.count_nonzero(~fin))
     idx = idx[fin]
-    mdec = _decide_mag_unit(label, mag.mag[idx], None, cfg)
+    mdec = _decide_mag_unit(label, mag.mag[idx], None, cfg, report)
     m_t = mag.mag[idx] * (GAUSS_TO_TESLA if mdec.value == "gauss" else 1.0)
     series = MagSeries(stamps[idx], m_t if frame == "flu" else frd_to_flu(m_t))
     decisions = [tdec, mdec] + ([fdec] if fdec else [])
@@ -480,6 +568,7 @@ def _mag(
 def _gps(gps: NativeGps, cfg: Config, report: ReadReport) -> GnssSeries:
     label = gps.origin.label()
     counts: Counter[str] = Counter(gps.skipped)
+    counts.update(gps.invalid)
     stamps, tdec = choose_time_base(label, gps.recv_ns, gps.header_ns, cfg)
     n_msgs = len(stamps)
     lat, lon, alt = gps.lat_deg.copy(), gps.lon_deg.copy(), gps.alt_m.copy()
@@ -529,6 +618,20 @@ def _gps(gps: NativeGps, cfg: Config, report: ReadReport) -> GnssSeries:
     has_fix = np.isfinite(lat[idx]) & np.isfinite(lon[idx]) & ~((lat[idx] == 0) & (lon[idx] == 0))
     counts["no_position_dropped"] += int(np.count_nonzero(~has_fix))
     idx = idx[has_fix]
+    in_range = (np.abs(lat[idx]) <= 90.0) & (np.abs(lon[idx]) <= 180.0)
+    if not in_range.all():
+        bad = idx[~in_range]
+        counts["position_out_of_range_dropped"] += int(bad.size)
+        report.notes.append(
+            f"{label}: {bad.size} fixes with latitude beyond ±90° or longitude beyond ±180° "
+            f"dropped (first: {lat[bad[0]]:.6g}°, {lon[bad[0]]:.6g}°)"
+        )
+        idx = idx[in_range]
+    for name, values in (("altitude", alt), ("hdop", hdop)):
+        inf = np.isinf(values[idx])  # (bags' string altitudes are counted by the reader)
+        if inf.any():
+            counts[f"{name}_invalid"] += int(np.count_nonzero(inf))
+            values[idx[inf]] = np.nan
     if idx.size == 0:
         raise InputError(f"{label}: no GPS message holds a position (no fix in the whole file)")
     series = GnssSeries(
@@ -571,6 +674,34 @@ def _gps(gps: NativeGps, cfg: Config, report: ReadReport) -> GnssSeries:
 
 
 # ---------------------------------------------------------------------------------------
+
+
+def _check_rates(report: ReadReport, require: Sequence[str]) -> None:
+    """Refuse an IMU too slow for the estimators (when required); warn outside the rates."""
+    imu = report.stream("imu")
+    if imu is not None and imu.samples > 1:
+        where = f"{imu.source}:{imu.topic}"
+        evidence = (
+            f"median rate {imu.rate_hz:.3g} Hz over {imu.duration_s:.0f} s ({imu.samples} samples)"
+        )
+        if imu.rate_hz < IMU_MIN_RATE_HZ and "imu" in require:
+            raise InputError(
+                f"{where}: the IMU runs at {evidence}; the estimators need at least "
+                f"{IMU_MIN_RATE_HZ:g} Hz (recommended {IMU_RECOMMENDED_RATE_HZ:g} Hz and more): "
+                "record the IMU faster"
+            )
+        if imu.rate_hz < IMU_RECOMMENDED_RATE_HZ:
+            report.warnings.append(
+                f"{where}: the IMU runs at {evidence}, below the recommended "
+                f"{IMU_RECOMMENDED_RATE_HZ:g} Hz (estimators need {IMU_MIN_RATE_HZ:g} Hz)"
+            )
+    gps = report.stream("gps")
+    lo, hi = GNSS_RATE_HZ
+    if gps is not None and gps.samples > 1 and not lo <= gps.rate_hz <= hi:
+        report.warnings.append(
+            f"{gps.source}:{gps.topic}: GNSS fixes at a median {gps.rate_hz:.3g} Hz, outside "
+            f"the {lo:g}-{hi:g} Hz the estimators were tested with"
+        )
 
 
 def assemble(
@@ -638,4 +769,5 @@ def assemble(
         gnss = _gps(gps_n, cfg, report)
     if imu is None and mag is None and gnss is None:
         raise TopicError(f"no IMU, magnetometer or GPS stream in {', '.join(sources)}")
+    _check_rates(report, require)
     return Recording(imu=imu, mag=mag, gnss=gnss, attitude=att, report=report)

@@ -292,14 +292,24 @@ def _vec(get: Callable[[Any], Any]) -> Callable[[Any], tuple[float, float, float
 
 
 def _number(value: Any) -> float:
-    """A float from a number or a string such as ``"23.6,M"`` (NaN when neither)."""
+    """A finite float from a number or a string such as ``"23.6,M"``; NaN when neither
+    (``"abc"``, ``"inf,M"``: callers count those with :func:`_invalid_number`)."""
     if isinstance(value, str):
         head = value.strip().split(",")[0].strip()
         try:
-            return float(head)
+            number = float(head)
         except ValueError:
             return math.nan
-    return float(value)
+    else:
+        number = float(value)
+    return number if math.isfinite(number) else math.nan
+
+
+def _invalid_number(value: Any) -> bool:
+    """True for a value that is present but gives no finite number (not for an empty one)."""
+    if isinstance(value, str) and not value.strip().split(",")[0].strip():
+        return False
+    return math.isnan(_number(value)) and not (isinstance(value, float) and math.isnan(value))
 
 
 _ROS_STATUS_TO_FIX = {-1: 0, 0: 1, 1: 2, 2: 4}
@@ -410,10 +420,16 @@ def _native(
         n = len(recv)
         notes = []
         alt_values = c.get("alt")
-        if alt_values and isinstance(alt_values[0], str):
+        if alt_values is not None and len(alt_values) and isinstance(alt_values[0], str):
             notes.append(
                 f"altitude field '{plan.alt}' is a string (e.g. "
                 f"{alt_values[0]!r}): its leading number is used"
+            )
+        invalid = [a for a in alt_values if _invalid_number(a)] if alt_values is not None else []
+        if invalid:
+            notes.append(
+                f"altitude: {len(invalid)} values are not finite numbers (e.g. "
+                f"{invalid[0]!r}); set to NaN (height unknown for those fixes)"
             )
         fix = (
             np.array([_ROS_STATUS_TO_FIX.get(int(s), -1) for s in c["status"]], np.int64)
@@ -431,6 +447,7 @@ def _native(
             else np.full(n, np.nan),
             hdop=np.asarray(c["hdop"], dtype=np.float64) if "hdop" in c else np.full(n, np.nan),
             fix_quality=fix,
+            invalid={"altitude_invalid": len(invalid)} if invalid else {},
             raw=raw,
             raw_field=raw_field,
             notes=notes,

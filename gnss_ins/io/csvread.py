@@ -607,7 +607,11 @@ def _optional_number(out: _GpsRows, key: str, text: str, parse: Callable[[str], 
     if not s:
         return float("nan")
     try:
-        return parse(s)
+        value = parse(s)
+        if math.isfinite(value):
+            return value
+        out.bad_optional[key] += 1  # "inf", "nan": not a measurement
+        return float("nan")
     except ValueError:
         pass
     m = _LEADING_NUMBER.match(s) if key == "altitude" else None

@@ -274,7 +274,10 @@ def _deg_from_nmea(value: str, hemi: str, deg_digits: int) -> float:
         return math.nan
     if "." not in value or value.index(".") != deg_digits + 2:
         raise ValueError(f"bad NMEA angle {value!r}")
-    deg = int(value[:deg_digits]) + float(value[deg_digits:]) / 60.0
+    minutes = float(value[deg_digits:])
+    deg = int(value[:deg_digits]) + minutes / 60.0
+    if not 0.0 <= minutes < 60.0 or deg > (90.0 if deg_digits == 2 else 180.0):
+        raise ValueError(f"NMEA angle {value!r} out of range")
     if hemi in ("S", "W"):
         return -deg
     if hemi in ("N", "E"):

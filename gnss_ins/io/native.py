@@ -75,6 +75,7 @@ class NativeGps:
     raw_field: str = ""
     skipped: dict[str, int] = field(default_factory=dict)
     notes: list[str] = field(default_factory=list)
+    invalid: dict[str, int] = field(default_factory=dict)  # fields set to NaN, messages kept
 
 
 @dataclass
