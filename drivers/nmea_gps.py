@@ -1,8 +1,9 @@
 """An NMEA 0183 GNSS receiver (BU-353S4 class, SiRF Star IV): sentences to fixes.
 
 The puck streams, once a second at 4800 baud, GGA (the fix), GSA (dilution of precision),
-GSV (satellites in view) and RMC (date, speed and course over ground); see
-``../shared/docs/SENSORS.md``. Nothing is sent to it.
+GSV (satellites in view) and RMC (date, speed and course over ground); configured otherwise
+(as the course's own report logged the BU-353S4) it sends GLL (position and time) and VTG
+(course and speed over ground); see ``../shared/docs/SENSORS.md``. Nothing is sent to it.
 
 :class:`NmeaDecoder` is pure. Each sentence with a valid checksum is kept as a raw line,
 whatever its type. From them it makes:
@@ -11,11 +12,19 @@ whatever its type. From them it makes:
   quality, satellites, HDOP, UTM (pyproj), the PDOP/VDOP of the latest GSA (the puck sends
   GSA after the GGA of the same second, so these are usually a second old), and the UTC time
   of the fix once an RMC has given the date;
-* a :class:`GnssVelocity` for every valid RMC with speed and course.
+* a :class:`GnssFix` for every valid GLL with a position **as long as no GGA has come** (a
+  puck sending both reports each fix twice): a 2-D fix, its height unknown (``alt_m`` NaN;
+  the estimators then take the height of the run's origin for it), the fix quality from
+  the GLL mode (A 1, D 2, E 6), HDOP from the latest GSA, satellites unknown (-1);
+* a :class:`GnssVelocity` for every valid RMC with speed and course, and for every valid VTG
+  as long as no RMC has come (the same velocity twice otherwise);
+* from GSV, the satellites in view with their SNR (:attr:`NmeaDecoder.sky`, the latest
+  complete set of GSV sentences).
 
 Everything else is counted (:data:`NMEA_KINDS`): bad or absent checksums, unusable fields,
-GGA without a position (``no_fix``), RMC flagged not valid (``rmc_not_valid``), and VN-100
-lines (``vn100_line``: are ``--imu`` and ``--gps`` swapped?).
+GGA or GLL without a position (``no_fix``), RMC, GLL or VTG flagged not valid
+(``rmc_not_valid``, ``gll_not_valid``, ``vtg_not_valid``), and VN-100 lines
+(``vn100_line``: are ``--imu`` and ``--gps`` swapped?).
 """
 
 from __future__ import annotations
@@ -32,9 +41,13 @@ from drivers.timing import HostClock
 from gnss_ins.io.lines import (
     GgaLine,
     LineStatus,
+    SatelliteInView,
     parse_gga,
+    parse_gll,
     parse_gsa,
+    parse_gsv,
     parse_rmc,
+    parse_vtg,
     split_sentence,
     utc_ns_from_date_time,
 )
@@ -46,6 +59,8 @@ NMEA_KINDS = (
     "malformed",
     "no_fix",
     "rmc_not_valid",
+    "gll_not_valid",
+    "vtg_not_valid",
     "vn100_line",
 )
 _HALF_DAY_S = 43_200.0
@@ -95,7 +110,7 @@ def utm_from_latlon(lat_deg: float, lon_deg: float) -> UtmPoint:
 
 @dataclass(frozen=True, slots=True)
 class GnssFix:
-    """One GGA fix.
+    """One GGA fix (or GLL fix, where the receiver sends no GGA: ``alt_m`` NaN).
 
     Attributes:
         stamp_ns: host stamp at receipt of the GGA, ns since the epoch.
@@ -108,7 +123,7 @@ class GnssFix:
         utc_ns: the receiver's UTC time of the fix (ns since the epoch), None before an RMC
             has given the date.
         utm: the position in UTM.
-        raw: the GGA sentence.
+        raw: the GGA (or GLL) sentence.
     """
 
     stamp_ns: int
@@ -128,7 +143,7 @@ class GnssFix:
 
 @dataclass(frozen=True, slots=True)
 class GnssVelocity:
-    """Speed and course over ground of one valid RMC, and its ENU horizontal velocity."""
+    """Speed and course over ground of one valid RMC (or VTG), and its ENU horizontal velocity."""
 
     stamp_ns: int
     speed_mps: float
@@ -166,7 +181,10 @@ class NmeaDecoder:
         """The latest valid GGA, with or without a fix (for a live status)."""
         self._date: tuple[int, int, int] | None = None
         self._date_time_s = math.nan
-        self._pdop = self._vdop = math.nan
+        self._pdop = self._hdop = self._vdop = math.nan
+        self.sky: tuple[SatelliteInView, ...] = ()
+        """Satellites in view with their SNR, from the latest complete set of GSV sentences."""
+        self._gsv: dict[str, list[SatelliteInView]] = {}  # by talker, the set being read
 
     def decode(self, stamp_ns: int, line: bytes) -> NmeaResult:
         """What one line gives (see :class:`NmeaResult`); never raises on bad data."""
@@ -190,12 +208,26 @@ class NmeaDecoder:
             return self._gga(stamp_ns, line, raw)
         if kind == "RMC":
             return self._rmc(stamp_ns, line, raw)
+        if kind == "GLL":
+            return self._gll(stamp_ns, line, raw)
+        if kind == "VTG":
+            return self._vtg(stamp_ns, line, raw)
         if kind == "GSA":
             gsa, _ = parse_gsa(line)
             if gsa is None:
                 self.counts["malformed"] += 1
                 return _NOTHING
-            self._pdop, self._vdop = gsa.pdop, gsa.vdop
+            self._pdop, self._hdop, self._vdop = gsa.pdop, gsa.hdop, gsa.vdop
+        if kind == "GSV":
+            gsv, _ = parse_gsv(line)
+            if gsv is None:
+                self.counts["malformed"] += 1
+                return _NOTHING
+            part = self._gsv.setdefault(gsv.talker, []) if gsv.number > 1 else []
+            self._gsv[gsv.talker] = part
+            part.extend(gsv.satellites)
+            if gsv.number == gsv.total:
+                self.sky = tuple(part)
         self.sentences[kind] += 1
         return NmeaResult(raw=raw)
 
@@ -233,12 +265,79 @@ class NmeaDecoder:
         self.last_fix = fix
         return NmeaResult(raw=raw, fix=fix)
 
+    def _gll(self, stamp_ns: int, line: bytes, raw: str) -> NmeaResult:
+        gll, _ = parse_gll(line)
+        if gll is None:
+            self.counts["malformed"] += 1
+            return _NOTHING
+        self.sentences["GLL"] += 1
+        if self.sentences["GGA"]:  # the GGA of the same second is the fix
+            return NmeaResult(raw=raw)
+        if not gll.valid:
+            self.counts["gll_not_valid"] += 1
+            return NmeaResult(raw=raw)
+        if gll.fix_quality == 0:
+            self.counts["no_fix"] += 1
+            return NmeaResult(raw=raw)
+        try:
+            utm = utm_from_latlon(gll.lat_deg, gll.lon_deg)
+        except ValueError:
+            utm = UtmPoint(math.nan, math.nan, 0, "")
+        fix = GnssFix(
+            stamp_ns=stamp_ns,
+            lat_deg=gll.lat_deg,
+            lon_deg=gll.lon_deg,
+            alt_m=math.nan,  # GLL has no height: a 2-D fix
+            geoid_sep_m=math.nan,
+            fix_quality=gll.fix_quality,
+            num_sats=-1,
+            hdop=self._hdop,
+            pdop=self._pdop,
+            vdop=self._vdop,
+            utc_ns=self._utc_ns_of_day(gll.utc_s_of_day),
+            utm=utm,
+            raw=raw,
+        )
+        self.fixes += 1
+        self.fix_quality[fix.fix_quality] += 1
+        self.last_fix = fix
+        return NmeaResult(raw=raw, fix=fix)
+
+    def _vtg(self, stamp_ns: int, line: bytes, raw: str) -> NmeaResult:
+        vtg, _ = parse_vtg(line)
+        if vtg is None:
+            self.counts["malformed"] += 1
+            return _NOTHING
+        self.sentences["VTG"] += 1
+        if self.sentences["RMC"]:  # the RMC of the same second gave the velocity
+            return NmeaResult(raw=raw)
+        if not vtg.valid:
+            self.counts["vtg_not_valid"] += 1
+            return NmeaResult(raw=raw)
+        if not (math.isfinite(vtg.speed_mps) and math.isfinite(vtg.course_deg)):
+            return NmeaResult(raw=raw)
+        course = math.radians(vtg.course_deg)
+        velocity = GnssVelocity(
+            stamp_ns,
+            vtg.speed_mps,
+            vtg.course_deg,
+            vtg.speed_mps * math.sin(course),
+            vtg.speed_mps * math.cos(course),
+            None,  # VTG carries no time
+            raw,
+        )
+        return NmeaResult(raw=raw, velocity=velocity)
+
     def _gga_utc_ns(self, gga: GgaLine) -> int | None:
         """GGA has no date: take the latest RMC's, a day later when the time wrapped."""
-        if self._date is None or math.isnan(gga.utc_s_of_day):
+        return self._utc_ns_of_day(gga.utc_s_of_day)
+
+    def _utc_ns_of_day(self, utc_s_of_day: float) -> int | None:
+        """A time of day on the latest RMC's date, a day later when the time wrapped."""
+        if self._date is None or math.isnan(utc_s_of_day):
             return None
-        utc_ns = utc_ns_from_date_time(self._date, gga.utc_s_of_day)
-        if gga.utc_s_of_day < self._date_time_s - _HALF_DAY_S:
+        utc_ns = utc_ns_from_date_time(self._date, utc_s_of_day)
+        if utc_s_of_day < self._date_time_s - _HALF_DAY_S:
             utc_ns += 86_400 * 1_000_000_000
         return utc_ns
 

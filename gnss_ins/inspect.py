@@ -32,6 +32,7 @@ def summarize(rec: Recording, cfg: Config) -> dict[str, Any]:
         "other_topics": rec.report.other_topics,
         "notes": rec.report.notes,
         "warnings": rec.report.warnings,
+        "nmea": rec.report.nmea,
     }
     physical: dict[str, Any] = {}
     if rec.imu is not None:
@@ -143,6 +144,22 @@ def format_text(report: dict[str, Any]) -> str:
             shown = ", ".join(f"{i['start_s']}-{i['end_s']} s" for i in iv[:8])
             more = f" (+{len(iv) - 8} more)" if len(iv) > 8 else ""
             lines.append(f"  stationary: {len(iv)} intervals{': ' + shown if iv else ''}{more}")
+        for nm in inp.get("nmea", []):
+            kinds = ", ".join(f"{k} {v}" for k, v in nm["sentences"].items())
+            lines.append(f"  NMEA {nm['topic']}: {kinds or 'no sentences'}")
+            sky = nm.get("satellites_in_view")
+            if sky:
+                lo, hi = sky["in_view_range"]
+                snr = (
+                    f"SNR median {sky['snr_dbhz_median']:.0f} dB-Hz, max {sky['snr_dbhz_max']:.0f}"
+                    if sky["snr_dbhz_median"] is not None
+                    else "no SNR"
+                )
+                lines.append(
+                    f"           satellites in view (GSV, {sky['sets']} sets): median "
+                    f"{sky['in_view_median']:.0f} ({lo}-{hi}), tracked "
+                    f"{sky['tracked_median']:.0f}, {snr}"
+                )
         phys = inp["physical"]
         if phys:
             lines.append(f"  physical: {phys}")

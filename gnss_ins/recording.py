@@ -49,6 +49,7 @@ class ReadReport:
     other_topics: list[str] = field(default_factory=list)  # topics not used, with types
     notes: list[str] = field(default_factory=list)
     warnings: list[str] = field(default_factory=list)  # data the estimators may not suit
+    nmea: list[dict[str, Any]] = field(default_factory=list)  # raw NMEA streams: sentences, sky
 
     def stream(self, role: str) -> StreamReport | None:
         for s in self.streams:

@@ -39,9 +39,14 @@ from gnss_ins.config import Config
 from gnss_ins.conventions import GAUSS_TO_TESLA, frd_to_flu
 from gnss_ins.errors import InputError, RawLineError, TimestampError, TopicError
 from gnss_ins.io.lines import (
+    GgaLine,
+    GllLine,
     LineStatus,
     parse_gga,
+    parse_gll,
+    parse_gsv,
     parse_vnymr_many,
+    split_sentence,
     unwrap_raw,
     unwrap_raw_many,
 )
@@ -565,6 +570,20 @@ def _mag(
 # GPS
 
 
+GLL_HEIGHT_RULE = (
+    "the estimators take the height of the run's origin (0 m when no fix has one) for "
+    "fixes without a height, so the vertical is held level, not measured"
+)
+
+
+def _gga_from_gll(gll: GllLine) -> GgaLine:
+    """The GGA a GLL stands for: position, time and fix quality; no height, satellites or DOP."""
+    nan = float("nan")
+    return GgaLine(
+        gll.talker, gll.utc_s_of_day, gll.lat_deg, gll.lon_deg, gll.fix_quality, -1, nan, nan, nan
+    )
+
+
 def _gps(gps: NativeGps, cfg: Config, report: ReadReport) -> GnssSeries:
     label = gps.origin.label()
     counts: Counter[str] = Counter(gps.skipped)
@@ -580,6 +599,14 @@ def _gps(gps: NativeGps, cfg: Config, report: ReadReport) -> GnssSeries:
         mism = 0
         for k, text in enumerate(raw):
             gga, status = parse_gga(text)
+            if status == LineStatus.WRONG_TYPE:
+                gll, gll_status = parse_gll(text)
+                if gll is not None:
+                    status = gll_status
+                    gga = _gga_from_gll(gll)
+                    if gll_status.usable:
+                        alt[k] = np.nan  # GLL has no height (whatever the message says)
+                        counts["fix_from_gll"] += 1
             statuses.append(status)
             if gga is None or not status.usable:
                 continue
@@ -596,6 +623,11 @@ def _gps(gps: NativeGps, cfg: Config, report: ReadReport) -> GnssSeries:
                 mism += 1
         counts.update(_raw_status_counts(statuses))
         counts["raw_mismatch_position"] += mism
+        if counts["fix_from_gll"]:
+            report.notes.append(
+                f"{label}: {counts['fix_from_gll']} raw lines are GLL, not GGA: 2-D fixes, the "
+                f"height unknown (NaN); {GLL_HEIGHT_RULE}"
+            )
         n_raw = sum(1 for s in statuses if s != LineStatus.EMPTY)
         _check_fraction(
             label,
@@ -650,6 +682,7 @@ def _gps(gps: NativeGps, cfg: Config, report: ReadReport) -> GnssSeries:
         Decision(
             "fix_quality",
             "from raw GGA"
+            + (f" and GLL ({counts['fix_from_gll']} fixes)" if counts["fix_from_gll"] else "")
             if raw is not None
             else "from message status"
             if np.any(gps.fix_quality >= 0)
@@ -674,6 +707,54 @@ def _gps(gps: NativeGps, cfg: Config, report: ReadReport) -> GnssSeries:
 
 
 # ---------------------------------------------------------------------------------------
+
+
+def nmea_summary(raw: NativeRawLines) -> dict[str, object]:
+    """What a raw NMEA stream holds: sentences per type, and the satellites in view (GSV).
+
+    The sky is summarised per complete set of GSV sentences (one per talker and second):
+    satellites in view, those tracked (SNR given), and their SNR in dB-Hz.
+    """
+    kinds: Counter[str] = Counter()
+    in_view: list[int] = []
+    tracked: list[int] = []
+    snr: list[float] = []
+    current: list[float] = []
+    for text in raw.lines:
+        fields, status = split_sentence(unwrap_raw(text))
+        if not status.usable or not fields or not fields[0]:
+            kinds["unusable"] += 1
+            continue
+        head = fields[0]
+        kinds[head[2:] if len(head) == 5 and not head.startswith("P") else head] += 1
+        if head[2:] != "GSV":
+            continue
+        gsv, _ = parse_gsv(text)
+        if gsv is None:
+            continue
+        if gsv.number == 1:
+            current = []
+        current += [s.snr_dbhz for s in gsv.satellites]
+        if gsv.number == gsv.total:
+            in_view.append(gsv.in_view)
+            seen = [v for v in current if np.isfinite(v) and v > 0]
+            tracked.append(len(seen))
+            snr += seen
+    out: dict[str, object] = {
+        "topic": raw.origin.topic,
+        "source": raw.origin.source,
+        "sentences": dict(sorted(kinds.items())),
+    }
+    if in_view:
+        out["satellites_in_view"] = {
+            "sets": len(in_view),
+            "in_view_median": float(np.median(in_view)),
+            "in_view_range": [int(min(in_view)), int(max(in_view))],
+            "tracked_median": float(np.median(tracked)),
+            "snr_dbhz_median": float(np.median(snr)) if snr else None,
+            "snr_dbhz_max": float(max(snr)) if snr else None,
+        }
+    return out
 
 
 def _check_rates(report: ReadReport, require: Sequence[str]) -> None:
@@ -762,6 +843,11 @@ def assemble(
             )
     if isinstance(mag_n, NativeMag):
         mag = _mag(mag_n, frame, fdec, cfg, report)
+    report.nmea.extend(
+        nmea_summary(r)
+        for r in gp_raws
+        if any(x.lstrip("b'\"[").startswith("$G") for x in r.lines[:50])
+    )
     if gps_n is not None:
         used = _attach_raw(gps_n, gp_raws)
         if used:

@@ -1,4 +1,5 @@
-"""Pure parsers and formatters for the sensors' lines: VN-100 ``$VNYMR``, NMEA GGA, RMC, GSA.
+"""Pure parsers and formatters for the sensors' lines: VN-100 ``$VNYMR``, NMEA GGA, RMC, GSA,
+GLL, VTG and GSV.
 
 Wire formats: ``../shared/docs/SENSORS.md``. ``$<body>*<CS>\\r\\n`` where CS is two hex
 digits, the XOR of every byte between ``$`` and ``*`` (VectorNav also allows a four-digit
@@ -585,3 +586,218 @@ def format_gsa(
     slots = [f"{p:02d}" for p in prns] + [""] * (12 - len(prns))
     body = f"{talker}GSA,{mode},{fix_type},{','.join(slots)},{pdop:.1f},{hdop:.1f},{vdop:.1f}"
     return with_checksum(body)
+
+
+# ---------------------------------------------------------------------------------------
+# GLL (position and time), VTG (course and speed over ground), GSV (satellites in view).
+
+GLL_MODE_TO_FIX = {"A": 1, "D": 2, "E": 6, "M": 7, "S": 8, "N": 0}
+"""GLL / VTG / RMC mode indicator -> the GGA fix-quality number it means (A autonomous 1,
+D differential 2, E estimated (dead reckoning) 6, M manual 7, S simulator 8, N not valid 0)."""
+
+
+@dataclass(frozen=True)
+class GllLine:
+    """One GLL sentence: a 2-D position (no height) with its time and validity.
+
+    ``$GPGLL,ddmm.mm,N|S,dddmm.mm,E|W,hhmmss.ss,A|V[,mode]*CS``: 7 fields (NMEA 2.2) or 8
+    (2.3 and later: the mode indicator). Some old receivers leave out the time and status
+    (5 fields); those are malformed here, as they carry no validity.
+    """
+
+    talker: str
+    lat_deg: float  # NaN when empty
+    lon_deg: float
+    utc_s_of_day: float  # NaN when empty
+    valid: bool  # status "A"; "V" is the receiver's warning that the data are not valid
+    mode: str  # "" when the sentence has none
+
+    @property
+    def fix_quality(self) -> int:
+        """The GGA fix quality this GLL stands for: 0 unless valid with a position."""
+        if not self.valid or math.isnan(self.lat_deg) or math.isnan(self.lon_deg):
+            return 0
+        return GLL_MODE_TO_FIX.get(self.mode, 1) if self.mode else 1
+
+
+def parse_gll(line: str | bytes) -> tuple[GllLine | None, LineStatus]:
+    """Parse a ``$xxGLL`` sentence (any talker). Values are returned with a bad checksum."""
+    fields, status = split_sentence(line)
+    if status in (LineStatus.EMPTY, LineStatus.MALFORMED):
+        return None, status
+    if len(fields[0]) != 5 or fields[0][2:] != "GLL":
+        return None, LineStatus.WRONG_TYPE
+    if len(fields) not in (7, 8):
+        return None, LineStatus.MALFORMED
+    try:
+        flag = fields[6].strip()
+        if flag not in ("A", "V"):
+            raise ValueError(f"bad GLL status {flag!r}")
+        mode = fields[7].strip() if len(fields) == 8 else ""
+        if mode and mode not in GLL_MODE_TO_FIX:
+            raise ValueError(f"bad GLL mode {mode!r}")
+        gll = GllLine(
+            talker=fields[0][:2],
+            lat_deg=_deg_from_nmea(fields[1], fields[2], 2),
+            lon_deg=_deg_from_nmea(fields[3], fields[4], 3),
+            utc_s_of_day=_nmea_time(fields[5]),
+            valid=flag == "A",
+            mode=mode,
+        )
+    except ValueError:
+        return None, LineStatus.MALFORMED
+    return gll, status
+
+
+def format_gll(
+    utc_s_of_day: float,
+    lat_deg: float,
+    lon_deg: float,
+    valid: bool = True,
+    mode: str = "A",
+    minute_decimals: int = 4,
+    talker: str = "GP",
+) -> str:
+    """A GLL sentence (NMEA 2.3, with mode indicator) with checksum."""
+    hms, lat, ns, lon, ew = _time_and_position(utc_s_of_day, lat_deg, lon_deg, minute_decimals)
+    body = f"{talker}GLL,{lat},{ns},{lon},{ew},{hms},{'A' if valid else 'V'},{mode}"
+    return with_checksum(body)
+
+
+@dataclass(frozen=True)
+class VtgLine:
+    """One VTG sentence: course and speed over ground. NaN where empty."""
+
+    talker: str
+    course_deg: float  # clockwise from true north
+    course_magnetic_deg: float
+    speed_mps: float  # from the km/h field when present, else from knots
+    mode: str  # "" when the sentence has none; "N" means not valid
+
+    @property
+    def valid(self) -> bool:
+        """False when the mode says "not valid" (N); older sentences without one: True."""
+        return self.mode != "N"
+
+
+def parse_vtg(line: str | bytes) -> tuple[VtgLine | None, LineStatus]:
+    """Parse a ``$xxVTG`` sentence (any talker). Values are returned with a bad checksum.
+
+    ``$GPVTG,course,T,course_m,M,knots,N,kmh,K[,mode]*CS``: 9 fields, or 10 from NMEA 2.3 on.
+    """
+    fields, status = split_sentence(line)
+    if status in (LineStatus.EMPTY, LineStatus.MALFORMED):
+        return None, status
+    if len(fields[0]) != 5 or fields[0][2:] != "VTG":
+        return None, LineStatus.WRONG_TYPE
+    if len(fields) not in (9, 10):
+        return None, LineStatus.MALFORMED
+    try:
+        units = (fields[2].strip(), fields[4].strip(), fields[6].strip(), fields[8].strip())
+        if not all(u in ("", e) for u, e in zip(units, "TMNK", strict=True)):
+            raise ValueError(f"bad VTG unit letters {units}")
+        knots, kmh = _finite_or_nan(fields[5]), _finite_or_nan(fields[7])
+        speed = kmh / 3.6 if not math.isnan(kmh) else knots * KNOTS_TO_MPS
+        mode = fields[9].strip() if len(fields) == 10 else ""
+        if mode and mode not in GLL_MODE_TO_FIX:
+            raise ValueError(f"bad VTG mode {mode!r}")
+        course = _finite_or_nan(fields[1])
+        if speed < 0 or not (math.isnan(course) or 0.0 <= course <= 360.0):
+            raise ValueError("negative speed or course outside 0-360")
+        vtg = VtgLine(
+            talker=fields[0][:2],
+            course_deg=course,
+            course_magnetic_deg=_finite_or_nan(fields[3]),
+            speed_mps=speed,
+            mode=mode,
+        )
+    except ValueError:
+        return None, LineStatus.MALFORMED
+    return vtg, status
+
+
+def format_vtg(speed_mps: float, course_deg: float, mode: str = "A", talker: str = "GP") -> str:
+    """A VTG sentence (NMEA 2.3, with mode; magnetic course empty) with checksum."""
+    knots, kmh = speed_mps / KNOTS_TO_MPS, speed_mps * 3.6
+    body = f"{talker}VTG,{round(course_deg, 2) % 360.0:.2f},T,,M,{knots:.2f},N,{kmh:.2f},K,{mode}"
+    return with_checksum(body)
+
+
+@dataclass(frozen=True)
+class SatelliteInView:
+    """One satellite of a GSV sentence. NaN where empty (SNR empty: not tracked)."""
+
+    prn: int
+    elevation_deg: float
+    azimuth_deg: float
+    snr_dbhz: float
+
+
+@dataclass(frozen=True)
+class GsvLine:
+    """One GSV sentence: part ``number`` of ``total`` listing satellites in view."""
+
+    talker: str
+    total: int
+    number: int
+    in_view: int
+    satellites: tuple[SatelliteInView, ...]
+    signal_id: int  # NMEA 4.10, -1 when absent
+
+
+def parse_gsv(line: str | bytes) -> tuple[GsvLine | None, LineStatus]:
+    """Parse a ``$xxGSV`` sentence (any talker). Values are returned with a bad checksum.
+
+    ``$GPGSV,total,number,in_view{,prn,elevation,azimuth,snr}*CS``: 4 + 4k fields (k = 0..4
+    satellites), one more from NMEA 4.10 on (the signal id).
+    """
+    fields, status = split_sentence(line)
+    if status in (LineStatus.EMPTY, LineStatus.MALFORMED):
+        return None, status
+    if len(fields[0]) != 5 or fields[0][2:] != "GSV":
+        return None, LineStatus.WRONG_TYPE
+    extra = (len(fields) - 4) % 4
+    if len(fields) < 4 or len(fields) > 21 or extra not in (0, 1):
+        return None, LineStatus.MALFORMED
+    try:
+        total, number, in_view = int(fields[1]), int(fields[2]), int(fields[3])
+        if not 1 <= number <= total or in_view < 0:
+            raise ValueError("bad GSV sentence numbers")
+        sats = []
+        for k in range(4, len(fields) - extra, 4):
+            prn_text, el, az, snr = fields[k : k + 4]
+            if not prn_text.strip():
+                continue  # an empty slot some receivers send
+            sat = SatelliteInView(
+                int(prn_text), _finite_or_nan(el), _finite_or_nan(az), _finite_or_nan(snr)
+            )
+            if not (
+                (math.isnan(sat.elevation_deg) or -90 <= sat.elevation_deg <= 90)
+                and (math.isnan(sat.azimuth_deg) or 0 <= sat.azimuth_deg <= 360)
+                and (math.isnan(sat.snr_dbhz) or 0 <= sat.snr_dbhz <= 99)
+            ):
+                raise ValueError("GSV values out of range")
+            sats.append(sat)
+        signal = int(fields[-1], 16) if extra and fields[-1].strip() else -1
+        gsv = GsvLine(fields[0][:2], total, number, in_view, tuple(sats), signal)
+    except ValueError:
+        return None, LineStatus.MALFORMED
+    return gsv, status
+
+
+def format_gsv(satellites: Sequence[SatelliteInView], talker: str = "GP") -> list[str]:
+    """The GSV sentences (4 satellites each) listing ``satellites``, with checksums."""
+    total = max(1, -(-len(satellites) // 4))
+    out = []
+    for n in range(total):
+        part = satellites[4 * n : 4 * n + 4]
+        cells = [
+            f"{s.prn:02d},{s.elevation_deg:02.0f},{s.azimuth_deg:03.0f},"
+            + ("" if math.isnan(s.snr_dbhz) else f"{s.snr_dbhz:02.0f}")
+            for s in part
+        ]
+        body = f"{talker}GSV,{total},{n + 1},{len(satellites):02d}" + "".join(
+            "," + c for c in cells
+        )
+        out.append(with_checksum(body))
+    return out
