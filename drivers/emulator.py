@@ -15,8 +15,9 @@
   counted, as a real sensor drops them (there is no flow control on these links).
 
 Lines come from a script of ``(offset_s, bytes)`` items, written exactly as given
-(:func:`script_at_rate`, or the replay of a recording in :mod:`drivers.replay`), or, with a
-:class:`Vn100Model`, from a list of ``$VNYMR`` lines repeated at the model's output rate.
+(:func:`script_at_rate`, :func:`puck_script` for a GNSS puck's seconds, or the replay of a
+recording in :mod:`drivers.replay`), or, with a :class:`Vn100Model`, from a list of
+``$VNYMR`` lines repeated at the model's output rate.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import itertools
+import math
 import os
 import select
 import termios
@@ -47,7 +49,18 @@ from drivers.vn100 import (
     REG_BAUD,
     min_baud_for,
 )
-from gnss_ins.io.lines import LineStatus, split_sentence, with_checksum
+from gnss_ins.io.lines import (
+    LineStatus,
+    SatelliteInView,
+    format_gga,
+    format_gll,
+    format_gsa,
+    format_gsv,
+    format_rmc,
+    format_vtg,
+    split_sentence,
+    with_checksum,
+)
 
 VN100_OUTPUT_BUFFER_BYTES = 2048
 """The VN-100's output buffer (manual, error 11 "output buffer overflow")."""
@@ -251,6 +264,72 @@ def script_at_rate(
 ) -> list[tuple[float, bytes]]:
     """``(offset_s, line + CRLF)`` items, one every ``1 / rate_hz`` s from ``start_s``."""
     return [(start_s + k / rate_hz, crlf(line)) for k, line in enumerate(lines)]
+
+
+PUCK_SENTENCES = ("GGA", "GSA", "GSV", "RMC")
+"""What a BU-353S4 sends each second by default (SiRF Star IV); GLL and VTG are the others
+it can be set to send."""
+
+PUCK_SKY = (
+    SatelliteInView(2, 45.0, 123.0, 40.0),
+    SatelliteInView(5, 30.0, 45.0, 35.0),
+    SatelliteInView(12, 60.0, 270.0, 42.0),
+    SatelliteInView(13, 10.0, 300.0, 20.0),
+    SatelliteInView(15, 25.0, 180.0, 31.0),
+    SatelliteInView(29, 5.0, 10.0, math.nan),  # in view, not tracked
+)
+
+
+@dataclass(frozen=True)
+class PuckSecond:
+    """One second of a GNSS puck's output: its fix and motion (WGS-84, metres, m/s)."""
+
+    utc_s_of_day: float
+    lat_deg: float
+    lon_deg: float
+    alt_m: float = 10.0
+    speed_mps: float = 0.0
+    course_deg: float = 0.0
+    date_ymd: tuple[int, int, int] = (2024, 3, 24)
+
+
+def puck_lines(
+    second: PuckSecond,
+    sentences: Sequence[str] = PUCK_SENTENCES,
+    sky: Sequence[SatelliteInView] = PUCK_SKY,
+) -> list[str]:
+    """The sentences a puck sends in one second, in the order given, each with checksum."""
+    tracked = tuple(s.prn for s in sky if not math.isnan(s.snr_dbhz))
+    p = second
+    make = {
+        "GGA": lambda: [
+            format_gga(p.utc_s_of_day, p.lat_deg, p.lon_deg, 1, len(tracked), 1.2, p.alt_m)
+        ],
+        "GLL": lambda: [format_gll(p.utc_s_of_day, p.lat_deg, p.lon_deg)],
+        "GSA": lambda: [format_gsa(3, tracked, 2.1, 1.2, 1.7)],
+        "GSV": lambda: format_gsv(sky),
+        "RMC": lambda: [
+            format_rmc(p.utc_s_of_day, p.date_ymd, p.lat_deg, p.lon_deg, p.speed_mps, p.course_deg)
+        ],
+        "VTG": lambda: [format_vtg(p.speed_mps, p.course_deg)],
+    }
+    unknown = [k for k in sentences if k not in make]
+    if unknown:
+        raise ValueError(f"puck sentences {unknown} unknown; known: {', '.join(make)}")
+    return [line for kind in sentences for line in make[kind]()]
+
+
+def puck_script(
+    seconds: Iterable[PuckSecond],
+    sentences: Sequence[str] = PUCK_SENTENCES,
+    rate_hz: float = 1.0,
+) -> list[tuple[float, bytes]]:
+    """A puck's script: each second's sentences (:func:`puck_lines`) as one burst."""
+    return [
+        (k / rate_hz, crlf(line))
+        for k, second in enumerate(seconds)
+        for line in puck_lines(second, sentences)
+    ]
 
 
 def crlf(line: str | bytes) -> bytes:

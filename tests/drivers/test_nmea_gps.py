@@ -160,3 +160,64 @@ def test_bursts_made_for_the_emulator_are_consistent() -> None:
     for line in burst(GGA):
         dec.decode(STAMP, line.encode())
     assert dec.sentences == {"GGA": 1, "GSA": 1, "RMC": 1} and not any(dec.counts.values())
+
+
+def test_gll_gives_a_2d_fix_where_no_gga_comes() -> None:
+    from drivers.emulator import PuckSecond, puck_lines
+
+    dec = NmeaDecoder()
+    second = PuckSecond(64783.0, 42.337, -71.0895, speed_mps=5.0, course_deg=90.0)
+    results = [dec.decode(STAMP, x.encode()) for x in puck_lines(second, ("GSA", "RMC", "GLL"))]
+    fix = results[-1].fix
+    assert fix is not None and results[-1].raw is not None and results[-1].raw.startswith("$GPGLL")
+    assert fix.lat_deg == pytest.approx(42.337, abs=1e-6) and fix.fix_quality == 1
+    assert math.isnan(fix.alt_m) and fix.num_sats == -1 and fix.hdop == 1.2
+    assert fix.utc_ns == 1_711_303_183_000_000_000  # the RMC's date
+    assert (fix.utm.zone, fix.utm.band) == (19, "T")
+    assert dec.fixes == 1 and dec.sentences == {"GSA": 1, "RMC": 1, "GLL": 1}
+
+
+def test_gll_after_a_gga_makes_no_second_fix() -> None:
+    dec = NmeaDecoder()
+    assert dec.decode(STAMP, GGA.encode()).fix is not None
+    from gnss_ins.io.lines import format_gll
+
+    r = dec.decode(STAMP + 1, format_gll(64783.0, 42.337, -71.0895).encode())
+    assert r.fix is None and r.raw is not None and dec.fixes == 1
+
+
+def test_gll_not_valid_and_without_position_are_counted() -> None:
+    from gnss_ins.io.lines import format_gll
+
+    dec = NmeaDecoder()
+    assert dec.decode(STAMP, format_gll(1.0, 42.3, -71.1, valid=False).encode()).fix is None
+    assert dec.decode(STAMP, with_checksum("GPGLL,,,,,120000.00,A,N").encode()).fix is None
+    assert {k: v for k, v in dec.counts.items() if v} == {"gll_not_valid": 1, "no_fix": 1}
+
+
+def test_vtg_gives_velocity_where_no_rmc_comes() -> None:
+    from gnss_ins.io.lines import format_vtg
+
+    dec = NmeaDecoder()
+    r = dec.decode(STAMP, format_vtg(5.0, 180.0).encode())
+    v = r.velocity
+    assert v is not None and v.utc_ns is None
+    assert v.north_mps == pytest.approx(-5.0, abs=0.006) and abs(v.east_mps) < 1e-9
+    invalid = dec.decode(STAMP, with_checksum("GPVTG,,T,,M,,N,,K,N").encode())
+    assert invalid.velocity is None and dec.counts["vtg_not_valid"] == 1
+    dec.decode(STAMP, format_rmc(64783.0, DATE, 42.337, -71.0895, 5.0, 90.0).encode())
+    assert dec.decode(STAMP, format_vtg(5.0, 90.0).encode()).velocity is None  # RMC gave it
+
+
+def test_gsv_sets_give_the_sky() -> None:
+    from drivers.emulator import PUCK_SKY
+    from gnss_ins.io.lines import format_gsv
+
+    dec = NmeaDecoder()
+    first, second = format_gsv(PUCK_SKY)
+    dec.decode(STAMP, first.encode())
+    assert dec.sky == ()  # the set is not complete yet
+    dec.decode(STAMP, second.encode())
+    assert [s.prn for s in dec.sky] == [2, 5, 12, 13, 15, 29]
+    assert dec.sky[2].snr_dbhz == 42.0 and math.isnan(dec.sky[5].snr_dbhz)
+    assert dec.sentences == {"GSV": 2} and not any(dec.counts.values())
