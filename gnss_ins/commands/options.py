@@ -39,7 +39,8 @@ def add_read_options(p: argparse.ArgumentParser) -> None:
         p.add_argument(
             f"--{role}-topic",
             metavar="TOPIC",
-            help=f"use this topic for the {role} stream when several qualify",
+            help=f"use this topic for the {role} stream when several qualify; FILE:TOPIC "
+            "when two files hold the same topic",
         )
     p.add_argument(
         "--time-order",

@@ -266,10 +266,6 @@ class GgaLine:
     geoid_sep_m: float
 
 
-def _opt_float(text: str) -> float:
-    return float(text) if text.strip() else math.nan
-
-
 def _deg_from_nmea(value: str, hemi: str, deg_digits: int) -> float:
     if not value.strip():
         return math.nan
@@ -305,9 +301,9 @@ def parse_gga(line: str | bytes) -> tuple[GgaLine | None, LineStatus]:
             lon_deg=_deg_from_nmea(fields[4], fields[5], 3),
             fix_quality=int(fields[6]) if fields[6].strip() else 0,
             num_sats=int(fields[7]) if fields[7].strip() else -1,
-            hdop=_opt_float(fields[8]),
-            alt_m=_opt_float(fields[9]),
-            geoid_sep_m=_opt_float(fields[11]),
+            hdop=_finite_or_nan(fields[8]),
+            alt_m=_finite_or_nan(fields[9]),
+            geoid_sep_m=_finite_or_nan(fields[11]),
         )
     except ValueError:
         return None, LineStatus.MALFORMED

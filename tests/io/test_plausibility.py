@@ -183,3 +183,12 @@ def test_bursty_receive_time_keeps_good_headers(tmp_path: Path) -> None:
         r.recv_ns = T0_NS + (i // 10) * 250_000_000 + 250_000_000 + (i % 10) * 1000
     rec = load_recording([write_lab_bag(tmp_path / "burst.bag", bag)])
     assert rec.report.stream("imu").decisions[0].value == "header"  # type: ignore[union-attr]
+
+
+def test_gga_with_infinite_numbers_is_malformed() -> None:
+    """float() takes "inf" and "nan": a GGA altitude of inf went into the fixes."""
+    from gnss_ins.io.lines import LineStatus, parse_gga, with_checksum
+
+    for alt, hdop in (("inf", "1.0"), ("10.0", "nan"), ("-Infinity", "1.0")):
+        line = with_checksum(f"GPGGA,120000.000,4220.0000,N,07105.3820,W,1,08,{hdop},{alt},M,-33.8,M,,0000")
+        assert parse_gga(line) == (None, LineStatus.MALFORMED), (alt, hdop)
