@@ -190,5 +190,7 @@ def test_gga_with_infinite_numbers_is_malformed() -> None:
     from gnss_ins.io.lines import LineStatus, parse_gga, with_checksum
 
     for alt, hdop in (("inf", "1.0"), ("10.0", "nan"), ("-Infinity", "1.0")):
-        line = with_checksum(f"GPGGA,120000.000,4220.0000,N,07105.3820,W,1,08,{hdop},{alt},M,-33.8,M,,0000")
+        line = with_checksum(
+            f"GPGGA,120000.000,4220.0000,N,07105.3820,W,1,08,{hdop},{alt},M,-33.8,M,,0000"
+        )
         assert parse_gga(line) == (None, LineStatus.MALFORMED), (alt, hdop)
