@@ -30,6 +30,10 @@ ACCEL_RANGE_MPS2 = 16.0 * STANDARD_GRAVITY_MPS2
 GYRO_RANGE_RADPS = 2000.0 * 3.141592653589793 / 180.0
 """Largest |component| of an angular-rate sample, rad/s (±2000 °/s)."""
 
+MAX_FIELD_T = 1e-3
+"""Largest plausible magnetometer reading or hard iron, tesla (10 G: four times the VN-100's
+±2.5 G range)."""
+
 EARTH_FIELD_T = (20e-6, 70e-6)
 """Earth's field strength anywhere on the surface, tesla (20-70 µT)."""
 

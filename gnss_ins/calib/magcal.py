@@ -38,6 +38,7 @@ from gnss_ins.calib.ellipse import (
     spread_ratio,
 )
 from gnss_ins.errors import CalibrationError, InputError
+from gnss_ins.limits import MAX_FIELD_T
 
 FloatArray = NDArray[np.float64]
 
@@ -49,9 +50,6 @@ MODEL = (
 SECTORS = 36
 MIN_SAMPLES = 50
 CALIB_FORMAT = "gnss-ins magnetometer calibration"
-MAX_FIELD_T = 1e-3
-"""Largest plausible hard iron and field radius, tesla (10 G: four times the VN-100's ±2.5 G
-range; Earth's field is 20-70 µT)."""
 SOFT_IRON_GAIN_RANGE = (0.1, 10.0)
 """Plausible singular values of the soft-iron matrix (a gain of 10 either way)."""
 

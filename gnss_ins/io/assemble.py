@@ -66,6 +66,7 @@ from gnss_ins.limits import (
     IMU_MIN_RATE_HZ,
     IMU_RECOMMENDED_RATE_HZ,
     MAG_UNIT_FIELD_T,
+    MAX_FIELD_T,
 )
 from gnss_ins.recording import Decision, ReadReport, Recording, StreamReport
 from gnss_ins.series import AttitudeSeries, GnssSeries, ImuSeries, MagSeries
@@ -406,6 +407,23 @@ def _mag_unit_from(label: str, med: float, raw_gauss: FloatArray | None, cfg: Co
     return Decision("mag_unit", by_size, f"median |B| = {med:.4g} (Earth: 0.2-0.7 G, 20-70 µT)")
 
 
+def _mag_in_range(
+    label: str, field_t: FloatArray, counts: Counter[str], report: ReadReport, key: str
+) -> NDArray[np.bool_]:
+    """Samples whose |B| a magnetometer can read (NaN rows count as in range: handled apart)."""
+    norm = np.linalg.norm(field_t, axis=1)
+    beyond = norm > MAX_FIELD_T
+    if beyond.any():
+        n = int(np.count_nonzero(beyond))
+        counts[key] += n
+        report.notes.append(
+            f"{label}: {n} magnetometer samples beyond {MAX_FIELD_T * 1e6:.0f} µT dropped "
+            f"(largest {float(np.max(norm[beyond])) * 1e6:.3g} µT; Earth: 20-70 µT)"
+        )
+    out: NDArray[np.bool_] = ~beyond
+    return out
+
+
 def _imu(
     imu: NativeImu, cfg: Config, report: ReadReport
 ) -> tuple[ImuSeries, MagSeries | None, AttitudeSeries | None, str, Decision | None]:
@@ -489,6 +507,7 @@ def _imu(
             counts["raw_mismatch_mag"] += int(np.count_nonzero(bad_mag))
         if not mfin.all():
             counts["mag_nonfinite_dropped"] += int(np.count_nonzero(~mfin))
+        mfin &= _mag_in_range(label, m_t, counts, report, "mag_beyond_range_dropped")
         m_flu = m_t[mfin] if frame == "flu" else frd_to_flu(m_t[mfin])
         mag_out = MagSeries(st[mfin], m_flu)
     if good.any():
@@ -558,6 +577,8 @@ def _mag(
     idx = idx[fin]
     mdec = _decide_mag_unit(label, mag.mag[idx], None, cfg, report)
     m_t = mag.mag[idx] * (GAUSS_TO_TESLA if mdec.value == "gauss" else 1.0)
+    ok = _mag_in_range(label, m_t, counts, report, "beyond_range_dropped")
+    idx, m_t = idx[ok], m_t[ok]
     series = MagSeries(stamps[idx], m_t if frame == "flu" else frd_to_flu(m_t))
     decisions = [tdec, mdec] + ([fdec] if fdec else [])
     report.streams.append(

@@ -194,3 +194,22 @@ def test_gga_with_infinite_numbers_is_malformed() -> None:
             f"GPGGA,120000.000,4220.0000,N,07105.3820,W,1,08,{hdop},{alt},M,-33.8,M,,0000"
         )
         assert parse_gga(line) == (None, LineStatus.MALFORMED), (alt, hdop)
+
+
+def test_magnetometer_spikes_beyond_any_field_are_dropped(tmp_path: Path) -> None:
+    bag = lab_rows()
+    rows = _mag_rows((0.21, 0.02, -0.48))
+    for k in (10, 11, 90, 150, 199):
+        rows[k].mag_gauss = (1e3, 0.0, 0.0)  # 0.1 T: no magnetometer reads that
+    bag.imu = rows
+    rec = load_recording([write_lab_bag(tmp_path / "spikes.bag", bag)])
+    assert (
+        rec.mag is not None and len(rec.mag) == 195 and rec.imu is not None and len(rec.imu) == 200
+    )
+    assert np.linalg.norm(rec.mag.field_t, axis=1).max() < 1e-4
+    mag = rec.report.stream("mag")
+    assert mag is not None and mag.counts["mag_beyond_range_dropped"] == 5
+    assert any(
+        "5 magnetometer samples beyond 1000 µT dropped (largest 1e+05 µT" in n
+        for n in rec.report.notes
+    )
