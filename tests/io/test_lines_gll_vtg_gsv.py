@@ -104,3 +104,43 @@ def test_gsv_example_and_round_trip() -> None:
         "GPGSV,1,1,01,01,95,100,30",
     ):
         assert parse_gsv(with_checksum(body)) == (None, LineStatus.MALFORMED), body
+
+
+def test_parsers_never_raise_on_mutated_sentences() -> None:
+    """Every parser returns a status for any damage (seeded mutations of valid sentences)."""
+    import numpy as np
+
+    from drivers.emulator import PuckSecond, puck_lines
+    from drivers.nmea_gps import NmeaDecoder
+    from gnss_ins.io.lines import parse_gga, parse_gsa, parse_rmc
+
+    good = puck_lines(
+        PuckSecond(64783.0, 42.337, -71.0895, speed_mps=3.0, course_deg=10.0),
+        ("GGA", "GSA", "GSV", "RMC", "GLL", "VTG"),
+    )
+    parsers = (parse_gga, parse_gsa, parse_gsv, parse_rmc, parse_gll, parse_vtg)
+    rng = np.random.default_rng(5)
+    alphabet = "0123456789.,-+*$ABCDEFGHNSWVMKTinfa \x00\xff"
+    statuses: set[LineStatus] = set()
+    dec = NmeaDecoder()
+    for _ in range(3000):
+        chars = list(good[int(rng.integers(len(good)))])
+        for _ in range(int(rng.integers(1, 4))):
+            i = int(rng.integers(len(chars)))
+            op = int(rng.integers(3))
+            if op == 0:
+                chars[i] = alphabet[int(rng.integers(len(alphabet)))]
+            elif op == 1:
+                del chars[i]
+            else:
+                chars.insert(i, alphabet[int(rng.integers(len(alphabet)))])
+        text = "".join(chars)
+        body = text[1:].split("*")[0]
+        resummed = [with_checksum(body)] if body.isascii() else []
+        for line in (text, *resummed):  # damaged, and damaged with a valid checksum
+            for parse in parsers:
+                parsed, status = parse(line)
+                statuses.add(status)
+                assert (parsed is None) or status.usable or status is LineStatus.BAD_CHECKSUM
+            dec.decode(0, line.encode("utf-8", errors="replace"))
+    assert {LineStatus.OK, LineStatus.MALFORMED, LineStatus.BAD_CHECKSUM} <= statuses
