@@ -812,6 +812,8 @@ def assemble(
     sources: Sequence[str],
     other_topics: Sequence[str] = (),
     require: Sequence[str] = ("imu", "gps"),
+    *,
+    allow_empty: bool = False,
 ) -> Recording:
     """Decide, check and convert native streams into a :class:`Recording`.
 
@@ -822,6 +824,8 @@ def assemble(
         other_topics: topics that play no role (for the report).
         require: roles that must be present ("imu", "mag", "gps"); missing ones are a
             :class:`TopicError` that lists what was found.
+        allow_empty: True returns a recording without series when no stream plays a role
+            (else a :class:`TopicError`).
     """
     imus = [s for s in streams if isinstance(s, NativeImu)]
     mags = [s for s in streams if isinstance(s, NativeMag)]
@@ -874,7 +878,7 @@ def assemble(
         if used:
             report.notes.append(f"GPS raw lines taken from {used}")
         gnss = _gps(gps_n, cfg, report)
-    if imu is None and mag is None and gnss is None:
+    if imu is None and mag is None and gnss is None and not allow_empty:
         raise TopicError(f"no IMU, magnetometer or GPS stream in {', '.join(sources)}")
     _check_rates(report, require)
     return Recording(imu=imu, mag=mag, gnss=gnss, attitude=att, report=report)

@@ -128,7 +128,8 @@ def load_recording(
         topics: ``{"imu"|"mag"|"gps": topic}`` to choose among several candidates; a topic
             may be ``FILE:TOPIC`` (see the module docstring).
         require: roles that must be found.
-        check_topics: False leaves out the check that every chosen topic was found (for a
+        check_topics: False leaves out the check that every chosen topic was found, and a
+            file where the choices leave no stream gives a recording without series (for a
             caller that reads the inputs one by one and checks them all at the end).
 
     Raises:
@@ -154,4 +155,6 @@ def load_recording(
         other.extend(f"{p}:{t}" for t in o)
     if check_topics:
         _check_chosen(chosen, streams, other, ", ".join(str(p) for p in paths))
-    return assemble(streams, cfg, [str(p) for p in paths], other, require)
+    return assemble(
+        streams, cfg, [str(p) for p in paths], other, require, allow_empty=not check_topics
+    )

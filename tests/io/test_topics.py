@@ -69,3 +69,16 @@ def test_the_same_gps_topic_in_two_files(tmp_path: Path) -> None:
     # inspect reads each file alone: the choice applies to its file only
     report = inspect_inputs([a, b], topics={"gps": f"{b}:/gps"})
     assert [s["role"] for s in report["inputs"][1]["streams"]] == ["gps"]
+
+
+def test_inspect_a_wrong_topic_that_leaves_nothing(tmp_path: Path) -> None:
+    """A GPS-only file and a wrong --gps-topic: the topic named, not "no stream in ..."."""
+    only_gps = lab_rows()
+    only_gps.imu = []
+    path = write_lab_bag(tmp_path / "gps.bag", only_gps)
+    with pytest.raises(
+        TopicError,
+        match=r"--gps-topic /nothere: no gps stream on topic /nothere in .*gps\.bag; the topics "
+        r"there are: .*gps\.bag:/gps \(gps_driver/msg/Customgps, gps not chosen\)",
+    ):
+        inspect_inputs([path], topics={"gps": "/nothere"})
