@@ -95,12 +95,13 @@ def inspect_inputs(
                 mine[role] = topic
         rec = load_recording([p], cfg, msg_dirs, mine, require=(), check_topics=False)
         found |= {(s.role, s.topic) for s in rec.report.streams}
+        unused += [f"{s.source}:{s.topic} ({s.msgtype})" for s in rec.report.streams]
         unused += rec.report.other_topics
         inputs.append(summarize(rec, cfg) | {"path": str(p)})
     for role, value in chosen.items():
         topic = split_choice(value)[1]
         if (role, topic) not in found:
-            listed = sorted({f"{t} ({r})" for r, t in found}) + unused
+            listed = list(dict.fromkeys(unused))
             raise TopicError(
                 f"{ROLE_OPTION[role]} {value}: no {role} stream on topic {topic} in "
                 f"{', '.join(str(p) for p in paths)}; the topics there are: "
