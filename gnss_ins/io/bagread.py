@@ -631,9 +631,16 @@ def read_bag(
         raise BagError(f"{path}: no such file or folder") from None
     except _READ_ERRORS as err:
         detail = one_line(str(err)) or type(err).__name__
+        repair = (
+            "rosbag reindex"
+            if is_ros1
+            else "mcap recover"
+            if target.suffix == ".mcap" or any(target.glob("*.mcap"))
+            else "ros2 bag reindex"
+        )
         raise BagError(
             f"{path}: cannot read the bag ({detail}); it may be truncated or corrupted: "
-            "copy it again, or reindex it (rosbag reindex / ros2 bag reindex)"
+            f"copy it again, or repair it ({repair})"
         ) from None
 
 

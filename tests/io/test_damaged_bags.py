@@ -42,7 +42,9 @@ def test_mcap_with_64_inverted_bytes_mid_file(tmp_path: Path) -> None:
     bad.write_bytes(data.read_bytes())
     # 64 bytes at this offset hit a chunk's record length (OverflowError before the fix).
     _invert(bad, len(data.read_bytes()) // 2 + 500, 64)
-    with pytest.raises(BagError, match=r"bad\.mcap: cannot read the bag .*corrupted") as err:
+    with pytest.raises(
+        BagError, match=r"bad\.mcap: cannot read the bag .*corrupted.*repair it \(mcap recover\)"
+    ) as err:
         load_recording([bad])
     assert "\n" not in str(err.value)
 
