@@ -333,6 +333,18 @@ class _Collector:
         self.getters = g
         for k in g:
             self.cols[k] = []
+        self.undecodable = 0
+        self.first_error = ""
+
+    def add_data(self, recv_ns: int, data: bytes, deserialize: Callable[[bytes], Any]) -> None:
+        """Deserialize and add one message; one that does not decode is counted, not added."""
+        try:
+            msg = deserialize(data)
+        except _MESSAGE_ERRORS as err:
+            self.undecodable += 1
+            self.first_error = self.first_error or one_line(str(err)) or type(err).__name__
+            return
+        self.add(recv_ns, msg)
 
     def add(self, recv_ns: int, msg: Any) -> None:
         self.recv.append(recv_ns)
@@ -344,10 +356,23 @@ class _Collector:
             self.cols[k].append(get(msg))
 
     def native(self) -> NativeStream:
+        """The stream; :class:`BagError` when more than a glitch's worth does not decode."""
+        total = len(self.recv) + self.undecodable
+        bad = self.undecodable
+        if bad and (not self.recv or (bad > 2 and bad > MAX_UNDECODABLE_FRACTION * total)):
+            o = self.origin
+            raise BagError(
+                f"{o.source}: cannot read the bag ({self.undecodable} of {total} messages on "
+                f"{o.topic} do not decode, first: {self.first_error}); it may be corrupted or "
+                "its message definitions wrong: copy it again, or check --msg-dir"
+            )
         main = np.asarray(self.header, dtype=np.int64) if self.get_header else None
         alt = np.asarray(self.alt_header, dtype=np.int64) if self.get_alt_header else None
         recv = np.asarray(self.recv, dtype=np.int64)
-        return _native(self.plan, self.origin, recv, _pick_header(main, alt), self.cols)
+        stream = _native(self.plan, self.origin, recv, _pick_header(main, alt), self.cols)
+        if self.undecodable:
+            stream.skipped["undecodable_dropped"] = self.undecodable
+        return stream
 
 
 _VECTORS = ("accel", "gyro", "mag")
@@ -550,6 +575,21 @@ def _nearby_msg_dir(path: Path) -> Path | None:
     return None
 
 
+_MESSAGE_ERRORS = (
+    SerdeError,
+    AnyReaderError,  # AnyReader.deserialize re-raises SerdeError as this
+    UnicodeDecodeError,
+    struct.error,
+    ValueError,
+    IndexError,
+    OverflowError,
+    MemoryError,
+)
+"""What deserializing one damaged message raises (e.g. a string that is not UTF-8)."""
+
+MAX_UNDECODABLE_FRACTION = 0.01
+"""Messages of one topic that may fail to decode (counted and dropped); more is an error."""
+
 _READ_ERRORS = (
     AnyReaderError,
     Ros1ReaderError,
@@ -703,7 +743,7 @@ def _one_by_one(
 ) -> NativeStream:
     collector = _Collector(plan, origin)
     for i, stamp in enumerate(recv.tolist()):
-        collector.add(stamp, deserialize(batch.message(i)))
+        collector.add_data(stamp, batch.message(i), deserialize)
     return collector.native()
 
 
@@ -764,9 +804,11 @@ def _read_open(
             c.id: _Collector(p, StreamOrigin(str(path), c.topic, c.msgtype)) for c, p in planned
         }
         for conn, stamp, data in reader.messages(connections=conns):
-            msg = reader.deserialize(data, conn.msgtype)
-            collectors[conn.id].add(int(stamp), msg)
-        return BagContents([c.native() for c in collectors.values() if c.recv], other)
+            deserialize = functools.partial(reader.deserialize, typ=conn.msgtype)
+            collectors[conn.id].add_data(int(stamp), data, deserialize)
+        return BagContents(
+            [c.native() for c in collectors.values() if c.recv or c.undecodable], other
+        )
 
     stamps: dict[int, list[int]] = {c.id: [] for c in conns}
     datas: dict[int, list[bytes]] = {c.id: [] for c in conns}

@@ -86,6 +86,7 @@ class NativeRawLines:
     recv_ns: NDArray[np.int64]
     header_ns: NDArray[np.int64] | None
     lines: list[str]
+    skipped: dict[str, int] = field(default_factory=dict)
 
 
 NativeStream = NativeImu | NativeMag | NativeGps | NativeRawLines

@@ -157,14 +157,31 @@ def test_ros1_compression_and_varying_strings(tmp_path: Path, compression: str |
     _check([bag])
 
 
-def test_ros1_non_utf8_string_falls_back(tmp_path: Path) -> None:
-    bag = tmp_path / "m.bag"
-    _ros1_bag(bag, None, ["magframe"] * 10)
+def _non_utf8(bag: Path, messages: int, damaged: int) -> None:
+    """A ROS1 MagneticField bag whose first ``damaged`` frame ids hold a byte 0xFF."""
+    _ros1_bag(bag, None, ["magframe"] * messages)
     data = bytearray(bag.read_bytes())
-    at = data.index(b"\x08\x00\x00\x00magframe")  # the first message's frame id
-    data[at + 4] = 0xFF
+    at = -1
+    for _ in range(damaged):
+        at = data.index(b"\x08\x00\x00\x00magframe", at + 1)  # a message's frame id
+        data[at + 4] = 0xFF
     bag.write_bytes(bytes(data))
-    with pytest.raises(BagError, match="cannot read the bag") as fast:
+
+
+def test_ros1_non_utf8_string_falls_back_and_drops_the_message(tmp_path: Path) -> None:
+    """One glitch byte in a string: that message is dropped and counted, both ways alike
+    (the whole bag was refused before)."""
+    bag = tmp_path / "m.bag"
+    _non_utf8(bag, 300, 2)
+    _check([bag])
+    (stream,) = read_bag(bag).streams
+    assert len(stream.recv_ns) == 298 and stream.skipped == {"undecodable_dropped": 2}
+
+
+def test_ros1_many_undecodable_messages_are_an_error(tmp_path: Path) -> None:
+    bag = tmp_path / "m.bag"
+    _non_utf8(bag, 100, 3)
+    with pytest.raises(BagError, match=r"3 of 100 messages on /mag do not decode") as fast:
         read_bag(bag)
     with pytest.raises(BagError, match="cannot read the bag") as slow:
         read_bag(bag, fast=False)

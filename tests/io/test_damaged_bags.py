@@ -77,3 +77,20 @@ def test_corrupt_metadata_yaml_is_one_line(tmp_path: Path) -> None:
     with pytest.raises(BagError, match=r"metadata\.yaml") as err:
         load_recording([target])
     assert "\n" not in str(err.value)
+
+
+def test_a_glitch_byte_in_a_raw_string_drops_one_message(tmp_path: Path) -> None:
+    """A serial glitch (byte 0xFF) copied into a driver's raw-line string: that message is
+    dropped and counted; before, the whole bag was refused."""
+    from tests.bagfactory import imu_raw, lab_rows, write_lab_bag
+
+    bag = lab_rows()
+    bag.imu[5].raw = imu_raw(bag.imu[5]).replace("VNYMR", "VNYMQ")
+    data = write_lab_bag(tmp_path / "a.bag", bag).read_bytes()
+    at = data.index(b"VNYMQ") + 4
+    glitch = tmp_path / "glitch.bag"
+    glitch.write_bytes(data[:at] + b"\xff" + data[at + 1 :])
+    rec = load_recording([glitch])
+    assert rec.imu is not None and len(rec.imu) == 199
+    imu = rec.report.stream("imu")
+    assert imu is not None and imu.messages == 200 and imu.counts["undecodable_dropped"] == 1
