@@ -20,7 +20,8 @@ def add_parser(sub: SubParsers) -> None:
     p = sub.add_parser(
         "export",
         help="write a run folder's trajectory as TUM, KITTI, KML, GPX, GeoJSON, bag or mcap",
-        formatter_class=argparse.ArgumentDefaultsHelpFormatter,
+        description="Hand a run to the tools of the field: evo (tum, kitti), Google Earth "
+        "(kml), GIS (gpx, geojson), Foxglove / RViz (bag, mcap).",
     )
     p.add_argument(
         "run_folder",
@@ -33,7 +34,7 @@ def add_parser(sub: SubParsers) -> None:
         "-o",
         "--output",
         type=Path,
-        metavar="FILE",
+        metavar="EXPORT_FILE",
         help="output file (a folder for mcap); default: RUN_FOLDER/"
         + ", ".join(f"{v} ({k})" for k, v in DEFAULT_NAMES.items() if k in ("tum", "mcap"))
         + ", ...",
@@ -43,7 +44,7 @@ def add_parser(sub: SubParsers) -> None:
         type=Path,
         metavar="TRUTH_CSV",
         help="truth.csv of a simulated drive (truth.json beside it): also export the truth "
-        "at the run's stamps, in its frame (tum/kitti: to FILE_truth.tum / .kitti)",
+        "at the run's stamps, in its frame (tum/kitti: to EXPORT_FILE_truth.tum / .kitti)",
     )
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")

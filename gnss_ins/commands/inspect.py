@@ -10,13 +10,18 @@ from gnss_ins.commands.options import SubParsers, add_read_options, read_config,
 
 
 def add_parser(sub: SubParsers) -> None:
-    p = sub.add_parser("inspect", help="show the streams, rates, gaps and decisions of recordings")
+    p = sub.add_parser(
+        "inspect",
+        help="show the streams, rates, gaps and decisions of recordings",
+        description="Read each recording on its own and show what it holds and what the "
+        "reader decided about it (units, frame, time base), with every dropped sample counted.",
+    )
     p.add_argument(
         "files",
         nargs="+",
         type=Path,
-        metavar="FILE",
-        help=".bag, .mcap, .db3, rosbag2 folder or .csv",
+        metavar="RECORDING",
+        help="a recording: .bag, .mcap, .db3, rosbag2 folder or .csv (several: each on its own)",
     )
     p.add_argument("--json", action="store_true", help="print one JSON object")
     add_read_options(p)

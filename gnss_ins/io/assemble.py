@@ -42,6 +42,7 @@ from gnss_ins.io.lines import (
     GgaLine,
     GllLine,
     LineStatus,
+    fix_quality_text,
     parse_gga,
     parse_gll,
     parse_gsv,
@@ -708,7 +709,7 @@ def _gps(gps: NativeGps, cfg: Config, report: ReadReport) -> GnssSeries:
             else "from message status"
             if np.any(gps.fix_quality >= 0)
             else "unknown",
-            f"histogram {dict(sorted(fixes.items()))}",
+            fix_quality_text(dict(fixes)),
         ),
     ]
     report.streams.append(
