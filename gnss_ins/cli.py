@@ -4,13 +4,21 @@ Each command has one home (:mod:`gnss_ins.commands`, and :mod:`drivers.cli` for 
 commands) with ``add_parser(sub)``; this module lists them in workflow order. Known errors
 (:class:`~gnss_ins.errors.GnssInsError`) become one line on stderr and exit status 2; the
 library itself never prints or exits.
+
+Standard output is guarded as Unix tools guard it: a reader that went away
+(``gnss-ins simulate … | head``) ends the command quietly with the status of a process killed
+by SIGPIPE (141), and a stdout that cannot be written (``> /dev/full``: ENOSPC, EIO) is one
+line on stderr and exit status 2. Either way what was still buffered for stdout is dropped,
+so Python's own flush at exit has nothing left to complain about.
 """
 
 from __future__ import annotations
 
 import argparse
+import os
 import sys
 from collections.abc import Callable, Sequence
+from typing import Any, TextIO
 
 from gnss_ins import __version__
 from gnss_ins.commands import baseline, calibrate, demo, eval, inspect, simulate, smooth
@@ -18,6 +26,49 @@ from gnss_ins.commands.options import SubParsers
 from gnss_ins.errors import ConfigError, GnssInsError
 
 EXIT_ERROR = 2
+EXIT_BROKEN_PIPE = 128 + 13
+"""What a shell reports for a process killed by SIGPIPE (``simulate … | head``)."""
+
+
+class _StdoutFailed(Exception):
+    """Writing standard output failed (raised by :class:`_GuardedStdout` only)."""
+
+    def __init__(self, error: OSError) -> None:
+        super().__init__(str(error))
+        self.error = error
+
+
+class _GuardedStdout:
+    """``sys.stdout`` whose write and flush errors are told apart from every other OSError."""
+
+    def __init__(self, stream: TextIO) -> None:
+        self._stream = stream
+
+    def write(self, text: str) -> int:
+        try:
+            return self._stream.write(text)
+        except OSError as err:
+            raise _StdoutFailed(err) from err
+
+    def flush(self) -> None:
+        try:
+            self._stream.flush()
+        except OSError as err:
+            raise _StdoutFailed(err) from err
+
+    def __getattr__(self, name: str) -> Any:
+        return getattr(self._stream, name)
+
+
+def _drop_stdout() -> None:
+    """Point the stdout descriptor at /dev/null: the buffered rest is dropped, not re-raised."""
+    devnull = os.open(os.devnull, os.O_WRONLY)
+    try:
+        os.dup2(devnull, sys.stdout.fileno())
+    except (OSError, ValueError):  # no real descriptor (a test's capture): nothing to drop
+        pass
+    finally:
+        os.close(devnull)
 
 
 def _command_adders() -> list[Callable[[SubParsers], None]]:
@@ -50,8 +101,32 @@ def build_parser() -> argparse.ArgumentParser:
 
 
 def main(argv: Sequence[str] | None = None) -> int:
-    parser = build_parser()
-    args = parser.parse_args(argv)
+    real_stdout = sys.stdout
+    sys.stdout = _GuardedStdout(real_stdout)  # type: ignore[assignment]  # a TextIO by duck typing
+    try:
+        try:
+            code = _run(argv)
+        except SystemExit:  # argparse's --help, --version and usage errors: flushed here too
+            sys.stdout.flush()
+            raise
+        sys.stdout.flush()  # a closed pipe or a full disk shows here, not at interpreter exit
+        return code
+    except _StdoutFailed as failed:
+        _drop_stdout()
+        if isinstance(failed.error, BrokenPipeError):
+            return EXIT_BROKEN_PIPE  # the reader has gone (| head): quiet, as Unix tools are
+        print(
+            f"gnss-ins: error: cannot write to standard output ({failed.error.strerror}); "
+            "what it shows is incomplete: send it to a file on a disk with room, or to a pipe",
+            file=sys.stderr,
+        )
+        return EXIT_ERROR
+    finally:
+        sys.stdout = real_stdout
+
+
+def _run(argv: Sequence[str] | None) -> int:
+    args = build_parser().parse_args(argv)
     try:
         code: int = args.func(args)
     except ConfigError as err:

@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import json
+import os
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -67,3 +69,45 @@ def test_bundled_sample_bag_inspects(capsys: pytest.CaptureFixture[str]) -> None
     (inp,) = json.loads(capsys.readouterr().out)["inputs"]
     roles = {s["role"]: s["samples"] for s in inp["streams"]}
     assert roles["imu"] == 1200 and roles["gps"] == 30
+
+
+SAMPLE_BAG = Path(__file__).resolve().parents[1] / "data" / "sample_circles.bag"
+
+
+@pytest.mark.parametrize("command", ["inspect", "simulate"])
+def test_a_closed_pipe_ends_quietly_as_unix_tools_do(tmp_path: Path, command: str) -> None:
+    """``gnss-ins simulate … | head`` once head has gone: no traceback, the SIGPIPE status."""
+    args = {
+        "inspect": ["inspect", str(SAMPLE_BAG), "--json"],
+        "simulate": ["simulate", "-o", str(tmp_path / "sim"), "--duration", "20"],
+    }[command]
+    read_end, write_end = os.pipe()
+    os.close(read_end)  # the reader is gone before anything is written: EPIPE, for sure
+    try:
+        done = subprocess.run(
+            [sys.executable, "-m", "gnss_ins.cli", *args],
+            stdout=write_end,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=120,
+        )
+    finally:
+        os.close(write_end)
+    assert done.returncode == 128 + signal.SIGPIPE and done.stderr == ""
+
+
+def test_a_full_stdout_is_one_line_exit_2() -> None:
+    """``gnss-ins inspect … > /dev/full``: one line on stderr, not a traceback."""
+    with open("/dev/full", "w") as full:
+        done = subprocess.run(
+            [sys.executable, "-m", "gnss_ins.cli", "inspect", str(SAMPLE_BAG)],
+            stdout=full,
+            stderr=subprocess.PIPE,
+            text=True,
+            timeout=120,
+        )
+    assert done.returncode == 2
+    assert done.stderr.count("\n") == 1
+    assert done.stderr.startswith(
+        "gnss-ins: error: cannot write to standard output (No space left on device)"
+    )
