@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import argparse
 import contextlib
+import dataclasses
 import signal
 import sys
 import threading
@@ -25,7 +26,8 @@ from gnss_ins.errors import InputError
 
 if TYPE_CHECKING:  # the drivers import pyserial and pyproj: only when a command runs
     from drivers.recorder import RecorderStatus
-    from drivers.replay import Replay
+    from drivers.replay import OriginalStamps, Replay
+
 
 EXIT_NOTHING_RECORDED = 2
 _NON_TTY_STATUS_PERIOD_S = 1.0
@@ -61,12 +63,17 @@ def add_record_parser(sub: SubParsers) -> None:
     )
     p.add_argument("-o", "--output", type=Path, required=True, help="the bag to create")
     p.add_argument(
+        "--overwrite",
+        action="store_true",
+        help="replace an existing output once the new bag is complete",
+    )
+    p.add_argument(
         "--format",
         choices=("ros1", "mcap", "sqlite3"),
         default="ros1",
         help="ros1: a .bag file (default); mcap, sqlite3: a ROS2 bag folder",
     )
-    p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds")
+    p.add_argument("--duration", type=float, metavar="S", help="stop after S seconds (> 0)")
     p.add_argument(
         "--imu-rate",
         type=int,
@@ -87,7 +94,13 @@ def add_record_parser(sub: SubParsers) -> None:
         default="auto",
         help="live status on stderr: auto = when stderr is a terminal (default)",
     )
-    p.add_argument("--speed", type=float, default=1.0, help="with --replay: time scale")
+    p.add_argument(
+        "--speed",
+        type=float,
+        metavar="X",
+        help="with --replay: time scale (2 plays twice as fast; the bag keeps the recording's "
+        "time stamps)",
+    )
     p.add_argument(
         "--msg-dir",
         type=Path,
@@ -125,13 +138,17 @@ def add_replay_parser(sub: SubParsers) -> None:
 
 
 @contextlib.contextmanager
-def _stop_on_signals(stop: threading.Event, err: TextIO) -> Iterator[None]:
-    """SIGINT and SIGTERM set ``stop`` (the bag is then closed properly) instead of killing."""
+def _stop_on_signals(stop: threading.Event, err: TextIO, doing: str) -> Iterator[None]:
+    """SIGINT and SIGTERM set ``stop`` (the command then ends properly) instead of killing.
+
+    ``doing``: what stopping means, for the message ("closing the bag").
+    """
 
     def handler(signum: int, frame: FrameType | None) -> None:
         if not stop.is_set():
-            err.write(f"\ngnss-ins: {signal.Signals(signum).name}: stopping, closing the bag\n")
-            err.flush()
+            with contextlib.suppress(OSError):  # a closed stderr must not keep us running
+                err.write(f"\ngnss-ins: {signal.Signals(signum).name}: stopping, {doing}\n")
+                err.flush()
         stop.set()
 
     previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
@@ -187,6 +204,7 @@ def _cmd_record(args: argparse.Namespace) -> int:
         record,
         recover,
     )
+    from drivers.replay import check_replay_options
     from drivers.vn100 import Vn100Config
 
     sources = [bool(args.imu or args.gps), bool(args.replay), args.recover is not None]
@@ -196,39 +214,44 @@ def _cmd_record(args: argparse.Namespace) -> int:
             "--recover DIR: exactly one of these"
         )
     if args.recover is not None:
-        summary = recover(args.recover, args.output, args.format)
+        summary = recover(args.recover, args.output, args.format, overwrite=args.overwrite)
         print(format_summary(summary))
         return 0 if summary.path is not None else EXIT_NOTHING_RECORDED
-
-    err = sys.stderr
-    status = _StatusLine(err, args.status)
-    replay = None
+    if not args.replay and (args.speed is not None or args.msg_dir):
+        raise InputError(
+            "--speed and --msg-dir belong to --replay; leave them out when recording devices"
+        )
     if args.replay and (args.imu_rate is not None or args.imu_set_baud is not None):
         raise InputError(
             "--imu-rate and --imu-set-baud configure a real VN-100; a replay does not answer "
             "commands: leave them out with --replay"
         )
+    # Every number is checked here, before a file is read or a port opened.
+    options = RecordOptions(
+        output=args.output,
+        fmt=args.format,
+        imu_port=args.imu,
+        gps_port=args.gps,
+        imu_baud=args.imu_baud,
+        gps_baud=args.gps_baud,
+        imu_config=Vn100Config(rate_hz=args.imu_rate, set_baud=args.imu_set_baud),
+        duration_s=args.duration,
+        overwrite=args.overwrite,
+    )
+    speed = 1.0 if args.speed is None else args.speed
+    if args.replay:
+        check_replay_options(speed, args.imu_baud, args.gps_baud)
+
+    err = sys.stderr
+    status = _StatusLine(err, args.status)
+    replay = None
     if args.replay:
         from drivers.replay import Replay, replay_script
 
         script = replay_script(args.replay, args.msg_dir)
         for note in script.notes:
             status.message(f"gnss-ins record: replay: {note}")
-        replay = Replay(script, speed=args.speed, imu_baud=args.imu_baud, gps_baud=args.gps_baud)
-        imu_port, gps_port = replay.paths.get("imu"), replay.paths.get("gps")
-    else:
-        imu_port, gps_port = args.imu, args.gps
-
-    options = RecordOptions(
-        output=args.output,
-        fmt=args.format,
-        imu_port=imu_port,
-        gps_port=gps_port,
-        imu_baud=args.imu_baud,
-        gps_baud=args.gps_baud,
-        imu_config=Vn100Config(rate_hz=args.imu_rate, set_baud=args.imu_set_baud),
-        duration_s=args.duration,
-    )
+        replay = Replay(script, speed=speed, imu_baud=args.imu_baud, gps_baud=args.gps_baud)
     stop = threading.Event()
 
     def on_event(event: RecorderEvent) -> None:
@@ -249,13 +272,24 @@ def _cmd_record(args: argparse.Namespace) -> int:
         status.show(format_status(s))
 
     try:
-        with _stop_on_signals(stop, err):
-            summary = record(options, stop, on_status=on_status, on_event=on_event)
+        replayed = None
+        if replay is not None:
+            ports = replay.paths
+            options = dataclasses.replace(
+                options, imu_port=ports.get("imu"), gps_port=ports.get("gps")
+            )
+            replayed = replay.original_stamps()
+        with _stop_on_signals(stop, err, "closing the bag"):
+            summary = record(
+                options, stop, on_status=on_status, on_event=on_event, replayed=replayed
+            )
     finally:
         status.clear()
         if replay is not None:
             replay.close()
     print(format_summary(summary))
+    if replay is not None and replayed is not None:
+        _report_replay(replay, replayed, args)
     if summary.path is None:
         print(
             f"gnss-ins: error: no valid line was recorded in {summary.duration_s:.1f} s, so no "
@@ -266,9 +300,45 @@ def _cmd_record(args: argparse.Namespace) -> int:
     return 0
 
 
+def _report_replay(
+    replay: Replay, replayed: dict[str, OriginalStamps], args: argparse.Namespace
+) -> None:
+    """What the replay did: its speed, the stamps kept, and the lines its devices dropped."""
+    from drivers.timing import BITS_PER_BYTE_8N1
+    from drivers.vn100 import BAUD_RATES
+
+    print(
+        f"  replay at {replay.speed:g}x: played {replay.play_s:.1f} s; the bag keeps the "
+        f"recording's time stamps ({replay.script.duration_s:.1f} s)"
+    )
+    for role, total in replay.script_lines().items():
+        stamps = replayed.get(role)
+        if stamps is None:
+            continue
+        sent = len(stamps.emulator.sent)
+        line = f"    {role}: {sent} of {total} lines sent"
+        if stamps.dropped:
+            line += f", {stamps.dropped} dropped by the device (its output buffer overflowed)"
+        if stamps.unmatched:
+            line += f"; {stamps.unmatched} lines not matched: stamped from the host clock"
+        print(line)
+        if stamps.dropped:
+            items = replay.script.imu if role == "imu" else replay.script.gps
+            need = sum(len(b) for _, b in items) * BITS_PER_BYTE_8N1 / replay.script.duration_s
+            baud = args.imu_baud if role == "imu" else args.gps_baud
+            faster = next((b for b in BAUD_RATES if b >= need), None) if role == "imu" else None
+            advice = f"; give --imu-baud {faster}" if faster else ""
+            print(
+                f"gnss-ins record: warning: the replay dropped {stamps.dropped} of {total} "
+                f"{role.upper()} lines: they need {need:.0f} baud and --{role}-baud is "
+                f"{baud}{advice}",
+                file=sys.stderr,
+            )
+
+
 def _stop_after_replay(replay: Replay, stop: threading.Event, latest: list[RecorderStatus]) -> None:
     """Stop the recording once the recorder has read every byte the replay wrote."""
-    replay.wait_done(replay.script.duration_s * 2 + 60.0)
+    replay.wait_done(replay.play_s * 2 + 60.0)
     deadline = time.monotonic() + 30.0
     while time.monotonic() < deadline and not stop.is_set():
         read = {s.role: s.bytes_read for s in latest[0].streams} if latest else {}
@@ -280,15 +350,16 @@ def _stop_after_replay(replay: Replay, stop: threading.Event, latest: list[Recor
 
 
 def _cmd_replay(args: argparse.Namespace) -> int:
-    from drivers.replay import Replay, replay_script
+    from drivers.replay import Replay, check_replay_options, replay_script
 
+    check_replay_options(args.speed, args.imu_baud, args.gps_baud)
     script = replay_script(args.files, args.msg_dir)
     err = sys.stderr
     for note in script.notes:
         print(f"gnss-ins replay: {note}", file=err)
     stop = threading.Event()
     with (
-        _stop_on_signals(stop, err),
+        _stop_on_signals(stop, err, "closing the ports"),
         Replay(
             script,
             imu_link=args.imu_link,
@@ -307,11 +378,11 @@ def _cmd_replay(args: argparse.Namespace) -> int:
         if not stop.is_set():
             replay.begin()
             print(
-                f"gnss-ins replay: playing {script.duration_s / args.speed:.1f} s; Ctrl-C to stop",
+                f"gnss-ins replay: playing {replay.play_s:.1f} s; Ctrl-C to stop",
                 file=err,
             )
             done = threading.Thread(
-                target=replay.wait_done, args=(script.duration_s * 2 + 60,), daemon=True
+                target=replay.wait_done, args=(replay.play_s * 2 + 60,), daemon=True
             )
             done.start()
             while done.is_alive() and not stop.wait(0.2):

@@ -304,6 +304,8 @@ class LineEmulator(threading.Thread):
         self.pacing = pacing
         self.sent: list[bytes] = []
         """Every line fully handed to the port, in order (dropped ones excluded)."""
+        self.sent_offsets_s: list[float] = []
+        """The script offset of each line of :attr:`sent` (appended before its bytes go out)."""
         self.dropped = 0
         """Lines lost: the device buffer overflowed (see :meth:`_admit`) or the host did not
         read (the pty's buffer and then the device's filled up)."""
@@ -436,7 +438,7 @@ class LineEmulator(threading.Thread):
                 break
             if nxt is not None and time.monotonic() >= nxt[0]:
                 if nxt[1] is not None:
-                    self._emit(nxt[1])
+                    self._emit(nxt[1], nxt[2])
                 nxt = self._admit(items)
 
     def _housekeeping(self) -> None:
@@ -447,8 +449,9 @@ class LineEmulator(threading.Thread):
 
     def _admit(
         self, items: Iterator[tuple[float, bytes | None]]
-    ) -> tuple[float, bytes | None] | None:
-        """The next line and when its last byte is on the wire; drop what cannot fit.
+    ) -> tuple[float, bytes | None, float] | None:
+        """The next line, when its last byte is on the wire, and its script offset; drop
+        what cannot fit.
 
         A line due while the wire is still busy waits in the device's output buffer; when
         that buffer would overflow, the line is dropped (``dropped_wire``), as the sensor
@@ -457,11 +460,11 @@ class LineEmulator(threading.Thread):
         for offset_s, payload in items:
             due = self._t0 + offset_s / self.speed
             if payload is None:
-                return due, None
+                return due, None, offset_s
             data = payload
             baud = self._wire_baud()
             if not baud:
-                return due, data
+                return due, data, offset_s
             start = max(due, self._wire_free)
             waiting_bytes = (start - due) * baud / BITS_PER_BYTE_8N1
             if waiting_bytes + len(data) > self.buffer_bytes:
@@ -469,7 +472,7 @@ class LineEmulator(threading.Thread):
                 self.dropped_wire += 1
                 continue
             self._wire_free = start + len(data) * BITS_PER_BYTE_8N1 / baud
-            return self._wire_free, data
+            return self._wire_free, data, offset_s
         self.script_done.set()
         return None
 
@@ -494,7 +497,7 @@ class LineEmulator(threading.Thread):
         host = self.port.host_baud()
         return host is not None and host != self.model.baud
 
-    def _emit(self, data: bytes) -> None:
+    def _emit(self, data: bytes, offset_s: float) -> None:
         if not self.port.plugged:
             self.dropped += 1
             return
@@ -506,6 +509,7 @@ class LineEmulator(threading.Thread):
             data = bytes((b * 7 + 0x80) & 0xFF for b in data)  # what a baud mismatch reads as
         else:
             self.sent.append(data)
+            self.sent_offsets_s.append(offset_s)
         self._out += data
         self._pump()
 

@@ -31,23 +31,24 @@ was away is an outage, reported apart.
 from __future__ import annotations
 
 import contextlib
+import dataclasses
 import queue
 import threading
 from collections import deque
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import IO, Literal
+from typing import IO, Literal, Protocol
 
 from drivers import nmea_gps, vn100
 from drivers.framing import is_printable
 from drivers.nmea_gps import NmeaDecoder, NmeaGps
-from drivers.serial_link import SerialDevice
+from drivers.serial_link import STANDARD_BAUD_RATES, SerialDevice, check_baud, check_positive
 from drivers.timing import HostClock, TimedLine
 from drivers.vn100 import Vn100, Vn100Config, VnymrDecoder
 from gnss_ins.config import ReadConfig
 from gnss_ins.conventions import NS_PER_S
-from gnss_ins.errors import DriverError, InputError
+from gnss_ins.errors import DriverError, InputError, OutputError
 from gnss_ins.io.writer import BagStreamWriter
 
 JOURNAL_NAME = "lines.journal"
@@ -73,6 +74,7 @@ class RecordOptions:
         retry_period_s: how often to try reopening a lost device.
         read_timeout_s: longest wait of a reader for data (bounds the stop latency).
         gap_factor: a step longer than this many median steps is a gap.
+        overwrite: replace an existing ``output`` once the new bag is complete.
     """
 
     output: Path
@@ -86,6 +88,24 @@ class RecordOptions:
     retry_period_s: float = 1.0
     read_timeout_s: float = 0.1
     gap_factor: float = ReadConfig().gap_factor
+    overwrite: bool = False
+
+    def __post_init__(self) -> None:
+        """Refuse numbers no device or recording can have (before anything is opened).
+
+        Raises:
+            DriverError: a baud rate the device does not talk at, a VN-100 setting it
+                does not offer (:meth:`Vn100Config.check`), or a duration, retry
+                period, read timeout or gap factor that is not a finite number > 0.
+        """
+        check_baud("--imu-baud", self.imu_baud, vn100.BAUD_RATES, "the VN-100")
+        check_baud("--gps-baud", self.gps_baud, STANDARD_BAUD_RATES, "a serial GNSS receiver")
+        self.imu_config.check(self.imu_baud)
+        if self.duration_s is not None:
+            check_positive("--duration", self.duration_s, "the seconds to record")
+        check_positive("retry_period_s", self.retry_period_s, "seconds between reopenings")
+        check_positive("read_timeout_s", self.read_timeout_s, "the seconds a read may wait")
+        check_positive("gap_factor", self.gap_factor, "how many mean steps make a gap")
 
 
 @dataclass(frozen=True)
@@ -125,6 +145,7 @@ class StreamSummary:
     other_vn_types: dict[str, int] = field(default_factory=dict)  # IMU: non-VNYMR VN lines
     vn100_replies: list[str] = field(default_factory=list)  # IMU: answers to our commands
     last_error: str = ""  # why the last reopening failed, when the device is still away
+    device_dropped: int = 0  # lines the device itself dropped (known for a replay only)
 
 
 @dataclass(frozen=True)
@@ -137,6 +158,7 @@ class RecordSummary:
     stop_reason: str
     streams: tuple[StreamSummary, ...]
     messages: dict[str, int]  # per topic, as written
+    journal: JournalCounts | None = None  # what a recovery read back from the journal
 
     def stream(self, role: str) -> StreamSummary | None:
         return next((s for s in self.streams if s.role == role), None)
@@ -182,6 +204,27 @@ StatusCallback = Callable[[RecorderStatus], None]
 EventCallback = Callable[[RecorderEvent], None]
 
 
+class ReplayedDevice(Protocol):
+    """A device that replays a recording (:class:`drivers.replay.OriginalStamps`).
+
+    A replay may run faster or slower than the recording did; the recorder then writes the
+    recording's own stamps, so that the copy keeps its rates and durations.
+    """
+
+    @property
+    def dropped(self) -> int:
+        """Lines of the recording the device did not send (its output buffer overflowed)."""
+        ...
+
+    def original(self, lines: list[TimedLine]) -> list[TimedLine]:
+        """The lines with the stamps they have in the recording, strictly increasing."""
+        ...
+
+    def stamp_at(self, host_ns: int) -> int:
+        """The recording's time (epoch ns) at the host stamp ``host_ns``."""
+        ...
+
+
 # ---------------------------------------------------------------------------------------
 # Reader threads.
 
@@ -212,6 +255,23 @@ class _Crashed:
 
 
 _Item = _Lines | _Lost | _Back | _Crashed
+
+
+class _OutputFaultError(Exception):
+    """Writing the bag or the journal failed (a full disk): the recording cannot go on."""
+
+    def __init__(self, error: OSError | OutputError) -> None:
+        super().__init__(str(error))
+        self.error = error
+
+
+def _reason(error: BaseException) -> str:
+    """Why a write failed, in words: the OS's text without ``[Errno 28]``."""
+    while isinstance(error, OutputError) and error.__cause__ is not None:
+        error = error.__cause__
+    if isinstance(error, OSError) and error.strerror:
+        return error.strerror[0].lower() + error.strerror[1:]
+    return str(error)
 
 
 class _Reader(threading.Thread):
@@ -335,27 +395,96 @@ class _Recorder:
         writer: BagStreamWriter,
         clock: HostClock,
         on_event: EventCallback | None,
+        replayed: Mapping[str, ReplayedDevice] | None = None,
     ) -> None:
         self.options = options
         self.writer = writer
         self.clock = clock
         self.on_event = on_event
+        self.replayed = dict(replayed or {})
         self.streams: dict[str, _Stream] = {}
         self.vn = VnymrDecoder()
         self.nmea = NmeaDecoder()
         self.journal: IO[str] | None = None
-        self.t0_ns = clock.epoch0_ns  # gaps are reported in seconds since this stamp
+        self.journal_lines = 0
+        self.t0_ns: int | None = None  # the first stamp: gaps are reported in seconds since it
+
+    def open_journal(self) -> None:
+        """Start the journal in the writer's staging folder (see :func:`recover`).
+
+        Raises:
+            OutputError: the journal cannot be created.
+        """
+        path = self.writer.staging_dir / JOURNAL_NAME
+        try:
+            self.journal = path.open("w", encoding="ascii")
+        except OSError as err:
+            raise OutputError(f"cannot start the journal {path} ({err.strerror})") from err
+
+    def flush_journal(self) -> None:
+        if self.journal is not None:
+            try:
+                self.journal.flush()
+            except OSError as err:
+                raise _OutputFaultError(err) from err
+
+    def close_journal(self) -> None:
+        journal, self.journal = self.journal, None
+        if journal is not None:
+            try:
+                journal.close()
+            except OSError as err:
+                raise _OutputFaultError(err) from err
+
+    def give_up(self, error: BaseException, lost: int) -> OutputError:
+        """After a write failure: remove the unfinished bag, save the journal, and say how
+        to get the bag back (the error to raise)."""
+        writer, journal, self.journal = self.writer, self.journal, None
+        writer.abandon()  # unfinished, no index: its room is worth more to the journal
+        saved = journal is None
+        if journal is not None:
+            try:
+                journal.close()  # flushes what is buffered
+                saved = True
+            except OSError:
+                with contextlib.suppress(OSError):
+                    journal.close()
+        why = _reason(error)
+        elapsed = f"recording stopped after {self.clock.elapsed_s():.1f} s"
+        lost_text = f"; {lost} lines read after it were lost" if lost else ""
+        if self.journal_lines == 0:
+            writer.abort()
+            return OutputError(
+                f"{elapsed}: cannot write {writer.path} ({why}); nothing was recorded{lost_text}: "
+                "free some room, or record to another folder"
+            )
+        held = (
+            f"the {self.journal_lines} lines received until then are"
+            if saved
+            else "the lines received until shortly before are"
+        )
+        return OutputError(
+            f"{elapsed}: cannot write {writer.path} ({why}){lost_text}; {held} in "
+            f"{writer.staging_dir / JOURNAL_NAME}: free some room, then rebuild the bag with "
+            f"gnss-ins record --recover {writer.staging_dir} -o {writer.path}"
+        )
 
     def event(self, role: str, kind: EventKind, msg: str) -> None:
         if self.on_event is not None:
             self.on_event(RecorderEvent(self.clock.elapsed_s(), role, kind, msg))
 
     def handle(self, item: _Item) -> None:
+        """Decode and write one reader item.
+
+        Raises:
+            _OutputFaultError: writing the bag or the journal failed.
+            DriverError: a reader crashed.
+        """
         if isinstance(item, _Lines):
-            if item.role == "imu":
-                self._imu_lines(item.lines)
-            else:
-                self._gps_lines(item.lines)
+            try:
+                self._lines(item)
+            except (OSError, OutputError) as err:
+                raise _OutputFaultError(err) from err
         elif isinstance(item, _Lost):
             st = self.streams[item.role]
             st.lost_mono_ns, st.lost_reason = item.mono_ns, item.reason
@@ -375,15 +504,27 @@ class _Recorder:
                 "closed with everything read so far"
             ) from item.error
 
+    def _lines(self, item: _Lines) -> None:
+        lines = item.lines
+        if (replayed := self.replayed.get(item.role)) is not None:
+            lines = replayed.original(lines)
+        if lines and self.t0_ns is None:
+            self.t0_ns = lines[0].stamp_ns
+        if item.role == "imu":
+            self._imu_lines(lines)
+        else:
+            self._gps_lines(lines)
+
     def _journal(self, role: str, lines: list[TimedLine]) -> None:
         if self.journal is not None:
             self.journal.writelines(
                 f"{t.stamp_ns} {role} {t.line.decode('ascii')}\n" for t in lines
             )
+            self.journal_lines += len(lines)
 
     def _imu_lines(self, lines: list[TimedLine]) -> None:
         self._journal("imu", lines)
-        st, w, t0 = self.streams["imu"], self.writer, self.t0_ns
+        st, w, t0 = self.streams["imu"], self.writer, self.t0_ns or 0
         for timed in lines:
             out = self.vn.decode(timed.stamp_ns, timed.line)
             if out is None:
@@ -414,7 +555,7 @@ class _Recorder:
 
     def _gps_lines(self, lines: list[TimedLine]) -> None:
         self._journal("gps", lines)
-        st, w, t0 = self.streams["gps"], self.writer, self.t0_ns
+        st, w, t0 = self.streams["gps"], self.writer, self.t0_ns or 0
         for timed in lines:
             r = self.nmea.decode(timed.stamp_ns, timed.line)
             if r.raw is not None:
@@ -451,9 +592,11 @@ class _Recorder:
         return out
 
     def status(self) -> RecorderStatus:
-        now_ns = self.clock.epoch_ns(self.clock.monotonic_ns())
+        host_now_ns = self.clock.epoch_ns(self.clock.monotonic_ns())
         out = []
         for role, st in self.streams.items():
+            replayed = self.replayed.get(role)
+            now_ns = replayed.stamp_at(host_now_ns) if replayed is not None else host_now_ns
             away = (
                 (self.clock.monotonic_ns() - st.lost_mono_ns) / NS_PER_S
                 if st.lost_mono_ns is not None
@@ -477,8 +620,22 @@ class _Recorder:
             )
         return RecorderStatus(self.clock.elapsed_s(), tuple(out))
 
-    def summary(self, path: Path | None, stop_reason: str, readers: list[_Reader]) -> RecordSummary:
+    def summary(
+        self,
+        path: Path | None,
+        stop_reason: str,
+        readers: list[_Reader],
+        *,
+        duration_from_stamps: bool = False,
+    ) -> RecordSummary:
+        """The summary; its duration is the host's time since the start, or the time the
+        stamps span (a replay at another speed, a recovery) when ``duration_from_stamps``."""
         end_mono = self.clock.monotonic_ns()
+        duration_s = (end_mono - self.clock.mono0_ns) / NS_PER_S
+        if duration_from_stamps:
+            firsts = [st.first_ns for st in self.streams.values() if st.first_ns is not None]
+            lasts = [st.last_ns for st in self.streams.values() if st.last_ns is not None]
+            duration_s = (max(lasts) - min(firsts)) / NS_PER_S if firsts else 0.0
         streams = []
         for role, st in self.streams.items():
             outages = list(st.outages)
@@ -505,12 +662,15 @@ class _Recorder:
                     other_vn_types=dict(self.vn.other_types) if imu else {},
                     vn100_replies=list(getattr(st.device, "replies", [])) if imu else [],
                     last_error=reader.last_error if reader is not None and still_away else "",
+                    device_dropped=replayed.dropped
+                    if (replayed := self.replayed.get(role)) is not None
+                    else 0,
                 )
             )
         return RecordSummary(
             path=path,
             fmt=self.options.fmt,
-            duration_s=(end_mono - self.clock.mono0_ns) / NS_PER_S,
+            duration_s=duration_s,
             stop_reason=stop_reason,
             streams=tuple(streams),
             messages=dict(self.writer.counts),
@@ -525,6 +685,8 @@ def _devices(options: RecordOptions, clock: HostClock) -> list[SerialDevice]:
         devices.append(NmeaGps(options.gps_port, clock, options.gps_baud))
     if not devices:
         raise InputError("nothing to record: give --imu PORT and/or --gps PORT")
+    if options.imu_config.asks and not options.imu_port:
+        raise InputError("--imu-rate and --imu-set-baud configure the VN-100: give --imu PORT too")
     if options.imu_port and options.imu_port == options.gps_port:
         raise InputError(f"--imu and --gps are the same port {options.imu_port}; give two ports")
     return devices
@@ -538,21 +700,29 @@ def record(
     on_event: EventCallback | None = None,
     status_period_s: float = 0.25,
     clock: HostClock | None = None,
+    replayed: Mapping[str, ReplayedDevice] | None = None,
 ) -> RecordSummary:
     """Record until ``stop`` is set or ``options.duration_s`` has passed (module docstring).
+
+    Args:
+        replayed: for a replay (:mod:`drivers.replay`), per role, the device that plays the
+            recording: its lines get the recording's stamps, and its drops are counted.
 
     Returns:
         The summary; its ``path`` is None when no valid line arrived (no bag is left).
 
     Raises:
-        OutputError: the output exists, or its folder does not (checked first).
+        OutputError: the output exists, or its folder does not or cannot be written
+            (checked first); or writing failed while recording (a full disk): recording
+            stops, the unfinished bag is removed, and the message names the journal to
+            give to ``gnss-ins record --recover`` (see :func:`recover`).
         DriverError: a device cannot be opened or configured at the start (nothing is
             written), or a reader failed unexpectedly (the bag is closed first).
         InputError: no port given, or the same port twice.
     """
     clock = clock or HostClock()
-    writer = BagStreamWriter(options.output, options.fmt)
-    rec = _Recorder(options, writer, clock, on_event)
+    writer = BagStreamWriter(options.output, options.fmt, overwrite=options.overwrite)
+    rec = _Recorder(options, writer, clock, on_event, replayed)
     opened: list[SerialDevice] = []
     try:
         devices = _devices(options, clock)
@@ -563,7 +733,7 @@ def record(
             rec.streams[dev.role] = _Stream(dev.role, dev, options.gap_factor)
             if lines:
                 pending.append(_Lines(dev.role, lines))
-        rec.journal = (writer.staging_dir / JOURNAL_NAME).open("w", encoding="ascii")
+        rec.open_journal()
     except BaseException:
         for dev in opened:
             dev.close()
@@ -580,9 +750,12 @@ def record(
     rec.event("all", "recording", f"recording {ports} to {options.output} ({options.fmt})")
 
     stop_reason = "stop requested"
+    fault: _OutputFaultError | None = None
     failed = False
     try:
         stop_reason = _loop(rec, q, stop, options, on_status, status_period_s)
+    except _OutputFaultError as err:
+        fault = err
     except BaseException:
         failed = True
         raise
@@ -591,26 +764,61 @@ def record(
             r.stop_event.set()
         for r in readers:
             r.join()
-        try:
-            while True:
-                try:
-                    queued = q.get_nowait()
-                except queue.Empty:
-                    break
-                if failed:
-                    with contextlib.suppress(Exception):  # keep what can still be kept
-                        rec.handle(queued)
-                else:
+        path = _finish(rec, q, fault, failed)
+    return rec.summary(path, stop_reason, readers, duration_from_stamps=bool(replayed))
+
+
+def _finish(
+    rec: _Recorder, q: queue.Queue[_Item], fault: _OutputFaultError | None, failed: bool
+) -> Path | None:
+    """Write what the readers left in the queue, close the journal and the bag.
+
+    ``failed``: an exception is on its way out; keep what can still be kept, quietly.
+
+    Raises:
+        OutputError: writing failed (``fault``, or now): see :func:`record`.
+    """
+    writer = rec.writer
+    try:
+        while fault is None:
+            try:
+                queued = q.get_nowait()
+            except queue.Empty:
+                break
+            if failed:
+                with contextlib.suppress(Exception):  # keep what can still be kept
                     rec.handle(queued)
-        finally:
-            if rec.journal is not None:
-                rec.journal.close()
-            path: Path | None = None
-            if writer.counts:
-                path = writer.close()
             else:
-                writer.abort()  # nothing arrived: leave nothing behind
-    return rec.summary(path, stop_reason, readers)
+                rec.handle(queued)
+        if fault is None:
+            rec.close_journal()
+    except _OutputFaultError as err:
+        fault = err
+    if fault is not None:
+        if failed:
+            writer.abandon()
+            return None
+        raise rec.give_up(fault.error, lost=_queued_lines(q)) from fault.error
+    if not writer.counts:
+        writer.abort()  # nothing arrived: leave nothing behind
+        return None
+    try:
+        return writer.close()
+    except OutputError as err:
+        if failed:
+            return None
+        raise rec.give_up(err, lost=0) from err
+
+
+def _queued_lines(q: queue.Queue[_Item]) -> int:
+    lost = 0
+    while True:
+        try:
+            item = q.get_nowait()
+        except queue.Empty:
+            return lost
+        if isinstance(item, _Lines):
+            lost += len(item.lines)
 
 
 def _loop(
@@ -631,8 +839,7 @@ def _loop(
         if end is not None and elapsed >= end:
             return "duration reached"
         if elapsed >= next_status:
-            if rec.journal is not None:
-                rec.journal.flush()
+            rec.flush_journal()
             if on_status is not None:
                 on_status(rec.status())
             next_status = elapsed + status_period_s
@@ -696,6 +903,11 @@ def format_summary(summary: RecordSummary) -> str:
         what = "samples (IMU + magnetometer)" if s.role == "imu" else "fixes"
         lines.append(f"  {s.role} {s.port}: {s.samples} {what}, {s.raw_lines} raw lines")
         lines.append(f"    dropped: {_counts(s.dropped)}")
+        if s.device_dropped:
+            lines.append(
+                f"    dropped by the device: {s.device_dropped} lines (its output buffer "
+                "overflowed)"
+            )
         if s.stamps_repaired:
             lines.append(f"    stamps repaired (1 ns after the previous): {s.stamps_repaired}")
         if s.role == "gps":
@@ -715,6 +927,16 @@ def format_summary(summary: RecordSummary) -> str:
             lines.append(f"    last retry: {s.last_error}")
     if summary.messages:
         lines.append(f"  messages: {_counts(summary.messages)}")
+    if (j := summary.journal) is not None:
+        text = f"  journal: {j.lines} lines recovered"
+        skipped = []
+        if j.damaged:
+            skipped.append(f"{j.damaged} damaged lines")
+        if j.nul_bytes:
+            skipped.append(f"{j.nul_bytes} NUL bytes (what a power loss leaves)")
+        if j.cut_last_line:
+            skipped.append("the last line, cut short")
+        lines.append(text + (f"; skipped {', '.join(skipped)}" if skipped else ""))
     return "\n".join(lines)
 
 
@@ -722,19 +944,38 @@ def format_summary(summary: RecordSummary) -> str:
 # Recovery from the journal.
 
 
-def recover(staging_dir: Path, output: Path, fmt: str = "ros1") -> RecordSummary:
-    """Rebuild a bag from the journal of a recording that was killed before it could close.
+@dataclass(frozen=True)
+class JournalCounts:
+    """What :func:`recover` read back from a journal."""
+
+    lines: int  # valid lines, decoded again
+    damaged: int  # lines or pieces of lines skipped: not a journal line, or a stamp out of order
+    nul_bytes: int  # NUL bytes skipped (what a power loss leaves where data was not written)
+    cut_last_line: bool  # the last line had no line end (cut by the kill): skipped
+
+
+def recover(
+    staging_dir: Path, output: Path, fmt: str = "ros1", *, overwrite: bool = False
+) -> RecordSummary:
+    """Rebuild a bag from the journal of a recording that could not close its bag.
 
     A recording keeps, in its hidden staging folder beside the bag
     (``.<name>.<random>.partial``), a journal of every line received with its stamp. A
-    ``kill -9`` or a power loss leaves that folder behind (the bag in it has no index and
-    is unreadable); this decodes the journal again, as the recorder did, into a new bag.
-    Lines the journal lost in the last fraction of a second, and the framing counts
-    (partial, binary...), cannot be recovered.
+    ``kill -9``, a power loss or a full disk leaves that folder behind (the bag in it, if
+    any, has no index and is unreadable); this decodes the journal again, as the recorder
+    did, into a new bag. Lines the journal lost in the last fraction of a second, and the
+    framing counts (partial, binary...), cannot be recovered.
+
+    Damage is skipped and counted (:class:`JournalCounts`): a line that is not
+    ``<stamp_ns> <imu|gps> <line>``; runs of NUL bytes, which a power loss leaves where the
+    file system had not written the data yet (the piece of a line before such a run is cut;
+    the piece after it is kept only when it is a whole journal line); and a stamp that does
+    not follow the previous one of its role (the recorder's stamps increase strictly), which
+    is what a line whose beginning was lost looks like. The summary's duration is the time
+    the recovered stamps span.
 
     Raises:
-        InputError: no journal in ``staging_dir``, or a journal line that is not
-            ``<stamp_ns> <imu|gps> <line>``.
+        InputError: no journal in ``staging_dir``.
         OutputError: as :class:`BagStreamWriter`.
     """
     journal = Path(staging_dir) / JOURNAL_NAME
@@ -744,40 +985,93 @@ def recover(staging_dir: Path, output: Path, fmt: str = "ros1") -> RecordSummary
             "recording left beside its bag"
         )
     clock = HostClock()
-    writer = BagStreamWriter(output, fmt)
+    writer = BagStreamWriter(output, fmt, overwrite=overwrite)
     rec = _Recorder(RecordOptions(output, fmt), writer, clock, None)
     devices: dict[str, SerialDevice] = {
         "imu": Vn100("(journal)", clock),
         "gps": NmeaGps("(journal)", clock),
     }
+    reading = _JournalReader()
     try:
         with journal.open("rb") as f:
-            for number, text in enumerate(f, 1):
-                parsed = _journal_line(text)
-                if parsed is None:
-                    if not text.endswith(b"\n"):
-                        break  # the last line, cut by the kill
-                    raise InputError(
-                        f"{journal}:{number}: not '<stamp_ns> <imu|gps> <line>': {text[:80]!r}"
-                    )
-                stamp, role, line = parsed
-                if role not in rec.streams:
-                    rec.streams[role] = _Stream(role, devices[role], ReadConfig().gap_factor)
-                    if len(rec.streams) == 1:
-                        rec.t0_ns = stamp
-                rec.handle(_Lines(role, [TimedLine(stamp, line)]))
+            for text in f:
+                for stamp, role, line in reading.lines(text):
+                    if role not in rec.streams:
+                        rec.streams[role] = _Stream(role, devices[role], ReadConfig().gap_factor)
+                    rec.handle(_Lines(role, [TimedLine(stamp, line)]))
+    except _OutputFaultError as err:
+        writer.abort()
+        raise OutputError(f"cannot write {output} ({_reason(err.error)})") from err.error
+    except OSError as err:
+        writer.abort()
+        raise InputError(f"cannot read {journal} ({err.strerror})") from err
     except BaseException:
         writer.abort()
         raise
-    if not writer.counts:
+    counts = reading.counts()
+    path: Path | None = None
+    if writer.counts:
+        path = writer.close()
+    else:
         writer.abort()
-        return rec.summary(None, "recovered from the journal", [])
-    return rec.summary(writer.close(), "recovered from the journal", [])
+    summary = rec.summary(path, "recovered from the journal", [], duration_from_stamps=True)
+    return dataclasses.replace(summary, journal=counts)
+
+
+class _JournalReader:
+    """Journal lines to ``(stamp_ns, role, line)``, skipping and counting damage (see
+    :func:`recover`)."""
+
+    # A stamp this far behind the latest of the other role is a line whose beginning was lost
+    # (the roles' lines reach the journal in the order they were handled, seconds apart at
+    # most).
+    _ACROSS_ROLES_NS = 60 * NS_PER_S
+
+    def __init__(self) -> None:
+        self.valid = 0
+        self.damaged = 0
+        self.nul_bytes = 0
+        self.cut_last_line = False
+        self._last_ns: dict[str, int] = {}
+
+    def counts(self) -> JournalCounts:
+        return JournalCounts(self.valid, self.damaged, self.nul_bytes, self.cut_last_line)
+
+    def lines(self, text: bytes) -> list[tuple[int, str, bytes]]:
+        if not text.endswith(b"\n"):
+            self.cut_last_line = True  # only the last line can lack its end: cut by the kill
+            return []
+        body = text[:-1]
+        whole = True
+        if b"\0" in body:
+            self.nul_bytes += body.count(b"\0")
+            if body[: body.index(b"\0")]:
+                self.damaged += 1  # the line the NUL run cut
+            body = body[body.rindex(b"\0") + 1 :]
+            whole = False  # what follows the run may be the end of a line
+            if not body:
+                return []
+        parsed = _journal_line(body)
+        if parsed is None or not self._in_order(parsed[0], parsed[1], whole):
+            self.damaged += 1
+            return []
+        self.valid += 1
+        self._last_ns[parsed[1]] = parsed[0]
+        return [parsed]
+
+    def _in_order(self, stamp_ns: int, role: str, whole: bool) -> bool:
+        last = self._last_ns.get(role)
+        if last is not None and stamp_ns <= last:
+            return False
+        latest = max(self._last_ns.values(), default=None)
+        if latest is None:
+            return whole  # nothing to check a piece after damage against: not trusted
+        return stamp_ns >= latest - self._ACROSS_ROLES_NS
 
 
 def _journal_line(text: bytes) -> tuple[int, str, bytes] | None:
-    stamp, _, rest = text.rstrip(b"\n").partition(b" ")
+    stamp, _, rest = text.partition(b" ")
     role, _, line = rest.partition(b" ")
-    if not stamp.isdigit() or role not in (b"imu", b"gps") or not is_printable(line):
+    if not stamp.isdigit() or role not in (b"imu", b"gps") or not is_printable(line) or not line:
         return None
     return int(stamp), role.decode("ascii"), line

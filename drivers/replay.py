@@ -18,6 +18,10 @@ Where the lines come from (:func:`replay_script`), for each input file:
 
 Stamps are the files' receive times (bag receive time, CSV logging time), which keep the
 original rate and gaps; lines are put in time order.
+
+A recorder fed by a replay (``gnss-ins record --replay``) writes each line with its stamp in
+the recording (:class:`OriginalStamps`), not the time it arrived: a replay at ``--speed 5``
+gives a copy with the recording's rates and durations, not one five times shorter.
 """
 
 from __future__ import annotations
@@ -31,9 +35,12 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from drivers import vn100
 from drivers.emulator import LineEmulator, PtyPort, crlf
+from drivers.serial_link import STANDARD_BAUD_RATES, check_baud, check_positive
+from drivers.timing import TimedLine
 from gnss_ins.conventions import GAUSS_TO_TESLA, NS_PER_S, flu_to_frd
-from gnss_ins.errors import InputError
+from gnss_ins.errors import DriverError, InputError
 from gnss_ins.io.lines import format_gga, format_vnymr, split_sentence, unwrap_raw, with_checksum
 from gnss_ins.io.load import load_recording, read_streams
 from gnss_ins.io.native import NativeGps, NativeImu, NativeRawLines, NativeStream
@@ -44,11 +51,13 @@ Script = list[tuple[float, bytes]]
 
 @dataclass
 class ReplayScript:
-    """Each role's lines as ``(offset_s, line + CRLF)`` from the first stamp of either role."""
+    """Each role's lines as ``(offset_s, line + CRLF)`` from the first stamp of either role,
+    ``start_ns`` (epoch ns)."""
 
     imu: Script = field(default_factory=list)
     gps: Script = field(default_factory=list)
     notes: list[str] = field(default_factory=list)
+    start_ns: int = 0
 
     @property
     def duration_s(self) -> float:
@@ -185,7 +194,87 @@ def replay_script(paths: Sequence[Path | str], msg_dirs: Sequence[Path | str] = 
     def items(role: str) -> Script:
         return [((t - t0) / NS_PER_S, crlf(x.encode("ascii", "replace"))) for t, x in ordered[role]]
 
-    return ReplayScript(imu=items("imu"), gps=items("gps"), notes=notes)
+    return ReplayScript(imu=items("imu"), gps=items("gps"), notes=notes, start_ns=t0)
+
+
+def check_replay_options(speed: float, imu_baud: int, gps_baud: int) -> None:
+    """Refuse a time scale or baud rates no replay can play at (before a file is read).
+
+    Raises:
+        DriverError: ``speed`` is not a finite number in (0, :data:`MAX_SPEED`], or a baud
+            rate is not one the
+            device talks at.
+    """
+    check_positive("--speed", speed, "the time scale (2 plays twice as fast)")
+    if speed > MAX_SPEED:
+        raise DriverError(
+            f"--speed {speed:g}: at most {MAX_SPEED:g} (a recorder cannot read faster; the "
+            "lines it misses would only be dropped)"
+        )
+    check_baud("--imu-baud", imu_baud, vn100.BAUD_RATES, "the VN-100")
+    check_baud("--gps-baud", gps_baud, STANDARD_BAUD_RATES, "a serial GNSS receiver")
+
+
+MAX_SPEED = 1000.0
+"""The fastest replay: 40 Hz of ``$VNYMR`` at 1000x is 40 000 lines/s, beyond any reader."""
+
+_MATCH_AHEAD = 64
+"""How far past the last matched line a received line is looked for among the sent ones."""
+
+
+class OriginalStamps:
+    """The recording's stamps for the lines a replayed device sent (a recorder's
+    :class:`~drivers.recorder.ReplayedDevice`).
+
+    Each received line is matched, in order, with the lines the emulator sent (it logs their
+    script offsets before their bytes go out, so a line read is always logged): its stamp is
+    then ``start_ns`` plus its offset. A line that matches none (a line the framer cut or
+    joined) gets the host time since the last matched line, scaled by ``speed``; such lines
+    are counted in :attr:`unmatched`. Stamps are made strictly increasing (ties in the
+    recording become 1 ns apart).
+    """
+
+    def __init__(self, emulator: LineEmulator, start_ns: int, speed: float) -> None:
+        self.emulator = emulator
+        self.start_ns = start_ns
+        self.speed = speed
+        self.unmatched = 0
+        self._next = 0
+        self._last_host_ns: int | None = None
+        self._last_original_ns = start_ns
+        self._last_out_ns = start_ns - 1
+
+    @property
+    def dropped(self) -> int:
+        return self.emulator.dropped
+
+    def stamp_at(self, host_ns: int) -> int:
+        if self._last_host_ns is None:
+            return self.start_ns
+        return self._last_original_ns + round((host_ns - self._last_host_ns) * self.speed)
+
+    def original(self, lines: list[TimedLine]) -> list[TimedLine]:
+        out = []
+        for timed in lines:
+            offset_s = self._match(timed.line)
+            if offset_s is None:
+                self.unmatched += 1
+                stamp = self.stamp_at(timed.stamp_ns)
+            else:
+                stamp = self.start_ns + round(offset_s * NS_PER_S)
+                self._last_host_ns, self._last_original_ns = timed.stamp_ns, stamp
+            stamp = max(stamp, self._last_out_ns + 1)
+            self._last_out_ns = stamp
+            out.append(TimedLine(stamp, timed.line))
+        return out
+
+    def _match(self, line: bytes) -> float | None:
+        sent, offsets = self.emulator.sent, self.emulator.sent_offsets_s
+        for j in range(self._next, min(len(offsets), self._next + _MATCH_AHEAD)):
+            if sent[j].rstrip(b"\r\n") == line:
+                self._next = j + 1
+                return offsets[j]
+        return None
 
 
 class Replay:
@@ -201,9 +290,9 @@ class Replay:
         imu_baud: int = 115200,
         gps_baud: int = 4800,
     ) -> None:
-        if not speed > 0:
-            raise InputError(f"--speed must be positive, got {speed}")
+        check_replay_options(speed, imu_baud, gps_baud)
         self.script = script
+        self.speed = speed
         self.ports: dict[str, PtyPort] = {}
         self.emulators: dict[str, LineEmulator] = {}
         for role, items, link, baud in (
@@ -224,6 +313,22 @@ class Replay:
     @property
     def paths(self) -> dict[str, str]:
         return {role: port.path for role, port in self.ports.items()}
+
+    @property
+    def play_s(self) -> float:
+        """How long the replay plays, host seconds."""
+        return self.script.duration_s / self.speed
+
+    def original_stamps(self) -> dict[str, OriginalStamps]:
+        """Per role, what a recorder needs to give the lines their recording's stamps."""
+        return {
+            role: OriginalStamps(emu, self.script.start_ns, self.speed)
+            for role, emu in self.emulators.items()
+        }
+
+    def script_lines(self) -> dict[str, int]:
+        """Per role, the lines of the recording."""
+        return {"imu": len(self.script.imu), "gps": len(self.script.gps)}
 
     def hosts_connected(self) -> bool:
         """Whether a program has opened and configured every port (pyserial does)."""

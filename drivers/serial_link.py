@@ -10,8 +10,10 @@ other end of a pseudo-terminal closed) is a :class:`~gnss_ins.errors.DriverError
 from __future__ import annotations
 
 import contextlib
+import math
 import os
 import select
+from collections.abc import Sequence
 
 import serial
 
@@ -20,11 +22,36 @@ from drivers.timing import HostClock, LineStamper, TimedLine
 from gnss_ins.errors import DriverError
 
 READ_BYTES = 65536
+STANDARD_BAUD_RATES = (1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600)
+"""The rates a serial GNSS receiver is set to (NMEA 0183 says 4800; the BU-353 uses it)."""
 
 _OPEN_HINT = (
     "check that the device is plugged in (ls /dev/ttyUSB* /dev/ttyACM*), that no other "
     "program holds it, and that you may use it (on Linux: the dialout group)"
 )
+
+
+def check_baud(option: str, baud: int, rates: Sequence[int], device: str) -> None:
+    """Refuse a baud rate ``device`` cannot talk at (``option`` names it in the message).
+
+    Raises:
+        DriverError: ``baud`` is not one of ``rates``.
+    """
+    if baud not in rates:
+        raise DriverError(
+            f"{option} {baud}: {device} talks at {', '.join(map(str, rates))} baud; choose one "
+            "of these"
+        )
+
+
+def check_positive(option: str, value: float, what: str) -> None:
+    """Refuse a number that is not finite and > 0 (``option`` and ``what`` name it).
+
+    Raises:
+        DriverError: ``value`` is NaN, infinite, zero or negative.
+    """
+    if not (math.isfinite(value) and value > 0):
+        raise DriverError(f"{option} {value:g}: give {what}, a finite number > 0")
 
 
 class SerialLink:

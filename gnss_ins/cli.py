@@ -30,7 +30,7 @@ EXIT_BROKEN_PIPE = 128 + 13
 """What a shell reports for a process killed by SIGPIPE (``simulate … | head``)."""
 
 
-class _StdoutFailed(Exception):
+class _StdoutWriteError(Exception):
     """Writing standard output failed (raised by :class:`_GuardedStdout` only)."""
 
     def __init__(self, error: OSError) -> None:
@@ -48,13 +48,13 @@ class _GuardedStdout:
         try:
             return self._stream.write(text)
         except OSError as err:
-            raise _StdoutFailed(err) from err
+            raise _StdoutWriteError(err) from err
 
     def flush(self) -> None:
         try:
             self._stream.flush()
         except OSError as err:
-            raise _StdoutFailed(err) from err
+            raise _StdoutWriteError(err) from err
 
     def __getattr__(self, name: str) -> Any:
         return getattr(self._stream, name)
@@ -102,7 +102,7 @@ def build_parser() -> argparse.ArgumentParser:
 
 def main(argv: Sequence[str] | None = None) -> int:
     real_stdout = sys.stdout
-    sys.stdout = _GuardedStdout(real_stdout)  # type: ignore[assignment]  # a TextIO by duck typing
+    sys.stdout = _GuardedStdout(real_stdout)
     try:
         try:
             code = _run(argv)
@@ -111,7 +111,7 @@ def main(argv: Sequence[str] | None = None) -> int:
             raise
         sys.stdout.flush()  # a closed pipe or a full disk shows here, not at interpreter exit
         return code
-    except _StdoutFailed as failed:
+    except _StdoutWriteError as failed:
         _drop_stdout()
         if isinstance(failed.error, BrokenPipeError):
             return EXIT_BROKEN_PIPE  # the reader has gone (| head): quiet, as Unix tools are

@@ -54,4 +54,4 @@ class DriverError(GnssInsError):
 
 
 class OutputError(GnssInsError):
-    """An output cannot be written (exists already, or its folder is missing)."""
+    """An output cannot be written (exists already, its folder is missing, read-only or full)."""

@@ -33,6 +33,7 @@ import contextlib
 import heapq
 import math
 import shutil
+import sqlite3
 import tempfile
 from collections.abc import Iterator
 from dataclasses import dataclass
@@ -106,19 +107,64 @@ def write_bag(
     topics = _topics(recording, _Messages(typestore))
 
     # Write into a hidden staging folder beside the target, then move the result in place.
-    staging = Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent))
+    staging = _staging_dir(path)
     try:
         tmp = staging / path.name
-        if ros1:
-            _write_ros1(tmp, topics, typestore)
-        else:
-            plugin = StoragePlugin.MCAP if fmt == "mcap" else StoragePlugin.SQLITE3
-            _write_ros2(tmp, topics, typestore, plugin)
-        if path.is_dir() and not path.is_symlink():
-            shutil.rmtree(path)  # overwrite=True was checked; a file is replaced atomically
-        tmp.replace(path)
+        try:
+            if ros1:
+                _write_ros1(tmp, topics, typestore)
+            else:
+                plugin = StoragePlugin.MCAP if fmt == "mcap" else StoragePlugin.SQLITE3
+                _write_ros2(tmp, topics, typestore, plugin)
+        except WRITE_ERRORS as err:
+            raise OutputError(f"cannot write {path}: {_why(err)}; nothing was left there") from err
+        _move_into_place(tmp, path)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
+
+
+WRITE_ERRORS = (OSError, sqlite3.Error)
+"""What writing a bag raises when the disk is full or the folder went away (sqlite3: "database
+or disk is full")."""
+
+
+def _why(err: BaseException) -> str:
+    """The reason of a write error, without Python's ``[Errno 28]`` decoration."""
+    if isinstance(err, OSError) and err.strerror:
+        return err.strerror[0].lower() + err.strerror[1:]
+    return str(err)
+
+
+def _staging_dir(path: Path) -> Path:
+    """A new hidden ``.<name>.<random>.partial`` folder beside ``path``.
+
+    Raises:
+        OutputError: the folder of ``path`` cannot be written (read-only, no permission,
+            full).
+    """
+    try:
+        return Path(tempfile.mkdtemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent))
+    except OSError as err:
+        raise OutputError(
+            f"cannot write in {path.parent} ({_why(err)}); choose a folder you may write to "
+            "that has room"
+        ) from err
+
+
+def _move_into_place(tmp: Path, path: Path) -> None:
+    """Move the finished ``tmp`` to ``path``, replacing what :func:`_check_target` allowed.
+
+    Raises:
+        OutputError: the move failed; ``tmp`` is left where it is, named in the message.
+    """
+    try:
+        if path.is_dir() and not path.is_symlink():
+            shutil.rmtree(path)  # a ROS2 bag folder (checked); a file is replaced atomically
+        tmp.replace(path)
+    except OSError as err:
+        raise OutputError(
+            f"cannot move the finished bag to {path} ({_why(err)}); it is {tmp}: move it yourself"
+        ) from err
 
 
 def _check_target(path: Path, fmt: str, overwrite: bool) -> None:
@@ -131,12 +177,27 @@ def _check_target(path: Path, fmt: str, overwrite: bool) -> None:
             f"a {fmt} bag is a ROS2 bag folder, which must not end in .bag (readers take "
             f".bag for ROS1), got {path}; drop the suffix"
         )
-    if (path.exists() or path.is_symlink()) and not overwrite:
-        raise OutputError(
-            f"{path} exists already; pass overwrite=True to replace it, or choose another name"
-        )
-    if not path.parent.is_dir():
+    parent = path.parent
+    existing = next((p for p in (parent, *parent.parents) if p.exists()), None)
+    if existing is not None and not existing.is_dir():
+        raise OutputError(f"{existing} is a file, not a folder; {path} cannot be made in it")
+    if not parent.is_dir():
         raise OutputError(f"the folder of {path} does not exist; create it first")
+    if path.exists() or path.is_symlink():
+        if not overwrite:
+            raise OutputError(
+                f"{path} exists already; choose another name, or pass --overwrite to replace it"
+            )
+        if path.is_dir() and not (path / "metadata.yaml").is_file():
+            raise OutputError(
+                f"{path} is a folder but not a ROS2 bag (no metadata.yaml); it is never "
+                "replaced: choose another name"
+            )
+        if not path.is_dir() and not path.is_file():
+            raise OutputError(
+                f"{path} is not a file (a device or a pipe?); a bag must be a file or a folder "
+                "of its own: choose another name"
+            )
 
 
 @dataclass
@@ -406,9 +467,7 @@ class BagStreamWriter:
         self._typestore.register(get_types_from_msg(RAW_LINE_MSGDEF, RAW_LINE_MSGTYPE))
         self._msgs = _Messages(self._typestore)
         self._types = self._typestore.types
-        self.staging_dir = Path(
-            tempfile.mkdtemp(prefix=f".{self.path.name}.", suffix=".partial", dir=self.path.parent)
-        )
+        self.staging_dir = _staging_dir(self.path)
         """Hidden folder beside ``path`` holding the bag until :meth:`close` moves it."""
         self._tmp = self.staging_dir / self.path.name
         self._writer: Ros1Writer | Ros2Writer
@@ -421,6 +480,9 @@ class BagStreamWriter:
                     self._tmp, version=Ros2Writer.VERSION_LATEST, storage_plugin=plugin
                 )
             self._writer.open()
+        except WRITE_ERRORS as err:
+            shutil.rmtree(self.staging_dir, ignore_errors=True)
+            raise OutputError(f"cannot start {self.path} ({_why(err)}); nothing was left") from err
         except BaseException:
             shutil.rmtree(self.staging_dir, ignore_errors=True)
             raise
@@ -457,7 +519,10 @@ class BagStreamWriter:
             data = self._typestore.serialize_ros1(msg, msgtype)
         else:
             data = self._typestore.serialize_cdr(msg, msgtype)
-        self._writer.write(conn, int(stamp_ns), data)
+        try:
+            self._writer.write(conn, int(stamp_ns), data)
+        except WRITE_ERRORS as err:
+            raise OutputError(f"cannot write {self.path} ({_why(err)})") from err
         self.counts[topic] = self.counts.get(topic, 0) + 1
 
     def _header(self, topic: str, stamp_ns: int, frame_id: str) -> Msg:
@@ -595,24 +660,39 @@ class BagStreamWriter:
             raise OutputError(f"no message was written, so no bag was left at {self.path}")
         try:
             self._writer.close()
-        except OSError as err:
+        except WRITE_ERRORS as err:
+            self._abort_writer()  # release the file; the bag stays unfinished
             raise OutputError(
-                f"cannot finish {self.path} ({err}); what was written is in {self.staging_dir}"
+                f"cannot finish {self.path} ({_why(err)}); the unfinished bag is in "
+                f"{self.staging_dir}"
             ) from err
         if (self.path.exists() or self.path.is_symlink()) and not self.overwrite:
             raise OutputError(
                 f"{self.path} appeared while recording and is not replaced; the complete bag "
                 f"is {self._tmp}: move it where you want it"
             )
-        if self.path.is_dir() and not self.path.is_symlink():
-            shutil.rmtree(self.path)
-        self._tmp.replace(self.path)
+        _move_into_place(self._tmp, self.path)
         shutil.rmtree(self.staging_dir, ignore_errors=True)
         return self.path
 
     def _abort_writer(self) -> None:
         with contextlib.suppress(Exception):  # nothing of value is left to save: best effort
             self._writer.abort()
+
+    def abandon(self) -> None:
+        """Give the unfinished bag up to free its space, keeping the staging folder.
+
+        For a writer that failed (a full disk): the bag file (or ROS2 bag folder) in
+        :attr:`staging_dir` is closed unfinished and removed; whatever else the caller keeps
+        in that folder (the recorder's journal) stays. Nothing is ever moved to ``path``.
+        """
+        if not self._closed:
+            self._closed = True
+            self._abort_writer()
+        if self._tmp.is_dir() and not self._tmp.is_symlink():
+            shutil.rmtree(self._tmp, ignore_errors=True)
+        else:
+            self._tmp.unlink(missing_ok=True)
 
     def abort(self) -> None:
         """Drop the bag: nothing is left at ``path`` or in the staging folder."""

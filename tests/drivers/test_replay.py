@@ -3,12 +3,13 @@
 from __future__ import annotations
 
 import csv
+import math
 from pathlib import Path
 
 import pytest
 
 from drivers.replay import Replay, replay_script
-from gnss_ins.errors import InputError
+from gnss_ins.errors import DriverError, InputError
 from gnss_ins.io.lines import LineStatus, parse_gga, parse_vnymr, split_sentence
 from gnss_ins.io.sample import make_sample_recording
 from gnss_ins.io.writer import write_bag
@@ -89,9 +90,24 @@ def test_nothing_to_replay(tmp_path: Path) -> None:
         replay_script([tmp_path / "absent.bag"])
 
 
-def test_replay_refuses_a_bad_speed(tmp_path: Path) -> None:
+@pytest.mark.parametrize(
+    ("options", "match"),
+    [
+        ({"speed": 0.0}, r"--speed 0: give the time scale"),
+        ({"speed": -2.0}, r"--speed -2: give the time scale"),
+        ({"speed": math.nan}, r"--speed nan: give the time scale"),
+        ({"speed": math.inf}, r"--speed inf: give the time scale"),
+        ({"speed": 1e9}, r"--speed 1e\+09: at most 1000"),
+        ({"imu_baud": 0}, r"--imu-baud 0: the VN-100 talks at 9600, "),
+        ({"imu_baud": 123}, r"--imu-baud 123: the VN-100 talks at"),
+        ({"gps_baud": -4800}, r"--gps-baud -4800: a serial GNSS receiver talks at 1200, "),
+    ],
+)
+def test_replay_refuses_numbers_no_device_has(
+    tmp_path: Path, options: dict[str, float], match: str
+) -> None:
     rec = make_sample_recording(1.0)
     path = tmp_path / "s.bag"
     write_bag(rec, path)
-    with pytest.raises(InputError, match=r"--speed must be positive, got 0"):
-        Replay(replay_script([path]), speed=0)
+    with pytest.raises(DriverError, match=match):
+        Replay(replay_script([path]), **options)  # type: ignore[arg-type]  # floats for ints too
