@@ -160,39 +160,50 @@ def _stop_on_signals(stop: threading.Event, err: TextIO, doing: str) -> Iterator
 
 
 class _StatusLine:
-    """The live status: redrawn in place on a terminal, else a line a second when asked."""
+    """The live status: redrawn in place on a terminal, else a line a second when asked.
+
+    A stderr that can no longer be written (``record … 2>&1 | head`` once head has gone)
+    switches the status and the messages off: the recording goes on.
+    """
 
     def __init__(self, stream: TextIO, mode: str) -> None:
         self.stream = stream
         self.tty = stream.isatty()
         self.enabled = mode == "on" or (mode == "auto" and self.tty)
+        self.broken = False
         self.shown = False
         self.last_line_s = 0.0
+
+    def _write(self, text: str) -> None:
+        if self.broken:
+            return
+        try:
+            self.stream.write(text)
+            self.stream.flush()
+        except OSError:
+            self.broken, self.enabled = True, False
 
     def show(self, text: str) -> None:
         if not self.enabled:
             return
         if self.tty:
-            self.stream.write(f"\r{text}\x1b[K")
+            self._write(f"\r{text}\x1b[K")
             self.shown = True
         else:
             now = time.monotonic()
             if now - self.last_line_s < _NON_TTY_STATUS_PERIOD_S:
                 return
             self.last_line_s = now
-            self.stream.write(text + "\n")
-        self.stream.flush()
+            self._write(text + "\n")
 
     def clear(self) -> None:
         if self.shown:
-            self.stream.write("\r\x1b[K")
-            self.stream.flush()
+            self._write("\r\x1b[K")
             self.shown = False
 
     def message(self, text: str) -> None:
         self.clear()
-        self.stream.write(text + "\n")
-        self.stream.flush()
+        self._write(text + "\n")
 
 
 def _cmd_record(args: argparse.Namespace) -> int:

@@ -436,9 +436,10 @@ class _Recorder:
             except OSError as err:
                 raise _OutputFaultError(err) from err
 
-    def give_up(self, error: BaseException, lost: int) -> OutputError:
-        """After a write failure: remove the unfinished bag, save the journal, and say how
-        to get the bag back (the error to raise)."""
+    def give_up(self, error: BaseException, lost: int, *, finishing: bool = False) -> OutputError:
+        """After a write failure (while recording, or ``finishing`` the bag): remove the
+        unfinished bag, save the journal, and say how to get the bag back (the error to
+        raise)."""
         writer, journal, self.journal = self.writer, self.journal, None
         writer.abandon()  # unfinished, no index: its room is worth more to the journal
         saved = journal is None
@@ -450,13 +451,18 @@ class _Recorder:
                 with contextlib.suppress(OSError):
                     journal.close()
         why = _reason(error)
-        elapsed = f"recording stopped after {self.clock.elapsed_s():.1f} s"
+        elapsed_s = self.clock.elapsed_s()
+        failure = (
+            f"recorded {elapsed_s:.1f} s but cannot finish {writer.path} ({why})"
+            if finishing
+            else f"recording stopped after {elapsed_s:.1f} s: cannot write {writer.path} ({why})"
+        )
         lost_text = f"; {lost} lines read after it were lost" if lost else ""
         if self.journal_lines == 0:
             writer.abort()
             return OutputError(
-                f"{elapsed}: cannot write {writer.path} ({why}); nothing was recorded{lost_text}: "
-                "free some room, or record to another folder"
+                f"{failure}; nothing was recorded{lost_text}: free some room, or record to "
+                "another folder"
             )
         held = (
             f"the {self.journal_lines} lines received until then are"
@@ -464,7 +470,7 @@ class _Recorder:
             else "the lines received until shortly before are"
         )
         return OutputError(
-            f"{elapsed}: cannot write {writer.path} ({why}){lost_text}; {held} in "
+            f"{failure}{lost_text}; {held} in "
             f"{writer.staging_dir / JOURNAL_NAME}: free some room, then rebuild the bag with "
             f"gnss-ins record --recover {writer.staging_dir} -o {writer.path}"
         )
@@ -807,7 +813,7 @@ def _finish(
     except OutputError as err:
         if failed:
             return None
-        raise rec.give_up(err, lost=0) from err
+        raise rec.give_up(err, lost=0, finishing=True) from err
 
 
 def _queued_lines(q: queue.Queue[_Item]) -> int:

@@ -20,6 +20,7 @@ heading sectors, or the fit is degenerate.
 from __future__ import annotations
 
 import json
+import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -269,10 +270,12 @@ def calibrate_magnetometer(
     m_all = np.asarray(field_t, dtype=np.float64)
     sel = np.ones(len(m_all), dtype=bool) if use is None else np.asarray(use, dtype=bool)
     if rotation_deg is not None and rotation_deg < cfg.min_rotation_deg:
+        shown = math.floor(rotation_deg * 10.0) / 10.0  # never rounded up to the limit
         raise CalibrationError(
-            f"the calibration data turn through only {rotation_deg:.0f}° (gyro yaw, max − min); "
-            f"at least {cfg.min_rotation_deg:.0f}° is needed (calib.min_rotation_deg): drive at "
-            "least one full circle"
+            f"the calibration data turn through only {shown:.1f}° (the gyro's yaw rate "
+            f"integrated over the IMU time stamps, max − min) but at least "
+            f"{cfg.min_rotation_deg:g}° is needed (calib.min_rotation_deg): drive at least one "
+            "full circle"
         )
     m = m_all[sel]
     if len(m) < MIN_SAMPLES:

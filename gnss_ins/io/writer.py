@@ -180,7 +180,7 @@ def _check_target(path: Path, fmt: str, overwrite: bool) -> None:
     parent = path.parent
     existing = next((p for p in (parent, *parent.parents) if p.exists()), None)
     if existing is not None and not existing.is_dir():
-        raise OutputError(f"{existing} is a file, not a folder; {path} cannot be made in it")
+        raise OutputError(f"{existing} is not a folder, so {path} cannot be made in it")
     if not parent.is_dir():
         raise OutputError(f"the folder of {path} does not exist; create it first")
     if path.exists() or path.is_symlink():

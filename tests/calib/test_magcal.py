@@ -62,10 +62,16 @@ def test_heading_convention_matches_flu() -> None:
     assert magnetic_heading_deg(np.array([[0.0, 1.0, 0.0]]))[0] == pytest.approx(90.0)
 
 
-def test_too_little_rotation_is_refused() -> None:
+@pytest.mark.parametrize(("rotation_deg", "shown"), [(200.0, "200.0"), (359.96, "359.9")])
+def test_too_little_rotation_is_refused(rotation_deg: float, shown: str) -> None:
+    """The message shows what it compared, never rounded up to the limit ("only 360°")."""
     m = _field(np.linspace(0.0, 200.0, 400))
-    with pytest.raises(CalibrationError, match=r"turn through only 200°.*at least 360°"):
-        calibrate_magnetometer(m, CalibConfig(), rotation_deg=200.0, horizontal_t=H_T)
+    expected = (
+        rf"turn through only {shown}° \(the gyro's yaw rate integrated over the IMU time "
+        r"stamps, max − min\) but at least 360° is needed"
+    )
+    with pytest.raises(CalibrationError, match=expected):
+        calibrate_magnetometer(m, CalibConfig(), rotation_deg=rotation_deg, horizontal_t=H_T)
 
 
 def test_too_little_coverage_is_refused_without_a_gyro() -> None:

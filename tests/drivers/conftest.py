@@ -7,7 +7,10 @@ that recording did not keep, are made consistent with each real GGA.
 
 from __future__ import annotations
 
+import os
 import queue
+import shutil
+import subprocess
 import threading
 import time
 from collections.abc import Callable, Iterator
@@ -173,3 +176,33 @@ def emulators() -> Iterator[list[LineEmulator]]:
     for e in made:
         e.join(5.0)
         e.port.close()
+
+
+MountDisk = Callable[[str, str], Path]
+
+
+@pytest.fixture
+def small_disk(tmp_path: Path) -> Iterator[MountDisk]:
+    """``mount(name, options)``: a tmpfs at ``tmp_path / name`` (``size=8k``, ``ro``...): a
+    real full or read-only disk. Skips where mounting is not permitted (not root)."""
+    mounted: list[Path] = []
+
+    def mount(name: str, options: str) -> Path:
+        where = tmp_path / name
+        where.mkdir()
+        if os.geteuid() != 0 or shutil.which("mount") is None:
+            pytest.skip("mounting a small tmpfs needs root and mount(8)")
+        done = subprocess.run(
+            ["mount", "-t", "tmpfs", "-o", options, "tmpfs", str(where)],
+            capture_output=True,
+            text=True,
+            check=False,
+        )
+        if done.returncode != 0:
+            pytest.skip(f"cannot mount a tmpfs here: {done.stderr.strip()}")
+        mounted.append(where)
+        return where
+
+    yield mount
+    for where in mounted:
+        subprocess.run(["umount", str(where)], check=True)

@@ -38,12 +38,22 @@ class Proc:
         )
         self.lines: queue.Queue[str] = queue.Queue()
         self.err: list[str] = []
-        threading.Thread(target=self._pump, daemon=True).start()
+        self.out: list[str] = []
+        self.pumps = [
+            threading.Thread(target=self._pump, daemon=True),
+            threading.Thread(target=self._pump_out, daemon=True),
+        ]
+        for t in self.pumps:
+            t.start()
 
     def _pump(self) -> None:
         assert self.p.stderr is not None
         for line in self.p.stderr:
             self.lines.put(line)
+
+    def _pump_out(self) -> None:
+        assert self.p.stdout is not None
+        self.out.extend(self.p.stdout)
 
     def wait_line(self, pattern: str) -> re.Match[str]:
         while True:
@@ -57,8 +67,11 @@ class Proc:
                 return m
 
     def finish(self) -> tuple[int, str]:
-        out, _ = self.p.communicate(timeout=WAIT_S)
-        return self.p.returncode, out
+        """Wait for the exit; stdout whole (stderr lines stay readable by wait_line)."""
+        self.p.wait(timeout=WAIT_S)
+        for t in self.pumps:
+            t.join(WAIT_S)
+        return self.p.returncode, "".join(self.out)
 
 
 @pytest.fixture
@@ -351,3 +364,162 @@ def test_status_and_summary_text() -> None:
         "    last retry: cannot open",
         "  messages: /imu/raw 40",
     ]
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["--replay", "b.bag", "--speed", "inf"], "--speed inf: give the time scale"),
+        (["--replay", "b.bag", "--speed", "0"], "--speed 0: give the time scale"),
+        (["--replay", "b.bag", "--speed", "-5"], "--speed -5: give the time scale"),
+        (["--replay", "b.bag", "--speed", "nan"], "--speed nan: give the time scale"),
+        (["--replay", "b.bag", "--imu-baud", "123"], "--imu-baud 123: the VN-100 talks at"),
+        (["--replay", "b.bag", "--gps-baud", "0"], "--gps-baud 0: a serial GNSS receiver"),
+        (["--imu", "p", "--imu-baud", "0"], "--imu-baud 0: the VN-100 talks at 9600, 19200"),
+        (["--imu", "p", "--duration", "0"], "--duration 0: give the seconds to record"),
+        (["--imu", "p", "--duration", "-1"], "--duration -1: give the seconds to record"),
+        (["--imu", "p", "--duration", "inf"], "--duration inf: give the seconds to record"),
+        (["--imu", "p", "--imu-rate", "0"], "--imu-rate 0: the VN-100 outputs at 1, 2, 4"),
+        (["--imu", "p", "--imu-rate", "300"], "--imu-rate 300: the VN-100 outputs at"),
+        (["--imu", "p", "--imu-set-baud", "5"], "--imu-set-baud 5: the VN-100 talks at"),
+        (["--gps", "p", "--imu-rate", "40"], "configure the VN-100: give --imu PORT too"),
+        (["--gps", "p", "--speed", "2"], "--speed and --msg-dir belong to --replay"),
+    ],
+)
+def test_record_numbers_no_device_or_recording_has_are_one_line(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], args: list[str], expected: str
+) -> None:
+    """Checked before a file is read or a port opened: b.bag and p do not even exist."""
+    err = one_error_line(capsys, "record", *args, "-o", str(tmp_path / "y.bag"))
+    assert expected in err
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("args", "expected"),
+    [
+        (["--speed", "inf"], "--speed inf: give the time scale"),
+        (["--speed", "1e9"], "--speed 1e+09: at most 1000"),
+        (["--imu-baud", "0"], "--imu-baud 0: the VN-100 talks at"),
+        (["--gps-baud", "12"], "--gps-baud 12: a serial GNSS receiver talks at"),
+    ],
+)
+def test_replay_numbers_are_one_line(
+    capsys: pytest.CaptureFixture[str], args: list[str], expected: str
+) -> None:
+    assert expected in one_error_line(capsys, "replay", "b.bag", *args)
+
+
+def test_record_replay_counts_the_lines_the_device_dropped(
+    tmp_path: Path, sample_bag: tuple[Path, list[str], list[str]]
+) -> None:
+    """At 9600 baud the 40 Hz $VNYMR lines (48 800 baud) overflow the sensor's buffer."""
+    path, imu_lines, gps_lines = sample_bag
+    out = tmp_path / "slow.bag"
+    proc = Proc("record", "--replay", str(path), "-o", str(out), "--imu-baud", "9600")
+    code, stdout = proc.finish()
+    assert code == 0, stdout
+    imu = raw(read_topics(out), "imu")
+    sent = len(imu)
+    dropped = len(imu_lines) - sent
+    assert 0 < sent < len(imu_lines) // 2
+    assert all(line in imu_lines for line in imu)  # a subsequence of the recording's lines
+    assert f"dropped by the device: {dropped} lines (its output buffer overflowed)" in stdout
+    assert f"imu: {sent} of {len(imu_lines)} lines sent, {dropped} dropped by the device" in (
+        stdout
+    )
+    assert f"gps: {len(gps_lines)} of {len(gps_lines)} lines sent" in stdout
+    proc.wait_line(
+        rf"warning: the replay dropped {dropped} of {len(imu_lines)} IMU lines: they need "
+        r"\d+ baud and --imu-baud is 9600; give --imu-baud 57600"
+    )
+
+
+def _stamps(path: Path) -> dict[str, list[tuple[int, int]]]:
+    """Per topic: (bag receive time, header stamp) of every message, ns."""
+    from rosbags.highlevel import AnyReader
+
+    out: dict[str, list[tuple[int, int]]] = {}
+    with AnyReader([path]) as reader:
+        for conn, t, data in reader.messages():
+            stamp = reader.deserialize(data, conn.msgtype).header.stamp
+            out.setdefault(conn.topic, []).append((t, stamp.sec * 10**9 + stamp.nanosec))
+    return out
+
+
+def test_a_faster_replay_keeps_the_recordings_time_stamps(
+    tmp_path: Path, sample_bag: tuple[Path, list[str], list[str]]
+) -> None:
+    """--speed 5 plays in a fifth of the time; the copy's stamps are the recording's own."""
+    path, _, _ = sample_bag
+    out = tmp_path / "fast.bag"
+    code, stdout = Proc("record", "--replay", str(path), "-o", str(out), "--speed", "5").finish()
+    assert code == 0, stdout
+    original, copy = _stamps(path), _stamps(out)
+    assert set(copy) == set(original)
+    for topic, stamps in original.items():
+        assert copy[topic] == stamps, topic
+    assert "replay at 5x: played 0.6 s; the bag keeps the recording's time stamps (3.0 s)" in (
+        stdout
+    )
+    assert "00:00:02 recorded" in stdout  # the stamps' span (2.975 s), not the 0.6 s it took
+
+
+def test_recover_reports_the_time_the_journal_spans(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str], real_lines: RealLines
+) -> None:
+    staging = tmp_path / "j"
+    staging.mkdir()
+    t0 = 1_711_300_000_000_000_000
+    (staging / "lines.journal").write_text(
+        "".join(f"{t0 + k * 25_000_000} imu {x}\n" for k, x in enumerate(real_lines.vnymr[:400]))
+    )
+    assert main(["record", "--recover", str(staging), "-o", str(tmp_path / "r.bag")]) == 0
+    out = capsys.readouterr().out
+    assert out.startswith(f"wrote {tmp_path / 'r.bag'} (ros1): 00:00:09 recorded, recovered")
+    assert "journal: 400 lines recovered\n" in out + "\n"
+
+
+def test_record_overwrites_only_when_asked(
+    tmp_path: Path,
+    sample_bag: tuple[Path, list[str], list[str]],
+    capsys: pytest.CaptureFixture[str],
+) -> None:
+    path, imu_lines, _ = sample_bag
+    out = tmp_path / "o.bag"
+    out.write_bytes(b"old")
+    err = one_error_line(capsys, "record", "--replay", str(path), "-o", str(out))
+    assert f"{out} exists already; choose another name, or pass --overwrite to replace it" in err
+    code, stdout = Proc("record", "--replay", str(path), "-o", str(out), "--overwrite").finish()
+    assert code == 0, stdout
+    assert raw(read_topics(out), "imu") == imu_lines
+
+
+def test_replay_on_sigterm_says_what_it_closes(
+    tmp_path: Path, sample_bag: tuple[Path, list[str], list[str]]
+) -> None:
+    """The replay writes no bag: SIGTERM closes its ports, and it says so."""
+    path, _, _ = sample_bag
+    proc = Proc("replay", str(path), "--imu-link", str(tmp_path / "imu"))
+    proc.wait_line(r"waiting for a program to open every port")
+    proc.p.send_signal(signal.SIGTERM)
+    code, _ = proc.finish()
+    proc.wait_line(r"gnss-ins: SIGTERM: stopping, closing the ports$")
+    assert code == 0 and not any("bag" in line for line in proc.err)
+
+
+class BrokenStderr(io.StringIO):
+    def write(self, text: str) -> int:
+        raise BrokenPipeError(32, "Broken pipe")
+
+    def isatty(self) -> bool:
+        return True
+
+
+def test_a_closed_stderr_does_not_stop_a_recording() -> None:
+    """``record … 2>&1 | head``: the status line goes quiet; the recording goes on."""
+    s = _StatusLine(BrokenStderr(), "on")
+    s.show("one")  # raises nothing: the status and messages are switched off
+    s.message("event")
+    s.clear()
+    assert not s.enabled
