@@ -137,9 +137,14 @@ def add_replay_parser(sub: SubParsers) -> None:
 # ---------------------------------------------------------------------------------------
 
 
+_STOP_SIGNALS = (signal.SIGINT, signal.SIGTERM, signal.SIGHUP)
+"""Ctrl-C, kill, and the terminal going away (an SSH session dropped): each closes the bag."""
+
+
 @contextlib.contextmanager
 def _stop_on_signals(stop: threading.Event, err: TextIO, doing: str) -> Iterator[None]:
-    """SIGINT and SIGTERM set ``stop`` (the command then ends properly) instead of killing.
+    """SIGINT, SIGTERM and SIGHUP set ``stop`` (the command then ends properly) instead of
+    killing.
 
     ``doing``: what stopping means, for the message ("closing the bag").
     """
@@ -151,7 +156,7 @@ def _stop_on_signals(stop: threading.Event, err: TextIO, doing: str) -> Iterator
                 err.flush()
         stop.set()
 
-    previous = {s: signal.signal(s, handler) for s in (signal.SIGINT, signal.SIGTERM)}
+    previous = {s: signal.signal(s, handler) for s in _STOP_SIGNALS}
     try:
         yield
     finally:

@@ -277,6 +277,33 @@ class OriginalStamps:
         return None
 
 
+def check_link(option: str, link: Path) -> None:
+    """Refuse a link path the replay would destroy or cannot make.
+
+    The replay makes ``link`` a symlink to its pseudo-terminal and removes it at the end; an
+    existing file there (or a symlink to something else than a pseudo-terminal, which a
+    replay that was killed leaves) is never replaced.
+
+    Raises:
+        DriverError: ``link`` exists and is not a stale replay link, or its folder is
+            missing.
+    """
+    if link.is_symlink():
+        if str(link.readlink()).startswith("/dev/pts/"):
+            return  # left by a replay that was killed: ours to replace
+        raise DriverError(
+            f"{option} {link}: a symlink to {link.readlink()} is there already; the replay "
+            "never replaces it: choose another path"
+        )
+    if link.exists():
+        raise DriverError(
+            f"{option} {link}: exists already; the replay makes a symlink there and never "
+            "replaces a file: choose another path"
+        )
+    if not link.parent.is_dir():
+        raise DriverError(f"{option} {link}: the folder {link.parent} does not exist")
+
+
 class Replay:
     """Two emulated devices playing a :class:`ReplayScript` (only the roles it has)."""
 
@@ -291,6 +318,9 @@ class Replay:
         gps_baud: int = 4800,
     ) -> None:
         check_replay_options(speed, imu_baud, gps_baud)
+        for option, link in (("--imu-link", imu_link), ("--gps-link", gps_link)):
+            if link is not None:
+                check_link(option, Path(link))
         self.script = script
         self.speed = speed
         self.ports: dict[str, PtyPort] = {}
@@ -301,7 +331,15 @@ class Replay:
         ):
             if not items:
                 continue
-            port = PtyPort(link)
+            try:
+                port = PtyPort(link)
+            except OSError as err:
+                for opened in self.ports.values():
+                    opened.close()
+                raise DriverError(
+                    f"cannot make the {role} port {link or ''} ({err.strerror}); choose a "
+                    "link path in a folder you may write to"
+                ) from err
             self.ports[role] = port
             # Time runs ``speed`` times faster, wire time too: pace at ``baud * speed``.
             self.emulators[role] = LineEmulator(

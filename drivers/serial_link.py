@@ -25,6 +25,10 @@ READ_BYTES = 65536
 STANDARD_BAUD_RATES = (1200, 2400, 4800, 9600, 19200, 38400, 57600, 115200, 230400, 460800, 921600)
 """The rates a serial GNSS receiver is set to (NMEA 0183 says 4800; the BU-353 uses it)."""
 
+_NOT_A_PORT_HINT = (
+    "it is not a serial port (a file or another kind of device): give the device's port, "
+    "e.g. /dev/ttyUSB0 (ls /dev/ttyUSB* /dev/ttyACM*)"
+)
 _OPEN_HINT = (
     "check that the device is plugged in (ls /dev/ttyUSB* /dev/ttyACM*), that no other "
     "program holds it, and that you may use it (on Linux: the dialout group)"
@@ -78,8 +82,9 @@ class SerialLink:
                 port=self.port, baudrate=self.baud, timeout=0, write_timeout=1.0, exclusive=True
             )
         except (serial.SerialException, OSError, ValueError) as err:
+            hint = _NOT_A_PORT_HINT if "Inappropriate ioctl" in str(err) else _OPEN_HINT
             raise DriverError(
-                f"cannot open {self.port} at {self.baud} baud ({err}); {_OPEN_HINT}"
+                f"cannot open {self.port} at {self.baud} baud ({err}); {hint}"
             ) from None
 
     def _port(self) -> serial.Serial:

@@ -123,7 +123,8 @@ def sent_lines(emu: LineEmulator) -> list[str]:
 
 
 @pytest.mark.parametrize(
-    ("sig", "fmt", "name"), [("SIGINT", "ros1", "d.bag"), ("SIGTERM", "mcap", "d")]
+    ("sig", "fmt", "name"),
+    [("SIGINT", "ros1", "d.bag"), ("SIGTERM", "mcap", "d"), ("SIGHUP", "sqlite3", "h")],
 )
 def test_a_signal_closes_a_complete_bag(
     tmp_path: Path,
@@ -523,3 +524,29 @@ def test_a_closed_stderr_does_not_stop_a_recording() -> None:
     s.message("event")
     s.clear()
     assert not s.enabled
+
+
+def test_replay_links_never_replace_a_file(
+    tmp_path: Path,
+    capsys: pytest.CaptureFixture[str],
+    sample_bag: tuple[Path, list[str], list[str]],
+) -> None:
+    path, _, _ = sample_bag
+    kept = tmp_path / "notes.txt"
+    kept.write_text("mine")
+    err = one_error_line(capsys, "replay", str(path), "--imu-link", str(kept))
+    assert f"--imu-link {kept}: exists already; the replay makes a symlink there" in err
+    assert kept.read_text() == "mine"
+    err = one_error_line(capsys, "replay", str(path), "--gps-link", str(tmp_path / "no" / "gps"))
+    assert f"--gps-link {tmp_path / 'no' / 'gps'}: the folder {tmp_path / 'no'} does not" in err
+    mine = tmp_path / "ttyUSB0"
+    mine.symlink_to(kept)
+    err = one_error_line(capsys, "replay", str(path), "--imu-link", str(mine))
+    assert f"a symlink to {kept} is there already" in err and mine.is_symlink()
+
+
+def test_a_port_that_is_a_file_says_so(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
+    a_file = tmp_path / "imu.txt"
+    a_file.write_text("x")
+    err = one_error_line(capsys, "record", "--imu", str(a_file), "-o", str(tmp_path / "x.bag"))
+    assert "it is not a serial port (a file or another kind of device)" in err
