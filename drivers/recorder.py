@@ -48,7 +48,7 @@ from drivers.timing import HostClock, TimedLine
 from drivers.vn100 import Vn100, Vn100Config, VnymrDecoder
 from gnss_ins.config import ReadConfig
 from gnss_ins.conventions import NS_PER_S
-from gnss_ins.errors import DriverError, InputError, OutputError
+from gnss_ins.errors import DriverError, InputError, OutputError, OutputWriteError
 from gnss_ins.io.writer import BagStreamWriter
 
 JOURNAL_NAME = "lines.journal"
@@ -260,7 +260,7 @@ _Item = _Lines | _Lost | _Back | _Crashed
 class _OutputFaultError(Exception):
     """Writing the bag or the journal failed (a full disk): the recording cannot go on."""
 
-    def __init__(self, error: OSError | OutputError) -> None:
+    def __init__(self, error: OSError | OutputWriteError) -> None:
         super().__init__(str(error))
         self.error = error
 
@@ -436,7 +436,9 @@ class _Recorder:
             except OSError as err:
                 raise _OutputFaultError(err) from err
 
-    def give_up(self, error: BaseException, lost: int, *, finishing: bool = False) -> OutputError:
+    def give_up(
+        self, error: BaseException, lost: int, *, finishing: bool = False
+    ) -> OutputWriteError:
         """After a write failure (while recording, or ``finishing`` the bag): remove the
         unfinished bag, save the journal, and say how to get the bag back (the error to
         raise)."""
@@ -460,7 +462,7 @@ class _Recorder:
         lost_text = f"; {lost} lines read after it were lost" if lost else ""
         if self.journal_lines == 0:
             writer.abort()
-            return OutputError(
+            return OutputWriteError(
                 f"{failure}; nothing was recorded{lost_text}: free some room, or record to "
                 "another folder"
             )
@@ -469,7 +471,7 @@ class _Recorder:
             if saved
             else "the lines received until shortly before are"
         )
-        return OutputError(
+        return OutputWriteError(
             f"{failure}{lost_text}; {held} in "
             f"{writer.staging_dir / JOURNAL_NAME}: free some room, then rebuild the bag with "
             f"gnss-ins record --recover {writer.staging_dir} -o {writer.path}"
@@ -489,7 +491,7 @@ class _Recorder:
         if isinstance(item, _Lines):
             try:
                 self._lines(item)
-            except (OSError, OutputError) as err:
+            except (OSError, OutputWriteError) as err:
                 raise _OutputFaultError(err) from err
         elif isinstance(item, _Lost):
             st = self.streams[item.role]
@@ -810,7 +812,7 @@ def _finish(
         return None
     try:
         return writer.close()
-    except OutputError as err:
+    except OutputWriteError as err:  # not finished (a full disk); other errors keep the bag
         if failed:
             return None
         raise rec.give_up(err, lost=0, finishing=True) from err
@@ -1007,7 +1009,7 @@ def recover(
                     rec.handle(_Lines(role, [TimedLine(stamp, line)]))
     except _OutputFaultError as err:
         writer.abort()
-        raise OutputError(f"cannot write {output} ({_reason(err.error)})") from err.error
+        raise OutputWriteError(f"cannot write {output} ({_reason(err.error)})") from err.error
     except OSError as err:
         writer.abort()
         raise InputError(f"cannot read {journal} ({err.strerror})") from err

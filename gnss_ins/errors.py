@@ -55,3 +55,7 @@ class DriverError(GnssInsError):
 
 class OutputError(GnssInsError):
     """An output cannot be written (exists already, its folder is missing, read-only or full)."""
+
+
+class OutputWriteError(OutputError):
+    """Writing an output failed midway (a full disk, a folder gone read-only, an I/O error)."""

@@ -48,7 +48,7 @@ from rosbags.rosbag2 import Writer as Ros2Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from gnss_ins.conventions import NS_PER_S, enu_R_flu_from_vn_ypr
-from gnss_ins.errors import OutputError
+from gnss_ins.errors import OutputError, OutputWriteError
 from gnss_ins.series import FIX_UNKNOWN
 
 if TYPE_CHECKING:
@@ -117,7 +117,9 @@ def write_bag(
                 plugin = StoragePlugin.MCAP if fmt == "mcap" else StoragePlugin.SQLITE3
                 _write_ros2(tmp, topics, typestore, plugin)
         except WRITE_ERRORS as err:
-            raise OutputError(f"cannot write {path}: {_why(err)}; nothing was left there") from err
+            raise OutputWriteError(
+                f"cannot write {path} ({_why(err)}); nothing was left there"
+            ) from err
         _move_into_place(tmp, path)
     finally:
         shutil.rmtree(staging, ignore_errors=True)
@@ -188,7 +190,7 @@ def _check_target(path: Path, fmt: str, overwrite: bool) -> None:
             raise OutputError(
                 f"{path} exists already; choose another name, or pass --overwrite to replace it"
             )
-        if path.is_dir() and not (path / "metadata.yaml").is_file():
+        if path.is_dir() and any(path.iterdir()) and not (path / "metadata.yaml").is_file():
             raise OutputError(
                 f"{path} is a folder but not a ROS2 bag (no metadata.yaml); it is never "
                 "replaced: choose another name"
@@ -522,7 +524,7 @@ class BagStreamWriter:
         try:
             self._writer.write(conn, int(stamp_ns), data)
         except WRITE_ERRORS as err:
-            raise OutputError(f"cannot write {self.path} ({_why(err)})") from err
+            raise OutputWriteError(f"cannot write {self.path} ({_why(err)})") from err
         self.counts[topic] = self.counts.get(topic, 0) + 1
 
     def _header(self, topic: str, stamp_ns: int, frame_id: str) -> Msg:
@@ -647,9 +649,12 @@ class BagStreamWriter:
             ``path``.
 
         Raises:
+            OutputWriteError: the bag cannot be finished (a full disk): it stays unfinished
+                in :attr:`staging_dir`.
             OutputError: nothing was written (the staging folder is removed and no bag is
-                left), or ``path`` appeared meanwhile and ``overwrite`` is False (the
-                complete bag is then left in :attr:`staging_dir`, named in the message).
+                left), or ``path`` appeared meanwhile and ``overwrite`` is False, or the
+                move failed (the complete bag is then left in :attr:`staging_dir`, named
+                in the message).
         """
         if self._closed:
             return self.path
@@ -662,7 +667,7 @@ class BagStreamWriter:
             self._writer.close()
         except WRITE_ERRORS as err:
             self._abort_writer()  # release the file; the bag stays unfinished
-            raise OutputError(
+            raise OutputWriteError(
                 f"cannot finish {self.path} ({_why(err)}); the unfinished bag is in "
                 f"{self.staging_dir}"
             ) from err

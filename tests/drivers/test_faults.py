@@ -303,3 +303,24 @@ def test_record_options_are_checked_before_anything_is_opened(tmp_path: Path) ->
     with pytest.raises(DriverError, match=r"--duration 0: give the seconds to record"):
         RecordOptions(tmp_path / "x.bag", gps_port="p", duration_s=0.0)
     assert list(tmp_path.iterdir()) == []
+
+
+def test_an_output_that_appears_while_recording_keeps_the_complete_bag(
+    tmp_path: Path, real_lines: RealLines, harness: MakeHarness, emulators: list[LineEmulator]
+) -> None:
+    """Not a write fault: the finished bag is kept in the staging folder, never removed."""
+    lines = real_lines.vnymr[:40]
+    ei = emulator(emulators, tmp_path, "imu", script_at_rate(lines, 40.0), 115200)
+    out = tmp_path / "late.bag"
+    h = harness(RecordOptions(out, imu_port=ei.port.path))
+    h.wait_event("recording")
+    ei.begin()
+    h.wait_drained(imu=[ei])
+    out.write_text("someone else's")
+    with pytest.raises(
+        OutputError, match=r"appeared while recording .* the complete bag is (\S+):"
+    ):
+        h.finish()
+    assert out.read_text() == "someone else's"
+    (staging,) = tmp_path.glob(".late.bag.*.partial")
+    assert raw(read_topics(staging / "late.bag"), "imu") == list(lines)

@@ -196,7 +196,9 @@ def test_fix_status_and_covariance_mapping(tmp_path: Path) -> None:
 def test_refuses_to_overwrite(tmp_path: Path, fmt: str, sample: Recording) -> None:
     path = bag_path(tmp_path, fmt)
     write_bag(sample, path, fmt)
-    with pytest.raises(OutputError, match=r"exists already; pass overwrite=True .* another name"):
+    with pytest.raises(
+        OutputError, match=r"exists already; choose another name, or pass --overwrite to replace it"
+    ):
         write_bag(sample, path, fmt)
 
 
@@ -342,3 +344,20 @@ def test_sample_gga_lines_agree_with_series(sample: Recording) -> None:
         assert gga.lon_deg == pytest.approx(g.lon_deg[i], abs=0.5e-5 / 60 + 1e-12)
         assert gga.alt_m == pytest.approx(g.alt_m[i], abs=0.05 + 1e-9)
         assert (gga.fix_quality, gga.num_sats, gga.hdop) == (1, 9, 1.2)
+
+
+def test_overwrite_replaces_only_bags(tmp_path: Path) -> None:
+    """--overwrite never removes a folder of other files, nor a device (as root: /dev/null)."""
+    rec = make_sample_recording(1.0)
+    folder = tmp_path / "photos"
+    folder.mkdir()
+    (folder / "kept.jpg").write_bytes(b"x")
+    with pytest.raises(OutputError, match=r"photos is a folder but not a ROS2 bag"):
+        write_bag(rec, folder, "mcap", overwrite=True)
+    assert (folder / "kept.jpg").read_bytes() == b"x"
+    with pytest.raises(OutputError, match=r"/dev/null is not a file \(a device or a pipe\?\)"):
+        write_bag(rec, Path("/dev/null"), "mcap", overwrite=True)
+    bag = tmp_path / "bag"
+    write_bag(rec, bag, "mcap")
+    write_bag(rec, bag, "mcap", overwrite=True)  # a ROS2 bag folder is replaced
+    assert (bag / "metadata.yaml").is_file()

@@ -187,7 +187,9 @@ def test_refuses_an_existing_target_at_open(tmp_path: Path, fmt: str) -> None:
         path.write_bytes(b"")
     else:
         path.mkdir()
-    with pytest.raises(OutputError, match=r"exists already; pass overwrite=True"):
+    with pytest.raises(
+        OutputError, match=r"exists already; choose another name, or pass --overwrite"
+    ):
         BagStreamWriter(path, fmt)
     assert [p.name for p in tmp_path.iterdir()] == [path.name]
 
