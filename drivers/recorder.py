@@ -32,6 +32,7 @@ from __future__ import annotations
 
 import contextlib
 import dataclasses
+import os
 import queue
 import threading
 from collections import deque
@@ -53,6 +54,8 @@ from gnss_ins.io.writer import BagStreamWriter
 
 JOURNAL_NAME = "lines.journal"
 """The journal in the staging folder: ``<stamp_ns> <imu|gps> <line>`` per received line."""
+JOURNAL_SYNC_S = 1.0
+"""How often the journal is written through to the disk (fsync)."""
 RATE_WINDOW_S = 2.0
 _RECENT_STEPS = 64
 _MIN_STEPS_FOR_GAPS = 8
@@ -407,6 +410,7 @@ class _Recorder:
         self.nmea = NmeaDecoder()
         self.journal: IO[str] | None = None
         self.journal_lines = 0
+        self._journal_synced_ns = clock.monotonic_ns()
         self.t0_ns: int | None = None  # the first stamp: gaps are reported in seconds since it
 
     def open_journal(self) -> None:
@@ -422,9 +426,15 @@ class _Recorder:
             raise OutputError(f"cannot start the journal {path} ({err.strerror})") from err
 
     def flush_journal(self) -> None:
+        """Hand the journal to the OS; once a second, to the disk too (a power loss then
+        costs a second of lines, not the OS's write-back delay of up to 30 s)."""
         if self.journal is not None:
             try:
                 self.journal.flush()
+                now = self.clock.monotonic_ns()
+                if now - self._journal_synced_ns >= JOURNAL_SYNC_S * NS_PER_S:
+                    os.fsync(self.journal.fileno())
+                    self._journal_synced_ns = now
             except OSError as err:
                 raise _OutputFaultError(err) from err
 
@@ -432,8 +442,11 @@ class _Recorder:
         journal, self.journal = self.journal, None
         if journal is not None:
             try:
+                journal.flush()
+                os.fsync(journal.fileno())
                 journal.close()
             except OSError as err:
+                self.journal = journal  # still to be saved by give_up
                 raise _OutputFaultError(err) from err
 
     def give_up(

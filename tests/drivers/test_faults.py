@@ -13,6 +13,7 @@ import re
 import sqlite3
 import subprocess
 import sys
+import threading
 from pathlib import Path
 from typing import Any
 
@@ -324,3 +325,52 @@ def test_an_output_that_appears_while_recording_keeps_the_complete_bag(
     assert out.read_text() == "someone else's"
     (staging,) = tmp_path.glob(".late.bag.*.partial")
     assert raw(read_topics(staging / "late.bag"), "imu") == list(lines)
+
+
+def test_the_journal_is_written_through_to_the_disk(
+    tmp_path: Path,
+    real_lines: RealLines,
+    harness: MakeHarness,
+    emulators: list[LineEmulator],
+    monkeypatch: pytest.MonkeyPatch,
+) -> None:
+    """fsync'ed at the end (and once a second): a power loss cannot take what was closed."""
+    import os
+
+    import drivers.recorder
+
+    synced: list[str] = []
+    real_fsync = os.fsync
+
+    def fsync(fd: int) -> None:
+        synced.append(os.readlink(f"/proc/self/fd/{fd}"))
+        real_fsync(fd)
+
+    monkeypatch.setattr(drivers.recorder.os, "fsync", fsync)
+    ei = emulator(emulators, tmp_path, "imu", script_at_rate(real_lines.vnymr[:20], 40.0), 115200)
+    h = harness(RecordOptions(tmp_path / "s.bag", imu_port=ei.port.path))
+    h.wait_event("recording")
+    ei.begin()
+    h.wait_drained(imu=[ei])
+    h.finish()
+    assert synced and all(p.endswith(f".partial/{JOURNAL_NAME}") for p in synced)
+
+
+def test_the_recording_of_a_slow_replay_waits_for_all_of_it() -> None:
+    """At --speed 0.1 a 100 s recording plays for 1000 s: the wait is the playing time."""
+    from drivers.cli import _stop_after_replay
+
+    waited: list[float] = []
+
+    class SlowReplay:
+        def __init__(self) -> None:
+            self.speed, self.play_s = 0.1, 1000.0
+            self.emulators: dict[str, Any] = {}
+
+        def wait_done(self, timeout_s: float) -> bool:
+            waited.append(timeout_s)
+            return True
+
+    stop = threading.Event()
+    _stop_after_replay(SlowReplay(), stop, [])  # type: ignore[arg-type]  # the parts it uses
+    assert stop.is_set() and waited == [2 * 1000.0 + 60.0]
