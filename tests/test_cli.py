@@ -81,7 +81,7 @@ def test_a_closed_pipe_ends_quietly_as_unix_tools_do(tmp_path: Path, command: st
     """``gnss-ins simulate … | head`` once head has gone: no traceback, the SIGPIPE status."""
     args = {
         "inspect": ["inspect", str(SAMPLE_BAG), "--json"],
-        "simulate": ["simulate", "-o", str(tmp_path / "sim"), "--duration", "20"],
+        "simulate": ["simulate", "-o", str(tmp_path / "sim"), "--duration", "20", "--quiet"],
     }[command]
     read_end, write_end = os.pipe()
     os.close(read_end)  # the reader is gone before anything is written: EPIPE, for sure
