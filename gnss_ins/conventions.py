@@ -17,6 +17,15 @@ Frames
     * **Lever arms** are body-frame vectors named ``body_p_<point>``: ``body_p_antenna`` is
       the GNSS antenna's position relative to the IMU; ``x_c`` is the IMU's distance ahead
       of the car's centre of rotation (the rear axle), along body x.
+    * **IMU mounting** (``mount_yaw_deg``, ``mount_pitch_deg``): where the car's forward axis
+      points in the IMU's axes. Yaw positive: the IMU's x axis points *clockwise* (to the
+      right, seen from above) of the car's forward axis, i.e. the car's axis lies yaw
+      counter-clockwise of IMU x; pitch positive: IMU x points nose-up of the car's axis.
+      Roll about the car's axis leaves a car's motion unchanged and is not estimated. A
+      negative yaw (drive1: −7°) is an IMU turned counter-clockwise (to the left) in the car.
+      The simulator states the IMU's attitude in the car as the VN-100 states attitude
+      (:func:`car_R_imu_from_mounting`); :func:`mount_yaw_pitch_deg` gives the two angles
+      above from it (to first order the same yaw and pitch).
 
 Units
     SI everywhere: metres, seconds, radians (``*_deg`` names say degrees), m/s², rad/s;
@@ -99,6 +108,30 @@ def enu_R_flu_from_vn_ypr(
     gives a rotation relative to magnetic north.
     """
     return ENU_R_NED @ ned_R_frd_from_ypr(yaw_deg, pitch_deg, roll_deg) @ FLU_R_FRD
+
+
+def car_R_imu_from_mounting(
+    yaw_deg: float, pitch_deg: float, roll_deg: float
+) -> NDArray[np.float64]:
+    """IMU (FLU) -> car (FLU) rotation from the IMU's attitude in the car, VN-100 style.
+
+    Yaw clockwise seen from above, pitch nose-up, roll right side down (3-2-1 of FRD relative
+    to the car's forward-right-down): car_R_imu = Rz(−yaw)·Ry(−pitch)·Rx(roll) in FLU.
+    """
+    out: NDArray[np.float64] = FLU_R_FRD @ ned_R_frd_from_ypr(yaw_deg, pitch_deg, roll_deg) @ FLU_R_FRD
+    return out
+
+
+def mount_yaw_pitch_deg(car_R_imu: NDArray[np.float64]) -> tuple[float, float]:
+    """The estimators' mounting (yaw, pitch) in degrees (module docstring) from car_R_imu.
+
+    The car's forward axis in IMU axes, d = car_R_imuᵀ·e_x = (cos θ cos ψ, cos θ sin ψ,
+    −sin θ): ψ = atan2(d_y, d_x), θ = −asin(d_z).
+    """
+    d = np.asarray(car_R_imu, dtype=np.float64)[0]
+    yaw = float(np.degrees(np.arctan2(d[1], d[0])))
+    pitch = float(np.degrees(-np.arcsin(np.clip(d[2], -1.0, 1.0))))
+    return yaw, pitch
 
 
 def heading_deg_from_enu_yaw(enu_yaw_rad: ArrayLike) -> NDArray[np.float64]:

@@ -71,7 +71,7 @@ class VehicleConfig:
     x_c_m: float = field(default=0.30, metadata=SIGNED)  # IMU ahead of the centre of rotation
     imu_y_m: float = field(default=0.0, metadata=SIGNED)  # IMU left of the car's centre line
     imu_z_m: float = field(default=0.0, metadata=SIGNED)  # IMU above the rear axle
-    body_p_antenna_m: Vec3 = field(default=(-0.40, 0.0, 0.90), metadata=SIGNED)
+    body_p_antenna_m: Vec3 = field(default=(-0.40, 0.0, 0.90), metadata=SIGNED)  # car axes
     # Engine and road vibration felt by the IMU (per-sample std, per axis; oscillatory, so it
     # integrates to no velocity): the idle level at rest, rising linearly to the moving
     # level at vibration_full_speed_mps.
@@ -81,6 +81,14 @@ class VehicleConfig:
     vibration_idle_gyro_radps: float = 0.002
     vibration_moving_gyro_radps: float = 0.02
     vibration_full_speed_mps: float = 5.0
+    # The IMU's attitude in the car (its case need not sit square on the car's axes), as the
+    # VN-100 states attitude: yaw clockwise seen from above, pitch nose-up, roll right side
+    # down, 3-2-1, relative to the car's forward-left-up axes. car_R_imu = Rz(−yaw)·Ry(−pitch)
+    # ·Rx(roll) in FLU (gnss_ins.conventions.car_R_imu_from_mounting). Real drive1's IMU
+    # sits about 7° counter-clockwise of the car's axis (yaw ≈ −7).
+    imu_mount_yaw_deg: float = field(default=0.0, metadata=SIGNED)
+    imu_mount_pitch_deg: float = field(default=0.0, metadata=SIGNED)
+    imu_mount_roll_deg: float = field(default=0.0, metadata=SIGNED)
 
 
 @dataclass(frozen=True)
@@ -93,6 +101,13 @@ class ImuConfig:
     accel_bias_sigma_mps2: float = 0.02
     gyro_bias_walk_radps_rts: float = 2.0e-6  # bias random walk, per √s
     accel_bias_walk_mps2_rts: float = 1.0e-4
+    # Deterministic sensor errors, drawn once per seed: measured = (I + D + N)·true, D the
+    # per-axis scale-factor errors (σ relative), N the axis non-orthogonality (σ per
+    # off-diagonal entry, an angle). VN-100 class: scale 0.1 %, misalignment 0.05°.
+    gyro_scale_sigma: float = 1.0e-3
+    accel_scale_sigma: float = 1.0e-3
+    gyro_misalignment_sigma_deg: float = 0.05
+    accel_misalignment_sigma_deg: float = 0.05
 
 
 @dataclass(frozen=True)
@@ -103,6 +118,11 @@ class MagConfig:
     soft_iron: Mat3 = field(
         default=((1.08, 0.05, 0.0), (0.05, 0.93, 0.0), (0.0, 0.0, 1.0)), metadata=SIGNED
     )
+    # A car's slowly varying field error (currents of lights, fans and wipers, passing
+    # traffic, steel in the road): a first-order Gauss-Markov vector in the sensor's axes,
+    # added after the hard and soft iron. 0.1 µT is about 0.3° of heading at Boston's 20 µT.
+    disturbance_sigma_t: float = 1.0e-7
+    disturbance_time_s: float = 30.0
 
 
 @dataclass(frozen=True)

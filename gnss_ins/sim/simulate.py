@@ -3,24 +3,33 @@
 Sensor models (all seeded; each sensor draws from its own random stream, so switching one
 off leaves the others unchanged, and the trajectory never depends on the noise):
 
-* IMU at ``imu.rate_hz``: gyro = ω + b_g(t) + n_g, accel = f + b_a(t) + n_a (body FLU at the
-  IMU point), where b(t) = b₀ + random walk (b₀ ~ N(0, σ_b) per axis) and n is white with
-  σ = density·√rate, plus vehicle vibration (oscillatory: zero-mean velocity; idle level
-  at rest rising with speed).
+* IMU at ``imu.rate_hz``, mounted in the car at ``vehicle.imu_mount_*_deg``
+  (car_R_imu, :func:`gnss_ins.conventions.car_R_imu_from_mounting`): gyro =
+  K_g·ω + b_g(t) + n_g, accel = K_a·f + b_a(t) + n_a (IMU axes, FLU, at the IMU point),
+  where K = I + D + N holds the scale-factor errors D (diagonal) and the axis
+  non-orthogonality N (off-diagonal), drawn once per seed; b(t) = b₀ + random walk
+  (b₀ ~ N(0, σ_b) per axis); n is white with σ = density·√rate, plus vehicle vibration
+  (oscillatory: zero-mean velocity; idle level at rest rising with speed).
   Earth rotation is not simulated (below the VN-100's bias stability).
   Output in the VN-100 frame (FRD) by default.
-* Magnetometer: m = A·(R_bodyᵀ m_ENU) + b + n, the World Magnetic Model field for the start
-  place and date, soft iron A and hard iron b in body FLU (tesla); written in gauss or tesla.
+* Magnetometer: m = A·(R_imuᵀ m_ENU) + b + d(t) + n, the World Magnetic Model field for the
+  start place and date, soft iron A and hard iron b in the IMU's axes (tesla), d a slowly
+  varying Gauss-Markov disturbance (the car's own changing field); gauss or tesla.
 * GNSS at ``gnss.rate_hz`` on whole seconds: the antenna (IMU + R·body_p_antenna) plus a
   first-order Gauss-Markov error (σ, τ per axis group), white error, rare outliers of
   tens of metres, an offset on the first fixes, outage windows without fixes, and a latency
   between the fix instant and its receive stamp. HDOP wanders around its mean; satellites
   follow it.
-* The VN-100's own attitude (yaw from magnetic north): truth + a Gauss-Markov heading
-  error + offset + white noise.
+* The VN-100's own attitude (of the IMU, yaw from magnetic north): truth + a Gauss-Markov
+  heading error + offset + white noise.
 
-``noiseless=True`` keeps the kinematics, distortions (hard/soft iron), latency and outages,
-and removes every random error, bias, outlier and the first-fix offset.
+The truth (``truth.csv``) is the IMU's: its position, velocity and attitude (heading of the
+IMU's x axis); ``truth.json`` has the mounting in the estimators' convention and the
+antenna in the IMU's axes.
+
+``noiseless=True`` keeps the kinematics, the mounting, distortions (hard/soft iron),
+latency and outages, and removes every random error (scale factors, misalignment and the
+magnetic disturbance included), bias, outlier and the first-fix offset.
 """
 
 from __future__ import annotations
@@ -42,8 +51,10 @@ from gnss_ins.config import config_to_toml
 from gnss_ins.conventions import (
     GAUSS_TO_TESLA,
     NS_PER_S,
+    car_R_imu_from_mounting,
     flu_to_frd,
     heading_deg_from_enu_yaw,
+    mount_yaw_pitch_deg,
     normal_gravity_mps2,
     vn_ypr_from_enu_R_flu,
 )
@@ -66,13 +77,14 @@ FloatArray = NDArray[np.float64]
 class CleanSensors:
     """Noise-free sensor values (body FLU, SI, tesla) at the IMU stamps, for tests."""
 
-    gyro_radps: FloatArray
+    gyro_radps: FloatArray  # IMU axes, with the scale and axis errors (K·ω)
     accel_mps2: FloatArray
-    mag_t: FloatArray  # distorted by hard/soft iron, noise-free
+    mag_t: FloatArray  # distorted by hard/soft iron, noise-free, undisturbed
     gyro_bias_radps: FloatArray  # (N, 3) the bias actually added
     accel_bias_mps2: FloatArray
     antenna_enu_m: FloatArray  # at the GNSS fix instants (before outages are removed)
     gnss_error_enu_m: FloatArray  # total error added at those instants
+    mag_disturbance_t: FloatArray  # (N, 3) the slowly varying field error added
 
 
 @dataclass(frozen=True)
@@ -113,6 +125,18 @@ def _gauss_markov(
     return x
 
 
+def _sensor_matrix(
+    rng: np.random.Generator, scale_sigma: float, misalignment_sigma_deg: float, zero: bool
+) -> FloatArray:
+    """K = I + D + N: per-axis scale errors D, axis non-orthogonality N (off-diagonal)."""
+    d = rng.normal(0.0, 1.0, 3) * scale_sigma
+    off = rng.normal(0.0, 1.0, (3, 3)) * np.radians(misalignment_sigma_deg)
+    if zero:
+        return np.eye(3)
+    K: FloatArray = np.eye(3) + np.diag(d) + off * (1.0 - np.eye(3))
+    return K
+
+
 def _oscillation(rng: np.random.Generator, n: int) -> FloatArray:
     """Unit-variance vibration that integrates to nothing: (w_k − w_{k−1}) / √2.
 
@@ -143,11 +167,22 @@ def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
     frame = LocalFrame(sc.start_lat_deg, sc.start_lon_deg, sc.start_alt_m)
     field: EarthField = earth_field(sc.start_lat_deg, sc.start_lon_deg, sc.start_alt_m, when)
     g = normal_gravity_mps2(sc.start_lat_deg, sc.start_alt_m)
-    seeds = np.random.SeedSequence(sc.seed).spawn(4)
-    rng_imu, rng_mag, rng_gnss, rng_ahrs = (np.random.default_rng(s) for s in seeds)
+    seeds = np.random.SeedSequence(sc.seed).spawn(6)
+    rng_imu, rng_mag, rng_gnss, rng_ahrs, rng_cal, rng_dist = (
+        np.random.default_rng(s) for s in seeds
+    )
     v = cfg.vehicle
     r_imu = np.array([v.x_c_m, v.imu_y_m, v.imu_z_m])
     r_ant = r_imu + np.array(v.body_p_antenna_m)
+    car_R_imu = car_R_imu_from_mounting(
+        v.imu_mount_yaw_deg, v.imu_mount_pitch_deg, v.imu_mount_roll_deg
+    )
+    K_g = _sensor_matrix(
+        rng_cal, imu_c.gyro_scale_sigma, imu_c.gyro_misalignment_sigma_deg, noiseless
+    )
+    K_a = _sensor_matrix(
+        rng_cal, imu_c.accel_scale_sigma, imu_c.accel_misalignment_sigma_deg, noiseless
+    )
 
     # --- IMU and truth -------------------------------------------------------------------
     n = int(np.floor(sc.duration_s * imu_c.rate_hz)) + 1
@@ -155,8 +190,11 @@ def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
     t = k / imu_c.rate_hz
     stamps = t0_ns + np.round(k * (NS_PER_S / imu_c.rate_hz)).astype(np.int64)
     m: Motion = kin.motion(t)
-    f_imu, v_imu, p_imu = point_kinematics(m, r_imu, g)
-    gyro_true = m.omega_body_radps
+    f_car, v_imu, p_imu = point_kinematics(m, r_imu, g)
+    # In the IMU's axes: x_imu = car_R_imuᵀ x_car; then the sensor's scale and axis errors.
+    f_imu = f_car @ car_R_imu @ K_a.T
+    gyro_true = m.omega_body_radps @ car_R_imu @ K_g.T
+    enu_R_imu = m.enu_R_body @ car_R_imu
     dt = 1.0 / imu_c.rate_hz
 
     def bias(sigma0: float, walk: float) -> FloatArray:
@@ -181,15 +219,20 @@ def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
         gyro = gyro + _oscillation(rng_imu, n) * (idle_g + (moving_g - idle_g) * level)
 
     # --- magnetometer --------------------------------------------------------------------
-    RT = np.swapaxes(m.enu_R_body, -1, -2)
+    RT = np.swapaxes(enu_R_imu, -1, -2)
     mag_body = (RT @ field.enu_t[:, None])[..., 0]
     A, b_hi = np.array(cfg.mag.soft_iron), np.array(cfg.mag.hard_iron_t)
     mag_clean = mag_body @ A.T + b_hi
     sm = 0.0 if noiseless else cfg.mag.noise_density_t_rthz * np.sqrt(imu_c.rate_hz)
     mag = mag_clean + rng_mag.normal(0.0, 1.0, (n, 3)) * sm
+    mc = cfg.mag
+    disturbance = _gauss_markov(
+        rng_dist, n, dt, 0.0 if noiseless else mc.disturbance_sigma_t, mc.disturbance_time_s, 3
+    )
+    mag = mag + disturbance
 
     # --- the sensor's own attitude --------------------------------------------------------
-    yaw_true, pitch_true, roll_true = vn_ypr_from_enu_R_flu(m.enu_R_body)
+    yaw_true, pitch_true, roll_true = vn_ypr_from_enu_R_flu(enu_R_imu)
     a_c = cfg.ahrs
     if noiseless:
         herr = np.zeros(n)
@@ -317,7 +360,8 @@ def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
         roll_true,
         (sc.start_lat_deg, sc.start_lon_deg, sc.start_alt_m),
     )
-    clean = CleanSensors(gyro_true, f_imu, mag_clean, b_g, b_a, p_ant, err)
+    clean = CleanSensors(gyro_true, f_imu, mag_clean, b_g, b_a, p_ant, err, disturbance)
+    mount_yaw, mount_pitch = mount_yaw_pitch_deg(car_R_imu)
     params: dict[str, Any] = {
         "gnss_ins_version": __version__,
         "seed": sc.seed,
@@ -335,11 +379,36 @@ def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
         "x_c_m": v.x_c_m,
         "body_p_imu_from_cor_m": r_imu.tolist(),
         "body_p_antenna_m": list(v.body_p_antenna_m),
+        "imu_p_antenna_m": (car_R_imu.T @ np.array(v.body_p_antenna_m)).tolist(),
+        "imu_mounting": {
+            "yaw_pitch_roll_deg": [
+                v.imu_mount_yaw_deg,
+                v.imu_mount_pitch_deg,
+                v.imu_mount_roll_deg,
+            ],
+            "car_R_imu": car_R_imu.tolist(),
+            "mount_yaw_deg": mount_yaw,
+            "mount_pitch_deg": mount_pitch,
+            "convention": "yaw_pitch_roll_deg: the IMU's attitude in the car, VN-100 style "
+            "(yaw clockwise seen from above, pitch nose-up, roll right side down); "
+            "mount_yaw_deg / mount_pitch_deg: the estimators' convention (positive yaw: the "
+            "IMU's x axis clockwise of the car's forward axis; positive pitch: IMU x nose-up "
+            "of it), see gnss_ins/conventions.py",
+        },
+        "imu_errors": {
+            "gyro_K": K_g.tolist(),
+            "accel_K": K_a.tolist(),
+            "model": "measured = K @ true + bias + noise, K = I + scale (diagonal) + "
+            "non-orthogonality (off-diagonal), IMU axes",
+        },
         "gravity_mps2": g,
         "mag": {
             "hard_iron_t": list(cfg.mag.hard_iron_t),
             "soft_iron": [list(r) for r in cfg.mag.soft_iron],
-            "model": "measured = soft_iron @ field_body + hard_iron (+ noise), body FLU, tesla",
+            "model": "measured = soft_iron @ field_imu + hard_iron + disturbance (+ noise), "
+            "IMU axes FLU, tesla",
+            "disturbance_sigma_t": 0.0 if noiseless else mc.disturbance_sigma_t,
+            "disturbance_time_s": mc.disturbance_time_s,
             "earth_field_enu_t": field.enu_t.tolist(),
             "earth_field_model": field.model,
         },

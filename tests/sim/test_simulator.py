@@ -82,10 +82,22 @@ def test_steady_circle_has_the_lever_arm_terms() -> None:
     assert m.omega_body_radps[:, 2] == pytest.approx(w, abs=1e-12)
 
 
-@pytest.mark.parametrize(("rate", "tol_m"), [(100.0, 0.02), (400.0, 0.002)])
-def test_noiseless_imu_integrates_to_the_truth(rate: float, tol_m: float) -> None:
-    """Strapdown from the true initial state reproduces the truth, converging with rate."""
-    cfg = _cfg("city", 120.0, rate, terrain=HILLY)
+MOUNTED = dataclasses.replace(
+    VehicleConfig(), imu_mount_yaw_deg=-7.0, imu_mount_pitch_deg=2.0, imu_mount_roll_deg=1.0
+)
+
+
+@pytest.mark.parametrize(
+    ("rate", "tol_m", "vehicle"),
+    [(100.0, 0.02, VehicleConfig()), (400.0, 0.002, VehicleConfig()), (100.0, 0.02, MOUNTED)],
+    ids=["100Hz", "400Hz", "100Hz-mounted"],
+)
+def test_noiseless_imu_integrates_to_the_truth(
+    rate: float, tol_m: float, vehicle: VehicleConfig
+) -> None:
+    """Strapdown from the true initial state reproduces the truth, converging with rate;
+    with a turned IMU the truth is the IMU's attitude, and the sensor measures in its axes."""
+    cfg = _cfg("city", 120.0, rate, terrain=HILLY, vehicle=vehicle)
     r = simulate(cfg, noiseless=True)
     imu, tr = r.recording.imu, r.truth
     assert imu is not None
@@ -100,6 +112,45 @@ def test_noiseless_imu_integrates_to_the_truth(rate: float, tol_m: float) -> Non
     heading = np.degrees(np.arctan2(R[:, 0, 0], R[:, 1, 0])) % 360
     dh = (heading - tr.heading_deg + 180) % 360 - 180
     assert np.max(np.abs(dh)) < 0.01
+
+
+def test_mounting_turns_the_imu_in_the_car() -> None:
+    """The IMU's heading is the car's course turned by the mounting; the estimators'
+    (yaw, pitch) of truth.json are the car's axis seen from the IMU."""
+    r = simulate(_cfg("city", 120.0, vehicle=MOUNTED), noiseless=True)
+    tr = r.truth
+    speed = np.hypot(tr.vel_enu_mps[:, 0], tr.vel_enu_mps[:, 1])
+    cruise = speed > 8.0  # straights at speed: the IMU's velocity is along the car's axis
+    course = np.degrees(np.arctan2(tr.vel_enu_mps[:, 0], tr.vel_enu_mps[:, 1]))
+    d = (tr.heading_deg - course + 180) % 360 - 180
+    mount = r.params["imu_mounting"]
+    # IMU x clockwise of the car's axis by the mounting yaw (x_c·ω shifts the course in turns)
+    assert np.median(d[cruise]) == pytest.approx(mount["mount_yaw_deg"], abs=0.05)
+    assert mount["mount_yaw_deg"] == pytest.approx(-7.0, abs=0.2)
+    assert mount["mount_pitch_deg"] == pytest.approx(2.0, abs=0.2)
+    C = np.array(mount["car_R_imu"])
+    arm = np.array(r.params["imu_p_antenna_m"])
+    assert C @ arm == pytest.approx(r.params["body_p_antenna_m"], abs=1e-12)
+
+
+def test_scale_and_axis_errors_are_in_the_gyro() -> None:
+    """Regressing the gyro on the truth's own rate (differentiated attitude) finds K."""
+    imu_cfg = dataclasses.replace(ImuConfig(), gyro_scale_sigma=0.02)
+    r = simulate(_cfg("city", 300.0, imu=imu_cfg))
+    tr, imu = r.truth, r.recording.imu
+    assert imu is not None
+    R = enu_R_flu_from_vn_ypr(tr.heading_deg, tr.pitch_deg, tr.roll_deg)
+    dt = 1.0 / imu_cfg.rate_hz
+    dR = np.swapaxes(R[:-2], -1, -2) @ R[2:]  # rotation over 2 dt, centred
+    w = np.stack([dR[:, 2, 1] - dR[:, 1, 2], dR[:, 0, 2] - dR[:, 2, 0], dR[:, 1, 0] - dR[:, 0, 1]], -1)
+    w = w / 2 / (2 * dt)
+    gyro = frd_to_flu(imu.gyro_radps)[1:-1]
+    X = np.column_stack([w, np.ones(len(w))])
+    K_fit = np.linalg.lstsq(X, gyro, rcond=None)[0][:3].T
+    K = np.array(r.params["imu_errors"]["gyro_K"])
+    # A level drive turns about z only: the yaw rate's column of K is what shows.
+    assert abs(K[2, 2] - 1) > 0.01  # the drawn scale error is there
+    assert K_fit[:, 2] == pytest.approx(K[:, 2], abs=3e-3)
 
 
 def test_noiseless_magnetometer_gives_the_true_heading() -> None:
@@ -289,7 +340,13 @@ def test_magnetometer_noise_statistics() -> None:
     r = simulate(_cfg("circles", 300.0))
     mag = r.recording.mag
     assert mag is not None
-    noise = frd_to_flu(mag.field_t) * GAUSS_TO_TESLA - r.clean.mag_t
+    noise = frd_to_flu(mag.field_t) * GAUSS_TO_TESLA - r.clean.mag_t - r.clean.mag_disturbance_t
     cfg = r.cfg
     sigma = cfg.mag.noise_density_t_rthz * np.sqrt(cfg.imu.rate_hz)
     assert np.std(noise, axis=0) == pytest.approx([sigma] * 3, rel=0.05)
+    # The disturbance: Gauss-Markov at the configured σ and τ (a long drive for its std).
+    d = simulate(_cfg("circles", 3600.0)).clean.mag_disturbance_t
+    assert np.std(d) == pytest.approx(cfg.mag.disturbance_sigma_t, rel=0.2)
+    lag = round(cfg.mag.disturbance_time_s * cfg.imu.rate_hz)  # one correlation time
+    rho = np.mean([np.corrcoef(d[:-lag, k], d[lag:, k])[0, 1] for k in range(3)])
+    assert rho == pytest.approx(np.exp(-1.0), abs=0.1)
