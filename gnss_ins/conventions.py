@@ -118,7 +118,9 @@ def car_R_imu_from_mounting(
     Yaw clockwise seen from above, pitch nose-up, roll right side down (3-2-1 of FRD relative
     to the car's forward-right-down): car_R_imu = Rz(−yaw)·Ry(−pitch)·Rx(roll) in FLU.
     """
-    out: NDArray[np.float64] = FLU_R_FRD @ ned_R_frd_from_ypr(yaw_deg, pitch_deg, roll_deg) @ FLU_R_FRD
+    out: NDArray[np.float64] = (
+        FLU_R_FRD @ ned_R_frd_from_ypr(yaw_deg, pitch_deg, roll_deg) @ FLU_R_FRD
+    )
     return out
 
 

@@ -1,7 +1,8 @@
 """The GPS fixes the baseline uses: quality filter, outage windows, local frame, course.
 
-A fix is *valid* when it has a finite position and a fix quality of at least
-``gps.min_fix_quality`` (quality unknown, −1, is kept). Valid fixes inside a
+A fix is *valid* when :func:`gnss_ins.fixes.usable_fixes` says so (a finite position and a
+fix quality of at least ``gps.min_fix_quality``; unknown quality, −1, is kept: the rule the
+smoother uses too). Valid fixes inside a
 ``--gps-outage START_S:DURATION_S`` window (seconds from the first message of the drive)
 are *withheld*: the estimate never sees them, and the report compares against them. Every
 left-out fix is counted. The origin of the local ENU frame is where the drive starts: the
@@ -23,40 +24,21 @@ from gnss_ins.baseline.yaw import integrate
 from gnss_ins.conventions import NS_PER_S
 from gnss_ins.errors import InputError
 from gnss_ins.geo import LocalFrame
-from gnss_ins.series import FIX_UNKNOWN, GnssSeries
+from gnss_ins.fixes import Outage, parse_outage, usable_fixes
+from gnss_ins.series import GnssSeries
+
+__all__ = [  # Outage and parse_outage live in gnss_ins.fixes, shared with the smoother
+    "GpsFixes",
+    "Outage",
+    "course_deg",
+    "estimate_latency_s",
+    "parse_outage",
+    "prepare_gps",
+    "valid_fixes",
+]
 
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
-
-
-@dataclass(frozen=True)
-class Outage:
-    """A window of withheld GPS fixes, seconds from the first message."""
-
-    start_s: float
-    duration_s: float
-
-    def covers(self, t_s: FloatArray) -> BoolArray:
-        out: BoolArray = (t_s >= self.start_s) & (t_s < self.start_s + self.duration_s)
-        return out
-
-
-def parse_outage(text: str) -> Outage:
-    """``START_S:DURATION_S`` (seconds) as an :class:`Outage`."""
-    parts = text.split(":")
-    try:
-        if len(parts) != 2:
-            raise ValueError
-        start, duration = float(parts[0]), float(parts[1])
-    except ValueError:
-        raise InputError(
-            f"--gps-outage {text!r}: expected START_S:DURATION_S in seconds, e.g. 120:30"
-        ) from None
-    if not (np.isfinite(start) and np.isfinite(duration)) or start < 0 or duration <= 0:
-        raise InputError(
-            f"--gps-outage {text!r}: the start must be ≥ 0 and the duration > 0 seconds"
-        )
-    return Outage(start, duration)
 
 
 @dataclass(frozen=True)
@@ -87,11 +69,8 @@ class GpsFixes:
 
 
 def valid_fixes(gnss: GnssSeries, cfg: GpsConfig) -> BoolArray:
-    """Finite positions with fix quality ≥ ``min_fix_quality`` (unknown quality kept)."""
-    finite = np.isfinite(gnss.lat_deg) & np.isfinite(gnss.lon_deg)
-    quality_ok = (gnss.fix_quality >= cfg.min_fix_quality) | (gnss.fix_quality == FIX_UNKNOWN)
-    out: BoolArray = finite & quality_ok
-    return out
+    """The fixes :func:`gnss_ins.fixes.usable_fixes` keeps at ``cfg.min_fix_quality``."""
+    return usable_fixes(gnss, cfg.min_fix_quality)
 
 
 def prepare_gps(

@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gnss_ins.commands.options import SubParsers, add_read_options, topics
+from gnss_ins.commands.options import SubParsers, add_gps_outage_option, add_read_options, topics
 
 
 def add_parser(sub: SubParsers) -> None:
@@ -22,13 +22,7 @@ def add_parser(sub: SubParsers) -> None:
         help="calibrate from these circles files first (default: from the drive itself)",
     )
     p.add_argument("-o", "--output", type=Path, required=True, metavar="OUT", help="the run folder")
-    p.add_argument(
-        "--gps-outage",
-        action="append",
-        default=[],
-        metavar="START_S:DURATION_S",
-        help="withhold the GPS fixes in this window (s from the first message; repeatable)",
-    )
+    add_gps_outage_option(p)
     p.add_argument("--overwrite", action="store_true", help="replace a previous run's outputs")
     add_read_options(p)
     p.set_defaults(func=run)

@@ -31,6 +31,15 @@ def add_msg_dir_option(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_gps_outage_option(p: argparse.ArgumentParser) -> None:
+    """``--gps-outage START_S:DURATION_S`` (repeatable): one meaning and one text everywhere."""
+    from gnss_ins.fixes import OUTAGE_HELP
+
+    p.add_argument(
+        "--gps-outage", action="append", default=[], metavar="START_S:DURATION_S", help=OUTAGE_HELP
+    )
+
+
 def add_read_options(p: argparse.ArgumentParser) -> None:
     """``--config``, ``--msg-dir``, ``--imu/mag/gps-topic`` and ``--time-order``."""
     p.add_argument("--config", type=Path, help="TOML config file (default: built-in defaults)")

@@ -5,7 +5,13 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
-from gnss_ins.commands.options import SubParsers, add_read_options, read_config, topics
+from gnss_ins.commands.options import (
+    SubParsers,
+    add_gps_outage_option,
+    add_read_options,
+    read_config,
+    topics,
+)
 from gnss_ins.progress import Progress
 
 
@@ -29,13 +35,7 @@ def add_parser(sub: SubParsers) -> None:
         action="store_true",
         help="do not run the complementary baseline for comparison",
     )
-    p.add_argument(
-        "--gps-outage",
-        action="append",
-        default=[],
-        metavar="START_S:DURATION_S",
-        help="withhold the fixes in this window (repeatable; s from the first IMU sample)",
-    )
+    add_gps_outage_option(p)
     p.add_argument(
         "--truth", type=Path, help="truth.csv of a simulated drive: also write eval.json"
     )
@@ -46,7 +46,8 @@ def add_parser(sub: SubParsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gnss_ins.smoother.run import parse_outage, run_smooth
+    from gnss_ins.fixes import parse_outage
+    from gnss_ins.smoother.run import run_smooth
 
     res = run_smooth(
         args.files,
@@ -57,7 +58,7 @@ def run(args: argparse.Namespace) -> int:
         topics=topics(args),
         calib=args.calib,
         calib_from=args.calib_from,
-        outages=[parse_outage(o) for o in args.gps_outage],
+        outages=[(o.start_s, o.duration_s) for o in map(parse_outage, args.gps_outage)],
         truth=args.truth,
         baseline=not args.no_baseline,
         overwrite=args.overwrite,

@@ -24,6 +24,7 @@ from numpy.typing import NDArray
 
 from gnss_ins.conventions import normal_gravity_mps2
 from gnss_ins.errors import InputError
+from gnss_ins.fixes import usable_fixes
 from gnss_ins.geo import LocalFrame
 from gnss_ins.graph.dense import SubSamples, sub_samples
 from gnss_ins.graph.factors import N_CALIB, wrap_rad
@@ -75,6 +76,7 @@ class Problem:
     calib_prior: FloatArray  # (N_CALIB,)
     calib_prior_sigma: FloatArray
     notes: list[str] = field(default_factory=list)
+    fixes_unusable: int = 0  # fixes inside the IMU span left out by gnss_ins.fixes
 
 
 def _state_times(fix_t: FloatArray, t_end: float, rate_hz: float) -> FloatArray:
@@ -170,12 +172,17 @@ def build_problem(
     imu_t = (imu.stamp_ns - t0) / 1e9
     t_end = float(imu_t[-1])
     fix_t_all = (gnss.stamp_ns - t0) / 1e9
+    usable = usable_fixes(gnss, cfg.gnss.min_fix_quality)
     inside = (fix_t_all >= 0) & (fix_t_all <= t_end)
-    if np.count_nonzero(inside) < 2:
+    if np.count_nonzero(inside & usable) < 2:
         raise InputError(
-            "fewer than 2 GNSS fixes fall inside the IMU's time span; check that "
-            "the IMU and GPS files belong to the same drive"
+            f"fewer than 2 usable GNSS fixes fall inside the IMU's time span ({np.count_nonzero(inside)} "
+            f"inside, {np.count_nonzero(inside & usable)} with a position and fix quality ≥ "
+            f"gnss.min_fix_quality = {cfg.gnss.min_fix_quality}); check that the IMU and GPS "
+            "files belong to the same drive"
         )
+    unusable = int(np.count_nonzero(inside & ~usable))
+    inside &= usable
     fix_t = fix_t_all[inside]
     firsts = [t0, int(gnss.stamp_ns[0])] + (
         [int(rec.mag.stamp_ns[0])] if rec.mag is not None and len(rec.mag) else []
@@ -236,6 +243,11 @@ def build_problem(
     course = np.arctan2(vel_fix[:, 1], vel_fix[:, 0])
     anchor = speed_fix > cfg.heading_anchor_speed_mps
     notes: list[str] = []
+    if unusable:
+        notes.append(
+            f"{unusable} GNSS fixes left out: no position or fix quality below "
+            f"{cfg.gnss.min_fix_quality} (gnss.min_fix_quality)"
+        )
     psi_g_state = np.interp(t, imu_t, psi_g)
     if anchor.any():
         off = wrap_rad(course[anchor] - np.interp(ft[anchor], imu_t, psi_g))
@@ -353,4 +365,5 @@ def build_problem(
         calib_prior=c_prior,
         calib_prior_sigma=c_sigma,
         notes=notes,
+        fixes_unusable=unusable,
     )

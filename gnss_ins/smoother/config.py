@@ -34,6 +34,9 @@ class GnssFactorConfig:
     # GNSS error = a first-order Gauss-Markov part (estimated, one 3-vector per fix) plus
     # white noise. Modelling the correlated part lets the IMU shape the trajectory where
     # a white-noise model would follow the fixes' wander.
+    # Fixes of a lower GGA quality (0: no fix; NavSatFix status −1) or without a position
+    # are left out and counted: the rule of gnss_ins.fixes, the baseline's too.
+    min_fix_quality: int = 1
     sigma_h_m: float = 0.5  # white part, per horizontal axis
     sigma_v_m: float = 1.0
     correlated: bool = True

@@ -157,6 +157,7 @@ def _summary(
         "final_cost": sol.final_cost,
         "states": len(pb.t_s),
         "fixes_used": int(pb.fix_used.sum()),
+        "gps_fixes_unusable": pb.fixes_unusable,
         "gps_fixes_rejected": [int(stamps[i]) for i in np.flatnonzero(pb.fix_rejected)],
         "gps_fixes_downweighted": [
             {"stamp_ns": int(stamps[i]), "weight": float(sol.gnss_weight[i])} for i in down
@@ -240,22 +241,6 @@ def mag_sigma_deg(cfg: SmootherConfig, residual_relative: float) -> float | None
         cfg.mag.sigma_deg_floor,
         cfg.mag.sigma_calibration_factor * float(np.degrees(residual_relative)),
     )
-
-
-def parse_outage(text: str) -> tuple[float, float]:
-    """``START_S:DURATION_S`` -> (start, duration)."""
-    from gnss_ins.errors import ConfigError
-
-    try:
-        a, b = text.split(":")
-        start, dur = float(a), float(b)
-    except ValueError:
-        raise ConfigError(
-            f"--gps-outage {text!r}: expected START_S:DURATION_S, e.g. 120:30"
-        ) from None
-    if start < 0 or dur <= 0:
-        raise ConfigError(f"--gps-outage {text!r}: start must be >= 0 and duration > 0")
-    return start, dur
 
 
 def run_smooth(

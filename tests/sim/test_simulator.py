@@ -142,7 +142,9 @@ def test_scale_and_axis_errors_are_in_the_gyro() -> None:
     R = enu_R_flu_from_vn_ypr(tr.heading_deg, tr.pitch_deg, tr.roll_deg)
     dt = 1.0 / imu_cfg.rate_hz
     dR = np.swapaxes(R[:-2], -1, -2) @ R[2:]  # rotation over 2 dt, centred
-    w = np.stack([dR[:, 2, 1] - dR[:, 1, 2], dR[:, 0, 2] - dR[:, 2, 0], dR[:, 1, 0] - dR[:, 0, 1]], -1)
+    w = np.stack(
+        [dR[:, 2, 1] - dR[:, 1, 2], dR[:, 0, 2] - dR[:, 2, 0], dR[:, 1, 0] - dR[:, 0, 1]], -1
+    )
     w = w / 2 / (2 * dt)
     gyro = frd_to_flu(imu.gyro_radps)[1:-1]
     X = np.column_stack([w, np.ones(len(w))])

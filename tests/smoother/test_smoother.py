@@ -19,7 +19,7 @@ from gnss_ins.series import GnssSeries
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, simulate, write_simulation
 from gnss_ins.smoother.config import SmootherConfig, load_smoother_config
-from gnss_ins.smoother.run import parse_outage, run_smooth, smooth_recording
+from gnss_ins.smoother.run import run_smooth, smooth_recording
 
 
 def _sim(
@@ -204,16 +204,6 @@ def test_degenerate_inputs(tmp_path: Path) -> None:
     )
     _, sol, _, _ = smooth_recording(still, SmootherConfig(), declination_deg=0.0)
     assert np.abs(sol.v).max() < 0.05
-
-
-def test_parse_outage() -> None:
-    assert parse_outage("120:30") == (120.0, 30.0)
-    from gnss_ins.errors import ConfigError
-
-    with pytest.raises(ConfigError, match="START_S:DURATION_S"):
-        parse_outage("120")
-    with pytest.raises(ConfigError, match="duration > 0"):
-        parse_outage("10:0")
 
 
 def test_cli_smooth_and_eval(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:

@@ -1,0 +1,117 @@
+"""Is the smoother's uncertainty honest? Errors against a simulated truth, divided by σ.
+
+For a consistent estimator the normalised error e/σ of every quantity has unit RMS over a
+drive (the states) and lies within ±3 in 99.7 % of drives (the calibration, one number per
+drive). Here:
+
+* states: east, north (the IMU position, from the marginal's ENU σ) and heading (the IMU's
+  x axis) at every state, RMS(e/σ) per component;
+* calibration: each unknown of :data:`gnss_ins.graph.factors.CALIB` against its true value
+  from ``truth.json``: the antenna in the IMU's axes, the latency, x_c, the mounting in the
+  estimators' convention (:func:`gnss_ins.conventions.mount_yaw_pitch_deg`), and the
+  magnetometer correction that best explains the truth's noise-free field in the heading
+  factor's own terms (fitted with the estimate's soft-iron scale: heading cannot see it).
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gnss_ins.conventions import enu_R_flu_from_vn_ypr
+from gnss_ins.eval.metrics import trajectory_at
+from gnss_ins.graph.build import Problem
+from gnss_ins.graph.factors import ARM, CALIB, HARD, LATENCY, MOUNT, N_CALIB, SOFT, XC
+from gnss_ins.graph.factors import mag_heading_residual
+from gnss_ins.series import Trajectory
+from gnss_ins.smoother.solve import Solution
+
+FloatArray = NDArray[np.float64]
+
+
+def state_consistency(pb: Problem, sol: Solution, truth: Trajectory) -> dict[str, float]:
+    """RMS(error/σ) of east, north and heading over the states (and the RMS errors)."""
+    if sol.sigma_p is None or sol.sigma_heading_rad is None:
+        raise ValueError("the solution has no marginals (solver.marginals = false)")
+    stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
+    inside = (stamps >= truth.stamp_ns[0]) & (stamps <= truth.stamp_ns[-1])
+    pos, head = trajectory_at(truth, stamps[inside], pb.frame)
+    e = sol.p[inside, :2] - pos[:, :2]
+    R = sol.R[inside]
+    heading = np.degrees(np.arctan2(R[:, 0, 0], R[:, 1, 0]))
+    eh = np.radians((heading - head + 180.0) % 360.0 - 180.0)
+    zs = {
+        "east": e[:, 0] / sol.sigma_p[inside, 0],
+        "north": e[:, 1] / sol.sigma_p[inside, 1],
+        "heading": eh / sol.sigma_heading_rad[inside],
+    }
+    out = {f"{k}_nees": float(np.sqrt(np.mean(z**2))) for k, z in zs.items()}
+    out |= {
+        "east_rmse_m": float(np.sqrt(np.mean(e[:, 0] ** 2))),
+        "north_rmse_m": float(np.sqrt(np.mean(e[:, 1] ** 2))),
+        "heading_rmse_deg": float(np.degrees(np.sqrt(np.mean(eh**2)))),
+        "east_sigma_rms_m": float(np.sqrt(np.mean(sol.sigma_p[inside, 0] ** 2))),
+        "north_sigma_rms_m": float(np.sqrt(np.mean(sol.sigma_p[inside, 1] ** 2))),
+        "heading_sigma_rms_deg": float(
+            np.degrees(np.sqrt(np.mean(sol.sigma_heading_rad[inside] ** 2)))
+        ),
+    }
+    return out
+
+
+def _mag_truth(pb: Problem, sol: Solution, truth: Trajectory, params: dict[str, Any]) -> FloatArray:
+    """(hard x, hard y, s_xx, s_yy, s_xy) that make the truth's noise-free field point to
+    magnetic north in the heading factor, at the estimate's soft-iron scale s_xx + s_yy."""
+    mag = params["mag"]
+    stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
+    k = np.searchsorted(truth.stamp_ns, stamps).clip(0, len(truth.stamp_ns) - 1)
+    R = enu_R_flu_from_vn_ypr(truth.heading_deg[k], truth.pitch_deg[k], truth.roll_deg[k])
+    field = np.array(mag["earth_field_enu_t"])
+    m_true = np.einsum("nji,j->ni", R, field) @ np.array(mag["soft_iron"]).T + np.array(
+        mag["hard_iron_t"]
+    )
+    A_inv = np.linalg.inv(pb.mag_model.soft_iron)
+    c = sol.calib.copy()
+    scale = c[SOFT][0] + c[SOFT][1]
+    # Unknowns: hard x, hard y, the soft-iron difference d = s_xx − s_yy, and s_xy.
+    for _ in range(20):
+        r, _, J = mag_heading_residual(
+            R, m_true, A_inv, pb.mag_model.hard_iron_t, pb.declination_rad, c
+        )
+        Jd = np.column_stack([J[:, 0, 7], J[:, 0, 8], (J[:, 0, 9] - J[:, 0, 10]) / 2, J[:, 0, 11]])
+        step = np.linalg.lstsq(Jd, -r, rcond=None)[0]
+        c[7] += step[0]
+        c[8] += step[1]
+        d = c[9] - c[10] + step[2]
+        c[9], c[10] = (scale + d) / 2, (scale - d) / 2
+        c[11] += step[3]
+        if np.abs(step).max() < 1e-12:
+            break
+    out: FloatArray = c[7:12]
+    return out
+
+
+def calibration_truth(
+    pb: Problem, sol: Solution, truth: Trajectory, params: dict[str, Any]
+) -> FloatArray:
+    """The true value of every calibration unknown (:data:`CALIB`), see the docstring."""
+    c = np.full(N_CALIB, np.nan)
+    c[ARM] = params["imu_p_antenna_m"]
+    c[LATENCY] = params["gnss"]["latency_s"]
+    c[XC] = params["x_c_m"]
+    m = params["imu_mounting"]
+    c[MOUNT] = np.radians([m["mount_yaw_deg"], m["mount_pitch_deg"]])
+    c[HARD.start : SOFT.stop] = _mag_truth(pb, sol, truth, params)
+    return c
+
+
+def calibration_z(
+    pb: Problem, sol: Solution, truth: Trajectory, params: dict[str, Any]
+) -> dict[str, float]:
+    """(estimate − truth) / σ for every calibration unknown, by name."""
+    if sol.sigma_calib is None:
+        raise ValueError("the solution has no marginals (solver.marginals = false)")
+    z = (sol.calib - calibration_truth(pb, sol, truth, params)) / sol.sigma_calib
+    return {name: float(z[k]) for k, name in enumerate(CALIB)}
