@@ -23,8 +23,8 @@ from gnss_ins.baseline.config import GpsConfig
 from gnss_ins.baseline.yaw import integrate
 from gnss_ins.conventions import NS_PER_S
 from gnss_ins.errors import InputError
-from gnss_ins.geo import LocalFrame
 from gnss_ins.fixes import Outage, parse_outage, usable_fixes
+from gnss_ins.geo import LocalFrame
 from gnss_ins.series import GnssSeries
 
 __all__ = [  # Outage and parse_outage live in gnss_ins.fixes, shared with the smoother

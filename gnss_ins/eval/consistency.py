@@ -23,8 +23,17 @@ from numpy.typing import NDArray
 from gnss_ins.conventions import enu_R_flu_from_vn_ypr
 from gnss_ins.eval.metrics import trajectory_at
 from gnss_ins.graph.build import Problem
-from gnss_ins.graph.factors import ARM, CALIB, HARD, LATENCY, MOUNT, N_CALIB, SOFT, XC
-from gnss_ins.graph.factors import mag_heading_residual
+from gnss_ins.graph.factors import (
+    ARM,
+    CALIB,
+    HARD,
+    LATENCY,
+    MOUNT,
+    N_CALIB,
+    SOFT,
+    XC,
+    mag_heading_residual,
+)
 from gnss_ins.series import Trajectory
 from gnss_ins.smoother.solve import Solution
 

@@ -176,8 +176,9 @@ def build_problem(
     inside = (fix_t_all >= 0) & (fix_t_all <= t_end)
     if np.count_nonzero(inside & usable) < 2:
         raise InputError(
-            f"fewer than 2 usable GNSS fixes fall inside the IMU's time span ({np.count_nonzero(inside)} "
-            f"inside, {np.count_nonzero(inside & usable)} with a position and fix quality ≥ "
+            "fewer than 2 usable GNSS fixes fall inside the IMU's time span "
+            f"({np.count_nonzero(inside)} inside, {np.count_nonzero(inside & usable)} with a "
+            "position and fix quality ≥ "
             f"gnss.min_fix_quality = {cfg.gnss.min_fix_quality}); check that the IMU and GPS "
             "files belong to the same drive"
         )
