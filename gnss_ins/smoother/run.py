@@ -126,6 +126,7 @@ def _summary(
         "gnss_antenna_lever_arm_m": c[0:3].tolist(),
         "gnss_antenna_lever_arm_sigma_m": sc[0:3].tolist(),
         "imu_mounting_rpy_deg": [0.0, float(np.degrees(c[6])), float(np.degrees(c[5]))],
+        "imu_mounting_convention": MOUNTING_CONVENTION,
         "imu_mounting_sigma_deg": [
             float("nan"),
             float(np.degrees(sc[6])),
@@ -178,6 +179,13 @@ def _summary(
         "read_config": dataclasses.asdict(read_cfg),
     }
 
+
+MOUNTING_CONVENTION = (
+    "imu_mounting_rpy_deg = [roll, pitch, yaw] of the IMU in the car (gnss_ins/conventions.py): "
+    "yaw > 0 turns the IMU's x axis clockwise (to the right, seen from above) of the car's "
+    "forward axis, yaw < 0 counter-clockwise; pitch > 0 points IMU x nose-up of it; roll "
+    "does not change a car's motion and is not estimated (0, σ NaN)"
+)
 
 # Physically plausible ranges of the estimated calibration (a car, a puck on its roof).
 PLAUSIBLE = {
