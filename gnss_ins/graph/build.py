@@ -27,7 +27,7 @@ from gnss_ins.errors import InputError
 from gnss_ins.fixes import usable_fixes
 from gnss_ins.geo import LocalFrame
 from gnss_ins.graph.dense import SubSamples, sub_samples
-from gnss_ins.graph.factors import N_CALIB, wrap_rad
+from gnss_ins.graph.factors import N_CALIB, SOFT, wrap_rad
 from gnss_ins.recording import Recording
 from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.stationary import stationary_mask
@@ -74,9 +74,26 @@ class Problem:
     init_v: FloatArray
     init_gyro_bias: FloatArray  # (3,)
     calib_prior: FloatArray  # (N_CALIB,)
-    calib_prior_sigma: FloatArray
+    calib_prior_sigma: FloatArray  # (N_CALIB,) the prior's marginal σ of each unknown
+    calib_prior_information: FloatArray  # (N_CALIB, N_CALIB) the prior's information matrix
     notes: list[str] = field(default_factory=list)
     fixes_unusable: int = 0  # fixes inside the IMU span left out by gnss_ins.fixes
+
+
+def calib_prior_information(
+    sigma: FloatArray, soft_iron_scale_sigma: float
+) -> tuple[FloatArray, FloatArray]:
+    """The calibration prior: independent σ per unknown, and s_xx + s_yy (the soft iron's
+    scale, invisible to heading) held at 0 with ``soft_iron_scale_sigma``.
+
+    Returns the information matrix and the marginal σ of each unknown under it.
+    """
+    info: FloatArray = np.diag(1.0 / sigma**2)
+    u = np.zeros(len(sigma))
+    u[SOFT.start], u[SOFT.start + 1] = 1.0, 1.0
+    info += np.outer(u, u) / soft_iron_scale_sigma**2
+    marginal: FloatArray = np.sqrt(np.diag(np.linalg.inv(info)))
+    return info, marginal
 
 
 def _state_times(fix_t: FloatArray, t_end: float, rate_hz: float) -> FloatArray:
@@ -338,6 +355,7 @@ def build_problem(
     c_sigma[5:7] = np.radians(cfg.nhc.mount_prior_sigma_deg)
     c_sigma[7:9] = cfg.mag.hard_iron_prior_sigma_t
     c_sigma[9:12] = cfg.mag.soft_iron_prior_sigma
+    c_info, c_sigma = calib_prior_information(c_sigma, cfg.mag.soft_iron_scale_prior_sigma)
     return Problem(
         t0_ns=t0,
         first_message_ns=first_ns,
@@ -365,6 +383,7 @@ def build_problem(
         init_gyro_bias=gyro_bias,
         calib_prior=c_prior,
         calib_prior_sigma=c_sigma,
+        calib_prior_information=c_info,
         notes=notes,
         fixes_unusable=unusable,
     )

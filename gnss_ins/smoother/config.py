@@ -78,6 +78,10 @@ class MagFactorConfig:
     cauchy_k: float = 1.0  # on the whitened residual
     hard_iron_prior_sigma_t: float = 5.0e-6
     soft_iron_prior_sigma: float = 0.1  # on the entries of the horizontal correction S
+    # Heading cannot see the soft iron's scale (a field k times stronger points the same way):
+    # s_xx + s_yy, the scale of I + S to first order, is held at 0 with this σ, leaving the
+    # shape (s_xx − s_yy, s_xy) to the data.
+    soft_iron_scale_prior_sigma: float = 1.0e-3
     # With a calibration, σ = max(sigma_deg_floor, factor × its relative fit residual in
     # degrees) instead of sigma_deg.
     sigma_from_calibration: bool = True

@@ -155,11 +155,26 @@ def write_smoother_report(
     rows.append(("GNSS fixes down-weighted", str(len(s["gps_fixes_downweighted"]))))
     rows.append(("GNSS fixes rejected (gross errors)", str(len(s["gps_fixes_rejected"]))))
     said = [f"Warning: {w}" for w in s.get("warnings", [])] + list(s.get("notes", []))
+    obs_rows = [
+        (name, "no marginals" if r is None else f"{r:.2f}")
+        for name, r in s.get("calibration_observability", {}).items()
+    ]
+    corr_rows = [
+        (f"{c['a']} / {c['b']}", f"{c['r']:+.2f}") for c in s.get("calibration_correlations", [])
+    ]
     sections = [
         Section(
             "Estimate",
             paragraphs=said,
-            tables=[Table("Smoother summary", rows)],
+            tables=[
+                Table("Smoother summary", rows),
+                Table("Calibration: posterior σ / prior σ (above 0.5: barely observed)", obs_rows),
+                Table(
+                    "Calibration correlations (antenna arm z with the IMU's height p_z; pairs "
+                    "that trade against each other)",
+                    corr_rows,
+                ),
+            ],
             figures=paths,
         )
     ]

@@ -113,6 +113,7 @@ def _summary(
     down = np.flatnonzero(pb.fix_used & (sol.gnss_weight < 0.5))
     stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
     werr = withheld_fix_errors(pb, sol)
+    obs = observability(pb, sol, cfg)
     return {
         "estimator": "smoother",
         "gnss_ins_version": __version__,
@@ -171,7 +172,11 @@ def _summary(
         },
         "imu_gaps": [{"at_s": a, "length_s": b} for a, b in pb.imu_gaps],
         "notes": pb.notes,
-        "warnings": calibration_warnings(c, sc),
+        "calibration_observability": {k: (None if v is None else float(v)) for k, v in obs.items()},
+        "calibration_observability_note": "posterior σ / prior σ of each estimated "
+        "calibration unknown (from the marginal); above 0.5 the drive adds little to the prior",
+        "calibration_correlations": calibration_correlations(sol),
+        "warnings": calibration_warnings(c, sc) + observability_warnings(pb, sol, obs),
         "timings_s": timings,
         "iteration_history": sol.history,
         "inputs": list(inputs),
@@ -232,6 +237,110 @@ def calibration_warnings(c: NDArray[np.float64], sigma: NDArray[np.float64]) -> 
             "x_c, lever arm and latency are separated by turns and speed changes: "
             "treat them with care on this drive"
         )
+    return out
+
+
+# How each calibration unknown is shown: (label, unit, factor from SI to the unit).
+CALIB_UNITS: dict[str, tuple[str, str, float]] = {
+    "arm_x_m": ("antenna arm x", "m", 1.0),
+    "arm_y_m": ("antenna arm y", "m", 1.0),
+    "arm_z_m": ("antenna arm z", "m", 1.0),
+    "latency_s": ("GNSS latency", "s", 1.0),
+    "x_c_m": ("x_c", "m", 1.0),
+    "mount_yaw_rad": ("IMU mounting yaw", "°", float(np.degrees(1.0))),
+    "mount_pitch_rad": ("IMU mounting pitch", "°", float(np.degrees(1.0))),
+    "hard_iron_dx_t": ("hard-iron correction x", "µT", 1e6),
+    "hard_iron_dy_t": ("hard-iron correction y", "µT", 1e6),
+    "soft_iron_dxx": ("soft-iron correction s_xx", "", 1.0),
+    "soft_iron_dyy": ("soft-iron correction s_yy", "", 1.0),
+    "soft_iron_dxy": ("soft-iron correction s_xy", "", 1.0),
+}
+OBSERVABILITY_LIMIT = 0.5  # posterior σ above this fraction of the prior σ: a warning
+# What to do when an unknown is not determined by the drive.
+OBSERVABILITY_HINTS = {
+    "arm_z_m": "on level roads only the antenna's height plus the IMU's is seen; measure the "
+    "antenna's height above the IMU and set gnss.arm_prior_m[2] with a small "
+    "gnss.arm_prior_sigma_m",
+    "latency_s": "latency shows in speed changes; set gnss.latency_prior_s if you know it",
+    "x_c_m": "x_c shows in turns of changing rate",
+}
+NAMED_CORRELATIONS = (
+    ("arm_x_m", "latency_s"),
+    ("soft_iron_dxx", "soft_iron_dyy"),
+    ("x_c_m", "mount_yaw_rad"),
+)
+
+
+def _estimated(pb: Problem, cfg: SmootherConfig) -> list[int]:
+    """Indices of the calibration unknowns this run estimates (not fixed, not unused)."""
+    out = []
+    mag = cfg.mag.enabled and bool(np.isfinite(pb.mag_t).all(axis=1).any())
+    for k, name in enumerate(CALIB):
+        if name.startswith("arm_") and not cfg.gnss.estimate_arm:
+            continue
+        if name == "latency_s" and not cfg.gnss.estimate_latency:
+            continue
+        if name in ("x_c_m", "mount_yaw_rad", "mount_pitch_rad") and not cfg.nhc.enabled:
+            continue
+        if name.startswith(("hard_iron", "soft_iron")) and not mag:
+            continue
+        out.append(k)
+    return out
+
+
+def observability(pb: Problem, sol: Solution, cfg: SmootherConfig) -> dict[str, float | None]:
+    """Posterior σ / prior σ of every estimated calibration unknown (None: no marginals)."""
+    out: dict[str, float | None] = {}
+    for k in _estimated(pb, cfg):
+        ratio = None
+        if sol.sigma_calib is not None:
+            ratio = float(sol.sigma_calib[k] / pb.calib_prior_sigma[k])
+        out[CALIB[k]] = ratio
+    return out
+
+
+def observability_warnings(pb: Problem, sol: Solution, obs: dict[str, float | None]) -> list[str]:
+    """A warning for every unknown whose posterior σ exceeds half its prior σ."""
+    out = []
+    for name, ratio in obs.items():
+        if ratio is None or ratio <= OBSERVABILITY_LIMIT or sol.sigma_calib is None:
+            continue
+        k = CALIB.index(name)
+        label, unit, f = CALIB_UNITS[name]
+        u = f" {unit}" if unit and unit != "°" else unit
+        text = (
+            f"{label} {sol.calib[k] * f:.3g}{u} is barely determined by this drive: its σ "
+            f"{sol.sigma_calib[k] * f:.2g}{u} is {ratio:.0%} of the prior's "
+            f"{pb.calib_prior_sigma[k] * f:.2g}{u}, so it mostly repeats the prior "
+            f"({pb.calib_prior[k] * f:.3g}{u})"
+        )
+        if name in OBSERVABILITY_HINTS:
+            text += f"; {OBSERVABILITY_HINTS[name]}"
+        out.append(text)
+    return out
+
+
+def calibration_correlations(sol: Solution) -> list[dict[str, Any]]:
+    """Correlations of the calibration's marginal: the named pairs, any other above 0.8 in
+    magnitude, and the antenna arm's z with the IMU's height (``p_z``)."""
+    cov = sol.calib_covariance
+    if cov is None:
+        return []
+    sd = np.sqrt(np.clip(np.diag(cov), 1e-300, None))
+    corr = cov / np.outer(sd, sd)
+    pairs = [(CALIB.index(a), CALIB.index(b)) for a, b in NAMED_CORRELATIONS]
+    n = len(CALIB)
+    pairs += [
+        (i, j)
+        for i in range(n)
+        for j in range(i + 1, n)
+        if abs(corr[i, j]) > 0.8 and (i, j) not in pairs
+    ]
+    out: list[dict[str, Any]] = [
+        {"a": CALIB[i], "b": CALIB[j], "r": float(corr[i, j])} for i, j in pairs
+    ]
+    if sol.arm_z_p_z_correlation is not None:
+        out.insert(0, {"a": "arm_z_m", "b": "p_z_m", "r": sol.arm_z_p_z_correlation})
     return out
 
 

@@ -40,6 +40,7 @@ from gnss_ins.errors import SolverError
 from gnss_ins.graph.build import Problem
 from gnss_ins.graph.dense import increments
 from gnss_ins.graph.factors import (
+    ARM,
     N_CALIB,
     gnss_residual,
     mag_heading_residual,
@@ -78,6 +79,10 @@ class Solution:
     converged: bool
     history: list[dict[str, float]] = field(default_factory=list)
     timings_s: dict[str, float] = field(default_factory=dict)
+    calib_covariance: FloatArray | None = None  # (N_CALIB, N_CALIB) from the marginals
+    # correlation of the antenna arm's z with the IMU's height at the middle fix: on level
+    # roads only their sum is seen
+    arm_z_p_z_correlation: float | None = None
 
 
 def antenna_enu(sol: Solution, idx: NDArray[np.intp]) -> FloatArray:
@@ -132,7 +137,9 @@ def _builtin_graph(pb: Problem, cfg: SmootherConfig) -> gtsam.NonlinearFactorGra
     )
     g.add(
         gtsam.PriorFactorVector(
-            C, pb.calib_prior, gtsam.noiseModel.Diagonal.Sigmas(pb.calib_prior_sigma)
+            C,
+            pb.calib_prior,
+            gtsam.noiseModel.Gaussian.Information(pb.calib_prior_information),
         )
     )
     # A weak prior on the first pose keeps the problem determinate before the first fix.
@@ -329,6 +336,27 @@ def _custom(pb: Problem, cfg: SmootherConfig, arrs: StateArrays) -> _Blocks:
     return _Blocks(rows.by_state(), xce, cost, gw)
 
 
+def _arm_z_p_z_correlation(marg: gtsam.Marginals, R: FloatArray, pb: Problem) -> float | None:
+    """corr(l_z, p_z) at the middle used fix, from the joint marginal of C and its pose."""
+    used = np.flatnonzero(pb.fix_used)
+    if used.size == 0:
+        return None
+    i = int(used[used.size // 2])
+    keys = gtsam.KeyVector()
+    keys.append(C)
+    keys.append(X(i))
+    joint = marg.jointMarginalCovariance(keys)
+    # Pose3 tangent [δθ, δt] with p ← p + R·δt: the ENU height moves by (R δt)_z.
+    g = np.zeros(6)
+    g[3:6] = R[i][2]
+    arm_z = ARM.start + 2
+    var_p = float(g @ joint.at(X(i), X(i)) @ g)
+    var_l = float(joint.at(C, C)[arm_z, arm_z])
+    if var_p <= 0 or var_l <= 0:
+        return None
+    return float((joint.at(C, X(i))[arm_z] @ g) / np.sqrt(var_p * var_l))
+
+
 def _marginals(
     system: Callable[[float], gtsam.GaussianFactorGraph], vals: gtsam.Values
 ) -> gtsam.Marginals:
@@ -468,7 +496,8 @@ def solve(
     R, p, v, bias, c, e = arrs
     blk = blocks_at(arrs)
 
-    sigma_p = sigma_h = sigma_c = None
+    sigma_p = sigma_h = sigma_c = cov_c = None
+    arm_z_p_z = None
     if cfg.solver.marginals:
         t_m = time.perf_counter()
         marg = _marginals(lambda lam: linear_system(vals, arrs, lam), vals)
@@ -479,7 +508,9 @@ def solve(
             Ri = R[i]
             sigma_p[i] = np.sqrt(np.clip(np.diag(Ri @ cov[3:6, 3:6] @ Ri.T), 0, None))
             sigma_h[i] = float(np.sqrt(max((Ri @ cov[0:3, 0:3] @ Ri.T)[2, 2], 0.0)))
-        sigma_c = np.sqrt(np.clip(np.diag(marg.marginalCovariance(C)), 0, None))
+        cov_c = marg.marginalCovariance(C)
+        sigma_c = np.sqrt(np.clip(np.diag(cov_c), 0, None))
+        arm_z_p_z = _arm_z_p_z_correlation(marg, R, pb)
         timings["marginals_s"] = time.perf_counter() - t_m
     return Solution(
         R,
@@ -498,4 +529,6 @@ def solve(
         converged,
         history,
         timings,
+        cov_c,
+        arm_z_p_z,
     )
