@@ -29,28 +29,14 @@ from gnss_ins.calib.config import CalibConfig
 from gnss_ins.calib.magcal import MagCalibration
 from gnss_ins.calib.run import calibrate_recording
 from gnss_ins.config import StationaryConfig
-from gnss_ins.conventions import GAUSS_TO_TESLA, frd_to_flu
 from gnss_ins.eval.metrics import trajectory_errors
-from gnss_ins.recording import Recording
-from gnss_ins.series import ImuSeries, MagSeries
 from gnss_ins.sim.config import SimConfig
 from gnss_ins.sim.run import resolve_sim_config
-from gnss_ins.sim.simulate import simulate
+from gnss_ins.sim.simulate import as_read, simulate
 from gnss_ins.smoother.config import SmootherConfig, load_smoother_config
 from gnss_ins.smoother.run import mag_model_from, smooth_recording
 
 SIM_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "smoother-sim.toml"
-
-
-def as_read(rec: Recording) -> Recording:
-    """The simulator's output as the reader would give it (FLU, tesla), without a bag."""
-    imu, mag = rec.imu, rec.mag
-    assert imu is not None and mag is not None
-    return dataclasses.replace(
-        rec,
-        imu=ImuSeries(imu.stamp_ns, frd_to_flu(imu.accel_mps2), frd_to_flu(imu.gyro_radps)),
-        mag=MagSeries(mag.stamp_ns, frd_to_flu(mag.field_t) * GAUSS_TO_TESLA),
-    )
 
 
 def white_gps(cfg: SimConfig) -> SimConfig:
@@ -73,7 +59,7 @@ def for_white(scfg: SmootherConfig) -> SmootherConfig:
 
 def circles_calibration(seed: int) -> MagCalibration:
     """The magnetometer calibrated from a simulated circles drive (the same sensor)."""
-    circles = as_read(simulate(resolve_sim_config("circles", seed=seed)).recording)
+    circles = as_read(simulate(resolve_sim_config("circles", seed=seed)))
     return calibrate_recording(circles, CalibConfig(), StationaryConfig(), ["circles"])
 
 
@@ -84,7 +70,7 @@ def accuracy(
     cfg = resolve_sim_config(scenario, duration_s=minutes * 60.0, seed=seed)
     cfg = white_gps(cfg) if white else cfg
     r = simulate(cfg)
-    _, sol, traj, _ = smooth_recording(as_read(r.recording), for_white(scfg) if white else scfg)
+    _, sol, traj, _ = smooth_recording(as_read(r), for_white(scfg) if white else scfg)
     ev = trajectory_errors(traj, r.truth)
     err = r.clean.gnss_error_enu_m[cfg.gnss.first_fix_count :]
     raw = float(np.sqrt(np.mean(np.sum(err[:, :2] ** 2, axis=1))))
@@ -113,7 +99,7 @@ def outage(
     cfg = resolve_sim_config(scenario, duration_s=minutes * 60.0, seed=seed)
     cfg = white_gps(cfg) if white else cfg
     r = simulate(cfg)
-    rec = as_read(r.recording)
+    rec = as_read(r)
     cal = circles_calibration(seed + 100)
     scfg = for_white(scfg) if white else scfg
     model = mag_model_from(cal, scfg, "circles")

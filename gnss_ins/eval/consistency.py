@@ -15,6 +15,7 @@ drive). Here:
 
 from __future__ import annotations
 
+import dataclasses
 from typing import Any
 
 import numpy as np
@@ -35,6 +36,11 @@ from gnss_ins.graph.factors import (
     mag_heading_residual,
 )
 from gnss_ins.series import Trajectory
+from gnss_ins.sim.config import SimConfig
+from gnss_ins.sim.run import resolve_sim_config
+from gnss_ins.sim.simulate import as_read, simulate
+from gnss_ins.smoother.config import SmootherConfig
+from gnss_ins.smoother.run import smooth_recording
 from gnss_ins.smoother.solve import Solution
 
 FloatArray = NDArray[np.float64]
@@ -81,7 +87,7 @@ def _mag_truth(pb: Problem, sol: Solution, truth: Trajectory, params: dict[str, 
     m_true = np.einsum("nji,j->ni", R, field) @ np.array(mag["soft_iron"]).T + np.array(
         mag["hard_iron_t"]
     )
-    A_inv = np.linalg.inv(pb.mag_model.soft_iron)
+    A_inv: FloatArray = np.linalg.inv(pb.mag_model.soft_iron).astype(np.float64)
     c = sol.calib.copy()
     scale = c[SOFT][0] + c[SOFT][1]
     # Unknowns: hard x, hard y, the soft-iron difference d = s_xx − s_yy, and s_xy.
@@ -124,3 +130,33 @@ def calibration_z(
         raise ValueError("the solution has no marginals (solver.marginals = false)")
     z = (sol.calib - calibration_truth(pb, sol, truth, params)) / sol.sigma_calib
     return {name: float(z[k]) for k, name in enumerate(CALIB)}
+
+
+def pooled(values: list[float]) -> float:
+    """RMS of several drives' RMS(e/σ) (each drive weighted alike)."""
+    return float(np.sqrt(np.mean(np.square(values))))
+
+
+def without_imu_errors(cfg: SimConfig) -> SimConfig:
+    """The drive with the IMU's scale-factor and axis errors switched off."""
+    imu = dataclasses.replace(
+        cfg.imu,
+        gyro_scale_sigma=0.0,
+        accel_scale_sigma=0.0,
+        gyro_misalignment_sigma_deg=0.0,
+        accel_misalignment_sigma_deg=0.0,
+    )
+    return dataclasses.replace(cfg, imu=imu)
+
+
+def simulated_consistency(
+    seed: int, minutes: float, scfg: SmootherConfig, imu_errors: bool = False
+) -> tuple[dict[str, float], dict[str, float]]:
+    """Smooth a simulated city drive (no calibration file): :func:`state_consistency` and
+    :func:`calibration_z`. ``imu_errors`` keeps the IMU's scale-factor and axis errors,
+    which the smoother does not model."""
+    cfg = resolve_sim_config("city", duration_s=minutes * 60.0, seed=seed)
+    cfg = cfg if imu_errors else without_imu_errors(cfg)
+    r = simulate(cfg)
+    pb, sol, _, _ = smooth_recording(as_read(r), scfg)
+    return state_consistency(pb, sol, r.truth), calibration_z(pb, sol, r.truth, r.params)

@@ -53,6 +53,7 @@ from gnss_ins.conventions import (
     NS_PER_S,
     car_R_imu_from_mounting,
     flu_to_frd,
+    frd_to_flu,
     heading_deg_from_enu_yaw,
     mount_yaw_pitch_deg,
     normal_gravity_mps2,
@@ -441,6 +442,21 @@ def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
         "config": dataclasses.asdict(cfg),
     }
     return SimResult(cfg, truth, recording, clean, params)
+
+
+def as_read(result: SimResult) -> Recording:
+    """The simulated recording as the reader gives it (body FLU, tesla), without a bag."""
+    rec = result.recording
+    imu, mag = rec.imu, rec.mag
+    if imu is None or mag is None:  # pragma: no cover (the simulator makes both)
+        raise RuntimeError("simulator produced no IMU or magnetometer series")
+    to_flu = frd_to_flu if result.cfg.imu.output_frame == "frd" else (lambda x: x)
+    unit = GAUSS_TO_TESLA if result.cfg.mag.unit == "gauss" else 1.0
+    return dataclasses.replace(
+        rec,
+        imu=ImuSeries(imu.stamp_ns, to_flu(imu.accel_mps2), to_flu(imu.gyro_radps)),
+        mag=MagSeries(mag.stamp_ns, to_flu(mag.field_t) * unit),
+    )
 
 
 def write_simulation(

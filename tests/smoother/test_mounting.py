@@ -7,27 +7,13 @@ import dataclasses
 import numpy as np
 import pytest
 
-from gnss_ins.conventions import GAUSS_TO_TESLA, frd_to_flu
 from gnss_ins.eval.metrics import trajectory_at
-from gnss_ins.recording import Recording
-from gnss_ins.series import ImuSeries, MagSeries
 from gnss_ins.sim.run import resolve_sim_config
-from gnss_ins.sim.simulate import simulate
+from gnss_ins.sim.simulate import as_read, simulate
 from gnss_ins.smoother.run import smooth_recording
 from tests.smoother.test_smoother import SIM_CFG
 
 MOUNT_TOL_DEG = 0.1  # measured: within 0.07° over seeds 1-3 at ±5° yaw, 3° pitch
-
-
-def as_read(rec: Recording) -> Recording:
-    """The simulator's output as the reader gives it (FLU, tesla), without a bag."""
-    imu, mag = rec.imu, rec.mag
-    assert imu is not None and mag is not None
-    return dataclasses.replace(
-        rec,
-        imu=ImuSeries(imu.stamp_ns, frd_to_flu(imu.accel_mps2), frd_to_flu(imu.gyro_radps)),
-        mag=MagSeries(mag.stamp_ns, frd_to_flu(mag.field_t) * GAUSS_TO_TESLA),
-    )
 
 
 @pytest.mark.parametrize("yaw_deg", [5.0, -5.0])
@@ -35,7 +21,7 @@ def test_a_turned_imu_is_found(yaw_deg: float) -> None:
     cfg = resolve_sim_config("city", duration_s=600.0, seed=2)
     vehicle = dataclasses.replace(cfg.vehicle, imu_mount_yaw_deg=yaw_deg, imu_mount_pitch_deg=3.0)
     r = simulate(dataclasses.replace(cfg, vehicle=vehicle))
-    _, sol, traj, _ = smooth_recording(as_read(r.recording), SIM_CFG)
+    _, sol, traj, _ = smooth_recording(as_read(r), SIM_CFG)
     mount = r.params["imu_mounting"]
     yaw, pitch = np.degrees(sol.calib[5]), np.degrees(sol.calib[6])
     assert yaw == pytest.approx(mount["mount_yaw_deg"], abs=MOUNT_TOL_DEG)
