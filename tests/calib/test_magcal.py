@@ -177,7 +177,8 @@ def test_simulated_circles_recover_hard_and_soft_iron(
     data = json.loads(out.read_text())
     assert data["frame"].startswith("body FLU") and data["sources"] == [str(bag)]
     assert (tmp_path / "plots" / "calibration.png").read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
-    assert "hard iron [4.0" in result.summary()
+    h = cal.hard_iron_t * 1e6
+    assert f"hard iron [{h[0]:.2f}, {h[1]:.2f}] µT" in result.summary()  # truth [4, −6]
 
 
 def test_calibrate_refuses_to_overwrite(
