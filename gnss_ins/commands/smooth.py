@@ -65,8 +65,8 @@ def run(args: argparse.Namespace) -> int:
     )
     s = res.summary
     print(
-        f"smoothed {s['states']} states in {s['iterations']} iterations "
-        f"({'converged' if s['converged'] else 'NOT converged'}); x_c {s['x_c_m']:.3f} ± "
+        f"smoothed {s['states']} states in {s['iterations']} iterations ({s['stop_reason']}); "
+        f"x_c {s['x_c_m']:.3f} ± "
         f"{s['x_c_sigma_m']:.3f} m, GNSS latency {s['gnss_latency_s']:.3f} s, antenna arm "
         f"{[round(v, 2) for v in s['gnss_antenna_lever_arm_m']]} m"
     )

@@ -56,7 +56,6 @@ class Problem:
     z_enu: FloatArray  # (N, 3) fix at the state (NaN where none)
     fix_used: NDArray[np.bool_]  # (N,) a fix is there and not withheld
     fix_withheld: NDArray[np.bool_]  # (N,) a fix is there but withheld (outage)
-    fix_rejected: NDArray[np.bool_]  # (N,) a fix left out as a gross error (second pass)
     hdop: FloatArray  # (N,)
     omega_radps: FloatArray  # (N, 3) measured rate at the state (bias not removed)
     accel_mps2: FloatArray  # (N, 3) measured specific force at the state (bias not removed)
@@ -334,7 +333,6 @@ def build_problem(
         z_enu=z,
         fix_used=used,
         fix_withheld=withheld,
-        fix_rejected=np.zeros(n, dtype=bool),
         hdop=hdop,
         omega_radps=omega,
         accel_mps2=accel,

@@ -5,7 +5,7 @@ which makes x_c observable through ω·x_c, is also placed at ``nhc.rate_hz`` be
 states. Sub-sample k of interval i (time τ) is reached from state i through the IMU samples
 in between: the increments ΔR, ΔV are integrated (sample pairs averaged, as in the
 preintegration) with the *current* bias of state i at every evaluation, so the residual is
-exact at each iteration. The integration is vectorised over all sub-samples: each one's
+exact at each iteration; their bias Jacobians are carried along, so the rows have\nthe bias block too. The integration is vectorised over all sub-samples: each one's
 segment from the previous sub-sample (or from the state) is integrated in lock-step, then
 the segments are composed along each interval.
 """
@@ -17,7 +17,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from gnss_ins.graph.factors import skew
+from gnss_ins.graph.factors import Increments, skew
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -122,23 +122,50 @@ def so3_exp(w: FloatArray) -> FloatArray:
     return out
 
 
-def increments(
-    ss: SubSamples, accel_bias: FloatArray, gyro_bias: FloatArray
-) -> tuple[FloatArray, FloatArray]:
-    """ΔR (K,3,3) and ΔV (K,3) from each sub-sample's state to it, for per-state biases (N,3)."""
+def so3_right_jacobian(w: FloatArray) -> FloatArray:
+    """Right Jacobian Jr of SO(3) at rotation vectors (N, 3): Exp(w + δ) ≈ Exp(w) Exp(Jr δ)."""
+    th2 = np.sum(w * w, axis=-1)
+    th = np.sqrt(th2)
+    small = th < 1e-4
+    safe = np.where(small, 1.0, th)
+    a = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(th)) / np.where(small, 1.0, th2))
+    b = np.where(small, 1.0 / 6.0 - th2 / 120.0, (th - np.sin(th)) / (safe * safe * safe))
+    W = skew(w)
+    out: FloatArray = np.eye(3)[None] - a[:, None, None] * W + b[:, None, None] * (W @ W)
+    return out
+
+
+def increments(ss: SubSamples, accel_bias: FloatArray, gyro_bias: FloatArray) -> Increments:
+    """ΔR, ΔV from each sub-sample's state to it, for per-state biases (N,3), with their bias
+    Jacobians (the preintegration recursion of Forster et al., 2017, on each segment, then
+    the segments composed along the interval)."""
     k = len(ss)
     ba = accel_bias[ss.state]
     bg = gyro_bias[ss.state]
-    dR = np.broadcast_to(np.eye(3), (k, 3, 3)).copy()
+    eye = np.broadcast_to(np.eye(3), (k, 3, 3))
+    dR = eye.copy()
     dV = np.zeros((k, 3))
+    JR = np.zeros((k, 3, 3))  # ∂ΔR/∂b_g (right perturbation)
+    JVa = np.zeros((k, 3, 3))  # ∂ΔV/∂b_a
+    JVg = np.zeros((k, 3, 3))  # ∂ΔV/∂b_g
     for piece in range(ss.seg_dt.shape[1]):
         h = ss.seg_dt[:, piece, None]
-        dV += (dR @ ((ss.seg_accel[:, piece] - ba) * h)[..., None])[..., 0]
-        dR = dR @ so3_exp((ss.seg_gyro[:, piece] - bg) * h)
-    R_cum = dR.copy()
-    V_cum = dV.copy()
+        f = ss.seg_accel[:, piece] - ba
+        phi = (ss.seg_gyro[:, piece] - bg) * h
+        dV += (dR @ (f * h)[..., None])[..., 0]
+        JVa -= dR * h[..., None]
+        JVg -= (dR @ skew(f) @ JR) * h[..., None]
+        step = so3_exp(phi)
+        JR = np.swapaxes(step, -1, -2) @ JR - so3_right_jacobian(phi) * h[..., None]
+        dR = dR @ step
+    R_cum, V_cum = dR.copy(), dV.copy()
+    JR_cum, JVa_cum, JVg_cum = JR.copy(), JVa.copy(), JVg.copy()
     for level in ss.levels[1:]:
         p = ss.prev[level]
-        V_cum[level] = V_cum[p] + (R_cum[p] @ dV[level][..., None])[..., 0]
-        R_cum[level] = R_cum[p] @ dR[level]
-    return R_cum, V_cum
+        Rp = R_cum[p]
+        V_cum[level] = V_cum[p] + (Rp @ dV[level][..., None])[..., 0]
+        JVa_cum[level] = JVa_cum[p] + Rp @ JVa[level]
+        JVg_cum[level] = JVg_cum[p] - Rp @ skew(dV[level]) @ JR_cum[p] + Rp @ JVg[level]
+        JR_cum[level] = np.swapaxes(dR[level], -1, -2) @ JR_cum[p] + JR[level]
+        R_cum[level] = Rp @ dR[level]
+    return Increments(R_cum, V_cum, JR_cum, JVa_cum, JVg_cum)

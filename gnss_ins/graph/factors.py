@@ -34,6 +34,8 @@ n = R m_c, points to magnetic north, at azimuth D (declination) east of true nor
 
 from __future__ import annotations
 
+from dataclasses import dataclass
+
 import numpy as np
 from numpy.typing import NDArray
 
@@ -55,6 +57,9 @@ CALIB = (
 )
 N_CALIB = len(CALIB)
 ARM, LATENCY, XC, MOUNT, HARD, SOFT = slice(0, 3), 3, 4, slice(5, 7), slice(7, 9), slice(9, 12)
+MOUNT_YAW, MOUNT_PITCH = 5, 6
+# The IMU bias of a state, as GTSAM's ConstantBias vector: accelerometer, then gyro.
+ACCEL_BIAS, GYRO_BIAS = slice(0, 3), slice(3, 6)
 
 
 def soft_iron_correction(c: FloatArray) -> FloatArray:
@@ -87,93 +92,183 @@ def mount_matrix(yaw_rad: float, pitch_rad: float) -> FloatArray:
     return out
 
 
+def imu_rate_and_acceleration(
+    R: FloatArray,
+    omega_meas_radps: FloatArray,
+    accel_meas_mps2: FloatArray,
+    bias: FloatArray,
+    gravity_mps2: float,
+) -> tuple[FloatArray, FloatArray]:
+    """Bias-corrected body rate ω (N,3) and the IMU's ENU acceleration a = R (f − b_a) + g.
+
+    ``bias`` (N,6) is (accel, gyro), as GTSAM's ConstantBias; g = (0, 0, −gravity_mps2).
+    """
+    omega: FloatArray = omega_meas_radps - bias[:, GYRO_BIAS]
+    accel: FloatArray = _mv(R, accel_meas_mps2 - bias[:, ACCEL_BIAS])
+    accel[:, 2] -= gravity_mps2
+    return omega, accel
+
+
+def antenna_enu(
+    R: FloatArray,
+    p: FloatArray,
+    v: FloatArray,
+    omega_radps: FloatArray,
+    accel_enu_mps2: FloatArray,
+    body_p_antenna_m: FloatArray,
+    latency_s: float,
+) -> FloatArray:
+    """The antenna (ENU, m) at the fix instant t − δ of states stamped t: the one prediction.
+
+    p + R l − δ (v + R (ω × l)) + ½ δ² a, with R, p, v the IMU's attitude, position and
+    velocity at t (N,3,3), (N,3), (N,3); ω the bias-corrected body rate (rad/s, IMU frame)
+    and a the IMU's ENU acceleration (m/s²) at t (:func:`imu_rate_and_acceleration`);
+    l = ``body_p_antenna_m`` (IMU frame) and δ = ``latency_s``. The GNSS factor, the
+    gross-error check and the withheld-fix error all use this function.
+    """
+    wxl = np.cross(omega_radps, body_p_antenna_m)
+    out: FloatArray = (
+        p
+        + _mv(R, np.broadcast_to(body_p_antenna_m, p.shape))
+        - latency_s * (v + _mv(R, wxl))
+        + 0.5 * latency_s**2 * accel_enu_mps2
+    )
+    return out
+
+
 def gnss_residual(
     R: FloatArray,
     p: FloatArray,
     v: FloatArray,
-    omega: FloatArray,
+    bias: FloatArray,
+    omega_meas_radps: FloatArray,
+    accel_meas_mps2: FloatArray,
+    gravity_mps2: float,
     z: FloatArray,
     c: FloatArray,
-    a_nav: FloatArray | None = None,
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """GNSS factor for N fixes: (r (N,3), J_pose (N,3,6), J_vel (N,3,3), J_calib (N,3,9)).
+    gnss_error: FloatArray | None = None,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """GNSS factor for N fixes: (r (N,3), J_pose (N,3,6), J_vel, J_bias (N,3,6), J_calib).
 
-    ``a_nav`` (N,3), the IMU's ENU acceleration at the state (a constant input), adds the
-    second-order latency term ½δ²a (0.1 m for δ = 0.25 s at 3 m/s²).
+    r = antenna − z (+ e, the correlated GNSS error state, whose Jacobian is I). ω and a
+    come from the measured rate and specific force at the state and the state's bias.
     """
     n = len(p)
     arm, lat = c[ARM], c[LATENCY]
+    omega, a_nav = imu_rate_and_acceleration(
+        R, omega_meas_radps, accel_meas_mps2, bias, gravity_mps2
+    )
+    f = accel_meas_mps2 - bias[:, ACCEL_BIAS]
+    r = antenna_enu(R, p, v, omega, a_nav, arm, lat) - z
+    if gnss_error is not None:
+        r = r + gnss_error
     wxl = np.cross(omega, arm)
-    acc = np.zeros_like(p) if a_nav is None else a_nav
-    r = p + _mv(R, arm) - lat * (v + _mv(R, wxl)) + 0.5 * lat**2 * acc - z
     J_pose = np.zeros((n, 3, 6))
-    J_pose[:, :, 0:3] = -R @ skew(np.broadcast_to(arm, (n, 3))) + lat * (R @ skew(wxl))
+    J_pose[:, :, 0:3] = R @ (
+        -skew(np.broadcast_to(arm, (n, 3))) + lat * skew(wxl) - 0.5 * lat**2 * skew(f)
+    )
     J_pose[:, :, 3:6] = R
     J_vel = np.broadcast_to(-lat * np.eye(3), (n, 3, 3)).copy()
+    J_bias = np.zeros((n, 3, 6))
+    J_bias[:, :, ACCEL_BIAS] = -0.5 * lat**2 * R  # a = R (f_m − b_a) + g
+    J_bias[:, :, GYRO_BIAS] = -lat * (R @ skew(np.broadcast_to(arm, (n, 3))))  # ω = ω_m − b_g
     J_cal = np.zeros((n, 3, N_CALIB))
     J_cal[:, :, ARM] = R - lat * (R @ skew(omega))
-    J_cal[:, :, LATENCY] = -(v + _mv(R, wxl)) + lat * acc
-    return r, J_pose, J_vel, J_cal
+    J_cal[:, :, LATENCY] = -(v + _mv(R, wxl)) + lat * a_nav
+    return r, J_pose, J_vel, J_bias, J_cal
 
 
 def nhc_residual(
-    R: FloatArray, v: FloatArray, omega: FloatArray, c: FloatArray
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """Non-holonomic factor for N states: (r (N,2), J_pose (N,2,6), J_vel (N,2,3), J_calib)."""
+    R: FloatArray, v: FloatArray, bias: FloatArray, omega_meas_radps: FloatArray, c: FloatArray
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Non-holonomic factor for N states: (r (N,2), J_pose (N,2,6), J_vel, J_bias, J_calib).
+
+    ω = ω_m − b_g (``bias`` (N,6): accel, gyro).
+    """
     n = len(v)
     RT = np.swapaxes(R, -1, -2)
     u = _mv(RT, v)
+    omega = omega_meas_radps - bias[:, GYRO_BIAS]
 
     def value(cc: FloatArray, uu: FloatArray) -> FloatArray:
-        M = mount_matrix(cc[MOUNT][0], cc[MOUNT][1])
+        M = mount_matrix(cc[MOUNT_YAW], cc[MOUNT_PITCH])
         wv = omega @ M.T
         cor = uu @ M.T - np.cross(wv, np.array([cc[XC], 0.0, 0.0]))
         out: FloatArray = cor[:, 1:3]
         return out
 
     r = value(c, u)
-    M = mount_matrix(c[MOUNT][0], c[MOUNT][1])
+    M = mount_matrix(c[MOUNT_YAW], c[MOUNT_PITCH])
     SM = M[1:3]
     J_pose = np.zeros((n, 2, 6))
     J_pose[:, :, 0:3] = SM @ skew(u)
     J_vel = SM @ RT
+    # −(M ω) × x_c e_x = x_c [e_x]× M ω, rows y, z: x_c (−(M ω)_z, (M ω)_y).
+    J_bias = np.zeros((n, 2, 6))
+    J_bias[:, 0, GYRO_BIAS] = c[XC] * M[2]
+    J_bias[:, 1, GYRO_BIAS] = -c[XC] * M[1]
     J_cal = np.zeros((n, 2, N_CALIB))
     wv = omega @ M.T
     J_cal[:, 0, XC] = -wv[:, 2]
     J_cal[:, 1, XC] = wv[:, 1]
-    for k in (5, 6):  # mounting angles: central differences (two small evaluations)
+    for k in (MOUNT_YAW, MOUNT_PITCH):  # mounting angles: central differences
         h = 1e-6
         cp, cm = c.copy(), c.copy()
         cp[k] += h
         cm[k] -= h
         J_cal[:, :, k] = (value(cp, u) - value(cm, u)) / (2 * h)
-    return r, J_pose, J_vel, J_cal
+    return r, J_pose, J_vel, J_bias, J_cal
 
 
 def nhc_between_residual(
     R: FloatArray,
     v: FloatArray,
-    dR: FloatArray,
-    dV: FloatArray,
+    bias: FloatArray,
+    inc: Increments,
     dt: FloatArray,
     gravity: FloatArray,
-    omega: FloatArray,
+    omega_meas_radps: FloatArray,
     c: FloatArray,
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray]:
-    """Non-holonomic factor at times inside intervals (module docstring), w.r.t. state i.
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """Non-holonomic factor at times τ inside intervals (module docstring), w.r.t. state i.
 
     Args:
-        R, v: state i's attitude (N,3,3) and velocity (N,3) for each sub-sample.
-        dR, dV: IMU increments from t_i to the sub-sample (N,3,3), (N,3).
-        dt: τ − t_i (N,); gravity: the ENU gravity vector (3,); omega: the rate at τ.
+        R, v, bias: state i's attitude (N,3,3), velocity (N,3) and bias (N,6) for each
+            sub-sample.
+        inc: the IMU increments from t_i to τ at that bias, with their bias Jacobians.
+        dt: τ − t_i (N,); gravity: the ENU gravity vector (3,); omega_meas_radps: the
+            measured rate at τ (N,3).
+
+    Returns (r (N,2), J_pose (N,2,6), J_vel (N,2,3), J_bias (N,2,6), J_calib (N,2,12)).
     """
-    R_tau = R @ dR
-    v_tau = v + dt[:, None] * gravity[None, :] + _mv(R, dV)
-    r, Jp_tau, Jv_tau, J_cal = nhc_residual(R_tau, v_tau, omega, c)
+    R_tau = R @ inc.dR
+    v_tau = v + dt[:, None] * gravity[None, :] + _mv(R, inc.dV)
+    r, Jp_tau, Jv_tau, Jb_tau, J_cal = nhc_residual(R_tau, v_tau, bias, omega_meas_radps, c)
+    Jrot_tau = Jp_tau[:, :, 0:3]
     J_pose = np.zeros_like(Jp_tau)
     # R_i Exp(φ) ΔR = R(τ) Exp(ΔRᵀ φ); and v(τ) moves by −R_i [ΔV]× φ.
-    J_pose[:, :, 0:3] = Jp_tau[:, :, 0:3] @ np.swapaxes(dR, -1, -2) - Jv_tau @ R @ skew(dV)
-    return r, J_pose, Jv_tau, J_cal
+    J_pose[:, :, 0:3] = Jrot_tau @ np.swapaxes(inc.dR, -1, -2) - Jv_tau @ R @ skew(inc.dV)
+    # Through the increments: R(τ) = R_i ΔR Exp(∂ΔR/∂b_g δb_g), v(τ) += R_i ∂ΔV/∂b δb.
+    J_bias = Jb_tau.copy()
+    JvR = Jv_tau @ R
+    J_bias[:, :, ACCEL_BIAS] += JvR @ inc.dV_dba
+    J_bias[:, :, GYRO_BIAS] += Jrot_tau @ inc.dR_dbg + JvR @ inc.dV_dbg
+    return r, J_pose, Jv_tau, J_bias, J_cal
+
+
+@dataclass(frozen=True)
+class Increments:
+    """IMU increments from a state to later instants, and their bias Jacobians.
+
+    ΔR (N,3,3), ΔV (N,3) integrated with the state's bias; ΔR moves as ΔR·Exp(∂ΔR/∂b_g δb_g),
+    ΔV as ΔV + ∂ΔV/∂b_a δb_a + ∂ΔV/∂b_g δb_g (each (N,3,3)).
+    """
+
+    dR: FloatArray
+    dV: FloatArray
+    dR_dbg: FloatArray
+    dV_dba: FloatArray
+    dV_dbg: FloatArray
 
 
 def wrap_rad(a: FloatArray) -> FloatArray:

@@ -41,8 +41,8 @@ class GnssFactorConfig:
     correlated_sigma_v_m: float = 3.0
     correlation_time_s: float = 60.0
     huber_k: float = 2.0  # on the whitened residual norm
-    # After a first solve, fixes farther than this from the smoothed antenna are dropped and
-    # the drive is solved again (cold-start jumps, multipath); 0 disables the second pass.
+    # Fixes farther than this from the predicted antenna are left out inside the solve
+    # (cold-start jumps, multipath) once the cost has nearly settled; 0: never.
     reject_m: float = 15.0
     arm_prior_m: tuple[float, float, float] = field(
         default=(0.0, 0.0, 0.0), metadata={"signed": True}
@@ -95,9 +95,26 @@ class ZuptConfig:
 
 @dataclass(frozen=True)
 class SolverConfig:
+    # Levenberg-Marquardt on the whole drive (gnss_ins/smoother/solve.py). It stops when an
+    # accepted step lowers the cost by less than relative_tolerance (relative), or moves no
+    # variable by more than step_tolerance (tangent units: rad, m, m/s, ...), or when the
+    # linear model predicts a relative decrease below gradient_tolerance (the gradient is
+    # zero to numerical precision); it has stalled when no step lowers the cost with the
+    # damping at lambda_max, and stops at max_iterations.
     max_iterations: int = 40
     relative_tolerance: float = 1.0e-5
+    step_tolerance: float = 1.0e-7
+    gradient_tolerance: float = 1.0e-9
     initial_lambda: float = 1.0e-3
+    lambda_factor: float = 10.0  # λ × this after a rejected step, ÷ this after an accepted one
+    lambda_min: float = 1.0e-7
+    lambda_max: float = 1.0e5
+    # Gross GNSS errors are looked for once the relative decrease falls below this (and
+    # again at convergence).
+    reject_settle_tolerance: float = 1.0e-2
+    # A weak prior on the first pose keeps the problem determinate before the first fix.
+    first_pose_prior_sigma_rad: tuple[float, float, float] = (0.5, 0.5, 3.0)
+    first_pose_prior_sigma_m: float = 30.0
     marginals: bool = True
 
 

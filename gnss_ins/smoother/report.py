@@ -98,7 +98,7 @@ def write_smoother_report(
         tracks.append(("baseline", frame.to_enu(base.lat_deg, base.lon_deg, base.alt_m)[:, :2]))
     if truth is not None:
         tracks.append(("truth", frame.to_enu(truth.lat_deg, truth.lon_deg, truth.alt_m)[:, :2]))
-    used = pb.z_enu[pb.fix_used][:, :2]
+    used = pb.z_enu[sol.fix_used][:, :2]
     withheld = pb.z_enu[pb.fix_withheld][:, :2]
     paths: list[tuple[Path, str]] = []
     p = save_figure(overlay_figure(tracks, used, withheld), figs / "trajectories.png")
@@ -145,6 +145,7 @@ def write_smoother_report(
             "imu_mounting_rpy_deg",
             "declination_deg",
             "converged",
+            "stop_reason",
             "iterations",
             "initial_cost",
             "final_cost",

@@ -28,7 +28,17 @@ from gnss_ins.eval.metrics import trajectory_at, trajectory_errors
 from gnss_ins.eval.run import load_truth
 from gnss_ins.geomag import earth_field
 from gnss_ins.graph.build import MagModel, Problem, build_problem
-from gnss_ins.graph.factors import CALIB, soft_iron_correction
+from gnss_ins.graph.factors import (
+    ARM,
+    CALIB,
+    HARD,
+    LATENCY,
+    MOUNT_PITCH,
+    MOUNT_YAW,
+    SOFT,
+    XC,
+    soft_iron_correction,
+)
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.trajectory import read_trajectory_csv, write_trajectory_csv
 from gnss_ins.recording import Recording
@@ -95,7 +105,7 @@ def smooth_recording(
 def withheld_fix_errors(pb: Problem, sol: Solution) -> NDArray[np.float64]:
     """Horizontal distance (m) from the smoothed antenna to each withheld fix."""
     w = np.flatnonzero(pb.fix_withheld)
-    out: NDArray[np.float64] = np.hypot(*(antenna_enu(sol, w)[:, :2] - pb.z_enu[w, :2]).T)
+    out: NDArray[np.float64] = np.hypot(*(antenna_enu(pb, sol, w)[:, :2] - pb.z_enu[w, :2]).T)
     return out
 
 
@@ -110,7 +120,7 @@ def _summary(
 ) -> dict[str, Any]:
     c = sol.calib
     sc = sol.sigma_calib if sol.sigma_calib is not None else np.full(len(CALIB), np.nan)
-    down = np.flatnonzero(pb.fix_used & (sol.gnss_weight < 0.5))
+    down = np.flatnonzero(sol.fix_used & (sol.gnss_weight < 0.5))
     stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
     werr = withheld_fix_errors(pb, sol)
     return {
@@ -121,18 +131,22 @@ def _summary(
             "lon_deg": pb.frame.lon_deg,
             "alt_m": pb.frame.alt_m,
         },
-        "x_c_m": float(c[4]),
-        "x_c_sigma_m": float(sc[4]),
-        "gnss_antenna_lever_arm_m": c[0:3].tolist(),
-        "gnss_antenna_lever_arm_sigma_m": sc[0:3].tolist(),
-        "imu_mounting_rpy_deg": [0.0, float(np.degrees(c[6])), float(np.degrees(c[5]))],
+        "x_c_m": float(c[XC]),
+        "x_c_sigma_m": float(sc[XC]),
+        "gnss_antenna_lever_arm_m": c[ARM].tolist(),
+        "gnss_antenna_lever_arm_sigma_m": sc[ARM].tolist(),
+        "imu_mounting_rpy_deg": [
+            0.0,
+            float(np.degrees(c[MOUNT_PITCH])),
+            float(np.degrees(c[MOUNT_YAW])),
+        ],
         "imu_mounting_sigma_deg": [
             float("nan"),
-            float(np.degrees(sc[6])),
-            float(np.degrees(sc[5])),
+            float(np.degrees(sc[MOUNT_PITCH])),
+            float(np.degrees(sc[MOUNT_YAW])),
         ],
-        "gnss_latency_s": float(c[3]),
-        "gnss_latency_sigma_s": float(sc[3]),
+        "gnss_latency_s": float(c[LATENCY]),
+        "gnss_latency_sigma_s": float(sc[LATENCY]),
         "mag_calibration": {
             "source": pb.mag_model.source,
             "heading_sigma_deg": pb.mag_model.sigma_deg
@@ -141,10 +155,10 @@ def _summary(
             "soft_iron_estimated": (
                 pb.mag_model.soft_iron @ np.linalg.inv(soft_iron_correction(c))
             ).tolist(),
-            "soft_iron_correction": [float(v) for v in c[9:12]],
-            "hard_iron_t": (pb.mag_model.hard_iron_t + np.array([c[7], c[8], 0.0])).tolist(),
+            "soft_iron_correction": [float(v) for v in c[SOFT]],
+            "hard_iron_t": (pb.mag_model.hard_iron_t + np.append(c[HARD], 0.0)).tolist(),
             "soft_iron": pb.mag_model.soft_iron.tolist(),
-            "hard_iron_correction_t": [float(c[7]), float(c[8])],
+            "hard_iron_correction_t": [float(v) for v in c[HARD]],
         },
         "imu_bias": {
             "accel_mps2_mean": sol.bias[:, 0:3].mean(axis=0).tolist(),
@@ -152,12 +166,13 @@ def _summary(
         },
         "declination_deg": float(np.degrees(pb.declination_rad)),
         "converged": sol.converged,
+        "stop_reason": sol.stop_reason,
         "iterations": sol.iterations,
         "initial_cost": sol.initial_cost,
         "final_cost": sol.final_cost,
         "states": len(pb.t_s),
-        "fixes_used": int(pb.fix_used.sum()),
-        "gps_fixes_rejected": [int(stamps[i]) for i in np.flatnonzero(pb.fix_rejected)],
+        "fixes_used": int(sol.fix_used.sum()),
+        "gps_fixes_rejected": [int(stamps[i]) for i in np.flatnonzero(sol.fix_rejected)],
         "gps_fixes_downweighted": [
             {"stamp_ns": int(stamps[i]), "weight": float(sol.gnss_weight[i])} for i in down
         ],
@@ -169,7 +184,7 @@ def _summary(
         },
         "imu_gaps": [{"at_s": a, "length_s": b} for a, b in pb.imu_gaps],
         "notes": pb.notes,
-        "warnings": calibration_warnings(c, sc),
+        "warnings": solver_warnings(sol) + calibration_warnings(c, sc),
         "timings_s": timings,
         "iteration_history": sol.history,
         "inputs": list(inputs),
@@ -187,6 +202,16 @@ PLAUSIBLE = {
 }
 
 
+def solver_warnings(sol: Solution) -> list[str]:
+    """A warning when the solve stopped without converging (its stop reason says why)."""
+    if sol.converged:
+        return []
+    return [
+        f"the solve did not converge ({sol.stop_reason}) after {sol.iterations} iterations: "
+        "the estimates may be off; check the drive's notes, or raise solver.max_iterations"
+    ]
+
+
 def calibration_warnings(c: NDArray[np.float64], sigma: NDArray[np.float64]) -> list[str]:
     """Plain-language warnings for estimates outside :data:`PLAUSIBLE` or poorly observed.
 
@@ -200,24 +225,25 @@ def calibration_warnings(c: NDArray[np.float64], sigma: NDArray[np.float64]) -> 
         lo, hi = PLAUSIBLE[name]
         return not lo <= value <= hi
 
-    if outside("x_c_m", float(c[4])):
-        out.append(f"x_c {c[4]:.2f} m is outside the plausible {PLAUSIBLE['x_c_m']} m")
-    if outside("gnss_latency_s", float(c[3])):
+    if outside("x_c_m", float(c[XC])):
+        out.append(f"x_c {c[XC]:.2f} m is outside the plausible {PLAUSIBLE['x_c_m']} m")
+    if outside("gnss_latency_s", float(c[LATENCY])):
         out.append(
-            f"GNSS latency {c[3]:.2f} s is outside the plausible {PLAUSIBLE['gnss_latency_s']} s"
+            f"GNSS latency {c[LATENCY]:.2f} s is outside the plausible "
+            f"{PLAUSIBLE['gnss_latency_s']} s"
         )
-    arm = float(np.linalg.norm(c[0:3]))
+    arm = float(np.linalg.norm(c[ARM]))
     if outside("antenna_distance_m", arm):
         limit = PLAUSIBLE["antenna_distance_m"][1]
         out.append(
             f"the antenna is {arm:.1f} m from the IMU (more than {limit:g} m is implausible)"
         )
-    for label, k in (("yaw", 5), ("pitch", 6)):
+    for label, k in (("yaw", MOUNT_YAW), ("pitch", MOUNT_PITCH)):
         if outside("mount_deg", float(np.degrees(c[k]))):
             limit = PLAUSIBLE["mount_deg"][1]
             out.append(f"IMU mounting {label} {np.degrees(c[k]):.1f}° is beyond ±{limit:g}°")
-    if np.isfinite(sigma[4]) and sigma[4] > 0.2:
-        out.append(f"x_c is poorly observed (σ {sigma[4]:.2f} m): the drive needs turns")
+    if np.isfinite(sigma[XC]) and sigma[XC] > 0.2:
+        out.append(f"x_c is poorly observed (σ {sigma[XC]:.2f} m): the drive needs turns")
     if out:
         out.append(
             "x_c, lever arm and latency are separated by turns and speed changes: "

@@ -1,33 +1,43 @@
-r"""The solve: Levenberg-Marquardt driven from Python over GTSAM linearizations.
+r"""The solve: Levenberg-Marquardt over the drive's factor graph, driven from Python.
 
-GTSAM's own optimizer copies all values into every Python ``CustomFactor`` callback, which
-makes it quadratic in the number of states. Here the built-in factors (CombinedImuFactor,
-priors, zero-velocity) stay in C++; the project's factors (:mod:`gnss_ins.graph.factors`)
-are evaluated for all states at once in numpy and added to each linearization as whitened
-``JacobianFactor`` rows with iteratively reweighted robust weights (Huber for GNSS, Cauchy for
-the magnetometer); the non-holonomic rows of the sub-samples between states
-(:mod:`gnss_ins.graph.dense`) join their state's block. The rows computed with an accepted
-step's cost are those of the next linearization. Each iteration: linearize, add damping
-λ·I on every variable, solve (multifrontal elimination in C++), retract, accept if the
-robust cost drops (λ ÷ 10) or retry (λ × 10). Linear in the number of states.
+Variables (GTSAM keys): per state i the IMU pose X_i (Pose3), velocity V_i and bias B_i
+(ConstantBias: accelerometer, gyro); one calibration vector C
+(:data:`gnss_ins.graph.factors.CALIB`); per fix a correlated GNSS error E_i (3-vector).
 
-Each used fix j also has a GNSS error state E_j (3-vector): the correlated part of the
-receiver's error, a first-order Gauss-Markov process, E_{j+1} − φE_j ~ N(0, σ²(1 − φ²)),
-φ = exp(−Δt/τ), E_first ~ N(0, σ²); the GNSS factor then carries only white noise. The
-GNSS rows use the keys X, C, E (the Python JacobianFactor takes at most three keys), so
-their small velocity term −δ·I (through the latency δ) is left out of the Jacobian; the
-cost that decides each step is exact.
+Factors, in two parts:
+
+* GTSAM's own, in C++ (:func:`builtin_graph`): CombinedImuFactor between consecutive
+  states, priors on the first bias, the calibration and (weakly) the first pose,
+  zero-velocity priors at rest, and the GNSS error's first-order Gauss-Markov chain
+  E_{j+1} − φE_j ~ N(0, σ²(1 − φ²)), φ = exp(−Δt/τ), E_first ~ N(0, σ²) — linear in E, so
+  kept as linear factors;
+* the project's (GNSS with lever arm and latency, non-holonomic at and between states,
+  magnetometer heading): evaluated for the whole drive at once in numpy
+  (:mod:`gnss_ins.smoother.rows`) and entered as **one linear factor per state** that holds
+  all of that state's rows on every key they depend on (X_i, V_i, B_i, C and E_i). The
+  Python ``JacobianFactor`` takes at most three keys, so the carrier is a GTSAM
+  ``CustomFactor`` whose error function hands back the rows already computed; it is
+  linearised once, at the point the rows were computed at (:func:`_state_factor`).
+
+GTSAM's own ``LevenbergMarquardtOptimizer`` calls every Python factor with a copy of all
+values and becomes quadratic in the number of states; ``graph.linearize`` from Python
+stays linear. So the loop is here (:func:`levenberg_marquardt`): each iteration linearises
+once; each try adds the damping √λ·I on X, V, B and C (E enters linearly and needs none)
+to that system and solves it (multifrontal Cholesky, COLAMD ordering computed once);
+a step is accepted when the total cost drops (λ ÷ 10, not below ``lambda_min``), else
+λ × 10 until ``lambda_max``. The stop is explicit (:data:`STOP_REASONS`).
 
 Gross GNSS errors (cold-start fixes, multipath jumps) are dropped inside the loop: once the
-cost has nearly settled (relative decrease below 1 %) and again at convergence, every used
-fix farther than ``reject_m`` from the smoothed antenna is left out and the iterations go
-on from the current values (their Gauss-Markov error states stay in the chain). The
-elimination ordering (COLAMD) is computed once and reused by every solve.
+relative decrease falls below ``reject_settle_tolerance`` and again at convergence, every
+used fix farther than ``reject_m`` from the predicted antenna is left out, λ is reset and
+the iterations go on (the fix's Gauss-Markov error state stays in the chain). The
+problem given is never changed: the fixes used and rejected are in the :class:`Solution`.
 """
 
 from __future__ import annotations
 
 import functools
+import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -38,24 +48,36 @@ from numpy.typing import NDArray
 
 from gnss_ins.errors import SolverError
 from gnss_ins.graph.build import Problem
-from gnss_ins.graph.dense import increments
-from gnss_ins.graph.factors import (
-    N_CALIB,
-    gnss_residual,
-    mag_heading_residual,
-    nhc_between_residual,
-    nhc_residual,
-)
 from gnss_ins.smoother.config import SmootherConfig
+from gnss_ins.smoother.rows import (
+    BIAS,
+    CALIBRATION,
+    GNSS_ERROR,
+    POSE,
+    VELOCITY,
+    Evaluation,
+    Point,
+    antenna_at_states,
+    evaluate,
+    gross_errors,
+)
 
 FloatArray = NDArray[np.float64]
-StateArrays = tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]
-# R, p, v, bias, c, e (GNSS correlated error per state, zero where no fix)
+IntArray = NDArray[np.intp]
+BoolArray = NDArray[np.bool_]
+
 X = gtsam.symbol_shorthand.X
 V = gtsam.symbol_shorthand.V
 B = gtsam.symbol_shorthand.B
 C = gtsam.symbol("c", 0)
 E = gtsam.symbol_shorthand.E
+
+CONVERGED_COST = "converged: relative cost decrease below relative_tolerance"
+CONVERGED_STEP = "converged: step below step_tolerance"
+CONVERGED_GRADIENT = "converged: predicted decrease below gradient_tolerance (zero gradient)"
+ITERATION_LIMIT = "iteration limit: max_iterations reached before convergence"
+STALLED = "stalled: no step lowers the cost even at lambda_max"
+STOP_REASONS = (CONVERGED_COST, CONVERGED_STEP, CONVERGED_GRADIENT, ITERATION_LIMIT, STALLED)
 
 
 @dataclass
@@ -76,58 +98,70 @@ class Solution:
     initial_cost: float
     final_cost: float
     converged: bool
+    stop_reason: str  # one of STOP_REASONS
+    fix_used: BoolArray  # (N,) fixes in the final solve (the problem's, less the rejected)
+    fix_rejected: BoolArray  # (N,) fixes left out as gross errors
     history: list[dict[str, float]] = field(default_factory=list)
     timings_s: dict[str, float] = field(default_factory=dict)
 
-
-def antenna_enu(sol: Solution, idx: NDArray[np.intp]) -> FloatArray:
-    """The smoothed antenna at the fix instants of states ``idx``: p + R·l − δ·v (ENU)."""
-    return _antenna(sol.R, sol.p, sol.v, sol.calib, idx)
-
-
-def _antenna(
-    R: FloatArray, p: FloatArray, v: FloatArray, c: FloatArray, idx: NDArray[np.intp]
-) -> FloatArray:
-    out: FloatArray = p[idx] + np.einsum("nij,j->ni", R[idx], c[0:3]) - c[3] * v[idx]
-    return out
+    @property
+    def point(self) -> Point:
+        return Point(self.R, self.p, self.v, self.bias, self.calib, self.gnss_error)
 
 
-def gross_errors(pb: Problem, arrs: StateArrays, limit_m: float) -> NDArray[np.intp]:
-    """Used fixes whose horizontal distance to the antenna of ``arrs`` exceeds ``limit_m``."""
-    R, p, v, _, c, _ = arrs
-    used = np.flatnonzero(pb.fix_used)
-    d = np.hypot(*(_antenna(R, p, v, c, used)[:, :2] - pb.z_enu[used, :2]).T)
-    out: NDArray[np.intp] = used[d > limit_m]
-    return out
+def antenna_enu(pb: Problem, sol: Solution, idx: IntArray) -> FloatArray:
+    """The smoothed antenna (ENU) at the fix instants of states ``idx``: the factor's own
+    prediction (:func:`gnss_ins.graph.factors.antenna_enu`)."""
+    return antenna_at_states(pb, sol.point, idx)
 
 
-def _initial_values(pb: Problem, cfg: SmootherConfig) -> gtsam.Values:
-    """The problem's initial values."""
+# ---------------------------------------------------------------------------------------
+# The graph
+
+
+def initial_values(pb: Problem, cfg: SmootherConfig) -> gtsam.Values:
+    """The problem's initial values (GTSAM)."""
     vals = gtsam.Values()
     for i in range(len(pb.t_s)):
         vals.insert(X(i), gtsam.Pose3(gtsam.Rot3(pb.init_R[i]), pb.init_p[i]))
         vals.insert(V(i), pb.init_v[i])
         vals.insert(B(i), gtsam.imuBias.ConstantBias(np.zeros(3), pb.init_gyro_bias))
     vals.insert(C, pb.calib_prior.copy())
-    if cfg.gnss.correlated:
-        for i in np.flatnonzero(pb.fix_used).tolist():
-            vals.insert(E(i), np.zeros(3))
+    for i in gnss_error_states(pb, cfg).tolist():
+        vals.insert(E(i), np.zeros(3))
     return vals
 
 
-def _builtin_graph(pb: Problem, cfg: SmootherConfig) -> gtsam.NonlinearFactorGraph:
+def gnss_error_states(pb: Problem, cfg: SmootherConfig) -> IntArray:
+    """The states that carry a GNSS error variable E (every used fix, if modelled)."""
+    if not cfg.gnss.correlated:
+        return np.zeros(0, dtype=np.intp)
+    return np.flatnonzero(pb.fix_used)
+
+
+def gauss_markov_terms(pb: Problem, cfg: SmootherConfig) -> tuple[IntArray, FloatArray, FloatArray]:
+    """Fix states of the chain, φ between consecutive ones, and the per-axis innovation σ."""
+    gi = gnss_error_states(pb, cfg)
+    g = cfg.gnss
+    sig = np.array([g.correlated_sigma_h_m, g.correlated_sigma_h_m, g.correlated_sigma_v_m])
+    phi = np.exp(-np.diff(pb.t_s[gi]) / g.correlation_time_s)
+    q = sig[None, :] * np.sqrt(1.0 - phi[:, None] ** 2)
+    return gi, phi, q
+
+
+def builtin_graph(pb: Problem, cfg: SmootherConfig) -> gtsam.NonlinearFactorGraph:
+    """GTSAM's own factors of the drive (module docstring)."""
     g = gtsam.NonlinearFactorGraph()
     n = len(pb.t_s)
     for i in range(n - 1):
         g.add(gtsam.CombinedImuFactor(X(i), V(i), X(i + 1), V(i + 1), B(i), B(i + 1), pb.pims[i]))
     nz = cfg.imu
+    bias_sigma = np.array([nz.accel_bias_prior_mps2] * 3 + [nz.gyro_bias_prior_radps] * 3)
     g.add(
         gtsam.PriorFactorConstantBias(
             B(0),
             gtsam.imuBias.ConstantBias(np.zeros(3), pb.init_gyro_bias),
-            gtsam.noiseModel.Diagonal.Sigmas(
-                np.array([nz.accel_bias_prior_mps2] * 3 + [nz.gyro_bias_prior_radps] * 3)
-            ),
+            gtsam.noiseModel.Diagonal.Sigmas(bias_sigma),
         )
     )
     g.add(
@@ -135,24 +169,23 @@ def _builtin_graph(pb: Problem, cfg: SmootherConfig) -> gtsam.NonlinearFactorGra
             C, pb.calib_prior, gtsam.noiseModel.Diagonal.Sigmas(pb.calib_prior_sigma)
         )
     )
-    # A weak prior on the first pose keeps the problem determinate before the first fix.
+    s = cfg.solver
+    pose_sigma = np.array([*s.first_pose_prior_sigma_rad] + [s.first_pose_prior_sigma_m] * 3)
     g.add(
         gtsam.PriorFactorPose3(
             X(0),
             gtsam.Pose3(gtsam.Rot3(pb.init_R[0]), pb.init_p[0]),
-            gtsam.noiseModel.Diagonal.Sigmas(np.array([0.5, 0.5, 3.0, 30.0, 30.0, 30.0])),
+            gtsam.noiseModel.Diagonal.Sigmas(pose_sigma),
         )
     )
-    if cfg.gnss.correlated and pb.fix_used.any():
-        # The Gauss-Markov rows are linear in E: kept in C++ as linear factors (exact).
-        gi, phi, q = _gm_terms(pb, cfg)
+    gi, phi, q = gauss_markov_terms(pb, cfg)
+    if gi.size:
         g0 = cfg.gnss
         sig0 = np.array([g0.correlated_sigma_h_m] * 2 + [g0.correlated_sigma_v_m])
         zero = gtsam.Values()
         for i in gi.tolist():
             zero.insert(E(i), np.zeros(3))
-        unit3 = gtsam.noiseModel.Unit.Create(3)
-        first = gtsam.JacobianFactor(E(int(gi[0])), np.diag(1.0 / sig0), np.zeros(3), unit3)
+        first = gtsam.JacobianFactor(E(int(gi[0])), np.diag(1.0 / sig0), np.zeros(3), _unit(3))
         g.add(gtsam.LinearContainerFactor(first, zero))
         for j in range(len(gi) - 1):
             jf = gtsam.JacobianFactor(
@@ -161,7 +194,7 @@ def _builtin_graph(pb: Problem, cfg: SmootherConfig) -> gtsam.NonlinearFactorGra
                 E(int(gi[j + 1])),
                 np.diag(1.0 / q[j]),
                 np.zeros(3),
-                unit3,
+                _unit(3),
             )
             g.add(gtsam.LinearContainerFactor(jf, zero))
     if cfg.zupt.enabled:
@@ -171,307 +204,257 @@ def _builtin_graph(pb: Problem, cfg: SmootherConfig) -> gtsam.NonlinearFactorGra
     return g
 
 
-def _arrays(vals: gtsam.Values, n: int, fix_idx: NDArray[np.intp]) -> StateArrays:
-    R = np.empty((n, 3, 3))
-    p = np.empty((n, 3))
-    v = np.empty((n, 3))
-    bias = np.empty((n, 6))
-    for i in range(n):
-        pose = vals.atPose3(X(i))
-        R[i] = pose.rotation().matrix()
-        p[i] = pose.translation()
-        v[i] = vals.atVector(V(i))
-        bias[i] = vals.atConstantBias(B(i)).vector()
-    e = np.zeros((n, 3))
-    for i in fix_idx.tolist():
-        e[i] = vals.atVector(E(i))
-    return R, p, v, bias, vals.atVector(C), e
-
-
-@dataclass
-class _Blocks:
-    """Whitened, weighted rows of the project's factors."""
-
-    # (state i, A_x, A_v, A_c, b): non-holonomic + magnetometer rows, keys X_i, V_i, C
-    xvc: list[tuple[int, FloatArray, FloatArray, FloatArray, FloatArray]]
-    # (state i, A_x, A_c, A_e, b): GNSS rows, keys X_i, C, E_i
-    xce: list[tuple[int, FloatArray, FloatArray, FloatArray, FloatArray]]
-    cost: float
-    gnss_weight: FloatArray
-
-
-class _Rows:
-    """Rows on keys (X_i, V_i, C) from several factors, gathered into one block per state."""
-
-    def __init__(self) -> None:
-        self.parts: list[
-            tuple[NDArray[np.intp], FloatArray, FloatArray, FloatArray, FloatArray]
-        ] = []
-
-    def add(
-        self, idx: NDArray[np.intp], Ax: FloatArray, Av: FloatArray, Ac: FloatArray, b: FloatArray
-    ) -> None:
-        """m rows per state for the states ``idx``: A* of shape (n, m, k), b of (n, m)."""
-        m = b.shape[1]
-        self.parts.append(
-            (
-                np.repeat(idx, m),
-                Ax.reshape(-1, Ax.shape[-1]),
-                Av.reshape(-1, 3),
-                Ac.reshape(-1, Ac.shape[-1]),
-                b.reshape(-1),
-            )
-        )
-
-    def by_state(self) -> list[tuple[int, FloatArray, FloatArray, FloatArray, FloatArray]]:
-        if not self.parts:
-            return []
-        st, Ax, Av, Ac, b = (np.concatenate(k) for k in zip(*self.parts, strict=True))
-        order = np.argsort(st, kind="stable")
-        st, Ax, Av, Ac, b = st[order], Ax[order], Av[order], Ac[order], b[order]
-        cut = np.flatnonzero(np.diff(st)) + 1
-        first = np.concatenate([[0], cut])
-        return list(
-            zip(
-                st[first].tolist(),
-                np.split(Ax, cut),
-                np.split(Av, cut),
-                np.split(Ac, cut),
-                np.split(b, cut),
-                strict=True,
-            )
-        )
-
-
 _unit = functools.cache(gtsam.noiseModel.Unit.Create)  # one unit noise model per row count
 
 
-def _gm_terms(pb: Problem, cfg: SmootherConfig) -> tuple[NDArray[np.intp], FloatArray, FloatArray]:
-    """Used-fix indices, φ between consecutive ones, and the per-axis innovation σ."""
-    gi = np.flatnonzero(pb.fix_used)
-    g = cfg.gnss
-    sig = np.array([g.correlated_sigma_h_m, g.correlated_sigma_h_m, g.correlated_sigma_v_m])
-    dt = np.diff(pb.t_s[gi])
-    phi = np.exp(-dt / g.correlation_time_s)
-    q = sig[None, :] * np.sqrt(1.0 - phi[:, None] ** 2)
-    return gi, phi, q
+def point_from_values(values: gtsam.Values, n: int, gnss_states: IntArray) -> Point:
+    """The values as arrays (GTSAM's extract utilities; keys sort by symbol, then index)."""
+    poses = gtsam.utilities.extractPose3(values)  # (n, 12): R row-major, then t
+    R = poses[:, 0:9].reshape(n, 3, 3)
+    bias = np.stack([values.atConstantBias(B(i)).vector() for i in range(n)])
+    e = np.zeros((n, 3))
+    if gnss_states.size:
+        e[gnss_states] = gtsam.utilities.extractVectors(values, "e")
+    v = gtsam.utilities.extractVectors(values, "v")
+    return Point(R, poses[:, 9:12].copy(), v, bias, values.atVector(C), e)
 
 
-def _custom(pb: Problem, cfg: SmootherConfig, arrs: StateArrays) -> _Blocks:
-    """The project's factors at ``arrs``: their robust cost and whitened, weighted rows."""
-    R, p, v, bias, c, e = arrs
-    n = len(pb.t_s)
-    omega = pb.omega_radps - bias[:, 3:6]
-    cost = 0.0
-    gw = np.ones(n)
-    xce: list[tuple[int, FloatArray, FloatArray, FloatArray, FloatArray]] = []
-    # GNSS (Huber on the whitened norm), with the correlated error state E added.
-    gi = np.flatnonzero(pb.fix_used)
-    if gi.size:
-        f = pb.accel_mps2[gi] - bias[gi, 0:3]
-        a_nav = np.einsum("nij,nj->ni", R[gi], f) - np.array([0.0, 0.0, pb.gravity_mps2])
-        r, Jp, _, Jc = gnss_residual(R[gi], p[gi], v[gi], omega[gi], pb.z_enu[gi], c, a_nav)
-        if cfg.gnss.correlated:
-            r = r + e[gi]
-        s = np.array([cfg.gnss.sigma_h_m, cfg.gnss.sigma_h_m, cfg.gnss.sigma_v_m])
-        rw = r / s
-        norm = np.linalg.norm(rw, axis=1)
-        k = cfg.gnss.huber_k
-        w = np.where(norm <= k, 1.0, k / np.maximum(norm, 1e-12))
-        cost += float(np.sum(np.where(norm <= k, 0.5 * norm**2, k * norm - 0.5 * k**2)))
-        gw[gi] = w
-        sw = (np.sqrt(w)[:, None] / s)[:, :, None]
-        Ax, Ac, Ae = Jp * sw, Jc * sw, np.eye(3)[None] * sw
-        b = -(rw * np.sqrt(w)[:, None])
-        xce = [(i, Ax[j], Ac[j], Ae[j], b[j]) for j, i in enumerate(gi.tolist())]
-    rows = _Rows()
-    # Non-holonomic (quadratic), at the moving states and between them.
-    if cfg.nhc.enabled:
-        s_nhc = np.array([cfg.nhc.sigma_lateral_mps, cfg.nhc.sigma_vertical_mps])
-        ni = np.flatnonzero(pb.moving)
-        parts = []
-        if ni.size:
-            parts.append((ni, *nhc_residual(R[ni], v[ni], omega[ni], c)))
-        ss = pb.nhc_sub
-        if ss is not None and ss.use.any():
-            dR, dV = increments(ss, bias[:, 0:3], bias[:, 3:6])
-            u = ss.use
-            si = ss.state[u]
-            gvec = np.array([0.0, 0.0, -pb.gravity_mps2])
-            wi = ss.omega_radps[u] - bias[si, 3:6]
-            parts.append(
-                (si, *nhc_between_residual(R[si], v[si], dR[u], dV[u], ss.dt_s[u], gvec, wi, c))
-            )
-        for idx, r, Jp, Jv, Jc in parts:
-            rw = r / s_nhc
-            cost += float(0.5 * np.sum(rw**2))
-            sw = (1.0 / s_nhc)[None, :, None]
-            rows.add(idx, Jp * sw, Jv * sw, Jc * sw, -rw)
-    # Magnetometer heading (Cauchy)
-    if cfg.mag.enabled:
-        mi = np.flatnonzero(np.all(np.isfinite(pb.mag_t), axis=1))
-        if mi.size:
-            A_inv: FloatArray = np.linalg.inv(pb.mag_model.soft_iron).astype(np.float64)
-            r, Jp, Jc = mag_heading_residual(
-                R[mi], pb.mag_t[mi], A_inv, pb.mag_model.hard_iron_t, pb.declination_rad, c
-            )
-            sig = (
-                pb.mag_model.sigma_deg if pb.mag_model.sigma_deg is not None else cfg.mag.sigma_deg
-            )
-            s_m = float(np.radians(sig))
-            rw = r / s_m
-            kk = cfg.mag.cauchy_k
-            w = 1.0 / (1.0 + (rw / kk) ** 2)
-            cost += float(np.sum(0.5 * kk**2 * np.log1p((rw / kk) ** 2)))
-            sw = (np.sqrt(w) / s_m)[:, None, None]
-            b = -(rw * np.sqrt(w))
-            rows.add(mi, Jp * sw, np.zeros((len(mi), 1, 3)), Jc * sw, b[:, None])
-    return _Blocks(rows.by_state(), xce, cost, gw)
+def _state_factor(
+    keys: list[int], widths: list[slice], A: FloatArray, b: FloatArray
+) -> gtsam.CustomFactor:
+    """One state's rows A·δ ≈ b (whitened) as a factor on any number of keys.
+
+    The error function returns the rows computed in numpy for the point the factor is
+    linearised at (it is built for one linearisation and never evaluated elsewhere).
+    """
+    blocks = [np.ascontiguousarray(A[:, cols]) for cols in widths]
+    error = -b
+
+    def rows(
+        _factor: gtsam.CustomFactor, _values: gtsam.Values, H: list[FloatArray] | None
+    ) -> FloatArray:
+        if H is not None:
+            for k, block in enumerate(blocks):
+                H[k] = block
+        return error
+
+    return gtsam.CustomFactor(_unit(len(b)), keys, rows)
 
 
-def _marginals(
-    system: Callable[[float], gtsam.GaussianFactorGraph], vals: gtsam.Values
-) -> gtsam.Marginals:
-    """Marginals of the undamped system; a tiny damping if it is numerically singular."""
-    for lam in (0.0, 1e-6, 1e-4):
-        try:
-            return gtsam.Marginals(system(lam), vals)
-        except RuntimeError:
-            continue
-    raise SolverError("the marginals cannot be computed: the solved system is singular")
+@dataclass(frozen=True)
+class Iterate:
+    """A point of the solve: the values, their arrays, the project's factors there, and the
+    total cost (GTSAM's factors + the project's robust cost)."""
+
+    values: gtsam.Values
+    point: Point
+    evaluation: Evaluation
+    cost: float
 
 
-def solve(
-    pb: Problem,
-    cfg: SmootherConfig,
-    progress: Callable[[str], None] | None = None,
-) -> Solution:
-    """Optimise the problem (see module docstring). ``progress`` receives one line per step."""
-    say = progress or (lambda _line: None)
-    timings: dict[str, float] = {}
-    t_start = time.perf_counter()
-    n = len(pb.t_s)
-    fix_idx = np.flatnonzero(pb.fix_used) if cfg.gnss.correlated else np.zeros(0, dtype=np.intp)
-    vals = _initial_values(pb, cfg)
-    graph = _builtin_graph(pb, cfg)
-    timings["build_s"] = time.perf_counter() - t_start
-    # The rows of the last evaluated values: an accepted step's cost evaluation already has
-    # the rows of the next linearization.
-    last: tuple[StateArrays, _Blocks] | None = None
+class DriveGraph:
+    """The drive's factor graph: the built-in factors and the project's rows (module doc)."""
 
-    def blocks_at(arrs: StateArrays) -> _Blocks:
-        nonlocal last
-        if last is None or last[0] is not arrs:
-            last = (arrs, _custom(pb, cfg, arrs))
-        return last[1]
+    def __init__(self, pb: Problem, cfg: SmootherConfig) -> None:
+        self.problem = pb
+        self.cfg = cfg
+        self.n = len(pb.t_s)
+        self.gnss_states = gnss_error_states(pb, cfg)
+        self.builtin = builtin_graph(pb, cfg)
 
-    def total_cost(values: gtsam.Values) -> tuple[float, StateArrays]:
-        arrs = _arrays(values, n, fix_idx)
-        return graph.error(values) + blocks_at(arrs).cost, arrs
+    def at(self, values: gtsam.Values, fix_used: BoolArray) -> Iterate:
+        """Evaluate everything at ``values`` with the fixes ``fix_used``."""
+        point = point_from_values(values, self.n, self.gnss_states)
+        ev = evaluate(self.problem, self.cfg, point, fix_used, correlated=self.cfg.gnss.correlated)
+        return Iterate(values, point, ev, float(self.builtin.error(values)) + ev.cost)
 
-    def linear_system(
-        values: gtsam.Values, arrs: StateArrays, lam: float
-    ) -> gtsam.GaussianFactorGraph:
-        gfg = graph.linearize(values)
-        blk = blocks_at(arrs)
-        for i, Ax, Av, Ac, b in blk.xvc:
-            gfg.add(gtsam.JacobianFactor(X(i), Ax, V(i), Av, C, Ac, b, _unit(len(b))))
-        for i, Ax, Ac, Ae, b in blk.xce:
-            if cfg.gnss.correlated:
-                gfg.add(gtsam.JacobianFactor(X(i), Ax, C, Ac, E(i), Ae, b, _unit(3)))
-            else:
-                gfg.add(gtsam.JacobianFactor(X(i), Ax, C, Ac, b, _unit(3)))
-        if lam >= 1e-6:  # below this the damping changes nothing: skip building it
-            sq = np.sqrt(lam)
-            for i in range(n):
-                gfg.add(gtsam.JacobianFactor(X(i), sq * np.eye(6), np.zeros(6), _unit(6)))
-                gfg.add(gtsam.JacobianFactor(V(i), sq * np.eye(3), np.zeros(3), _unit(3)))
-                gfg.add(gtsam.JacobianFactor(B(i), sq * np.eye(6), np.zeros(6), _unit(6)))
-            gfg.add(
-                gtsam.JacobianFactor(C, sq * np.eye(N_CALIB), np.zeros(N_CALIB), _unit(N_CALIB))
-            )
-            for i in fix_idx.tolist():
-                gfg.add(gtsam.JacobianFactor(E(i), sq * np.eye(3), np.zeros(3), _unit(3)))
-        return gfg
+    def linear_system(self, it: Iterate) -> gtsam.GaussianFactorGraph:
+        """The undamped whitened linear system at ``it`` (built-in factors, then one factor
+        per state for the project's rows)."""
+        lin = self.builtin.linearize(it.values)
+        states = gtsam.NonlinearFactorGraph()
+        has_e = np.zeros(self.n, dtype=bool)
+        has_e[self.gnss_states] = True
+        base = [POSE, VELOCITY, BIAS, CALIBRATION]
+        for i, A, b in it.evaluation.rows.by_state():
+            keys = [X(i), V(i), B(i), C]
+            widths = base
+            if has_e[i] and np.any(A[:, GNSS_ERROR]):
+                keys, widths = [*keys, E(i)], [*base, GNSS_ERROR]
+            states.add(_state_factor(keys, widths, A, b))
+        lin.push_back(states.linearize(it.values))
+        return lin
 
-    t_opt = time.perf_counter()
-    cost, arrs = total_cost(vals)
-    initial_cost = cost
-    lam = cfg.solver.initial_lambda
-    history: list[dict[str, float]] = [{"iteration": 0, "cost": cost, "lambda": lam}]
-    say(f"iteration 0: cost {cost:.6g}")
-    converged = False
-    # Gross-error checks still to come: when the relative decrease first falls below each.
-    tol = cfg.solver.relative_tolerance
-    pending = [max(1e-2, tol), tol] if cfg.gnss.reject_m > 0 else []
+    def damping(self, lam: float) -> gtsam.GaussianFactorGraph:
+        """√λ·I on every X, V, B and on C (E enters the cost linearly: no damping)."""
+        g = gtsam.GaussianFactorGraph()
+        d = np.sqrt(lam) * np.eye(15)
+        Dx, Dv, Db = d[:, 0:6], d[:, 6:9], d[:, 9:15]
+        zero, unit = np.zeros(15), _unit(15)
+        for i in range(self.n):
+            g.add(X(i), Dx, V(i), Dv, B(i), Db, zero, unit)
+        nc = self.problem.calib_prior.size
+        g.add(C, np.sqrt(lam) * np.eye(nc), np.zeros(nc), _unit(nc))
+        return g
 
-    def reject_gross(arrs: StateArrays) -> bool:
-        """Leave out the fixes far from the smoothed antenna; True if any were."""
-        pending.pop(0)
-        bad = gross_errors(pb, arrs, cfg.gnss.reject_m)
+    def describe_key(self, key: int) -> str:
+        """A GTSAM key in words: which variable of which state, and when."""
+        sym = gtsam.Symbol(key)
+        kind, i = chr(sym.chr()), int(sym.index())
+        what = {"x": "pose", "v": "velocity", "b": "IMU bias", "e": "GNSS error"}
+        if kind == "c":
+            return "the calibration vector"
+        if kind in what and i < self.n:
+            return f"the {what[kind]} of state {i} (t = {self.problem.t_s[i]:.1f} s after the first IMU sample)"
+        return f"GTSAM variable {sym.string()}"
+
+    def indeterminate(self, err: RuntimeError, where: str) -> SolverError:
+        """GTSAM's indeterminate-system error as one line with the likely cause."""
+        m = re.search(r"near variable\s+(\d+)", str(err))
+        near = f" near {self.describe_key(int(m.group(1)))}" if m else ""
+        pb = self.problem
+        causes = []
+        if pb.imu_gaps:
+            at, length = max(pb.imu_gaps, key=lambda g: g[1])
+            causes.append(f"an IMU gap of {length:.1f} s at {at:.1f} s")
+        dv = np.array([np.linalg.norm(p.deltaVij()) / max(p.deltaTij(), 1e-9) for p in pb.pims])
+        bad = np.flatnonzero(~np.isfinite(dv) | (dv > 200.0))
         if bad.size:
-            pb.fix_used[bad] = False
-            pb.fix_rejected[bad] = True
+            causes.append(
+                f"absurd IMU samples (mean acceleration over {dv[bad].max():.3g} m/s² "
+                f"between states {bad[0]} and {bad[0] + 1})"
+            )
+        hint = " or ".join(causes) if causes else "an IMU gap, absurd IMU samples or no GNSS fixes"
+        return SolverError(
+            f"the {where} is singular{near}: nothing constrains it — likely {hint}; "
+            "check the recording there (gnss-ins inspect) or cut it out"
+        )
+
+
+# ---------------------------------------------------------------------------------------
+# Levenberg-Marquardt
+
+
+@dataclass
+class LmResult:
+    final: Iterate
+    iterations: int
+    stop_reason: str
+    fix_used: BoolArray
+    fix_rejected: BoolArray
+    history: list[dict[str, float]]
+
+
+def levenberg_marquardt(
+    graph: DriveGraph,
+    values: gtsam.Values,
+    fix_used: BoolArray,
+    say: Callable[[str], None],
+) -> LmResult:
+    """Minimise the total cost from ``values`` (module docstring); ``fix_used`` is copied."""
+    s = graph.cfg.solver
+    used = fix_used.copy()
+    rejected = np.zeros_like(used)
+    current = graph.at(values, used)
+    lam = s.initial_lambda
+    history: list[dict[str, float]] = [{"iteration": 0, "cost": current.cost, "lambda": lam}]
+    say(f"iteration 0: cost {current.cost:.6g}")
+    # Gross-error checks still to come: when the relative decrease first falls below each.
+    checks = [max(s.reject_settle_tolerance, s.relative_tolerance), s.relative_tolerance]
+    pending = checks if graph.cfg.gnss.reject_m > 0 else []
+    ordering: gtsam.Ordering | None = None
+    stop = ITERATION_LIMIT
+    it = 0
+
+    def reject_gross(at: Iterate) -> bool:
+        """Leave out the used fixes far from the predicted antenna; True if any were."""
+        pending.pop(0)
+        bad = gross_errors(graph.problem, at.point, used, graph.cfg.gnss.reject_m)
+        used[bad] = False
+        rejected[bad] = True
+        if bad.size:
             say(
-                f"{bad.size} fixes are more than {cfg.gnss.reject_m:g} m from the smoothed "
-                "antenna: left out, iterating on"
+                f"{bad.size} fixes are more than {graph.cfg.gnss.reject_m:g} m from the "
+                "predicted antenna: left out, iterating on"
             )
         return bool(bad.size)
 
-    ordering: gtsam.Ordering | None = None
-    it = 0
-    for it in range(1, cfg.solver.max_iterations + 1):
-        accepted = False
-        for _ in range(12):
-            gfg = linear_system(vals, arrs, lam)
-            if ordering is None:
-                ordering = gtsam.Ordering.ColamdGaussianFactorGraph(gfg)
+    for it in range(1, s.max_iterations + 1):
+        linear = graph.linear_system(current)  # once per iteration
+        if ordering is None:
+            ordering = gtsam.Ordering.ColamdGaussianFactorGraph(linear)
+        model_at_zero: float | None = None  # ½‖b‖² of the undamped system
+        trial: Iterate | None = None
+        first_try = True
+        while lam <= s.lambda_max:
+            damped = gtsam.GaussianFactorGraph()
+            damped.push_back(linear)
+            damped.push_back(graph.damping(lam))
             try:
-                delta = gfg.optimize(ordering)
-            except RuntimeError as err:  # indeterminate: more damping, or give up
-                if lam >= 1e2:
-                    raise SolverError(
-                        f"the linear system is indeterminate ({err}); the drive may "
-                        "lack GNSS fixes or IMU data over a long stretch"
-                    ) from None
-                lam = max(lam * 10.0, 1e-6)
-                continue
-            new_vals = vals.retract(delta)
-            new_cost, new_arrs = total_cost(new_vals)
-            if np.isfinite(new_cost) and new_cost < cost:
-                accepted = True
+                delta = damped.optimize(ordering)
+            except RuntimeError as err:
+                raise graph.indeterminate(err, "linear system of the solve") from None
+            if model_at_zero is None:
+                model_at_zero = float(linear.error(gtsam.VectorValues.Zero(delta)))
+            predicted = model_at_zero - float(linear.error(delta))
+            if first_try and predicted <= s.gradient_tolerance * current.cost:
+                stop = CONVERGED_GRADIENT
                 break
-            lam *= 10.0
-        if not accepted:
-            if pending and reject_gross(arrs):
-                cost, arrs = total_cost(vals)
+            first_try = False
+            candidate = graph.at(current.values.retract(delta), used)
+            if np.isfinite(candidate.cost) and candidate.cost < current.cost:
+                trial = candidate
+                break
+            lam *= s.lambda_factor
+        if trial is None:
+            if stop != CONVERGED_GRADIENT:
+                stop = STALLED
+            if pending and reject_gross(current):
+                current, lam = graph.at(current.values, used), s.initial_lambda
+                stop = ITERATION_LIMIT
                 continue
-            say(f"iteration {it}: no decrease at λ={lam:.1e}; stopping")
-            converged = True  # at a (local) minimum to numerical precision
+            say(f"iteration {it}: {stop}")
             break
-        rel = (cost - new_cost) / max(cost, 1e-12)
-        step = float(
-            np.sqrt(sum(np.sum(delta.at(X(i)) ** 2) for i in range(0, n, max(1, n // 50))))
+        rel = (current.cost - trial.cost) / max(current.cost, 1e-300)
+        step = float(np.max(np.abs(delta.vector())))
+        current = trial
+        lam = max(lam / s.lambda_factor, s.lambda_min)
+        history.append(
+            {
+                "iteration": it,
+                "cost": current.cost,
+                "lambda": lam,
+                "relative_decrease": rel,
+                "step": step,
+            }
         )
-        vals, arrs, cost = new_vals, new_arrs, new_cost
-        lam = max(lam / 10.0, 1e-9)
-        history.append({"iteration": it, "cost": cost, "lambda": lam, "relative_decrease": rel})
-        say(f"iteration {it}: cost {cost:.6g} (−{100 * rel:.3g} %), λ {lam:.1e}, step {step:.3g}")
-        if pending and rel < pending[0] and reject_gross(arrs):
-            cost, arrs = total_cost(vals)
-            history[-1]["cost_after_rejection"] = cost
+        say(
+            f"iteration {it}: cost {current.cost:.6g} (−{100 * rel:.3g} %), λ {lam:.1e}, step {step:.3g}"
+        )
+        if pending and rel < pending[0] and reject_gross(current):
+            current, lam = graph.at(current.values, used), s.initial_lambda
+            history[-1]["cost_after_rejection"] = current.cost
             continue
-        if rel < tol:
-            converged = True
+        if rel < s.relative_tolerance:
+            stop = CONVERGED_COST
             break
-    timings["optimize_s"] = time.perf_counter() - t_opt
-    R, p, v, bias, c, e = arrs
-    blk = blocks_at(arrs)
+        if step < s.step_tolerance:
+            stop = CONVERGED_STEP
+            break
+    return LmResult(current, it, stop, used, rejected, history)
 
-    sigma_p = sigma_h = sigma_c = None
-    if cfg.solver.marginals:
-        t_m = time.perf_counter()
-        marg = _marginals(lambda lam: linear_system(vals, arrs, lam), vals)
+
+# ---------------------------------------------------------------------------------------
+# Uncertainty and the whole solve
+
+
+def marginal_sigmas(graph: DriveGraph, final: Iterate) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """Per-state ENU position σ (N,3), heading σ (N,) and calibration σ from the marginals of
+    the undamped system at the solution."""
+    R = final.point.R
+    n = graph.n
+    try:
+        marg = gtsam.Marginals(graph.linear_system(final), final.values)
         sigma_p = np.empty((n, 3))
         sigma_h = np.empty(n)
         for i in range(n):
@@ -480,22 +463,52 @@ def solve(
             sigma_p[i] = np.sqrt(np.clip(np.diag(Ri @ cov[3:6, 3:6] @ Ri.T), 0, None))
             sigma_h[i] = float(np.sqrt(max((Ri @ cov[0:3, 0:3] @ Ri.T)[2, 2], 0.0)))
         sigma_c = np.sqrt(np.clip(np.diag(marg.marginalCovariance(C)), 0, None))
-        timings["marginals_s"] = time.perf_counter() - t_m
+    except RuntimeError as err:
+        raise graph.indeterminate(err, "system of the marginals (the uncertainty)") from None
+    return sigma_p, sigma_h, sigma_c
+
+
+def solve(
+    pb: Problem,
+    cfg: SmootherConfig,
+    progress: Callable[[str], None] | None = None,
+) -> Solution:
+    """Optimise the problem (module docstring); ``pb`` is not changed. ``progress`` receives
+    one line per step."""
+    say = progress or (lambda _line: None)
+    timings: dict[str, float] = {}
+    t = time.perf_counter()
+    graph = DriveGraph(pb, cfg)
+    values = initial_values(pb, cfg)
+    timings["build_s"] = time.perf_counter() - t
+    t = time.perf_counter()
+    lm = levenberg_marquardt(graph, values, pb.fix_used, say)
+    timings["optimize_s"] = time.perf_counter() - t
+    final = lm.final
+    sigma_p = sigma_h = sigma_c = None
+    if cfg.solver.marginals:
+        t = time.perf_counter()
+        sigma_p, sigma_h, sigma_c = marginal_sigmas(graph, final)
+        timings["marginals_s"] = time.perf_counter() - t
+    pt = final.point
     return Solution(
-        R,
-        p,
-        v,
-        bias,
-        c,
-        e,
-        sigma_p,
-        sigma_h,
-        sigma_c,
-        blk.gnss_weight,
-        it,
-        initial_cost,
-        cost,
-        converged,
-        history,
-        timings,
+        R=pt.R,
+        p=pt.p,
+        v=pt.v,
+        bias=pt.bias,
+        calib=pt.calib,
+        gnss_error=pt.gnss_error,
+        sigma_p=sigma_p,
+        sigma_heading_rad=sigma_h,
+        sigma_calib=sigma_c,
+        gnss_weight=final.evaluation.gnss_weight,
+        iterations=lm.iterations,
+        initial_cost=lm.history[0]["cost"],
+        final_cost=final.cost,
+        converged=lm.stop_reason.startswith("converged"),
+        stop_reason=lm.stop_reason,
+        fix_used=lm.fix_used,
+        fix_rejected=lm.fix_rejected,
+        history=lm.history,
+        timings_s=timings,
     )

@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from gnss_ins.graph.build import _preintegrate
-from gnss_ins.graph.dense import increments, so3_exp, sub_samples
+from gnss_ins.graph.dense import increments, so3_exp, so3_right_jacobian, sub_samples
 
 
 def _imu(seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -27,7 +27,8 @@ def test_increments_match_gtsam_preintegration(rate_hz: float) -> None:
     assert np.all((ss.dt_s > 0) & (ss.dt_s < 1.0))
     ba = np.tile([0.02, -0.01, 0.03], (len(t), 1))
     bg = np.tile([1e-3, -2e-3, 4e-4], (len(t), 1))
-    dR, dV = increments(ss, ba, bg)
+    inc = increments(ss, ba, bg)
+    dR, dV = inc.dR, inc.dV
     params = gtsam.PreintegrationCombinedParams.MakeSharedU(9.8)
 
     def pim(a: float, b: float, i: int) -> gtsam.PreintegratedCombinedMeasurements:
@@ -72,3 +73,43 @@ def test_so3_exp_is_a_rotation_and_matches_gtsam() -> None:
     Rs = so3_exp(w)
     for wi, Ri in zip(w, Rs, strict=True):
         assert np.allclose(Ri, gtsam.Rot3.Expmap(wi).matrix(), atol=1e-12)
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+def test_increment_bias_jacobians_against_numerical_derivatives(seed: int) -> None:
+    """∂ΔR/∂b_g (right perturbation), ∂ΔV/∂b_a and ∂ΔV/∂b_g of every sub-sample."""
+    imu_t, gyro, accel = _imu(seed)
+    t = np.arange(1.0, 8.0, 1.0)
+    ss = sub_samples(imu_t, gyro, accel, t, 5.0, np.ones(len(t) - 1, dtype=bool))
+    rng = np.random.default_rng(seed)
+    ba = rng.normal(0, 0.05, (len(t), 3))
+    bg = rng.normal(0, 3e-3, (len(t), 3))
+    inc = increments(ss, ba, bg)
+    h = 1e-6
+    for k in range(3):
+        d = np.zeros((len(t), 3))
+        d[:, k] = h
+        up, dn = increments(ss, ba, bg + d), increments(ss, ba, bg - d)
+        rot = np.stack(
+            [
+                gtsam.Rot3.Logmap(gtsam.Rot3(a.T @ b)) / (2 * h)
+                for a, b in zip(dn.dR, up.dR, strict=True)
+            ]
+        )
+        assert np.allclose(inc.dR_dbg[:, :, k], rot, atol=1e-6)
+        assert np.allclose(inc.dV_dbg[:, :, k], (up.dV - dn.dV) / (2 * h), atol=1e-6)
+        up, dn = increments(ss, ba + d, bg), increments(ss, ba - d, bg)
+        assert np.allclose(inc.dV_dba[:, :, k], (up.dV - dn.dV) / (2 * h), atol=1e-6)
+
+
+def test_so3_right_jacobian_against_numerical_derivatives() -> None:
+    w = np.random.default_rng(4).normal(0, 0.8, (6, 3))
+    w[0] = [1e-6, 0.0, 0.0]
+    J = so3_right_jacobian(w)
+    h = 1e-7
+    for k in range(3):
+        d = np.zeros(3)
+        d[k] = h
+        for i, wi in enumerate(w):
+            num = gtsam.Rot3.Logmap(gtsam.Rot3(so3_exp(wi[None])[0].T @ so3_exp((wi + d)[None])[0]))
+            assert np.allclose(J[i][:, k], num / h, atol=1e-6)

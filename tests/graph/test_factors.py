@@ -2,15 +2,20 @@
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable
 
 import numpy as np
 import pytest
 
 from gnss_ins.conventions import enu_R_flu_from_vn_ypr
+from gnss_ins.graph.dense import increments, sub_samples
 from gnss_ins.graph.factors import (
     N_CALIB,
+    Increments,
+    antenna_enu,
     gnss_residual,
+    imu_rate_and_acceleration,
     mag_heading_residual,
     mount_matrix,
     nhc_between_residual,
@@ -77,26 +82,63 @@ def _num_vec(f: Callable[[np.ndarray], np.ndarray], x: np.ndarray, n: int) -> np
     return np.stack(cols, axis=-1)
 
 
+def _num_bias(f: Callable[[np.ndarray], np.ndarray], bias: np.ndarray, n: int) -> np.ndarray:
+    cols = []
+    h = 1e-6
+    for k in range(6):
+        d = np.zeros_like(bias)
+        d[:, k] = h
+        cols.append(wrap_rad((f(bias + d) - f(bias - d)).reshape(n, -1)) / (2 * h))
+    return np.stack(cols, axis=-1)
+
+
+def _bias(n: int, seed: int) -> np.ndarray:
+    rng = np.random.default_rng(seed + 50)
+    return np.column_stack([rng.normal(0, 0.1, (n, 3)), rng.normal(0, 5e-3, (n, 3))])
+
+
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_gnss_jacobians(seed: int) -> None:
+    """Pose, velocity (−δ·I), bias (½δ²a and ω), calibration: all against numerics."""
     R, p, v, w = _states(5, seed)
     c = _calib(seed)
+    c[3] = 0.64  # drive1's latency: the velocity block is 64 % of the position block
     z = p + np.random.default_rng(seed).normal(0, 2, p.shape)
-    a = np.random.default_rng(seed + 9).normal(0, 3, p.shape)  # a constant input
-    _, Jp, Jv, Jc = gnss_residual(R, p, v, w, z, c, a)
-    num = _num_pose(lambda RR, pp: gnss_residual(RR, pp, v, w, z, c, a)[0], R, p)
-    assert np.allclose(Jp, num, atol=1e-6)
-    num_v = _num_vec(lambda vv: gnss_residual(R, p, vv, w, z, c, a)[0], v, 5)
-    assert np.allclose(Jv, num_v, atol=1e-6)
+    f = np.random.default_rng(seed + 9).normal(0, 3, p.shape) + [0.0, 0.0, 9.8]
+    b = _bias(5, seed)
+    g = 9.8
+
+    def res(RR, pp, vv, bb, cc):  # type: ignore[no-untyped-def]
+        return gnss_residual(RR, pp, vv, bb, w, f, g, z, cc)[0]
+
+    _, Jp, Jv, Jb, Jc = gnss_residual(R, p, v, b, w, f, g, z, c)
+    assert np.allclose(Jp, _num_pose(lambda RR, pp: res(RR, pp, v, b, c), R, p), atol=1e-6)
+    assert np.allclose(Jv, _num_vec(lambda vv: res(R, p, vv, b, c), v, 5), atol=1e-6)
+    assert np.allclose(Jv, -0.64 * np.eye(3))
+    assert np.allclose(Jb, _num_bias(lambda bb: res(R, p, v, bb, c), b, 5), atol=1e-6)
+    assert np.abs(Jb).max() > 0.05  # ½δ² R on the accelerometer bias
     h = 1e-6
     for k in range(N_CALIB):
         cp, cm = c.copy(), c.copy()
         cp[k] += h
         cm[k] -= h
-        num = (gnss_residual(R, p, v, w, z, cp, a)[0] - gnss_residual(R, p, v, w, z, cm, a)[0]) / (
-            2 * h
-        )
+        num = (res(R, p, v, b, cp) - res(R, p, v, b, cm)) / (2 * h)
         assert np.allclose(Jc[:, :, k], num, atol=1e-6), k
+
+
+def test_gnss_residual_is_the_antenna_prediction() -> None:
+    """The factor's residual is the one antenna prediction minus the fix, plus the GNSS error."""
+    R, p, v, w = _states(5, 3)
+    c = _calib(3)
+    f = np.random.default_rng(2).normal(0, 3, p.shape)
+    b = _bias(5, 3)
+    e = np.random.default_rng(4).normal(0, 1, p.shape)
+    z = p + 1.0
+    omega, a = imu_rate_and_acceleration(R, w, f, b, 9.8)
+    ant = antenna_enu(R, p, v, omega, a, c[0:3], float(c[3]))
+    r = gnss_residual(R, p, v, b, w, f, 9.8, z, c, e)[0]
+    assert np.allclose(r, ant + e - z, atol=1e-12)
+    assert np.allclose(a, np.einsum("nij,nj->ni", R, f - b[:, 0:3]) - [0.0, 0.0, 9.8])
 
 
 def test_gnss_residual_value() -> None:
@@ -104,15 +146,12 @@ def test_gnss_residual_value() -> None:
     R = np.eye(3)[None]
     c = np.zeros(N_CALIB)
     c[0:3] = [0.0, 0.0, 1.0]
-    r, *_ = gnss_residual(
-        R, np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), np.zeros((1, 3)), c
-    )
+    z3, b6, still = np.zeros((1, 3)), np.zeros((1, 6)), np.array([[0.0, 0.0, 9.8]])
+    r, *_ = gnss_residual(R, z3, z3, b6, z3, still, 9.8, z3, c)
     assert r.tolist() == [[0.0, 0.0, 1.0]]
     # With latency δ the fix shows where the antenna was δ earlier: p − δ v.
     c[3] = 0.5
-    r, *_ = gnss_residual(
-        R, np.zeros((1, 3)), np.array([[10.0, 0, 0]]), np.zeros((1, 3)), np.zeros((1, 3)), c
-    )
+    r, *_ = gnss_residual(R, z3, np.array([[10.0, 0, 0]]), b6, z3, still, 9.8, z3, c)
     assert r[0] == pytest.approx([-5.0, 0.0, 1.0])
 
 
@@ -120,16 +159,19 @@ def test_gnss_residual_value() -> None:
 def test_nhc_jacobians(seed: int) -> None:
     R, _, v, w = _states(5, seed)
     c = _calib(seed)
-    _, Jp, Jv, Jc = nhc_residual(R, v, w, c)
-    num = _num_pose(lambda RR, pp: nhc_residual(RR, v, w, c)[0], R, np.zeros((5, 3)))
+    b = _bias(5, seed)
+    _, Jp, Jv, Jb, Jc = nhc_residual(R, v, b, w, c)
+    num = _num_pose(lambda RR, pp: nhc_residual(RR, v, b, w, c)[0], R, np.zeros((5, 3)))
     assert np.allclose(Jp, num, atol=1e-6)
-    assert np.allclose(Jv, _num_vec(lambda vv: nhc_residual(R, vv, w, c)[0], v, 5), atol=1e-6)
+    assert np.allclose(Jv, _num_vec(lambda vv: nhc_residual(R, vv, b, w, c)[0], v, 5), atol=1e-6)
+    assert np.allclose(Jb, _num_bias(lambda bb: nhc_residual(R, v, bb, w, c)[0], b, 5), atol=1e-6)
+    assert np.abs(Jb).max() > 0.1  # ω = ω_m − b_g, through x_c
     h = 1e-6
     for k in range(N_CALIB):
         cp, cm = c.copy(), c.copy()
         cp[k] += h
         cm[k] -= h
-        d = (nhc_residual(R, v, w, cp)[0] - nhc_residual(R, v, w, cm)[0]) / (2 * h)
+        d = (nhc_residual(R, v, b, w, cp)[0] - nhc_residual(R, v, b, w, cm)[0]) / (2 * h)
         assert np.allclose(Jc[:, :, k], d, atol=1e-6), k
 
 
@@ -145,7 +187,7 @@ def test_nhc_is_zero_for_a_car_that_does_not_skid() -> None:
     R = enu_R_flu_from_vn_ypr(33.0, 1.0, -2.0)[None]
     c = np.zeros(N_CALIB)
     c[4], c[5] = x_c, yaw_m
-    r, *_ = nhc_residual(R, (R[0] @ u_imu)[None], w_imu[None], c)
+    r, *_ = nhc_residual(R, (R[0] @ u_imu)[None], np.zeros((1, 6)), w_imu[None], c)
     assert np.abs(r).max() < 1e-12
 
 
@@ -189,27 +231,45 @@ def test_mag_heading_residual_is_zero_at_the_truth(heading_deg: float) -> None:
 
 @pytest.mark.parametrize("seed", [0, 1, 2])
 def test_nhc_between_jacobians(seed: int) -> None:
-    """W.r.t. state i, through the IMU increments (ΔR, ΔV held fixed: they are data)."""
-    R, _, v, w = _states(5, seed)
+    """W.r.t. state i: pose, velocity, calibration, and the bias through the IMU increments
+    (re-integrated at the perturbed bias) and through ω at τ."""
+    R, _, v, _ = _states(5, seed)
     c = _calib(seed)
     rng = np.random.default_rng(seed + 20)
-    dR = np.stack([so3_exp(rng.normal(0, 0.3, 3)) for _ in range(5)])
-    dV = rng.normal(0, 2, (5, 3))
-    dt = rng.uniform(0.1, 0.9, 5)
+    imu_t = np.arange(0.0, 6.0, 0.025)
+    gyro = rng.normal(0, 0.3, (len(imu_t), 3))
+    accel = rng.normal(0, 1.0, (len(imu_t), 3)) + [0.0, 0.0, 9.8]
+    ss = sub_samples(imu_t, gyro, accel, np.arange(0.0, 6.0, 1.0), 5.0, np.ones(5, dtype=bool))
+    pick = np.array([1, 7, 10, 12, 19])  # sub-samples at several places of their interval
+    st = ss.state[pick]
+    b = _bias(6, seed)
     g = np.array([0.0, 0.0, -9.8])
+    w = ss.omega_radps[pick]
 
-    def f(RR: np.ndarray, vv: np.ndarray, cc: np.ndarray) -> np.ndarray:
-        return nhc_between_residual(RR, vv, dR, dV, dt, g, w, cc)[0]
+    def f(RR: np.ndarray, vv: np.ndarray, bb: np.ndarray, cc: np.ndarray) -> np.ndarray:
+        bfull = b.copy()
+        bfull[st] = bb
+        inc = increments(ss, bfull[:, 0:3], bfull[:, 3:6])
+        sel = Increments(*(x[pick] for x in dataclasses.astuple(inc)))
+        return nhc_between_residual(RR, vv, bb, sel, ss.dt_s[pick], g, w, cc)[0]
 
-    _, Jp, Jv, Jc = nhc_between_residual(R, v, dR, dV, dt, g, w, c)
-    assert np.allclose(Jp, _num_pose(lambda RR, pp: f(RR, v, c), R, np.zeros((5, 3))), atol=1e-6)
-    assert np.allclose(Jv, _num_vec(lambda vv: f(R, vv, c), v, 5), atol=1e-6)
+    inc = increments(ss, b[:, 0:3], b[:, 3:6])
+    sel = Increments(*(x[pick] for x in dataclasses.astuple(inc)))
+    bs = b[st]
+    _, Jp, Jv, Jb, Jc = nhc_between_residual(R, v, bs, sel, ss.dt_s[pick], g, w, c)
+    num = _num_pose(lambda RR, pp: f(RR, v, bs, c), R, np.zeros((5, 3)))
+    assert np.allclose(Jp, num, atol=1e-6)
+    assert np.allclose(Jv, _num_vec(lambda vv: f(R, vv, bs, c), v, 5), atol=1e-6)
+    # The bias of every pick's state at once: each pick is the only one of its state here.
+    assert len(set(st.tolist())) == len(st)
+    assert np.allclose(Jb, _num_bias(lambda bb: f(R, v, bb, c), bs, 5), atol=1e-5)
+    assert np.abs(Jb[:, :, 0:3]).max() > 0.1  # the accelerometer bias moves v(τ)
     h = 1e-6
     for k in range(N_CALIB):
         cp, cm = c.copy(), c.copy()
         cp[k] += h
         cm[k] -= h
-        assert np.allclose(Jc[:, :, k], (f(R, v, cp) - f(R, v, cm)) / (2 * h), atol=1e-6), k
+        assert np.allclose(Jc[:, :, k], (f(R, v, bs, cp) - f(R, v, bs, cm)) / (2 * h), atol=1e-6), k
 
 
 def test_nhc_between_equals_the_factor_at_the_propagated_state() -> None:
@@ -219,7 +279,9 @@ def test_nhc_between_equals_the_factor_at_the_propagated_state() -> None:
     dV = np.array([[1.0, 0.0, 9.8 * 0.5]] * 3)
     dt = np.full(3, 0.5)
     g = np.array([0.0, 0.0, -9.8])
-    r, *_ = nhc_between_residual(R, v, dR, dV, dt, g, w, c)
+    zero = np.zeros((3, 3, 3))
+    b = _bias(3, 4)
+    r, *_ = nhc_between_residual(R, v, b, Increments(dR, dV, zero, zero, zero), dt, g, w, c)
     v_tau = v + 0.5 * g + np.einsum("nij,nj->ni", R, dV[0:3])
-    r_ref, *_ = nhc_residual(R @ dR, v_tau, w, c)
+    r_ref, *_ = nhc_residual(R @ dR, v_tau, b, w, c)
     assert np.allclose(r, r_ref)

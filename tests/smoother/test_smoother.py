@@ -148,12 +148,13 @@ def test_run_folder_contract(tmp_path: Path) -> None:
 def test_cold_start_fixes_are_rejected(tmp_path: Path) -> None:
     """The first three fixes are 64 m off (a cold start): the second pass leaves them out."""
     r, rec = _sim(tmp_path, "city", 300.0, 6, noiseless=False)
-    pb, _, traj, _ = smooth_recording(
+    pb, sol, traj, _ = smooth_recording(
         rec, SmootherConfig(), mag_model=_true_mag(r), declination_deg=r.params["declination_deg"]
     )
-    fixes = np.flatnonzero(pb.fix_used | pb.fix_rejected)
-    assert pb.fix_rejected[fixes[:3]].all()
-    assert pb.fix_rejected.sum() <= 3 + len(r.params["gnss"]["outliers"])
+    fixes = np.flatnonzero(pb.fix_used)
+    assert sol.fix_rejected[fixes[:3]].all()
+    assert sol.fix_rejected.sum() <= 3 + len(r.params["gnss"]["outliers"])
+    assert np.array_equal(sol.fix_used | sol.fix_rejected, pb.fix_used)  # pb is unchanged
     assert trajectory_errors(traj, r.truth)["horizontal"]["max_m"] < 8.0
 
 
