@@ -5,7 +5,8 @@ which makes x_c observable through ω·x_c, is also placed at ``nhc.rate_hz`` be
 states. Sub-sample k of interval i (time τ) is reached from state i through the IMU samples
 in between: the increments ΔR, ΔV are integrated (sample pairs averaged, as in the
 preintegration) with the *current* bias of state i at every evaluation, so the residual is
-exact at each iteration; their bias Jacobians are carried along, so the rows have\nthe bias block too. The integration is vectorised over all sub-samples: each one's
+exact at each iteration; their bias Jacobians are carried along, so the rows have
+the bias block too. The integration is vectorised over all sub-samples: each one's
 segment from the previous sub-sample (or from the state) is integrated in lock-step, then
 the segments are composed along each interval.
 """

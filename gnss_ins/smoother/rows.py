@@ -13,8 +13,9 @@ of :mod:`gnss_ins.graph.factors` is evaluated for all its instants at once:
 Robust factors enter the linear system as iteratively reweighted rows: √w·J, −√w·r with
 w = ρ'(s)/s, so the rows' gradient Jᵀ w r is the robust cost's gradient exactly.
 
-Rows carry one column layout (:data:`POSE` … :data:`GNSS_ERROR`): the state's pose (6), velocity (3), bias (6),
-the calibration (12) and the state's GNSS error (3; zero unless the row is a GNSS row).
+Rows carry one column layout (:data:`POSE` … :data:`GNSS_ERROR`): the state's pose (6),
+velocity (3), bias (6), the calibration (12) and the state's GNSS error (3; zero unless
+the row is a GNSS row).
 """
 
 from __future__ import annotations

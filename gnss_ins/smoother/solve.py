@@ -305,7 +305,8 @@ class DriveGraph:
         if kind == "c":
             return "the calibration vector"
         if kind in what and i < self.n:
-            return f"the {what[kind]} of state {i} (t = {self.problem.t_s[i]:.1f} s after the first IMU sample)"
+            t = self.problem.t_s[i]
+            return f"the {what[kind]} of state {i} ({t:.1f} s after the first IMU sample)"
         return f"GTSAM variable {sym.string()}"
 
     def indeterminate(self, err: RuntimeError, where: str) -> SolverError:
@@ -429,7 +430,8 @@ def levenberg_marquardt(
             }
         )
         say(
-            f"iteration {it}: cost {current.cost:.6g} (−{100 * rel:.3g} %), λ {lam:.1e}, step {step:.3g}"
+            f"iteration {it}: cost {current.cost:.6g} (−{100 * rel:.3g} %), λ {lam:.1e}, "
+            f"step {step:.3g}"
         )
         if pending and rel < pending[0] and reject_gross(current):
             current, lam = graph.at(current.values, used), s.initial_lambda

@@ -104,7 +104,7 @@ def test_gnss_jacobians(seed: int) -> None:
     c = _calib(seed)
     c[3] = 0.64  # drive1's latency: the velocity block is 64 % of the position block
     z = p + np.random.default_rng(seed).normal(0, 2, p.shape)
-    f = np.random.default_rng(seed + 9).normal(0, 3, p.shape) + [0.0, 0.0, 9.8]
+    f = np.random.default_rng(seed + 9).normal(0, 3, p.shape) + np.array([0.0, 0.0, 9.8])
     b = _bias(5, seed)
     g = 9.8
 
@@ -238,7 +238,7 @@ def test_nhc_between_jacobians(seed: int) -> None:
     rng = np.random.default_rng(seed + 20)
     imu_t = np.arange(0.0, 6.0, 0.025)
     gyro = rng.normal(0, 0.3, (len(imu_t), 3))
-    accel = rng.normal(0, 1.0, (len(imu_t), 3)) + [0.0, 0.0, 9.8]
+    accel = rng.normal(0, 1.0, (len(imu_t), 3)) + np.array([0.0, 0.0, 9.8])
     ss = sub_samples(imu_t, gyro, accel, np.arange(0.0, 6.0, 1.0), 5.0, np.ones(5, dtype=bool))
     pick = np.array([1, 7, 10, 12, 19])  # sub-samples at several places of their interval
     st = ss.state[pick]

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 from pathlib import Path
 
 import gtsam
@@ -13,8 +12,8 @@ from gnss_ins.graph.build import Problem, build_problem
 from gnss_ins.io.load import load_recording
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
-from gnss_ins.smoother import solve as S
-from gnss_ins.smoother.config import SmootherConfig, load_smoother_config
+from gnss_ins.smoother import solve as S  # noqa: N812 (the solve's names, as GTSAM's X, V)
+from gnss_ins.smoother.config import load_smoother_config
 
 SIM_CFG = load_smoother_config(
     Path(__file__).resolve().parents[2] / "configs" / "smoother-sim.toml"
