@@ -321,9 +321,11 @@ class DriveGraph:
         dv = np.array([np.linalg.norm(p.deltaVij()) / max(p.deltaTij(), 1e-9) for p in pb.pims])
         bad = np.flatnonzero(~np.isfinite(dv) | (dv > 200.0))
         if bad.size:
+            i = int(bad[0])
+            size = "not finite" if not np.isfinite(dv[i]) else f"{dv[i]:.3g} m/s²"
             causes.append(
-                f"absurd IMU samples (mean acceleration over {dv[bad].max():.3g} m/s² "
-                f"between states {bad[0]} and {bad[0] + 1})"
+                f"absurd IMU samples (the mean acceleration between states {i} and {i + 1} "
+                f"is {size})"
             )
         hint = " or ".join(causes) if causes else "an IMU gap, absurd IMU samples or no GNSS fixes"
         return SolverError(
