@@ -178,10 +178,12 @@ def test_a_drive_that_cannot_converge(short_drive: Path) -> None:
 
 
 def test_a_stalled_solve_is_a_warning(short_drive: Path) -> None:
-    """With every tolerance at 0 the solve can only end where no step lowers the cost."""
+    """With every tolerance off the solve can only end where no step lowers the cost."""
     rec = load_recording([short_drive])
+    # gradient_tolerance below 0: at the optimum the predicted decrease rounds to ≤ 0 on some
+    # drives, which a tolerance of 0 rightly calls converged
     zero = dataclasses.replace(
-        SmootherConfig().solver, relative_tolerance=0.0, step_tolerance=0.0, gradient_tolerance=0.0
+        SmootherConfig().solver, relative_tolerance=0.0, step_tolerance=0.0, gradient_tolerance=-1.0
     )
     _, sol, _, _ = smooth_recording(
         rec, dataclasses.replace(SmootherConfig(), solver=zero), declination_deg=0.0
