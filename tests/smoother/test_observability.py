@@ -1,0 +1,42 @@
+"""Observability: what a drive cannot determine is said, with its correlations."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from gnss_ins.graph.factors import CALIB
+from gnss_ins.sim.run import resolve_sim_config
+from gnss_ins.sim.simulate import as_read, simulate
+from gnss_ins.smoother.run import (
+    OBSERVABILITY_LIMIT,
+    calibration_correlations,
+    observability,
+    observability_warnings,
+    smooth_recording,
+)
+from tests.smoother.test_smoother import SIM_CFG
+
+
+def test_a_level_city_drive_cannot_see_the_antenna_height() -> None:
+    r = simulate(resolve_sim_config("city", duration_s=300.0, seed=4))
+    pb, sol, _, _ = smooth_recording(as_read(r), SIM_CFG)
+    obs = observability(pb, sol, SIM_CFG)
+    assert set(obs) == set(CALIB)  # everything is estimated with the sim config
+    # Only p_z + l_z shows on level roads: the marginal is the prior's (measured 0.97).
+    assert obs["arm_z_m"] == pytest.approx(1.0, abs=0.05)
+    # The soft iron's scale is held by its prior: its shape is well determined (0.04-0.05).
+    for name in ("soft_iron_dxx", "soft_iron_dyy", "soft_iron_dxy"):
+        assert obs[name] < 0.2
+    warned = [k for k, v in obs.items() if v is not None and v > OBSERVABILITY_LIMIT]
+    texts = observability_warnings(pb, sol, obs)
+    assert len(texts) == len(warned) and "arm_z_m" in warned
+    assert any(t.startswith("antenna arm z") and "gnss.arm_prior_m[2]" in t for t in texts)
+    corr = {(c["a"], c["b"]): c["r"] for c in calibration_correlations(sol)}
+    assert corr[("soft_iron_dxx", "soft_iron_dyy")] < -0.9  # the scale prior ties them (−0.97)
+    assert -1.0 <= corr[("arm_z_m", "p_z_m")] < -0.3  # they trade (measured −0.52)
+    assert abs(corr[("arm_x_m", "latency_s")]) <= 1.0
+    # Without marginals nothing is claimed.
+    sol.sigma_calib = None
+    assert observability_warnings(pb, sol, observability(pb, sol, SIM_CFG)) == []
+    assert np.isfinite(pb.calib_prior_sigma).all()
