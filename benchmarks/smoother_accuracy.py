@@ -3,8 +3,9 @@
 Usage: python benchmarks/smoother_accuracy.py [--seeds 1 2 3 4] [--minutes 10]
     [--config configs/smoother-sim.toml]
 
-Drives: the level ``city`` scenario with correlated and with white GPS error, and ``hills``
-(the same blocks on 2° grades, with body roll) with correlated error. Per seed and drive,
+Drives: the level ``city`` scenario with correlated and with white GPS error, ``hills``
+(the same blocks on 2° grades, with body roll) and ``mounted`` (the IMU turned in the car as
+on drive1) with correlated error. Per seed and drive,
 two runs:
 
 * without an outage and without a calibration (hard and soft iron fitted in the graph):
@@ -124,6 +125,7 @@ def main() -> None:
         ("city", False, "level city, correlated GPS error (Gauss-Markov 60 s + white)"),
         ("city", True, "level city, white GPS error"),
         ("hills", False, "hills (2° grades, body roll), correlated GPS error"),
+        ("mounted", False, "level city, IMU turned −7° yaw / 1.3° pitch, correlated GPS error"),
     )
     for scenario, white, label in drives:
         print(label)

@@ -20,7 +20,7 @@ def add_parser(sub: SubParsers) -> None:
     )
     p.add_argument(
         "--scenario",
-        choices=("circles", "city", "hills"),
+        choices=("circles", "city", "hills", "mounted"),
         help="built-in scenario (configs/sim/NAME.toml); default circles",
     )
     p.add_argument("--config", type=Path, help="simulator TOML file (overrides --scenario)")

@@ -305,6 +305,8 @@ def test_configs_load_and_reject_unknown_keys(tmp_path: Path) -> None:
     hills = load_sim_config(None, "hills")
     assert hills.scenario.kind == "city" and hills.terrain.grade_max_deg == 2.0
     assert hills.scenario == load_sim_config(None, "city").scenario  # the same blocks
+    mounted = load_sim_config(None, "mounted")
+    assert mounted.scenario == hills.scenario and mounted.vehicle.imu_mount_yaw_deg == -7.0
     bad = tmp_path / "bad.toml"
     bad.write_text("[imu]\nrate = 40\n")
     with pytest.raises(ConfigError, match=r"bad\.toml: unknown key imu\.rate"):
