@@ -72,20 +72,14 @@ class StateRows:
     A: FloatArray  # (K, N_COLUMNS), columns as COLUMNS
     b: FloatArray  # (K,)
 
-    def by_state(self) -> list[tuple[int, FloatArray, FloatArray]]:
-        """(state, A rows, b rows) for each state that has rows."""
+    def spans(self) -> list[tuple[int, int, int]]:
+        """(state, first row, end row) for each state that has rows."""
         if not len(self.state):
             return []
         cut = np.flatnonzero(np.diff(self.state)) + 1
         first = np.concatenate([[0], cut])
-        return list(
-            zip(
-                self.state[first].tolist(),
-                np.split(self.A, cut),
-                np.split(self.b, cut),
-                strict=True,
-            )
-        )
+        end = np.concatenate([cut, [len(self.state)]])
+        return list(zip(self.state[first].tolist(), first.tolist(), end.tolist(), strict=True))
 
 
 @dataclass(frozen=True)

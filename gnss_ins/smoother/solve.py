@@ -23,7 +23,7 @@ GTSAM's own ``LevenbergMarquardtOptimizer`` calls every Python factor with a cop
 values and becomes quadratic in the number of states; ``graph.linearize`` from Python
 stays linear. So the loop is here (:func:`levenberg_marquardt`): each iteration linearises
 once; each try adds the damping √λ·I on X, V, B and C (E enters linearly and needs none)
-to that system and solves it (multifrontal Cholesky, COLAMD ordering computed once);
+to that system and solves it (multifrontal Cholesky, METIS ordering computed once);
 a step is accepted when the total cost drops (λ ÷ 10, not below ``lambda_min``), else
 λ × 10 until ``lambda_max``. The stop is explicit (:data:`STOP_REASONS`).
 
@@ -219,15 +219,13 @@ def point_from_values(values: gtsam.Values, n: int, gnss_states: IntArray) -> Po
     return Point(R, poses[:, 9:12].copy(), v, bias, values.atVector(C), e)
 
 
-def _state_factor(
-    keys: list[int], widths: list[slice], A: FloatArray, b: FloatArray
-) -> gtsam.CustomFactor:
-    """One state's rows A·δ ≈ b (whitened) as a factor on any number of keys.
+def _state_factor(keys: list[int], blocks: list[FloatArray], b: FloatArray) -> gtsam.CustomFactor:
+    """One state's rows A·δ ≈ b (whitened; A in one block per key) as a factor on any
+    number of keys.
 
     The error function returns the rows computed in numpy for the point the factor is
     linearised at (it is built for one linearisation and never evaluated elsewhere).
     """
-    blocks = [np.ascontiguousarray(A[:, cols]) for cols in widths]
     error = -b
 
     def rows(
@@ -248,6 +246,7 @@ class Iterate:
 
     values: gtsam.Values
     point: Point
+    fix_used: BoolArray
     evaluation: Evaluation
     cost: float
 
@@ -266,22 +265,27 @@ class DriveGraph:
         """Evaluate everything at ``values`` with the fixes ``fix_used``."""
         point = point_from_values(values, self.n, self.gnss_states)
         ev = evaluate(self.problem, self.cfg, point, fix_used, correlated=self.cfg.gnss.correlated)
-        return Iterate(values, point, ev, float(self.builtin.error(values)) + ev.cost)
+        return Iterate(values, point, fix_used, ev, float(self.builtin.error(values)) + ev.cost)
 
     def linear_system(self, it: Iterate) -> gtsam.GaussianFactorGraph:
         """The undamped whitened linear system at ``it`` (built-in factors, then one factor
         per state for the project's rows)."""
         lin = self.builtin.linearize(it.values)
+        rows = it.evaluation.rows
+        # One contiguous array per key's columns; each state's rows are a slice of them.
+        pose, vel, bias, calib, gnss_error = (
+            np.ascontiguousarray(rows.A[:, cols])
+            for cols in (POSE, VELOCITY, BIAS, CALIBRATION, GNSS_ERROR)
+        )
+        with_e = it.fix_used if self.cfg.gnss.correlated else np.zeros(self.n, dtype=bool)
         states = gtsam.NonlinearFactorGraph()
-        has_e = np.zeros(self.n, dtype=bool)
-        has_e[self.gnss_states] = True
-        base = [POSE, VELOCITY, BIAS, CALIBRATION]
-        for i, A, b in it.evaluation.rows.by_state():
+        for i, lo, hi in rows.spans():
             keys = [X(i), V(i), B(i), C]
-            widths = base
-            if has_e[i] and np.any(A[:, GNSS_ERROR]):
-                keys, widths = [*keys, E(i)], [*base, GNSS_ERROR]
-            states.add(_state_factor(keys, widths, A, b))
+            blocks = [pose[lo:hi], vel[lo:hi], bias[lo:hi], calib[lo:hi]]
+            if with_e[i]:
+                keys.append(E(i))
+                blocks.append(gnss_error[lo:hi])
+            states.add(_state_factor(keys, blocks, rows.b[lo:hi]))
         lin.push_back(states.linearize(it.values))
         return lin
 
@@ -385,7 +389,7 @@ def levenberg_marquardt(
     for it in range(1, s.max_iterations + 1):
         linear = graph.linear_system(current)  # once per iteration
         if ordering is None:
-            ordering = gtsam.Ordering.ColamdGaussianFactorGraph(linear)
+            ordering = gtsam.Ordering.MetisGaussianFactorGraph(linear)
         model_at_zero: float | None = None  # ½‖b‖² of the undamped system
         trial: Iterate | None = None
         first_try = True
@@ -459,13 +463,11 @@ def marginal_sigmas(graph: DriveGraph, final: Iterate) -> tuple[FloatArray, Floa
     n = graph.n
     try:
         marg = gtsam.Marginals(graph.linear_system(final), final.values)
-        sigma_p = np.empty((n, 3))
-        sigma_h = np.empty(n)
-        for i in range(n):
-            cov = marg.marginalCovariance(X(i))
-            Ri = R[i]
-            sigma_p[i] = np.sqrt(np.clip(np.diag(Ri @ cov[3:6, 3:6] @ Ri.T), 0, None))
-            sigma_h[i] = float(np.sqrt(max((Ri @ cov[0:3, 0:3] @ Ri.T)[2, 2], 0.0)))
+        cov = np.stack([marg.marginalCovariance(X(i)) for i in range(n)])  # body frame
+        cov_p = R @ cov[:, 3:6, 3:6] @ np.swapaxes(R, -1, -2)  # ENU
+        cov_th = R @ cov[:, 0:3, 0:3] @ np.swapaxes(R, -1, -2)
+        sigma_p = np.sqrt(np.clip(np.diagonal(cov_p, axis1=1, axis2=2), 0, None))
+        sigma_h = np.sqrt(np.clip(cov_th[:, 2, 2], 0, None))
         sigma_c = np.sqrt(np.clip(np.diag(marg.marginalCovariance(C)), 0, None))
     except RuntimeError as err:
         raise graph.indeterminate(err, "system of the marginals (the uncertainty)") from None

@@ -178,10 +178,14 @@ def test_a_drive_that_cannot_converge(short_drive: Path) -> None:
 
 
 def test_a_stalled_solve_is_a_warning(short_drive: Path) -> None:
-    """With every tolerance at 0 the solve can only end where no step lowers the cost."""
+    """With every tolerance off the solve can only end where no step lowers the cost (the
+    gradient test off too: a negative tolerance never passes)."""
     rec = load_recording([short_drive])
     zero = dataclasses.replace(
-        SmootherConfig().solver, relative_tolerance=0.0, step_tolerance=0.0, gradient_tolerance=0.0
+        SmootherConfig().solver,
+        relative_tolerance=0.0,
+        step_tolerance=0.0,
+        gradient_tolerance=-1.0,
     )
     _, sol, _, _ = smooth_recording(
         rec, dataclasses.replace(SmootherConfig(), solver=zero), declination_deg=0.0
@@ -200,7 +204,7 @@ def test_non_finite_imu_samples_give_one_line(short_drive: Path) -> None:
         smooth_recording(rec, SmootherConfig(), declination_deg=0.0)
     text = str(info.value)
     assert "\n" not in text and "GTSAM" not in text and "Indeterminant" not in text
-    assert re.search(r"singular near the \w+ of state 2[45] \(2[45]\.\d s after", text), text
+    assert re.search(r"singular near the [\w ]+ of state 2[45] \(2[45]\.\d s after", text), text
     assert "absurd IMU samples" in text and "not finite" in text
 
 
