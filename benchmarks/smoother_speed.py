@@ -4,7 +4,7 @@ Usage: python benchmarks/smoother_speed.py [--minutes 60] [--minutes 15]
 Prints the time split (reading, preintegration, building, optimizing, marginals, the second
 pass after dropping gross GNSS errors, writing) and the peak resident memory. The baseline
 comparison is off (`baseline=False`): this times the smoother. Timings depend on the
-machine: run on an idle one.
+machine: run on an idle one (the CPU time, printed too, is less sensitive to other load).
 """
 
 from __future__ import annotations
@@ -31,14 +31,15 @@ def main() -> None:
             t = time.perf_counter()
             write_simulation(simulate(cfg), root / "sim")
             t_sim = time.perf_counter() - t
-            t = time.perf_counter()
+            t, cpu = time.perf_counter(), time.process_time()
             res = run_smooth([root / "sim" / "drive.bag"], root / "run", baseline=False)
-            total = time.perf_counter() - t
+            total, cpu = time.perf_counter() - t, time.process_time() - cpu
             split = ", ".join(f"{k} {v:.2f}" for k, v in res.summary["timings_s"].items())
             peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024
             print(
                 f"{minutes:.0f} min drive: {res.summary['states']} states, "
-                f"{res.summary['iterations']} iterations, smooth {total:.2f} s ({split}); "
+                f"{res.summary['iterations']} iterations ({res.summary['stop_reason']}), smooth "
+                f"{total:.2f} s, CPU {cpu:.2f} s ({split}); "
                 f"simulate+write {t_sim:.1f} s; peak RSS so far {peak_mb:.0f} MB"
             )
 

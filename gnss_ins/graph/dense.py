@@ -123,17 +123,27 @@ def so3_exp(w: FloatArray) -> FloatArray:
     return out
 
 
-def so3_right_jacobian(w: FloatArray) -> FloatArray:
-    """Right Jacobian Jr of SO(3) at rotation vectors (N, 3): Exp(w + δ) ≈ Exp(w) Exp(Jr δ)."""
+def so3_exp_and_right_jacobian(w: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Exp(w) and the right Jacobian Jr(w) of rotation vectors (N, 3), both (N, 3, 3):
+    Exp(w + δ) ≈ Exp(w) Exp(Jr δ) (Rodrigues; series near zero)."""
     th2 = np.sum(w * w, axis=-1)
     th = np.sqrt(th2)
     small = th < 1e-4
     safe = np.where(small, 1.0, th)
-    a = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(th)) / np.where(small, 1.0, th2))
-    b = np.where(small, 1.0 / 6.0 - th2 / 120.0, (th - np.sin(th)) / (safe * safe * safe))
+    a = np.where(small, 1.0 - th2 / 6.0, np.sin(th) / safe)
+    b = np.where(small, 0.5 - th2 / 24.0, (1.0 - np.cos(th)) / (safe * safe))
+    c = np.where(small, 1.0 / 6.0 - th2 / 120.0, (th - np.sin(th)) / (safe * safe * safe))
     W = skew(w)
-    out: FloatArray = np.eye(3)[None] - a[:, None, None] * W + b[:, None, None] * (W @ W)
-    return out
+    W2 = W @ W
+    eye = np.eye(3)[None]
+    exp: FloatArray = eye + a[:, None, None] * W + b[:, None, None] * W2
+    jr: FloatArray = eye - b[:, None, None] * W + c[:, None, None] * W2
+    return exp, jr
+
+
+def so3_right_jacobian(w: FloatArray) -> FloatArray:
+    """Right Jacobian Jr of SO(3) at rotation vectors (N, 3): Exp(w + δ) ≈ Exp(w) Exp(Jr δ)."""
+    return so3_exp_and_right_jacobian(w)[1]
 
 
 def increments(ss: SubSamples, accel_bias: FloatArray, gyro_bias: FloatArray) -> Increments:
@@ -153,11 +163,12 @@ def increments(ss: SubSamples, accel_bias: FloatArray, gyro_bias: FloatArray) ->
         h = ss.seg_dt[:, piece, None]
         f = ss.seg_accel[:, piece] - ba
         phi = (ss.seg_gyro[:, piece] - bg) * h
+        hh = h[..., None]
         dV += (dR @ (f * h)[..., None])[..., 0]
-        JVa -= dR * h[..., None]
-        JVg -= (dR @ skew(f) @ JR) * h[..., None]
-        step = so3_exp(phi)
-        JR = np.swapaxes(step, -1, -2) @ JR - so3_right_jacobian(phi) * h[..., None]
+        JVa -= dR * hh
+        JVg -= (dR @ skew(f) @ JR) * hh
+        step, jr = so3_exp_and_right_jacobian(phi)
+        JR = np.swapaxes(step, -1, -2) @ JR - jr * hh
         dR = dR @ step
     R_cum, V_cum = dR.copy(), dV.copy()
     JR_cum, JVa_cum, JVg_cum = JR.copy(), JVa.copy(), JVg.copy()
