@@ -1,18 +1,24 @@
 """The project's own factors, vectorised in numpy: residuals and Jacobians.
 
 Each state i holds the IMU's pose (R_i = enu_R_imu, p_i in ENU) and ENU velocity v_i, with
-GTSAM's perturbations R ← R·Exp(δθ), p ← p + R·δt, v ← v + δv (Pose3 tangent [δθ, δt]).
+GTSAM's perturbations R ← R·Exp(δθ), p ← p + R·δt, v ← v + δv (Pose3 tangent [δθ, δt]),
+and the IMU bias b = (b_a, b_g) (GTSAM's ConstantBias, b ← b + δb): the body rate is
+ω = ω_m − b_g and the ENU acceleration a = R (f_m − b_a) + g for the measured ω_m, f_m.
 One global calibration vector ``c`` (:data:`CALIB`) holds everything constant over a drive:
 
     c[0:3]  body_p_antenna (m, IMU frame)        c[3]  GNSS latency δ (s)
     c[4]    x_c (m)                              c[5:7] mounting yaw, pitch (rad)
     c[7:9]  hard-iron correction (T, body x, y)  c[9:12] soft-iron correction s_xx, s_yy, s_xy
 
-Factors (residual r; Jacobians J_pose (m×6), J_vel (m×3), J_calib (m×9)):
+Factors (residual r; Jacobians J_pose (m×6), J_vel (m×3), J_bias (m×6), J_calib (m×12),
+each row with a Jacobian for every variable it depends on):
 
 GNSS with lever arm and latency. A fix stamped t (bag receive time) describes the instant
-t − δ; the antenna then was at p + R·l − δ·(v + R·(ω × l)) + ½δ²·a (a: the IMU's ENU acceleration):
-    r = p + R l − δ (v + R (ω × l)) + ½ δ² a − z
+t − δ; the antenna then was at p + R·l − δ·(v + R·(ω × l)) + ½δ²·a (:func:`antenna_enu`,
+the one antenna prediction); e is the fix's correlated GNSS error state:
+    r = p + R l − δ (v + R (ω × l)) + ½ δ² a − z + e
+so ∂r/∂v = −δ I, ∂r/∂b_a = −½δ² R, ∂r/∂b_g = −δ R [l]×, ∂r/∂δθ = R (−[l]× + δ [ω × l]× −
+½δ² [f]×) with f = f_m − b_a.
 
 Non-holonomic (no lateral skid, no lift at the centre of rotation). The vehicle frame is the
 IMU frame turned by M = (Rz(ψ_m)·Ry(θ_m))ᵀ; the IMU sits x_c ahead of the centre along the
@@ -23,8 +29,8 @@ u = Rᵀ v; its y and z components are zero:
 Non-holonomic between states (the same constraint at a time τ inside interval i): the IMU
 increments from t_i to τ (ΔR, ΔV, bias-corrected) carry state i forward,
 R(τ) = R_i ΔR, v(τ) = v_i + g (τ − t_i) + R_i ΔV, and r is the factor above at R(τ), v(τ).
-Its Jacobians are taken with respect to state i and c (not the bias: the residual is exact
-at the current bias, the step a Gauss-Newton one with that small term left out).
+Its Jacobians are taken with respect to state i, its bias (through ω(τ) and through the
+increments: ΔR·Exp(∂ΔR/∂b_g δb_g), ΔV + ∂ΔV/∂b δb, :class:`Increments`) and c.
 
 Magnetometer heading. The calibrated field m_c = (I + S) A⁻¹ (m − b − [c7, c8, 0]) (A, b
 from the calibration, S the symmetric horizontal correction of c[9:12]) rotated to ENU,

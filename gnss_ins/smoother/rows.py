@@ -29,6 +29,7 @@ from gnss_ins.graph.build import Problem
 from gnss_ins.graph.dense import increments
 from gnss_ins.graph.factors import (
     ACCEL_BIAS,
+    ARM,
     GYRO_BIAS,
     LATENCY,
     N_CALIB,
@@ -120,7 +121,7 @@ def antenna_at_states(pb: Problem, point: Point, idx: IntArray) -> FloatArray:
         R, pb.omega_radps[idx], pb.accel_mps2[idx], point.bias[idx], pb.gravity_mps2
     )
     c = point.calib
-    return antenna_enu(R, point.p[idx], point.v[idx], omega, accel, c[0:3], float(c[LATENCY]))
+    return antenna_enu(R, point.p[idx], point.v[idx], omega, accel, c[ARM], float(c[LATENCY]))
 
 
 class _RowCollector:

@@ -79,6 +79,10 @@ ITERATION_LIMIT = "iteration limit: max_iterations reached before convergence"
 STALLED = "stalled: no step lowers the cost even at lambda_max"
 STOP_REASONS = (CONVERGED_COST, CONVERGED_STEP, CONVERGED_GRADIENT, ITERATION_LIMIT, STALLED)
 
+# A mean acceleration between two states above this (m/s², ~20 g) names absurd IMU samples
+# as the likely cause of a singular system.
+ABSURD_ACCEL_MPS2 = 200.0
+
 
 @dataclass
 class Solution:
@@ -323,7 +327,7 @@ class DriveGraph:
             at, length = max(pb.imu_gaps, key=lambda g: g[1])
             causes.append(f"an IMU gap of {length:.1f} s at {at:.1f} s")
         dv = np.array([np.linalg.norm(p.deltaVij()) / max(p.deltaTij(), 1e-9) for p in pb.pims])
-        bad = np.flatnonzero(~np.isfinite(dv) | (dv > 200.0))
+        bad = np.flatnonzero(~np.isfinite(dv) | (dv > ABSURD_ACCEL_MPS2))
         if bad.size:
             i = int(bad[0])
             size = "not finite" if not np.isfinite(dv[i]) else f"{dv[i]:.3g} m/s²"
@@ -352,6 +356,26 @@ class LmResult:
     history: list[dict[str, float]]
 
 
+def drop_gross_errors(
+    graph: DriveGraph,
+    at: Iterate,
+    used: BoolArray,
+    rejected: BoolArray,
+    pending: list[float],
+    say: Callable[[str], None],
+) -> bool:
+    """One gross-error check (the first of ``pending`` is spent): the used fixes farther than
+    ``reject_m`` from the predicted antenna move from ``used`` to ``rejected``. True if any."""
+    pending.pop(0)
+    limit = graph.cfg.gnss.reject_m
+    bad = gross_errors(graph.problem, at.point, used, limit)
+    used[bad] = False
+    rejected[bad] = True
+    if bad.size:
+        say(f"{bad.size} fixes are more than {limit:g} m from the predicted antenna: left out")
+    return bool(bad.size)
+
+
 def levenberg_marquardt(
     graph: DriveGraph,
     values: gtsam.Values,
@@ -372,19 +396,6 @@ def levenberg_marquardt(
     ordering: gtsam.Ordering | None = None
     stop = ITERATION_LIMIT
     it = 0
-
-    def reject_gross(at: Iterate) -> bool:
-        """Leave out the used fixes far from the predicted antenna; True if any were."""
-        pending.pop(0)
-        bad = gross_errors(graph.problem, at.point, used, graph.cfg.gnss.reject_m)
-        used[bad] = False
-        rejected[bad] = True
-        if bad.size:
-            say(
-                f"{bad.size} fixes are more than {graph.cfg.gnss.reject_m:g} m from the "
-                "predicted antenna: left out, iterating on"
-            )
-        return bool(bad.size)
 
     for it in range(1, s.max_iterations + 1):
         linear = graph.linear_system(current)  # once per iteration
@@ -416,7 +427,7 @@ def levenberg_marquardt(
         if trial is None:
             if stop != CONVERGED_GRADIENT:
                 stop = STALLED
-            if pending and reject_gross(current):
+            if pending and drop_gross_errors(graph, current, used, rejected, pending, say):
                 current, lam = graph.at(current.values, used), s.initial_lambda
                 stop = ITERATION_LIMIT
                 continue
@@ -439,7 +450,11 @@ def levenberg_marquardt(
             f"iteration {it}: cost {current.cost:.6g} (−{100 * rel:.3g} %), λ {lam:.1e}, "
             f"step {step:.3g}"
         )
-        if pending and rel < pending[0] and reject_gross(current):
+        if (
+            pending
+            and rel < pending[0]
+            and drop_gross_errors(graph, current, used, rejected, pending, say)
+        ):
             current, lam = graph.at(current.values, used), s.initial_lambda
             history[-1]["cost_after_rejection"] = current.cost
             continue
