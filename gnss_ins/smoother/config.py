@@ -104,7 +104,7 @@ class SolverConfig:
     max_iterations: int = 40
     relative_tolerance: float = 1.0e-5
     step_tolerance: float = 1.0e-7
-    gradient_tolerance: float = 1.0e-9
+    gradient_tolerance: float = 1.0e-6
     initial_lambda: float = 1.0e-3
     lambda_factor: float = 10.0  # λ × this after a rejected step, ÷ this after an accepted one
     lambda_min: float = 1.0e-7
