@@ -29,6 +29,7 @@ from gnss_ins.graph.build import Problem
 from gnss_ins.graph.dense import increments
 from gnss_ins.graph.factors import (
     ACCEL_BIAS,
+    ARM,
     GYRO_BIAS,
     LATENCY,
     N_CALIB,
@@ -72,20 +73,14 @@ class StateRows:
     A: FloatArray  # (K, N_COLUMNS), columns as COLUMNS
     b: FloatArray  # (K,)
 
-    def by_state(self) -> list[tuple[int, FloatArray, FloatArray]]:
-        """(state, A rows, b rows) for each state that has rows."""
+    def spans(self) -> list[tuple[int, int, int]]:
+        """(state, first row, end row) for each state that has rows."""
         if not len(self.state):
             return []
         cut = np.flatnonzero(np.diff(self.state)) + 1
         first = np.concatenate([[0], cut])
-        return list(
-            zip(
-                self.state[first].tolist(),
-                np.split(self.A, cut),
-                np.split(self.b, cut),
-                strict=True,
-            )
-        )
+        end = np.concatenate([cut, [len(self.state)]])
+        return list(zip(self.state[first].tolist(), first.tolist(), end.tolist(), strict=True))
 
 
 @dataclass(frozen=True)
@@ -126,7 +121,7 @@ def antenna_at_states(pb: Problem, point: Point, idx: IntArray) -> FloatArray:
         R, pb.omega_radps[idx], pb.accel_mps2[idx], point.bias[idx], pb.gravity_mps2
     )
     c = point.calib
-    return antenna_enu(R, point.p[idx], point.v[idx], omega, accel, c[0:3], float(c[LATENCY]))
+    return antenna_enu(R, point.p[idx], point.v[idx], omega, accel, c[ARM], float(c[LATENCY]))
 
 
 class _RowCollector:
