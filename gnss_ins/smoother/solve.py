@@ -86,7 +86,8 @@ ABSURD_ACCEL_MPS2 = 200.0
 
 @dataclass
 class Solution:
-    """The optimised states and calibration, with their uncertainty."""
+    """The optimised states and calibration, with their uncertainty. ``fix_used`` are the
+    fixes of the final solve (the problem's, less ``fix_rejected``, the gross errors)."""
 
     R: FloatArray  # (N, 3, 3) enu_R_imu
     p: FloatArray  # (N, 3) IMU position, ENU
@@ -102,9 +103,10 @@ class Solution:
     initial_cost: float
     final_cost: float
     converged: bool
-    stop_reason: str  # one of STOP_REASONS
-    fix_used: BoolArray  # (N,) fixes in the final solve (the problem's, less the rejected)
-    fix_rejected: BoolArray  # (N,) fixes left out as gross errors
+    # Set by solve() (defaults keep positional construction elsewhere working):
+    stop_reason: str = ""  # one of STOP_REASONS
+    fix_used: BoolArray = field(default_factory=lambda: np.zeros(0, dtype=bool))  # (N,)
+    fix_rejected: BoolArray = field(default_factory=lambda: np.zeros(0, dtype=bool))  # (N,)
     history: list[dict[str, float]] = field(default_factory=list)
     timings_s: dict[str, float] = field(default_factory=dict)
 
