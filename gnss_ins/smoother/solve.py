@@ -79,6 +79,8 @@ ITERATION_LIMIT = "iteration limit: max_iterations reached before convergence"
 STALLED = "stalled: no step lowers the cost even at lambda_max"
 STOP_REASONS = (CONVERGED_COST, CONVERGED_STEP, CONVERGED_GRADIENT, ITERATION_LIMIT, STALLED)
 
+BIAS_SIGMA_STATES = 400  # the bias σ (a slow random walk) is drawn, not used: a sample suffices
+
 # A mean acceleration between two states above this (m/s², ~20 g) names absurd IMU samples
 # as the likely cause of a singular system.
 ABSURD_ACCEL_MPS2 = 200.0
@@ -109,6 +111,9 @@ class Solution:
     fix_rejected: BoolArray = field(default_factory=lambda: np.zeros(0, dtype=bool))  # (N,)
     history: list[dict[str, float]] = field(default_factory=list)
     timings_s: dict[str, float] = field(default_factory=dict)
+    calib_covariance: FloatArray | None = None  # (N_CALIB, N_CALIB) from the marginals
+    # (N, 6) σ of the accel, gyro bias: marginals at ≤ BIAS_SIGMA_STATES states, interpolated
+    sigma_bias: FloatArray | None = None
 
     @property
     def point(self) -> Point:
@@ -473,22 +478,51 @@ def levenberg_marquardt(
 # Uncertainty and the whole solve
 
 
-def marginal_sigmas(graph: DriveGraph, final: Iterate) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Per-state ENU position σ (N,3), heading σ (N,) and calibration σ from the marginals of
-    the undamped system at the solution."""
+@dataclass(frozen=True)
+class Uncertainty:
+    """σ from the marginals of the undamped system at the solution."""
+
+    sigma_p: FloatArray  # (N, 3) ENU position σ (m)
+    sigma_heading_rad: FloatArray  # (N,)
+    sigma_calib: FloatArray  # (N_CALIB,)
+    calib_covariance: FloatArray  # (N_CALIB, N_CALIB)
+    sigma_bias: FloatArray | None  # (N, 6), see _bias_sigma
+
+
+def _bias_sigma(marg: gtsam.Marginals, n: int) -> FloatArray | None:
+    """σ of the IMU biases at up to BIAS_SIGMA_STATES states, interpolated between (for the
+    report's bands); None when GTSAM finds a bias block indeterminate (e.g. across an IMU
+    gap: the positions' σ are still given)."""
+    at = np.unique(np.r_[np.arange(0, n, max(1, n // BIAS_SIGMA_STATES)), n - 1])
+    try:
+        sb = np.array([np.diag(marg.marginalCovariance(B(int(i)))) for i in at])
+    except RuntimeError:  # gtsam.IndeterminateLinearSystemException
+        return None
+    sb = np.sqrt(np.clip(sb, 0, None))
+    out: FloatArray = np.column_stack([np.interp(np.arange(n), at, sb[:, k]) for k in range(6)])
+    return out
+
+
+def marginal_sigmas(graph: DriveGraph, final: Iterate) -> Uncertainty:
+    """Per-state ENU position σ, heading σ, the calibration's σ and covariance and the bias σ
+    from the marginals of the undamped system at the solution."""
     R = final.point.R
     n = graph.n
     try:
         marg = gtsam.Marginals(graph.linear_system(final), final.values)
         cov = np.stack([marg.marginalCovariance(X(i)) for i in range(n)])  # body frame
-        cov_p = R @ cov[:, 3:6, 3:6] @ np.swapaxes(R, -1, -2)  # ENU
-        cov_th = R @ cov[:, 0:3, 0:3] @ np.swapaxes(R, -1, -2)
-        sigma_p = np.sqrt(np.clip(np.diagonal(cov_p, axis1=1, axis2=2), 0, None))
-        sigma_h = np.sqrt(np.clip(cov_th[:, 2, 2], 0, None))
-        sigma_c = np.sqrt(np.clip(np.diag(marg.marginalCovariance(C)), 0, None))
+        cov_c = marg.marginalCovariance(C)
     except RuntimeError as err:
         raise graph.indeterminate(err, "system of the marginals (the uncertainty)") from None
-    return sigma_p, sigma_h, sigma_c
+    cov_p = R @ cov[:, 3:6, 3:6] @ np.swapaxes(R, -1, -2)  # ENU
+    cov_th = R @ cov[:, 0:3, 0:3] @ np.swapaxes(R, -1, -2)
+    return Uncertainty(
+        sigma_p=np.sqrt(np.clip(np.diagonal(cov_p, axis1=1, axis2=2), 0, None)),
+        sigma_heading_rad=np.sqrt(np.clip(cov_th[:, 2, 2], 0, None)),
+        sigma_calib=np.sqrt(np.clip(np.diag(cov_c), 0, None)),
+        calib_covariance=cov_c,
+        sigma_bias=_bias_sigma(marg, n),
+    )
 
 
 def solve(
@@ -508,10 +542,10 @@ def solve(
     lm = levenberg_marquardt(graph, values, pb.fix_used, say)
     timings["optimize_s"] = time.perf_counter() - t
     final = lm.final
-    sigma_p = sigma_h = sigma_c = None
+    unc = None
     if cfg.solver.marginals:
         t = time.perf_counter()
-        sigma_p, sigma_h, sigma_c = marginal_sigmas(graph, final)
+        unc = marginal_sigmas(graph, final)
         timings["marginals_s"] = time.perf_counter() - t
     pt = final.point
     return Solution(
@@ -521,9 +555,9 @@ def solve(
         bias=pt.bias,
         calib=pt.calib,
         gnss_error=pt.gnss_error,
-        sigma_p=sigma_p,
-        sigma_heading_rad=sigma_h,
-        sigma_calib=sigma_c,
+        sigma_p=None if unc is None else unc.sigma_p,
+        sigma_heading_rad=None if unc is None else unc.sigma_heading_rad,
+        sigma_calib=None if unc is None else unc.sigma_calib,
         gnss_weight=final.evaluation.gnss_weight,
         iterations=lm.iterations,
         initial_cost=lm.history[0]["cost"],
@@ -534,4 +568,6 @@ def solve(
         fix_rejected=lm.fix_rejected,
         history=lm.history,
         timings_s=timings,
+        calib_covariance=None if unc is None else unc.calib_covariance,
+        sigma_bias=None if unc is None else unc.sigma_bias,
     )
