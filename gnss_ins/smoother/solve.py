@@ -80,6 +80,8 @@ ITERATION_LIMIT = "iteration limit: max_iterations reached before convergence"
 STALLED = "stalled: no step lowers the cost even at lambda_max"
 STOP_REASONS = (CONVERGED_COST, CONVERGED_STEP, CONVERGED_GRADIENT, ITERATION_LIMIT, STALLED)
 
+BIAS_SIGMA_STATES = 400  # the bias σ (a slow random walk) is drawn, not used: a sample suffices
+
 # A mean acceleration between two states above this (m/s², ~20 g) names absurd IMU samples
 # as the likely cause of a singular system.
 ABSURD_ACCEL_MPS2 = 200.0
@@ -87,7 +89,8 @@ ABSURD_ACCEL_MPS2 = 200.0
 
 @dataclass
 class Solution:
-    """The optimised states and calibration, with their uncertainty."""
+    """The optimised states and calibration, with their uncertainty. ``fix_used`` are the
+    fixes of the final solve (the problem's, less ``fix_rejected``, the gross errors)."""
 
     R: FloatArray  # (N, 3, 3) enu_R_imu
     p: FloatArray  # (N, 3) IMU position, ENU
@@ -103,12 +106,15 @@ class Solution:
     initial_cost: float
     final_cost: float
     converged: bool
-    stop_reason: str  # one of STOP_REASONS
-    fix_used: BoolArray  # (N,) fixes in the final solve (the problem's, less the rejected)
-    fix_rejected: BoolArray  # (N,) fixes left out as gross errors
+    # Set by solve() (defaults keep positional construction elsewhere working):
+    stop_reason: str = ""  # one of STOP_REASONS
+    fix_used: BoolArray = field(default_factory=lambda: np.zeros(0, dtype=bool))  # (N,)
+    fix_rejected: BoolArray = field(default_factory=lambda: np.zeros(0, dtype=bool))  # (N,)
     history: list[dict[str, float]] = field(default_factory=list)
     timings_s: dict[str, float] = field(default_factory=dict)
     calib_covariance: FloatArray | None = None  # (N_CALIB, N_CALIB) from the marginals
+    # (N, 6) σ of the accel, gyro bias: marginals at ≤ BIAS_SIGMA_STATES states, interpolated
+    sigma_bias: FloatArray | None = None
     # correlation of the antenna arm's z with the IMU's height at the middle fix: on level
     # roads only their sum is seen
     arm_z_p_z_correlation: float | None = None
@@ -478,6 +484,32 @@ def levenberg_marquardt(
 # Uncertainty and the whole solve
 
 
+@dataclass(frozen=True)
+class Uncertainty:
+    """σ from the marginals of the undamped system at the solution."""
+
+    sigma_p: FloatArray  # (N, 3) ENU position σ (m)
+    sigma_heading_rad: FloatArray  # (N,)
+    sigma_calib: FloatArray  # (N_CALIB,)
+    calib_covariance: FloatArray  # (N_CALIB, N_CALIB)
+    sigma_bias: FloatArray | None  # (N, 6), see _bias_sigma
+    arm_z_p_z_correlation: float | None  # see _arm_z_p_z_correlation
+
+
+def _bias_sigma(marg: gtsam.Marginals, n: int) -> FloatArray | None:
+    """σ of the IMU biases at up to BIAS_SIGMA_STATES states, interpolated between (for the
+    report's bands); None when GTSAM finds a bias block indeterminate (e.g. across an IMU
+    gap: the positions' σ are still given)."""
+    at = np.unique(np.r_[np.arange(0, n, max(1, n // BIAS_SIGMA_STATES)), n - 1])
+    try:
+        sb = np.array([np.diag(marg.marginalCovariance(B(int(i)))) for i in at])
+    except RuntimeError:  # gtsam.IndeterminateLinearSystemException
+        return None
+    sb = np.sqrt(np.clip(sb, 0, None))
+    out: FloatArray = np.column_stack([np.interp(np.arange(n), at, sb[:, k]) for k in range(6)])
+    return out
+
+
 def _arm_z_p_z_correlation(marg: gtsam.Marginals, R: FloatArray, pb: Problem) -> float | None:
     """corr(l_z, p_z) at the middle used fix, from the joint marginal of C and its pose."""
     used = np.flatnonzero(pb.fix_used)
@@ -499,26 +531,28 @@ def _arm_z_p_z_correlation(marg: gtsam.Marginals, R: FloatArray, pb: Problem) ->
     return float((joint.at(C, X(i))[arm_z] @ g) / np.sqrt(var_p * var_l))
 
 
-def marginal_sigmas(
-    graph: DriveGraph, final: Iterate
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, float | None]:
-    """Per-state ENU position σ (N,3), heading σ (N,), calibration σ and covariance, and
-    corr(arm z, p_z) from the marginals of the undamped system at the solution."""
+def marginal_sigmas(graph: DriveGraph, final: Iterate) -> Uncertainty:
+    """Per-state ENU position σ, heading σ, the calibration's σ and covariance and the bias σ
+    from the marginals of the undamped system at the solution."""
     R = final.point.R
     n = graph.n
     try:
         marg = gtsam.Marginals(graph.linear_system(final), final.values)
         cov = np.stack([marg.marginalCovariance(X(i)) for i in range(n)])  # body frame
-        cov_p = R @ cov[:, 3:6, 3:6] @ np.swapaxes(R, -1, -2)  # ENU
-        cov_th = R @ cov[:, 0:3, 0:3] @ np.swapaxes(R, -1, -2)
-        sigma_p = np.sqrt(np.clip(np.diagonal(cov_p, axis1=1, axis2=2), 0, None))
-        sigma_h = np.sqrt(np.clip(cov_th[:, 2, 2], 0, None))
         cov_c = marg.marginalCovariance(C)
-        sigma_c = np.sqrt(np.clip(np.diag(cov_c), 0, None))
         arm_z_p_z = _arm_z_p_z_correlation(marg, R, graph.problem)
     except RuntimeError as err:
         raise graph.indeterminate(err, "system of the marginals (the uncertainty)") from None
-    return sigma_p, sigma_h, sigma_c, cov_c, arm_z_p_z
+    cov_p = R @ cov[:, 3:6, 3:6] @ np.swapaxes(R, -1, -2)  # ENU
+    cov_th = R @ cov[:, 0:3, 0:3] @ np.swapaxes(R, -1, -2)
+    return Uncertainty(
+        sigma_p=np.sqrt(np.clip(np.diagonal(cov_p, axis1=1, axis2=2), 0, None)),
+        sigma_heading_rad=np.sqrt(np.clip(cov_th[:, 2, 2], 0, None)),
+        sigma_calib=np.sqrt(np.clip(np.diag(cov_c), 0, None)),
+        calib_covariance=cov_c,
+        sigma_bias=_bias_sigma(marg, n),
+        arm_z_p_z_correlation=arm_z_p_z,
+    )
 
 
 def solve(
@@ -538,11 +572,10 @@ def solve(
     lm = levenberg_marquardt(graph, values, pb.fix_used, say)
     timings["optimize_s"] = time.perf_counter() - t
     final = lm.final
-    sigma_p = sigma_h = sigma_c = cov_c = None
-    arm_z_p_z = None
+    unc = None
     if cfg.solver.marginals:
         t = time.perf_counter()
-        sigma_p, sigma_h, sigma_c, cov_c, arm_z_p_z = marginal_sigmas(graph, final)
+        unc = marginal_sigmas(graph, final)
         timings["marginals_s"] = time.perf_counter() - t
     pt = final.point
     return Solution(
@@ -552,9 +585,9 @@ def solve(
         bias=pt.bias,
         calib=pt.calib,
         gnss_error=pt.gnss_error,
-        sigma_p=sigma_p,
-        sigma_heading_rad=sigma_h,
-        sigma_calib=sigma_c,
+        sigma_p=None if unc is None else unc.sigma_p,
+        sigma_heading_rad=None if unc is None else unc.sigma_heading_rad,
+        sigma_calib=None if unc is None else unc.sigma_calib,
         gnss_weight=final.evaluation.gnss_weight,
         iterations=lm.iterations,
         initial_cost=lm.history[0]["cost"],
@@ -565,6 +598,7 @@ def solve(
         fix_rejected=lm.fix_rejected,
         history=lm.history,
         timings_s=timings,
-        calib_covariance=cov_c,
-        arm_z_p_z_correlation=arm_z_p_z,
+        calib_covariance=None if unc is None else unc.calib_covariance,
+        sigma_bias=None if unc is None else unc.sigma_bias,
+        arm_z_p_z_correlation=None if unc is None else unc.arm_z_p_z_correlation,
     )
