@@ -15,8 +15,9 @@
   counted, as a real sensor drops them (there is no flow control on these links).
 
 Lines come from a script of ``(offset_s, bytes)`` items, written exactly as given
-(:func:`script_at_rate`, or the replay of a recording in :mod:`drivers.replay`), or, with a
-:class:`Vn100Model`, from a list of ``$VNYMR`` lines repeated at the model's output rate.
+(:func:`script_at_rate`, :func:`puck_script` for a GNSS puck's seconds, or the replay of a
+recording in :mod:`drivers.replay`), or, with a :class:`Vn100Model`, from a list of
+``$VNYMR`` lines repeated at the model's output rate.
 """
 
 from __future__ import annotations
@@ -24,6 +25,7 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import itertools
+import math
 import os
 import select
 import termios
@@ -47,7 +49,18 @@ from drivers.vn100 import (
     REG_BAUD,
     min_baud_for,
 )
-from gnss_ins.io.lines import LineStatus, split_sentence, with_checksum
+from gnss_ins.io.lines import (
+    LineStatus,
+    SatelliteInView,
+    format_gga,
+    format_gll,
+    format_gsa,
+    format_gsv,
+    format_rmc,
+    format_vtg,
+    split_sentence,
+    with_checksum,
+)
 
 VN100_OUTPUT_BUFFER_BYTES = 2048
 """The VN-100's output buffer (manual, error 11 "output buffer overflow")."""
@@ -253,6 +266,72 @@ def script_at_rate(
     return [(start_s + k / rate_hz, crlf(line)) for k, line in enumerate(lines)]
 
 
+PUCK_SENTENCES = ("GGA", "GSA", "GSV", "RMC")
+"""What a BU-353S4 sends each second by default (SiRF Star IV); GLL and VTG are the others
+it can be set to send."""
+
+PUCK_SKY = (
+    SatelliteInView(2, 45.0, 123.0, 40.0),
+    SatelliteInView(5, 30.0, 45.0, 35.0),
+    SatelliteInView(12, 60.0, 270.0, 42.0),
+    SatelliteInView(13, 10.0, 300.0, 20.0),
+    SatelliteInView(15, 25.0, 180.0, 31.0),
+    SatelliteInView(29, 5.0, 10.0, math.nan),  # in view, not tracked
+)
+
+
+@dataclass(frozen=True)
+class PuckSecond:
+    """One second of a GNSS puck's output: its fix and motion (WGS-84, metres, m/s)."""
+
+    utc_s_of_day: float
+    lat_deg: float
+    lon_deg: float
+    alt_m: float = 10.0
+    speed_mps: float = 0.0
+    course_deg: float = 0.0
+    date_ymd: tuple[int, int, int] = (2024, 3, 24)
+
+
+def puck_lines(
+    second: PuckSecond,
+    sentences: Sequence[str] = PUCK_SENTENCES,
+    sky: Sequence[SatelliteInView] = PUCK_SKY,
+) -> list[str]:
+    """The sentences a puck sends in one second, in the order given, each with checksum."""
+    tracked = tuple(s.prn for s in sky if not math.isnan(s.snr_dbhz))
+    p = second
+    make = {
+        "GGA": lambda: [
+            format_gga(p.utc_s_of_day, p.lat_deg, p.lon_deg, 1, len(tracked), 1.2, p.alt_m)
+        ],
+        "GLL": lambda: [format_gll(p.utc_s_of_day, p.lat_deg, p.lon_deg)],
+        "GSA": lambda: [format_gsa(3, tracked, 2.1, 1.2, 1.7)],
+        "GSV": lambda: format_gsv(sky),
+        "RMC": lambda: [
+            format_rmc(p.utc_s_of_day, p.date_ymd, p.lat_deg, p.lon_deg, p.speed_mps, p.course_deg)
+        ],
+        "VTG": lambda: [format_vtg(p.speed_mps, p.course_deg)],
+    }
+    unknown = [k for k in sentences if k not in make]
+    if unknown:
+        raise ValueError(f"puck sentences {unknown} unknown; known: {', '.join(make)}")
+    return [line for kind in sentences for line in make[kind]()]
+
+
+def puck_script(
+    seconds: Iterable[PuckSecond],
+    sentences: Sequence[str] = PUCK_SENTENCES,
+    rate_hz: float = 1.0,
+) -> list[tuple[float, bytes]]:
+    """A puck's script: each second's sentences (:func:`puck_lines`) as one burst."""
+    return [
+        (k / rate_hz, crlf(line))
+        for k, second in enumerate(seconds)
+        for line in puck_lines(second, sentences)
+    ]
+
+
 def crlf(line: str | bytes) -> bytes:
     """A line as the device sends it: ASCII bytes ending in ``\\r\\n``."""
     data = line.encode("ascii") if isinstance(line, str) else line
@@ -304,6 +383,8 @@ class LineEmulator(threading.Thread):
         self.pacing = pacing
         self.sent: list[bytes] = []
         """Every line fully handed to the port, in order (dropped ones excluded)."""
+        self.sent_offsets_s: list[float] = []
+        """The script offset of each line of :attr:`sent` (appended before its bytes go out)."""
         self.dropped = 0
         """Lines lost: the device buffer overflowed (see :meth:`_admit`) or the host did not
         read (the pty's buffer and then the device's filled up)."""
@@ -436,7 +517,7 @@ class LineEmulator(threading.Thread):
                 break
             if nxt is not None and time.monotonic() >= nxt[0]:
                 if nxt[1] is not None:
-                    self._emit(nxt[1])
+                    self._emit(nxt[1], nxt[2])
                 nxt = self._admit(items)
 
     def _housekeeping(self) -> None:
@@ -447,8 +528,9 @@ class LineEmulator(threading.Thread):
 
     def _admit(
         self, items: Iterator[tuple[float, bytes | None]]
-    ) -> tuple[float, bytes | None] | None:
-        """The next line and when its last byte is on the wire; drop what cannot fit.
+    ) -> tuple[float, bytes | None, float] | None:
+        """The next line, when its last byte is on the wire, and its script offset; drop
+        what cannot fit.
 
         A line due while the wire is still busy waits in the device's output buffer; when
         that buffer would overflow, the line is dropped (``dropped_wire``), as the sensor
@@ -457,11 +539,11 @@ class LineEmulator(threading.Thread):
         for offset_s, payload in items:
             due = self._t0 + offset_s / self.speed
             if payload is None:
-                return due, None
+                return due, None, offset_s
             data = payload
             baud = self._wire_baud()
             if not baud:
-                return due, data
+                return due, data, offset_s
             start = max(due, self._wire_free)
             waiting_bytes = (start - due) * baud / BITS_PER_BYTE_8N1
             if waiting_bytes + len(data) > self.buffer_bytes:
@@ -469,7 +551,7 @@ class LineEmulator(threading.Thread):
                 self.dropped_wire += 1
                 continue
             self._wire_free = start + len(data) * BITS_PER_BYTE_8N1 / baud
-            return self._wire_free, data
+            return self._wire_free, data, offset_s
         self.script_done.set()
         return None
 
@@ -494,7 +576,7 @@ class LineEmulator(threading.Thread):
         host = self.port.host_baud()
         return host is not None and host != self.model.baud
 
-    def _emit(self, data: bytes) -> None:
+    def _emit(self, data: bytes, offset_s: float) -> None:
         if not self.port.plugged:
             self.dropped += 1
             return
@@ -506,6 +588,7 @@ class LineEmulator(threading.Thread):
             data = bytes((b * 7 + 0x80) & 0xFF for b in data)  # what a baud mismatch reads as
         else:
             self.sent.append(data)
+            self.sent_offsets_s.append(offset_s)
         self._out += data
         self._pump()
 

@@ -14,7 +14,7 @@ or type name:
 * Raw lines: a message holding only a header and one string (our writer's ``RawLine``).
 
 ROS2 sqlite3 bags from humble carry no message definitions: pass the folders holding
-``<package>/msg/<Type>.msg`` as ``msg_dirs``.
+``<package>/msg/<Type>.msg``, or the ``<Type>.msg`` files in one folder, as ``msg_dirs``.
 """
 
 from __future__ import annotations
@@ -29,10 +29,12 @@ from operator import attrgetter
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, Protocol, TypeVar
 
+import apsw
 import numpy as np
 from rosbags.highlevel import AnyReader, AnyReaderError
 from rosbags.interfaces import Nodetype
 from rosbags.rosbag1 import ReaderError as Ros1ReaderError
+from rosbags.rosbag2 import Reader as Rosbag2Reader
 from rosbags.rosbag2 import ReaderError as Ros2ReaderError
 from rosbags.serde import SerdeError
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
@@ -70,24 +72,51 @@ _NUMERIC = {
 _RAW_NAME_HINTS = ("raw", "vnymr", "gpgga", "nmea", "read", "line", "sentence", "data")
 
 
-def register_msg_dirs(msg_dirs: Sequence[Path]) -> dict[str, Any]:
-    """Parse every ``<pkg>/msg/<Type>.msg`` below the given folders into rosbags types."""
+def register_msg_dirs(msg_dirs: Sequence[Path], bag_types: Sequence[str] = ()) -> dict[str, Any]:
+    """Parse the ``.msg`` files below the given folders into rosbags types.
+
+    Two layouts: ``<pkg>/msg/<Type>.msg`` (a workspace) names each type by its folders; a
+    ``<Type>.msg`` anywhere else (files copied out of a workspace into one folder) takes the
+    package of the bag's type of that name (``bag_types``, e.g. ``vn_driver/msg/Vectornav``
+    for ``Vectornav.msg``); a flat file no bag type is named after (a type the others use)
+    goes into each package of the bag's types.
+    """
+    by_stem: dict[str, list[str]] = {}
+    for t in bag_types:
+        by_stem.setdefault(t.rsplit("/", 1)[-1], []).append(t)
+    packages = sorted({t.split("/", 1)[0] for t in bag_types if "/" in t})
     types: dict[str, Any] = {}
     for root in msg_dirs:
         if not root.is_dir():
-            raise BagError(f"--msg-dir {root}: not a folder; give the folder holding <pkg>/msg/")
+            raise BagError(
+                f"--msg-dir {root}: not a folder; give the folder holding <pkg>/msg/<Type>.msg "
+                "or the <Type>.msg files themselves"
+            )
         found = sorted(root.rglob("*.msg"))
         if not found:
-            raise BagError(f"--msg-dir {root}: no .msg files below it; expected <pkg>/msg/*.msg")
+            raise BagError(
+                f"--msg-dir {root}: no .msg files below it; expected <pkg>/msg/<Type>.msg "
+                "or <Type>.msg"
+            )
         for msg in found:
-            if msg.parent.name != "msg":
-                continue
-            name = f"{msg.parent.parent.name}/msg/{msg.stem}"
-            try:
-                types.update(get_types_from_msg(msg.read_text(encoding="utf-8"), name))
-            except (TypesysError, UnicodeDecodeError) as err:
-                raise BagError(f"{msg}: not a valid .msg definition ({err})") from None
+            named = by_stem.get(msg.stem, [])
+            if msg.parent.name == "msg":  # <pkg>/msg/<Type>.msg, or a copied folder named msg
+                names = sorted({f"{msg.parent.parent.name}/msg/{msg.stem}", *named})
+            else:
+                names = named or [f"{pkg}/msg/{msg.stem}" for pkg in packages]
+            for name in names:
+                try:
+                    types.update(get_types_from_msg(msg.read_text(encoding="utf-8"), name))
+                except (TypesysError, UnicodeDecodeError) as err:
+                    raise BagError(f"{msg}: not a valid .msg definition ({err})") from None
     return types
+
+
+def _bag_msgtypes(target: Path) -> list[str]:
+    """The message type names of a rosbag2 bag's connections (to match flat .msg files)."""
+    with contextlib.suppress(*_READ_ERRORS), Rosbag2Reader(target) as reader:
+        return [c.msgtype for c in reader.connections]
+    return []
 
 
 # ---------------------------------------------------------------------------------------
@@ -263,14 +292,24 @@ def _vec(get: Callable[[Any], Any]) -> Callable[[Any], tuple[float, float, float
 
 
 def _number(value: Any) -> float:
-    """A float from a number or a string such as ``"23.6,M"`` (NaN when neither)."""
+    """A finite float from a number or a string such as ``"23.6,M"``; NaN when neither
+    (``"abc"``, ``"inf,M"``: callers count those with :func:`_invalid_number`)."""
     if isinstance(value, str):
         head = value.strip().split(",")[0].strip()
         try:
-            return float(head)
+            number = float(head)
         except ValueError:
             return math.nan
-    return float(value)
+    else:
+        number = float(value)
+    return number if math.isfinite(number) else math.nan
+
+
+def _invalid_number(value: Any) -> bool:
+    """True for a value that is present but gives no finite number (not for an empty one)."""
+    if isinstance(value, str) and not value.strip().split(",")[0].strip():
+        return False
+    return math.isnan(_number(value)) and not (isinstance(value, float) and math.isnan(value))
 
 
 _ROS_STATUS_TO_FIX = {-1: 0, 0: 1, 1: 2, 2: 4}
@@ -294,6 +333,18 @@ class _Collector:
         self.getters = g
         for k in g:
             self.cols[k] = []
+        self.undecodable = 0
+        self.first_error = ""
+
+    def add_data(self, recv_ns: int, data: bytes, deserialize: Callable[[bytes], Any]) -> None:
+        """Deserialize and add one message; one that does not decode is counted, not added."""
+        try:
+            msg = deserialize(data)
+        except _MESSAGE_ERRORS as err:
+            self.undecodable += 1
+            self.first_error = self.first_error or one_line(str(err)) or type(err).__name__
+            return
+        self.add(recv_ns, msg)
 
     def add(self, recv_ns: int, msg: Any) -> None:
         self.recv.append(recv_ns)
@@ -305,10 +356,23 @@ class _Collector:
             self.cols[k].append(get(msg))
 
     def native(self) -> NativeStream:
+        """The stream; :class:`BagError` when more than a glitch's worth does not decode."""
+        total = len(self.recv) + self.undecodable
+        bad = self.undecodable
+        if bad and (not self.recv or (bad > 2 and bad > MAX_UNDECODABLE_FRACTION * total)):
+            o = self.origin
+            raise BagError(
+                f"{o.source}: cannot read the bag ({self.undecodable} of {total} messages on "
+                f"{o.topic} do not decode, first: {self.first_error}); it may be corrupted or "
+                "its message definitions wrong: copy it again, or check --msg-dir"
+            )
         main = np.asarray(self.header, dtype=np.int64) if self.get_header else None
         alt = np.asarray(self.alt_header, dtype=np.int64) if self.get_alt_header else None
         recv = np.asarray(self.recv, dtype=np.int64)
-        return _native(self.plan, self.origin, recv, _pick_header(main, alt), self.cols)
+        stream = _native(self.plan, self.origin, recv, _pick_header(main, alt), self.cols)
+        if self.undecodable:
+            stream.skipped["undecodable_dropped"] = self.undecodable
+        return stream
 
 
 _VECTORS = ("accel", "gyro", "mag")
@@ -381,10 +445,16 @@ def _native(
         n = len(recv)
         notes = []
         alt_values = c.get("alt")
-        if alt_values and isinstance(alt_values[0], str):
+        if alt_values is not None and len(alt_values) and isinstance(alt_values[0], str):
             notes.append(
                 f"altitude field '{plan.alt}' is a string (e.g. "
                 f"{alt_values[0]!r}): its leading number is used"
+            )
+        invalid = [a for a in alt_values if _invalid_number(a)] if alt_values is not None else []
+        if invalid:
+            notes.append(
+                f"altitude: {len(invalid)} values are not finite numbers (e.g. "
+                f"{invalid[0]!r}); set to NaN (height unknown for those fixes)"
             )
         fix = (
             np.array([_ROS_STATUS_TO_FIX.get(int(s), -1) for s in c["status"]], np.int64)
@@ -402,6 +472,7 @@ def _native(
             else np.full(n, np.nan),
             hdop=np.asarray(c["hdop"], dtype=np.float64) if "hdop" in c else np.full(n, np.nan),
             fix_quality=fix,
+            invalid={"altitude_invalid": len(invalid)} if invalid else {},
             raw=raw,
             raw_field=raw_field,
             notes=notes,
@@ -504,6 +575,21 @@ def _nearby_msg_dir(path: Path) -> Path | None:
     return None
 
 
+_MESSAGE_ERRORS = (
+    SerdeError,
+    AnyReaderError,  # AnyReader.deserialize re-raises SerdeError as this
+    UnicodeDecodeError,
+    struct.error,
+    ValueError,
+    IndexError,
+    OverflowError,
+    MemoryError,
+)
+"""What deserializing one damaged message raises (e.g. a string that is not UTF-8)."""
+
+MAX_UNDECODABLE_FRACTION = 0.01
+"""Messages of one topic that may fail to decode (counted and dropped); more is an error."""
+
 _READ_ERRORS = (
     AnyReaderError,
     Ros1ReaderError,
@@ -516,8 +602,22 @@ _READ_ERRORS = (
     ValueError,
     EOFError,
     OSError,
+    OverflowError,  # mcap: a damaged record length seeks past any file (found by fuzzing)
+    AssertionError,  # ROS1: rosbags asserts that a chunk's index matches its messages
+    MemoryError,  # a damaged length field asks for more memory than there is
+    apsw.Error,  # sqlite3 bags: a damaged database page (e.g. apsw.NoMemError)
 )
-"""What a damaged bag makes rosbags (or this module's fast paths) raise."""
+"""What a damaged bag makes rosbags (or this module's fast paths) raise.
+
+Found by inverting 1-64 bytes at random places of mcap, ROS1 and sqlite3 bags
+(``tests/io/test_damaged_bags.py``).
+"""
+
+
+def one_line(text: str, limit: int = 300) -> str:
+    """``text`` on one line (a YAML parser's message spans several), at most ``limit`` chars."""
+    flat = " ".join(text.split())
+    return flat if len(flat) <= limit else flat[: limit - 3] + "..."
 
 
 def read_bag(
@@ -551,7 +651,7 @@ def read_bag(
     is_ros1 = target.suffix == ".bag"
     store = get_typestore(Stores.ROS1_NOETIC if is_ros1 else Stores.ROS2_HUMBLE)
     if msg_dirs:
-        store.register(register_msg_dirs(msg_dirs))
+        store.register(register_msg_dirs(msg_dirs, [] if is_ros1 else _bag_msgtypes(target)))
     chosen = topics or {}
     if fast and is_ros1 and target.is_file():
         with contextlib.suppress(FastPathError, *_READ_ERRORS):
@@ -570,10 +670,17 @@ def read_bag(
     except FileNotFoundError:
         raise BagError(f"{path}: no such file or folder") from None
     except _READ_ERRORS as err:
-        detail = str(err) or type(err).__name__
+        detail = one_line(str(err)) or type(err).__name__
+        repair = (
+            "rosbag reindex"
+            if is_ros1
+            else "mcap recover"
+            if target.suffix == ".mcap" or any(target.glob("*.mcap"))
+            else "ros2 bag reindex"
+        )
         raise BagError(
             f"{path}: cannot read the bag ({detail}); it may be truncated or corrupted: "
-            "copy it again, or reindex it (rosbag reindex / ros2 bag reindex)"
+            f"copy it again, or repair it ({repair})"
         ) from None
 
 
@@ -623,7 +730,7 @@ def _missing_error(path: Path, missing: list[str]) -> BagError:
     hint = f" (a msg folder exists at {near})" if near else ""
     return BagError(
         f"{path}: no message definition for {', '.join(missing)}; the bag does not embed "
-        f"its types: pass --msg-dir DIR with DIR/<pkg>/msg/<Type>.msg{hint}"
+        f"its types: pass --msg-dir DIR with DIR/<pkg>/msg/<Type>.msg or DIR/<Type>.msg{hint}"
     )
 
 
@@ -636,7 +743,7 @@ def _one_by_one(
 ) -> NativeStream:
     collector = _Collector(plan, origin)
     for i, stamp in enumerate(recv.tolist()):
-        collector.add(stamp, deserialize(batch.message(i)))
+        collector.add_data(stamp, batch.message(i), deserialize)
     return collector.native()
 
 
@@ -697,9 +804,11 @@ def _read_open(
             c.id: _Collector(p, StreamOrigin(str(path), c.topic, c.msgtype)) for c, p in planned
         }
         for conn, stamp, data in reader.messages(connections=conns):
-            msg = reader.deserialize(data, conn.msgtype)
-            collectors[conn.id].add(int(stamp), msg)
-        return BagContents([c.native() for c in collectors.values() if c.recv], other)
+            deserialize = functools.partial(reader.deserialize, typ=conn.msgtype)
+            collectors[conn.id].add_data(int(stamp), data, deserialize)
+        return BagContents(
+            [c.native() for c in collectors.values() if c.recv or c.undecodable], other
+        )
 
     stamps: dict[int, list[int]] = {c.id: [] for c in conns}
     datas: dict[int, list[bytes]] = {c.id: [] for c in conns}
