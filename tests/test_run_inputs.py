@@ -21,10 +21,10 @@ from gnss_ins.calib.magcal import MagCalibration
 from gnss_ins.calib.run import calibrate_recording
 from gnss_ins.cli import main
 from gnss_ins.errors import ConfigError, InputError, OutputError
+from gnss_ins.fixes import Outage, parse_outage
 from gnss_ins.graph.build import build_problem
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.writer import write_bag
-from gnss_ins.outage import Outage, parse_outage
 from gnss_ins.recording import Recording
 from gnss_ins.sim.config import load_sim_config
 from gnss_ins.sim.run import resolve_sim_config
@@ -475,9 +475,9 @@ def test_smoother_says_when_it_left_out_many_fixes() -> None:
 
     from gnss_ins.smoother.run import _rejected_warnings
 
-    used = np.ones(100, dtype=bool)
-    rejected = np.zeros(100, dtype=bool)
-    assert _rejected_warnings(SimpleNamespace(fix_used=used, fix_rejected=rejected)) == []  # type: ignore[arg-type]
-    used[:10], rejected[:10] = False, True
-    (w,) = _rejected_warnings(SimpleNamespace(fix_used=used, fix_rejected=rejected))  # type: ignore[arg-type]
+    pb = SimpleNamespace(fix_used=np.ones(100, dtype=bool))
+    none = SimpleNamespace(fix_rejected=np.zeros(100, dtype=bool))
+    assert _rejected_warnings(pb, none) == []  # type: ignore[arg-type]
+    some = SimpleNamespace(fix_rejected=np.arange(100) < 10)
+    (w,) = _rejected_warnings(pb, some)  # type: ignore[arg-type]
     assert "10 of 100 fixes (10%) were left out" in w

@@ -8,6 +8,7 @@ from pathlib import Path
 from gnss_ins.commands.options import (
     SubParsers,
     add_figure_options,
+    add_gps_outage_option,
     add_quiet_option,
     add_read_options,
     figure_settings,
@@ -47,13 +48,7 @@ def add_parser(sub: SubParsers) -> None:
     p.add_argument(
         "-o", "--output", type=Path, required=True, metavar="RUN_FOLDER", help="the run folder"
     )
-    p.add_argument(
-        "--gps-outage",
-        action="append",
-        default=[],
-        metavar="START_S:DURATION_S",
-        help="withhold the GPS fixes in this window (s from the first message; repeatable)",
-    )
+    add_gps_outage_option(p)
     p.add_argument("--overwrite", action="store_true", help="replace a previous run's outputs")
     add_read_options(p)
     add_figure_options(p)

@@ -51,15 +51,20 @@ class GnssFactorConfig:
     # GNSS error = a first-order Gauss-Markov part (estimated, one 3-vector per fix) plus
     # white noise. Modelling the correlated part lets the IMU shape the trajectory where
     # a white-noise model would follow the fixes' wander.
-    sigma_h_m: float = field(default=0.5, metadata=span(1e-3, 1e3))  # white, per axis
+    # Fixes of a lower GGA quality (0: no fix; NavSatFix status −1) or without a position
+    # are left out and counted: the rule of gnss_ins.fixes, the baseline's too.
+    min_fix_quality: int = 1
+    # white part, per horizontal axis
+    sigma_h_m: float = field(default=0.5, metadata=span(1e-3, 1e3))
     sigma_v_m: float = field(default=1.0, metadata=span(1e-3, 1e3))
     correlated: bool = True
     correlated_sigma_h_m: float = field(default=1.5, metadata=span(1e-3, 1e3))
     correlated_sigma_v_m: float = field(default=3.0, metadata=span(1e-3, 1e3))
     correlation_time_s: float = field(default=60.0, metadata=span(0.1, 1e6))
-    huber_k: float = field(default=2.0, metadata=span(0.1, 1e3))  # on the whitened norm
-    # After a first solve, fixes farther than this from the smoothed antenna are dropped and
-    # the drive is solved again (cold-start jumps, multipath); 0 disables the second pass.
+    # on the whitened residual norm
+    huber_k: float = field(default=2.0, metadata=span(0.1, 1e3))
+    # Fixes farther than this from the predicted antenna are left out inside the solve
+    # (cold-start jumps, multipath) once the cost has nearly settled; 0: never.
     reject_m: float = field(default=15.0, metadata=span(0.0, 1e5))
     arm_prior_m: tuple[float, float, float] = field(
         default=(0.0, 0.0, 0.0), metadata=span(-10.0, 10.0)
@@ -92,10 +97,15 @@ class NhcConfig:
 class MagFactorConfig:
     enabled: bool = True
     sigma_deg: float = field(default=5.0, metadata=span(1e-3, 180.0))
-    cauchy_k: float = field(default=1.0, metadata=span(1e-3, 1e3))  # on the whitened residual
+    # on the whitened residual
+    cauchy_k: float = field(default=1.0, metadata=span(1e-3, 1e3))
     hard_iron_prior_sigma_t: float = field(default=5.0e-6, metadata=span(1e-10, 1e-2))
     # on the entries of the horizontal correction S
     soft_iron_prior_sigma: float = field(default=0.1, metadata=span(1e-5, 10.0))
+    # Heading cannot see the soft iron's scale (a field k times stronger points the same way):
+    # s_xx + s_yy, the scale of I + S to first order, is held at 0 with this σ, leaving the
+    # shape (s_xx − s_yy, s_xy) to the data.
+    soft_iron_scale_prior_sigma: float = 1.0e-3
     # With a calibration, σ = max(sigma_deg_floor, factor × its relative fit residual in
     # degrees) instead of sigma_deg.
     sigma_from_calibration: bool = True
@@ -117,9 +127,26 @@ class ZuptConfig:
 
 @dataclass(frozen=True)
 class SolverConfig:
+    # Levenberg-Marquardt on the whole drive (gnss_ins/smoother/solve.py). It stops when an
+    # accepted step lowers the cost by less than relative_tolerance (relative), or moves no
+    # variable by more than step_tolerance (tangent units: rad, m, m/s, ...), or when the
+    # linear model predicts a relative decrease below gradient_tolerance (the gradient is
+    # zero to numerical precision); it has stalled when no step lowers the cost with the
+    # damping at lambda_max, and stops at max_iterations.
     max_iterations: int = field(default=40, metadata=span(1, 10_000))
     relative_tolerance: float = field(default=1.0e-5, metadata=span(1e-15, 1.0))
+    step_tolerance: float = 1.0e-7
+    gradient_tolerance: float = 1.0e-6
     initial_lambda: float = field(default=1.0e-3, metadata=span(1e-15, 1e15))
+    lambda_factor: float = 10.0  # λ × this after a rejected step, ÷ this after an accepted one
+    lambda_min: float = 1.0e-7
+    lambda_max: float = 1.0e5
+    # Gross GNSS errors are looked for once the relative decrease falls below this (and
+    # again at convergence).
+    reject_settle_tolerance: float = 1.0e-2
+    # A weak prior on the first pose keeps the problem determinate before the first fix.
+    first_pose_prior_sigma_rad: tuple[float, float, float] = (0.5, 0.5, 3.0)
+    first_pose_prior_sigma_m: float = 30.0
     marginals: bool = True
 
 

@@ -135,12 +135,12 @@ class _Fixes:
 
 def _fixes(pb: Problem, sol: Solution, t: FloatArray) -> _Fixes:
     idx = np.flatnonzero(np.isfinite(pb.z_enu[:, 0]))
-    res = pb.z_enu[idx] - antenna_enu(sol, idx)
+    res = pb.z_enu[idx] - antenna_enu(pb, sol, idx)
     kind = []
     for i in idx:
         if pb.fix_withheld[i]:
             kind.append("withheld")
-        elif pb.fix_rejected[i]:
+        elif sol.fix_rejected[i]:
             kind.append("rejected")
         elif sol.gnss_weight[i] < DOWNWEIGHTED:
             kind.append("down-weighted")
@@ -543,7 +543,7 @@ def _outage_section(
     w = np.flatnonzero(pb.fix_withheld)
     e_s = withheld_fix_errors(pb, sol)
     e_b = trajectory_withheld_errors(pb, base) if base is not None else None
-    used = np.flatnonzero(pb.fix_used)
+    used = np.flatnonzero(sol.fix_used)
     rows: list[list[str]] = []
     figs = []
     for n, (start, length) in enumerate(outages, 1):

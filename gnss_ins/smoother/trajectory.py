@@ -144,7 +144,8 @@ def rate_trajectory(pb: Problem, sol: Solution, imu: ImuSeries, rate_hz: float) 
     ss = sub_samples(
         imu_t, imu.gyro_radps, imu.accel_mps2, t, per_row * rate_hz, np.ones(n - 1, dtype=bool)
     )
-    dR, dV = increments(ss, sol.bias[:, 0:3], sol.bias[:, 3:6])
+    inc = increments(ss, sol.bias[:, 0:3], sol.bias[:, 3:6])
+    dR, dV = inc.dR, inc.dV
     i = ss.state
     dt = ss.dt_s
     gravity = np.array([0.0, 0.0, -pb.gravity_mps2])
