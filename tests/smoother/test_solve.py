@@ -152,7 +152,7 @@ def test_the_iteration_limit_is_a_warning(
     cfg = tmp_path / "s.toml"
     cfg.write_text("[solver]\nmax_iterations = 2\n")
     out = tmp_path / "run"
-    args = ["smooth", str(short_drive), "-o", str(out), "--smoother-config", str(cfg)]
+    args = ["smooth", str(short_drive), "-o", str(out), "--config", str(cfg)]
     assert main([*args, "--no-baseline", "--quiet"]) == 0
     printed = capsys.readouterr().out
     s = json.loads((out / "summary.json").read_text())
