@@ -34,6 +34,9 @@ class GnssFactorConfig:
     # GNSS error = a first-order Gauss-Markov part (estimated, one 3-vector per fix) plus
     # white noise. Modelling the correlated part lets the IMU shape the trajectory where
     # a white-noise model would follow the fixes' wander.
+    # Fixes of a lower GGA quality (0: no fix; NavSatFix status −1) or without a position
+    # are left out and counted: the rule of gnss_ins.fixes, the baseline's too.
+    min_fix_quality: int = 1
     sigma_h_m: float = 0.5  # white part, per horizontal axis
     sigma_v_m: float = 1.0
     correlated: bool = True
@@ -75,6 +78,10 @@ class MagFactorConfig:
     cauchy_k: float = 1.0  # on the whitened residual
     hard_iron_prior_sigma_t: float = 5.0e-6
     soft_iron_prior_sigma: float = 0.1  # on the entries of the horizontal correction S
+    # Heading cannot see the soft iron's scale (a field k times stronger points the same way):
+    # s_xx + s_yy, the scale of I + S to first order, is held at 0 with this σ, leaving the
+    # shape (s_xx − s_yy, s_xy) to the data.
+    soft_iron_scale_prior_sigma: float = 1.0e-3
     # With a calibration, σ = max(sigma_deg_floor, factor × its relative fit residual in
     # degrees) instead of sigma_deg.
     sigma_from_calibration: bool = True

@@ -48,6 +48,7 @@ from numpy.typing import NDArray
 
 from gnss_ins.errors import SolverError
 from gnss_ins.graph.build import Problem
+from gnss_ins.graph.factors import ARM
 from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.smoother.rows import (
     BIAS,
@@ -114,6 +115,9 @@ class Solution:
     calib_covariance: FloatArray | None = None  # (N_CALIB, N_CALIB) from the marginals
     # (N, 6) σ of the accel, gyro bias: marginals at ≤ BIAS_SIGMA_STATES states, interpolated
     sigma_bias: FloatArray | None = None
+    # correlation of the antenna arm's z with the IMU's height at the middle fix: on level
+    # roads only their sum is seen
+    arm_z_p_z_correlation: float | None = None
 
     @property
     def point(self) -> Point:
@@ -177,7 +181,9 @@ def builtin_graph(pb: Problem, cfg: SmootherConfig) -> gtsam.NonlinearFactorGrap
     )
     g.add(
         gtsam.PriorFactorVector(
-            C, pb.calib_prior, gtsam.noiseModel.Diagonal.Sigmas(pb.calib_prior_sigma)
+            C,
+            pb.calib_prior,
+            gtsam.noiseModel.Gaussian.Information(pb.calib_prior_information),
         )
     )
     s = cfg.solver
@@ -487,6 +493,7 @@ class Uncertainty:
     sigma_calib: FloatArray  # (N_CALIB,)
     calib_covariance: FloatArray  # (N_CALIB, N_CALIB)
     sigma_bias: FloatArray | None  # (N, 6), see _bias_sigma
+    arm_z_p_z_correlation: float | None  # see _arm_z_p_z_correlation
 
 
 def _bias_sigma(marg: gtsam.Marginals, n: int) -> FloatArray | None:
@@ -503,6 +510,27 @@ def _bias_sigma(marg: gtsam.Marginals, n: int) -> FloatArray | None:
     return out
 
 
+def _arm_z_p_z_correlation(marg: gtsam.Marginals, R: FloatArray, pb: Problem) -> float | None:
+    """corr(l_z, p_z) at the middle used fix, from the joint marginal of C and its pose."""
+    used = np.flatnonzero(pb.fix_used)
+    if used.size == 0:
+        return None
+    i = int(used[used.size // 2])
+    keys = gtsam.KeyVector()
+    keys.append(C)
+    keys.append(X(i))
+    joint = marg.jointMarginalCovariance(keys)
+    # Pose3 tangent [δθ, δt] with p ← p + R·δt: the ENU height moves by (R δt)_z.
+    g = np.zeros(6)
+    g[3:6] = R[i][2]
+    arm_z = ARM.start + 2
+    var_p = float(g @ joint.at(X(i), X(i)) @ g)
+    var_l = float(joint.at(C, C)[arm_z, arm_z])
+    if var_p <= 0 or var_l <= 0:
+        return None
+    return float((joint.at(C, X(i))[arm_z] @ g) / np.sqrt(var_p * var_l))
+
+
 def marginal_sigmas(graph: DriveGraph, final: Iterate) -> Uncertainty:
     """Per-state ENU position σ, heading σ, the calibration's σ and covariance and the bias σ
     from the marginals of the undamped system at the solution."""
@@ -512,6 +540,7 @@ def marginal_sigmas(graph: DriveGraph, final: Iterate) -> Uncertainty:
         marg = gtsam.Marginals(graph.linear_system(final), final.values)
         cov = np.stack([marg.marginalCovariance(X(i)) for i in range(n)])  # body frame
         cov_c = marg.marginalCovariance(C)
+        arm_z_p_z = _arm_z_p_z_correlation(marg, R, graph.problem)
     except RuntimeError as err:
         raise graph.indeterminate(err, "system of the marginals (the uncertainty)") from None
     cov_p = R @ cov[:, 3:6, 3:6] @ np.swapaxes(R, -1, -2)  # ENU
@@ -522,6 +551,7 @@ def marginal_sigmas(graph: DriveGraph, final: Iterate) -> Uncertainty:
         sigma_calib=np.sqrt(np.clip(np.diag(cov_c), 0, None)),
         calib_covariance=cov_c,
         sigma_bias=_bias_sigma(marg, n),
+        arm_z_p_z_correlation=arm_z_p_z,
     )
 
 
@@ -570,4 +600,5 @@ def solve(
         timings_s=timings,
         calib_covariance=None if unc is None else unc.calib_covariance,
         sigma_bias=None if unc is None else unc.sigma_bias,
+        arm_z_p_z_correlation=None if unc is None else unc.arm_z_p_z_correlation,
     )
