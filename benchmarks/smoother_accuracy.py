@@ -29,28 +29,14 @@ from gnss_ins.calib.config import CalibConfig
 from gnss_ins.calib.magcal import MagCalibration
 from gnss_ins.calib.run import calibrate_recording
 from gnss_ins.config import StationaryConfig
-from gnss_ins.conventions import GAUSS_TO_TESLA, frd_to_flu
 from gnss_ins.eval.metrics import trajectory_errors
-from gnss_ins.recording import Recording
-from gnss_ins.series import ImuSeries, MagSeries
 from gnss_ins.sim.config import SimConfig
-from gnss_ins.sim.run import resolve_sim_config
+from gnss_ins.sim.run import as_read, resolve_sim_config
 from gnss_ins.sim.simulate import simulate
 from gnss_ins.smoother.config import SmootherConfig, load_smoother_config
 from gnss_ins.smoother.run import mag_model_from, smooth_recording
 
 SIM_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "smoother-sim.toml"
-
-
-def as_read(rec: Recording) -> Recording:
-    """The simulator's output as the reader would give it (FLU, tesla), without a bag."""
-    imu, mag = rec.imu, rec.mag
-    assert imu is not None and mag is not None
-    return dataclasses.replace(
-        rec,
-        imu=ImuSeries(imu.stamp_ns, frd_to_flu(imu.accel_mps2), frd_to_flu(imu.gyro_radps)),
-        mag=MagSeries(mag.stamp_ns, frd_to_flu(mag.field_t) * GAUSS_TO_TESLA),
-    )
 
 
 def white_gps(cfg: SimConfig) -> SimConfig:

@@ -13,7 +13,16 @@ import sys
 from collections.abc import Callable, Sequence
 
 from gnss_ins import __version__
-from gnss_ins.commands import baseline, calibrate, demo, eval, inspect, simulate, smooth
+from gnss_ins.commands import (
+    baseline,
+    calibrate,
+    demo,
+    eval,
+    inspect,
+    simulate,
+    smooth,
+    study,
+)
 from gnss_ins.commands.options import SubParsers
 from gnss_ins.errors import ConfigError, GnssInsError
 
@@ -30,6 +39,7 @@ def _command_adders() -> list[Callable[[SubParsers], None]]:
         baseline.add_parser,
         smooth.add_parser,
         eval.add_parser,
+        study.add_parser,
         simulate.add_parser,
         driver_cli.add_record_parser,
         driver_cli.add_replay_parser,

@@ -177,17 +177,26 @@ def _toml_value(value: Any) -> str:
 
 def config_to_toml(cfg: Any) -> str:
     """A frozen config dataclass (nested sections allowed) as TOML text."""
+    return dict_to_toml(dataclasses.asdict(cfg))
+
+
+def dict_to_toml(data: Mapping[str, Any]) -> str:
+    """Plain data (nested dicts are sections; None values are left out) as TOML text."""
     lines: list[str] = []
 
-    def emit(table: dict[str, Any], name: str) -> None:
-        scalars = {k: v for k, v in table.items() if not isinstance(v, dict)}
+    def emit(table: Mapping[str, Any], name: str) -> None:
+        scalars = {k: v for k, v in table.items() if not isinstance(v, dict) and v is not None}
         if name:
             lines.append(f"[{name}]")
-        lines.extend(f"{k} = {_toml_value(v)}" for k, v in scalars.items())
+        lines.extend(f"{_toml_key(k)} = {_toml_value(v)}" for k, v in scalars.items())
         lines.append("")
         for k, v in table.items():
             if isinstance(v, dict):
-                emit(v, f"{name}.{k}" if name else k)
+                emit(v, f"{name}.{_toml_key(k)}" if name else _toml_key(k))
 
-    emit(dataclasses.asdict(cfg), "")
+    emit(data, "")
     return "\n".join(lines).lstrip("\n")
+
+
+def _toml_key(key: str) -> str:
+    return key if key.replace("_", "").replace("-", "").isalnum() else _toml_value(key)

@@ -72,6 +72,7 @@ from gnss_ins.baseline.yaw import (
 from gnss_ins.calib.magcal import MagCalibration, magnetic_heading_deg
 from gnss_ins.conventions import NS_PER_S
 from gnss_ins.errors import CalibrationError, InputError
+from gnss_ins.eval.withheld import score_withheld
 from gnss_ins.geo import LocalFrame
 from gnss_ins.geomag import earth_field
 from gnss_ins.recording import Recording
@@ -573,22 +574,33 @@ def _outages(
     t: FloatArray,
     fused_en: FloatArray,
 ) -> list[dict[str, Any]]:
-    """Each window, how many fixes it withheld, and the estimate's error at them."""
+    """Each window, how many fixes it withheld, and the estimate's error at them: the one
+    withheld-fix metric (:mod:`gnss_ins.eval.withheld`), aligned in time on the fixes used."""
     out: list[dict[str, Any]] = []
+    if not outages:
+        return out
+    track_ns = np.round(t * NS_PER_S).astype(np.int64)
+    fix_ns = np.round(gps.t_s * NS_PER_S).astype(np.int64)
+    scored = reference  # withheld and used fixes that passed the quality gate
+    score = score_withheld(
+        track_ns, fused_en, fix_ns[scored], gps.enu_m[scored], gps.withheld[scored]
+    )
+    err_all = np.full(len(gps.t_s), np.nan)
+    err_all[np.flatnonzero(scored & gps.withheld)] = score.errors_m
     for o in outages:
         inside = gps.withheld & o.covers(gps.t_recorded_s)
-        hit = inside & reference
+        hit = inside & reference & np.isfinite(err_all)
         entry: dict[str, Any] = {
             "start_s": o.start_s,
             "duration_s": o.duration_s,
             "fixes_withheld": int(inside.sum()),
         }
         if hit.any():
-            err = np.linalg.norm(
-                interp_rows(gps.t_s[hit], t, fused_en) - gps.enu_m[hit, :2], axis=1
-            )
+            err = err_all[hit]
             entry["error_max_m"] = float(err.max())
+            entry["error_median_m"] = float(np.median(err))
             entry["error_end_m"] = float(err[-1])
             entry["error_rms_m"] = float(np.sqrt(np.mean(err**2)))
+            entry["time_offset_s"] = score.offset_s
         out.append(entry)
     return out

@@ -38,6 +38,7 @@ from gnss_ins.config import Config, config_to_toml
 from gnss_ins.errors import InputError, OutputError
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.trajectory import write_trajectory_csv
+from gnss_ins.recording import Recording
 
 FloatArray = NDArray[np.float64]
 
@@ -190,7 +191,7 @@ def build_summary(
 
 
 def run_baseline(
-    paths: Sequence[Path],
+    paths: Sequence[Path] | Recording,
     out_dir: Path,
     *,
     calib: Path | None = None,
@@ -205,7 +206,8 @@ def run_baseline(
     """``gnss-ins baseline``: the classic pipeline on a drive, written to a run folder.
 
     Args:
-        paths: the drive's files (IMU and GPS may be apart).
+        paths: the drive's files (IMU and GPS may be apart), or a recording read already
+            (then ``msg_dirs`` and ``topics`` only apply to ``calib_from``).
         out_dir: the run folder (new or empty, unless ``overwrite``).
         calib: a ``calib.json`` from ``gnss-ins calibrate``; or
         calib_from: circles files to calibrate from; neither: the drive calibrates itself.
@@ -220,12 +222,16 @@ def run_baseline(
     if calib is not None and calib_from:
         raise InputError("give either --calib FILE or --calib-from FILES, not both")
     _prepare_folder(out_dir, overwrite)
-    drive = load_recording(
-        paths, Config(cfg.read, cfg.stationary), msg_dirs, topics, require=("imu", "mag", "gps")
-    )
+    if isinstance(paths, Recording):
+        drive, names = paths, [Path(s) for s in paths.report.sources]
+    else:
+        drive = load_recording(
+            paths, Config(cfg.read, cfg.stationary), msg_dirs, topics, require=("imu", "mag", "gps")
+        )
+        names = list(paths)
     cal = resolve_calibration(drive, cfg, calib, calib_from, msg_dirs, topics)
     res = compute_baseline(drive, cal.calibration, cfg, outages)
-    summary = build_summary(res, cal, cfg, paths, outages)
+    summary = build_summary(res, cal, cfg, names, outages)
 
     from gnss_ins.baseline.report import write_figures, write_html
 

@@ -7,6 +7,9 @@ from pathlib import Path
 
 import numpy as np
 
+from gnss_ins.conventions import GAUSS_TO_TESLA, frd_to_flu
+from gnss_ins.recording import Recording
+from gnss_ins.series import ImuSeries, MagSeries
 from gnss_ins.sim.config import SimConfig, load_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
 
@@ -27,6 +30,18 @@ def resolve_sim_config(
     if changes:
         cfg = dataclasses.replace(cfg, scenario=dataclasses.replace(cfg.scenario, **changes))  # type: ignore[arg-type]
     return cfg
+
+
+def as_read(rec: Recording) -> Recording:
+    """The simulator's output as the reader would give it (FLU, tesla), without a bag."""
+    imu, mag = rec.imu, rec.mag
+    if imu is None or mag is None:  # pragma: no cover (the simulator makes both)
+        raise RuntimeError("simulator produced no IMU or magnetometer series")
+    return dataclasses.replace(
+        rec,
+        imu=ImuSeries(imu.stamp_ns, frd_to_flu(imu.accel_mps2), frd_to_flu(imu.gyro_radps)),
+        mag=MagSeries(mag.stamp_ns, frd_to_flu(mag.field_t) * GAUSS_TO_TESLA),
+    )
 
 
 def simulate_command(

@@ -26,6 +26,7 @@ from gnss_ins.conventions import heading_deg_from_enu_yaw, vn_ypr_from_enu_R_flu
 from gnss_ins.errors import GnssInsError, OutputError
 from gnss_ins.eval.metrics import trajectory_at, trajectory_errors
 from gnss_ins.eval.run import load_truth
+from gnss_ins.eval.withheld import WithheldScore, score_trajectory, score_withheld
 from gnss_ins.geomag import earth_field
 from gnss_ins.graph.build import MagModel, Problem, build_problem
 from gnss_ins.graph.factors import CALIB, soft_iron_correction
@@ -38,6 +39,8 @@ from gnss_ins.smoother.solve import Solution, antenna_enu, solve
 
 if TYPE_CHECKING:
     from gnss_ins.calib.magcal import MagCalibration
+
+FloatArray = NDArray[np.float64]
 
 
 @dataclass
@@ -92,11 +95,25 @@ def smooth_recording(
     return pb, sol, traj, timings
 
 
-def withheld_fix_errors(pb: Problem, sol: Solution) -> NDArray[np.float64]:
-    """Horizontal distance (m) from the smoothed antenna to each withheld fix."""
-    w = np.flatnonzero(pb.fix_withheld)
-    out: NDArray[np.float64] = np.hypot(*(antenna_enu(sol, w)[:, :2] - pb.z_enu[w, :2]).T)
-    return out
+def antenna_track(pb: Problem, sol: Solution) -> tuple[NDArray[np.int64], FloatArray]:
+    """The smoothed antenna at every state's fix instant (the one antenna prediction), ENU
+    in the problem's frame, with the state stamps."""
+    stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
+    return stamps, antenna_enu(sol, np.arange(len(pb.t_s)))
+
+
+def fixes_of(pb: Problem) -> tuple[NDArray[np.int64], FloatArray, NDArray[np.bool_]]:
+    """The problem's fixes: stamps, ENU (problem frame), and which were withheld."""
+    stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
+    has = np.isfinite(pb.z_enu[:, 0])
+    return stamps[has], pb.z_enu[has], pb.fix_withheld[has]
+
+
+def withheld_score(pb: Problem, sol: Solution) -> WithheldScore:
+    """The smoother at its withheld fixes: :func:`gnss_ins.eval.withheld.score_withheld`."""
+    stamps, ant = antenna_track(pb, sol)
+    fs, fe, fw = fixes_of(pb)
+    return score_withheld(stamps, ant, fs, fe, fw, track_vel_enu_mps=sol.v)
 
 
 def _summary(
@@ -112,7 +129,7 @@ def _summary(
     sc = sol.sigma_calib if sol.sigma_calib is not None else np.full(len(CALIB), np.nan)
     down = np.flatnonzero(pb.fix_used & (sol.gnss_weight < 0.5))
     stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
-    werr = withheld_fix_errors(pb, sol)
+    werr = withheld_score(pb, sol)
     return {
         "estimator": "smoother",
         "gnss_ins_version": __version__,
@@ -162,11 +179,7 @@ def _summary(
             {"stamp_ns": int(stamps[i]), "weight": float(sol.gnss_weight[i])} for i in down
         ],
         "gps_outages": [{"start_s": s, "duration_s": d} for s, d in outages],
-        "withheld_fix_error_m": {
-            "median": float(np.median(werr)) if werr.size else None,
-            "max": float(np.max(werr)) if werr.size else None,
-            "n": int(werr.size),
-        },
+        "withheld_fix_error_m": werr.to_dict(),
         "imu_gaps": [{"at_s": a, "length_s": b} for a, b in pb.imu_gaps],
         "notes": pb.notes,
         "warnings": calibration_warnings(c, sc),
@@ -259,7 +272,7 @@ def parse_outage(text: str) -> tuple[float, float]:
 
 
 def run_smooth(
-    inputs: Sequence[Path],
+    inputs: Sequence[Path] | Recording,
     out_dir: Path,
     *,
     config: Path | None = None,
@@ -276,8 +289,11 @@ def run_smooth(
 ) -> SmoothResult:
     """The ``smooth`` command: read the drive, smooth it, write the run folder.
 
-    With ``baseline`` (the default) the complementary baseline runs on the same data into
-    ``OUT/baseline/`` and ``comparison.json`` / ``report.html`` compare the two.
+    ``inputs`` are the drive's files, or a recording read already (a study reads each drive
+    once per worker); ``read_cfg``, ``msg_dirs`` and ``topics`` then only apply to
+    ``calib_from``. With ``baseline`` (the default) the complementary baseline runs on the
+    same recording into ``OUT/baseline/`` and ``comparison.json`` / ``report.html`` compare
+    the two.
     """
     if out_dir.exists() and any(out_dir.iterdir()):
         if not overwrite:
@@ -289,7 +305,10 @@ def run_smooth(
     rcfg = read_cfg or Config()
     say = progress or (lambda _l: None)
     t = time.perf_counter()
-    rec = load_recording(list(inputs), rcfg, msg_dirs, topics)
+    if isinstance(inputs, Recording):
+        rec, names = inputs, list(inputs.report.sources)
+    else:
+        rec, names = load_recording(list(inputs), rcfg, msg_dirs, topics), [str(p) for p in inputs]
     t_read = time.perf_counter() - t
     n_imu = len(rec.imu) if rec.imu else 0
     say(f"read {n_imu} IMU samples and {len(rec.gnss) if rec.gnss else 0} fixes")
@@ -334,7 +353,7 @@ def run_smooth(
     write_trajectory_csv(traj, out_dir / "trajectory.csv", extra)
     (out_dir / "config.toml").write_text(config_to_toml(cfg), encoding="utf-8")
     timings["writing_s"] = time.perf_counter() - t
-    summary = _summary(pb, sol, cfg, [str(p) for p in inputs], list(outages), timings, rcfg)
+    summary = _summary(pb, sol, cfg, names, list(outages), timings, rcfg)
     truth_traj = None
     if truth is not None:
         truth_traj, _ = load_truth(truth)
@@ -349,7 +368,7 @@ def run_smooth(
         t = time.perf_counter()
         try:
             brun = run_baseline(
-                list(inputs),
+                rec,
                 out_dir / "baseline",
                 calib=calib_json,
                 gps_outages=[f"{a}:{b}" for a, b in outages],
@@ -400,17 +419,17 @@ def compare_runs(
             "max": float(np.abs(dh).max()),
         },
     }
-    w = np.flatnonzero(pb.fix_withheld)
-    if w.size:
-        e_s = withheld_fix_errors(pb, sol)
-        wp, _ = trajectory_at(base, stamps[w], frame)
-        e_b = np.hypot(*(wp[:, :2] - pb.z_enu[w, :2]).T)
+    if pb.fix_withheld.any():
+        e_s = withheld_score(pb, sol)
+        fs, fe, fw = fixes_of(pb)
+        e_b = score_trajectory(base, frame, fs, fe, fw)
         out["withheld_fix_error_m"] = {
-            "smoother": {"median": float(np.median(e_s)), "max": float(e_s.max())},
-            "baseline": {"median": float(np.median(e_b)), "max": float(e_b.max())},
-            "n": int(w.size),
-            "note": "horizontal distance to each withheld fix: the smoother's predicted antenna; "
-            "the baseline's IMU position (it has no lever arm)",
+            "smoother": e_s.to_dict(),
+            "baseline": e_b.to_dict(),
+            "n": e_s.n,
+            "note": "horizontal distance to each withheld fix from the estimate's antenna "
+            "(the smoother's predicted antenna; the baseline's IMU position: it has no lever "
+            "arm), each run aligned in time on the fixes it saw (gnss_ins.eval.withheld)",
         }
     if truth is not None:
         t0 = pb.first_message_ns

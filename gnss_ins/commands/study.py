@@ -1,0 +1,163 @@
+"""``gnss-ins study outage|montecarlo|sweep``: many runs of both estimators, one folder."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from gnss_ins.commands.options import SubParsers, add_read_options, read_config, topics
+from gnss_ins.progress import Progress
+
+SIM_SMOOTHER_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "smoother-sim.toml"
+
+
+def _common(p: argparse.ArgumentParser) -> None:
+    p.add_argument("-o", "--output", type=Path, required=True, metavar="STUDY", help="study folder")
+    p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: all cores)")
+    p.add_argument(
+        "--engine", choices=("local", "dask"), default="local", help="where runs execute"
+    )
+    p.add_argument(
+        "--scheduler", metavar="tcp://HOST:PORT", help="with --engine dask: an existing scheduler"
+    )
+    p.add_argument("--retry-failed", action="store_true", help="run the failed runs again")
+    p.add_argument("--smoother-config", type=Path, metavar="F", help="smoother TOML file")
+    p.add_argument("--baseline-config", type=Path, metavar="F", help="baseline TOML file")
+    cal = p.add_mutually_exclusive_group()
+    cal.add_argument("--calib", type=Path, help="calib.json for every run")
+    cal.add_argument(
+        "--calib-from",
+        type=Path,
+        nargs="+",
+        default=[],
+        metavar="CIRCLES_FILE",
+        help="calibrate the magnetometer once from these circles files",
+    )
+    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_read_options(p)
+
+
+def _drives(p: argparse.ArgumentParser) -> None:
+    p.add_argument(
+        "files",
+        nargs="+",
+        metavar="DRIVE_FILE",
+        help="one drive per argument; join a drive's IMU and GPS files with '+'",
+    )
+    p.add_argument("--durations", default="30", metavar="S,S,...", help="outage durations (s)")
+    p.add_argument("--windows", type=int, default=5, metavar="N", help="outage places per drive")
+
+
+def add_parser(sub: SubParsers) -> None:
+    p = sub.add_parser("study", help="outage, Monte-Carlo and sweep studies over many runs")
+    kinds = p.add_subparsers(dest="study", required=True, metavar="KIND")
+    o = kinds.add_parser("outage", help="GPS outages of several durations over real drives")
+    _drives(o)
+    _common(o)
+    m = kinds.add_parser("montecarlo", help="simulated drives with known truth")
+    m.add_argument("--scenario", default="city", help="simulator scenario (circles, city, hills)")
+    m.add_argument("--sim-config", type=Path, metavar="F", help="simulator TOML file")
+    m.add_argument("--runs", type=int, default=10, metavar="N", help="drives per group")
+    m.add_argument("--duration", type=float, default=300.0, metavar="S", help="drive length")
+    m.add_argument("--seed", type=int, default=1, help="the first seed (then +1 per run)")
+    m.add_argument(
+        "--vary",
+        action="append",
+        default=[],
+        metavar="KEY=V1,V2",
+        help="simulator key (or smoother.KEY) values; groups are their product (repeatable)",
+    )
+    _common(m)
+    s = kinds.add_parser("sweep", help="the product of smoother config values in GRID.toml")
+    s.add_argument("grid", type=Path, metavar="GRID.toml")
+    _drives(s)
+    _common(s)
+    p.set_defaults(func=run)
+
+
+def _options(args: argparse.Namespace, default_smoother: Path | None):  # type: ignore[no-untyped-def]
+    from gnss_ins.baseline.config import load_baseline_config
+    from gnss_ins.smoother.config import load_smoother_config
+    from gnss_ins.study.run import StudyOptions
+
+    rcfg = read_config(args)
+    cal, source = None, StudyOptions().calibration_source
+    if args.calib is not None:
+        from gnss_ins.calib.magcal import load_calibration
+
+        cal, source = load_calibration(args.calib), f"{args.calib}"
+    elif args.calib_from:
+        from gnss_ins.calib.config import CalibConfig
+        from gnss_ins.calib.run import calibrate_recording
+        from gnss_ins.io.load import load_recording
+
+        circles = load_recording(
+            list(args.calib_from), rcfg, args.msg_dir, topics(args), require=("imu",)
+        )
+        cal = calibrate_recording(
+            circles, CalibConfig(), rcfg.stationary, [str(c) for c in args.calib_from]
+        )
+        source = f"calibrated from {', '.join(map(str, args.calib_from))} ({cal.method})"
+    return StudyOptions(
+        smoother=load_smoother_config(args.smoother_config or default_smoother),
+        baseline=load_baseline_config(args.baseline_config),
+        read=rcfg,
+        msg_dirs=tuple(str(d) for d in args.msg_dir),
+        topics=tuple(sorted(topics(args).items())),
+        calibration=cal,
+        calibration_source=source,
+    )
+
+
+def run(args: argparse.Namespace) -> int:
+    from gnss_ins.errors import ConfigError
+    from gnss_ins.study.engine import DaskEngine, LocalEngine
+    from gnss_ins.study.run import plan_montecarlo, plan_outage, plan_sweep, run_study
+    from gnss_ins.study.spec import parse_durations, parse_vary, read_grid
+
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"--workers {args.workers}: give at least 1")
+    if args.scheduler and args.engine != "dask":
+        raise ConfigError("--scheduler needs --engine dask")
+    if args.study == "montecarlo":
+        from gnss_ins.sim.run import resolve_sim_config
+
+        if args.runs < 1:
+            raise ConfigError(f"--runs {args.runs}: give at least 1")
+        opts = _options(args, SIM_SMOOTHER_CONFIG)
+        sim = resolve_sim_config(args.scenario, args.sim_config, args.duration, args.seed)
+        plan = plan_montecarlo(sim, args.runs, args.seed, parse_vary(args.vary), opts)
+    else:
+        if args.windows < 1:
+            raise ConfigError(f"--windows {args.windows}: give at least 1")
+        opts = _options(args, None)
+        drives = [[Path(p) for p in f.split("+")] for f in args.files]
+        durations = parse_durations(args.durations)
+        if args.study == "outage":
+            plan = plan_outage(drives, durations, args.windows, opts)
+        else:
+            plan = plan_sweep(read_grid(str(args.grid)), drives, durations, args.windows, opts)
+    engine = (
+        DaskEngine(args.scheduler, args.workers)
+        if args.engine == "dask"
+        else LocalEngine(args.workers)
+    )
+    out = run_study(
+        plan,
+        args.output,
+        engine,
+        opts=opts,
+        command=["gnss-ins", *sys.argv[1:]],
+        progress=Progress(quiet=args.quiet),
+        retry_failed=args.retry_failed,
+    )
+    print(
+        f"study {plan.kind}: {out.total} runs ({out.computed} computed now, {out.skipped} "
+        f"already done, {out.failed_runs} failed) -> {out.folder}"
+    )
+    print(f"  results: {out.folder / 'results.csv'}; summary: {out.folder / 'summary.csv'}")
+    print(f"  report: {out.folder / 'report.html'}")
+    if out.failed_runs:
+        print(f"warning: {out.failed_runs} runs failed: their error is in results.csv")
+    return 0

@@ -1,0 +1,343 @@
+"""``gnss-ins study``: plan the runs, run the missing ones on an engine, write the folder.
+
+The folder::
+
+    study.toml    the command, the kind, the resolved configs, the drives, the outage
+                  windows or seeds, the package versions (written when the study starts)
+    results.csv   one row per run and estimator, streamed (gnss_ins.study.store)
+    summary.csv   per group: runs, failures, median, 95th percentile, smoother ÷ baseline
+    calib.json    the magnetometer calibration every run used (with --calib/--calib-from)
+    figures/*.png error vs outage duration, error CDFs, metric vs swept parameter
+    report.html   the figures and the summary on one page
+
+Repeating the command continues the study: runs already in ``results.csv`` are skipped
+(``retry_failed`` runs the failed ones again). A folder holding a different study (other
+runs, other columns) is refused.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import json
+import platform
+from collections.abc import Callable, Sequence
+from dataclasses import dataclass, field
+from datetime import UTC, datetime
+from pathlib import Path
+from typing import Any
+
+from gnss_ins import __version__
+from gnss_ins.baseline.config import BaselineConfig
+from gnss_ins.calib.magcal import MagCalibration
+from gnss_ins.config import Config, config_to_dict, dict_to_toml, read_toml
+from gnss_ins.errors import InputError, OutputError
+from gnss_ins.progress import Progress
+from gnss_ins.sim.config import SimConfig
+from gnss_ins.smoother.config import SmootherConfig
+from gnss_ins.study.engine import Engine
+from gnss_ins.study.spec import (
+    DriveSpec,
+    RunSpec,
+    Value,
+    grid_points,
+    place_windows,
+    with_overrides,
+)
+from gnss_ins.study.store import (
+    STUDY_TOML,
+    SUMMARY,
+    ResultsFile,
+    summarize,
+    write_summary,
+)
+from gnss_ins.study.tasks import ESTIMATES, OUTAGE_METRICS, TRUTH_METRICS
+
+SMOOTHER_PREFIX = "smoother."  # --vary keys with this prefix change the smoother config
+
+
+@dataclass(frozen=True)
+class StudyOptions:
+    """The smoother's own options, applied to every run."""
+
+    smoother: SmootherConfig = field(default_factory=SmootherConfig)
+    baseline: BaselineConfig = field(default_factory=BaselineConfig)
+    read: Config = field(default_factory=Config)
+    msg_dirs: tuple[str, ...] = ()
+    topics: tuple[tuple[str, str], ...] = ()
+    calibration: MagCalibration | None = None
+    calibration_source: str = (
+        "none: the smoother fits the hard iron, the baseline calibrates from the drive itself"
+    )
+
+
+@dataclass
+class StudyPlan:
+    kind: str
+    specs: list[RunSpec]
+    params: list[str]
+    metrics: list[str]
+    info: dict[str, Any]
+
+    @property
+    def columns(self) -> list[str]:
+        head = ["run", "run_id", "input", *self.params, "seed", "estimator", "status", "error"]
+        return [*head, *self.metrics, "runtime_s"]
+
+
+@dataclass(frozen=True)
+class StudyOutcome:
+    folder: Path
+    total: int
+    computed: int
+    skipped: int
+    failed_runs: int
+    files: tuple[Path, ...]
+
+
+def _drive_spec(paths: Sequence[Path], opts: StudyOptions) -> DriveSpec:
+    truth = paths[0].parent / "truth.csv"
+    return DriveSpec(
+        tuple(str(p) for p in paths),
+        opts.read,
+        opts.msg_dirs,
+        opts.topics,
+        str(truth) if truth.exists() else None,
+    )
+
+
+def _outage_runs(
+    kind: str,
+    drives: Sequence[Sequence[Path]],
+    durations_s: Sequence[float],
+    windows: int,
+    opts: StudyOptions,
+    configs: Sequence[tuple[dict[str, Value], SmootherConfig]],
+    start: int = 0,
+) -> tuple[list[RunSpec], list[dict[str, Any]]]:
+    from gnss_ins.io.load import load_recording
+
+    specs: list[RunSpec] = []
+    placed = []
+    for paths in drives:
+        ds = _drive_spec(paths, opts)
+        rec = load_recording(
+            list(paths), opts.read, [Path(p) for p in opts.msg_dirs], dict(opts.topics)
+        )
+        wins = place_windows(rec, durations_s, windows, ds.label)
+        del rec
+        placed.append(
+            {
+                "drive": ds.label,
+                "windows": [{"window": w, "start_s": s, "duration_s": d} for w, s, d in wins],
+            }
+        )
+        for point, cfg in configs:
+            for w, s, d in wins:
+                specs.append(
+                    RunSpec(
+                        start + len(specs),
+                        kind,
+                        ds,
+                        (*point.items(), ("duration_s", d), ("window", w), ("start_s", s)),
+                        None,
+                        ((s, d),),
+                        cfg,
+                        opts.baseline,
+                        opts.calibration,
+                    )
+                )
+    return specs, placed
+
+
+def plan_outage(
+    drives: Sequence[Sequence[Path]], durations_s: Sequence[float], windows: int, opts: StudyOptions
+) -> StudyPlan:
+    """For each drive, ``windows`` places × each duration, one outage per run."""
+    specs, placed = _outage_runs(
+        "outage", drives, durations_s, windows, opts, [({}, opts.smoother)]
+    )
+    info = {"durations_s": list(durations_s), "windows_per_drive": windows, "placement": placed}
+    metrics = [*OUTAGE_METRICS, *ESTIMATES]
+    return StudyPlan("outage", specs, ["duration_s", "window", "start_s"], metrics, info)
+
+
+def plan_montecarlo(
+    sim: SimConfig, runs: int, seed: int, vary: dict[str, list[Value]], opts: StudyOptions
+) -> StudyPlan:
+    """``runs`` simulated drives (seeds seed … seed + runs − 1) per combination of ``vary``
+    (simulator keys, or smoother keys prefixed ``smoother.``); the same seeds in every
+    combination, so the groups differ only by the varied values."""
+    specs: list[RunSpec] = []
+    for point in grid_points(vary) if vary else [{}]:
+        sim_changes = {k: v for k, v in point.items() if not k.startswith(SMOOTHER_PREFIX)}
+        sm_changes = {
+            k[len(SMOOTHER_PREFIX) :]: v for k, v in point.items() if k.startswith(SMOOTHER_PREFIX)
+        }
+        cfg = with_overrides(opts.smoother, sm_changes, "--vary")
+        for r in range(runs):
+            s = seed + r
+            sc = with_overrides(sim, {**sim_changes, "scenario.seed": s}, "--vary")
+            specs.append(
+                RunSpec(
+                    len(specs),
+                    "montecarlo",
+                    DriveSpec(sim=sc),
+                    tuple(point.items()),
+                    s,
+                    (),
+                    cfg,
+                    opts.baseline,
+                    opts.calibration,
+                )
+            )
+    info = {
+        "scenario": sim.scenario.kind,
+        "duration_s": sim.scenario.duration_s,
+        "runs_per_group": runs,
+        "seeds": [seed, seed + runs - 1],
+        "vary": vary,
+        "simulator": config_to_dict(sim),  # type: ignore[arg-type]
+    }
+    metrics = [*TRUTH_METRICS, *ESTIMATES]
+    return StudyPlan("montecarlo", specs, list(vary), metrics, info)
+
+
+def plan_sweep(
+    grid: dict[str, list[Value]],
+    drives: Sequence[Sequence[Path]],
+    durations_s: Sequence[float],
+    windows: int,
+    opts: StudyOptions,
+) -> StudyPlan:
+    """Every grid point on every drive: outages on real drives, truth on simulated ones."""
+    configs = [(p, with_overrides(opts.smoother, p, "grid")) for p in grid_points(grid)]
+    real = [d for d in drives if not (d[0].parent / "truth.csv").exists()]
+    simulated = [d for d in drives if (d[0].parent / "truth.csv").exists()]
+    specs, placed = _outage_runs("sweep", real, durations_s, windows, opts, configs)
+    for paths in simulated:
+        ds = _drive_spec(paths, opts)
+        for point, cfg in configs:
+            cols = (*point.items(), ("duration_s", ""), ("window", ""), ("start_s", ""))
+            specs.append(
+                RunSpec(
+                    len(specs), "sweep", ds, cols, None, (), cfg, opts.baseline, opts.calibration
+                )
+            )
+    info = {"grid": grid, "durations_s": list(durations_s), "windows_per_drive": windows}
+    info["placement"] = placed
+    metrics = [*OUTAGE_METRICS, *TRUTH_METRICS, *ESTIMATES]
+    params = [*grid, "duration_s", "window", "start_s"]
+    return StudyPlan("sweep", specs, params, metrics, info)
+
+
+def _plain(v: Any) -> Any:
+    """JSON-able plain data (numpy scalars to Python) for study.toml."""
+    return json.loads(json.dumps(v, default=lambda o: o.item() if hasattr(o, "item") else str(o)))
+
+
+def _versions() -> dict[str, str]:
+    from importlib.metadata import PackageNotFoundError, version
+
+    out = {"gnss_ins": __version__, "python": platform.python_version()}
+    for pkg in ("numpy", "scipy", "gtsam", "dask", "distributed"):
+        try:
+            out[pkg] = version(pkg)
+        except PackageNotFoundError:
+            out[pkg] = "not installed"
+    return out
+
+
+def fingerprint(plan: StudyPlan) -> str:
+    text = json.dumps([plan.kind, plan.columns, sorted(s.run_id for s in plan.specs)])
+    return hashlib.sha256(text.encode()).hexdigest()[:16]
+
+
+def _write_study_toml(
+    folder: Path, plan: StudyPlan, opts: StudyOptions, command: Sequence[str]
+) -> None:
+    path = folder / STUDY_TOML
+    fp = fingerprint(plan)
+    if path.exists():
+        old = read_toml(path).get("study", {}).get("fingerprint")
+        if old != fp:
+            raise OutputError(
+                f"{folder}: holds another study (fingerprint {old}, this one {fp}: other "
+                "drives, windows, seeds or configs); choose another -o folder"
+            )
+        return
+    data = {
+        "study": {
+            "kind": plan.kind,
+            "fingerprint": fp,
+            "command": list(command),
+            "created_utc": datetime.now(UTC).isoformat(timespec="seconds"),
+            "runs": len(plan.specs),
+            "calibration": opts.calibration_source,
+        },
+        "versions": _versions(),
+        "plan": _plain(plan.info),
+        "seeds": {"run_seeds": sorted({s.seed for s in plan.specs if s.seed is not None})},
+        "smoother": config_to_dict(opts.smoother),  # type: ignore[arg-type]
+        "baseline": config_to_dict(opts.baseline),  # type: ignore[arg-type]
+        "read": config_to_dict(opts.read)
+        | {"msg_dirs": list(opts.msg_dirs), "topics": dict(opts.topics)},
+    }
+    text = dict_to_toml(_plain(data))
+    tmp = folder / f".{STUDY_TOML}.partial"
+    tmp.write_text(text, encoding="utf-8")
+    tmp.replace(path)
+
+
+def run_study(
+    plan: StudyPlan,
+    folder: Path,
+    engine: Engine,
+    *,
+    opts: StudyOptions,
+    command: Sequence[str] = (),
+    progress: Progress | None = None,
+    retry_failed: bool = False,
+    on_result: Callable[[RunSpec, list[dict[str, Any]]], None] | None = None,
+) -> StudyOutcome:
+    """Run the plan's missing runs on ``engine`` into ``folder`` (module docstring)."""
+    if not plan.specs:
+        raise InputError("the study has no runs: give drives, durations, runs or grid values")
+    if folder.exists() and not folder.is_dir():
+        raise OutputError(f"{folder}: exists and is not a folder; choose another -o")
+    folder.mkdir(parents=True, exist_ok=True)
+    _write_study_toml(folder, plan, opts, command)
+    if opts.calibration is not None:
+        cal_path = folder / "calib.json"
+        cal_path.write_text(
+            json.dumps(opts.calibration.to_dict(), indent=2) + "\n", encoding="utf-8"
+        )
+    results = ResultsFile(folder, plan.columns)
+    if retry_failed:
+        results.drop(results.failed)
+    todo = [s for s in plan.specs if s.run_id not in results.done]
+    skipped = len(plan.specs) - len(todo)
+    prog = progress or Progress(quiet=True)
+    if skipped:
+        prog(f"{skipped} of {len(plan.specs)} runs already in {folder}: not run again")
+    prog(f"{len(todo)} runs on the {engine.describe()}")
+    computed = 0
+    with prog.bar(len(todo), f"study {plan.kind}") as bar:
+
+        def done(spec: RunSpec, rows: list[dict[str, Any]]) -> None:
+            nonlocal computed
+            if results.append(rows):
+                computed += 1
+                failed = any(r.get("status") != "ok" for r in rows)
+                bar.advance(failed=failed)
+                if on_result is not None:
+                    on_result(spec, rows)
+
+        engine.run(iter(todo), done)
+    rows = results.finish()
+    summary = summarize(rows, plan.columns, plan.metrics)
+    files = [results.path, write_summary(folder / SUMMARY, summary), folder / STUDY_TOML]
+    from gnss_ins.report.study import write_study_report
+
+    files += write_study_report(folder, plan.kind, rows, summary, plan.params, plan.info)
+    failed_runs = len({r["run_id"] for r in rows if r["status"] != "ok"})
+    return StudyOutcome(folder, len(plan.specs), computed, skipped, failed_runs, tuple(files))

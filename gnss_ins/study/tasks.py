@@ -1,0 +1,271 @@
+"""The study's task: one plain function of a :class:`~gnss_ins.study.spec.RunSpec`.
+
+:func:`run_task` runs each estimator on the run's drive and returns one result row per
+estimator (plain dicts of numbers and strings). It never raises for a failed run: the
+error's class and message go into the row (``status = "failed"``) and the study goes on.
+
+A drive read from files is kept in the worker process (:data:`CACHE_SIZE` drives), so
+many runs on one drive read it once per worker; simulated drives are made per run (each
+seed is its own drive). Both estimators are scored by the project's one metric for the
+run's kind: the withheld fixes (:mod:`gnss_ins.eval.withheld`) when the run has outages on
+a drive without truth, the truth (:mod:`gnss_ins.eval.metrics`) when the drive has one.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections import OrderedDict
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from gnss_ins.calib.magcal import MagCalibration
+from gnss_ins.eval.metrics import trajectory_errors
+from gnss_ins.eval.withheld import WithheldScore, score_trajectory, score_withheld
+from gnss_ins.geo import LocalFrame
+from gnss_ins.recording import Recording
+from gnss_ins.series import Trajectory
+from gnss_ins.study.spec import DriveSpec, RunSpec, first_message_ns
+
+CACHE_SIZE = 2  # drives kept per worker process
+
+OUTAGE_METRICS = (
+    "withheld_median_m",
+    "withheld_p95_m",
+    "withheld_max_m",
+    "withheld_n",
+    "time_offset_s",
+    "alignment_median_m",
+)
+TRUTH_METRICS = (
+    "horizontal_rmse_m",
+    "horizontal_max_m",
+    "relative_10s_rms_m",
+    "heading_rmse_deg",
+    "x_c_error_m",
+    "gnss_latency_error_s",
+    "antenna_arm_error_m",
+    "hard_iron_error_fraction",
+)
+ESTIMATES = ("x_c_m", "gnss_latency_s")
+MAIN_METRIC = {"outage": "withheld_median_m", "montecarlo": "horizontal_rmse_m"}
+
+
+@dataclass
+class Drive:
+    """A drive as a worker holds it: the recording, its fixes in one frame, the truth."""
+
+    rec: Recording
+    first_ns: int
+    frame: LocalFrame
+    fix_stamp_ns: NDArray[np.int64]
+    fix_enu_m: NDArray[np.float64]
+    truth: Trajectory | None = None
+    truth_params: dict[str, Any] | None = None
+    self_calibration: list[MagCalibration] = field(default_factory=list)  # lazily, once
+
+    def withheld(self, outages: tuple[tuple[float, float], ...]) -> NDArray[np.bool_]:
+        """The fixes inside the outage windows (seconds from the first message)."""
+        t = (self.fix_stamp_ns - self.first_ns) / 1e9
+        out = np.zeros(len(t), dtype=bool)
+        for start, length in outages:
+            out |= (t >= start) & (t < start + length)
+        return out
+
+
+_CACHE: OrderedDict[DriveSpec, Drive] = OrderedDict()
+_LOCK = threading.Lock()  # a Dask worker may run tasks in several threads
+
+
+def _make_drive(rec: Recording, truth: Trajectory | None, params: dict[str, Any] | None) -> Drive:
+    g = rec.gnss
+    if g is None or len(g) < 2:
+        from gnss_ins.errors import InputError
+
+        raise InputError("the drive has fewer than 2 GNSS fixes")
+    ok = np.isfinite(g.lat_deg) & np.isfinite(g.lon_deg)
+    alt = np.nan_to_num(g.alt_m, nan=0.0)
+    i0 = int(np.argmax(ok))
+    frame = LocalFrame(float(g.lat_deg[i0]), float(g.lon_deg[i0]), float(alt[i0]))
+    enu = np.full((len(g), 3), np.nan)
+    enu[ok] = frame.to_enu(g.lat_deg[ok], g.lon_deg[ok], alt[ok])
+    return Drive(rec, first_message_ns(rec), frame, g.stamp_ns, enu, truth, params)
+
+
+def load_drive(spec: DriveSpec) -> Drive:
+    """The drive of ``spec``: from this worker's cache, read, or simulated."""
+    if spec.sim is not None:
+        from gnss_ins.sim.run import as_read
+        from gnss_ins.sim.simulate import simulate
+
+        result = simulate(spec.sim)
+        return _make_drive(as_read(result.recording), result.truth, result.params)
+    with _LOCK:
+        if spec in _CACHE:
+            _CACHE.move_to_end(spec)
+            return _CACHE[spec]
+    from gnss_ins.io.load import load_recording
+
+    rec = load_recording(
+        [Path(p) for p in spec.paths],
+        spec.read,
+        [Path(p) for p in spec.msg_dirs],
+        dict(spec.topics),
+    )
+    truth = params = None
+    if spec.truth is not None:
+        from gnss_ins.eval.run import load_truth
+
+        truth, params = load_truth(Path(spec.truth))
+    drive = _make_drive(rec, truth, params)
+    with _LOCK:
+        _CACHE[spec] = drive
+        while len(_CACHE) > CACHE_SIZE:
+            _CACHE.popitem(last=False)
+    return drive
+
+
+def _withheld_metrics(score: WithheldScore) -> dict[str, Any]:
+    return {
+        "withheld_median_m": score.stat("median"),
+        "withheld_p95_m": score.stat("p95"),
+        "withheld_max_m": score.stat("max"),
+        "withheld_n": score.n,
+        "time_offset_s": score.offset_s,
+        "alignment_median_m": score.align_median_m,
+    }
+
+
+def _truth_metrics(
+    traj: Trajectory,
+    drive: Drive,
+    outages: tuple[tuple[float, float], ...],
+    estimates: dict[str, Any],
+) -> dict[str, Any]:
+    assert drive.truth is not None and drive.truth_params is not None
+    ev = trajectory_errors(traj, drive.truth, list(outages), drive.first_ns)
+    tp = drive.truth_params
+    out: dict[str, Any] = {
+        "horizontal_rmse_m": ev["horizontal"]["rmse_m"],
+        "horizontal_max_m": ev["horizontal"]["max_m"],
+        "relative_10s_rms_m": ev.get("relative_10s_rms_m", float("nan")),
+        "heading_rmse_deg": ev["heading_rmse_deg"],
+        "x_c_error_m": estimates["x_c_m"] - float(tp["x_c_m"]),
+        "gnss_latency_error_s": estimates["gnss_latency_s"] - float(tp["gnss"]["latency_s"]),
+    }
+    if "arm_m" in estimates:
+        arm = np.asarray(estimates["arm_m"]) - np.asarray(tp["body_p_antenna_m"])
+        out["antenna_arm_error_m"] = float(np.linalg.norm(arm))
+    if "hard_iron_t" in estimates:
+        d = np.asarray(estimates["hard_iron_t"]) - np.asarray(tp["mag"]["hard_iron_t"])
+        field_t = float(np.linalg.norm(tp["mag"]["earth_field_enu_t"]))
+        out["hard_iron_error_fraction"] = float(np.linalg.norm(d[:2]) / field_t)
+    return out
+
+
+def _run_smoother(spec: RunSpec, drive: Drive) -> dict[str, Any]:
+    from gnss_ins.smoother.run import antenna_track, mag_model_from, smooth_recording
+
+    cfg = spec.smoother
+    mag = None
+    if spec.calibration is not None:
+        mag = mag_model_from(spec.calibration, cfg, f"study ({spec.calibration.method})")
+    pb, sol, traj, _ = smooth_recording(drive.rec, cfg, outages_s=list(spec.outages), mag_model=mag)
+    c = sol.calib
+    est: dict[str, Any] = {
+        "x_c_m": float(c[4]),
+        "gnss_latency_s": float(c[3]),
+        "arm_m": c[0:3],
+        "hard_iron_t": pb.mag_model.hard_iron_t + np.array([c[7], c[8], 0.0]),
+    }
+    out = {k: est[k] for k in ESTIMATES}
+    withheld = drive.withheld(spec.outages)
+    if withheld.any():
+        stamps, ant = antenna_track(pb, sol)
+        ant_here = drive.frame.to_enu(*pb.frame.to_geodetic(ant))
+        out |= _withheld_metrics(
+            score_withheld(
+                stamps,
+                ant_here,
+                drive.fix_stamp_ns,
+                drive.fix_enu_m,
+                withheld,
+                track_vel_enu_mps=sol.v,
+            )
+        )
+    if drive.truth is not None:
+        out |= _truth_metrics(traj, drive, spec.outages, est)
+    return out
+
+
+def _run_baseline(spec: RunSpec, drive: Drive) -> dict[str, Any]:
+    from gnss_ins.baseline.core import compute_baseline
+    from gnss_ins.baseline.gps import Outage
+
+    cfg = spec.baseline
+    cal = spec.calibration
+    if cal is None:  # the drive calibrates itself (the baseline's reported fallback)
+        if not drive.self_calibration:
+            from gnss_ins.calib.run import calibrate_recording
+
+            sources = [str(s) for s in drive.rec.report.sources]
+            drive.self_calibration.append(
+                calibrate_recording(drive.rec, cfg.calib, cfg.stationary, sources)
+            )
+        cal = drive.self_calibration[0]
+    res = compute_baseline(drive.rec, cal, cfg, [Outage(s, d) for s, d in spec.outages])
+    est = {"x_c_m": float(res.x_c.x_c_m), "gnss_latency_s": float(res.numbers["gps"]["latency_s"])}
+    out = dict(est)
+    withheld = drive.withheld(spec.outages)
+    if withheld.any():
+        out |= _withheld_metrics(
+            score_trajectory(
+                res.trajectory, drive.frame, drive.fix_stamp_ns, drive.fix_enu_m, withheld
+            )
+        )
+    if drive.truth is not None:
+        out |= _truth_metrics(res.trajectory, drive, spec.outages, est)
+    return out
+
+
+ESTIMATORS = {"smoother": _run_smoother, "baseline": _run_baseline}
+
+
+def _error_text(err: BaseException) -> str:
+    return f"{type(err).__name__}: {err}".replace("\n", " ")[:500]
+
+
+def run_task(spec: RunSpec) -> list[dict[str, Any]]:
+    """Run every estimator of ``spec``; one row each (see the module docstring)."""
+    base = {
+        "run": spec.index,
+        "run_id": spec.run_id,
+        "input": spec.drive.label,
+        **dict(spec.params),
+        "seed": spec.seed,
+    }
+    t = time.perf_counter()
+    try:
+        drive = load_drive(spec.drive)
+        drive_error = ""
+    except Exception as err:  # any failure is recorded with its run; the study goes on
+        drive, drive_error = None, _error_text(err)
+    read_s = time.perf_counter() - t
+    rows = []
+    for name in spec.estimators:
+        t = time.perf_counter()
+        row = {**base, "estimator": name, "status": "ok", "error": ""}
+        if drive is None:
+            row |= {"status": "failed", "error": drive_error}
+        else:
+            try:
+                row |= ESTIMATORS[name](spec, drive)
+            except Exception as err:  # recorded, as above
+                row |= {"status": "failed", "error": _error_text(err)}
+        row["runtime_s"] = time.perf_counter() - t + read_s / len(spec.estimators)
+        rows.append(row)
+    return rows
