@@ -171,6 +171,7 @@ def score_withheld(
         if np.isfinite(costs).any():
             best = float(grid[int(np.argmin(costs))])
             fine = best + np.arange(-GRID_STEP_S, GRID_STEP_S + FINE_STEP_S / 2, FINE_STEP_S)
+            fine = fine[np.abs(fine) <= max_offset_s + 1e-9]
             fine_costs = np.array([median_error(float(g)) for g in fine])
             offset = round(float(fine[int(np.argmin(fine_costs))]), 6)
             align_median = float(np.min(fine_costs))

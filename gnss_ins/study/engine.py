@@ -32,6 +32,7 @@ from gnss_ins.study.tasks import run_task
 Rows = list[dict[str, Any]]
 Done = Callable[[RunSpec, Rows], None]
 MAX_ATTEMPTS = 3
+# distributed ships without type hints: its calls below carry type: ignore[no-untyped-call]
 
 
 def failed_rows(spec: RunSpec, error: str) -> Rows:

@@ -32,6 +32,15 @@ RESULTS = "results.csv"
 SUMMARY = "summary.csv"
 STUDY_TOML = "study.toml"
 RUNTIME_COLUMNS = ("runtime_s",)
+RATIO_METRICS = {  # errors, where smoother ÷ baseline means something
+    "withheld_median_m",
+    "withheld_p95_m",
+    "withheld_max_m",
+    "horizontal_rmse_m",
+    "horizontal_max_m",
+    "relative_10s_rms_m",
+    "heading_rmse_deg",
+}
 NOT_GROUPED = ("run", "run_id", "window", "start_s", "seed", "estimator", "status", "error")
 
 
@@ -183,7 +192,8 @@ def summarize(
         for e in entries:
             m = str(e["metric"])
             s, b = medians.get(("smoother", m)), medians.get(("baseline", m))
-            ratio = s / b if s is not None and b is not None and b != 0 else float("nan")
+            ok = m in RATIO_METRICS and s is not None and b is not None and b != 0
+            ratio = s / b if ok and s is not None and b is not None else float("nan")
             e["smoother_over_baseline"] = ratio
         out += [e for e in entries if e["n"] or e["failed"]]
     return out

@@ -9,7 +9,7 @@ import pytest
 
 from gnss_ins.io.load import load_recording
 from gnss_ins.smoother.config import SmootherConfig
-from gnss_ins.smoother.run import smooth_recording, withheld_fix_errors
+from gnss_ins.smoother.run import smooth_recording, withheld_score
 
 
 @pytest.mark.real
@@ -19,8 +19,9 @@ def test_drive1_outage_and_calibration(real_dir: Path) -> None:
     assert sol.converged
     assert len(traj) >= 660 and np.max(np.diff(traj.stamp_ns)) < 1.6e9
     assert np.count_nonzero(pb.fix_withheld) >= 28
-    err = withheld_fix_errors(pb, sol)
-    assert np.median(err) < 3.0  # measured 0.85 m
+    score = withheld_score(pb, sol)
+    assert score.stat("median") < 3.0  # measured 0.85 m
+    assert abs(score.offset_s) < 0.05  # the smoother models the puck's latency itself
     c = sol.calib
     # Physically plausible, and the ~7° mounting the data README reports.
     assert 0.0 < c[4] < 1.0  # x_c

@@ -1,0 +1,168 @@
+"""Studies: the same results.csv on every engine, resume, failures, a killed Dask worker.
+
+Dask clusters here listen on 127.0.0.1 only, start and stop inside the test, and every
+wait is bounded (the scheduler connection and the cluster start time out).
+"""
+
+from __future__ import annotations
+
+import csv
+import dataclasses
+import os
+import signal
+from pathlib import Path
+from typing import Any
+
+import pytest
+
+from gnss_ins.sim.run import resolve_sim_config
+from gnss_ins.smoother.config import load_smoother_config
+from gnss_ins.study.engine import DaskEngine, LocalEngine
+from gnss_ins.study.run import StudyOptions, StudyPlan, plan_montecarlo, run_study
+from gnss_ins.study.spec import DriveSpec, RunSpec
+
+SIM_SMOOTHER = Path(__file__).resolve().parents[2] / "configs" / "smoother-sim.toml"
+RUNS = 4
+
+
+def rows(folder: Path) -> list[dict[str, str]]:
+    with (folder / "results.csv").open(newline="") as f:
+        out = list(csv.DictReader(f))
+    for r in out:
+        r.pop("runtime_s")
+    return out
+
+
+@pytest.fixture(scope="module")
+def plan() -> StudyPlan:
+    """Monte-Carlo over short city drives, calibrated from a simulated circles drive."""
+    from gnss_ins.calib.config import CalibConfig
+    from gnss_ins.calib.run import calibrate_recording
+    from gnss_ins.config import StationaryConfig
+    from gnss_ins.sim.run import as_read
+    from gnss_ins.sim.simulate import simulate
+
+    circles = as_read(simulate(resolve_sim_config("circles", duration_s=150.0)).recording)
+    cal = calibrate_recording(circles, CalibConfig(), StationaryConfig(), ["circles"])
+    opts = StudyOptions(smoother=load_smoother_config(SIM_SMOOTHER), calibration=cal)
+    sim = resolve_sim_config("city", duration_s=120.0)
+    return plan_montecarlo(sim, RUNS, 11, {}, opts)
+
+
+@pytest.fixture(scope="module")
+def local_result(plan: StudyPlan, tmp_path_factory: pytest.TempPathFactory) -> Path:
+    out = tmp_path_factory.mktemp("local") / "study"
+    res = run_study(plan, out, LocalEngine(2), opts=StudyOptions())
+    assert res.computed == RUNS and res.failed_runs == 0
+    return out
+
+
+def test_local_study_writes_every_output(local_result: Path) -> None:
+    got = rows(local_result)
+    assert len(got) == 2 * RUNS
+    assert [(int(r["run"]), r["estimator"]) for r in got] == sorted(
+        (i, e) for i in range(RUNS) for e in ("baseline", "smoother")
+    )
+    assert {r["seed"] for r in got} == {"11", "12", "13", "14"}
+
+    def metric(name: str, est: str) -> list[float]:
+        return [float(r[name]) for r in got if r["estimator"] == est]
+
+    # Against truth, per seed (measured: RMSE 0.70-1.82 m vs 1.14-4.24 m; relative 10 s
+    # 0.15-0.49 m vs 1.17-4.41 m: the receiver's correlated error stays in both).
+    sm, bl = metric("horizontal_rmse_m", "smoother"), metric("horizontal_rmse_m", "baseline")
+    assert max(sm) < 2.2 and all(s < b for s, b in zip(sm, bl, strict=True))
+    assert max(metric("relative_10s_rms_m", "smoother")) < 0.6
+    assert min(metric("relative_10s_rms_m", "baseline")) > 1.0
+    assert max(abs(v) for v in metric("x_c_error_m", "smoother")) < 0.03
+    for name in ("summary.csv", "study.toml", "report.html", "figures/error_cdf.png"):
+        assert (local_result / name).is_file(), name
+    toml = (local_result / "study.toml").read_text()
+    assert "run_seeds = [11, 12, 13, 14]" in toml and "[versions]" in toml
+
+
+def test_dask_localcluster_gives_the_same_results(
+    plan: StudyPlan, local_result: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "dask"
+    run_study(plan, out, DaskEngine(None, 2), opts=StudyOptions())
+    assert rows(out) == rows(local_result)
+
+
+def test_interrupted_study_resumes_without_recomputing(
+    plan: StudyPlan, local_result: Path, tmp_path: Path
+) -> None:
+    out = tmp_path / "study"
+    seen: list[str] = []
+
+    def stop_after_two(spec: RunSpec, _rows: list[dict[str, Any]]) -> None:
+        seen.append(spec.run_id)
+        if len(seen) == 2:
+            raise KeyboardInterrupt
+
+    with pytest.raises(KeyboardInterrupt):
+        run_study(plan, out, LocalEngine(1), opts=StudyOptions(), on_result=stop_after_two)
+    assert len(rows(out)) == 4  # two runs, both estimators: consistent after Ctrl-C
+    with (out / "results.csv").open("a") as f:
+        f.write("3,torn-line-from-a-kill")  # a kill mid-write leaves a partial line
+    again = run_study(plan, out, LocalEngine(1), opts=StudyOptions())
+    assert (again.skipped, again.computed) == (2, RUNS - 2)
+    assert rows(out) == rows(local_result)
+    third = run_study(plan, out, LocalEngine(1), opts=StudyOptions())
+    assert (third.skipped, third.computed) == (RUNS, 0)
+
+
+def test_a_failed_run_is_recorded_and_the_study_goes_on(plan: StudyPlan, tmp_path: Path) -> None:
+    bad = dataclasses.replace(
+        plan.specs[0], index=RUNS, drive=DriveSpec(paths=(str(tmp_path / "missing.bag"),))
+    )
+    broken = dataclasses.replace(plan, specs=[*plan.specs[:2], bad])
+    res = run_study(broken, tmp_path / "s", LocalEngine(2), opts=StudyOptions())
+    assert res.failed_runs == 1 and res.computed == 3
+    failed = [r for r in rows(tmp_path / "s") if r["status"] == "failed"]
+    assert len(failed) == 2 and all("missing.bag" in r["error"] for r in failed)
+    assert all(r["status"] == "ok" for r in rows(tmp_path / "s") if r["run"] != str(RUNS))
+
+
+def test_another_study_in_the_same_folder_is_refused(plan: StudyPlan, local_result: Path) -> None:
+    from gnss_ins.errors import OutputError
+
+    other = dataclasses.replace(plan, specs=plan.specs[:2])
+    with pytest.raises(OutputError, match="holds another study"):
+        run_study(other, local_result, LocalEngine(1), opts=StudyOptions())
+
+
+def test_killed_dask_worker_loses_and_duplicates_no_row(
+    plan: StudyPlan, local_result: Path, tmp_path: Path
+) -> None:
+    from distributed import Client, LocalCluster
+
+    with (
+        LocalCluster(
+            n_workers=2,
+            threads_per_worker=1,
+            processes=True,
+            host="127.0.0.1",
+            dashboard_address=None,
+            timeout=60,
+        ) as cluster,
+        Client(cluster, timeout=30) as client,
+    ):
+        pids = list(client.run(os.getpid).values())
+        killed: list[int] = []
+
+        def kill_one(_spec: RunSpec, _rows: list[dict[str, Any]]) -> None:
+            if not killed:  # the other worker is mid-run: its task is rescheduled
+                killed.append(pids[0])
+                os.kill(pids[0], signal.SIGKILL)
+
+        out = tmp_path / "dask"
+        run_study(
+            plan,
+            out,
+            DaskEngine(cluster.scheduler_address),
+            opts=StudyOptions(),
+            on_result=kill_one,
+        )
+    assert killed
+    assert rows(out) == rows(local_result)
