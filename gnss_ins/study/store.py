@@ -192,8 +192,8 @@ def summarize(
         for e in entries:
             m = str(e["metric"])
             s, b = medians.get(("smoother", m)), medians.get(("baseline", m))
-            ok = m in RATIO_METRICS and s is not None and b is not None and b != 0
-            ratio = s / b if ok and s is not None and b is not None else float("nan")
+            has = m in RATIO_METRICS and s is not None and b is not None and b != 0
+            ratio = s / b if has and s is not None and b is not None else float("nan")
             e["smoother_over_baseline"] = ratio
         out += [e for e in entries if e["n"] or e["failed"]]
     return out
