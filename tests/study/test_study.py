@@ -166,3 +166,23 @@ def test_killed_dask_worker_loses_and_duplicates_no_row(
         )
     assert killed
     assert rows(out) == rows(local_result)
+
+
+def test_killed_local_worker_loses_and_duplicates_no_row(
+    plan: StudyPlan, local_result: Path, tmp_path: Path
+) -> None:
+    """A pool process killed mid-study breaks the pool: a new one takes the runs in flight."""
+    import multiprocessing
+
+    killed: list[int] = []
+
+    def kill_one(_spec: RunSpec, _rows: list[dict[str, Any]]) -> None:
+        children = multiprocessing.active_children()
+        if not killed and children and children[0].pid is not None:
+            killed.append(children[0].pid)
+            os.kill(children[0].pid, signal.SIGKILL)
+
+    out = tmp_path / "local"
+    res = run_study(plan, out, LocalEngine(2), opts=StudyOptions(), on_result=kill_one)
+    assert killed and res.failed_runs == 0
+    assert rows(out) == rows(local_result)
