@@ -146,9 +146,10 @@ def _truth_metrics(
     outages: tuple[tuple[float, float], ...],
     estimates: dict[str, Any],
 ) -> dict[str, Any]:
-    assert drive.truth is not None and drive.truth_params is not None
-    ev = trajectory_errors(traj, drive.truth, list(outages), drive.first_ns)
-    tp = drive.truth_params
+    truth, tp = drive.truth, drive.truth_params
+    if truth is None or tp is None:  # pragma: no cover (called only for drives with truth)
+        raise ValueError("the drive has no truth to score against")
+    ev = trajectory_errors(traj, truth, list(outages), drive.first_ns)
     out: dict[str, Any] = {
         "horizontal_rmse_m": ev["horizontal"]["rmse_m"],
         "horizontal_max_m": ev["horizontal"]["max_m"],

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import csv
+import tomllib
 from pathlib import Path
 
 import pytest
@@ -86,3 +87,7 @@ def test_drive1_outage_study_aligns_each_estimator(real_dir: Path, tmp_path: Pat
     assert abs(float(s["time_offset_s"])) < 0.05  # measured -0.02..-0.01
     assert float(s["withheld_median_m"]) < float(b["withheld_median_m"]) / 3
     assert int(s["withheld_n"]) == int(b["withheld_n"]) == 30
+    study = tomllib.loads((out / "study.toml").read_text())
+    (window,) = study["plan"]["placement"][0]["windows"]
+    assert window == {"window": 0, "start_s": float(s["start_s"]), "duration_s": 30.0}
+    assert main(argv) == 0  # repeated: study.toml read back, nothing recomputed
