@@ -91,3 +91,34 @@ def test_drive1_outage_study_aligns_each_estimator(real_dir: Path, tmp_path: Pat
     (window,) = study["plan"]["placement"][0]["windows"]
     assert window == {"window": 0, "start_s": float(s["start_s"]), "duration_s": 30.0}
     assert main(argv) == 0  # repeated: study.toml read back, nothing recomputed
+
+
+def test_a_drive_is_read_once_per_worker(sim_drives: Path) -> None:
+    from gnss_ins.study.spec import DriveSpec
+    from gnss_ins.study.tasks import load_drive
+
+    city = sim_drives / "city"
+    spec = DriveSpec(paths=(str(city / "drive.bag"),), truth=str(city / "truth.csv"))
+    first = load_drive(spec)
+    again = DriveSpec(paths=spec.paths, truth=spec.truth)
+    assert load_drive(again) is first  # an equal spec: the cached drive, not read again
+    assert first.truth is not None and first.truth_params is not None
+    assert load_drive(DriveSpec(paths=spec.paths)) is not first  # other options: read
+
+
+def test_smooth_takes_a_read_recording(sim_drives: Path, tmp_path: Path) -> None:
+    """The smoother and its baseline comparison run on one read recording, as from files."""
+    import json
+
+    from gnss_ins.io.load import load_recording
+    from gnss_ins.smoother.run import run_smooth
+
+    bag = sim_drives / "city" / "drive.bag"
+    kw = {"calib_from": [sim_drives / "circles" / "drive.bag"], "outages": [(60.0, 20.0)]}
+    a = run_smooth([bag], tmp_path / "a", **kw)  # type: ignore[arg-type]
+    b = run_smooth(load_recording([bag]), tmp_path / "b", **kw)  # type: ignore[arg-type]
+    ca = json.loads((tmp_path / "a" / "comparison.json").read_text())
+    cb = json.loads((tmp_path / "b" / "comparison.json").read_text())
+    assert ca == cb and ca["withheld_fix_error_m"]["n"] == 20
+    assert a.summary["x_c_m"] == b.summary["x_c_m"]
+    assert b.summary["inputs"] == [str(bag)]
