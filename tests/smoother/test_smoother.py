@@ -343,7 +343,15 @@ def test_comparison_with_the_baseline_and_report(tmp_path: Path) -> None:
     )
     comp = json.loads((out / "comparison.json").read_text())
     w = comp["withheld_fix_error_m"]
-    assert w["n"] == 30 and w["smoother"]["median"] < w["baseline"]["median"]
+    assert w["n"] == 30 and w["smoother"]["max"] < 3.0  # measured 2.3 m
+    # Aligned on the fixes they saw: the smoother models the latency (0.25 s here) itself,
+    # the baseline's IMU track meets the fixes 0.25 s (+ its missing lever arm) later.
+    assert abs(w["smoother"]["time_offset_s"]) < 0.03  # measured 0.006 s
+    assert w["baseline"]["time_offset_s"] == pytest.approx(0.28, abs=0.04)  # measured 0.278
+    # The withheld fixes carry the receiver's correlated error (the smoother removes it, a
+    # dead reckoning from the last fix keeps it), so inside the outage truth decides.
+    out_s, out_b = comp["truth"]["smoother"]["outages"][0], comp["truth"]["baseline"]["outages"][0]
+    assert out_s["rmse_m"] < out_b["rmse_m"]  # measured 1.73 vs 2.60 m
     assert (
         comp["truth"]["smoother"]["horizontal"]["rmse_m"]
         < comp["truth"]["baseline"]["horizontal"]["rmse_m"]
