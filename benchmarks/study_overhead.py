@@ -1,14 +1,13 @@
 """Study engines: per-run overhead, speed-up from 1 to 2 workers, a 100-run Monte-Carlo.
 
-Usage: python benchmarks/study_overhead.py [--small-runs 8] [--speedup-runs 8]
+Usage: python benchmarks/study_overhead.py [--small-runs 110] [--speedup-runs 8]
     [--mc-runs 100] [--skip-mc]
 
-1. Per-run overhead of each engine (local pool, Dask LocalCluster) on a small drive: 120 s
-   simulated city drives, Monte-Carlo runs through one worker. The time outside the runs
-   (the study's wall time minus the runs' own ``runtime_s``) is measured for 1 and for
-   ``--small-runs`` runs: the first is the start-up, the slope the overhead per run
-   (dispatch, pickling, the results file). It is compared with the smoothing time of a
-   300 s drive (target: under 5 %).
+1. Per-run overhead of each engine (local pool, Dask LocalCluster), one worker: studies of
+   10 and of ``--small-runs`` runs whose drive does not exist (each fails at once, so the
+   wall time is the engine's own: the spec pickled and sent, the rows returned, appended
+   and fsync'ed, the bar); the slope is the overhead per run, compared with the smoothing
+   time of a 300 s drive (target: under 5 %).
 2. Speed-up from 1 to 2 local workers: ``--speedup-runs`` Monte-Carlo runs of 300 s drives
    (target ≥ 1.7× on a 2-core machine; other load on the machine lowers it: the load
    average is printed).
@@ -19,6 +18,7 @@ from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import os
 import tempfile
 import time
@@ -28,7 +28,9 @@ from gnss_ins.calib.magcal import MagCalibration
 from gnss_ins.smoother.config import load_smoother_config
 from gnss_ins.study.engine import DaskEngine, Engine, LocalEngine
 from gnss_ins.study.run import StudyOptions, StudyPlan, plan_montecarlo, run_study
+from gnss_ins.study.spec import DriveSpec
 
+FEW = 10  # the smaller of the two overhead studies
 SIM_SMOOTHER = Path(__file__).resolve().parents[1] / "configs" / "smoother-sim.toml"
 
 
@@ -59,7 +61,7 @@ def wall(p: StudyPlan, engine: Engine) -> tuple[float, float]:
         out = time.perf_counter() - t
         with (Path(tmp) / "s" / "results.csv").open(newline="") as f:
             busy = sum(float(r["runtime_s"]) for r in csv.DictReader(f))
-    if res.failed_runs:
+    if res.failed_runs and all(s.drive.sim is not None for s in p.specs):
         print(f"  ({res.failed_runs} of {len(p.specs)} runs failed)")
     return out, busy
 
@@ -84,7 +86,7 @@ def smoothing_time_300s() -> float:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
-    ap.add_argument("--small-runs", type=int, default=8)
+    ap.add_argument("--small-runs", type=int, default=110)
     ap.add_argument("--speedup-runs", type=int, default=8)
     ap.add_argument("--mc-runs", type=int, default=100)
     ap.add_argument("--skip-mc", action="store_true")
@@ -94,18 +96,25 @@ def main() -> None:
     print(f"smoothing a 300 s drive (in process): {smooth_s:.2f} s")
 
     cal = circles_calibration()
-    small = plan(args.small_runs, 120.0, cal)
-    for name, make in (("local", lambda: LocalEngine(1)), ("dask", lambda: DaskEngine(None, 1))):
-        w1, b1 = wall(
-            StudyPlan(small.kind, small.specs[:1], small.params, small.metrics, small.info), make()
+    # Runs that fail at once (a drive path that does not exist) cost the engine what any
+    # run costs it (the spec pickled, sent, the rows returned, appended and fsync'ed) and
+    # nothing else: the slope between 1 and N of them is the overhead per run, free of the
+    # noise that other load puts on real runs.
+    proto = plan(1, 120.0, cal)
+    empty = [
+        dataclasses.replace(
+            proto.specs[0], index=i, drive=DriveSpec(paths=(f"/nonexistent/drive{i}.bag",))
         )
-        wn, bn = wall(small, make())
-        # time outside the runs: start-up (the 1-run study) and per run (the slope)
-        per_run = ((wn - bn) - (w1 - b1)) / (len(small.specs) - 1)
+        for i in range(args.small_runs)
+    ]
+    for name, make in (("local", lambda: LocalEngine(1)), ("dask", lambda: DaskEngine(None, 1))):
+        w1, _ = wall(dataclasses.replace(proto, specs=empty[:FEW]), make())
+        wn, _ = wall(dataclasses.replace(proto, specs=empty), make())
+        per_run = (wn - w1) / (len(empty) - FEW)
         print(
-            f"{name}: start-up {w1 - b1:.2f} s; runs take {bn / len(small.specs):.2f} s each "
-            f"(120 s drives); overhead per run {per_run * 1e3:.0f} ms = "
-            f"{per_run / smooth_s:.1%} of the 300 s drive's smoothing"
+            f"{name}: {FEW} runs in {w1:.2f} s (start-up, finish); overhead per run "
+            f"{per_run * 1e3:.1f} ms = {per_run / smooth_s:.2%} of the 300 s drive's smoothing "
+            f"(slope from {FEW} to {len(empty)} runs)"
         )
     print(load())
 
