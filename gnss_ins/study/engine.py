@@ -6,7 +6,8 @@ are submitted at a time (a 1000-run study keeps a handful of runs in memory), th
 one submitted as one completes (the shape of dask's ``Client.submit`` / ``as_completed``).
 
 * :class:`LocalEngine`: :class:`concurrent.futures.ProcessPoolExecutor` over ``workers``
-  processes (spawned: no fork of a process holding threads). A worker process that dies
+  processes (spawned: no fork of a process holding threads; one BLAS/OpenMP thread each,
+  as on Dask workers). A worker process that dies
   (killed, out of memory) breaks the pool: a new one is made and the runs in flight are
   submitted again; a run that kills its worker :data:`MAX_ATTEMPTS` times is recorded as
   failed.
@@ -32,6 +33,9 @@ from gnss_ins.study.tasks import run_task
 Rows = list[dict[str, Any]]
 Done = Callable[[RunSpec, Rows], None]
 MAX_ATTEMPTS = 3
+# One thread per worker process for the numeric libraries, as dask's nanny sets for its
+# workers: N processes on N cores, not N × (cores) threads fighting over them.
+SINGLE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 # distributed ships without type hints: its calls below carry type: ignore[no-untyped-call]
 
 
@@ -67,6 +71,18 @@ class LocalEngine:
         return cf.ProcessPoolExecutor(self.workers, mp_context=multiprocessing.get_context("spawn"))
 
     def run(self, specs: Iterator[RunSpec], done: Done) -> None:
+        saved = {k: os.environ.get(k) for k in SINGLE_THREAD_ENV}
+        os.environ.update(SINGLE_THREAD_ENV)  # inherited by the workers as they spawn
+        try:
+            self._run(specs, done)
+        finally:
+            for k, v in saved.items():
+                if v is None:
+                    os.environ.pop(k, None)
+                else:
+                    os.environ[k] = v
+
+    def _run(self, specs: Iterator[RunSpec], done: Done) -> None:
         window = 2 * self.workers
         attempts: dict[str, int] = {}
         retry: list[RunSpec] = []
