@@ -9,7 +9,6 @@ each value's origin; with ``plots_dir`` also the log-log figures, ``allan.json``
 from __future__ import annotations
 
 import dataclasses
-import json
 import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
@@ -22,6 +21,7 @@ from numpy.typing import NDArray
 from gnss_ins import __version__
 from gnss_ins.config import Config
 from gnss_ins.errors import InputError, OutputError
+from gnss_ins.io.jsonfile import write_json
 from gnss_ins.noise.allan import TERM_NAMES, AxisFit, combined, fit_sensor, segments_of
 from gnss_ins.noise.inertial import ImuNoiseTerms, prediction
 from gnss_ins.smoother.config import ImuNoise
@@ -368,7 +368,7 @@ def write_allan_folder(res: AllanResult, folder: Path, overwrite: bool) -> tuple
             "gyro": _fit_dict(res.gyro),
             "accel": _fit_dict(res.accel),
         }
-        (folder / names[2]).write_text(json.dumps(doc, indent=2) + "\n", encoding="utf-8")
+        write_json(folder / names[2], doc)
     except OSError as err:
         raise OutputError(f"{folder}: cannot write the figures ({err.strerror})") from None
 
