@@ -18,6 +18,7 @@ WORKFLOW = [
     "baseline",
     "smooth",
     "eval",
+    "study",
     "export",
     "simulate",
     "allan",
@@ -33,7 +34,7 @@ SLOW = (
     "simulate",
     "allan",
     "demo",
-)  # seconds to minutes
+)  # seconds to minutes (study: its kinds have --quiet, tested below)
 
 # One placeholder per thing, whatever the command.
 PLACEHOLDER = {
@@ -60,6 +61,7 @@ OUTPUT = {
     "export": "EXPORT_FILE",
     "allan": "NOISE_TOML",
     "demo": "DEMO_FOLDER",
+    "study": "STUDY_FOLDER",
 }
 POSITIONAL = {
     "inspect": "RECORDING",
@@ -70,12 +72,19 @@ POSITIONAL = {
     "export": "RUN_FOLDER",
     "replay": "RECORDING",
     "allan": "STATIONARY_FILE",
+    "study": "KIND",
 }
 
 
 def _commands() -> dict[str, argparse.ArgumentParser]:
     parser = build_parser()
     sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+    return dict(sub.choices)
+
+
+def _study_kinds() -> dict[str, argparse.ArgumentParser]:
+    p = _commands()["study"]
+    sub = next(a for a in p._actions if isinstance(a, argparse._SubParsersAction))
     return dict(sub.choices)
 
 
@@ -171,3 +180,28 @@ def test_progress_on_stderr_unless_quiet(
     assert main([*args, str(tmp_path / "b"), "--quiet"]) == 0
     out, err = capsys.readouterr()
     assert err == "" and "simulated city drive" in out
+
+
+STUDY_POSITIONAL = {"files": "DRIVE_FILE", "grid": "GRID_TOML"}
+
+
+@pytest.mark.parametrize("kind", ["outage", "montecarlo", "sweep"])
+def test_study_kinds_follow_the_same_rules(kind: str) -> None:
+    """``study outage|montecarlo|sweep``: described, named as elsewhere, defaults, --quiet."""
+    p = _study_kinds()[kind]
+    assert p.description
+    text = " ".join(p.format_help().split())
+    for a in _options(p):
+        assert a.help and len(a.help) > 8, (kind, a.dest)
+        if not a.option_strings:
+            assert a.metavar == STUDY_POSITIONAL[a.dest], (kind, a.dest, a.metavar)
+            continue
+        if "-o" in a.option_strings:
+            assert a.metavar == OUTPUT["study"]
+        for flag in a.option_strings:
+            if flag in PLACEHOLDER:
+                assert a.metavar == PLACEHOLDER[flag], (kind, flag, a.metavar)
+        if a.default not in (None, False, [], argparse.SUPPRESS):
+            shown = f"{a.default:g}" if isinstance(a.default, float) else str(a.default)
+            assert f"default: {shown})" in text or f"default: {a.default})" in text, (kind, a.dest)
+    assert "--quiet" in {f for a in _options(p) for f in a.option_strings}

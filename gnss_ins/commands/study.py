@@ -6,26 +6,52 @@ import argparse
 import sys
 from pathlib import Path
 
-from gnss_ins.commands.options import SubParsers, add_read_options, read_config, topics
-from gnss_ins.progress import Progress
+from gnss_ins.commands.options import (
+    HelpFormatter,
+    SubParsers,
+    add_quiet_option,
+    add_read_options,
+    progress_of,
+    read_config,
+    topics,
+)
 
 SIM_SMOOTHER_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "smoother-sim.toml"
 
 
 def _common(p: argparse.ArgumentParser) -> None:
-    p.add_argument("-o", "--output", type=Path, required=True, metavar="STUDY", help="study folder")
-    p.add_argument("--workers", type=int, metavar="N", help="worker processes (default: all cores)")
     p.add_argument(
-        "--engine", choices=("local", "dask"), default="local", help="where runs execute"
+        "-o",
+        "--output",
+        type=Path,
+        required=True,
+        metavar="STUDY_FOLDER",
+        help="the study folder (a repeated command continues the study in it)",
     )
     p.add_argument(
-        "--scheduler", metavar="tcp://HOST:PORT", help="with --engine dask: an existing scheduler"
+        "--workers",
+        type=int,
+        metavar="WORKERS",
+        help="worker processes (default: all cores; with --engine dask, the LocalCluster's)",
+    )
+    p.add_argument(
+        "--engine",
+        choices=("local", "dask"),
+        default="local",
+        help="where runs execute: a local process pool or dask.distributed",
+    )
+    p.add_argument(
+        "--scheduler",
+        metavar="tcp://HOST:PORT",
+        help="with --engine dask: an existing scheduler (default: a LocalCluster)",
     )
     p.add_argument("--retry-failed", action="store_true", help="run the failed runs again")
-    p.add_argument("--smoother-config", type=Path, metavar="F", help="smoother TOML file")
-    p.add_argument("--baseline-config", type=Path, metavar="F", help="baseline TOML file")
+    p.add_argument("--smoother-config", type=Path, metavar="TOML", help="smoother TOML file")
+    p.add_argument("--baseline-config", type=Path, metavar="TOML", help="baseline TOML file")
     cal = p.add_mutually_exclusive_group()
-    cal.add_argument("--calib", type=Path, help="calib.json for every run")
+    cal.add_argument(
+        "--calib", type=Path, metavar="CALIB_JSON", help="calib.json used by every run"
+    )
     cal.add_argument(
         "--calib-from",
         type=Path,
@@ -34,7 +60,7 @@ def _common(p: argparse.ArgumentParser) -> None:
         metavar="CIRCLES_FILE",
         help="calibrate the magnetometer once from these circles files",
     )
-    p.add_argument("--quiet", action="store_true", help="no progress bar")
+    add_quiet_option(p)
     add_read_options(p)
 
 
@@ -45,20 +71,45 @@ def _drives(p: argparse.ArgumentParser) -> None:
         metavar="DRIVE_FILE",
         help="one drive per argument; join a drive's IMU and GPS files with '+'",
     )
-    p.add_argument("--durations", default="30", metavar="S,S,...", help="outage durations (s)")
-    p.add_argument("--windows", type=int, default=5, metavar="N", help="outage places per drive")
+    p.add_argument(
+        "--durations", default="30", metavar="S,S,...", help="outage durations in seconds"
+    )
+    p.add_argument(
+        "--windows", type=int, default=5, metavar="WINDOWS", help="outage places per drive"
+    )
 
 
 def add_parser(sub: SubParsers) -> None:
-    p = sub.add_parser("study", help="outage, Monte-Carlo and sweep studies over many runs")
-    kinds = p.add_subparsers(dest="study", required=True, metavar="KIND")
-    o = kinds.add_parser("outage", help="GPS outages of several durations over real drives")
+    p = sub.add_parser(
+        "study",
+        help="outage, Monte-Carlo and sweep studies over many runs",
+        description="Run both estimators over many outages, simulated drives or config "
+        "values, on a local process pool or a Dask cluster; results stream to "
+        "STUDY_FOLDER/results.csv, a repeated command continues, and summary.csv, figures "
+        "and report.html are written at the end.",
+    )
+    kinds = p.add_subparsers(
+        dest="study", required=True, metavar="KIND", help="outage, montecarlo or sweep"
+    )
+    o = kinds.add_parser(
+        "outage",
+        help="GPS outages of several durations over real drives",
+        description="For each drive, --windows places over its moving parts times each of "
+        "--durations, one outage per run, scored at the withheld fixes.",
+        formatter_class=HelpFormatter,
+    )
     _drives(o)
     _common(o)
-    m = kinds.add_parser("montecarlo", help="simulated drives with known truth")
+    m = kinds.add_parser(
+        "montecarlo",
+        help="simulated drives with known truth",
+        description="--runs simulated drives per combination of --vary values (the same "
+        "seeds in each), scored against their truth.",
+        formatter_class=HelpFormatter,
+    )
     m.add_argument("--scenario", default="city", help="simulator scenario (circles, city, hills)")
-    m.add_argument("--sim-config", type=Path, metavar="F", help="simulator TOML file")
-    m.add_argument("--runs", type=int, default=10, metavar="N", help="drives per group")
+    m.add_argument("--sim-config", type=Path, metavar="SIM_TOML", help="simulator TOML file")
+    m.add_argument("--runs", type=int, default=10, metavar="RUNS", help="drives per group")
     m.add_argument("--duration", type=float, default=300.0, metavar="S", help="drive length")
     m.add_argument("--seed", type=int, default=1, help="the first seed (then +1 per run)")
     m.add_argument(
@@ -69,8 +120,14 @@ def add_parser(sub: SubParsers) -> None:
         help="simulator key (or smoother.KEY) values; groups are their product (repeatable)",
     )
     _common(m)
-    s = kinds.add_parser("sweep", help="the product of smoother config values in GRID.toml")
-    s.add_argument("grid", type=Path, metavar="GRID.toml")
+    s = kinds.add_parser(
+        "sweep",
+        help="the product of smoother config values in GRID.toml",
+        description="Every combination of the smoother values in GRID_TOML on every drive: "
+        "outages on real drives, truth on simulated ones (truth.csv beside the bag).",
+        formatter_class=HelpFormatter,
+    )
+    s.add_argument("grid", type=Path, metavar="GRID_TOML", help="smoother keys with value lists")
     _drives(s)
     _common(s)
     p.set_defaults(func=run)
@@ -149,7 +206,7 @@ def run(args: argparse.Namespace) -> int:
         engine,
         opts=opts,
         command=["gnss-ins", *sys.argv[1:]],
-        progress=Progress(quiet=args.quiet),
+        progress=progress_of(args),
         retry_failed=args.retry_failed,
     )
     print(
