@@ -121,4 +121,4 @@ def test_smooth_takes_a_read_recording(sim_drives: Path, tmp_path: Path) -> None
     cb = json.loads((tmp_path / "b" / "comparison.json").read_text())
     assert ca == cb and ca["withheld_fix_error_m"]["n"] == 20
     assert a.summary["x_c_m"] == b.summary["x_c_m"]
-    assert b.summary["inputs"] == [str(bag)]
+    assert b.summary["inputs"]["drive"] == a.summary["inputs"]["drive"] == [str(bag)]
