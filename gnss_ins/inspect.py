@@ -17,8 +17,10 @@ import numpy as np
 
 from gnss_ins import __version__
 from gnss_ins.config import Config
+from gnss_ins.errors import TopicError
+from gnss_ins.io.assemble import ROLE_OPTION
 from gnss_ins.io.lines import fix_quality_text
-from gnss_ins.io.load import load_recording
+from gnss_ins.io.load import load_recording, split_choice
 from gnss_ins.recording import Recording
 from gnss_ins.stationary import stationary_intervals
 
@@ -30,6 +32,8 @@ def summarize(rec: Recording, cfg: Config) -> dict[str, Any]:
         "streams": [dataclasses.asdict(s) for s in rec.report.streams],
         "other_topics": rec.report.other_topics,
         "notes": rec.report.notes,
+        "warnings": rec.report.warnings,
+        "nmea": rec.report.nmea,
     }
     physical: dict[str, Any] = {}
     if rec.imu is not None:
@@ -80,10 +84,30 @@ def inspect_inputs(
 ) -> dict[str, Any]:
     """Read each input on its own and summarise it (see module docstring)."""
     cfg = cfg or Config()
+    chosen = topics or {}
     inputs = []
+    found: set[tuple[str, str]] = set()
+    unused: list[str] = []
     for p in paths:
-        rec = load_recording([p], cfg, msg_dirs, topics, require=())
+        mine = {}
+        for role, value in chosen.items():
+            file, topic = split_choice(value)
+            if file is None or Path(file).resolve() == Path(p).resolve():
+                mine[role] = topic
+        rec = load_recording([p], cfg, msg_dirs, mine, require=(), check_topics=False)
+        found |= {(s.role, s.topic) for s in rec.report.streams}
+        unused += [f"{s.source}:{s.topic} ({s.msgtype})" for s in rec.report.streams]
+        unused += rec.report.other_topics
         inputs.append(summarize(rec, cfg) | {"path": str(p)})
+    for role, value in chosen.items():
+        topic = split_choice(value)[1]
+        if (role, topic) not in found:
+            listed = list(dict.fromkeys(unused))
+            raise TopicError(
+                f"{ROLE_OPTION[role]} {value}: no {role} stream on topic {topic} in "
+                f"{', '.join(str(p) for p in paths)}; the topics there are: "
+                f"{'; '.join(listed) or 'none'}"
+            )
     return {"gnss_ins_version": __version__, "inputs": inputs}
 
 
@@ -150,9 +174,27 @@ def format_text(report: dict[str, Any]) -> str:
             lines.append(
                 f"  stationary: {plural(len(iv), 'interval')}{': ' + shown if iv else ''}{more}"
             )
+        for nm in inp.get("nmea", []):
+            kinds = ", ".join(f"{k} {v}" for k, v in nm["sentences"].items())
+            lines.append(f"  NMEA {nm['topic']}: {kinds or 'no sentences'}")
+            sky = nm.get("satellites_in_view")
+            if sky:
+                lo, hi = sky["in_view_range"]
+                snr = (
+                    f"SNR median {sky['snr_dbhz_median']:.0f} dB-Hz, max {sky['snr_dbhz_max']:.0f}"
+                    if sky["snr_dbhz_median"] is not None
+                    else "no SNR"
+                )
+                lines.append(
+                    f"           satellites in view (GSV, {sky['sets']} sets): median "
+                    f"{sky['in_view_median']:.0f} ({lo}-{hi}), tracked "
+                    f"{sky['tracked_median']:.0f}, {snr}"
+                )
         lines += physical_lines(inp["physical"])
         for t in inp["other_topics"]:
             lines.append(f"  unused topic: {t}")
         for n in inp["notes"]:
             lines.append(f"  note: {n}")
+        for w in inp.get("warnings", []):
+            lines.append(f"  warning: {w}")
     return "\n".join(lines)
