@@ -39,10 +39,10 @@ def circles_calibration() -> MagCalibration:
     from gnss_ins.calib.config import CalibConfig
     from gnss_ins.calib.run import calibrate_recording
     from gnss_ins.config import StationaryConfig
-    from gnss_ins.sim.run import as_read, resolve_sim_config
-    from gnss_ins.sim.simulate import simulate
+    from gnss_ins.sim.run import resolve_sim_config
+    from gnss_ins.sim.simulate import as_read, simulate
 
-    rec = as_read(simulate(resolve_sim_config("circles", duration_s=150.0)).recording)
+    rec = as_read(simulate(resolve_sim_config("circles", duration_s=150.0)))
     return calibrate_recording(rec, CalibConfig(), StationaryConfig(), ["circles"])
 
 
@@ -72,11 +72,11 @@ def load() -> str:
 
 
 def smoothing_time_300s() -> float:
-    from gnss_ins.sim.run import as_read, resolve_sim_config
-    from gnss_ins.sim.simulate import simulate
+    from gnss_ins.sim.run import resolve_sim_config
+    from gnss_ins.sim.simulate import as_read, simulate
     from gnss_ins.smoother.run import smooth_recording
 
-    rec = as_read(simulate(resolve_sim_config("city", duration_s=300.0, seed=1)).recording)
+    rec = as_read(simulate(resolve_sim_config("city", duration_s=300.0, seed=1)))
     cfg = load_smoother_config(SIM_SMOOTHER)
     smooth_recording(rec, cfg)  # warm (imports, caches)
     t = time.perf_counter()

@@ -8,6 +8,7 @@ from pathlib import Path
 from gnss_ins.commands.options import (
     SubParsers,
     add_figure_options,
+    add_gps_outage_option,
     add_quiet_option,
     add_read_options,
     figure_settings,
@@ -60,13 +61,7 @@ def add_parser(sub: SubParsers) -> None:
         action="store_true",
         help="do not run the complementary baseline for comparison",
     )
-    p.add_argument(
-        "--gps-outage",
-        action="append",
-        default=[],
-        metavar="START_S:DURATION_S",
-        help="withhold the GPS fixes in this window (s from the first message; repeatable)",
-    )
+    add_gps_outage_option(p)
     p.add_argument(
         "--truth",
         type=Path,
@@ -90,7 +85,8 @@ def add_parser(sub: SubParsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gnss_ins.smoother.run import parse_outage, run_smooth
+    from gnss_ins.fixes import parse_outage
+    from gnss_ins.smoother.run import run_smooth
 
     res = run_smooth(
         args.files,
@@ -101,7 +97,7 @@ def run(args: argparse.Namespace) -> int:
         topics=topics(args),
         calib=args.calib,
         calib_from=args.calib_from,
-        outages=[parse_outage(o) for o in args.gps_outage],
+        outages=[(o.start_s, o.duration_s) for o in map(parse_outage, args.gps_outage)],
         truth=args.truth,
         baseline=not args.no_baseline,
         overwrite=args.overwrite,

@@ -30,7 +30,17 @@ from gnss_ins.eval.run import load_truth
 from gnss_ins.eval.withheld import WithheldScore, score_trajectory, score_withheld
 from gnss_ins.geomag import earth_field
 from gnss_ins.graph.build import MagModel, Problem, build_problem
-from gnss_ins.graph.factors import CALIB, soft_iron_correction
+from gnss_ins.graph.factors import (
+    ARM,
+    CALIB,
+    HARD,
+    LATENCY,
+    MOUNT_PITCH,
+    MOUNT_YAW,
+    SOFT,
+    XC,
+    soft_iron_correction,
+)
 from gnss_ins.io.export import write_default_exports
 from gnss_ins.io.jsonfile import write_json, write_summary
 from gnss_ins.io.load import load_recording
@@ -189,7 +199,7 @@ def antenna_track(pb: Problem, sol: Solution) -> tuple[NDArray[np.int64], FloatA
     """The smoothed antenna at every state's fix instant (the one antenna prediction), ENU
     in the problem's frame, with the state stamps."""
     stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
-    return stamps, antenna_enu(sol, np.arange(len(pb.t_s)))
+    return stamps, antenna_enu(pb, sol, np.arange(len(pb.t_s)))
 
 
 def fixes_of(pb: Problem) -> tuple[NDArray[np.int64], FloatArray, NDArray[np.bool_]]:
@@ -224,9 +234,10 @@ def _summary(
 ) -> dict[str, Any]:
     c = sol.calib
     sc = sol.sigma_calib if sol.sigma_calib is not None else np.full(len(CALIB), np.nan)
-    down = np.flatnonzero(pb.fix_used & (sol.gnss_weight < 0.5))
+    down = np.flatnonzero(sol.fix_used & (sol.gnss_weight < 0.5))
     stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
     werr = withheld_score(pb, sol)
+    obs = observability(pb, sol, cfg)
     return {
         "estimator": "smoother",
         "version": __version__,
@@ -236,20 +247,25 @@ def _summary(
             "alt_m": pb.frame.alt_m,
         },
         "first_message_ns": pb.first_message_ns,
-        "x_c_m": float(c[4]),
-        "x_c_sigma_m": float(sc[4]),
-        "gnss_antenna_lever_arm_m": c[0:3].tolist(),
-        "gnss_antenna_lever_arm_sigma_m": sc[0:3].tolist(),
-        "imu_mounting_yaw_deg": float(np.degrees(c[5])),
-        "imu_mounting_yaw_sigma_deg": float(np.degrees(sc[5])),
-        "imu_mounting_rpy_deg": [0.0, float(np.degrees(c[6])), float(np.degrees(c[5]))],
+        "x_c_m": float(c[XC]),
+        "x_c_sigma_m": float(sc[XC]),
+        "gnss_antenna_lever_arm_m": c[ARM].tolist(),
+        "gnss_antenna_lever_arm_sigma_m": sc[ARM].tolist(),
+        "imu_mounting_yaw_deg": float(np.degrees(c[MOUNT_YAW])),
+        "imu_mounting_yaw_sigma_deg": float(np.degrees(sc[MOUNT_YAW])),
+        "imu_mounting_rpy_deg": [
+            0.0,
+            float(np.degrees(c[MOUNT_PITCH])),
+            float(np.degrees(c[MOUNT_YAW])),
+        ],
+        "imu_mounting_convention": MOUNTING_CONVENTION,
         "imu_mounting_sigma_deg": [
             float("nan"),
-            float(np.degrees(sc[6])),
-            float(np.degrees(sc[5])),
+            float(np.degrees(sc[MOUNT_PITCH])),
+            float(np.degrees(sc[MOUNT_YAW])),
         ],
-        "gnss_latency_s": float(c[3]),
-        "gnss_latency_sigma_s": float(sc[3]),
+        "gnss_latency_s": float(c[LATENCY]),
+        "gnss_latency_sigma_s": float(sc[LATENCY]),
         "mag_calibration": {
             "source": pb.mag_model.source,
             "heading_sigma_deg": pb.mag_model.sigma_deg
@@ -258,10 +274,10 @@ def _summary(
             "soft_iron_estimated": (
                 pb.mag_model.soft_iron @ np.linalg.inv(soft_iron_correction(c))
             ).tolist(),
-            "soft_iron_correction": [float(v) for v in c[9:12]],
-            "hard_iron_t": (pb.mag_model.hard_iron_t + np.array([c[7], c[8], 0.0])).tolist(),
+            "soft_iron_correction": [float(v) for v in c[SOFT]],
+            "hard_iron_t": (pb.mag_model.hard_iron_t + np.append(c[HARD], 0.0)).tolist(),
             "soft_iron": pb.mag_model.soft_iron.tolist(),
-            "hard_iron_correction_t": [float(c[7]), float(c[8])],
+            "hard_iron_correction_t": [float(v) for v in c[HARD]],
         },
         "imu_bias": {
             "accel_mps2_mean": sol.bias[:, 0:3].mean(axis=0).tolist(),
@@ -269,12 +285,14 @@ def _summary(
         },
         "declination_deg": float(np.degrees(pb.declination_rad)),
         "converged": sol.converged,
+        "stop_reason": sol.stop_reason,
         "iterations": sol.iterations,
         "initial_cost": sol.initial_cost,
         "final_cost": sol.final_cost,
         "states": len(pb.t_s),
-        "fixes_used": int(pb.fix_used.sum()),
-        "gps_fixes_rejected": [int(stamps[i]) for i in np.flatnonzero(pb.fix_rejected)],
+        "fixes_used": int(sol.fix_used.sum()),
+        "gps_fixes_unusable": pb.fixes_unusable,
+        "gps_fixes_rejected": [int(stamps[i]) for i in np.flatnonzero(sol.fix_rejected)],
         "gps_fixes_downweighted": [
             {"stamp_ns": int(stamps[i]), "weight": float(sol.gnss_weight[i])} for i in down
         ],
@@ -282,7 +300,13 @@ def _summary(
         "withheld_fix_error_m": werr.to_dict(),
         "imu_gaps": [{"at_s": a, "length_s": b} for a, b in pb.imu_gaps],
         "notes": pb.notes,
-        "warnings": calibration_warnings(c, sc),
+        "calibration_observability": {k: (None if v is None else float(v)) for k, v in obs.items()},
+        "calibration_observability_note": "posterior σ / prior σ of each estimated "
+        "calibration unknown (from the marginal); above 0.5 the drive adds little to the prior",
+        "calibration_correlations": calibration_correlations(sol),
+        "warnings": solver_warnings(sol)
+        + calibration_warnings(c, sc)
+        + observability_warnings(pb, sol, obs),
         "timings_s": timings,
         "iteration_history": sol.history,
         "inputs": {
@@ -295,6 +319,24 @@ def _summary(
     }
 
 
+MOUNTING_CONVENTION = (
+    "imu_mounting_rpy_deg = [roll, pitch, yaw] of the IMU in the car (gnss_ins/conventions.py): "
+    "yaw > 0 turns the IMU's x axis clockwise (to the right, seen from above) of the car's "
+    "forward axis, yaw < 0 counter-clockwise; pitch > 0 points IMU x nose-up of it; roll "
+    "does not change a car's motion and is not estimated (0, σ NaN)"
+)
+
+
+def solver_warnings(sol: Solution) -> list[str]:
+    """A warning when the solve stopped without converging (its stop reason says why)."""
+    if sol.converged:
+        return []
+    return [
+        f"the solve did not converge ({sol.stop_reason}) after {sol.iterations} iterations: "
+        "the estimates may be off; check the drive's notes, or raise solver.max_iterations"
+    ]
+
+
 def calibration_warnings(c: NDArray[np.float64], sigma: NDArray[np.float64]) -> list[str]:
     """Plain-language warnings for estimates outside :data:`PLAUSIBLE` or poorly observed.
 
@@ -303,29 +345,134 @@ def calibration_warnings(c: NDArray[np.float64], sigma: NDArray[np.float64]) -> 
     converges, but these numbers then mean little.
     """
     out = []
-    if outside("x_c_m", float(c[4])):
-        out.append(f"x_c {c[4]:.2f} m is outside the plausible {PLAUSIBLE['x_c_m']} m")
-    if outside("gnss_latency_s", float(c[3])):
+    if outside("x_c_m", float(c[XC])):
+        out.append(f"x_c {c[XC]:.2f} m is outside the plausible {PLAUSIBLE['x_c_m']} m")
+    if outside("gnss_latency_s", float(c[LATENCY])):
         out.append(
-            f"GNSS latency {c[3]:.2f} s is outside the plausible {PLAUSIBLE['gnss_latency_s']} s"
+            f"GNSS latency {c[LATENCY]:.2f} s is outside the plausible "
+            f"{PLAUSIBLE['gnss_latency_s']} s"
         )
-    arm = float(np.linalg.norm(c[0:3]))
+    arm = float(np.linalg.norm(c[ARM]))
     if outside("antenna_distance_m", arm):
         limit = PLAUSIBLE["antenna_distance_m"][1]
         out.append(
             f"the antenna is {arm:.1f} m from the IMU (more than {limit:g} m is implausible)"
         )
-    for label, k in (("yaw", 5), ("pitch", 6)):
+    for label, k in (("yaw", MOUNT_YAW), ("pitch", MOUNT_PITCH)):
         if outside("mount_deg", float(np.degrees(c[k]))):
             limit = PLAUSIBLE["mount_deg"][1]
             out.append(f"IMU mounting {label} {np.degrees(c[k]):.1f}° is beyond ±{limit:g}°")
-    if np.isfinite(sigma[4]) and sigma[4] > X_C_SIGMA_MAX_M:
-        out.append(f"x_c is poorly observed (σ {sigma[4]:.2f} m): the drive needs turns")
+    if np.isfinite(sigma[XC]) and sigma[XC] > X_C_SIGMA_MAX_M:
+        out.append(f"x_c is poorly observed (σ {sigma[XC]:.2f} m): the drive needs turns")
     if out:
         out.append(
             "x_c, lever arm and latency are separated by turns and speed changes: "
             "treat them with care on this drive"
         )
+    return out
+
+
+# How each calibration unknown is shown: (label, unit, factor from SI to the unit).
+CALIB_UNITS: dict[str, tuple[str, str, float]] = {
+    "arm_x_m": ("antenna arm x", "m", 1.0),
+    "arm_y_m": ("antenna arm y", "m", 1.0),
+    "arm_z_m": ("antenna arm z", "m", 1.0),
+    "latency_s": ("GNSS latency", "s", 1.0),
+    "x_c_m": ("x_c", "m", 1.0),
+    "mount_yaw_rad": ("IMU mounting yaw", "°", float(np.degrees(1.0))),
+    "mount_pitch_rad": ("IMU mounting pitch", "°", float(np.degrees(1.0))),
+    "hard_iron_dx_t": ("hard-iron correction x", "µT", 1e6),
+    "hard_iron_dy_t": ("hard-iron correction y", "µT", 1e6),
+    "soft_iron_dxx": ("soft-iron correction s_xx", "", 1.0),
+    "soft_iron_dyy": ("soft-iron correction s_yy", "", 1.0),
+    "soft_iron_dxy": ("soft-iron correction s_xy", "", 1.0),
+}
+OBSERVABILITY_LIMIT = 0.5  # posterior σ above this fraction of the prior σ: a warning
+# What to do when an unknown is not determined by the drive.
+OBSERVABILITY_HINTS = {
+    "arm_z_m": "on level roads only the antenna's height plus the IMU's is seen; measure the "
+    "antenna's height above the IMU and set gnss.arm_prior_m[2] with a small "
+    "gnss.arm_prior_sigma_m",
+    "latency_s": "latency shows in speed changes; set gnss.latency_prior_s if you know it",
+    "x_c_m": "x_c shows in turns of changing rate",
+}
+NAMED_CORRELATIONS = (
+    ("arm_x_m", "latency_s"),
+    ("soft_iron_dxx", "soft_iron_dyy"),
+    ("x_c_m", "mount_yaw_rad"),
+)
+
+
+def _estimated(pb: Problem, cfg: SmootherConfig) -> list[int]:
+    """Indices of the calibration unknowns this run estimates (not fixed, not unused)."""
+    out = []
+    mag = cfg.mag.enabled and bool(np.isfinite(pb.mag_t).all(axis=1).any())
+    for k, name in enumerate(CALIB):
+        if name.startswith("arm_") and not cfg.gnss.estimate_arm:
+            continue
+        if name == "latency_s" and not cfg.gnss.estimate_latency:
+            continue
+        if name in ("x_c_m", "mount_yaw_rad", "mount_pitch_rad") and not cfg.nhc.enabled:
+            continue
+        if name.startswith(("hard_iron", "soft_iron")) and not mag:
+            continue
+        out.append(k)
+    return out
+
+
+def observability(pb: Problem, sol: Solution, cfg: SmootherConfig) -> dict[str, float | None]:
+    """Posterior σ / prior σ of every estimated calibration unknown (None: no marginals)."""
+    out: dict[str, float | None] = {}
+    for k in _estimated(pb, cfg):
+        ratio = None
+        if sol.sigma_calib is not None:
+            ratio = float(sol.sigma_calib[k] / pb.calib_prior_sigma[k])
+        out[CALIB[k]] = ratio
+    return out
+
+
+def observability_warnings(pb: Problem, sol: Solution, obs: dict[str, float | None]) -> list[str]:
+    """A warning for every unknown whose posterior σ exceeds half its prior σ."""
+    out = []
+    for name, ratio in obs.items():
+        if ratio is None or ratio <= OBSERVABILITY_LIMIT or sol.sigma_calib is None:
+            continue
+        k = CALIB.index(name)
+        label, unit, f = CALIB_UNITS[name]
+        u = f" {unit}" if unit and unit != "°" else unit
+        text = (
+            f"{label} {sol.calib[k] * f:.3g}{u} is barely determined by this drive: its σ "
+            f"{sol.sigma_calib[k] * f:.2g}{u} is {ratio:.0%} of the prior's "
+            f"{pb.calib_prior_sigma[k] * f:.2g}{u}, so it mostly repeats the prior "
+            f"({pb.calib_prior[k] * f:.3g}{u})"
+        )
+        if name in OBSERVABILITY_HINTS:
+            text += f"; {OBSERVABILITY_HINTS[name]}"
+        out.append(text)
+    return out
+
+
+def calibration_correlations(sol: Solution) -> list[dict[str, Any]]:
+    """Correlations of the calibration's marginal: the named pairs, any other above 0.8 in
+    magnitude, and the antenna arm's z with the IMU's height (``p_z``)."""
+    cov = sol.calib_covariance
+    if cov is None:
+        return []
+    sd = np.sqrt(np.clip(np.diag(cov), 1e-300, None))
+    corr = cov / np.outer(sd, sd)
+    pairs = [(CALIB.index(a), CALIB.index(b)) for a, b in NAMED_CORRELATIONS]
+    n = len(CALIB)
+    pairs += [
+        (i, j)
+        for i in range(n)
+        for j in range(i + 1, n)
+        if abs(corr[i, j]) > 0.8 and (i, j) not in pairs
+    ]
+    out: list[dict[str, Any]] = [
+        {"a": CALIB[i], "b": CALIB[j], "r": float(corr[i, j])} for i, j in pairs
+    ]
+    if sol.arm_z_p_z_correlation is not None:
+        out.insert(0, {"a": "arm_z_m", "b": "p_z_m", "r": sol.arm_z_p_z_correlation})
     return out
 
 
@@ -343,22 +490,6 @@ def mag_sigma_deg(cfg: SmootherConfig, residual_relative: float) -> float | None
         cfg.mag.sigma_deg_floor,
         cfg.mag.sigma_calibration_factor * float(np.degrees(residual_relative)),
     )
-
-
-def parse_outage(text: str) -> tuple[float, float]:
-    """``START_S:DURATION_S`` -> (start, duration)."""
-    from gnss_ins.errors import ConfigError
-
-    try:
-        a, b = text.split(":")
-        start, dur = float(a), float(b)
-    except ValueError:
-        raise ConfigError(
-            f"--gps-outage {text!r}: expected START_S:DURATION_S, e.g. 120:30"
-        ) from None
-    if start < 0 or dur <= 0:
-        raise ConfigError(f"--gps-outage {text!r}: start must be >= 0 and duration > 0")
-    return start, dur
 
 
 def run_smooth(

@@ -99,11 +99,10 @@ def _make_drive(rec: Recording, truth: Trajectory | None, params: dict[str, Any]
 def load_drive(spec: DriveSpec) -> Drive:
     """The drive of ``spec``: from this worker's cache, read, or simulated."""
     if spec.sim is not None:
-        from gnss_ins.sim.run import as_read
-        from gnss_ins.sim.simulate import simulate
+        from gnss_ins.sim.simulate import as_read, simulate
 
         result = simulate(spec.sim)
-        return _make_drive(as_read(result.recording), result.truth, result.params)
+        return _make_drive(as_read(result), result.truth, result.params)
     with _LOCK:
         if spec in _CACHE:
             _CACHE.move_to_end(spec)
@@ -169,6 +168,7 @@ def _truth_metrics(
 
 
 def _run_smoother(spec: RunSpec, drive: Drive) -> dict[str, Any]:
+    from gnss_ins.graph.factors import ARM, HARD, LATENCY, XC
     from gnss_ins.smoother.run import antenna_track, mag_model_from, smooth_recording
 
     cfg = spec.smoother
@@ -178,10 +178,10 @@ def _run_smoother(spec: RunSpec, drive: Drive) -> dict[str, Any]:
     pb, sol, traj, _ = smooth_recording(drive.rec, cfg, outages_s=list(spec.outages), mag_model=mag)
     c = sol.calib
     est: dict[str, Any] = {
-        "x_c_m": float(c[4]),
-        "gnss_latency_s": float(c[3]),
-        "arm_m": c[0:3],
-        "hard_iron_t": pb.mag_model.hard_iron_t + np.array([c[7], c[8], 0.0]),
+        "x_c_m": float(c[XC]),
+        "gnss_latency_s": float(c[LATENCY]),
+        "arm_m": c[ARM],
+        "hard_iron_t": pb.mag_model.hard_iron_t + np.append(c[HARD], 0.0),
     }
     out = {k: est[k] for k in ESTIMATES}
     withheld = drive.withheld(spec.outages)

@@ -39,10 +39,9 @@ def plan() -> StudyPlan:
     from gnss_ins.calib.config import CalibConfig
     from gnss_ins.calib.run import calibrate_recording
     from gnss_ins.config import StationaryConfig
-    from gnss_ins.sim.run import as_read
-    from gnss_ins.sim.simulate import simulate
+    from gnss_ins.sim.simulate import as_read, simulate
 
-    circles = as_read(simulate(resolve_sim_config("circles", duration_s=150.0)).recording)
+    circles = as_read(simulate(resolve_sim_config("circles", duration_s=150.0)))
     cal = calibrate_recording(circles, CalibConfig(), StationaryConfig(), ["circles"])
     opts = StudyOptions(smoother=load_smoother_config(SIM_SMOOTHER), calibration=cal)
     sim = resolve_sim_config("city", duration_s=120.0)
