@@ -186,7 +186,7 @@ def build_summary(
 
 
 def run_baseline(
-    paths: Sequence[Path],
+    paths: Sequence[Path] | Recording,
     out_dir: Path,
     *,
     calib: Path | None = None,
@@ -203,7 +203,8 @@ def run_baseline(
     """``gnss-ins baseline``: the classic pipeline on a drive, written to a run folder.
 
     Args:
-        paths: the drive's files (IMU and GPS may be apart).
+        paths: the drive's files (IMU and GPS may be apart), or a recording read already
+            (then ``msg_dirs`` and ``topics`` only apply to ``calib_from``).
         out_dir: the run folder (new or empty, unless ``overwrite``).
         calib: a ``calib.json`` from ``gnss-ins calibrate``; or
         calib_from: circles files to calibrate from; neither: the drive calibrates itself.
@@ -223,15 +224,23 @@ def run_baseline(
     if calib is not None and calib_from:
         raise InputError("give either --calib FILE or --calib-from FILES, not both")
     with RunFolder(out_dir, overwrite=overwrite, marker=RUN_MARKER) as folder:
-        say(f"reading {', '.join(p.name for p in paths)}")
-        drive = load_recording(
-            paths, Config(cfg.read, cfg.stationary), msg_dirs, topics, require=("imu", "mag", "gps")
-        )
+        if isinstance(paths, Recording):
+            drive, names = paths, [Path(s) for s in paths.report.sources]
+        else:
+            say(f"reading {', '.join(p.name for p in paths)}")
+            drive = load_recording(
+                paths,
+                Config(cfg.read, cfg.stationary),
+                msg_dirs,
+                topics,
+                require=("imu", "mag", "gps"),
+            )
+            names = list(paths)
         say("calibrating the magnetometer" if calib is None else f"reading {calib}")
         cal = resolve_calibration(drive, cfg, calib, calib_from, msg_dirs, topics)
         say("heading, forward velocity, dead reckoning and x_c")
         res = compute_baseline(drive, cal.calibration, cfg, outages)
-        summary = build_summary(res, cal, cfg, paths, outages)
+        summary = build_summary(res, cal, cfg, names, outages)
         say("drawing the figures and the report")
         with folder.writing() as stage:
             written = write_run_folder(stage, res, cal, drive, cfg, summary, figures)

@@ -40,7 +40,7 @@ from gnss_ins.report.figures import heading_error_figure, save_figure
 from gnss_ins.report.html import Section, Table, write_report
 from gnss_ins.report.settings import FigureSettings
 from gnss_ins.series import Trajectory
-from gnss_ins.smoother.run import trajectory_withheld_errors, withheld_fix_errors
+from gnss_ins.smoother.run import trajectory_withheld_score, withheld_score
 from gnss_ins.smoother.solve import Solution, antenna_enu
 
 FloatArray = NDArray[np.float64]
@@ -541,8 +541,9 @@ def _outage_section(
     save: Any,
 ) -> Section:
     w = np.flatnonzero(pb.fix_withheld)
-    e_s = withheld_fix_errors(pb, sol)
-    e_b = trajectory_withheld_errors(pb, base) if base is not None else None
+    # the one withheld-fix metric; its errors follow the withheld fixes in state order
+    e_s = withheld_score(pb, sol).errors_m
+    e_b = trajectory_withheld_score(pb, base).errors_m if base is not None else None
     used = np.flatnonzero(sol.fix_used)
     rows: list[list[str]] = []
     figs = []
