@@ -11,7 +11,7 @@ parameter      multiplies                                                  bound
 imu_white      [imu] gyro/accel noise densities                            1/10 .. 10
 imu_walk       [imu] gyro/accel bias walks                                 1/10 .. 10
 nhc            [nhc] sigma_lateral_mps, sigma_vertical_mps                 1/10 .. 10
-mag            [mag] sigma_deg, sigma_deg_floor                            1/10 .. 10
+mag            [mag] sigma_deg, sigma_deg_floor, sigma_calibration_factor  1/10 .. 10
 gnss_white     [gnss] sigma_h_m, sigma_v_m                                 1/10 .. 10
 gnss_gm_sigma  [gnss] correlated_sigma_h_m, correlated_sigma_v_m           1/10 .. 10
 gnss_gm_tau    [gnss] correlation_time_s                                   1/10 .. 10
@@ -44,7 +44,7 @@ PARAMETERS = (
     ),
     Parameter("imu_walk", ("imu.gyro_bias_walk_radps_rts", "imu.accel_bias_walk_mps2_rts")),
     Parameter("nhc", ("nhc.sigma_lateral_mps", "nhc.sigma_vertical_mps")),
-    Parameter("mag", ("mag.sigma_deg", "mag.sigma_deg_floor")),
+    Parameter("mag", ("mag.sigma_deg", "mag.sigma_deg_floor", "mag.sigma_calibration_factor")),
     Parameter("gnss_white", ("gnss.sigma_h_m", "gnss.sigma_v_m")),
     Parameter("gnss_gm_sigma", ("gnss.correlated_sigma_h_m", "gnss.correlated_sigma_v_m")),
     Parameter("gnss_gm_tau", ("gnss.correlation_time_s",)),

@@ -2,15 +2,20 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable, Mapping
+
 import numpy as np
 import pytest
 
 from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.smoother.noise_auto import (
+    MAX_ROUNDS,
     MIN_EFFECTIVE,
     SCALE_LIMIT,
+    Residuals,
     autocorrelation,
     estimate_group,
+    estimate_in_rounds,
     estimate_scales,
     integrated_time,
     scaled_config,
@@ -122,3 +127,63 @@ def test_scaled_config_multiplies_each_groups_sigma() -> None:
 def test_settled() -> None:
     assert settled({"nhc": 1.0}, {"nhc": 1.04})
     assert not settled({"nhc": 1.0}, {"nhc": 1.2})
+
+
+def _toy_solve(
+    x_true: np.ndarray, z: np.ndarray, d: np.ndarray, sigma0: dict[str, float]
+) -> Callable[[Mapping[str, float]], Residuals]:
+    """A 1-D track observed by positions z (group gnss) and increments d (group nhc):
+    weighted least squares solved exactly, residuals whitened, exact redundancies."""
+    n = len(x_true)
+    A_g = np.eye(n)
+    A_d = np.eye(n, k=1)[: n - 1] - np.eye(n)[: n - 1]
+
+    def solve_at(scales: Mapping[str, float]) -> Residuals:
+        sg = sigma0["gnss"] * scales.get("gnss", 1.0)
+        sd = sigma0["nhc"] * scales.get("nhc", 1.0)
+        A = np.vstack([A_g / sg, A_d / sd])
+        b = np.concatenate([z / sg, d / sd])
+        N_inv = np.linalg.inv(A.T @ A)
+        x = N_inv @ (A.T @ b)
+        r = A @ x - b
+        h = np.einsum("ij,jk,ik->i", A, N_inv, A)  # diagonal of the hat matrix
+        return Residuals(
+            {"gnss": [r[:n]], "nhc": [r[n:]]},
+            redundancy={"gnss": 1 - h[:n].mean(), "nhc": 1 - h[n:].mean()},
+        )
+
+    return solve_at
+
+
+def _toy(
+    seed: int, rho_z: float, rho_d: float
+) -> tuple[Callable[[Mapping[str, float]], Residuals], int]:
+    rng = np.random.default_rng(seed)
+    n = 400
+    x = np.cumsum(rng.normal(0, 0.3, n))
+    z = x + ar1(n, rho_z, 2.0, seed + 1)
+    d = np.diff(x) + ar1(n - 1, rho_d, 0.1, seed + 2)
+    return _toy_solve(x, z, d, {"gnss": 1.0, "nhc": 0.5}), n
+
+
+@pytest.mark.parametrize("seed", [11, 12])
+def test_rounds_recover_the_white_sigma_and_refuse_the_low_redundancy_group(seed: int) -> None:
+    solve_at, n = _toy(seed, 0.0, 0.0)
+    out = estimate_in_rounds(solve_at)
+    assert out.settled and out.rounds <= MAX_ROUNDS
+    assert out.scales["gnss"] * 1.0 == pytest.approx(2.0, rel=0.08)  # true σ of the fixes
+    assert out.groups["gnss"].tau_samples == pytest.approx(1.0, abs=0.05)
+    assert out.groups["gnss"].n == n
+    # The increments fix the track's shape: their residuals are the fit's, not the errors'.
+    assert out.scales["nhc"] == 1.0
+    assert "redundancy fraction" in out.groups["nhc"].note
+    assert out.to_dict()["groups"]["nhc"]["scale"] == 1.0  # type: ignore[index]
+
+
+def test_the_fit_absorbs_slow_error_so_residuals_cannot_show_it() -> None:
+    # The documented limitation: AR(1) fixes (ρ 0.6) leave residuals whose τ is 1; the scale
+    # that would match their information (2·√4 = 4) is out of the residuals' reach.
+    solve_at, _ = _toy(11, 0.6, 0.0)
+    g = estimate_in_rounds(solve_at).groups["gnss"]
+    assert g.tau_samples == pytest.approx(1.0, abs=0.05)
+    assert g.scale < 2.0

@@ -69,7 +69,11 @@ def test_config_at_multiplies_the_named_values() -> None:
     assert at.gnss.correlation_time_s == pytest.approx(30.0)
     assert at.gnss.sigma_h_m == cfg.gnss.sigma_h_m
     values = tuned_values(cfg, {"mag": 0.0})
-    assert values == {"mag.sigma_deg": 5.0, "mag.sigma_deg_floor": 2.0}
+    assert values == {
+        "mag.sigma_deg": 5.0,
+        "mag.sigma_deg_floor": 2.0,
+        "mag.sigma_calibration_factor": 2.0,
+    }
 
 
 def test_every_parameter_names_real_keys() -> None:
