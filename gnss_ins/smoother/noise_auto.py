@@ -266,8 +266,8 @@ def estimate_in_rounds(
             for g in step
         }
         history.append(dict(new))
-        if settled({g: 1.0 for g in step}, step, tol):
-            return AutoNoise(scales or {g: 1.0 for g in step}, groups, k, True, history)
+        if settled(dict.fromkeys(step, 1.0), step, tol):
+            return AutoNoise(scales or dict.fromkeys(step, 1.0), groups, k, True, history)
         scales = new
     return AutoNoise(scales, groups, max_rounds, False, history)
 
