@@ -21,6 +21,8 @@ from gnss_ins.baseline.yaw import unwrap_deg, wrap180
 from gnss_ins.recording import Recording
 from gnss_ins.report import figures as fg
 from gnss_ins.report.html import Section, Table, write_report
+from gnss_ins.report.inertial import free_inertial_section
+from gnss_ins.smoother.config import ImuNoise
 
 FloatArray = NDArray[np.float64]
 
@@ -465,6 +467,24 @@ def write_html(
             ],
         ),
     ]
+    # The baseline has no IMU noise model of its own: the shipped smoother's [imu] stands in.
+    measured = [
+        (
+            f"dead reckoning from the start, within {within['radius_m']:g} m",
+            _f(within["time_s"], ".0f", " s"),
+        )
+    ] + [
+        (
+            f"outage at {o['start_s']:g} s ({o['duration_s']:g} s), baseline",
+            "largest error " + _f(o.get("error_max_m"), ".1f", " m"),
+        )
+        for o in s["gps_outages"]
+    ]
+    sections.append(
+        free_inertial_section(
+            ImuNoise(), measured, source="the shipped smoother config's [imu] values"
+        )
+    )
     return write_report(
         path,
         "gnss-ins baseline: " + ", ".join(Path(p).name for p in s["inputs"]["drive"]),

@@ -38,8 +38,10 @@ from gnss_ins.report.comparison import (
 )
 from gnss_ins.report.figures import heading_error_figure, save_figure
 from gnss_ins.report.html import Section, Table, write_report
+from gnss_ins.report.inertial import free_inertial_section, outage_rows
 from gnss_ins.report.settings import FigureSettings
 from gnss_ins.series import Trajectory
+from gnss_ins.smoother.config import ImuNoise
 from gnss_ins.smoother.run import trajectory_withheld_errors, withheld_fix_errors
 from gnss_ins.smoother.solve import Solution, antenna_enu
 
@@ -377,9 +379,10 @@ def write_smoother_report(
         )
     )
 
-    # -- outages
+    # -- outages, and how long the IMU alone was predicted to last
     if outages:
         sections.append(_outage_section(pb, sol, traj, base, t, outages, save))
+    sections.append(_free_inertial_section(pb, sol, base, s, t, outages))
 
     # -- truth
     if truth is not None:
@@ -529,6 +532,27 @@ def _calibration_section(
         ],
         tables=tables,
     )
+
+
+def _free_inertial_section(
+    pb: Problem,
+    sol: Solution,
+    base: Trajectory | None,
+    s: dict[str, Any],
+    t: FloatArray,
+    outages: list[tuple[float, float]],
+) -> Section:
+    """The free-inertial prediction of the run's [imu] beside each outage's measured times."""
+    w = np.flatnonzero(pb.fix_withheld)
+    errors = [("smoother", withheld_fix_errors(pb, sol))]
+    if base is not None:
+        errors.append(("baseline", trajectory_withheld_errors(pb, base)))
+    rows: list[tuple[str, str]] = []
+    for start, length in outages:
+        inside = (t[w] >= start) & (t[w] < start + length)
+        for name, e in errors:
+            rows += outage_rows(name, start, length, t[w][inside] - start, e[inside])
+    return free_inertial_section(ImuNoise(**s["config"]["imu"]), rows)
 
 
 def _outage_section(

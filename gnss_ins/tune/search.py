@@ -5,8 +5,9 @@ Two phases, both with a run count fixed before the first run (:func:`run_count`)
 1. **Profiles**: from the start point (all log-scales 0), each parameter alone on the grid
    :data:`GRID` (scales ¼, ½, 2, 4), the others at 0 — ``1 + P·(len(GRID) − 1)`` runs,
    independent, so the engine runs them in parallel. They are the report's "metric along
-   each parameter" and give the refinement its start: every parameter at its profile's
-   best grid value (one more run).
+   each parameter"; the best of them is the refinement's start. (Combining every
+   profile's best value instead was measured worse on drive1: 1.35 m against 0.79 m for
+   the best single change — the parameters interact.)
 2. **Refinement**: :func:`scipy.optimize.minimize` (Powell's derivative-free method,
    bounded, ``xtol`` 0.1 in log-scale ≈ 10 %) from that start, stopped after
    ``refine_runs`` evaluations. The score is a median of withheld-fix errors, piecewise
@@ -63,8 +64,8 @@ class SearchResult:
 
 
 def run_count(n_params: int, refine_runs: int = REFINE_RUNS, grid: Sequence[float] = GRID) -> int:
-    """The most runs :func:`search` makes (profiles, the refinement's start, refinement)."""
-    return 1 + n_params * len(grid) + 1 + refine_runs
+    """The most runs :func:`search` makes (the start, the profiles, the refinement)."""
+    return 1 + n_params * len(grid) + refine_runs
 
 
 class _BudgetSpentError(Exception):
@@ -103,16 +104,8 @@ def search(
     names = [p.name for p in params]
     profile_points = [{p.name: float(x)} for p in params for x in grid]
     phases = ["start"] + ["profile"] * len(profile_points)
-    scores = record([dict.fromkeys(names, 0.0), *profile_points], phases)  # one parallel batch
-    x0 = []
-    for p in params:
-        prof = [(0.0, scores[0])] + [
-            (pt[p.name], s)
-            for pt, s in zip(profile_points, scores[1:], strict=True)
-            if p.name in pt
-        ]
-        x0.append(min(prof, key=lambda xs: xs[1])[0])
-    record([dict(zip(names, x0, strict=True))], ["refine"])
+    record([dict.fromkeys(names, 0.0), *profile_points], phases)  # one parallel batch
+    x0 = [result.best.get(n, 0.0) for n in names]  # the best point so far
 
     used = 0
 

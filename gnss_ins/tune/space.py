@@ -16,6 +16,9 @@ gnss_white     [gnss] sigma_h_m, sigma_v_m                                 1/10 
 gnss_gm_sigma  [gnss] correlated_sigma_h_m, correlated_sigma_v_m           1/10 .. 10
 gnss_gm_tau    [gnss] correlation_time_s                                   1/10 .. 10
 =============  ==========================================================  ===========
+
+``level`` (not searched: set after the search, see :mod:`gnss_ins.tune.run`) multiplies
+every σ above except τ, and the rest factor's σ.
 """
 
 from __future__ import annotations
@@ -51,16 +54,25 @@ PARAMETERS = (
 )
 BY_NAME = {p.name: p for p in PARAMETERS}
 
+# Every σ of the graph's factors: multiplied together they leave the estimate (nearly: the
+# priors and the robust kernels' thresholds stay) and scale its σ (the ``level`` step).
+LEVEL = Parameter(
+    "level",
+    (*(k for p in PARAMETERS if p.name != "gnss_gm_tau" for k in p.keys), "zupt.sigma_mps"),
+)
+BY_NAME["level"] = LEVEL
+
 
 def parameters(names: str | None) -> tuple[Parameter, ...]:
     """The parameters named in a comma list (``None``: all of them)."""
     if names is None:
         return PARAMETERS
+    known = {p.name: p for p in PARAMETERS}
     out = []
     for name in (n.strip() for n in names.split(",") if n.strip()):
-        if name not in BY_NAME:
-            raise ConfigError(f"--params: unknown parameter {name!r}; known: {', '.join(BY_NAME)}")
-        out.append(BY_NAME[name])
+        if name not in known:
+            raise ConfigError(f"--params: unknown parameter {name!r}; known: {', '.join(known)}")
+        out.append(known[name])
     if not out:
         raise ConfigError("--params: name at least one parameter, e.g. nhc,mag")
     return tuple(out)
@@ -72,12 +84,16 @@ def _get(cfg: SmootherConfig, dotted: str) -> float:
 
 
 def config_at(cfg: SmootherConfig, log_scales: Mapping[str, float]) -> SmootherConfig:
-    """``cfg`` with every parameter's values multiplied by ``exp(log_scales[name])``."""
-    changes: dict[str, dict[str, float]] = {}
+    """``cfg`` with every parameter's values multiplied by ``exp(log_scales[name])``
+    (scales of parameters sharing a key multiply)."""
+    factor: dict[str, float] = {}
     for name, x in log_scales.items():
         for dotted in BY_NAME[name].keys:
-            section, leaf = dotted.split(".")
-            changes.setdefault(section, {})[leaf] = _get(cfg, dotted) * math.exp(x)
+            factor[dotted] = factor.get(dotted, 1.0) * math.exp(x)
+    changes: dict[str, dict[str, float]] = {}
+    for dotted, f in factor.items():
+        section, leaf = dotted.split(".")
+        changes.setdefault(section, {})[leaf] = _get(cfg, dotted) * f
     for section, fields in changes.items():
         cfg = replace(cfg, **{section: replace(getattr(cfg, section), **fields)})
     return cfg

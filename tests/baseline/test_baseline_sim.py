@@ -166,6 +166,8 @@ def test_run_folder_contract(
     html = (out / "report.html").read_text()
     assert html.count("data:image/png;base64,") == len(FIGURES)
     assert "http://" not in html and "https://" not in html
+    assert "Free-inertial time" in html and "predicted, within 2 m" in html
+    assert "dead reckoning from the start, within" in html
     cfg_text = (out / "config.toml").read_text()
     assert "[yaw]" in cfg_text and "mag_lowpass_hz = 0.002" in cfg_text
     assert "x_c" in run.text() and "report:" in run.text()

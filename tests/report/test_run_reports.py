@@ -102,9 +102,14 @@ def test_smoother_report_reads_like_a_report(run: tuple[Path, SmoothResult]) -> 
         "Heading",
         "GPS outages",
         "Against the truth",
+        "Free-inertial time",
         "Solver",
     ):
         assert f">{title}" in body, title
+    # the free-inertial prediction of the sim config's [imu] beside the outage's measured times
+    assert "predicted, within 2 m" in body and "predicted, within 10 m" in body
+    assert "outage at 80 s (20 s), smoother within 2 m" in body
+    assert "outage at 80 s (20 s), baseline within 10 m" in body
     assert "sim/drive.bag" in body  # the drive's name and inputs
     assert "x_c_m" not in body and "gnss_latency_s" not in body  # labels, not keys
     assert "x_c (IMU ahead of the centre of rotation), m" in body

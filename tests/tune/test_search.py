@@ -89,3 +89,14 @@ def test_unknown_parameter_is_refused() -> None:
         parameters("nhcc")
     with pytest.raises(ConfigError, match="at least one"):
         parameters(" , ")
+
+
+def test_level_multiplies_every_sigma_but_tau() -> None:
+    cfg = SmootherConfig()
+    at = config_at(cfg, {"level": math.log(0.5), "nhc": math.log(4.0)})
+    assert at.nhc.sigma_lateral_mps == pytest.approx(cfg.nhc.sigma_lateral_mps * 2.0)
+    assert at.zupt.sigma_mps == pytest.approx(cfg.zupt.sigma_mps * 0.5)
+    assert at.gnss.correlated_sigma_v_m == pytest.approx(cfg.gnss.correlated_sigma_v_m * 0.5)
+    assert at.gnss.correlation_time_s == cfg.gnss.correlation_time_s
+    with pytest.raises(ConfigError, match="unknown parameter 'level'"):
+        parameters("level")  # set after the search, not searched
