@@ -24,9 +24,10 @@ from numpy.typing import NDArray
 
 from gnss_ins.conventions import normal_gravity_mps2
 from gnss_ins.errors import InputError
+from gnss_ins.fixes import usable_fixes
 from gnss_ins.geo import LocalFrame
 from gnss_ins.graph.dense import SubSamples, sub_samples
-from gnss_ins.graph.factors import N_CALIB, wrap_rad
+from gnss_ins.graph.factors import N_CALIB, SOFT, wrap_rad
 from gnss_ins.recording import Recording
 from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.stationary import stationary_mask
@@ -56,7 +57,6 @@ class Problem:
     z_enu: FloatArray  # (N, 3) fix at the state (NaN where none)
     fix_used: NDArray[np.bool_]  # (N,) a fix is there and not withheld
     fix_withheld: NDArray[np.bool_]  # (N,) a fix is there but withheld (outage)
-    fix_rejected: NDArray[np.bool_]  # (N,) a fix left out as a gross error (second pass)
     hdop: FloatArray  # (N,)
     omega_radps: FloatArray  # (N, 3) measured rate at the state (bias not removed)
     accel_mps2: FloatArray  # (N, 3) measured specific force at the state (bias not removed)
@@ -73,8 +73,26 @@ class Problem:
     init_v: FloatArray
     init_gyro_bias: FloatArray  # (3,)
     calib_prior: FloatArray  # (N_CALIB,)
-    calib_prior_sigma: FloatArray
+    calib_prior_sigma: FloatArray  # (N_CALIB,) the prior's marginal σ of each unknown
+    calib_prior_information: FloatArray  # (N_CALIB, N_CALIB) the prior's information matrix
     notes: list[str] = field(default_factory=list)
+    fixes_unusable: int = 0  # fixes inside the IMU span left out by gnss_ins.fixes
+
+
+def calib_prior_information(
+    sigma: FloatArray, soft_iron_scale_sigma: float
+) -> tuple[FloatArray, FloatArray]:
+    """The calibration prior: independent σ per unknown, and s_xx + s_yy (the soft iron's
+    scale, invisible to heading) held at 0 with ``soft_iron_scale_sigma``.
+
+    Returns the information matrix and the marginal σ of each unknown under it.
+    """
+    info: FloatArray = np.diag(1.0 / sigma**2)
+    u = np.zeros(len(sigma))
+    u[SOFT.start], u[SOFT.start + 1] = 1.0, 1.0
+    info += np.outer(u, u) / soft_iron_scale_sigma**2
+    marginal: FloatArray = np.sqrt(np.diag(np.linalg.inv(info)))
+    return info, marginal
 
 
 def _state_times(fix_t: FloatArray, t_end: float, rate_hz: float) -> FloatArray:
@@ -170,12 +188,18 @@ def build_problem(
     imu_t = (imu.stamp_ns - t0) / 1e9
     t_end = float(imu_t[-1])
     fix_t_all = (gnss.stamp_ns - t0) / 1e9
+    usable = usable_fixes(gnss, cfg.gnss.min_fix_quality)
     inside = (fix_t_all >= 0) & (fix_t_all <= t_end)
-    if np.count_nonzero(inside) < 2:
+    if np.count_nonzero(inside & usable) < 2:
         raise InputError(
-            "fewer than 2 GNSS fixes fall inside the IMU's time span; check that "
-            "the IMU and GPS files belong to the same drive"
+            "fewer than 2 usable GNSS fixes fall inside the IMU's time span "
+            f"({np.count_nonzero(inside)} inside, {np.count_nonzero(inside & usable)} with a "
+            "position and fix quality ≥ "
+            f"gnss.min_fix_quality = {cfg.gnss.min_fix_quality}); check that the IMU and GPS "
+            "files belong to the same drive"
         )
+    unusable = int(np.count_nonzero(inside & ~usable))
+    inside &= usable
     fix_t = fix_t_all[inside]
     firsts = [t0, int(gnss.stamp_ns[0])] + (
         [int(rec.mag.stamp_ns[0])] if rec.mag is not None and len(rec.mag) else []
@@ -236,6 +260,11 @@ def build_problem(
     course = np.arctan2(vel_fix[:, 1], vel_fix[:, 0])
     anchor = speed_fix > cfg.heading_anchor_speed_mps
     notes: list[str] = []
+    if unusable:
+        notes.append(
+            f"{unusable} GNSS fixes left out: no position or fix quality below "
+            f"{cfg.gnss.min_fix_quality} (gnss.min_fix_quality)"
+        )
     psi_g_state = np.interp(t, imu_t, psi_g)
     if anchor.any():
         off = wrap_rad(course[anchor] - np.interp(ft[anchor], imu_t, psi_g))
@@ -325,6 +354,7 @@ def build_problem(
     c_sigma[5:7] = np.radians(cfg.nhc.mount_prior_sigma_deg)
     c_sigma[7:9] = cfg.mag.hard_iron_prior_sigma_t
     c_sigma[9:12] = cfg.mag.soft_iron_prior_sigma
+    c_info, c_sigma = calib_prior_information(c_sigma, cfg.mag.soft_iron_scale_prior_sigma)
     return Problem(
         t0_ns=t0,
         first_message_ns=first_ns,
@@ -334,7 +364,6 @@ def build_problem(
         z_enu=z,
         fix_used=used,
         fix_withheld=withheld,
-        fix_rejected=np.zeros(n, dtype=bool),
         hdop=hdop,
         omega_radps=omega,
         accel_mps2=accel,
@@ -352,5 +381,7 @@ def build_problem(
         init_gyro_bias=gyro_bias,
         calib_prior=c_prior,
         calib_prior_sigma=c_sigma,
+        calib_prior_information=c_info,
         notes=notes,
+        fixes_unusable=unusable,
     )

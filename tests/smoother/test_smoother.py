@@ -20,7 +20,7 @@ from gnss_ins.series import GnssSeries
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, simulate, write_simulation
 from gnss_ins.smoother.config import SmootherConfig, load_smoother_config
-from gnss_ins.smoother.run import parse_outage, run_smooth, smooth_recording
+from gnss_ins.smoother.run import run_smooth, smooth_recording
 
 
 def _sim(
@@ -149,12 +149,13 @@ def test_run_folder_contract(tmp_path: Path) -> None:
 def test_cold_start_fixes_are_rejected(tmp_path: Path) -> None:
     """The first three fixes are 64 m off (a cold start): the second pass leaves them out."""
     r, rec = _sim(tmp_path, "city", 300.0, 6, noiseless=False)
-    pb, _, traj, _ = smooth_recording(
+    pb, sol, traj, _ = smooth_recording(
         rec, SmootherConfig(), mag_model=_true_mag(r), declination_deg=r.params["declination_deg"]
     )
-    fixes = np.flatnonzero(pb.fix_used | pb.fix_rejected)
-    assert pb.fix_rejected[fixes[:3]].all()
-    assert pb.fix_rejected.sum() <= 3 + len(r.params["gnss"]["outliers"])
+    fixes = np.flatnonzero(pb.fix_used)
+    assert sol.fix_rejected[fixes[:3]].all()
+    assert sol.fix_rejected.sum() <= 3 + len(r.params["gnss"]["outliers"])
+    assert np.array_equal(sol.fix_used | sol.fix_rejected, pb.fix_used)  # pb is unchanged
     assert trajectory_errors(traj, r.truth)["horizontal"]["max_m"] < 8.0
 
 
@@ -205,16 +206,6 @@ def test_degenerate_inputs(tmp_path: Path) -> None:
     )
     _, sol, _, _ = smooth_recording(still, SmootherConfig(), declination_deg=0.0)
     assert np.abs(sol.v).max() < 0.05
-
-
-def test_parse_outage() -> None:
-    assert parse_outage("120:30") == (120.0, 30.0)
-    from gnss_ins.errors import ConfigError
-
-    with pytest.raises(ConfigError, match="START_S:DURATION_S"):
-        parse_outage("120")
-    with pytest.raises(ConfigError, match="duration > 0"):
-        parse_outage("10:0")
 
 
 def test_cli_smooth_and_eval(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
