@@ -43,6 +43,7 @@ from gnss_ins.io.load import load_recording
 from gnss_ins.io.trajectory import write_trajectory_csv
 from gnss_ins.plausible import PLAUSIBLE, X_C_SIGMA_MAX_M, outside
 from gnss_ins.progress import silent
+from gnss_ins.recording import Recording
 from gnss_ins.report.settings import FIGURE_FORMATS, FigureSettings
 
 FloatArray = NDArray[np.float64]
@@ -208,7 +209,7 @@ def build_summary(
 
 
 def run_baseline(
-    paths: Sequence[Path],
+    paths: Sequence[Path] | Recording,
     out_dir: Path,
     *,
     calib: Path | None = None,
@@ -225,7 +226,8 @@ def run_baseline(
     """``gnss-ins baseline``: the classic pipeline on a drive, written to a run folder.
 
     Args:
-        paths: the drive's files (IMU and GPS may be apart).
+        paths: the drive's files (IMU and GPS may be apart), or a recording read already
+            (then ``msg_dirs`` and ``topics`` only apply to ``calib_from``).
         out_dir: the run folder (new or empty, unless ``overwrite``).
         calib: a ``calib.json`` from ``gnss-ins calibrate``; or
         calib_from: circles files to calibrate from; neither: the drive calibrates itself.
@@ -243,15 +245,19 @@ def run_baseline(
     if calib is not None and calib_from:
         raise InputError("give either --calib FILE or --calib-from FILES, not both")
     _prepare_folder(out_dir, overwrite)
-    say(f"reading {', '.join(p.name for p in paths)}")
-    drive = load_recording(
-        paths, Config(cfg.read, cfg.stationary), msg_dirs, topics, require=("imu", "mag", "gps")
-    )
+    if isinstance(paths, Recording):
+        drive, names = paths, [Path(s) for s in paths.report.sources]
+    else:
+        say(f"reading {', '.join(p.name for p in paths)}")
+        drive = load_recording(
+            paths, Config(cfg.read, cfg.stationary), msg_dirs, topics, require=("imu", "mag", "gps")
+        )
+        names = list(paths)
     say("calibrating the magnetometer" if calib is None else f"reading {calib}")
     cal = resolve_calibration(drive, cfg, calib, calib_from, msg_dirs, topics)
     say("heading, forward velocity, dead reckoning and x_c")
     res = compute_baseline(drive, cal.calibration, cfg, outages)
-    summary = build_summary(res, cal, cfg, paths, outages)
+    summary = build_summary(res, cal, cfg, names, outages)
 
     from gnss_ins.baseline.report import write_figures, write_html
 

@@ -42,7 +42,7 @@ from gnss_ins.report.inertial import free_inertial_section, outage_rows
 from gnss_ins.report.settings import FigureSettings
 from gnss_ins.series import Trajectory
 from gnss_ins.smoother.config import ImuNoise
-from gnss_ins.smoother.run import trajectory_withheld_errors, withheld_fix_errors
+from gnss_ins.smoother.run import trajectory_withheld_score, withheld_score
 from gnss_ins.smoother.solve import Solution, antenna_enu
 
 FloatArray = NDArray[np.float64]
@@ -544,9 +544,9 @@ def _free_inertial_section(
 ) -> Section:
     """The free-inertial prediction of the run's [imu] beside each outage's measured times."""
     w = np.flatnonzero(pb.fix_withheld)
-    errors = [("smoother", withheld_fix_errors(pb, sol))]
+    errors = [("smoother", withheld_score(pb, sol).errors_m)]
     if base is not None:
-        errors.append(("baseline", trajectory_withheld_errors(pb, base)))
+        errors.append(("baseline", trajectory_withheld_score(pb, base).errors_m))
     rows: list[tuple[str, str]] = []
     for start, length in outages:
         inside = (t[w] >= start) & (t[w] < start + length)
@@ -565,8 +565,9 @@ def _outage_section(
     save: Any,
 ) -> Section:
     w = np.flatnonzero(pb.fix_withheld)
-    e_s = withheld_fix_errors(pb, sol)
-    e_b = trajectory_withheld_errors(pb, base) if base is not None else None
+    # the one withheld-fix metric; its errors follow the withheld fixes in state order
+    e_s = withheld_score(pb, sol).errors_m
+    e_b = trajectory_withheld_score(pb, base).errors_m if base is not None else None
     used = np.flatnonzero(sol.fix_used)
     rows: list[list[str]] = []
     figs = []
