@@ -31,6 +31,7 @@ from gnss_ins.commands import (
     inspect,
     simulate,
     smooth,
+    study,
 )
 from gnss_ins.commands.options import HelpFormatter, SubParsers
 from gnss_ins.errors import ConfigError, GnssInsError
@@ -91,6 +92,7 @@ def _command_adders() -> list[Callable[[SubParsers], None]]:
         baseline.add_parser,
         smooth.add_parser,
         eval.add_parser,
+        study.add_parser,
         export.add_parser,
         simulate.add_parser,
         allan.add_parser,

@@ -27,6 +27,7 @@ from gnss_ins.config import Config, config_to_toml
 from gnss_ins.errors import GnssInsError, InputError, OutputError
 from gnss_ins.eval.metrics import trajectory_at, trajectory_errors
 from gnss_ins.eval.run import load_truth
+from gnss_ins.eval.withheld import WithheldScore, score_trajectory, score_withheld
 from gnss_ins.geomag import earth_field
 from gnss_ins.graph.build import MagModel, Problem, build_problem
 from gnss_ins.graph.factors import (
@@ -64,6 +65,8 @@ from gnss_ins.smoother.trajectory import (
 
 if TYPE_CHECKING:
     from gnss_ins.calib.magcal import MagCalibration
+
+FloatArray = NDArray[np.float64]
 
 
 @dataclass
@@ -192,21 +195,32 @@ def smooth_recording(
     return pb, sol, traj, timings
 
 
-def withheld_fix_errors(pb: Problem, sol: Solution) -> NDArray[np.float64]:
-    """Horizontal distance (m) from the smoothed antenna to each withheld fix."""
-    w = np.flatnonzero(pb.fix_withheld)
-    out: NDArray[np.float64] = np.hypot(*(antenna_enu(pb, sol, w)[:, :2] - pb.z_enu[w, :2]).T)
-    return out
+def antenna_track(pb: Problem, sol: Solution) -> tuple[NDArray[np.int64], FloatArray]:
+    """The smoothed antenna at every state's fix instant (the one antenna prediction), ENU
+    in the problem's frame, with the state stamps."""
+    stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
+    return stamps, antenna_enu(pb, sol, np.arange(len(pb.t_s)))
 
 
-def trajectory_withheld_errors(pb: Problem, traj: Trajectory) -> NDArray[np.float64]:
-    """Horizontal distance (m) from another estimate's IMU position (the baseline has no
-    lever arm) to each withheld fix, at the fix instants."""
-    w = np.flatnonzero(pb.fix_withheld)
-    stamps = pb.t0_ns + np.round(pb.t_s[w] * 1e9).astype(np.int64)
-    wp, _ = trajectory_at(traj, stamps, pb.frame)
-    out: NDArray[np.float64] = np.hypot(*(wp[:, :2] - pb.z_enu[w, :2]).T)
-    return out
+def fixes_of(pb: Problem) -> tuple[NDArray[np.int64], FloatArray, NDArray[np.bool_]]:
+    """The problem's fixes: stamps, ENU (problem frame), and which were withheld."""
+    stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
+    has = np.isfinite(pb.z_enu[:, 0])
+    return stamps[has], pb.z_enu[has], pb.fix_withheld[has]
+
+
+def withheld_score(pb: Problem, sol: Solution) -> WithheldScore:
+    """The smoother at its withheld fixes: :func:`gnss_ins.eval.withheld.score_withheld`."""
+    stamps, ant = antenna_track(pb, sol)
+    fs, fe, fw = fixes_of(pb)
+    return score_withheld(stamps, ant, fs, fe, fw, track_vel_enu_mps=sol.v)
+
+
+def trajectory_withheld_score(pb: Problem, traj: Trajectory) -> WithheldScore:
+    """Another estimate (the baseline: no lever arm, its IMU position) at the problem's
+    withheld fixes: :func:`gnss_ins.eval.withheld.score_trajectory`."""
+    fs, fe, fw = fixes_of(pb)
+    return score_trajectory(traj, pb.frame, fs, fe, fw)
 
 
 def _summary(
@@ -222,7 +236,7 @@ def _summary(
     sc = sol.sigma_calib if sol.sigma_calib is not None else np.full(len(CALIB), np.nan)
     down = np.flatnonzero(sol.fix_used & (sol.gnss_weight < 0.5))
     stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
-    werr = withheld_fix_errors(pb, sol)
+    werr = withheld_score(pb, sol)
     obs = observability(pb, sol, cfg)
     return {
         "estimator": "smoother",
@@ -283,11 +297,7 @@ def _summary(
             {"stamp_ns": int(stamps[i]), "weight": float(sol.gnss_weight[i])} for i in down
         ],
         "gps_outages": [{"start_s": s, "duration_s": d} for s, d in outages],
-        "withheld_fix_error_m": {
-            "median": float(np.median(werr)) if werr.size else None,
-            "max": float(np.max(werr)) if werr.size else None,
-            "n": int(werr.size),
-        },
+        "withheld_fix_error_m": werr.to_dict(),
         "imu_gaps": [{"at_s": a, "length_s": b} for a, b in pb.imu_gaps],
         "notes": pb.notes,
         "calibration_observability": {k: (None if v is None else float(v)) for k, v in obs.items()},
@@ -483,7 +493,7 @@ def mag_sigma_deg(cfg: SmootherConfig, residual_relative: float) -> float | None
 
 
 def run_smooth(
-    inputs: Sequence[Path],
+    inputs: Sequence[Path] | Recording,
     out_dir: Path,
     *,
     config: Path | None = None,
@@ -502,9 +512,12 @@ def run_smooth(
 ) -> SmoothResult:
     """The ``smooth`` command: read the drive, smooth it, write the run folder.
 
-    With ``baseline`` (the default) the complementary baseline runs on the same data into
-    ``OUT/baseline/`` and ``comparison.json`` / ``report.html`` compare the two.
-    ``rate_hz``: rows per second of ``trajectory.csv`` (``states.csv`` keeps the states).
+    ``inputs`` are the drive's files, or a recording read already (a study reads each drive
+    once per worker); ``read_cfg``, ``msg_dirs`` and ``topics`` then only apply to
+    ``calib_from``. With ``baseline`` (the default) the complementary baseline runs on the
+    same recording into ``OUT/baseline/`` and ``comparison.json`` / ``report.html`` compare
+    the two. ``rate_hz``: rows per second of ``trajectory.csv`` (``states.csv`` keeps the
+    states).
     """
     check_rate(rate_hz)
     if out_dir.exists() and any(out_dir.iterdir()):
@@ -517,7 +530,10 @@ def run_smooth(
     rcfg = read_cfg or Config()
     say = progress or (lambda _l: None)
     t = time.perf_counter()
-    rec = load_recording(list(inputs), rcfg, msg_dirs, topics)
+    if isinstance(inputs, Recording):
+        rec, names = inputs, list(inputs.report.sources)
+    else:
+        rec, names = load_recording(list(inputs), rcfg, msg_dirs, topics), [str(p) for p in inputs]
     t_read = time.perf_counter() - t
     n_imu = len(rec.imu) if rec.imu else 0
     say(f"read {n_imu} IMU samples and {len(rec.gnss) if rec.gnss else 0} fixes")
@@ -559,7 +575,7 @@ def run_smooth(
     write_trajectory_csv(traj, out_dir / "states.csv", state_sigmas(sol))
     (out_dir / "config.toml").write_text(config_to_toml(cfg), encoding="utf-8")
     timings["writing_s"] = time.perf_counter() - t
-    summary = _summary(pb, sol, cfg, [str(p) for p in inputs], list(outages), timings, rcfg)
+    summary = _summary(pb, sol, cfg, names, list(outages), timings, rcfg)
     truth_traj = None
     if truth is not None:
         truth_traj, _ = load_truth(truth)
@@ -575,7 +591,7 @@ def run_smooth(
         t = time.perf_counter()
         try:
             brun = run_baseline(
-                list(inputs),
+                rec,
                 out_dir / "baseline",
                 calib=calib_json,
                 gps_outages=[f"{a}:{b}" for a, b in outages],
@@ -641,16 +657,16 @@ def compare_runs(
             "max": float(np.abs(dh).max()),
         },
     }
-    w = np.flatnonzero(pb.fix_withheld)
-    if w.size:
-        e_s = withheld_fix_errors(pb, sol)
-        e_b = trajectory_withheld_errors(pb, base)
+    if pb.fix_withheld.any():
+        e_s = withheld_score(pb, sol)
+        e_b = trajectory_withheld_score(pb, base)
         out["withheld_fix_error_m"] = {
-            "smoother": {"median": float(np.median(e_s)), "max": float(e_s.max())},
-            "baseline": {"median": float(np.median(e_b)), "max": float(e_b.max())},
-            "n": int(w.size),
-            "note": "horizontal distance to each withheld fix: the smoother's predicted antenna; "
-            "the baseline's IMU position (it has no lever arm)",
+            "smoother": e_s.to_dict(),
+            "baseline": e_b.to_dict(),
+            "n": e_s.n,
+            "note": "horizontal distance to each withheld fix from the estimate's antenna "
+            "(the smoother's predicted antenna; the baseline's IMU position: it has no lever "
+            "arm), each run aligned in time on the fixes it saw (gnss_ins.eval.withheld)",
         }
     if truth is not None:
         t0 = pb.first_message_ns
