@@ -32,6 +32,7 @@ from gnss_ins.commands import (
     simulate,
     smooth,
     study,
+    tune,
 )
 from gnss_ins.commands.options import HelpFormatter, SubParsers
 from gnss_ins.errors import ConfigError, GnssInsError
@@ -93,6 +94,7 @@ def _command_adders() -> list[Callable[[SubParsers], None]]:
         smooth.add_parser,
         eval.add_parser,
         study.add_parser,
+        tune.add_parser,
         export.add_parser,
         simulate.add_parser,
         allan.add_parser,

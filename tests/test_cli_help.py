@@ -19,6 +19,7 @@ WORKFLOW = [
     "smooth",
     "eval",
     "study",
+    "tune",
     "export",
     "simulate",
     "allan",
@@ -62,6 +63,7 @@ OUTPUT = {
     "allan": "NOISE_TOML",
     "demo": "DEMO_FOLDER",
     "study": "STUDY_FOLDER",
+    "tune": "TUNED_TOML",
 }
 POSITIONAL = {
     "inspect": "RECORDING",
@@ -73,6 +75,7 @@ POSITIONAL = {
     "replay": "RECORDING",
     "allan": "STATIONARY_FILE",
     "study": "KIND",
+    "tune": "DRIVE_FILE",
 }
 
 
@@ -135,13 +138,14 @@ def test_defaults_are_shown(name: str) -> None:
 # Placeholders shared by several options, each for one kind of thing; any other is unique.
 SHARED = {
     "CALIB_JSON": {"--calib", "--output"},  # calibrate writes what baseline / smooth read
-    "DIR": {"--msg-dir", "--plots", "--recover"},  # a folder
+    "DIR": {"--msg-dir", "--plots", "--recover", "--report"},  # a folder
     "TOML": {"--config", "--smoother-config"},  # a config file
     "TOPIC": {"--imu-topic", "--mag-topic", "--gps-topic"},
     "PORT": {"--imu", "--gps"},  # a serial port
     "PATH": {"--imu-link", "--gps-link"},  # a symlink to create
     "BAUD": {"--imu-baud", "--gps-baud", "--imu-set-baud"},
     "HZ": {"--rate", "--imu-rate"},  # a rate
+    "NOISE_TOML": {"--output", "--imu-noise"},  # allan writes what tune reads
 }
 
 

@@ -1,0 +1,127 @@
+"""``gnss-ins tune``: the graph's noise levels by cross-validation on the drive itself."""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+from gnss_ins.commands.options import SubParsers, add_read_options
+from gnss_ins.progress import Progress
+
+
+def add_parser(sub: SubParsers) -> None:
+    p = sub.add_parser(
+        "tune",
+        help="choose the smoother's noise levels by cross-validation on withheld fixes",
+        description=(
+            "Withholds K outage windows per run and searches the noise levels (log-scales of "
+            "the IMU, non-holonomic, magnetometer and GNSS sigmas) that minimise the "
+            "withheld-fix median (scipy's Powell after a one-at-a-time grid); K other windows "
+            "score the start and the chosen config. Writes the whole smoother config."
+        ),
+    )
+    p.add_argument(
+        "files", nargs="+", type=Path, metavar="DRIVE_FILE", help="the drive's files (one drive)"
+    )
+    p.add_argument(
+        "-o", "--output", type=Path, required=True, metavar="TUNED_TOML", help="config to write"
+    )
+    p.add_argument("--report", type=Path, metavar="DIR", help="write report.json and profiles.png")
+    p.add_argument(
+        "--smoother-config",
+        type=Path,
+        metavar="TOML",
+        help="starting config (else the shipped one)",
+    )
+    p.add_argument(
+        "--imu-noise", type=Path, metavar="NOISE_TOML", help="the [imu] values of gnss-ins allan"
+    )
+    p.add_argument(
+        "--windows",
+        type=int,
+        default=4,
+        metavar="WINDOWS",
+        help="outages per fold (default: %(default)s)",
+    )
+    p.add_argument(
+        "--duration",
+        type=float,
+        default=30.0,
+        metavar="S",
+        help="outage length, s (default: %(default)s)",
+    )
+    p.add_argument(
+        "--params", metavar="A,B,...", help="parameters to tune (default: all; see the README)"
+    )
+    p.add_argument(
+        "--refine-runs",
+        type=int,
+        default=20,
+        metavar="RUNS",
+        help="runs of the refinement (default: %(default)s)",
+    )
+    p.add_argument(
+        "--workers", type=int, metavar="WORKERS", help="worker processes (default: all cores)"
+    )
+    p.add_argument(
+        "--engine",
+        choices=("local", "dask"),
+        default="local",
+        help="where runs execute (default: %(default)s)",
+    )
+    p.add_argument(
+        "--scheduler", metavar="tcp://HOST:PORT", help="with --engine dask: an existing scheduler"
+    )
+    cal = p.add_mutually_exclusive_group()
+    cal.add_argument("--calib", type=Path, metavar="CALIB_JSON", help="calib.json for every run")
+    cal.add_argument(
+        "--calib-from",
+        type=Path,
+        nargs="+",
+        default=[],
+        metavar="CIRCLES_FILE",
+        help="calibrate the magnetometer once from these circles files",
+    )
+    p.add_argument("--baseline-config", type=Path, metavar="F", help=argparse.SUPPRESS)
+    p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
+    p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
+    add_read_options(p)
+    p.set_defaults(func=run)
+
+
+def run(args: argparse.Namespace) -> int:
+    from gnss_ins.commands.study import _options
+    from gnss_ins.errors import ConfigError, OutputError
+    from gnss_ins.study.engine import DaskEngine, LocalEngine
+    from gnss_ins.tune.run import TuneOptions, run_tune, starting_config, write_tune
+    from gnss_ins.tune.space import parameters
+
+    if args.workers is not None and args.workers < 1:
+        raise ConfigError(f"--workers {args.workers}: give at least 1")
+    if args.scheduler and args.engine != "dask":
+        raise ConfigError("--scheduler needs --engine dask")
+    if args.duration <= 0:
+        raise ConfigError(f"--duration {args.duration:g}: give positive seconds")
+    if args.output.exists() and not args.overwrite:
+        raise OutputError(f"{args.output}: exists; give --overwrite or another path")
+    params = parameters(args.params)
+    study_opts = _options(args, None)
+    source = f"config {args.smoother_config}" if args.smoother_config else "default"
+    start, origins = starting_config(study_opts.smoother, source, args.imu_noise)
+    from dataclasses import replace
+
+    study_opts = replace(study_opts, smoother=start)
+    opts = TuneOptions(study_opts, origins, args.windows, args.duration, params, args.refine_runs)
+    engine = (
+        DaskEngine(args.scheduler, args.workers)
+        if args.engine == "dask"
+        else LocalEngine(args.workers)
+    )
+    res = run_tune(args.files, opts, engine, Progress(quiet=args.quiet))
+    command = ["gnss-ins", *sys.argv[1:]]
+    files = write_tune(res, args.output, args.report, command, args.overwrite)
+    print(res.text())
+    for f in files:
+        print(f"  wrote {f}")
+    return 0

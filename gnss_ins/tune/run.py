@@ -1,0 +1,464 @@
+r"""``gnss-ins tune``: the graph's noise levels chosen by cross-validation on the drive.
+
+Folds
+    ``2K`` outage windows of ``duration_s`` are placed on the drive by the study's rule
+    (:func:`gnss_ins.study.spec.place_windows`: quantiles of the moving time). The even ones
+    (0, 2, …) *choose*: every point of the search is one smoother run with those K windows
+    withheld together, scored by the study's metric (the median of the time-aligned
+    withheld-fix errors, :mod:`gnss_ins.eval.withheld`), on the study's engines (local
+    process pool or Dask). The odd ones *report*: the starting and the chosen config are
+    run once each with those K windows withheld, and only these numbers are the held-out
+    score. No window that chose a value scores it.
+
+Consistency
+    At each held-out withheld fix k, ``z_k = e_k / σ_k`` with e_k the withheld-fix error and
+
+        σ_k² = σ_E² + σ_N²                         (the smoother's marginal at the fix time)
+               + 2 σ_white²                        (the fix's own white noise, per axis)
+               + 2 σ_gm² (1 − exp(−2 d_k / τ_gm))  (its Gauss-Markov error, d_k seconds from
+                                                    the nearest fix the smoother saw)
+
+    RMS(z) near 1 says the σ describe the errors (0.7-1.4 is the issue's band).
+
+Level
+    The search chooses the σ's *ratios*; their common level hardly moves the estimate
+    (multiplying every σ by c leaves it as it is but for the priors and the robust
+    kernels' thresholds) but scales the reported σ by c. So after the search every σ is
+    multiplied by c = RMS(e/σ) measured on the *choosing* windows, twice
+    (:data:`LEVEL_ROUNDS`). Measured on drive1 from the shipped defaults: RMS(e/σ) 0.59 →
+    0.94 on the held-out windows at c = 0.6, and the median 1.10 → 1.01 m.
+
+The search is :mod:`gnss_ins.tune.search` over :mod:`gnss_ins.tune.space`; the number of
+runs is fixed before the first one and printed.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass, field, replace
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from gnss_ins import __version__
+from gnss_ins.config import config_to_toml
+from gnss_ins.errors import ConfigError, InputError, OutputError
+from gnss_ins.progress import Progress
+from gnss_ins.smoother.config import SmootherConfig
+from gnss_ins.study.engine import Engine, LocalEngine
+from gnss_ins.study.run import StudyOptions
+from gnss_ins.study.spec import DriveSpec, RunSpec, place_windows
+from gnss_ins.study.tasks import run_task
+from gnss_ins.tune.search import REFINE_RUNS, SearchResult, run_count, search
+from gnss_ins.tune.space import BY_NAME, PARAMETERS, Parameter, config_at
+
+Window = tuple[float, float]  # (start_s, duration_s) from the first message
+LEVEL_ROUNDS = 2
+
+
+@dataclass(frozen=True)
+class TuneOptions:
+    study: StudyOptions  # the starting smoother config, calibration, reading options
+    origins: Mapping[str, str] = field(default_factory=dict)  # dotted key → origin text
+    windows: int = 4  # per fold
+    duration_s: float = 30.0
+    params: tuple[Parameter, ...] = PARAMETERS
+    refine_runs: int = REFINE_RUNS
+
+
+@dataclass(frozen=True)
+class HeldOut:
+    """One config scored on the report windows."""
+
+    withheld_median_m: float
+    withheld_p95_m: float
+    withheld_n: int
+    sigma_ratio_rms: float  # RMS(e/σ), module docstring
+    truth: dict[str, float]  # rel-10 s, RMSE ... when the drive has a truth
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "withheld_median_m": self.withheld_median_m,
+            "withheld_p95_m": self.withheld_p95_m,
+            "withheld_n": self.withheld_n,
+            "error_over_sigma_rms": self.sigma_ratio_rms,
+            **self.truth,
+        }
+
+
+@dataclass
+class TuneResult:
+    start: SmootherConfig
+    tuned: SmootherConfig
+    search: SearchResult
+    choose: list[Window]
+    report: list[Window]
+    held_out: dict[str, HeldOut]  # start, tuned
+    params: tuple[Parameter, ...]
+    origins: Mapping[str, str]
+    level: float = 1.0  # the common σ factor of the level step
+    level_history: list[dict[str, float]] = field(default_factory=list)
+
+    def text(self) -> str:
+        s, t = self.held_out["start"], self.held_out["tuned"]
+        lines = [
+            f"tune: {self.search.runs} runs; chosen on {len(self.choose)} windows, "
+            f"scored on {len(self.report)} others",
+        ]
+        for p in self.params:
+            x = self.search.best.get(p.name, 0.0)
+            lines.append(f"  {p.name:14s} × {math.exp(x):.3g}")
+        lines.append(f"  then every σ × {self.level:.3g} (level: error/σ on the choosing windows)")
+        lines.append(
+            f"  held-out withheld-fix median: start {s.withheld_median_m:.3f} m, tuned "
+            f"{t.withheld_median_m:.3f} m; error/σ RMS {s.sigma_ratio_rms:.2f} → "
+            f"{t.sigma_ratio_rms:.2f}"
+        )
+        for k in ("relative_10s_rms_m", "horizontal_rmse_m"):
+            if k in t.truth:
+                lines.append(f"  {k}: start {s.truth[k]:.3f}, tuned {t.truth[k]:.3f}")
+        return "\n".join(lines)
+
+
+def starting_config(
+    cfg: SmootherConfig, cfg_source: str, imu_file: Path | None
+) -> tuple[SmootherConfig, dict[str, str]]:
+    """The search's start: ``cfg`` with the ``[imu]`` values of an ``allan`` file, and the
+    origin of every value the search can touch."""
+    origins = {k: cfg_source for p in PARAMETERS for k in p.keys}
+    if imu_file is None:
+        return cfg, origins
+    try:
+        data = tomllib.loads(imu_file.read_text(encoding="utf-8"))
+    except (OSError, tomllib.TOMLDecodeError) as err:
+        raise ConfigError(f"{imu_file}: cannot read the allan [imu] file: {err}") from None
+    imu = data.get("imu")
+    if not isinstance(imu, dict) or not imu:
+        raise ConfigError(f"{imu_file}: no [imu] values; write one with `gnss-ins allan`")
+    known = set(type(cfg.imu).__dataclass_fields__)
+    bad = sorted(set(imu) - known)
+    if bad:
+        raise ConfigError(f"{imu_file}: unknown [imu] keys {', '.join(bad)}")
+    try:
+        new_imu = replace(cfg.imu, **{k: float(v) for k, v in imu.items()})
+    except (TypeError, ValueError):
+        raise ConfigError(f"{imu_file}: [imu] values must be numbers") from None
+    for k in imu:
+        origins[f"imu.{k}"] = f"from allan ({imu_file.name})"
+    return replace(cfg, imu=new_imu), origins
+
+
+def folds(drive: DriveSpec, windows: int, duration_s: float) -> tuple[list[Window], list[Window]]:
+    """The choosing and the reporting windows (module docstring)."""
+    from gnss_ins.io.load import load_recording
+
+    rec = load_recording(
+        [Path(p) for p in drive.paths],
+        drive.read,
+        [Path(p) for p in drive.msg_dirs],
+        dict(drive.topics),
+    )
+    placed = place_windows(rec, [duration_s], 2 * windows, drive.label)
+    starts = sorted(s for _, s, _ in placed)
+    gaps = np.diff(starts)
+    if len(gaps) and gaps.min() < duration_s:
+        raise ConfigError(
+            f"{drive.label}: {2 * windows} outages of {duration_s:g} s overlap on this drive "
+            f"(closest starts {gaps.min():.0f} s apart); give fewer --windows or a shorter "
+            "--duration"
+        )
+    wins = [(s, duration_s) for s in starts]
+    return wins[0::2], wins[1::2]
+
+
+def _sigma_ratio(
+    errors_m: np.ndarray,
+    fix_t_s: np.ndarray,
+    seen_t_s: np.ndarray,
+    state_t_s: np.ndarray,
+    sigma_p: np.ndarray,
+    cfg: SmootherConfig,
+) -> float:
+    """RMS(e_k / σ_k) over the finite errors (module docstring)."""
+    ok = np.isfinite(errors_m)
+    if not ok.any():
+        return float("nan")
+    t = fix_t_s[ok]
+    var = np.interp(t, state_t_s, sigma_p[:, 0] ** 2) + np.interp(t, state_t_s, sigma_p[:, 1] ** 2)
+    g = cfg.gnss
+    var += 2.0 * g.sigma_h_m**2
+    if g.correlated and seen_t_s.size:
+        j = np.searchsorted(seen_t_s, t).clip(1, len(seen_t_s) - 1)
+        d = np.minimum(np.abs(t - seen_t_s[j - 1]), np.abs(seen_t_s[j] - t))
+        var += 2.0 * g.correlated_sigma_h_m**2 * (1.0 - np.exp(-2.0 * d / g.correlation_time_s))
+    return float(np.sqrt(np.mean(errors_m[ok] ** 2 / var)))
+
+
+def held_out(
+    drive_spec: DriveSpec, cfg: SmootherConfig, opts: StudyOptions, report: Sequence[Window]
+) -> HeldOut:
+    """Smooth with the report windows withheld; their score, consistency and truth errors."""
+    from gnss_ins.eval.metrics import trajectory_errors
+    from gnss_ins.eval.withheld import score_withheld
+    from gnss_ins.smoother.run import antenna_track, mag_model_from, smooth_recording
+    from gnss_ins.study.tasks import load_drive
+
+    drive = load_drive(drive_spec)
+    cfg = replace(cfg, solver=replace(cfg.solver, marginals=True))
+    mag = None
+    if opts.calibration is not None:
+        mag = mag_model_from(opts.calibration, cfg, f"tune ({opts.calibration.method})")
+    outages = tuple(report)
+    pb, sol, traj, _ = smooth_recording(drive.rec, cfg, outages_s=list(outages), mag_model=mag)
+    withheld = drive.withheld(outages)
+    stamps, ant = antenna_track(pb, sol)
+    ant_here = drive.frame.to_enu(*pb.frame.to_geodetic(ant))
+    score = score_withheld(
+        stamps, ant_here, drive.fix_stamp_ns, drive.fix_enu_m, withheld, track_vel_enu_mps=sol.v
+    )
+    t_fix = (drive.fix_stamp_ns - drive.first_ns) / 1e9
+    finite = np.all(np.isfinite(drive.fix_enu_m[:, :2]), axis=1)
+    seen = t_fix[~withheld & finite]
+    ratio = float("nan")
+    if sol.sigma_p is not None:
+        ratio = _sigma_ratio(
+            score.errors_m,
+            t_fix[withheld & finite],
+            np.sort(seen),
+            (stamps - drive.first_ns) / 1e9,
+            sol.sigma_p,
+            cfg,
+        )
+    truth: dict[str, float] = {}
+    if drive.truth is not None:
+        ev = trajectory_errors(traj, drive.truth, list(outages), drive.first_ns)
+        truth = {
+            "relative_10s_rms_m": float(ev.get("relative_10s_rms_m", float("nan"))),
+            "horizontal_rmse_m": float(ev["horizontal"]["rmse_m"]),
+        }
+    return HeldOut(score.stat("median"), score.stat("p95"), score.n, ratio, truth)
+
+
+class _StudyEvaluator:
+    """Scores a batch of points: one study run per point on the choosing windows."""
+
+    def __init__(
+        self,
+        drive: DriveSpec,
+        start: SmootherConfig,
+        opts: StudyOptions,
+        choose: Sequence[Window],
+        engine: Engine,
+        bar: Any,
+    ) -> None:
+        self.drive, self.start, self.opts = drive, start, opts
+        self.choose = tuple(choose)
+        self.engine, self.bar = engine, bar
+        self.count = 0
+
+    def __call__(self, points: Sequence[Mapping[str, float]]) -> list[float]:
+        specs: list[RunSpec] = []
+        for p in points:
+            cfg = config_at(self.start, p)
+            cfg = replace(cfg, solver=replace(cfg.solver, marginals=False))
+            specs.append(
+                RunSpec(
+                    self.count + len(specs),
+                    "tune",
+                    self.drive,
+                    tuple((k, round(v, 6)) for k, v in sorted(p.items())),
+                    None,
+                    self.choose,
+                    cfg,
+                    self.opts.baseline,
+                    self.opts.calibration,
+                    estimators=("smoother",),
+                )
+            )
+        self.count += len(specs)
+        scores: dict[str, float] = {}
+
+        def done(spec: RunSpec, rows: list[dict[str, Any]]) -> None:
+            row = rows[0]
+            ok = row.get("status") == "ok"
+            v = float(row.get("withheld_median_m", math.nan)) if ok else math.nan
+            scores[spec.run_id] = v
+            self.bar.advance(failed=not ok)
+
+        if len(specs) == 1 and isinstance(self.engine, LocalEngine):
+            # The refinement's runs come one at a time: a process pool would only add its
+            # start and a fresh read of the drive (about 5 s per run on drive1).
+            done(specs[0], run_task(specs[0]))
+        else:
+            self.engine.run(iter(specs), done)
+        return [scores.get(s.run_id, math.nan) for s in specs]
+
+
+def run_tune(
+    paths: Sequence[Path],
+    opts: TuneOptions,
+    engine: Engine,
+    progress: Progress | None = None,
+) -> TuneResult:
+    """Choose the noise levels (module docstring); nothing is written here."""
+    prog = progress or Progress(quiet=True)
+    if opts.windows < 1:
+        raise ConfigError(f"--windows {opts.windows}: give at least 1 (per fold)")
+    if opts.refine_runs < 0:
+        raise ConfigError(f"--refine-runs {opts.refine_runs}: give 0 or more")
+    truth = paths[0].parent / "truth.csv"  # a simulated drive's files carry their truth
+    so = opts.study
+    drive = DriveSpec(
+        tuple(str(p) for p in paths),
+        so.read,
+        so.msg_dirs,
+        so.topics,
+        str(truth) if truth.exists() else None,
+    )
+    start = opts.study.smoother
+    choose, report = folds(drive, opts.windows, opts.duration_s)
+    n = run_count(len(opts.params), opts.refine_runs)
+    prog(
+        f"tune: at most {n} runs of the smoother ({len(opts.params)} parameters) on the "
+        f"{engine.describe()}, then {LEVEL_ROUNDS} to level the σ and 2 held-out runs"
+    )
+    with prog.bar(n, "tune") as bar:
+        evaluator = _StudyEvaluator(drive, start, opts.study, choose, engine, bar)
+        res = search(opts.params, evaluator, opts.refine_runs)
+    if not math.isfinite(res.best_score):
+        raise InputError(
+            f"{drive.label}: every tuning run failed; run `gnss-ins smooth` on the drive to see why"
+        )
+    level, history = 0.0, []
+    for k in range(LEVEL_ROUNDS):
+        prog(f"tune: level of the σ, round {k + 1} (choosing windows)")
+        h = held_out(drive, config_at(start, {**res.best, "level": level}), opts.study, choose)
+        history.append({"level": math.exp(level), **h.to_dict()})
+        if not (math.isfinite(h.sigma_ratio_rms) and h.sigma_ratio_rms > 0):
+            break
+        level += math.log(h.sigma_ratio_rms)
+    level = float(np.clip(level, -BY_NAME["level"].high, BY_NAME["level"].high))
+    tuned = config_at(start, {**res.best, "level": level})
+    prog("tune: scoring the start and the chosen config on the held-out windows")
+    scores = {
+        "start": held_out(drive, start, opts.study, report),
+        "tuned": held_out(drive, tuned, opts.study, report),
+    }
+    return TuneResult(
+        start,
+        tuned,
+        res,
+        choose,
+        report,
+        scores,
+        opts.params,
+        opts.origins,
+        math.exp(level),
+        history,
+    )
+
+
+def tuned_toml(res: TuneResult, command: Sequence[str]) -> str:
+    """The whole smoother config; every value the search could touch says its origin."""
+    touched = set(BY_NAME["level"].keys) | {k for p in res.params for k in p.keys}
+    s, t = res.held_out["start"], res.held_out["tuned"]
+    head = [
+        f"# Smoother config from `{' '.join(command)}` (gnss-ins {__version__}).",
+        f"# Chosen by cross-validation: {res.search.runs} runs, each withholding "
+        f"{len(res.choose)} outages of {res.choose[0][1]:g} s",
+        f"# (starts {', '.join(f'{w[0]:g}' for w in res.choose)} s); scored on "
+        f"{len(res.report)} others (starts {', '.join(f'{w[0]:g}' for w in res.report)} s):",
+        f"# held-out withheld-fix median {s.withheld_median_m:.3f} m at the start, "
+        f"{t.withheld_median_m:.3f} m tuned; error/σ RMS {s.sigma_ratio_rms:.2f} → "
+        f"{t.sigma_ratio_rms:.2f}.",
+        f"# Then every σ × {res.level:.3g} (level: error/σ on the choosing windows).",
+        "# Origins: 'tuned (×s of ORIGIN)' = chosen by the search and the level; otherwise",
+        "# where the starting value came from. Tuned values rounded to 4 digits.",
+        "",
+    ]
+    out = []
+    section = ""
+    for line in config_to_toml(res.tuned).splitlines():
+        if line.startswith("["):
+            section = line.strip("[]")
+        elif "=" in line and section:
+            key = f"{section}.{line.split('=')[0].strip()}"
+            if key in touched:
+                ratio = _value(res.tuned, key) / _value(res.start, key)
+                line = f"{line.split('=')[0].strip()} = {_value(res.tuned, key):.4g}"
+                origin = res.origins.get(key, "default")
+                line += (
+                    f"  # tuned (×{ratio:.3g} of {origin})"
+                    if abs(ratio - 1.0) > 1e-9
+                    else f"  # {origin} (kept by the search)"
+                )
+            elif key in res.origins:
+                line += f"  # {res.origins[key]}"
+        out.append(line)
+    return "\n".join(head + out) + "\n"
+
+
+def _value(cfg: SmootherConfig, dotted: str) -> float:
+    section, leaf = dotted.split(".")
+    return float(getattr(getattr(cfg, section), leaf))
+
+
+def tune_report(res: TuneResult) -> dict[str, Any]:
+    """report.json: profiles, chosen point, every trial, the held-out scores."""
+    return {
+        "choose_windows": [{"start_s": s, "duration_s": d} for s, d in res.choose],
+        "report_windows": [{"start_s": s, "duration_s": d} for s, d in res.report],
+        "runs": res.search.runs,
+        "chosen": {p.name: math.exp(res.search.best.get(p.name, 0.0)) for p in res.params},
+        "chosen_score_m": res.search.best_score,
+        "level": res.level,
+        "level_rounds": res.level_history,
+        "profiles": {
+            p.name: [{"scale": math.exp(x), "score_m": sc} for x, sc in res.search.profile(p.name)]
+            for p in res.params
+        },
+        "trials": [
+            {
+                "phase": tr.phase,
+                "scales": {k: math.exp(v) for k, v in tr.point.items()},
+                "score_m": tr.score,
+            }
+            for tr in res.search.trials
+        ],
+        "held_out": {k: v.to_dict() for k, v in res.held_out.items()},
+    }
+
+
+def write_tune(
+    res: TuneResult, output: Path, report_dir: Path | None, command: Sequence[str], overwrite: bool
+) -> list[Path]:
+    """Write the tuned config and (with ``report_dir``) report.json and the profile figure."""
+    import json
+
+    written = []
+    targets = [output] + ([report_dir / "report.json"] if report_dir else [])
+    for p in targets:
+        if p.exists() and not overwrite:
+            raise OutputError(f"{p}: exists; give --overwrite or another path")
+    output.parent.mkdir(parents=True, exist_ok=True)
+    tmp = output.with_name(f".{output.name}.partial")
+    tmp.write_text(tuned_toml(res, command), encoding="utf-8")
+    tmp.replace(output)
+    written.append(output)
+    if report_dir is not None:
+        report_dir.mkdir(parents=True, exist_ok=True)
+        data = tune_report(res)
+        (report_dir / "report.json").write_text(
+            json.dumps(data, indent=2, default=float) + "\n", encoding="utf-8"
+        )
+        written.append(report_dir / "report.json")
+        from gnss_ins.report.tune import plot_profiles
+
+        written.append(plot_profiles(data, report_dir / "profiles.png"))
+    return written
+
+
+__all__ = ["BY_NAME", "TuneOptions", "TuneResult", "run_tune", "starting_config", "write_tune"]
