@@ -138,7 +138,6 @@ def test_defaults_are_shown(name: str) -> None:
 SHARED = {
     "CALIB_JSON": {"--calib", "--output"},  # calibrate writes what baseline / smooth read
     "DIR": {"--msg-dir", "--plots", "--recover", "--report"},  # a folder
-    "TOML": {"--config", "--smoother-config"},  # a config file
     "TOPIC": {"--imu-topic", "--mag-topic", "--gps-topic"},
     "PORT": {"--imu", "--gps"},  # a serial port
     "PATH": {"--imu-link", "--gps-link"},  # a symlink to create

@@ -481,3 +481,14 @@ def test_smoother_says_when_it_left_out_many_fixes() -> None:
     some = SimpleNamespace(fix_rejected=np.arange(100) < 10)
     (w,) = _rejected_warnings(pb, some)  # type: ignore[arg-type]
     assert "10 of 100 fixes (10%) were left out" in w
+
+
+@pytest.mark.parametrize("command", [["study", "outage", "x.bag"], ["tune", "x.bag"]])
+def test_study_and_tune_take_the_one_config(
+    command: list[str], tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """study and tune read the smoother, reader and baseline from the one --config."""
+    for old in ("--smoother-config", "--baseline-config"):
+        with pytest.raises(SystemExit):
+            main([*command, old, "x.toml", "-o", str(tmp_path / "out")])
+        assert f"unrecognized arguments: {old}" in capsys.readouterr().err

@@ -43,11 +43,13 @@ def add_gps_outage_option(p: argparse.ArgumentParser) -> None:
     )
 
 
-def add_read_options(p: argparse.ArgumentParser) -> None:
-    """``--config``, ``--msg-dir``, ``--imu/mag/gps-topic`` and ``--time-order``."""
-    p.add_argument(
-        "--config", type=Path, metavar="TOML", help="TOML config file (default: built-in defaults)"
-    )
+def add_read_options(
+    p: argparse.ArgumentParser,
+    config_help: str = "TOML config file (default: built-in defaults)",
+) -> None:
+    """``--config`` (the command's one config file), ``--msg-dir``, ``--imu/mag/gps-topic``
+    and ``--time-order``."""
+    p.add_argument("--config", type=Path, metavar="TOML", help=config_help)
     add_msg_dir_option(p)
     for role in ROLES:
         p.add_argument(

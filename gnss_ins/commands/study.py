@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import sys
 from pathlib import Path
 
@@ -12,7 +13,6 @@ from gnss_ins.commands.options import (
     add_quiet_option,
     add_read_options,
     progress_of,
-    read_config,
     topics,
 )
 
@@ -46,8 +46,6 @@ def _common(p: argparse.ArgumentParser) -> None:
         help="with --engine dask: an existing scheduler (default: a LocalCluster)",
     )
     p.add_argument("--retry-failed", action="store_true", help="run the failed runs again")
-    p.add_argument("--smoother-config", type=Path, metavar="TOML", help="smoother TOML file")
-    p.add_argument("--baseline-config", type=Path, metavar="TOML", help="baseline TOML file")
     cal = p.add_mutually_exclusive_group()
     cal.add_argument(
         "--calib", type=Path, metavar="CALIB_JSON", help="calib.json used by every run"
@@ -61,7 +59,12 @@ def _common(p: argparse.ArgumentParser) -> None:
         help="calibrate the magnetometer once from these circles files",
     )
     add_quiet_option(p)
-    add_read_options(p)
+    add_read_options(
+        p,
+        config_help="the smooth config for every run: smoother, [read], [calib] and baseline "
+        "sections, as for gnss-ins smooth (default: built-in; montecarlo: "
+        "configs/smoother-sim.toml)",
+    )
 
 
 def _drives(p: argparse.ArgumentParser) -> None:
@@ -134,18 +137,22 @@ def add_parser(sub: SubParsers) -> None:
 
 
 def _options(args: argparse.Namespace, default_smoother: Path | None):  # type: ignore[no-untyped-def]
-    from gnss_ins.baseline.config import load_baseline_config
-    from gnss_ins.smoother.config import load_smoother_config
+    """The study's options from the one ``--config`` (a smooth config) and the others."""
+    from gnss_ins.config import Config
+    from gnss_ins.smoother.config import load_smooth_config
     from gnss_ins.study.run import StudyOptions
 
-    rcfg = read_config(args)
+    full = load_smooth_config(args.config or default_smoother)
+    read = full.read
+    if args.time_order:
+        read = dataclasses.replace(read, time_order=args.time_order)
+    rcfg = Config(read, full.stationary)
     cal, source = None, StudyOptions().calibration_source
     if args.calib is not None:
         from gnss_ins.calib.magcal import load_calibration
 
         cal, source = load_calibration(args.calib), f"{args.calib}"
     elif args.calib_from:
-        from gnss_ins.calib.config import CalibConfig
         from gnss_ins.calib.run import calibrate_recording
         from gnss_ins.io.load import load_recording
 
@@ -153,12 +160,12 @@ def _options(args: argparse.Namespace, default_smoother: Path | None):  # type: 
             list(args.calib_from), rcfg, args.msg_dir, topics(args), require=("imu",)
         )
         cal = calibrate_recording(
-            circles, CalibConfig(), rcfg.stationary, [str(c) for c in args.calib_from]
+            circles, full.calib, rcfg.stationary, [str(c) for c in args.calib_from]
         )
         source = f"calibrated from {', '.join(map(str, args.calib_from))} ({cal.method})"
     return StudyOptions(
-        smoother=load_smoother_config(args.smoother_config or default_smoother),
-        baseline=load_baseline_config(args.baseline_config),
+        smoother=full.smoother,
+        baseline=full.baseline,
         read=rcfg,
         msg_dirs=tuple(str(d) for d in args.msg_dir),
         topics=tuple(sorted(topics(args).items())),

@@ -29,12 +29,6 @@ def add_parser(sub: SubParsers) -> None:
     )
     p.add_argument("--report", type=Path, metavar="DIR", help="write report.json and profiles.png")
     p.add_argument(
-        "--smoother-config",
-        type=Path,
-        metavar="TOML",
-        help="starting config (else the shipped one)",
-    )
-    p.add_argument(
         "--imu-noise", type=Path, metavar="NOISE_TOML", help="the [imu] values of gnss-ins allan"
     )
     p.add_argument(
@@ -83,10 +77,13 @@ def add_parser(sub: SubParsers) -> None:
         metavar="CIRCLES_FILE",
         help="calibrate the magnetometer once from these circles files",
     )
-    p.add_argument("--baseline-config", type=Path, metavar="F", help=argparse.SUPPRESS)
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
-    add_read_options(p)
+    add_read_options(
+        p,
+        config_help="the starting smooth config (smoother, [read], [calib], baseline "
+        "sections, as for gnss-ins smooth; default: built-in)",
+    )
     p.set_defaults(func=run)
 
 
@@ -107,7 +104,7 @@ def run(args: argparse.Namespace) -> int:
         raise OutputError(f"{args.output}: exists; give --overwrite or another path")
     params = parameters(args.params)
     study_opts = _options(args, None)
-    source = f"config {args.smoother_config}" if args.smoother_config else "default"
+    source = f"config {args.config}" if args.config else "default"
     start, origins = starting_config(study_opts.smoother, source, args.imu_noise)
     from dataclasses import replace
 
