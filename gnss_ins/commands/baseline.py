@@ -7,6 +7,7 @@ from pathlib import Path
 
 from gnss_ins.commands.options import (
     SubParsers,
+    add_calib_options,
     add_figure_options,
     add_gps_outage_option,
     add_quiet_option,
@@ -34,16 +35,8 @@ def add_parser(sub: SubParsers) -> None:
         metavar="DRIVE_FILE",
         help="the drive (IMU and GPS may be in different files)",
     )
-    which = p.add_mutually_exclusive_group()
-    which.add_argument(
-        "--calib", type=Path, metavar="CALIB_JSON", help="calib.json from gnss-ins calibrate"
-    )
-    which.add_argument(
-        "--calib-from",
-        nargs="+",
-        type=Path,
-        metavar="CIRCLES_FILE",
-        help="calibrate from these circles files first (default: from the drive itself)",
+    add_calib_options(
+        p, "calibrate from these circles files first (default: from the drive itself)"
     )
     p.add_argument(
         "-o", "--output", type=Path, required=True, metavar="RUN_FOLDER", help="the run folder"

@@ -43,6 +43,22 @@ def add_gps_outage_option(p: argparse.ArgumentParser) -> None:
     )
 
 
+def add_calib_options(p: argparse.ArgumentParser, calib_from_help: str) -> None:
+    """``--calib CALIB_JSON`` or ``--calib-from CIRCLES_FILE...`` (one of them)."""
+    cal = p.add_mutually_exclusive_group()
+    cal.add_argument(
+        "--calib", type=Path, metavar="CALIB_JSON", help="calib.json from gnss-ins calibrate"
+    )
+    cal.add_argument(
+        "--calib-from",
+        type=Path,
+        nargs="+",
+        default=[],
+        metavar="CIRCLES_FILE",
+        help=calib_from_help,
+    )
+
+
 def add_read_options(
     p: argparse.ArgumentParser,
     config_help: str = "TOML config file (default: built-in defaults)",

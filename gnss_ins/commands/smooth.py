@@ -7,6 +7,7 @@ from pathlib import Path
 
 from gnss_ins.commands.options import (
     SubParsers,
+    add_calib_options,
     add_figure_options,
     add_gps_outage_option,
     add_quiet_option,
@@ -39,18 +40,7 @@ def add_parser(sub: SubParsers) -> None:
     p.add_argument(
         "-o", "--output", type=Path, required=True, metavar="RUN_FOLDER", help="the run folder"
     )
-    cal = p.add_mutually_exclusive_group()
-    cal.add_argument(
-        "--calib", type=Path, metavar="CALIB_JSON", help="calib.json from gnss-ins calibrate"
-    )
-    cal.add_argument(
-        "--calib-from",
-        type=Path,
-        nargs="+",
-        default=[],
-        metavar="CIRCLES_FILE",
-        help="calibrate the magnetometer from these circles files first",
-    )
+    add_calib_options(p, "calibrate the magnetometer from these circles files first")
     p.add_argument(
         "--no-baseline",
         action="store_true",

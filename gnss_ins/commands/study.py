@@ -10,6 +10,7 @@ from pathlib import Path
 from gnss_ins.commands.options import (
     HelpFormatter,
     SubParsers,
+    add_calib_options,
     add_quiet_option,
     add_read_options,
     progress_of,
@@ -46,18 +47,7 @@ def _common(p: argparse.ArgumentParser) -> None:
         help="with --engine dask: an existing scheduler (default: a LocalCluster)",
     )
     p.add_argument("--retry-failed", action="store_true", help="run the failed runs again")
-    cal = p.add_mutually_exclusive_group()
-    cal.add_argument(
-        "--calib", type=Path, metavar="CALIB_JSON", help="calib.json used by every run"
-    )
-    cal.add_argument(
-        "--calib-from",
-        type=Path,
-        nargs="+",
-        default=[],
-        metavar="CIRCLES_FILE",
-        help="calibrate the magnetometer once from these circles files",
-    )
+    add_calib_options(p, "calibrate the magnetometer once from these circles files")
     add_quiet_option(p)
     add_read_options(
         p,

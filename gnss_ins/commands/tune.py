@@ -6,7 +6,7 @@ import argparse
 import sys
 from pathlib import Path
 
-from gnss_ins.commands.options import SubParsers, add_read_options
+from gnss_ins.commands.options import SubParsers, add_calib_options, add_read_options
 from gnss_ins.progress import Progress
 
 
@@ -67,16 +67,7 @@ def add_parser(sub: SubParsers) -> None:
     p.add_argument(
         "--scheduler", metavar="tcp://HOST:PORT", help="with --engine dask: an existing scheduler"
     )
-    cal = p.add_mutually_exclusive_group()
-    cal.add_argument("--calib", type=Path, metavar="CALIB_JSON", help="calib.json for every run")
-    cal.add_argument(
-        "--calib-from",
-        type=Path,
-        nargs="+",
-        default=[],
-        metavar="CIRCLES_FILE",
-        help="calibrate the magnetometer once from these circles files",
-    )
+    add_calib_options(p, "calibrate the magnetometer once from these circles files")
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
     add_read_options(
