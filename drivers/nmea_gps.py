@@ -167,6 +167,14 @@ class NmeaResult:
 _NOTHING = NmeaResult()
 
 
+def _utm_or_nan(lat_deg: float, lon_deg: float) -> UtmPoint:
+    """UTM of a position; NaN (zone 0) where UTM is not defined (polar)."""
+    try:
+        return utm_from_latlon(lat_deg, lon_deg)
+    except ValueError:
+        return UtmPoint(math.nan, math.nan, 0, "")
+
+
 class NmeaDecoder:
     """Sentences from the GNSS port -> :class:`NmeaResult`; the rest counted."""
 
@@ -231,6 +239,13 @@ class NmeaDecoder:
         self.sentences[kind] += 1
         return NmeaResult(raw=raw)
 
+    def _emit(self, fix: GnssFix, raw: str) -> NmeaResult:
+        """Count a fix (GGA or, without GGA, GLL) and hand it out."""
+        self.fixes += 1
+        self.fix_quality[fix.fix_quality] += 1
+        self.last_fix = fix
+        return NmeaResult(raw=raw, fix=fix)
+
     def _gga(self, stamp_ns: int, line: bytes, raw: str) -> NmeaResult:
         gga, _ = parse_gga(line)
         if gga is None:
@@ -241,10 +256,7 @@ class NmeaDecoder:
         if gga.fix_quality == 0 or math.isnan(gga.lat_deg) or math.isnan(gga.lon_deg):
             self.counts["no_fix"] += 1
             return NmeaResult(raw=raw)
-        try:
-            utm = utm_from_latlon(gga.lat_deg, gga.lon_deg)
-        except ValueError:
-            utm = UtmPoint(math.nan, math.nan, 0, "")
+        utm = _utm_or_nan(gga.lat_deg, gga.lon_deg)
         fix = GnssFix(
             stamp_ns=stamp_ns,
             lat_deg=gga.lat_deg,
@@ -260,10 +272,7 @@ class NmeaDecoder:
             utm=utm,
             raw=raw,
         )
-        self.fixes += 1
-        self.fix_quality[fix.fix_quality] += 1
-        self.last_fix = fix
-        return NmeaResult(raw=raw, fix=fix)
+        return self._emit(fix, raw)
 
     def _gll(self, stamp_ns: int, line: bytes, raw: str) -> NmeaResult:
         gll, _ = parse_gll(line)
@@ -279,10 +288,7 @@ class NmeaDecoder:
         if gll.fix_quality == 0:
             self.counts["no_fix"] += 1
             return NmeaResult(raw=raw)
-        try:
-            utm = utm_from_latlon(gll.lat_deg, gll.lon_deg)
-        except ValueError:
-            utm = UtmPoint(math.nan, math.nan, 0, "")
+        utm = _utm_or_nan(gll.lat_deg, gll.lon_deg)
         fix = GnssFix(
             stamp_ns=stamp_ns,
             lat_deg=gll.lat_deg,
@@ -298,10 +304,7 @@ class NmeaDecoder:
             utm=utm,
             raw=raw,
         )
-        self.fixes += 1
-        self.fix_quality[fix.fix_quality] += 1
-        self.last_fix = fix
-        return NmeaResult(raw=raw, fix=fix)
+        return self._emit(fix, raw)
 
     def _vtg(self, stamp_ns: int, line: bytes, raw: str) -> NmeaResult:
         vtg, _ = parse_vtg(line)
