@@ -16,7 +16,7 @@ from __future__ import annotations
 import ast
 import datetime
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from enum import StrEnum
 
@@ -282,15 +282,27 @@ def _deg_from_nmea(value: str, hemi: str, deg_digits: int) -> float:
     raise ValueError(f"bad hemisphere {hemi!r}")
 
 
-def parse_gga(line: str | bytes) -> tuple[GgaLine | None, LineStatus]:
-    """Parse a ``$xxGGA`` sentence (any talker). Values are returned with a bad checksum."""
+def _nmea_fields(
+    line: str | bytes, kind: str, count_ok: Callable[[int], bool]
+) -> tuple[list[str] | None, LineStatus]:
+    """The fields of a ``$xx<kind>`` sentence of any talker, or None with the reason:
+    EMPTY / MALFORMED from :func:`split_sentence`, WRONG_TYPE, or MALFORMED when
+    ``count_ok(number of fields)`` is false. The status says the checksum's verdict."""
     fields, status = split_sentence(line)
     if status in (LineStatus.EMPTY, LineStatus.MALFORMED):
         return None, status
-    if len(fields[0]) != 5 or fields[0][2:] != "GGA":
+    if len(fields[0]) != 5 or fields[0][2:] != kind:
         return None, LineStatus.WRONG_TYPE
-    if len(fields) < 15:
+    if not count_ok(len(fields)):
         return None, LineStatus.MALFORMED
+    return fields, status
+
+
+def parse_gga(line: str | bytes) -> tuple[GgaLine | None, LineStatus]:
+    """Parse a ``$xxGGA`` sentence (any talker). Values are returned with a bad checksum."""
+    fields, status = _nmea_fields(line, "GGA", lambda n: n >= 15)
+    if fields is None:
+        return None, status
     try:
         t = fields[1]
         utc = (int(t[0:2]) * 3600 + int(t[2:4]) * 60 + float(t[4:])) if t.strip() else math.nan
@@ -458,13 +470,9 @@ def parse_rmc(line: str | bytes) -> tuple[RmcLine | None, LineStatus]:
     ``$GPRMC,hhmmss.sss,A|V,ddmm.mmmm,N|S,dddmm.mmmm,E|W,knots,course,ddmmyy,magvar,E|W
     [,mode[,navstatus]]*CS``: 12 fields (NMEA 2.2), 13 (2.3, mode) or 14 (4.10, nav status).
     """
-    fields, status = split_sentence(line)
-    if status in (LineStatus.EMPTY, LineStatus.MALFORMED):
+    fields, status = _nmea_fields(line, "RMC", lambda n: n in (12, 13, 14))
+    if fields is None:
         return None, status
-    if len(fields[0]) != 5 or fields[0][2:] != "RMC":
-        return None, LineStatus.WRONG_TYPE
-    if len(fields) not in (12, 13, 14):
-        return None, LineStatus.MALFORMED
     try:
         flag = fields[2].strip()
         if flag not in ("A", "V"):
@@ -512,13 +520,9 @@ def parse_gsa(line: str | bytes) -> tuple[GsaLine | None, LineStatus]:
     ``$GPGSA,A|M,1|2|3,prn1,...,prn12,pdop,hdop,vdop[,systemid]*CS``: 18 fields, or 19 from
     NMEA 4.10 on.
     """
-    fields, status = split_sentence(line)
-    if status in (LineStatus.EMPTY, LineStatus.MALFORMED):
+    fields, status = _nmea_fields(line, "GSA", lambda n: n in (18, 19))
+    if fields is None:
         return None, status
-    if len(fields[0]) != 5 or fields[0][2:] != "GSA":
-        return None, LineStatus.WRONG_TYPE
-    if len(fields) not in (18, 19):
-        return None, LineStatus.MALFORMED
     try:
         mode = fields[1].strip()
         if mode not in ("A", "M"):
@@ -640,13 +644,9 @@ class GllLine:
 
 def parse_gll(line: str | bytes) -> tuple[GllLine | None, LineStatus]:
     """Parse a ``$xxGLL`` sentence (any talker). Values are returned with a bad checksum."""
-    fields, status = split_sentence(line)
-    if status in (LineStatus.EMPTY, LineStatus.MALFORMED):
+    fields, status = _nmea_fields(line, "GLL", lambda n: n in (7, 8))
+    if fields is None:
         return None, status
-    if len(fields[0]) != 5 or fields[0][2:] != "GLL":
-        return None, LineStatus.WRONG_TYPE
-    if len(fields) not in (7, 8):
-        return None, LineStatus.MALFORMED
     try:
         flag = fields[6].strip()
         if flag not in ("A", "V"):
@@ -703,13 +703,9 @@ def parse_vtg(line: str | bytes) -> tuple[VtgLine | None, LineStatus]:
 
     ``$GPVTG,course,T,course_m,M,knots,N,kmh,K[,mode]*CS``: 9 fields, or 10 from NMEA 2.3 on.
     """
-    fields, status = split_sentence(line)
-    if status in (LineStatus.EMPTY, LineStatus.MALFORMED):
+    fields, status = _nmea_fields(line, "VTG", lambda n: n in (9, 10))
+    if fields is None:
         return None, status
-    if len(fields[0]) != 5 or fields[0][2:] != "VTG":
-        return None, LineStatus.WRONG_TYPE
-    if len(fields) not in (9, 10):
-        return None, LineStatus.MALFORMED
     try:
         units = (fields[2].strip(), fields[4].strip(), fields[6].strip(), fields[8].strip())
         if not all(u in ("", e) for u, e in zip(units, "TMNK", strict=True)):
@@ -769,14 +765,11 @@ def parse_gsv(line: str | bytes) -> tuple[GsvLine | None, LineStatus]:
     ``$GPGSV,total,number,in_view{,prn,elevation,azimuth,snr}*CS``: 4 + 4k fields (k = 0..4
     satellites), one more from NMEA 4.10 on (the signal id).
     """
-    fields, status = split_sentence(line)
-    if status in (LineStatus.EMPTY, LineStatus.MALFORMED):
+    # 4 header fields, up to 4 satellites of 4 fields, NMEA 4.10 adds a signal id
+    fields, status = _nmea_fields(line, "GSV", lambda n: 4 <= n <= 21 and (n - 4) % 4 in (0, 1))
+    if fields is None:
         return None, status
-    if len(fields[0]) != 5 or fields[0][2:] != "GSV":
-        return None, LineStatus.WRONG_TYPE
-    extra = (len(fields) - 4) % 4
-    if len(fields) < 4 or len(fields) > 21 or extra not in (0, 1):
-        return None, LineStatus.MALFORMED
+    extra = (len(fields) - 4) % 4  # 1: the signal id
     try:
         total, number, in_view = int(fields[1]), int(fields[2]), int(fields[3])
         if not 1 <= number <= total or in_view < 0:
