@@ -46,8 +46,6 @@ from __future__ import annotations
 
 import json
 import math
-import os
-import tempfile
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -61,6 +59,7 @@ from gnss_ins.conventions import NS_PER_S, enu_R_flu_from_vn_ypr, quat_xyzw_from
 from gnss_ins.errors import ConfigError, InputError, OutputError
 from gnss_ins.eval.metrics import trajectory_at
 from gnss_ins.geo import LocalFrame
+from gnss_ins.io.output import write_text_file
 from gnss_ins.io.trajectory import read_trajectory_csv
 from gnss_ins.series import Trajectory
 
@@ -608,18 +607,7 @@ def _check_output(path: Path, overwrite: bool) -> None:
 def _write_text(path: Path, text: str, overwrite: bool) -> Path:
     """Write ``text`` beside ``path`` and move it into place (never half-written)."""
     _check_output(path, overwrite)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".partial", dir=path.parent)
-    try:
-        with os.fdopen(fd, "w", encoding="utf-8", newline="\n") as f:
-            f.write(text)
-        umask = os.umask(0o022)  # mkstemp makes the file private: give it the usual mode
-        os.umask(umask)
-        Path(tmp).chmod(0o666 & ~umask)
-        Path(tmp).replace(path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    return path
+    return write_text_file(path, text, overwrite=overwrite)
 
 
 def truth_path(output: Path) -> Path:

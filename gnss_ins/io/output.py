@@ -237,3 +237,11 @@ class StagedFiles:
         except OSError as err:
             names = ", ".join(str(t) for t in self.targets)
             raise output_error(err, Path(names)) from None
+
+
+def write_text_file(path: Path, text: str, *, overwrite: bool, create_folder: bool = False) -> Path:
+    """Write one text file aside and move it into place (:class:`StagedFiles`)."""
+    staged = StagedFiles([path], overwrite=overwrite, create_folders=create_folder)
+    with staged, staged.writing() as tmp:
+        tmp[0].write_text(text, encoding="utf-8")
+    return path

@@ -22,7 +22,7 @@ from gnss_ins import __version__
 from gnss_ins.config import Config
 from gnss_ins.errors import InputError, OutputError
 from gnss_ins.io.jsonfile import write_json
-from gnss_ins.io.output import StagedFiles
+from gnss_ins.io.output import write_text_file
 from gnss_ins.noise.allan import TERM_NAMES, AxisFit, combined, fit_sensor, segments_of
 from gnss_ins.noise.inertial import ImuNoiseTerms, prediction
 from gnss_ins.smoother.config import ImuNoise
@@ -254,14 +254,6 @@ def imu_toml(res_imu: dict[str, float], why: dict[str, str], total_s: float, n_s
     return "\n".join(lines) + "\n"
 
 
-def _write_text(path: Path, text: str, overwrite: bool) -> None:
-    """Write aside and move into place (:mod:`gnss_ins.io.output`): never a half-written
-    file, and never onto a folder or a device such as /dev/null."""
-    staged = StagedFiles([path], overwrite=overwrite, create_folders=True)
-    with staged, staged.writing() as tmp:
-        tmp[0].write_text(text, encoding="utf-8")
-
-
 def _fit_dict(fits: Sequence[AxisFit]) -> list[dict[str, Any]]:
     return [
         {
@@ -322,7 +314,9 @@ def run_allan(
     gyro, accel = analyse(segments, rate)
     values, why = imu_section(gyro, accel)
     pred = prediction(noise_terms(gyro, accel, imu_defaults or ImuNoise()))
-    _write_text(output, imu_toml(values, why, total, len(segments)), overwrite)
+    write_text_file(
+        output, imu_toml(values, why, total, len(segments)), overwrite=overwrite, create_folder=True
+    )
     result = AllanResult(
         rate, tuple(segments), tuple(gyro), tuple(accel), values, why, pred, output
     )

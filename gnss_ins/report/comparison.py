@@ -42,6 +42,12 @@ def overlay_figure(
     return fig
 
 
+def shade_outages(ax: Axes, outages: Sequence[tuple[float, float]]) -> None:
+    """The GPS outage windows ((start, length) in s) as light grey bands."""
+    for start, length in outages:
+        ax.axvspan(start, start + length, color="0.9", lw=0)
+
+
 def series_figure(
     t_s: FloatArray,
     series: Sequence[tuple[str, FloatArray]],
@@ -52,8 +58,7 @@ def series_figure(
     """Several time series on one axis, outage windows shaded."""
     fig = new_figure(10.0, 4.5)
     ax = fig.subplots()
-    for start, length in outages:
-        ax.axvspan(start, start + length, color="0.88", lw=0)
+    shade_outages(ax, outages)
     for label, y in series:
         ax.plot(t_s[: len(y)], y, lw=1.0, label=label)
     ax.set_xlabel("time since the first message (s)")
@@ -153,8 +158,7 @@ def residuals_figure(
     ax_h, ax_v = fig.subplots(2, 1, sharex=True)
     used = kinds == "used"
     for ax, cols, labels in ((ax_h, (0, 1), ("east", "north")), (ax_v, (2,), ("up",))):
-        for start, length in outages:
-            ax.axvspan(start, start + length, color="0.9", lw=0)
+        shade_outages(ax, outages)
         ref = residual_enu_m[used][:, list(cols)]
         ref = ref[np.isfinite(ref)]
         lim = 1.4 * float(np.percentile(np.abs(ref), 99.5)) if ref.size else 5.0
@@ -232,8 +236,7 @@ def speed_figure(
     """Horizontal speed of each estimate ((label, t, speed)) and between GNSS fixes."""
     fig = new_figure(11.0, 4.5)
     ax = fig.subplots()
-    for start, length in outages:
-        ax.axvspan(start, start + length, color="0.9", lw=0)
+    shade_outages(ax, outages)
     ax.plot(gps_t_s, gps_mps, ".", ms=3, color="0.45", label="between GNSS fixes")
     for label, t, v in speeds_mps:
         tt, vv = thin(t, v)
@@ -257,8 +260,7 @@ def uncertainty_figure(
     fig = new_figure(11.0, 6.0)
     ax_p, ax_h = fig.subplots(2, 1, sharex=True)
     for ax in (ax_p, ax_h):
-        for start, length in outages:
-            ax.axvspan(start, start + length, color="0.9", lw=0)
+        shade_outages(ax, outages)
         ax.grid(True, alpha=0.3)
     ax_p.plot(t_s, sigma_en_m[:, 0], lw=1.0, label="east")
     ax_p.plot(t_s, sigma_en_m[:, 1], lw=1.0, label="north")

@@ -31,6 +31,7 @@ from gnss_ins.baseline.config import BaselineConfig
 from gnss_ins.calib.magcal import MagCalibration
 from gnss_ins.config import Config, config_to_dict, dict_to_toml, read_toml
 from gnss_ins.errors import InputError, OutputError
+from gnss_ins.io.output import write_text_file
 from gnss_ins.progress import Progress
 from gnss_ins.sim.config import SimConfig
 from gnss_ins.smoother.config import SmootherConfig
@@ -283,9 +284,7 @@ def _write_study_toml(
         | {"msg_dirs": list(opts.msg_dirs), "topics": dict(opts.topics)},
     }
     text = dict_to_toml(_plain(data))
-    tmp = folder / f".{STUDY_TOML}.partial"
-    tmp.write_text(text, encoding="utf-8")
-    tmp.replace(path)
+    write_text_file(path, text, overwrite=True)
 
 
 def run_study(

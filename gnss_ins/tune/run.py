@@ -46,6 +46,7 @@ import numpy as np
 from gnss_ins import __version__
 from gnss_ins.config import config_to_toml
 from gnss_ins.errors import ConfigError, InputError, OutputError
+from gnss_ins.io.output import write_text_file
 from gnss_ins.progress import Progress
 from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.study.engine import Engine, LocalEngine
@@ -443,11 +444,9 @@ def write_tune(
     for p in targets:
         if p.exists() and not overwrite:
             raise OutputError(f"{p}: exists; give --overwrite or another path")
-    output.parent.mkdir(parents=True, exist_ok=True)
-    tmp = output.with_name(f".{output.name}.partial")
-    tmp.write_text(tuned_toml(res, command), encoding="utf-8")
-    tmp.replace(output)
-    written.append(output)
+    written.append(
+        write_text_file(output, tuned_toml(res, command), overwrite=overwrite, create_folder=True)
+    )
     if report_dir is not None:
         report_dir.mkdir(parents=True, exist_ok=True)
         data = tune_report(res)
