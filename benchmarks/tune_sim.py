@@ -1,13 +1,15 @@
 """``gnss-ins tune`` on simulated city drives: from the shipped defaults, how close does it
 get to the simulator-matched config (configs/smoother-sim.toml)?
 
-For each seed (default 31, 32: never used while developing), a 600 s city drive is
+For each seed (default 41, 42: never used while developing), a 600 s city drive is
 simulated; tune runs from the shipped defaults (all parameters, 4 + 4 windows of 30 s);
 then the shipped defaults, the tuned config and the simulator-matched config are each
 smoothed once with the same held-out windows withheld and scored against the truth
-(relative 10 s error, horizontal RMSE) and at the withheld fixes (median, error/σ RMS).
+(relative 10 s error, horizontal RMSE) and at the withheld fixes (the antenna's median error,
+the prediction's median error, tune's score: the mean negative log-likelihood, and the
+prediction's error/σ RMS).
 
-    .venv/bin/python benchmarks/tune_sim.py [--seeds 31,32] [--workers 2]
+    .venv/bin/python benchmarks/tune_sim.py [--seeds 41,42] [--workers 2]
 """
 
 from __future__ import annotations
@@ -29,14 +31,21 @@ SIM_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "smoother-sim.tom
 
 def main() -> None:
     ap = argparse.ArgumentParser()
-    ap.add_argument("--seeds", default="31,32")
+    ap.add_argument("--seeds", default="41,42")
     ap.add_argument("--workers", type=int, default=2)
     ap.add_argument("--duration", type=float, default=600.0)
     ap.add_argument("--refine-runs", type=int, default=20)
     args = ap.parse_args()
     sim_cfg = load_smoother_config(SIM_CONFIG)
-    keys = ("relative_10s_rms_m", "horizontal_rmse_m", "withheld_median_m", "error_over_sigma_rms")
-    print(f"{'seed':>4} {'config':10s} " + " ".join(f"{k:>22s}" for k in keys))
+    keys = (
+        "relative_10s_rms_m",
+        "horizontal_rmse_m",
+        "withheld_median_m",
+        "prediction_median_m",
+        "withheld_nll",
+        "error_over_sigma_rms",
+    )
+    print(f"{'seed':>4} {'config':11s} " + " ".join(f"{k:>20s}" for k in keys))
     with tempfile.TemporaryDirectory() as tmp:
         for seed in (int(s) for s in args.seeds.split(",")):
             folder = Path(tmp) / f"city{seed}"
@@ -55,7 +64,7 @@ def main() -> None:
             }
             for name, h in rows.items():
                 d = h.to_dict()
-                print(f"{seed:>4} {name:10s} " + " ".join(f"{d[k]:>22.3f}" for k in keys))
+                print(f"{seed:>4} {name:11s} " + " ".join(f"{d[k]:>20.3f}" for k in keys))
             chosen = ", ".join(
                 f"{p.name} ×{2.718281828 ** res.search.best.get(p.name, 0):.2f}" for p in res.params
             )

@@ -17,7 +17,9 @@ def add_parser(sub: SubParsers) -> None:
         description=(
             "Withholds K outage windows per run and searches the noise levels (log-scales of "
             "the IMU, non-holonomic, magnetometer and GNSS sigmas) that minimise the "
-            "withheld-fix median (scipy's Powell after a one-at-a-time grid); K other windows "
+            "mean negative log-likelihood of the withheld fixes under the smoother's own "
+            "prediction (track + bridged Gauss-Markov error, with its sigma) (scipy's Powell "
+            "after a one-at-a-time grid); K other windows "
             "score the start and the chosen config. Writes the whole smoother config."
         ),
     )

@@ -18,7 +18,7 @@ import time
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -31,6 +31,11 @@ from gnss_ins.recording import Recording
 from gnss_ins.series import Trajectory
 from gnss_ins.study.spec import DriveSpec, RunSpec, first_message_ns
 
+if TYPE_CHECKING:  # gtsam is imported by the workers only when they smooth
+    from gnss_ins.graph.build import Problem
+    from gnss_ins.smoother.config import SmootherConfig
+    from gnss_ins.smoother.solve import Solution
+
 CACHE_SIZE = 2  # drives kept per worker process
 
 OUTAGE_METRICS = (
@@ -40,6 +45,9 @@ OUTAGE_METRICS = (
     "withheld_n",
     "time_offset_s",
     "alignment_median_m",
+    "withheld_nll",
+    "prediction_median_m",
+    "error_over_sigma_rms",
 )
 TRUTH_METRICS = (
     "horizontal_rmse_m",
@@ -136,7 +144,30 @@ def _withheld_metrics(score: WithheldScore) -> dict[str, Any]:
         "withheld_n": score.n,
         "time_offset_s": score.offset_s,
         "alignment_median_m": score.align_median_m,
+        "withheld_nll": score.nll,
+        "prediction_median_m": score.prediction_median_m,
+        "error_over_sigma_rms": score.sigma_ratio_rms,
     }
+
+
+def smoother_withheld(
+    drive: Drive, pb: Problem, sol: Solution, cfg: SmootherConfig, withheld: NDArray[np.bool_]
+) -> WithheldScore:
+    """The smoother's solve at the drive's ``withheld`` fixes (in the drive's frame), with
+    its prediction of them when the solve has marginals (:mod:`gnss_ins.eval.withheld`)."""
+    from gnss_ins.smoother.run import antenna_track, predictive_of
+
+    stamps, ant = antenna_track(pb, sol)
+    ant_here = drive.frame.to_enu(*pb.frame.to_geodetic(ant))
+    return score_withheld(
+        stamps,
+        ant_here,
+        drive.fix_stamp_ns,
+        drive.fix_enu_m,
+        withheld,
+        track_vel_enu_mps=sol.v,
+        predictive=predictive_of(pb, sol, cfg),
+    )
 
 
 def _truth_metrics(
@@ -169,7 +200,7 @@ def _truth_metrics(
 
 def _run_smoother(spec: RunSpec, drive: Drive) -> dict[str, Any]:
     from gnss_ins.graph.factors import ARM, HARD, LATENCY, XC
-    from gnss_ins.smoother.run import antenna_track, mag_model_from, smooth_recording
+    from gnss_ins.smoother.run import mag_model_from, smooth_recording
 
     cfg = spec.smoother
     mag = None
@@ -186,18 +217,7 @@ def _run_smoother(spec: RunSpec, drive: Drive) -> dict[str, Any]:
     out = {k: est[k] for k in ESTIMATES}
     withheld = drive.withheld(spec.outages)
     if withheld.any():
-        stamps, ant = antenna_track(pb, sol)
-        ant_here = drive.frame.to_enu(*pb.frame.to_geodetic(ant))
-        out |= _withheld_metrics(
-            score_withheld(
-                stamps,
-                ant_here,
-                drive.fix_stamp_ns,
-                drive.fix_enu_m,
-                withheld,
-                track_vel_enu_mps=sol.v,
-            )
-        )
+        out |= _withheld_metrics(smoother_withheld(drive, pb, sol, cfg, withheld))
     if drive.truth is not None:
         out |= _truth_metrics(traj, drive, spec.outages, est)
     return out

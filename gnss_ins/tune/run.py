@@ -57,6 +57,7 @@ from gnss_ins.tune.search import REFINE_RUNS, SearchResult, run_count, search
 from gnss_ins.tune.space import BY_NAME, PARAMETERS, Parameter, config_at
 
 Window = tuple[float, float]  # (start_s, duration_s) from the first message
+SCORE = "withheld_nll"  # the study's column the search minimises (module docstring)
 LEVEL_ROUNDS = 2
 
 
@@ -77,14 +78,18 @@ class HeldOut:
     withheld_median_m: float
     withheld_p95_m: float
     withheld_n: int
-    sigma_ratio_rms: float  # RMS(e/σ), module docstring
+    sigma_ratio_rms: float  # RMS(r/σ) of the model's prediction (module docstring)
     truth: dict[str, float]  # rel-10 s, RMSE ... when the drive has a truth
+    nll: float = math.nan  # the score: mean negative log-likelihood of the withheld fixes
+    prediction_median_m: float = math.nan  # median |fix − prediction|
 
     def to_dict(self) -> dict[str, Any]:
         return {
             "withheld_median_m": self.withheld_median_m,
             "withheld_p95_m": self.withheld_p95_m,
             "withheld_n": self.withheld_n,
+            "withheld_nll": self.nll,
+            "prediction_median_m": self.prediction_median_m,
             "error_over_sigma_rms": self.sigma_ratio_rms,
             **self.truth,
         }
@@ -175,37 +180,13 @@ def folds(drive: DriveSpec, windows: int, duration_s: float) -> tuple[list[Windo
     return wins[0::2], wins[1::2]
 
 
-def _sigma_ratio(
-    errors_m: np.ndarray,
-    fix_t_s: np.ndarray,
-    seen_t_s: np.ndarray,
-    state_t_s: np.ndarray,
-    sigma_p: np.ndarray,
-    cfg: SmootherConfig,
-) -> float:
-    """RMS(e_k / σ_k) over the finite errors (module docstring)."""
-    ok = np.isfinite(errors_m)
-    if not ok.any():
-        return float("nan")
-    t = fix_t_s[ok]
-    var = np.interp(t, state_t_s, sigma_p[:, 0] ** 2) + np.interp(t, state_t_s, sigma_p[:, 1] ** 2)
-    g = cfg.gnss
-    var += 2.0 * g.sigma_h_m**2
-    if g.correlated and seen_t_s.size:
-        j = np.searchsorted(seen_t_s, t).clip(1, len(seen_t_s) - 1)
-        d = np.minimum(np.abs(t - seen_t_s[j - 1]), np.abs(seen_t_s[j] - t))
-        var += 2.0 * g.correlated_sigma_h_m**2 * (1.0 - np.exp(-2.0 * d / g.correlation_time_s))
-    return float(np.sqrt(np.mean(errors_m[ok] ** 2 / var)))
-
-
 def held_out(
     drive_spec: DriveSpec, cfg: SmootherConfig, opts: StudyOptions, report: Sequence[Window]
 ) -> HeldOut:
     """Smooth with the report windows withheld; their score, consistency and truth errors."""
     from gnss_ins.eval.metrics import trajectory_errors
-    from gnss_ins.eval.withheld import score_withheld
-    from gnss_ins.smoother.run import antenna_track, mag_model_from, smooth_recording
-    from gnss_ins.study.tasks import load_drive
+    from gnss_ins.smoother.run import mag_model_from, smooth_recording
+    from gnss_ins.study.tasks import load_drive, smoother_withheld
 
     drive = load_drive(drive_spec)
     cfg = replace(cfg, solver=replace(cfg.solver, marginals=True))
@@ -214,25 +195,7 @@ def held_out(
         mag = mag_model_from(opts.calibration, cfg, f"tune ({opts.calibration.method})")
     outages = tuple(report)
     pb, sol, traj, _ = smooth_recording(drive.rec, cfg, outages_s=list(outages), mag_model=mag)
-    withheld = drive.withheld(outages)
-    stamps, ant = antenna_track(pb, sol)
-    ant_here = drive.frame.to_enu(*pb.frame.to_geodetic(ant))
-    score = score_withheld(
-        stamps, ant_here, drive.fix_stamp_ns, drive.fix_enu_m, withheld, track_vel_enu_mps=sol.v
-    )
-    t_fix = (drive.fix_stamp_ns - drive.first_ns) / 1e9
-    finite = np.all(np.isfinite(drive.fix_enu_m[:, :2]), axis=1)
-    seen = t_fix[~withheld & finite]
-    ratio = float("nan")
-    if sol.sigma_p is not None:
-        ratio = _sigma_ratio(
-            score.errors_m,
-            t_fix[withheld & finite],
-            np.sort(seen),
-            (stamps - drive.first_ns) / 1e9,
-            sol.sigma_p,
-            cfg,
-        )
+    score = smoother_withheld(drive, pb, sol, cfg, drive.withheld(outages))
     truth: dict[str, float] = {}
     if drive.truth is not None:
         ev = trajectory_errors(traj, drive.truth, list(outages), drive.first_ns)
@@ -240,7 +203,15 @@ def held_out(
             "relative_10s_rms_m": float(ev.get("relative_10s_rms_m", float("nan"))),
             "horizontal_rmse_m": float(ev["horizontal"]["rmse_m"]),
         }
-    return HeldOut(score.stat("median"), score.stat("p95"), score.n, ratio, truth)
+    return HeldOut(
+        score.stat("median"),
+        score.stat("p95"),
+        score.n,
+        score.sigma_ratio_rms,
+        truth,
+        score.nll,
+        score.prediction_median_m,
+    )
 
 
 class _StudyEvaluator:
@@ -264,7 +235,7 @@ class _StudyEvaluator:
         specs: list[RunSpec] = []
         for p in points:
             cfg = config_at(self.start, p)
-            cfg = replace(cfg, solver=replace(cfg.solver, marginals=False))
+            cfg = replace(cfg, solver=replace(cfg.solver, marginals=True))  # the score's σ
             specs.append(
                 RunSpec(
                     self.count + len(specs),
@@ -285,7 +256,7 @@ class _StudyEvaluator:
         def done(spec: RunSpec, rows: list[dict[str, Any]]) -> None:
             row = rows[0]
             ok = row.get("status") == "ok"
-            v = float(row.get("withheld_median_m", math.nan)) if ok else math.nan
+            v = float(row.get(SCORE, math.nan)) if ok else math.nan
             scores[spec.run_id] = v
             self.bar.advance(failed=not ok)
 
@@ -414,18 +385,19 @@ def tune_report(res: TuneResult) -> dict[str, Any]:
         "report_windows": [{"start_s": s, "duration_s": d} for s, d in res.report],
         "runs": res.search.runs,
         "chosen": {p.name: math.exp(res.search.best.get(p.name, 0.0)) for p in res.params},
-        "chosen_score_m": res.search.best_score,
+        "score": SCORE,
+        "chosen_score": res.search.best_score,
         "level": res.level,
         "level_rounds": res.level_history,
         "profiles": {
-            p.name: [{"scale": math.exp(x), "score_m": sc} for x, sc in res.search.profile(p.name)]
+            p.name: [{"scale": math.exp(x), "score": sc} for x, sc in res.search.profile(p.name)]
             for p in res.params
         },
         "trials": [
             {
                 "phase": tr.phase,
                 "scales": {k: math.exp(v) for k, v in tr.point.items()},
-                "score_m": tr.score,
+                "score": tr.score,
             }
             for tr in res.search.trials
         ],
