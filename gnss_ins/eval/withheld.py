@@ -44,9 +44,10 @@ The model's prediction of a withheld fix, and its score
     (one-sided at the ends of the drive: ĝ = ρ g_a, v_g = σ_g² (1 − ρ²)), and a predictive
     variance per horizontal axis i
 
-        s_ki² = σ_a,i(t_k − τ)²  (the smoother's marginal of the position)
-                + σ_w²           (the fix's white noise)
-                + v_g            (what the bridge does not know)
+        s_ki² = Var(a_i(t_k) + ĝ_i(t_k))  (the smoother's joint marginal of the position
+                                           and the two g estimates the bridge uses)
+                + σ_w²                     (the fix's white noise)
+                + v_g                      (what the bridge does not know)
 
     Receivers also give rare gross errors (multipath: the simulator's are 15-40 m in 1 % of
     the fixes; the smoother drops them with its ``reject_m``), and one of them would
@@ -64,8 +65,10 @@ The model's prediction of a withheld fix, and its score
     both cost, and the σ_g/τ_g of the model become identifiable; a gross error costs every
     model about the same. A fix is *gross* when the broad part carries most of its density;
     over the others, RMS(|r_k| / √(s_kE² + s_kN²)) is the prediction's consistency (1: the
-    σ describe the errors). The σ of the two g estimates themselves are not added (they
-    are part of the marginal of the position at the seen fixes, nearly).
+    σ describe the errors). The marginal of the position alone would overstate s (measured
+    on simulated drives with the simulator-matched config: RMS 0.7 instead of 1): the
+    absolute position is uncertain by the part of g the fixes cannot tell from the
+    motion, and that part cancels in a + ĝ.
 """
 
 from __future__ import annotations
@@ -113,9 +116,46 @@ class Predictive:
     """What the model states about the fixes besides its track: its correlated error, the
     track's σ and the fixes' white noise (module docstring)."""
 
-    track_sigma_en_m: FloatArray  # (N, 2) σ of the track's east/north at its samples
+    # (N, 2) σ of the track's east/north at its samples; where a withheld fix is predicted,
+    # better the σ of the track plus the bridged ĝ (the joint marginal: the track and the
+    # g estimates are correlated, their sum at a seen fix is known far better than either)
+    track_sigma_en_m: FloatArray
     white_sigma_h_m: float  # the fixes' white noise per horizontal axis
     gm: GaussMarkov | None = None  # None: no correlated error modelled
+
+
+@dataclass(frozen=True)
+class BridgeWeights:
+    """The Gauss-Markov bridge at query times (module docstring): the indices of the seen
+    values before and after each query (a: j − 1, b: j, clipped), their weights in the
+    conditional mean (0 where that side is missing) and the conditional variance's factor
+    of σ²."""
+
+    ia: NDArray[np.intp]
+    ib: NDArray[np.intp]
+    w_a: FloatArray
+    w_b: FloatArray
+    var_factor: FloatArray
+
+
+def bridge_weights(seen_t_s: FloatArray, tau_s: float, q_t_s: FloatArray) -> BridgeWeights:
+    """The bridge of a first-order Gauss-Markov process (time constant ``tau_s``) known at
+    the sorted times ``seen_t_s`` (at least one), at times ``q_t_s``."""
+    q = np.asarray(q_t_s, dtype=float)
+    j = np.searchsorted(seen_t_s, q)
+    has_a, has_b = j > 0, j < len(seen_t_s)
+    ia, ib = np.clip(j - 1, 0, None), np.clip(j, None, len(seen_t_s) - 1)
+    rho_a = np.where(has_a, np.exp(-np.abs(q - seen_t_s[ia]) / tau_s), 0.0)
+    rho_b = np.where(has_b, np.exp(-np.abs(seen_t_s[ib] - q) / tau_s), 0.0)
+    rho_ab = rho_a * rho_b
+    den = np.maximum(1.0 - rho_ab**2, 1e-12)
+    return BridgeWeights(
+        ia,
+        ib,
+        (rho_a - rho_b * rho_ab) / den,
+        (rho_b - rho_a * rho_ab) / den,
+        (1.0 - rho_a**2) * (1.0 - rho_b**2) / den,
+    )
 
 
 def gm_bridge(
@@ -130,22 +170,11 @@ def gm_bridge(
     ``seen_e`` (S, D) at the sorted times ``seen_t_s`` (the nearest one on each side; one
     side at the ends; none: mean 0, variance σ²). Module docstring."""
     q = np.asarray(q_t_s, dtype=float)
-    mean = np.zeros((len(q), seen_e.shape[1]))
-    var = np.full(len(q), sigma**2)
     if len(seen_t_s) == 0:
-        return mean, var
-    j = np.searchsorted(seen_t_s, q)
-    has_a, has_b = j > 0, j < len(seen_t_s)
-    ia, ib = np.clip(j - 1, 0, None), np.clip(j, None, len(seen_t_s) - 1)
-    rho_a = np.where(has_a, np.exp(-np.abs(q - seen_t_s[ia]) / tau_s), 0.0)
-    rho_b = np.where(has_b, np.exp(-np.abs(seen_t_s[ib] - q) / tau_s), 0.0)
-    rho_ab = rho_a * rho_b
-    den = np.maximum(1.0 - rho_ab**2, 1e-12)
-    w_a = (rho_a - rho_b * rho_ab) / den
-    w_b = (rho_b - rho_a * rho_ab) / den
-    mean = w_a[:, None] * seen_e[ia] + w_b[:, None] * seen_e[ib]
-    var = sigma**2 * (1.0 - rho_a**2) * (1.0 - rho_b**2) / den
-    return mean, var
+        return np.zeros((len(q), seen_e.shape[1])), np.full(len(q), sigma**2)
+    bw = bridge_weights(seen_t_s, tau_s, q)
+    mean = bw.w_a[:, None] * seen_e[bw.ia] + bw.w_b[:, None] * seen_e[bw.ib]
+    return mean, sigma**2 * bw.var_factor
 
 
 @dataclass(frozen=True)

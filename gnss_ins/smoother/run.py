@@ -31,13 +31,7 @@ from gnss_ins.eval.metrics import (
     trajectory_errors,
 )
 from gnss_ins.eval.run import load_truth
-from gnss_ins.eval.withheld import (
-    GaussMarkov,
-    Predictive,
-    WithheldScore,
-    score_trajectory,
-    score_withheld,
-)
+from gnss_ins.eval.withheld import WithheldScore, score_trajectory, score_withheld
 from gnss_ins.fixes import Outage
 from gnss_ins.geomag import earth_field
 from gnss_ins.graph.build import MagModel, Problem, build_problem
@@ -214,23 +208,6 @@ def antenna_track(pb: Problem, sol: Solution) -> tuple[NDArray[np.int64], FloatA
     in the problem's frame, with the state stamps."""
     stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
     return stamps, antenna_enu(pb, sol, np.arange(len(pb.t_s)))
-
-
-def predictive_of(pb: Problem, sol: Solution, cfg: SmootherConfig) -> Predictive | None:
-    """What the solve states about a withheld fix besides the antenna track (the one
-    withheld-fix metric, :mod:`gnss_ins.eval.withheld`): the positions' marginal σ, the
-    fixes' white σ and the correlated GNSS error at the fixes used. None without marginals."""
-    if sol.sigma_p is None:
-        return None
-    g = cfg.gnss
-    gm = None
-    if g.correlated:
-        used = np.flatnonzero(sol.fix_used)
-        stamps = pb.t0_ns + np.round(pb.t_s[used] * 1e9).astype(np.int64)
-        gm = GaussMarkov(
-            stamps, sol.gnss_error[used, :2], g.correlated_sigma_h_m, g.correlation_time_s
-        )
-    return Predictive(sol.sigma_p[:, :2], g.sigma_h_m, gm)
 
 
 def fixes_of(pb: Problem) -> tuple[NDArray[np.int64], FloatArray, NDArray[np.bool_]]:

@@ -155,7 +155,8 @@ def smoother_withheld(
 ) -> WithheldScore:
     """The smoother's solve at the drive's ``withheld`` fixes (in the drive's frame), with
     its prediction of them when the solve has marginals (:mod:`gnss_ins.eval.withheld`)."""
-    from gnss_ins.smoother.run import antenna_track, predictive_of
+    from gnss_ins.smoother.predict import withheld_predictive
+    from gnss_ins.smoother.run import antenna_track
 
     stamps, ant = antenna_track(pb, sol)
     ant_here = drive.frame.to_enu(*pb.frame.to_geodetic(ant))
@@ -166,7 +167,7 @@ def smoother_withheld(
         drive.fix_enu_m,
         withheld,
         track_vel_enu_mps=sol.v,
-        predictive=predictive_of(pb, sol, cfg),
+        predictive=withheld_predictive(pb, sol, cfg),
     )
 
 
