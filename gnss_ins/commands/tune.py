@@ -36,9 +36,17 @@ def add_parser(sub: SubParsers) -> None:
     p.add_argument(
         "--windows",
         type=int,
-        default=4,
+        default=3,
         metavar="WINDOWS",
-        help="outages per fold (default: %(default)s)",
+        help="outages withheld together in one run (default: %(default)s)",
+    )
+    p.add_argument(
+        "--folds",
+        type=int,
+        default=3,
+        metavar="FOLDS",
+        help="choosing runs per point, each with its own windows; one more set of windows "
+        "scores the result (default: %(default)s)",
     )
     p.add_argument(
         "--duration",
@@ -102,7 +110,9 @@ def run(args: argparse.Namespace) -> int:
     from dataclasses import replace
 
     study_opts = replace(study_opts, smoother=start)
-    opts = TuneOptions(study_opts, origins, args.windows, args.duration, params, args.refine_runs)
+    opts = TuneOptions(
+        study_opts, origins, args.windows, args.duration, params, args.refine_runs, args.folds
+    )
     engine = (
         DaskEngine(args.scheduler, args.workers)
         if args.engine == "dask"

@@ -27,7 +27,7 @@ from gnss_ins.errors import SolverError
 from gnss_ins.eval.withheld import GaussMarkov, Predictive, bridge_weights
 from gnss_ins.graph.build import Problem
 from gnss_ins.smoother.config import SmootherConfig
-from gnss_ins.smoother.solve import B, C, E, V, X, DriveGraph, Solution
+from gnss_ins.smoother.solve import B, C, DriveGraph, E, Solution, V, X
 
 FloatArray = NDArray[np.float64]
 

@@ -65,10 +65,11 @@ LEVEL_ROUNDS = 2
 class TuneOptions:
     study: StudyOptions  # the starting smoother config, calibration, reading options
     origins: Mapping[str, str] = field(default_factory=dict)  # dotted key → origin text
-    windows: int = 4  # per fold
+    windows: int = 3  # outages withheld together in one run
     duration_s: float = 30.0
     params: tuple[Parameter, ...] = PARAMETERS
     refine_runs: int = REFINE_RUNS
+    folds: int = 3  # choosing runs per point (each its own windows); one more set reports
 
 
 @dataclass(frozen=True)
@@ -100,7 +101,7 @@ class TuneResult:
     start: SmootherConfig
     tuned: SmootherConfig
     search: SearchResult
-    choose: list[Window]
+    choose: list[list[Window]]  # one list per choosing run (fold)
     report: list[Window]
     held_out: dict[str, HeldOut]  # start, tuned
     params: tuple[Parameter, ...]
@@ -111,17 +112,18 @@ class TuneResult:
     def text(self) -> str:
         s, t = self.held_out["start"], self.held_out["tuned"]
         lines = [
-            f"tune: {self.search.runs} runs; chosen on {len(self.choose)} windows, "
-            f"scored on {len(self.report)} others",
+            f"tune: {self.search.runs} points × {len(self.choose)} runs; chosen on "
+            f"{sum(map(len, self.choose))} windows, scored on {len(self.report)} others",
         ]
         for p in self.params:
             x = self.search.best.get(p.name, 0.0)
             lines.append(f"  {p.name:14s} × {math.exp(x):.3g}")
         lines.append(f"  then every σ × {self.level:.3g} (level: error/σ on the choosing windows)")
         lines.append(
-            f"  held-out withheld-fix median: start {s.withheld_median_m:.3f} m, tuned "
-            f"{t.withheld_median_m:.3f} m; error/σ RMS {s.sigma_ratio_rms:.2f} → "
-            f"{t.sigma_ratio_rms:.2f}"
+            f"  held out: score (NLL) start {s.nll:.3f}, tuned {t.nll:.3f}; withheld-fix median "
+            f"{s.withheld_median_m:.3f} → {t.withheld_median_m:.3f} m, prediction "
+            f"{s.prediction_median_m:.3f} → {t.prediction_median_m:.3f} m; error/σ RMS "
+            f"{s.sigma_ratio_rms:.2f} → {t.sigma_ratio_rms:.2f}"
         )
         for k in ("relative_10s_rms_m", "horizontal_rmse_m"):
             if k in t.truth:
@@ -157,8 +159,12 @@ def starting_config(
     return replace(cfg, imu=new_imu), origins
 
 
-def folds(drive: DriveSpec, windows: int, duration_s: float) -> tuple[list[Window], list[Window]]:
-    """The choosing and the reporting windows (module docstring)."""
+def folds(
+    drive: DriveSpec, windows: int, duration_s: float, n_folds: int = 1
+) -> tuple[list[list[Window]], list[Window]]:
+    """The choosing windows (``n_folds`` sets of ``windows``) and the reporting ones
+    (module docstring): ``(n_folds + 1) · windows`` outages placed by the study's rule,
+    dealt in turn to the sets so that each spans the drive."""
     from gnss_ins.io.load import load_recording
 
     rec = load_recording(
@@ -167,17 +173,19 @@ def folds(drive: DriveSpec, windows: int, duration_s: float) -> tuple[list[Windo
         [Path(p) for p in drive.msg_dirs],
         dict(drive.topics),
     )
-    placed = place_windows(rec, [duration_s], 2 * windows, drive.label)
+    n = (n_folds + 1) * windows
+    placed = place_windows(rec, [duration_s], n, drive.label)
     starts = sorted(s for _, s, _ in placed)
     gaps = np.diff(starts)
     if len(gaps) and gaps.min() < duration_s:
         raise ConfigError(
-            f"{drive.label}: {2 * windows} outages of {duration_s:g} s overlap on this drive "
-            f"(closest starts {gaps.min():.0f} s apart); give fewer --windows or a shorter "
-            "--duration"
+            f"{drive.label}: {n} outages of {duration_s:g} s ({n_folds} + 1 sets of {windows}) "
+            f"overlap on this drive (closest starts {gaps.min():.0f} s apart); give fewer "
+            "--windows or --folds or a shorter --duration"
         )
     wins = [(s, duration_s) for s in starts]
-    return wins[0::2], wins[1::2]
+    sets = [wins[k :: n_folds + 1] for k in range(n_folds + 1)]
+    return sets[:n_folds], sets[n_folds]
 
 
 def held_out(
@@ -215,42 +223,45 @@ def held_out(
 
 
 class _StudyEvaluator:
-    """Scores a batch of points: one study run per point on the choosing windows."""
+    """Scores a batch of points: one study run per point and choosing fold; a point's score
+    is the mean of its folds' (NaN if one failed)."""
 
     def __init__(
         self,
         drive: DriveSpec,
         start: SmootherConfig,
         opts: StudyOptions,
-        choose: Sequence[Window],
+        choose: Sequence[Sequence[Window]],
         engine: Engine,
         bar: Any,
     ) -> None:
         self.drive, self.start, self.opts = drive, start, opts
-        self.choose = tuple(choose)
+        self.choose = [tuple(c) for c in choose]
         self.engine, self.bar = engine, bar
         self.count = 0
 
     def __call__(self, points: Sequence[Mapping[str, float]]) -> list[float]:
-        specs: list[RunSpec] = []
+        specs: list[list[RunSpec]] = []
         for p in points:
             cfg = config_at(self.start, p)
             cfg = replace(cfg, solver=replace(cfg.solver, marginals=True))  # the score's σ
-            specs.append(
-                RunSpec(
-                    self.count + len(specs),
-                    "tune",
-                    self.drive,
-                    tuple((k, round(v, 6)) for k, v in sorted(p.items())),
-                    None,
-                    self.choose,
-                    cfg,
-                    self.opts.baseline,
-                    self.opts.calibration,
-                    estimators=("smoother",),
+            specs.append([])
+            for windows in self.choose:
+                specs[-1].append(
+                    RunSpec(
+                        self.count,
+                        "tune",
+                        self.drive,
+                        tuple((k, round(v, 6)) for k, v in sorted(p.items())),
+                        None,
+                        windows,
+                        cfg,
+                        self.opts.baseline,
+                        self.opts.calibration,
+                        estimators=("smoother",),
+                    )
                 )
-            )
-        self.count += len(specs)
+                self.count += 1
         scores: dict[str, float] = {}
 
         def done(spec: RunSpec, rows: list[dict[str, Any]]) -> None:
@@ -260,13 +271,23 @@ class _StudyEvaluator:
             scores[spec.run_id] = v
             self.bar.advance(failed=not ok)
 
+        flat = [s for group in specs for s in group]
         if len(specs) == 1 and isinstance(self.engine, LocalEngine):
-            # The refinement's runs come one at a time: a process pool would only add its
-            # start and a fresh read of the drive (about 5 s per run on drive1).
-            done(specs[0], run_task(specs[0]))
+            # The refinement's points come one at a time: a process pool would add its start
+            # and a fresh read of the drive per worker (about 5 s on drive1) to a few runs.
+            for spec in flat:
+                done(spec, run_task(spec))
         else:
-            self.engine.run(iter(specs), done)
-        return [scores.get(s.run_id, math.nan) for s in specs]
+            self.engine.run(iter(flat), done)
+        return [float(np.mean([scores.get(s.run_id, math.nan) for s in group])) for group in specs]
+
+
+def _level_ratio(
+    drive: DriveSpec, cfg: SmootherConfig, opts: StudyOptions, choose: Sequence[Sequence[Window]]
+) -> tuple[float, list[HeldOut]]:
+    """RMS(error/σ) of ``cfg``'s prediction pooled over the choosing folds."""
+    scored = [held_out(drive, cfg, opts, windows) for windows in choose]
+    return float(np.sqrt(np.mean([h.sigma_ratio_rms**2 for h in scored]))), scored
 
 
 def run_tune(
@@ -278,7 +299,9 @@ def run_tune(
     """Choose the noise levels (module docstring); nothing is written here."""
     prog = progress or Progress(quiet=True)
     if opts.windows < 1:
-        raise ConfigError(f"--windows {opts.windows}: give at least 1 (per fold)")
+        raise ConfigError(f"--windows {opts.windows}: give at least 1 (per run)")
+    if opts.folds < 1:
+        raise ConfigError(f"--folds {opts.folds}: give at least 1")
     if opts.refine_runs < 0:
         raise ConfigError(f"--refine-runs {opts.refine_runs}: give 0 or more")
     truth = paths[0].parent / "truth.csv"  # a simulated drive's files carry their truth
@@ -291,11 +314,12 @@ def run_tune(
         str(truth) if truth.exists() else None,
     )
     start = opts.study.smoother
-    choose, report = folds(drive, opts.windows, opts.duration_s)
-    n = run_count(len(opts.params), opts.refine_runs)
+    choose, report = folds(drive, opts.windows, opts.duration_s, opts.folds)
+    n = run_count(len(opts.params), opts.refine_runs) * opts.folds
     prog(
-        f"tune: at most {n} runs of the smoother ({len(opts.params)} parameters) on the "
-        f"{engine.describe()}, then {LEVEL_ROUNDS} to level the σ and 2 held-out runs"
+        f"tune: at most {n} runs of the smoother ({len(opts.params)} parameters, "
+        f"{opts.folds} folds of {opts.windows} outages) on the {engine.describe()}, then "
+        f"{LEVEL_ROUNDS * opts.folds} to level the σ and 2 held-out runs"
     )
     with prog.bar(n, "tune") as bar:
         evaluator = _StudyEvaluator(drive, start, opts.study, choose, engine, bar)
@@ -307,11 +331,19 @@ def run_tune(
     level, history = 0.0, []
     for k in range(LEVEL_ROUNDS):
         prog(f"tune: level of the σ, round {k + 1} (choosing windows)")
-        h = held_out(drive, config_at(start, {**res.best, "level": level}), opts.study, choose)
-        history.append({"level": math.exp(level), **h.to_dict()})
-        if not (math.isfinite(h.sigma_ratio_rms) and h.sigma_ratio_rms > 0):
+        cfg = config_at(start, {**res.best, "level": level})
+        ratio, scored = _level_ratio(drive, cfg, opts.study, choose)
+        history.append(
+            {
+                "level": math.exp(level),
+                "error_over_sigma_rms": ratio,
+                "withheld_nll": float(np.mean([h.nll for h in scored])),
+                "withheld_median_m": float(np.mean([h.withheld_median_m for h in scored])),
+            }
+        )
+        if not (math.isfinite(ratio) and ratio > 0):
             break
-        level += math.log(h.sigma_ratio_rms)
+        level += math.log(ratio)
     level = float(np.clip(level, -BY_NAME["level"].high, BY_NAME["level"].high))
     tuned = config_at(start, {**res.best, "level": level})
     prog("tune: scoring the start and the chosen config on the held-out windows")
@@ -339,13 +371,16 @@ def tuned_toml(res: TuneResult, command: Sequence[str]) -> str:
     s, t = res.held_out["start"], res.held_out["tuned"]
     head = [
         f"# Smoother config from `{' '.join(command)}` (gnss-ins {__version__}).",
-        f"# Chosen by cross-validation: {res.search.runs} runs, each withholding "
-        f"{len(res.choose)} outages of {res.choose[0][1]:g} s",
-        f"# (starts {', '.join(f'{w[0]:g}' for w in res.choose)} s); scored on "
-        f"{len(res.report)} others (starts {', '.join(f'{w[0]:g}' for w in res.report)} s):",
-        f"# held-out withheld-fix median {s.withheld_median_m:.3f} m at the start, "
-        f"{t.withheld_median_m:.3f} m tuned; error/σ RMS {s.sigma_ratio_rms:.2f} → "
-        f"{t.sigma_ratio_rms:.2f}.",
+        f"# Chosen by cross-validation: {res.search.runs} points × {len(res.choose)} runs, "
+        f"each withholding {len(res.choose[0])} outages of {res.report[0][1]:g} s",
+        "# (starts "
+        + "; ".join(", ".join(f"{w[0]:g}" for w in c) for c in res.choose)
+        + f" s); scored on {len(res.report)} others (starts "
+        + ", ".join(f"{w[0]:g}" for w in res.report)
+        + " s):",
+        f"# held-out score (NLL of the withheld fixes) {s.nll:.3f} at the start, {t.nll:.3f} "
+        f"tuned; withheld-fix median {s.withheld_median_m:.3f} → {t.withheld_median_m:.3f} m;",
+        f"# error/σ RMS {s.sigma_ratio_rms:.2f} → {t.sigma_ratio_rms:.2f}.",
         f"# Then every σ × {res.level:.3g} (level: error/σ on the choosing windows).",
         "# Origins: 'tuned (×s of ORIGIN)' = chosen by the search and the level; otherwise",
         "# where the starting value came from. Tuned values rounded to 4 digits.",
@@ -381,7 +416,11 @@ def _value(cfg: SmootherConfig, dotted: str) -> float:
 def tune_report(res: TuneResult) -> dict[str, Any]:
     """report.json: profiles, chosen point, every trial, the held-out scores."""
     return {
-        "choose_windows": [{"start_s": s, "duration_s": d} for s, d in res.choose],
+        "choose_windows": [
+            {"fold": k, "start_s": s, "duration_s": d}
+            for k, c in enumerate(res.choose)
+            for s, d in c
+        ],
         "report_windows": [{"start_s": s, "duration_s": d} for s, d in res.report],
         "runs": res.search.runs,
         "chosen": {p.name: math.exp(res.search.best.get(p.name, 0.0)) for p in res.params},

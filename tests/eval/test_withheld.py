@@ -6,7 +6,15 @@ import numpy as np
 import pytest
 from numpy.typing import NDArray
 
-from gnss_ins.eval.withheld import score_withheld, track_at
+from gnss_ins.eval.withheld import (
+    GROSS_SHARE,
+    GROSS_SIGMA_M,
+    GaussMarkov,
+    Predictive,
+    gm_bridge,
+    score_withheld,
+    track_at,
+)
 
 SPEED = 10.0  # m/s on a circle of radius 50 m
 RADIUS = 50.0
@@ -93,3 +101,114 @@ def test_too_few_fixes_to_align_leaves_the_offset_unfitted() -> None:
     keep = d["w"] | (np.arange(len(d["w"])) < 3)
     s = score_withheld(d["ts"], d["p"], d["fs"][keep], d["z"][keep], d["w"][keep])
     assert s.n_align == 0 and s.offset_s == 0.0 and s.n == 30
+
+
+# --- the model's prediction of a withheld fix: Gauss-Markov bridge and its likelihood ---
+
+
+def conditional(t_seen: list[float], e_seen: list[float], sigma: float, tau: float, t: float):  # type: ignore[no-untyped-def]
+    """Gaussian conditioning of an OU process on all its seen values, by linear algebra."""
+    ts = np.array(t_seen)
+    K = sigma**2 * np.exp(-np.abs(ts[:, None] - ts[None, :]) / tau)
+    k = sigma**2 * np.exp(-np.abs(ts - t) / tau)
+    w = np.linalg.solve(K, k)
+    return float(w @ np.array(e_seen)), float(sigma**2 - k @ w)
+
+
+def test_the_bridge_is_the_conditional_mean_and_variance_of_the_process() -> None:
+    sigma, tau = 2.0, 10.0
+    t_seen, e_seen = [0.0, 10.0], [1.0, 3.0]
+    q = np.array([4.0])
+    mean, var = gm_bridge(np.array(t_seen), np.array([[1.0, 0.0], [3.0, 0.0]]), sigma, tau, q)
+    ra, rb, rab = np.exp(-0.4), np.exp(-0.6), np.exp(-1.0)  # by hand
+    assert mean[0, 0] == pytest.approx(
+        ((ra - rb * rab) * 1.0 + (rb - ra * rab) * 3.0) / (1 - rab**2)
+    )
+    assert var[0] == pytest.approx(4.0 * (1 - ra**2) * (1 - rb**2) / (1 - rab**2))
+    assert mean[0, 1] == 0.0
+    # the process is Markov: values farther out change nothing
+    t_all, e_all = [-30.0, -5.0, 0.0, 10.0, 12.0, 40.0], [0.5, -2.0, 1.0, 3.0, 2.5, -1.0]
+    m_all, v_all = conditional(t_all, e_all, sigma, tau, 4.0)
+    m, v = gm_bridge(np.array(t_all), np.array(e_all)[:, None], sigma, tau, q)
+    assert m[0, 0] == pytest.approx(m_all, abs=1e-9) and v[0] == pytest.approx(v_all, abs=1e-9)
+    # one-sided past the last value, at a seen value, and with nothing seen
+    m, v = gm_bridge(
+        np.array(t_seen), np.array(e_seen)[:, None], sigma, tau, np.array([15.0, 10.0])
+    )
+    assert m[0, 0] == pytest.approx(np.exp(-0.5) * 3.0) and v[0] == pytest.approx(
+        4 * (1 - np.exp(-1))
+    )
+    assert m[1, 0] == pytest.approx(3.0) and v[1] == pytest.approx(0.0, abs=1e-12)
+    m, v = gm_bridge(np.zeros(0), np.zeros((0, 2)), sigma, tau, q)
+    assert m.tolist() == [[0.0, 0.0]] and v[0] == pytest.approx(4.0)
+
+
+def gm_setup(err_scale: float = 1.0, seed: int = 11) -> tuple[dict[str, NDArray], Predictive]:  # type: ignore[type-arg]
+    """A perfect track; fixes = track + a known correlated error (a slow drift); withheld
+    100-130 s, where errors of ``err_scale`` × the stated σ are added; the model knows the
+    error at the seen fixes exactly."""
+    rng = np.random.default_rng(seed)
+    d = setup(delay_track_s=DELAY_S)  # the track in the fixes' time base: offset 0
+    ft = d["fs"] / NS
+    g_err = np.column_stack([2.0 + 0.02 * (ft - 100.0), -1.0 + 0.0 * ft])
+    seen = ~d["w"]
+    d["z"] = d["z"].copy()
+    d["z"][:, :2] += g_err
+    white, track_sigma = 0.3, 0.2
+    _, v_g = gm_bridge(ft[seen], g_err[seen], 1.5, 60.0, ft[d["w"]])
+    s_k = np.sqrt(track_sigma**2 + white**2 + v_g)
+    d["z"][d["w"], :2] += err_scale * rng.normal(0.0, 1.0, (len(s_k), 2)) * s_k[:, None]
+    gm = GaussMarkov(d["fs"][seen], g_err[seen], 1.5, 60.0)
+    sig = np.full((len(d["ts"]), 2), track_sigma)
+    return d, Predictive(sig, white, gm)
+
+
+def test_the_prediction_adds_the_bridged_error_and_the_nll_is_computed_by_hand() -> None:
+    d, pr = gm_setup(err_scale=0.0)  # no white noise drawn: residual = the bridge's miss
+    s = score_withheld(
+        d["ts"], d["p"], d["fs"], d["z"], d["w"], track_vel_enu_mps=d["v"], predictive=pr
+    )
+    assert s.offset_s == pytest.approx(0.0, abs=0.002)
+    ft = d["fs"][d["w"]] / NS
+    g_true = np.column_stack([2.0 + 0.02 * (ft - 100.0), np.full(len(ft), -1.0)])
+    assert s.stat("median") > 1.9  # the antenna misses the fixes by the error
+    seen_t = d["fs"][~d["w"]] / NS
+    g_hat, v_g = gm_bridge(seen_t, pr.gm.error_en_m, 1.5, 60.0, ft)  # type: ignore[union-attr]
+    assert s.residual_en_m is not None and s.sigma_en_m is not None
+    np.testing.assert_allclose(s.residual_en_m, g_true - g_hat, atol=0.02)
+    var = 0.2**2 + 0.3**2 + v_g
+    np.testing.assert_allclose(s.sigma_en_m, np.sqrt(np.column_stack([var, var])), rtol=1e-6)
+    r, sg = s.residual_en_m, s.sigma_en_m
+    gauss = (1 - GROSS_SHARE) * np.prod(np.exp(-0.5 * (r / sg) ** 2) / (np.sqrt(2 * np.pi) * sg), 1)
+    broad = GROSS_SHARE * np.prod(
+        np.exp(-0.5 * (r / GROSS_SIGMA_M) ** 2) / (np.sqrt(2 * np.pi) * GROSS_SIGMA_M), 1
+    )
+    assert s.nll == pytest.approx(-np.mean(np.log(gauss + broad)), rel=1e-9)
+    assert s.prediction_median_m < 0.1 < s.stat("median")
+    assert s.to_dict()["nll"] == s.nll and s.n_gross == 0
+
+
+def test_the_nll_is_smallest_for_the_sigma_the_errors_came_from_and_gross_errors_cap() -> None:
+    d, pr = gm_setup()
+    kw = {"track_vel_enu_mps": d["v"]}
+    s = score_withheld(d["ts"], d["p"], d["fs"], d["z"], d["w"], predictive=pr, **kw)
+    assert 0.8 < s.sigma_ratio_rms < 1.25  # errors drawn from the stated σ (30 fixes)
+    for wrong in (0.5, 2.0):  # a proper score: σ too small or too large both cost
+        g = pr.gm
+        assert g is not None
+        gw = GaussMarkov(g.stamp_ns, g.error_en_m, g.sigma_h_m * wrong, g.tau_s)
+        pw = Predictive(pr.track_sigma_en_m * wrong, pr.white_sigma_h_m * wrong, gw)
+        sw = score_withheld(d["ts"], d["p"], d["fs"], d["z"], d["w"], predictive=pw, **kw)
+        assert sw.nll > s.nll + 0.1
+    z = d["z"].copy()
+    k = int(np.flatnonzero(d["w"])[5])
+    z[k, 0] += 30.0  # a multipath fix
+    sg = score_withheld(d["ts"], d["p"], d["fs"], z, d["w"], predictive=pr, **kw)
+    assert sg.n_gross == 1 and sg.to_dict()["gross"] == 1
+    assert s.nll < sg.nll < s.nll + 12.0 / 30  # costs its share, not a thousand σ²
+    assert sg.sigma_ratio_rms == pytest.approx(
+        np.sqrt(np.mean(np.delete(np.sum(s.residual_en_m**2, 1) / np.sum(s.sigma_en_m**2, 1), 5))),  # type: ignore[operator]
+        rel=1e-6,
+    )
+    plain = score_withheld(d["ts"], d["p"], d["fs"], d["z"], d["w"], **kw)
+    assert np.isnan(plain.nll) and plain.residual_en_m is None and plain.n_gross == 0
