@@ -65,7 +65,7 @@ def main() -> None:
             folder = Path(tmp) / f"city{seed}"
             simulate_command(folder, scenario="city", duration_s=args.duration, seed=seed)
             drive = DriveSpec((str(folder / "drive.bag"),), truth=str(folder / "truth.csv"))
-            choose, _ = folds(drive, args.windows, 30.0)
+            choose = folds(drive, args.windows, 30.0)[0][0]  # one set of K windows
             for name, cfg in cfgs.items():
                 t = time.perf_counter()
                 d = held_out(drive, cfg, StudyOptions(smoother=cfg), choose).to_dict()

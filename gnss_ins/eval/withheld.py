@@ -15,7 +15,8 @@ fix, by minimising their median error; the withheld fixes are then scored at tha
 is reported beside the error (with a Gauss-Markov estimate, below, the fixes are aligned to
 the model's prediction, track + ĝ: the track alone is off by the receiver's correlated
 error, which the median would try to explain with a time offset). Without the alignment a
-perfect estimate of a car at ``speed`` would show ``0.6 s × speed`` (≈ 5 m on drive1) at every withheld fix.
+perfect estimate of a car at ``speed`` would show ``0.6 s × speed`` (≈ 5 m on drive1) at
+every withheld fix.
 
 The track is interpolated at ``t_k − τ`` as a cubic Hermite curve through its samples'
 positions and velocities (states are 1 s apart: a straight line between them would sag up

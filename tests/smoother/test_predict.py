@@ -28,7 +28,7 @@ def city(tmp_path_factory: pytest.TempPathFactory) -> tuple[Drive, list[tuple[fl
     root = tmp_path_factory.mktemp("sim") / "city"
     simulate_command(root, scenario="city", duration_s=600.0, seed=3)
     spec = DriveSpec((str(root / "drive.bag"),), truth=str(root / "truth.csv"))
-    choose, _ = folds(spec, 4, 30.0)
+    choose = folds(spec, 4, 30.0)[0][0]
     return load_drive(spec), choose
 
 
