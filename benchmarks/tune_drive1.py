@@ -68,7 +68,7 @@ def main() -> None:
     per: dict[str, list[list[float]]] = {"start": [], "tuned": []}
     for name, cfg in (("start", res.start), ("tuned", res.tuned)):
         for w in windows:
-            d = held_out(spec, cfg, study, [w]).to_dict()
+            d = held_out(spec, cfg, study, [[w]]).to_dict()
             per[name].append([float(d[k]) for k in KEYS])
             print(f"  {name:8s} {w[0]:8.0f} " + " ".join(f"{d[k]:>21.3f}" for k in KEYS))
     for name, rows in per.items():

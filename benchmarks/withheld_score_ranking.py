@@ -68,7 +68,7 @@ def main() -> None:
             choose = folds(drive, args.windows, 30.0)[0][0]  # one set of K windows
             for name, cfg in cfgs.items():
                 t = time.perf_counter()
-                d = held_out(drive, cfg, StudyOptions(smoother=cfg), choose).to_dict()
+                d = held_out(drive, cfg, StudyOptions(smoother=cfg), [choose]).to_dict()
                 took = time.perf_counter() - t
                 row = [float(d[k]) for k in KEYS]
                 means[name].append(row)

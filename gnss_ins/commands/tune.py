@@ -45,8 +45,15 @@ def add_parser(sub: SubParsers) -> None:
         type=int,
         default=3,
         metavar="FOLDS",
-        help="choosing runs per point, each with its own windows; one more set of windows "
-        "scores the result (default: %(default)s)",
+        help="choosing runs per point, each with its own windows (default: %(default)s)",
+    )
+    p.add_argument(
+        "--report-folds",
+        type=int,
+        default=1,
+        metavar="FOLDS",
+        help="held-out runs, each with its own windows, that score the start and the result "
+        "(default: %(default)s)",
     )
     p.add_argument(
         "--duration",
@@ -111,7 +118,14 @@ def run(args: argparse.Namespace) -> int:
 
     study_opts = replace(study_opts, smoother=start)
     opts = TuneOptions(
-        study_opts, origins, args.windows, args.duration, params, args.refine_runs, args.folds
+        study_opts,
+        origins,
+        args.windows,
+        args.duration,
+        params,
+        args.refine_runs,
+        args.folds,
+        args.report_folds,
     )
     engine = (
         DaskEngine(args.scheduler, args.workers)

@@ -74,6 +74,7 @@ The model's prediction of a withheld fix, and its score
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -261,6 +262,22 @@ class WithheldScore:
             return float("nan")
         z2 = np.sum(r[keep] ** 2, axis=1) / np.sum(sig[keep] ** 2, axis=1)
         return float(np.sqrt(np.mean(z2)))
+
+    @classmethod
+    def pooled(cls, scores: Sequence[WithheldScore]) -> WithheldScore:
+        """Several runs' withheld fixes as one score (offsets and alignment medians averaged,
+        alignment fixes summed); a prediction only if every run has one."""
+        if not scores:
+            raise ValueError("pooled: no scores")
+        with_pred = all(s.residual_en_m is not None and s.sigma_en_m is not None for s in scores)
+        return cls(
+            np.concatenate([s.errors_m for s in scores]),
+            float(np.mean([s.offset_s for s in scores])),
+            float(np.mean([s.align_median_m for s in scores])),
+            sum(s.n_align for s in scores),
+            np.concatenate([s.residual_en_m for s in scores]) if with_pred else None,
+            np.concatenate([s.sigma_en_m for s in scores]) if with_pred else None,
+        )
 
     def stat(self, name: str) -> float:
         """``median``, ``p95`` or ``max`` of the finite errors (NaN when there are none)."""

@@ -1,32 +1,38 @@
 r"""``gnss-ins tune``: the graph's noise levels chosen by cross-validation on the drive.
 
 Folds
-    ``2K`` outage windows of ``duration_s`` are placed on the drive by the study's rule
-    (:func:`gnss_ins.study.spec.place_windows`: quantiles of the moving time). The even ones
-    (0, 2, …) *choose*: every point of the search is one smoother run with those K windows
-    withheld together, scored by the study's metric (the median of the time-aligned
-    withheld-fix errors, :mod:`gnss_ins.eval.withheld`), on the study's engines (local
-    process pool or Dask). The odd ones *report*: the starting and the chosen config are
-    run once each with those K windows withheld, and only these numbers are the held-out
-    score. No window that chose a value scores it.
+    ``(F + R) · K`` outage windows of ``duration_s`` are placed on the drive by the study's
+    rule (:func:`gnss_ins.study.spec.place_windows`: quantiles of the moving time) and dealt
+    in turn to ``F + R`` sets of K (so every set spans the drive). The first F sets
+    *choose*: every point of the search is F smoother runs, each with one set's K windows
+    withheld together, on the study's engines (local process pool or Dask). The other R
+    sets *report*: the starting and the chosen config are run once per set, and only these
+    numbers are the held-out score. No window that chose a value scores it.
+
+Score
+    A point's score is the mean over its F runs of the withheld fixes' negative
+    log-likelihood under the smoother's own prediction of them — the antenna plus the
+    correlated GNSS error bridged from the fixes seen on either side, with σ from the joint
+    marginal, the fix's white noise and the bridge's conditional variance (the one
+    withheld-fix metric, :mod:`gnss_ins.eval.withheld`, and
+    :mod:`gnss_ins.smoother.predict`). Unlike the median of the antenna's errors it does not
+    reward a track that follows the receiver's Gauss-Markov wander (measured on simulated
+    drives: the antenna's median ranked the simulator-matched config worst,
+    ``benchmarks/withheld_score_ranking.py``), and it scores the stated σ. Several folds
+    because one set of windows is few independent samples: inside an outage the bridge's
+    errors are one slow curve (seed 41: the point chosen on 4 windows scored 2.49 there and
+    2.45 on 4 others, the simulator-matched config 2.75 and 2.35).
 
 Consistency
-    At each held-out withheld fix k, ``z_k = e_k / σ_k`` with e_k the withheld-fix error and
-
-        σ_k² = σ_E² + σ_N²                         (the smoother's marginal at the fix time)
-               + 2 σ_white²                        (the fix's own white noise, per axis)
-               + 2 σ_gm² (1 − exp(−2 d_k / τ_gm))  (its Gauss-Markov error, d_k seconds from
-                                                    the nearest fix the smoother saw)
-
-    RMS(z) near 1 says the σ describe the errors (0.7-1.4 is the issue's band).
+    RMS(|r_k| / s_k) of the prediction at the held-out fixes (gross errors left out, see
+    the metric): near 1 the σ describe the errors (0.7-1.4 is the issue's band).
 
 Level
     The search chooses the σ's *ratios*; their common level hardly moves the estimate
     (multiplying every σ by c leaves it as it is but for the priors and the robust
-    kernels' thresholds) but scales the reported σ by c. So after the search every σ is
-    multiplied by c = RMS(e/σ) measured on the *choosing* windows, twice
-    (:data:`LEVEL_ROUNDS`). Measured on drive1 from the shipped defaults: RMS(e/σ) 0.59 →
-    0.94 on the held-out windows at c = 0.6, and the median 1.10 → 1.01 m.
+    kernels' thresholds) but scales the stated σ by c. So after the search every σ is
+    multiplied by c = RMS(r/s) measured on the *choosing* windows, twice
+    (:data:`LEVEL_ROUNDS`): the common scale the score would choose.
 
 The search is :mod:`gnss_ins.tune.search` over :mod:`gnss_ins.tune.space`; the number of
 runs is fixed before the first one and printed.
@@ -69,7 +75,8 @@ class TuneOptions:
     duration_s: float = 30.0
     params: tuple[Parameter, ...] = PARAMETERS
     refine_runs: int = REFINE_RUNS
-    folds: int = 3  # choosing runs per point (each its own windows); one more set reports
+    folds: int = 3  # choosing runs per point, each with its own set of windows
+    report_folds: int = 1  # sets of windows (one run each) that score the start and the result
 
 
 @dataclass(frozen=True)
@@ -102,7 +109,7 @@ class TuneResult:
     tuned: SmootherConfig
     search: SearchResult
     choose: list[list[Window]]  # one list per choosing run (fold)
-    report: list[Window]
+    report: list[list[Window]]  # one list per held-out run
     held_out: dict[str, HeldOut]  # start, tuned
     params: tuple[Parameter, ...]
     origins: Mapping[str, str]
@@ -113,7 +120,8 @@ class TuneResult:
         s, t = self.held_out["start"], self.held_out["tuned"]
         lines = [
             f"tune: {self.search.runs} points × {len(self.choose)} runs; chosen on "
-            f"{sum(map(len, self.choose))} windows, scored on {len(self.report)} others",
+            f"{sum(map(len, self.choose))} windows, scored on {sum(map(len, self.report))} "
+            "others",
         ]
         for p in self.params:
             x = self.search.best.get(p.name, 0.0)
@@ -160,11 +168,11 @@ def starting_config(
 
 
 def folds(
-    drive: DriveSpec, windows: int, duration_s: float, n_folds: int = 1
-) -> tuple[list[list[Window]], list[Window]]:
-    """The choosing windows (``n_folds`` sets of ``windows``) and the reporting ones
-    (module docstring): ``(n_folds + 1) · windows`` outages placed by the study's rule,
-    dealt in turn to the sets so that each spans the drive."""
+    drive: DriveSpec, windows: int, duration_s: float, n_folds: int = 1, n_report: int = 1
+) -> tuple[list[list[Window]], list[list[Window]]]:
+    """The choosing sets of windows (``n_folds`` of ``windows`` each) and the reporting
+    sets (``n_report``), module docstring: ``(n_folds + n_report) · windows`` outages placed
+    by the study's rule, dealt in turn to the sets so that each spans the drive."""
     from gnss_ins.io.load import load_recording
 
     rec = load_recording(
@@ -173,26 +181,32 @@ def folds(
         [Path(p) for p in drive.msg_dirs],
         dict(drive.topics),
     )
-    n = (n_folds + 1) * windows
+    n_sets = n_folds + n_report
+    n = n_sets * windows
     placed = place_windows(rec, [duration_s], n, drive.label)
     starts = sorted(s for _, s, _ in placed)
     gaps = np.diff(starts)
     if len(gaps) and gaps.min() < duration_s:
         raise ConfigError(
-            f"{drive.label}: {n} outages of {duration_s:g} s ({n_folds} + 1 sets of {windows}) "
-            f"overlap on this drive (closest starts {gaps.min():.0f} s apart); give fewer "
-            "--windows or --folds or a shorter --duration"
+            f"{drive.label}: {n} outages of {duration_s:g} s ({n_folds} + {n_report} sets of "
+            f"{windows}) overlap on this drive (closest starts {gaps.min():.0f} s apart); give "
+            "fewer --windows, --folds or --report-folds, or a shorter --duration"
         )
     wins = [(s, duration_s) for s in starts]
-    sets = [wins[k :: n_folds + 1] for k in range(n_folds + 1)]
-    return sets[:n_folds], sets[n_folds]
+    sets = [wins[k::n_sets] for k in range(n_sets)]
+    return sets[:n_folds], sets[n_folds:]
 
 
 def held_out(
-    drive_spec: DriveSpec, cfg: SmootherConfig, opts: StudyOptions, report: Sequence[Window]
+    drive_spec: DriveSpec,
+    cfg: SmootherConfig,
+    opts: StudyOptions,
+    window_sets: Sequence[Sequence[Window]],
 ) -> HeldOut:
-    """Smooth with the report windows withheld; their score, consistency and truth errors."""
+    """Smooth once per set of windows, that set withheld; the withheld fixes of all runs
+    pooled into one score and consistency, the truth errors averaged over the runs."""
     from gnss_ins.eval.metrics import trajectory_errors
+    from gnss_ins.eval.withheld import WithheldScore
     from gnss_ins.smoother.run import mag_model_from, smooth_recording
     from gnss_ins.study.tasks import load_drive, smoother_withheld
 
@@ -201,16 +215,21 @@ def held_out(
     mag = None
     if opts.calibration is not None:
         mag = mag_model_from(opts.calibration, cfg, f"tune ({opts.calibration.method})")
-    outages = tuple(report)
-    pb, sol, traj, _ = smooth_recording(drive.rec, cfg, outages_s=list(outages), mag_model=mag)
-    score = smoother_withheld(drive, pb, sol, cfg, drive.withheld(outages))
-    truth: dict[str, float] = {}
-    if drive.truth is not None:
-        ev = trajectory_errors(traj, drive.truth, list(outages), drive.first_ns)
-        truth = {
-            "relative_10s_rms_m": float(ev.get("relative_10s_rms_m", float("nan"))),
-            "horizontal_rmse_m": float(ev["horizontal"]["rmse_m"]),
-        }
+    scores, truths = [], []
+    for windows in window_sets:
+        outages = tuple(windows)
+        pb, sol, traj, _ = smooth_recording(drive.rec, cfg, outages_s=list(outages), mag_model=mag)
+        scores.append(smoother_withheld(drive, pb, sol, cfg, drive.withheld(outages)))
+        if drive.truth is not None:
+            ev = trajectory_errors(traj, drive.truth, list(outages), drive.first_ns)
+            truths.append(
+                {
+                    "relative_10s_rms_m": float(ev.get("relative_10s_rms_m", float("nan"))),
+                    "horizontal_rmse_m": float(ev["horizontal"]["rmse_m"]),
+                }
+            )
+    score = WithheldScore.pooled(scores)
+    truth = {k: float(np.mean([t[k] for t in truths])) for k in (truths[0] if truths else {})}
     return HeldOut(
         score.stat("median"),
         score.stat("p95"),
@@ -282,14 +301,6 @@ class _StudyEvaluator:
         return [float(np.mean([scores.get(s.run_id, math.nan) for s in group])) for group in specs]
 
 
-def _level_ratio(
-    drive: DriveSpec, cfg: SmootherConfig, opts: StudyOptions, choose: Sequence[Sequence[Window]]
-) -> tuple[float, list[HeldOut]]:
-    """RMS(error/σ) of ``cfg``'s prediction pooled over the choosing folds."""
-    scored = [held_out(drive, cfg, opts, windows) for windows in choose]
-    return float(np.sqrt(np.mean([h.sigma_ratio_rms**2 for h in scored]))), scored
-
-
 def run_tune(
     paths: Sequence[Path],
     opts: TuneOptions,
@@ -300,8 +311,9 @@ def run_tune(
     prog = progress or Progress(quiet=True)
     if opts.windows < 1:
         raise ConfigError(f"--windows {opts.windows}: give at least 1 (per run)")
-    if opts.folds < 1:
-        raise ConfigError(f"--folds {opts.folds}: give at least 1")
+    if opts.folds < 1 or opts.report_folds < 1:
+        bad = "--folds" if opts.folds < 1 else "--report-folds"
+        raise ConfigError(f"{bad} {min(opts.folds, opts.report_folds)}: give at least 1")
     if opts.refine_runs < 0:
         raise ConfigError(f"--refine-runs {opts.refine_runs}: give 0 or more")
     truth = paths[0].parent / "truth.csv"  # a simulated drive's files carry their truth
@@ -314,12 +326,12 @@ def run_tune(
         str(truth) if truth.exists() else None,
     )
     start = opts.study.smoother
-    choose, report = folds(drive, opts.windows, opts.duration_s, opts.folds)
+    choose, report = folds(drive, opts.windows, opts.duration_s, opts.folds, opts.report_folds)
     n = run_count(len(opts.params), opts.refine_runs) * opts.folds
     prog(
         f"tune: at most {n} runs of the smoother ({len(opts.params)} parameters, "
         f"{opts.folds} folds of {opts.windows} outages) on the {engine.describe()}, then "
-        f"{LEVEL_ROUNDS * opts.folds} to level the σ and 2 held-out runs"
+        f"{LEVEL_ROUNDS * opts.folds} to level the σ and {2 * opts.report_folds} held-out runs"
     )
     with prog.bar(n, "tune") as bar:
         evaluator = _StudyEvaluator(drive, start, opts.study, choose, engine, bar)
@@ -331,19 +343,11 @@ def run_tune(
     level, history = 0.0, []
     for k in range(LEVEL_ROUNDS):
         prog(f"tune: level of the σ, round {k + 1} (choosing windows)")
-        cfg = config_at(start, {**res.best, "level": level})
-        ratio, scored = _level_ratio(drive, cfg, opts.study, choose)
-        history.append(
-            {
-                "level": math.exp(level),
-                "error_over_sigma_rms": ratio,
-                "withheld_nll": float(np.mean([h.nll for h in scored])),
-                "withheld_median_m": float(np.mean([h.withheld_median_m for h in scored])),
-            }
-        )
-        if not (math.isfinite(ratio) and ratio > 0):
+        h = held_out(drive, config_at(start, {**res.best, "level": level}), opts.study, choose)
+        history.append({"level": math.exp(level), **h.to_dict()})
+        if not (math.isfinite(h.sigma_ratio_rms) and h.sigma_ratio_rms > 0):
             break
-        level += math.log(ratio)
+        level += math.log(h.sigma_ratio_rms)
     level = float(np.clip(level, -BY_NAME["level"].high, BY_NAME["level"].high))
     tuned = config_at(start, {**res.best, "level": level})
     prog("tune: scoring the start and the chosen config on the held-out windows")
@@ -372,11 +376,11 @@ def tuned_toml(res: TuneResult, command: Sequence[str]) -> str:
     head = [
         f"# Smoother config from `{' '.join(command)}` (gnss-ins {__version__}).",
         f"# Chosen by cross-validation: {res.search.runs} points × {len(res.choose)} runs, "
-        f"each withholding {len(res.choose[0])} outages of {res.report[0][1]:g} s",
+        f"each withholding {len(res.choose[0])} outages of {res.choose[0][0][1]:g} s",
         "# (starts "
         + "; ".join(", ".join(f"{w[0]:g}" for w in c) for c in res.choose)
-        + f" s); scored on {len(res.report)} others (starts "
-        + ", ".join(f"{w[0]:g}" for w in res.report)
+        + f" s); scored on {len(res.report)} runs with others (starts "
+        + "; ".join(", ".join(f"{w[0]:g}" for w in c) for c in res.report)
         + " s):",
         f"# held-out score (NLL of the withheld fixes) {s.nll:.3f} at the start, {t.nll:.3f} "
         f"tuned; withheld-fix median {s.withheld_median_m:.3f} → {t.withheld_median_m:.3f} m;",
@@ -421,7 +425,11 @@ def tune_report(res: TuneResult) -> dict[str, Any]:
             for k, c in enumerate(res.choose)
             for s, d in c
         ],
-        "report_windows": [{"start_s": s, "duration_s": d} for s, d in res.report],
+        "report_windows": [
+            {"fold": k, "start_s": s, "duration_s": d}
+            for k, c in enumerate(res.report)
+            for s, d in c
+        ],
         "runs": res.search.runs,
         "chosen": {p.name: math.exp(res.search.best.get(p.name, 0.0)) for p in res.params},
         "score": SCORE,

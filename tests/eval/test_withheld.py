@@ -11,6 +11,7 @@ from gnss_ins.eval.withheld import (
     GROSS_SIGMA_M,
     GaussMarkov,
     Predictive,
+    WithheldScore,
     gm_bridge,
     score_withheld,
     track_at,
@@ -212,3 +213,19 @@ def test_the_nll_is_smallest_for_the_sigma_the_errors_came_from_and_gross_errors
     )
     plain = score_withheld(d["ts"], d["p"], d["fs"], d["z"], d["w"], **kw)
     assert np.isnan(plain.nll) and plain.residual_en_m is None and plain.n_gross == 0
+
+
+def test_pooled_scores_are_the_runs_fixes_together() -> None:
+    d, pr = gm_setup()
+    kw = {"track_vel_enu_mps": d["v"], "predictive": pr}
+    a = score_withheld(d["ts"], d["p"], d["fs"], d["z"], d["w"], **kw)  # type: ignore[arg-type]
+    d2, pr2 = gm_setup(err_scale=2.0, seed=12)
+    b = score_withheld(d2["ts"], d2["p"], d2["fs"], d2["z"], d2["w"], **kw | {"predictive": pr2})  # type: ignore[arg-type]
+    both = WithheldScore.pooled([a, b])
+    assert both.n == a.n + b.n and both.n_align == a.n_align + b.n_align
+    assert both.nll == pytest.approx((a.nll * a.n + b.nll * b.n) / (a.n + b.n))
+    assert both.sigma_ratio_rms**2 == pytest.approx(
+        (a.sigma_ratio_rms**2 + b.sigma_ratio_rms**2) / 2
+    )
+    plain = score_withheld(d["ts"], d["p"], d["fs"], d["z"], d["w"])
+    assert WithheldScore.pooled([a, plain]).residual_en_m is None

@@ -6,14 +6,13 @@ import json
 import math
 from pathlib import Path
 
-import numpy as np
 import pytest
 
 from gnss_ins.cli import main
 from gnss_ins.errors import ConfigError
 from gnss_ins.sim.run import simulate_command
 from gnss_ins.smoother.config import SmootherConfig, load_smoother_config
-from gnss_ins.tune.run import _sigma_ratio, starting_config
+from gnss_ins.tune.run import starting_config
 from gnss_ins.tune.search import run_count
 
 
@@ -30,23 +29,26 @@ def test_tune_on_a_simulated_drive(
     out, rep = tmp_path / "tuned.toml", tmp_path / "report"
     argv = [
         "tune", str(city), "-o", str(out), "--report", str(rep), "--params", "nhc,gnss_white",
-        "--windows", "2", "--duration", "20", "--refine-runs", "2", "--workers", "1",
+        "--windows", "2", "--folds", "2", "--duration", "20", "--refine-runs", "2",
+        "--workers", "1",
     ]  # fmt: skip
     assert main(argv) == 0
     text = capsys.readouterr()
-    assert f"at most {run_count(2, 2)} runs" in text.err  # said before the first run
+    assert f"at most {2 * run_count(2, 2)} runs" in text.err  # said before the first run
     data = json.loads((rep / "report.json").read_text())
-    assert data["runs"] <= run_count(2, 2)
+    assert data["runs"] <= run_count(2, 2) and data["score"] == "withheld_nll"
     choose = {w["start_s"] for w in data["choose_windows"]}
+    assert {w["fold"] for w in data["choose_windows"]} == {0, 1}
     report = {w["start_s"] for w in data["report_windows"]}
-    assert len(choose) == len(report) == 2 and not choose & report  # honest folds
-    scores = [t["score_m"] for t in data["trials"]]
-    assert data["chosen_score_m"] == min(scores)
-    assert all(math.isfinite(s) and 0.0 < s < 5.0 for s in scores)
+    assert len(choose) == 4 and len(report) == 2 and not choose & report  # honest folds
+    scores = [t["score"] for t in data["trials"]]
+    assert data["chosen_score"] == min(scores)
+    assert all(math.isfinite(s) and 0.0 < s < 10.0 for s in scores)  # NLL, nats per fix
     assert [p["scale"] for p in data["profiles"]["nhc"]] == pytest.approx([0.25, 0.5, 1, 2, 4])
     for which in ("start", "tuned"):
         h = data["held_out"][which]
         assert 0.0 < h["withheld_median_m"] < 5.0 and h["withheld_n"] >= 30
+        assert 0.0 < h["prediction_median_m"] < 5.0 and 0.0 < h["withheld_nll"] < 10.0
         assert 0.2 < h["error_over_sigma_rms"] < 5.0
         assert h["relative_10s_rms_m"] > 0.0  # the drive's truth scores it too
     assert (rep / "profiles.png").stat().st_size > 10_000
@@ -75,6 +77,7 @@ def test_tune_on_a_simulated_drive(
         (["--params", "nhcc"], "unknown parameter 'nhcc'"),
         (["--windows", "0"], "--windows 0"),
         (["--windows", "20", "--duration", "30"], "overlap on this drive"),
+        (["--folds", "0"], "--folds 0"),
         (["--duration", "-1"], "--duration -1"),
         (["--scheduler", "tcp://127.0.0.1:1"], "--scheduler needs --engine dask"),
     ],
@@ -104,23 +107,3 @@ def test_starting_config_takes_the_allan_imu_values(tmp_path: Path) -> None:
     f.write_text("[nhc]\nx = 1\n")
     with pytest.raises(ConfigError, match="no \\[imu\\] values"):
         starting_config(SmootherConfig(), "default", f)
-
-
-def test_sigma_ratio_is_one_for_errors_drawn_from_the_predicted_sigma() -> None:
-    rng = np.random.default_rng(5)
-    cfg = SmootherConfig()
-    state_t = np.arange(0.0, 100.0)
-    sigma_p = np.column_stack([np.full(100, 0.4), np.full(100, 0.3), np.full(100, 1.0)])
-    fix_t = np.arange(40.0, 60.0, 0.25)
-    seen = np.concatenate([np.arange(0.0, 40.0), np.arange(60.0, 100.0)])
-    d = np.minimum(fix_t - 39.0, 60.0 - fix_t)
-    g = cfg.gnss
-    var = 0.4**2 + 0.3**2 + 2 * g.sigma_h_m**2
-    var = var + 2 * g.correlated_sigma_h_m**2 * (1 - np.exp(-2 * d / g.correlation_time_s))
-    # a horizontal distance: the norm of a 2-D error with total variance var
-    e = np.hypot(*rng.normal(0.0, 1.0, (2, 20 * len(fix_t)))) * np.sqrt(np.tile(var, 20) / 2)
-    got = _sigma_ratio(e, np.tile(fix_t, 20), seen, state_t, sigma_p, cfg)
-    assert got == pytest.approx(1.0, abs=0.03)
-    assert _sigma_ratio(2 * e, np.tile(fix_t, 20), seen, state_t, sigma_p, cfg) == pytest.approx(
-        2 * got
-    )
