@@ -56,7 +56,7 @@ def main() -> None:
     print(res.text())
     if args.output:
         args.output.write_text(tuned_toml(res, ["benchmarks/tune_drive1.py"]), encoding="utf-8")
-    print(f"\nheld out ({len(res.report)} outages together):")
+    print(f"\nheld out ({len(res.report)} runs of {len(res.report[0])} outages together):")
     print(f"  {'config':8s} " + " ".join(f"{k:>21s}" for k in KEYS))
     for name in ("start", "tuned"):
         d = res.held_out[name].to_dict()

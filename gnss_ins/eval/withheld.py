@@ -298,7 +298,7 @@ class WithheldScore:
         def num(v: float) -> float | None:
             return v if np.isfinite(v) else None
 
-        return {
+        out: dict[str, Any] = {
             "median": num(self.stat("median")),
             "p95": num(self.stat("p95")),
             "max": num(self.stat("max")),
@@ -306,11 +306,15 @@ class WithheldScore:
             "time_offset_s": self.offset_s,
             "alignment_median_m": num(self.align_median_m),
             "alignment_fixes": self.n_align,
-            "prediction_median": num(self.prediction_median_m),
-            "nll": num(self.nll),
-            "gross": self.n_gross,
-            "error_over_sigma_rms": num(self.sigma_ratio_rms),
         }
+        if self.residual_en_m is not None:  # the model's prediction was scored too
+            out |= {
+                "prediction_median": num(self.prediction_median_m),
+                "nll": num(self.nll),
+                "gross": self.n_gross,
+                "error_over_sigma_rms": num(self.sigma_ratio_rms),
+            }
+        return out
 
 
 def track_at(

@@ -213,6 +213,7 @@ def test_the_nll_is_smallest_for_the_sigma_the_errors_came_from_and_gross_errors
     )
     plain = score_withheld(d["ts"], d["p"], d["fs"], d["z"], d["w"], **kw)
     assert np.isnan(plain.nll) and plain.residual_en_m is None and plain.n_gross == 0
+    assert "nll" not in plain.to_dict()
 
 
 def test_pooled_scores_are_the_runs_fixes_together() -> None:
