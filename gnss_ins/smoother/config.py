@@ -4,8 +4,6 @@ simulated drives), loaded into frozen dataclasses.
 IMU noise densities are *effective* values for a VN-100 in a moving car: the datasheet's
 white noise (gyro 6e-5 rad/s/√Hz, accel 1.4e-3 m/s²/√Hz) is swamped by engine and road
 vibration (drive1: |accel| std 0.25 m/s² at 40 Hz while moving, i.e. ~0.04 m/s²/√Hz).
-The default noise levels are what ``gnss-ins tune`` chose for the real drive1 (the header of
-``configs/smoother.toml`` gives the command and its held-out numbers).
 To set them from your own sensor: record 1-2 h at rest, compute the Allan deviation of each
 axis; the white-noise density is the deviation at τ = 1 s (slope −½), the bias random walk
 the value at the slope +½ part extrapolated to τ = 3 s; then inflate the white noise to the
@@ -39,10 +37,10 @@ def span(lo: float, hi: float, **more: Any) -> dict[str, Any]:
 
 @dataclass(frozen=True)
 class ImuNoise:
-    gyro_noise_density_radps_rthz: float = field(default=7.717e-4, metadata=span(1e-7, 1.0))
-    accel_noise_density_mps2_rthz: float = field(default=0.01543, metadata=span(1e-6, 10.0))
-    gyro_bias_walk_radps_rts: float = field(default=9.822e-6, metadata=span(1e-10, 0.1))
-    accel_bias_walk_mps2_rts: float = field(default=2.455e-4, metadata=span(1e-9, 1.0))
+    gyro_noise_density_radps_rthz: float = field(default=2.0e-3, metadata=span(1e-7, 1.0))
+    accel_noise_density_mps2_rthz: float = field(default=0.04, metadata=span(1e-6, 10.0))
+    gyro_bias_walk_radps_rts: float = field(default=2.0e-5, metadata=span(1e-10, 0.1))
+    accel_bias_walk_mps2_rts: float = field(default=5.0e-4, metadata=span(1e-9, 1.0))
     integration_sigma: float = field(default=1.0e-4, metadata=span(1e-10, 1.0))
     gyro_bias_prior_radps: float = field(default=5.0e-3, metadata=span(1e-7, 1.0))
     accel_bias_prior_mps2: float = field(default=0.2, metadata=span(1e-6, 10.0))
@@ -57,11 +55,11 @@ class GnssFactorConfig:
     # are left out and counted: the rule of gnss_ins.fixes, the baseline's too.
     min_fix_quality: int = 1
     # white part, per horizontal axis
-    sigma_h_m: float = field(default=0.1057, metadata=span(1e-3, 1e3))
-    sigma_v_m: float = field(default=0.2114, metadata=span(1e-3, 1e3))
+    sigma_h_m: float = field(default=0.5, metadata=span(1e-3, 1e3))
+    sigma_v_m: float = field(default=1.0, metadata=span(1e-3, 1e3))
     correlated: bool = True
-    correlated_sigma_h_m: float = field(default=1.269, metadata=span(1e-3, 1e3))
-    correlated_sigma_v_m: float = field(default=2.537, metadata=span(1e-3, 1e3))
+    correlated_sigma_h_m: float = field(default=1.5, metadata=span(1e-3, 1e3))
+    correlated_sigma_v_m: float = field(default=3.0, metadata=span(1e-3, 1e3))
     correlation_time_s: float = field(default=60.0, metadata=span(0.1, 1e6))
     # on the whitened residual norm
     huber_k: float = field(default=2.0, metadata=span(0.1, 1e3))
@@ -84,8 +82,8 @@ class GnssFactorConfig:
 @dataclass(frozen=True)
 class NhcConfig:
     enabled: bool = True
-    sigma_lateral_mps: float = field(default=0.5059, metadata=span(1e-4, 10.0))  # per sample
-    sigma_vertical_mps: float = field(default=0.5059, metadata=span(1e-4, 10.0))
+    sigma_lateral_mps: float = field(default=0.15, metadata=span(1e-4, 10.0))  # per sample
+    sigma_vertical_mps: float = field(default=0.15, metadata=span(1e-4, 10.0))
     min_speed_mps: float = field(default=1.0, metadata=span(0.0, 100.0))
     # Also between states, at this rate (turns last seconds: x_c is seen through ω·x_c);
     # at or below the state rate, only at the states.
@@ -98,7 +96,7 @@ class NhcConfig:
 @dataclass(frozen=True)
 class MagFactorConfig:
     enabled: bool = True
-    sigma_deg: float = field(default=7.282, metadata=span(1e-3, 180.0))
+    sigma_deg: float = field(default=5.0, metadata=span(1e-3, 180.0))
     # on the whitened residual
     cauchy_k: float = field(default=1.0, metadata=span(1e-3, 1e3))
     hard_iron_prior_sigma_t: float = field(default=5.0e-6, metadata=span(1e-10, 1e-2))
@@ -111,8 +109,8 @@ class MagFactorConfig:
     # With a calibration, σ = max(sigma_deg_floor, factor × its relative fit residual in
     # degrees) instead of sigma_deg.
     sigma_from_calibration: bool = True
-    sigma_deg_floor: float = field(default=2.913, metadata=span(1e-3, 180.0))
-    sigma_calibration_factor: float = field(default=2.913, metadata=span(1e-3, 1e3))
+    sigma_deg_floor: float = field(default=2.0, metadata=span(1e-3, 180.0))
+    sigma_calibration_factor: float = field(default=2.0, metadata=span(1e-3, 1e3))
     # magnetometer samples averaged around each state
     average_s: float = field(default=0.5, metadata=span(1e-3, 60.0))
 
@@ -120,7 +118,7 @@ class MagFactorConfig:
 @dataclass(frozen=True)
 class ZuptConfig:
     enabled: bool = True
-    sigma_mps: float = field(default=0.01691, metadata=span(1e-5, 10.0))
+    sigma_mps: float = field(default=0.02, metadata=span(1e-5, 10.0))
     # A state is at rest when the IMU says so and the GNSS displacement over this window
     # is slower than gnss_speed_max_mps.
     gnss_speed_window_s: float = field(default=4.0, metadata=span(0.1, 600.0))

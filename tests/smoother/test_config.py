@@ -22,23 +22,7 @@ def test_smoother_toml_is_the_defaults() -> None:
 def test_sim_toml_changes_only_noise_levels() -> None:
     sim = load_smoother_config(CONFIGS / "smoother-sim.toml")
     default = SmootherConfig()
-    assert (
-        dataclasses.replace(
-            sim,
-            imu=default.imu,
-            mag=default.mag,
-            nhc=default.nhc,
-            gnss=default.gnss,
-            zupt=default.zupt,
-        )
-        == default
-    )
-    noise = ("sigma_h_m", "sigma_v_m", "correlated_sigma_h_m", "correlated_sigma_v_m")
-    assert dataclasses.replace(sim.gnss, **{k: getattr(default.gnss, k) for k in noise}) == (
-        default.gnss
-    )
-    assert dataclasses.replace(sim.zupt, sigma_mps=default.zupt.sigma_mps) == default.zupt
-    assert sim.gnss.correlated_sigma_h_m == 1.5 and sim.gnss.sigma_h_m == 0.5  # the simulator's
+    assert dataclasses.replace(sim, imu=default.imu, mag=default.mag, nhc=default.nhc) == default
     assert sim.imu.accel_noise_density_mps2_rthz < default.imu.accel_noise_density_mps2_rthz
     assert sim.mag.sigma_deg < default.mag.sigma_deg
     same_sigma = dataclasses.replace(
