@@ -51,7 +51,7 @@ def add_parser(sub: SubParsers) -> None:
         "--report-folds",
         type=int,
         default=1,
-        metavar="FOLDS",
+        metavar="HELD_OUT",
         help="held-out runs, each with its own windows, that score the start and the result "
         "(default: %(default)s)",
     )
