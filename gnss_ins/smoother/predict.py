@@ -32,7 +32,9 @@ from gnss_ins.smoother.solve import B, C, DriveGraph, E, Solution, V, X
 FloatArray = NDArray[np.float64]
 
 
-def _values(pb: Problem, sol: Solution, cfg: SmootherConfig, graph: DriveGraph) -> gtsam.Values:
+def _values(pb: Problem, sol: Solution, graph: DriveGraph) -> gtsam.Values:
+    """The solution as GTSAM values (as :func:`gnss_ins.smoother.solve.initial_values` lays
+    them out)."""
     vals = gtsam.Values()
     for i in range(len(pb.t_s)):
         vals.insert(X(i), gtsam.Pose3(gtsam.Rot3(sol.R[i]), sol.p[i]))
@@ -63,7 +65,7 @@ def withheld_predictive(pb: Problem, sol: Solution, cfg: SmootherConfig) -> Pred
         withheld = np.flatnonzero(pb.fix_withheld)
         if withheld.size:
             graph = DriveGraph(pb, cfg)
-            it = graph.at(_values(pb, sol, cfg, graph), sol.fix_used)
+            it = graph.at(_values(pb, sol, graph), sol.fix_used)
             try:
                 marg = gtsam.Marginals(graph.linear_system(it), it.values)
             except RuntimeError as err:
