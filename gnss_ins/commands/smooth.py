@@ -62,6 +62,14 @@ def add_parser(sub: SubParsers) -> None:
         f"(default {TRAJECTORY_RATE_HZ:g}; 40 for the VN-100's every sample); states.csv "
         "keeps the states",
     )
+    p.add_argument(
+        "--noise",
+        choices=("config", "auto"),
+        help="config: every σ as the config gives it; auto: scale each factor group's σ "
+        "(IMU, non-holonomic, magnetometer, GNSS) by variance components estimated in the "
+        "solve, the residuals' time correlation accounted for (default: the config's "
+        "[noise] mode, config)",
+    )
     p.add_argument("--overwrite", action="store_true", help="replace a non-empty run folder")
     add_read_options(p)
     add_figure_options(p)
@@ -78,6 +86,7 @@ def run(args: argparse.Namespace) -> int:
         args.output,
         config=args.config,
         time_order=args.time_order,
+        noise=args.noise,
         msg_dirs=args.msg_dir,
         topics=topics(args),
         calib=args.calib,

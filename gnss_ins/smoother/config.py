@@ -151,6 +151,16 @@ class SolverConfig:
 
 
 @dataclass(frozen=True)
+class NoiseConfig:
+    # "config": every σ as written here; "auto": each factor group's σ (IMU, non-holonomic,
+    # magnetometer, GNSS) scaled by variance components estimated in the solve
+    # (gnss_ins/smoother/noise_auto.py; `smooth --noise auto`)
+    mode: str = field(default="config", metadata={"choices": ("config", "auto")})
+    max_rounds: int = field(default=6, metadata=span(1, 20))  # solves to estimate the scales
+    tolerance: float = field(default=0.05, metadata=span(1e-4, 1.0))  # relative: settled
+
+
+@dataclass(frozen=True)
 class SmootherConfig:
     # states at every fix, and at this rate where fixes are missing
     state_rate_hz: float = field(default=1.0, metadata=span(0.01, 50.0))
@@ -164,6 +174,7 @@ class SmootherConfig:
     mag: MagFactorConfig = field(default_factory=MagFactorConfig)
     zupt: ZuptConfig = field(default_factory=ZuptConfig)
     solver: SolverConfig = field(default_factory=SolverConfig)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
     stationary: StationaryConfig = field(default_factory=StationaryConfig)
 
 
@@ -192,6 +203,7 @@ class SmoothConfig:
     mag: MagFactorConfig = field(default_factory=MagFactorConfig)
     zupt: ZuptConfig = field(default_factory=ZuptConfig)
     solver: SolverConfig = field(default_factory=SolverConfig)
+    noise: NoiseConfig = field(default_factory=NoiseConfig)
     stationary: StationaryConfig = field(default_factory=StationaryConfig)
     read: ReadConfig = field(default_factory=ReadConfig)
     calib: CalibConfig = field(default_factory=CalibConfig)

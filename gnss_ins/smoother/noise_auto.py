@@ -1,234 +1,274 @@
-"""Noise scales estimated from the residuals of one solve (``smooth --noise auto``).
+r"""Noise scales estimated inside the solve (``smooth --noise auto``, ``[noise] mode``).
 
-The graph's factors fall into groups (IMU, non-holonomic, magnetometer, GNSS); each group
-``g`` carries configured σ. After a solve, the residuals of group ``g`` whitened by those σ,
-``r = e / σ``, estimate a scale ``s_g`` for all its σ at once. The solve then runs again with
-``s_g · σ`` and the scales are re-estimated until they settle (variance components: the
-Helmert/Förstner iteration
+The graph's factors fall into groups (:data:`GROUPS`: IMU, non-holonomic, magnetometer,
+GNSS white noise); each carries configured σ. A scale per group multiplies all its σ
+(:func:`scaled_config`). The scales are *variance components*: each round solves, reads
+every group's residuals and multiplies the scales by the round's estimate, until they
+settle (:func:`estimate_in_rounds`; then the caller solves once more, with marginals).
 
-    s_g² = Σ w r² / r_g,     r_g = n_g − tr(A_g N⁻¹ A_gᵀ)   (the group's redundancy)
-
-with A_g the group's whitened rows and N the whole system's information matrix; the
-solve supplies r_g / n_g as ``redundancy_fraction``, see :func:`estimate_group`).
+Residuals are not errors
+    At a solution the whitened residuals are ``r = (I − H)·e`` (H the hat matrix of the
+    whole linear system, :mod:`gnss_ins.smoother.redundancy`): the fit absorbs part of
+    every group's error (for white errors E‖r_g‖² = n_g − tr H_gg, the *redundancy*; the
+    classic Helmert/Förstner variance component is ‖r_g‖² / r_g), and it both creates
+    correlation between residuals and hides the errors' own (a slow error is partly
+    fitted away, the more so the smaller its σ).
 
 Time correlation
     The factors of a group are modelled as independent, but their errors are not: on the
     real drive1 the non-holonomic residuals at 5 Hz are correlated at lag 1 by 0.5-0.7 (the
-    car's sideways slip and the mounting vibration last longer than 0.2 s). ``n`` such
-    residuals carry the information of only ``n_eff = n / τ`` independent ones, where
+    car's slip and the mounting's vibration last longer than 0.2 s), the magnetometer's by
+    0.8 at 1 Hz (the car's own field). Errors correlated like AR(1) with lag-1 correlation
+    ρ carry the information of only ``n/τ`` independent ones, τ = (1 + ρ)/(1 − ρ); the σ
+    that gives the independent model the information they really carry (the variance of
+    any long average) is
 
-        τ = 1 + 2 Σ_{k≥1} ρ_k          (the integrated autocorrelation time, in samples)
+        σ_white² = s² · τ      (s² the errors' own variance)
 
-    A model that treats them as independent with σ² = mean(r²) claims τ times the
-    information the data hold: it shrinks the σ (drive1: the non-holonomic σ by 3-5×) and
-    over-trusts the factor where it matters (outages: 1.25 m instead of 0.88 m). The σ that
-    gives the independent model the information the correlated errors really carry (the
-    variance of any average over the group's samples) is
+    A naive re-estimate ignores τ (drive1: it shrinks the non-holonomic σ 3-5× and outages
+    get worse, 1.25 m vs 0.88 m). Reading ρ from the residuals' own autocorrelation is
+    biased both ways (the fit correlates white errors and absorbs slow ones), and the bias
+    feeds the iteration: a smaller σ lets the fit absorb more of the slow error, which then
+    looks smaller and whiter (measured on drive1: the non-holonomic scale ran to 0.25 and
+    outages got worse, 1.51 vs 1.25 m).
 
-        s² = τ · Σ w r² / (f · Σ w)    (w: the robust kernel's weights, 1 for plain
-                                        factors; f = r_g / n_g the redundancy fraction)
+The estimate: moments matched through the fit
+    Group g's residual lag-0 and lag-1 sums over its series (one component of one factor
+    kind, in time order), ``c₀ = Σ r_i²`` and ``c₁ = Σ r_i r_{i+1}``, are matched to what
+    the *same fit* makes of modelled errors:
 
-    and the estimate's own relative standard error is √(2 / n_eff).
+        E[c_k] = s²·(a_k(ρ) + o_k)
 
-    τ is measured per component series (e.g. the lateral and the vertical non-holonomic
-    residual, each in time order) from its sample autocorrelation (FFT), summed up to the
-    window ``M`` chosen by Sokal's rule (the smallest ``M ≥ c·τ(M)``, c = 5; Sokal 1997,
-    "Monte Carlo methods in statistical mechanics", also emcee's ``integrated_time``); the
-    group's τ is the sample-weighted mean over its series.
+    with a_k(ρ) the sums that unit AR(1)(ρ) errors in group g leave after the fit, and o_k
+    those that unit white errors in every other group leave in g's rows — both by Monte
+    Carlo through the fit (r = (I − H)·e for :data:`DRAWS` draws of e, one sparse solve
+    each) on a grid of ρ (:data:`RHO_GRID`). The other groups' part is counted at g's own
+    scale, as in the classic component (at ρ = 0 the model is E[c₀] = s²·(n − tr H_gg)).
+    ρ̂ solves c₁/c₀ = (a₁ + o₁)/(a₀ + o₀) (interpolated on the grid, clipped to its
+    ends), s² = c₀/(a₀(ρ̂) + o₀), and the group's scale step is √(s²·τ(ρ̂)). Because the fit
+    is inside the moments, the estimate hardly moves with the σ the round was solved at.
 
-What the residuals cannot tell (measured on a toy track, tests/smoother/test_noise_auto.py)
-    Fitted residuals are (I − H)·e, not e: the fit both *induces* correlation and *absorbs*
-    it. Increments with white errors and redundancy fraction 0.1-0.15 leave residuals
-    correlated at lag 1 by 0.6 (τ 1.7-2.1: the scale comes out 4× too large), and position
-    fixes with AR(1) errors (ρ 0.6) leave residuals with τ 1 (the fit took the slow part; the
-    scale comes out 1.0-1.1 instead of the 4 that would match the information).
-    The off-diagonal of H is bounded by 1 − f, so residual correlation measures the error's
-    only where the group's redundancy fraction f is high; a group below
-    :data:`MIN_REDUNDANCY` keeps scale 1 (reported as undetermined). Slow error the fit
-    absorbs can only be seen by withholding measurements: that is ``gnss-ins tune``.
+    The GNSS error's correlated part has states of its own (the Gauss-Markov chain), so the
+    white GNSS σ is the component at ρ = 0 (:data:`MODELLED_CORRELATION`); residual
+    correlation there is reported as a sign that the Gauss-Markov σ or τ is too small.
+    Reported per group: ρ̂, τ, the redundancy r_g and the effective sample size r_g / τ,
+    the scale without the correlation (the classic component) and the scale's relative
+    standard error √(1 / (2 n_eff)).
 
-Scales are clipped to ``[1/SCALE_LIMIT, SCALE_LIMIT]`` (a factor that far off means the
-model, not its level, is wrong; the clip is reported) and a group with fewer than
-:data:`MIN_EFFECTIVE` effective samples keeps scale 1 (reported as undetermined).
+What it cannot tell
+    A group with fewer than :data:`MIN_EFFECTIVE` effective samples, or whose residuals the
+    fit shapes almost entirely (redundancy fraction below :data:`MIN_REDUNDANCY`), keeps its
+    scale and says why; total scales are clipped to ``[1/SCALE_LIMIT, SCALE_LIMIT]`` of the
+    starting σ (a factor that far off means the model, not its level, is wrong; the clip
+    is said). Error slower than the drive's own structure is absorbed by the fit and
+    invisible to any residual: only withholding data sees it (``gnss-ins tune``).
 """
 
 from __future__ import annotations
 
 from collections.abc import Callable, Mapping, Sequence
 from dataclasses import dataclass, replace
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.signal import lfilter
 
 from gnss_ins.smoother.config import SmootherConfig
+from gnss_ins.smoother.redundancy import SEED, HatSolver, LabelledSystem
+
+if TYPE_CHECKING:
+    from gnss_ins.graph.build import MagModel, Problem
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
 
-SOKAL_C = 5.0  # window M ≥ c·τ(M)
-SCALE_LIMIT = 10.0  # scales clipped to [1/10, 10]
-MIN_EFFECTIVE = 20.0  # effective samples below which a group's scale is not estimated
-MIN_REDUNDANCY = 0.5  # redundancy fraction below which it is not estimated either
 GROUPS = ("imu", "nhc", "mag", "gnss")
+RHO_GRID = (0.0, 0.3, 0.5, 0.65, 0.8, 0.9, 0.95)  # lag-1 error correlations tried
+DRAWS = 8  # Monte-Carlo draws of the errors per ρ (and for the other groups' part)
+SCALE_LIMIT = 10.0  # total scales clipped to [1/10, 10] of the starting σ
+MIN_EFFECTIVE = 10.0  # effective samples below which a group's scale is not estimated
+MIN_REDUNDANCY = 0.02  # redundancy fraction below which it is not estimated either
+MAX_ROUNDS = 6
+# Groups whose correlated error has states of its own (the GNSS error's Gauss-Markov part):
+# their white σ is the variance component at ρ = 0; residual correlation is reported.
+MODELLED_CORRELATION = frozenset({"gnss"})
+RHO_WARN = 0.5
+TOLERANCE = 0.05
 
 
-def autocorrelation(x: FloatArray) -> FloatArray:
-    """Sample autocorrelation ρ_0..ρ_{n-1} of a series (mean removed; FFT, biased estimator)."""
-    x = np.asarray(x, dtype=float)
-    n = len(x)
-    if n < 2:
-        return np.ones(max(n, 1))
-    d = x - x.mean()
-    size = 1 << (2 * n - 1).bit_length()
-    f = np.fft.rfft(d, size)
-    acov = np.fft.irfft(f * np.conj(f), size)[:n]
-    if acov[0] <= 0.0:
-        return np.concatenate([[1.0], np.zeros(n - 1)])
-    return np.asarray(acov / acov[0], dtype=float)
+def ar1_draws(
+    lengths: Sequence[int], rho: float, draws: int, rng: np.random.Generator
+) -> FloatArray:
+    """Stationary AR(1) series of unit variance and lag-1 correlation ``rho``, one per
+    length, concatenated: (Σ lengths, draws)."""
+    out = []
+    c = np.sqrt(1.0 - rho**2)
+    for n in lengths:
+        w = rng.standard_normal((n, draws))
+        start = rng.standard_normal(draws)
+        out.append(lfilter([c], [1.0, -rho], w, axis=0, zi=(rho * start)[None, :])[0])
+    return np.concatenate(out) if out else np.zeros((0, draws))
 
 
-def integrated_time(x: FloatArray, c: float = SOKAL_C) -> float:
-    """τ = 1 + 2 Σ_{k=1..M} ρ_k in samples, with Sokal's window (module docstring); ≥ 1."""
-    rho = autocorrelation(x)
-    taus = 2.0 * np.cumsum(rho) - 1.0  # τ(M) for M = 0, 1, ...
-    m = np.arange(len(taus))
-    ok = m >= c * taus
-    window = int(np.argmax(ok)) if ok.any() else len(taus) - 1
-    return float(max(taus[window], 1.0))
+def lag_sums(r: FloatArray, series: Sequence[IntArray]) -> tuple[FloatArray, FloatArray]:
+    """c₀ = Σ r_i², c₁ = Σ r_i r_{i+1} over the series (rows in time order) of ``r``
+    (m,) or (m, k): arrays of shape () or (k,)."""
+    c0 = sum(np.sum(r[s] ** 2, axis=0) for s in series)
+    c1 = sum(np.sum(r[s[1:]] * r[s[:-1]], axis=0) for s in series)
+    return np.asarray(c0, dtype=float), np.asarray(c1, dtype=float)
+
+
+@dataclass(frozen=True)
+class GroupMoments:
+    """A group's observed residual moments and what the fit makes of modelled errors
+    (module docstring): ``a_k`` on :attr:`rhos` for unit AR(1) errors in the group, ``o_k``
+    for unit white errors in every other group."""
+
+    n: int  # rows
+    redundancy: float  # n − tr H_gg
+    c0: float
+    c1: float
+    rhos: FloatArray
+    a0: FloatArray
+    a1: FloatArray
+    o0: float
+    o1: float
+
+
+def system_moments(
+    system: LabelledSystem,
+    groups: Sequence[str] = GROUPS,
+    draws: int = DRAWS,
+    seed: int = SEED,
+) -> dict[str, GroupMoments]:
+    """:class:`GroupMoments` of every group with rows, from one factorisation."""
+    hat = HatSolver(system)
+    rng = np.random.default_rng(seed)
+    m = system.A.shape[0]
+    out = {}
+    for g in groups:
+        series = system.series_of(g)
+        if not series:
+            continue
+        rows = np.concatenate(series)
+        c0, c1 = lag_sums(system.residuals, series)
+        lengths = [len(s) for s in series]
+        a0, a1 = [], []
+        for rho in RHO_GRID:
+            E = np.zeros((m, draws))
+            E[rows] = ar1_draws(lengths, rho, draws, rng)
+            k0, k1 = lag_sums(E - hat.apply(E), series)
+            a0.append(float(k0.mean()))
+            a1.append(float(k1.mean()))
+        E = rng.standard_normal((m, draws))
+        E[rows] = 0.0
+        o0, o1 = lag_sums(E - hat.apply(E), series)
+        out[g] = GroupMoments(
+            len(rows),
+            len(rows) - hat.trace(rows, seed=seed)[0],
+            float(c0),
+            float(c1),
+            np.array(RHO_GRID),
+            np.array(a0),
+            np.array(a1),
+            float(o0.mean()),
+            float(o1.mean()),
+        )
+    return out
 
 
 @dataclass(frozen=True)
 class GroupScale:
-    """The estimate for one factor group."""
+    """The estimate for one factor group in one round."""
 
     group: str
-    n: int  # residuals used (scalar components)
-    n_effective: float  # n / τ
-    tau_samples: float  # integrated autocorrelation time
-    lag1: float  # sample-weighted lag-1 autocorrelation of the series
-    rms_whitened: float  # √(Σ w r² / Σ w) at the configured σ
-    scale: float  # s (module docstring), clipped, 1 when undetermined
-    scale_naive: float  # rms_whitened: what ignoring the correlation would give
-    relative_se: float  # √(2 / n_eff)
-    note: str = ""  # clipped / undetermined, in words
+    n: int  # rows of the group
+    redundancy: float  # r_g = n − tr H_gg
+    rho: float  # lag-1 correlation of the errors (per sample), ρ̂
+    tau_samples: float  # τ = (1 + ρ̂)/(1 − ρ̂)
+    n_effective: float  # r_g / τ
+    rms_whitened: float  # √(c₀ / n) at the σ of the solve
+    scale: float  # the step √(s² τ), 1 when undetermined
+    scale_white: float  # √(c₀ / r_g): the classic variance component, no correlation
+    relative_se: float  # of the scale: √(1 / (2 n_eff))
+    own_share: float  # of the residuals' lag-0 sum expected from the group's own errors
+    note: str = ""  # undetermined, in words
 
     def to_dict(self) -> dict[str, float | int | str]:
         return {
-            "scale": self.scale,
-            "scale_without_correlation": self.scale_naive,
+            "scale_step": self.scale,
+            "scale_without_correlation": self.scale_white,
             "n": self.n,
-            "n_effective": self.n_effective,
+            "redundancy": self.redundancy,
+            "error_lag1_correlation": self.rho,
             "tau_samples": self.tau_samples,
-            "lag1_correlation": self.lag1,
+            "n_effective": self.n_effective,
             "rms_whitened": self.rms_whitened,
             "relative_standard_error": self.relative_se,
+            "own_share": self.own_share,
             "note": self.note,
         }
 
 
-def estimate_group(
-    group: str,
-    series: Sequence[FloatArray],
-    weights: Sequence[FloatArray] | None = None,
-    redundancy_fraction: float = 1.0,
-) -> GroupScale:
-    """The scale of one group from its whitened residual series (each 1-D, in time order;
-    ``weights`` the robust kernel's weight of each residual, same shapes;
-    ``redundancy_fraction`` the group's r_g / n_g, module docstring)."""
-    xs = [np.asarray(s, dtype=float).ravel() for s in series]
-    ws = (
-        [np.ones_like(x) for x in xs]
-        if weights is None
-        else [np.asarray(w).ravel() for w in weights]
-    )
-    keep = [(x, w) for x, w in zip(xs, ws, strict=True) if len(x) >= 2]
-    n = int(sum(len(x) for x, _ in keep))
-    if n == 0:
+def estimate_group(group: str, mo: GroupMoments) -> GroupScale:
+    """ρ̂, s² and the scale step of one group (module docstring): the moments
+    c_k = s²·(a_k(ρ) + o_k), the other groups' part counted at the group's own scale as in
+    the classic variance component (at ρ = 0, E[c₀] = s²·(n − tr H_gg))."""
+    nan = float("nan")
+    if mo.n == 0 or mo.c0 <= 0.0:
         return GroupScale(
-            group,
-            0,
-            0.0,
-            1.0,
-            0.0,
-            float("nan"),
-            1.0,
-            float("nan"),
-            float("inf"),
-            "no residuals: scale 1 kept",
+            group, mo.n, mo.redundancy, nan, 1.0, 0.0, nan, 1.0, nan, nan, nan, "no residuals: kept"
         )
-    sw = sum(float(w.sum()) for _, w in keep)
-    f = float(np.clip(redundancy_fraction, 1e-3, 1.0))
-    ms = sum(float((w * x * x).sum()) for x, w in keep) / max(sw * f, 1e-300)
-    taus = np.array([integrated_time(x) for x, _ in keep])
-    lag1 = np.array([autocorrelation(x)[1] for x, _ in keep])
-    sizes = np.array([len(x) for x, _ in keep], dtype=float)
-    tau = float(np.sum(taus * sizes) / sizes.sum())
-    n_eff = n / tau
-    rms = float(np.sqrt(ms))
-    scale = float(np.sqrt(ms * tau))
+    ratio = (mo.a1 + mo.o1) / np.maximum(mo.a0 + mo.o0, 1e-300)  # increasing in ρ
+    rho = float(np.interp(mo.c1 / mo.c0, ratio, mo.rhos))  # clipped to the grid's ends
     note = ""
-    if f < MIN_REDUNDANCY:
-        scale = 1.0
+    if group in MODELLED_CORRELATION:
+        if rho > RHO_WARN:
+            note = (
+                f"residuals correlated at lag 1 by {rho:.2f} beyond the modelled correlated "
+                "part: its σ or correlation time may be too small"
+            )
+        rho = 0.0
+    own = float(np.interp(rho, mo.rhos, mo.a0))
+    s2 = mo.c0 / max(own + mo.o0, 1e-300)
+    share = own / max(own + mo.o0, 1e-300)
+    tau = (1.0 + rho) / (1.0 - rho)
+    n_eff = max(mo.redundancy, 0.0) / tau
+    scale = float(np.sqrt(s2 * tau))
+    if mo.redundancy / mo.n < MIN_REDUNDANCY or n_eff < MIN_EFFECTIVE:
         note = (
-            f"redundancy fraction {f:.2f} (< {MIN_REDUNDANCY:g}): the fit shapes these "
-            "residuals, scale 1 kept"
+            f"redundancy {mo.redundancy:.0f} of {mo.n} rows, errors correlated at lag 1 by "
+            f"{rho:.2f}: {n_eff:.0f} effective samples, too few: scale kept"
         )
-    elif n_eff < MIN_EFFECTIVE:
-        scale, note = 1.0, f"only {n_eff:.0f} effective samples (< {MIN_EFFECTIVE:g}): scale 1 kept"
-    elif not 1.0 / SCALE_LIMIT <= scale <= SCALE_LIMIT:
-        clipped = float(np.clip(scale, 1.0 / SCALE_LIMIT, SCALE_LIMIT))
-        note = f"estimate {scale:.3g} clipped to {clipped:.3g}: the group's model is suspect"
-        scale = clipped
+        scale = 1.0
     return GroupScale(
         group,
-        n,
-        n_eff,
+        mo.n,
+        mo.redundancy,
+        rho,
         tau,
-        float(np.sum(lag1 * sizes) / sizes.sum()),
-        rms,
+        n_eff,
+        float(np.sqrt(mo.c0 / mo.n)),
         scale,
-        rms,
-        float(np.sqrt(2.0 / n_eff)),
+        float(np.sqrt(mo.c0 / max(mo.redundancy, 1e-300))),
+        float(np.sqrt(1.0 / (2.0 * max(n_eff, 1e-300)))),
+        share,
         note,
     )
 
 
-def estimate_scales(
-    residuals: Mapping[str, Sequence[FloatArray]],
-    weights: Mapping[str, Sequence[FloatArray]] | None = None,
-    redundancy: Mapping[str, float] | None = None,
-) -> dict[str, GroupScale]:
-    """:func:`estimate_group` for every group of ``residuals``."""
-    return {
-        g: estimate_group(
-            g,
-            series,
-            None if weights is None else weights.get(g),
-            1.0 if redundancy is None else redundancy.get(g, 1.0),
-        )
-        for g, series in residuals.items()
-    }
-
-
-@dataclass(frozen=True)
-class Residuals:
-    """What one solve hands back for the estimate: per group, the whitened residual series
-    (at the σ it used), the robust weights, and the redundancy fractions."""
-
-    series: dict[str, list[FloatArray]]
-    weights: dict[str, list[FloatArray]] | None = None
-    redundancy: dict[str, float] | None = None
-
-
 @dataclass(frozen=True)
 class AutoNoise:
-    """The outcome of :func:`estimate_in_rounds`: total scales (relative to the starting σ)
-    and the last round's estimate per group."""
+    """The outcome of :func:`estimate_in_rounds`: total scales (relative to the starting σ),
+    each round's, and the last round's estimate per group."""
 
     scales: dict[str, float]
     groups: dict[str, GroupScale]
     rounds: int
     settled: bool
     history: list[dict[str, float]]
+    notes: dict[str, str]  # clipped scales, in words
 
     def to_dict(self) -> dict[str, object]:
         return {
@@ -237,48 +277,50 @@ class AutoNoise:
             "settled": self.settled,
             "history": self.history,
             "groups": {g: gs.to_dict() for g, gs in self.groups.items()},
+            "notes": self.notes,
         }
 
 
-MAX_ROUNDS = 4
-TOLERANCE = 0.05
-
-
 def estimate_in_rounds(
-    solve_at: Callable[[Mapping[str, float]], Residuals],
+    solve_at: Callable[[Mapping[str, float]], dict[str, GroupMoments]],
     max_rounds: int = MAX_ROUNDS,
     tol: float = TOLERANCE,
 ) -> AutoNoise:
     """Variance components by iteration: ``solve_at(scales)`` solves with every group's σ
-    multiplied by its scale and returns the residuals whitened by those σ; the scales are
-    multiplied by each round's estimate until every one moves by less than ``tol``
-    (relative) or ``max_rounds`` solves have been made. The last solve is at the returned
-    scales only when ``settled``; the caller solves once more otherwise."""
+    multiplied by its scale and returns each group's moments there; the scales are
+    multiplied by each round's steps (clipped to the limits) until none moves by more
+    than ``tol`` (relative) or ``max_rounds`` solves have been made. The last solve was at
+    the returned scales only when ``settled``."""
     scales: dict[str, float] = {}
     history: list[dict[str, float]] = []
     groups: dict[str, GroupScale] = {}
+    notes: dict[str, str] = {}
     for k in range(1, max_rounds + 1):
-        res = solve_at(scales)
-        groups = estimate_scales(res.series, res.weights, res.redundancy)
-        step = {g: gs.scale for g, gs in groups.items()}
-        new = {
-            g: float(np.clip(scales.get(g, 1.0) * step[g], 1 / SCALE_LIMIT, SCALE_LIMIT))
-            for g in step
-        }
+        groups = {g: estimate_group(g, mo) for g, mo in solve_at(scales).items()}
+        new, notes = {}, {}
+        for g, gs in groups.items():
+            want = scales.get(g, 1.0) * gs.scale
+            new[g] = float(np.clip(want, 1 / SCALE_LIMIT, SCALE_LIMIT))
+            if new[g] != want:
+                notes[g] = (
+                    f"the data ask for ×{want:.3g} of the starting σ, clipped to ×{new[g]:.3g} "
+                    f"(at most {SCALE_LIMIT:g}× either way): start from σ nearer the sensor's "
+                    "(gnss-ins allan, gnss-ins tune) or check the group's model"
+                )
         history.append(dict(new))
-        if settled(dict.fromkeys(step, 1.0), step, tol):
-            return AutoNoise(scales or dict.fromkeys(step, 1.0), groups, k, True, history)
+        if settled({g: scales.get(g, 1.0) for g in new}, new, tol):  # a clipped scale stays
+            return AutoNoise({g: scales.get(g, 1.0) for g in new}, groups, k, True, history, notes)
         scales = new
-    return AutoNoise(scales, groups, max_rounds, False, history)
+    return AutoNoise(scales, groups, max_rounds, False, history, notes)
 
 
 def scaled_config(cfg: SmootherConfig, scales: Mapping[str, float]) -> SmootherConfig:
     """``cfg`` with every σ of each group multiplied by its scale (groups left out: 1).
 
     imu: the white-noise densities and the bias walks; nhc: lateral and vertical σ;
-    mag: sigma_deg, its floor and the calibration factor (so a σ from the calibration
-    scales too); gnss: the white σ (the Gauss-Markov part is a prior on
-    the estimated error states, not a factor on the fixes, and keeps its level)."""
+    mag: sigma_deg, its floor and the calibration factor (a calibration's own σ:
+    :func:`scaled_mag_model`); gnss: the white σ; gnss_gm: the Gauss-Markov σ (its
+    correlation time stays)."""
     s = {g: float(scales.get(g, 1.0)) for g in GROUPS}
     imu = cfg.imu
     imu = replace(
@@ -299,8 +341,11 @@ def scaled_config(cfg: SmootherConfig, scales: Mapping[str, float]) -> SmootherC
         sigma_deg_floor=cfg.mag.sigma_deg_floor * s["mag"],
         sigma_calibration_factor=cfg.mag.sigma_calibration_factor * s["mag"],
     )
+    g = cfg.gnss
     gnss = replace(
-        cfg.gnss, sigma_h_m=cfg.gnss.sigma_h_m * s["gnss"], sigma_v_m=cfg.gnss.sigma_v_m * s["gnss"]
+        g,
+        sigma_h_m=g.sigma_h_m * s["gnss"],
+        sigma_v_m=g.sigma_v_m * s["gnss"],
     )
     return replace(cfg, imu=imu, nhc=nhc, mag=mag, gnss=gnss)
 
@@ -308,3 +353,102 @@ def scaled_config(cfg: SmootherConfig, scales: Mapping[str, float]) -> SmootherC
 def settled(previous: Mapping[str, float], current: Mapping[str, float], tol: float = 0.05) -> bool:
     """True when no group's scale moved by more than ``tol`` (relative) in the last round."""
     return all(abs(current[g] / previous.get(g, 1.0) - 1.0) <= tol for g in current)
+
+
+def scaled_mag_model(model: MagModel | None, scales: Mapping[str, float]) -> MagModel | None:
+    """A calibration's heading σ (if it carries one) times the magnetometer's scale."""
+    if model is None or model.sigma_deg is None:
+        return model
+    return replace(model, sigma_deg=model.sigma_deg * float(scales.get("mag", 1.0)))
+
+
+def auto_noise(
+    build: Callable[[SmootherConfig, MagModel | None], Problem],
+    cfg: SmootherConfig,
+    mag_model: MagModel | None,
+    say: Callable[[str], None],
+) -> tuple[SmootherConfig, MagModel | None, AutoNoise]:
+    """``[noise] mode = "auto"``: the scales by :func:`estimate_in_rounds`, each round one
+    solve (``build`` makes the problem for a config and magnetometer model) and the moments
+    of its linear system; the config and model at the scales found, to solve with."""
+    from gnss_ins.smoother.solve import fitted_system, solve
+
+    quick = replace(cfg, solver=replace(cfg.solver, marginals=False))
+    rounds = 0
+
+    def solve_at(scales: Mapping[str, float]) -> dict[str, GroupMoments]:
+        nonlocal rounds
+        rounds += 1
+        c = scaled_config(quick, scales)
+        pb = build(c, scaled_mag_model(mag_model, scales))
+        sol = solve(pb, c)
+        now = ", ".join(f"{g} ×{scales.get(g, 1.0):.3g}" for g in GROUPS)
+        say(f"noise auto, round {rounds}: solved at {now}")
+        return system_moments(fitted_system(pb, c, sol))
+
+    out = estimate_in_rounds(solve_at, cfg.noise.max_rounds, cfg.noise.tolerance)
+    return scaled_config(cfg, out.scales), scaled_mag_model(mag_model, out.scales), out
+
+
+GROUP_KEYS = {
+    "imu": (
+        "imu.gyro_noise_density_radps_rthz",
+        "imu.accel_noise_density_mps2_rthz",
+        "imu.gyro_bias_walk_radps_rts",
+        "imu.accel_bias_walk_mps2_rts",
+    ),
+    "nhc": ("nhc.sigma_lateral_mps", "nhc.sigma_vertical_mps"),
+    "mag": ("mag.sigma_deg", "mag.sigma_deg_floor", "mag.sigma_calibration_factor"),
+    "gnss": ("gnss.sigma_h_m", "gnss.sigma_v_m"),
+}
+
+
+def noise_summary(cfg: SmootherConfig, auto: AutoNoise | None) -> dict[str, object]:
+    """summary.json's ``noise``: the mode; with ``auto`` the scales, the σ they give (the
+    config's keys), each group's estimate with its effective sample size, and the rounds."""
+    if auto is None:
+        return {"mode": cfg.noise.mode}
+    used = scaled_config(cfg, auto.scales)
+    sigma = {
+        key: float(getattr(getattr(used, key.split(".")[0]), key.split(".")[1]))
+        for g in GROUPS
+        for key in GROUP_KEYS[g]
+    }
+    return {"mode": "auto", **auto.to_dict(), "sigma_used": sigma}
+
+
+def noise_warnings(auto: AutoNoise | None) -> list[str]:
+    """Clipped scales and groups whose residuals say their model is wrong."""
+    if auto is None:
+        return []
+    out = [f"noise auto, {g}: {note}" for g, note in auto.notes.items()]
+    out += [
+        f"noise auto, {g}: {gs.note}"
+        for g, gs in auto.groups.items()
+        if gs.note and "scale kept" not in gs.note
+    ]
+    if not auto.settled:
+        out.append(
+            f"noise auto: the scales had not settled after {auto.rounds} rounds (last moves "
+            "above [noise] tolerance); raise [noise] max_rounds"
+        )
+    return out
+
+
+def noise_text(summary_noise: Mapping[str, object]) -> str | None:
+    """smooth's console line for the noise scales (None when the config's σ were used)."""
+    if summary_noise.get("mode") != "auto":
+        return None
+    scales = summary_noise["scales"]
+    groups = summary_noise["groups"]
+    assert isinstance(scales, dict) and isinstance(groups, dict)
+    parts = []
+    for g, sc in scales.items():
+        gs = groups.get(g, {})
+        extra = ""
+        if gs.get("note") and "scale kept" in str(gs["note"]):
+            extra = " (undetermined)"
+        elif gs.get("n_effective"):
+            extra = f" (ρ {gs['error_lag1_correlation']:.2f}, n_eff {gs['n_effective']:.0f})"
+        parts.append(f"{g} ×{sc:.3g}{extra}")
+    return f"  noise auto ({summary_noise['rounds']} rounds): " + ", ".join(parts)

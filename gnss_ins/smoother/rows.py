@@ -65,13 +65,21 @@ class Point:
     gnss_error: FloatArray  # (N, 3) correlated GNSS error (m; zero where no state)
 
 
+# The factor kind of each row (:attr:`StateRows.kind` indexes this).
+ROW_KINDS = ("gnss", "nhc", "mag")
+
+
 @dataclass(frozen=True)
 class StateRows:
-    """Whitened, weighted rows A·δ ≈ b of the project's factors, sorted by state."""
+    """Whitened, weighted rows A·δ ≈ b of the project's factors, sorted by state (and, within
+    a state, in the order the factors were added: a kind's rows of one component are then
+    in time order)."""
 
     state: IntArray  # (K,) the state each row belongs to
     A: FloatArray  # (K, N_COLUMNS), columns as COLUMNS
     b: FloatArray  # (K,)
+    kind: IntArray  # (K,) index into ROW_KINDS
+    component: IntArray  # (K,) the row's component within its factor (e.g. 0 E, 1 N, 2 U)
 
     def spans(self) -> list[tuple[int, int, int]]:
         """(state, first row, end row) for each state that has rows."""
@@ -131,9 +139,14 @@ class _RowCollector:
         self.state: list[IntArray] = []
         self.A: list[FloatArray] = []
         self.b: list[FloatArray] = []
+        self.kind: list[IntArray] = []
+        self.component: list[IntArray] = []
 
-    def add(self, idx: IntArray, blocks: list[tuple[slice, FloatArray]], b: FloatArray) -> None:
-        """m rows per state for the states ``idx``: (columns, J (n, m, width)), b (n, m)."""
+    def add(
+        self, kind: str, idx: IntArray, blocks: list[tuple[slice, FloatArray]], b: FloatArray
+    ) -> None:
+        """m rows of factor ``kind`` per state for the states ``idx``: (columns, J (n, m,
+        width)), b (n, m)."""
         n, m = b.shape
         A = np.zeros((n, m, N_COLUMNS))
         for cols, J in blocks:
@@ -141,13 +154,22 @@ class _RowCollector:
         self.state.append(np.repeat(idx, m))
         self.A.append(A.reshape(n * m, N_COLUMNS))
         self.b.append(b.reshape(-1))
+        self.kind.append(np.full(n * m, ROW_KINDS.index(kind), dtype=np.intp))
+        self.component.append(np.tile(np.arange(m, dtype=np.intp), n))
 
     def rows(self) -> StateRows:
         if not self.state:
-            return StateRows(np.zeros(0, np.intp), np.zeros((0, N_COLUMNS)), np.zeros(0))
+            none = np.zeros(0, np.intp)
+            return StateRows(none, np.zeros((0, N_COLUMNS)), np.zeros(0), none, none)
         st = np.concatenate(self.state)
         order = np.argsort(st, kind="stable")
-        return StateRows(st[order], np.concatenate(self.A)[order], np.concatenate(self.b)[order])
+        return StateRows(
+            st[order],
+            np.concatenate(self.A)[order],
+            np.concatenate(self.b)[order],
+            np.concatenate(self.kind)[order],
+            np.concatenate(self.component)[order],
+        )
 
 
 def evaluate(
@@ -188,7 +210,7 @@ def evaluate(
         if correlated:
             blocks.append((GNSS_ERROR, np.broadcast_to(np.eye(3), Jv.shape)))
         blocks = [(cols, J * scale) for cols, J in blocks]
-        out.add(gi, blocks, -rw * np.sqrt(w)[:, None])
+        out.add("gnss", gi, blocks, -rw * np.sqrt(w)[:, None])
 
     if cfg.nhc.enabled:
         sigma_nhc = np.array([cfg.nhc.sigma_lateral_mps, cfg.nhc.sigma_vertical_mps])
@@ -217,7 +239,7 @@ def evaluate(
             rw = r / sigma_nhc
             costs["nhc"] += float(0.5 * np.sum(rw**2))
             blocks = [(POSE, Jp), (VELOCITY, Jv), (BIAS, Jb), (CALIBRATION, Jc)]
-            out.add(idx, [(cols, J * scale_nhc) for cols, J in blocks], -rw)
+            out.add("nhc", idx, [(cols, J * scale_nhc) for cols, J in blocks], -rw)
 
     if cfg.mag.enabled:
         mi = np.flatnonzero(np.all(np.isfinite(pb.mag_t), axis=1))
@@ -233,6 +255,7 @@ def evaluate(
             costs["mag"] = float(np.sum(cost))
             scale_mag = (np.sqrt(w) / sigma_mag)[:, None, None]
             out.add(
+                "mag",
                 mi,
                 [(POSE, Jp * scale_mag), (CALIBRATION, Jc * scale_mag)],
                 -(rw * np.sqrt(w))[:, None],

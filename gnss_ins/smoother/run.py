@@ -62,6 +62,7 @@ from gnss_ins.smoother.config import (
     SmootherConfig,
     load_smooth_config,
 )
+from gnss_ins.smoother.noise_auto import auto_noise, noise_summary, noise_text, noise_warnings
 from gnss_ins.smoother.solve import Solution, antenna_enu, solve
 from gnss_ins.smoother.trajectory import (
     check_rate,
@@ -138,6 +139,9 @@ def smooth_text(s: dict[str, Any], out_dir: Path | None) -> str:
         if tb:
             text += f", baseline {tb['heading_rmse_deg']:.2f}°"
         lines.append(text)
+    noise = noise_text(s.get("noise", {}))
+    if noise:
+        lines.append(noise)
     if s.get("baseline_error"):
         lines.append(f"  baseline not run: {s['baseline_error']}")
     lines += [f"warning: {w}" for w in s.get("warnings", [])]
@@ -192,13 +196,25 @@ def smooth_recording(
             declination_deg = earth_field(
                 float(g.lat_deg[0]), float(g.lon_deg[0]), alt, when
             ).declination_deg
-    pb = build_problem(
-        rec, cfg, outages_s=outages_s, mag_model=mag_model, declination_deg=declination_deg
-    )
+
+    def build(c: SmootherConfig, mm: MagModel | None) -> Problem:
+        return build_problem(
+            rec, c, outages_s=outages_s, mag_model=mm, declination_deg=declination_deg
+        )
+
+    auto = None
+    if cfg.noise.mode == "auto":
+        cfg, mag_model, auto = auto_noise(build, cfg, mag_model, say)
+    t_auto = time.perf_counter() - t
+    t = time.perf_counter()
+    pb = build(cfg, mag_model)
     t_pre = time.perf_counter() - t
     say(f"preintegrated {len(pb.pims)} intervals between {len(pb.t_s)} states")
     sol = solve(pb, cfg, progress=say)
+    sol.noise = auto
     timings = {"preintegration_s": t_pre, **sol.timings_s}
+    if auto is not None:
+        timings["noise_auto_s"] = t_auto
     traj = solution_trajectory(pb, sol)
     return pb, sol, traj, timings
 
@@ -316,7 +332,9 @@ def _summary(
         + calibration_warnings(c, sc)
         + observability_warnings(pb, sol, obs)
         + _outage_warnings(pb, outages)
-        + _rejected_warnings(pb, sol),
+        + _rejected_warnings(pb, sol)
+        + noise_warnings(sol.noise),
+        "noise": noise_summary(cfg, sol.noise),
         "timings_s": timings,
         "iteration_history": sol.history,
         "inputs": {
@@ -538,6 +556,7 @@ def run_smooth(
     figures: FigureSettings | None = None,
     rate_hz: float = TRAJECTORY_RATE_HZ,
     time_order: str | None = None,
+    noise: str | None = None,
     progress: Callable[[str], None] | None = None,
 ) -> SmoothResult:
     """The ``smooth`` command: read the drive, smooth it, write the run folder.
@@ -553,6 +572,8 @@ def run_smooth(
     full = config if isinstance(config, SmoothConfig) else load_smooth_config(config)
     if time_order:
         full = dataclasses.replace(full, read=dataclasses.replace(full.read, time_order=time_order))
+    if noise:
+        full = dataclasses.replace(full, noise=dataclasses.replace(full.noise, mode=noise))
     cfg = full.smoother
     rcfg = Config(full.read, full.stationary)
     outages = [(o.start_s, o.duration_s) for o in (outage(a, b) for a, b in outages)]

@@ -41,6 +41,7 @@ import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import gtsam
 import numpy as np
@@ -50,6 +51,7 @@ from gnss_ins.errors import SolverError
 from gnss_ins.graph.build import Problem
 from gnss_ins.graph.factors import ARM
 from gnss_ins.smoother.config import SmootherConfig
+from gnss_ins.smoother.redundancy import LabelledSystem, builtin_labels, label_system
 from gnss_ins.smoother.rows import (
     BIAS,
     CALIBRATION,
@@ -62,6 +64,9 @@ from gnss_ins.smoother.rows import (
     evaluate,
     gross_errors,
 )
+
+if TYPE_CHECKING:
+    from gnss_ins.smoother.noise_auto import AutoNoise
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -118,6 +123,9 @@ class Solution:
     # correlation of the antenna arm's z with the IMU's height at the middle fix: on level
     # roads only their sum is seen
     arm_z_p_z_correlation: float | None = None
+    # the noise scales of `[noise] mode = "auto"` (gnss_ins.smoother.noise_auto), set by
+    # smooth_recording; None when the config's σ were used as written
+    noise: AutoNoise | None = None
 
     @property
     def point(self) -> Point:
@@ -144,6 +152,19 @@ def initial_values(pb: Problem, cfg: SmootherConfig) -> gtsam.Values:
     vals.insert(C, pb.calib_prior.copy())
     for i in gnss_error_states(pb, cfg).tolist():
         vals.insert(E(i), np.zeros(3))
+    return vals
+
+
+def values_of(point: Point, gnss_states: IntArray) -> gtsam.Values:
+    """A point of the solve as GTSAM values (the inverse of :func:`point_from_values`)."""
+    vals = gtsam.Values()
+    for i in range(len(point.p)):
+        vals.insert(X(i), gtsam.Pose3(gtsam.Rot3(point.R[i]), point.p[i]))
+        vals.insert(V(i), point.v[i])
+        vals.insert(B(i), gtsam.imuBias.ConstantBias(point.bias[i, :3], point.bias[i, 3:]))
+    vals.insert(C, point.calib.copy())
+    for i in gnss_states.tolist():
+        vals.insert(E(i), point.gnss_error[i])
     return vals
 
 
@@ -552,6 +573,22 @@ def marginal_sigmas(graph: DriveGraph, final: Iterate) -> Uncertainty:
         calib_covariance=cov_c,
         sigma_bias=_bias_sigma(marg, n),
         arm_z_p_z_correlation=arm_z_p_z,
+    )
+
+
+def fitted_system(pb: Problem, cfg: SmootherConfig, sol: Solution) -> LabelledSystem:
+    """The whitened linear system at the solution, every row labelled by its factor group
+    and series (:mod:`gnss_ins.smoother.redundancy`)."""
+    graph = DriveGraph(pb, cfg)
+    values = values_of(sol.point, graph.gnss_states)
+    at = graph.at(values, sol.fix_used)
+    rows = at.evaluation.rows
+    return label_system(
+        graph.linear_system(at),
+        int(values.dim()),
+        builtin_labels(graph.builtin),
+        rows.kind,
+        rows.component,
     )
 
 

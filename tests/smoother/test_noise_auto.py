@@ -1,127 +1,172 @@
-"""Noise scales from whitened residuals: white and AR(1) series with known σ and ρ."""
+"""Noise scales from one solve: a toy track with known white and AR(1) errors, the hat
+matrix's redundancy against the exact one, and ``smooth --noise auto`` end to end."""
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Mapping
+from pathlib import Path
 
 import numpy as np
 import pytest
+import scipy.sparse as sp
 
 from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.smoother.noise_auto import (
-    MAX_ROUNDS,
-    MIN_EFFECTIVE,
+    GROUPS,
     SCALE_LIMIT,
-    Residuals,
-    autocorrelation,
+    GroupMoments,
+    ar1_draws,
     estimate_group,
     estimate_in_rounds,
-    estimate_scales,
-    integrated_time,
+    lag_sums,
+    noise_text,
     scaled_config,
     settled,
+    system_moments,
 )
+from gnss_ins.smoother.redundancy import GROUPS as ROW_GROUPS
+from gnss_ins.smoother.redundancy import HatSolver, LabelledSystem
 
 
 def ar1(n: int, rho: float, sigma: float, seed: int) -> np.ndarray:
     """A stationary AR(1) series with marginal std ``sigma`` and lag-1 correlation ``rho``."""
+    return sigma * ar1_draws([n], rho, 1, np.random.default_rng(seed))[:, 0]
+
+
+def test_ar1_draws_have_unit_variance_and_their_lag1_correlation() -> None:
+    x = ar1_draws([20000, 20000], 0.8, 4, np.random.default_rng(1))
+    assert x.shape == (40000, 4)
+    assert np.var(x) == pytest.approx(1.0, abs=0.04)
+    c0, c1 = lag_sums(x, [np.arange(20000), np.arange(20000, 40000)])
+    assert np.mean(c1 / c0) == pytest.approx(0.8, abs=0.01)
+
+
+def test_lag_sums() -> None:
+    r = np.array([1.0, 2.0, 3.0, 10.0, 20.0])
+    c0, c1 = lag_sums(r, [np.array([0, 1, 2]), np.array([3, 4])])
+    assert float(c0) == 1 + 4 + 9 + 100 + 400
+    assert float(c1) == 1 * 2 + 2 * 3 + 10 * 20  # never across two series
+
+
+# A 1-D track of n states observed by positions z (group "mag" here: a group whose
+# correlated error has no states of its own) and increments d (group "nhc").
+TRACK = 600
+
+
+def _toy(
+    z_err: np.ndarray,
+    d_err: np.ndarray,
+    sigma0: Mapping[str, float],
+    groups: tuple[str, ...] = ("mag", "nhc"),
+    seed: int = 0,
+) -> Callable[[Mapping[str, float]], dict[str, GroupMoments]]:
+    """The track solved at σ0 × scales; the moments of ``groups`` (the others' σ stay)."""
     rng = np.random.default_rng(seed)
-    e = rng.normal(0.0, sigma * np.sqrt(1.0 - rho**2), n)
-    x = np.empty(n)
-    x[0] = rng.normal(0.0, sigma)
-    for k in range(1, n):
-        x[k] = rho * x[k - 1] + e[k]
-    return x
+    n = len(z_err)
+    x = np.cumsum(rng.normal(0.0, 0.3, n))
+    z = x + z_err
+    d = np.diff(x) + d_err
+    I_n = sp.identity(n, format="csr")
+    D = (sp.eye(n - 1, n, k=1) - sp.eye(n - 1, n)).tocsr()
+    labels = np.r_[np.full(n, ROW_GROUPS.index("mag")), np.full(n - 1, ROW_GROUPS.index("nhc"))]
+    series = np.r_[np.zeros(n, dtype=np.intp), np.ones(n - 1, dtype=np.intp)]
+    series_group = np.array([ROW_GROUPS.index("mag"), ROW_GROUPS.index("nhc")])
+
+    def solve_at(scales: Mapping[str, float]) -> dict[str, GroupMoments]:
+        sz = sigma0["mag"] * scales.get("mag", 1.0)
+        sd = sigma0["nhc"] * scales.get("nhc", 1.0)
+        A = sp.vstack([I_n / sz, D / sd]).tocsr()
+        y = np.r_[z / sz, d / sd]
+        xhat = sp.linalg.spsolve((A.T @ A).tocsc(), A.T @ y)
+        b = -(A @ xhat - y)
+        system = LabelledSystem(A, b, labels.astype(np.intp), series, series_group)
+        return system_moments(system, groups=groups)
+
+    return solve_at
 
 
-def test_autocorrelation_of_ar1() -> None:
-    rho = autocorrelation(ar1(20000, 0.6, 1.0, 1))
-    assert rho[0] == pytest.approx(1.0)
-    assert rho[1] == pytest.approx(0.6, abs=0.02)
-    assert rho[2] == pytest.approx(0.36, abs=0.03)
+@pytest.mark.parametrize("seed", [11, 12])
+def test_white_errors_give_their_sigma(seed: int) -> None:
+    rng = np.random.default_rng(seed)
+    solve_at = _toy(
+        rng.normal(0.0, 2.0, TRACK), rng.normal(0.0, 0.1, TRACK - 1), {"mag": 1.0, "nhc": 0.1}
+    )
+    out = estimate_in_rounds(solve_at, max_rounds=6)
+    assert out.settled
+    assert out.scales["mag"] == pytest.approx(2.0, rel=0.08)  # the fixes' true σ
+    assert out.groups["mag"].rho < 0.08
+    # The increments fix the track's shape: about 16 of their 599 rows are redundant, so
+    # their σ is known to ±20 %; they stay near the truth they started at.
+    assert out.scales["nhc"] == pytest.approx(1.0, rel=0.3)
+    assert out.groups["nhc"].redundancy < 25
 
 
-@pytest.mark.parametrize("rho", [0.0, 0.3, 0.6, 0.8])
-def test_integrated_time_of_ar1(rho: float) -> None:
-    # τ = (1 + ρ) / (1 − ρ) for AR(1)
-    expected = (1 + rho) / (1 - rho)
-    taus = [integrated_time(ar1(20000, rho, 1.0, seed)) for seed in range(3)]
-    assert np.mean(taus) == pytest.approx(expected, rel=0.1)
+@pytest.mark.parametrize("seed", [5, 6, 7])
+def test_ar1_errors_give_the_information_equivalent_sigma(seed: int) -> None:
+    # Positions with AR(1) errors (ρ 0.6, σ 2): the independent model carries their
+    # information with σ² τ, τ = 1.6 / 0.4 = 4, i.e. σ 4. The residuals alone say τ ≈ 1 (the
+    # fit absorbs the slow part): the moments through the fit see it.
+    rng = np.random.default_rng(seed)
+    z_err, d_err = ar1(4 * TRACK, 0.6, 2.0, seed + 1), rng.normal(0.0, 0.1, 4 * TRACK - 1)
+    out = estimate_in_rounds(_toy(z_err, d_err, {"mag": 1.0, "nhc": 0.1}, ("mag",)))
+    g = out.groups["mag"]
+    assert out.settled
+    assert g.rho == pytest.approx(0.6, abs=0.05)
+    assert out.scales["mag"] == pytest.approx(4.0, rel=0.1)
+    assert g.scale_white < 2.1  # the classic component misses the correlation
+    assert g.n_effective == pytest.approx(g.redundancy / g.tau_samples)
 
 
-def test_white_residuals_give_their_sigma_and_full_sample() -> None:
-    rng = np.random.default_rng(4)
-    series = [rng.normal(0, 2.0, 5000), rng.normal(0, 2.0, 5000)]
-    g = estimate_group("gnss", series)
-    assert g.scale == pytest.approx(2.0, rel=0.03)
-    assert g.n == 10000
-    assert g.n_effective == pytest.approx(10000, rel=0.15)
-    assert g.note == ""
-
-
-def test_correlated_residuals_are_inflated_by_their_integrated_time() -> None:
-    # The drive1 situation: residuals 0.3 of the configured σ, lag-1 correlation 0.6.
-    series = [ar1(8000, 0.6, 0.3, s) for s in (5, 6)]
-    g = estimate_group("nhc", series)
-    assert g.scale_naive == pytest.approx(0.3, rel=0.05)  # what the naive estimate gives
-    assert g.lag1 == pytest.approx(0.6, abs=0.03)
-    assert g.tau_samples == pytest.approx(4.0, rel=0.1)
-    assert g.scale == pytest.approx(0.3 * 2.0, rel=0.07)  # √τ = 2
-    assert g.n_effective == pytest.approx(16000 / 4.0, rel=0.1)
-    assert g.relative_se == pytest.approx(np.sqrt(2 / g.n_effective))
-
-
-def test_the_correlated_scale_matches_the_variance_of_averages() -> None:
-    # The point of the inflation: σ_s²/m is the variance of an m-sample average.
-    x = ar1(200000, 0.7, 1.0, 7)
-    g = estimate_group("nhc", [x])
-    m = 200
-    means = x[: len(x) // m * m].reshape(-1, m).mean(axis=1)
-    assert g.scale**2 / m == pytest.approx(means.var(), rel=0.15)
-
-
-def test_robust_weights_leave_outliers_out() -> None:
+def test_the_estimate_does_not_follow_the_sigma_it_was_solved_at() -> None:
+    # The trap of iterating with correlated errors: a smaller σ lets the fit absorb more
+    # slow error. One round from σ × 0.5, × 2 and × 8 must agree on the total scale.
     rng = np.random.default_rng(8)
-    x = rng.normal(0, 1.0, 4000)
-    w = np.ones_like(x)
-    x[::100] = 50.0
-    w[::100] = 0.0
-    assert estimate_group("gnss", [x], [w]).scale == pytest.approx(1.0, rel=0.05)
+    z_err, d_err = ar1(4 * TRACK, 0.7, 2.0, 9), rng.normal(0.0, 0.1, 4 * TRACK - 1)
+    solve_at = _toy(z_err, d_err, {"mag": 1.0, "nhc": 0.1}, ("mag",))
+    truth = 2.0 * np.sqrt(1.7 / 0.3)  # σ √τ
+    totals = []
+    for start in (0.5, 2.0, 8.0):
+        g = estimate_group("mag", solve_at({"mag": start})["mag"])
+        totals.append(start * g.scale)
+        assert start * g.scale_white < 0.5 * truth  # the classic component: no correlation
+    assert max(totals) / min(totals) < 1.2, totals  # measured 4.19, 4.84, 4.97
+    assert all(abs(t / truth - 1.0) < 0.15 for t in totals), totals  # truth 4.76
 
 
-def test_too_few_effective_samples_keep_scale_one() -> None:
-    x = ar1(200, 0.95, 3.0, 9)
-    g = estimate_group("mag", [x])
-    assert g.n_effective < MIN_EFFECTIVE
-    assert g.scale == 1.0
-    assert "effective samples" in g.note
+def test_too_few_effective_samples_keep_the_scale() -> None:
+    mo = GroupMoments(
+        30, 28.0, 60.0, 54.0, np.array([0.0, 0.9]), np.array([28.0, 20.0]),
+        np.array([0.0, 18.0]), 0.0, 0.0,
+    )  # fmt: skip
+    g = estimate_group("mag", mo)
+    assert g.scale == 1.0 and "effective samples" in g.note
+    assert g.rho == pytest.approx(0.9)
 
 
 def test_far_off_scales_are_clipped_and_said() -> None:
-    rng = np.random.default_rng(10)
-    g = estimate_group("imu", [rng.normal(0, 30.0, 3000)])
-    assert g.scale == SCALE_LIMIT
-    assert "clipped" in g.note
-
-
-def test_empty_group() -> None:
-    g = estimate_scales({"mag": []})["mag"]
-    assert g.scale == 1.0 and g.n == 0 and "no residuals" in g.note
+    rng = np.random.default_rng(3)
+    solve_at = _toy(
+        rng.normal(0.0, 30.0, TRACK),
+        rng.normal(0.0, 0.1, TRACK - 1),
+        {"mag": 1.0, "nhc": 0.1},
+        ("mag",),
+    )
+    out = estimate_in_rounds(solve_at, max_rounds=3)
+    assert out.scales["mag"] == SCALE_LIMIT
+    assert "clipped" in out.notes["mag"]
 
 
 def test_scaled_config_multiplies_each_groups_sigma() -> None:
     cfg = SmootherConfig()
-    out = scaled_config(cfg, {"imu": 2.0, "nhc": 0.5, "mag": 3.0, "gnss": 1.5})
-    assert out.imu.gyro_noise_density_radps_rthz == pytest.approx(
-        2 * cfg.imu.gyro_noise_density_radps_rthz
-    )
-    assert out.imu.accel_bias_walk_mps2_rts == pytest.approx(2 * cfg.imu.accel_bias_walk_mps2_rts)
-    assert out.imu.integration_sigma == cfg.imu.integration_sigma
-    assert out.nhc.sigma_lateral_mps == pytest.approx(0.5 * cfg.nhc.sigma_lateral_mps)
-    assert out.mag.sigma_deg_floor == pytest.approx(3 * cfg.mag.sigma_deg_floor)
-    assert out.gnss.sigma_v_m == pytest.approx(1.5 * cfg.gnss.sigma_v_m)
-    assert out.gnss.correlated_sigma_h_m == cfg.gnss.correlated_sigma_h_m
-    assert scaled_config(cfg, {}) == cfg
+    out = scaled_config(cfg, {"imu": 0.5, "nhc": 2.0, "mag": 3.0, "gnss": 0.1})
+    assert out.imu.gyro_noise_density_radps_rthz == pytest.approx(0.5 * 2e-3)
+    assert out.imu.accel_bias_walk_mps2_rts == pytest.approx(0.5 * 5e-4)
+    assert out.nhc.sigma_vertical_mps == pytest.approx(0.3)
+    assert out.mag.sigma_deg_floor == pytest.approx(6.0)
+    assert out.gnss.sigma_v_m == pytest.approx(0.1)
+    assert out.gnss.correlated_sigma_h_m == cfg.gnss.correlated_sigma_h_m  # its own states
+    assert out.solver == cfg.solver
 
 
 def test_settled() -> None:
@@ -129,61 +174,100 @@ def test_settled() -> None:
     assert not settled({"nhc": 1.0}, {"nhc": 1.2})
 
 
-def _toy_solve(
-    x_true: np.ndarray, z: np.ndarray, d: np.ndarray, sigma0: dict[str, float]
-) -> Callable[[Mapping[str, float]], Residuals]:
-    """A 1-D track observed by positions z (group gnss) and increments d (group nhc):
-    weighted least squares solved exactly, residuals whitened, exact redundancies."""
-    n = len(x_true)
-    A_g = np.eye(n)
-    A_d = np.eye(n, k=1)[: n - 1] - np.eye(n)[: n - 1]
-
-    def solve_at(scales: Mapping[str, float]) -> Residuals:
-        sg = sigma0["gnss"] * scales.get("gnss", 1.0)
-        sd = sigma0["nhc"] * scales.get("nhc", 1.0)
-        A = np.vstack([A_g / sg, A_d / sd])
-        b = np.concatenate([z / sg, d / sd])
-        N_inv = np.linalg.inv(A.T @ A)
-        x = N_inv @ (A.T @ b)
-        r = A @ x - b
-        h = np.einsum("ij,jk,ik->i", A, N_inv, A)  # diagonal of the hat matrix
-        return Residuals(
-            {"gnss": [r[:n]], "nhc": [r[n:]]},
-            redundancy={"gnss": 1 - h[:n].mean(), "nhc": 1 - h[n:].mean()},
-        )
-
-    return solve_at
+# --- The real system: a simulated drive -------------------------------------------------
 
 
-def _toy(
-    seed: int, rho_z: float, rho_d: float
-) -> tuple[Callable[[Mapping[str, float]], Residuals], int]:
-    rng = np.random.default_rng(seed)
-    n = 400
-    x = np.cumsum(rng.normal(0, 0.3, n))
-    z = x + ar1(n, rho_z, 2.0, seed + 1)
-    d = np.diff(x) + ar1(n - 1, rho_d, 0.1, seed + 2)
-    return _toy_solve(x, z, d, {"gnss": 1.0, "nhc": 0.5}), n
+@pytest.fixture(scope="module")
+def sim_drive(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    from gnss_ins.sim.run import resolve_sim_config
+    from gnss_ins.sim.simulate import simulate, write_simulation
+
+    root = tmp_path_factory.mktemp("auto")
+    write_simulation(simulate(resolve_sim_config("city", duration_s=240.0, seed=4)), root)
+    return root
 
 
-@pytest.mark.parametrize("seed", [11, 12])
-def test_rounds_recover_the_white_sigma_and_refuse_the_low_redundancy_group(seed: int) -> None:
-    solve_at, n = _toy(seed, 0.0, 0.0)
-    out = estimate_in_rounds(solve_at)
-    assert out.settled and out.rounds <= MAX_ROUNDS
-    assert out.scales["gnss"] * 1.0 == pytest.approx(2.0, rel=0.08)  # true σ of the fixes
-    assert out.groups["gnss"].tau_samples == pytest.approx(1.0, abs=0.05)
-    assert out.groups["gnss"].n == n
-    # The increments fix the track's shape: their residuals are the fit's, not the errors'.
-    assert out.scales["nhc"] == 1.0
-    assert "redundancy fraction" in out.groups["nhc"].note
-    assert out.to_dict()["groups"]["nhc"]["scale"] == 1.0  # type: ignore[index]
+def test_hat_traces_match_the_exact_hat_matrix(sim_drive: Path) -> None:
+    from gnss_ins.graph.build import build_problem
+    from gnss_ins.io.load import load_recording
+    from gnss_ins.smoother.solve import fitted_system, solve
+
+    cfg = SmootherConfig()
+    pb = build_problem(load_recording([sim_drive / "drive.bag"]), cfg, declination_deg=0.0)
+    system = fitted_system(pb, cfg, solve(pb, cfg))
+    m, p = system.A.shape
+    assert len(system.group) == m and np.all(system.group >= 0)
+    hat = HatSolver(system)
+    q, _ = np.linalg.qr(system.A.toarray())
+    leverage = np.sum(q * q, axis=1)  # diag(H), exactly
+    assert leverage.sum() == pytest.approx(p, rel=1e-9)  # a projection on p unknowns
+    for g in ROW_GROUPS:
+        rows = system.rows_of(g)
+        if len(rows) < 10:
+            continue
+        est, se = hat.trace(rows, probes=32)
+        assert abs(est - leverage[rows].sum()) < 4 * se + 1e-6, g
+    for g in GROUPS:  # every estimated group has rows, in series of time order
+        assert sum(len(s) for s in system.series_of(g)) == len(system.rows_of(g)) > 0
 
 
-def test_the_fit_absorbs_slow_error_so_residuals_cannot_show_it() -> None:
-    # The documented limitation: AR(1) fixes (ρ 0.6) leave residuals whose τ is 1; the scale
-    # that would match their information (2·√4 = 4) is out of the residuals' reach.
-    solve_at, _ = _toy(11, 0.6, 0.0)
-    g = estimate_in_rounds(solve_at).groups["gnss"]
-    assert g.tau_samples == pytest.approx(1.0, abs=0.05)
-    assert g.scale < 2.0
+def test_smooth_noise_auto_on_a_simulated_drive(sim_drive: Path, tmp_path: Path) -> None:
+    from gnss_ins.smoother.run import run_smooth
+
+    res = run_smooth([sim_drive / "drive.bag"], tmp_path / "run", noise="auto", baseline=False)
+    noise = res.summary["noise"]
+    assert noise["mode"] == "auto" and noise["settled"]
+    sc = noise["scales"]
+    assert set(sc) == set(GROUPS)
+    # The simulated VN-100 and car are far quieter than the real drive1 the defaults fit:
+    # the IMU and non-holonomic σ come down (sim-matched: ×0.1 and ×0.2 of the defaults).
+    assert sc["imu"] < 0.3 and sc["nhc"] < 0.3
+    g = noise["groups"]["nhc"]
+    assert g["n_effective"] == pytest.approx(g["redundancy"] / g["tau_samples"])
+    assert noise["sigma_used"]["nhc.sigma_lateral_mps"] == pytest.approx(0.15 * sc["nhc"])
+    text = noise_text(noise)
+    assert text is not None and "nhc ×" in text
+    assert res.summary["config"]["noise"]["mode"] == "auto"
+
+
+def test_the_config_mode_and_its_override() -> None:
+    from gnss_ins.config import dataclass_from_dict
+    from gnss_ins.errors import ConfigError
+    from gnss_ins.smoother.config import SmoothConfig
+
+    cfg = dataclass_from_dict(SmoothConfig, {"noise": {"mode": "auto"}}, "t.toml")
+    assert cfg.smoother.noise.mode == "auto"
+    with pytest.raises(ConfigError, match="mode"):
+        dataclass_from_dict(SmoothConfig, {"noise": {"mode": "magic"}}, "t.toml")
+    assert dataclasses.replace(cfg.noise, mode="config").mode == "config"
+
+
+@pytest.mark.real
+def test_drive1_noise_auto(real_dir: Path) -> None:
+    """drive1 from the shipped defaults: measured imu ×0.82, nhc ×0.42 (errors correlated at
+    lag 1 by 0.43 at 5 Hz), mag ×3.2 (by 0.79 at 1 Hz); the GNSS white σ runs to the clip
+    (the Gauss-Markov part takes the fixes' wander) and says its residuals are correlated."""
+    from gnss_ins.calib.config import CalibConfig
+    from gnss_ins.calib.run import calibrate_recording
+    from gnss_ins.config import Config
+    from gnss_ins.io.load import load_recording
+    from gnss_ins.smoother.run import mag_model_from, smooth_recording
+
+    team = real_dir / "freecode23-2024-03-24"
+    circles = [team / "circles" / "circle_imu.bag", team / "circles" / "circle_gps.bag"]
+    cal = calibrate_recording(
+        load_recording(circles, require=("imu",)), CalibConfig(), Config().stationary, []
+    )
+    cfg = SmootherConfig()
+    cfg = dataclasses.replace(cfg, noise=dataclasses.replace(cfg.noise, mode="auto"))
+    rec = load_recording([team / "drive1" / "drive1.bag"])
+    _, sol, _, _ = smooth_recording(rec, cfg, mag_model=mag_model_from(cal, cfg, "circles"))
+    auto = sol.noise
+    assert auto is not None and auto.settled
+    assert auto.scales["imu"] == pytest.approx(0.82, abs=0.08)
+    assert auto.scales["nhc"] == pytest.approx(0.42, abs=0.05)
+    assert auto.scales["mag"] == pytest.approx(3.2, abs=0.3)
+    assert auto.groups["nhc"].rho == pytest.approx(0.43, abs=0.06)
+    assert auto.groups["mag"].rho == pytest.approx(0.79, abs=0.05)
+    assert auto.scales["gnss"] == pytest.approx(1 / SCALE_LIMIT)
+    assert "correlated" in auto.groups["gnss"].note

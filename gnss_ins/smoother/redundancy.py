@@ -1,0 +1,180 @@
+r"""What the fit does to each factor group's residuals: the hat matrix, probed.
+
+At a solution the whitened linear system of the drive is A·δ ≈ b (every factor's rows,
+:meth:`gnss_ins.smoother.solve.DriveGraph.linear_system`), with ``r = −b`` the whitened
+(and robustly weighted) residuals. For errors e with unit covariance the residuals are
+``r = (I − H)·e`` with the hat matrix
+
+    H = A (AᵀA)⁻¹ Aᵀ        (m × m, a projection: 0 ≤ H_ii ≤ 1, tr H = number of unknowns)
+
+so the fit both absorbs error (E‖r_g‖² = n_g − tr H_gg: group g's *redundancy*) and
+correlates residuals that were independent (E[r_i r_j] = −H_ij). Both are what
+:mod:`gnss_ins.smoother.noise_auto` needs to read the residuals honestly.
+
+H is never formed: :class:`HatSolver` applies it to any vectors (one sparse solve of
+AᵀA per vector), which is all the estimates need — Hutchinson's trace estimator with
+Rademacher probes z (±1 per row of a group), ``E[zᵀ H z] = tr H_gg``, whose standard
+deviation per probe is at most √(2·tr H_gg) (H is a projection), and the Monte-Carlo
+moments of :mod:`gnss_ins.smoother.noise_auto`.
+
+The system is solved with SciPy's sparse LU (SuperLU in symmetric mode, minimum-degree
+ordering on AᵀA, no pivoting: AᵀA is positive definite) after scaling every column to unit
+norm (the calibration's tesla columns are 10⁶ times smaller than the others). GTSAM holds
+the same system but its Python interface cannot solve it for another right-hand side;
+:meth:`gtsam.GaussianFactorGraph.sparseJacobian_` hands it over.
+
+Rows are labelled by factor group (:data:`GROUPS`) and by *series*: the rows of one
+component of one kind of factor, in time order (e.g. the non-holonomic lateral residual at
+every state and sub-sample), for the time correlation.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import gtsam
+import numpy as np
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from scipy.sparse.linalg import splu
+
+from gnss_ins.errors import SolverError
+from gnss_ins.smoother.rows import ROW_KINDS
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+PROBES = 16
+SEED = 20261215  # probes are drawn from a fixed seed: a run is repeatable
+# The built-in factors' groups (solve.builtin_graph) then the project's rows (ROW_KINDS).
+GROUPS = ("imu", "gnss_gm", "prior", "zupt", *ROW_KINDS)
+
+
+@dataclass(frozen=True)
+class LabelledSystem:
+    """A (m × p, sparse), b (m,), and per row its group (index into :data:`GROUPS`) and
+    series (rows of a series are in time order; ``series_group[s]`` is the series' group)."""
+
+    A: sp.csr_matrix
+    b: FloatArray
+    group: IntArray
+    series: IntArray
+    series_group: IntArray
+
+    @property
+    def residuals(self) -> FloatArray:
+        out: FloatArray = -self.b
+        return out
+
+    def rows_of(self, group: str) -> IntArray:
+        out: IntArray = np.flatnonzero(self.group == GROUPS.index(group))
+        return out
+
+    def series_of(self, group: str) -> list[IntArray]:
+        """The row indices of each series of ``group``, each in time order."""
+        g = GROUPS.index(group)
+        return [np.flatnonzero(self.series == s) for s in np.flatnonzero(self.series_group == g)]
+
+
+def builtin_labels(builtin: gtsam.NonlinearFactorGraph) -> list[tuple[str, int]]:
+    """(group, rows) of every factor of :func:`gnss_ins.smoother.solve.builtin_graph`."""
+    out = []
+    for k in range(builtin.size()):
+        f = builtin.at(k)
+        rows = int(f.dim())
+        if isinstance(f, gtsam.CombinedImuFactor):
+            group = "imu"
+        elif isinstance(f, gtsam.LinearContainerFactor):
+            group = "gnss_gm"  # the Gauss-Markov chain of the GNSS error (and its start)
+        elif rows == 3 and chr(gtsam.Symbol(f.keys()[0]).chr()) == "v":
+            group = "zupt"
+        else:
+            group = "prior"
+        out.append((group, rows))
+    return out
+
+
+def label_system(
+    linear: gtsam.GaussianFactorGraph,
+    dim: int,
+    builtin: list[tuple[str, int]],
+    row_kind: IntArray,
+    row_component: IntArray,
+) -> LabelledSystem:
+    """The linear system as one sparse matrix with its row labels: ``builtin`` for the
+    built-in factors (in graph order, :func:`builtin_labels`), then the project's rows
+    (:class:`gnss_ins.smoother.rows.StateRows` ``kind``/``component``); ``dim`` the total
+    dimension of the variables."""
+    ijv = linear.sparseJacobian_()
+    i = ijv[0].astype(np.intp) - 1
+    j = ijv[1].astype(np.intp) - 1
+    v = ijv[2]
+    m = sum(r for _, r in builtin) + len(row_kind)
+    is_b = j == dim
+    b = np.zeros(m)
+    b[i[is_b]] = v[is_b]
+    A = sp.csr_matrix((v[~is_b], (i[~is_b], j[~is_b])), shape=(m, dim))
+    group = np.empty(m, dtype=np.intp)
+    series = np.empty(m, dtype=np.intp)
+    series_group: list[int] = []
+    ids: dict[tuple[str, int], int] = {}
+
+    def series_id(g: str, comp: int) -> int:
+        if (g, comp) not in ids:
+            ids[(g, comp)] = len(series_group)
+            series_group.append(GROUPS.index(g))
+        return ids[(g, comp)]
+
+    row = 0
+    for g, rows in builtin:
+        group[row : row + rows] = GROUPS.index(g)
+        for c in range(rows):
+            series[row + c] = series_id(g, c)
+        row += rows
+    for kind in np.unique(row_kind).tolist():
+        here = np.flatnonzero(row_kind == kind)
+        g = ROW_KINDS[kind]
+        group[row + here] = GROUPS.index(g)
+        for comp in np.unique(row_component[here]).tolist():
+            series[row + here[row_component[here] == comp]] = series_id(g, comp)
+    return LabelledSystem(A, b, group, series, np.array(series_group, dtype=np.intp))
+
+
+class HatSolver:
+    """H·E for any vectors E (m × k), from one factorisation of AᵀA (module docstring)."""
+
+    def __init__(self, system: LabelledSystem) -> None:
+        A = system.A.tocsc()
+        norms = np.sqrt(np.asarray(A.multiply(A).sum(axis=0)).ravel())
+        if np.any(norms == 0.0):
+            raise SolverError("a variable of the drive has no factor: its redundancy is undefined")
+        self.As = (A @ sp.diags(1.0 / norms)).tocsr()
+        N = (self.As.T @ self.As).tocsc()
+        try:
+            # AᵀA is symmetric positive definite: no pivoting, a symmetric ordering (100×
+            # less fill than SuperLU's default partial pivoting on drive1)
+            self.lu = splu(
+                N,
+                permc_spec="MMD_AT_PLUS_A",
+                diag_pivot_thresh=0.0,
+                options={"SymmetricMode": True},
+            )
+        except RuntimeError as err:  # exactly singular
+            raise SolverError(f"the solve's normal matrix is singular ({err})") from None
+
+    def apply(self, E: FloatArray) -> FloatArray:
+        out: FloatArray = np.asarray(self.As @ self.lu.solve(np.asarray(self.As.T @ E)))
+        return out
+
+    def trace(self, rows: IntArray, probes: int = PROBES, seed: int = SEED) -> tuple[float, float]:
+        """tr H over ``rows`` and its standard error (Hutchinson, Rademacher probes on
+        ``rows`` only)."""
+        rng = np.random.default_rng(seed)
+        Z = np.zeros((self.As.shape[0], probes))
+        Z[rows] = rng.choice(np.array([-1.0, 1.0]), size=(len(rows), probes))
+        per_probe = np.sum(Z[rows] * self.apply(Z)[rows], axis=0)
+        se = float(per_probe.std(ddof=1) / np.sqrt(probes)) if probes > 1 else 0.0
+        return float(per_probe.mean()), se
+
+
+__all__ = ["GROUPS", "HatSolver", "LabelledSystem", "builtin_labels", "label_system"]
