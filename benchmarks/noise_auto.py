@@ -6,9 +6,11 @@ simulated; for drive1 the team's circles give the magnetometer calibration. Each
 smoothed once with the held-out windows of ``gnss-ins tune`` withheld (4 outages of 30 s,
 the odd windows of :func:`gnss_ins.tune.run.folds`) and scored by
 :func:`gnss_ins.tune.run.held_out`: withheld-fix median, RMS(error/σ), and on the simulator
-the relative 10 s error and horizontal RMSE against truth. Configs: the shipped defaults,
-the defaults with ``[noise] mode = "auto"``, the simulator-matched config (simulator only)
-and any ``--tuned`` files (a tuned config per drive, ``NAME=FILE``).
+the relative 10 s error and horizontal RMSE against truth, and the states' horizontal
+RMS(error/σ) against the truth (:func:`gnss_ins.eval.consistency.state_consistency`).
+Configs: the shipped defaults, the defaults with ``[noise] mode = "auto"``, the
+simulator-matched config (simulator only) and any ``--tuned`` files (a tuned config per
+drive, ``NAME=FILE``).
 
     .venv/bin/python benchmarks/noise_auto.py [--seeds 41,42] [--drive1]
         [--tuned sim41=a.toml,drive1=b.toml]
@@ -22,19 +24,30 @@ import tempfile
 import time
 from pathlib import Path
 
+import numpy as np
+
 from gnss_ins.calib.config import CalibConfig
 from gnss_ins.calib.run import calibrate_recording
 from gnss_ins.config import Config
+from gnss_ins.eval.consistency import state_consistency
+from gnss_ins.eval.run import load_truth
 from gnss_ins.io.load import load_recording
 from gnss_ins.sim.run import simulate_command
 from gnss_ins.smoother.config import SmootherConfig, load_smoother_config
+from gnss_ins.smoother.run import smooth_recording
 from gnss_ins.study.run import StudyOptions
 from gnss_ins.study.spec import DriveSpec
 from gnss_ins.tune.run import folds, held_out
 
 ROOT = Path(__file__).resolve().parents[1]
 REAL = ROOT.parent / "shared" / "data" / "real"
-KEYS = ("relative_10s_rms_m", "horizontal_rmse_m", "withheld_median_m", "error_over_sigma_rms")
+KEYS = (
+    "relative_10s_rms_m",
+    "horizontal_rmse_m",
+    "withheld_median_m",
+    "error_over_sigma_rms",
+    "truth_e_over_sigma_rms",
+)
 
 
 def auto(cfg: SmootherConfig) -> SmootherConfig:
@@ -46,6 +59,11 @@ def score(name: str, label: str, ds: DriveSpec, cfg: SmootherConfig, opts: Study
     t = time.perf_counter()
     d = held_out(ds, cfg, opts, report).to_dict()
     took = time.perf_counter() - t
+    if ds.truth is not None:  # the states' horizontal error against the truth, over σ
+        rec = load_recording([Path(p) for p in ds.paths])
+        pb, sol, _, _ = smooth_recording(rec, cfg, outages_s=list(report))
+        z = state_consistency(pb, sol, load_truth(Path(ds.truth))[0])
+        d["truth_e_over_sigma_rms"] = float(np.hypot(z["east_nees"], z["north_nees"]) / np.sqrt(2))
     cells = " ".join(f"{d.get(k, float('nan')):>22.3f}" for k in KEYS)
     print(f"{name:8s} {label:12s} {cells} {took:6.1f}", flush=True)
 

@@ -1,6 +1,6 @@
 """Smoother speed: simulate a city drive, then time `run_smooth` end to end.
 
-Usage: python benchmarks/smoother_speed.py [--minutes 60] [--minutes 15]
+Usage: python benchmarks/smoother_speed.py [--minutes 60] [--minutes 15] [--noise auto]
 Prints the time split (reading, preintegration, building, optimizing, marginals, the second
 pass after dropping gross GNSS errors, writing) and the peak resident memory. The baseline
 comparison is off (`baseline=False`): this times the smoother. Timings depend on the
@@ -23,6 +23,7 @@ from gnss_ins.smoother.run import run_smooth
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--minutes", type=float, action="append", default=[])
+    ap.add_argument("--noise", choices=("config", "auto"), help="the [noise] mode")
     args = ap.parse_args()
     for minutes in args.minutes or [15.0, 60.0]:
         with tempfile.TemporaryDirectory() as tmp:
@@ -32,7 +33,9 @@ def main() -> None:
             write_simulation(simulate(cfg), root / "sim")
             t_sim = time.perf_counter() - t
             t, cpu = time.perf_counter(), time.process_time()
-            res = run_smooth([root / "sim" / "drive.bag"], root / "run", baseline=False)
+            res = run_smooth(
+                [root / "sim" / "drive.bag"], root / "run", baseline=False, noise=args.noise
+            )
             total, cpu = time.perf_counter() - t, time.process_time() - cpu
             split = ", ".join(f"{k} {v:.2f}" for k, v in res.summary["timings_s"].items())
             peak_mb = resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024

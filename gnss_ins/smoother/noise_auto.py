@@ -79,6 +79,7 @@ from gnss_ins.smoother.redundancy import SEED, HatSolver, LabelledSystem
 
 if TYPE_CHECKING:
     from gnss_ins.graph.build import MagModel, Problem
+    from gnss_ins.smoother.rows import Point
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -269,6 +270,7 @@ class AutoNoise:
     settled: bool
     history: list[dict[str, float]]
     notes: dict[str, str]  # clipped scales, in words
+    last_point: Point | None = None  # the last round's solution (the final solve starts there)
 
     def to_dict(self) -> dict[str, object]:
         return {
@@ -375,19 +377,26 @@ def auto_noise(
 
     quick = replace(cfg, solver=replace(cfg.solver, marginals=False))
     rounds = 0
+    last: Point | None = None  # each round starts from the previous one's solution
 
     def solve_at(scales: Mapping[str, float]) -> dict[str, GroupMoments]:
-        nonlocal rounds
+        nonlocal rounds, last
         rounds += 1
         c = scaled_config(quick, scales)
         pb = build(c, scaled_mag_model(mag_model, scales))
-        sol = solve(pb, c)
+        sol = solve(pb, c, start=last)
+        last = sol.point
         now = ", ".join(f"{g} ×{scales.get(g, 1.0):.3g}" for g in GROUPS)
-        say(f"noise auto, round {rounds}: solved at {now}")
+        say(f"noise auto, round {rounds}: solved at {now} ({sol.iterations} iterations)")
         return system_moments(fitted_system(pb, c, sol))
 
     out = estimate_in_rounds(solve_at, cfg.noise.max_rounds, cfg.noise.tolerance)
-    return scaled_config(cfg, out.scales), scaled_mag_model(mag_model, out.scales), out
+    assert last is not None
+    return (
+        scaled_config(cfg, out.scales),
+        scaled_mag_model(mag_model, out.scales),
+        replace(out, last_point=last),
+    )
 
 
 GROUP_KEYS = {

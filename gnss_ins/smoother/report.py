@@ -402,6 +402,8 @@ def write_smoother_report(
             )
         )
 
+    if s.get("noise", {}).get("mode") == "auto":
+        sections.append(_noise_section(s["noise"]))
     sections.append(_solver_section(s))
     drive = ", ".join(Path(p).name for p in s["inputs"]["drive"])
     return write_report(
@@ -552,7 +554,47 @@ def _free_inertial_section(
         inside = (t[w] >= start) & (t[w] < start + length)
         for name, e in errors:
             rows += outage_rows(name, start, length, t[w][inside] - start, e[inside])
-    return free_inertial_section(ImuNoise(**s["config"]["imu"]), rows)
+    imu = dict(s["config"]["imu"])
+    for key, value in s.get("noise", {}).get("sigma_used", {}).items():  # --noise auto
+        section, leaf = key.split(".")
+        if section == "imu":
+            imu[leaf] = value
+    return free_inertial_section(ImuNoise(**imu), rows)
+
+
+def _noise_section(noise: dict[str, Any]) -> Section:
+    """``--noise auto``: each group's scale, the σ it gave, and how well the drive knows it."""
+    rows = []
+    for g, scale in noise["scales"].items():
+        gs = noise["groups"].get(g, {})
+        rows.append(
+            (
+                g,
+                f"×{scale:.3g}",
+                num(gs.get("error_lag1_correlation"), 2),
+                num(gs.get("tau_samples"), 2),
+                num(gs.get("redundancy"), 0) + f" of {gs.get('n', 0)}",
+                num(gs.get("n_effective"), 0),
+                num(100 * gs.get("relative_standard_error", float("nan")), 1, "%"),
+                str(gs.get("note", "")) or noise["notes"].get(g, ""),
+            )
+        )
+    used = [(k, f"{v:.4g}") for k, v in noise["sigma_used"].items()]
+    state = "settled" if noise["settled"] else "NOT settled"
+    return Section(
+        f"Noise scales (--noise auto: {noise['rounds']} rounds, {state})",
+        tables=[
+            Table(
+                "Scale of each factor group's σ (of the config's), the errors' lag-1 "
+                "correlation ρ and integrated time τ (samples), the redundancy (rows the fit "
+                "leaves free), the effective sample size (redundancy / τ) and the scale's "
+                "relative standard error",
+                rows,
+                ("group", "scale", "ρ", "τ", "redundancy", "n_eff", "± (rel.)", "note"),
+            ),
+            Table("σ used", used),
+        ],
+    )
 
 
 def _outage_section(

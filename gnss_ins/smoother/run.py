@@ -210,7 +210,7 @@ def smooth_recording(
     pb = build(cfg, mag_model)
     t_pre = time.perf_counter() - t
     say(f"preintegrated {len(pb.pims)} intervals between {len(pb.t_s)} states")
-    sol = solve(pb, cfg, progress=say)
+    sol = solve(pb, cfg, progress=say, start=None if auto is None else auto.last_point)
     sol.noise = auto
     timings = {"preintegration_s": t_pre, **sol.timings_s}
     if auto is not None:

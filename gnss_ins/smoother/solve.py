@@ -596,14 +596,16 @@ def solve(
     pb: Problem,
     cfg: SmootherConfig,
     progress: Callable[[str], None] | None = None,
+    start: Point | None = None,
 ) -> Solution:
     """Optimise the problem (module docstring); ``pb`` is not changed. ``progress`` receives
-    one line per step."""
+    one line per step; ``start``: a point of the same problem to start from (another
+    solution's, e.g. at other σ) instead of the problem's initial values."""
     say = progress or (lambda _line: None)
     timings: dict[str, float] = {}
     t = time.perf_counter()
     graph = DriveGraph(pb, cfg)
-    values = initial_values(pb, cfg)
+    values = initial_values(pb, cfg) if start is None else values_of(start, graph.gnss_states)
     timings["build_s"] = time.perf_counter() - t
     t = time.perf_counter()
     lm = levenberg_marquardt(graph, values, pb.fix_used, say)

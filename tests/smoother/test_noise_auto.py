@@ -228,6 +228,8 @@ def test_smooth_noise_auto_on_a_simulated_drive(sim_drive: Path, tmp_path: Path)
     text = noise_text(noise)
     assert text is not None and "nhc ×" in text
     assert res.summary["config"]["noise"]["mode"] == "auto"
+    html = (tmp_path / "run" / "report.html").read_text(encoding="utf-8")
+    assert "Noise scales (--noise auto" in html and "nhc.sigma_lateral_mps" in html
 
 
 def test_the_config_mode_and_its_override() -> None:
