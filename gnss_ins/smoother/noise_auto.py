@@ -33,9 +33,11 @@ Time correlation
     outages got worse, 1.51 vs 1.25 m).
 
 The estimate: moments matched through the fit
-    Group g's residual lag-0 and lag-1 sums over its series (one component of one factor
-    kind, in time order), ``c₀ = Σ r_i²`` and ``c₁ = Σ r_i r_{i+1}``, are matched to what
-    the *same fit* makes of modelled errors:
+    Group g's residual sums over its series (one component of one factor kind, in time
+    order) at lag 0, ``c₀ = Σ r_i²``, and over the lags within :data:`WINDOW_S` (5 s: 1..L
+    samples, 20 for the non-holonomic rows at 4-5 Hz, 5 for the 1 Hz magnetometer),
+    ``c₁ = Σ_k Σ r_i r_{i+k}``, are matched to what the *same fit* makes of modelled
+    errors:
 
         E[c_k] = s²·(a_k(ρ) + o_k)
 
@@ -47,6 +49,13 @@ The estimate: moments matched through the fit
     ρ̂ solves c₁/c₀ = (a₁ + o₁)/(a₀ + o₀) (interpolated on the grid, clipped to its
     ends), s² = c₀/(a₀(ρ̂) + o₀), and the group's scale step is √(s²·τ(ρ̂)). Because the fit
     is inside the moments, the estimate hardly moves with the σ the round was solved at.
+
+    The window sets which correlation counts: real errors have more than one time scale
+    (drive1's non-holonomic error: ρ̂ 0.43 matched at one lag (0.2 s), 0.68 over 1 s, the
+    grid's 0.95 over 3-5 s; the scale ×0.42, ×0.72, ×3.75 of the old hand fit). 5 s is the
+    time over which the smoother bridges a gap with the IMU and the non-holonomic
+    constraint alone, and what ``gnss-ins tune`` found on drive1 by cross-validation
+    agrees with it (non-holonomic ×3.4 of the hand fit).
 
     The GNSS error's correlated part has states of its own (the Gauss-Markov chain), so the
     white GNSS σ is the component at ρ = 0 (:data:`MODELLED_CORRELATION`); residual
@@ -85,12 +94,14 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 GROUPS = ("imu", "nhc", "mag", "gnss")
-RHO_GRID = (0.0, 0.3, 0.5, 0.65, 0.8, 0.9, 0.95)  # lag-1 error correlations tried
+# lag-1 error correlations tried; the last, τ = 39 samples, bounds the inflation
+RHO_GRID = (0.0, 0.3, 0.5, 0.65, 0.8, 0.9, 0.95)
 DRAWS = 8  # Monte-Carlo draws of the errors per ρ (and for the other groups' part)
 SCALE_LIMIT = 10.0  # total scales clipped to [1/10, 10] of the starting σ
 MIN_EFFECTIVE = 10.0  # effective samples below which a group's scale is not estimated
 MIN_REDUNDANCY = 0.02  # redundancy fraction below which it is not estimated either
 MAX_ROUNDS = 6
+WINDOW_S = 5.0  # the correlation is matched over the lags within this time (module doc)
 # Groups whose correlated error has states of its own (the GNSS error's Gauss-Markov part):
 # their white σ is the variance component at ρ = 0; residual correlation is reported.
 MODELLED_CORRELATION = frozenset({"gnss"})
@@ -112,11 +123,18 @@ def ar1_draws(
     return np.concatenate(out) if out else np.zeros((0, draws))
 
 
-def lag_sums(r: FloatArray, series: Sequence[IntArray]) -> tuple[FloatArray, FloatArray]:
-    """c₀ = Σ r_i², c₁ = Σ r_i r_{i+1} over the series (rows in time order) of ``r``
-    (m,) or (m, k): arrays of shape () or (k,)."""
+def lag_sums(
+    r: FloatArray, series: Sequence[IntArray], lags: int = 1
+) -> tuple[FloatArray, FloatArray]:
+    """c₀ = Σ r_i² and c₁ = Σ_{k=1..lags} Σ r_i r_{i+k} over the series (rows in time order)
+    of ``r`` (m,) or (m, k): arrays of shape () or (k,)."""
     c0 = sum(np.sum(r[s] ** 2, axis=0) for s in series)
-    c1 = sum(np.sum(r[s[1:]] * r[s[:-1]], axis=0) for s in series)
+    c1 = sum(
+        np.sum(r[s[k:]] * r[s[:-k]], axis=0)
+        for s in series
+        for k in range(1, lags + 1)
+        if len(s) > k
+    )
     return np.asarray(c0, dtype=float), np.asarray(c1, dtype=float)
 
 
@@ -135,15 +153,18 @@ class GroupMoments:
     a1: FloatArray
     o0: float
     o1: float
+    lags: int = 1  # c₁, a₁, o₁ sum the lags 1..lags
 
 
 def system_moments(
     system: LabelledSystem,
     groups: Sequence[str] = GROUPS,
+    duration_s: float | None = None,
     draws: int = DRAWS,
     seed: int = SEED,
 ) -> dict[str, GroupMoments]:
-    """:class:`GroupMoments` of every group with rows, from one factorisation."""
+    """:class:`GroupMoments` of every group with rows, from one factorisation; the lag sums
+    run over :data:`WINDOW_S` of the drive's ``duration_s`` (None: one lag)."""
     hat = HatSolver(system)
     rng = np.random.default_rng(seed)
     m = system.A.shape[0]
@@ -153,18 +174,21 @@ def system_moments(
         if not series:
             continue
         rows = np.concatenate(series)
-        c0, c1 = lag_sums(system.residuals, series)
         lengths = [len(s) for s in series]
+        lags = 1
+        if duration_s:
+            lags = max(1, round(WINDOW_S * max(lengths) / duration_s))
+        c0, c1 = lag_sums(system.residuals, series, lags)
         a0, a1 = [], []
         for rho in RHO_GRID:
             E = np.zeros((m, draws))
             E[rows] = ar1_draws(lengths, rho, draws, rng)
-            k0, k1 = lag_sums(E - hat.apply(E), series)
+            k0, k1 = lag_sums(E - hat.apply(E), series, lags)
             a0.append(float(k0.mean()))
             a1.append(float(k1.mean()))
         E = rng.standard_normal((m, draws))
         E[rows] = 0.0
-        o0, o1 = lag_sums(E - hat.apply(E), series)
+        o0, o1 = lag_sums(E - hat.apply(E), series, lags)
         out[g] = GroupMoments(
             len(rows),
             len(rows) - hat.trace(rows, seed=seed)[0],
@@ -175,6 +199,7 @@ def system_moments(
             np.array(a1),
             float(o0.mean()),
             float(o1.mean()),
+            lags,
         )
     return out
 
@@ -388,7 +413,7 @@ def auto_noise(
         last = sol.point
         now = ", ".join(f"{g} ×{scales.get(g, 1.0):.3g}" for g in GROUPS)
         say(f"noise auto, round {rounds}: solved at {now} ({sol.iterations} iterations)")
-        return system_moments(fitted_system(pb, c, sol))
+        return system_moments(fitted_system(pb, c, sol), duration_s=float(pb.t_s[-1] - pb.t_s[0]))
 
     out = estimate_in_rounds(solve_at, cfg.noise.max_rounds, cfg.noise.tolerance)
     assert last is not None

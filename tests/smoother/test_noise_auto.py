@@ -47,6 +47,8 @@ def test_lag_sums() -> None:
     c0, c1 = lag_sums(r, [np.array([0, 1, 2]), np.array([3, 4])])
     assert float(c0) == 1 + 4 + 9 + 100 + 400
     assert float(c1) == 1 * 2 + 2 * 3 + 10 * 20  # never across two series
+    _, c12 = lag_sums(r, [np.array([0, 1, 2]), np.array([3, 4])], lags=2)
+    assert float(c12) == float(c1) + 1 * 3
 
 
 # A 1-D track of n states observed by positions z (group "mag" here: a group whose
