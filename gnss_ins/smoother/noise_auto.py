@@ -179,26 +179,25 @@ def system_moments(
         if duration_s:
             lags = max(1, round(WINDOW_S * max(lengths) / duration_s))
         c0, c1 = lag_sums(system.residuals, series, lags)
-        a0, a1 = [], []
-        for rho in RHO_GRID:
-            E = np.zeros((m, draws))
-            E[rows] = ar1_draws(lengths, rho, draws, rng)
-            k0, k1 = lag_sums(E - hat.apply(E), series, lags)
-            a0.append(float(k0.mean()))
-            a1.append(float(k1.mean()))
-        E = rng.standard_normal((m, draws))
-        E[rows] = 0.0
-        o0, o1 = lag_sums(E - hat.apply(E), series, lags)
+        # Every draw in one solve: AR(1) errors in g for each ρ, then white errors elsewhere.
+        K = len(RHO_GRID)
+        E = np.zeros((m, (K + 1) * draws))
+        for k, rho in enumerate(RHO_GRID):
+            E[rows, k * draws : (k + 1) * draws] = ar1_draws(lengths, rho, draws, rng)
+        E[:, K * draws :] = rng.standard_normal((m, draws))
+        E[rows, K * draws :] = 0.0
+        k0, k1 = lag_sums(E - hat.apply(E), series, lags)
+        k0, k1 = k0.reshape(K + 1, draws).mean(axis=1), k1.reshape(K + 1, draws).mean(axis=1)
         out[g] = GroupMoments(
             len(rows),
             len(rows) - hat.trace(rows, seed=seed)[0],
             float(c0),
             float(c1),
             np.array(RHO_GRID),
-            np.array(a0),
-            np.array(a1),
-            float(o0.mean()),
-            float(o1.mean()),
+            k0[:K],
+            k1[:K],
+            float(k0[K]),
+            float(k1[K]),
             lags,
         )
     return out
@@ -315,18 +314,24 @@ def estimate_in_rounds(
 ) -> AutoNoise:
     """Variance components by iteration: ``solve_at(scales)`` solves with every group's σ
     multiplied by its scale and returns each group's moments there; the scales are
-    multiplied by each round's steps (clipped to the limits) until none moves by more
-    than ``tol`` (relative) or ``max_rounds`` solves have been made. The last solve was at
+    multiplied by each round's steps (clipped to the limits; a step that turns back is
+    halved, in log-scale) until none moves by more than ``tol`` (relative) or
+    ``max_rounds`` solves have been made. The last solve was at
     the returned scales only when ``settled``."""
     scales: dict[str, float] = {}
     history: list[dict[str, float]] = []
     groups: dict[str, GroupScale] = {}
     notes: dict[str, str] = {}
+    previous_step: dict[str, float] = {}
     for k in range(1, max_rounds + 1):
         groups = {g: estimate_group(g, mo) for g, mo in solve_at(scales).items()}
         new, notes = {}, {}
         for g, gs in groups.items():
-            want = scales.get(g, 1.0) * gs.scale
+            step = gs.scale
+            if (step - 1.0) * (previous_step.get(g, 1.0) - 1.0) < 0.0:
+                step = float(np.sqrt(step))  # it turned back: half the step (no oscillation)
+            previous_step[g] = step
+            want = scales.get(g, 1.0) * step
             new[g] = float(np.clip(want, 1 / SCALE_LIMIT, SCALE_LIMIT))
             if new[g] != want:
                 notes[g] = (
@@ -346,8 +351,8 @@ def scaled_config(cfg: SmootherConfig, scales: Mapping[str, float]) -> SmootherC
 
     imu: the white-noise densities and the bias walks; nhc: lateral and vertical σ;
     mag: sigma_deg, its floor and the calibration factor (a calibration's own σ:
-    :func:`scaled_mag_model`); gnss: the white σ; gnss_gm: the Gauss-Markov σ (its
-    correlation time stays)."""
+    :func:`scaled_mag_model`); gnss: the white σ (the Gauss-Markov part keeps its σ and
+    τ)."""
     s = {g: float(scales.get(g, 1.0)) for g in GROUPS}
     imu = cfg.imu
     imu = replace(
