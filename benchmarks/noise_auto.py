@@ -55,9 +55,9 @@ def auto(cfg: SmootherConfig) -> SmootherConfig:
 
 
 def score(name: str, label: str, ds: DriveSpec, cfg: SmootherConfig, opts: StudyOptions) -> None:
-    _, report = folds(ds, 4, 30.0)
+    report = folds(ds, 4, 30.0)[1][0]  # tune's held-out set of 4 windows
     t = time.perf_counter()
-    d = held_out(ds, cfg, opts, report).to_dict()
+    d = held_out(ds, cfg, opts, [report]).to_dict()
     took = time.perf_counter() - t
     if ds.truth is not None:  # the states' horizontal error against the truth, over σ
         rec = load_recording([Path(p) for p in ds.paths])

@@ -27,32 +27,24 @@ from gnss_ins.errors import SolverError
 from gnss_ins.eval.withheld import GaussMarkov, Predictive, bridge_weights
 from gnss_ins.graph.build import Problem
 from gnss_ins.smoother.config import SmootherConfig
-from gnss_ins.smoother.solve import B, C, DriveGraph, E, Solution, V, X
+from gnss_ins.smoother.solve import DriveGraph, E, Solution, X, values_of
 
 FloatArray = NDArray[np.float64]
-
-
-def _values(pb: Problem, sol: Solution, graph: DriveGraph) -> gtsam.Values:
-    """The solution as GTSAM values (as :func:`gnss_ins.smoother.solve.initial_values` lays
-    them out)."""
-    vals = gtsam.Values()
-    for i in range(len(pb.t_s)):
-        vals.insert(X(i), gtsam.Pose3(gtsam.Rot3(sol.R[i]), sol.p[i]))
-        vals.insert(V(i), sol.v[i])
-        vals.insert(B(i), gtsam.imuBias.ConstantBias(sol.bias[i, :3], sol.bias[i, 3:]))
-    vals.insert(C, sol.calib.copy())
-    for i in graph.gnss_states.tolist():
-        vals.insert(E(i), sol.gnss_error[i].copy())
-    return vals
 
 
 def withheld_predictive(pb: Problem, sol: Solution, cfg: SmootherConfig) -> Predictive | None:
     """The solve's statement about its withheld fixes (module docstring): per state the σ
     of the antenna plus the bridged error (the joint marginal at withheld fix states, the
     position's marginal elsewhere), the fixes' white σ and the error states of the fixes
-    used. None when the solve computed no marginals (``solver.marginals = false``)."""
+    used. None when the solve computed no marginals (``solver.marginals = false``).
+    ``cfg`` is the config the solve was given: with ``[noise] mode = "auto"`` the scales the
+    solve found (``sol.noise``) are applied here, as the solve applied them."""
     if sol.sigma_p is None:
         return None
+    if sol.noise is not None:
+        from gnss_ins.smoother.noise_auto import scaled_config
+
+        cfg = scaled_config(cfg, sol.noise.scales)
     g = cfg.gnss
     sigma = sol.sigma_p[:, :2].copy()
     used = np.flatnonzero(sol.fix_used)
@@ -65,7 +57,7 @@ def withheld_predictive(pb: Problem, sol: Solution, cfg: SmootherConfig) -> Pred
         withheld = np.flatnonzero(pb.fix_withheld)
         if withheld.size:
             graph = DriveGraph(pb, cfg)
-            it = graph.at(_values(pb, sol, graph), sol.fix_used)
+            it = graph.at(values_of(sol.point, graph.gnss_states), sol.fix_used)
             try:
                 marg = gtsam.Marginals(graph.linear_system(it), it.values)
             except RuntimeError as err:
