@@ -156,7 +156,7 @@ class NoiseConfig:
     # magnetometer, GNSS) scaled by variance components estimated in the solve
     # (gnss_ins/smoother/noise_auto.py; `smooth --noise auto`)
     mode: str = field(default="config", metadata={"choices": ("config", "auto")})
-    max_rounds: int = field(default=6, metadata=span(1, 20))  # solves to estimate the scales
+    max_rounds: int = field(default=8, metadata=span(1, 20))  # solves to estimate the scales
     tolerance: float = field(default=0.05, metadata=span(1e-4, 1.0))  # relative: settled
 
 

@@ -100,7 +100,7 @@ DRAWS = 8  # Monte-Carlo draws of the errors per ρ (and for the other groups' p
 SCALE_LIMIT = 10.0  # total scales clipped to [1/10, 10] of the starting σ
 MIN_EFFECTIVE = 10.0  # effective samples below which a group's scale is not estimated
 MIN_REDUNDANCY = 0.02  # redundancy fraction below which it is not estimated either
-MAX_ROUNDS = 6
+MAX_ROUNDS = 8
 WINDOW_S = 5.0  # the correlation is matched over the lags within this time (module doc)
 # Groups whose correlated error has states of its own (the GNSS error's Gauss-Markov part):
 # their white σ is the variance component at ρ = 0; residual correlation is reported.
