@@ -87,6 +87,12 @@ def test_drive1_outage_study_aligns_each_estimator(real_dir: Path, tmp_path: Pat
     assert abs(float(s["time_offset_s"])) < 0.05  # measured -0.02..-0.01
     assert float(s["withheld_median_m"]) < float(b["withheld_median_m"]) / 3
     assert int(s["withheld_n"]) == int(b["withheld_n"]) == 30
+    # the smoother's own prediction of the withheld fixes is scored too (tune's score);
+    # the baseline states no σ and no correlated error: no prediction
+    assert float(s["withheld_nll"]) == pytest.approx(2.31, abs=0.1)  # measured 2.306
+    assert float(s["prediction_median_m"]) == pytest.approx(0.94, abs=0.1)  # measured 0.939
+    assert float(s["error_over_sigma_rms"]) == pytest.approx(0.61, abs=0.06)  # measured 0.611
+    assert b["withheld_nll"] == "" and b["error_over_sigma_rms"] == ""
     study = tomllib.loads((out / "study.toml").read_text())
     (window,) = study["plan"]["placement"][0]["windows"]
     assert window == {"window": 0, "start_s": float(s["start_s"]), "duration_s": 30.0}
