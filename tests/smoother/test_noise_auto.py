@@ -248,13 +248,16 @@ def test_the_config_mode_and_its_override() -> None:
 
 @pytest.mark.real
 def test_drive1_noise_auto(real_dir: Path) -> None:
-    """drive1 from the shipped defaults: measured imu ×0.82, nhc ×0.42 (errors correlated at
-    lag 1 by 0.43 at 5 Hz), mag ×3.2 (by 0.79 at 1 Hz); the GNSS white σ runs to the clip
-    (the Gauss-Markov part takes the fixes' wander) and says its residuals are correlated."""
+    """drive1 from the shipped defaults, measured: imu ×0.57, nhc ×3.75 (its errors
+    correlated over seconds: ρ at the grid's end, 0.95, matched over 5 s), mag ×3.84 (ρ 0.82
+    at 1 Hz); the GNSS white σ runs to the clip (the Gauss-Markov part takes the fixes'
+    wander) and says its residuals are correlated. The looser non-holonomic σ moves x_c
+    from 0.93 m to 1.21 m."""
     from gnss_ins.calib.config import CalibConfig
     from gnss_ins.calib.run import calibrate_recording
     from gnss_ins.config import Config
     from gnss_ins.io.load import load_recording
+    from gnss_ins.smoother.noise_auto import RHO_GRID
     from gnss_ins.smoother.run import mag_model_from, smooth_recording
 
     team = real_dir / "freecode23-2024-03-24"
@@ -267,11 +270,12 @@ def test_drive1_noise_auto(real_dir: Path) -> None:
     rec = load_recording([team / "drive1" / "drive1.bag"])
     _, sol, _, _ = smooth_recording(rec, cfg, mag_model=mag_model_from(cal, cfg, "circles"))
     auto = sol.noise
-    assert auto is not None and auto.settled
-    assert auto.scales["imu"] == pytest.approx(0.82, abs=0.08)
-    assert auto.scales["nhc"] == pytest.approx(0.42, abs=0.05)
-    assert auto.scales["mag"] == pytest.approx(3.2, abs=0.3)
-    assert auto.groups["nhc"].rho == pytest.approx(0.43, abs=0.06)
-    assert auto.groups["mag"].rho == pytest.approx(0.79, abs=0.05)
+    assert auto is not None and auto.settled and auto.rounds <= 5
+    assert auto.scales["imu"] == pytest.approx(0.57, abs=0.06)
+    assert auto.scales["nhc"] == pytest.approx(3.75, abs=0.35)
+    assert auto.scales["mag"] == pytest.approx(3.84, abs=0.35)
+    assert auto.groups["nhc"].rho == RHO_GRID[-1]
+    assert auto.groups["mag"].rho == pytest.approx(0.82, abs=0.04)
     assert auto.scales["gnss"] == pytest.approx(1 / SCALE_LIMIT)
     assert "correlated" in auto.groups["gnss"].note
+    assert sol.calib[4] == pytest.approx(1.21, abs=0.08)  # x_c
