@@ -316,6 +316,11 @@ def run_tune(
         raise ConfigError(f"{bad} {min(opts.folds, opts.report_folds)}: give at least 1")
     if opts.refine_runs < 0:
         raise ConfigError(f"--refine-runs {opts.refine_runs}: give 0 or more")
+    if opts.study.smoother.noise.mode == "auto":
+        raise ConfigError(
+            '--config: [noise] mode = "auto" would rescale every σ tune tries; tune chooses '
+            'them itself: set mode = "config" (or drop the [noise] section)'
+        )
     truth = paths[0].parent / "truth.csv"  # a simulated drive's files carry their truth
     so = opts.study
     drive = DriveSpec(

@@ -91,6 +91,17 @@ def test_bad_tune_options(
     assert not (tmp_path / "t.toml").exists()
 
 
+def test_tune_refuses_a_config_that_scales_the_sigma_itself(
+    city: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    cfg = tmp_path / "auto.toml"
+    cfg.write_text('[noise]\nmode = "auto"\n', encoding="utf-8")
+    argv = ["tune", str(city), "-o", str(tmp_path / "t.toml"), "--config", str(cfg), "--quiet"]
+    assert main(argv) == 2
+    err = capsys.readouterr().err
+    assert 'mode = "auto"' in err and "Traceback" not in err and len(err.splitlines()) == 1
+
+
 def test_starting_config_takes_the_allan_imu_values(tmp_path: Path) -> None:
     f = tmp_path / "imu_noise.toml"
     f.write_text("[imu]\ngyro_noise_density_radps_rthz = 1e-4  # from allan\n")
