@@ -48,7 +48,7 @@ def main() -> None:
                 pb, sol, _, _ = smooth_recording(drive.rec, cfg, outages_s=WINDOWS)
                 times["marginals"].append(time.perf_counter() - t)
                 t = time.perf_counter()
-                withheld_predictive(pb, sol, cfg)
+                withheld_predictive(pb, sol)
                 times["+ predict"].append(time.perf_counter() - t + times["marginals"][-1])
             best = {k: min(v) for k, v in times.items()}
             print(

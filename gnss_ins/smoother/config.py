@@ -12,7 +12,8 @@ vibration level seen while driving (the std of |accel| over 1 s windows divided 
 
 from __future__ import annotations
 
-from dataclasses import dataclass, field, fields
+from collections.abc import Mapping
+from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
@@ -178,33 +179,40 @@ class SmootherConfig:
     stationary: StationaryConfig = field(default_factory=StationaryConfig)
 
 
+def config_value(cfg: SmootherConfig, dotted: str) -> float:
+    """The number at a dotted key (``"nhc.sigma_lateral_mps"``) of a smoother config."""
+    section, leaf = dotted.split(".")
+    return float(getattr(getattr(cfg, section), leaf))
+
+
+def scaled_values(cfg: SmootherConfig, factors: Mapping[str, float]) -> SmootherConfig:
+    """``cfg`` with the number at each dotted key multiplied by its factor (the one way
+    ``tune`` and ``--noise auto`` change σ)."""
+    changes: dict[str, dict[str, float]] = {}
+    for dotted, f in factors.items():
+        section, leaf = dotted.split(".")
+        changes.setdefault(section, {})[leaf] = config_value(cfg, dotted) * f
+    for section, values in changes.items():
+        cfg = replace(cfg, **{section: replace(getattr(cfg, section), **values)})
+    return cfg
+
+
 def load_smoother_config(path: Path | None) -> SmootherConfig:
     """The smoother's own settings from a ``smooth`` config file (other sections ignored)."""
     return load_smooth_config(path).smoother
 
 
 @dataclass(frozen=True)
-class SmoothConfig:
+class SmoothConfig(SmootherConfig):
     """Everything ``gnss-ins smooth`` uses, from its one ``--config`` file.
 
-    The smoother's keys and sections (as in :class:`SmootherConfig`), the reader's
+    The smoother's keys and sections (inherited from :class:`SmootherConfig`), the reader's
     ``[read]``, ``[calib]`` (for ``--calib-from``), and the sections of the complementary
     baseline it runs for comparison (as in ``configs/baseline.toml``). ``[stationary]`` is
     shared by all. So ``configs/smoother.toml``, ``configs/smoother-sim.toml`` and
     ``configs/baseline.toml`` are all valid here.
     """
 
-    state_rate_hz: float = field(default=1.0, metadata=span(0.01, 50.0))
-    heading_anchor_speed_mps: float = field(default=3.0, metadata=span(0.0, 100.0))
-    max_imu_gap_s: float = field(default=10.0, metadata=span(0.01, 600.0))
-    imu: ImuNoise = field(default_factory=ImuNoise)
-    gnss: GnssFactorConfig = field(default_factory=GnssFactorConfig)
-    nhc: NhcConfig = field(default_factory=NhcConfig)
-    mag: MagFactorConfig = field(default_factory=MagFactorConfig)
-    zupt: ZuptConfig = field(default_factory=ZuptConfig)
-    solver: SolverConfig = field(default_factory=SolverConfig)
-    noise: NoiseConfig = field(default_factory=NoiseConfig)
-    stationary: StationaryConfig = field(default_factory=StationaryConfig)
     read: ReadConfig = field(default_factory=ReadConfig)
     calib: CalibConfig = field(default_factory=CalibConfig)
     yaw: YawConfig = field(default_factory=YawConfig)

@@ -83,7 +83,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.signal import lfilter
 
-from gnss_ins.smoother.config import SmootherConfig
+from gnss_ins.smoother.config import SmootherConfig, config_value, scaled_values
 from gnss_ins.smoother.redundancy import SEED, HatSolver, LabelledSystem
 
 if TYPE_CHECKING:
@@ -346,40 +346,28 @@ def estimate_in_rounds(
     return AutoNoise(scales, groups, max_rounds, False, history, notes)
 
 
-def scaled_config(cfg: SmootherConfig, scales: Mapping[str, float]) -> SmootherConfig:
-    """``cfg`` with every σ of each group multiplied by its scale (groups left out: 1).
+# The config's σ of each group (imu: the white-noise densities and the bias walks; mag: σ,
+# its floor and the calibration factor, so that a σ from the calibration scales too, see
+# scaled_mag_model; gnss: the white σ — the Gauss-Markov part keeps its σ and τ).
+GROUP_KEYS = {
+    "imu": (
+        "imu.gyro_noise_density_radps_rthz",
+        "imu.accel_noise_density_mps2_rthz",
+        "imu.gyro_bias_walk_radps_rts",
+        "imu.accel_bias_walk_mps2_rts",
+    ),
+    "nhc": ("nhc.sigma_lateral_mps", "nhc.sigma_vertical_mps"),
+    "mag": ("mag.sigma_deg", "mag.sigma_deg_floor", "mag.sigma_calibration_factor"),
+    "gnss": ("gnss.sigma_h_m", "gnss.sigma_v_m"),
+}
 
-    imu: the white-noise densities and the bias walks; nhc: lateral and vertical σ;
-    mag: sigma_deg, its floor and the calibration factor (a calibration's own σ:
-    :func:`scaled_mag_model`); gnss: the white σ (the Gauss-Markov part keeps its σ and
-    τ)."""
-    s = {g: float(scales.get(g, 1.0)) for g in GROUPS}
-    imu = cfg.imu
-    imu = replace(
-        imu,
-        gyro_noise_density_radps_rthz=imu.gyro_noise_density_radps_rthz * s["imu"],
-        accel_noise_density_mps2_rthz=imu.accel_noise_density_mps2_rthz * s["imu"],
-        gyro_bias_walk_radps_rts=imu.gyro_bias_walk_radps_rts * s["imu"],
-        accel_bias_walk_mps2_rts=imu.accel_bias_walk_mps2_rts * s["imu"],
+
+def scaled_config(cfg: SmootherConfig, scales: Mapping[str, float]) -> SmootherConfig:
+    """``cfg`` with every σ of each group (:data:`GROUP_KEYS`) multiplied by its scale
+    (groups left out: 1)."""
+    return scaled_values(
+        cfg, {key: float(scales.get(g, 1.0)) for g in GROUPS for key in GROUP_KEYS[g]}
     )
-    nhc = replace(
-        cfg.nhc,
-        sigma_lateral_mps=cfg.nhc.sigma_lateral_mps * s["nhc"],
-        sigma_vertical_mps=cfg.nhc.sigma_vertical_mps * s["nhc"],
-    )
-    mag = replace(
-        cfg.mag,
-        sigma_deg=cfg.mag.sigma_deg * s["mag"],
-        sigma_deg_floor=cfg.mag.sigma_deg_floor * s["mag"],
-        sigma_calibration_factor=cfg.mag.sigma_calibration_factor * s["mag"],
-    )
-    g = cfg.gnss
-    gnss = replace(
-        g,
-        sigma_h_m=g.sigma_h_m * s["gnss"],
-        sigma_v_m=g.sigma_v_m * s["gnss"],
-    )
-    return replace(cfg, imu=imu, nhc=nhc, mag=mag, gnss=gnss)
 
 
 def settled(previous: Mapping[str, float], current: Mapping[str, float], tol: float = 0.05) -> bool:
@@ -429,30 +417,13 @@ def auto_noise(
     )
 
 
-GROUP_KEYS = {
-    "imu": (
-        "imu.gyro_noise_density_radps_rthz",
-        "imu.accel_noise_density_mps2_rthz",
-        "imu.gyro_bias_walk_radps_rts",
-        "imu.accel_bias_walk_mps2_rts",
-    ),
-    "nhc": ("nhc.sigma_lateral_mps", "nhc.sigma_vertical_mps"),
-    "mag": ("mag.sigma_deg", "mag.sigma_deg_floor", "mag.sigma_calibration_factor"),
-    "gnss": ("gnss.sigma_h_m", "gnss.sigma_v_m"),
-}
-
-
 def noise_summary(cfg: SmootherConfig, auto: AutoNoise | None) -> dict[str, object]:
     """summary.json's ``noise``: the mode; with ``auto`` the scales, the σ they give (the
     config's keys), each group's estimate with its effective sample size, and the rounds."""
     if auto is None:
         return {"mode": cfg.noise.mode}
     used = scaled_config(cfg, auto.scales)
-    sigma = {
-        key: float(getattr(getattr(used, key.split(".")[0]), key.split(".")[1]))
-        for g in GROUPS
-        for key in GROUP_KEYS[g]
-    }
+    sigma = {key: config_value(used, key) for g in GROUPS for key in GROUP_KEYS[g]}
     return {"mode": "auto", **auto.to_dict(), "sigma_used": sigma}
 
 

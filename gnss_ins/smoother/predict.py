@@ -26,25 +26,21 @@ from numpy.typing import NDArray
 from gnss_ins.errors import SolverError
 from gnss_ins.eval.withheld import GaussMarkov, Predictive, bridge_weights
 from gnss_ins.graph.build import Problem
-from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.smoother.solve import DriveGraph, E, Solution, X, values_of
 
 FloatArray = NDArray[np.float64]
 
 
-def withheld_predictive(pb: Problem, sol: Solution, cfg: SmootherConfig) -> Predictive | None:
+def withheld_predictive(pb: Problem, sol: Solution) -> Predictive | None:
     """The solve's statement about its withheld fixes (module docstring): per state the σ
     of the antenna plus the bridged error (the joint marginal at withheld fix states, the
     position's marginal elsewhere), the fixes' white σ and the error states of the fixes
     used. None when the solve computed no marginals (``solver.marginals = false``).
-    ``cfg`` is the config the solve was given: with ``[noise] mode = "auto"`` the scales the
-    solve found (``sol.noise``) are applied here, as the solve applied them."""
-    if sol.sigma_p is None:
+    The σ are those the solve used (``sol.config``: with ``[noise] mode = "auto"`` the
+    scaled ones)."""
+    if sol.sigma_p is None or sol.config is None:
         return None
-    if sol.noise is not None:
-        from gnss_ins.smoother.noise_auto import scaled_config
-
-        cfg = scaled_config(cfg, sol.noise.scales)
+    cfg = sol.config
     g = cfg.gnss
     sigma = sol.sigma_p[:, :2].copy()
     used = np.flatnonzero(sol.fix_used)

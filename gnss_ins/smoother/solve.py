@@ -126,6 +126,7 @@ class Solution:
     # the noise scales of `[noise] mode = "auto"` (gnss_ins.smoother.noise_auto), set by
     # smooth_recording; None when the config's σ were used as written
     noise: AutoNoise | None = None
+    config: SmootherConfig | None = None  # the config solved with (its σ scaled, if auto)
 
     @property
     def point(self) -> Point:
@@ -143,16 +144,12 @@ def antenna_enu(pb: Problem, sol: Solution, idx: IntArray) -> FloatArray:
 
 
 def initial_values(pb: Problem, cfg: SmootherConfig) -> gtsam.Values:
-    """The problem's initial values (GTSAM)."""
-    vals = gtsam.Values()
-    for i in range(len(pb.t_s)):
-        vals.insert(X(i), gtsam.Pose3(gtsam.Rot3(pb.init_R[i]), pb.init_p[i]))
-        vals.insert(V(i), pb.init_v[i])
-        vals.insert(B(i), gtsam.imuBias.ConstantBias(np.zeros(3), pb.init_gyro_bias))
-    vals.insert(C, pb.calib_prior.copy())
-    for i in gnss_error_states(pb, cfg).tolist():
-        vals.insert(E(i), np.zeros(3))
-    return vals
+    """The problem's initial values (GTSAM): zero accelerometer bias and GNSS errors."""
+    n = len(pb.t_s)
+    bias = np.zeros((n, 6))
+    bias[:, 3:] = pb.init_gyro_bias
+    start = Point(pb.init_R, pb.init_p, pb.init_v, bias, pb.calib_prior.copy(), np.zeros((n, 3)))
+    return values_of(start, gnss_error_states(pb, cfg))
 
 
 def values_of(point: Point, gnss_states: IntArray) -> gtsam.Values:
@@ -640,4 +637,5 @@ def solve(
         calib_covariance=None if unc is None else unc.calib_covariance,
         sigma_bias=None if unc is None else unc.sigma_bias,
         arm_z_p_z_correlation=None if unc is None else unc.arm_z_p_z_correlation,
+        config=cfg,
     )

@@ -33,7 +33,6 @@ from gnss_ins.study.spec import DriveSpec, RunSpec, first_message_ns
 
 if TYPE_CHECKING:  # gtsam is imported by the workers only when they smooth
     from gnss_ins.graph.build import Problem
-    from gnss_ins.smoother.config import SmootherConfig
     from gnss_ins.smoother.solve import Solution
 
 CACHE_SIZE = 2  # drives kept per worker process
@@ -151,7 +150,7 @@ def _withheld_metrics(score: WithheldScore) -> dict[str, Any]:
 
 
 def smoother_withheld(
-    drive: Drive, pb: Problem, sol: Solution, cfg: SmootherConfig, withheld: NDArray[np.bool_]
+    drive: Drive, pb: Problem, sol: Solution, withheld: NDArray[np.bool_]
 ) -> WithheldScore:
     """The smoother's solve at the drive's ``withheld`` fixes (in the drive's frame), with
     its prediction of them when the solve has marginals (:mod:`gnss_ins.eval.withheld`)."""
@@ -167,7 +166,7 @@ def smoother_withheld(
         drive.fix_enu_m,
         withheld,
         track_vel_enu_mps=sol.v,
-        predictive=withheld_predictive(pb, sol, cfg),
+        predictive=withheld_predictive(pb, sol),
     )
 
 
@@ -218,7 +217,7 @@ def _run_smoother(spec: RunSpec, drive: Drive) -> dict[str, Any]:
     out = {k: est[k] for k in ESTIMATES}
     withheld = drive.withheld(spec.outages)
     if withheld.any():
-        out |= _withheld_metrics(smoother_withheld(drive, pb, sol, cfg, withheld))
+        out |= _withheld_metrics(smoother_withheld(drive, pb, sol, withheld))
     if drive.truth is not None:
         out |= _truth_metrics(traj, drive, spec.outages, est)
     return out

@@ -54,7 +54,7 @@ from gnss_ins.config import config_to_toml
 from gnss_ins.errors import ConfigError, InputError, OutputError
 from gnss_ins.io.output import write_text_file
 from gnss_ins.progress import Progress
-from gnss_ins.smoother.config import SmootherConfig
+from gnss_ins.smoother.config import SmootherConfig, config_value
 from gnss_ins.study.engine import Engine, LocalEngine
 from gnss_ins.study.run import StudyOptions
 from gnss_ins.study.spec import DriveSpec, RunSpec, place_windows
@@ -219,7 +219,7 @@ def held_out(
     for windows in window_sets:
         outages = tuple(windows)
         pb, sol, traj, _ = smooth_recording(drive.rec, cfg, outages_s=list(outages), mag_model=mag)
-        scores.append(smoother_withheld(drive, pb, sol, cfg, drive.withheld(outages)))
+        scores.append(smoother_withheld(drive, pb, sol, drive.withheld(outages)))
         if drive.truth is not None:
             ev = trajectory_errors(traj, drive.truth, list(outages), drive.first_ns)
             truths.append(
@@ -403,8 +403,8 @@ def tuned_toml(res: TuneResult, command: Sequence[str]) -> str:
         elif "=" in line and section:
             key = f"{section}.{line.split('=')[0].strip()}"
             if key in touched:
-                ratio = _value(res.tuned, key) / _value(res.start, key)
-                line = f"{line.split('=')[0].strip()} = {_value(res.tuned, key):.4g}"
+                ratio = config_value(res.tuned, key) / config_value(res.start, key)
+                line = f"{line.split('=')[0].strip()} = {config_value(res.tuned, key):.4g}"
                 origin = res.origins.get(key, "default")
                 line += (
                     f"  # tuned (×{ratio:.3g} of {origin})"
@@ -415,11 +415,6 @@ def tuned_toml(res: TuneResult, command: Sequence[str]) -> str:
                 line += f"  # {res.origins[key]}"
         out.append(line)
     return "\n".join(head + out) + "\n"
-
-
-def _value(cfg: SmootherConfig, dotted: str) -> float:
-    section, leaf = dotted.split(".")
-    return float(getattr(getattr(cfg, section), leaf))
 
 
 def tune_report(res: TuneResult) -> dict[str, Any]:

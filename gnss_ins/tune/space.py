@@ -25,10 +25,10 @@ from __future__ import annotations
 
 import math
 from collections.abc import Mapping
-from dataclasses import dataclass, replace
+from dataclasses import dataclass
 
 from gnss_ins.errors import ConfigError
-from gnss_ins.smoother.config import SmootherConfig
+from gnss_ins.smoother.config import SmootherConfig, config_value, scaled_values
 
 LOG_BOUND = math.log(10.0)
 
@@ -78,11 +78,6 @@ def parameters(names: str | None) -> tuple[Parameter, ...]:
     return tuple(out)
 
 
-def _get(cfg: SmootherConfig, dotted: str) -> float:
-    section, leaf = dotted.split(".")
-    return float(getattr(getattr(cfg, section), leaf))
-
-
 def config_at(cfg: SmootherConfig, log_scales: Mapping[str, float]) -> SmootherConfig:
     """``cfg`` with every parameter's values multiplied by ``exp(log_scales[name])``
     (scales of parameters sharing a key multiply)."""
@@ -90,16 +85,10 @@ def config_at(cfg: SmootherConfig, log_scales: Mapping[str, float]) -> SmootherC
     for name, x in log_scales.items():
         for dotted in BY_NAME[name].keys:
             factor[dotted] = factor.get(dotted, 1.0) * math.exp(x)
-    changes: dict[str, dict[str, float]] = {}
-    for dotted, f in factor.items():
-        section, leaf = dotted.split(".")
-        changes.setdefault(section, {})[leaf] = _get(cfg, dotted) * f
-    for section, fields in changes.items():
-        cfg = replace(cfg, **{section: replace(getattr(cfg, section), **fields)})
-    return cfg
+    return scaled_values(cfg, factor)
 
 
 def tuned_values(cfg: SmootherConfig, log_scales: Mapping[str, float]) -> dict[str, float]:
     """The dotted key → value of every config value the parameters touch, at ``log_scales``."""
     at = config_at(cfg, log_scales)
-    return {k: _get(at, k) for name in log_scales for k in BY_NAME[name].keys}
+    return {k: config_value(at, k) for name in log_scales for k in BY_NAME[name].keys}

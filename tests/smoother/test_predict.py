@@ -48,7 +48,7 @@ def test_the_score_prefers_the_simulator_matched_noise_model(
     scores = {}
     for name, cfg in cfgs.items():
         pb, sol, _, _ = smooth_recording(drive.rec, cfg, outages_s=windows)
-        scores[name] = smoother_withheld(drive, pb, sol, cfg, drive.withheld(tuple(windows)))
+        scores[name] = smoother_withheld(drive, pb, sol, drive.withheld(tuple(windows)))
     nll = {k: s.nll for k, s in scores.items()}
     assert nll["sim"] < nll["defaults"] - 0.1
     assert nll["sim"] < nll["gm_sigma/4"] - 0.5
@@ -66,7 +66,7 @@ def test_the_joint_sigma_is_below_the_position_marginal_where_fixes_are_withheld
     drive, windows = city
     cfg = load_smoother_config(SIM_CONFIG)
     pb, sol, _, _ = smooth_recording(drive.rec, cfg, outages_s=windows)
-    pr = withheld_predictive(pb, sol, cfg)
+    pr = withheld_predictive(pb, sol)
     assert pr is not None and pr.gm is not None and sol.sigma_p is not None
     w = pb.fix_withheld
     ratio = pr.track_sigma_en_m[w] / sol.sigma_p[w, :2]
@@ -75,4 +75,4 @@ def test_the_joint_sigma_is_below_the_position_marginal_where_fixes_are_withheld
     assert len(pr.gm.stamp_ns) == int(sol.fix_used.sum())
     no_marginals = replace(cfg, solver=replace(cfg.solver, marginals=False))
     pb0, sol0, _, _ = smooth_recording(drive.rec, no_marginals, outages_s=windows)
-    assert withheld_predictive(pb0, sol0, no_marginals) is None
+    assert withheld_predictive(pb0, sol0) is None
