@@ -51,7 +51,7 @@ The model's prediction of a withheld fix, and its score
                 + v_g                      (what the bridge does not know)
 
     Receivers also give rare gross errors (multipath: the simulator's are 15-40 m in 1 % of
-    the fixes; the smoother drops them with its ``reject_m``), and one of them would
+    the fixes; the smoother drops them with its ``reject_sigma``), and one of them would
     outweigh a hundred good fixes in a Gaussian likelihood. So the predictive density is
     the Gaussian contaminated by a broad one, share ε = :data:`GROSS_SHARE`, σ =
     :data:`GROSS_SIGMA_M` per axis, both fixed (the same for every model scored):

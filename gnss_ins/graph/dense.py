@@ -181,3 +181,20 @@ def increments(ss: SubSamples, accel_bias: FloatArray, gyro_bias: FloatArray) ->
         JR_cum[level] = np.swapaxes(dR[level], -1, -2) @ JR_cum[p] + JR[level]
         R_cum[level] = Rp @ dR[level]
     return Increments(R_cum, V_cum, JR_cum, JVa_cum, JVg_cum)
+
+
+def corrected(ref: Increments, ref_bias: FloatArray, bias: FloatArray) -> Increments:
+    """The increments ``ref`` (integrated at the biases ``ref_bias`` (K, 6)) moved to the
+    biases ``bias`` (K, 6) to first order, as GTSAM's preintegration does:
+
+        ΔR(b) = ΔR(b̄) Exp(J_R δb_g),   ΔV(b) = ΔV(b̄) + J_Va δb_a + J_Vg δb_g,
+
+    δb = b − b̄. The Jacobians are those of this model at b: ∂ΔR/∂b_g = Jr(J_R δb_g) J_R
+    (right perturbation), the ΔV ones unchanged. Integrating once and correcting replaces
+    a re-integration at every evaluation (the increments' error is second order in δb)."""
+    dba = bias[:, 0:3] - ref_bias[:, 0:3]
+    dbg = bias[:, 3:6] - ref_bias[:, 3:6]
+    phi = (ref.dR_dbg @ dbg[..., None])[..., 0]
+    step, jr = so3_exp_and_right_jacobian(phi)
+    dV = ref.dV + (ref.dV_dba @ dba[..., None])[..., 0] + (ref.dV_dbg @ dbg[..., None])[..., 0]
+    return Increments(ref.dR @ step, dV, jr @ ref.dR_dbg, ref.dV_dba, ref.dV_dbg)

@@ -64,9 +64,13 @@ class GnssFactorConfig:
     correlation_time_s: float = field(default=60.0, metadata=span(0.1, 1e6))
     # on the whitened residual norm
     huber_k: float = field(default=2.0, metadata=span(0.1, 1e3))
-    # Fixes farther than this from the predicted antenna are left out inside the solve
-    # (cold-start jumps, multipath) once the cost has nearly settled; 0: never.
-    reject_m: float = field(default=15.0, metadata=span(0.0, 1e5))
+    # Gross errors (cold-start jumps, multipath): a fix whose horizontal residual, normalised
+    # by its σ from the marginals (the residual's own for a fix used, the prediction's for
+    # one left out), exceeds reject_sigma, and which is also farther than reject_min_m from
+    # the predicted antenna, is left out; tested once the cost has nearly settled and at
+    # each convergence, so a fix left out early comes back when it fits. 0: never.
+    reject_sigma: float = field(default=5.0, metadata=span(0.0, 1e3))
+    reject_min_m: float = field(default=3.0, metadata=span(0.0, 1e5))
     arm_prior_m: tuple[float, float, float] = field(
         default=(0.0, 0.0, 0.0), metadata=span(-10.0, 10.0)
     )
@@ -128,19 +132,22 @@ class ZuptConfig:
 
 @dataclass(frozen=True)
 class SolverConfig:
-    # Levenberg-Marquardt on the whole drive (gnss_ins/smoother/solve.py). It stops when an
-    # accepted step lowers the cost by less than relative_tolerance (relative), or moves no
-    # variable by more than step_tolerance (tangent units: rad, m, m/s, ...), or when the
-    # linear model predicts a relative decrease below gradient_tolerance (the gradient is
-    # zero to numerical precision); it has stalled when no step lowers the cost with the
-    # damping at lambda_max, and stops at max_iterations.
+    # Levenberg-Marquardt on the whole drive (gnss_ins/smoother/solve.py), damped by
+    # λ·diag(JᵀJ) (Marquardt: independent of every unknown's unit). It stops when an
+    # accepted step lowers the cost by less than relative_tolerance (relative), or when the
+    # scaled step max_j |δ_j|·√(JᵀJ)_jj (the step's effect on the whitened residuals) is
+    # below step_tolerance, or when an undamped Gauss-Newton step would lower the cost by
+    # less than gradient_tolerance (relative: the gradient is zero); it has stalled when no
+    # step lowers the cost with the damping at lambda_max, and stops at max_iterations.
     max_iterations: int = field(default=40, metadata=span(1, 10_000))
     relative_tolerance: float = field(default=1.0e-5, metadata=span(1e-15, 1.0))
     step_tolerance: float = 1.0e-7
     gradient_tolerance: float = 1.0e-6
     initial_lambda: float = field(default=1.0e-3, metadata=span(1e-15, 1e15))
     lambda_factor: float = 10.0  # λ × this after a rejected step, ÷ this after an accepted one
-    lambda_min: float = 1.0e-7
+    # scaled (Marquardt) damping: a direction only a pair of unknowns together determines
+    # has a curvature of ~1e-8 of its diagonal; λ must be far below it to take the step
+    lambda_min: float = 1.0e-12
     lambda_max: float = 1.0e5
     # Gross GNSS errors are looked for once the relative decrease falls below this (and
     # again at convergence).

@@ -162,10 +162,12 @@ def system_moments(
     duration_s: float | None = None,
     draws: int = DRAWS,
     seed: int = SEED,
+    solve: Callable[[FloatArray], FloatArray] | None = None,
 ) -> dict[str, GroupMoments]:
-    """:class:`GroupMoments` of every group with rows, from one factorisation; the lag sums
-    run over :data:`WINDOW_S` of the drive's ``duration_s`` (None: one lag)."""
-    hat = HatSolver(system)
+    """:class:`GroupMoments` of every group with rows, from one factorisation (``solve``:
+    the solve's own, :class:`~gnss_ins.smoother.redundancy.HatSolver`); the lag sums run
+    over :data:`WINDOW_S` of the drive's ``duration_s`` (None: one lag)."""
+    hat = HatSolver(system, solve)
     rng = np.random.default_rng(seed)
     m = system.A.shape[0]
     out = {}
@@ -402,11 +404,12 @@ def auto_noise(
         rounds += 1
         c = scaled_config(quick, scales)
         pb = build(c, scaled_mag_model(mag_model, scales))
-        sol = solve(pb, c, start=last)
+        sol = solve(pb, c, start=last, keep_system=True)
         last = sol.point
         now = ", ".join(f"{g} ×{scales.get(g, 1.0):.3g}" for g in GROUPS)
         say(f"noise auto, round {rounds}: solved at {now} ({sol.iterations} iterations)")
-        return system_moments(fitted_system(pb, c, sol), duration_s=float(pb.t_s[-1] - pb.t_s[0]))
+        system, factor = fitted_system(pb, c, sol)
+        return system_moments(system, duration_s=float(pb.t_s[-1] - pb.t_s[0]), solve=factor.solve)
 
     out = estimate_in_rounds(solve_at, cfg.noise.max_rounds, cfg.noise.tolerance)
     assert last is not None

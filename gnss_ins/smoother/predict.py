@@ -3,30 +3,32 @@ r"""The smoother's prediction of the fixes it did not see, with its σ (what
 
 A withheld fix at state k is predicted as the antenna there plus the bridged correlated
 GNSS error, ĝ_k = w_a e_a + w_b e_b from the error states of the nearest used fixes a < k < b
-(:func:`gnss_ins.eval.withheld.bridge_weights`). Its σ per horizontal axis comes from the
-joint marginal of the pose k and the two error states at the solution:
+(:func:`gnss_ins.eval.withheld.bridge_weights`). Its σ per horizontal axis is that of
 
     y_k = R_k δt_k + w_a δe_a + w_b δe_b       (Pose3's δt is in the body frame)
-    Var(y_k) = J Σ_{X_k, E_a, E_b} Jᵀ,   J = [0 R_k | w_a I | w_b I]
+
+from the joint marginal at the solution. The GNSS error is a state at every state of the
+solve (:mod:`gnss_ins.smoother.solve`), and between two used fixes its chain is tied to
+nothing else, so e_k = w_a e_a + w_b e_b + ν with ν independent of everything (the bridge's
+own variance σ²·f_k, f_k = ``var_factor``): the joint marginal of (X_k, E_k), one diagonal
+block of the solve's covariance, gives
+
+    Var(y_k) = Var(R_k δt_k + δe_k) − σ² f_k,     J = [0 R_k | … | I]
 
 (the antenna's own arm and latency terms are left out: their σ are centimetres). The
 marginal of the position alone overstates it: at the fixes the solve saw, the position
 and the error states are strongly anti-correlated (only their sum is measured).
-
-The marginals are GTSAM's, of the undamped linear system at the solution (as
-:func:`gnss_ins.smoother.solve.marginal_sigmas`); one joint query per withheld fix.
 """
 
 from __future__ import annotations
 
-import gtsam
 import numpy as np
 from numpy.typing import NDArray
 
-from gnss_ins.errors import SolverError
 from gnss_ins.eval.withheld import GaussMarkov, Predictive, bridge_weights
 from gnss_ins.graph.build import Problem
-from gnss_ins.smoother.solve import DriveGraph, E, Solution, X, values_of
+from gnss_ins.smoother.linear import GNSS_ERROR
+from gnss_ins.smoother.solve import Solution
 
 FloatArray = NDArray[np.float64]
 
@@ -38,7 +40,7 @@ def withheld_predictive(pb: Problem, sol: Solution) -> Predictive | None:
     used. None when the solve computed no marginals (``solver.marginals = false``).
     The σ are those the solve used (``sol.config``: with ``[noise] mode = "auto"`` the
     scaled ones)."""
-    if sol.sigma_p is None or sol.config is None:
+    if sol.sigma_p is None or sol.config is None or sol.covariance is None:
         return None
     cfg = sol.config
     g = cfg.gnss
@@ -50,37 +52,14 @@ def withheld_predictive(pb: Problem, sol: Solution) -> Predictive | None:
         gm = GaussMarkov(
             stamps, sol.gnss_error[used, :2], g.correlated_sigma_h_m, g.correlation_time_s
         )
-        withheld = np.flatnonzero(pb.fix_withheld)
-        if withheld.size:
-            graph = DriveGraph(pb, cfg)
-            it = graph.at(values_of(sol.point, graph.gnss_states), sol.fix_used)
-            try:
-                marg = gtsam.Marginals(graph.linear_system(it), it.values)
-            except RuntimeError as err:
-                raise graph.indeterminate(err, "system of the withheld-fix prediction") from None
-            bw = bridge_weights(pb.t_s[used], g.correlation_time_s, pb.t_s[withheld])
-            for n, k in enumerate(withheld.tolist()):
-                a, b = int(used[bw.ia[n]]), int(used[bw.ib[n]])
-                keys = gtsam.KeyVector()
-                for key in dict.fromkeys((X(k), E(a), E(b))):  # a == b at the ends
-                    keys.append(key)
-                try:
-                    joint = marg.jointMarginalCovariance(keys)
-                except RuntimeError as err:
-                    raise SolverError(
-                        f"the withheld fix at {pb.t_s[k]:.1f} s: its joint marginal is "
-                        f"indeterminate ({err})"
-                    ) from None
-                J_x = np.zeros((3, 6))
-                J_x[:, 3:6] = sol.R[k]
-                blocks = {X(k): J_x, E(a): bw.w_a[n] * np.eye(3)}
-                if b != a:
-                    blocks[E(b)] = bw.w_b[n] * np.eye(3)
-                else:
-                    blocks[E(a)] = (bw.w_a[n] + bw.w_b[n]) * np.eye(3)
-                cov = np.zeros((3, 3))
-                for ki, Ji in blocks.items():
-                    for kj, Jj in blocks.items():
-                        cov += Ji @ joint.at(ki, kj) @ Jj.T
-                sigma[k] = np.sqrt(np.clip(np.diag(cov)[:2], 0.0, None))
+        k = np.flatnonzero(pb.fix_withheld)
+        if k.size:
+            S = sol.covariance.state[k]
+            J = np.zeros((k.size, 3, S.shape[1]))
+            J[:, :, 3:6] = sol.R[k]
+            J[:, :, GNSS_ERROR] = np.eye(3)
+            var = np.diagonal(J @ S @ np.swapaxes(J, 1, 2), axis1=1, axis2=2)[:, :2]
+            bw = bridge_weights(pb.t_s[used], g.correlation_time_s, pb.t_s[k])
+            var = var - g.correlated_sigma_h_m**2 * bw.var_factor[:, None]
+            sigma[k] = np.sqrt(np.clip(var, 0.0, None))
     return Predictive(sigma, g.sigma_h_m, gm)

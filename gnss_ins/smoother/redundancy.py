@@ -1,7 +1,7 @@
 r"""What the fit does to each factor group's residuals: the hat matrix, probed.
 
 At a solution the whitened linear system of the drive is A·δ ≈ b (every factor's rows,
-:meth:`gnss_ins.smoother.solve.DriveGraph.linear_system`), with ``r = −b`` the whitened
+:func:`gnss_ins.smoother.solve.fitted_system`), with ``r = −b`` the whitened
 (and robustly weighted) residuals. For errors e with unit covariance the residuals are
 ``r = (I − H)·e`` with the hat matrix
 
@@ -17,11 +17,11 @@ Rademacher probes z (±1 per row of a group), ``E[zᵀ H z] = tr H_gg``, whose s
 deviation per probe is at most √(2·tr H_gg) (H is a projection), and the Monte-Carlo
 moments of :mod:`gnss_ins.smoother.noise_auto`.
 
-The system is solved with SciPy's sparse LU (SuperLU in symmetric mode, minimum-degree
-ordering on AᵀA, no pivoting: AᵀA is positive definite) after scaling every column to unit
-norm (the calibration's tesla columns are 10⁶ times smaller than the others). GTSAM holds
-the same system but its Python interface cannot solve it for another right-hand side;
-:meth:`gtsam.GaussianFactorGraph.sparseJacobian_` hands it over.
+The system is solved with the solve's own factorisation at the solution (the banded
+Cholesky of :mod:`gnss_ins.smoother.linear`, which also gave the step and the marginals);
+a system given without it (tests, toy systems) is factored here with SciPy's sparse LU
+(SuperLU in symmetric mode, minimum-degree ordering on AᵀA, no pivoting) after scaling
+every column to unit norm.
 
 Rows are labelled by factor group (:data:`GROUPS`) and by *series*: the rows of one
 component of one kind of factor, in time order (e.g. the non-holonomic lateral residual at
@@ -30,9 +30,9 @@ every state and sub-sample), for the time correlation.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 
-import gtsam
 import numpy as np
 import scipy.sparse as sp
 from numpy.typing import NDArray
@@ -46,7 +46,7 @@ IntArray = NDArray[np.intp]
 
 PROBES = 16
 SEED = 20261215  # probes are drawn from a fixed seed: a run is repeatable
-# The built-in factors' groups (solve.builtin_graph) then the project's rows (ROW_KINDS).
+# The factor groups of the solve's rows (gnss_ins.smoother.solve), the project's last.
 GROUPS = ("imu", "gnss_gm", "prior", "zupt", *ROW_KINDS)
 
 
@@ -76,74 +76,18 @@ class LabelledSystem:
         return [np.flatnonzero(self.series == s) for s in np.flatnonzero(self.series_group == g)]
 
 
-def builtin_labels(builtin: gtsam.NonlinearFactorGraph) -> list[tuple[str, int]]:
-    """(group, rows) of every factor of :func:`gnss_ins.smoother.solve.builtin_graph`."""
-    out = []
-    for k in range(builtin.size()):
-        f = builtin.at(k)
-        rows = int(f.dim())
-        if isinstance(f, gtsam.CombinedImuFactor):
-            group = "imu"
-        elif isinstance(f, gtsam.LinearContainerFactor):
-            group = "gnss_gm"  # the Gauss-Markov chain of the GNSS error (and its start)
-        elif rows == 3 and chr(gtsam.Symbol(f.keys()[0]).chr()) == "v":
-            group = "zupt"
-        else:
-            group = "prior"
-        out.append((group, rows))
-    return out
-
-
-def label_system(
-    linear: gtsam.GaussianFactorGraph,
-    dim: int,
-    builtin: list[tuple[str, int]],
-    row_kind: IntArray,
-    row_component: IntArray,
-) -> LabelledSystem:
-    """The linear system as one sparse matrix with its row labels: ``builtin`` for the
-    built-in factors (in graph order, :func:`builtin_labels`), then the project's rows
-    (:class:`gnss_ins.smoother.rows.StateRows` ``kind``/``component``); ``dim`` the total
-    dimension of the variables."""
-    ijv = linear.sparseJacobian_()
-    i = ijv[0].astype(np.intp) - 1
-    j = ijv[1].astype(np.intp) - 1
-    v = ijv[2]
-    m = sum(r for _, r in builtin) + len(row_kind)
-    is_b = j == dim
-    b = np.zeros(m)
-    b[i[is_b]] = v[is_b]
-    A = sp.csr_matrix((v[~is_b], (i[~is_b], j[~is_b])), shape=(m, dim))
-    group = np.empty(m, dtype=np.intp)
-    series = np.empty(m, dtype=np.intp)
-    series_group: list[int] = []
-    ids: dict[tuple[str, int], int] = {}
-
-    def series_id(g: str, comp: int) -> int:
-        if (g, comp) not in ids:
-            ids[(g, comp)] = len(series_group)
-            series_group.append(GROUPS.index(g))
-        return ids[(g, comp)]
-
-    row = 0
-    for g, rows in builtin:
-        group[row : row + rows] = GROUPS.index(g)
-        for c in range(rows):
-            series[row + c] = series_id(g, c)
-        row += rows
-    for kind in np.unique(row_kind).tolist():
-        here = np.flatnonzero(row_kind == kind)
-        g = ROW_KINDS[kind]
-        group[row + here] = GROUPS.index(g)
-        for comp in np.unique(row_component[here]).tolist():
-            series[row + here[row_component[here] == comp]] = series_id(g, comp)
-    return LabelledSystem(A, b, group, series, np.array(series_group, dtype=np.intp))
-
-
 class HatSolver:
-    """H·E for any vectors E (m × k), from one factorisation of AᵀA (module docstring)."""
+    """H·E for any vectors E (m × k), from one factorisation of AᵀA (module docstring):
+    ``solve`` applies (AᵀA)⁻¹ (the solve's own factorisation at the solution,
+    :class:`gnss_ins.smoother.linear.Factor`); without it AᵀA is factored here."""
 
-    def __init__(self, system: LabelledSystem) -> None:
+    def __init__(
+        self, system: LabelledSystem, solve: Callable[[FloatArray], FloatArray] | None = None
+    ) -> None:
+        self.A = system.A.tocsr()
+        self.solve = solve
+        if solve is not None:
+            return
         A = system.A.tocsc()
         norms = np.sqrt(np.asarray(A.multiply(A).sum(axis=0)).ravel())
         if np.any(norms == 0.0):
@@ -163,8 +107,10 @@ class HatSolver:
             raise SolverError(f"the solve's normal matrix is singular ({err})") from None
 
     def apply(self, E: FloatArray) -> FloatArray:
-        out: FloatArray = np.asarray(self.As @ self.lu.solve(np.asarray(self.As.T @ E)))
-        return out
+        if self.solve is not None:
+            out: FloatArray = np.asarray(self.A @ self.solve(np.asarray(self.A.T @ E)))
+            return out
+        return np.asarray(self.As @ self.lu.solve(np.asarray(self.As.T @ E)))
 
     def trace(self, rows: IntArray, probes: int = PROBES, seed: int = SEED) -> tuple[float, float]:
         """tr H over ``rows`` and its standard error (Hutchinson, Rademacher probes on
@@ -177,4 +123,4 @@ class HatSolver:
         return float(per_probe.mean()), se
 
 
-__all__ = ["GROUPS", "HatSolver", "LabelledSystem", "builtin_labels", "label_system"]
+__all__ = ["GROUPS", "HatSolver", "LabelledSystem"]

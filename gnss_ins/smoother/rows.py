@@ -1,8 +1,9 @@
 r"""The project's factors over a whole drive: robust cost and whitened rows, state by state.
 
-Pure numpy (no gtsam): :mod:`gnss_ins.smoother.solve` turns the rows into one linear
-factor per state. At a :class:`Point` (every variable of the drive as arrays) each factor
-of :mod:`gnss_ins.graph.factors` is evaluated for all its instants at once:
+Pure numpy (no gtsam): the rows are :class:`~gnss_ins.smoother.linear.RowBlock` s of
+the drive's linear system (:mod:`gnss_ins.smoother.solve` adds GTSAM's IMU factors). At
+a :class:`Point` (every variable of the drive as arrays) each factor of
+:mod:`gnss_ins.graph.factors` is evaluated for all its instants at once:
 
 * GNSS, one per used fix: r = antenna − z + e, whitened by σ = (σ_h, σ_h, σ_v), Huber
   on the whitened norm s: ρ(s) = ½s² (s ≤ k), k s − ½k² (s > k);
@@ -13,9 +14,9 @@ of :mod:`gnss_ins.graph.factors` is evaluated for all its instants at once:
 Robust factors enter the linear system as iteratively reweighted rows: √w·J, −√w·r with
 w = ρ'(s)/s, so the rows' gradient Jᵀ w r is the robust cost's gradient exactly.
 
-Rows carry one column layout (:data:`POSE` … :data:`GNSS_ERROR`): the state's pose (6),
-velocity (3), bias (6), the calibration (12) and the state's GNSS error (3; zero unless
-the row is a GNSS row).
+Rows carry the layout of :mod:`gnss_ins.smoother.linear`: the state's pose (6), velocity
+(3), bias (6) and GNSS error (3, when modelled) in the state's block, the calibration (12)
+in its own.
 """
 
 from __future__ import annotations
@@ -32,7 +33,7 @@ from gnss_ins.graph.factors import (
     ARM,
     GYRO_BIAS,
     LATENCY,
-    N_CALIB,
+    Increments,
     antenna_enu,
     gnss_residual,
     imu_rate_and_acceleration,
@@ -41,16 +42,11 @@ from gnss_ins.graph.factors import (
     nhc_residual,
 )
 from gnss_ins.smoother.config import SmootherConfig
+from gnss_ins.smoother.linear import BIAS, GNSS_ERROR, POSE, VELOCITY, RowBlock
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 BoolArray = NDArray[np.bool_]
-
-# Column blocks of a row (tangent-space order of each variable, as GTSAM's).
-POSE, VELOCITY, BIAS = slice(0, 6), slice(6, 9), slice(9, 15)
-CALIBRATION = slice(15, 15 + N_CALIB)
-GNSS_ERROR = slice(15 + N_CALIB, 18 + N_CALIB)
-N_COLUMNS = 18 + N_CALIB
 
 
 @dataclass(frozen=True)
@@ -62,33 +58,11 @@ class Point:
     v: FloatArray  # (N, 3) IMU velocity, ENU (m/s)
     bias: FloatArray  # (N, 6) accelerometer (m/s²), gyro (rad/s)
     calib: FloatArray  # (N_CALIB,) see gnss_ins.graph.factors.CALIB
-    gnss_error: FloatArray  # (N, 3) correlated GNSS error (m; zero where no state)
+    gnss_error: FloatArray  # (N, 3) correlated GNSS error (m; zero when not modelled)
 
 
-# The factor kind of each row (:attr:`StateRows.kind` indexes this).
+# The factor kinds of the project's rows (each a factor group of the redundancy labels).
 ROW_KINDS = ("gnss", "nhc", "mag")
-
-
-@dataclass(frozen=True)
-class StateRows:
-    """Whitened, weighted rows A·δ ≈ b of the project's factors, sorted by state (and, within
-    a state, in the order the factors were added: a kind's rows of one component are then
-    in time order)."""
-
-    state: IntArray  # (K,) the state each row belongs to
-    A: FloatArray  # (K, N_COLUMNS), columns as COLUMNS
-    b: FloatArray  # (K,)
-    kind: IntArray  # (K,) index into ROW_KINDS
-    component: IntArray  # (K,) the row's component within its factor (e.g. 0 E, 1 N, 2 U)
-
-    def spans(self) -> list[tuple[int, int, int]]:
-        """(state, first row, end row) for each state that has rows."""
-        if not len(self.state):
-            return []
-        cut = np.flatnonzero(np.diff(self.state)) + 1
-        first = np.concatenate([[0], cut])
-        end = np.concatenate([cut, [len(self.state)]])
-        return list(zip(self.state[first].tolist(), first.tolist(), end.tolist(), strict=True))
 
 
 @dataclass(frozen=True)
@@ -98,7 +72,8 @@ class Evaluation:
     cost: float
     costs: dict[str, float]
     gnss_weight: FloatArray  # (N,) robust weight of each state's fix (1: full; 1 where none)
-    rows: StateRows
+    # the whitened rows (:mod:`gnss_ins.smoother.linear`); empty when evaluated for the cost
+    blocks: list[RowBlock]
 
 
 def huber(s: FloatArray, k: float) -> tuple[FloatArray, FloatArray]:
@@ -133,57 +108,68 @@ def antenna_at_states(pb: Problem, point: Point, idx: IntArray) -> FloatArray:
 
 
 class _RowCollector:
-    """Rows of several factors, each on a subset of the column blocks, gathered by state."""
+    """Rows of several factors as :class:`~gnss_ins.smoother.linear.RowBlock` s, each factor
+    on some column blocks of its state (:data:`~gnss_ins.smoother.linear.POSE` …) and
+    perhaps the calibration; ``jacobians=False`` keeps none (a trial point's cost)."""
 
-    def __init__(self) -> None:
-        self.state: list[IntArray] = []
-        self.A: list[FloatArray] = []
-        self.b: list[FloatArray] = []
-        self.kind: list[IntArray] = []
-        self.component: list[IntArray] = []
+    def __init__(self, state_columns: int, jacobians: bool) -> None:
+        self.s = state_columns
+        self.jacobians = jacobians
+        self.blocks: list[RowBlock] = []
 
     def add(
-        self, kind: str, idx: IntArray, blocks: list[tuple[slice, FloatArray]], b: FloatArray
+        self,
+        kind: str,
+        idx: IntArray,
+        blocks: list[tuple[slice, FloatArray]],
+        b: FloatArray,
+        calib: FloatArray | None = None,
     ) -> None:
-        """m rows of factor ``kind`` per state for the states ``idx``: (columns, J (n, m,
-        width)), b (n, m)."""
+        """m rows of factor ``kind`` per state for the states ``idx``: (state columns, J
+        (n, m, width)), b (n, m); ``calib`` (n, m, N_CALIB) the calibration's block."""
+        if not self.jacobians:
+            return
         n, m = b.shape
-        A = np.zeros((n, m, N_COLUMNS))
+        lo = min(cols.start for cols, _ in blocks)
+        hi = max(cols.stop for cols, _ in blocks)
+        A = np.zeros((n, m, hi - lo))  # only the columns the factor touches
         for cols, J in blocks:
-            A[:, :, cols] = J
-        self.state.append(np.repeat(idx, m))
-        self.A.append(A.reshape(n * m, N_COLUMNS))
-        self.b.append(b.reshape(-1))
-        self.kind.append(np.full(n * m, ROW_KINDS.index(kind), dtype=np.intp))
-        self.component.append(np.tile(np.arange(m, dtype=np.intp), n))
-
-    def rows(self) -> StateRows:
-        if not self.state:
-            none = np.zeros(0, np.intp)
-            return StateRows(none, np.zeros((0, N_COLUMNS)), np.zeros(0), none, none)
-        st = np.concatenate(self.state)
-        order = np.argsort(st, kind="stable")
-        return StateRows(
-            st[order],
-            np.concatenate(self.A)[order],
-            np.concatenate(self.b)[order],
-            np.concatenate(self.kind)[order],
-            np.concatenate(self.component)[order],
+            A[:, :, cols.start - lo : cols.stop - lo] = J
+        order = np.argsort(idx, kind="stable")
+        self.blocks.append(
+            RowBlock(
+                kind,
+                idx[order],
+                A[order],
+                b[order],
+                A_calib=None if calib is None else np.ascontiguousarray(calib[order]),
+                cols=slice(lo, hi),
+            )
         )
 
 
 def evaluate(
-    pb: Problem, cfg: SmootherConfig, point: Point, fix_used: BoolArray, *, correlated: bool
+    pb: Problem,
+    cfg: SmootherConfig,
+    point: Point,
+    fix_used: BoolArray,
+    *,
+    correlated: bool,
+    sub_increments: Increments | None = None,
+    jacobians: bool = True,
 ) -> Evaluation:
     """The project's factors at ``point`` with the fixes ``fix_used`` (see module docstring).
 
     ``correlated``: the GNSS rows include the GNSS error state e (its column block).
+    ``sub_increments``: the IMU increments to the non-holonomic sub-samples at the point's
+    biases (:func:`gnss_ins.graph.dense.corrected`); None integrates them here.
+    ``jacobians``: False gives the cost alone (no rows), for a trial point.
     """
     R, p, v, bias, c = point.R, point.p, point.v, point.bias, point.calib
     n = len(pb.t_s)
     costs: dict[str, float] = {}
     gnss_weight = np.ones(n)
-    out = _RowCollector()
+    out = _RowCollector(18 if correlated else 15, jacobians)
 
     gi = np.flatnonzero(fix_used)
     if gi.size:
@@ -206,11 +192,11 @@ def evaluate(
         costs["gnss"] = float(np.sum(cost))
         gnss_weight[gi] = w
         scale = (np.sqrt(w)[:, None] / sigma)[:, :, None]  # √w / σ per row
-        blocks = [(POSE, Jp), (VELOCITY, Jv), (BIAS, Jb), (CALIBRATION, Jc)]
+        blocks = [(POSE, Jp), (VELOCITY, Jv), (BIAS, Jb)]
         if correlated:
             blocks.append((GNSS_ERROR, np.broadcast_to(np.eye(3), Jv.shape)))
         blocks = [(cols, J * scale) for cols, J in blocks]
-        out.add("gnss", gi, blocks, -rw * np.sqrt(w)[:, None])
+        out.add("gnss", gi, blocks, -rw * np.sqrt(w)[:, None], Jc * scale)
 
     if cfg.nhc.enabled:
         sigma_nhc = np.array([cfg.nhc.sigma_lateral_mps, cfg.nhc.sigma_vertical_mps])
@@ -220,7 +206,9 @@ def evaluate(
             parts.append((ni, *nhc_residual(R[ni], v[ni], bias[ni], pb.omega_radps[ni], c)))
         ss = pb.nhc_sub
         if ss is not None and ss.use.any():
-            inc = increments(ss, bias[:, ACCEL_BIAS], bias[:, GYRO_BIAS])
+            inc = sub_increments
+            if inc is None:
+                inc = increments(ss, bias[:, ACCEL_BIAS], bias[:, GYRO_BIAS])
             u = ss.use
             si = ss.state[u]
             gravity = np.array([0.0, 0.0, -pb.gravity_mps2])
@@ -238,8 +226,8 @@ def evaluate(
         for idx, r, Jp, Jv, Jb, Jc in parts:
             rw = r / sigma_nhc
             costs["nhc"] += float(0.5 * np.sum(rw**2))
-            blocks = [(POSE, Jp), (VELOCITY, Jv), (BIAS, Jb), (CALIBRATION, Jc)]
-            out.add("nhc", idx, [(cols, J * scale_nhc) for cols, J in blocks], -rw)
+            blocks = [(POSE, Jp * scale_nhc), (VELOCITY, Jv * scale_nhc), (BIAS, Jb * scale_nhc)]
+            out.add("nhc", idx, blocks, -rw, Jc * scale_nhc)
 
     if cfg.mag.enabled:
         mi = np.flatnonzero(np.all(np.isfinite(pb.mag_t), axis=1))
@@ -255,12 +243,9 @@ def evaluate(
             costs["mag"] = float(np.sum(cost))
             scale_mag = (np.sqrt(w) / sigma_mag)[:, None, None]
             out.add(
-                "mag",
-                mi,
-                [(POSE, Jp * scale_mag), (CALIBRATION, Jc * scale_mag)],
-                -(rw * np.sqrt(w))[:, None],
+                "mag", mi, [(POSE, Jp * scale_mag)], -(rw * np.sqrt(w))[:, None], Jc * scale_mag
             )
-    return Evaluation(float(sum(costs.values())), costs, gnss_weight, out.rows())
+    return Evaluation(float(sum(costs.values())), costs, gnss_weight, out.blocks)
 
 
 def gross_errors(pb: Problem, point: Point, fix_used: BoolArray, limit_m: float) -> IntArray:

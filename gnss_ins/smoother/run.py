@@ -317,6 +317,8 @@ def _summary(
         "fixes_used": int(sol.fix_used.sum()),
         "gps_fixes_unusable": pb.fixes_unusable,
         "gps_fixes_rejected": [int(stamps[i]) for i in np.flatnonzero(sol.fix_rejected)],
+        # left out by a gross-error test, then consistent again and used
+        "gps_fixes_readmitted": sol.fixes_readmitted,
         "gps_fixes_downweighted": [
             {"stamp_ns": int(stamps[i]), "weight": float(sol.gnss_weight[i])} for i in down
         ],
@@ -328,6 +330,8 @@ def _summary(
         "calibration_observability_note": "posterior σ / prior σ of each estimated "
         "calibration unknown (from the marginal); above 0.5 the drive adds little to the prior",
         "calibration_correlations": calibration_correlations(sol),
+        # unknowns whose σ the data and priors do not determine (σ null), named
+        "undetermined": sol.undetermined,
         "warnings": solver_warnings(sol)
         + calibration_warnings(c, sc)
         + observability_warnings(pb, sol, obs)
@@ -355,8 +359,8 @@ def _rejected_warnings(pb: Problem, sol: Solution) -> list[str]:
     n, k = int(pb.fix_used.sum()), int(rejected.sum())  # the problem's fixes, those dropped
     if n and k / n > MAX_REJECTED_FRACTION:
         return [
-            f"{k} of {n} fixes ({k / n:.0%}) were left out as more than "
-            "gnss.reject_m from the smoothed antenna: check the GPS and the IMU noise settings"
+            f"{k} of {n} fixes ({k / n:.0%}) were left out as gross errors (beyond "
+            "gnss.reject_sigma and gnss.reject_min_m): check the GPS and the IMU noise settings"
         ]
     return []
 
@@ -376,13 +380,21 @@ MOUNTING_CONVENTION = (
 
 
 def solver_warnings(sol: Solution) -> list[str]:
-    """A warning when the solve stopped without converging (its stop reason says why)."""
-    if sol.converged:
-        return []
-    return [
-        f"the solve did not converge ({sol.stop_reason}) after {sol.iterations} iterations: "
-        "the estimates may be off; check the drive's notes, or raise solver.max_iterations"
-    ]
+    """A warning when the solve stopped without converging (its stop reason says why), and
+    one naming the unknowns whose σ is undetermined."""
+    out = []
+    if not sol.converged:
+        out.append(
+            f"the solve did not converge ({sol.stop_reason}) after {sol.iterations} "
+            "iterations: the estimates may be off; check the drive's notes, or raise "
+            "solver.max_iterations"
+        )
+    if sol.undetermined:
+        out.append(
+            "σ not determined (nothing in the drive or the priors pins these down; their "
+            "estimates are the priors' or arbitrary): " + "; ".join(sol.undetermined)
+        )
+    return out
 
 
 def calibration_warnings(c: NDArray[np.float64], sigma: NDArray[np.float64]) -> list[str]:

@@ -1,43 +1,49 @@
 r"""The solve: Levenberg-Marquardt over the drive's factor graph, driven from Python.
 
-Variables (GTSAM keys): per state i the IMU pose X_i (Pose3), velocity V_i and bias B_i
-(ConstantBias: accelerometer, gyro); one calibration vector C
-(:data:`gnss_ins.graph.factors.CALIB`); per fix a correlated GNSS error E_i (3-vector).
+Variables: per state i the IMU pose X_i (Pose3), velocity V_i and bias B_i (ConstantBias:
+accelerometer, gyro) and, when the GNSS error is modelled, its correlated part E_i (a
+3-vector at every state); one calibration vector C (:data:`gnss_ins.graph.factors.CALIB`).
 
-Factors, in two parts:
+Factors:
 
 * GTSAM's own, in C++ (:func:`builtin_graph`): CombinedImuFactor between consecutive
-  states, priors on the first bias, the calibration and (weakly) the first pose,
-  zero-velocity priors at rest, and the GNSS error's first-order Gauss-Markov chain
-  E_{j+1} − φE_j ~ N(0, σ²(1 − φ²)), φ = exp(−Δt/τ), E_first ~ N(0, σ²) — linear in E, so
-  kept as linear factors;
+  states and a weak prior on the first pose; linearised by GTSAM (``graph.linearize``);
+* in numpy (:meth:`DriveGraph.numpy_rows`): priors on the first bias and the calibration,
+  zero-velocity priors at rest, and the GNSS error's first-order Gauss-Markov chain over
+  all states, E_{i+1} − φE_i ~ N(0, σ²(1 − φ²)), φ = exp(−Δt/τ), E_0 ~ N(0, σ²) (a state
+  without a fix carries the bridged error: the chain's marginal at the fixes is the same
+  as a chain over the fixes alone, and the withheld-fix prediction is local);
 * the project's (GNSS with lever arm and latency, non-holonomic at and between states,
   magnetometer heading): evaluated for the whole drive at once in numpy
-  (:mod:`gnss_ins.smoother.rows`) and entered as **one linear factor per state** that holds
-  all of that state's rows on every key they depend on (X_i, V_i, B_i, C and E_i). The
-  Python ``JacobianFactor`` takes at most three keys, so the carrier is a GTSAM
-  ``CustomFactor`` whose error function hands back the rows already computed; it is
-  linearised once, at the point the rows were computed at (:func:`_state_factor`).
+  (:mod:`gnss_ins.smoother.rows`).
 
-GTSAM's own ``LevenbergMarquardtOptimizer`` calls every Python factor with a copy of all
-values and becomes quadratic in the number of states; ``graph.linearize`` from Python
-stays linear. So the loop is here (:func:`levenberg_marquardt`): each iteration linearises
-once; each try adds the damping √λ·I on X, V, B and C (E enters linearly and needs none)
-to that system and solves it (multifrontal Cholesky, METIS ordering computed once);
-a step is accepted when the total cost drops (λ ÷ 10, not below ``lambda_min``), else
-λ × 10 until ``lambda_max``. The stop is explicit (:data:`STOP_REASONS`).
+Every factor touches one state or two consecutive ones and perhaps C, so the linear system
+is block tridiagonal with a border: :mod:`gnss_ins.smoother.linear` holds it, scales it
+(Jacobi), and factors it once per damping by a banded Cholesky. The loop is here
+(:func:`levenberg_marquardt`; GTSAM's own optimizer would call Python factors with a copy
+of all values per factor and iteration): each iteration linearises once (Jacobians at
+accepted points only); each try factors Ñ + λI — Marquardt's λ·diag(JᵀJ), independent of
+the units of every unknown — and evaluates the cost alone at the trial point; a step is
+accepted when the cost drops (λ ÷ 10, not below ``lambda_min``), else λ × 10 until
+``lambda_max``. The stop is explicit (:data:`STOP_REASONS`): the relative cost decrease,
+the scaled step (max_j |δ_j|·√N_jj: the step's effect on the whitened residuals), a zero
+gradient (the undamped Gauss-Newton step would lower the cost by less than
+``gradient_tolerance`` relative — tested only where the damped model predicts little, so
+a large λ never passes for a zero gradient), the iteration limit, or a stall.
 
-Gross GNSS errors (cold-start fixes, multipath jumps) are dropped inside the loop: once the
-relative decrease falls below ``reject_settle_tolerance`` and again at convergence, every
-used fix farther than ``reject_m`` from the predicted antenna is left out, λ is reset and
-the iterations go on (the fix's Gauss-Markov error state stays in the chain). The
-problem given is never changed: the fixes used and rejected are in the :class:`Solution`.
+Gross GNSS errors (cold-start fixes, multipath jumps) are tested inside the loop, once the
+relative decrease falls below ``reject_settle_tolerance`` and at each convergence, by the
+normalised residual of every fix of the problem against its σ from the marginals at that
+point (:func:`gross_error_test`): a fix beyond ``reject_sigma`` (and ``reject_min_m``) is
+left out; a fix left out earlier that is consistent now comes back. The problem given is
+never changed: the fixes used, rejected and readmitted are in the :class:`Solution`. The
+factorisation at the solution gives the marginals (:func:`marginal_sigmas`), the withheld-
+fix prediction (:mod:`gnss_ins.smoother.predict`) and the redundancy probes
+(:mod:`gnss_ins.smoother.redundancy`).
 """
 
 from __future__ import annotations
 
-import functools
-import re
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -49,20 +55,30 @@ from numpy.typing import NDArray
 
 from gnss_ins.errors import SolverError
 from gnss_ins.graph.build import Problem
-from gnss_ins.graph.factors import ARM
-from gnss_ins.smoother.config import SmootherConfig
-from gnss_ins.smoother.redundancy import LabelledSystem, builtin_labels, label_system
-from gnss_ins.smoother.rows import (
+from gnss_ins.graph.dense import corrected, increments
+from gnss_ins.graph.factors import ACCEL_BIAS, ARM, CALIB, GYRO_BIAS, Increments, gnss_residual
+from gnss_ins.smoother.config import GnssFactorConfig, SmootherConfig
+from gnss_ins.smoother.linear import (
     BIAS,
-    CALIBRATION,
     GNSS_ERROR,
+    MARGINAL_RIDGES,
     POSE,
     VELOCITY,
+    Covariance,
+    Factor,
+    Layout,
+    Normal,
+    RowBlock,
+    SingularError,
+    sparse_rows,
+)
+from gnss_ins.smoother.redundancy import GROUPS, LabelledSystem
+from gnss_ins.smoother.rows import (
     Evaluation,
     Point,
     antenna_at_states,
     evaluate,
-    gross_errors,
+    gnss_sigma,
 )
 
 if TYPE_CHECKING:
@@ -75,21 +91,28 @@ BoolArray = NDArray[np.bool_]
 X = gtsam.symbol_shorthand.X
 V = gtsam.symbol_shorthand.V
 B = gtsam.symbol_shorthand.B
-C = gtsam.symbol("c", 0)
-E = gtsam.symbol_shorthand.E
 
 CONVERGED_COST = "converged: relative cost decrease below relative_tolerance"
-CONVERGED_STEP = "converged: step below step_tolerance"
-CONVERGED_GRADIENT = "converged: predicted decrease below gradient_tolerance (zero gradient)"
+CONVERGED_STEP = "converged: scaled step below step_tolerance"
+CONVERGED_GRADIENT = "converged: zero gradient (a Gauss-Newton step gains below gradient_tolerance)"
 ITERATION_LIMIT = "iteration limit: max_iterations reached before convergence"
 STALLED = "stalled: no step lowers the cost even at lambda_max"
 STOP_REASONS = (CONVERGED_COST, CONVERGED_STEP, CONVERGED_GRADIENT, ITERATION_LIMIT, STALLED)
 
-BIAS_SIGMA_STATES = 400  # the bias σ (a slow random walk) is drawn, not used: a sample suffices
+MAX_GROSS_CHECKS = 4  # gross-error tests per solve (the last one that changes nothing ends it)
 
 # A mean acceleration between two states above this (m/s², ~20 g) names absurd IMU samples
 # as the likely cause of a singular system.
 ABSURD_ACCEL_MPS2 = 200.0
+
+
+@dataclass(frozen=True)
+class FinalSystem:
+    """The solve's linear system at its solution and the one undamped factorisation."""
+
+    layout: Layout
+    rows: list[RowBlock]
+    factor: Factor
 
 
 @dataclass
@@ -102,7 +125,7 @@ class Solution:
     v: FloatArray  # (N, 3)
     bias: FloatArray  # (N, 6) accel, gyro
     calib: FloatArray  # (N_CALIB,)
-    gnss_error: FloatArray  # (N, 3) the correlated GNSS error state (0 where no fix)
+    gnss_error: FloatArray  # (N, 3) the correlated GNSS error state (0 when not modelled)
     sigma_p: FloatArray | None  # (N, 3) ENU position σ
     sigma_heading_rad: FloatArray | None  # (N,)
     sigma_calib: FloatArray | None  # (N_CALIB,)
@@ -118,8 +141,7 @@ class Solution:
     history: list[dict[str, float]] = field(default_factory=list)
     timings_s: dict[str, float] = field(default_factory=dict)
     calib_covariance: FloatArray | None = None  # (N_CALIB, N_CALIB) from the marginals
-    # (N, 6) σ of the accel, gyro bias: marginals at ≤ BIAS_SIGMA_STATES states, interpolated
-    sigma_bias: FloatArray | None = None
+    sigma_bias: FloatArray | None = None  # (N, 6) σ of the accel, gyro bias
     # correlation of the antenna arm's z with the IMU's height at the middle fix: on level
     # roads only their sum is seen
     arm_z_p_z_correlation: float | None = None
@@ -127,6 +149,14 @@ class Solution:
     # smooth_recording; None when the config's σ were used as written
     noise: AutoNoise | None = None
     config: SmootherConfig | None = None  # the config solved with (its σ scaled, if auto)
+    # unknowns whose σ the data and priors do not determine (named), and why
+    undetermined: list[str] = field(default_factory=list)
+    fixes_readmitted: int = 0  # fixes left out by a gross-error test, then used again
+    # the marginals at the solution (None without); the withheld prediction reads them
+    covariance: Covariance | None = None
+    # the linear system at the solution and its undamped factorisation, kept when asked
+    # (``solve(keep_system=True)``: the redundancy of --noise auto reuses them)
+    system: FinalSystem | None = None
 
     @property
     def point(self) -> Point:
@@ -143,67 +173,32 @@ def antenna_enu(pb: Problem, sol: Solution, idx: IntArray) -> FloatArray:
 # The graph
 
 
-def initial_values(pb: Problem, cfg: SmootherConfig) -> gtsam.Values:
-    """The problem's initial values (GTSAM): zero accelerometer bias and GNSS errors."""
+def initial_point(pb: Problem) -> Point:
+    """The problem's initial values: zero accelerometer bias and GNSS errors."""
     n = len(pb.t_s)
     bias = np.zeros((n, 6))
     bias[:, 3:] = pb.init_gyro_bias
-    start = Point(pb.init_R, pb.init_p, pb.init_v, bias, pb.calib_prior.copy(), np.zeros((n, 3)))
-    return values_of(start, gnss_error_states(pb, cfg))
+    return Point(pb.init_R, pb.init_p, pb.init_v, bias, pb.calib_prior.copy(), np.zeros((n, 3)))
 
 
-def values_of(point: Point, gnss_states: IntArray) -> gtsam.Values:
-    """A point of the solve as GTSAM values (the inverse of :func:`point_from_values`)."""
+def values_of(point: Point) -> gtsam.Values:
+    """The poses, velocities and biases of a point as GTSAM values (what GTSAM's factors
+    read; the calibration and the GNSS errors stay in numpy)."""
     vals = gtsam.Values()
     for i in range(len(point.p)):
         vals.insert(X(i), gtsam.Pose3(gtsam.Rot3(point.R[i]), point.p[i]))
         vals.insert(V(i), point.v[i])
         vals.insert(B(i), gtsam.imuBias.ConstantBias(point.bias[i, :3], point.bias[i, 3:]))
-    vals.insert(C, point.calib.copy())
-    for i in gnss_states.tolist():
-        vals.insert(E(i), point.gnss_error[i])
     return vals
 
 
-def gnss_error_states(pb: Problem, cfg: SmootherConfig) -> IntArray:
-    """The states that carry a GNSS error variable E (every used fix, if modelled)."""
-    if not cfg.gnss.correlated:
-        return np.zeros(0, dtype=np.intp)
-    return np.flatnonzero(pb.fix_used)
-
-
-def gauss_markov_terms(pb: Problem, cfg: SmootherConfig) -> tuple[IntArray, FloatArray, FloatArray]:
-    """Fix states of the chain, φ between consecutive ones, and the per-axis innovation σ."""
-    gi = gnss_error_states(pb, cfg)
-    g = cfg.gnss
-    sig = np.array([g.correlated_sigma_h_m, g.correlated_sigma_h_m, g.correlated_sigma_v_m])
-    phi = np.exp(-np.diff(pb.t_s[gi]) / g.correlation_time_s)
-    q = sig[None, :] * np.sqrt(1.0 - phi[:, None] ** 2)
-    return gi, phi, q
-
-
 def builtin_graph(pb: Problem, cfg: SmootherConfig) -> gtsam.NonlinearFactorGraph:
-    """GTSAM's own factors of the drive (module docstring)."""
+    """GTSAM's factors of the drive: the IMU factors in state order, then the first pose's
+    prior (module docstring)."""
     g = gtsam.NonlinearFactorGraph()
     n = len(pb.t_s)
     for i in range(n - 1):
         g.add(gtsam.CombinedImuFactor(X(i), V(i), X(i + 1), V(i + 1), B(i), B(i + 1), pb.pims[i]))
-    nz = cfg.imu
-    bias_sigma = np.array([nz.accel_bias_prior_mps2] * 3 + [nz.gyro_bias_prior_radps] * 3)
-    g.add(
-        gtsam.PriorFactorConstantBias(
-            B(0),
-            gtsam.imuBias.ConstantBias(np.zeros(3), pb.init_gyro_bias),
-            gtsam.noiseModel.Diagonal.Sigmas(bias_sigma),
-        )
-    )
-    g.add(
-        gtsam.PriorFactorVector(
-            C,
-            pb.calib_prior,
-            gtsam.noiseModel.Gaussian.Information(pb.calib_prior_information),
-        )
-    )
     s = cfg.solver
     pose_sigma = np.array([*s.first_pose_prior_sigma_rad] + [s.first_pose_prior_sigma_m] * 3)
     g.add(
@@ -213,71 +208,33 @@ def builtin_graph(pb: Problem, cfg: SmootherConfig) -> gtsam.NonlinearFactorGrap
             gtsam.noiseModel.Diagonal.Sigmas(pose_sigma),
         )
     )
-    gi, phi, q = gauss_markov_terms(pb, cfg)
-    if gi.size:
-        g0 = cfg.gnss
-        sig0 = np.array([g0.correlated_sigma_h_m] * 2 + [g0.correlated_sigma_v_m])
-        zero = gtsam.Values()
-        for i in gi.tolist():
-            zero.insert(E(i), np.zeros(3))
-        first = gtsam.JacobianFactor(E(int(gi[0])), np.diag(1.0 / sig0), np.zeros(3), _unit(3))
-        g.add(gtsam.LinearContainerFactor(first, zero))
-        for j in range(len(gi) - 1):
-            jf = gtsam.JacobianFactor(
-                E(int(gi[j])),
-                np.diag(-phi[j] / q[j]),
-                E(int(gi[j + 1])),
-                np.diag(1.0 / q[j]),
-                np.zeros(3),
-                _unit(3),
-            )
-            g.add(gtsam.LinearContainerFactor(jf, zero))
-    if cfg.zupt.enabled:
-        zn = gtsam.noiseModel.Isotropic.Sigma(3, cfg.zupt.sigma_mps)
-        for i in np.flatnonzero(pb.stationary).tolist():
-            g.add(gtsam.PriorFactorVector(V(i), np.zeros(3), zn))
     return g
 
 
-_unit = functools.cache(gtsam.noiseModel.Unit.Create)  # one unit noise model per row count
+def gauss_markov_terms(
+    pb: Problem, cfg: SmootherConfig
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The GNSS error chain over the states: φ between consecutive states (N − 1,), the
+    per-axis innovation σ (N − 1, 3) and the first state's σ (3,)."""
+    g = cfg.gnss
+    sig = np.array([g.correlated_sigma_h_m, g.correlated_sigma_h_m, g.correlated_sigma_v_m])
+    phi = np.exp(-np.diff(pb.t_s) / g.correlation_time_s)
+    q = sig[None, :] * np.sqrt(np.maximum(1.0 - phi[:, None] ** 2, 1e-300))
+    return phi, q, sig
 
 
-def point_from_values(values: gtsam.Values, n: int, gnss_states: IntArray) -> Point:
-    """The values as arrays (GTSAM's extract utilities; keys sort by symbol, then index)."""
-    poses = gtsam.utilities.extractPose3(values)  # (n, 12): R row-major, then t
-    R = poses[:, 0:9].reshape(n, 3, 3)
-    bias = np.stack([values.atConstantBias(B(i)).vector() for i in range(n)])
-    e = np.zeros((n, 3))
-    if gnss_states.size:
-        e[gnss_states] = gtsam.utilities.extractVectors(values, "e")
-    v = gtsam.utilities.extractVectors(values, "v")
-    return Point(R, poses[:, 9:12].copy(), v, bias, values.atVector(C), e)
-
-
-def _state_factor(keys: list[int], blocks: list[FloatArray], b: FloatArray) -> gtsam.CustomFactor:
-    """One state's rows A·δ ≈ b (whitened; A in one block per key) as a factor on any
-    number of keys.
-
-    The error function returns the rows computed in numpy for the point the factor is
-    linearised at (it is built for one linearisation and never evaluated elsewhere).
-    """
-    error = -b
-
-    def rows(
-        _factor: gtsam.CustomFactor, _values: gtsam.Values, H: list[FloatArray] | None
-    ) -> FloatArray:
-        if H is not None:
-            for k, block in enumerate(blocks):
-                H[k] = block
-        return error
-
-    return gtsam.CustomFactor(_unit(len(b)), keys, rows)
+def _unit_sqrt(info: FloatArray) -> FloatArray:
+    """U with UᵀU = info (symmetric, positive semi-definite)."""
+    w, vec = np.linalg.eigh(info)
+    out: FloatArray = np.sqrt(np.clip(w, 0.0, None))[:, None] * vec.T
+    return out
 
 
 @dataclass(frozen=True)
 class Iterate:
-    """A point of the solve: the values, their arrays, the project's factors there, and the
-    total cost (GTSAM's factors + the project's robust cost)."""
+    """A point of the solve: GTSAM's values (poses, velocities, biases), every variable as
+    arrays, the fixes used, the project's factors there (rows only where linearised) and
+    the total cost."""
 
     values: gtsam.Values
     point: Point
@@ -287,71 +244,191 @@ class Iterate:
 
 
 class DriveGraph:
-    """The drive's factor graph: the built-in factors and the project's rows (module doc)."""
+    """The drive's factors (module docstring) and its linear system's layout."""
 
-    def __init__(self, pb: Problem, cfg: SmootherConfig) -> None:
+    def __init__(self, pb: Problem, cfg: SmootherConfig, start: Point | None = None) -> None:
         self.problem = pb
         self.cfg = cfg
         self.n = len(pb.t_s)
-        self.gnss_states = gnss_error_states(pb, cfg)
+        self.correlated = cfg.gnss.correlated
+        self.layout = Layout(self.n, 18 if self.correlated else 15, pb.calib_prior.size)
         self.builtin = builtin_graph(pb, cfg)
-
-    def at(self, values: gtsam.Values, fix_used: BoolArray) -> Iterate:
-        """Evaluate everything at ``values`` with the fixes ``fix_used``."""
-        point = point_from_values(values, self.n, self.gnss_states)
-        ev = evaluate(self.problem, self.cfg, point, fix_used, correlated=self.cfg.gnss.correlated)
-        return Iterate(values, point, fix_used, ev, float(self.builtin.error(values)) + ev.cost)
-
-    def linear_system(self, it: Iterate) -> gtsam.GaussianFactorGraph:
-        """The undamped whitened linear system at ``it`` (built-in factors, then one factor
-        per state for the project's rows)."""
-        lin = self.builtin.linearize(it.values)
-        rows = it.evaluation.rows
-        # One contiguous array per key's columns; each state's rows are a slice of them.
-        pose, vel, bias, calib, gnss_error = (
-            np.ascontiguousarray(rows.A[:, cols])
-            for cols in (POSE, VELOCITY, BIAS, CALIBRATION, GNSS_ERROR)
+        self.start = initial_point(pb) if start is None else start
+        ss = pb.nhc_sub
+        self._inc_ref: Increments | None = None
+        self._inc_bias: FloatArray | None = None
+        if ss is not None and ss.use.any():  # integrated once, corrected per evaluation
+            b0 = self.start.bias
+            self._inc_ref = increments(ss, b0[:, ACCEL_BIAS], b0[:, GYRO_BIAS])
+            self._inc_bias = b0[ss.state]
+        self.phi, self.q, self.sigma0 = gauss_markov_terms(pb, cfg)
+        nz = cfg.imu
+        self.bias_prior_sigma = np.array(
+            [nz.accel_bias_prior_mps2] * 3 + [nz.gyro_bias_prior_radps] * 3
         )
-        with_e = it.fix_used if self.cfg.gnss.correlated else np.zeros(self.n, dtype=bool)
-        states = gtsam.NonlinearFactorGraph()
-        for i, lo, hi in rows.spans():
-            keys = [X(i), V(i), B(i), C]
-            blocks = [pose[lo:hi], vel[lo:hi], bias[lo:hi], calib[lo:hi]]
-            if with_e[i]:
-                keys.append(E(i))
-                blocks.append(gnss_error[lo:hi])
-            states.add(_state_factor(keys, blocks, rows.b[lo:hi]))
-        lin.push_back(states.linearize(it.values))
-        return lin
+        self.bias_prior_mean = np.r_[np.zeros(3), pb.init_gyro_bias]
+        self.calib_sqrt_info = _unit_sqrt(pb.calib_prior_information)
+        self.zupt = np.flatnonzero(pb.stationary) if cfg.zupt.enabled else np.zeros(0, np.intp)
 
-    def damping(self, lam: float) -> gtsam.GaussianFactorGraph:
-        """√λ·I on every X, V, B and on C (E enters the cost linearly: no damping)."""
-        g = gtsam.GaussianFactorGraph()
-        d = np.sqrt(lam) * np.eye(15)
-        Dx, Dv, Db = d[:, 0:6], d[:, 6:9], d[:, 9:15]
-        zero, unit = np.zeros(15), _unit(15)
-        for i in range(self.n):
-            g.add(X(i), Dx, V(i), Dv, B(i), Db, zero, unit)
-        nc = self.problem.calib_prior.size
-        g.add(C, np.sqrt(lam) * np.eye(nc), np.zeros(nc), _unit(nc))
-        return g
+    # -- evaluation -------------------------------------------------------------------
+    def sub_increments(self, bias: FloatArray) -> Increments | None:
+        ss = self.problem.nhc_sub
+        if ss is None or self._inc_ref is None or self._inc_bias is None:
+            return None
+        return corrected(self._inc_ref, self._inc_bias, bias[ss.state])
 
-    def describe_key(self, key: int) -> str:
-        """A GTSAM key in words: which variable of which state, and when."""
-        sym = gtsam.Symbol(key)
-        kind, i = chr(sym.chr()), int(sym.index())
-        what = {"x": "pose", "v": "velocity", "b": "IMU bias", "e": "GNSS error"}
-        if kind == "c":
-            return "the calibration vector"
-        if kind in what and i < self.n:
-            t = self.problem.t_s[i]
-            return f"the {what[kind]} of state {i} ({t:.1f} s after the first IMU sample)"
-        return f"GTSAM variable {sym.string()}"
+    def at(
+        self,
+        values: gtsam.Values,
+        point: Point,
+        fix_used: BoolArray,
+        *,
+        jacobians: bool = False,
+    ) -> Iterate:
+        """Evaluate everything at a point (``values`` its GTSAM part) with the fixes
+        ``fix_used``; the project's rows only with ``jacobians``."""
+        ev = evaluate(
+            self.problem,
+            self.cfg,
+            point,
+            fix_used,
+            correlated=self.correlated,
+            sub_increments=self.sub_increments(point.bias),
+            jacobians=jacobians,
+        )
+        cost = float(self.builtin.error(values)) + ev.cost + self.numpy_cost(point)
+        return Iterate(values, point, fix_used, ev, cost)
 
-    def indeterminate(self, err: RuntimeError, where: str) -> SolverError:
-        """GTSAM's indeterminate-system error as one line with the likely cause."""
-        m = re.search(r"near variable\s+(\d+)", str(err))
-        near = f" near {self.describe_key(int(m.group(1)))}" if m else ""
+    def start_iterate(self, fix_used: BoolArray) -> Iterate:
+        return self.at(values_of(self.start), self.start, fix_used)
+
+    def numpy_rows(self, point: Point) -> list[RowBlock]:
+        """The rows of the priors, the zero-velocity states and the GNSS error's chain."""
+        L, n = self.layout, self.n
+        c = L.c
+        out = []
+        # first bias
+        A = np.diag(1.0 / self.bias_prior_sigma)[None]
+        r = (point.bias[0] - self.bias_prior_mean) / self.bias_prior_sigma
+        out.append(RowBlock("prior", np.zeros(1, np.intp), A, -r[None], cols=BIAS))
+        # calibration
+        U = self.calib_sqrt_info
+        r = U @ (point.calib - self.problem.calib_prior)
+        out.append(
+            RowBlock(
+                "prior",
+                np.zeros(1, np.intp),
+                np.zeros((1, c, 0)),
+                -r[None],
+                A_calib=U[None],
+                cols=slice(0, 0),
+            )
+        )
+        if self.zupt.size:
+            k = self.zupt
+            sz = self.cfg.zupt.sigma_mps
+            A = np.broadcast_to(np.eye(3) / sz, (k.size, 3, 3))
+            out.append(RowBlock("zupt", k, A, -point.v[k] / sz, cols=VELOCITY))
+        if self.correlated:
+            e = point.gnss_error
+            A = np.diag(1.0 / self.sigma0)[None]
+            out.append(
+                RowBlock(
+                    "gnss_gm", np.zeros(1, np.intp), A, -(e[0] / self.sigma0)[None], cols=GNSS_ERROR
+                )
+            )
+            if n > 1:
+                A = np.zeros((n - 1, 3, 3))
+                An = np.zeros((n - 1, 3, 3))
+                ii = np.arange(3)
+                A[:, ii, ii] = -self.phi[:, None] / self.q
+                An[:, ii, ii] = 1.0 / self.q
+                r = (e[1:] - self.phi[:, None] * e[:-1]) / self.q
+                out.append(RowBlock("gnss_gm", np.arange(n - 1), A, -r, A_next=An, cols=GNSS_ERROR))
+        return out
+
+    def numpy_cost(self, point: Point) -> float:
+        """½ Σ r² of :meth:`numpy_rows` (without building them)."""
+        cost = 0.5 * float(
+            np.sum(((point.bias[0] - self.bias_prior_mean) / self.bias_prior_sigma) ** 2)
+        )
+        cost += 0.5 * float(
+            np.sum((self.calib_sqrt_info @ (point.calib - self.problem.calib_prior)) ** 2)
+        )
+        if self.zupt.size:
+            cost += 0.5 * float(np.sum((point.v[self.zupt] / self.cfg.zupt.sigma_mps) ** 2))
+        if self.correlated:
+            e = point.gnss_error
+            cost += 0.5 * float(np.sum((e[0] / self.sigma0) ** 2))
+            cost += 0.5 * float(np.sum(((e[1:] - self.phi[:, None] * e[:-1]) / self.q) ** 2))
+        return cost
+
+    def builtin_rows(self, values: gtsam.Values) -> list[RowBlock]:
+        """GTSAM's factors linearised at ``values``: the IMU factors (keys x_i, v_i, x_j,
+        v_j, b_i, b_j) as one block on states i and i + 1, the first pose's prior."""
+        n = self.n
+        lin = self.builtin.linearize(values)
+        out = []
+        if n > 1:
+            jac = [lin.at(k).jacobian() for k in range(n - 1)]
+            J = np.stack([a for a, _ in jac])  # (n − 1, 15, 30)
+            b = np.stack([bb for _, bb in jac])
+            # keys x_i, v_i, x_j, v_j, b_i, b_j → [pose, velocity, bias] of i and of j
+            A = np.concatenate([J[:, :, 0:9], J[:, :, 18:24]], axis=2)
+            An = np.concatenate([J[:, :, 9:18], J[:, :, 24:30]], axis=2)
+            out.append(RowBlock("imu", np.arange(n - 1), A, b, A_next=An, cols=slice(0, 15)))
+        Ap, bp = lin.at(n - 1).jacobian()
+        out.append(RowBlock("prior", np.zeros(1, np.intp), Ap[None], bp[None], cols=POSE))
+        return out
+
+    def linearize(self, it: Iterate) -> tuple[Iterate, list[RowBlock]]:
+        """Every factor's whitened rows at ``it`` (the project's evaluated with Jacobians)."""
+        if not it.evaluation.blocks:
+            it = self.at(it.values, it.point, it.fix_used, jacobians=True)
+        rows = [*self.builtin_rows(it.values), *self.numpy_rows(it.point), *it.evaluation.blocks]
+        return it, rows
+
+    def normal(self, it: Iterate) -> tuple[Iterate, Normal]:
+        it, rows = self.linearize(it)
+        return it, Normal.of(self.layout, rows)
+
+    def retract(self, it: Iterate, delta: FloatArray, fix_used: BoolArray) -> Iterate:
+        """The point ``it`` moved by the tangent step ``delta`` (layout order): GTSAM's
+        retraction for the poses, additive for the rest; the cost there (no rows)."""
+        L = self.layout
+        d = delta[: L.n_state].reshape(L.n, L.s)
+        vv = gtsam.VectorValues()
+        for i in range(L.n):
+            vv.insert(X(i), d[i, POSE])
+            vv.insert(V(i), d[i, VELOCITY])
+            vv.insert(B(i), d[i, BIAS])
+        values = it.values.retract(vv)
+        poses = gtsam.utilities.extractPose3(values)  # (n, 12): R row-major, then t
+        pt = it.point
+        e = pt.gnss_error + d[:, GNSS_ERROR] if self.correlated else pt.gnss_error
+        point = Point(
+            poses[:, 0:9].reshape(L.n, 3, 3),
+            poses[:, 9:12].copy(),
+            pt.v + d[:, VELOCITY],
+            pt.bias + d[:, BIAS],
+            pt.calib + delta[L.n_state :],
+            e,
+        )
+        return self.at(values, point, fix_used)
+
+    # -- what a singular system means -------------------------------------------------
+    def describe_column(self, column: int) -> str:
+        """An unknown of the linear system in words: which variable of which state, when."""
+        k, what = self.layout.describe(column)
+        if k is None:
+            j = column - self.layout.n_state
+            return f"the calibration's {CALIB[j]}" if j < len(CALIB) else "the calibration"
+        t = self.problem.t_s[k]
+        return f"the {what} of state {k} ({t:.1f} s after the first IMU sample)"
+
+    def indeterminate(self, column: int, where: str) -> SolverError:
+        """A singular system as one line with the likely cause."""
+        near = f" near {self.describe_column(column)}"
         pb = self.problem
         causes = []
         if pb.imu_gaps:
@@ -374,219 +451,381 @@ class DriveGraph:
 
 
 # ---------------------------------------------------------------------------------------
+# Marginals (one factorisation at the solution)
+
+
+def undamped_factor(normal: Normal) -> tuple[Factor, float]:
+    """The factor of the undamped scaled system; where it is singular, with the smallest
+    ridge that factors (:data:`~gnss_ins.smoother.linear.MARGINAL_RIDGES`: the
+    undetermined directions then show a huge VIF)."""
+    err: SingularError | None = None
+    for ridge in MARGINAL_RIDGES:
+        try:
+            return normal.factor(0.0, ridge), ridge
+        except SingularError as e:
+            err = e
+    raise err if err is not None else SingularError(0)
+
+
+@dataclass(frozen=True)
+class Marginals:
+    """The undamped factorisation at a point and the covariance blocks it gives."""
+
+    factor: Factor
+    covariance: Covariance
+    ridge: float  # 0: the undamped system factored as it is
+
+
+def marginals_of(graph: DriveGraph, normal: Normal) -> Marginals:
+    try:
+        fac, ridge = undamped_factor(normal)
+    except SingularError as err:
+        raise graph.indeterminate(err.column, "system of the marginals (the uncertainty)") from None
+    return Marginals(fac, fac.covariance(), ridge)
+
+
+def undetermined_names(graph: DriveGraph, cov: Covariance) -> list[str]:
+    """The unknowns the data and priors do not determine, grouped: the calibration's by
+    name, the states' by kind with the span of states."""
+    bad = np.flatnonzero(cov.undetermined)
+    out: list[str] = []
+    by_kind: dict[str, list[int]] = {}
+    for col in bad.tolist():
+        k, what = graph.layout.describe(col)
+        if k is None:
+            out.append(graph.describe_column(col).removeprefix("the "))
+        else:
+            by_kind.setdefault(what, []).append(k)
+    t = graph.problem.t_s
+    for what, ks in by_kind.items():
+        lo, hi = min(ks), max(ks)
+        states = f"state {lo}" if lo == hi else f"{len(set(ks))} states between {lo} and {hi}"
+        out.append(f"{what} of {states} ({t[lo]:.1f}–{t[hi]:.1f} s)")
+    return out
+
+
+@dataclass(frozen=True)
+class Uncertainty:
+    """σ from the marginals of the undamped system at the solution (NaN where undetermined)."""
+
+    sigma_p: FloatArray  # (N, 3) ENU position σ (m)
+    sigma_heading_rad: FloatArray  # (N,)
+    sigma_calib: FloatArray  # (N_CALIB,)
+    calib_covariance: FloatArray  # (N_CALIB, N_CALIB)
+    sigma_bias: FloatArray  # (N, 6)
+    arm_z_p_z_correlation: float | None
+    undetermined: list[str]
+    covariance: Covariance
+
+
+def _masked_sqrt(var: FloatArray, bad: NDArray[np.bool_]) -> FloatArray:
+    out: FloatArray = np.where(bad, np.nan, np.sqrt(np.clip(var, 0.0, None)))
+    return out
+
+
+def marginal_sigmas(graph: DriveGraph, final: Iterate, m: Marginals) -> Uncertainty:
+    """Per-state ENU position σ, heading σ, the calibration's σ and covariance, the bias σ
+    and corr(arm z, height) from the marginals at the solution."""
+    cov = m.covariance
+    L = graph.layout
+    R = final.point.R
+    bad = cov.undetermined
+    bad_s = bad[: L.n_state].reshape(L.n, L.s)
+    bad_c = bad[L.n_state :]
+    S = cov.state
+    Rt = np.swapaxes(R, -1, -2)
+    cov_p = R @ S[:, 3:6, 3:6] @ Rt  # Pose3's δt is in the body frame
+    cov_th = R @ S[:, 0:3, 0:3] @ Rt
+    bad_p = np.repeat(bad_s[:, 3:6].any(axis=1, keepdims=True), 3, axis=1)
+    bad_th: NDArray[np.bool_] = np.asarray(bad_s[:, 0:3].any(axis=1))
+    corr = None
+    used = np.flatnonzero(final.fix_used)
+    if used.size:
+        i = int(used[used.size // 2])
+        g = R[i][2]  # the ENU height moves by (R δt)_z
+        arm_z = ARM.start + 2
+        var_p = float(g @ S[i, 3:6, 3:6] @ g)
+        var_l = float(cov.calib[arm_z, arm_z])
+        if var_p > 0 and var_l > 0 and not (bad_c[arm_z] or bad_s[i, 3:6].any()):
+            corr = float((cov.state_calib[i, 3:6, arm_z] @ g) / np.sqrt(var_p * var_l))
+    return Uncertainty(
+        sigma_p=_masked_sqrt(np.diagonal(cov_p, axis1=1, axis2=2), bad_p),
+        sigma_heading_rad=_masked_sqrt(cov_th[:, 2, 2], bad_th),
+        sigma_calib=_masked_sqrt(np.diag(cov.calib), bad_c),
+        calib_covariance=cov.calib,
+        sigma_bias=_masked_sqrt(np.diagonal(S[:, 9:15, 9:15], axis1=1, axis2=2), bad_s[:, 9:15]),
+        arm_z_p_z_correlation=corr,
+        undetermined=undetermined_names(graph, cov),
+        covariance=cov,
+    )
+
+
+# ---------------------------------------------------------------------------------------
+# Gross GNSS errors
+
+
+@dataclass(frozen=True)
+class GrossTest:
+    """The normalised residual of every candidate fix (NaN elsewhere) and the fixes over
+    the limit."""
+
+    statistic: FloatArray  # (N,)
+    distance_m: FloatArray  # (N,) horizontal
+    reject: BoolArray  # (N,)
+
+
+def gross_error_test(graph: DriveGraph, it: Iterate, cov: Covariance) -> GrossTest:
+    """Every fix the problem offers, used or not, against its σ at ``it``:
+
+        d_k = (z_k − antenna_k − e_k)_EN,   σ²_k = σ_w²/w_k ∓ Var(antenna_k + e_k)
+
+    (− for a fix the fit used, with its robust weight w_k: the residual's own variance;
+    + for one left out: the prediction's), Var from the marginals (the Jacobians of the
+    GNSS factor through the state's block and the calibration). A fix is left out when
+    ‖d_k/σ_k‖ > ``reject_sigma`` and |d_k| > ``reject_min_m``."""
+    pb, cfg = graph.problem, graph.cfg
+    n = graph.n
+    cand = np.flatnonzero(pb.fix_used)
+    stat = np.full(n, np.nan)
+    dist = np.full(n, np.nan)
+    reject = np.zeros(n, dtype=bool)
+    if not cand.size:
+        return GrossTest(stat, dist, reject)
+    pt = it.point
+    e = pt.gnss_error[cand] if graph.correlated else None
+    r, Jp, Jv, Jb, Jc = gnss_residual(
+        pt.R[cand],
+        pt.p[cand],
+        pt.v[cand],
+        pt.bias[cand],
+        pb.omega_radps[cand],
+        pb.accel_mps2[cand],
+        pb.gravity_mps2,
+        pb.z_enu[cand],
+        pt.calib,
+        e,
+    )
+    s = graph.layout.s
+    Js = np.zeros((cand.size, 3, s))
+    Js[:, :, POSE], Js[:, :, VELOCITY], Js[:, :, BIAS] = Jp, Jv, Jb
+    if graph.correlated:
+        Js[:, :, GNSS_ERROR] = np.eye(3)
+    Sk, Skc = cov.state[cand], cov.state_calib[cand]
+    var = (
+        Js @ Sk @ np.swapaxes(Js, 1, 2)
+        + 2.0 * Js @ Skc @ np.swapaxes(Jc, 1, 2)
+        + Jc @ cov.calib @ np.swapaxes(Jc, 1, 2)
+    )
+    var_h = np.diagonal(var, axis1=1, axis2=2)[:, :2]
+    sigma_w = gnss_sigma(cfg)[:2]
+    used = it.fix_used[cand]
+    w = np.clip(it.evaluation.gnss_weight[cand], 1e-6, 1.0)
+    white = sigma_w[None, :] ** 2 / w[:, None]
+    v_res = np.where(used[:, None], white - var_h, white + var_h)
+    testable = np.all(v_res > 1e-6 * white, axis=1)  # a fix that alone fixes its state: no test
+    d = -r[:, :2]  # z − prediction
+    t = np.sqrt(np.sum(d**2 / np.where(testable[:, None], v_res, 1.0), axis=1))
+    stat[cand] = np.where(testable, t, 0.0)
+    dist[cand] = np.hypot(d[:, 0], d[:, 1])
+    g = cfg.gnss
+    reject[cand] = (stat[cand] > g.reject_sigma) & (dist[cand] > g.reject_min_m)
+    return GrossTest(stat, dist, reject)
+
+
+# ---------------------------------------------------------------------------------------
 # Levenberg-Marquardt
 
 
 @dataclass
 class LmResult:
     final: Iterate
+    normal: Normal  # the linear system at ``final``
     iterations: int
     stop_reason: str
     fix_used: BoolArray
     fix_rejected: BoolArray
     history: list[dict[str, float]]
+    marginals: Marginals | None = None  # at ``final``, when a gross-error test computed them
+    readmitted: int = 0
 
 
-def drop_gross_errors(
-    graph: DriveGraph,
-    at: Iterate,
-    used: BoolArray,
-    rejected: BoolArray,
-    pending: list[float],
-    say: Callable[[str], None],
-) -> bool:
-    """One gross-error check (the first of ``pending`` is spent): the used fixes farther than
-    ``reject_m`` from the predicted antenna move from ``used`` to ``rejected``. True if any."""
-    pending.pop(0)
-    limit = graph.cfg.gnss.reject_m
-    bad = gross_errors(graph.problem, at.point, used, limit)
-    used[bad] = False
-    rejected[bad] = True
-    if bad.size:
-        say(f"{bad.size} fixes are more than {limit:g} m from the predicted antenna: left out")
-    return bool(bad.size)
+def _gauss_newton_decrease(normal: Normal) -> float:
+    """½ gᵀN⁻¹g: what an undamped step would gain on the linear model (inf if singular)."""
+    try:
+        return normal.step(0.0)[1]
+    except SingularError:
+        return float("inf")
 
 
 def levenberg_marquardt(
     graph: DriveGraph,
-    values: gtsam.Values,
-    fix_used: BoolArray,
+    start: Iterate,
     say: Callable[[str], None],
 ) -> LmResult:
-    """Minimise the total cost from ``values`` (module docstring); ``fix_used`` is copied."""
+    """Minimise the total cost from ``start`` (module docstring). Every fix of the problem
+    is a candidate; those ``start`` does not use count as left out (a warm start may carry
+    a previous solve's) and are tested like the rest."""
     s = graph.cfg.solver
-    used = fix_used.copy()
-    rejected = np.zeros_like(used)
-    current = graph.at(values, used)
+    gcfg = graph.cfg.gnss
+    candidates = graph.problem.fix_used.copy()
+    used = candidates & start.fix_used
+    rejected = candidates & ~used
+    current, normal = graph.normal(start)
     lam = s.initial_lambda
     history: list[dict[str, float]] = [{"iteration": 0, "cost": current.cost, "lambda": lam}]
     say(f"iteration 0: cost {current.cost:.6g}")
-    # Gross-error checks still to come: when the relative decrease first falls below each.
-    checks = [max(s.reject_settle_tolerance, s.relative_tolerance), s.relative_tolerance]
-    pending = checks if graph.cfg.gnss.reject_m > 0 else []
-    ordering: gtsam.Ordering | None = None
-    stop = ITERATION_LIMIT
+    checks_left = MAX_GROSS_CHECKS if gcfg.reject_sigma > 0 else 0
+    settle_pending = checks_left > 0
+    readmitted = 0
+    marg: Marginals | None = None
     it = 0
+    stop: str | None = ITERATION_LIMIT
 
-    for it in range(1, s.max_iterations + 1):
-        linear = graph.linear_system(current)  # once per iteration
-        if ordering is None:
-            ordering = gtsam.Ordering.MetisGaussianFactorGraph(linear)
-        model_at_zero: float | None = None  # ½‖b‖² of the undamped system
-        trial: Iterate | None = None
-        first_try = True
-        while lam <= s.lambda_max:
-            damped = gtsam.GaussianFactorGraph()
-            damped.push_back(linear)
-            damped.push_back(graph.damping(lam))
-            try:
-                delta = damped.optimize(ordering)
-            except RuntimeError as err:
-                raise graph.indeterminate(err, "linear system of the solve") from None
-            if model_at_zero is None:
-                model_at_zero = float(linear.error(gtsam.VectorValues.Zero(delta)))
-            predicted = model_at_zero - float(linear.error(delta))
-            if first_try and predicted <= s.gradient_tolerance * current.cost:
-                stop = CONVERGED_GRADIENT
-                break
-            first_try = False
-            candidate = graph.at(current.values.retract(delta), used)
-            if np.isfinite(candidate.cost) and candidate.cost < current.cost:
-                trial = candidate
-                break
-            lam *= s.lambda_factor
+    while True:
+        if it >= s.max_iterations:
+            stop = ITERATION_LIMIT
+            break
+        it += 1
+        trial, lam, reason, delta, gain = _lm_try(graph, current, normal, lam, used)
         if trial is None:
-            if stop != CONVERGED_GRADIENT:
-                stop = STALLED
-            if pending and drop_gross_errors(graph, current, used, rejected, pending, say):
-                current, lam = graph.at(current.values, used), s.initial_lambda
-                stop = ITERATION_LIMIT
+            stop = reason  # a zero gradient, or stalled
+        else:
+            rel = (current.cost - trial.cost) / max(current.cost, 1e-300)
+            step = float(np.max(np.abs(delta * normal.scale())))
+            current, normal = graph.normal(trial)
+            marg = None
+            # a model that predicted the decrease well (gain ratio > 0.75): λ falls faster
+            down = s.lambda_factor ** (2 if gain > 0.75 else 1)
+            lam = max(lam / down, s.lambda_min)
+            history.append(
+                {"iteration": it, "cost": current.cost, "lambda": lam,
+                 "relative_decrease": rel, "step": step}
+            )  # fmt: skip
+            say(
+                f"iteration {it}: cost {current.cost:.6g} (−{100 * rel:.3g} %), "
+                f"λ {lam:.1e}, scaled step {step:.3g}"
+            )
+            if rel < s.relative_tolerance:
+                stop = CONVERGED_COST
+            elif step < s.step_tolerance:
+                stop = CONVERGED_STEP
+            elif settle_pending and rel < s.reject_settle_tolerance:
+                stop = None  # settled enough for a first gross-error test
+            else:
                 continue
-            say(f"iteration {it}: {stop}")
-            break
-        rel = (current.cost - trial.cost) / max(current.cost, 1e-300)
-        step = float(np.max(np.abs(delta.vector())))
-        current = trial
-        lam = max(lam / s.lambda_factor, s.lambda_min)
-        history.append(
-            {
-                "iteration": it,
-                "cost": current.cost,
-                "lambda": lam,
-                "relative_decrease": rel,
-                "step": step,
-            }
+        if checks_left:
+            checks_left -= 1
+            settle_pending = False
+            marg = marginals_of(graph, normal)
+            new_rejected = candidates & gross_error_test(graph, current, marg.covariance).reject
+            if not np.array_equal(new_rejected, rejected):
+                back, out = rejected & ~new_rejected, new_rejected & ~rejected
+                readmitted += int(back.sum())
+                rejected = new_rejected
+                used = candidates & ~rejected
+                say(_rejection_line(int(out.sum()), int(back.sum()), gcfg))
+                current, normal = graph.normal(graph.at(current.values, current.point, used))
+                history[-1]["cost_after_rejection"] = current.cost
+                lam, marg = max(lam, s.initial_lambda * 1e-3), None
+                continue
+        if stop is None:
+            continue  # the settle test changed nothing: iterate on
+        break
+    assert stop is not None
+    if stop not in (CONVERGED_COST, CONVERGED_STEP):
+        say(f"iteration {it}: {stop}")
+    return LmResult(current, normal, it, stop, used, rejected, history, marg, readmitted)
+
+
+def _rejection_line(out: int, back: int, g: GnssFactorConfig) -> str:
+    words = []
+    if out:
+        words.append(
+            f"{out} fixes left out (normalised residual over {g.reject_sigma:g}σ and "
+            f"{g.reject_min_m:g} m from the predicted antenna)"
         )
-        say(
-            f"iteration {it}: cost {current.cost:.6g} (−{100 * rel:.3g} %), λ {lam:.1e}, "
-            f"step {step:.3g}"
-        )
-        if (
-            pending
-            and rel < pending[0]
-            and drop_gross_errors(graph, current, used, rejected, pending, say)
-        ):
-            current, lam = graph.at(current.values, used), s.initial_lambda
-            history[-1]["cost_after_rejection"] = current.cost
-            continue
-        if rel < s.relative_tolerance:
-            stop = CONVERGED_COST
-            break
-        if step < s.step_tolerance:
-            stop = CONVERGED_STEP
-            break
-    return LmResult(current, it, stop, used, rejected, history)
+    if back:
+        words.append(f"{back} fixes left out before are consistent again and used")
+    return "; ".join(words)
+
+
+def _lm_try(
+    graph: DriveGraph, current: Iterate, normal: Normal, lam: float, used: BoolArray
+) -> tuple[Iterate | None, float, str, FloatArray, float]:
+    """Damped tries from ``current`` until one lowers the cost: (trial or None, λ, the
+    stop reason when none does, the step, the gain ratio actual / predicted decrease)."""
+    s = graph.cfg.solver
+    gradient_checked = False
+    delta = np.zeros(graph.layout.size)
+    while lam <= s.lambda_max:
+        try:
+            delta, predicted = normal.step(lam)
+        except SingularError as err:
+            raise graph.indeterminate(err.column, "linear system of the solve") from None
+        if not gradient_checked and predicted <= s.gradient_tolerance * current.cost:
+            gradient_checked = True  # little to gain here: is the gradient zero?
+            if _gauss_newton_decrease(normal) <= s.gradient_tolerance * current.cost:
+                return None, lam, CONVERGED_GRADIENT, delta, 0.0
+        candidate = graph.retract(current, delta, used)
+        if np.isfinite(candidate.cost) and candidate.cost < current.cost:
+            gain = (current.cost - candidate.cost) / max(predicted, 1e-300)
+            return candidate, lam, "", delta, gain
+        lam *= s.lambda_factor
+    return None, lam, STALLED, delta, 0.0
 
 
 # ---------------------------------------------------------------------------------------
-# Uncertainty and the whole solve
+# The linear system for the redundancy (noise auto)
 
 
-@dataclass(frozen=True)
-class Uncertainty:
-    """σ from the marginals of the undamped system at the solution."""
-
-    sigma_p: FloatArray  # (N, 3) ENU position σ (m)
-    sigma_heading_rad: FloatArray  # (N,)
-    sigma_calib: FloatArray  # (N_CALIB,)
-    calib_covariance: FloatArray  # (N_CALIB, N_CALIB)
-    sigma_bias: FloatArray | None  # (N, 6), see _bias_sigma
-    arm_z_p_z_correlation: float | None  # see _arm_z_p_z_correlation
-
-
-def _bias_sigma(marg: gtsam.Marginals, n: int) -> FloatArray | None:
-    """σ of the IMU biases at up to BIAS_SIGMA_STATES states, interpolated between (for the
-    report's bands); None when GTSAM finds a bias block indeterminate (e.g. across an IMU
-    gap: the positions' σ are still given)."""
-    at = np.unique(np.r_[np.arange(0, n, max(1, n // BIAS_SIGMA_STATES)), n - 1])
-    try:
-        sb = np.array([np.diag(marg.marginalCovariance(B(int(i)))) for i in at])
-    except RuntimeError:  # gtsam.IndeterminateLinearSystemException
-        return None
-    sb = np.sqrt(np.clip(sb, 0, None))
-    out: FloatArray = np.column_stack([np.interp(np.arange(n), at, sb[:, k]) for k in range(6)])
-    return out
-
-
-def _arm_z_p_z_correlation(marg: gtsam.Marginals, R: FloatArray, pb: Problem) -> float | None:
-    """corr(l_z, p_z) at the middle used fix, from the joint marginal of C and its pose."""
-    used = np.flatnonzero(pb.fix_used)
-    if used.size == 0:
-        return None
-    i = int(used[used.size // 2])
-    keys = gtsam.KeyVector()
-    keys.append(C)
-    keys.append(X(i))
-    joint = marg.jointMarginalCovariance(keys)
-    # Pose3 tangent [δθ, δt] with p ← p + R·δt: the ENU height moves by (R δt)_z.
-    g = np.zeros(6)
-    g[3:6] = R[i][2]
-    arm_z = ARM.start + 2
-    var_p = float(g @ joint.at(X(i), X(i)) @ g)
-    var_l = float(joint.at(C, C)[arm_z, arm_z])
-    if var_p <= 0 or var_l <= 0:
-        return None
-    return float((joint.at(C, X(i))[arm_z] @ g) / np.sqrt(var_p * var_l))
-
-
-def marginal_sigmas(graph: DriveGraph, final: Iterate) -> Uncertainty:
-    """Per-state ENU position σ, heading σ, the calibration's σ and covariance and the bias σ
-    from the marginals of the undamped system at the solution."""
-    R = final.point.R
-    n = graph.n
-    try:
-        marg = gtsam.Marginals(graph.linear_system(final), final.values)
-        cov = np.stack([marg.marginalCovariance(X(i)) for i in range(n)])  # body frame
-        cov_c = marg.marginalCovariance(C)
-        arm_z_p_z = _arm_z_p_z_correlation(marg, R, graph.problem)
-    except RuntimeError as err:
-        raise graph.indeterminate(err, "system of the marginals (the uncertainty)") from None
-    cov_p = R @ cov[:, 3:6, 3:6] @ np.swapaxes(R, -1, -2)  # ENU
-    cov_th = R @ cov[:, 0:3, 0:3] @ np.swapaxes(R, -1, -2)
-    return Uncertainty(
-        sigma_p=np.sqrt(np.clip(np.diagonal(cov_p, axis1=1, axis2=2), 0, None)),
-        sigma_heading_rad=np.sqrt(np.clip(cov_th[:, 2, 2], 0, None)),
-        sigma_calib=np.sqrt(np.clip(np.diag(cov_c), 0, None)),
-        calib_covariance=cov_c,
-        sigma_bias=_bias_sigma(marg, n),
-        arm_z_p_z_correlation=arm_z_p_z,
+def labelled_system(rows: list[RowBlock], layout: Layout) -> LabelledSystem:
+    """The rows as one sparse matrix with their labels: group per row, series = the rows of
+    one component of one group in time order."""
+    A, b = sparse_rows(layout, rows)
+    m = A.shape[0]
+    group = np.empty(m, dtype=np.intp)
+    comp = np.empty(m, dtype=np.intp)
+    t_key = np.empty(m)
+    row = 0
+    for blk in rows:
+        P, k = blk.b.shape
+        group[row : row + P * k] = GROUPS.index(blk.group)
+        comp[row : row + P * k] = np.tile(np.arange(k), P)
+        t_key[row : row + P * k] = np.repeat(blk.state.astype(float), k)
+        row += P * k
+    series = np.empty(m, dtype=np.intp)
+    series_group: list[int] = []
+    for g in np.unique(group).tolist():
+        for c in np.unique(comp[group == g]).tolist():
+            here = (group == g) & (comp == c)
+            series[here] = len(series_group)
+            series_group.append(g)
+    # each series in time order: rows of one block are, blocks of one group follow in order
+    order = np.lexsort((t_key, series))  # stable: ties keep the blocks' order
+    A = A[order]
+    return LabelledSystem(
+        A.tocsr(), b[order], group[order], series[order], np.array(series_group, dtype=np.intp)
     )
 
 
-def fitted_system(pb: Problem, cfg: SmootherConfig, sol: Solution) -> LabelledSystem:
+def fitted_system(pb: Problem, cfg: SmootherConfig, sol: Solution) -> tuple[LabelledSystem, Factor]:
     """The whitened linear system at the solution, every row labelled by its factor group
-    and series (:mod:`gnss_ins.smoother.redundancy`)."""
-    graph = DriveGraph(pb, cfg)
-    values = values_of(sol.point, graph.gnss_states)
-    at = graph.at(values, sol.fix_used)
-    rows = at.evaluation.rows
-    return label_system(
-        graph.linear_system(at),
-        int(values.dim()),
-        builtin_labels(graph.builtin),
-        rows.kind,
-        rows.component,
-    )
+    and series (:mod:`gnss_ins.smoother.redundancy`), and its undamped factorisation: the
+    solve's own when it kept them (``keep_system``), else linearised and factored here."""
+    if sol.system is not None:
+        return labelled_system(sol.system.rows, sol.system.layout), sol.system.factor
+    graph = DriveGraph(pb, cfg, sol.point)
+    it = graph.at(values_of(sol.point), sol.point, sol.fix_used, jacobians=True)
+    _, normal = graph.normal(it)
+    try:
+        fac, _ = undamped_factor(normal)
+    except SingularError as err:
+        raise graph.indeterminate(err.column, "system at the solution") from None
+    return labelled_system(normal.rows, graph.layout), fac
+
+
+# ---------------------------------------------------------------------------------------
+# The whole solve
 
 
 def solve(
@@ -594,25 +833,39 @@ def solve(
     cfg: SmootherConfig,
     progress: Callable[[str], None] | None = None,
     start: Point | None = None,
+    *,
+    keep_system: bool = False,
 ) -> Solution:
     """Optimise the problem (module docstring); ``pb`` is not changed. ``progress`` receives
     one line per step; ``start``: a point of the same problem to start from (another
-    solution's, e.g. at other σ) instead of the problem's initial values."""
+    solution's, e.g. at other σ) instead of the problem's initial values; ``keep_system``:
+    the solution carries its linear system and factorisation (:class:`FinalSystem`)."""
     say = progress or (lambda _line: None)
     timings: dict[str, float] = {}
     t = time.perf_counter()
-    graph = DriveGraph(pb, cfg)
-    values = initial_values(pb, cfg) if start is None else values_of(start, graph.gnss_states)
+    graph = DriveGraph(pb, cfg, start)
+    first = graph.start_iterate(pb.fix_used)
     timings["build_s"] = time.perf_counter() - t
     t = time.perf_counter()
-    lm = levenberg_marquardt(graph, values, pb.fix_used, say)
+    lm = levenberg_marquardt(graph, first, say)
     timings["optimize_s"] = time.perf_counter() - t
     final = lm.final
     unc = None
+    kept = None
     if cfg.solver.marginals:
         t = time.perf_counter()
-        unc = marginal_sigmas(graph, final)
+        marg = lm.marginals if lm.marginals is not None else marginals_of(graph, lm.normal)
+        unc = marginal_sigmas(graph, final, marg)
         timings["marginals_s"] = time.perf_counter() - t
+    if keep_system:
+        if lm.marginals is not None:
+            fac = lm.marginals.factor
+        else:
+            try:
+                fac, _ = undamped_factor(lm.normal)
+            except SingularError as err:
+                raise graph.indeterminate(err.column, "system at the solution") from None
+        kept = FinalSystem(graph.layout, lm.normal.rows, fac)
     pt = final.point
     return Solution(
         R=pt.R,
@@ -638,4 +891,8 @@ def solve(
         sigma_bias=None if unc is None else unc.sigma_bias,
         arm_z_p_z_correlation=None if unc is None else unc.arm_z_p_z_correlation,
         config=cfg,
+        undetermined=[] if unc is None else unc.undetermined,
+        fixes_readmitted=lm.readmitted,
+        covariance=None if unc is None else unc.covariance,
+        system=kept,
     )

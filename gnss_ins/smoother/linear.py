@@ -1,0 +1,435 @@
+r"""The drive's linear system in time order, and its one factorisation.
+
+Unknowns (tangent space, GTSAM's perturbations) in time order: per state k one block of
+``s`` columns ``[δθ, δt (pose, 6) | δv (3) | δb (6) | δe (3, the GNSS error, when modelled)]``,
+then the calibration vector (``c`` = 12 columns) last. Every factor of the drive touches
+one state, or two consecutive ones (the IMU factor, the Gauss-Markov chain of the GNSS
+error), and perhaps the calibration, so its rows are a :class:`RowBlock`: ``A·δ ≈ b``
+(whitened) with one block on state k, an optional block on state k + 1 and an optional
+block on the calibration. The cost of the linear model is ½‖A δ − b‖².
+
+The normal equations ``N δ = g`` (N = AᵀA, g = Aᵀb) are then block tridiagonal in the
+states with a dense border (the calibration):
+
+    N = | T   B |     T: n×n blocks of s×s, tridiagonal; B: (n s)×c; D_c: c×c
+        | Bᵀ  D_c |
+
+**Scaling and damping.** Every unknown is scaled by d_j = √N_jj (Jacobi), so that the
+scaled matrix Ñ = D^{-½} N D^{-½} has a unit diagonal. Levenberg-Marquardt damping λ·I on
+Ñ is Marquardt's λ·diag(N) on N: the step does not depend on the units of any unknown
+(tesla or gauss, seconds or milliseconds), and every unknown is damped.
+
+**One factorisation.** T̃ + λI is factored by LAPACK's banded Cholesky (bandwidth 2s − 1,
+``scipy.linalg.cholesky_banded``, O(n s²)); the calibration by its Schur complement
+S = D̃_c + λI − B̃ᵀ (T̃ + λI)⁻¹ B̃ (c×c). The same :class:`Factor` solves the step, any
+number of right-hand sides (the redundancy probes of :mod:`gnss_ins.smoother.redundancy`)
+and, at λ = 0, gives the marginal covariances (:meth:`Factor.covariance`):
+
+* the diagonal blocks Z_k of T̃⁻¹ by the block Takahashi recursion on the Cholesky factor
+  L (blocks L_kk, L_{k+1,k}): with W_k = L_kk⁻¹, P_k = W_kᵀW_k, M_k = W_kᵀ L_{k+1,k}ᵀ,
+  Z_{n−1} = P_{n−1}, Z_k = P_k + M_k Z_{k+1} M_kᵀ (Takahashi, Fagan & Chen 1973; the
+  Rauch-Tung-Striebel smoother in information form);
+* the border: with Y = T̃⁻¹B̃, Σ̃_kk = Z_k + Y_k S⁻¹ Y_kᵀ, Σ̃_kc = −Y_k S⁻¹, Σ̃_cc = S⁻¹.
+
+In the scaled system (Ñ⁻¹)_jj is the variance inflation factor of unknown j, 1/(1 − R_j²)
+with R_j the multiple correlation of its column with all the others: above
+:data:`UNDETERMINED_VIF` the unknown is not determined by the data and priors (collinear
+with others to 1e-8); its σ is then reported as undetermined, not as a number.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+import scipy.linalg as sl
+import scipy.sparse as sp
+from numpy.typing import NDArray
+from scipy.linalg.lapack import dtbtrs
+
+FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
+
+# Column blocks of a state (GTSAM's tangent order of each variable).
+POSE, VELOCITY, BIAS, GNSS_ERROR = slice(0, 6), slice(6, 9), slice(9, 15), slice(15, 18)
+STATE_NAMES = (
+    ("rotation", 0, 3),
+    ("position", 3, 6),
+    ("velocity", 6, 9),
+    ("accelerometer bias", 9, 12),
+    ("gyro bias", 12, 15),
+    ("GNSS error", 15, 18),
+)
+UNDETERMINED_VIF = 1.0e8  # (Ñ⁻¹)_jj above this: not determined (module docstring)
+# When the undamped system is singular, the marginals are taken with the first of these
+# ridges on the unit diagonal that factors: a direction nothing determines then shows a VIF
+# of ~1/ridge ≥ 1e10 ≫ UNDETERMINED_VIF, while a determined one is unchanged.
+MARGINAL_RIDGES = (0.0, 1.0e-12, 1.0e-10)
+
+
+class SingularError(Exception):
+    """The (scaled) system is not positive definite at unknown ``column``."""
+
+    def __init__(self, column: int) -> None:
+        super().__init__(f"not positive definite at unknown {column}")
+        self.column = column
+
+
+@dataclass(frozen=True)
+class Layout:
+    """n states of s columns each, then c calibration columns."""
+
+    n: int
+    s: int
+    c: int
+
+    @property
+    def n_state(self) -> int:
+        return self.n * self.s
+
+    @property
+    def size(self) -> int:
+        return self.n * self.s + self.c
+
+    def __post_init__(self) -> None:
+        if self.n < 1 or self.s < 1 or self.c < 1:
+            raise ValueError(f"a layout needs states, state columns and a border: {self}")
+
+    def describe(self, column: int) -> tuple[int | None, str]:
+        """(state or None for the calibration, what) of an unknown's column."""
+        if column >= self.n_state:
+            return None, f"calibration[{column - self.n_state}]"
+        k, j = divmod(column, self.s)
+        name = next(n for n, lo, hi in STATE_NAMES if lo <= j < hi)
+        return k, name
+
+
+@dataclass(frozen=True)
+class RowBlock:
+    """P instances of m whitened rows each, A·δ ≈ b: ``A`` (P, m, w) on the columns
+    ``cols`` (w of them; None: all s) of state ``state[p]``, ``A_next`` (P, m, w) on the
+    same columns of state ``state[p] + 1``, ``A_calib`` (P, m, c) on the calibration.
+    ``group`` names the factor group (for the redundancy labels)."""
+
+    group: str
+    state: IntArray  # (P,), non-decreasing
+    A: FloatArray  # (P, m, w)
+    b: FloatArray  # (P, m)
+    A_next: FloatArray | None = None
+    A_calib: FloatArray | None = None
+    cols: slice | None = None  # the state columns A covers (None: all)
+
+    def columns(self, s: int) -> slice:
+        return slice(0, s) if self.cols is None else self.cols
+
+    @property
+    def rows(self) -> int:
+        return int(self.b.size)
+
+
+def _unique_runs(idx: IntArray) -> list[NDArray[np.intp]]:
+    """Positions of ``idx`` (non-decreasing) split into runs of distinct values: the r-th
+    entry of each value in run r (so ``target[idx[run]] += …`` never repeats an index)."""
+    if not len(idx):
+        return []
+    first = np.r_[True, idx[1:] != idx[:-1]]
+    starts = np.flatnonzero(first)
+    rank = np.arange(len(idx)) - np.repeat(starts, np.diff(np.r_[starts, len(idx)]))
+    if not rank.any():
+        return [np.arange(len(idx))]
+    return [np.flatnonzero(rank == r) for r in range(int(rank.max()) + 1)]
+
+
+@dataclass
+class Normal:
+    """The normal equations N δ = g in blocks (module docstring), and ½‖b‖²."""
+
+    layout: Layout
+    T_diag: FloatArray  # (n, s, s)
+    T_next: FloatArray  # (n − 1, s, s): N[state k, state k + 1]
+    B: FloatArray  # (n, s, c)
+    Dc: FloatArray  # (c, c)
+    g: FloatArray  # (n s + c,)
+    half_bb: float
+    rows: list[RowBlock] = field(default_factory=list, repr=False)  # what it was summed from
+    _band: FloatArray | None = field(default=None, repr=False)
+    _scaled: tuple[FloatArray, FloatArray] | None = field(default=None, repr=False)
+    _scale: FloatArray | None = field(default=None, repr=False)
+
+    @classmethod
+    def of(cls, layout: Layout, blocks: list[RowBlock]) -> Normal:
+        n, s, c = layout.n, layout.s, layout.c
+        T_diag = np.zeros((n, s, s))
+        T_next = np.zeros((max(n - 1, 0), s, s))
+        B = np.zeros((n, s, c))
+        Dc = np.zeros((c, c))
+        g_state = np.zeros((n, s))
+        g_c = np.zeros(c)
+        half_bb = 0.0
+        for blk in blocks:
+            half_bb += 0.5 * float(np.sum(blk.b * blk.b))
+            cs = blk.columns(s)
+            for run in _unique_runs(blk.state):
+                st_i, A, b = blk.state[run], blk.A[run], blk.b[run][..., None]
+                st: IntArray | slice = st_i
+                if len(st_i) and st_i[-1] - st_i[0] == len(st_i) - 1:  # contiguous: a view
+                    st = slice(int(st_i[0]), int(st_i[-1]) + 1)
+                At = np.swapaxes(A, 1, 2)
+                T_diag[st, cs, cs] += At @ A
+                g_state[st, cs] += (At @ b)[..., 0]
+                if blk.A_next is not None:
+                    An = blk.A_next[run]
+                    Ant = np.swapaxes(An, 1, 2)
+                    st1 = (
+                        st_i + 1 if isinstance(st, np.ndarray) else slice(st.start + 1, st.stop + 1)
+                    )
+                    T_diag[st1, cs, cs] += Ant @ An
+                    T_next[st, cs, cs] += At @ An
+                    g_state[st1, cs] += (Ant @ b)[..., 0]
+                if blk.A_calib is not None:
+                    Ac = blk.A_calib[run]
+                    B[st, cs] += At @ Ac
+                    Ac2 = Ac.reshape(-1, c)
+                    Dc += Ac2.T @ Ac2
+                    g_c += Ac2.T @ b.reshape(-1)
+        g = np.r_[g_state.reshape(-1), g_c]
+        return cls(layout, T_diag, T_next, B, Dc, g, half_bb, list(blocks))
+
+    def diagonal(self) -> FloatArray:
+        out: FloatArray = np.r_[
+            np.diagonal(self.T_diag, axis1=1, axis2=2).reshape(-1), np.diag(self.Dc)
+        ]
+        return out
+
+    def scale(self) -> FloatArray:
+        """d_j = √N_jj (1 for an unknown no row touches: it stays singular)."""
+        if self._scale is None:
+            dg = self.diagonal()
+            self._scale = np.where(dg > 0, np.sqrt(np.where(dg > 0, dg, 1.0)), 1.0)
+        return self._scale
+
+    def band(self) -> FloatArray:
+        """T (unscaled) in LAPACK's lower band storage, (2s, n s): ab[r, j] = T[j + r, j],
+        filled one diagonal at a time (r < s: inside a state's block; r ≥ 1 also from the
+        block coupling state k to k + 1, T[(k+1)s + a, ks + b] = T_next[k][b, a])."""
+        if self._band is None:
+            n, s = self.layout.n, self.layout.s
+            ab = np.zeros((2 * s, n, s))  # [r, k, b] = ab[r, ks + b]
+            for r in range(s):
+                ab[r, :, : s - r] = np.diagonal(self.T_diag, offset=-r, axis1=1, axis2=2)
+            if n > 1:
+                for r in range(1, 2 * s):
+                    o = r - s  # a = b + o
+                    dg = np.diagonal(self.T_next, offset=o, axis1=1, axis2=2)
+                    if o >= 0:
+                        ab[r, :-1, : s - o] += dg
+                    else:
+                        ab[r, :-1, -o:] += dg
+            self._band = ab.reshape(2 * s, n * s)
+        return self._band
+
+    def scaled(self) -> tuple[FloatArray, FloatArray]:
+        """The band of T̃ = D^{-½} T D^{-½} and the border B̃ (n s × c), computed once."""
+        if self._scaled is None:
+            L = self.layout
+            d = self.scale()
+            ds = d[: L.n_state]
+            ab = self.band().copy()
+            w = ab.shape[0]
+            dpad = np.r_[ds, np.ones(w)]
+            for r in range(w):
+                ab[r] /= ds * dpad[r : r + L.n_state]
+            Bs = self.B.reshape(L.n_state, L.c) / ds[:, None] / d[L.n_state :][None, :]
+            self._scaled = (ab, Bs)
+        return self._scaled
+
+    def error(self, delta: FloatArray) -> float:
+        """½‖A δ − b‖² = ½ δᵀNδ − gᵀδ + ½‖b‖²."""
+        return 0.5 * float(delta @ self.multiply(delta)) - float(self.g @ delta) + self.half_bb
+
+    def multiply(self, x: FloatArray) -> FloatArray:
+        """N·x for one vector x (n s + c,)."""
+        L = self.layout
+        xs = x[: L.n_state].reshape(L.n, L.s)
+        xc = x[L.n_state :]
+        ys = np.einsum("kij,kj->ki", self.T_diag, xs)
+        if L.n > 1:
+            ys[:-1] += np.einsum("kij,kj->ki", self.T_next, xs[1:])
+            ys[1:] += np.einsum("kji,kj->ki", self.T_next, xs[:-1])
+        ys += np.einsum("kij,j->ki", self.B, xc)
+        yc = self.Dc @ xc + np.einsum("kij,ki->j", self.B, xs)
+        out: FloatArray = np.r_[ys.reshape(-1), yc]
+        return out
+
+    def factor(self, lam: float = 0.0, ridge: float = 0.0) -> Factor:
+        """The Cholesky factor of the scaled Ñ + (λ + ridge)·I (module docstring)."""
+        return Factor(self, lam + ridge)
+
+    def step(self, lam: float) -> tuple[FloatArray, float]:
+        """The damped step δ = (N + λ diag N)⁻¹ g (one banded solve with the border's) and
+        the decrease of the linear model it predicts, gᵀδ − ½δᵀNδ = ½(gᵀδ + λ δᵀ diag(N) δ)."""
+        step = Factor(self, lam, self.g).x
+        assert step is not None
+        predicted = 0.5 * float(self.g @ step + lam * np.sum(self.diagonal() * step**2))
+        return step, predicted
+
+
+class Factor:
+    """One factorisation of Ñ + μI (module docstring); solves in unscaled units."""
+
+    def __init__(self, normal: Normal, mu: float, rhs: FloatArray | None = None) -> None:
+        L = normal.layout
+        self.layout = L
+        self.mu = mu
+        d = normal.scale()
+        self.d = d
+        ab, Bs = normal.scaled()
+        bad = ~np.isfinite(ab).all(axis=0)
+        if bad.any():  # not finite (absurd samples): no factor, the first such unknown named
+            raise SingularError(int(np.argmax(bad)))
+        ab = ab.copy()
+        ab[0] += mu
+        try:
+            self.cb = sl.cholesky_banded(ab, lower=True, overwrite_ab=True, check_finite=False)
+        except np.linalg.LinAlgError as err:
+            raise SingularError(_leading_minor(err)) from None
+        self.Bs = Bs
+        r = None if rhs is None else rhs / d
+        # Bordered Cholesky: F = L⁻¹B̃, S = D̃_c + μI − FᵀF (the right-hand side's state part
+        # forward in the same triangular solve)
+        if r is None:
+            self.F = self._forward(Bs)
+        else:
+            both = self._forward(np.column_stack([Bs, r[: L.n_state]]))
+            self.F, z1 = both[:, : L.c], both[:, L.c]
+        dc = d[L.n_state :]
+        S = normal.Dc / np.outer(dc, dc) + mu * np.eye(L.c) - self.F.T @ self.F
+        try:
+            self.S_cho = sl.cho_factor(S, lower=True, check_finite=False)
+        except np.linalg.LinAlgError as err:
+            raise SingularError(L.n_state + _leading_minor(err)) from None
+        if not np.all(np.diag(self.S_cho[0]) > 0):
+            raise SingularError(L.n_state + int(np.argmin(np.diag(self.S_cho[0]))))
+        self.x: FloatArray | None = None
+        if r is not None:
+            self.x = self._finish(z1, r[L.n_state :]) / d
+
+    def _forward(self, rhs: FloatArray) -> FloatArray:
+        """L⁻¹ rhs (the banded factor; LAPACK tbtrs)."""
+        out, info = dtbtrs(self.cb, rhs, uplo="L", trans="N")
+        if info:
+            raise SingularError(int(info) - 1)
+        return np.asarray(out)
+
+    def _backward(self, rhs: FloatArray) -> FloatArray:
+        """L⁻ᵀ rhs."""
+        out, info = dtbtrs(self.cb, rhs, uplo="L", trans="T")
+        if info:
+            raise SingularError(int(info) - 1)
+        return np.asarray(out)
+
+    def _finish(self, z1: FloatArray, r2: FloatArray) -> FloatArray:
+        """The scaled solution from the forward-solved state part z1 and the border's r2."""
+        x2 = sl.cho_solve(self.S_cho, r2 - self.F.T @ z1, check_finite=False)
+        x1 = self._backward(z1 - self.F @ x2)
+        out: FloatArray = np.concatenate([x1, x2])
+        return out
+
+    def solve(self, rhs: FloatArray) -> FloatArray:
+        """(N + μ diag N)⁻¹ rhs for rhs (n s + c,) or (n s + c, k), unscaled."""
+        L = self.layout
+        dd = self.d if rhs.ndim == 1 else self.d[:, None]
+        r = rhs / dd
+        out: FloatArray = self._finish(self._forward(r[: L.n_state]), r[L.n_state :]) / dd
+        return out
+
+    def covariance(self) -> Covariance:
+        """The diagonal blocks of the inverse (module docstring), unscaled."""
+        L = self.layout
+        n, s, c = L.n, L.s, L.c
+        cb = self.cb
+        a, b = np.tril_indices(s)
+        base = (np.arange(n) * s)[:, None]
+        Lkk = np.zeros((n, s, s))
+        Lkk[:, a, b] = cb[(a - b)[None, :], base + b[None, :]]
+        W = np.linalg.inv(Lkk)
+        Wt = np.swapaxes(W, 1, 2)
+        P = Wt @ W
+        Z = np.empty((n, s, s))
+        Z[-1] = P[-1]
+        if n > 1:
+            a2, b2 = np.meshgrid(np.arange(s), np.arange(s), indexing="ij")
+            # L_{k+1,k}[a, b] = L[(k+1)s + a, ks + b] = cb[s + a − b, ks + b]
+            Lnext = cb[(s + a2 - b2)[None], base[:-1, :, None] + b2[None]]
+            M = Wt[:-1] @ np.swapaxes(Lnext, 1, 2)
+            for k in range(n - 2, -1, -1):
+                Mk = M[k]
+                Z[k] = P[k] + Mk @ Z[k + 1] @ Mk.T
+        S_inv = sl.cho_solve(self.S_cho, np.eye(c), check_finite=False)
+        Yk = self._backward(self.F).reshape(n, s, c)  # Y = T̃⁻¹B̃
+        YS = Yk @ S_inv
+        Z += YS @ np.swapaxes(Yk, 1, 2)
+        ds = self.d[: L.n_state].reshape(n, s)
+        dc = self.d[L.n_state :]
+        vif = np.r_[np.diagonal(Z, axis1=1, axis2=2).reshape(-1), np.diag(S_inv)]
+        return Covariance(
+            layout=L,
+            state=Z / (ds[:, :, None] * ds[:, None, :]),
+            state_calib=-YS / (ds[:, :, None] * dc[None, None, :]),
+            calib=S_inv / np.outer(dc, dc),
+            vif=vif,
+        )
+
+
+@dataclass(frozen=True)
+class Covariance:
+    """Marginal covariances: per state (n, s, s), state–calibration (n, s, c), calibration
+    (c, c), and every unknown's variance inflation factor (module docstring)."""
+
+    layout: Layout
+    state: FloatArray
+    state_calib: FloatArray
+    calib: FloatArray
+    vif: FloatArray  # (n s + c,)
+
+    @property
+    def undetermined(self) -> NDArray[np.bool_]:
+        out: NDArray[np.bool_] = ~(self.vif < UNDETERMINED_VIF)
+        return out
+
+
+def _leading_minor(err: np.linalg.LinAlgError) -> int:
+    """The 0-based column of LAPACK's "k-th leading minor not positive definite"."""
+    text = str(err)
+    digits = "".join(ch if ch.isdigit() else " " for ch in text).split()
+    return max(int(digits[0]) - 1, 0) if digits else 0
+
+
+def sparse_rows(layout: Layout, blocks: list[RowBlock]) -> tuple[sp.csr_matrix, FloatArray]:
+    """The rows of ``blocks`` (in order, instance by instance) as one sparse matrix and b."""
+    s, c = layout.s, layout.c
+    rows_i, cols_i, vals = [], [], []
+    row0 = 0
+    for blk in blocks:
+        P, m = blk.b.shape
+        r = row0 + np.arange(P * m).reshape(P, m)
+        cs = blk.columns(s)
+        parts = [(blk.A, blk.state * s + cs.start)]
+        if blk.A_next is not None:
+            parts.append((blk.A_next, (blk.state + 1) * s + cs.start))
+        for A, col0 in parts:
+            cc = col0[:, None, None] + np.arange(A.shape[2])[None, None, :]
+            rows_i.append(np.broadcast_to(r[:, :, None], A.shape).ravel())
+            cols_i.append(np.broadcast_to(cc, A.shape).ravel())
+            vals.append(A.ravel())
+        if blk.A_calib is not None:
+            cc = layout.n_state + np.arange(c)
+            rows_i.append(np.broadcast_to(r[:, :, None], blk.A_calib.shape).ravel())
+            cols_i.append(np.broadcast_to(cc, blk.A_calib.shape).ravel())
+            vals.append(blk.A_calib.ravel())
+        row0 += P * m
+    ri, ci, v = np.concatenate(rows_i), np.concatenate(cols_i), np.concatenate(vals)
+    keep = v != 0.0
+    A = sp.csr_matrix((v[keep], (ri[keep], ci[keep])), shape=(row0, layout.size))
+    b = np.concatenate([blk.b.reshape(-1) for blk in blocks])
+    return A, b
