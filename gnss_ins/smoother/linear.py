@@ -65,6 +65,7 @@ UNDETERMINED_VIF = 1.0e8  # (Ñ⁻¹)_jj above this: not determined (module docs
 # ridges on the unit diagonal that factors: a direction nothing determines then shows a VIF
 # of ~1/ridge ≥ 1e10 ≫ UNDETERMINED_VIF, while a determined one is unchanged.
 MARGINAL_RIDGES = (0.0, 1.0e-12, 1.0e-10)
+BLOCK_RHS = 32  # from this many right-hand sides on, the triangular solves go block by block
 
 
 class SingularError(Exception):
@@ -281,6 +282,7 @@ class Factor:
         L = normal.layout
         self.layout = L
         self.mu = mu
+        self._blocks: tuple[FloatArray, FloatArray, FloatArray] | None = None
         d = normal.scale()
         self.d = d
         ab, Bs = normal.scaled()
@@ -314,15 +316,51 @@ class Factor:
         if r is not None:
             self.x = self._finish(z1, r[L.n_state :]) / d
 
+    def blocks(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The factor's blocks: L_kk (n, s, s), W_k = L_kk⁻¹, L_{k+1,k} (n − 1, s, s)."""
+        if self._blocks is None:
+            n, s = self.layout.n, self.layout.s
+            cb = self.cb
+            a, b = np.tril_indices(s)
+            base = (np.arange(n) * s)[:, None]
+            Lkk = np.zeros((n, s, s))
+            Lkk[:, a, b] = cb[(a - b)[None, :], base + b[None, :]]
+            a2, b2 = np.meshgrid(np.arange(s), np.arange(s), indexing="ij")
+            # L_{k+1,k}[a, b] = L[(k+1)s + a, ks + b] = cb[s + a − b, ks + b]
+            Lnext = cb[(s + a2 - b2)[None], base[:-1, :, None] + b2[None]]
+            self._blocks = (Lkk, np.linalg.inv(Lkk), Lnext)
+        return self._blocks
+
     def _forward(self, rhs: FloatArray) -> FloatArray:
-        """L⁻¹ rhs (the banded factor; LAPACK tbtrs)."""
+        """L⁻¹ rhs (the banded factor): LAPACK tbtrs for a few right-hand sides, block by
+        block (y_k = W_k (b_k − L_{k,k−1} y_{k−1}), one matrix product per state for all of
+        them) for many (tbtrs solves them one at a time)."""
+        if rhs.ndim == 2 and rhs.shape[1] >= BLOCK_RHS:
+            n, s = self.layout.n, self.layout.s
+            _, W, Lnext = self.blocks()
+            b = rhs.reshape(n, s, -1)
+            y = np.empty_like(b)
+            y[0] = W[0] @ b[0]
+            for k in range(1, n):
+                y[k] = W[k] @ (b[k] - Lnext[k - 1] @ y[k - 1])
+            return y.reshape(rhs.shape)
         out, info = dtbtrs(self.cb, rhs, uplo="L", trans="N")
         if info:
             raise SingularError(int(info) - 1)
         return np.asarray(out)
 
     def _backward(self, rhs: FloatArray) -> FloatArray:
-        """L⁻ᵀ rhs."""
+        """L⁻ᵀ rhs (x_k = W_kᵀ (y_k − L_{k+1,k}ᵀ x_{k+1}) for many right-hand sides)."""
+        if rhs.ndim == 2 and rhs.shape[1] >= BLOCK_RHS:
+            n, s = self.layout.n, self.layout.s
+            _, W, Lnext = self.blocks()
+            Wt, Lt = np.swapaxes(W, 1, 2), np.swapaxes(Lnext, 1, 2)
+            y = rhs.reshape(n, s, -1)
+            x = np.empty_like(y)
+            x[-1] = Wt[-1] @ y[-1]
+            for k in range(n - 2, -1, -1):
+                x[k] = Wt[k] @ (y[k] - Lt[k] @ x[k + 1])
+            return x.reshape(rhs.shape)
         out, info = dtbtrs(self.cb, rhs, uplo="L", trans="T")
         if info:
             raise SingularError(int(info) - 1)
@@ -347,20 +385,12 @@ class Factor:
         """The diagonal blocks of the inverse (module docstring), unscaled."""
         L = self.layout
         n, s, c = L.n, L.s, L.c
-        cb = self.cb
-        a, b = np.tril_indices(s)
-        base = (np.arange(n) * s)[:, None]
-        Lkk = np.zeros((n, s, s))
-        Lkk[:, a, b] = cb[(a - b)[None, :], base + b[None, :]]
-        W = np.linalg.inv(Lkk)
+        _, W, Lnext = self.blocks()
         Wt = np.swapaxes(W, 1, 2)
         P = Wt @ W
         Z = np.empty((n, s, s))
         Z[-1] = P[-1]
         if n > 1:
-            a2, b2 = np.meshgrid(np.arange(s), np.arange(s), indexing="ij")
-            # L_{k+1,k}[a, b] = L[(k+1)s + a, ks + b] = cb[s + a − b, ks + b]
-            Lnext = cb[(s + a2 - b2)[None], base[:-1, :, None] + b2[None]]
             M = Wt[:-1] @ np.swapaxes(Lnext, 1, 2)
             for k in range(n - 2, -1, -1):
                 Mk = M[k]

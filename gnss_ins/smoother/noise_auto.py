@@ -188,11 +188,14 @@ def system_moments(
             E[rows, k * draws : (k + 1) * draws] = ar1_draws(lengths, rho, draws, rng)
         E[:, K * draws :] = rng.standard_normal((m, draws))
         E[rows, K * draws :] = 0.0
-        k0, k1 = lag_sums(E - hat.apply(E), series, lags)
+        Z = hat.probes(rows, seed=seed)
+        HEZ = hat.apply(np.column_stack([E, Z]))  # the draws and the trace probes: one solve
+        HE = HEZ[:, : E.shape[1]]
+        k0, k1 = lag_sums(E - HE, series, lags)
         k0, k1 = k0.reshape(K + 1, draws).mean(axis=1), k1.reshape(K + 1, draws).mean(axis=1)
         out[g] = GroupMoments(
             len(rows),
-            len(rows) - hat.trace(rows, seed=seed)[0],
+            len(rows) - hat.trace_of(rows, Z, HEZ[:, E.shape[1] :])[0],
             float(c0),
             float(c1),
             np.array(RHO_GRID),

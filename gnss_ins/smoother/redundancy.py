@@ -115,11 +115,22 @@ class HatSolver:
     def trace(self, rows: IntArray, probes: int = PROBES, seed: int = SEED) -> tuple[float, float]:
         """tr H over ``rows`` and its standard error (Hutchinson, Rademacher probes on
         ``rows`` only)."""
+        Z = self.probes(rows, probes, seed)
+        return self.trace_of(rows, Z, self.apply(Z))
+
+    def probes(self, rows: IntArray, probes: int = PROBES, seed: int = SEED) -> FloatArray:
+        """Rademacher probes on ``rows`` (m, probes), from a fixed seed."""
         rng = np.random.default_rng(seed)
-        Z = np.zeros((self.As.shape[0], probes))
+        Z = np.zeros((self.A.shape[0], probes))
         Z[rows] = rng.choice(np.array([-1.0, 1.0]), size=(len(rows), probes))
-        per_probe = np.sum(Z[rows] * self.apply(Z)[rows], axis=0)
-        se = float(per_probe.std(ddof=1) / np.sqrt(probes)) if probes > 1 else 0.0
+        return Z
+
+    @staticmethod
+    def trace_of(rows: IntArray, Z: FloatArray, HZ: FloatArray) -> tuple[float, float]:
+        """Hutchinson's estimate from probes Z and H·Z (so they can share a solve)."""
+        per_probe = np.sum(Z[rows] * HZ[rows], axis=0)
+        k = Z.shape[1]
+        se = float(per_probe.std(ddof=1) / np.sqrt(k)) if k > 1 else 0.0
         return float(per_probe.mean()), se
 
 

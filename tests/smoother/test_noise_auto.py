@@ -196,10 +196,13 @@ def test_hat_traces_match_the_exact_hat_matrix(sim_drive: Path) -> None:
 
     cfg = SmootherConfig()
     pb = build_problem(load_recording([sim_drive / "drive.bag"]), cfg, declination_deg=0.0)
-    system = fitted_system(pb, cfg, solve(pb, cfg))
+    system, factor = fitted_system(pb, cfg, solve(pb, cfg))
     m, p = system.A.shape
     assert len(system.group) == m and np.all(system.group >= 0)
-    hat = HatSolver(system)
+    hat = HatSolver(system, factor.solve)  # the solve's own factorisation
+    own = HatSolver(system)  # SuperLU on AᵀA: the same projection
+    Z = hat.probes(system.rows_of("nhc"), probes=4)
+    np.testing.assert_allclose(hat.apply(Z), own.apply(Z), rtol=1e-6, atol=1e-8)
     q, _ = np.linalg.qr(system.A.toarray())
     leverage = np.sum(q * q, axis=1)  # diag(H), exactly
     assert leverage.sum() == pytest.approx(p, rel=1e-9)  # a projection on p unknowns

@@ -114,7 +114,7 @@ def test_the_normal_equations_are_the_rows_products(problem: Problem) -> None:
     as one sparse matrix; the damped step solves (AᵀA + λ diag AᵀA) δ = Aᵀb; the covariance
     blocks are those of (AᵀA)⁻¹."""
     graph = S.DriveGraph(problem, SIM_CFG)
-    at, normal = graph.normal(graph.start_iterate(problem.fix_used))
+    _, normal = graph.normal(graph.start_iterate(problem.fix_used))
     A, b = sparse_rows(graph.layout, normal.rows)
     N = (A.T @ A).toarray()
     x = np.random.default_rng(3).normal(size=graph.layout.size)
