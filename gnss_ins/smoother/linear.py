@@ -327,8 +327,9 @@ class Factor:
             Lkk[:, a, b] = cb[(a - b)[None, :], base + b[None, :]]
             a2, b2 = np.meshgrid(np.arange(s), np.arange(s), indexing="ij")
             # L_{k+1,k}[a, b] = L[(k+1)s + a, ks + b] = cb[s + a − b, ks + b]
-            Lnext = cb[(s + a2 - b2)[None], base[:-1, :, None] + b2[None]]
-            self._blocks = (Lkk, np.linalg.inv(Lkk), Lnext)
+            Lnext: FloatArray = cb[(s + a2 - b2)[None], base[:-1, :, None] + b2[None]]
+            W: FloatArray = np.linalg.inv(Lkk)
+            self._blocks = (Lkk, W, Lnext)
         return self._blocks
 
     def _forward(self, rhs: FloatArray) -> FloatArray:
