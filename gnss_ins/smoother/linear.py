@@ -328,7 +328,7 @@ class Factor:
             a2, b2 = np.meshgrid(np.arange(s), np.arange(s), indexing="ij")
             # L_{k+1,k}[a, b] = L[(k+1)s + a, ks + b] = cb[s + a − b, ks + b]
             Lnext: FloatArray = cb[(s + a2 - b2)[None], base[:-1, :, None] + b2[None]]
-            W: FloatArray = np.linalg.inv(Lkk)
+            W: FloatArray = np.linalg.inv(Lkk).astype(np.float64, copy=False)
             self._blocks = (Lkk, W, Lnext)
         return self._blocks
 
