@@ -300,10 +300,10 @@ class Factor:
         # Bordered Cholesky: F = L⁻¹B̃, S = D̃_c + μI − FᵀF (the right-hand side's state part
         # forward in the same triangular solve)
         if r is None:
-            self.F = self._forward(Bs)
+            self.F = np.ascontiguousarray(self._forward(Bs))
         else:
             both = self._forward(np.column_stack([Bs, r[: L.n_state]]))
-            self.F, z1 = both[:, : L.c], both[:, L.c]
+            self.F, z1 = np.ascontiguousarray(both[:, : L.c]), both[:, L.c]
         dc = d[L.n_state :]
         S = normal.Dc / np.outer(dc, dc) + mu * np.eye(L.c) - self.F.T @ self.F
         try:
@@ -348,7 +348,7 @@ class Factor:
         out, info = dtbtrs(self.cb, rhs, uplo="L", trans="N")
         if info:
             raise SingularError(int(info) - 1)
-        return np.asarray(out)
+        return np.ascontiguousarray(out)
 
     def _backward(self, rhs: FloatArray) -> FloatArray:
         """L⁻ᵀ rhs (x_k = W_kᵀ (y_k − L_{k+1,k}ᵀ x_{k+1}) for many right-hand sides)."""
@@ -365,7 +365,7 @@ class Factor:
         out, info = dtbtrs(self.cb, rhs, uplo="L", trans="T")
         if info:
             raise SingularError(int(info) - 1)
-        return np.asarray(out)
+        return np.ascontiguousarray(out)
 
     def _finish(self, z1: FloatArray, r2: FloatArray) -> FloatArray:
         """The scaled solution from the forward-solved state part z1 and the border's r2."""
