@@ -463,6 +463,24 @@ def test_suspect_baseline_numbers_are_warned(changes: dict[str, Any], text: str)
     assert any(text in w for w in warnings), warnings
 
 
+@pytest.mark.parametrize(
+    "headings",
+    [
+        {"h__calibrated_mag": 5.9, "h__gyro": 5.9, "h__complementary": 5.9},  # a city drive
+        {"h__calibrated_mag": 5.90, "h__gyro": 5.87, "h__complementary": 5.94},
+        {"h__raw_mag": 5.9, "h__calibrated_mag": 6.1},
+        {"h__calibrated_mag": 30.0, "h__gyro": 20.0, "h__complementary": 30.25},
+    ],
+)
+def test_equal_headings_are_not_warned_as_worse(headings: dict[str, float]) -> None:
+    """Issue 21: "complementary heading worse than both its inputs" fired on simulated
+    drives where all three were 5.9° (its RMS 0.01° above): within the tolerance now."""
+    assert gps_heading_warnings(_numbers(**headings), BaselineConfig().gps) == []
+    h = {"calibrated_mag": 8.0, "gyro": 6.0} | {k[3:]: v for k, v in headings.items()}
+    over = _numbers(**(headings | {"h__complementary": max(h["calibrated_mag"], h["gyro"]) + 0.4}))
+    assert any("worse than both" in w for w in gps_heading_warnings(over, BaselineConfig().gps))
+
+
 def test_dead_reckoning_end_and_max_errors_agree(
     city_rec: Recording, city_cal: MagCalibration
 ) -> None:

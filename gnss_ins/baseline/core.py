@@ -551,19 +551,31 @@ def gps_heading_warnings(n: dict[str, Any], gcfg: GpsConfig) -> list[str]:
     h = n["heading_vs_gps_course"]
     rms = {k: h[k]["rms_deg"] for k in ("raw_mag", "calibrated_mag", "gyro", "complementary")}
     if all(np.isfinite(v) for v in rms.values()):
-        if rms["calibrated_mag"] > rms["raw_mag"]:
+        if _worse(rms["calibrated_mag"], rms["raw_mag"]):
             out.append(
                 f"the calibrated magnetometer heading ({rms['calibrated_mag']:.1f}° RMS vs GPS "
                 f"course) is worse than the raw one ({rms['raw_mag']:.1f}°): the calibration "
                 "does not suit this drive"
             )
-        if rms["complementary"] > max(rms["calibrated_mag"], rms["gyro"]):
+        if _worse(rms["complementary"], max(rms["calibrated_mag"], rms["gyro"])):
             out.append(
                 f"the complementary heading ({rms['complementary']:.1f}° RMS) is worse than "
                 f"both its inputs (magnetometer {rms['calibrated_mag']:.1f}°, gyro "
                 f"{rms['gyro']:.1f}°): check the [yaw] cut-offs"
             )
     return out
+
+
+HEADING_TOLERANCE_DEG = 0.3
+"""Headings whose RMS against the GPS course differ by less are equally good: the RMS of a
+drive's few hundred course samples moves by more between runs of the same method (the
+course's own noise, the fixes the gate keeps). A simulated city drive gives 5.9° for the
+calibrated magnetometer, the gyro and the complementary filter alike."""
+
+
+def _worse(rms_deg: float, than_deg: float) -> bool:
+    """``rms_deg`` worse than ``than_deg`` by more than :data:`HEADING_TOLERANCE_DEG`."""
+    return rms_deg > than_deg + HEADING_TOLERANCE_DEG
 
 
 def _moving_distance(t: FloatArray, en: FloatArray, min_speed_mps: float) -> float:

@@ -11,9 +11,15 @@ The complementary filter (all angles unwrapped, degrees)::
 
 with zero-phase first-order low-passes LP at ``mag_lowpass_hz`` and ``gyro_highpass_hz``
 (:mod:`gnss_ins.baseline.filters`). With equal cut-offs this is ``ψ_g + LP(ψ_m − ψ_g)``.
-Unwrapping is done on the *difference* ``ψ_m − ψ_g``, wrapped to (−180°, 180°] first and
-then unwrapped: it varies slowly, so a noisy magnetometer sample near north cannot slip the
-result by a turn, as unwrapping the magnetometer heading itself can.
+The difference ``d = ψ_m − ψ_g`` is an angle, and it is low-passed as one: the filter runs
+on its unit vector (cos d, sin d) and the result is ``atan2`` of the filtered vector, never
+on an unwrapped ``d``. Unwrapping cannot tell a disturbance that swings the magnetometer
+heading once around (a truck beside the car at a stop, a field near zero after a poor
+calibration: drive1 without ``--calib`` at 283 s) from a real turn the gyro missed: it keeps
+the 360° and the filter then slides the heading a whole turn over the next minutes (drive1:
+62° RMS against the GPS course where both inputs are 9°). The filtered vector
+turns slowly, so its angle is unwrapped (a gyro that drifts from the magnetometer by more
+than a half turn stays continuous).
 
 True heading = magnetic heading + declination (east positive).
 """
@@ -70,8 +76,9 @@ def complementary_heading_deg(
         mag_lowpass_hz, gyro_highpass_hz: cut-offs (equal: exactly complementary).
     """
     g = np.asarray(gyro_heading_deg, dtype=np.float64)
-    d = unwrap_deg(wrap180(np.asarray(mag_heading_deg) - g))
-    out = g + lowpass(d, fs_hz, mag_lowpass_hz)
+    d = np.radians(np.asarray(mag_heading_deg, dtype=np.float64) - g)
+    smooth = lowpass(np.column_stack([np.cos(d), np.sin(d)]), fs_hz, mag_lowpass_hz)
+    out = g + np.degrees(np.unwrap(np.arctan2(smooth[:, 1], smooth[:, 0])))
     if mag_lowpass_hz != gyro_highpass_hz:
         out = out + lowpass(g, fs_hz, mag_lowpass_hz) - lowpass(g, fs_hz, gyro_highpass_hz)
     return out

@@ -1,7 +1,7 @@
 """The whole commands on the real freecode23 circles and drive1, outputs read back.
 
 Measured on drive1 (gnss-ins 0.1.0, default config; see benchmarks/baseline_drive1.py):
-complementary heading − GPS course 4.4° RMS while moving (calibrated magnetometer alone
+complementary heading − GPS course 4.7° RMS while moving (calibrated magnetometer alone
 10.3°), mounting yaw −8.8 ± 1.1°, GPS latency 0.67 s, ω·Ẋ correlation 0.93, dead
 reckoning within 2 m for 27 s. The bounds below leave room for small changes of method,
 not for a broken pipeline.
@@ -116,15 +116,28 @@ def test_without_a_calibration_the_gate_keeps_the_gps(
     drive1_run: dict[str, Any], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:
     """The simplest command: before, 434 of 664 fixes were gated out and the track ended
-    1.4 km from the GPS (median 967 m); now every fix is used, within 14 m (median 1.3 m)."""
+    1.4 km from the GPS (median 967 m); now every fix is used, within 14 m (median 1.3 m).
+
+    The drive calibrates itself (residual 10.6 %): at 283 s, standing, its magnetometer
+    heading swings once around while the gyro stays still. The filter unwrapped the
+    difference and slid the heading a whole turn over the next minutes: complementary 62.1°
+    RMS against the GPS course (spread 61.6°) from a magnetometer at 8.6° and a gyro at 9.0°
+    (spread 3.1°), dead reckoning 1512 m off at the end, 14 re-acquisitions. Filtering the
+    difference as an angle: 3.8° (spread 2.7°), 158 m, none."""
     out = tmp_path / "nocal"
     assert main(["baseline", str(drive1_run["drive"]), "-o", str(out)]) == 0
     text = capsys.readouterr().out
-    gps = json.loads((out / "summary.json").read_text())["details"]["gps"]
-    assert gps["used"] == gps["valid"] == 664 and gps["reacquired_at_s"]
+    s = json.loads((out / "summary.json").read_text())
+    gps = s["details"]["gps"]
+    assert gps["used"] == gps["valid"] == 664
     _, err = _track_error_at_fixes(out, drive1_run["drive"])
     assert np.median(err) < 2.0 and err.max() < 20.0 and err[-1] < 1.0
-    assert "warning: dead reckoning drifted from the GPS and the gate re-acquired it" in text
+    h = s["details"]["heading_vs_gps_course"]
+    better = min(h["calibrated_mag"]["rms_deg"], h["gyro"]["rms_deg"])
+    assert h["complementary"]["rms_deg"] < 5.0 < better  # 3.8° from 8.6° and 9.0°
+    assert h["complementary"]["std_deg"] < h["gyro"]["std_deg"]  # 2.7° against 3.1°
+    assert s["details"]["dead_reckoning"]["end_error_m"] < 300.0  # 158 m (was 1512 m)
+    assert not gps["reacquired_at_s"] and "worse than both its inputs" not in text
 
 
 def test_after_an_outage_the_gate_reacquires(drive1_run: dict[str, Any], tmp_path: Path) -> None:

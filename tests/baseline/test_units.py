@@ -66,8 +66,33 @@ def test_unequal_cutoffs_follow_the_definition() -> None:
     mag = 30.0 * np.sin(2 * np.pi * T / 60.0)
     gyro = mag + 0.01 * T
     comp = complementary_heading_deg(mag, gyro, FS, 0.01, 0.02)
-    expected = lowpass(mag, FS, 0.01) + gyro - lowpass(gyro, FS, 0.02)
+    d = np.radians(mag - gyro)  # the difference low-passed as an angle (its unit vector)
+    lp = lowpass(np.column_stack([np.cos(d), np.sin(d)]), FS, 0.01)
+    circular = np.degrees(np.arctan2(lp[:, 1], lp[:, 0]))
+    expected = gyro + circular + lowpass(gyro, FS, 0.01) - lowpass(gyro, FS, 0.02)
     assert comp == pytest.approx(expected, abs=1e-6)
+    # ... which is LP_m(mag) + (1 − LP_g)(gyro) where the difference stays small
+    linear = lowpass(mag, FS, 0.01) + gyro - lowpass(gyro, FS, 0.02)
+    assert np.max(np.abs(comp - linear)) < 0.2
+
+
+def test_a_magnetometer_turning_once_around_does_not_slip_the_heading() -> None:
+    """drive1 without --calib at 283 s: standing, the magnetometer heading swings once
+    around in 12 s while the gyro is still. Unwrapping the difference kept the 360° and the
+    filter slid the heading a whole turn over the next minutes (62° RMS on drive1); as an
+    angle the excursion weighs what it lasts."""
+    n = T.size
+    truth = np.full(n, 40.0)
+    rng = np.random.default_rng(3)
+    mag = truth + rng.normal(0.0, 3.0, n)
+    swing = (T >= 200.0) & (T < 212.0)
+    mag[swing] += 360.0 * (T[swing] - 200.0) / 12.0  # once around, back where it was
+    mag = np.mod(mag, 360.0)
+    gyro = truth + 10.0  # still; starts 10° off
+    comp = complementary_heading_deg(mag, gyro, FS, 0.002, 0.002)
+    err = np.abs(comp - truth)
+    assert err.max() < 0.5  # 0.12°: the 12 s swing averages out, the 10° start is pulled in
+    # (before: 357.5°, the turn kept)
 
 
 def _rest_runs(rest_s: list[tuple[float, float]]) -> list[tuple[int, int]]:
