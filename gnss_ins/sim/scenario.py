@@ -233,6 +233,25 @@ def _turn_offset(radius_m: float, ramp_m: float) -> float:
     return float(np.trapezoid(np.cos(psi), u))
 
 
+MIN_DRIVING_S = 5.0
+"""The least a moving scenario drives after its stationary start (shorter: it never moves)."""
+
+
+def check_long_enough(cfg: SimConfig) -> None:
+    """Refuse a moving scenario whose duration leaves it less than :data:`MIN_DRIVING_S`
+    after its stationary start (it would stand still, or could not be planned)."""
+    sc = cfg.scenario
+    need = sc.stationary_start_s + MIN_DRIVING_S
+    if sc.kind != "static" and sc.duration_s < need:
+        raise ConfigError(
+            f"scenario.duration_s = {sc.duration_s:g} s (--duration) is too short for the "
+            f"{sc.kind} scenario by {need - sc.duration_s:g} s: it stands still for its first "
+            f"{sc.stationary_start_s:g} s (scenario.stationary_start_s) and drives at least "
+            f"{MIN_DRIVING_S:g} s after that; give --duration {need:g} or more, or a shorter "
+            "stationary start"
+        )
+
+
 def build_scenario(cfg: SimConfig) -> tuple[Path, SpeedPlan]:
     """The path and speed plan of the configured scenario (deterministic given the seed)."""
     sc = cfg.scenario
@@ -242,6 +261,7 @@ def build_scenario(cfg: SimConfig) -> tuple[Path, SpeedPlan]:
         pl.hold(sc.duration_s)
         pl.segments.append(straight(1.0))  # a path to stand on; the car never moves along it
         return pl.build(heading0)
+    check_long_enough(cfg)
     pl.hold(sc.stationary_start_s)
     if sc.kind == "circles":
         c = sc.circles

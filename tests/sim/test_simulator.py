@@ -354,3 +354,32 @@ def test_magnetometer_noise_statistics() -> None:
     lag = round(cfg.mag.disturbance_time_s * cfg.imu.rate_hz)  # one correlation time
     rho = np.mean([np.corrcoef(d[:-lag, k], d[lag:, k])[0, 1] for k in range(3)])
     assert rho == pytest.approx(np.exp(-1.0), abs=0.1)
+
+
+@pytest.mark.parametrize(
+    ("argv", "toml", "short_by"),
+    [
+        (["--duration", "5"], "", "by 10 s"),  # the default circles: 10 s at rest first
+        (["--scenario", "city", "--duration", "5"], "", "by 10 s"),
+        (
+            ["--scenario", "city"],
+            "[scenario]\nduration_s = 120.0\nstationary_start_s = 200.0\n",
+            "by 85 s",
+        ),
+    ],
+)
+def test_a_drive_too_short_for_its_scenario_is_one_line(
+    argv: list[str], toml: str, short_by: str, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Issue 21: these printed "config error: internal: cannot cover distance at zero speed"
+    (city), or wrote a circles drive that never moved (0 m)."""
+    from gnss_ins.cli import main
+
+    if toml:
+        (tmp_path / "short.toml").write_text(toml, encoding="utf-8")
+        argv = [*argv, "--config", str(tmp_path / "short.toml")]
+    assert main(["simulate", "-o", str(tmp_path / "sim"), "--quiet", *argv]) == 2
+    err = capsys.readouterr().err.strip()
+    assert len(err.splitlines()) == 1 and "internal" not in err, err
+    assert "too short for the" in err and short_by in err and "--duration" in err
+    assert not (tmp_path / "sim").exists()
