@@ -548,6 +548,7 @@ class _GpsRows:
     skipped: Counter[str] = field(default_factory=Counter)  # rows not turned into samples
     alt_text: int = 0  # altitudes written as text like "23.6,M"
     bad_optional: Counter[str] = field(default_factory=Counter)
+    empty_optional: Counter[str] = field(default_factory=Counter)  # empty cells
 
 
 def _floats(row: Sequence[str], cols: tuple[int, int, int]) -> list[float]:
@@ -601,10 +602,11 @@ def _add_imu(out: _ImuRows, spec: _ImuSpec, row: Sequence[str]) -> None:
 
 
 def _optional_number(out: _GpsRows, key: str, text: str, parse: Callable[[str], float]) -> float:
-    """An optional GPS field: NaN when empty or unparsable (counted); for the altitude,
+    """An optional GPS field: NaN when empty or unparsable (each counted); for the altitude,
     the leading number of text like ``"23.6,M"`` (counted too)."""
     s = text.strip()
     if not s:
+        out.empty_optional[key] += 1
         return float("nan")
     try:
         value = parse(s)
@@ -696,6 +698,9 @@ def _gps_stream(
     for key, n in sorted(rows.bad_optional.items()):
         unknown = "-1 (unknown)" if key == "fix_quality" else "NaN"
         notes.append(f"{key}: {n} values did not parse; set to {unknown}")
+    for key, n in sorted(rows.empty_optional.items()):
+        unknown = "-1 (unknown)" if key == "fix_quality" else "NaN"
+        notes.append(f"{key}: {n} of {len(rows.recv_ns)} cells empty; set to {unknown}")
     return NativeGps(
         origin=StreamOrigin(source=str(path), topic=GPS_TOPIC, msgtype=layout),
         recv_ns=_i64(rows.recv_ns),

@@ -555,3 +555,25 @@ def test_real_first_stamps_are_exact(
     else:
         assert stream.header_ns is not None
         assert int(stream.header_ns[0]) == header_ns
+
+
+def test_empty_altitude_cells_are_counted(real_dir: Path, tmp_path: Path) -> None:
+    """Issue 21: a GPS CSV with its altitude column emptied read as NaN altitudes without a
+    word (the docstring said they were counted)."""
+    import csv
+
+    src = real_dir / "sazgar001-2024-03-26" / "data_driving_gps.csv"
+    with src.open(newline="", encoding="utf-8") as f:
+        rows = list(csv.reader(f))
+    k = rows[0].index("altitude")
+    for r in rows[1::2]:  # every other data row
+        r[k] = ""
+    damaged = tmp_path / "gps.csv"
+    with damaged.open("w", newline="", encoding="utf-8") as f:
+        csv.writer(f).writerows(rows)
+    (gps,) = read_csv(damaged)
+    assert isinstance(gps, NativeGps)
+    empty = len(rows[1::2])
+    assert f"altitude: {empty} of {len(rows) - 1} cells empty; set to NaN" in gps.notes
+    assert int(np.count_nonzero(np.isnan(gps.alt_m))) == empty
+    assert not any("hdop" in n for n in gps.notes)  # the full columns say nothing
