@@ -15,7 +15,8 @@ Supported rates
     0.5 Hz and differentiates the yaw rate for x_c. Below 10 Hz a 3-s turn holds too few
     samples for either (a 1 Hz simulated IMU gives x_c 0.68 or 0.09 m for a true 0.30 m),
     so an IMU slower than :data:`IMU_MIN_RATE_HZ` is refused; 20 Hz and more is recommended
-    (the lab's VN-100 runs at 40 Hz).
+    (the lab's VN-100 runs at 40 Hz). Faster than :data:`IMU_MAX_RATE_HZ` is warned about:
+    no such sensor gives it, the stamps are wrong.
     GNSS: fixes at 0.5-10 Hz are what the estimators were tested with (the pucks give
     1 Hz); outside that range reading warns.
 """
@@ -43,6 +44,10 @@ hard iron (a calibrated lab drive reads 10-72 µT); outside it the unit is wrong
 
 IMU_MIN_RATE_HZ = 10.0
 """Slowest IMU the estimators accept (see the module docstring)."""
+
+IMU_MAX_RATE_HZ = 800.0
+"""Fastest IMU output of the kind the lab uses (the VN-100's IMU data at up to 800 Hz); a
+faster rate is not a sensor's but of stamps bunched or mis-scaled, and reading warns."""
 
 IMU_RECOMMENDED_RATE_HZ = 20.0
 """Slowest IMU that reads without a warning."""

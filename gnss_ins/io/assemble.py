@@ -64,6 +64,7 @@ from gnss_ins.limits import (
     EARTH_FIELD_T,
     GNSS_RATE_HZ,
     GYRO_RANGE_RADPS,
+    IMU_MAX_RATE_HZ,
     IMU_MIN_RATE_HZ,
     IMU_RECOMMENDED_RATE_HZ,
     MAG_UNIT_FIELD_T,
@@ -168,6 +169,9 @@ def choose_time_base(
         return recv_ns, Decision(
             "time_base", "receive", f"header stamps go backwards {backwards} times"
         )
+    clustered = _header_clusters(header_ns, recv_ns, cfg)
+    if clustered:
+        return recv_ns, Decision("time_base", "receive", clustered)
     disagree = _intervals_disagree(header_ns, recv_ns, cfg)
     if disagree:
         return recv_ns, Decision("time_base", "receive", disagree)
@@ -175,6 +179,38 @@ def choose_time_base(
         "time_base",
         "header",
         f"header stamps are within {offset_s * 1e3:+.1f} ms (median) of receive time",
+    )
+
+
+def _header_clusters(header_ns: Int64Array, recv_ns: Int64Array, cfg: Config) -> str:
+    """Why header stamps that come in bunches cannot be the sensor's clock; or "".
+
+    A driver that scaled the nanoseconds wrong steps 0.25 ms and jumps 0.99 s: the header's
+    median step is a small fraction of the recording's mean step (duration / count), and
+    the jumps are gaps in every bunch. Compared with the header's own mean, so this holds
+    when the receive time is bursty too (a bag recorded in bursts), where
+    :func:`_intervals_disagree` cannot judge.
+    """
+    b = bunched(header_ns)
+    if b is None:
+        return ""
+    med, mean = b
+    dh = np.diff(header_ns).astype(np.float64) / 1e9
+    gaps = int(np.count_nonzero(dh > cfg.read.gap_factor * max(med, 1e-9)))
+    if gaps <= 0.01 * len(header_ns):  # one long pause in a regular stream
+        return ""
+    n, dur = len(header_ns), float(header_ns[-1] - header_ns[0]) / 1e9
+    hz = f"{1 / med:.0f} Hz" if med > 0 else "repeated stamps"
+    recv = bunched(recv_ns)
+    also = (
+        "; the receive time comes in bunches too: the stamps are not the sensor's clock"
+        if recv is not None
+        else ""
+    )
+    return (
+        f"header stamps cluster: median step {med * 1e3:.3g} ms ({hz}) but {n} stamps over "
+        f"{dur:.1f} s step {mean * 1e3:.3g} ms on average ({1 / mean:.1f} Hz), with {gaps} "
+        f"gaps; the header stamps are mis-scaled{also}"
     )
 
 
@@ -257,12 +293,32 @@ def order_index(
     return idx
 
 
+BUNCHED_FACTOR = 4.0
+"""Stamps whose median step is below 1/4 of their mean step (duration / count) come in
+bunches: a rate read from the median would be the bunches' inner spacing, not the stream's
+(a 40 Hz IMU whose header nanoseconds were scaled by 1/100 reads as 4000 Hz)."""
+
+
+def bunched(stamp_ns: Int64Array) -> tuple[float, float] | None:
+    """(median step s, mean step s) when the stamps come in bunches (:data:`BUNCHED_FACTOR`),
+    else None. The mean step is the recording's duration over its intervals."""
+    n = len(stamp_ns)
+    if n < 10:
+        return None
+    med = float(np.median(np.diff(stamp_ns))) / 1e9
+    mean = float(stamp_ns[-1] - stamp_ns[0]) / 1e9 / (n - 1)
+    return (med, mean) if med * BUNCHED_FACTOR < mean else None
+
+
 def gap_summary(stamp_ns: Int64Array, cfg: Config) -> tuple[float, float, dict[str, object]]:
-    """(duration s, median rate Hz, gaps) of a strictly increasing stamp array."""
+    """(duration s, rate Hz, gaps) of a strictly increasing stamp array: the rate of the
+    median step, or of the mean step where the stamps come in bunches (:func:`bunched`);
+    gaps are steps longer than ``read.gap_factor`` times that step."""
     if len(stamp_ns) < 2:
         return 0.0, 0.0, {"count": 0, "largest": []}
     d = np.diff(stamp_ns).astype(np.float64) / 1e9
-    med = float(np.median(d))
+    bunch = bunched(stamp_ns)
+    med = float(np.median(d)) if bunch is None else bunch[1]
     big = np.flatnonzero(d > cfg.read.gap_factor * med)
     order = big[np.argsort(d[big])[::-1]][:3]
     largest = [
@@ -279,7 +335,8 @@ def gap_summary(stamp_ns: Int64Array, cfg: Config) -> tuple[float, float, dict[s
             "count": int(big.size),
             "threshold_s": round(cfg.read.gap_factor * med, 4),
             "largest": largest,
-        },
+        }
+        | ({} if bunch is None else {"bunched": {"median_step_s": bunch[0], "mean_step_s": med}}),
     )
 
 
@@ -784,14 +841,30 @@ def _check_rates(report: ReadReport, require: Sequence[str]) -> None:
     imu = report.stream("imu")
     if imu is not None and imu.samples > 1:
         where = f"{imu.source}:{imu.topic}"
+        kind = "mean" if imu.gaps.get("bunched") else "median"
         evidence = (
-            f"median rate {imu.rate_hz:.3g} Hz over {imu.duration_s:.0f} s ({imu.samples} samples)"
+            f"{kind} rate {imu.rate_hz:.3g} Hz over {imu.duration_s:.0f} s ({imu.samples} samples)"
         )
         if imu.rate_hz < IMU_MIN_RATE_HZ and "imu" in require:
             raise InputError(
                 f"{where}: the IMU runs at {evidence}; the estimators need at least "
                 f"{IMU_MIN_RATE_HZ:g} Hz (recommended {IMU_RECOMMENDED_RATE_HZ:g} Hz and more): "
                 "record the IMU faster"
+            )
+        if imu.rate_hz > IMU_MAX_RATE_HZ:
+            report.warnings.append(
+                f"{where}: the IMU runs at {evidence}, faster than any IMU of its kind "
+                f"({IMU_MAX_RATE_HZ:g} Hz at most, the VN-100's fastest output): the time "
+                "stamps are wrong; check the time_base decision (read.time_base)"
+            )
+        bunch = imu.gaps.get("bunched")
+        if bunch:
+            report.warnings.append(
+                f"{where}: the IMU's stamps come in bunches (median step "
+                f"{bunch['median_step_s'] * 1e3:.3g} ms against {bunch['mean_step_s'] * 1e3:.3g} "
+                f"ms on average: {imu.rate_hz:.3g} Hz over {imu.duration_s:.0f} s): the "
+                "recording's clocks do not space the samples as the sensor did, and the "
+                "estimators assume they do; re-record, or fix the driver's stamps"
             )
         if imu.rate_hz < IMU_RECOMMENDED_RATE_HZ:
             report.warnings.append(

@@ -170,10 +170,78 @@ def test_mis_scaled_header_nanoseconds_fall_back_to_receive_time(tmp_path: Path)
     assert imu is not None
     tb = imu.decisions[0]
     assert (tb.name, tb.value) == ("time_base", "receive")
-    assert "median step 0.25 ms (4000 Hz) vs 25 ms (40 Hz) received, 9 gaps vs 0" in tb.evidence
+    assert "header stamps cluster: median step 0.25 ms (4000 Hz) but 400 stamps" in tb.evidence
     assert imu.rate_hz == pytest.approx(40.0, rel=1e-6) and imu.gaps["count"] == 0
     good = load_recording([write_lab_bag(tmp_path / "good.bag", lab_rows(n_imu=400))])
     assert good.report.stream("imu").decisions[0].value == "header"  # type: ignore[union-attr]
+
+
+def _mis_scaled_bursty_copy(src: Path, dst: Path, seconds: float) -> Path:
+    """The first ``seconds`` of a real ROS1 bag with its /imu header nanoseconds divided by
+    100 (steps of 0.25 ms, jumps of 0.99 s) and its IMU receive times in bunches of 0.25 s
+    (a bag recorded in bursts), every other message copied unchanged."""
+    from rosbags.highlevel import AnyReader
+    from rosbags.rosbag1 import Writer
+
+    burst = 250_000_000
+    with AnyReader([src]) as r, Writer(dst) as w:
+        out = {
+            c.id: w.add_connection(c.topic, c.msgtype, msgdef=c.msgdef.data, md5sum=c.digest)
+            for c in r.connections
+        }
+        first: int | None = None
+        in_burst: dict[int, int] = {}
+        for c, t, raw in r.messages():
+            first = t if first is None else first
+            if t - first > seconds * 1e9:
+                break
+            if c.topic == "/imu":
+                m = r.deserialize(raw, c.msgtype)
+                m.header.stamp.nanosec //= 100
+                raw = r.typestore.serialize_ros1(m, c.msgtype)
+                k = (t - first) // burst
+                in_burst[k] = in_burst.get(k, 0) + 1
+                t = first + (k + 1) * burst + in_burst[k] * 1000
+            w.write(out[c.id], t, raw)
+    return dst
+
+
+def test_mis_scaled_headers_with_a_bursty_receive_time_are_refused(
+    real_dir: Path, tmp_path: Path
+) -> None:
+    """Issue 21: a real bag's IMU with its header nanoseconds scaled wrong, and its receive
+    times in bursts (where the receive time cannot judge the header): 5600 samples over
+    140 s were read on the header, as 4001 Hz with 140 gaps of 0.99 s; now on the receive
+    time, at the recording's 40 Hz on average, with a warning that the stamps are bunched."""
+    src = real_dir / "freecode23-2024-03-24" / "circles" / "circle_imu.bag"
+    bag = _mis_scaled_bursty_copy(src, tmp_path / "scaled.bag", 140.0)
+    rec = load_recording([bag], require=("imu",))
+    imu = rec.report.stream("imu")
+    assert imu is not None and imu.samples == 5600
+    tb = imu.decisions[0]
+    assert (tb.name, tb.value) == ("time_base", "receive"), tb
+    assert "header stamps cluster: median step 0.25 ms (4001 Hz) but 5600 stamps" in tb.evidence
+    assert "with 140 gaps" in tb.evidence and "receive time comes in bunches too" in tb.evidence
+    assert imu.rate_hz == pytest.approx(5599 / 139.75, rel=1e-3)  # 40.06 Hz: count / duration
+    assert imu.gaps["bunched"]["mean_step_s"] == pytest.approx(0.02496, rel=1e-3)
+    assert any("the IMU's stamps come in bunches" in w for w in rec.report.warnings)
+    forced = load_recording([bag], _cfg(time_base="header"), require=("imu",))
+    assert forced.report.stream("imu").rate_hz == pytest.approx(40.0, rel=2e-3)  # type: ignore[union-attr]
+    good = load_recording([src], require=("imu",))
+    assert good.report.stream("imu").decisions[0].value == "header"  # type: ignore[union-attr]
+    assert not any("bunches" in w for w in good.report.warnings)
+
+
+def test_an_imu_faster_than_any_sensor_is_warned(tmp_path: Path) -> None:
+    """Stamps 0.25 ms apart throughout (a clock in the wrong unit): 4000 Hz, no VN-100's."""
+    bag = lab_rows(n_imu=400)
+    for i, r in enumerate(bag.imu):
+        r.header_ns = r.recv_ns = T0_NS + i * 250_000
+    rec = load_recording([write_lab_bag(tmp_path / "fast.bag", bag)], require=())
+    assert any(
+        "4e+03 Hz" in w and "faster than any IMU of its kind (800 Hz at most" in w
+        for w in rec.report.warnings
+    ), rec.report.warnings
 
 
 def test_bursty_receive_time_keeps_good_headers(tmp_path: Path) -> None:
