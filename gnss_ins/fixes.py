@@ -72,3 +72,41 @@ def parse_outage(text: str) -> Outage:
             f"--gps-outage {text!r}: the start must be ≥ 0 and the duration > 0 seconds"
         )
     return Outage(start, duration)
+
+
+SPAN_TOLERANCE_S = 1.0
+"""Fixes this close outside the IMU's span (one GNSS interval) are counted, not warned of."""
+
+
+def outside_imu_span(
+    fix_t_s: FloatArray, usable: BoolArray, imu_start_s: float, imu_end_s: float
+) -> tuple[BoolArray, list[str]]:
+    """The usable fixes outside the IMU's time span (no estimator can use them), and the
+    warning that names them as such: one rule for the smoother and the baseline.
+
+    Times are seconds from the drive's first message. A fix outside the span is neither a
+    bad fix nor one the baseline's gate left out: the IMU recording ends before (or starts
+    after) the GPS one. Fixes at most :data:`SPAN_TOLERANCE_S` outside (the first fix a
+    moment before the IMU's first sample) are counted without a warning.
+    """
+    t = np.asarray(fix_t_s, dtype=np.float64)
+    out: BoolArray = usable & ((t < imu_start_s) | (t > imu_end_s))
+    n, total = int(out.sum()), int(usable.sum())
+    beyond = np.maximum(imu_start_s - t[out], t[out] - imu_end_s)
+    if not n or beyond.max() <= SPAN_TOLERANCE_S:
+        return out, []
+    before, after = int((out & (t < imu_start_s)).sum()), int((out & (t > imu_end_s)).sum())
+    where = ", ".join(
+        part
+        for part in (
+            f"{before} before it starts" if before else "",
+            f"{after} after it ends" if after else "",
+        )
+        if part
+    )
+    return out, [
+        f"{n} of {total} usable GPS fixes lie outside the IMU's time span ({where}; IMU "
+        f"{imu_start_s:.1f}-{imu_end_s:.1f} s, fixes {t[usable].min():.1f}-"
+        f"{t[usable].max():.1f} s from the first message) and are not used: the IMU recording "
+        "is shorter than the GPS one; check that the IMU file is complete"
+    ]

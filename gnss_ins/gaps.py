@@ -82,3 +82,43 @@ def thin_to_rate(t_s: NDArray[np.float64], max_rate_hz: float) -> NDArray[np.boo
             keep[i] = True
             last = t
     return keep
+
+
+GNSS_COVERAGE_MIN = 0.5
+"""Least share of the IMU's span the GNSS must cover (fixes at most the bridge apart)
+before the estimators warn that most of the drive rests on the IMU alone."""
+
+
+def gnss_coverage_warnings(
+    fix_t_s: NDArray[np.float64], start_s: float, end_s: float, bridge_s: float, bridge_from: str
+) -> list[str]:
+    """Warnings when the fixes cover less than :data:`GNSS_COVERAGE_MIN` of the IMU's span
+    [``start_s``, ``end_s``], or leave it longer than ``bridge_s`` without a fix (the time the
+    IMU alone stays within its limit: ``bridge_from`` says which). Both estimators call it on
+    the recording's usable fixes (those a ``--gps-outage`` withholds count as present: the
+    user chose that outage). Times in seconds from the drive's first message."""
+    t = np.sort(np.asarray(fix_t_s, dtype=np.float64))
+    t = t[(t >= start_s) & (t <= end_s)]
+    span = end_s - start_s
+    if span <= 0 or t.size == 0:
+        return []
+    edges = np.concatenate([[start_s], t, [end_s]])
+    steps = np.diff(edges)
+    inner = np.diff(t)
+    covered = float(inner[inner <= bridge_s].sum())
+    out = []
+    if covered < GNSS_COVERAGE_MIN * span:
+        out.append(
+            f"the GNSS covers {covered / span:.0%} of the drive ({covered:.0f} of {span:.0f} s "
+            f"with fixes at most {bridge_s:.0f} s apart): the rest rests on the IMU and the "
+            "car's constraints; expect the error to grow there (see the σ)"
+        )
+    long = np.flatnonzero(steps > bridge_s)
+    if long.size:
+        order = long[np.argsort(steps[long])[::-1]][:3]
+        where = ", ".join(f"{steps[i]:.0f} s at {edges[i]:.0f}-{edges[i + 1]:.0f} s" for i in order)
+        out.append(
+            f"the GNSS leaves {long.size} gap(s) longer than the {bridge_s:.0f} s the IMU "
+            f"bridges ({bridge_from}): {where}"
+        )
+    return out

@@ -67,3 +67,62 @@ class Recording:
     gnss: GnssSeries | None
     attitude: AttitudeSeries | None
     report: ReadReport
+
+
+INFORMATIVE_COUNTS = ("raw_ok",)
+"""Counts that say nothing went wrong (every raw line checked out): in ``summary.json``,
+left off the console."""
+
+
+def reading_summary(report: ReadReport) -> dict[str, Any]:
+    """Every count, note and warning of the read, for an estimator's ``summary.json``.
+
+    The one copy of a :class:`ReadReport` that ``smooth`` and ``baseline`` (and every study
+    run) carry: per stream its messages, samples, rate, time base and counts; ``dropped``
+    the messages or rows of each role that did not become samples (messages − samples:
+    every count of a drop adds up to it); the reader's notes and warnings as they are.
+    """
+    streams = []
+    dropped: dict[str, int] = {}
+    for s in report.streams:
+        if s.role != "attitude":
+            dropped[s.role] = dropped.get(s.role, 0) + max(s.messages - s.samples, 0)
+        streams.append(
+            {
+                "role": s.role,
+                "source": s.source,
+                "topic": s.topic,
+                "messages": s.messages,
+                "samples": s.samples,
+                "rate_hz": s.rate_hz,
+                "decisions": {d.name: d.value for d in s.decisions},
+                "counts": dict(s.counts),
+            }
+        )
+    return {
+        "streams": streams,
+        "dropped": dropped,
+        "notes": list(report.notes),
+        "warnings": list(report.warnings),
+    }
+
+
+def reading_lines(reading: dict[str, Any]) -> list[str]:
+    """The console's lines for :func:`reading_summary`: each stream with something counted,
+    and each note (the warnings go with the estimator's own)."""
+    lines = []
+    for s in reading.get("streams", []):
+        shown = {k: v for k, v in s["counts"].items() if v and k not in INFORMATIVE_COUNTS}
+        if shown:
+            counts = ", ".join(f"{k} {v}" for k, v in sorted(shown.items()))
+            lines.append(
+                f"  read {s['role']} {s['topic']}: {s['samples']} samples of {s['messages']} "
+                f"messages; {counts}"
+            )
+    lines += [f"  read note: {n}" for n in reading.get("notes", [])]
+    return lines
+
+
+def reading_warnings(reading: dict[str, Any]) -> list[str]:
+    """The reader's warnings, as an estimator's summary lists them (said to be the read's)."""
+    return [f"reading: {w}" for w in reading.get("warnings", [])]

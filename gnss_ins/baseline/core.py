@@ -73,9 +73,11 @@ from gnss_ins.calib.magcal import MagCalibration, magnetic_heading_deg
 from gnss_ins.conventions import NS_PER_S
 from gnss_ins.errors import CalibrationError, InputError
 from gnss_ins.eval.withheld import score_withheld
-from gnss_ins.gaps import refuse_long_gaps
+from gnss_ins.fixes import outside_imu_span
+from gnss_ins.gaps import gnss_coverage_warnings, refuse_long_gaps
 from gnss_ins.geo import LocalFrame
 from gnss_ins.geomag import earth_field
+from gnss_ins.noise.run import BRIDGE_LIMIT_M, bridge_time_s
 from gnss_ins.outage import check_within_drive, empty_window_warnings
 from gnss_ins.recording import Recording
 from gnss_ins.series import Trajectory
@@ -238,7 +240,15 @@ def compute_baseline(
         latency, latency_corr = estimate_latency_s(t, a_x, gs_t, gs_v, gcfg.max_gap_s)
         gps, frame = prepare_gps(rec.gnss, t0_ns, gcfg, outages, window, latency)
     avail = gps.available
-    in_span = avail & (gps.t_s >= t[0]) & (gps.t_s <= t[-1])
+    outside, span_warnings = outside_imu_span(gps.t_s, gps.valid, float(t[0]), float(t[-1]))
+    span_warnings += gnss_coverage_warnings(
+        gps.t_s[gps.valid],
+        float(t[0]),
+        float(t[-1]),
+        bridge_time_s(),
+        f"free-inertial within {BRIDGE_LIMIT_M:g} m from the shipped smoother config's [imu]",
+    )
+    in_span = avail & ~outside
     if in_span.sum() < 2:
         raise InputError(
             f"the baseline needs at least 2 usable GPS fixes while the IMU runs, and "
@@ -437,7 +447,8 @@ def compute_baseline(
             "left_out_thinned": int(gps.thinned.sum()),
             "max_rate_hz": gcfg.max_rate_hz,
             "withheld_by_outages": int(gps.withheld.sum()),
-            "left_out_by_gate": int(gps.available.sum() - used.sum()),
+            "outside_imu_span": int((avail & outside).sum()),
+            "left_out_by_gate": int(in_span.sum() - used.sum()),
             "reacquired_at_s": list(reacquired),
             "withheld_left_out_by_gate": int((gps.withheld & ~reference).sum()),
             "used": int(used.sum()),
@@ -483,8 +494,10 @@ def compute_baseline(
         },
         "gps_outages": outage_report,
     }
-    numbers["warnings"] = gps_heading_warnings(numbers, gcfg) + empty_window_warnings(
-        outages, [o["fixes_withheld"] for o in outage_report]
+    numbers["warnings"] = (
+        span_warnings
+        + gps_heading_warnings(numbers, gcfg)
+        + empty_window_warnings(outages, [o["fixes_withheld"] for o in outage_report])
     )
     dist_dr = numbers["distance_dead_reckoning_m"]
     numbers["dead_reckoning"]["distance_ratio_gps_over_dr"] = (
@@ -534,7 +547,7 @@ def gps_heading_warnings(n: dict[str, Any], gcfg: GpsConfig) -> list[str]:
     :func:`gnss_ins.baseline.run.baseline_warnings`)."""
     out: list[str] = []
     g = n["gps"]
-    available = g["valid"] - g["withheld_by_outages"]
+    available = g["valid"] - g["withheld_by_outages"] - g.get("outside_imu_span", 0)
     left = g["left_out_by_gate"]
     if available and left / available > gcfg.max_left_out_fraction:
         out.append(

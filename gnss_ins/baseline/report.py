@@ -22,6 +22,7 @@ from gnss_ins.recording import Recording
 from gnss_ins.report import figures as fg
 from gnss_ins.report.html import Section, Table, write_report
 from gnss_ins.report.inertial import free_inertial_section
+from gnss_ins.report.reading import reading_section
 from gnss_ins.smoother.config import ImuNoise
 
 FloatArray = NDArray[np.float64]
@@ -485,6 +486,7 @@ def write_html(
             ImuNoise(), measured, source="the shipped smoother config's [imu] values"
         )
     )
+    sections.append(reading_section(s.get("reading", {})))
     return write_report(
         path,
         "gnss-ins baseline: " + ", ".join(Path(p).name for p in s["inputs"]["drive"]),

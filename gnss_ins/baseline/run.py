@@ -45,7 +45,7 @@ from gnss_ins.io.output import RunFolder
 from gnss_ins.io.trajectory import write_trajectory_csv
 from gnss_ins.plausible import PLAUSIBLE, X_C_SIGMA_MAX_M, outside
 from gnss_ins.progress import silent
-from gnss_ins.recording import Recording
+from gnss_ins.recording import Recording, reading_lines, reading_summary, reading_warnings
 from gnss_ins.report.settings import FigureSettings
 
 FloatArray = NDArray[np.float64]
@@ -104,6 +104,7 @@ class BaselineRun:
             f"{f(within['time_s'], '.1f')} s ({f(within['after_first_motion_s'], '.1f')} s "
             f"after the first motion); end error {f(d['dead_reckoning']['end_error_m'], '.0f')} m",
         ]
+        lines[1:1] = reading_lines(s.get("reading", {}))
         for o in s["gps_outages"]:
             lines.append(
                 f"  GPS outage {o['start_s']:g} s + {o['duration_s']:g} s: {o['fixes_withheld']} "
@@ -143,9 +144,12 @@ def build_summary(
     cfg: BaselineConfig,
     drive: Sequence[Path],
     outages: Sequence[Outage],
+    reading: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The content of ``summary.json``."""
+    """The content of ``summary.json``; ``reading``: the read's counts and warnings
+    (:func:`gnss_ins.recording.reading_summary`)."""
     n = res.numbers
+    reading = reading or {}
     dr = n["dead_reckoning"]
     summary: dict[str, Any] = jsonable(
         {
@@ -177,7 +181,8 @@ def build_summary(
                 "calibration": {"kind": cal.kind, "description": cal.description},
                 "gps_outages": [f"{o.start_s:g}:{o.duration_s:g}" for o in outages],
             },
-            "warnings": baseline_warnings(res) + list(n["warnings"]),
+            "warnings": reading_warnings(reading) + baseline_warnings(res) + list(n["warnings"]),
+            "reading": reading,
             "config": dataclasses.asdict(cfg),
             "details": n,
         }
@@ -240,7 +245,7 @@ def run_baseline(
         cal = resolve_calibration(drive, cfg, calib, calib_from, msg_dirs, topics)
         say("heading, forward velocity, dead reckoning and x_c")
         res = compute_baseline(drive, cal.calibration, cfg, outages)
-        summary = build_summary(res, cal, cfg, names, outages)
+        summary = build_summary(res, cal, cfg, names, outages, reading_summary(drive.report))
         say("drawing the figures and the report")
         with folder.writing() as stage:
             written = write_run_folder(stage, res, cal, drive, cfg, summary, figures)

@@ -26,11 +26,12 @@ from numpy.typing import NDArray
 
 from gnss_ins.conventions import normal_gravity_mps2
 from gnss_ins.errors import InputError
-from gnss_ins.fixes import Outage, usable_fixes
-from gnss_ins.gaps import refuse_long_gaps, thin_to_rate
+from gnss_ins.fixes import Outage, outside_imu_span, usable_fixes
+from gnss_ins.gaps import gnss_coverage_warnings, refuse_long_gaps, thin_to_rate
 from gnss_ins.geo import LocalFrame
 from gnss_ins.graph.dense import SubSamples, sub_samples
 from gnss_ins.graph.factors import N_CALIB, SOFT, wrap_rad
+from gnss_ins.noise.run import BRIDGE_LIMIT_M, bridge_time_s
 from gnss_ins.outage import check_within_drive
 from gnss_ins.recording import Recording
 from gnss_ins.smoother.config import SmootherConfig
@@ -81,6 +82,8 @@ class Problem:
     calib_prior_information: FloatArray  # (N_CALIB, N_CALIB) the prior's information matrix
     notes: list[str] = field(default_factory=list)
     fixes_unusable: int = 0  # fixes inside the IMU span left out by gnss_ins.fixes
+    fixes_outside_imu: int = 0  # usable fixes before or after the IMU's span (not used)
+    warnings: list[str] = field(default_factory=list)  # about the data, for the summary
 
 
 def calib_prior_information(
@@ -225,13 +228,25 @@ def build_problem(
             "files belong to the same drive"
         )
     unusable = int(np.count_nonzero(inside & ~usable))
+    shift_s = (t0 - first_ns) / 1e9
+    outside, span_warnings = outside_imu_span(fix_t_all + shift_s, usable, shift_s, t_end + shift_s)
     inside &= usable
     notes: list[str] = []
+    if outside.any() and not span_warnings:
+        notes.append(f"{int(outside.sum())} GNSS fixes just outside the IMU's time span not used")
     if unusable:
         notes.append(
             f"{unusable} GNSS fixes left out: no position or fix quality below "
             f"{cfg.gnss.min_fix_quality} (gnss.min_fix_quality)"
         )
+    bridge = bridge_time_s(cfg.imu)
+    span_warnings += gnss_coverage_warnings(
+        fix_t_all[inside] + shift_s,
+        shift_s,
+        t_end + shift_s,
+        bridge,
+        f"free-inertial within {BRIDGE_LIMIT_M:g} m from the [imu] noise",
+    )
     inside &= _thinned(fix_t_all, inside, cfg.gnss.max_rate_hz, notes)
     fix_t = fix_t_all[inside]
     shift = (t0 - first_ns) / 1e9  # outage windows are in seconds from the first message
@@ -409,4 +424,6 @@ def build_problem(
         calib_prior_information=c_info,
         notes=notes,
         fixes_unusable=unusable,
+        fixes_outside_imu=int(outside.sum()),
+        warnings=span_warnings,
     )

@@ -39,6 +39,7 @@ from gnss_ins.report.comparison import (
 from gnss_ins.report.figures import heading_error_figure, save_figure
 from gnss_ins.report.html import Section, Table, write_report
 from gnss_ins.report.inertial import free_inertial_section, outage_rows
+from gnss_ins.report.reading import reading_section
 from gnss_ins.report.settings import FigureSettings
 from gnss_ins.series import Trajectory
 from gnss_ins.smoother.config import ImuNoise
@@ -405,6 +406,7 @@ def write_smoother_report(
     if s.get("noise", {}).get("mode") == "auto":
         sections.append(_noise_section(s["noise"]))
     sections.append(_solver_section(s))
+    sections.append(reading_section(s.get("reading", {})))
     drive = ", ".join(Path(p).name for p in s["inputs"]["drive"])
     return write_report(
         out_dir / "report.html",

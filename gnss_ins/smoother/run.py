@@ -53,7 +53,7 @@ from gnss_ins.io.output import RunFolder
 from gnss_ins.io.trajectory import read_trajectory_csv, write_trajectory_csv
 from gnss_ins.outage import empty_window_warnings, outage
 from gnss_ins.plausible import PLAUSIBLE, X_C_SIGMA_MAX_M, outside
-from gnss_ins.recording import Recording
+from gnss_ins.recording import Recording, reading_lines, reading_summary, reading_warnings
 from gnss_ins.report.settings import FigureSettings
 from gnss_ins.series import Trajectory
 from gnss_ins.smoother.config import (
@@ -103,6 +103,7 @@ def smooth_text(s: dict[str, Any], out_dir: Path | None) -> str:
         f"smoothed {', '.join(s['inputs']['drive'])}: {s['states']} states, "
         f"{s['iterations']} iterations, {state}" + (f" ({stop})" if stop else ""),
     ]
+    lines += reading_lines(s.get("reading", {}))
     arm = s["gnss_antenna_lever_arm_m"]
     arm_sd = s.get("gnss_antenna_lever_arm_sigma_m") or [None] * 3
     rpy, rpy_sd = s["imu_mounting_rpy_deg"], s.get("imu_mounting_sigma_deg") or [None] * 3
@@ -316,6 +317,7 @@ def _summary(
         "states": len(pb.t_s),
         "fixes_used": int(sol.fix_used.sum()),
         "gps_fixes_unusable": pb.fixes_unusable,
+        "gps_fixes_outside_imu": pb.fixes_outside_imu,
         "gps_fixes_rejected": [int(stamps[i]) for i in np.flatnonzero(sol.fix_rejected)],
         # left out by a gross-error test, then consistent again and used
         "gps_fixes_readmitted": sol.fixes_readmitted,
@@ -332,7 +334,8 @@ def _summary(
         "calibration_correlations": calibration_correlations(sol),
         # unknowns whose σ the data and priors do not determine (σ null), named
         "undetermined": sol.undetermined,
-        "warnings": solver_warnings(sol)
+        "warnings": list(pb.warnings)
+        + solver_warnings(sol)
         + calibration_warnings(c, sc)
         + observability_warnings(pb, sol, obs)
         + _outage_warnings(pb, outages)
@@ -646,6 +649,8 @@ def run_smooth(
             (stage / "config.toml").write_text(config_to_toml(full), encoding="utf-8")
             timings["writing_s"] = time.perf_counter() - t
             summary = _summary(pb, sol, cfg, names, list(outages), timings, rcfg)
+            summary["reading"] = reading_summary(rec.report)
+            summary["warnings"] = reading_warnings(summary["reading"]) + summary["warnings"]
             if ev is not None:
                 write_json(stage / "eval.json", ev)
                 summary["eval"] = ev
