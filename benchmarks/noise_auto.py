@@ -95,7 +95,9 @@ def compare(
     configs = {"defaults": default, "auto": auto(default), **extra}
     if tune:
         _, origins = starting_config(default, "default", None)
-        res = run_tune([Path(ds.paths[0])], TuneOptions(opts, origins), LocalEngine(workers))
+        truth = Path(ds.truth) if ds.truth else None
+        tune_opts = TuneOptions(opts, origins, truth=truth)
+        res = run_tune([Path(ds.paths[0])], tune_opts, LocalEngine(workers))
         configs["tuned"] = res.tuned
         report = [list(w) for w in res.report]
     else:

@@ -52,7 +52,12 @@ def main() -> None:
             simulate_command(folder, scenario="city", duration_s=args.duration, seed=seed)
             drive = folder / "drive.bag"
             start, origins = starting_config(SmootherConfig(), "default", None)
-            opts = TuneOptions(StudyOptions(smoother=start), origins, refine_runs=args.refine_runs)
+            opts = TuneOptions(
+                StudyOptions(smoother=start),
+                origins,
+                refine_runs=args.refine_runs,
+                truth=folder / "truth.csv",
+            )
             t = time.perf_counter()
             res = run_tune([drive], opts, LocalEngine(args.workers))
             took = time.perf_counter() - t

@@ -326,9 +326,6 @@ def _report_replay(
     replay: Replay, replayed: dict[str, OriginalStamps], args: argparse.Namespace
 ) -> None:
     """What the replay did: its speed, the stamps kept, and the lines its devices dropped."""
-    from drivers.timing import BITS_PER_BYTE_8N1
-    from drivers.vn100 import BAUD_RATES
-
     print(
         f"  replay at {replay.speed:g}x: played {replay.play_s:.1f} s; the bag keeps the "
         f"recording's time stamps ({replay.script.duration_s:.1f} s)"
@@ -345,17 +342,47 @@ def _report_replay(
             line += f"; {stamps.unmatched} lines not matched: stamped from the host clock"
         print(line)
         if stamps.dropped:
-            items = replay.script.imu if role == "imu" else replay.script.gps
-            need = sum(len(b) for _, b in items) * BITS_PER_BYTE_8N1 / replay.script.duration_s
-            baud = args.imu_baud if role == "imu" else args.gps_baud
-            faster = next((b for b in BAUD_RATES if b >= need), None) if role == "imu" else None
-            advice = f"; give --imu-baud {faster}" if faster else ""
-            print(
-                f"gnss-ins record: warning: the replay dropped {stamps.dropped} of {total} "
-                f"{role.upper()} lines: they need {need:.0f} baud and --{role}-baud is "
-                f"{baud}{advice}",
-                file=sys.stderr,
-            )
+            for text in replay_drop_warnings(replay, role, total, args.imu_baud, args.gps_baud):
+                print(f"gnss-ins record: warning: {text}", file=sys.stderr)
+
+
+def replay_drop_warnings(
+    replay: Replay, role: str, total: int, imu_baud: int, gps_baud: int
+) -> list[str]:
+    """Why a replayed device dropped lines, and what would keep them.
+
+    Two causes, counted apart by the emulator: the *wire* (the baud rate carries fewer bits
+    than the lines need: the sensor's own buffer overflows, whatever the speed) and the
+    *host* (the recorder did not read the port in time: a busy machine, or a replay too
+    fast). At ``--speed S`` the port is paced at S × the baud and the lines need S × their
+    recording's rate; a higher baud rate only helps the first.
+    """
+    from drivers.timing import BITS_PER_BYTE_8N1
+    from drivers.vn100 import BAUD_RATES
+
+    emu = replay.emulators[role]
+    items = replay.script.imu if role == "imu" else replay.script.gps
+    need = sum(len(b) for _, b in items) * BITS_PER_BYTE_8N1 / replay.script.duration_s
+    baud = imu_baud if role == "imu" else gps_baud
+    speed = replay.speed
+    at = f" ({need * speed:.0f} bit/s at {speed:g}x, the port paced at {baud * speed:.0f})"
+    out = []
+    wire, host = emu.dropped_wire, emu.dropped - emu.dropped_wire
+    if wire:
+        faster = next((b for b in BAUD_RATES if b >= need), None) if role == "imu" else None
+        advice = f"; give --imu-baud {faster}" if faster else ""
+        out.append(
+            f"the replay dropped {wire} of {total} {role.upper()} lines on the wire: they "
+            f"need {need:.0f} baud{at if speed != 1 else ''} and --{role}-baud is "
+            f"{baud}{advice}"
+        )
+    if host:
+        out.append(
+            f"the replay dropped {host} of {total} {role.upper()} lines because the recorder "
+            f"did not read them in time ({need * speed:.0f} bit/s at {speed:g}x; the "
+            "machine may be busy): give a lower --speed, or record on a quieter machine"
+        )
+    return out
 
 
 def _stop_after_replay(replay: Replay, stop: threading.Event, latest: list[RecorderStatus]) -> None:

@@ -70,6 +70,15 @@ def _drives(p: argparse.ArgumentParser) -> None:
     p.add_argument(
         "--windows", type=int, default=5, metavar="WINDOWS", help="outage places per drive"
     )
+    p.add_argument(
+        "--truth",
+        action="append",
+        default=[],
+        metavar="[DRIVE_FILE:]TRUTH_CSV",
+        help="a drive's truth (a simulated drive's truth.csv): its runs are scored against it "
+        "too (sweep: against it instead of outages); name the drive by any of its files when "
+        "there are several; repeatable. No truth is read unless given",
+    )
 
 
 def add_parser(sub: SubParsers) -> None:
@@ -117,7 +126,7 @@ def add_parser(sub: SubParsers) -> None:
         "sweep",
         help="the product of smoother config values in GRID.toml",
         description="Every combination of the smoother values in GRID_TOML on every drive: "
-        "outages on real drives, truth on simulated ones (truth.csv beside the bag).",
+        "outages on drives without a truth, the truth on drives given one (--truth).",
         formatter_class=HelpFormatter,
     )
     s.add_argument("grid", type=Path, metavar="GRID_TOML", help="smoother keys with value lists")
@@ -167,7 +176,13 @@ def _options(args: argparse.Namespace, default_smoother: Path | None):  # type: 
 def run(args: argparse.Namespace) -> int:
     from gnss_ins.errors import ConfigError
     from gnss_ins.study.engine import DaskEngine, LocalEngine
-    from gnss_ins.study.run import plan_montecarlo, plan_outage, plan_sweep, run_study
+    from gnss_ins.study.run import (
+        plan_montecarlo,
+        plan_outage,
+        plan_sweep,
+        run_study,
+        truths_for,
+    )
     from gnss_ins.study.spec import parse_durations, parse_vary, read_grid
 
     if args.workers is not None and args.workers < 1:
@@ -187,11 +202,13 @@ def run(args: argparse.Namespace) -> int:
             raise ConfigError(f"--windows {args.windows}: give at least 1")
         opts = _options(args, None)
         drives = [[Path(p) for p in f.split("+")] for f in args.files]
+        truths = truths_for(drives, args.truth)
         durations = parse_durations(args.durations)
         if args.study == "outage":
-            plan = plan_outage(drives, durations, args.windows, opts)
+            plan = plan_outage(drives, durations, args.windows, opts, truths)
         else:
-            plan = plan_sweep(read_grid(str(args.grid)), drives, durations, args.windows, opts)
+            grid = read_grid(str(args.grid))
+            plan = plan_sweep(grid, drives, durations, args.windows, opts, truths)
     engine = (
         DaskEngine(args.scheduler, args.workers)
         if args.engine == "dask"
@@ -213,5 +230,8 @@ def run(args: argparse.Namespace) -> int:
     print(f"  results: {out.folder / 'results.csv'}; summary: {out.folder / 'summary.csv'}")
     print(f"  report: {out.folder / 'report.html'}")
     if out.failed_runs:
-        print(f"warning: {out.failed_runs} runs failed: their error is in results.csv")
+        print(
+            f"warning: {out.failed_runs} runs failed (the first: {out.first_error}); every "
+            "error is in results.csv"
+        )
     return 0

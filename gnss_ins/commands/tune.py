@@ -31,6 +31,13 @@ def add_parser(sub: SubParsers) -> None:
     )
     p.add_argument("--report", type=Path, metavar="DIR", help="write report.json and profiles.png")
     p.add_argument(
+        "--truth",
+        type=Path,
+        metavar="TRUTH_CSV",
+        help="the drive's truth (a simulated drive's truth.csv): the report adds the errors "
+        "against it; no truth is read unless given",
+    )
+    p.add_argument(
         "--imu-noise", type=Path, metavar="NOISE_TOML", help="the [imu] values of gnss-ins allan"
     )
     p.add_argument(
@@ -126,6 +133,7 @@ def run(args: argparse.Namespace) -> int:
         args.refine_runs,
         args.folds,
         args.report_folds,
+        args.truth,
     )
     engine = (
         DaskEngine(args.scheduler, args.workers)

@@ -93,17 +93,48 @@ class StudyOutcome:
     skipped: int
     failed_runs: int
     files: tuple[Path, ...]
+    first_error: str = ""  # the first failed run's error (results.csv holds them all)
 
 
-def _drive_spec(paths: Sequence[Path], opts: StudyOptions) -> DriveSpec:
-    truth = paths[0].parent / "truth.csv"
+def _drive_spec(paths: Sequence[Path], opts: StudyOptions, truth: Path | None) -> DriveSpec:
+    """A drive's files and reading options; ``truth``: its truth CSV, only when the user
+    named one (``--truth``: no file is read for its name or place)."""
     return DriveSpec(
         tuple(str(p) for p in paths),
         opts.read,
         opts.msg_dirs,
         opts.topics,
-        str(truth) if truth.exists() else None,
+        str(truth) if truth is not None else None,
     )
+
+
+def truths_for(drives: Sequence[Sequence[Path]], values: Sequence[str]) -> list[Path | None]:
+    """``--truth [DRIVE_FILE:]TRUTH_CSV`` values matched to the drives: a plain TRUTH_CSV
+    when there is one drive, else named by any file of its drive."""
+    out: list[Path | None] = [None] * len(drives)
+    for v in values:
+        file, sep, truth = v.rpartition(":")
+        if not sep:
+            if len(drives) != 1:
+                raise InputError(
+                    f"--truth {v}: {len(drives)} drives are given; name the drive as "
+                    "DRIVE_FILE:TRUTH_CSV (any file of that drive)"
+                )
+            k = 0
+        else:
+            found = [
+                i
+                for i, d in enumerate(drives)
+                if any(Path(file).resolve() == p.resolve() for p in d)
+            ]
+            if not found:
+                names = "; ".join("+".join(map(str, d)) for d in drives)
+                raise InputError(f"--truth {v}: {file} is not a file of any drive given ({names})")
+            k = found[0]
+        if out[k] is not None:
+            raise InputError(f"--truth {v}: the drive already has the truth {out[k]}")
+        out[k] = Path(truth)
+    return out
 
 
 def _outage_runs(
@@ -114,13 +145,14 @@ def _outage_runs(
     opts: StudyOptions,
     configs: Sequence[tuple[dict[str, Value], SmootherConfig]],
     start: int = 0,
+    truths: Sequence[Path | None] | None = None,
 ) -> tuple[list[RunSpec], list[dict[str, Any]]]:
     from gnss_ins.io.load import load_recording
 
     specs: list[RunSpec] = []
     placed = []
-    for paths in drives:
-        ds = _drive_spec(paths, opts)
+    for k, paths in enumerate(drives):
+        ds = _drive_spec(paths, opts, truths[k] if truths else None)
         rec = load_recording(
             list(paths), opts.read, [Path(p) for p in opts.msg_dirs], dict(opts.topics)
         )
@@ -151,11 +183,16 @@ def _outage_runs(
 
 
 def plan_outage(
-    drives: Sequence[Sequence[Path]], durations_s: Sequence[float], windows: int, opts: StudyOptions
+    drives: Sequence[Sequence[Path]],
+    durations_s: Sequence[float],
+    windows: int,
+    opts: StudyOptions,
+    truths: Sequence[Path | None] | None = None,
 ) -> StudyPlan:
-    """For each drive, ``windows`` places × each duration, one outage per run."""
+    """For each drive, ``windows`` places × each duration, one outage per run; ``truths``
+    (one per drive, or None) scores the runs of a drive against its truth too."""
     specs, placed = _outage_runs(
-        "outage", drives, durations_s, windows, opts, [({}, opts.smoother)]
+        "outage", drives, durations_s, windows, opts, [({}, opts.smoother)], truths=truths
     )
     info = {"durations_s": list(durations_s), "windows_per_drive": windows, "placement": placed}
     metrics = [*OUTAGE_METRICS, *ESTIMATES]
@@ -209,14 +246,17 @@ def plan_sweep(
     durations_s: Sequence[float],
     windows: int,
     opts: StudyOptions,
+    truths: Sequence[Path | None] | None = None,
 ) -> StudyPlan:
-    """Every grid point on every drive: outages on real drives, truth on simulated ones."""
+    """Every grid point on every drive: outages on drives without a truth, the truth on
+    those given one (``truths``, one per drive: ``--truth``)."""
     configs = [(p, with_overrides(opts.smoother, p, "grid")) for p in grid_points(grid)]
-    real = [d for d in drives if not (d[0].parent / "truth.csv").exists()]
-    simulated = [d for d in drives if (d[0].parent / "truth.csv").exists()]
+    given = list(truths) if truths else [None] * len(drives)
+    real = [d for d, t in zip(drives, given, strict=True) if t is None]
+    simulated = [(d, t) for d, t in zip(drives, given, strict=True) if t is not None]
     specs, placed = _outage_runs("sweep", real, durations_s, windows, opts, configs)
-    for paths in simulated:
-        ds = _drive_spec(paths, opts)
+    for paths, truth in simulated:
+        ds = _drive_spec(paths, opts, truth)
         for point, cfg in configs:
             cols = (*point.items(), ("duration_s", ""), ("window", ""), ("start_s", ""))
             specs.append(
@@ -338,5 +378,9 @@ def run_study(
     from gnss_ins.report.study import write_study_report
 
     files += write_study_report(folder, plan.kind, rows, summary, plan.params, plan.info)
-    failed_runs = len({r["run_id"] for r in rows if r["status"] != "ok"})
-    return StudyOutcome(folder, len(plan.specs), computed, skipped, failed_runs, tuple(files))
+    failed = [r for r in rows if r["status"] != "ok"]
+    failed_runs = len({r["run_id"] for r in failed})
+    first_error = str(failed[0].get("error") or "") if failed else ""
+    return StudyOutcome(
+        folder, len(plan.specs), computed, skipped, failed_runs, tuple(files), first_error
+    )

@@ -77,6 +77,7 @@ class TuneOptions:
     refine_runs: int = REFINE_RUNS
     folds: int = 3  # choosing runs per point, each with its own set of windows
     report_folds: int = 1  # sets of windows (one run each) that score the start and the result
+    truth: Path | None = None  # the drive's truth CSV, when the user gave one (--truth)
 
 
 @dataclass(frozen=True)
@@ -258,6 +259,7 @@ class _StudyEvaluator:
         self.choose = [tuple(c) for c in choose]
         self.engine, self.bar = engine, bar
         self.count = 0
+        self.first_error = ""  # the first failed run's error, for the message if all fail
 
     def __call__(self, points: Sequence[Mapping[str, float]]) -> list[float]:
         specs: list[list[RunSpec]] = []
@@ -287,6 +289,8 @@ class _StudyEvaluator:
             row = rows[0]
             ok = row.get("status") == "ok"
             v = float(row.get(SCORE, math.nan)) if ok else math.nan
+            if not ok and not self.first_error:
+                self.first_error = str(row.get("error") or row.get("status"))
             scores[spec.run_id] = v
             self.bar.advance(failed=not ok)
 
@@ -321,14 +325,13 @@ def run_tune(
             '--config: [noise] mode = "auto" would rescale every σ tune tries; tune chooses '
             'them itself: set mode = "config" (or drop the [noise] section)'
         )
-    truth = paths[0].parent / "truth.csv"  # a simulated drive's files carry their truth
     so = opts.study
     drive = DriveSpec(
         tuple(str(p) for p in paths),
         so.read,
         so.msg_dirs,
         so.topics,
-        str(truth) if truth.exists() else None,
+        str(opts.truth) if opts.truth is not None else None,
     )
     start = opts.study.smoother
     choose, report = folds(drive, opts.windows, opts.duration_s, opts.folds, opts.report_folds)
@@ -343,7 +346,7 @@ def run_tune(
         res = search(opts.params, evaluator, opts.refine_runs)
     if not math.isfinite(res.best_score):
         raise InputError(
-            f"{drive.label}: every tuning run failed; run `gnss-ins smooth` on the drive to see why"
+            f"{drive.label}: every tuning run failed; the first: {evaluator.first_error or '?'}"
         )
     level, history = 0.0, []
     for k in range(LEVEL_ROUNDS):

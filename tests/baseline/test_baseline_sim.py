@@ -93,7 +93,9 @@ def test_bad_fixes_are_gated_out(
     (and at most a couple of good fixes next to them)."""
     g = sim_city[1]["gnss"]
     bad = g["first_fix_count"] + len(g["outliers"])
-    assert bad <= city.numbers["gps"]["left_out_by_gate"] <= bad + 2
+    gps = city.numbers["gps"]  # a first fix just before the IMU's first sample is outside
+    assert gps["outside_imu_span"] <= 1  # its span, not left out by the gate
+    assert bad <= gps["left_out_by_gate"] + gps["outside_imu_span"] <= bad + 2
     left_out = set(city.gps.stamp_ns[city.gps.available & ~city.fixes_used].tolist())
     latency_ns = round(city.numbers["gps"]["latency_s"] * 1e9)
     for o in g["outliers"]:

@@ -430,9 +430,9 @@ def test_record_replay_counts_the_lines_the_device_dropped(
         stdout
     )
     assert f"gps: {len(gps_lines)} of {len(gps_lines)} lines sent" in stdout
-    proc.wait_line(
-        rf"warning: the replay dropped {dropped} of {len(imu_lines)} IMU lines: they need "
-        r"\d+ baud and --imu-baud is 9600; give --imu-baud 57600"
+    proc.wait_line(  # (all on the wire at this baud rate; the host keeps up at 1x)
+        rf"warning: the replay dropped {dropped} of {len(imu_lines)} IMU lines on the wire: "
+        r"they need \d+ baud and --imu-baud is 9600; give --imu-baud 57600"
     )
 
 

@@ -34,7 +34,7 @@ def test_sweep_on_a_simulated_drive_scores_against_its_truth(
     argv = [
         "study", "sweep", str(grid), str(sim_drives / "city" / "drive.bag"), "-o", str(out),
         "--calib-from", str(sim_drives / "circles" / "drive.bag"), "--workers", "1", "--quiet",
-        "--config", "configs/smoother-sim.toml",
+        "--config", "configs/smoother-sim.toml", "--truth", str(sim_drives / "city" / "truth.csv"),
     ]  # fmt: skip
     assert main(argv) == 0
     got = results(out)

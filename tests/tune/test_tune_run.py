@@ -30,7 +30,7 @@ def test_tune_on_a_simulated_drive(
     argv = [
         "tune", str(city), "-o", str(out), "--report", str(rep), "--params", "nhc,gnss_white",
         "--windows", "2", "--folds", "2", "--duration", "20", "--refine-runs", "2",
-        "--workers", "1",
+        "--workers", "1", "--truth", str(city.parent / "truth.csv"),
     ]  # fmt: skip
     assert main(argv) == 0
     text = capsys.readouterr()
