@@ -36,12 +36,13 @@ def test_a_truth_csv_beside_the_drive_is_not_read(
     out = tmp_path / "study"
     argv = ["study", "outage", f"{imu}+{gps}", "--durations", "10", "--windows", "1"]
     assert main([*argv, "-o", str(out), "--workers", "1", "--quiet"]) == 0
-    assert "failed" not in capsys.readouterr().out
+    text = capsys.readouterr().out
+    assert " 0 failed)" in text and "warning:" not in text
     with (out / "results.csv").open(newline="") as f:
         rows = list(csv.DictReader(f))
     assert [r["estimator"] for r in rows] == ["baseline", "smoother"]
     assert [r["status"] for r in rows] == ["ok", "ok"], [r["error"] for r in rows]
-    assert all(r["horizontal_rmse_m"] == "" for r in rows)  # no truth: no truth metrics
+    assert "horizontal_rmse_m" not in rows[0]  # no truth: no truth metrics
 
 
 def test_failed_runs_show_the_first_reason(
@@ -54,13 +55,16 @@ def test_failed_runs_show_the_first_reason(
     argv += ["--truth", f"{gps}:{truth}", "-o", str(out), "--workers", "1", "--quiet"]
     assert main(argv) == 0
     text = capsys.readouterr().out
-    assert "warning: 1 runs failed (the first: " in text and "not a trajectory CSV" in text
+    with (out / "results.csv").open(newline="") as f:
+        first = next(r["error"] for r in csv.DictReader(f) if r["status"] != "ok")
+    assert str(truth.parent) in first  # (the truth's reader wants truth.json beside it)
+    assert f"warning: 1 runs failed (the first: {first}); every error is in results.csv" in text
     tune = ["tune", str(imu), str(gps), "-o", str(tmp_path / "t.toml"), "--truth", str(truth)]
     tune += ["--params", "nhc", "--windows", "1", "--folds", "1", "--refine-runs", "0"]
     tune += ["--duration", "10", "--workers", "1", "--quiet"]
     assert main(tune) == 2
     err = capsys.readouterr().err
-    assert "every tuning run failed; the first: " in err and "not a trajectory CSV" in err
+    assert f"every tuning run failed; the first: {first}" in err
     assert err.count("\n") == 1
 
 
