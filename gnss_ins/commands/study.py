@@ -74,10 +74,11 @@ def _drives(p: argparse.ArgumentParser) -> None:
         "--truth",
         action="append",
         default=[],
-        metavar="[DRIVE_FILE:]TRUTH_CSV",
+        metavar="TRUTH_CSV",
         help="a drive's truth (a simulated drive's truth.csv): its runs are scored against it "
-        "too (sweep: against it instead of outages); name the drive by any of its files when "
-        "there are several; repeatable. No truth is read unless given",
+        "too (sweep: against it instead of outages); with several drives write "
+        "DRIVE_FILE:TRUTH_CSV (any file of that drive); repeatable. No truth is read unless "
+        "given",
     )
 
 
