@@ -8,6 +8,7 @@ import csv
 import json
 from collections.abc import Iterable
 from pathlib import Path
+from typing import Any
 
 import pytest
 
@@ -158,20 +159,24 @@ def test_a_drive_mostly_without_gnss_is_warned(real_dir: Path, tmp_path: Path) -
         assert any("642 s at 29-671 s" in x or "642 s at 30-671 s" in x for x in w), w
 
 
-def test_gnss_only_at_the_start_of_a_simulated_drive_is_warned() -> None:
+def test_gnss_only_at_the_start_of_a_simulated_drive_is_warned(tmp_path: Path) -> None:
     """300 s of city with fixes only in the first 30 s (a simulated outage to the end)."""
     import dataclasses
 
     from gnss_ins.graph.build import build_problem
+    from gnss_ins.io.load import load_recording
     from gnss_ins.sim.run import resolve_sim_config
-    from gnss_ins.sim.simulate import simulate
+    from gnss_ins.sim.simulate import simulate, write_simulation
     from gnss_ins.smoother.config import SmootherConfig
 
+    def problem(cfg: Any, name: str) -> Any:
+        bag = write_simulation(simulate(cfg), tmp_path / name)["bag"]
+        return build_problem(load_recording([bag]), SmootherConfig())
+
     cfg = resolve_sim_config("city", duration_s=300.0, seed=4)
-    full = build_problem(simulate(cfg).recording, SmootherConfig())
-    assert full.warnings == []
+    assert problem(cfg, "full").warnings == []
     cfg = dataclasses.replace(cfg, gnss=dataclasses.replace(cfg.gnss, outages=((30.0, 280.0),)))
-    pb = build_problem(simulate(cfg).recording, SmootherConfig())
+    pb = problem(cfg, "start")
     assert any("the GNSS covers 10% of the drive" in w for w in pb.warnings), pb.warnings
     long = [w for w in pb.warnings if "longer than the 19 s the IMU bridges" in w]
-    assert len(long) == 1 and "271 s at 29-300 s" in long[0], pb.warnings  # the last fix: 29.x s
+    assert len(long) == 1 and "271 s at 29-300 s" in long[0], pb.warnings  # last fix: 29.x s

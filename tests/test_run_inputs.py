@@ -481,6 +481,19 @@ def test_equal_headings_are_not_warned_as_worse(headings: dict[str, float]) -> N
     assert any("worse than both" in w for w in gps_heading_warnings(over, BaselineConfig().gps))
 
 
+def test_a_simulated_drive_with_equal_headings_is_not_warned(
+    tmp_path: Path, city_cal: MagCalibration
+) -> None:
+    """Issue 21: a valid simulated city drive (seed 8, 180 s) where the three headings are
+    5.0° RMS: the complementary one is 0.005° above both (5.053 against 5.025 and 5.048°) and
+    was warned about as "worse than both its inputs"; within the 0.3° tolerance now."""
+    bag = write_simulation(simulate(resolve_sim_config("city", duration_s=180.0, seed=8)), tmp_path)
+    n = compute_baseline(load_recording([bag["bag"]]), city_cal, BaselineConfig()).numbers
+    h = {k: v["rms_deg"] for k, v in n["heading_vs_gps_course"].items()}
+    assert max(h["calibrated_mag"], h["gyro"]) < h["complementary"] < 5.3  # the old rule fired
+    assert not any("worse than" in w for w in n["warnings"]), n["warnings"]
+
+
 def test_dead_reckoning_end_and_max_errors_agree(
     city_rec: Recording, city_cal: MagCalibration
 ) -> None:
