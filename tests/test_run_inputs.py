@@ -463,6 +463,37 @@ def test_suspect_baseline_numbers_are_warned(changes: dict[str, Any], text: str)
     assert any(text in w for w in warnings), warnings
 
 
+@pytest.mark.parametrize(
+    "headings",
+    [
+        {"h__calibrated_mag": 5.9, "h__gyro": 5.9, "h__complementary": 5.9},  # a city drive
+        {"h__calibrated_mag": 5.90, "h__gyro": 5.87, "h__complementary": 5.94},
+        {"h__raw_mag": 5.9, "h__calibrated_mag": 6.1},
+        {"h__calibrated_mag": 30.0, "h__gyro": 20.0, "h__complementary": 30.25},
+    ],
+)
+def test_equal_headings_are_not_warned_as_worse(headings: dict[str, float]) -> None:
+    """Issue 21: "complementary heading worse than both its inputs" fired on simulated
+    drives where all three were 5.9° (its RMS 0.01° above): within the tolerance now."""
+    assert gps_heading_warnings(_numbers(**headings), BaselineConfig().gps) == []
+    h = {"calibrated_mag": 8.0, "gyro": 6.0} | {k[3:]: v for k, v in headings.items()}
+    over = _numbers(**(headings | {"h__complementary": max(h["calibrated_mag"], h["gyro"]) + 0.4}))
+    assert any("worse than both" in w for w in gps_heading_warnings(over, BaselineConfig().gps))
+
+
+def test_a_simulated_drive_with_equal_headings_is_not_warned(
+    tmp_path: Path, city_cal: MagCalibration
+) -> None:
+    """Issue 21: a valid simulated city drive (seed 8, 180 s) where the three headings are
+    5.0° RMS: the complementary one is 0.005° above both (5.053 against 5.025 and 5.048°) and
+    was warned about as "worse than both its inputs"; within the 0.3° tolerance now."""
+    bag = write_simulation(simulate(resolve_sim_config("city", duration_s=180.0, seed=8)), tmp_path)
+    n = compute_baseline(load_recording([bag["bag"]]), city_cal, BaselineConfig()).numbers
+    h = {k: v["rms_deg"] for k, v in n["heading_vs_gps_course"].items()}
+    assert max(h["calibrated_mag"], h["gyro"]) < h["complementary"] < 5.3  # the old rule fired
+    assert not any("worse than" in w for w in n["warnings"]), n["warnings"]
+
+
 def test_dead_reckoning_end_and_max_errors_agree(
     city_rec: Recording, city_cal: MagCalibration
 ) -> None:
