@@ -6,6 +6,7 @@ draws; it imports matplotlib only through that package.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
@@ -18,9 +19,10 @@ from gnss_ins.baseline.core import BaselineResult
 from gnss_ins.baseline.deadreckon import interp_rows
 from gnss_ins.baseline.filters import lowpass, lowpass_gain, sample_rate_hz
 from gnss_ins.baseline.yaw import unwrap_deg, wrap180
+from gnss_ins.progress import silent
 from gnss_ins.recording import Recording
 from gnss_ins.report import figures as fg
-from gnss_ins.report.html import Section, Table, write_report
+from gnss_ins.report.html import Image, Section, Table, write_report
 from gnss_ins.report.inertial import free_inertial_section
 from gnss_ins.smoother.config import ImuNoise
 
@@ -34,12 +36,16 @@ def write_figures(
     folder: Path,
     cfg: BaselineConfig,
     settings: fg.FigureSettings | None = None,
-) -> dict[str, Path]:
-    """Draw and save every figure; returns {name: the image the page shows}."""
-    out: dict[str, Path] = {}
+    progress: Callable[[str], None] | None = None,
+) -> dict[str, Image]:
+    """Draw and save every figure; returns {name: the image the page shows}. ``progress``
+    gets a line per figure."""
+    out: dict[str, Image] = {}
     t = res.t_s
+    say = progress or silent
 
     def save(name: str, fig: Any) -> None:
+        say(f"figure {name}")
         out[name] = fg.save_figure(fig, folder / name, settings)
 
     c = cal.calibration
@@ -59,7 +65,15 @@ def write_figures(
         "gyro (integrated yaw rate)": h.gyro,
         "complementary": h.complementary,
     }
-    save("headings", fg.heading_figure(t, estimates, res.gps_course_t_s, res.gps_course_deg))
+    save(
+        "headings",
+        fg.heading_figure(
+            t,
+            {name: unwrap_deg(v) for name, v in estimates.items()},
+            res.gps_course_t_s,
+            res.gps_course_deg,
+        ),
+    )
     mount = res.mount.yaw_deg
     errors = {
         name: wrap180(np.interp(res.gps_course_t_s, t, unwrap_deg(v)) - mount - res.gps_course_deg)
@@ -129,30 +143,31 @@ def write_figures(
         "dead_reckoning",
         fg.dead_reckoning_figure(res.dr_en_m, ref_en, ref_t, err, dr["within_m"], dr["within_s"]),
     )
-    rejected = g.available & ~res.fixes_used & (g.t_s >= t[0]) & (g.t_s <= t[-1])
     tracks = []
     for o in res.numbers["gps_outages"]:
         inside = (t >= o["start_s"]) & (t < o["start_s"] + o["duration_s"])
         if inside.any():
             tracks.append(res.fused_en_m[inside])
-    save(
-        "trajectory",
-        fg.trajectory_figure(
-            res.fused_en_m,
-            g.enu_m[res.fixes_used, :2],
-            g.enu_m[g.withheld & g.valid, :2],
-            g.enu_m[rejected, :2],
-            tracks,
-        ),
-    )
+    if tracks:  # elsewhere the estimate is the GPS by construction: no map of it
+        save(
+            "trajectory",
+            fg.outage_tracks_figure(
+                res.fused_en_m,
+                g.enu_m[res.fixes_used, :2],
+                g.enu_m[g.withheld & g.valid, :2],
+                tracks,
+            ),
+        )
     return out
 
 
-HEADING_LABELS = {
+HEADING_LABELS = {  # summary.json's names as the page says them
     "raw_mag": "raw magnetometer",
     "calibrated_mag": "calibrated magnetometer",
     "gyro": "gyro (integrated yaw rate)",
     "complementary": "complementary",
+    "complementary_imu_axis": "complementary, IMU axis (mounting yaw not removed)",
+    "aligned": "aligned (complementary turned to the GPS on the first straight: the output)",
 }
 
 
@@ -165,7 +180,7 @@ def _f(value: Any, fmt: str, unit: str = "") -> str:
 
 
 def write_html(
-    path: Path, res: BaselineResult, summary: dict[str, Any], figures: dict[str, Path]
+    path: Path, res: BaselineResult, summary: dict[str, Any], figures: dict[str, Image]
 ) -> Path:
     """The report page: every number of the summary that matters, every figure."""
     s, d = summary, summary["details"]
@@ -338,7 +353,8 @@ def write_html(
                     "Estimate − GPS course (RMS / mean / std, degrees)",
                     [
                         (
-                            HEADING_LABELS.get(name, name),
+                            HEADING_LABELS.get(name, name)
+                            + (f" [summary.json: {name}]" if name in HEADING_LABELS else ""),
                             _f(v["rms_deg"], ".2f")
                             + " / "
                             + _f(v["mean_deg"], ".2f")
@@ -461,10 +477,18 @@ def write_html(
                     ],
                 )
             ],
-            [
-                (figures["dead_reckoning"], "Dead reckoning against GPS."),
-                (figures["trajectory"], "The estimate written to trajectory.csv."),
-            ],
+            [(figures["dead_reckoning"], "Dead reckoning against GPS.")]
+            + (
+                [
+                    (
+                        figures["trajectory"],
+                        "The estimate (trajectory.csv) in each GPS outage; elsewhere it is the "
+                        "GPS itself.",
+                    )
+                ]
+                if "trajectory" in figures
+                else []
+            ),
         ),
     ]
     # The baseline has no IMU noise model of its own: the shipped smoother's [imu] stands in.

@@ -243,7 +243,7 @@ def run_baseline(
         summary = build_summary(res, cal, cfg, names, outages)
         say("drawing the figures and the report")
         with folder.writing() as stage:
-            written = write_run_folder(stage, res, cal, drive, cfg, summary, figures)
+            written = write_run_folder(stage, res, cal, drive, cfg, summary, figures, say)
     files = tuple(out_dir / p.relative_to(folder.path) for p in written)
     return BaselineRun(res, summary, out_dir, files)
 
@@ -256,10 +256,13 @@ def write_run_folder(
     cfg: BaselineConfig,
     summary: dict[str, Any],
     figures: FigureSettings | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> list[Path]:
-    """Write every file of the run folder into ``stage``; returns their paths."""
+    """Write every file of the run folder into ``stage``; returns their paths. ``progress``
+    gets a line per figure and for the exports."""
     from gnss_ins.baseline.report import write_figures, write_html
 
+    say = progress or silent
     (stage / "figures").mkdir(parents=True, exist_ok=True)
     files = [stage / "trajectory.csv", stage / "dead_reckoning.csv"]
     write_trajectory_csv(res.trajectory, files[0])
@@ -271,8 +274,9 @@ def write_run_folder(
     ):
         (stage / name).write_text(text, encoding="utf-8")
         files.append(stage / name)
-    images = write_figures(res, cal, drive, stage / "figures", cfg, figures)
-    files += images.values()
+    images = write_figures(res, cal, drive, stage / "figures", cfg, figures, say)
+    files += sorted((stage / "figures").iterdir())  # a pdf's PNG copy too
     files.append(write_html(stage / "report.html", res, summary, images))
+    say("writing the exports (trajectory.tum, trajectory.kml)")
     files += write_default_exports(stage)
     return files

@@ -92,6 +92,9 @@ class MagCalibration:
         radius_t: the corrected field's radius (horizontal intensity for the 2-D methods).
         details: everything else calib.json reports (axes, rotation, comparison, counts).
         sources: the files the calibration was computed from.
+        used_in_fit: (N,) which of the samples given to :func:`calibrate_magnetometer` the
+            fit used (not at rest, not an outlier); None for a calibration read from a file.
+            Not in calib.json: the figures mark the samples left out with it.
     """
 
     hard_iron_t: FloatArray
@@ -101,6 +104,7 @@ class MagCalibration:
     radius_t: float
     details: dict[str, Any] = field(default_factory=dict)
     sources: tuple[str, ...] = ()
+    used_in_fit: NDArray[np.bool_] | None = field(default=None, compare=False, repr=False)
 
     def correct(self, field_t: FloatArray) -> FloatArray:
         """Corrected field (N, 3) from measured samples (N, 3), body FLU, tesla."""
@@ -403,7 +407,15 @@ def calibrate_magnetometer(
         float(radius),
         details,
         tuple(sources),
+        used_in_fit=_used_in_fit(sel, keep),
     )
+
+
+def _used_in_fit(sel: NDArray[np.bool_], keep: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """The samples the fit used, over all given: those selected (``sel``) and kept."""
+    out = np.zeros(len(sel), dtype=bool)
+    out[np.flatnonzero(sel)[keep]] = True
+    return out
 
 
 def _try_ellipsoid(

@@ -150,6 +150,23 @@ def increments(ss: SubSamples, accel_bias: FloatArray, gyro_bias: FloatArray) ->
     """ΔR, ΔV from each sub-sample's state to it, for per-state biases (N,3), with their bias
     Jacobians (the preintegration recursion of Forster et al., 2017, on each segment, then
     the segments composed along the interval)."""
+    return Increments(*_increments(ss, accel_bias, gyro_bias, jacobians=True))
+
+
+def propagate(
+    ss: SubSamples, accel_bias: FloatArray, gyro_bias: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """ΔR (K,3,3) and ΔV (K,3) of :func:`increments` without the bias Jacobians (a third of
+    the work): the pose between the states (:mod:`gnss_ins.smoother.trajectory`)."""
+    R_cum, V_cum, *_ = _increments(ss, accel_bias, gyro_bias, jacobians=False)
+    return R_cum, V_cum
+
+
+def _increments(
+    ss: SubSamples, accel_bias: FloatArray, gyro_bias: FloatArray, *, jacobians: bool
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """ΔR, ΔV, JR, JVa, JVg by the recursion of :func:`increments`; the Jacobians stay zero
+    unless ``jacobians``."""
     k = len(ss)
     ba = accel_bias[ss.state]
     bg = gyro_bias[ss.state]
@@ -165,10 +182,13 @@ def increments(ss: SubSamples, accel_bias: FloatArray, gyro_bias: FloatArray) ->
         phi = (ss.seg_gyro[:, piece] - bg) * h
         hh = h[..., None]
         dV += (dR @ (f * h)[..., None])[..., 0]
-        JVa -= dR * hh
-        JVg -= (dR @ skew(f) @ JR) * hh
-        step, jr = so3_exp_and_right_jacobian(phi)
-        JR = np.swapaxes(step, -1, -2) @ JR - jr * hh
+        if jacobians:
+            JVa -= dR * hh
+            JVg -= (dR @ skew(f) @ JR) * hh
+            step, jr = so3_exp_and_right_jacobian(phi)
+            JR = np.swapaxes(step, -1, -2) @ JR - jr * hh
+        else:
+            step = so3_exp(phi)
         dR = dR @ step
     R_cum, V_cum = dR.copy(), dV.copy()
     JR_cum, JVa_cum, JVg_cum = JR.copy(), JVa.copy(), JVg.copy()
@@ -176,11 +196,12 @@ def increments(ss: SubSamples, accel_bias: FloatArray, gyro_bias: FloatArray) ->
         p = ss.prev[level]
         Rp = R_cum[p]
         V_cum[level] = V_cum[p] + (Rp @ dV[level][..., None])[..., 0]
-        JVa_cum[level] = JVa_cum[p] + Rp @ JVa[level]
-        JVg_cum[level] = JVg_cum[p] - Rp @ skew(dV[level]) @ JR_cum[p] + Rp @ JVg[level]
-        JR_cum[level] = np.swapaxes(dR[level], -1, -2) @ JR_cum[p] + JR[level]
+        if jacobians:
+            JVa_cum[level] = JVa_cum[p] + Rp @ JVa[level]
+            JVg_cum[level] = JVg_cum[p] - Rp @ skew(dV[level]) @ JR_cum[p] + Rp @ JVg[level]
+            JR_cum[level] = np.swapaxes(dR[level], -1, -2) @ JR_cum[p] + JR[level]
         R_cum[level] = Rp @ dR[level]
-    return Increments(R_cum, V_cum, JR_cum, JVa_cum, JVg_cum)
+    return R_cum, V_cum, JR_cum, JVa_cum, JVg_cum
 
 
 def corrected(ref: Increments, ref_bias: FloatArray, bias: FloatArray) -> Increments:

@@ -273,11 +273,10 @@ def tum_text(track: Track, frame: LocalFrame) -> str:
         f"lon {frame.lon_deg:.9f} alt {frame.alt_m:.3f} m; quaternion of body FLU in ENU",
         "# timestamp x y z qx qy qz qw",
     ]
-    for stamp, pi, qi in zip(track.trajectory.stamp_ns.tolist(), p, q, strict=True):
-        lines.append(
-            f"{_stamp_s(stamp)} {pi[0]:.4f} {pi[1]:.4f} {pi[2]:.4f} "
-            f"{qi[0]:.9f} {qi[1]:.9f} {qi[2]:.9f} {qi[3]:.9f}"
-        )
+    sec, ns = np.divmod(track.trajectory.stamp_ns, NS_PER_S)  # the stamp as _stamp_s has it
+    row = "%d.%09d %.4f %.4f %.4f %.9f %.9f %.9f %.9f"  # one % per row: 10x faster
+    cols = np.column_stack([p[:, :3], q]).tolist()
+    lines += [row % (s, n, *c) for s, n, c in zip(sec.tolist(), ns.tolist(), cols, strict=True)]
     return "\n".join(lines) + "\n"
 
 

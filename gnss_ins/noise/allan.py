@@ -45,7 +45,7 @@ smoother config stores N and K themselves (``gyro_noise_density_radps_rthz = N_g
 from __future__ import annotations
 
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
 import allantools
@@ -295,13 +295,20 @@ def _bias_instability(curve: AllanCurve, record_s: float) -> TermFit:
 
 
 def fit_sensor(
-    segments: Sequence[FloatArray], rate_hz: float, sensor: str, unit: str
+    segments: Sequence[FloatArray],
+    rate_hz: float,
+    sensor: str,
+    unit: str,
+    progress: Callable[[str], None] | None = None,
 ) -> list[AxisFit]:
-    """:func:`fit_axis` for each of the three axes of (N, 3) segments."""
-    return [
-        fit_axis([s[:, k] for s in segments], rate_hz, f"{sensor} {axis}", unit)
-        for k, axis in enumerate("xyz")
-    ]
+    """:func:`fit_axis` for each of the three axes of (N, 3) segments; ``progress`` gets a
+    line per axis (hours of samples take seconds each)."""
+    out = []
+    for k, axis in enumerate("xyz"):
+        if progress is not None:
+            progress(f"Allan deviation and fit: {sensor} {axis}")
+        out.append(fit_axis([s[:, k] for s in segments], rate_hz, f"{sensor} {axis}", unit))
+    return out
 
 
 def combined(axes: Sequence[AxisFit], term: str) -> float | None:

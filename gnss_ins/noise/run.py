@@ -180,10 +180,15 @@ def _rate_of(segments: Sequence[RestSegment], sources: dict[str, float]) -> floa
     return float(np.mean(rates))
 
 
-def analyse(segments: Sequence[RestSegment], rate_hz: float) -> tuple[list[AxisFit], list[AxisFit]]:
-    """The gyro and accelerometer fits of pooled rest segments."""
-    gyro = fit_sensor([s.gyro_radps for s in segments], rate_hz, "gyro", "rad/s")
-    accel = fit_sensor([s.accel_mps2 for s in segments], rate_hz, "accel", "m/s²")
+def analyse(
+    segments: Sequence[RestSegment],
+    rate_hz: float,
+    progress: Callable[[str], None] | None = None,
+) -> tuple[list[AxisFit], list[AxisFit]]:
+    """The gyro and accelerometer fits of pooled rest segments (``progress``: a line per
+    axis)."""
+    gyro = fit_sensor([s.gyro_radps for s in segments], rate_hz, "gyro", "rad/s", progress)
+    accel = fit_sensor([s.accel_mps2 for s in segments], rate_hz, "accel", "m/s²", progress)
     return gyro, accel
 
 
@@ -311,7 +316,7 @@ def run_allan(
         rates[f"{s.source}@{s.start_s:.0f}s"] = (n - 1) / s.duration_s if s.duration_s else 0.0
     rate = _rate_of(segments, rates)
     say(f"Allan deviation of {total:.0f} s at rest ({len(segments)} segments, {rate:.1f} Hz)")
-    gyro, accel = analyse(segments, rate)
+    gyro, accel = analyse(segments, rate, say)
     values, why = imu_section(gyro, accel)
     pred = prediction(noise_terms(gyro, accel, imu_defaults or ImuNoise()))
     write_text_file(
@@ -322,6 +327,7 @@ def run_allan(
     )
     if plots_dir is None:
         return result
+    say(f"drawing the figures and the report in {plots_dir}")
     return dataclasses.replace(result, figures=write_allan_folder(result, plots_dir, overwrite))
 
 
@@ -339,8 +345,8 @@ def write_allan_folder(res: AllanResult, folder: Path, overwrite: bool) -> tuple
         )
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        g = save_figure(allan_figure(res.gyro, "gyroscope"), folder / names[0])
-        a = save_figure(allan_figure(res.accel, "accelerometer"), folder / names[1])
+        g = save_figure(allan_figure(res.gyro, "gyroscope"), folder / names[0]).path
+        a = save_figure(allan_figure(res.accel, "accelerometer"), folder / names[1]).path
         doc = {
             "version": __version__,
             "rate_hz": res.rate_hz,

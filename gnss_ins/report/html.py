@@ -1,8 +1,10 @@
 """A self-contained HTML report: tables of numbers and figures embedded as data URIs.
 
-The page needs no network and no other file: styles are inline, every figure is read from
-its PNG or SVG file and embedded (base64). Text is escaped; tables are rows of text whose
-first cell is the label; warnings are drawn in a highlighted box.
+The page needs no network and no other file: styles are inline, every figure is embedded
+(base64) from its :class:`Image` (the bytes drawn for the page) or read from its PNG or SVG
+file. Text is escaped; tables are rows of text whose
+first cell is the label; warnings are drawn in a highlighted box after the section's text
+and tables (the numbers first, then what to be careful about), before its figures.
 """
 
 from __future__ import annotations
@@ -45,20 +47,34 @@ class Table:
 
 
 @dataclass(frozen=True)
+class Image:
+    """A figure as the page shows it: its bytes and MIME type, and the file it was saved to
+    (the figure in ``figures/``, maybe at another resolution or in another format)."""
+
+    data: bytes
+    mime: str
+    path: Path
+
+
+@dataclass(frozen=True)
 class Section:
-    """A heading with warnings (highlighted), paragraphs, tables and figures (PNG/SVG)."""
+    """A heading with paragraphs, tables, warnings (highlighted) and figures, in that order."""
 
     title: str
     paragraphs: Sequence[str] = ()
     tables: Sequence[Table] = ()
-    figures: Sequence[tuple[Path, str]] = field(default_factory=tuple)  # (image, caption)
+    figures: Sequence[tuple[Path | Image, str]] = field(default_factory=tuple)  # (image, caption)
     warnings: Sequence[str] = ()
 
 
 MIME = {".png": "image/png", ".svg": "image/svg+xml"}
 
 
-def _img(path: Path) -> str:
+def _img(image: Path | Image) -> str:
+    if isinstance(image, Image):
+        data = base64.b64encode(image.data).decode("ascii")
+        return f'<img alt="{html.escape(image.path.stem)}" src="data:{image.mime};base64,{data}">'
+    path = image
     mime = MIME.get(path.suffix.lower())
     if mime is None:
         raise OutputError(f"{path}: a report page shows PNG or SVG figures only")
@@ -86,9 +102,6 @@ def render_report(title: str, sections: Sequence[Section], footer: str = "") -> 
         parts.append(f"<nav>{links}</nav>")
     for i, sec in enumerate(sections):
         parts.append(f'<h2 id="s{i}">{html.escape(sec.title)}</h2>')
-        if sec.warnings:
-            said = "".join(f"<p>⚠ {html.escape(w)}</p>" for w in sec.warnings)
-            parts.append(f'<div class="warn">{said}</div>')
         parts += [f"<p>{html.escape(p)}</p>" for p in sec.paragraphs]
         for tab in sec.tables:
             parts.append(f"<table><caption>{html.escape(tab.caption)}</caption>")
@@ -100,6 +113,9 @@ def render_report(title: str, sections: Sequence[Section], footer: str = "") -> 
                 cells = "".join(f'<td class="v">{html.escape(v)}</td>' for v in values)
                 parts.append(f"<tr><th>{html.escape(label)}</th>{cells}</tr>")
             parts.append("</table>")
+        if sec.warnings:  # after the numbers they are about
+            said = "".join(f"<p>⚠ {html.escape(w)}</p>" for w in sec.warnings)
+            parts.append(f'<div class="warn">{said}</div>')
         for image, caption in sec.figures:
             parts.append(
                 f"<figure>{_img(image)}<figcaption>{html.escape(caption)}</figcaption></figure>"

@@ -8,16 +8,20 @@ from dataclasses import dataclass
 from gnss_ins.errors import ConfigError
 
 FIGURE_FORMATS = ("png", "svg", "pdf")
-DEFAULT_DPI = 200  # good for print; the page scales the images to its width
+# The report pages show every figure at screen resolution: a figure 11 in wide is 1100 px,
+# the page's width. Paper figures ask for more with --figure-dpi (300 is the usual).
+SCREEN_DPI = 100
+DEFAULT_DPI = SCREEN_DPI
 
 
 @dataclass(frozen=True)
 class FigureSettings:
-    """How every figure of a run folder is written (the baseline's and the smoother's).
+    """How the figure files of a run folder are written (the baseline's and the smoother's).
 
-    ``fmt``: png, svg (vector; the page embeds it) or pdf (vector, for papers; the page then
-    shows a PNG copy written beside it). ``dpi`` sets the PNG resolution (and the raster
-    parts of the vector formats).
+    ``fmt``: png, svg (vector) or pdf (vector, for papers). ``dpi``: the resolution of PNG
+    files and of the raster parts of the vector formats, and the resolution every line is
+    thinned to (:func:`gnss_ins.report.figures.pixel_decimate`). Whatever the settings, the
+    report page shows each figure as a PNG at :data:`SCREEN_DPI` (svg: the SVG itself).
     """
 
     dpi: int = DEFAULT_DPI

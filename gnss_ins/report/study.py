@@ -85,7 +85,7 @@ def duration_figure(rows: Sequence[dict[str, str]], path: Path) -> Path | None:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.suptitle("Error vs outage duration (band: 25-75 % of runs)")
-    return save_figure(fig, path)
+    return save_figure(fig, path).path
 
 
 def cdf_figure(rows: Sequence[dict[str, str]], metric: str, path: Path) -> Path | None:
@@ -111,7 +111,7 @@ def cdf_figure(rows: Sequence[dict[str, str]], metric: str, path: Path) -> Path 
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8)
     fig.suptitle("Distribution over runs")
-    return save_figure(fig, path)
+    return save_figure(fig, path).path
 
 
 def parameter_figure(
@@ -145,7 +145,7 @@ def parameter_figure(
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     fig.suptitle(f"{metric} vs {param}")
-    return save_figure(fig, path)
+    return save_figure(fig, path).path
 
 
 def _fmt(v: Any) -> str:

@@ -31,4 +31,4 @@ def plot_profiles(report: dict[str, Any], path: Path) -> Path:
         if k == 0:
             ax.legend(fontsize=8)
     fig.suptitle("tune: choosing windows, one parameter at a time")
-    return save_figure(fig, path)
+    return save_figure(fig, path).path

@@ -1,16 +1,18 @@
 """The smoother's figures and ``report.html``, written for a researcher reading the run.
 
-Sections: the drive and its inputs (warnings highlighted); the calibration with ±1σ, the
-correlations that matter and the baseline's values beside; the trajectories with a zoom on
-where smoother and baseline differ most and the rejected fixes marked; the GNSS residuals;
-the IMU biases with σ bands; speed; heading error against the GPS course while moving (both
-estimators, the same reference); each GPS outage with both estimators' errors; the
-uncertainty; the truth when given; the solver. Drawing lives in :mod:`gnss_ins.report`;
-times are seconds since the drive's first message, one unit per axis.
+Sections: the headline numbers, then the warnings; the drive and its inputs; the
+calibration with ±1σ, the correlations that matter and the baseline's values beside; the
+trajectories with a zoom on where smoother and baseline differ most and the rejected fixes
+marked; the GNSS residuals; the IMU biases with σ bands; speed; heading error against the
+GPS course while moving (both estimators, the same reference); each GPS outage with both
+estimators' errors; the uncertainty; the truth when given; the solver. Drawing lives in
+:mod:`gnss_ins.report`; times are seconds since the drive's first message, one unit per
+axis. The baseline is drawn under the smoother (:data:`gnss_ins.report.comparison.STYLES`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -26,6 +28,7 @@ from gnss_ins.baseline.yaw import unwrap_deg, wrap180
 from gnss_ins.eval.metrics import trajectory_at
 from gnss_ins.graph.build import Problem
 from gnss_ins.graph.factors import CALIB
+from gnss_ins.progress import silent
 from gnss_ins.report.comparison import (
     FixSets,
     bias_figure,
@@ -37,7 +40,7 @@ from gnss_ins.report.comparison import (
     uncertainty_figure,
 )
 from gnss_ins.report.figures import heading_error_figure, save_figure
-from gnss_ins.report.html import Section, Table, write_report
+from gnss_ins.report.html import Image, Section, Table, write_report
 from gnss_ins.report.inertial import free_inertial_section, outage_rows
 from gnss_ins.report.settings import FigureSettings
 from gnss_ins.series import Trajectory
@@ -167,8 +170,12 @@ def write_smoother_report(
     outages: list[tuple[float, float]],
     figures: FigureSettings | None = None,
     base_summary: dict[str, Any] | None = None,
+    *,
+    progress: Callable[[str], None] | None = None,
 ) -> Path:
-    """Write ``figures/*`` and ``report.html`` into the run folder; returns the page."""
+    """Write ``figures/*`` and ``report.html`` into the run folder; returns the page.
+    ``progress`` gets a line per figure."""
+    say = progress or silent
     folder = out_dir / "figures"
     folder.mkdir(exist_ok=True)
     s = summary
@@ -187,10 +194,11 @@ def write_smoother_report(
     base_t = (base.stamp_ns - pb.first_message_ns) / 1e9 if base is not None else None
     truth_en = _en(pb, truth) if truth is not None else None
 
-    def save(name: str, fig: Any) -> Path:
+    def save(name: str, fig: Any) -> Image:
+        say(f"figure {name}")
         return save_figure(fig, folder / name, figures)
 
-    sections: list[Section] = [_drive_section(pb, sol, s, fx)]
+    sections: list[Section] = [_results_section(s), _drive_section(pb, sol, s, fx)]
     sections.append(_calibration_section(sol, s, base_summary))
 
     # -- trajectories, with a zoom on the largest difference
@@ -415,6 +423,84 @@ def write_smoother_report(
     )
 
 
+def _pm(value: Any, sigma: Any, decimals: int, unit: str = "") -> str:
+    """``value ± σ unit`` for the page; the value alone where σ is missing."""
+    text = num(value, decimals)
+    if isinstance(sigma, int | float) and np.isfinite(sigma):
+        text += f" ± {num(sigma, decimals)}"
+    return text + ("" if not unit else unit if unit == "°" else f" {unit}")
+
+
+def _results_section(s: dict[str, Any]) -> Section:
+    """The headline numbers (the console's), then every warning of the run."""
+    rpy, rpy_sd = s["imu_mounting_rpy_deg"], s.get("imu_mounting_sigma_deg") or [None] * 3
+    arm = s["gnss_antenna_lever_arm_m"]
+    arm_sd = s.get("gnss_antenna_lever_arm_sigma_m") or [None] * 3
+    stop = s.get("stop_reason")
+    rows: list[tuple[str, ...]] = [
+        (
+            "x_c (IMU ahead of the centre of rotation)",
+            _pm(s["x_c_m"], s.get("x_c_sigma_m"), 3, "m"),
+        ),
+        ("GNSS latency", _pm(s["gnss_latency_s"], s.get("gnss_latency_sigma_s"), 3, "s")),
+        (
+            "IMU mounting yaw, pitch",
+            f"{_pm(rpy[2], rpy_sd[2], 2, '°')}, {_pm(rpy[1], rpy_sd[1], 2, '°')}",
+        ),
+        (
+            "antenna lever arm (forward, left, up)",
+            ", ".join(_pm(a, sd, 2) for a, sd in zip(arm, arm_sd, strict=True)) + " m",
+        ),
+    ]
+    comp = s.get("comparison", {})
+    w = comp.get("withheld_fix_error_m")
+    own = s.get("withheld_fix_error_m") or {}
+    if w and w.get("n"):
+        rows.append(
+            (
+                f"error at the {w['n']} withheld fixes, median / max",
+                f"smoother {w['smoother']['median']:.2f} / {w['smoother']['max']:.2f} m, "
+                f"baseline {w['baseline']['median']:.2f} / {w['baseline']['max']:.2f} m",
+            )
+        )
+    elif own.get("n"):
+        rows.append(
+            (
+                f"error at the {own['n']} withheld fixes, median / max",
+                f"smoother {own['median']:.2f} / {own['max']:.2f} m",
+            )
+        )
+    ev = s.get("eval")
+    if ev:
+        tb = comp.get("truth", {}).get("baseline")
+        rows.append(
+            (
+                "against the truth: horizontal RMSE, heading RMSE",
+                f"smoother {ev['horizontal']['rmse_m']:.2f} m, {ev['heading_rmse_deg']:.2f}°"
+                + (
+                    f"; baseline {tb['horizontal']['rmse_m']:.2f} m, {tb['heading_rmse_deg']:.2f}°"
+                    if tb
+                    else ""
+                ),
+            )
+        )
+    rows.append(
+        (
+            "solver",
+            f"{'converged' if s['converged'] else 'NOT converged'} in {s['iterations']} "
+            f"iterations" + (f" ({stop})" if stop else ""),
+        )
+    )
+    warnings = list(s.get("warnings", []))
+    if s.get("baseline_error"):
+        warnings.append(f"the baseline could not run: {s['baseline_error']}")
+    return Section(
+        "Results",
+        tables=[Table("Headline numbers (±1σ from the marginals)", rows)],
+        warnings=warnings,
+    )
+
+
 def _drive_section(pb: Problem, sol: Solution, s: dict[str, Any], fx: _Fixes) -> Section:
     inputs = s["inputs"]
     o = s["origin"]
@@ -444,12 +530,8 @@ def _drive_section(pb: Problem, sol: Solution, s: dict[str, Any], fx: _Fixes) ->
         ("solver", solver),
         ("gnss-ins", s["version"]),
     ]
-    warnings = list(s.get("warnings", []))
-    if s.get("baseline_error"):
-        warnings.append(f"the baseline could not run: {s['baseline_error']}")
     return Section(
         "Drive",
-        warnings=warnings,
         paragraphs=[
             "A batch factor-graph smoother over the whole drive: IMU preintegration between "
             "1 Hz states, GNSS with lever arm and latency, non-holonomic, magnetometer heading "
@@ -546,9 +628,11 @@ def _free_inertial_section(
 ) -> Section:
     """The free-inertial prediction of the run's [imu] beside each outage's measured times."""
     w = np.flatnonzero(pb.fix_withheld)
-    errors = [("smoother", withheld_score(pb, sol).errors_m)]
-    if base is not None:
-        errors.append(("baseline", trajectory_withheld_score(pb, base).errors_m))
+    errors = []
+    if outages:  # the errors at the withheld fixes are only shown beside outages
+        errors.append(("smoother", withheld_score(pb, sol).errors_m))
+        if base is not None:
+            errors.append(("baseline", trajectory_withheld_score(pb, base).errors_m))
     rows: list[tuple[str, str]] = []
     for start, length in outages:
         inside = (t[w] >= start) & (t[w] < start + length)

@@ -580,6 +580,7 @@ def run_smooth(
     the two. ``rate_hz``: rows per second of ``trajectory.csv`` (``states.csv`` keeps the
     states).
     """
+    t_start = time.perf_counter()
     check_rate(rate_hz)
     full = config if isinstance(config, SmoothConfig) else load_smooth_config(config)
     if time_order:
@@ -623,29 +624,42 @@ def run_smooth(
                 f"magnetometer calibrated from the circles: {mc.method}, "
                 f"residual {mc.residual_rms_t * 1e6:.2f} µT"
             )
+        t_calib = time.perf_counter() - t - t_read
         pb, sol, traj, timings = smooth_recording(
             rec, cfg, outages_s=list(outages), mag_model=mag_model, progress=say
         )
-        timings = {"reading_s": t_read, **timings}
+        timings = {
+            "reading_s": t_read,
+            **({"calibration_s": t_calib} if calib_from else {}),
+            **timings,
+        }
         if rec.imu is None:  # build_problem has refused it already
             raise InputError("the smoother needs an IMU stream")
+        t = time.perf_counter()
+        say(f"the trajectory at {rate_hz:g} Hz between the states")
         dense = rate_trajectory(pb, sol, rec.imu, rate_hz)
+        timings["trajectory_s"] = time.perf_counter() - t
         truth_traj = None
         ev: dict[str, Any] | None = None
         if truth is not None:
+            t = time.perf_counter()
             truth_traj, _ = load_truth(truth)
             overlap = check_overlap(dense.trajectory, truth_traj, "the smoothed run", str(truth))
             ev = trajectory_errors(dense.trajectory, truth_traj, list(outages), pb.first_message_ns)
             ev["warnings"] = same_drive_warnings(ev, overlap)
+            timings["truth_s"] = time.perf_counter() - t
         with folder.writing():
             t = time.perf_counter()
+            say(f"writing trajectory.csv ({len(dense.trajectory)} rows) and states.csv")
             if calib_data is not None:
                 write_json(stage / "calib.json", calib_data)
             write_trajectory_csv(dense.trajectory, stage / "trajectory.csv", dense.sigma)
             write_trajectory_csv(traj, stage / "states.csv", state_sigmas(sol))
             (stage / "config.toml").write_text(config_to_toml(full), encoding="utf-8")
             timings["writing_s"] = time.perf_counter() - t
+            t = time.perf_counter()
             summary = _summary(pb, sol, cfg, names, list(outages), timings, rcfg)
+            timings["summary_s"] = time.perf_counter() - t
             if ev is not None:
                 write_json(stage / "eval.json", ev)
                 summary["eval"] = ev
@@ -687,10 +701,11 @@ def run_smooth(
                 summary["comparison"] = comparison
                 with folder.writing():
                     write_json(stage / "comparison.json", comparison)
-        from gnss_ins.smoother.report import write_smoother_report
-
         say("drawing the figures and the report")
+        t = time.perf_counter()
         with folder.writing():
+            from gnss_ins.smoother.report import write_smoother_report
+
             write_smoother_report(
                 stage,
                 pb,
@@ -702,9 +717,16 @@ def run_smooth(
                 list(outages),
                 figures,
                 base_summary,
+                progress=say,
             )
-            write_summary(stage / "summary.json", summary)
+            timings["report_s"] = time.perf_counter() - t
+            t = time.perf_counter()
+            say("writing the exports (trajectory.tum, trajectory.kml)")
+            write_summary(stage / "summary.json", summary)  # the exports read it
             write_default_exports(stage)
+            timings["exports_s"] = time.perf_counter() - t
+            timings["total_s"] = time.perf_counter() - t_start
+            write_summary(stage / "summary.json", summary)  # with every stage's time
     return SmoothResult(pb, sol, traj, summary, out_dir)
 
 

@@ -44,7 +44,7 @@ from gnss_ins.conventions import (
 )
 from gnss_ins.errors import ConfigError
 from gnss_ins.graph.build import Problem
-from gnss_ins.graph.dense import increments, so3_exp, sub_samples
+from gnss_ins.graph.dense import propagate, so3_exp, sub_samples
 from gnss_ins.series import ImuSeries, Trajectory
 from gnss_ins.smoother.solve import Solution
 
@@ -144,8 +144,7 @@ def rate_trajectory(pb: Problem, sol: Solution, imu: ImuSeries, rate_hz: float) 
     ss = sub_samples(
         imu_t, imu.gyro_radps, imu.accel_mps2, t, per_row * rate_hz, np.ones(n - 1, dtype=bool)
     )
-    inc = increments(ss, sol.bias[:, 0:3], sol.bias[:, 3:6])
-    dR, dV = inc.dR, inc.dV
+    dR, dV = propagate(ss, sol.bias[:, 0:3], sol.bias[:, 3:6])
     i = ss.state
     dt = ss.dt_s
     gravity = np.array([0.0, 0.0, -pb.gravity_mps2])

@@ -26,8 +26,8 @@ def test_figures_are_png(tmp_path: Path) -> None:
         ),
     }
     for name, fig in figs.items():
-        path = fg.save_figure(fig, tmp_path / name, fg.FigureSettings(dpi=40))
-        assert path.read_bytes()[:8] == PNG
+        image = fg.save_figure(fig, tmp_path / name, fg.FigureSettings(dpi=40))
+        assert image.path.read_bytes()[:8] == PNG
 
 
 def test_the_page_embeds_figures_and_escapes_text(tmp_path: Path) -> None:

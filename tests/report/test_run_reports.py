@@ -8,6 +8,7 @@ installs it): skipped when no browser is installed, except under CI where it mus
 
 from __future__ import annotations
 
+import html
 import json
 import os
 import re
@@ -30,9 +31,13 @@ OUTAGE = (80.0, 20.0)
 SIM_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "smoother-sim.toml"
 
 
+PROGRESS: list[str] = []  # the fixture's progress lines
+
+
 @pytest.fixture(scope="module")
 def run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, SmoothResult]:
     """A 180 s city drive smoothed with a 20 s outage, the truth and the baseline beside."""
+    PROGRESS.clear()
     root = tmp_path_factory.mktemp("reports")
     write_simulation(
         simulate(resolve_sim_config("circles", duration_s=120.0, seed=4)), root / "cal"
@@ -45,6 +50,7 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, SmoothResult]:
         calib_from=[root / "cal" / "drive.bag"],
         outages=[OUTAGE],
         truth=root / "sim" / "truth.csv",
+        progress=PROGRESS.append,
     )
     return root / "run", res
 
@@ -81,6 +87,110 @@ def test_summaries_are_strict_json_with_the_same_names(run: tuple[Path, SmoothRe
     # both estimate x_c of the simulated car (0.30 m) within their own 3σ + 2 cm
     for s in (smoother, baseline):
         assert abs(s["x_c_m"] - 0.30) < 3 * s["x_c_sigma_m"] + 0.02
+
+
+SMOOTHER_SECTIONS = (
+    "Results",
+    "Drive",
+    "Calibration",
+    "Trajectory",
+    "GNSS residuals",
+    "IMU biases",
+    "Speed",
+    "Heading",
+    "GPS outages",
+    "Free-inertial time",
+    "Against the truth (simulated drive)",
+    "Solver",
+)
+BASELINE_SECTIONS = (
+    "Summary",
+    "Magnetometer calibration",
+    "Heading",
+    "Forward velocity",
+    "ω·Ẋ, ÿ_obs and x_c",
+    "Dead reckoning and the estimate",
+)
+
+
+def test_every_stage_is_timed_and_the_slow_ones_say_so(run: tuple[Path, SmoothResult]) -> None:
+    out, res = run
+    stages = _strict(out / "summary.json")["timings_s"]
+    for key in (
+        "reading_s",
+        "calibration_s",
+        "preintegration_s",
+        "optimize_s",
+        "marginals_s",
+        "trajectory_s",
+        "truth_s",
+        "writing_s",
+        "summary_s",
+        "baseline_s",
+        "report_s",
+        "exports_s",
+        "total_s",
+    ):
+        assert isinstance(stages.get(key), float) and stages[key] >= 0.0, key
+    inner = sum(v for k, v in stages.items() if k != "total_s")
+    assert inner <= stages["total_s"] + 1e-6  # the stages do not overlap
+    assert res.summary["timings_s"] == stages  # the summary written last has them all
+    # a line before each figure (the smoother's and the baseline's) and before the exports
+    figures = sorted(p.stem for p in (out / "figures").glob("*.png"))
+    for name in figures:
+        assert f"figure {name}" in PROGRESS, name
+    for name in sorted(p.stem for p in (out / "baseline" / "figures").glob("*.png")):
+        assert f"baseline: figure {name}" in PROGRESS, name
+    assert any(line.startswith("writing the exports") for line in PROGRESS)
+    assert any(line.startswith("baseline: writing the exports") for line in PROGRESS)
+    assert PROGRESS.index("drawing the figures and the report") < PROGRESS.index(
+        f"figure {figures[0]}"
+    )
+
+
+def test_headline_numbers_come_first_then_the_warnings(run: tuple[Path, SmoothResult]) -> None:
+    out, res = run
+    page = re.sub(r'src="data:[^"]+"', "", (out / "report.html").read_text(encoding="utf-8"))
+    titles = re.findall(r'<h2 id="s\d+">([^<]+)</h2>', page)
+    assert tuple(titles) == SMOOTHER_SECTIONS
+    results = page[page.index(">Results</h2>") : page.index(">Drive</h2>")]
+    s = res.summary
+    assert results.index("Headline numbers") < results.index('<div class="warn">')
+    assert f"{s['x_c_m']:.3f} ± {s['x_c_sigma_m']:.3f} m" in results
+    w = s["comparison"]["withheld_fix_error_m"]
+    assert f"smoother {w['smoother']['median']:.2f} / {w['smoother']['max']:.2f} m" in results
+    for warning in s["warnings"]:
+        assert html.escape(warning) in results
+    base = (out / "baseline" / "report.html").read_text(encoding="utf-8")
+    assert tuple(re.findall(r'<h2 id="s\d+">([^<]+)</h2>', base))[:6] == BASELINE_SECTIONS
+    # the baseline's internal names are explained where they appear
+    assert "aligned (complementary turned to the GPS on the first straight" in base
+    assert "IMU axis (mounting yaw not removed)" in base
+
+
+def test_the_baseline_is_drawn_under_the_smoother(run: tuple[Path, SmoothResult]) -> None:
+    from gnss_ins.report.comparison import STYLES
+
+    assert STYLES["baseline"]["zorder"] < STYLES["truth"]["zorder"] < STYLES["smoother"]["zorder"]
+    _, res = run
+    pb, sol = res.problem, res.solution
+    used = pb.z_enu[sol.fix_used][:, :2]
+    from gnss_ins.report.comparison import FixSets, trajectory_zoom_figure
+
+    empty = np.zeros((0, 2))
+    fig = trajectory_zoom_figure(
+        [("smoother", sol.p[:, :2]), ("baseline", sol.p[:, :2] + 1.0)],
+        FixSets(used, empty, empty, empty),
+        used[10],
+        20.0,
+        "zoom",
+    )
+    whole, zoom = fig.axes
+    by_label = {str(line.get_label()): line for line in zoom.lines}
+    assert by_label["baseline"].get_zorder() < by_label["smoother"].get_zorder()
+    fixes = by_label["GNSS fix used"]  # above the tracks, big enough to see
+    assert fixes.get_zorder() > by_label["smoother"].get_zorder() and fixes.get_markersize() >= 5
+    assert {str(x.get_label()) for x in whole.lines} >= {"smoother", "baseline", "GNSS fix used"}
 
 
 def test_json_text_writes_null_for_nan() -> None:
@@ -227,7 +337,11 @@ window.addEventListener("load", () => {
   const bad = imgs.filter(i => !(i.complete && i.naturalWidth > 0)).map(i => i.alt);
   const out = document.createElement("pre");
   out.id = "image-check";
-  out.textContent = `images ${imgs.length} broken ${bad.length} [${bad.join(",")}]`;
+  const figs = Array.from(document.querySelectorAll("figure"));
+  const bare = figs.filter(f => f.querySelectorAll("img").length !== 1).length;
+  const heads = Array.from(document.querySelectorAll("h2")).map(h => h.textContent).join("|");
+  out.textContent = `images ${imgs.length} broken ${bad.length} [${bad.join(",")}] ` +
+    `figures ${figs.length} without-one-image ${bare} sections {${heads}}`;
   document.body.appendChild(out);
 });
 </script>
@@ -281,11 +395,23 @@ def test_a_browser_renders_the_report_with_every_image(
         encoding="utf-8",
     )
     dom = _chromium(browser, tmp_path / "profile", "--dump-dom", probe.as_uri())
-    found = re.search(r"images (\d+) broken (\d+) \[([^\]]*)\]", dom.stdout)
+    found = re.search(
+        r"images (\d+) broken (\d+) \[([^\]]*)\] figures (\d+) without-one-image (\d+) "
+        r"sections \{([^}]*)\}",
+        dom.stdout,
+    )
     assert found, f"no result from the browser: {dom.stderr[-2000:]}"
     n, broken, names = int(found[1]), int(found[2]), found[3]
     expected = page.read_text(encoding="utf-8").count("<img ")
     assert n == expected >= 8 and broken == 0, names
+    assert int(found[4]) == n and int(found[5]) == 0  # every figure has its one image
+    sections = tuple(found[6].split("|"))
+    if which == "smoother":
+        assert sections == SMOOTHER_SECTIONS
+    else:
+        assert sections[: len(BASELINE_SECTIONS)] == BASELINE_SECTIONS
+    folder = out / "figures" if which == "smoother" else out / "baseline" / "figures"
+    assert n == len(list(folder.glob("*.png")))  # each figure file is on the page
     shot = tmp_path / f"{which}.png"
     _chromium(
         browser,
