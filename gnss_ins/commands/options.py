@@ -119,7 +119,8 @@ def add_figure_options(p: argparse.ArgumentParser) -> None:
         type=int,
         default=DEFAULT_DPI,
         metavar="DPI",
-        help="resolution of the PNG figures",
+        help="resolution of the figure files (PNG; the raster parts of svg/pdf) and of the "
+        "lines' thinning; 300 for print (the report page always shows 100-DPI PNGs)",
     )
 
 

@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gnss_ins.report.figures import new_figure, save_figure
+from gnss_ins.report.figures import new_figure, plot, save_figure
 from gnss_ins.report.html import Section, Table, write_report
 
 LABELS = {
@@ -100,7 +100,7 @@ def cdf_figure(rows: Sequence[dict[str, str]], metric: str, path: Path) -> Path 
         if not v.size:
             continue
         label = key[0] + (f", {key[1]} s" if len(key) > 1 and key[1] else "")
-        ax.step(v, np.arange(1, v.size + 1) / v.size, where="post", label=label)
+        plot(ax, v, np.arange(1, v.size + 1) / v.size, drawstyle="steps-post", label=label)
         drawn = True
     if not drawn:
         return None

@@ -219,3 +219,22 @@ def test_real_parked_recordings(real_dir: Path, tmp_path: Path, capsys, name: st
     assert 1.2e-3 < data["accel_noise_density_mps2_rthz"] < 0.1
     assert "gyro_bias_walk_radps_rts: not determined" in text
     assert "1-2 h" in text
+
+
+def test_the_command_says_each_axis_and_the_report(tmp_path: Path) -> None:
+    """Hours at rest take seconds per axis: a progress line before each, and before the
+    figures and the report (the command is never silent for long)."""
+    from gnss_ins.noise.run import run_allan
+
+    write_simulation(simulate(static_config(300.0, 5)), tmp_path / "rest")
+    lines: list[str] = []
+    run_allan(
+        [tmp_path / "rest" / "drive.bag"],
+        tmp_path / "imu.toml",
+        plots_dir=tmp_path / "plots",
+        progress=lines.append,
+    )
+    axes = [f"Allan deviation and fit: {s} {a}" for s in ("gyro", "accel") for a in "xyz"]
+    at = [lines.index(a) for a in axes]
+    assert at == sorted(at) and lines[at[0] - 1].startswith("Allan deviation of 300 s")
+    assert lines[-1] == f"drawing the figures and the report in {tmp_path / 'plots'}"
