@@ -162,7 +162,7 @@ def trajectory_zoom_figure(
 ) -> Figure:
     """The whole drive (left) and a square zoom around ``zoom_centre_en_m`` (right)."""
     zoom = zoom_centre_en_m is not None
-    fig = new_figure(FIGURE_WIDTH_IN, 5.8 if zoom else 8.0)
+    fig = new_figure(FIGURE_WIDTH_IN, 5.8 if zoom else 8.0, titled_panels=zoom)
     axes = fig.subplots(1, 2 if zoom else 1, squeeze=False)[0]
     for k, ax in enumerate(axes):
         _fixes(ax, fixes, zoom=k == 1)
@@ -172,7 +172,8 @@ def trajectory_zoom_figure(
         ax.set_ylabel("north, m")
         ax.grid(True, alpha=0.3)
     axes[0].set_aspect("equal", adjustable="datalim")
-    axes[0].set_title("The whole drive")
+    if zoom:
+        axes[0].set_title("The whole drive")
     axes[0].legend(loc="best", fontsize=LEGEND_FONT, markerscale=2)
     if zoom and zoom_centre_en_m is not None:
         _zoom_box(axes[0], zoom_centre_en_m, zoom_half_m)

@@ -59,15 +59,19 @@ MARGIN_TOP_IN = 0.6
 SPACE_BETWEEN = 0.32  # between panels: the fraction of a panel's width or height
 
 
-def new_figure(width_in: float = FIGURE_WIDTH_IN, height_in: float = 6.0) -> Figure:
+def new_figure(
+    width_in: float = FIGURE_WIDTH_IN, height_in: float = 6.0, *, titled_panels: bool = False
+) -> Figure:
     """An empty figure on an Agg canvas, with the fixed margins (``fig.subplots`` and
-    ``fig.add_gridspec`` place their panels inside them)."""
+    ``fig.add_gridspec`` place their panels inside them). ``titled_panels``: room above
+    for a figure title over the panels' own titles."""
     fig = Figure(figsize=(width_in, height_in))
+    top_in = MARGIN_TOP_IN + (0.3 if titled_panels else 0.0)
     fig.subplots_adjust(
         left=MARGIN_LEFT_IN / width_in,
         right=1.0 - MARGIN_RIGHT_IN / width_in,
         bottom=MARGIN_BOTTOM_IN / height_in,
-        top=1.0 - MARGIN_TOP_IN / height_in,
+        top=1.0 - top_in / height_in,
         wspace=SPACE_BETWEEN,
         hspace=SPACE_BETWEEN + 0.1,
     )
@@ -247,7 +251,7 @@ def calibration_figure(
         used: (N,) the samples the fit used; the others (at rest, outliers) are drawn as
             grey crosses. None: every sample counts as used.
     """
-    fig = new_figure(FIGURE_WIDTH_IN, 5.5)
+    fig = new_figure(FIGURE_WIDTH_IN, 5.5, titled_panels=True)
     ax_raw, ax_cor = fig.subplots(1, 2)
     use = np.ones(len(raw_t), dtype=bool) if used is None else np.asarray(used, dtype=bool)
     left_out = int((~use).sum())
@@ -264,6 +268,7 @@ def calibration_figure(
                 "x",
                 ms=3,
                 color="0.45",
+                zorder=3.0,
                 label=f"left out of the fit ({left_out}: at rest or outliers)",
             )
     ax_raw.plot(ellipse_t[:, 0] * UT, ellipse_t[:, 1] * UT, "r-", lw=1.5, label="ellipse fit")
@@ -558,7 +563,7 @@ def outage_tracks_figure(
     estimate is the GPS itself (the last fix plus the displacement since), so no map of the
     whole drive is drawn."""
     shown = list(outage_tracks[:4])
-    fig = new_figure(FIGURE_WIDTH_IN, 5.0)
+    fig = new_figure(FIGURE_WIDTH_IN, 5.0, titled_panels=True)
     axes = fig.subplots(1, max(len(shown), 1), squeeze=False)[0]
     for k, (ax, track) in enumerate(zip(axes, shown, strict=False)):
         lo, hi = track.min(axis=0), track.max(axis=0)

@@ -163,6 +163,8 @@ def test_headline_numbers_come_first_then_the_warnings(run: tuple[Path, SmoothRe
         assert html.escape(warning) in results
     base = (out / "baseline" / "report.html").read_text(encoding="utf-8")
     assert tuple(re.findall(r'<h2 id="s\d+">([^<]+)</h2>', base))[:6] == BASELINE_SECTIONS
+    # the baseline's map shows its outage only (elsewhere the estimate is the GPS itself)
+    assert "The estimate (trajectory.csv) in each GPS outage" in base
     # the baseline's internal names are explained where they appear
     assert "aligned (complementary turned to the GPS on the first straight" in base
     assert "IMU axis (mounting yaw not removed)" in base
