@@ -285,7 +285,7 @@ def calibration_figure(
         ax.set_ylabel("field y (left), µT")
         ax.set_title(name)
         ax.grid(True, alpha=0.3)
-        ax.legend(loc="upper right", fontsize=LEGEND_FONT, markerscale=3)
+        ax.legend(loc="center", fontsize=LEGEND_FONT, markerscale=3)  # inside the ring
     fig.suptitle(title)
     return fig
 
