@@ -170,6 +170,22 @@ def test_headline_numbers_come_first_then_the_warnings(run: tuple[Path, SmoothRe
     assert "IMU axis (mounting yaw not removed)" in base
 
 
+def test_every_figure_has_the_page_width(run: tuple[Path, SmoothResult]) -> None:
+    """One size and one resolution for every figure of both reports: 11 in at 100 DPI, the
+    page's 1100 px (the baseline's were 7 to 13 in wide, at 200 DPI)."""
+    from PIL import Image as PILImage
+
+    out, _ = run
+    pngs = sorted((out / "figures").glob("*.png")) + sorted(
+        (out / "baseline" / "figures").glob("*.png")
+    )
+    assert len(pngs) >= 16
+    for png in pngs:
+        with PILImage.open(png) as im:
+            assert im.size[0] == 1100, png.name
+            assert im.info.get("dpi", (100, 100))[0] == pytest.approx(100, abs=0.5), png.name
+
+
 def test_the_baseline_is_drawn_under_the_smoother(run: tuple[Path, SmoothResult]) -> None:
     from gnss_ins.report.comparison import STYLES
 
