@@ -1,7 +1,8 @@
 """What tune's score costs per run: one smooth with outages withheld, without marginals
 (the old median score), with marginals, and with marginals plus the withheld-fix prediction
-(:mod:`gnss_ins.smoother.predict`: one more linearisation and GTSAM Marginals, one joint
-query per withheld fix). On a 600 s simulated city drive and on drive1, 3 outages of 30 s.
+(:mod:`gnss_ins.smoother.predict`: read from the solve's own covariance blocks since the
+banded solver; before, one more linearisation and GTSAM Marginals, one joint query per
+withheld fix). On a 600 s simulated city drive and on drive1, 3 outages of 30 s.
 
     .venv/bin/python benchmarks/withheld_prediction_cost.py [--repeat 3]
 """

@@ -102,6 +102,7 @@ SMOOTHER_SECTIONS = (
     "Free-inertial time",
     "Against the truth (simulated drive)",
     "Solver",
+    "Reading",  # what the reader counted and dropped (an appendix, as Solver)
 )
 BASELINE_SECTIONS = (
     "Summary",
