@@ -349,3 +349,27 @@ def test_solve_leaves_the_problem_as_it_was(problem: Problem) -> None:
     assert np.array_equal(problem.fix_used, before)
     assert a.fix_rejected.any()  # the cold-start fixes: rejected inside the solve
     assert np.array_equal(a.fix_rejected, b.fix_rejected) and np.array_equal(a.p, b.p)
+
+
+@pytest.mark.parametrize(
+    ("duration_s", "mode", "outage"),
+    [
+        (180.0, "auto", None),  # the sim-matched config under auto: marginals singular before
+        (300.0, "config", (30.0, 300.0)),  # GNSS in the first 30 s only
+    ],
+)
+def test_an_awkward_drive_returns_its_solution_and_its_sigma(
+    tmp_path: Path, duration_s: float, mode: str, outage: tuple[float, float] | None
+) -> None:
+    """Drives whose marginals GTSAM found singular (or that barely constrain the states)
+    return their solution; every σ is a number or named undetermined, never an error."""
+    write_simulation(simulate(resolve_sim_config("city", duration_s=duration_s, seed=5)), tmp_path)
+    cfg = dataclasses.replace(SIM_CFG, noise=dataclasses.replace(SIM_CFG.noise, mode=mode))
+    rec = load_recording([tmp_path / "drive.bag"])
+    _, sol, _, _ = smooth_recording(
+        rec, cfg, outages_s=[outage] if outage else None, declination_deg=0.0
+    )
+    assert sol.converged and sol.sigma_p is not None and sol.sigma_calib is not None
+    assert np.isfinite(sol.sigma_p).all() and not sol.undetermined
+    if outage is not None:  # the σ grows through the 270 s without GNSS (measured 1.7 → 4.6 m)
+        assert sol.sigma_p[-1, :2].max() > 2.5 * sol.sigma_p[10, :2].max()
