@@ -221,19 +221,7 @@ def test_smoother_report_reads_like_a_report(run: tuple[Path, SmoothResult]) -> 
     out, res = run
     page = (out / "report.html").read_text(encoding="utf-8")
     body = re.sub(r'src="data:[^"]+"', "", page)
-    for title in (
-        "Drive",
-        "Calibration",
-        "Trajectory",
-        "GNSS residuals",
-        "IMU biases",
-        "Speed",
-        "Heading",
-        "GPS outages",
-        "Against the truth",
-        "Free-inertial time",
-        "Solver",
-    ):
+    for title in SMOOTHER_SECTIONS:
         assert f">{title}" in body, title
     # the free-inertial prediction of the sim config's [imu] beside the outage's measured times
     assert "predicted, within 2 m" in body and "predicted, within 10 m" in body
