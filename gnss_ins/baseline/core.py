@@ -77,7 +77,7 @@ from gnss_ins.fixes import outside_imu_span
 from gnss_ins.gaps import gnss_coverage_warnings, refuse_long_gaps
 from gnss_ins.geo import LocalFrame
 from gnss_ins.geomag import earth_field
-from gnss_ins.noise.run import BRIDGE_LIMIT_M, bridge_time_s
+from gnss_ins.noise.inertial import BRIDGE_LIMIT_M, bridge_time_s
 from gnss_ins.outage import check_within_drive, empty_window_warnings
 from gnss_ins.recording import Recording
 from gnss_ins.series import Trajectory

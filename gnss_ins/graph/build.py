@@ -31,7 +31,7 @@ from gnss_ins.gaps import gnss_coverage_warnings, refuse_long_gaps, thin_to_rate
 from gnss_ins.geo import LocalFrame
 from gnss_ins.graph.dense import SubSamples, sub_samples
 from gnss_ins.graph.factors import N_CALIB, SOFT, wrap_rad
-from gnss_ins.noise.run import BRIDGE_LIMIT_M, bridge_time_s
+from gnss_ins.noise.inertial import BRIDGE_LIMIT_M, bridge_time_s
 from gnss_ins.outage import check_within_drive
 from gnss_ins.recording import Recording
 from gnss_ins.smoother.config import SmootherConfig

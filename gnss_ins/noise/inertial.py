@@ -27,7 +27,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import brentq
+
+from gnss_ins.smoother.config import ImuNoise
 
 G_MPS2 = 9.80665
 
@@ -65,7 +66,16 @@ def time_within_s(terms: ImuNoiseTerms, limit_m: float, longest_s: float = 3600.
     """The time (s) until the 1-σ horizontal error reaches ``limit_m`` (``longest_s`` cap)."""
     if float(horizontal_error_m(terms, longest_s)) <= limit_m:
         return longest_s
-    return float(brentq(lambda t: float(horizontal_error_m(terms, t)) - limit_m, 1e-6, longest_s))
+    # bisection on the monotonic error curve, to 1e-9 relative (no scipy.optimize: it costs
+    # 0.4 s to import, and every smooth asks this once)
+    lo, hi = 1e-6, longest_s
+    while hi - lo > 1e-9 * hi:
+        mid = 0.5 * (lo + hi)
+        if float(horizontal_error_m(terms, mid)) < limit_m:
+            lo = mid
+        else:
+            hi = mid
+    return 0.5 * (lo + hi)
 
 
 def budget(terms: ImuNoiseTerms, t_s: float) -> dict[str, float]:
@@ -98,3 +108,23 @@ def prediction(
         "model": "1-σ horizontal radius; white noise, bias walk and residual bias "
         "(gnss_ins/noise/inertial.py)",
     }
+
+
+BRIDGE_LIMIT_M = 10.0
+"""The free-inertial error (1-σ horizontal) up to which the IMU is said to bridge a gap in
+the GNSS: the reports' larger limit (:mod:`gnss_ins.report.inertial`)."""
+
+
+def bridge_time_s(imu: ImuNoise | None = None) -> float:
+    """How long the IMU alone stays within :data:`BRIDGE_LIMIT_M` (free-inertial, from a
+    config's ``[imu]`` white noise and bias walks; None: the shipped smoother config's, as
+    the baseline's report uses): the longest GNSS gap the estimators take without a
+    warning. (Here, not beside the Allan fit: the smoother imports it on every run.)"""
+    imu = imu or ImuNoise()
+    terms = ImuNoiseTerms(
+        imu.gyro_noise_density_radps_rthz,
+        imu.accel_noise_density_mps2_rthz,
+        imu.gyro_bias_walk_radps_rts,
+        imu.accel_bias_walk_mps2_rts,
+    )
+    return time_within_s(terms, BRIDGE_LIMIT_M)

@@ -24,7 +24,7 @@ from gnss_ins.errors import InputError, OutputError
 from gnss_ins.io.jsonfile import write_json
 from gnss_ins.io.output import write_text_file
 from gnss_ins.noise.allan import TERM_NAMES, AxisFit, combined, fit_sensor, segments_of
-from gnss_ins.noise.inertial import ImuNoiseTerms, prediction, time_within_s
+from gnss_ins.noise.inertial import ImuNoiseTerms, prediction
 from gnss_ins.smoother.config import ImuNoise
 from gnss_ins.stationary import stationary_mask
 
@@ -233,18 +233,6 @@ def noise_terms(
         gyro_bias_radps=pick(gyro, "B", 0.0),
         accel_bias_mps2=pick(accel, "B", 0.0),
     )
-
-
-BRIDGE_LIMIT_M = 10.0
-"""The free-inertial error (1-σ horizontal) up to which the IMU is said to bridge a gap in
-the GNSS: the reports' larger limit (:mod:`gnss_ins.report.inertial`)."""
-
-
-def bridge_time_s(imu: ImuNoise | None = None) -> float:
-    """How long the IMU alone stays within :data:`BRIDGE_LIMIT_M` (free-inertial, from a
-    config's ``[imu]`` values; None: the shipped smoother config's, as the baseline's report
-    uses): the longest GNSS gap the estimators take without a warning."""
-    return time_within_s(noise_terms(None, None, imu or ImuNoise()), BRIDGE_LIMIT_M)
 
 
 def imu_toml(res_imu: dict[str, float], why: dict[str, str], total_s: float, n_seg: int) -> str:

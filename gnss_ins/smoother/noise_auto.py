@@ -81,7 +81,6 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.signal import lfilter
 
 from gnss_ins.smoother.config import SmootherConfig, config_value, scaled_values
 from gnss_ins.smoother.redundancy import SEED, HatSolver, LabelledSystem
@@ -114,6 +113,8 @@ def ar1_draws(
 ) -> FloatArray:
     """Stationary AR(1) series of unit variance and lag-1 correlation ``rho``, one per
     length, concatenated: (Σ lengths, draws)."""
+    from scipy.signal import lfilter  # here: scipy.signal costs 0.6 s to import, every run
+
     out = []
     c = np.sqrt(1.0 - rho**2)
     for n in lengths:
