@@ -106,6 +106,7 @@ WINDOW_S = 5.0  # the correlation is matched over the lags within this time (mod
 MODELLED_CORRELATION = frozenset({"gnss"})
 RHO_WARN = 0.5
 TOLERANCE = 0.05
+ROUND_RELATIVE_TOLERANCE = 1e-4  # the rounds' solves stop here (the last one: the config's)
 
 
 def ar1_draws(
@@ -399,16 +400,21 @@ def auto_noise(
     of its linear system; the config and model at the scales found, to solve with."""
     from gnss_ins.smoother.solve import fitted_system, solve
 
-    quick = replace(cfg, solver=replace(cfg.solver, marginals=False))
+    # The rounds only need the residuals at their scales: no marginals, a looser cost
+    # tolerance, and the drive preintegrated once (the IMU's σ scaled in the solve).
+    tol = max(cfg.solver.relative_tolerance, ROUND_RELATIVE_TOLERANCE)
+    quick = replace(cfg, solver=replace(cfg.solver, marginals=False, relative_tolerance=tol))
     rounds = 0
     last: Point | None = None  # each round starts from the previous one's solution
+    pb0 = build(quick, mag_model)
 
     def solve_at(scales: Mapping[str, float]) -> dict[str, GroupMoments]:
         nonlocal rounds, last
         rounds += 1
         c = scaled_config(quick, scales)
-        pb = build(c, scaled_mag_model(mag_model, scales))
-        sol = solve(pb, c, start=last, keep_system=True)
+        pb = replace(pb0, mag_model=scaled_mag_model(pb0.mag_model, scales) or pb0.mag_model)
+        imu = float(scales.get("imu", 1.0))
+        sol = solve(pb, c, start=last, keep_system=True, imu_scale=imu)
         last = sol.point
         now = ", ".join(f"{g} ×{scales.get(g, 1.0):.3g}" for g in GROUPS)
         say(f"noise auto, round {rounds}: solved at {now} ({sol.iterations} iterations)")

@@ -6,8 +6,9 @@ accelerometer, gyro) and, when the GNSS error is modelled, its correlated part E
 
 Factors:
 
-* GTSAM's own, in C++ (:func:`builtin_graph`): CombinedImuFactor between consecutive
-  states and a weak prior on the first pose; linearised by GTSAM (``graph.linearize``);
+* GTSAM's own, in C++ (:func:`imu_graph`, :func:`pose_prior_graph`): CombinedImuFactor
+  between consecutive states and a weak prior on the first pose; linearised by GTSAM
+  (``graph.linearize``);
 * in numpy (:meth:`DriveGraph.numpy_rows`): priors on the first bias and the calibration,
   zero-velocity priors at rest, and the GNSS error's first-order Gauss-Markov chain over
   all states, E_{i+1} − φE_i ~ N(0, σ²(1 − φ²)), φ = exp(−Δt/τ), E_0 ~ N(0, σ²) (a state
@@ -192,13 +193,17 @@ def values_of(point: Point) -> gtsam.Values:
     return vals
 
 
-def builtin_graph(pb: Problem, cfg: SmootherConfig) -> gtsam.NonlinearFactorGraph:
-    """GTSAM's factors of the drive: the IMU factors in state order, then the first pose's
-    prior (module docstring)."""
+def imu_graph(pb: Problem) -> gtsam.NonlinearFactorGraph:
+    """GTSAM's IMU factors of the drive, in state order (module docstring)."""
     g = gtsam.NonlinearFactorGraph()
-    n = len(pb.t_s)
-    for i in range(n - 1):
+    for i in range(len(pb.t_s) - 1):
         g.add(gtsam.CombinedImuFactor(X(i), V(i), X(i + 1), V(i + 1), B(i), B(i + 1), pb.pims[i]))
+    return g
+
+
+def pose_prior_graph(pb: Problem, cfg: SmootherConfig) -> gtsam.NonlinearFactorGraph:
+    """The weak prior on the first pose (GTSAM's factor: its Jacobian is Pose3's)."""
+    g = gtsam.NonlinearFactorGraph()
     s = cfg.solver
     pose_sigma = np.array([*s.first_pose_prior_sigma_rad] + [s.first_pose_prior_sigma_m] * 3)
     g.add(
@@ -246,13 +251,24 @@ class Iterate:
 class DriveGraph:
     """The drive's factors (module docstring) and its linear system's layout."""
 
-    def __init__(self, pb: Problem, cfg: SmootherConfig, start: Point | None = None) -> None:
+    def __init__(
+        self,
+        pb: Problem,
+        cfg: SmootherConfig,
+        start: Point | None = None,
+        imu_scale: float = 1.0,
+    ) -> None:
+        """``imu_scale``: the IMU factors' σ times this (their rows ÷, their cost ÷ its
+        square) without preintegrating again — what --noise auto's rounds use; the IMU's
+        integration σ, 1e-4 against noise of 1e-2, is scaled with them."""
         self.problem = pb
         self.cfg = cfg
         self.n = len(pb.t_s)
         self.correlated = cfg.gnss.correlated
         self.layout = Layout(self.n, 18 if self.correlated else 15, pb.calib_prior.size)
-        self.builtin = builtin_graph(pb, cfg)
+        self.imu = imu_graph(pb)
+        self.pose_prior = pose_prior_graph(pb, cfg)
+        self.imu_scale = imu_scale
         self.start = initial_point(pb) if start is None else start
         ss = pb.nhc_sub
         self._inc_ref: Increments | None = None
@@ -296,7 +312,8 @@ class DriveGraph:
             sub_increments=self.sub_increments(point.bias),
             jacobians=jacobians,
         )
-        cost = float(self.builtin.error(values)) + ev.cost + self.numpy_cost(point)
+        imu = float(self.imu.error(values)) / self.imu_scale**2
+        cost = imu + float(self.pose_prior.error(values)) + ev.cost + self.numpy_cost(point)
         return Iterate(values, point, fix_used, ev, cost)
 
     def start_iterate(self, fix_used: BoolArray) -> Iterate:
@@ -367,17 +384,17 @@ class DriveGraph:
         """GTSAM's factors linearised at ``values``: the IMU factors (keys x_i, v_i, x_j,
         v_j, b_i, b_j) as one block on states i and i + 1, the first pose's prior."""
         n = self.n
-        lin = self.builtin.linearize(values)
         out = []
         if n > 1:
+            lin = self.imu.linearize(values)
             jac = [lin.at(k).jacobian() for k in range(n - 1)]
-            J = np.stack([a for a, _ in jac])  # (n − 1, 15, 30)
-            b = np.stack([bb for _, bb in jac])
+            J = np.stack([a for a, _ in jac]) / self.imu_scale  # (n − 1, 15, 30)
+            b = np.stack([bb for _, bb in jac]) / self.imu_scale
             # keys x_i, v_i, x_j, v_j, b_i, b_j → [pose, velocity, bias] of i and of j
             A = np.concatenate([J[:, :, 0:9], J[:, :, 18:24]], axis=2)
             An = np.concatenate([J[:, :, 9:18], J[:, :, 24:30]], axis=2)
             out.append(RowBlock("imu", np.arange(n - 1), A, b, A_next=An, cols=slice(0, 15)))
-        Ap, bp = lin.at(n - 1).jacobian()
+        Ap, bp = self.pose_prior.linearize(values).at(0).jacobian()
         out.append(RowBlock("prior", np.zeros(1, np.intp), Ap[None], bp[None], cols=POSE))
         return out
 
@@ -835,15 +852,17 @@ def solve(
     start: Point | None = None,
     *,
     keep_system: bool = False,
+    imu_scale: float = 1.0,
 ) -> Solution:
     """Optimise the problem (module docstring); ``pb`` is not changed. ``progress`` receives
     one line per step; ``start``: a point of the same problem to start from (another
     solution's, e.g. at other σ) instead of the problem's initial values; ``keep_system``:
-    the solution carries its linear system and factorisation (:class:`FinalSystem`)."""
+    the solution carries its linear system and factorisation (:class:`FinalSystem`);
+    ``imu_scale``: :class:`DriveGraph`'s."""
     say = progress or (lambda _line: None)
     timings: dict[str, float] = {}
     t = time.perf_counter()
-    graph = DriveGraph(pb, cfg, start)
+    graph = DriveGraph(pb, cfg, start, imu_scale)
     first = graph.start_iterate(pb.fix_used)
     timings["build_s"] = time.perf_counter() - t
     t = time.perf_counter()
