@@ -76,6 +76,7 @@ from gnss_ins.eval.withheld import score_withheld
 from gnss_ins.gaps import refuse_long_gaps
 from gnss_ins.geo import LocalFrame
 from gnss_ins.geomag import earth_field
+from gnss_ins.io.trajectory import output_grid
 from gnss_ins.outage import check_within_drive, empty_window_warnings
 from gnss_ins.recording import Recording
 from gnss_ins.series import Trajectory
@@ -384,7 +385,7 @@ def compute_baseline(
     pitch, roll = _pitch_roll(
         imu.accel_mps2, omega_lp, v_corr, t, fs, mount.yaw_deg, dyn.lowpass_hz
     )
-    grid = _output_grid(imu.stamp_ns, cfg.output.rate_hz)
+    grid = output_grid(imu.stamp_ns, cfg.output.rate_hz)
     traj = _trajectory(
         grid,
         imu.stamp_ns,
@@ -600,17 +601,6 @@ def _pitch_roll(
     pitch = np.degrees(np.arctan2(g[:, 0], np.hypot(g[:, 1], g[:, 2])))
     roll = np.degrees(np.arctan2(g[:, 1], g[:, 2]))
     return pitch, roll
-
-
-def _output_grid(stamp_ns: NDArray[np.int64], rate_hz: float) -> NDArray[np.int64]:
-    """Uniform stamps at ``rate_hz`` from the first to the last IMU stamp (both included)."""
-    first, last = int(stamp_ns[0]), int(stamp_ns[-1])
-    step = NS_PER_S / rate_hz
-    n = int(np.floor((last - first) / step))
-    grid = first + np.round(np.arange(n + 1) * step).astype(np.int64)
-    if grid[-1] < last:
-        grid = np.append(grid, np.int64(last))
-    return grid
 
 
 def _trajectory(

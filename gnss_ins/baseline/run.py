@@ -42,7 +42,7 @@ from gnss_ins.io.export import write_default_exports
 from gnss_ins.io.jsonfile import json_text, jsonable, write_summary
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.output import RunFolder
-from gnss_ins.io.trajectory import write_trajectory_csv
+from gnss_ins.io.trajectory import fix_table, write_fixes_csv, write_trajectory_csv
 from gnss_ins.plausible import PLAUSIBLE, X_C_SIGMA_MAX_M, outside
 from gnss_ins.progress import silent
 from gnss_ins.recording import Recording
@@ -84,6 +84,10 @@ class BaselineRun:
         def f(v: Any, fmt: str) -> str:
             return format(v, fmt) if isinstance(v, int | float) else "n/a"
 
+        def pm(sigma: Any, fmt: str) -> str:  # " ± σ" where there is one
+            ok = isinstance(sigma, int | float) and math.isfinite(sigma)
+            return f" ± {sigma:{fmt}}" if ok else ""
+
         lines = [
             f"baseline of {', '.join(s['inputs']['drive'])} -> {self.out_dir}",
             f"  {f(d['duration_s'], '.0f')} s, GPS {f(d['distance_gps_m'], '.0f')} m; origin "
@@ -96,7 +100,7 @@ class BaselineRun:
             f"calibrated {f(h['calibrated_mag']['rms_deg'], '.1f')}°, gyro "
             f"{f(h['gyro']['rms_deg'], '.1f')}°, complementary "
             f"{f(h['complementary']['rms_deg'], '.1f')}°; IMU mounting yaw "
-            f"{f(d['mount_yaw']['yaw_deg'], '.1f')}°",
+            f"{f(d['mount_yaw']['yaw_deg'], '.1f')}{pm(d['mount_yaw']['se_deg'], '.1f')}°",
             f"  ω·Ẋ vs ÿ_obs: correlation {f(agree['correlation'], '.3f')}, RMS difference "
             f"{f(agree['rms_difference_mps2'], '.3f')} m/s²; x_c = {f(s['x_c_m'], '.3f')} ± "
             f"{f(s['x_c_sigma_m'], '.3f')} m",
@@ -265,6 +269,15 @@ def write_run_folder(
     write_trajectory_csv(res.trajectory, files[0])
     write_trajectory_csv(res.dead_reckoning, files[1])
     files.append(write_summary(stage / "summary.json", summary))
+    if drive.gnss is not None:
+        fixes = fix_table(
+            drive.gnss,
+            summary["gnss_latency_s"],
+            cfg.gps.min_fix_quality,
+            [Outage(o["start_s"], o["duration_s"]) for o in summary["gps_outages"]],
+            summary["first_message_ns"],
+        )
+        files.append(write_fixes_csv(fixes, stage / "gnss_fixes.csv"))
     for name, text in (
         ("config.toml", config_to_toml(cfg)),
         ("calib.json", json_text(cal.calibration.to_dict())),

@@ -15,7 +15,7 @@ _FORMAT_HELP = (
 
 
 def add_parser(sub: SubParsers) -> None:
-    from gnss_ins.io.export import DEFAULT_NAMES, FORMATS
+    from gnss_ins.io.export import DEFAULT_NAMES, FORMATS, FRAMES
 
     p = sub.add_parser(
         "export",
@@ -37,7 +37,7 @@ def add_parser(sub: SubParsers) -> None:
         metavar="EXPORT_FILE",
         help="output file (a folder for mcap); default: RUN_FOLDER/"
         + ", ".join(f"{v} ({k})" for k, v in DEFAULT_NAMES.items() if k in ("tum", "mcap"))
-        + ", ...",
+        + ", ... (tum/kitti with --frame base_link: <estimator>_base_link.tum)",
     )
     p.add_argument(
         "--truth",
@@ -45,6 +45,26 @@ def add_parser(sub: SubParsers) -> None:
         metavar="TRUTH_CSV",
         help="truth.csv of a simulated drive (truth.json beside it): also export the truth "
         "at the run's stamps, in its frame (tum/kitti: to EXPORT_FILE_truth.tum / .kitti)",
+    )
+    p.add_argument(
+        "--frame",
+        choices=FRAMES,
+        default="imu_link",
+        help="tum/kitti: the frame to give: the IMU, the car (base_link: the rear-axle centre "
+        "with the car's heading, from x_c and the mounting) or the GNSS antenna (the lever "
+        "arm; compare it with --fixes)",
+    )
+    p.add_argument(
+        "--fixes",
+        action="store_true",
+        help="tum: write the GNSS fixes instead (the antenna at each fix's time of validity "
+        "as estimated; default EXPORT_FILE RUN_FOLDER/gnss_fixes.tum): the reference for "
+        "evo_ape on a real drive",
+    )
+    p.add_argument(
+        "--points",
+        action="store_true",
+        help="geojson: a Point per row (time, heading, speed, σ) besides each LineString",
     )
     p.add_argument("--overwrite", action="store_true", help="replace existing outputs")
     p.add_argument("--quiet", action="store_true", help="no progress lines on stderr")
@@ -61,6 +81,9 @@ def run(args: argparse.Namespace) -> int:
         args.format,
         args.output,
         truth=truth,
+        frame_id=args.frame,
+        fixes=args.fixes,
+        points=args.points,
         overwrite=args.overwrite,
         progress=Progress(quiet=args.quiet),
     )

@@ -10,10 +10,15 @@ them: :func:`gnss_ins.eval.metrics.trajectory_at`).
 Formats (:data:`FORMATS`):
 
 * ``tum``: ``timestamp x y z qx qy qz qw`` per row: seconds since the epoch (to the
-  nanosecond), the IMU's position in the run's local ENU frame (m, origin in
-  ``summary.json``), and the unit quaternion of the IMU body FLU in ENU (REP 103), as
-  ``evo_traj``, ``evo_ape`` and ``evo_rpe`` read it. One track: the folder's own estimate;
-  the truth goes to its own file (``*_truth.tum``), in the same frame and time base.
+  nanosecond), the position of a frame of the car (:data:`FRAMES`) in the run's local ENU
+  frame (m, origin in ``summary.json``), and the unit quaternion of that frame (FLU) in ENU
+  (REP 103), as ``evo_traj``, ``evo_ape`` and ``evo_rpe`` read it. One track: the folder's
+  own estimate, named after it (``smoother.tum``, ``baseline.tum``: evo names a trajectory
+  by its file), on the common output grid of both estimators; the truth goes to its own
+  file (``*_truth.tum``), in the same frame and time base. ``fixes=True`` writes the GNSS
+  fixes instead (``gnss_fixes.tum``: the antenna at each usable fix's time of validity as
+  the estimator estimated it, the identity quaternion: a position reference for
+  ``evo_ape`` on a real drive, against the estimate's ``antenna`` frame).
 * ``kitti``: the same poses as 3×4 matrices ``[R | p]`` row-major, one per line (no time:
   with a truth, both files keep only the rows the truth covers, so line k matches line k).
 * ``kml`` (simplekml): per track a ``gx:Track`` of WGS-84 lon/lat/alt with a time stamp per
@@ -22,9 +27,12 @@ Formats (:data:`FORMATS`):
   drawn clamped to the ground.
 * ``gpx`` (gpxpy): GPX 1.1, one ``trk`` per track (lat, lon, elevation, time per point),
   waypoints at the start, the end and each outage.
-* ``geojson`` (RFC 7946, plain JSON): per track a LineString, then a Point per row with
-  ``time`` (ISO 8601 UTC), ``stamp_ns``, ``heading_deg``, ``speed_mps`` and, where the run has
-  them, the σ columns; coordinates ``[longitude, latitude, altitude]``.
+* ``geojson`` (RFC 7946, plain JSON): per track a LineString; with ``points=True`` also a
+  Point per row with ``time`` (ISO 8601 UTC), ``stamp_ns``, ``heading_deg``, ``speed_mps``
+  and, where the run has them, the σ columns; coordinates ``[longitude, latitude,
+  altitude]``.
+* KML, GPX and GeoJSON also hold the GNSS fixes as their own layer (a point per usable fix
+  at its time of validity, with its status: used, withheld, rejected).
 * ``bag`` (ROS1 ``.bag``) and ``mcap`` (a ROS2 bag folder stored as mcap; Foxglove opens its
   ``.mcap`` file, ``ros2 bag play`` the folder), written with rosbags: per track
   ``/<track>/odometry`` (``nav_msgs/Odometry``) and ``/<track>/fix``
@@ -36,7 +44,17 @@ Formats (:data:`FORMATS`):
   velocity, angular from the attitude's change between rows. Rows of the covariances the
   run folder has no σ for are zero (unknown, as in sensor_msgs). NavSatFix: the IMU's
   latitude, longitude and altitude, ENU position covariance from the same σ
-  (DIAGONAL_KNOWN) or zero (UNKNOWN).
+  (DIAGONAL_KNOWN) or zero (UNKNOWN). ``/gnss/fix``: the recorded fixes (NavSatFix, frame
+  ``gnss_antenna``, stamped at their time of validity). ``/tf``: map → ``base_link`` (the
+  folder's own estimate, per row); ``/tf_static``: ``base_link`` → ``imu_link`` (x_c and the
+  mounting) and ``imu_link`` → ``gnss_antenna`` (the lever arm).
+
+Frames (:data:`FRAMES`): ``imu_link`` the IMU (the estimators' body); ``base_link`` the car
+(REP 105): the rear-axle centre — the centre of rotation x_c behind the IMU along the car's
+forward axis, at the IMU's height — with the car's heading (the IMU turned by the estimated
+mounting yaw and pitch: :func:`gnss_ins.graph.factors.mount_matrix`); ``antenna`` the GNSS
+antenna (the IMU + the estimated lever arm, the IMU's attitude). The baseline estimates no
+lever arm and no mounting pitch (0).
 
 Every output is written aside and moved into place, and an existing one is only replaced
 when asked.
@@ -55,12 +73,17 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gnss_ins.conventions import NS_PER_S, enu_R_flu_from_vn_ypr, quat_xyzw_from_matrix
+from gnss_ins.conventions import (
+    NS_PER_S,
+    enu_R_flu_from_vn_ypr,
+    quat_xyzw_from_matrix,
+    vn_ypr_from_enu_R_flu,
+)
 from gnss_ins.errors import ConfigError, InputError, OutputError
 from gnss_ins.eval.metrics import trajectory_at
 from gnss_ins.geo import LocalFrame
 from gnss_ins.io.output import write_text_file
-from gnss_ins.io.trajectory import read_trajectory_csv
+from gnss_ins.io.trajectory import FixTable, read_fixes_csv, read_trajectory_csv
 from gnss_ins.series import Trajectory
 
 if TYPE_CHECKING:
@@ -74,18 +97,24 @@ FORMATS = ("tum", "kitti", "kml", "gpx", "geojson", "bag", "mcap")
 """Every format ``gnss-ins export`` writes."""
 
 DEFAULT_NAMES = {
-    "tum": "trajectory.tum",
-    "kitti": "trajectory.kitti",
+    "tum": "<estimator>.tum",
+    "kitti": "<estimator>.kitti",
     "kml": "trajectory.kml",
     "gpx": "trajectory.gpx",
     "geojson": "trajectory.geojson",
     "bag": "trajectory.bag",
     "mcap": "trajectory_mcap",
 }
-"""The output's name in the run folder when no ``-o`` is given."""
+"""The output's name in the run folder when no ``-o`` is given (:func:`default_output`)."""
 
-DEFAULT_EXPORTS = (DEFAULT_NAMES["tum"], DEFAULT_NAMES["kml"])
-"""What every run folder gets when it is written (:func:`write_default_exports`)."""
+FRAMES = ("imu_link", "base_link", "antenna")
+"""The frames of the car a trajectory export can give (module docstring)."""
+
+FIXES_NAME = "gnss_fixes"
+"""The stem of the GNSS fixes' TUM export, and their track's name."""
+
+ANTENNA_FRAME_ID = "gnss_antenna"
+BASE_FRAME_ID = "base_link"
 
 ODOM_FRAME_ID = "map"
 """The odometry's fixed frame: the run's local ENU frame (REP 105's map, REP 103's axes)."""
@@ -93,9 +122,43 @@ ODOM_FRAME_ID = "map"
 # KML colours are aabbggrr; the same hues as the report's figures.
 _KML_COLORS = {"smoother": "ffb4781f", "baseline": "ff0e7fff", "truth": "ff2ca02c"}
 _KML_OTHER = "ffbd6794"
+_FIX_COLORS = {"used": "ff000000", "withheld": "ff2827d6", "rejected": "ff8c8c8c"}
 _KML_WIDTH = {"smoother": 3, "baseline": 2, "truth": 2}
 _COVARIANCE_TYPE_UNKNOWN = 0
 _COVARIANCE_TYPE_DIAGONAL_KNOWN = 2
+
+
+@dataclass(frozen=True)
+class Mount:
+    """The estimated frames of the car relative to the IMU (from ``summary.json``)."""
+
+    x_c_m: float  # the IMU ahead of the rear-axle centre along the car's forward axis
+    yaw_deg: float  # the IMU's mounting yaw and pitch in the car (gnss_ins/conventions.py)
+    pitch_deg: float
+    arm_m: tuple[float, float, float]  # the antenna in IMU axes (FLU)
+
+    def car_R_imu(self) -> FloatArray:
+        """IMU (FLU) vectors to car axes: the smoother's mounting matrix."""
+        from gnss_ins.graph.factors import mount_matrix
+
+        return mount_matrix(math.radians(self.yaw_deg), math.radians(self.pitch_deg))
+
+    def imu_p_base(self) -> FloatArray:
+        """The rear-axle centre in IMU axes."""
+        out: FloatArray = self.car_R_imu().T @ np.array([-self.x_c_m, 0.0, 0.0])
+        return out
+
+
+def _mount_of(summary: dict[str, Any]) -> Mount:
+    def num(key: str, default: float = 0.0) -> float:
+        v = summary.get(key)
+        return float(v) if isinstance(v, int | float) and math.isfinite(v) else default
+
+    rpy = summary.get("imu_mounting_rpy_deg")
+    pitch = float(rpy[1]) if isinstance(rpy, list) and len(rpy) == 3 else 0.0
+    arm = summary.get("gnss_antenna_lever_arm_m")
+    arm3 = tuple(float(a) for a in arm) if isinstance(arm, list) and len(arm) == 3 else (0.0,) * 3
+    return Mount(num("x_c_m"), num("imu_mounting_yaw_deg"), pitch, arm3)  # type: ignore[arg-type]
 
 
 @dataclass(frozen=True)
@@ -105,6 +168,7 @@ class Track:
     name: str
     trajectory: Trajectory
     sigma: dict[str, FloatArray] = field(default_factory=dict)
+    mount: Mount | None = None  # where the frames of the car are (None: the truth)
 
     def enu_m(self, frame: LocalFrame) -> FloatArray:
         """Positions in ``frame`` (the stored ENU columns when the origins agree)."""
@@ -128,6 +192,7 @@ class Run:
     tracks: list[Track]  # the folder's own estimate first, then its baseline's
     outages_ns: list[tuple[int, int]]  # GPS outage windows [start, end), ns since the epoch
     notes: list[str] = field(default_factory=list)
+    fixes: FixTable | None = None  # the folder's gnss_fixes.csv
 
 
 @dataclass(frozen=True)
@@ -169,7 +234,7 @@ def _read_track(folder: Path, summary: dict[str, Any], notes: list[str]) -> Trac
         raise InputError(f"{folder}: has no trajectory.csv; rerun the estimator")
     traj, extra = read_trajectory_csv(path, origin)
     sigma = {k: v for k, v in extra.items() if k.startswith("sigma_")}
-    track = Track(str(summary.get("estimator", folder.name)), traj, sigma)
+    track = Track(str(summary.get("estimator", folder.name)), traj, sigma, _mount_of(summary))
     cols = [traj.enu_m, traj.lat_deg, traj.lon_deg, traj.alt_m, traj.vel_enu_mps]
     cols += [traj.heading_deg, traj.pitch_deg, traj.roll_deg]
     ok = np.all(np.column_stack([np.isfinite(c) for c in cols]), axis=1)
@@ -217,7 +282,12 @@ def read_run(folder: Path) -> Run:
                 f"{{start_s, duration_s}}, got {outages!r:.200}; rerun the estimator"
             ) from None
     frame = LocalFrame(*own.trajectory.origin)
-    return Run(folder, frame, tracks, windows, notes)
+    fixes = None
+    if (folder / "gnss_fixes.csv").is_file():
+        fixes = read_fixes_csv(folder / "gnss_fixes.csv")
+    else:
+        notes.append(f"{folder} has no gnss_fixes.csv (an older run folder): no GNSS fixes layer")
+    return Run(folder, frame, tracks, windows, notes, fixes)
 
 
 def truth_track(run: Run, truth: Trajectory) -> tuple[Track, int]:
@@ -256,6 +326,86 @@ def truth_track(run: Run, truth: Trajectory) -> tuple[Track, int]:
     return Track("truth", traj), int((~inside).sum())
 
 
+def frame_track(track: Track, frame_id: str) -> Track:
+    """The track in one of :data:`FRAMES` (module docstring); ``imu_link`` returns it.
+
+    Raises:
+        ConfigError: an unknown frame, or a frame of the car for a track without a mount.
+    """
+    if frame_id not in FRAMES:
+        raise ConfigError(f"unknown frame {frame_id!r}; expected one of {', '.join(FRAMES)}")
+    if frame_id == "imu_link":
+        return track
+    if track.mount is None:
+        raise ConfigError(f"the {track.name} has no {frame_id}: only the estimates have one")
+    t = track.trajectory
+    R = track.enu_R_flu()
+    w_body = _angular_rate_body(R, t.stamp_ns)
+    if frame_id == "base_link":
+        r = track.mount.imu_p_base()
+        R_out = R @ track.mount.car_R_imu().T  # enu_R_car
+    else:
+        r = np.array(track.mount.arm_m)
+        R_out = R
+    p = t.enu_m + np.einsum("nij,j->ni", R, r)
+    v = t.vel_enu_mps + np.einsum("nij,nj->ni", R, np.cross(w_body, r))
+    frame = LocalFrame(*t.origin)
+    lat, lon, alt = frame.to_geodetic(p)
+    yaw, pitch, roll = vn_ypr_from_enu_R_flu(R_out)
+    traj = Trajectory(t.stamp_ns, p, lat, lon, alt, v, np.mod(yaw, 360.0), pitch, roll, t.origin)
+    return Track(track.name, traj, track.sigma, track.mount)
+
+
+def frame_name(track: Track, frame_id: str) -> str:
+    """The file stem of a track's TUM / KITTI export: ``smoother``, ``smoother_base_link``."""
+    return track.name if frame_id == "imu_link" else f"{track.name}_{frame_id}"
+
+
+def _reference_fixes(run: Run) -> FixTable:
+    """The fixes that are a position reference (every one with a position), in time order
+    of validity.
+
+    Raises:
+        InputError: the run folder has no gnss_fixes.csv, or no fix with a position.
+    """
+    f = run.fixes
+    if f is None:
+        raise InputError(
+            f"{run.folder} has no gnss_fixes.csv; rerun the estimator to export its fixes"
+        )
+    keep = ~f.where("unusable") & np.isfinite(f.lat_deg) & np.isfinite(f.lon_deg)
+    order = np.argsort(f.valid_ns[keep], kind="stable")
+    idx = np.flatnonzero(keep)[order]
+    if idx.size == 0:
+        raise InputError(f"{run.folder / 'gnss_fixes.csv'}: no fix with a position")
+    return FixTable(
+        f.stamp_ns[idx],
+        f.valid_ns[idx],
+        f.lat_deg[idx],
+        f.lon_deg[idx],
+        np.nan_to_num(f.alt_m[idx], nan=run.frame.alt_m),
+        f.fix_quality[idx],
+        tuple(f.status[i] for i in idx),
+    )
+
+
+def fixes_tum_text(run: Run) -> str:
+    """The GNSS fixes as a TUM reference (module docstring): the antenna in the run's ENU at
+    each fix's time of validity, the identity quaternion (a fix has no attitude)."""
+    f = _reference_fixes(run)
+    p = run.frame.to_enu(f.lat_deg, f.lon_deg, f.alt_m)
+    lines = [
+        f"# gnss-ins {FIXES_NAME}: the GNSS antenna (the fixes) in local ENU at origin lat "
+        f"{run.frame.lat_deg:.9f} lon {run.frame.lon_deg:.9f} alt {run.frame.alt_m:.3f} m, at "
+        "each fix's time of validity as estimated (receive stamp - latency); no attitude "
+        "(identity quaternion): compare positions only (evo_ape's default)",
+        "# timestamp x y z qx qy qz qw",
+    ]
+    for stamp, pi in zip(f.valid_ns.tolist(), p, strict=True):
+        lines.append(f"{_stamp_s(stamp)} {pi[0]:.4f} {pi[1]:.4f} {pi[2]:.4f} 0 0 0 1")
+    return "\n".join(lines) + "\n"
+
+
 # --- text formats --------------------------------------------------------------------------
 
 
@@ -264,13 +414,15 @@ def _stamp_s(stamp_ns: int) -> str:
     return f"{sec}.{ns:09d}"
 
 
-def tum_text(track: Track, frame: LocalFrame) -> str:
-    """The track as a TUM trajectory in ``frame`` (module docstring), with a header comment."""
+def tum_text(track: Track, frame: LocalFrame, frame_id: str = "imu_link") -> str:
+    """The track as a TUM trajectory in ``frame`` (module docstring), with a header comment
+    naming the car's frame it gives (``frame_id``, :data:`FRAMES`)."""
     p = track.enu_m(frame)
     q = quat_xyzw_from_matrix(track.enu_R_flu())
     lines = [
-        f"# gnss-ins {track.name}: the IMU in local ENU at origin lat {frame.lat_deg:.9f} "
-        f"lon {frame.lon_deg:.9f} alt {frame.alt_m:.3f} m; quaternion of body FLU in ENU",
+        f"# gnss-ins {track.name}: {frame_id} in local ENU at origin lat {frame.lat_deg:.9f} "
+        f"lon {frame.lon_deg:.9f} alt {frame.alt_m:.3f} m; quaternion of {frame_id} (FLU) "
+        "in ENU",
         "# timestamp x y z qx qy qz qw",
     ]
     for stamp, pi, qi in zip(track.trajectory.stamp_ns.tolist(), p, q, strict=True):
@@ -343,6 +495,14 @@ def kml_text(run: Run, tracks: list[Track]) -> str:
     import simplekml  # only the KML export needs it
 
     kml = simplekml.Kml(name=f"gnss-ins: {run.folder.name}")
+    fix_style = {}
+    for status, color in _FIX_COLORS.items():
+        st = simplekml.Style()
+        st.iconstyle.color = color
+        st.iconstyle.scale = 0.4
+        st.iconstyle.icon.href = "http://maps.google.com/mapfiles/kml/shapes/shaded_dot.png"
+        st.labelstyle.scale = 0
+        fix_style[status] = st
     kml.document.description = (
         f"{', '.join(t.name for t in tracks)}; the IMU's position, WGS-84 (altitude as "
         "the run has it, above mean sea level)"
@@ -368,6 +528,21 @@ def kml_text(run: Run, tracks: list[Track]) -> str:
                 )
             )
         )
+    if run.fixes is not None:
+        f = _reference_fixes(run)
+        folder = kml.newfolder(name="GNSS fixes")
+        folder.description = (
+            "the recorded fixes (the antenna) at their time of validity as estimated"
+        )
+        times = _iso_all(f.valid_ns)
+        for k in range(len(f)):
+            pt = folder.newpoint(
+                name="",
+                description=f"fix {f.status[k]}, received {_iso(int(f.stamp_ns[k]))}",
+                coords=[(round(float(f.lon_deg[k]), 9), round(float(f.lat_deg[k]), 9))],
+            )
+            pt.timestamp.when = times[k]
+            pt.style = fix_style[f.status[k]]
     marks = kml.newfolder(name="markers")
     for name, text, a, b in _markers(run):
         lon, lat, alt = _position_at(tracks[0], a)
@@ -395,6 +570,20 @@ def gpx_text(run: Run, tracks: list[Track]) -> str:
                 lat, lon, elevation=round(alt, 3), time=_datetime(a), name=name, description=text
             )
         )
+    if run.fixes is not None:
+        f = _reference_fixes(run)
+        for k in range(len(f)):
+            gpx.waypoints.append(
+                gpxpy.gpx.GPXWaypoint(
+                    round(float(f.lat_deg[k]), 9),
+                    round(float(f.lon_deg[k]), 9),
+                    elevation=round(float(f.alt_m[k]), 3),
+                    time=_datetime(int(f.valid_ns[k])),
+                    name=f"fix {k + 1}",
+                    description=f"GNSS fix, {f.status[k]}",
+                    type=f"{FIXES_NAME}: {f.status[k]}",
+                )
+            )
     for tr in tracks:
         t = tr.trajectory
         trk = gpxpy.gpx.GPXTrack(name=tr.name)
@@ -419,8 +608,9 @@ def _finite(x: float, digits: int) -> float | None:
     return round(x, digits) if math.isfinite(x) else None
 
 
-def geojson_data(run: Run, tracks: list[Track]) -> dict[str, Any]:
-    """The tracks as a GeoJSON FeatureCollection (RFC 7946; module docstring)."""
+def geojson_data(run: Run, tracks: list[Track], *, points: bool = False) -> dict[str, Any]:
+    """The tracks as a GeoJSON FeatureCollection (RFC 7946; module docstring): a
+    LineString per track, a Point per row too with ``points``, the fixes, the markers."""
     features: list[dict[str, Any]] = []
     for tr in tracks:
         t = tr.trajectory
@@ -440,6 +630,8 @@ def geojson_data(run: Run, tracks: list[Track]) -> dict[str, Any]:
                 },
             }
         )
+        if not points:
+            continue
         speed = np.linalg.norm(t.vel_enu_mps[:, :2], axis=1)
         times = _iso_all(t.stamp_ns)
         for k, stamp in enumerate(t.stamp_ns.tolist()):
@@ -457,6 +649,29 @@ def geojson_data(run: Run, tracks: list[Track]) -> dict[str, Any]:
                     "type": "Feature",
                     "geometry": {"type": "Point", "coordinates": coords[k]},
                     "properties": props,
+                }
+            )
+    if run.fixes is not None:
+        f = _reference_fixes(run)
+        times = _iso_all(f.valid_ns)
+        for k in range(len(f)):
+            features.append(
+                {
+                    "type": "Feature",
+                    "geometry": {
+                        "type": "Point",
+                        "coordinates": [
+                            round(float(f.lon_deg[k]), 9),
+                            round(float(f.lat_deg[k]), 9),
+                            round(float(f.alt_m[k]), 3),
+                        ],
+                    },
+                    "properties": {
+                        "layer": FIXES_NAME,
+                        "time": times[k],
+                        "received_ns": int(f.stamp_ns[k]),
+                        "status": f.status[k],
+                    },
                 }
             )
     for name, text, a, b in _markers(run):
@@ -582,14 +797,101 @@ def _track_topics(run: Run, track: Track, msgs: BagMessages) -> list[BagTopic]:
     ]
 
 
+def _transform(msgs: BagMessages, stamp: int, parent: str, child: str, p: Any, q: Any) -> Msg:
+    ty = msgs.types
+    return ty["geometry_msgs/msg/TransformStamped"](
+        header=msgs.header(stamp, parent, 0),
+        child_frame_id=child,
+        transform=ty["geometry_msgs/msg/Transform"](
+            translation=ty["geometry_msgs/msg/Vector3"](
+                x=float(p[0]), y=float(p[1]), z=float(p[2])
+            ),
+            rotation=ty["geometry_msgs/msg/Quaternion"](
+                x=float(q[0]), y=float(q[1]), z=float(q[2]), w=float(q[3])
+            ),
+        ),
+    )
+
+
+def _tf_topics(run: Run, track: Track, msgs: BagMessages) -> list[BagTopic]:
+    """``/tf`` map → base_link per row and ``/tf_static`` base_link → imu_link → antenna."""
+    from gnss_ins.io.writer import IMU_FRAME_ID, BagTopic
+
+    mount = track.mount
+    if mount is None:
+        return []
+    base = frame_track(track, "base_link")
+    p = base.enu_m(run.frame)
+    q = quat_xyzw_from_matrix(base.enu_R_flu())
+    tf = msgs.types["tf2_msgs/msg/TFMessage"]
+
+    def dynamic() -> Iterator[tuple[int, Msg]]:
+        for k, stamp in enumerate(base.trajectory.stamp_ns.tolist()):
+            yield (
+                stamp,
+                tf(transforms=[_transform(msgs, stamp, ODOM_FRAME_ID, BASE_FRAME_ID, p[k], q[k])]),
+            )
+
+    first = int(base.trajectory.stamp_ns[0])
+    imu_R = mount.car_R_imu()  # base_link_R_imu_link
+    static = tf(
+        transforms=[
+            _transform(
+                msgs,
+                first,
+                BASE_FRAME_ID,
+                IMU_FRAME_ID,
+                -imu_R @ mount.imu_p_base(),
+                quat_xyzw_from_matrix(imu_R[None])[0],
+            ),
+            _transform(msgs, first, IMU_FRAME_ID, ANTENNA_FRAME_ID, mount.arm_m, (0, 0, 0, 1)),
+        ]
+    )
+    return [
+        BagTopic("/tf", "tf2_msgs/msg/TFMessage", dynamic()),
+        BagTopic("/tf_static", "tf2_msgs/msg/TFMessage", iter([(first, static)])),
+    ]
+
+
+def _fix_topic(run: Run, msgs: BagMessages) -> list[BagTopic]:
+    """``/gnss/fix``: the recorded fixes with a position, stamped at their time of validity."""
+    from gnss_ins.io.writer import BagTopic
+
+    if run.fixes is None:
+        return []
+    f = _reference_fixes(run)
+    ty = msgs.types
+    status = ty["sensor_msgs/msg/NavSatStatus"](status=0, service=1)
+    unknown = np.zeros(9)
+
+    def fixes() -> Iterator[tuple[int, Msg]]:
+        for k, stamp in enumerate(f.valid_ns.tolist()):
+            yield (
+                stamp,
+                ty["sensor_msgs/msg/NavSatFix"](
+                    header=msgs.header(stamp, ANTENNA_FRAME_ID, k),
+                    status=status,
+                    latitude=float(f.lat_deg[k]),
+                    longitude=float(f.lon_deg[k]),
+                    altitude=float(f.alt_m[k]),
+                    position_covariance=unknown,
+                    position_covariance_type=_COVARIANCE_TYPE_UNKNOWN,
+                ),
+            )
+
+    return [BagTopic("/gnss/fix", "sensor_msgs/msg/NavSatFix", fixes())]
+
+
 def write_odometry_bag(
     run: Run, tracks: list[Track], path: Path, fmt: str, *, overwrite: bool = False
 ) -> None:
-    """The tracks as a ROS1 bag (``fmt`` "bag") or a ROS2 mcap bag folder ("mcap")."""
+    """The tracks as a ROS1 bag (``fmt`` "bag") or a ROS2 mcap bag folder ("mcap"), with
+    the fixes and the folder's own estimate's frames (module docstring)."""
     from gnss_ins.io.writer import write_topics
 
     def topics(msgs: BagMessages) -> list[BagTopic]:
-        return [topic for tr in tracks for topic in _track_topics(run, tr, msgs)]
+        out = [topic for tr in tracks for topic in _track_topics(run, tr, msgs)]
+        return out + _tf_topics(run, tracks[0], msgs) + _fix_topic(run, msgs)
 
     write_topics(path, "ros1" if fmt == "bag" else "mcap", topics, overwrite=overwrite)
 
@@ -615,12 +917,24 @@ def truth_path(output: Path) -> Path:
     return output.with_name(f"{output.stem}_truth{output.suffix}")
 
 
+def default_output(run: Run, fmt: str, frame_id: str = "imu_link", fixes: bool = False) -> Path:
+    """Where an export goes without ``-o``: ``<estimator>[_<frame>].tum`` / ``.kitti``
+    (``gnss_fixes.tum`` for the fixes), else :data:`DEFAULT_NAMES`, in the run folder."""
+    if fmt in ("tum", "kitti"):
+        stem = FIXES_NAME if fixes else frame_name(run.tracks[0], frame_id)
+        return run.folder / f"{stem}.{fmt}"
+    return run.folder / DEFAULT_NAMES[fmt]
+
+
 def export_run(
     folder: Path,
     fmt: str,
     output: Path | None = None,
     *,
     truth: Trajectory | None = None,
+    frame_id: str = "imu_link",
+    fixes: bool = False,
+    points: bool = False,
     overwrite: bool = False,
     progress: Callable[[str], None] | None = None,
 ) -> Exported:
@@ -629,35 +943,53 @@ def export_run(
     Args:
         folder: the run folder.
         fmt: one of :data:`FORMATS`.
-        output: the file (a bag folder for ``mcap``); default: :data:`DEFAULT_NAMES` in
-            ``folder``.
+        output: the file (a bag folder for ``mcap``); default: :func:`default_output`.
         truth: a simulated drive's truth (``gnss_ins.eval.run.load_truth``): also exported,
             at the run's stamps and in its frame (TUM / KITTI: to :func:`truth_path`).
+        frame_id: tum / kitti: the car's frame to give (:data:`FRAMES`).
+        fixes: tum: the GNSS fixes instead of the estimate (a reference for evo).
+        points: geojson: a Point per row besides each track's LineString.
         overwrite: replace existing outputs.
         progress: receives a line per stage.
 
     Raises:
-        ConfigError: an unknown format. InputError: the run folder cannot be read, or the
-        truth does not overlap it. OutputError: an output exists (and not ``overwrite``)
-        or its folder is missing.
+        ConfigError: an unknown format or frame, or ``fixes`` with another format than tum.
+        InputError: the run folder cannot be read, or the truth does not overlap it, or
+        ``fixes`` and the folder has none. OutputError: an output exists (and not
+        ``overwrite``) or its folder is missing.
     """
     if fmt not in FORMATS:
         raise ConfigError(f"unknown export format {fmt!r}; expected one of {', '.join(FORMATS)}")
+    if frame_id not in FRAMES:
+        raise ConfigError(f"unknown frame {frame_id!r}; expected one of {', '.join(FRAMES)}")
+    if fixes and fmt != "tum":
+        raise ConfigError(
+            f"--fixes writes a TUM reference; with --format {fmt} the fixes are in the "
+            "file already (kml, gpx, geojson: their own layer; bag, mcap: /gnss/fix)"
+        )
     say = progress or (lambda _line: None)
     run = read_run(folder)
     say(f"read {folder}: " + ", ".join(f"{t.name} ({len(t.trajectory)} rows)" for t in run.tracks))
-    out = output if output is not None else run.folder / DEFAULT_NAMES[fmt]
+    out = output if output is not None else default_output(run, fmt, frame_id, fixes)
     say(f"writing {fmt} to {out}")
-    return _export(run, fmt, out, truth, overwrite)
+    return _export(run, fmt, out, truth, overwrite, frame_id, fixes, points)
 
 
 def _export(
-    run: Run, fmt: str, output: Path | None, truth: Trajectory | None, overwrite: bool
+    run: Run,
+    fmt: str,
+    out: Path,
+    truth: Trajectory | None,
+    overwrite: bool,
+    frame_id: str = "imu_link",
+    fixes: bool = False,
+    points: bool = False,
 ) -> Exported:
-    out = output if output is not None else run.folder / DEFAULT_NAMES[fmt]
     notes = list(run.notes)
     tracks = list(run.tracks)
     truth_tr: Track | None = None
+    if fixes:
+        return Exported([_write_text(out, fixes_tum_text(run), overwrite)], notes)
     if truth is not None:
         truth_tr, left_out = truth_track(run, truth)
         if left_out:
@@ -668,26 +1000,38 @@ def _export(
         tracks.append(truth_tr)
     paths: list[Path] = []
     if fmt in ("tum", "kitti"):
-        own = run.tracks[0]
-        text_of: Callable[[Track, LocalFrame], str] = tum_text if fmt == "tum" else kitti_text
+        own = frame_track(run.tracks[0], frame_id)
+        if truth_tr is not None and frame_id != "imu_link":
+            raise ConfigError(
+                f"the truth is the IMU's: export it with the imu_link frame, not {frame_id}"
+            )
         if truth_tr is not None:
             _check_output(truth_path(out), overwrite)
             if fmt == "kitti":  # no stamps: keep the rows both have, line for line
                 keep = np.isin(own.trajectory.stamp_ns, truth_tr.trajectory.stamp_ns)
                 own = _rows(own, keep)
-        paths.append(_write_text(out, text_of(own, run.frame), overwrite))
-        if truth_tr is not None:
-            paths.append(_write_text(truth_path(out), text_of(truth_tr, run.frame), overwrite))
+        if fmt == "tum":
+            paths.append(_write_text(out, tum_text(own, run.frame, frame_id), overwrite))
+            if truth_tr is not None:
+                paths.append(_write_text(truth_path(out), tum_text(truth_tr, run.frame), overwrite))
+        else:
+            paths.append(_write_text(out, kitti_text(own, run.frame), overwrite))
+            if truth_tr is not None:
+                paths.append(
+                    _write_text(truth_path(out), kitti_text(truth_tr, run.frame), overwrite)
+                )
         if len(run.tracks) > 1:
             notes.append(
-                f"{fmt} holds one trajectory: the {own.name}'s (the baseline's is not in it)"
+                f"{fmt} holds one trajectory: the {own.name}'s (the baseline's is its own "
+                f"folder's {run.tracks[1].name}.{fmt}, on the same time grid)"
             )
     elif fmt == "kml":
         paths.append(_write_text(out, kml_text(run, tracks), overwrite))
     elif fmt == "gpx":
         paths.append(_write_text(out, gpx_text(run, tracks), overwrite))
     elif fmt == "geojson":
-        text = json.dumps(geojson_data(run, tracks), allow_nan=False, separators=(",", ":"))
+        data = geojson_data(run, tracks, points=points)
+        text = json.dumps(data, allow_nan=False, separators=(",", ":"))
         paths.append(_write_text(out, text + "\n", overwrite))
     else:
         _check_output(out, overwrite)
@@ -714,10 +1058,16 @@ def _rows(track: Track, keep: NDArray[np.bool_]) -> Track:
 
 
 def write_default_exports(folder: Path) -> list[Path]:
-    """Write :data:`DEFAULT_EXPORTS` (TUM and KML) into a run folder that has its
+    """Write what every run folder gets (TUM of the IMU and of base_link, the fixes' TUM
+    when the folder has them, and the KML) into a run folder that has its
     ``trajectory.csv`` and ``summary.json``; returns their paths."""
     run = read_run(folder)
+    jobs = [("tum", "imu_link", False), ("tum", "base_link", False)]
+    if run.fixes is not None:
+        jobs.append(("tum", "imu_link", True))
+    jobs.append(("kml", "imu_link", False))
     paths: list[Path] = []
-    for fmt in ("tum", "kml"):
-        paths += _export(run, fmt, None, None, True).paths
+    for fmt, frame_id, fixes in jobs:
+        out = default_output(run, fmt, frame_id, fixes)
+        paths += _export(run, fmt, out, None, True, frame_id, fixes).paths
     return paths

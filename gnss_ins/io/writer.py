@@ -64,6 +64,10 @@ RAW_LINE_MSGDEF = "std_msgs/Header header\nstring line\n"
 FORMATS = ("ros1", "mcap", "sqlite3")
 """``ros1``: a ``.bag`` file; ``mcap`` and ``sqlite3``: a ROS2 bag folder in that storage."""
 
+TF_MSGTYPE = "tf2_msgs/msg/TFMessage"
+TF_MSGDEF = "geometry_msgs/TransformStamped[] transforms\n"
+"""``/tf``'s message (tf2_msgs/TFMessage), registered where the type store lacks it."""
+
 IMU_FRAME_ID = "imu_link"
 GPS_FRAME_ID = "gps_link"
 UERE_M = 2.5
@@ -122,6 +126,8 @@ def write_topics(
     ros1 = fmt == "ros1"
     typestore = get_typestore(Stores.ROS1_NOETIC if ros1 else Stores.ROS2_JAZZY)
     typestore.register(get_types_from_msg(RAW_LINE_MSGDEF, RAW_LINE_MSGTYPE))
+    if TF_MSGTYPE not in typestore.types:  # ROS1 noetic's store has no tf2_msgs
+        typestore.register(get_types_from_msg(TF_MSGDEF, TF_MSGTYPE))
     topics = make_topics(BagMessages(typestore))
 
     # Write into a hidden staging folder beside the target, then move the result in place.

@@ -50,7 +50,12 @@ from gnss_ins.io.export import write_default_exports
 from gnss_ins.io.jsonfile import write_json, write_summary
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.output import RunFolder
-from gnss_ins.io.trajectory import read_trajectory_csv, write_trajectory_csv
+from gnss_ins.io.trajectory import (
+    fix_table,
+    read_trajectory_csv,
+    write_fixes_csv,
+    write_trajectory_csv,
+)
 from gnss_ins.outage import empty_window_warnings, outage
 from gnss_ins.plausible import PLAUSIBLE, X_C_SIGMA_MAX_M, outside
 from gnss_ins.recording import Recording
@@ -66,13 +71,14 @@ from gnss_ins.smoother.noise_auto import auto_noise, noise_summary, noise_text, 
 from gnss_ins.smoother.solve import Solution, antenna_enu, solve
 from gnss_ins.smoother.trajectory import (
     check_rate,
-    rate_trajectory,
+    grid_trajectory,
     state_sigmas,
     state_stamps,
     trajectory_of,
 )
 
 if TYPE_CHECKING:
+    from gnss_ins.baseline.config import BaselineConfig
     from gnss_ins.calib.magcal import MagCalibration
 
 FloatArray = NDArray[np.float64]
@@ -97,11 +103,9 @@ def smooth_text(s: dict[str, Any], out_dir: Path | None) -> str:
     def pm(key: str, dec: int, unit: str) -> str:
         return _pm(s.get(key), s.get(_sigma_key(key)), dec, unit)
 
-    stop = s.get("stop_reason")
-    state = "converged" if s["converged"] else "NOT converged"
     lines = [
         f"smoothed {', '.join(s['inputs']['drive'])}: {s['states']} states, "
-        f"{s['iterations']} iterations, {state}" + (f" ({stop})" if stop else ""),
+        f"{s['iterations']} iterations, {_stop_text(s)}",
     ]
     arm = s["gnss_antenna_lever_arm_m"]
     arm_sd = s.get("gnss_antenna_lever_arm_sigma_m") or [None] * 3
@@ -123,7 +127,9 @@ def smooth_text(s: dict[str, Any], out_dir: Path | None) -> str:
             f"{w['smoother']['median']:.2f} / {w['smoother']['max']:.2f} m, baseline "
             f"{w['baseline']['median']:.2f} / {w['baseline']['max']:.2f} m"
         )
-    elif s.get("withheld_fix_error_m", {}).get("n"):
+    elif comp.get("horizontal_difference_m"):
+        lines.append(_baseline_line(s, comp))
+    if s.get("withheld_fix_error_m", {}).get("n") and not (w and w.get("n")):
         w = s["withheld_fix_error_m"]
         lines.append(
             f"  withheld fixes ({w['n']}), median / max: smoother {w['median']:.2f} / "
@@ -148,6 +154,41 @@ def smooth_text(s: dict[str, Any], out_dir: Path | None) -> str:
     if out_dir is not None:
         lines.append(f"report: {out_dir / 'report.html'}")
     return "\n".join(lines)
+
+
+def _baseline_on_grid(cfg: BaselineConfig, rate_hz: float) -> BaselineConfig:
+    """The baseline's config with trajectory.csv at ``smooth --rate`` (one grid for both
+    estimators; below the baseline's 1 row/s minimum its own rate stays)."""
+    if rate_hz < 1.0:
+        return cfg
+    return dataclasses.replace(cfg, output=dataclasses.replace(cfg.output, rate_hz=rate_hz))
+
+
+def _stop_text(s: dict[str, Any]) -> str:
+    """Why the solve stopped, said once: the stop reason when it starts with the state
+    ("converged: relative cost decrease ..."), else the state and the reason."""
+    stop = s.get("stop_reason") or ""
+    state = "converged" if s["converged"] else "NOT converged"
+    if stop.startswith(state):
+        return str(stop)
+    return state + (f" ({stop})" if stop else "")
+
+
+def _baseline_line(s: dict[str, Any], comp: dict[str, Any]) -> str:
+    """The baseline's numbers beside the smoother's when no fix was withheld: how far the
+    two estimates are apart, and the baseline's own x_c and mounting yaw."""
+    hd, dh = comp["horizontal_difference_m"], comp["heading_difference_deg"]
+    b = s.get("baseline", {})
+    text = (
+        f"  baseline: {hd['rms']:.2f} m RMS (max {hd['max']:.2f} m) and {dh['rms']:.2f}° RMS "
+        "from the smoother"
+    )
+    if b:
+        text += (
+            f"; its x_c {_pm(b.get('x_c_m'), b.get('x_c_sigma_m'), 3, 'm')}, IMU mounting yaw "
+            f"{_pm(b.get('imu_mounting_yaw_deg'), b.get('imu_mounting_yaw_sigma_deg'), 2, '°')}"
+        )
+    return text
 
 
 def _sigma_key(key: str) -> str:
@@ -617,7 +658,7 @@ def run_smooth(
         timings = {"reading_s": t_read, **timings}
         if rec.imu is None:  # build_problem has refused it already
             raise InputError("the smoother needs an IMU stream")
-        dense = rate_trajectory(pb, sol, rec.imu, rate_hz)
+        dense = grid_trajectory(pb, sol, rec.imu, rate_hz)
         truth_traj = None
         ev: dict[str, Any] | None = None
         if truth is not None:
@@ -634,6 +675,16 @@ def run_smooth(
             (stage / "config.toml").write_text(config_to_toml(full), encoding="utf-8")
             timings["writing_s"] = time.perf_counter() - t
             summary = _summary(pb, sol, cfg, names, list(outages), timings, rcfg)
+            if rec.gnss is not None:
+                fixes = fix_table(
+                    rec.gnss,
+                    summary["gnss_latency_s"],
+                    cfg.gnss.min_fix_quality,
+                    [Outage(a, b) for a, b in outages],
+                    pb.first_message_ns,
+                    summary["gps_fixes_rejected"],
+                )
+                write_fixes_csv(fixes, stage / "gnss_fixes.csv")
             if ev is not None:
                 write_json(stage / "eval.json", ev)
                 summary["eval"] = ev
@@ -651,7 +702,7 @@ def run_smooth(
                     stage / "baseline",
                     calib=calib,  # or the same circles (a path in the staging folder
                     calib_from=calib_from,  # would be recorded in its summary)
-                    config=full.baseline,
+                    config=_baseline_on_grid(full.baseline, rate_hz),
                     gps_outages=[Outage(a, b) for a, b in outages],
                     msg_dirs=msg_dirs,
                     topics=topics,
@@ -673,6 +724,15 @@ def run_smooth(
                 summary["timings_s"]["baseline_s"] = time.perf_counter() - t
                 comparison = compare_runs(pb, sol, traj, base_traj, truth_traj, list(outages))
                 summary["comparison"] = comparison
+                summary["baseline"] = {  # what the console prints beside the smoother's
+                    k: base_summary.get(k)
+                    for k in (
+                        "x_c_m",
+                        "x_c_sigma_m",
+                        "imu_mounting_yaw_deg",
+                        "imu_mounting_yaw_sigma_deg",
+                    )
+                }
                 with folder.writing():
                     write_json(stage / "comparison.json", comparison)
         from gnss_ins.smoother.report import write_smoother_report

@@ -26,6 +26,14 @@ preintegrated IMU (GTSAM's, the IMU factor's own) by the factor's residual: Δp,
 
 so the trajectory passes through every state exactly and is continuous at them. The σ
 columns are interpolated linearly in time between the states.
+
+``trajectory.csv`` holds this trajectory on the common output grid
+(:func:`gnss_ins.io.trajectory.output_grid`, the baseline's too, so evo associates the two
+estimators pose for pose): :func:`grid_trajectory` propagates it at (at least) the IMU's
+rate and takes each grid stamp between the two propagated rows around it, the position
+by cubic Hermite interpolation on their positions and velocities, the velocity linearly,
+the attitude along the geodesic R_a Exp(s Log(R_aᵀ R_b)). Over one IMU step (25 ms at
+40 Hz) that adds micrometres; on a uniform IMU the grid falls on the propagated rows.
 """
 
 from __future__ import annotations
@@ -38,6 +46,7 @@ from numpy.typing import NDArray
 
 from gnss_ins.conventions import (
     NS_PER_S,
+    enu_R_flu_from_vn_ypr,
     heading_deg_from_enu_yaw,
     seconds_since,
     vn_ypr_from_enu_R_flu,
@@ -45,6 +54,7 @@ from gnss_ins.conventions import (
 from gnss_ins.errors import ConfigError
 from gnss_ins.graph.build import Problem
 from gnss_ins.graph.dense import increments, so3_exp, sub_samples
+from gnss_ins.io.trajectory import output_grid
 from gnss_ins.series import ImuSeries, Trajectory
 from gnss_ins.smoother.solve import Solution
 
@@ -188,3 +198,54 @@ def rate_trajectory(pb: Problem, sol: Solution, imu: ImuSeries, rate_hz: float) 
     return RateTrajectory(
         trajectory_of(pb, stamps, R_all, p_all, v_all), sigma, all_i, all_dt == 0.0
     )
+
+
+def _so3_log(R: FloatArray) -> FloatArray:
+    """Log of rotations (N, 3, 3) → rotation vectors (N, 3) (angles well below π)."""
+    cos = np.clip((np.trace(R, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
+    th = np.arccos(cos)
+    vee = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], 1)
+    scale = np.where(th < 1e-8, 0.5, th / (2.0 * np.sin(np.maximum(th, 1e-8))))
+    out: FloatArray = vee * scale[:, None]
+    return out
+
+
+@dataclass(frozen=True)
+class GridTrajectory:
+    """The smoothed trajectory on the output grid, with its σ columns."""
+
+    trajectory: Trajectory
+    sigma: dict[str, FloatArray]
+
+
+def grid_trajectory(pb: Problem, sol: Solution, imu: ImuSeries, rate_hz: float) -> GridTrajectory:
+    """The smoothed trajectory at the stamps of :func:`output_grid` (``rate_hz`` rows per s
+    from the first IMU stamp; module docstring) that lie between the first and last state.
+
+    Raises:
+        ConfigError: ``rate_hz`` is not a positive finite number.
+    """
+    check_rate(rate_hz)
+    imu_rate = 1.0 / float(np.median(np.diff(imu.stamp_ns))) * NS_PER_S
+    fine = rate_trajectory(pb, sol, imu, max(rate_hz, imu_rate))
+    ft = fine.trajectory
+    grid = output_grid(imu.stamp_ns, rate_hz)
+    grid = grid[(grid >= ft.stamp_ns[0]) & (grid <= ft.stamp_ns[-1])]
+    a = np.clip(np.searchsorted(ft.stamp_ns, grid, side="right") - 1, 0, len(ft) - 2)
+    b = a + 1
+    h = (ft.stamp_ns[b] - ft.stamp_ns[a]).astype(np.float64) / NS_PER_S
+    s = (grid - ft.stamp_ns[a]).astype(np.float64) / NS_PER_S / h
+    s2, s3 = s * s, s * s * s
+    h00, h10, h01, h11 = 2 * s3 - 3 * s2 + 1, s3 - 2 * s2 + s, -2 * s3 + 3 * s2, s3 - s2
+    p, v = ft.enu_m, ft.vel_enu_mps
+    pos = (
+        h00[:, None] * p[a]
+        + (h10 * h)[:, None] * v[a]
+        + h01[:, None] * p[b]
+        + (h11 * h)[:, None] * v[b]
+    )
+    vel = (1.0 - s)[:, None] * v[a] + s[:, None] * v[b]
+    R = enu_R_flu_from_vn_ypr(ft.heading_deg, ft.pitch_deg, ft.roll_deg)  # heading = VN yaw
+    Rg = R[a] @ so3_exp(s[:, None] * _so3_log(np.swapaxes(R[a], 1, 2) @ R[b]))
+    sigma = {k: (1.0 - s) * col[a] + s * col[b] for k, col in fine.sigma.items()}
+    return GridTrajectory(trajectory_of(pb, grid, Rg, pos, vel), sigma)

@@ -171,6 +171,9 @@ def test_run_folder_contract(
     cfg_text = (out / "config.toml").read_text()
     assert "[yaw]" in cfg_text and "mag_lowpass_hz = 0.002" in cfg_text
     assert "x_c" in run.text() and "report:" in run.text()
+    yaw = run.summary["details"]["mount_yaw"]
+    assert f"IMU mounting yaw {yaw['yaw_deg']:.1f} ± {yaw['se_deg']:.1f}°" in run.text()
+    assert (out / "gnss_fixes.csv").is_file() and (out / "baseline_base_link.tum").is_file()
 
 
 def test_run_folder_is_not_overwritten(

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import re
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from datetime import datetime
@@ -14,10 +15,16 @@ import pytest
 from rosbags.highlevel import AnyReader
 
 from gnss_ins.cli import main
-from gnss_ins.conventions import NS_PER_S, enu_R_flu_from_vn_ypr, quat_xyzw_from_matrix
-from gnss_ins.errors import InputError, OutputError
+from gnss_ins.conventions import (
+    NS_PER_S,
+    enu_R_flu_from_vn_ypr,
+    quat_xyzw_from_matrix,
+    vn_ypr_from_enu_R_flu,
+)
+from gnss_ins.errors import ConfigError, InputError, OutputError
 from gnss_ins.eval.run import load_truth, run_eval
-from gnss_ins.io.export import export_run, read_run, truth_path
+from gnss_ins.geo import LocalFrame
+from gnss_ins.io.export import Mount, Track, export_run, frame_track, read_run, truth_path
 from gnss_ins.io.trajectory import read_trajectory_csv
 from gnss_ins.series import Trajectory
 from gnss_ins.sim.run import resolve_sim_config
@@ -120,8 +127,138 @@ def test_evo_ape_against_the_truth_export_gives_the_eval_rmse(
     assert rmse_3d == pytest.approx(np.hypot(h, v), abs=1e-3)
 
 
+def test_evo_associates_the_two_estimators_pose_for_pose(run: RunFolder) -> None:
+    """evo_ape on the two estimators' default TUM files, with evo's default --t_max_diff
+    (10 ms), matches every pose (both on the --rate grid) and gives the horizontal
+    difference of their trajectory.csv rows at the same stamps; the files' names tell them
+    apart in evo's legend."""
+    import subprocess
+    import sys
+
+    from evo.tools.file_interface import read_tum_trajectory_file
+
+    sm, bl = run.folder / "smoother.tum", run.folder / "baseline" / "baseline.tum"
+    evo_ape = Path(sys.executable).with_name("evo_ape")
+    cmd = [str(evo_ape), "tum", str(bl), str(sm), "-v", "--project_to_plane", "xy"]
+    out = subprocess.run(cmd, capture_output=True, text=True, check=True).stdout
+    found = re.search(r"Found (\d+) of max\. (\d+) possible matching", out)
+    assert found is not None, out
+    matched, possible = int(found[1]), int(found[2])
+    n_sm = read_tum_trajectory_file(str(sm)).num_poses
+    n_bl = read_tum_trajectory_file(str(bl)).num_poses
+    assert possible == min(n_sm, n_bl) and matched / max(n_sm, n_bl) >= 0.99  # measured 100 %
+    rmse = float(re.search(r"rmse\s+([0-9.]+)", out)[1])  # type: ignore[index]
+    common, i, j = np.intersect1d(run.smoother.stamp_ns, run.baseline.stamp_ns, return_indices=True)
+    assert common.size == matched
+    d = run.smoother.enu_m[i, :2] - run.baseline.enu_m[j, :2]
+    assert rmse == pytest.approx(np.sqrt(np.mean(np.sum(d**2, axis=1))), abs=1e-4)
+    assert read_tum_trajectory_file(str(sm)).name != read_tum_trajectory_file(str(bl)).name
+
+
+def test_the_fixes_are_a_reference_for_evo(run: RunFolder, tmp_path: Path) -> None:
+    """gnss_fixes.tum: every fix with a position, at its receive stamp − the estimated
+    latency; evo_ape against the estimate's antenna (associated within half a grid step)
+    gives the fixes' error: about a metre at the used fixes, tens of metres at the cold
+    start's fixes the smoother left out."""
+    from evo.core.metrics import PoseRelation
+    from evo.core.sync import associate_trajectories
+    from evo.main_ape import ape
+    from evo.tools.file_interface import read_tum_trajectory_file
+
+    summary = json.loads((run.folder / "summary.json").read_text())
+    rows = np.array(_tum(run.folder / "gnss_fixes.tum"))
+    table = (run.folder / "gnss_fixes.csv").read_text().splitlines()
+    assert table[0] == "stamp_ns,valid_ns,lat_deg,lon_deg,alt_m,fix_quality,status"
+    fields = [ln.split(",") for ln in table[1:]]
+    status = [f[6] for f in fields]
+    assert status.count("withheld") > 10 and status.count("used") > 100
+    lag = np.array([int(f[0]) - int(f[1]) for f in fields])
+    assert np.all(lag == round(summary["gnss_latency_s"] * NS_PER_S))
+    stamps = [int(a) * NS_PER_S + int(b) for a, b in (r.split(".") for r in rows[:, 0])]
+    assert stamps == sorted(int(f[1]) for f in fields if f[6] != "unusable")
+    assert np.all(rows[:, 4:8].astype(float) == [0, 0, 0, 1])
+    antenna = tmp_path / "smoother_antenna.tum"
+    export_run(run.folder, "tum", antenna, frame_id="antenna")
+    ref = read_tum_trajectory_file(str(run.folder / "gnss_fixes.tum"))
+    est = read_tum_trajectory_file(str(antenna))
+    inside = (ref.timestamps >= est.timestamps[0]) & (ref.timestamps <= est.timestamps[-1])
+    assert (~inside).sum() <= 1  # the first fix may be valid before the first IMU sample
+    ref, est = associate_trajectories(ref, est, max_diff=0.05)
+    assert ref.num_poses == inside.sum()
+    from evo.core.trajectory import Plane
+
+    result = ape(ref, est, PoseRelation.translation_part, project_to_plane=Plane.XY)
+    err = result.np_arrays["error_array"]
+    order = sorted((int(f[1]), f[6]) for f in fields if f[6] != "unusable")
+    valid_s = np.array([v for v, _ in order]) / NS_PER_S
+    k = np.abs(ref.timestamps[:, None] - valid_s[None, :]).argmin(axis=1)  # float seconds
+    kind = np.array([order[i][1] for i in k])
+    used = kind == "used"
+    assert used.sum() > 100
+    # The used fixes' error is the simulated GNSS noise; the rejected ones are the cold start.
+    rms_used = float(np.sqrt(np.mean(err[used] ** 2)))
+    assert 0.5 < rms_used < 1.5  # measured 0.99 m
+    assert np.all(err[kind == "rejected"] > 10.0)
+    with pytest.raises(ConfigError, match="TUM reference"):
+        export_run(run.folder, "kml", tmp_path / "x.kml", fixes=True)
+
+
+def test_base_link_is_the_cars_frame(run: RunFolder, tmp_path: Path) -> None:
+    """smoother_base_link.tum: the rear-axle centre moves along the car's heading (no
+    lateral slip: the non-holonomic constraint holds there), and sits x_c behind the IMU."""
+    summary = json.loads((run.folder / "summary.json").read_text())
+    rows = np.array(_tum(run.folder / "smoother_base_link.tum")).astype(float)
+    imu = np.array(_tum(run.folder / "smoother.tum")).astype(float)
+    assert np.array_equal(rows[:, 0], imu[:, 0])
+    d = np.linalg.norm(rows[:, 1:3] - imu[:, 1:3], axis=1)
+    assert np.allclose(d, summary["x_c_m"], atol=0.01 * summary["x_c_m"] + 2e-4)
+    t = rows[:, 0]
+    vel = np.gradient(rows[:, 1:3], t, axis=0)
+    speed = np.linalg.norm(vel, axis=1)
+    moving = speed > 3.0
+    yaw = np.radians(_yaw_deg(rows[:, 4:8]))
+    lateral = -np.sin(yaw) * vel[:, 0] + np.cos(yaw) * vel[:, 1]
+    imu_yaw = np.radians(_yaw_deg(imu[:, 4:8]))
+    imu_vel = np.gradient(imu[:, 1:3], t, axis=0)
+    imu_lateral = -np.sin(imu_yaw) * imu_vel[:, 0] + np.cos(imu_yaw) * imu_vel[:, 1]
+    rms = float(np.sqrt(np.mean(lateral[moving] ** 2)))
+    assert rms < 0.05  # measured 0.01 m/s
+    assert float(np.sqrt(np.mean(imu_lateral[moving] ** 2))) > 4 * rms
+    dyaw = np.degrees(np.angle(np.exp(1j * (yaw - imu_yaw))))
+    assert np.allclose(dyaw, summary["imu_mounting_yaw_deg"], atol=1e-3)
+
+
+def test_base_link_of_an_imu_turned_in_the_car() -> None:
+    """A car driving due east with its IMU turned 7° counter-clockwise (mounting yaw −7°,
+    drive1's sign) and 2° nose-up, x_c 1.2 m: base_link heads east, level, 1.2 m west of
+    the IMU; the antenna frame is the IMU's attitude at the lever arm."""
+    n = 5
+    stamps = np.arange(n, dtype=np.int64) * NS_PER_S
+    mount = Mount(1.2, -7.0, 2.0, (0.5, 0.1, 0.8))
+    imu_R = np.tile(mount.car_R_imu(), (n, 1, 1))  # enu_R_imu = car_R_imu: the car faces east
+    yaw, pitch, roll = vn_ypr_from_enu_R_flu(imu_R)
+    heading = np.mod(yaw, 360.0)
+    assert np.allclose(heading, 83.0, atol=0.1)  # the IMU's x axis 7° left of east
+    assert np.allclose(pitch, 2.0, atol=0.3)  # and nose-up
+    p = np.column_stack([10.0 * np.arange(n), np.zeros(n), np.zeros(n)])
+    vel = np.tile([10.0, 0.0, 0.0], (n, 1))
+    traj = Trajectory(
+        stamps, p, *LocalFrame(42.0, -71.0, 0.0).to_geodetic(p), vel, heading,
+        pitch, roll, (42.0, -71.0, 0.0),
+    )  # fmt: skip
+    track = Track("smoother", traj, {}, mount)
+    base = frame_track(track, "base_link").trajectory
+    assert np.allclose(base.heading_deg, 90.0) and np.allclose(base.pitch_deg, 0.0, atol=1e-9)
+    assert np.allclose(base.roll_deg, 0.0, atol=1e-9)
+    assert np.allclose(base.enu_m - p, [-1.2, 0.0, 0.0], atol=1e-9)
+    assert np.allclose(base.vel_enu_mps, vel)
+    ant = frame_track(track, "antenna").trajectory
+    assert np.allclose(ant.enu_m - p, imu_R[0] @ [0.5, 0.1, 0.8])
+    assert np.allclose(ant.heading_deg, heading)
+
+
 def test_tum_stamps_frame_and_quaternions(run: RunFolder) -> None:
-    rows = np.array(_tum(run.folder / "trajectory.tum"))
+    rows = np.array(_tum(run.folder / "smoother.tum"))
     t = run.smoother
     stamps = [int(a) * NS_PER_S + int(b) for a, b in (s.split(".") for s in rows[:, 0])]
     assert stamps == t.stamp_ns.tolist()
@@ -241,7 +378,16 @@ def test_gpx_parses_with_its_namespace_and_round_trips(run: RunFolder, tmp_path:
         times = np.array([_stamp_ns(p.findtext("gpx:time", namespaces=GPX) or "") for p in pts])
         assert np.abs(times - traj.stamp_ns).max() < 1000  # microseconds in GPX
     names = [w.findtext("gpx:name", namespaces=GPX) for w in root.iterfind("gpx:wpt", GPX)]
-    assert names == ["start", "end", "GPS outage 1"]
+    assert names[:3] == ["start", "end", "GPS outage 1"]
+    # The fixes: a waypoint each, at its time of validity, typed by its status.
+    fixes = [w for w in root.iterfind("gpx:wpt", GPX) if w.findtext("gpx:type", namespaces=GPX)]
+    ref = _tum(run.folder / "gnss_fixes.tum")
+    assert len(fixes) == len(names) - 3 == len(ref)
+    t_fix = np.array([_stamp_ns(w.findtext("gpx:time", namespaces=GPX) or "") for w in fixes])
+    t_ref = np.array([int(a) * NS_PER_S + int(b) for a, b in (r[0].split(".") for r in ref)])
+    assert np.abs(t_fix - t_ref).max() < 1000
+    kinds = {w.findtext("gpx:type", namespaces=GPX) for w in fixes}
+    assert kinds == {"gnss_fixes: used", "gnss_fixes: withheld", "gnss_fixes: rejected"}
     parsed = gpxpy.parse(out.read_text())  # and the library reads it back
     assert [len(t.segments[0].points) for t in parsed.tracks] == [
         len(run.smoother),
@@ -250,8 +396,13 @@ def test_gpx_parses_with_its_namespace_and_round_trips(run: RunFolder, tmp_path:
 
 
 def test_geojson_is_strict_rfc7946_longitude_first(run: RunFolder, tmp_path: Path) -> None:
+    small = tmp_path / "lines.geojson"
+    export_run(run.folder, "geojson", small)
+    kinds = [f["geometry"]["type"] for f in json.loads(small.read_text())["features"]]
+    assert kinds.count("LineString") == 2  # by default a line per estimator, no row points
     out = tmp_path / "t.geojson"
-    export_run(run.folder, "geojson", out)
+    export_run(run.folder, "geojson", out, points=True)
+    assert small.stat().st_size < 0.3 * out.stat().st_size
 
     def no_constants(name: str) -> None:
         raise AssertionError(f"not strict JSON: {name}")
@@ -275,6 +426,9 @@ def test_geojson_is_strict_rfc7946_longitude_first(run: RunFolder, tmp_path: Pat
     assert p["sigma_east_m"] == pytest.approx(run.smoother_sigma["sigma_east_m"][100], rel=1e-4)
     base = [f for f in data["features"] if f["properties"].get("track") == "baseline"][1:]
     assert "sigma_east_m" not in base[0]["properties"] and "heading_deg" in base[0]["properties"]
+    fixes = [f for f in data["features"] if f["properties"].get("layer") == "gnss_fixes"]
+    assert {f["properties"]["status"] for f in fixes} == {"used", "withheld", "rejected"}
+    assert len(fixes) == len(_tum(run.folder / "gnss_fixes.tum"))
     markers = [f["properties"]["marker"] for f in data["features"] if "marker" in f["properties"]]
     assert markers == ["start", "end", "GPS outage 1"]
 
@@ -298,7 +452,31 @@ def test_bag_and_mcap_read_back_with_the_runs_poses_and_stamps(
         "/smoother/fix": "sensor_msgs/msg/NavSatFix",
         "/baseline/odometry": "nav_msgs/msg/Odometry",
         "/baseline/fix": "sensor_msgs/msg/NavSatFix",
+        "/gnss/fix": "sensor_msgs/msg/NavSatFix",
+        "/tf": "tf2_msgs/msg/TFMessage",
+        "/tf_static": "tf2_msgs/msg/TFMessage",
     }
+    # /tf: map -> base_link per row (the base_link export's poses); /tf_static: base_link
+    # -> imu_link x_c ahead, imu_link -> gnss_antenna at the lever arm.
+    summary = json.loads((run.folder / "summary.json").read_text())
+    tf = got["/tf"]
+    base = np.array(_tum(run.folder / "smoother_base_link.tum")).astype(float)
+    tr = [m.transforms[0] for _, m in tf]
+    assert {(x.header.frame_id, x.child_frame_id) for x in tr} == {("map", "base_link")}
+    xyz = np.array([[x.transform.translation.x, x.transform.translation.y] for x in tr])
+    assert np.abs(xyz - base[:, 1:3]).max() < 1e-4
+    ((_, static),) = got["/tf_static"]
+    links = {(x.header.frame_id, x.child_frame_id): x.transform for x in static.transforms}
+    imu = links["base_link", "imu_link"].translation
+    assert (imu.x, imu.y, imu.z) == pytest.approx((summary["x_c_m"], 0.0, 0.0), abs=1e-9)
+    arm = links["imu_link", "gnss_antenna"].translation
+    assert [arm.x, arm.y, arm.z] == pytest.approx(summary["gnss_antenna_lever_arm_m"])
+    gnss = got["/gnss/fix"]
+    assert [s for s, _ in gnss] == [
+        int(a) * NS_PER_S + int(b)
+        for a, b in (r[0].split(".") for r in _tum(run.folder / "gnss_fixes.tum"))
+    ]
+    assert gnss[0][1].header.frame_id == "gnss_antenna"
     t = run.smoother
     odo = got["/smoother/odometry"]
     stamps = np.array([s for s, _ in odo])
@@ -356,8 +534,9 @@ def test_bag_and_mcap_read_back_with_the_runs_poses_and_stamps(
 
 
 def test_every_run_folder_has_tum_and_kml(run: RunFolder) -> None:
-    for folder in (run.folder, run.folder / "baseline"):
-        assert (folder / "trajectory.tum").is_file() and (folder / "trajectory.kml").is_file()
+    for folder, name in ((run.folder, "smoother"), (run.folder / "baseline", "baseline")):
+        for f in (f"{name}.tum", f"{name}_base_link.tum", "gnss_fixes.tum", "trajectory.kml"):
+            assert (folder / f).is_file(), f
     base = ET.parse(run.folder / "baseline" / "trajectory.kml").getroot()
     names = {n.text for n in base.iterfind(".//kml:Placemark/kml:name", KML)}
     assert "baseline trajectory" in names and "smoother trajectory" not in names
@@ -381,7 +560,12 @@ def test_bad_run_folders_and_existing_outputs(run: RunFolder, tmp_path: Path) ->
     (tmp_path / "trajectory.csv").write_text("\n".join(lines) + "\n")
     small = read_run(tmp_path)
     assert len(small.tracks[0].trajectory) == 9
-    assert small.notes == [f"{tmp_path / 'trajectory.csv'}: 1 row with a non-finite value left out"]
+    assert small.notes == [
+        f"{tmp_path / 'trajectory.csv'}: 1 row with a non-finite value left out",
+        f"{tmp_path} has no gnss_fixes.csv (an older run folder): no GNSS fixes layer",
+    ]
+    with pytest.raises(InputError, match=r"no gnss_fixes\.csv; rerun"):
+        export_run(tmp_path, "tum", fixes=True)
     (tmp_path / "summary.json").write_text(
         '{"origin": {"lat_deg": 1, "lon_deg": 2, "alt_m": 0}, "first_message_ns": 5, '
         '"gps_outages": [{"start": 3}]}'
@@ -401,8 +585,8 @@ def test_export_command(run: RunFolder, tmp_path: Path, capsys: pytest.CaptureFi
     assert main(["export", str(run.folder), "--format", "tum", "-o", str(out), *truth]) == 0
     cap = capsys.readouterr()
     assert f"wrote {out}" in cap.out and f"wrote {tmp_path / 'x_truth.tum'}" in cap.out
-    assert "the baseline's is not in it" in cap.out
-    assert "smoother (1499 rows), baseline (1501 rows)" in cap.err  # progress, on stderr
+    assert "the baseline's is its own folder's baseline.tum" in cap.out
+    assert "smoother (1498 rows), baseline (1501 rows)" in cap.err  # progress, on stderr
     again = ["export", str(run.folder), "--format", "tum", "-o", str(out), "--quiet"]
     assert main(again) == 2
     err = capsys.readouterr().err.strip().splitlines()

@@ -170,6 +170,17 @@ def test_console_last_lines(run: tuple[Path, SmoothResult]) -> None:
     assert f"baseline {w['baseline']['median']:.2f}" in text
     assert "against the truth: horizontal RMSE smoother" in text
     assert not any(re.search(r"\d\.\d{5,}", line) for line in lines)  # rounded
+    # Why the solve stopped, said once ("converged: relative cost decrease ...").
+    assert lines[0].count("converged") == 1 and s["stop_reason"] in lines[0]
+    # Without an outage the baseline's numbers still show: its distance from the smoother,
+    # its x_c and mounting yaw with their σ.
+    quiet = {**s, "comparison": {**s["comparison"], "withheld_fix_error_m": {"n": 0}}}
+    b = s["baseline"]
+    line = next(ln for ln in smooth_text(quiet, out).splitlines() if ln.startswith("  baseline:"))
+    hd = s["comparison"]["horizontal_difference_m"]
+    assert f"{hd['rms']:.2f} m RMS (max {hd['max']:.2f} m)" in line
+    assert f"its x_c {b['x_c_m']:.3f} ± {b['x_c_sigma_m']:.3f} m" in line
+    assert f"mounting yaw {b['imu_mounting_yaw_deg']:.2f} ± " in line
 
 
 def test_correlations_from_the_covariance_or_the_summary() -> None:

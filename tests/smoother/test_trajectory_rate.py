@@ -12,13 +12,14 @@ from gnss_ins.errors import ConfigError
 from gnss_ins.eval.metrics import trajectory_at
 from gnss_ins.graph.build import MagModel, Problem, build_problem
 from gnss_ins.io.load import load_recording
+from gnss_ins.io.trajectory import output_grid
 from gnss_ins.recording import Recording
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, simulate, write_simulation
 from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.smoother.run import smooth_recording
 from gnss_ins.smoother.solve import Solution
-from gnss_ins.smoother.trajectory import rate_trajectory, state_stamps
+from gnss_ins.smoother.trajectory import grid_trajectory, rate_trajectory, state_stamps
 
 
 @pytest.fixture(scope="module")
@@ -133,26 +134,52 @@ def test_rate_at_most_the_state_rate_gives_the_states(
             rate_trajectory(pb, sol, rec.imu, bad)
 
 
-def test_run_folder_keeps_the_states(tmp_path: Path) -> None:
-    """trajectory.csv at --rate passes through every row of states.csv."""
+@pytest.mark.parametrize("rate_hz", [10.0, 7.0])
+def test_the_grid_trajectory_is_the_propagated_one_on_the_common_grid(
+    noiseless: tuple[SimResult, Recording], rate_hz: float
+) -> None:
+    """On the output grid (first IMU stamp + k / rate, the baseline's grid) the trajectory
+    is the IMU propagation between exact states, to the millimetre; at 7 Hz the grid falls
+    between the propagated rows (Hermite / geodesic interpolation over one IMU step)."""
+    r, rec = noiseless
+    assert rec.imu is not None
+    pb = build_problem(rec, SmootherConfig())
+    sol = _truth_solution(r, pb)
+    gt = grid_trajectory(pb, sol, rec.imu, rate_hz)
+    t = gt.trajectory
+    grid = output_grid(rec.imu.stamp_ns, rate_hz)
+    st = state_stamps(pb)
+    assert np.array_equal(t.stamp_ns, grid[(grid >= st[0]) & (grid <= st[-1])])
+    truth_p, truth_h = trajectory_at(r.truth, t.stamp_ns, pb.frame)
+    err = np.linalg.norm(t.enu_m - truth_p, axis=1)
+    assert err.max() < 2e-3  # measured 1.4 mm (10 Hz) and 1.4 mm (7 Hz)
+    dh = (t.heading_deg - truth_h + 180.0) % 360.0 - 180.0
+    assert np.abs(dh).max() < 2e-3
+    s = gt.sigma["sigma_north_m"]
+    assert s.min() >= sol.sigma_p[:, 1].min() and s.max() <= sol.sigma_p[:, 1].max()
+
+
+def test_both_estimators_write_one_grid(tmp_path: Path) -> None:
+    """trajectory.csv of the smoother and of its baseline share their stamps (--rate 20);
+    states.csv keeps the states."""
     from gnss_ins.io.trajectory import read_trajectory_csv
     from gnss_ins.smoother.run import run_smooth
 
-    write_simulation(simulate(resolve_sim_config("city", duration_s=60.0, seed=3)), tmp_path / "s")
+    sim = resolve_sim_config("circles", duration_s=90.0, seed=3)  # the baseline needs a circle
+    write_simulation(simulate(sim), tmp_path / "s")
     out = tmp_path / "run"
-    run_smooth([tmp_path / "s" / "drive.bag"], out, baseline=False, rate_hz=20.0)
+    run_smooth([tmp_path / "s" / "drive.bag"], out, rate_hz=20.0)
     dense, dx = read_trajectory_csv(out / "trajectory.csv")
+    base, _ = read_trajectory_csv(out / "baseline" / "trajectory.csv")
     states, sx = read_trajectory_csv(out / "states.csv")
-    k = np.searchsorted(dense.stamp_ns, states.stamp_ns)
-    assert np.array_equal(dense.stamp_ns[k], states.stamp_ns)
-    assert np.array_equal(dense.enu_m[k], states.enu_m)
-    assert np.array_equal(dense.heading_deg[k], states.heading_deg)
+    assert np.isin(dense.stamp_ns, base.stamp_ns).all()
+    assert np.isin(base.stamp_ns, dense.stamp_ns).mean() > 0.99
+    gaps = np.diff(dense.stamp_ns) / 1e9
+    assert np.allclose(gaps, 0.05, atol=1e-9)
     assert (
         list(dx) == list(sx) == ["sigma_east_m", "sigma_north_m", "sigma_up_m", "sigma_heading_deg"]
     )
-    assert np.array_equal(dx["sigma_east_m"][k], sx["sigma_east_m"])
-    gaps = np.diff(dense.stamp_ns) / 1e9
-    assert np.median(gaps) == pytest.approx(0.05, abs=1e-6) and gaps.max() < 0.08
+    assert np.all(np.diff(states.stamp_ns) > 0.5e9)  # the states at about 1 Hz
 
 
 def test_smooth_refuses_a_bad_rate_before_reading(
