@@ -19,6 +19,21 @@ without B the prediction leaves it out and says so. The horizontal error is the 
 both axes, √2·σ. Initial velocity and attitude errors, Earth rotation and Schuler
 oscillation (period 84 min) are left out: the answer is for the first minutes, where a car's
 outages are.
+
+Held to the road (the non-holonomic constraint: a car does not slide sideways or lift), the
+velocity stays along the car's heading, so the cross-track error is the heading error
+times the distance driven instead of a double integral, at speed v (gyro z, per unit
+heading error ψ: ψ' = gyro error):
+
+    gyro white noise N_g                v² N_g² t³ / 3
+    gyro rate random walk K_g           v² K_g² t⁵ / 20
+    gyro residual bias b_g              (v b_g t² / 2)²
+
+while the along-track error is the free-inertial one of a single axis (the forward
+accelerometer and gravity through the pitch error). The horizontal error is then
+√(σ_along² + σ_cross²) (:func:`horizontal_error_nhc_m`). The bound leaves out what the
+smoother adds beyond it (the zero-velocity updates at stops, the magnetometer, the speed
+the constraint carries through turns), so a smoother is at or below it.
 """
 
 from __future__ import annotations
@@ -58,6 +73,23 @@ def horizontal_error_m(
         + (G_MPS2 * terms.gyro_bias_radps * t**3 / 6.0) ** 2
     )
     out: NDArray[np.float64] = np.sqrt(2.0 * var)
+    return out
+
+
+def horizontal_error_nhc_m(
+    terms: ImuNoiseTerms, t_s: float | NDArray[np.float64], speed_mps: float
+) -> NDArray[np.float64]:
+    """The 1-σ horizontal error after ``t_s`` seconds of inertial navigation held to the
+    road by the non-holonomic constraint at ``speed_mps`` (module docstring)."""
+    t = np.asarray(t_s, dtype=float)
+    along_var = horizontal_error_m(terms, t) ** 2 / 2.0  # one axis of the free-inertial
+    v = float(speed_mps)
+    cross_var = (
+        v**2 * terms.gyro_white_radps_rthz**2 * t**3 / 3.0
+        + v**2 * terms.gyro_walk_radps_rts**2 * t**5 / 20.0
+        + (v * terms.gyro_bias_radps * t**2 / 2.0) ** 2
+    )
+    out: NDArray[np.float64] = np.sqrt(along_var + cross_var)
     return out
 
 

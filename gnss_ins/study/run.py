@@ -26,6 +26,8 @@ from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
+import numpy as np
+
 from gnss_ins import __version__
 from gnss_ins.baseline.config import BaselineConfig
 from gnss_ins.calib.magcal import MagCalibration
@@ -41,6 +43,7 @@ from gnss_ins.study.spec import (
     RunSpec,
     Value,
     grid_points,
+    moving_speed_mps,
     place_windows,
     with_overrides,
 )
@@ -125,10 +128,12 @@ def _outage_runs(
             list(paths), opts.read, [Path(p) for p in opts.msg_dirs], dict(opts.topics)
         )
         wins = place_windows(rec, durations_s, windows, ds.label)
+        speed = moving_speed_mps(rec)
         del rec
         placed.append(
             {
                 "drive": ds.label,
+                "moving_speed_mps": round(speed, 2),
                 "windows": [{"window": w, "start_s": s, "duration_s": d} for w, s, d in wins],
             }
         )
@@ -335,8 +340,20 @@ def run_study(
     rows = results.finish()
     summary = summarize(rows, plan.columns, plan.metrics)
     files = [results.path, write_summary(folder / SUMMARY, summary), folder / STUDY_TOML]
+    from gnss_ins.noise.run import noise_terms
     from gnss_ins.report.study import write_study_report
 
-    files += write_study_report(folder, plan.kind, rows, summary, plan.params, plan.info)
+    speeds = [p.get("moving_speed_mps") for p in plan.info.get("placement", [])]
+    speeds = [float(v) for v in speeds if isinstance(v, int | float) and np.isfinite(v)]
+    files += write_study_report(
+        folder,
+        plan.kind,
+        rows,
+        summary,
+        plan.params,
+        plan.info,
+        terms=noise_terms(None, None, opts.smoother.imu),
+        speed_mps=float(np.median(speeds)) if speeds else None,
+    )
     failed_runs = len({r["run_id"] for r in rows if r["status"] != "ok"})
     return StudyOutcome(folder, len(plan.specs), computed, skipped, failed_runs, tuple(files))

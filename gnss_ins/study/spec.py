@@ -24,6 +24,7 @@ from dataclasses import dataclass
 from typing import Any, TypeVar
 
 import numpy as np
+from numpy.typing import NDArray
 
 from gnss_ins.baseline.config import BaselineConfig
 from gnss_ins.calib.magcal import MagCalibration
@@ -186,6 +187,29 @@ def first_message_ns(rec: Recording) -> int:
     return min(firsts)
 
 
+def _fix_speeds(rec: Recording) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """(t_s since the first message, GNSS speed m/s) of the fixes with a position."""
+    g = rec.gnss
+    if g is None or len(g) < 2:
+        return np.zeros(0), np.zeros(0)
+    from gnss_ins.geo import LocalFrame
+
+    ok = np.isfinite(g.lat_deg) & np.isfinite(g.lon_deg)
+    t = (g.stamp_ns[ok] - first_message_ns(rec)) / 1e9
+    if t.size < 2:
+        return t, np.zeros(t.size)
+    frame = LocalFrame(float(g.lat_deg[ok][0]), float(g.lon_deg[ok][0]), 0.0)
+    en = frame.to_enu(g.lat_deg[ok], g.lon_deg[ok], np.zeros(int(ok.sum())))[:, :2]
+    return t, np.hypot(*np.gradient(en, t, axis=0).T)
+
+
+def moving_speed_mps(rec: Recording) -> float:
+    """The median GNSS speed while moving (faster than :data:`MOVING_MPS`); nan if never."""
+    _, speed = _fix_speeds(rec)
+    moving = speed[speed > MOVING_MPS]
+    return float(np.median(moving)) if moving.size else float("nan")
+
+
 def place_windows(
     rec: Recording, durations_s: Sequence[float], n: int, label: str
 ) -> list[tuple[int, float, float]]:
@@ -193,14 +217,7 @@ def place_windows(
     g = rec.gnss
     if g is None or len(g) < 10:
         raise InputError(f"{label}: an outage study needs a drive with GNSS fixes")
-    t0 = first_message_ns(rec)
-    from gnss_ins.geo import LocalFrame
-
-    ok = np.isfinite(g.lat_deg) & np.isfinite(g.lon_deg)
-    t = (g.stamp_ns[ok] - t0) / 1e9
-    frame = LocalFrame(float(g.lat_deg[ok][0]), float(g.lon_deg[ok][0]), 0.0)
-    en = frame.to_enu(g.lat_deg[ok], g.lon_deg[ok], np.zeros(int(ok.sum())))[:, :2]
-    speed = np.hypot(*np.gradient(en, t, axis=0).T)
+    t, speed = _fix_speeds(rec)
     moving_dt = np.where(speed[:-1] > MOVING_MPS, np.diff(t), 0.0)
     moving = np.concatenate([[0.0], np.cumsum(moving_dt)])
     if moving[-1] <= 0.0:

@@ -13,7 +13,13 @@ import pytest
 
 from gnss_ins.cli import main
 from gnss_ins.noise.allan import AxisFit, combined, fit_axis, segments_of
-from gnss_ins.noise.inertial import G_MPS2, ImuNoiseTerms, horizontal_error_m, time_within_s
+from gnss_ins.noise.inertial import (
+    G_MPS2,
+    ImuNoiseTerms,
+    horizontal_error_m,
+    horizontal_error_nhc_m,
+    time_within_s,
+)
 from gnss_ins.noise.run import RestSegment, analyse, imu_section, imu_toml
 from gnss_ins.sim.config import SimConfig
 from gnss_ins.sim.run import resolve_sim_config
@@ -143,6 +149,31 @@ def test_free_inertial_error_matches_monte_carlo_double_integration() -> None:
         pos[:, axis] = np.sum(vel, axis=1) * dt
     mc = float(np.sqrt(np.mean(np.sum(pos**2, axis=1))))
     assert mc == pytest.approx(float(horizontal_error_m(terms, t_end)), rel=0.04)
+
+
+def test_held_to_the_road_error_matches_monte_carlo_dead_reckoning() -> None:
+    """A car at a constant speed along x, held to the road: the velocity follows the heading
+    (heading error = the gyro's white noise integrated), the speed comes from the forward
+    accelerometer (white noise + gravity through the pitch error); the RMS horizontal error
+    of many runs equals the model's, and is far below the free-inertial one."""
+    rng = np.random.default_rng(11)
+    rate, t_end, runs, v = 50.0, 30.0, 4000, 8.0
+    n = int(rate * t_end)
+    dt = 1.0 / rate
+    terms = ImuNoiseTerms(
+        gyro_white_radps_rthz=3e-4, accel_white_mps2_rthz=5e-3, gyro_bias_radps=2e-4
+    )
+    sd = terms.gyro_white_radps_rthz / np.sqrt(dt)
+    heading = np.cumsum(rng.normal(0.0, sd, (runs, n)) + terms.gyro_bias_radps, axis=1) * dt
+    pitch = np.cumsum(rng.normal(0.0, sd, (runs, n)) + terms.gyro_bias_radps, axis=1) * dt
+    fwd_acc = rng.normal(0.0, terms.accel_white_mps2_rthz / np.sqrt(dt), (runs, n))
+    speed_err = np.cumsum(fwd_acc + G_MPS2 * pitch, axis=1) * dt
+    along = np.sum(speed_err, axis=1) * dt
+    cross = np.sum(v * heading, axis=1) * dt  # small heading errors: sin ψ ≈ ψ
+    mc = float(np.sqrt(np.mean(along**2 + cross**2)))
+    model = float(horizontal_error_nhc_m(terms, t_end, v))
+    assert mc == pytest.approx(model, rel=0.04)
+    assert model < 0.75 * float(horizontal_error_m(terms, t_end))  # the cross-track axis tamed
 
 
 def test_free_inertial_bias_terms_and_times() -> None:
