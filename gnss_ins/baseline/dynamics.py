@@ -29,6 +29,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from gnss_ins.hac import newey_west_meat
+
 FloatArray = NDArray[np.float64]
 BoolArray = NDArray[np.bool_]
 
@@ -120,13 +122,7 @@ def fit_x_c(
     e = r - X @ beta
     XtX_inv = np.linalg.inv(X.T @ X)
     naive = float(np.sqrt(XtX_inv[0, 0] * (e @ e) / (n - X.shape[1])))
-    u = X * e[:, None]
-    S = u.T @ u
-    for lag in range(1, min(lag_samples, n - 1) + 1):
-        w = 1.0 - lag / (lag_samples + 1.0)
-        G = u[lag:].T @ u[:-lag]
-        S += w * (G + G.T)
-    cov = XtX_inv @ S @ XtX_inv
+    cov = XtX_inv @ newey_west_meat(X * e[:, None], lag_samples) @ XtX_inv
     se = np.sqrt(np.maximum(np.diag(cov), 0.0))
     mount = (float(beta[1]), float(se[1])) if forward_mps2 is not None else (0.0, float("nan"))
     return XcFit(float(beta[0]), float(se[0]), naive, float(beta[-1]), n, *mount)

@@ -6,6 +6,7 @@ draws; it imports matplotlib only through that package.
 
 from __future__ import annotations
 
+import math
 from pathlib import Path
 from typing import Any
 
@@ -164,6 +165,12 @@ def _f(value: Any, fmt: str, unit: str = "") -> str:
     return str(value)
 
 
+def _sigma(sd: Any, scale: float, fmt: str) -> str:
+    """`` ± σ`` where the calibration has one, else nothing."""
+    ok = isinstance(sd, int | float) and not isinstance(sd, bool) and math.isfinite(sd)
+    return f" ± {format(sd * scale, fmt)}" if ok else ""
+
+
 def write_html(
     path: Path, res: BaselineResult, summary: dict[str, Any], figures: dict[str, Path]
 ) -> Path:
@@ -171,6 +178,7 @@ def write_html(
     s, d = summary, summary["details"]
     mc = s["mag_calibration"]
     fit = mc.get("fit", {})
+    sig = mc.get("sigma", {})
     h = d["heading_vs_gps_course"]
     dr = d["dead_reckoning"]
     xc = d["x_c"]
@@ -267,15 +275,27 @@ def write_html(
                     "Calibration",
                     [
                         (
-                            "hard iron",
-                            _f(mc["hard_iron_t"][0] * 1e6, ".2f")
-                            + ", "
-                            + _f(mc["hard_iron_t"][1] * 1e6, ".2f", " µT"),
+                            "hard iron, ±1σ",
+                            ", ".join(
+                                _f(v * 1e6, ".2f") + _sigma(sd, 1e6, ".2f")
+                                for v, sd in zip(
+                                    mc["hard_iron_t"][:2],
+                                    sig.get("hard_iron_t", [None] * 3)[:2],
+                                    strict=True,
+                                )
+                            )
+                            + " µT",
                         ),
                         (
-                            "soft iron",
+                            "soft iron, ±1σ (x, y)",
                             "; ".join(
-                                ", ".join(f"{v:.4f}" for v in row) for row in mc["soft_iron"]
+                                ", ".join(
+                                    f"{v:.4f}" + _sigma(sd, 1.0, ".4f")
+                                    for v, sd in zip(row, srow, strict=False)
+                                )
+                                for row, srow in zip(
+                                    mc["soft_iron"], [*sig.get("soft_iron", []), []], strict=False
+                                )
                             ),
                         ),
                         ("fit residual", _f(mc["fit_residual_rms_t"] * 1e6, ".3f", " µT RMS")),
@@ -287,7 +307,9 @@ def write_html(
                         ("major axis rotation", _f(fit.get("rotation_deg"), ".1f", "°")),
                         (
                             "heading error removed",
-                            _f(mc["heading_error_removed"]["rms_deg"], ".1f", "° RMS, ")
+                            _f(mc["heading_error_removed"]["rms_deg"], ".1f")
+                            + _sigma(sig.get("heading_error_removed_rms_deg"), 1.0, ".1f")
+                            + "° RMS, "
                             + _f(mc["heading_error_removed"]["max_deg"], ".1f", "° max"),
                         ),
                         ("rotation in the data", _f(mc.get("rotation_turned_deg"), ".0f", "°")),

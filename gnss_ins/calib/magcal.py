@@ -21,13 +21,14 @@ from __future__ import annotations
 
 import json
 import math
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.stats import t as student_t
 
 from gnss_ins import __version__
 from gnss_ins.calib.config import CALIB_METHODS, CalibConfig
@@ -39,6 +40,7 @@ from gnss_ins.calib.ellipse import (
     spread_ratio,
 )
 from gnss_ins.errors import CalibrationError, InputError
+from gnss_ins.hac import sandwich_covariance
 from gnss_ins.limits import MAX_FIELD_T
 
 FloatArray = NDArray[np.float64]
@@ -371,6 +373,12 @@ def calibrate_magnetometer(
             "heading_difference_to_chosen": _heading_stats(magnetic_heading_deg(c) - heading_cal),
         }
     refit = fit_ellipse(horiz[:, :2]) if cfg.method != "ellipsoid" else None
+
+    def refit_2d(xy: FloatArray) -> tuple[FloatArray, FloatArray]:
+        f = fit_ellipse(xy) if cfg.method == "ellipse" else fit_min_max(xy)
+        h, sm = _planar(f, float(radius) if use_wmm else f.mean_radius)
+        return h[:2], sm[:2, :2]
+
     details.update(
         {
             "fit": {
@@ -383,6 +391,9 @@ def calibrate_magnetometer(
             },
             "scale": "wmm horizontal intensity" if use_wmm else "unit area (det = 1)",
             "heading_error_removed": _heading_stats(heading_raw - heading_cal),
+            "sigma": calibration_sigma(kept[:, :2], hard[:2], soft[:2, :2], float(radius), refit_2d)
+            if cfg.method != "ellipsoid"
+            else {"method": "not computed for the ellipsoid fit"},
             "rotation_turned_deg": rotation_deg,
             "heading_coverage": coverage,
             "samples": {
@@ -404,6 +415,119 @@ def calibrate_magnetometer(
         details,
         tuple(sources),
     )
+
+
+SIGMA_PARAMS = ("hard_iron_x", "hard_iron_y", "soft_iron_xx", "soft_iron_xy", "soft_iron_yy")
+
+
+def _radial_residual(theta: FloatArray, xy: FloatArray, radius_t: float) -> FloatArray:
+    """|S⁻¹ (m − c)| − R for θ = (c_x, c_y, s_xx, s_xy, s_yy), S symmetric (2-D)."""
+    S = np.array([[theta[2], theta[3]], [theta[3], theta[4]]])
+    c = np.linalg.solve(S, (xy - theta[:2]).T).T
+    out: FloatArray = np.linalg.norm(c, axis=1) - radius_t
+    return out
+
+
+def _removed_rms_deg(theta: FloatArray, xy: FloatArray) -> float:
+    """RMS of the heading error a 2-D calibration θ removes from the samples ``xy``."""
+    S = np.array([[theta[2], theta[3]], [theta[3], theta[4]]])
+    c = np.linalg.solve(S, (xy - theta[:2]).T).T
+    d = wrap_deg(magnetic_heading_deg(xy) - magnetic_heading_deg(c))
+    return float(np.sqrt(np.mean(d**2)))
+
+
+MIN_PART_TURNS = 1.0  # each part of a batch-means σ holds at least this many turns
+
+
+def _turns(theta: FloatArray, xy: FloatArray, smooth: int = 21) -> FloatArray:
+    """(N,) turns the car has made up to each sample: the calibrated heading unwrapped,
+    smoothed over ``smooth`` samples (the noise's jitter would add up), its |change| summed."""
+    S = np.array([[theta[2], theta[3]], [theta[3], theta[4]]])
+    c = np.linalg.solve(S, (xy - theta[:2]).T).T
+    h = np.unwrap(np.arctan2(c[:, 1], c[:, 0]))
+    k = min(smooth, len(h))
+    hs = np.convolve(np.pad(h, (k // 2, k - 1 - k // 2), mode="edge"), np.ones(k) / k, "valid")
+    out: FloatArray = np.abs(np.diff(hs, prepend=hs[0])).cumsum() / (2 * np.pi)
+    return out
+
+
+def calibration_sigma(
+    xy_t: FloatArray,
+    hard_xy_t: FloatArray,
+    soft_2x2: FloatArray,
+    radius_t: float,
+    refit: Callable[[FloatArray], tuple[FloatArray, FloatArray]],
+) -> dict[str, Any]:
+    """σ of a 2-D calibration from time-ordered samples: the larger of two estimates.
+
+    * Batch means: the drive cut into K consecutive parts of at least
+      :data:`MIN_PART_TURNS` turns each (K ≥ 3), each calibrated alone (``refit``: samples →
+      2-D hard iron, soft iron, the same method and scale); σ = the parts' standard
+      deviation / √K, times Student's t over the normal 68 % quantile for K − 1 degrees
+      of freedom (×1.32 for 3 parts, → 1 for many) so that ±σ holds 68 % of the errors.
+      A car's slow field disturbances (lights, fans, passing traffic: tens of seconds)
+      shift each part's centre by their average over it, which no per-sample noise model
+      sees. Consecutive parts share some of a disturbance, so on short drives the hard
+      iron's σ is still too small (simulated 150 s circles: error/σ RMS 1.5-1.8).
+    * The covariance of the radial least-squares fit r_i = |S⁻¹(m_i − c)| − R in θ = (c_x,
+      c_y, s_xx, s_xy, s_yy), Newey-West over one turn (:mod:`gnss_ins.hac`): the floor
+      for a short drive.
+
+    The heading error removed gets its σ from the same parts (batch means) or through the
+    gradient of the fit (delta method), whichever is larger.
+    """
+    off = 0.5 * (soft_2x2[0, 1] + soft_2x2[1, 0])
+    theta = np.array([hard_xy_t[0], hard_xy_t[1], soft_2x2[0, 0], off, soft_2x2[1, 1]])
+    steps = np.array([1e-3, 1e-3, 1e-4, 1e-4, 1e-4]) * np.array([radius_t] * 2 + [1.0] * 3)
+    r = _radial_residual(theta, xy_t, radius_t)
+    J = np.empty((len(xy_t), 5))
+    grad = np.empty(5)
+    for k in range(5):
+        d = np.zeros(5)
+        d[k] = steps[k]
+        J[:, k] = (
+            _radial_residual(theta + d, xy_t, radius_t)
+            - _radial_residual(theta - d, xy_t, radius_t)
+        ) / (2 * steps[k])
+        grad[k] = (_removed_rms_deg(theta + d, xy_t) - _removed_rms_deg(theta - d, xy_t)) / (
+            2 * steps[k]
+        )
+    turns = _turns(theta, xy_t)
+    rev = int(np.clip(round(len(xy_t) / max(turns[-1], 1e-9)), 1, max(1, len(xy_t) // 4)))
+    cov = sandwich_covariance(J, r, rev)
+    sd_fit = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    removed_fit = float(np.sqrt(max(float(grad @ cov @ grad), 0.0)))
+    k_parts = int(turns[-1] // MIN_PART_TURNS)
+    sd_parts = np.full(5, np.nan)
+    removed_parts = float("nan")
+    if k_parts >= 3:
+        edges = np.searchsorted(turns, np.linspace(0.0, turns[-1], k_parts + 1)[1:-1])
+        thetas, removed = [], []
+        for part in np.split(xy_t, edges):
+            h, sm = refit(part)
+            t = np.array([h[0], h[1], sm[0, 0], 0.5 * (sm[0, 1] + sm[1, 0]), sm[1, 1]])
+            thetas.append(t)
+            removed.append(_removed_rms_deg(t, part))
+        # With K − 1 degrees of freedom ±σ holds 68 % when scaled by Student's t.
+        t68 = float(student_t.ppf(0.8413, k_parts - 1) / 0.9998)  # → 1 for many parts
+        sd_parts = t68 * np.std(np.array(thetas), axis=0, ddof=1) / np.sqrt(k_parts)
+        removed_parts = t68 * float(np.std(removed, ddof=1) / np.sqrt(k_parts))
+    sd = np.fmax(sd_fit, sd_parts)
+    return {
+        "hard_iron_t": [float(sd[0]), float(sd[1]), None],
+        "soft_iron": [[float(sd[2]), float(sd[3])], [float(sd[3]), float(sd[4])]],
+        "heading_error_removed_rms_deg": float(np.fmax(removed_fit, removed_parts)),
+        "parts": k_parts if k_parts >= 3 else 0,
+        "from_parts": [bool(v) for v in sd_parts > sd_fit],
+        "fit_covariance": {"params": list(SIGMA_PARAMS), "matrix": cov.tolist()},
+        "method": f"the larger of the spread of {k_parts} parts' calibrations / √{k_parts} "
+        "(batch means, each part ≥ 1 turn, Student-t scaled for 68 %) and the radial "
+        "least-squares fit's covariance (Newey-West over one turn); hard iron z is not "
+        "fitted (2-D)"
+        if k_parts >= 3
+        else "the radial least-squares fit's covariance (Newey-West over one turn; too few "
+        "turns for batch means: σ may be too small); hard iron z is not fitted (2-D)",
+    }
 
 
 def _try_ellipsoid(

@@ -7,6 +7,7 @@ One library call (:func:`run_calibrate`) for the command; it never prints. The f
 from __future__ import annotations
 
 import dataclasses
+import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from datetime import UTC, datetime
@@ -124,11 +125,20 @@ class CalibrateResult:
         c = self.calibration
         d = c.details
         fit = d["fit"]
+        sg = d.get("sigma", {})
+        hs = sg.get("hard_iron_t") or [None] * 3
+        ss = sg.get("soft_iron") or [[None, None], [None, None]]
+
+        def pm(v: float, sd: Any, scale: float, dec: int) -> str:
+            ok = isinstance(sd, int | float) and math.isfinite(sd)
+            return f"{v * scale:.{dec}f}" + (f" ± {sd * scale:.{dec}f}" if ok else "")
+
         lines = [
             f"magnetometer calibration ({c.method}) from {len(c.sources)} file(s) -> {self.output}",
-            f"  hard iron [{c.hard_iron_t[0] * 1e6:.2f}, {c.hard_iron_t[1] * 1e6:.2f}] µT; "
-            f"soft iron [[{c.soft_iron[0, 0]:.3f}, {c.soft_iron[0, 1]:.3f}], "
-            f"[{c.soft_iron[1, 0]:.3f}, {c.soft_iron[1, 1]:.3f}]]",
+            f"  hard iron [{pm(c.hard_iron_t[0], hs[0], 1e6, 2)}, "
+            f"{pm(c.hard_iron_t[1], hs[1], 1e6, 2)}] µT; soft iron "
+            f"[[{pm(c.soft_iron[0, 0], ss[0][0], 1, 3)}, {pm(c.soft_iron[0, 1], ss[0][1], 1, 3)}], "
+            f"[{pm(c.soft_iron[1, 0], ss[1][0], 1, 3)}, {pm(c.soft_iron[1, 1], ss[1][1], 1, 3)}]]",
             f"  fit residual {c.residual_rms_t * 1e6:.2f} µT RMS "
             f"({c.residual_rms_t / c.radius_t:.1%} of {c.radius_t * 1e6:.2f} µT)",
         ]
@@ -139,8 +149,9 @@ class CalibrateResult:
                 f"at {fit['rotation_deg']:.1f}°; corrected ratio {fit['corrected_axis_ratio']:.3f}"
             )
         he = d["heading_error_removed"]
+        removed = pm(he["rms_deg"], sg.get("heading_error_removed_rms_deg"), 1, 1)
         lines.append(
-            f"  heading error removed: {he['rms_deg']:.1f}° RMS, {he['max_deg']:.1f}° max; "
+            f"  heading error removed: {removed}° RMS, {he['max_deg']:.1f}° max; "
             f"turned {d['rotation_turned_deg'] or float('nan'):.0f}°, "
             f"coverage {d['heading_coverage']:.0%}; samples used {d['samples']['used']} of "
             f"{d['samples']['total']} ({d['samples']['left_out_at_rest']} at rest, "
@@ -153,6 +164,8 @@ class CalibrateResult:
             f"{cmp['residual_rms_t'] * 1e6:.2f} µT, heading differs by "
             f"{cmp['heading_difference_to_chosen']['rms_deg']:.1f}° RMS"
         )
+        if sg.get("method"):
+            lines.append(f"  σ: {sg['method']}")
         lines += [f"  figure: {p}" for p in self.figures]
         return "\n".join(lines)
 

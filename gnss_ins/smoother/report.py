@@ -509,8 +509,16 @@ def _calibration_section(
                 ("calibration", str(mc["source"])),
                 ("heading σ of the magnetometer factor", num(mc["heading_sigma_deg"], 2, "°")),
                 (
-                    "hard iron (with the correction)",
-                    ", ".join(num(v * UT, 2) for v in mc["hard_iron_t"][:2]) + " µT",
+                    "hard iron (with the correction), ±1σ",
+                    ", ".join(
+                        num(v * UT, 2) + (f" ± {sd * UT:.2f}" if _finite(sd) else "")
+                        for v, sd in zip(
+                            mc["hard_iron_t"][:2],
+                            mc.get("hard_iron_sigma_t", [None] * 3)[:2],
+                            strict=True,
+                        )
+                    )
+                    + " µT",
                 ),
             ],
         )
@@ -693,6 +701,10 @@ def _solver_section(s: dict[str, Any]) -> Section:
             Table("Wall time by stage", timing),
         ],
     )
+
+
+def _finite(v: Any) -> bool:
+    return isinstance(v, int | float) and bool(np.isfinite(v))
 
 
 def comparison_rows(comp: dict[str, Any]) -> list[tuple[str, str, str]]:

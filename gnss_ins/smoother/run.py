@@ -343,6 +343,9 @@ def _summary(
             "hard_iron_t": (pb.mag_model.hard_iron_t + np.append(c[HARD], 0.0)).tolist(),
             "soft_iron": pb.mag_model.soft_iron.tolist(),
             "hard_iron_correction_t": [float(v) for v in c[HARD]],
+            # σ of the hard iron used (calibration + correction): the correction's marginal
+            # (the calibration is its prior's mean); z is not estimated
+            "hard_iron_sigma_t": [*(float(v) for v in sc[HARD]), None],
         },
         "imu_bias": {
             "accel_mps2_mean": sol.bias[:, 0:3].mean(axis=0).tolist(),
