@@ -23,7 +23,14 @@ from gnss_ins.config import Config
 from gnss_ins.errors import InputError, OutputError
 from gnss_ins.io.jsonfile import write_json
 from gnss_ins.io.output import write_text_file
-from gnss_ins.noise.allan import TERM_NAMES, AxisFit, combined, fit_sensor, segments_of
+from gnss_ins.noise.allan import (
+    TERM_NAMES,
+    AxisFit,
+    combined,
+    combined_shown,
+    fit_sensor,
+    segments_of,
+)
 from gnss_ins.noise.inertial import ImuNoiseTerms, prediction
 from gnss_ins.smoother.config import ImuNoise
 from gnss_ins.stationary import stationary_mask
@@ -67,6 +74,13 @@ class AllanResult:
     free_inertial: dict[str, Any]
     output: Path
     figures: tuple[Path, ...] = field(default_factory=tuple)
+    shown: dict[str, tuple[float, float, float]] = field(default_factory=dict)
+    kalibr: Path | None = None  # Kalibr's imu.yaml beside the TOML
+
+    @property
+    def warnings(self) -> list[str]:
+        """The fits that miss their curve (:func:`gnss_ins.noise.allan.fit_axis`)."""
+        return [w for a in (*self.gyro, *self.accel) for w in a.warnings]
 
     @property
     def total_s(self) -> float:
@@ -78,9 +92,19 @@ class AllanResult:
             f"at {self.rate_hz:.1f} Hz",
         ]
         for key, value in self.imu.items():
-            lines.append(f"  {key} = {value:.3g}")
+            ci = self.shown.get(key)
+            lines.append(
+                f"  {key} = {value:.3g}" + (f" (1-σ {ci[1]:.3g} to {ci[2]:.3g})" if ci else "")
+            )
         for key, why in self.undetermined.items():
-            lines.append(f"  {key}: not determined ({why}); the default stays")
+            if key in self.shown:
+                v, lo, hi = self.shown[key]
+                lines.append(
+                    f"  {key} = {v:.3g} (1-σ {lo:.3g} to {hi:.3g}), uncertain: {why}; written "
+                    "commented, the default stays"
+                )
+            else:
+                lines.append(f"  {key}: not determined ({why}); the default stays")
         t = self.free_inertial["time_within_s"]
         bias = (
             "" if self.free_inertial["bias_included"] else " (bias instability unknown: left out)"
@@ -88,7 +112,8 @@ class AllanResult:
         lines.append(
             f"  free-inertial: within 2 m for {t['2']:.1f} s, within 10 m for {t['10']:.1f} s{bias}"
         )
-        lines.append(f"  wrote {self.output}")
+        lines += [f"warning: {w}" for w in self.warnings]
+        lines.append(f"  wrote {self.output}" + (f" and {self.kalibr}" if self.kalibr else ""))
         if self.figures:
             lines.append(f"  report: {self.figures[-1]}")
         return "\n".join(lines)
@@ -187,6 +212,19 @@ def analyse(segments: Sequence[RestSegment], rate_hz: float) -> tuple[list[AxisF
     return gyro, accel
 
 
+def shown_values(
+    gyro: Sequence[AxisFit], accel: Sequence[AxisFit]
+) -> dict[str, tuple[float, float, float]]:
+    """Each [imu] key's value and 1-σ interval wherever the curve shows its term."""
+    fits = {"gyro": gyro, "accel": accel}
+    out = {}
+    for key, (sensor, term) in IMU_KEYS.items():
+        v = combined_shown(fits[sensor], term)
+        if v is not None:
+            out[key] = v
+    return out
+
+
 def imu_section(
     gyro: Sequence[AxisFit], accel: Sequence[AxisFit]
 ) -> tuple[dict[str, float], dict[str, str]]:
@@ -230,8 +268,17 @@ def noise_terms(
     )
 
 
-def imu_toml(res_imu: dict[str, float], why: dict[str, str], total_s: float, n_seg: int) -> str:
-    """The ``[imu]`` section of the smoother config, every value with its origin."""
+def imu_toml(
+    res_imu: dict[str, float],
+    why: dict[str, str],
+    total_s: float,
+    n_seg: int,
+    shown: dict[str, tuple[float, float, float]] | None = None,
+) -> str:
+    """The ``[imu]`` section of the smoother config, every value with its origin; a value
+    the curve shows but too uncertain to set unasked is written commented, with its 1-σ
+    interval, for the user to decide."""
+    shown = shown or {}
     defaults = ImuNoise()
     lines = [
         f"# IMU noise from the Allan deviation of {total_s:.0f} s at rest in {n_seg} "
@@ -245,12 +292,60 @@ def imu_toml(res_imu: dict[str, float], why: dict[str, str], total_s: float, n_s
     ]
     for key in IMU_KEYS:
         if key in res_imu:
-            lines.append(f"{key} = {res_imu[key]:.4g}  # from allan")
+            ci = shown.get(key)
+            note = f", 1-σ {ci[1]:.3g} to {ci[2]:.3g}" if ci else ""
+            lines.append(f"{key} = {res_imu[key]:.4g}  # from allan{note}")
+        elif key in shown:
+            v, lo, hi = shown[key]
+            lines.append(
+                f"# {key} = {v:.4g}  # from allan, 1-σ {lo:.3g} to {hi:.3g}: shown by the "
+                f"curve but uncertain ({why[key][:160]}); uncomment to use it (the default "
+                f"{getattr(defaults, key):g} stays)"
+            )
         else:
             lines.append(
                 f"# {key}: not determined, the default {getattr(defaults, key):g} stays "
                 f"({why[key][:200]})"
             )
+    return "\n".join(lines) + "\n"
+
+
+KALIBR_KEYS = {
+    "accelerometer_noise_density": "accel_noise_density_mps2_rthz",
+    "accelerometer_random_walk": "accel_bias_walk_mps2_rts",
+    "gyroscope_noise_density": "gyro_noise_density_radps_rthz",
+    "gyroscope_random_walk": "gyro_bias_walk_radps_rts",
+}
+"""Kalibr's imu.yaml keys (what allan_variance_ros writes) and the [imu] key of each."""
+
+
+def kalibr_yaml(
+    res_imu: dict[str, float],
+    shown: dict[str, tuple[float, float, float]],
+    rate_hz: float,
+    topic: str = "/imu",
+    defaults: ImuNoise | None = None,
+) -> str:
+    """Kalibr's ``imu.yaml``: the four noise values (continuous time, as Kalibr and GTSAM take
+    them) with their origin, the topic and the rate. A value the curve does not determine is
+    the shown one (uncertain) or, not shown, the smoother's default, said in its comment."""
+    d = defaults or ImuNoise()
+    units = {
+        "accelerometer_noise_density": "m/s^2/sqrt(Hz)",
+        "accelerometer_random_walk": "m/s^3/sqrt(Hz)",
+        "gyroscope_noise_density": "rad/s/sqrt(Hz)",
+        "gyroscope_random_walk": "rad/s^2/sqrt(Hz)",
+    }
+    lines = ["# IMU noise for Kalibr (gnss-ins allan); beside it the [imu] TOML of the smoother"]
+    for name, key in KALIBR_KEYS.items():
+        if key in res_imu:
+            v, origin = res_imu[key], "from allan"
+        elif key in shown:
+            v, origin = shown[key][0], "from allan, uncertain: check the report"
+        else:
+            v, origin = getattr(d, key), "not determined: the gnss-ins default"
+        lines.append(f"{name}: {v:.6g}  # {units[name]}, {origin}")
+    lines += [f"rostopic: {topic}", f"update_rate: {rate_hz:.1f}  # Hz"]
     return "\n".join(lines) + "\n"
 
 
@@ -264,11 +359,16 @@ def _fit_dict(fits: Sequence[AxisFit]) -> list[dict[str, Any]]:
             "adev_lo": a.curve.lo.tolist(),
             "adev_hi": a.curve.hi.tolist(),
             "edf": a.curve.edf.tolist(),
+            "model_adev": a.model_adev.tolist(),
+            "warnings": list(a.warnings),
             "terms": {
                 k: {
                     "name": TERM_NAMES[k],
                     "value": t.value,
                     "relative_se": t.relative_se,
+                    "interval_1sigma": list(t.interval) if t.interval else None,
+                    "correlation_time_s": t.time_s,
+                    "determined": t.determined,
                     "undetermined_because": t.reason or None,
                 }
                 for k, t in a.terms.items()
@@ -313,12 +413,28 @@ def run_allan(
     say(f"Allan deviation of {total:.0f} s at rest ({len(segments)} segments, {rate:.1f} Hz)")
     gyro, accel = analyse(segments, rate)
     values, why = imu_section(gyro, accel)
+    shown = shown_values(gyro, accel)
     pred = prediction(noise_terms(gyro, accel, imu_defaults or ImuNoise()))
+    kalibr = output.parent / "imu.yaml"
+    if kalibr.exists() and not overwrite:
+        raise OutputError(f"{kalibr}: exists already; choose another -o folder or pass --overwrite")
+    toml = imu_toml(values, why, total, len(segments), shown)
+    write_text_file(output, toml, overwrite=overwrite, create_folder=True)
+    topic = (topics or {}).get("imu", "/imu")
     write_text_file(
-        output, imu_toml(values, why, total, len(segments)), overwrite=overwrite, create_folder=True
+        kalibr, kalibr_yaml(values, shown, rate, topic, imu_defaults), overwrite=overwrite
     )
     result = AllanResult(
-        rate, tuple(segments), tuple(gyro), tuple(accel), values, why, pred, output
+        rate,
+        tuple(segments),
+        tuple(gyro),
+        tuple(accel),
+        values,
+        why,
+        pred,
+        output,
+        shown=shown,
+        kalibr=kalibr,
     )
     if plots_dir is None:
         return result
@@ -363,11 +479,14 @@ def write_allan_folder(res: AllanResult, folder: Path, overwrite: bool) -> tuple
         rows = []
         for f in fits:
             for k, t in f.terms.items():
-                text = (
-                    f"{t.value:.3g} {f.unit}·(s^±½) ± {100 * (t.relative_se or 0):.0f} %"
-                    if t.value is not None
-                    else f"not determined: {t.reason}"
-                )
+                if t.value is None:
+                    text = f"not determined: {t.reason}"
+                else:
+                    ci = f" (1-σ {t.interval[0]:.3g} to {t.interval[1]:.3g})" if t.interval else ""
+                    gm = f", correlation time {t.time_s:.3g} s" if t.time_s else ""
+                    text = f"{t.value:.3g} {f.unit}·(s^±½){ci}{gm}" + (
+                        f"; {t.reason}" if t.reason else ""
+                    )
                 rows.append((f"{f.label} {TERM_NAMES[k]}", text))
         return rows
 
@@ -405,6 +524,7 @@ def write_allan_folder(res: AllanResult, folder: Path, overwrite: bool) -> tuple
         ),
         Section(
             "Allan deviation",
+            warnings=res.warnings,
             tables=[
                 Table("gyroscope", term_rows(res.gyro)),
                 Table("accelerometer", term_rows(res.accel)),

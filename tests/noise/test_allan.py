@@ -5,6 +5,7 @@ the command's errors."""
 from __future__ import annotations
 
 import dataclasses
+import re
 import tomllib
 from pathlib import Path
 
@@ -24,7 +25,7 @@ from gnss_ins.noise.run import RestSegment, analyse, imu_section, imu_toml
 from gnss_ins.sim.config import SimConfig
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
-from gnss_ins.smoother.config import load_smoother_config
+from gnss_ins.smoother.config import ImuNoise, load_smoother_config
 
 WHITE_TOL = 0.03  # measured ≤ 1.2 % per axis over 4 h (seeds 11, 12)
 WALK_TOL = 0.30  # measured ≤ 25 % per axis over 4 h; the issue's target
@@ -208,11 +209,32 @@ def test_command_on_a_simulated_stationary_bag(tmp_path: Path, capsys) -> None:
     )
     assert code == 0
     text = capsys.readouterr().out
-    assert "not determined" in text  # 10 min cannot show the bias walk
+    # 10 min show the bias walk only vaguely: its value and 1-σ interval, written commented
+    # (the user decides), the default stays.
+    walk = next(ln for ln in text.splitlines() if "gyro_bias_walk_radps_rts" in ln)
+    assert "1-σ" in walk and "uncertain" in walk and "the default stays" in walk
+    toml = out.read_text()
+    assert re.search(r"^# gyro_bias_walk_radps_rts = [0-9.e-]+  # from allan, 1-σ", toml, re.M)
     cfg = load_smoother_config(out)
     assert cfg.imu.gyro_noise_density_radps_rthz == pytest.approx(
         sim.cfg.imu.gyro_noise_density_radps_rthz, rel=WHITE_TOL
     )
+    assert cfg.imu.gyro_bias_walk_radps_rts == ImuNoise().gyro_bias_walk_radps_rts
+    # Kalibr's imu.yaml beside the TOML: the same white noise, the walk's uncertain value.
+    kalibr = dict(
+        ln.split("#")[0].split(":", 1)
+        for ln in (tmp_path / "imu.yaml").read_text().splitlines()
+        if ln and not ln.startswith("#")
+    )
+    kalibr = {k.strip(): v.strip() for k, v in kalibr.items()}
+    assert set(kalibr) == {
+        "accelerometer_noise_density", "accelerometer_random_walk", "gyroscope_noise_density",
+        "gyroscope_random_walk", "rostopic", "update_rate",
+    }  # fmt: skip
+    assert float(kalibr["gyroscope_noise_density"]) == pytest.approx(
+        cfg.imu.gyro_noise_density_radps_rthz, rel=1e-4
+    )
+    assert float(kalibr["update_rate"]) == pytest.approx(40.0, abs=0.1)
     for name in ("allan_gyro.png", "allan_accel.png", "allan.json", "report.html"):
         assert (tmp_path / "plots" / name).stat().st_size > 0
     assert main(["allan", str(tmp_path / "rest" / "drive.bag"), "-o", str(out)]) == 2
@@ -238,7 +260,8 @@ def test_command_needs_an_input(tmp_path: Path, capsys) -> None:
 @pytest.mark.real
 @pytest.mark.parametrize("name", ["idle_car", "engine_on"])
 def test_real_parked_recordings(real_dir: Path, tmp_path: Path, capsys, name: str) -> None:
-    """17 s / 37 s parked: the white noise is determined, the bias walk is not (and said)."""
+    """17 s / 37 s parked: the white noise is determined, the bias walk is not (and said:
+    not shown, or shown with its interval but left to the user)."""
     out = tmp_path / "imu.toml"
     rec = real_dir / "olive326-2025-11-19" / name
     assert main(["allan", str(rec), "-o", str(out), "--quiet"]) == 0
@@ -248,5 +271,59 @@ def test_real_parked_recordings(real_dir: Path, tmp_path: Path, capsys, name: st
     # the VN-100's datasheet white noise or more (vibration), never less
     assert 5e-5 < data["gyro_noise_density_radps_rthz"] < 5e-3
     assert 1.2e-3 < data["accel_noise_density_mps2_rthz"] < 0.1
-    assert "gyro_bias_walk_radps_rts: not determined" in text
+    for key in ("gyro_bias_walk_radps_rts", "accel_bias_walk_mps2_rts"):
+        line = next(ln for ln in text.splitlines() if key in ln)
+        # not shown, or shown with its interval but too uncertain to use unasked
+        assert "the default stays" in line and ("not determined" in line or "1-σ" in line)
     assert "1-2 h" in text
+
+
+@pytest.mark.real
+def test_the_fit_matches_drive1s_stops(real_dir: Path) -> None:
+    """drive1's 115 s of stops (the car rocking, the engine idling): one set of segments
+    makes the whole curve (no jump where short stops drop out), the model with its
+    Gauss-Markov humps stays within 1.5× of the curve over τ 0.05-2 s on every axis (the
+    four lines alone missed by 3-10×), and the figure's legend names only drawn lines."""
+    from gnss_ins.config import Config
+    from gnss_ins.noise.run import read_rest
+    from gnss_ins.report.allan import allan_figure
+
+    drive = real_dir / "freecode23-2024-03-24" / "drive1" / "drive1.bag"
+    gyro, accel = analyse(read_rest([], [drive], Config()), 40.0)
+    worst = 1.0
+    for fit in (*gyro, *accel):
+        c = fit.curve
+        ratio = fit.model_adev / c.adev
+        band = (c.tau_s >= 0.05) & (c.tau_s <= 2.0)
+        worst = max(worst, float(np.max(np.maximum(ratio, 1 / ratio)[band])))
+        slope = np.diff(np.log(c.adev[1:])) / np.diff(np.log(c.tau_s[1:]))  # past τ₀
+        assert np.all(np.abs(slope) < 1.3), fit.label  # no cliff (measured ≤ 1.15; it was 8)
+    assert worst < 1.5  # measured 1.46
+    assert any(f.shown("G1") is not None for f in (*gyro, *accel))  # the humps
+    for fits in (gyro, accel):
+        ax = allan_figure(fits, "x").axes[0]
+        styles = {str(ln.get_label()): ln for ln in ax.get_lines()}
+        for text in (t.get_text() for t in ax.get_legend().get_texts()):
+            assert text in styles  # named, drawn
+        if all(f.shown("K") is None for f in fits):
+            assert not any("bias walk" in t.get_text() for t in ax.get_legend().get_texts())
+
+
+def test_a_hump_the_four_lines_cannot_draw_is_fitted_and_a_poor_fit_warned() -> None:
+    """White noise plus a Gauss-Markov rate (σ 2e-3, T 0.3 s): the four lines miss the hump,
+    the fit adds it (T within a grid step), and the fit then holds the curve."""
+    rng = np.random.default_rng(5)
+    rate, n, T, sg = 40.0, 40 * 1200, 0.3, 2e-3
+    phi = np.exp(-1.0 / (rate * T))
+    drive = rng.normal(0.0, sg * np.sqrt(1 - phi**2), n)
+    gm = np.zeros(n)
+    for i in range(1, n):
+        gm[i] = phi * gm[i - 1] + drive[i]
+    white = rng.normal(0.0, 1e-4 * np.sqrt(rate), n)
+    fit = fit_axis([gm + white], rate, "gyro x", "rad/s")
+    g = fit.terms["G1"]
+    assert g.value is not None and g.time_s is not None
+    assert g.value == pytest.approx(sg, rel=0.15) and g.time_s == pytest.approx(T, rel=0.25)
+    ratio = fit.model_adev / fit.curve.adev
+    short = fit.curve.tau_s <= 20.0  # beyond, a 20-min record's few degrees of freedom
+    assert np.max(np.maximum(ratio, 1 / ratio)[short]) < 1.15 and not fit.warnings
