@@ -11,7 +11,9 @@ The run folder (shared with the smoother)::
     calib.json          the magnetometer calibration that was used
     figures/*.png       every figure of the report (.svg or .pdf + .png with --figure-format)
     report.html         one self-contained page (figures embedded)
-    trajectory.tum      trajectory.csv for evo, and trajectory.kml for Google Earth
+    baseline.tum        trajectory.csv for evo (baseline_base_link.tum: the car's frame), and
+                        trajectory.kml for Google Earth
+    gnss_fixes.csv      every fix with its time of validity and status (and gnss_fixes.tum)
                         (gnss_ins.io.export; ``gnss-ins export`` writes the other formats)
 
 The folder is written aside and moved into place when complete (:mod:`gnss_ins.io.output`):

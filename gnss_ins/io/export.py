@@ -157,8 +157,8 @@ def _mount_of(summary: dict[str, Any]) -> Mount:
     rpy = summary.get("imu_mounting_rpy_deg")
     pitch = float(rpy[1]) if isinstance(rpy, list) and len(rpy) == 3 else 0.0
     arm = summary.get("gnss_antenna_lever_arm_m")
-    arm3 = tuple(float(a) for a in arm) if isinstance(arm, list) and len(arm) == 3 else (0.0,) * 3
-    return Mount(num("x_c_m"), num("imu_mounting_yaw_deg"), pitch, arm3)  # type: ignore[arg-type]
+    a = [float(v) for v in arm] if isinstance(arm, list) and len(arm) == 3 else [0.0] * 3
+    return Mount(num("x_c_m"), num("imu_mounting_yaw_deg"), pitch, (a[0], a[1], a[2]))
 
 
 @dataclass(frozen=True)

@@ -3,7 +3,8 @@
 The run folder (shared with the baseline): ``trajectory.csv`` at ``--rate`` (the contract's
 columns, then ``sigma_east_m, sigma_north_m, sigma_up_m, sigma_heading_deg``; between the
 states from the IMU, :mod:`gnss_ins.smoother.trajectory`), ``states.csv`` (the same columns
-at the states), ``trajectory.tum`` and ``trajectory.kml`` (:mod:`gnss_ins.io.export`),
+at the states), ``smoother.tum``, ``smoother_base_link.tum``, ``gnss_fixes.csv`` / ``.tum`` and
+``trajectory.kml`` (:mod:`gnss_ins.io.export`),
 ``summary.json``, ``config.toml`` (resolved), and with ``--truth`` an ``eval.json`` (of
 ``trajectory.csv``).
 """

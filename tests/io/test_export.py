@@ -594,3 +594,19 @@ def test_export_command(run: RunFolder, tmp_path: Path, capsys: pytest.CaptureFi
     assert main(["export", str(tmp_path / "none"), "--format", "kml", "--quiet"]) == 2
     assert "no such run folder" in capsys.readouterr().err
     assert main([*again, "--overwrite"]) == 0 and capsys.readouterr().err == ""
+    # --frame, --fixes and --points reach the export
+    base = tmp_path / "car.tum"
+    cmd = ["export", str(run.folder), "--format", "tum", "--quiet"]
+    assert main([*cmd, "--frame", "base_link", "-o", str(base)]) == 0
+    assert _tum(base) == _tum(run.folder / "smoother_base_link.tum")
+    fixes = tmp_path / "fixes.tum"
+    assert main([*cmd, "--fixes", "-o", str(fixes)]) == 0
+    assert _tum(fixes) == _tum(run.folder / "gnss_fixes.tum")
+    capsys.readouterr()
+    assert main(["export", str(run.folder), "--format", "gpx", "--fixes", "--quiet"]) == 2
+    assert "--fixes writes a TUM reference" in capsys.readouterr().err
+    pts = tmp_path / "p.geojson"
+    geo = ["export", str(run.folder), "--format", "geojson", "--points", "-o", str(pts)]
+    assert main([*geo, "--quiet"]) == 0
+    kinds = [f["geometry"]["type"] for f in json.loads(pts.read_text())["features"]]
+    assert kinds.count("Point") > len(run.smoother)
