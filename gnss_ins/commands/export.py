@@ -58,7 +58,7 @@ def add_parser(sub: SubParsers) -> None:
         "--fixes",
         action="store_true",
         help="tum: write the GNSS fixes instead (the antenna at each fix's time of validity "
-        "as estimated; default EXPORT_FILE RUN_FOLDER/gnss_fixes.tum): the reference for "
+        "as estimated; default RUN_FOLDER/gnss_fixes.tum): the reference for "
         "evo_ape on a real drive",
     )
     p.add_argument(
