@@ -291,10 +291,14 @@ def write_html(
                             "; ".join(
                                 ", ".join(
                                     f"{v:.4f}" + _sigma(sd, 1.0, ".4f")
-                                    for v, sd in zip(row, srow, strict=False)
+                                    for v, sd in zip(
+                                        row, [*srow, *[None] * (len(row) - len(srow))], strict=True
+                                    )
                                 )
                                 for row, srow in zip(
-                                    mc["soft_iron"], [*sig.get("soft_iron", []), []], strict=False
+                                    mc["soft_iron"],
+                                    [*sig.get("soft_iron", []), *[[]] * 3][: len(mc["soft_iron"])],
+                                    strict=True,
                                 )
                             ),
                         ),

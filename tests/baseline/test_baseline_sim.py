@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+import re
 from pathlib import Path
 from typing import Any
 
@@ -174,6 +175,14 @@ def test_run_folder_contract(
     yaw = run.summary["details"]["mount_yaw"]
     assert f"IMU mounting yaw {yaw['yaw_deg']:.1f} ± {yaw['se_deg']:.1f}°" in run.text()
     assert (out / "gnss_fixes.csv").is_file() and (out / "baseline_base_link.tum").is_file()
+    # the calibration's σ in the report: hard iron, every soft-iron row, the heading removed
+    sg = run.summary["mag_calibration"]["sigma"]
+    page = (out / "report.html").read_text()
+    h = run.summary["mag_calibration"]["hard_iron_t"]
+    assert f"{h[0] * 1e6:.2f} ± {sg['hard_iron_t'][0] * 1e6:.2f}, " in page
+    soft = re.search(r"soft iron, ±1σ \(x, y\)</th><td class=\"v\">([^<]*)", page)
+    assert soft is not None and soft[1].count(";") == 2 and soft[1].count("±") == 4
+    assert f" ± {sg['heading_error_removed_rms_deg']:.1f}° RMS" in page
 
 
 def test_run_folder_is_not_overwritten(
