@@ -131,6 +131,11 @@ def test_smoother_report_reads_like_a_report(run: tuple[Path, SmoothResult]) -> 
     w = res.summary["comparison"]["withheld_fix_error_m"]
     row = f"{w['smoother']['median']:.2f} / {w['smoother']['max']:.2f} m"
     assert row in body and f"{w['baseline']['median']:.2f} / " in body
+    # the hard iron used, with its σ (the correction's marginal)
+    mc = res.summary["mag_calibration"]
+    hx, sx = mc["hard_iron_t"][0] * 1e6, mc["hard_iron_sigma_t"][0] * 1e6
+    assert 0 < sx < 5.0 and "hard iron (with the correction), ±1σ" in body
+    assert f"{hx:.2f} ± {sx:.2f}, " in body
     # σ bands: the bias marginals exist and shrink nowhere to zero
     sb = res.solution.sigma_bias
     assert sb is not None and np.all(sb > 0)
