@@ -47,7 +47,7 @@ from gnss_ins.io.output import RunFolder
 from gnss_ins.io.trajectory import fix_table, write_fixes_csv, write_trajectory_csv
 from gnss_ins.plausible import PLAUSIBLE, X_C_SIGMA_MAX_M, outside
 from gnss_ins.progress import silent
-from gnss_ins.recording import Recording
+from gnss_ins.recording import Recording, reading_lines, reading_summary, reading_warnings
 from gnss_ins.report.settings import FigureSettings
 
 FloatArray = NDArray[np.float64]
@@ -110,6 +110,7 @@ class BaselineRun:
             f"{f(within['time_s'], '.1f')} s ({f(within['after_first_motion_s'], '.1f')} s "
             f"after the first motion); end error {f(d['dead_reckoning']['end_error_m'], '.0f')} m",
         ]
+        lines[1:1] = reading_lines(s.get("reading", {}))
         for o in s["gps_outages"]:
             lines.append(
                 f"  GPS outage {o['start_s']:g} s + {o['duration_s']:g} s: {o['fixes_withheld']} "
@@ -149,9 +150,12 @@ def build_summary(
     cfg: BaselineConfig,
     drive: Sequence[Path],
     outages: Sequence[Outage],
+    reading: dict[str, Any] | None = None,
 ) -> dict[str, Any]:
-    """The content of ``summary.json``."""
+    """The content of ``summary.json``; ``reading``: the read's counts and warnings
+    (:func:`gnss_ins.recording.reading_summary`)."""
     n = res.numbers
+    reading = reading or {}
     dr = n["dead_reckoning"]
     summary: dict[str, Any] = jsonable(
         {
@@ -183,7 +187,8 @@ def build_summary(
                 "calibration": {"kind": cal.kind, "description": cal.description},
                 "gps_outages": [f"{o.start_s:g}:{o.duration_s:g}" for o in outages],
             },
-            "warnings": baseline_warnings(res) + list(n["warnings"]),
+            "warnings": reading_warnings(reading) + baseline_warnings(res) + list(n["warnings"]),
+            "reading": reading,
             "config": dataclasses.asdict(cfg),
             "details": n,
         }
@@ -246,10 +251,10 @@ def run_baseline(
         cal = resolve_calibration(drive, cfg, calib, calib_from, msg_dirs, topics)
         say("heading, forward velocity, dead reckoning and x_c")
         res = compute_baseline(drive, cal.calibration, cfg, outages)
-        summary = build_summary(res, cal, cfg, names, outages)
+        summary = build_summary(res, cal, cfg, names, outages, reading_summary(drive.report))
         say("drawing the figures and the report")
         with folder.writing() as stage:
-            written = write_run_folder(stage, res, cal, drive, cfg, summary, figures)
+            written = write_run_folder(stage, res, cal, drive, cfg, summary, figures, say)
     files = tuple(out_dir / p.relative_to(folder.path) for p in written)
     return BaselineRun(res, summary, out_dir, files)
 
@@ -262,10 +267,13 @@ def write_run_folder(
     cfg: BaselineConfig,
     summary: dict[str, Any],
     figures: FigureSettings | None = None,
+    progress: Callable[[str], None] | None = None,
 ) -> list[Path]:
-    """Write every file of the run folder into ``stage``; returns their paths."""
+    """Write every file of the run folder into ``stage``; returns their paths. ``progress``
+    gets a line per figure and for the exports."""
     from gnss_ins.baseline.report import write_figures, write_html
 
+    say = progress or silent
     (stage / "figures").mkdir(parents=True, exist_ok=True)
     files = [stage / "trajectory.csv", stage / "dead_reckoning.csv"]
     write_trajectory_csv(res.trajectory, files[0])
@@ -286,8 +294,9 @@ def write_run_folder(
     ):
         (stage / name).write_text(text, encoding="utf-8")
         files.append(stage / name)
-    images = write_figures(res, cal, drive, stage / "figures", cfg, figures)
-    files += images.values()
+    images = write_figures(res, cal, drive, stage / "figures", cfg, figures, say)
+    files += sorted((stage / "figures").iterdir())  # a pdf's PNG copy too
     files.append(write_html(stage / "report.html", res, summary, images))
+    say("writing the exports (trajectory.tum, trajectory.kml)")
     files += write_default_exports(stage)
     return files

@@ -94,6 +94,9 @@ class MagCalibration:
         radius_t: the corrected field's radius (horizontal intensity for the 2-D methods).
         details: everything else calib.json reports (axes, rotation, comparison, counts).
         sources: the files the calibration was computed from.
+        used_in_fit: (N,) which of the samples given to :func:`calibrate_magnetometer` the
+            fit used (not at rest, not an outlier); None for a calibration read from a file.
+            Not in calib.json: the figures mark the samples left out with it.
     """
 
     hard_iron_t: FloatArray
@@ -103,6 +106,7 @@ class MagCalibration:
     radius_t: float
     details: dict[str, Any] = field(default_factory=dict)
     sources: tuple[str, ...] = ()
+    used_in_fit: NDArray[np.bool_] | None = field(default=None, compare=False, repr=False)
 
     def correct(self, field_t: FloatArray) -> FloatArray:
         """Corrected field (N, 3) from measured samples (N, 3), body FLU, tesla."""
@@ -414,6 +418,7 @@ def calibrate_magnetometer(
         float(radius),
         details,
         tuple(sources),
+        used_in_fit=_used_in_fit(sel, keep),
     )
 
 
@@ -528,6 +533,13 @@ def calibration_sigma(
         else "the radial least-squares fit's covariance (Newey-West over one turn; too few "
         "turns for batch means: σ may be too small); hard iron z is not fitted (2-D)",
     }
+
+
+def _used_in_fit(sel: NDArray[np.bool_], keep: NDArray[np.bool_]) -> NDArray[np.bool_]:
+    """The samples the fit used, over all given: those selected (``sel``) and kept."""
+    out = np.zeros(len(sel), dtype=bool)
+    out[np.flatnonzero(sel)[keep]] = True
+    return out
 
 
 def _try_ellipsoid(

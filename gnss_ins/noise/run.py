@@ -31,7 +31,7 @@ from gnss_ins.noise.allan import (
     fit_sensor,
     segments_of,
 )
-from gnss_ins.noise.inertial import ImuNoiseTerms, prediction
+from gnss_ins.noise.inertial import ImuNoiseTerms, prediction, time_within_s
 from gnss_ins.smoother.config import ImuNoise
 from gnss_ins.stationary import stationary_mask
 
@@ -205,10 +205,15 @@ def _rate_of(segments: Sequence[RestSegment], sources: dict[str, float]) -> floa
     return float(np.mean(rates))
 
 
-def analyse(segments: Sequence[RestSegment], rate_hz: float) -> tuple[list[AxisFit], list[AxisFit]]:
-    """The gyro and accelerometer fits of pooled rest segments."""
-    gyro = fit_sensor([s.gyro_radps for s in segments], rate_hz, "gyro", "rad/s")
-    accel = fit_sensor([s.accel_mps2 for s in segments], rate_hz, "accel", "m/s²")
+def analyse(
+    segments: Sequence[RestSegment],
+    rate_hz: float,
+    progress: Callable[[str], None] | None = None,
+) -> tuple[list[AxisFit], list[AxisFit]]:
+    """The gyro and accelerometer fits of pooled rest segments (``progress``: a line per
+    axis)."""
+    gyro = fit_sensor([s.gyro_radps for s in segments], rate_hz, "gyro", "rad/s", progress)
+    accel = fit_sensor([s.accel_mps2 for s in segments], rate_hz, "accel", "m/s²", progress)
     return gyro, accel
 
 
@@ -266,6 +271,18 @@ def noise_terms(
         gyro_bias_radps=pick(gyro, "B", 0.0),
         accel_bias_mps2=pick(accel, "B", 0.0),
     )
+
+
+BRIDGE_LIMIT_M = 10.0
+"""The free-inertial error (1-σ horizontal) up to which the IMU is said to bridge a gap in
+the GNSS: the reports' larger limit (:mod:`gnss_ins.report.inertial`)."""
+
+
+def bridge_time_s(imu: ImuNoise | None = None) -> float:
+    """How long the IMU alone stays within :data:`BRIDGE_LIMIT_M` (free-inertial, from a
+    config's ``[imu]`` values; None: the shipped smoother config's, as the baseline's report
+    uses): the longest GNSS gap the estimators take without a warning."""
+    return time_within_s(noise_terms(None, None, imu or ImuNoise()), BRIDGE_LIMIT_M)
 
 
 def imu_toml(
@@ -411,7 +428,7 @@ def run_allan(
         rates[f"{s.source}@{s.start_s:.0f}s"] = (n - 1) / s.duration_s if s.duration_s else 0.0
     rate = _rate_of(segments, rates)
     say(f"Allan deviation of {total:.0f} s at rest ({len(segments)} segments, {rate:.1f} Hz)")
-    gyro, accel = analyse(segments, rate)
+    gyro, accel = analyse(segments, rate, say)
     values, why = imu_section(gyro, accel)
     shown = shown_values(gyro, accel)
     pred = prediction(noise_terms(gyro, accel, imu_defaults or ImuNoise()))
@@ -438,6 +455,7 @@ def run_allan(
     )
     if plots_dir is None:
         return result
+    say(f"drawing the figures and the report in {plots_dir}")
     return dataclasses.replace(result, figures=write_allan_folder(result, plots_dir, overwrite))
 
 
@@ -455,8 +473,8 @@ def write_allan_folder(res: AllanResult, folder: Path, overwrite: bool) -> tuple
         )
     try:
         folder.mkdir(parents=True, exist_ok=True)
-        g = save_figure(allan_figure(res.gyro, "gyroscope"), folder / names[0])
-        a = save_figure(allan_figure(res.accel, "accelerometer"), folder / names[1])
+        g = save_figure(allan_figure(res.gyro, "gyroscope"), folder / names[0]).path
+        a = save_figure(allan_figure(res.accel, "accelerometer"), folder / names[1]).path
         doc = {
             "version": __version__,
             "rate_hz": res.rate_hz,

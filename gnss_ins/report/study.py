@@ -38,7 +38,7 @@ from gnss_ins.noise.inertial import (
     horizontal_error_m,
     horizontal_error_nhc_m,
 )
-from gnss_ins.report.figures import new_figure, save_figure
+from gnss_ins.report.figures import new_figure, plot, save_figure
 from gnss_ins.report.html import Section, Table, write_report
 
 LABELS = {
@@ -208,7 +208,7 @@ def duration_figure(
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8, loc="upper left")
     fig.suptitle("Error vs outage duration")
-    return save_figure(fig, path)
+    return save_figure(fig, path).path
 
 
 def worst_fix_figure(rows: Sequence[dict[str, str]], path: Path) -> Path | None:
@@ -245,7 +245,7 @@ def worst_fix_figure(rows: Sequence[dict[str, str]], path: Path) -> Path | None:
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8, loc="upper left")
     fig.suptitle("The worst withheld fix of each run")
-    return save_figure(fig, path)
+    return save_figure(fig, path).path
 
 
 def cdf_figure(rows: Sequence[dict[str, str]], metric: str, path: Path) -> Path | None:
@@ -265,10 +265,11 @@ def cdf_figure(rows: Sequence[dict[str, str]], metric: str, path: Path) -> Path 
         has_d = len(key) > 1 and key[1] != ""
         style = LINE_STYLES[durs.index(_num(key[1])) % len(LINE_STYLES)] if has_d else "-"
         label = key[0] + (f", {_num(key[1]):g} s" if has_d else "")
-        ax.step(
+        plot(
+            ax,
             v,
             np.arange(1, v.size + 1) / v.size,
-            where="post",
+            drawstyle="steps-post",
             color=_color(key[0], ests.index(key[0])),
             ls=style,
             label=label,
@@ -283,7 +284,7 @@ def cdf_figure(rows: Sequence[dict[str, str]], metric: str, path: Path) -> Path 
     ax.grid(True, which="both", alpha=0.3)
     ax.legend(fontsize=8, ncols=2 if len(groups) > 6 else 1)
     fig.suptitle("Distribution over runs (colour: estimator, line style: duration)")
-    return save_figure(fig, path)
+    return save_figure(fig, path).path
 
 
 def parameter_figure(
@@ -317,7 +318,7 @@ def parameter_figure(
     ax.grid(True, alpha=0.3)
     ax.legend(fontsize=8)
     fig.suptitle(f"{metric} vs {param}")
-    return save_figure(fig, path)
+    return save_figure(fig, path).path
 
 
 def _fmt(v: Any) -> str:

@@ -59,7 +59,7 @@ from gnss_ins.io.trajectory import (
 )
 from gnss_ins.outage import empty_window_warnings, outage
 from gnss_ins.plausible import PLAUSIBLE, X_C_SIGMA_MAX_M, outside
-from gnss_ins.recording import Recording
+from gnss_ins.recording import Recording, reading_lines, reading_summary, reading_warnings
 from gnss_ins.report.settings import FigureSettings
 from gnss_ins.series import Trajectory
 from gnss_ins.smoother.config import (
@@ -108,6 +108,7 @@ def smooth_text(s: dict[str, Any], out_dir: Path | None) -> str:
         f"smoothed {', '.join(s['inputs']['drive'])}: {s['states']} states, "
         f"{s['iterations']} iterations, {_stop_text(s)}",
     ]
+    lines += reading_lines(s.get("reading", {}))
     arm = s["gnss_antenna_lever_arm_m"]
     arm_sd = s.get("gnss_antenna_lever_arm_sigma_m") or [None] * 3
     rpy, rpy_sd = s["imu_mounting_rpy_deg"], s.get("imu_mounting_sigma_deg") or [None] * 3
@@ -361,7 +362,10 @@ def _summary(
         "states": len(pb.t_s),
         "fixes_used": int(sol.fix_used.sum()),
         "gps_fixes_unusable": pb.fixes_unusable,
+        "gps_fixes_outside_imu": pb.fixes_outside_imu,
         "gps_fixes_rejected": [int(stamps[i]) for i in np.flatnonzero(sol.fix_rejected)],
+        # left out by a gross-error test, then consistent again and used
+        "gps_fixes_readmitted": sol.fixes_readmitted,
         "gps_fixes_downweighted": [
             {"stamp_ns": int(stamps[i]), "weight": float(sol.gnss_weight[i])} for i in down
         ],
@@ -373,7 +377,10 @@ def _summary(
         "calibration_observability_note": "posterior σ / prior σ of each estimated "
         "calibration unknown (from the marginal); above 0.5 the drive adds little to the prior",
         "calibration_correlations": calibration_correlations(sol),
-        "warnings": solver_warnings(sol)
+        # unknowns whose σ the data and priors do not determine (σ null), named
+        "undetermined": sol.undetermined,
+        "warnings": list(pb.warnings)
+        + solver_warnings(sol)
         + calibration_warnings(c, sc)
         + observability_warnings(pb, sol, obs)
         + _outage_warnings(pb, outages)
@@ -400,8 +407,8 @@ def _rejected_warnings(pb: Problem, sol: Solution) -> list[str]:
     n, k = int(pb.fix_used.sum()), int(rejected.sum())  # the problem's fixes, those dropped
     if n and k / n > MAX_REJECTED_FRACTION:
         return [
-            f"{k} of {n} fixes ({k / n:.0%}) were left out as more than "
-            "gnss.reject_m from the smoothed antenna: check the GPS and the IMU noise settings"
+            f"{k} of {n} fixes ({k / n:.0%}) were left out as gross errors (beyond "
+            "gnss.reject_sigma and gnss.reject_min_m): check the GPS and the IMU noise settings"
         ]
     return []
 
@@ -421,13 +428,21 @@ MOUNTING_CONVENTION = (
 
 
 def solver_warnings(sol: Solution) -> list[str]:
-    """A warning when the solve stopped without converging (its stop reason says why)."""
-    if sol.converged:
-        return []
-    return [
-        f"the solve did not converge ({sol.stop_reason}) after {sol.iterations} iterations: "
-        "the estimates may be off; check the drive's notes, or raise solver.max_iterations"
-    ]
+    """A warning when the solve stopped without converging (its stop reason says why), and
+    one naming the unknowns whose σ is undetermined."""
+    out = []
+    if not sol.converged:
+        out.append(
+            f"the solve did not converge ({sol.stop_reason}) after {sol.iterations} "
+            "iterations: the estimates may be off; check the drive's notes, or raise "
+            "solver.max_iterations"
+        )
+    if sol.undetermined:
+        out.append(
+            "σ not determined (nothing in the drive or the priors pins these down; their "
+            "estimates are the priors' or arbitrary): " + "; ".join(sol.undetermined)
+        )
+    return out
 
 
 def calibration_warnings(c: NDArray[np.float64], sigma: NDArray[np.float64]) -> list[str]:
@@ -613,6 +628,7 @@ def run_smooth(
     the two. ``rate_hz``: rows per second of ``trajectory.csv`` (``states.csv`` keeps the
     states).
     """
+    t_start = time.perf_counter()
     check_rate(rate_hz)
     full = config if isinstance(config, SmoothConfig) else load_smooth_config(config)
     if time_order:
@@ -656,28 +672,40 @@ def run_smooth(
                 f"magnetometer calibrated from the circles: {mc.method}, "
                 f"residual {mc.residual_rms_t * 1e6:.2f} µT"
             )
+        t_calib = time.perf_counter() - t - t_read
         pb, sol, traj, timings = smooth_recording(
             rec, cfg, outages_s=list(outages), mag_model=mag_model, progress=say
         )
-        timings = {"reading_s": t_read, **timings}
+        timings = {
+            "reading_s": t_read,
+            **({"calibration_s": t_calib} if calib_from else {}),
+            **timings,
+        }
         if rec.imu is None:  # build_problem has refused it already
             raise InputError("the smoother needs an IMU stream")
+        t = time.perf_counter()
+        say(f"the trajectory at {rate_hz:g} Hz on the output grid")
         dense = grid_trajectory(pb, sol, rec.imu, rate_hz)
+        timings["trajectory_s"] = time.perf_counter() - t
         truth_traj = None
         ev: dict[str, Any] | None = None
         if truth is not None:
+            t = time.perf_counter()
             truth_traj, _ = load_truth(truth)
             overlap = check_overlap(dense.trajectory, truth_traj, "the smoothed run", str(truth))
             ev = trajectory_errors(dense.trajectory, truth_traj, list(outages), pb.first_message_ns)
             ev["warnings"] = same_drive_warnings(ev, overlap)
+            timings["truth_s"] = time.perf_counter() - t
         with folder.writing():
             t = time.perf_counter()
+            say(f"writing trajectory.csv ({len(dense.trajectory)} rows) and states.csv")
             if calib_data is not None:
                 write_json(stage / "calib.json", calib_data)
             write_trajectory_csv(dense.trajectory, stage / "trajectory.csv", dense.sigma)
             write_trajectory_csv(traj, stage / "states.csv", state_sigmas(sol))
             (stage / "config.toml").write_text(config_to_toml(full), encoding="utf-8")
             timings["writing_s"] = time.perf_counter() - t
+            t = time.perf_counter()
             summary = _summary(pb, sol, cfg, names, list(outages), timings, rcfg)
             if rec.gnss is not None:
                 fixes = fix_table(
@@ -689,6 +717,9 @@ def run_smooth(
                     summary["gps_fixes_rejected"],
                 )
                 write_fixes_csv(fixes, stage / "gnss_fixes.csv")
+            summary["reading"] = reading_summary(rec.report)
+            summary["warnings"] = reading_warnings(summary["reading"]) + summary["warnings"]
+            timings["summary_s"] = time.perf_counter() - t
             if ev is not None:
                 write_json(stage / "eval.json", ev)
                 summary["eval"] = ev
@@ -739,10 +770,11 @@ def run_smooth(
                 }
                 with folder.writing():
                     write_json(stage / "comparison.json", comparison)
-        from gnss_ins.smoother.report import write_smoother_report
-
         say("drawing the figures and the report")
+        t = time.perf_counter()
         with folder.writing():
+            from gnss_ins.smoother.report import write_smoother_report
+
             write_smoother_report(
                 stage,
                 pb,
@@ -754,9 +786,16 @@ def run_smooth(
                 list(outages),
                 figures,
                 base_summary,
+                progress=say,
             )
-            write_summary(stage / "summary.json", summary)
+            timings["report_s"] = time.perf_counter() - t
+            t = time.perf_counter()
+            say("writing the exports (trajectory.tum, trajectory.kml)")
+            write_summary(stage / "summary.json", summary)  # the exports read it
             write_default_exports(stage)
+            timings["exports_s"] = time.perf_counter() - t
+            timings["total_s"] = time.perf_counter() - t_start
+            write_summary(stage / "summary.json", summary)  # with every stage's time
     return SmoothResult(pb, sol, traj, summary, out_dir)
 
 

@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import re
 from pathlib import Path
+from types import SimpleNamespace
 
 import numpy as np
 import pytest
@@ -112,9 +113,9 @@ def test_the_headline_figure_draws_every_run_and_both_bounds(tmp_path: Path) -> 
 
     drawn: list[Figure] = []
 
-    def keep(fig: Figure, path: Path, settings: object = None) -> Path:
+    def keep(fig: Figure, path: Path, settings: object = None) -> SimpleNamespace:
         drawn.append(fig)
-        return path
+        return SimpleNamespace(path=path)
 
     rows = _rows()
     with pytest.MonkeyPatch.context() as mp:
@@ -141,9 +142,9 @@ def test_the_cdf_has_a_colour_per_estimator_and_a_style_per_duration(tmp_path: P
 
     drawn: list[Figure] = []
 
-    def keep(fig: Figure, path: Path, settings: object = None) -> Path:
+    def keep(fig: Figure, path: Path, settings: object = None) -> SimpleNamespace:
         drawn.append(fig)
-        return path
+        return SimpleNamespace(path=path)
 
     with pytest.MonkeyPatch.context() as mp:
         mp.setattr(study, "save_figure", keep)
