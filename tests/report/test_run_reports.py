@@ -248,6 +248,11 @@ def test_smoother_report_reads_like_a_report(run: tuple[Path, SmoothResult]) -> 
     w = res.summary["comparison"]["withheld_fix_error_m"]
     row = f"{w['smoother']['median']:.2f} / {w['smoother']['max']:.2f} m"
     assert row in body and f"{w['baseline']['median']:.2f} / " in body
+    # the hard iron used, with its σ (the correction's marginal)
+    mc = res.summary["mag_calibration"]
+    hx, sx = mc["hard_iron_t"][0] * 1e6, mc["hard_iron_sigma_t"][0] * 1e6
+    assert 0 < sx < 5.0 and "hard iron (with the correction), ±1σ" in body
+    assert f"{hx:.2f} ± {sx:.2f}, " in body
     # σ bands: the bias marginals exist and shrink nowhere to zero
     sb = res.solution.sigma_bias
     assert sb is not None and np.all(sb > 0)
@@ -287,6 +292,17 @@ def test_console_last_lines(run: tuple[Path, SmoothResult]) -> None:
     assert f"baseline {w['baseline']['median']:.2f}" in text
     assert "against the truth: horizontal RMSE smoother" in text
     assert not any(re.search(r"\d\.\d{5,}", line) for line in lines)  # rounded
+    # Why the solve stopped, said once ("converged: relative cost decrease ...").
+    assert lines[0].count("converged") == 1 and s["stop_reason"] in lines[0]
+    # Without an outage the baseline's numbers still show: its distance from the smoother,
+    # its x_c and mounting yaw with their σ.
+    quiet = {**s, "comparison": {**s["comparison"], "withheld_fix_error_m": {"n": 0}}}
+    b = s["baseline"]
+    line = next(ln for ln in smooth_text(quiet, out).splitlines() if ln.startswith("  baseline:"))
+    hd = s["comparison"]["horizontal_difference_m"]
+    assert f"{hd['rms']:.2f} m RMS (max {hd['max']:.2f} m)" in line
+    assert f"its x_c {b['x_c_m']:.3f} ± {b['x_c_sigma_m']:.3f} m" in line
+    assert f"mounting yaw {b['imu_mounting_yaw_deg']:.2f} ± " in line
 
 
 def test_correlations_from_the_covariance_or_the_summary() -> None:
