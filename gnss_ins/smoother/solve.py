@@ -740,9 +740,12 @@ def levenberg_marquardt(
                 readmitted += int(back.sum())
                 rejected = new_rejected
                 used = candidates & ~rejected
-                say(_rejection_line(int(out.sum()), int(back.sum()), gcfg))
                 current, normal = graph.normal(graph.at(current.values, current.point, used))
                 history[-1]["cost_after_rejection"] = current.cost
+                say(
+                    f"{_rejection_line(int(out.sum()), int(back.sum()), gcfg)}: the cost with "
+                    f"the fixes used now {current.cost:.6g} (the next decrease is from it)"
+                )
                 lam, marg = max(lam, s.initial_lambda * 1e-3), None
                 continue
         if stop is None:
