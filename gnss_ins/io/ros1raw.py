@@ -158,11 +158,12 @@ def _chunk_info(data: bytes, pos: int) -> tuple[int, int, int]:
     return _int(values, "chunk_pos", "<Q"), count, start + size
 
 
-def _chunk(data: bytes, pos: int) -> tuple[bytes, int]:
-    """A chunk's decompressed bytes and the end of the chunk record."""
+def _chunk(data: bytes, pos: int) -> tuple[bytes | memoryview, int]:
+    """A chunk's decompressed bytes (a view into ``data`` when it is not compressed: no
+    copy) and the end of the chunk record."""
     values, start, size = _record(data, pos, _OP_CHUNK)
     compression = _text(values, "compression")
-    raw = data[start : start + size]
+    raw = memoryview(data)[start : start + size]
     if compression == "none":
         return raw, start + size
     if compression == "bz2":
@@ -254,7 +255,7 @@ def read_ros1(path: Path) -> Ros1Bag:
         chunk_pos, n_conns, pos = _chunk_info(data, pos)
         infos.append((chunk_pos, n_conns))
 
-    chunks: list[bytes] = []
+    chunks: list[bytes | memoryview] = []
     base = 0
     entries: dict[int, list[tuple[NDArray[np.void], int, int]]] = {}
     for chunk_pos, n_conns in infos:
@@ -264,7 +265,10 @@ def read_ros1(path: Path) -> Ros1Bag:
             entries.setdefault(conn_id, []).append((found, base, base + len(chunk)))
         chunks.append(chunk)
         base += len(chunk)
+    # the chunks are views into the file's bytes where uncompressed: the peak is the file
+    # twice (4-hour drive: 0.44 GB bag), not three times
     joined = b"".join(chunks)
+    del chunks, data
     view = np.frombuffer(joined, dtype=np.uint8)  # the same bytes as each batch's view
 
     recv: dict[int, Int64Array] = {}
