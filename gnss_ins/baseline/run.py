@@ -297,6 +297,6 @@ def write_run_folder(
     images = write_figures(res, cal, drive, stage / "figures", cfg, figures, say)
     files += sorted((stage / "figures").iterdir())  # a pdf's PNG copy too
     files.append(write_html(stage / "report.html", res, summary, images))
-    say("writing the exports (trajectory.tum, trajectory.kml)")
+    say("writing the exports (TUM of the IMU and of base_link, KML)")
     files += write_default_exports(stage)
     return files

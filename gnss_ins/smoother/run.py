@@ -790,7 +790,7 @@ def run_smooth(
             )
             timings["report_s"] = time.perf_counter() - t
             t = time.perf_counter()
-            say("writing the exports (trajectory.tum, trajectory.kml)")
+            say("writing the exports (TUM of the IMU and of base_link, KML)")
             write_summary(stage / "summary.json", summary)  # the exports read it
             write_default_exports(stage)
             timings["exports_s"] = time.perf_counter() - t
