@@ -69,6 +69,7 @@ from dataclasses import dataclass, field
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
+from xml.sax.saxutils import escape
 
 import numpy as np
 from numpy.typing import NDArray
@@ -494,14 +495,6 @@ def kml_text(run: Run, tracks: list[Track]) -> str:
     import simplekml  # only the KML export needs it
 
     kml = simplekml.Kml(name=f"gnss-ins: {run.folder.name}")
-    fix_style = {}
-    for status, color in _FIX_COLORS.items():
-        st = simplekml.Style()
-        st.iconstyle.color = color
-        st.iconstyle.scale = 0.4
-        st.iconstyle.icon.href = "http://maps.google.com/mapfiles/kml/shapes/shaded_dot.png"
-        st.labelstyle.scale = 0
-        fix_style[status] = st
     kml.document.description = (
         f"{', '.join(t.name for t in tracks)}; the IMU's position, WGS-84 (altitude as "
         "the run has it, above mean sea level)"
@@ -527,21 +520,6 @@ def kml_text(run: Run, tracks: list[Track]) -> str:
                 )
             )
         )
-    if run.fixes is not None:
-        f = _reference_fixes(run)
-        folder = kml.newfolder(name="GNSS fixes")
-        folder.description = (
-            "the recorded fixes (the antenna) at their time of validity as estimated"
-        )
-        times = _iso_all(f.valid_ns)
-        for k in range(len(f)):
-            pt = folder.newpoint(
-                name="",
-                description=f"fix {f.status[k]}, received {_iso(int(f.stamp_ns[k]))}",
-                coords=[(round(float(f.lon_deg[k]), 9), round(float(f.lat_deg[k]), 9))],
-            )
-            pt.timestamp.when = times[k]
-            pt.style = fix_style[f.status[k]]
     marks = kml.newfolder(name="markers")
     for name, text, a, b in _markers(run):
         lon, lat, alt = _position_at(tracks[0], a)
@@ -552,7 +530,37 @@ def kml_text(run: Run, tracks: list[Track]) -> str:
             pt.timespan.begin, pt.timespan.end = _iso(a), _iso(b)
     # Not pretty-printed: simplekml does that through minidom, 3x slower than the rest.
     out: str = kml.kml(format=False)
+    if run.fixes is not None:  # the fixes' own folder, written here: one Placemark a fix
+        end = out.rindex("</Document>")
+        out = out[:end] + _kml_fixes_folder(_reference_fixes(run)) + out[end:]
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + out + "\n"
+
+
+def _kml_fixes_folder(f: FixTable) -> str:
+    """The GNSS fixes as a KML folder: a point a fix at its time of validity, coloured by
+    what the estimator did with it. Formatted directly: through simplekml a drive's 3600
+    fixes cost 0.5 s, as text 10 ms."""
+    styles = "".join(
+        f'<Style id="gnss-fix-{status}"><IconStyle><color>{color}</color><scale>0.4</scale>'
+        "<Icon><href>http://maps.google.com/mapfiles/kml/shapes/shaded_dot.png</href></Icon>"
+        "</IconStyle><LabelStyle><scale>0</scale></LabelStyle></Style>"
+        for status, color in _FIX_COLORS.items()
+    )
+    valid = _iso_all(f.valid_ns)
+    received = _iso_all(f.stamp_ns)
+    lon = np.round(f.lon_deg, 9).tolist()
+    lat = np.round(f.lat_deg, 9).tolist()
+    marks = "".join(
+        f"<Placemark><name></name><description>fix {escape(str(st))}, received {rc}"
+        f"</description><TimeStamp><when>{vd}</when></TimeStamp>"
+        f"<styleUrl>#gnss-fix-{escape(str(st))}</styleUrl>"
+        f"<Point><coordinates>{lo},{la}</coordinates></Point></Placemark>"
+        for st, rc, vd, lo, la in zip(f.status, received, valid, lon, lat, strict=True)
+    )
+    return (
+        "<Folder><name>GNSS fixes</name><description>the recorded fixes (the antenna) at "
+        f"their time of validity as estimated</description>{styles}{marks}</Folder>"
+    )
 
 
 def gpx_text(run: Run, tracks: list[Track]) -> str:
