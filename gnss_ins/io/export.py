@@ -783,20 +783,9 @@ def _track_topics(run: Run, track: Track, msgs: BagMessages) -> list[BagTopic]:
             )
 
     def navsat() -> Iterator[tuple[int, Msg]]:
-        status = ty["sensor_msgs/msg/NavSatStatus"](status=0, service=1)  # a fix, GPS
-        for k, stamp in enumerate(t.stamp_ns.tolist()):
-            yield (
-                stamp,
-                ty["sensor_msgs/msg/NavSatFix"](
-                    header=msgs.header(stamp, IMU_FRAME_ID, k),
-                    status=status,
-                    latitude=float(t.lat_deg[k]),
-                    longitude=float(t.lon_deg[k]),
-                    altitude=float(t.alt_m[k]),
-                    position_covariance=fix_cov[k],
-                    position_covariance_type=fix_type,
-                ),
-            )
+        return _navsat_messages(
+            msgs, t.stamp_ns, t.lat_deg, t.lon_deg, t.alt_m, IMU_FRAME_ID, fix_cov, fix_type
+        )
 
     return [
         BagTopic(f"/{track.name}/odometry", "nav_msgs/msg/Odometry", odometry()),
@@ -867,26 +856,41 @@ def _fix_topic(run: Run, msgs: BagMessages) -> list[BagTopic]:
     if run.fixes is None:
         return []
     f = _reference_fixes(run)
+    unknown = np.zeros((len(f), 9))
+    fixes = _navsat_messages(
+        msgs, f.valid_ns, f.lat_deg, f.lon_deg, f.alt_m, ANTENNA_FRAME_ID, unknown,
+        _COVARIANCE_TYPE_UNKNOWN,
+    )  # fmt: skip
+    return [BagTopic("/gnss/fix", "sensor_msgs/msg/NavSatFix", fixes)]
+
+
+def _navsat_messages(
+    msgs: BagMessages,
+    stamp_ns: NDArray[np.int64],
+    lat_deg: FloatArray,
+    lon_deg: FloatArray,
+    alt_m: FloatArray,
+    frame_id: str,
+    covariance: FloatArray,
+    covariance_type: int,
+) -> Iterator[tuple[int, Msg]]:
+    """``sensor_msgs/NavSatFix`` messages (a GPS fix) of positions in ``frame_id``, each
+    with its row of ``covariance`` (N, 9)."""
     ty = msgs.types
-    status = ty["sensor_msgs/msg/NavSatStatus"](status=0, service=1)
-    unknown = np.zeros(9)
-
-    def fixes() -> Iterator[tuple[int, Msg]]:
-        for k, stamp in enumerate(f.valid_ns.tolist()):
-            yield (
-                stamp,
-                ty["sensor_msgs/msg/NavSatFix"](
-                    header=msgs.header(stamp, ANTENNA_FRAME_ID, k),
-                    status=status,
-                    latitude=float(f.lat_deg[k]),
-                    longitude=float(f.lon_deg[k]),
-                    altitude=float(f.alt_m[k]),
-                    position_covariance=unknown,
-                    position_covariance_type=_COVARIANCE_TYPE_UNKNOWN,
-                ),
-            )
-
-    return [BagTopic("/gnss/fix", "sensor_msgs/msg/NavSatFix", fixes())]
+    status = ty["sensor_msgs/msg/NavSatStatus"](status=0, service=1)  # a fix, GPS
+    for k, stamp in enumerate(stamp_ns.tolist()):
+        yield (
+            stamp,
+            ty["sensor_msgs/msg/NavSatFix"](
+                header=msgs.header(stamp, frame_id, k),
+                status=status,
+                latitude=float(lat_deg[k]),
+                longitude=float(lon_deg[k]),
+                altitude=float(alt_m[k]),
+                position_covariance=covariance[k],
+                position_covariance_type=covariance_type,
+            ),
+        )
 
 
 def write_odometry_bag(

@@ -88,6 +88,20 @@ def _estimators(rows: Sequence[dict[str, str]]) -> list[str]:
     )
 
 
+def _by_duration(rows: Sequence[dict[str, str]]) -> dict[str, dict[float, list[dict[str, str]]]]:
+    """The rows that have an outage duration, by estimator (smoother first) and duration
+    (ascending)."""
+    timed = [r for r in rows if r.get("duration_s", "") != ""]
+    out: dict[str, dict[float, list[dict[str, str]]]] = {}
+    for est in _estimators(timed):
+        per: dict[float, list[dict[str, str]]] = defaultdict(list)
+        for r in timed:
+            if r["estimator"] == est:
+                per[_num(r["duration_s"])].append(r)
+        out[est] = dict(sorted(per.items()))
+    return out
+
+
 def _color(est: str, k: int) -> str:
     return COLORS.get(est, f"C{2 + k}")
 
@@ -112,10 +126,8 @@ def duration_table(rows: Sequence[dict[str, str]]) -> list[DurationRow]:
     """Per estimator and outage duration: median, worst fix, runs and error/σ (module
     docstring), from the rows of ``results.csv``; empty for a study without durations."""
     out = []
-    groups = _by([r for r in rows if r.get("duration_s", "") != ""], "estimator", "duration_s")
-    for est in _estimators(rows):
-        for d in sorted({_num(k[1]) for k in groups if k[0] == est}):
-            rs = [r for (e, dd), g in groups.items() if e == est and _num(dd) == d for r in g]
+    for est, per in _by_duration(rows).items():
+        for d, rs in per.items():
             ok = [r for r in rs if r["status"] == "ok"]
             med, worst = _values(ok, "withheld_median_m"), _values(ok, "withheld_max_m")
             n = np.array([_num(r.get("withheld_n", "")) for r in ok])
@@ -157,21 +169,21 @@ def duration_figure(
     """The headline figure (module docstring): every run's point, the median line, and the
     free-inertial bounds of ``terms`` (left out when None)."""
     metric = "withheld_median_m"
-    groups = _by([r for r in rows if r.get("duration_s", "") != ""], "estimator", "duration_s")
+    groups = _by_duration(rows)
     if not groups:
         return None
     fig = new_figure(8.0, 5.5)
     ax = fig.subplots()
-    ests = _estimators([r for g in groups.values() for r in g])
+    ests = list(groups)
     all_d: list[float] = []
     for k, est in enumerate(ests):
-        durs = sorted({_num(key[1]) for key in groups if key[0] == est})
+        durs = list(groups[est])
         all_d += durs
         color = _color(est, k)
         medians = []
         for d in durs:
             v = _values(
-                [r for (e, dd), rs in groups.items() if e == est and _num(dd) == d for r in rs],
+                groups[est][d],
                 metric,
             )
             x = np.full(v.size, d * (1.0 + _jitter(k, len(ests), 0.04)))
@@ -213,19 +225,19 @@ def duration_figure(
 
 def worst_fix_figure(rows: Sequence[dict[str, str]], path: Path) -> Path | None:
     """Each run's largest withheld-fix error against the duration, the worst run as a line."""
-    groups = _by([r for r in rows if r.get("duration_s", "") != ""], "estimator", "duration_s")
+    groups = _by_duration(rows)
     if not groups:
         return None
     fig = new_figure(8.0, 4.5)
     ax = fig.subplots()
-    ests = _estimators([r for g in groups.values() for r in g])
+    ests = list(groups)
     drawn = False
     for k, est in enumerate(ests):
-        durs = sorted({_num(key[1]) for key in groups if key[0] == est})
+        durs = list(groups[est])
         worst = []
         for d in durs:
             v = _values(
-                [r for (e, dd), rs in groups.items() if e == est and _num(dd) == d for r in rs],
+                groups[est][d],
                 "withheld_max_m",
             )
             drawn |= bool(v.size)
@@ -237,7 +249,7 @@ def worst_fix_figure(rows: Sequence[dict[str, str]], path: Path) -> Path | None:
         return None
     ax.set_xscale("log")
     ax.set_yscale("log")
-    ticks = sorted({_num(key[1]) for key in groups})
+    ticks = sorted({d for per in groups.values() for d in per})
     ax.set_xticks(ticks, [f"{d:g}" for d in ticks])
     ax.minorticks_off()
     ax.set_xlabel("GPS outage duration (s)")

@@ -123,10 +123,6 @@ class RowBlock:
     def columns(self, s: int) -> slice:
         return slice(0, s) if self.cols is None else self.cols
 
-    @property
-    def rows(self) -> int:
-        return int(self.b.size)
-
 
 def _unique_runs(idx: IntArray) -> list[NDArray[np.intp]]:
     """Positions of ``idx`` (non-decreasing) split into runs of distinct values: the r-th
@@ -281,8 +277,7 @@ class Factor:
     def __init__(self, normal: Normal, mu: float, rhs: FloatArray | None = None) -> None:
         L = normal.layout
         self.layout = L
-        self.mu = mu
-        self._blocks: tuple[FloatArray, FloatArray, FloatArray] | None = None
+        self._blocks: tuple[FloatArray, FloatArray] | None = None
         d = normal.scale()
         self.d = d
         ab, Bs = normal.scaled()
@@ -295,7 +290,6 @@ class Factor:
             self.cb = sl.cholesky_banded(ab, lower=True, overwrite_ab=True, check_finite=False)
         except np.linalg.LinAlgError as err:
             raise SingularError(_leading_minor(err)) from None
-        self.Bs = Bs
         r = None if rhs is None else rhs / d
         # Bordered Cholesky: F = L⁻¹B̃, S = D̃_c + μI − FᵀF (the right-hand side's state part
         # forward in the same triangular solve)
@@ -316,8 +310,8 @@ class Factor:
         if r is not None:
             self.x = self._finish(z1, r[L.n_state :]) / d
 
-    def blocks(self) -> tuple[FloatArray, FloatArray, FloatArray]:
-        """The factor's blocks: L_kk (n, s, s), W_k = L_kk⁻¹, L_{k+1,k} (n − 1, s, s)."""
+    def blocks(self) -> tuple[FloatArray, FloatArray]:
+        """The factor's blocks: W_k = L_kk⁻¹ (n, s, s) and L_{k+1,k} (n − 1, s, s)."""
         if self._blocks is None:
             n, s = self.layout.n, self.layout.s
             cb = self.cb
@@ -329,7 +323,7 @@ class Factor:
             # L_{k+1,k}[a, b] = L[(k+1)s + a, ks + b] = cb[s + a − b, ks + b]
             Lnext: FloatArray = cb[(s + a2 - b2)[None], base[:-1, :, None] + b2[None]]
             W: FloatArray = np.linalg.inv(Lkk).astype(np.float64, copy=False)
-            self._blocks = (Lkk, W, Lnext)
+            self._blocks = (W, Lnext)
         return self._blocks
 
     def _forward(self, rhs: FloatArray) -> FloatArray:
@@ -338,7 +332,7 @@ class Factor:
         them) for many (tbtrs solves them one at a time)."""
         if rhs.ndim == 2 and rhs.shape[1] >= BLOCK_RHS:
             n, s = self.layout.n, self.layout.s
-            _, W, Lnext = self.blocks()
+            W, Lnext = self.blocks()
             b = rhs.reshape(n, s, -1)
             y = np.empty_like(b)
             y[0] = W[0] @ b[0]
@@ -354,7 +348,7 @@ class Factor:
         """L⁻ᵀ rhs (x_k = W_kᵀ (y_k − L_{k+1,k}ᵀ x_{k+1}) for many right-hand sides)."""
         if rhs.ndim == 2 and rhs.shape[1] >= BLOCK_RHS:
             n, s = self.layout.n, self.layout.s
-            _, W, Lnext = self.blocks()
+            W, Lnext = self.blocks()
             Wt, Lt = np.swapaxes(W, 1, 2), np.swapaxes(Lnext, 1, 2)
             y = rhs.reshape(n, s, -1)
             x = np.empty_like(y)
@@ -386,7 +380,7 @@ class Factor:
         """The diagonal blocks of the inverse (module docstring), unscaled."""
         L = self.layout
         n, s, c = L.n, L.s, L.c
-        _, W, Lnext = self.blocks()
+        W, Lnext = self.blocks()
         Wt = np.swapaxes(W, 1, 2)
         P = Wt @ W
         Z = np.empty((n, s, s))

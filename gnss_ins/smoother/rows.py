@@ -246,11 +246,3 @@ def evaluate(
                 "mag", mi, [(POSE, Jp * scale_mag)], -(rw * np.sqrt(w))[:, None], Jc * scale_mag
             )
     return Evaluation(float(sum(costs.values())), costs, gnss_weight, out.blocks)
-
-
-def gross_errors(pb: Problem, point: Point, fix_used: BoolArray, limit_m: float) -> IntArray:
-    """Used fixes whose horizontal distance to the predicted antenna exceeds ``limit_m``."""
-    used = np.flatnonzero(fix_used)
-    d = np.hypot(*(antenna_at_states(pb, point, used)[:, :2] - pb.z_enu[used, :2]).T)
-    out: IntArray = used[d > limit_m]
-    return out

@@ -493,11 +493,16 @@ class Marginals:
     ridge: float  # 0: the undamped system factored as it is
 
 
-def marginals_of(graph: DriveGraph, normal: Normal) -> Marginals:
+def factor_at_solution(graph: DriveGraph, normal: Normal) -> tuple[Factor, float]:
+    """:func:`undamped_factor`, a failure even with the ridges as one line naming where."""
     try:
-        fac, ridge = undamped_factor(normal)
+        return undamped_factor(normal)
     except SingularError as err:
-        raise graph.indeterminate(err.column, "system of the marginals (the uncertainty)") from None
+        raise graph.indeterminate(err.column, "system at the solution (the uncertainty)") from None
+
+
+def marginals_of(graph: DriveGraph, normal: Normal) -> Marginals:
+    fac, ridge = factor_at_solution(graph, normal)
     return Marginals(fac, fac.covariance(), ridge)
 
 
@@ -581,17 +586,7 @@ def marginal_sigmas(graph: DriveGraph, final: Iterate, m: Marginals) -> Uncertai
 # Gross GNSS errors
 
 
-@dataclass(frozen=True)
-class GrossTest:
-    """The normalised residual of every candidate fix (NaN elsewhere) and the fixes over
-    the limit."""
-
-    statistic: FloatArray  # (N,)
-    distance_m: FloatArray  # (N,) horizontal
-    reject: BoolArray  # (N,)
-
-
-def gross_error_test(graph: DriveGraph, it: Iterate, cov: Covariance) -> GrossTest:
+def gross_error_test(graph: DriveGraph, it: Iterate, cov: Covariance) -> BoolArray:
     """Every fix the problem offers, used or not, against its σ at ``it``:
 
         d_k = (z_k − antenna_k − e_k)_EN,   σ²_k = σ_w²/w_k ∓ Var(antenna_k + e_k)
@@ -599,15 +594,12 @@ def gross_error_test(graph: DriveGraph, it: Iterate, cov: Covariance) -> GrossTe
     (− for a fix the fit used, with its robust weight w_k: the residual's own variance;
     + for one left out: the prediction's), Var from the marginals (the Jacobians of the
     GNSS factor through the state's block and the calibration). A fix is left out when
-    ‖d_k/σ_k‖ > ``reject_sigma`` and |d_k| > ``reject_min_m``."""
+    ‖d_k/σ_k‖ > ``reject_sigma`` and |d_k| > ``reject_min_m``; returns those (N,)."""
     pb, cfg = graph.problem, graph.cfg
-    n = graph.n
     cand = np.flatnonzero(pb.fix_used)
-    stat = np.full(n, np.nan)
-    dist = np.full(n, np.nan)
-    reject = np.zeros(n, dtype=bool)
+    reject = np.zeros(graph.n, dtype=bool)
     if not cand.size:
-        return GrossTest(stat, dist, reject)
+        return reject
     pt = it.point
     e = pt.gnss_error[cand] if graph.correlated else None
     r, Jp, Jv, Jb, Jc = gnss_residual(
@@ -641,12 +633,10 @@ def gross_error_test(graph: DriveGraph, it: Iterate, cov: Covariance) -> GrossTe
     v_res = np.where(used[:, None], white - var_h, white + var_h)
     testable = np.all(v_res > 1e-6 * white, axis=1)  # a fix that alone fixes its state: no test
     d = -r[:, :2]  # z − prediction
-    t = np.sqrt(np.sum(d**2 / np.where(testable[:, None], v_res, 1.0), axis=1))
-    stat[cand] = np.where(testable, t, 0.0)
-    dist[cand] = np.hypot(d[:, 0], d[:, 1])
+    stat = np.sqrt(np.sum(d**2 / np.where(testable[:, None], v_res, 1.0), axis=1))
     g = cfg.gnss
-    reject[cand] = (stat[cand] > g.reject_sigma) & (dist[cand] > g.reject_min_m)
-    return GrossTest(stat, dist, reject)
+    reject[cand] = testable & (stat > g.reject_sigma) & (np.hypot(*d.T) > g.reject_min_m)
+    return reject
 
 
 # ---------------------------------------------------------------------------------------
@@ -734,7 +724,7 @@ def levenberg_marquardt(
             checks_left -= 1
             settle_pending = False
             marg = marginals_of(graph, normal)
-            new_rejected = candidates & gross_error_test(graph, current, marg.covariance).reject
+            new_rejected = candidates & gross_error_test(graph, current, marg.covariance)
             if not np.array_equal(new_rejected, rejected):
                 back, out = rejected & ~new_rejected, new_rejected & ~rejected
                 readmitted += int(back.sum())
@@ -837,11 +827,7 @@ def fitted_system(pb: Problem, cfg: SmootherConfig, sol: Solution) -> tuple[Labe
     graph = DriveGraph(pb, cfg, sol.point)
     it = graph.at(values_of(sol.point), sol.point, sol.fix_used, jacobians=True)
     _, normal = graph.normal(it)
-    try:
-        fac, _ = undamped_factor(normal)
-    except SingularError as err:
-        raise graph.indeterminate(err.column, "system at the solution") from None
-    return labelled_system(normal.rows, graph.layout), fac
+    return labelled_system(normal.rows, graph.layout), factor_at_solution(graph, normal)[0]
 
 
 # ---------------------------------------------------------------------------------------
@@ -874,19 +860,14 @@ def solve(
     final = lm.final
     unc = None
     kept = None
+    marg = lm.marginals  # the last gross-error test's, at the solution (or None)
     if cfg.solver.marginals:
         t = time.perf_counter()
-        marg = lm.marginals if lm.marginals is not None else marginals_of(graph, lm.normal)
+        marg = marg or marginals_of(graph, lm.normal)
         unc = marginal_sigmas(graph, final, marg)
         timings["marginals_s"] = time.perf_counter() - t
     if keep_system:
-        if lm.marginals is not None:
-            fac = lm.marginals.factor
-        else:
-            try:
-                fac, _ = undamped_factor(lm.normal)
-            except SingularError as err:
-                raise graph.indeterminate(err.column, "system at the solution") from None
+        fac = marg.factor if marg is not None else factor_at_solution(graph, lm.normal)[0]
         kept = FinalSystem(graph.layout, lm.normal.rows, fac)
     pt = final.point
     return Solution(
