@@ -29,6 +29,7 @@ CHOICES: dict[str, tuple[str, ...]] = {
     "read.time_order": ("error", "sort"),
     "read.mag_unit": ("auto", "gauss", "tesla"),
     "read.imu_frame": ("auto", "frd", "flu"),
+    "read.imu_glitches": ("drop", "keep"),
 }
 
 
@@ -54,6 +55,9 @@ class ReadConfig:
     max_raw_mismatch_fraction: float = field(default=0.05, metadata=FRACTION)
     # a gap is a step longer than this many median periods
     gap_factor: float = field(default=2.5, metadata={"min": 1.0})
+    # one-sample IMU jumps of many g between agreeing neighbours (gnss_ins.glitches):
+    # "drop" them (counted), or "keep" them (counted as kept)
+    imu_glitches: str = "drop"
 
 
 @dataclass(frozen=True)

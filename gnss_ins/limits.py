@@ -9,6 +9,10 @@ Sensor ranges (VN-100 datasheet; any car IMU the lab uses is inside them)
     accelerometer ±16 g, gyro ±2000 °/s, magnetometer ±2.5 G. A sample beyond these is not
     a measurement (a parse error, a driver bug, a damaged message).
 
+Glitches inside the ranges
+    one sample that jumps from both its (agreeing) neighbours by more than 3 g or 1 rad/s
+    is not a car either (:mod:`gnss_ins.glitches`): the reader leaves it out, counted.
+
 Supported rates
     IMU: the smoother preintegrates between 1 Hz states and carries each state to the
     non-holonomic sub-samples at 5 Hz with the IMU increments; the baseline low-passes at
@@ -54,3 +58,12 @@ IMU_RECOMMENDED_RATE_HZ = 20.0
 
 GNSS_RATE_HZ = (0.5, 10.0)
 """GNSS fix rates the estimators were tested with; outside them reading warns."""
+
+GLITCH_ACCEL_MPS2 = 3.0 * STANDARD_GRAVITY_MPS2
+"""Smallest one-sample accelerometer jump (from both neighbours, which agree) that is a
+glitch rather than a car, m/s² (3 g; :mod:`gnss_ins.glitches`). A car's largest genuine
+one-sample peak in the real recordings is 14.4 m/s² (a pothole on drive1)."""
+
+GLITCH_GYRO_RADPS = 1.0
+"""Smallest one-sample gyro jump that is a glitch, rad/s (57 °/s; the real recordings'
+largest genuine one-sample peak is 0.25 rad/s)."""

@@ -163,6 +163,9 @@ def write_figures(
     return out
 
 
+NO_ROWS: list[list[float]] = [[], [], []]
+"""Soft-iron σ rows for a calibration that has none (one per row of the matrix)."""
+
 HEADING_LABELS = {  # summary.json's names as the page says them
     "raw_mag": "raw magnetometer",
     "calibrated_mag": "calibrated magnetometer",
@@ -313,7 +316,7 @@ def write_html(
                                 )
                                 for row, srow in zip(
                                     mc["soft_iron"],
-                                    [*sig.get("soft_iron", []), *[[]] * 3][: len(mc["soft_iron"])],
+                                    [*sig.get("soft_iron", []), *NO_ROWS][: len(mc["soft_iron"])],
                                     strict=True,
                                 )
                             ),

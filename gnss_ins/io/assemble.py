@@ -11,7 +11,8 @@ Given the streams the bag and CSV readers found (:mod:`gnss_ins.io.native`), thi
    that stay near the receive time but step 0.25 ms and jump 0.99 s;
 3. checks time order (backwards stamps are an error unless ``time_order = "sort"``), drops
    exact duplicate messages, non-finite samples and samples beyond the sensor's range
-   (:mod:`gnss_ins.limits`), GPS positions outside ±90°/±180°, counting each;
+   (:mod:`gnss_ins.limits`), single-sample IMU glitches inside the range
+   (:mod:`gnss_ins.glitches`), GPS positions outside ±90°/±180°, counting each;
 4. decides the **IMU frame** (FRD or FLU) from the sign of gravity on z at rest and converts
    to body FLU;
 5. decides the **magnetometer unit** (gauss or tesla) from the field's magnitude (Earth's field
@@ -38,6 +39,7 @@ from numpy.typing import NDArray
 from gnss_ins.config import Config
 from gnss_ins.conventions import GAUSS_TO_TESLA, frd_to_flu
 from gnss_ins.errors import InputError, RawLineError, TimestampError, TopicError
+from gnss_ins.glitches import imu_glitch_mask
 from gnss_ins.io.lines import (
     GgaLine,
     GllLine,
@@ -62,6 +64,8 @@ from gnss_ins.io.native import (
 from gnss_ins.limits import (
     ACCEL_RANGE_MPS2,
     EARTH_FIELD_T,
+    GLITCH_ACCEL_MPS2,
+    GLITCH_GYRO_RADPS,
     GNSS_RATE_HZ,
     GYRO_RANGE_RADPS,
     IMU_MAX_RATE_HZ,
@@ -482,6 +486,48 @@ def _mag_in_range(
     return out
 
 
+def _glitches(
+    label: str,
+    stamp_ns: Int64Array,
+    accel: FloatArray,
+    gyro: FloatArray,
+    cfg: Config,
+    counts: Counter[str],
+    report: ReadReport,
+) -> NDArray[np.bool_]:
+    """The IMU samples to keep: all but the single-sample glitches (:mod:`gnss_ins.glitches`)
+    when ``read.imu_glitches = "drop"``; counted and noted either way.
+
+    A glitch is dropped, not replaced by the mean of its neighbours: the estimators
+    integrate between consecutive samples (the smoother's increments take the midpoint of
+    each pair, the baseline interpolates), so a missing sample already is the neighbours'
+    linear interpolation (measured on a 10-min simulated drive: both give the same errors
+    to 0.1 mm), without the series holding a value the sensor never gave; and a dropped
+    sample is counted where the reader counts every other (``reading.dropped``: messages −
+    samples). The sample's magnetometer field and attitude are kept: they are not glitched.
+    """
+    acc, gyr = imu_glitch_mask(accel, gyro)
+    bad = acc | gyr
+    if not bad.any():
+        return np.ones(len(stamp_ns), dtype=bool)
+    n = int(np.count_nonzero(bad))
+    drop = cfg.read.imu_glitches == "drop"
+    counts["imu_glitches_dropped" if drop else "imu_glitches_kept"] += n
+    t_s = (stamp_ns[bad] - stamp_ns[0]) / 1e9
+    at = ", ".join(f"{t:.2f}" for t in t_s[:5]) + (", …" if n > 5 else "")
+    k = np.flatnonzero(bad)
+    jump = np.abs(accel[k] - 0.5 * (accel[k - 1] + accel[k + 1])).max()
+    report.notes.append(
+        f"{label}: {n} single-sample IMU glitches {'dropped' if drop else 'kept'} "
+        f"({int(np.count_nonzero(acc))} accelerometer, {int(np.count_nonzero(gyr))} gyro: a "
+        f"jump from both agreeing neighbours of more than {GLITCH_ACCEL_MPS2:.0f} m/s² or "
+        f"{GLITCH_GYRO_RADPS:g} rad/s; largest accelerometer jump {jump:.3g} m/s²) at {at} s"
+        + ("" if drop else '; kept because read.imu_glitches = "keep"')
+    )
+    out: NDArray[np.bool_] = ~bad if drop else np.ones(len(stamp_ns), dtype=bool)
+    return out
+
+
 def _imu(
     imu: NativeImu, cfg: Config, report: ReadReport
 ) -> tuple[ImuSeries, MagSeries | None, AttitudeSeries | None, str, Decision | None]:
@@ -526,8 +572,9 @@ def _imu(
     st = stamps[idx]
     accel, gyro = imu.accel[idx], imu.gyro[idx]
     raw = [imu.raw[i] for i in idx] if imu.raw is not None else None
+    keep = _glitches(label, st, accel, gyro, cfg, counts, report)
 
-    frame, fdec = _decide_frame(label, st, accel, gyro, cfg)
+    frame, fdec = _decide_frame(label, st[keep], accel[keep], gyro[keep], cfg)
 
     # Raw lines: parse, count, and convert the decoded values to the file's frame.
     lines = unwrap_raw_many(raw) if raw is not None else []
@@ -599,14 +646,14 @@ def _imu(
 
     accel_flu = accel if frame == "flu" else frd_to_flu(accel)
     gyro_flu = gyro if frame == "flu" else frd_to_flu(gyro)
-    raw_kept = tuple(lines)
-    series = ImuSeries(st, accel_flu, gyro_flu, raw_kept)
+    raw_kept = tuple(line for line, k in zip(lines, keep, strict=True) if k) if lines else ()
+    series = ImuSeries(st[keep], accel_flu[keep], gyro_flu[keep], raw_kept)
     report.streams.append(
         stream_report(
             "imu",
             imu.origin,
             n_msgs + sum(imu.skipped.values()),
-            st,
+            series.stamp_ns,
             cfg,
             counts,
             [tdec, fdec],
@@ -937,8 +984,11 @@ def assemble(
             source = Decision(
                 "attitude_source", att_src, "VN-100 yaw/pitch/roll, NED, magnetic north"
             )
+            rep = report.stream("imu")
+            # (the IMU's samples before its glitches left: the attitude is not glitched)
+            n_att = len(imu) + (rep.counts.get("imu_glitches_dropped", 0) if rep else 0)
             report.streams.append(
-                stream_report("attitude", imu_n.origin, len(imu), att.stamp_ns, cfg, {}, [source])
+                stream_report("attitude", imu_n.origin, n_att, att.stamp_ns, cfg, {}, [source])
             )
     if isinstance(mag_n, NativeMag):
         mag = _mag(mag_n, frame, fdec, cfg, report)

@@ -126,6 +126,14 @@ class ImuConfig:
     accel_scale_sigma: float = 1.0e-3
     gyro_misalignment_sigma_deg: float = 0.05
     accel_misalignment_sigma_deg: float = 0.05
+    # In-range glitches: glitch_count single samples, each on one random axis, whose value
+    # is replaced by ±glitch_accel_mps2 (inside the ±16 g range, so the range check keeps
+    # them), or, when glitch_gyro_radps > 0, on a random axis of either sensor (a gyro
+    # axis reads ±glitch_gyro_radps). Drawn from their own random stream: 0 glitches
+    # leaves every other output unchanged. Listed in truth.json (imu_glitches).
+    glitch_count: int = field(default=0, metadata=span(0, 100000))
+    glitch_accel_mps2: float = field(default=140.0, metadata=span(0.0, 156.0))
+    glitch_gyro_radps: float = field(default=0.0, metadata=span(0.0, 34.0))
 
 
 @dataclass(frozen=True)

@@ -68,6 +68,11 @@ def simulate_command(
             f"{len(g['outliers'])} outliers), horizontal error RMS "
             f"{g['horizontal_error_rms_m']:.2f} m without outliers and first fixes",
             f"  x_c {cfg.vehicle.x_c_m} m, declination {result.params['declination_deg']:.2f}°",
+            *(
+                [f"  {len(glitches)} in-range IMU glitches injected (truth.json imu_glitches)"]
+                if (glitches := result.params.get("imu_glitches"))
+                else []
+            ),
             f"  wrote {', '.join(p.name for p in paths.values())} in {out_dir}",
         ]
     )

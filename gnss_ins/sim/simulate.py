@@ -11,7 +11,9 @@ off leaves the others unchanged, and the trajectory never depends on the noise):
   (b₀ ~ N(0, σ_b) per axis); n is white with σ = density·√rate, plus vehicle vibration
   (oscillatory: zero-mean velocity; idle level at rest rising with speed).
   Earth rotation is not simulated (below the VN-100's bias stability).
-  Output in the VN-100 frame (FRD) by default.
+  Output in the VN-100 frame (FRD) by default. ``imu.glitch_count`` single samples may
+  be replaced by in-range glitches (±``glitch_accel_mps2`` on one axis, or
+  ±``glitch_gyro_radps``), from their own random stream, listed in ``truth.json``.
 * Magnetometer: m = A·(R_imuᵀ m_ENU) + b + d(t) + n, the World Magnetic Model field for the
   start place and date, soft iron A and hard iron b in the IMU's axes (tesla), d a slowly
   varying Gauss-Markov disturbance (the car's own changing field); gauss or tesla.
@@ -29,7 +31,7 @@ antenna in the IMU's axes.
 
 ``noiseless=True`` keeps the kinematics, the mounting, distortions (hard/soft iron),
 latency and outages, and removes every random error (scale factors, misalignment and the
-magnetic disturbance included), bias, outlier and the first-fix offset.
+magnetic disturbance included), bias, outlier, IMU glitch and the first-fix offset.
 """
 
 from __future__ import annotations
@@ -67,7 +69,7 @@ from gnss_ins.io.trajectory import write_trajectory_csv
 from gnss_ins.io.writer import write_bag
 from gnss_ins.recording import ReadReport, Recording
 from gnss_ins.series import AttitudeSeries, GnssSeries, ImuSeries, MagSeries, Trajectory
-from gnss_ins.sim.config import SimConfig
+from gnss_ins.sim.config import ImuConfig, SimConfig
 from gnss_ins.sim.kinematics import Kinematics, Motion, point_kinematics
 from gnss_ins.sim.scenario import build_scenario
 
@@ -149,6 +151,38 @@ def _oscillation(rng: np.random.Generator, n: int) -> FloatArray:
     return out
 
 
+def _glitches(
+    rng: np.random.Generator, imu_c: ImuConfig, n: int, accel: FloatArray, gyro: FloatArray
+) -> list[dict[str, Any]]:
+    """Put ``imu.glitch_count`` single-sample glitches into ``accel`` / ``gyro`` (FLU, in
+    place) and describe them (sample, sensor, FLU axis, value).
+
+    The samples are drawn one per equal block of the drive, away from the block's edges
+    (at least 2 samples between two glitches: each is a single sample between clean
+    neighbours, as the reader's rule expects), never the first or last sample.
+    """
+    count = imu_c.glitch_count
+    if count == 0:
+        return []
+    block = (n - 2) // count
+    if block < 5:
+        raise ConfigError(
+            f"imu.glitch_count = {count} glitches do not fit {n} IMU samples (at least 5 "
+            "samples each): lower imu.glitch_count or lengthen the drive"
+        )
+    sensors = ("accel", "gyro") if imu_c.glitch_gyro_radps > 0 else ("accel",)
+    out: list[dict[str, Any]] = []
+    for j in range(count):
+        i = 1 + j * block + int(rng.integers(1, block - 1))
+        sensor = sensors[int(rng.integers(len(sensors)))]
+        axis = int(rng.integers(3))
+        sign = 1.0 if rng.random() < 0.5 else -1.0
+        size = imu_c.glitch_accel_mps2 if sensor == "accel" else imu_c.glitch_gyro_radps
+        (accel if sensor == "accel" else gyro)[i, axis] = sign * size
+        out.append({"sample": i, "sensor": sensor, "axis_flu": "xyz"[axis], "value": sign * size})
+    return out
+
+
 def _rms_h(err: FloatArray, outliers: NDArray[np.int64], first: int) -> float:
     """Horizontal RMS of the GNSS errors, leaving out outliers and the first fixes."""
     keep = np.ones(len(err), dtype=bool)
@@ -168,8 +202,8 @@ def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
     frame = LocalFrame(sc.start_lat_deg, sc.start_lon_deg, sc.start_alt_m)
     field: EarthField = earth_field(sc.start_lat_deg, sc.start_lon_deg, sc.start_alt_m, when)
     g = normal_gravity_mps2(sc.start_lat_deg, sc.start_alt_m)
-    seeds = np.random.SeedSequence(sc.seed).spawn(6)
-    rng_imu, rng_mag, rng_gnss, rng_ahrs, rng_cal, rng_dist = (
+    seeds = np.random.SeedSequence(sc.seed).spawn(7)  # (the first 6 as spawn(6) gives)
+    rng_imu, rng_mag, rng_gnss, rng_ahrs, rng_cal, rng_dist, rng_glitch = (
         np.random.default_rng(s) for s in seeds
     )
     v = cfg.vehicle
@@ -218,6 +252,7 @@ def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
         idle_g, moving_g = v.vibration_idle_gyro_radps, v.vibration_moving_gyro_radps
         accel = accel + _oscillation(rng_imu, n) * (idle_a + (moving_a - idle_a) * level)
         gyro = gyro + _oscillation(rng_imu, n) * (idle_g + (moving_g - idle_g) * level)
+    glitches = [] if noiseless else _glitches(rng_glitch, imu_c, n, accel, gyro)
 
     # --- magnetometer --------------------------------------------------------------------
     RT = np.swapaxes(enu_R_imu, -1, -2)
@@ -403,6 +438,16 @@ def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
             "non-orthogonality (off-diagonal), IMU axes",
         },
         "gravity_mps2": g,
+        **(
+            {
+                "imu_glitches": [
+                    g_ | {"stamp_ns": int(stamps[g_["sample"]]), "t_s": float(t[g_["sample"]])}
+                    for g_ in glitches
+                ]
+            }
+            if glitches
+            else {}
+        ),
         "mag": {
             "hard_iron_t": list(cfg.mag.hard_iron_t),
             "soft_iron": [list(r) for r in cfg.mag.soft_iron],

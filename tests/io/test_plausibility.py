@@ -97,6 +97,40 @@ def test_imu_samples_beyond_the_sensor_range_are_dropped(tmp_path: Path) -> None
     )
 
 
+def test_single_sample_imu_glitches_inside_the_range_are_dropped(tmp_path: Path) -> None:
+    """Three samples of ±140 m/s² (inside ±16 g: kept before) and one gyro sample of 3 rad/s
+    between clean neighbours: dropped, counted, noted; their magnetometer samples stay. A
+    two-sample bump of the same size is kept."""
+    bag = lab_rows()
+    for k, value in ((40, 140.0), (90, -140.0)):
+        r = bag.imu[k]
+        bag.imu[k] = ImuRow(r.recv_ns, r.header_ns, accel_frd=(value, 0.1, -9.81))
+    r = bag.imu[120]
+    bag.imu[120] = ImuRow(r.recv_ns, r.header_ns, accel_frd=(0.05, 0.1, 130.0))
+    r = bag.imu[150]
+    bag.imu[150] = ImuRow(r.recv_ns, r.header_ns, gyro_frd=(0.0, 3.0, 0.0))
+    for k in (170, 171):  # two samples alike: not a single-sample glitch
+        r = bag.imu[k]
+        bag.imu[k] = ImuRow(r.recv_ns, r.header_ns, accel_frd=(100.0, 0.1, -9.81))
+    path = write_lab_bag(tmp_path / "d.bag", bag)
+    rec = load_recording([path])
+    assert rec.imu is not None and len(rec.imu) == 196 and len(rec.imu.raw) == 196
+    assert rec.mag is not None and len(rec.mag) == 200
+    assert int(np.count_nonzero(rec.imu.accel_mps2[:, 0] > 50)) == 2  # the bump
+    imu = rec.report.stream("imu")
+    assert imu is not None and imu.counts["imu_glitches_dropped"] == 4
+    assert imu.samples == 196 and imu.messages == 200
+    (note,) = [n for n in rec.report.notes if "glitches" in n]
+    assert "4 single-sample IMU glitches dropped (3 accelerometer, 1 gyro" in note
+    assert "at 1.00, 2.25, 3.00, 3.75 s" in note
+    kept = load_recording([path], _cfg(imu_glitches="keep"))
+    assert kept.imu is not None and len(kept.imu) == 200
+    imu = kept.report.stream("imu")
+    assert imu is not None and imu.counts["imu_glitches_kept"] == 4
+    assert "imu_glitches_dropped" not in imu.counts
+    assert any('kept because read.imu_glitches = "keep"' in n for n in kept.report.notes)
+
+
 def test_a_1_hz_imu_is_refused_for_the_estimators(tmp_path: Path) -> None:
     bag = lab_rows(n_imu=60, n_gps=5, rate_hz=1.0)
     path = write_lab_bag(tmp_path / "slow.bag", bag)

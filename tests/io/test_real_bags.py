@@ -70,6 +70,7 @@ def test_real_bag_counts_and_physics(real_dir: Path, name: str) -> None:
         assert imu_rep.messages == n_imu
         dropped = sum(v for k, v in imu_rep.counts.items() if k.endswith("_dropped"))
         assert imu_rep.samples + dropped == n_imu
+        assert "imu_glitches_dropped" not in imu_rep.counts  # none in any real recording
         assert np.all(np.diff(rec.imu.stamp_ns) > 0)
         # Body FLU: gravity reaction on +z, |g| ≈ 9.8 (accelerometer scale errors up to ~6 %).
         g = rec.imu.accel_mps2.mean(axis=0)

@@ -69,7 +69,7 @@ def test_csv_pairs_assemble(
     real_dir: Path, rels: list[str], n_imu: int, n_gps: int, unit: str
 ) -> None:
     rec = load_recording([real_dir / r for r in rels])
-    assert rec.imu is not None and len(rec.imu) == n_imu
+    assert rec.imu is not None and len(rec.imu) == n_imu  # (no IMU glitch dropped)
     assert rec.gnss is not None and len(rec.gnss) == n_gps
     assert rec.imu.accel_mps2[:, 2].mean() > 9.0  # FRD converted to FLU
     mag = rec.report.stream("mag")

@@ -12,7 +12,7 @@ import pytest
 from gnss_ins.config import dataclass_from_dict
 from gnss_ins.conventions import GAUSS_TO_TESLA, enu_R_flu_from_vn_ypr, frd_to_flu
 from gnss_ins.errors import ConfigError, OutputError
-from gnss_ins.inspect import inspect_inputs
+from gnss_ins.inspect import format_text, inspect_inputs
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.trajectory import TRAJECTORY_COLUMNS, read_trajectory_csv
 from gnss_ins.sim.config import (
@@ -27,7 +27,7 @@ from gnss_ins.sim.config import (
 from gnss_ins.sim.kinematics import Kinematics, point_kinematics
 from gnss_ins.sim.run import simulate_command
 from gnss_ins.sim.scenario import build_scenario
-from gnss_ins.sim.simulate import simulate
+from gnss_ins.sim.simulate import simulate, write_simulation
 from tests.sim.strapdown import integrate
 
 
@@ -383,3 +383,57 @@ def test_a_drive_too_short_for_its_scenario_is_one_line(
     assert len(err.splitlines()) == 1 and "internal" not in err, err
     assert "too short for the" in err and short_by in err and "--duration" in err
     assert not (tmp_path / "sim").exists()
+
+
+def test_in_range_glitches_change_only_their_samples(tmp_path: Path) -> None:
+    """``imu.glitch_count`` single samples of ±140 m/s² on one axis (or ±3 rad/s on a gyro
+    axis), from their own random stream: every other value of the drive is unchanged, each
+    glitch sits between unglitched neighbours, truth.json lists them, and the reader drops
+    exactly these samples."""
+    cfg = _cfg("city", 120.0)
+    on = dataclasses.replace(
+        cfg, imu=dataclasses.replace(cfg.imu, glitch_count=8, glitch_gyro_radps=3.0)
+    )
+    a, b = simulate(cfg), simulate(on)
+    assert "imu_glitches" not in a.params
+    listed = b.params["imu_glitches"]
+    assert len(listed) == 8 and {g["sensor"] for g in listed} == {"accel", "gyro"}
+    ia, ib = a.recording.imu, b.recording.imu
+    assert ia is not None and ib is not None
+    frd = {"x": 0, "y": 1, "z": 2}
+    changed = np.zeros((len(ia), 6), dtype=bool)
+    for g in listed:
+        i, k = g["sample"], frd[g["axis_flu"]] + (3 if g["sensor"] == "gyro" else 0)
+        changed[i, k] = True
+        sensor = ib.accel_mps2 if g["sensor"] == "accel" else ib.gyro_radps
+        value = sensor[i, frd[g["axis_flu"]]] * (1 if g["axis_flu"] == "x" else -1)  # FRD
+        assert value == g["value"] and abs(value) == (140.0 if g["sensor"] == "accel" else 3.0)
+        assert g["stamp_ns"] == ib.stamp_ns[i]
+    both_a = np.hstack([ia.accel_mps2, ia.gyro_radps])
+    both_b = np.hstack([ib.accel_mps2, ib.gyro_radps])
+    assert np.array_equal(both_a[~changed], both_b[~changed])
+    samples = sorted(g["sample"] for g in listed)
+    assert min(np.diff(samples)) >= 3 and samples[0] > 0 and samples[-1] < len(ia) - 1
+    assert ia.raw != ib.raw and sum(x != y for x, y in zip(ia.raw, ib.raw, strict=True)) == 8
+    ma, mb = a.recording.mag, b.recording.mag
+    assert ma is not None and mb is not None and np.array_equal(ma.field_t, mb.field_t)
+    ga, gb = a.recording.gnss, b.recording.gnss
+    assert ga is not None and gb is not None and np.array_equal(ga.lat_deg, gb.lat_deg)
+    assert np.array_equal(a.truth.enu_m, b.truth.enu_m)
+    assert "imu_glitches" not in simulate(on, noiseless=True).params
+
+    bag = write_simulation(b, tmp_path / "sim")["bag"]
+    rec = load_recording([bag])
+    imu = rec.report.stream("imu")
+    assert imu is not None and imu.counts["imu_glitches_dropped"] == 8
+    assert rec.imu is not None and len(rec.imu) == len(ib) - 8
+    assert not np.isin(rec.imu.stamp_ns, [g["stamp_ns"] for g in listed]).any()
+    report = inspect_inputs([bag])
+    streams = {s["role"]: s for s in report["inputs"][0]["streams"]}
+    assert streams["imu"]["counts"]["imu_glitches_dropped"] == 8
+    text = format_text(report)
+    assert "imu_glitches_dropped 8" in text and "8 single-sample IMU glitches dropped" in text
+
+    many = dataclasses.replace(cfg, imu=dataclasses.replace(cfg.imu, glitch_count=2000))
+    with pytest.raises(ConfigError, match=r"imu\.glitch_count = 2000 glitches do not fit 4801"):
+        simulate(many)
