@@ -2,7 +2,7 @@
 reader's glitch rule (``gnss_ins/glitches.py``) gives back.
 
 Usage: python benchmarks/imu_glitches.py [--seed 1] [--minutes 10] [--glitches 8]
-    [--config configs/smoother.toml]
+    [--config configs/smoother.toml] [--noise-auto]
 
 A simulated city drive written to a bag and read back (the reader is where the rule
 acts), smoothed with the given config (the shipped defaults unless told), three ways:
@@ -50,8 +50,11 @@ def main() -> None:
     ap.add_argument("--minutes", type=float, default=10.0)
     ap.add_argument("--glitches", type=int, default=8)
     ap.add_argument("--config", type=Path, default=None, help="smoother TOML (shipped defaults)")
+    ap.add_argument("--noise-auto", action="store_true", help="as smooth --noise auto")
     args = ap.parse_args()
     scfg = load_smoother_config(args.config) if args.config else SmootherConfig()
+    if args.noise_auto:
+        scfg = dataclasses.replace(scfg, noise=dataclasses.replace(scfg.noise, mode="auto"))
     base = resolve_sim_config("city", duration_s=args.minutes * 60.0, seed=args.seed)
     glitched = dataclasses.replace(
         base, imu=dataclasses.replace(base.imu, glitch_count=args.glitches)
@@ -59,6 +62,7 @@ def main() -> None:
     print(
         f"city, {args.minutes:g} min, seed {args.seed}, {args.glitches} glitches of "
         f"{glitched.imu.glitch_accel_mps2:g} m/s²; smoother config {args.config or 'defaults'}"
+        f"{', noise auto' if args.noise_auto else ''}"
     )
     with tempfile.TemporaryDirectory() as tmp:
         rows = []

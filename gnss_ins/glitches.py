@@ -24,8 +24,8 @@ last samples (one neighbour: nothing to check against) are never flagged.
 Measured on every real recording in ``../shared/data/real`` (18 IMU series, the 11-min
 drive1 among them): the largest single-sample peak between agreeing neighbours is 14.4
 m/s² (drive1, z: a pothole) and 0.25 rad/s (drive1, x), half and a quarter of the floors;
-none is flagged. The simulator's vibration (0.25 m/s² per sample moving) gives peaks of
-about 1.5 m/s².
+none is flagged. The simulator's vibration (0.25 m/s² and 0.02 rad/s per sample when
+moving) gives at most 1.5-1.8 m/s² and 0.12-0.13 rad/s on 10-min city drives (seeds 1-3).
 
 Only numpy: the reader (:mod:`gnss_ins.io.assemble`) calls :func:`imu_glitch_mask` and
 leaves the flagged samples out, counted.
@@ -65,20 +65,19 @@ def single_sample_glitches(x: FloatArray, floor: float) -> BoolArray:
     out = np.zeros(n, dtype=bool)
     if n < 3:
         return out
-    prev, mid, nxt = x[:-2], x[1:-1], x[2:]
-    up, down = mid - prev, mid - nxt
-    peak = np.sign(up) == np.sign(down)
+    d = np.diff(x)
+    ad = np.abs(d)
+    big = ad > floor
+    i = np.flatnonzero(big[:-1] & big[1:]) + 1  # both steps beyond the floor: rare
+    up, down = d[i - 1], -d[i]  # x_i − x_{i−1}, x_i − x_{i+1}
     h = np.minimum(np.abs(up), np.abs(down))
-    cand = np.flatnonzero(peak & (h > floor) & (np.abs(nxt - prev) * AGREE_RATIO < h))
-    if cand.size == 0:
-        return out
-    d = np.abs(np.diff(x))
-    for c in cand:  # rare: the spread only where the floor is passed
-        i = int(c) + 1  # index in x; its differences are d[i - 1] and d[i]
-        lo, hi = max(i - 1 - WINDOW, 0), min(i + 1 + WINDOW, len(d))
-        around = np.concatenate([d[lo : i - 1], d[i + 1 : hi]])
+    keep = (np.sign(up) == np.sign(down)) & (np.abs(x[i + 1] - x[i - 1]) * AGREE_RATIO < h)
+    for k, hk in zip(i[keep].tolist(), h[keep].tolist(), strict=True):
+        # the spread of the differences around, leaving out the two that touch sample k
+        lo, hi = max(k - 1 - WINDOW, 0), min(k + 1 + WINDOW, len(d))
+        around = np.concatenate([ad[lo : k - 1], ad[k + 1 : hi]])
         spread = 1.4826 * float(np.median(around)) if around.size else 0.0
-        out[i] = h[c] > max(floor, SPREAD_FACTOR * spread)
+        out[k] = hk > max(floor, SPREAD_FACTOR * spread)
     return out
 
 

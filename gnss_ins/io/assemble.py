@@ -515,14 +515,18 @@ def _glitches(
     counts["imu_glitches_dropped" if drop else "imu_glitches_kept"] += n
     t_s = (stamp_ns[bad] - stamp_ns[0]) / 1e9
     at = ", ".join(f"{t:.2f}" for t in t_s[:5]) + (", …" if n > 5 else "")
-    k = np.flatnonzero(bad)
-    jump = np.abs(accel[k] - 0.5 * (accel[k - 1] + accel[k + 1])).max()
+    largest = []
+    for mask, v, unit in ((acc, accel, "m/s²"), (gyr, gyro, "rad/s")):
+        k = np.flatnonzero(mask)  # never the first or last sample
+        if k.size:
+            jump = float(np.abs(v[k] - 0.5 * (v[k - 1] + v[k + 1])).max())
+            largest.append(f"{jump:.3g} {unit}")
     report.notes.append(
         f"{label}: {n} single-sample IMU glitches {'dropped' if drop else 'kept'} "
         f"({int(np.count_nonzero(acc))} accelerometer, {int(np.count_nonzero(gyr))} gyro: a "
         f"jump from both agreeing neighbours of more than {GLITCH_ACCEL_MPS2:.0f} m/s² or "
-        f"{GLITCH_GYRO_RADPS:g} rad/s; largest accelerometer jump {jump:.3g} m/s²) at {at} s"
-        + ("" if drop else '; kept because read.imu_glitches = "keep"')
+        f"{GLITCH_GYRO_RADPS:g} rad/s; largest {' and '.join(largest)} from the neighbours' "
+        f"mean) at {at} s" + ("" if drop else '; kept because read.imu_glitches = "keep"')
     )
     out: NDArray[np.bool_] = ~bad if drop else np.ones(len(stamp_ns), dtype=bool)
     return out

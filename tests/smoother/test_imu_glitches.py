@@ -60,6 +60,9 @@ def test_glitches_are_dropped_counted_and_cost_nothing(
         )
     assert "imu_glitches_dropped 8" in text and "read note: " in text
     assert "8 single-sample IMU glitches dropped" in text
+    for page in ("report.html", "baseline/report.html"):
+        html = (tmp_path / "run" / page).read_text(encoding="utf-8")
+        assert "imu_glitches_dropped 8" in html and "Left out in reading: imu 8." in html
 
     s0, ev0, text0 = _smooth(capsys, tmp_path / "clean", tmp_path / "run0", "--no-baseline")
     imu0 = next(x for x in s0["reading"]["streams"] if x["role"] == "imu")
