@@ -1,6 +1,7 @@
 """In-range IMU glitches on a simulated drive (issue 19, item 2): the reader finds exactly
-the injected samples, both estimators' summaries and consoles carry the count, and the
-smoother with them dropped is as good as on the clean drive; kept, it is far worse."""
+the injected samples, both estimators' summaries, consoles and reports carry the count,
+and the smoother (and the baseline's x_c) with them dropped is as good as on the clean
+drive; kept, far worse."""
 
 from __future__ import annotations
 
@@ -18,10 +19,12 @@ from gnss_ins.sim.simulate import simulate, write_simulation
 # Measured on this drive (city, 150 s, seed 2, 8 glitches of 140 m/s², shipped defaults,
 # calibrated from simulated circles): clean / dropped / kept: relative 10 s error
 # 0.519 / 0.520 / 3.47 m, heading RMSE 0.179 / 0.175 / 0.627°, x_c error +1.3 / +1.1 /
-# +140 cm. Dropped against clean, with room for other machines' arithmetic:
+# +140 cm; the baseline's x_c 0.303 / 0.306 / 2.57 m. Dropped against clean, with room
+# for other machines' arithmetic:
 SAME_REL10_M = 0.005
 SAME_HEADING_DEG = 0.01
 SAME_X_C_M = 0.005
+SAME_BASELINE_X_C_M = 0.01
 
 
 def _smooth(
@@ -50,7 +53,8 @@ def test_glitches_are_dropped_counted_and_cost_nothing(
     )
 
     s, ev, text = _smooth(capsys, tmp_path / "glitched", tmp_path / "run")
-    for summary in (s, json.loads((tmp_path / "run" / "baseline" / "summary.json").read_text())):
+    b = json.loads((tmp_path / "run" / "baseline" / "summary.json").read_text())
+    for summary in (s, b):
         reading = summary["reading"]
         imu = next(x for x in reading["streams"] if x["role"] == "imu")
         assert imu["counts"]["imu_glitches_dropped"] == 8
@@ -64,7 +68,8 @@ def test_glitches_are_dropped_counted_and_cost_nothing(
         html = (tmp_path / "run" / page).read_text(encoding="utf-8")
         assert "imu_glitches_dropped 8" in html and "Left out in reading: imu 8." in html
 
-    s0, ev0, text0 = _smooth(capsys, tmp_path / "clean", tmp_path / "run0", "--no-baseline")
+    s0, ev0, text0 = _smooth(capsys, tmp_path / "clean", tmp_path / "run0")
+    b0 = json.loads((tmp_path / "run0" / "baseline" / "summary.json").read_text())
     imu0 = next(x for x in s0["reading"]["streams"] if x["role"] == "imu")
     assert "imu_glitches_dropped" not in imu0["counts"]  # the vibration is never a glitch
     assert "IMU glitches" not in text0 and "imu_glitches" not in text0
@@ -72,12 +77,14 @@ def test_glitches_are_dropped_counted_and_cost_nothing(
     assert ev["heading_rmse_deg"] == pytest.approx(ev0["heading_rmse_deg"], abs=SAME_HEADING_DEG)
     assert s["x_c_m"] == pytest.approx(s0["x_c_m"], abs=SAME_X_C_M)
     assert abs(s0["x_c_m"] - x_c) < 0.03
+    assert b["x_c_m"] == pytest.approx(b0["x_c_m"], abs=SAME_BASELINE_X_C_M)
 
     keep = tmp_path / "keep.toml"
     keep.write_text('[read]\nimu_glitches = "keep"\n', encoding="utf-8")
     sk, evk, textk = _smooth(
-        capsys, tmp_path / "glitched", tmp_path / "runk", "--no-baseline", "--config", str(keep)
+        capsys, tmp_path / "glitched", tmp_path / "runk", "--config", str(keep)
     )
+    bk = json.loads((tmp_path / "runk" / "baseline" / "summary.json").read_text())
     imuk = next(x for x in sk["reading"]["streams"] if x["role"] == "imu")
     assert imuk["counts"]["imu_glitches_kept"] == 8 and sk["reading"]["dropped"]["imu"] == 0
     assert "imu_glitches_kept 8" in textk
@@ -85,3 +92,4 @@ def test_glitches_are_dropped_counted_and_cost_nothing(
     assert evk["relative_10s_rms_m"] > 3 * ev0["relative_10s_rms_m"]
     assert evk["heading_rmse_deg"] > 2 * ev0["heading_rmse_deg"]
     assert abs(sk["x_c_m"] - x_c) > 0.3
+    assert abs(bk["x_c_m"] - x_c) > 1.0
