@@ -63,6 +63,7 @@ from gnss_ins.conventions import (
 from gnss_ins.errors import ConfigError
 from gnss_ins.geo import LocalFrame
 from gnss_ins.geomag import EarthField, earth_field
+from gnss_ins.glitches import imu_glitch_mask
 from gnss_ins.io.lines import format_gga, format_vnymr
 from gnss_ins.io.output import RunFolder
 from gnss_ins.io.trajectory import write_trajectory_csv
@@ -490,17 +491,30 @@ def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
 
 
 def as_read(result: SimResult) -> Recording:
-    """The simulated recording as the reader gives it (body FLU, tesla), without a bag."""
+    """The simulated recording as the reader gives it (body FLU, tesla), without a bag: its
+    single-sample IMU glitches (:mod:`gnss_ins.glitches`) dropped, as the reader's default
+    ``read.imu_glitches = "drop"`` does, and said in a note."""
     rec = result.recording
     imu, mag = rec.imu, rec.mag
     if imu is None or mag is None:  # pragma: no cover (the simulator makes both)
         raise RuntimeError("simulator produced no IMU or magnetometer series")
     to_flu = frd_to_flu if result.cfg.imu.output_frame == "frd" else (lambda x: x)
     unit = GAUSS_TO_TESLA if result.cfg.mag.unit == "gauss" else 1.0
+    acc, gyr = imu_glitch_mask(imu.accel_mps2, imu.gyro_radps)
+    keep = ~(acc | gyr)
+    report = rec.report
+    if not keep.all():
+        n = int(np.count_nonzero(~keep))
+        report = dataclasses.replace(
+            report, notes=[*report.notes, f"simulator: {n} single-sample IMU glitches dropped"]
+        )
     return dataclasses.replace(
         rec,
-        imu=ImuSeries(imu.stamp_ns, to_flu(imu.accel_mps2), to_flu(imu.gyro_radps)),
+        imu=ImuSeries(
+            imu.stamp_ns[keep], to_flu(imu.accel_mps2[keep]), to_flu(imu.gyro_radps[keep])
+        ),
         mag=MagSeries(mag.stamp_ns, to_flu(mag.field_t) * unit),
+        report=report,
     )
 
 

@@ -27,7 +27,7 @@ from gnss_ins.sim.config import (
 from gnss_ins.sim.kinematics import Kinematics, point_kinematics
 from gnss_ins.sim.run import simulate_command
 from gnss_ins.sim.scenario import build_scenario
-from gnss_ins.sim.simulate import simulate, write_simulation
+from gnss_ins.sim.simulate import as_read, simulate, write_simulation
 from tests.sim.strapdown import integrate
 
 
@@ -428,6 +428,9 @@ def test_in_range_glitches_change_only_their_samples(tmp_path: Path) -> None:
     assert imu is not None and imu.counts["imu_glitches_dropped"] == 8
     assert rec.imu is not None and len(rec.imu) == len(ib) - 8
     assert not np.isin(rec.imu.stamp_ns, [g["stamp_ns"] for g in listed]).any()
+    direct = as_read(b)  # without a bag: the same samples left out
+    assert direct.imu is not None and np.array_equal(direct.imu.stamp_ns, rec.imu.stamp_ns)
+    assert "simulator: 8 single-sample IMU glitches dropped" in direct.report.notes
     report = inspect_inputs([bag])
     streams = {s["role"]: s for s in report["inputs"][0]["streams"]}
     assert streams["imu"]["counts"]["imu_glitches_dropped"] == 8
