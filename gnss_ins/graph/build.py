@@ -84,6 +84,9 @@ class Problem:
     fixes_unusable: int = 0  # fixes inside the IMU span left out by gnss_ins.fixes
     fixes_outside_imu: int = 0  # usable fixes before or after the IMU's span (not used)
     warnings: list[str] = field(default_factory=list)  # about the data, for the summary
+    # the IMU factors' σ times this without preintegrating again (--noise auto's scale; the
+    # integration σ, 1e-4 against noise of 1e-2, is scaled with them)
+    imu_sigma_scale: float = 1.0
 
 
 def calib_prior_information(

@@ -172,6 +172,7 @@ def system_moments(
     hat = HatSolver(system, solve)
     rng = np.random.default_rng(seed)
     m = system.A.shape[0]
+    K = len(RHO_GRID)
     out = {}
     for g in groups:
         series = system.series_of(g)
@@ -183,21 +184,23 @@ def system_moments(
         if duration_s:
             lags = max(1, round(WINDOW_S * max(lengths) / duration_s))
         c0, c1 = lag_sums(system.residuals, series, lags)
-        # Every draw in one solve: AR(1) errors in g for each ρ, then white errors elsewhere.
-        K = len(RHO_GRID)
-        E = np.zeros((m, (K + 1) * draws))
-        for k, rho in enumerate(RHO_GRID):
-            E[rows, k * draws : (k + 1) * draws] = ar1_draws(lengths, rho, draws, rng)
-        E[:, K * draws :] = rng.standard_normal((m, draws))
-        E[rows, K * draws :] = 0.0
-        Z = hat.probes(rows, seed=seed)
-        HEZ = hat.apply(np.column_stack([E, Z]))  # the draws and the trace probes: one solve
-        HE = HEZ[:, : E.shape[1]]
-        k0, k1 = lag_sums(E - HE, series, lags)
+        # AR(1) errors in g for each ρ and the trace probes (on g's rows), white errors
+        # elsewhere (zero on g's rows): H of all of them in one solve, read on g's rows.
+        ar = np.column_stack([ar1_draws(lengths, rho, draws, rng) for rho in RHO_GRID])
+        other = rng.standard_normal((m, draws))
+        other[rows] = 0.0
+        Z = hat.probes(rows, seed=seed)[rows]
+        H_arZ, H_other = hat.apply_parts(
+            [(rows, np.column_stack([ar, Z]), rows), (None, other, rows)]
+        )
+        R = np.column_stack([ar - H_arZ[:, : K * draws], -H_other])  # (I − H)·e on g's rows
+        local = np.split(np.arange(len(rows)), np.cumsum(lengths)[:-1])  # the series in R
+        k0, k1 = lag_sums(R, local, lags)
         k0, k1 = k0.reshape(K + 1, draws).mean(axis=1), k1.reshape(K + 1, draws).mean(axis=1)
+        local_rows = np.arange(len(rows))
         out[g] = GroupMoments(
             len(rows),
-            len(rows) - hat.trace_of(rows, Z, HEZ[:, E.shape[1] :])[0],
+            len(rows) - hat.trace_of(local_rows, Z, H_arZ[:, K * draws :])[0],
             float(c0),
             float(c1),
             np.array(RHO_GRID),
@@ -389,15 +392,27 @@ def scaled_mag_model(model: MagModel | None, scales: Mapping[str, float]) -> Mag
     return replace(model, sigma_deg=model.sigma_deg * float(scales.get("mag", 1.0)))
 
 
+def scaled_problem(pb: Problem, scales: Mapping[str, float]) -> Problem:
+    """The problem with the IMU's σ (its ``imu_sigma_scale``) and the magnetometer model's
+    σ scaled: no second preintegration (the other groups' σ are the config's, read in the
+    solve)."""
+    return replace(
+        pb,
+        imu_sigma_scale=pb.imu_sigma_scale * float(scales.get("imu", 1.0)),
+        mag_model=scaled_mag_model(pb.mag_model, scales) or pb.mag_model,
+    )
+
+
 def auto_noise(
     build: Callable[[SmootherConfig, MagModel | None], Problem],
     cfg: SmootherConfig,
     mag_model: MagModel | None,
     say: Callable[[str], None],
-) -> tuple[SmootherConfig, MagModel | None, AutoNoise]:
+) -> tuple[SmootherConfig, Problem, AutoNoise]:
     """``[noise] mode = "auto"``: the scales by :func:`estimate_in_rounds`, each round one
-    solve (``build`` makes the problem for a config and magnetometer model) and the moments
-    of its linear system; the config and model at the scales found, to solve with."""
+    solve (``build`` makes the problem for a config and magnetometer model, once) and the
+    moments of its linear system; the config and the problem at the scales found, to solve
+    with."""
     from gnss_ins.smoother.solve import fitted_system, solve
 
     # The rounds only need the residuals at their scales: no marginals, a looser cost
@@ -412,9 +427,8 @@ def auto_noise(
         nonlocal rounds, last
         rounds += 1
         c = scaled_config(quick, scales)
-        pb = replace(pb0, mag_model=scaled_mag_model(pb0.mag_model, scales) or pb0.mag_model)
-        imu = float(scales.get("imu", 1.0))
-        sol = solve(pb, c, start=last, keep_system=True, imu_scale=imu)
+        pb = scaled_problem(pb0, scales)
+        sol = solve(pb, c, start=last, keep_system=True)
         last = sol.point
         now = ", ".join(f"{g} ×{scales.get(g, 1.0):.3g}" for g in GROUPS)
         say(f"noise auto, round {rounds}: solved at {now} ({sol.iterations} iterations)")
@@ -425,7 +439,7 @@ def auto_noise(
     assert last is not None
     return (
         scaled_config(cfg, out.scales),
-        scaled_mag_model(mag_model, out.scales),
+        scaled_problem(pb0, out.scales),
         replace(out, last_point=last),
     )
 

@@ -107,10 +107,28 @@ class HatSolver:
             raise SolverError(f"the solve's normal matrix is singular ({err})") from None
 
     def apply(self, E: FloatArray) -> FloatArray:
-        if self.solve is not None:
-            out: FloatArray = np.asarray(self.A @ self.solve(np.asarray(self.A.T @ E)))
-            return out
-        return np.asarray(self.As @ self.lu.solve(np.asarray(self.As.T @ E)))
+        """H·E for E (m × k)."""
+        return self.apply_parts([(None, E, None)])[0]
+
+    def apply_parts(
+        self, parts: list[tuple[IntArray | None, FloatArray, IntArray | None]]
+    ) -> list[FloatArray]:
+        """(H·E)[rows_out] for each (rows_in, E, rows_out), E the vectors' entries on
+        rows_in (None: every row; the vectors are zero elsewhere): the products with A
+        restricted to those rows, and one solve for all of them."""
+        A = self.A if self.solve is not None else self.As
+        sub = [A if r is None else A[r] for r, _, _ in parts]
+        X = np.column_stack(
+            [np.asarray(Ai.T @ E) for Ai, (_, E, _) in zip(sub, parts, strict=True)]
+        )
+        Y = self.solve(X) if self.solve is not None else self.lu.solve(X)
+        out, col = [], 0
+        for _, E, rows_out in parts:
+            k = E.shape[1]
+            Ao = A if rows_out is None else A[rows_out]
+            out.append(np.asarray(Ao @ Y[:, col : col + k]))
+            col += k
+        return out
 
     def trace(self, rows: IntArray, probes: int = PROBES, seed: int = SEED) -> tuple[float, float]:
         """tr H over ``rows`` and its standard error (Hutchinson, Rademacher probes on

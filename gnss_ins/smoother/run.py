@@ -246,11 +246,12 @@ def smooth_recording(
         )
 
     auto = None
-    if cfg.noise.mode == "auto":
-        cfg, mag_model, auto = auto_noise(build, cfg, mag_model, say)
+    if cfg.noise.mode == "auto":  # the problem built (preintegrated) once, in the rounds
+        cfg, pb, auto = auto_noise(build, cfg, mag_model, say)
     t_auto = time.perf_counter() - t
     t = time.perf_counter()
-    pb = build(cfg, mag_model)
+    if auto is None:
+        pb = build(cfg, mag_model)
     t_pre = time.perf_counter() - t
     say(f"preintegrated {len(pb.pims)} intervals between {len(pb.t_s)} states")
     sol = solve(pb, cfg, progress=say, start=None if auto is None else auto.last_point)

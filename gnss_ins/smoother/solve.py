@@ -256,11 +256,9 @@ class DriveGraph:
         pb: Problem,
         cfg: SmootherConfig,
         start: Point | None = None,
-        imu_scale: float = 1.0,
     ) -> None:
-        """``imu_scale``: the IMU factors' σ times this (their rows ÷, their cost ÷ its
-        square) without preintegrating again — what --noise auto's rounds use; the IMU's
-        integration σ, 1e-4 against noise of 1e-2, is scaled with them."""
+        """The IMU factors' σ are the preintegration's times the problem's
+        ``imu_sigma_scale`` (their rows ÷, their cost ÷ its square)."""
         self.problem = pb
         self.cfg = cfg
         self.n = len(pb.t_s)
@@ -268,7 +266,7 @@ class DriveGraph:
         self.layout = Layout(self.n, 18 if self.correlated else 15, pb.calib_prior.size)
         self.imu = imu_graph(pb)
         self.pose_prior = pose_prior_graph(pb, cfg)
-        self.imu_scale = imu_scale
+        self.imu_scale = pb.imu_sigma_scale
         self.start = initial_point(pb) if start is None else start
         ss = pb.nhc_sub
         self._inc_ref: Increments | None = None
@@ -841,17 +839,15 @@ def solve(
     start: Point | None = None,
     *,
     keep_system: bool = False,
-    imu_scale: float = 1.0,
 ) -> Solution:
     """Optimise the problem (module docstring); ``pb`` is not changed. ``progress`` receives
     one line per step; ``start``: a point of the same problem to start from (another
     solution's, e.g. at other σ) instead of the problem's initial values; ``keep_system``:
-    the solution carries its linear system and factorisation (:class:`FinalSystem`);
-    ``imu_scale``: :class:`DriveGraph`'s."""
+    the solution carries its linear system and factorisation (:class:`FinalSystem`)."""
     say = progress or (lambda _line: None)
     timings: dict[str, float] = {}
     t = time.perf_counter()
-    graph = DriveGraph(pb, cfg, start, imu_scale)
+    graph = DriveGraph(pb, cfg, start)
     first = graph.start_iterate(pb.fix_used)
     timings["build_s"] = time.perf_counter() - t
     t = time.perf_counter()
