@@ -305,6 +305,7 @@ class AutoNoise:
     history: list[dict[str, float]]
     notes: dict[str, str]  # clipped scales, in words
     last_point: Point | None = None  # the last round's solution (the final solve starts there)
+    last_fixes: NDArray[np.bool_] | None = None  # ... and the fixes it used
 
     def to_dict(self) -> dict[str, object]:
         return {
@@ -421,15 +422,16 @@ def auto_noise(
     quick = replace(cfg, solver=replace(cfg.solver, marginals=False, relative_tolerance=tol))
     rounds = 0
     last: Point | None = None  # each round starts from the previous one's solution
+    last_fixes: NDArray[np.bool_] | None = None  # ... with its fixes (gross errors left out)
     pb0 = build(quick, mag_model)
 
     def solve_at(scales: Mapping[str, float]) -> dict[str, GroupMoments]:
-        nonlocal rounds, last
+        nonlocal rounds, last, last_fixes
         rounds += 1
         c = scaled_config(quick, scales)
         pb = scaled_problem(pb0, scales)
-        sol = solve(pb, c, start=last, keep_system=True)
-        last = sol.point
+        sol = solve(pb, c, start=last, keep_system=True, start_fixes=last_fixes)
+        last, last_fixes = sol.point, sol.fix_used
         now = ", ".join(f"{g} ×{scales.get(g, 1.0):.3g}" for g in GROUPS)
         say(f"noise auto, round {rounds}: solved at {now} ({sol.iterations} iterations)")
         system, factor = fitted_system(pb, c, sol)
@@ -440,7 +442,7 @@ def auto_noise(
     return (
         scaled_config(cfg, out.scales),
         scaled_problem(pb0, out.scales),
-        replace(out, last_point=last),
+        replace(out, last_point=last, last_fixes=last_fixes),
     )
 
 

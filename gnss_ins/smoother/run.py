@@ -254,7 +254,10 @@ def smooth_recording(
         pb = build(cfg, mag_model)
     t_pre = time.perf_counter() - t
     say(f"preintegrated {len(pb.pims)} intervals between {len(pb.t_s)} states")
-    sol = solve(pb, cfg, progress=say, start=None if auto is None else auto.last_point)
+    if auto is None:
+        sol = solve(pb, cfg, progress=say)
+    else:
+        sol = solve(pb, cfg, progress=say, start=auto.last_point, start_fixes=auto.last_fixes)
     sol.noise = auto
     timings = {"preintegration_s": t_pre, **sol.timings_s}
     if auto is not None:

@@ -839,16 +839,19 @@ def solve(
     start: Point | None = None,
     *,
     keep_system: bool = False,
+    start_fixes: BoolArray | None = None,
 ) -> Solution:
     """Optimise the problem (module docstring); ``pb`` is not changed. ``progress`` receives
     one line per step; ``start``: a point of the same problem to start from (another
     solution's, e.g. at other σ) instead of the problem's initial values; ``keep_system``:
-    the solution carries its linear system and factorisation (:class:`FinalSystem`)."""
+    the solution carries its linear system and factorisation (:class:`FinalSystem`);
+    ``start_fixes``: the fixes to start with (a warm start's, its gross errors left out: each
+    fix is tested again, one left out can come back), else every usable one."""
     say = progress or (lambda _line: None)
     timings: dict[str, float] = {}
     t = time.perf_counter()
     graph = DriveGraph(pb, cfg, start)
-    first = graph.start_iterate(pb.fix_used)
+    first = graph.start_iterate(pb.fix_used if start_fixes is None else pb.fix_used & start_fixes)
     timings["build_s"] = time.perf_counter() - t
     t = time.perf_counter()
     lm = levenberg_marquardt(graph, first, say)
