@@ -13,7 +13,6 @@ from __future__ import annotations
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import signal
 
 FloatArray = NDArray[np.float64]
 
@@ -25,6 +24,9 @@ def sample_rate_hz(t_s: FloatArray) -> float:
 
 def lowpass(x: FloatArray, fs_hz: float, cutoff_hz: float, order: int = 1) -> FloatArray:
     """Zero-phase Butterworth low-pass of ``x`` (along axis 0) at ``cutoff_hz`` (−6 dB)."""
+    from scipy import signal  # here: scipy.signal costs 0.6 s to import (the smoother's
+    # report reads this package without filtering anything)
+
     xa = np.asarray(x, dtype=np.float64)
     if cutoff_hz >= fs_hz / 2.0:
         return xa.copy()
@@ -43,6 +45,8 @@ def highpass(x: FloatArray, fs_hz: float, cutoff_hz: float) -> FloatArray:
 
 def lowpass_gain(f_hz: FloatArray, fs_hz: float, cutoff_hz: float, order: int = 1) -> FloatArray:
     """Magnitude response of :func:`lowpass` (forwards and backwards) at ``f_hz``."""
+    from scipy import signal
+
     b, a = signal.butter(order, cutoff_hz, btype="low", fs=fs_hz)
     _, h = signal.freqz(b, a, worN=np.asarray(f_hz, dtype=np.float64), fs=fs_hz)
     out: FloatArray = np.abs(h) ** 2

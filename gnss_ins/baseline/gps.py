@@ -18,7 +18,6 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy import signal
 
 from gnss_ins.baseline.config import GpsConfig
 from gnss_ins.baseline.yaw import integrate
@@ -186,7 +185,9 @@ def estimate_latency_s(
     if speed_t_s.size < span + 10:
         return 0.0, float("nan")
     # An outlier fix makes two speeds jump by metres per second: leave those out.
-    med = signal.medfilt(speed_mps, 5)
+    from scipy.signal import medfilt  # here: scipy.signal costs 0.6 s to import, every run
+
+    med = medfilt(speed_mps, 5)
     clean = np.abs(speed_mps - med) <= 2.0
     speed_t_s, speed_mps = speed_t_s[clean], speed_mps[clean]
     vel = integrate(t_s, accel_fwd_mps2)

@@ -28,7 +28,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.stats import t as student_t
 
 from gnss_ins import __version__
 from gnss_ins.calib.config import CALIB_METHODS, CalibConfig
@@ -514,6 +513,8 @@ def calibration_sigma(
             thetas.append(t)
             removed.append(_removed_rms_deg(t, part))
         # With K − 1 degrees of freedom ±σ holds 68 % when scaled by Student's t.
+        from scipy.stats import t as student_t  # here: scipy.stats costs ~1 s to import
+
         t68 = float(student_t.ppf(0.8413, k_parts - 1) / 0.9998)  # → 1 for many parts
         sd_parts = t68 * np.std(np.array(thetas), axis=0, ddof=1) / np.sqrt(k_parts)
         removed_parts = t68 * float(np.std(removed, ddof=1) / np.sqrt(k_parts))

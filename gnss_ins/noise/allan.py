@@ -71,10 +71,8 @@ import math
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 
-import allantools
 import numpy as np
 from numpy.typing import NDArray
-from scipy.optimize import nnls
 
 from gnss_ins.errors import InputError
 
@@ -231,6 +229,8 @@ def _tau_grid(rate_hz: float, longest: int) -> NDArray[np.int64]:
 def _edf_one(alpha: int, m: int, n: int) -> float:
     """Greenhall's edf of the overlapping Allan variance; Stein's simple formula where
     Greenhall's is not implemented (white phase noise at τ near the record length)."""
+    import allantools  # here: it imports scipy.stats and scipy.signal (~1 s)
+
     try:
         return float(allantools.edf_greenhall(alpha=alpha, d=2, m=m, N=n + 1, overlapping=True))
     except NotImplementedError:
@@ -261,6 +261,8 @@ def allan_curve(
 
     ``alpha``: the rate's PSD exponent at each cluster size, for the edf (default white).
     """
+    import allantools  # here: it imports scipy.stats and scipy.signal (~1 s)
+
     used = pooled_segments(segments)
     m_all = _tau_grid(rate_hz, min(len(s) for s in used))
     alpha = np.zeros(m_all.size, dtype=np.int64) if alpha is None else alpha
@@ -297,6 +299,8 @@ def _nnls_fit(
     avar = curve.adev**2
     rel = np.maximum(np.sqrt(2.0 / curve.edf), MODEL_FLOOR)
     w = 1.0 / (avar * rel)
+    from scipy.optimize import nnls  # here: scipy.optimize costs ~0.4 s to import
+
     coef_a, cost = nnls(A * w[:, None], avar * w)
     coef = np.zeros(len(TERMS))
     coef[:used] = coef_a
