@@ -4,7 +4,9 @@ A corrupted sample the sensor's range does not catch (a bit error, a line splice
 a driver that misreads one field) reads, say, 140 m/s² in one sample between neighbours
 that read 0.3 and 0.4. The readers keep it (±16 g), and one such sample is a velocity
 jump of 140 m/s² × 25 ms = 3.5 m/s that the estimators must explain: eight of them in a
-10-min simulated drive take the smoother's relative 10 s error from 0.46 to 1.24 m.
+10-min simulated city drive take the smoother's relative 10 s error from 0.60 to 1.31 m
+and its x_c error from −2 to +24 cm (``benchmarks/imu_glitches.py``, seed 1; dropped:
+0.60 m, −2 cm).
 
 The rule, per axis of one sensor (x the series, i an interior sample)::
 
@@ -21,11 +23,12 @@ neighbours agree with each other. A genuine step (the value stays), a bump of tw
 samples (a pothole the sensor's filter spreads over its output interval) and the first and
 last samples (one neighbour: nothing to check against) are never flagged.
 
-Measured on every real recording in ``../shared/data/real`` (18 IMU series, the 11-min
-drive1 among them): the largest single-sample peak between agreeing neighbours is 14.4
-m/s² (drive1, z: a pothole) and 0.25 rad/s (drive1, x), half and a quarter of the floors;
-none is flagged. The simulator's vibration (0.25 m/s² and 0.02 rad/s per sample when
-moving) gives at most 1.5-1.8 m/s² and 0.12-0.13 rad/s on 10-min city drives (seeds 1-3).
+Measured on every real recording in ``../shared/data/real`` (20 IMU series: 15 bags and 5
+CSV files, the 11-min drive1 among them): the largest single-sample peak between agreeing
+neighbours is 14.4 m/s² (drive1, z: a pothole) and 0.25 rad/s (drive1, x), half and a
+quarter of the floors; none is flagged. The simulator's vibration (0.25 m/s² and 0.02
+rad/s per sample when moving) gives at most 1.5-1.8 m/s² and 0.12-0.13 rad/s on 10-min
+city drives (seeds 1-3).
 
 Only numpy: the reader (:mod:`gnss_ins.io.assemble`) calls :func:`imu_glitch_mask` and
 leaves the flagged samples out, counted.
