@@ -2,6 +2,7 @@
 
 Usage: python benchmarks/real_drive1_outages.py [--real DIR] [--durations 10,20,30,60,90]
     [--windows 5] [--workers N] [-o STUDY] [--from STUDY] [--readme README.md]
+    [--noise config|auto] [--accel-scale-prior-sigma S]
 
 The same runs as ``gnss-ins study outage drive1.bag --durations 30 --windows 5
 --calib-from circles...`` (the windows spread over the moving parts of the drive): each run
@@ -13,13 +14,16 @@ then the table of the README's "How long can the IMU bridge an outage on drive1?
 (:func:`outage_table`, from :func:`gnss_ins.report.study.duration_table`, the study
 report's table). ``--readme README.md`` writes it there, between the
 ``<!-- outage-table -->`` markers; ``--from STUDY`` reads a study folder this script (or
-``gnss-ins study outage``) wrote instead of running the study again.
+``gnss-ins study outage``) wrote instead of running the study again. ``--noise`` and
+``--accel-scale-prior-sigma`` change the smoother's config (1e-8 holds the accelerometer's
+scale at zero: the model before it was an unknown).
 """
 
 from __future__ import annotations
 
 import argparse
 import csv
+import dataclasses
 import re
 import tempfile
 from collections.abc import Sequence
@@ -31,6 +35,7 @@ from gnss_ins.config import Config
 from gnss_ins.io.load import load_recording
 from gnss_ins.progress import Progress
 from gnss_ins.report.study import DurationRow, duration_table
+from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.study.engine import LocalEngine
 from gnss_ins.study.run import StudyOptions, plan_outage, run_study
 from gnss_ins.study.spec import parse_durations
@@ -91,6 +96,8 @@ def main() -> None:
     ap.add_argument("-o", "--output", type=Path, help="keep the study folder here")
     ap.add_argument("--from", dest="source", type=Path, help="read this study folder instead")
     ap.add_argument("--readme", type=Path, help="write the table into this README")
+    ap.add_argument("--noise", choices=("config", "auto"), default="config")
+    ap.add_argument("--accel-scale-prior-sigma", type=float, help="imu.accel_scale_prior_sigma")
     args = ap.parse_args()
     if args.source is not None:
         with (args.source / "results.csv").open(newline="") as f:
@@ -110,7 +117,17 @@ def _run(args: argparse.Namespace) -> list[dict[str, str]]:
     circles = [team / "circles" / "circle_imu.bag", team / "circles" / "circle_gps.bag"]
     rec = load_recording(circles, require=("imu",))
     cal = calibrate_recording(rec, CalibConfig(), Config().stationary, [str(c) for c in circles])
-    opts = StudyOptions(calibration=cal, calibration_source="the team's circles")
+    smoother = SmootherConfig()
+    smoother = dataclasses.replace(
+        smoother,
+        noise=dataclasses.replace(smoother.noise, mode=args.noise),
+        imu=dataclasses.replace(
+            smoother.imu,
+            accel_scale_prior_sigma=args.accel_scale_prior_sigma
+            or smoother.imu.accel_scale_prior_sigma,
+        ),
+    )
+    opts = StudyOptions(smoother=smoother, calibration=cal, calibration_source="the team's circles")
     plan = plan_outage(
         [[team / "drive1" / "drive1.bag"]], parse_durations(args.durations), args.windows, opts
     )

@@ -10,7 +10,9 @@ drive). Here:
   from ``truth.json``: the antenna in the IMU's axes, the latency, x_c, the mounting in the
   estimators' convention (:func:`gnss_ins.conventions.mount_yaw_pitch_deg`), and the
   magnetometer correction that best explains the truth's noise-free field in the heading
-  factor's own terms (fitted with the estimate's soft-iron scale: heading cannot see it).
+  factor's own terms (fitted with the estimate's soft-iron scale: heading cannot see it),
+  and the accelerometer's scale error 1/K_kk − 1 of the simulated f_m = K f (its diagonal;
+  the axes' non-orthogonality is not estimated).
 """
 
 from __future__ import annotations
@@ -25,6 +27,7 @@ from gnss_ins.conventions import enu_R_flu_from_vn_ypr
 from gnss_ins.eval.metrics import trajectory_at
 from gnss_ins.graph.build import Problem
 from gnss_ins.graph.factors import (
+    ACCEL_SCALE,
     ARM,
     CALIB,
     HARD,
@@ -119,6 +122,8 @@ def calibration_truth(
     m = params["imu_mounting"]
     c[MOUNT] = np.radians([m["mount_yaw_deg"], m["mount_pitch_deg"]])
     c[HARD.start : SOFT.stop] = _mag_truth(pb, sol, truth, params)
+    if "imu_errors" in params:  # measured = K true: f = (1 + s) f_m with 1 + s = 1 / K_kk
+        c[ACCEL_SCALE] = 1.0 / np.diag(np.array(params["imu_errors"]["accel_K"])) - 1.0
     return c
 
 

@@ -30,7 +30,7 @@ from gnss_ins.fixes import Outage, outside_imu_span, usable_fixes
 from gnss_ins.gaps import gnss_coverage_warnings, refuse_long_gaps, thin_to_rate
 from gnss_ins.geo import LocalFrame
 from gnss_ins.graph.dense import SubSamples, sub_samples
-from gnss_ins.graph.factors import N_CALIB, SOFT, wrap_rad
+from gnss_ins.graph.factors import ACCEL_SCALE, N_CALIB, SOFT, wrap_rad
 from gnss_ins.noise.inertial import BRIDGE_LIMIT_M, bridge_time_s
 from gnss_ins.outage import check_within_drive
 from gnss_ins.recording import Recording
@@ -72,6 +72,9 @@ class Problem:
     mag_model: MagModel
     declination_rad: float
     pims: list[gtsam.PreintegratedCombinedMeasurements]
+    # (N − 1, 3) each interval's mean measured specific force (m/s², IMU frame; what the
+    # preintegration integrated): the accelerometer scale's effective bias −s ⊙ f̄
+    accel_mean_mps2: FloatArray
     imu_gaps: list[tuple[float, float]]  # (at_s, length_s) IMU gaps over 0.5 s
     init_R: FloatArray  # (N, 3, 3)
     init_p: FloatArray
@@ -138,11 +141,15 @@ def _preintegrate(
     t: FloatArray,
     params: gtsam.PreintegrationCombinedParams,
     bias: gtsam.imuBias.ConstantBias,
-) -> tuple[list[gtsam.PreintegratedCombinedMeasurements], list[tuple[float, float]]]:
-    """One preintegration per state interval; sample pairs averaged over each interval."""
+) -> tuple[list[gtsam.PreintegratedCombinedMeasurements], FloatArray, list[tuple[float, float]]]:
+    """One preintegration per state interval; sample pairs averaged over each interval.
+
+    Returns the preintegrations, each interval's time-weighted mean of the specific force
+    integrated (N − 1, 3) and the IMU gaps."""
     g_mid = (gyro[:-1] + gyro[1:]) / 2
     a_mid = (accel[:-1] + accel[1:]) / 2
     pims = []
+    mean = np.zeros((max(len(t) - 1, 0), 3))
     gaps = [
         (float(imu_t[k]), float(imu_t[k + 1] - imu_t[k]))
         for k in np.flatnonzero(np.diff(imu_t) > 0.5)
@@ -168,11 +175,13 @@ def _preintegrate(
                 gm, am = g_mid[j], a_mid[j]
             if end - cur > 1e-9:
                 pim.integrateMeasurement(am, gm, end - cur)
+                mean[i] += am * (end - cur)
             cur = end
             if j < nk and imu_t[j + 1] <= cur + 1e-12:
                 j += 1
         pims.append(pim)
-    return pims, gaps
+        mean[i] /= max(b - a, 1e-12)
+    return pims, mean, gaps
 
 
 def _window_speed(ft: FloatArray, fe: FloatArray, window_s: float) -> FloatArray:
@@ -375,7 +384,7 @@ def build_problem(
     params.setBiasOmegaCovariance(np.eye(3) * nz.gyro_bias_walk_radps_rts**2)
     params.setBiasAccCovariance(np.eye(3) * nz.accel_bias_walk_mps2_rts**2)
     bias0 = gtsam.imuBias.ConstantBias(np.zeros(3), gyro_bias)
-    pims, gaps = _preintegrate(imu_t, imu.gyro_radps, imu.accel_mps2, t, params, bias0)
+    pims, accel_mean, gaps = _preintegrate(imu_t, imu.gyro_radps, imu.accel_mps2, t, params, bias0)
     if gaps:
         notes.append(
             f"{len(gaps)} IMU gaps over 0.5 s (longest {max(gp[1] for gp in gaps):.2f} s): "
@@ -394,6 +403,7 @@ def build_problem(
     c_sigma[5:7] = np.radians(cfg.nhc.mount_prior_sigma_deg)
     c_sigma[7:9] = cfg.mag.hard_iron_prior_sigma_t
     c_sigma[9:12] = cfg.mag.soft_iron_prior_sigma
+    c_sigma[ACCEL_SCALE] = cfg.imu.accel_scale_prior_sigma
     c_info, c_sigma = calib_prior_information(c_sigma, cfg.mag.soft_iron_scale_prior_sigma)
     return Problem(
         t0_ns=t0,
@@ -414,6 +424,7 @@ def build_problem(
         mag_model=mm,
         declination_rad=float(np.radians(declination_deg)),
         pims=pims,
+        accel_mean_mps2=accel_mean,
         imu_gaps=gaps,
         init_R=init_R,
         init_p=p_state,

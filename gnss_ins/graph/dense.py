@@ -146,27 +146,36 @@ def so3_right_jacobian(w: FloatArray) -> FloatArray:
     return so3_exp_and_right_jacobian(w)[1]
 
 
-def increments(ss: SubSamples, accel_bias: FloatArray, gyro_bias: FloatArray) -> Increments:
-    """ΔR, ΔV from each sub-sample's state to it, for per-state biases (N,3), with their bias
-    Jacobians (the preintegration recursion of Forster et al., 2017, on each segment, then
-    the segments composed along the interval)."""
-    return Increments(*_increments(ss, accel_bias, gyro_bias, jacobians=True))
+def increments(
+    ss: SubSamples, accel_bias: FloatArray, gyro_bias: FloatArray, accel_scale: FloatArray
+) -> Increments:
+    """ΔR, ΔV from each sub-sample's state to it, for per-state biases (N,3) and the
+    accelerometer's scale error s (3,) (specific force (1 + s) ⊙ f_m − b_a), with their bias
+    and scale Jacobians (the preintegration recursion of Forster et al., 2017, on each
+    segment, then the segments composed along the interval; ΔV is linear in b_a and s, so
+    ∂ΔV/∂s = Σ ΔR_j diag(f_m,j) h_j is exact)."""
+    return Increments(*_increments(ss, accel_bias, gyro_bias, accel_scale, jacobians=True))
 
 
 def propagate(
-    ss: SubSamples, accel_bias: FloatArray, gyro_bias: FloatArray
+    ss: SubSamples, accel_bias: FloatArray, gyro_bias: FloatArray, accel_scale: FloatArray
 ) -> tuple[FloatArray, FloatArray]:
-    """ΔR (K,3,3) and ΔV (K,3) of :func:`increments` without the bias Jacobians (a third of
+    """ΔR (K,3,3) and ΔV (K,3) of :func:`increments` without the Jacobians (a third of
     the work): the pose between the states (:mod:`gnss_ins.smoother.trajectory`)."""
-    R_cum, V_cum, *_ = _increments(ss, accel_bias, gyro_bias, jacobians=False)
+    R_cum, V_cum, *_ = _increments(ss, accel_bias, gyro_bias, accel_scale, jacobians=False)
     return R_cum, V_cum
 
 
 def _increments(
-    ss: SubSamples, accel_bias: FloatArray, gyro_bias: FloatArray, *, jacobians: bool
-) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
-    """ΔR, ΔV, JR, JVa, JVg by the recursion of :func:`increments`; the Jacobians stay zero
-    unless ``jacobians``."""
+    ss: SubSamples,
+    accel_bias: FloatArray,
+    gyro_bias: FloatArray,
+    accel_scale: FloatArray,
+    *,
+    jacobians: bool,
+) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
+    """ΔR, ΔV, JR, JVa, JVg, JVs by the recursion of :func:`increments`; the Jacobians stay
+    zero unless ``jacobians``."""
     k = len(ss)
     ba = accel_bias[ss.state]
     bg = gyro_bias[ss.state]
@@ -176,14 +185,18 @@ def _increments(
     JR = np.zeros((k, 3, 3))  # ∂ΔR/∂b_g (right perturbation)
     JVa = np.zeros((k, 3, 3))  # ∂ΔV/∂b_a
     JVg = np.zeros((k, 3, 3))  # ∂ΔV/∂b_g
+    JVs = np.zeros((k, 3, 3))  # ∂ΔV/∂s
+    gain = 1.0 + np.asarray(accel_scale, dtype=np.float64)
     for piece in range(ss.seg_dt.shape[1]):
         h = ss.seg_dt[:, piece, None]
-        f = ss.seg_accel[:, piece] - ba
+        f_m = ss.seg_accel[:, piece]
+        f = gain * f_m - ba
         phi = (ss.seg_gyro[:, piece] - bg) * h
         hh = h[..., None]
         dV += (dR @ (f * h)[..., None])[..., 0]
         if jacobians:
             JVa -= dR * hh
+            JVs += dR * (f_m * h)[:, None, :]  # ΔR diag(f_m) h
             JVg -= (dR @ skew(f) @ JR) * hh
             step, jr = so3_exp_and_right_jacobian(phi)
             JR = np.swapaxes(step, -1, -2) @ JR - jr * hh
@@ -191,31 +204,46 @@ def _increments(
             step = so3_exp(phi)
         dR = dR @ step
     R_cum, V_cum = dR.copy(), dV.copy()
-    JR_cum, JVa_cum, JVg_cum = JR.copy(), JVa.copy(), JVg.copy()
+    JR_cum, JVa_cum, JVg_cum, JVs_cum = JR.copy(), JVa.copy(), JVg.copy(), JVs.copy()
     for level in ss.levels[1:]:
         p = ss.prev[level]
         Rp = R_cum[p]
         V_cum[level] = V_cum[p] + (Rp @ dV[level][..., None])[..., 0]
         if jacobians:
             JVa_cum[level] = JVa_cum[p] + Rp @ JVa[level]
+            JVs_cum[level] = JVs_cum[p] + Rp @ JVs[level]
             JVg_cum[level] = JVg_cum[p] - Rp @ skew(dV[level]) @ JR_cum[p] + Rp @ JVg[level]
             JR_cum[level] = np.swapaxes(dR[level], -1, -2) @ JR_cum[p] + JR[level]
         R_cum[level] = Rp @ dR[level]
-    return R_cum, V_cum, JR_cum, JVa_cum, JVg_cum
+    return R_cum, V_cum, JR_cum, JVa_cum, JVg_cum, JVs_cum
 
 
-def corrected(ref: Increments, ref_bias: FloatArray, bias: FloatArray) -> Increments:
-    """The increments ``ref`` (integrated at the biases ``ref_bias`` (K, 6)) moved to the
-    biases ``bias`` (K, 6) to first order, as GTSAM's preintegration does:
+def corrected(
+    ref: Increments,
+    ref_bias: FloatArray,
+    bias: FloatArray,
+    ref_scale: FloatArray,
+    accel_scale: FloatArray,
+) -> Increments:
+    """The increments ``ref`` (integrated at the biases ``ref_bias`` (K, 6) and the
+    accelerometer scale ``ref_scale`` (3,)) moved to ``bias`` (K, 6) and ``accel_scale`` to
+    first order, as GTSAM's preintegration does:
 
-        ΔR(b) = ΔR(b̄) Exp(J_R δb_g),   ΔV(b) = ΔV(b̄) + J_Va δb_a + J_Vg δb_g,
+        ΔR(b) = ΔR(b̄) Exp(J_R δb_g),   ΔV(b) = ΔV(b̄) + J_Va δb_a + J_Vg δb_g + J_Vs δs,
 
-    δb = b − b̄. The Jacobians are those of this model at b: ∂ΔR/∂b_g = Jr(J_R δb_g) J_R
-    (right perturbation), the ΔV ones unchanged. Integrating once and correcting replaces
-    a re-integration at every evaluation (the increments' error is second order in δb)."""
+    δb = b − b̄, δs = s − s̄. The Jacobians are those of this model at b: ∂ΔR/∂b_g =
+    Jr(J_R δb_g) J_R (right perturbation), the ΔV ones unchanged. Integrating once and
+    correcting replaces a re-integration at every evaluation (the increments' error is
+    second order in δb, δs)."""
     dba = bias[:, 0:3] - ref_bias[:, 0:3]
     dbg = bias[:, 3:6] - ref_bias[:, 3:6]
+    ds = np.asarray(accel_scale, dtype=np.float64) - ref_scale
     phi = (ref.dR_dbg @ dbg[..., None])[..., 0]
     step, jr = so3_exp_and_right_jacobian(phi)
-    dV = ref.dV + (ref.dV_dba @ dba[..., None])[..., 0] + (ref.dV_dbg @ dbg[..., None])[..., 0]
-    return Increments(ref.dR @ step, dV, jr @ ref.dR_dbg, ref.dV_dba, ref.dV_dbg)
+    dV = (
+        ref.dV
+        + (ref.dV_dba @ dba[..., None])[..., 0]
+        + (ref.dV_dbg @ dbg[..., None])[..., 0]
+        + ref.dV_ds @ ds
+    )
+    return Increments(ref.dR @ step, dV, jr @ ref.dR_dbg, ref.dV_dba, ref.dV_dbg, ref.dV_ds)

@@ -9,8 +9,15 @@ One global calibration vector ``c`` (:data:`CALIB`) holds everything constant ov
     c[0:3]  body_p_antenna (m, IMU frame)        c[3]  GNSS latency δ (s)
     c[4]    x_c (m)                              c[5:7] mounting yaw, pitch (rad)
     c[7:9]  hard-iron correction (T, body x, y)  c[9:12] soft-iron correction s_xx, s_yy, s_xy
+    c[ACCEL_SCALE]  accelerometer scale error s (per IMU axis; the last entries of CALIB)
 
-Factors (residual r; Jacobians J_pose (m×6), J_vel (m×3), J_bias (m×6), J_calib (m×12),
+The accelerometer's scale: the true specific force is f = (1 + s) ⊙ f_m − b_a, so wherever
+the specific force enters (the antenna prediction's ½δ² a, the increments to the
+non-holonomic sub-samples) it is f_m + s ⊙ f_m − b_a, with ∂f/∂s = diag(f_m). GTSAM's
+preintegration between states sees the scale as an effective bias b_a − s ⊙ f̄, f̄ the
+interval's mean measured specific force (:mod:`gnss_ins.smoother.solve`).
+
+Factors (residual r; Jacobians J_pose (m×6), J_vel (m×3), J_bias (m×6), J_calib (m×N_CALIB),
 each row with a Jacobian for every variable it depends on):
 
 GNSS with lever arm and latency. A fix stamped t (bag receive time) describes the instant
@@ -18,7 +25,7 @@ t − δ; the antenna then was at p + R·l − δ·(v + R·(ω × l)) + ½δ²·
 the one antenna prediction); e is the fix's correlated GNSS error state:
     r = p + R l − δ (v + R (ω × l)) + ½ δ² a − z + e
 so ∂r/∂v = −δ I, ∂r/∂b_a = −½δ² R, ∂r/∂b_g = −δ R [l]×, ∂r/∂δθ = R (−[l]× + δ [ω × l]× −
-½δ² [f]×) with f = f_m − b_a.
+½δ² [f]×) with f = (1 + s) ⊙ f_m − b_a, ∂r/∂s = ½δ² R diag(f_m).
 
 Non-holonomic (no lateral skid, no lift at the centre of rotation). The vehicle frame is the
 IMU frame turned by M = (Rz(ψ_m)·Ry(θ_m))ᵀ; the IMU sits x_c ahead of the centre along the
@@ -30,7 +37,8 @@ Non-holonomic between states (the same constraint at a time τ inside interval i
 increments from t_i to τ (ΔR, ΔV, bias-corrected) carry state i forward,
 R(τ) = R_i ΔR, v(τ) = v_i + g (τ − t_i) + R_i ΔV, and r is the factor above at R(τ), v(τ).
 Its Jacobians are taken with respect to state i, its bias (through ω(τ) and through the
-increments: ΔR·Exp(∂ΔR/∂b_g δb_g), ΔV + ∂ΔV/∂b δb, :class:`Increments`) and c.
+increments: ΔR·Exp(∂ΔR/∂b_g δb_g), ΔV + ∂ΔV/∂b δb, :class:`Increments`) and c (the
+accelerometer's scale through ΔV + ∂ΔV/∂s δs).
 
 Magnetometer heading. The calibrated field m_c = (I + S) A⁻¹ (m − b − [c7, c8, 0]) (A, b
 from the calibration, S the symmetric horizontal correction of c[9:12]) rotated to ENU,
@@ -46,6 +54,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 FloatArray = NDArray[np.float64]
+IndexArray = NDArray[np.intp] | NDArray[np.bool_]
 
 CALIB = (
     "arm_x_m",
@@ -60,10 +69,16 @@ CALIB = (
     "soft_iron_dxx",
     "soft_iron_dyy",
     "soft_iron_dxy",
+    "accel_scale_x",
+    "accel_scale_y",
+    "accel_scale_z",
 )
 N_CALIB = len(CALIB)
 ARM, LATENCY, XC, MOUNT, HARD, SOFT = slice(0, 3), 3, 4, slice(5, 7), slice(7, 9), slice(9, 12)
 MOUNT_YAW, MOUNT_PITCH = 5, 6
+# The accelerometer's scale error per IMU axis (x, y, z), found by name (entries may be
+# appended before it).
+ACCEL_SCALE = slice(CALIB.index("accel_scale_x"), CALIB.index("accel_scale_z") + 1)
 # The IMU bias of a state, as GTSAM's ConstantBias vector: accelerometer, then gyro.
 ACCEL_BIAS, GYRO_BIAS = slice(0, 3), slice(3, 6)
 
@@ -104,15 +119,37 @@ def imu_rate_and_acceleration(
     accel_meas_mps2: FloatArray,
     bias: FloatArray,
     gravity_mps2: float,
+    accel_scale: FloatArray,
 ) -> tuple[FloatArray, FloatArray]:
-    """Bias-corrected body rate ω (N,3) and the IMU's ENU acceleration a = R (f − b_a) + g.
+    """Bias-corrected body rate ω (N,3) and the IMU's ENU acceleration a = R f + g.
 
-    ``bias`` (N,6) is (accel, gyro), as GTSAM's ConstantBias; g = (0, 0, −gravity_mps2).
+    ``bias`` (N,6) is (accel, gyro), as GTSAM's ConstantBias; g = (0, 0, −gravity_mps2);
+    f = (1 + s) ⊙ f_m − b_a (:func:`specific_force`, s = ``accel_scale`` (3,)).
     """
     omega: FloatArray = omega_meas_radps - bias[:, GYRO_BIAS]
-    accel: FloatArray = _mv(R, accel_meas_mps2 - bias[:, ACCEL_BIAS])
+    accel: FloatArray = _mv(R, specific_force(accel_meas_mps2, bias, accel_scale))
     accel[:, 2] -= gravity_mps2
     return omega, accel
+
+
+def preintegration_bias(
+    bias: FloatArray, accel_scale: FloatArray, accel_mean_mps2: FloatArray
+) -> FloatArray:
+    """The bias GTSAM's preintegration of an interval sees: (b_a − s ⊙ f̄, b_g) for the
+    state's bias (N,6), the accelerometer's scale error s (3,) and the interval's mean
+    measured specific force f̄ (N,3) — the scale as a bias, exact for a constant f."""
+    out: FloatArray = np.array(bias, dtype=np.float64, copy=True)
+    out[:, ACCEL_BIAS] -= accel_scale * accel_mean_mps2
+    return out
+
+
+def specific_force(
+    accel_meas_mps2: FloatArray, bias: FloatArray, accel_scale: FloatArray
+) -> FloatArray:
+    """The true specific force f = (1 + s) ⊙ f_m − b_a (m/s², IMU frame) of measured ones
+    (N,3), ``bias`` (N,6) (accel, gyro) and the accelerometer's scale error s (3,)."""
+    out: FloatArray = (1.0 + accel_scale) * accel_meas_mps2 - bias[:, ACCEL_BIAS]
+    return out
 
 
 def antenna_enu(
@@ -162,9 +199,9 @@ def gnss_residual(
     n = len(p)
     arm, lat = c[ARM], c[LATENCY]
     omega, a_nav = imu_rate_and_acceleration(
-        R, omega_meas_radps, accel_meas_mps2, bias, gravity_mps2
+        R, omega_meas_radps, accel_meas_mps2, bias, gravity_mps2, c[ACCEL_SCALE]
     )
-    f = accel_meas_mps2 - bias[:, ACCEL_BIAS]
+    f = specific_force(accel_meas_mps2, bias, c[ACCEL_SCALE])
     r = antenna_enu(R, p, v, omega, a_nav, arm, lat) - z
     if gnss_error is not None:
         r = r + gnss_error
@@ -181,6 +218,7 @@ def gnss_residual(
     J_cal = np.zeros((n, 3, N_CALIB))
     J_cal[:, :, ARM] = R - lat * (R @ skew(omega))
     J_cal[:, :, LATENCY] = -(v + _mv(R, wxl)) + lat * a_nav
+    J_cal[:, :, ACCEL_SCALE] = 0.5 * lat**2 * R * accel_meas_mps2[:, None, :]  # R diag(f_m)
     return r, J_pose, J_vel, J_bias, J_cal
 
 
@@ -245,7 +283,7 @@ def nhc_between_residual(
         dt: τ − t_i (N,); gravity: the ENU gravity vector (3,); omega_meas_radps: the
             measured rate at τ (N,3).
 
-    Returns (r (N,2), J_pose (N,2,6), J_vel (N,2,3), J_bias (N,2,6), J_calib (N,2,12)).
+    Returns (r (N,2), J_pose (N,2,6), J_vel (N,2,3), J_bias (N,2,6), J_calib (N,2,N_CALIB)).
     """
     R_tau = R @ inc.dR
     v_tau = v + dt[:, None] * gravity[None, :] + _mv(R, inc.dV)
@@ -259,6 +297,7 @@ def nhc_between_residual(
     JvR = Jv_tau @ R
     J_bias[:, :, ACCEL_BIAS] += JvR @ inc.dV_dba
     J_bias[:, :, GYRO_BIAS] += Jrot_tau @ inc.dR_dbg + JvR @ inc.dV_dbg
+    J_cal[:, :, ACCEL_SCALE] += JvR @ inc.dV_ds
     return r, J_pose, Jv_tau, J_bias, J_cal
 
 
@@ -266,8 +305,9 @@ def nhc_between_residual(
 class Increments:
     """IMU increments from a state to later instants, and their bias Jacobians.
 
-    ΔR (N,3,3), ΔV (N,3) integrated with the state's bias; ΔR moves as ΔR·Exp(∂ΔR/∂b_g δb_g),
-    ΔV as ΔV + ∂ΔV/∂b_a δb_a + ∂ΔV/∂b_g δb_g (each (N,3,3)).
+    ΔR (N,3,3), ΔV (N,3) integrated with the state's bias and the accelerometer's scale s;
+    ΔR moves as ΔR·Exp(∂ΔR/∂b_g δb_g), ΔV as ΔV + ∂ΔV/∂b_a δb_a + ∂ΔV/∂b_g δb_g + ∂ΔV/∂s δs
+    (each (N,3,3)).
     """
 
     dR: FloatArray
@@ -275,6 +315,18 @@ class Increments:
     dR_dbg: FloatArray
     dV_dba: FloatArray
     dV_dbg: FloatArray
+    dV_ds: FloatArray
+
+    def select(self, rows: IndexArray) -> Increments:
+        """The increments of some sub-samples (an index or mask on the first axis)."""
+        return Increments(
+            self.dR[rows],
+            self.dV[rows],
+            self.dR_dbg[rows],
+            self.dV_dba[rows],
+            self.dV_dbg[rows],
+            self.dV_ds[rows],
+        )
 
 
 def wrap_rad(a: FloatArray) -> FloatArray:
@@ -290,7 +342,7 @@ def mag_heading_residual(
     declination_rad: float,
     c: FloatArray,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Magnetometer heading factor for N states: (r (N,), J_pose (N,1,6), J_calib (N,1,12))."""
+    """Magnetometer heading factor for N states: (r (N,), J_pose (N,1,6), J_calib (N,1,N_CALIB))."""
     n = len(m_t)
     b = b_t + np.array([c[HARD][0], c[HARD][1], 0.0])
     K = soft_iron_correction(c) @ A_inv

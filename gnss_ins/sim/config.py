@@ -126,6 +126,9 @@ class ImuConfig:
     accel_scale_sigma: float = 1.0e-3
     gyro_misalignment_sigma_deg: float = 0.05
     accel_misalignment_sigma_deg: float = 0.05
+    # A fixed accelerometer scale error per IMU axis (x, y, z; relative, 0.02 reads 2 %
+    # high), added to the drawn D; kept by a noiseless run (it is not random).
+    accel_scale_error: Vec3 = field(default=(0.0, 0.0, 0.0), metadata=span(-0.5, 0.5))
 
 
 @dataclass(frozen=True)

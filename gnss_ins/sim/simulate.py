@@ -183,7 +183,7 @@ def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
     )
     K_a = _sensor_matrix(
         rng_cal, imu_c.accel_scale_sigma, imu_c.accel_misalignment_sigma_deg, noiseless
-    )
+    ) + np.diag(imu_c.accel_scale_error)
 
     # --- IMU and truth -------------------------------------------------------------------
     n = int(np.floor(sc.duration_s * imu_c.rate_hz)) + 1

@@ -45,6 +45,8 @@ class ImuNoise:
     integration_sigma: float = field(default=1.0e-4, metadata=span(1e-10, 1.0))
     gyro_bias_prior_radps: float = field(default=5.0e-3, metadata=span(1e-7, 1.0))
     accel_bias_prior_mps2: float = field(default=0.2, metadata=span(1e-6, 10.0))
+    # the accelerometer's scale error s per axis (f = (1 + s) ⊙ f_m − b_a), prior N(0, σ²)
+    accel_scale_prior_sigma: float = field(default=0.02, metadata=span(1e-8, 0.5))
 
 
 @dataclass(frozen=True)

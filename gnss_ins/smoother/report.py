@@ -27,7 +27,7 @@ from gnss_ins.baseline.velocity import gps_speed
 from gnss_ins.baseline.yaw import unwrap_deg, wrap180
 from gnss_ins.eval.metrics import trajectory_at
 from gnss_ins.graph.build import Problem
-from gnss_ins.graph.factors import CALIB
+from gnss_ins.graph.factors import ACCEL_SCALE, CALIB
 from gnss_ins.progress import silent
 from gnss_ins.report.comparison import (
     FixSets,
@@ -69,6 +69,10 @@ CALIB_ROWS = (
     (9, "soft-iron correction s_xx", "", 1.0, 4),
     (10, "soft-iron correction s_yy", "", 1.0, 4),
     (11, "soft-iron correction s_xy", "", 1.0, 4),
+    *(
+        (k, f"accelerometer scale error {axis}", "%", 100.0, 2)
+        for k, axis in zip(range(ACCEL_SCALE.start, ACCEL_SCALE.stop), "xyz", strict=True)
+    ),
 )
 SHORT = {  # the calibration's names (CALIB) as a reader says them
     "arm_x_m": "lever arm x",
@@ -83,6 +87,9 @@ SHORT = {  # the calibration's names (CALIB) as a reader says them
     "soft_iron_dxx": "soft iron s_xx",
     "soft_iron_dyy": "soft iron s_yy",
     "soft_iron_dxy": "soft iron s_xy",
+    "accel_scale_x": "accel scale x",
+    "accel_scale_y": "accel scale y",
+    "accel_scale_z": "accel scale z",
     "p_z_m": "IMU height",
 }
 CORRELATION_SHOWN = 0.5  # |ρ| at or above this is listed

@@ -15,7 +15,7 @@ Robust factors enter the linear system as iteratively reweighted rows: √w·J, 
 w = ρ'(s)/s, so the rows' gradient Jᵀ w r is the robust cost's gradient exactly.
 
 Rows carry the layout of :mod:`gnss_ins.smoother.linear`: the state's pose (6), velocity
-(3), bias (6) and GNSS error (3, when modelled) in the state's block, the calibration (12)
+(3), bias (6) and GNSS error (3, when modelled) in the state's block, the calibration (N_CALIB)
 in its own.
 """
 
@@ -30,6 +30,7 @@ from gnss_ins.graph.build import Problem
 from gnss_ins.graph.dense import increments
 from gnss_ins.graph.factors import (
     ACCEL_BIAS,
+    ACCEL_SCALE,
     ARM,
     GYRO_BIAS,
     LATENCY,
@@ -100,10 +101,10 @@ def antenna_at_states(pb: Problem, point: Point, idx: IntArray) -> FloatArray:
     """The predicted antenna (ENU) at the fix instants of states ``idx`` (the one prediction,
     :func:`gnss_ins.graph.factors.antenna_enu`, with the rate and acceleration at the state)."""
     R = point.R[idx]
-    omega, accel = imu_rate_and_acceleration(
-        R, pb.omega_radps[idx], pb.accel_mps2[idx], point.bias[idx], pb.gravity_mps2
-    )
     c = point.calib
+    omega, accel = imu_rate_and_acceleration(
+        R, pb.omega_radps[idx], pb.accel_mps2[idx], point.bias[idx], pb.gravity_mps2, c[ACCEL_SCALE]
+    )
     return antenna_enu(R, point.p[idx], point.v[idx], omega, accel, c[ARM], float(c[LATENCY]))
 
 
@@ -208,11 +209,11 @@ def evaluate(
         if ss is not None and ss.use.any():
             inc = sub_increments
             if inc is None:
-                inc = increments(ss, bias[:, ACCEL_BIAS], bias[:, GYRO_BIAS])
+                inc = increments(ss, bias[:, ACCEL_BIAS], bias[:, GYRO_BIAS], c[ACCEL_SCALE])
             u = ss.use
             si = ss.state[u]
             gravity = np.array([0.0, 0.0, -pb.gravity_mps2])
-            inc_u = type(inc)(inc.dR[u], inc.dV[u], inc.dR_dbg[u], inc.dV_dba[u], inc.dV_dbg[u])
+            inc_u = inc.select(u)
             parts.append(
                 (
                     si,

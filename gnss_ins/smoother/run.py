@@ -37,6 +37,7 @@ from gnss_ins.fixes import Outage
 from gnss_ins.geomag import earth_field
 from gnss_ins.graph.build import MagModel, Problem, build_problem
 from gnss_ins.graph.factors import (
+    ACCEL_SCALE,
     ARM,
     CALIB,
     HARD,
@@ -69,6 +70,7 @@ from gnss_ins.smoother.config import (
     load_smooth_config,
 )
 from gnss_ins.smoother.noise_auto import auto_noise, noise_summary, noise_text, noise_warnings
+from gnss_ins.smoother.prior_check import CALIB_UNITS, prior_warnings
 from gnss_ins.smoother.solve import Solution, antenna_enu, solve
 from gnss_ins.smoother.trajectory import (
     check_rate,
@@ -349,6 +351,9 @@ def _summary(
             # (the calibration is its prior's mean); z is not estimated
             "hard_iron_sigma_t": [*(float(v) for v in sc[HARD]), None],
         },
+        # f = (1 + s) ⊙ f_measured − b_a per IMU axis (x, y, z)
+        "accel_scale": [float(v) for v in c[ACCEL_SCALE]],
+        "accel_scale_sigma": [float(v) for v in sc[ACCEL_SCALE]],
         "imu_bias": {
             "accel_mps2_mean": sol.bias[:, 0:3].mean(axis=0).tolist(),
             "gyro_radps_mean": sol.bias[:, 3:6].mean(axis=0).tolist(),
@@ -385,7 +390,8 @@ def _summary(
         + observability_warnings(pb, sol, obs)
         + _outage_warnings(pb, outages)
         + _rejected_warnings(pb, sol)
-        + noise_warnings(sol.noise),
+        + noise_warnings(sol.noise)
+        + prior_warnings(pb, sol, cfg, _estimated(pb, cfg)),
         "noise": noise_summary(cfg, sol.noise),
         "timings_s": timings,
         "iteration_history": sol.history,
@@ -481,20 +487,6 @@ def calibration_warnings(c: NDArray[np.float64], sigma: NDArray[np.float64]) -> 
 
 
 # How each calibration unknown is shown: (label, unit, factor from SI to the unit).
-CALIB_UNITS: dict[str, tuple[str, str, float]] = {
-    "arm_x_m": ("antenna arm x", "m", 1.0),
-    "arm_y_m": ("antenna arm y", "m", 1.0),
-    "arm_z_m": ("antenna arm z", "m", 1.0),
-    "latency_s": ("GNSS latency", "s", 1.0),
-    "x_c_m": ("x_c", "m", 1.0),
-    "mount_yaw_rad": ("IMU mounting yaw", "°", float(np.degrees(1.0))),
-    "mount_pitch_rad": ("IMU mounting pitch", "°", float(np.degrees(1.0))),
-    "hard_iron_dx_t": ("hard-iron correction x", "µT", 1e6),
-    "hard_iron_dy_t": ("hard-iron correction y", "µT", 1e6),
-    "soft_iron_dxx": ("soft-iron correction s_xx", "", 1.0),
-    "soft_iron_dyy": ("soft-iron correction s_yy", "", 1.0),
-    "soft_iron_dxy": ("soft-iron correction s_xy", "", 1.0),
-}
 OBSERVABILITY_LIMIT = 0.5  # posterior σ above this fraction of the prior σ: a warning
 # What to do when an unknown is not determined by the drive.
 OBSERVABILITY_HINTS = {
@@ -503,6 +495,9 @@ OBSERVABILITY_HINTS = {
     "gnss.arm_prior_sigma_m",
     "latency_s": "latency shows in speed changes; set gnss.latency_prior_s if you know it",
     "x_c_m": "x_c shows in turns of changing rate",
+    "accel_scale_z": "on a car the specific force's z is about g throughout, so the z scale and "
+    "the z bias are seen mostly as one effective bias b_z − s_z·g (well determined); their "
+    "split follows imu.accel_scale_prior_sigma and imu.accel_bias_prior_mps2",
 }
 NAMED_CORRELATIONS = (
     ("arm_x_m", "latency_s"),

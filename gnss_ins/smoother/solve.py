@@ -8,7 +8,14 @@ Factors:
 
 * GTSAM's own, in C++ (:func:`imu_graph`, :func:`pose_prior_graph`): CombinedImuFactor
   between consecutive states and a weak prior on the first pose; linearised by GTSAM
-  (``graph.linearize``);
+  (``graph.linearize``). The accelerometer's scale error s (in C) enters interval i's
+  preintegration as the effective bias b_a,i − s ⊙ f̄_i (f̄_i the interval's mean measured
+  specific force; exact for a constant f, first order like GTSAM's own bias correction),
+  while the bias walk stays b_i − b_{i+1}. So factor i has its own two bias keys,
+  B(i) = b_i − s ⊙ f̄_i and C(i) = b_{i+1} − s ⊙ f̄_i (their difference is the walk's,
+  the preintegration reads B(i) alone): GTSAM evaluates the model exactly, and with
+  J_B, J_C its whitened Jacobians on B(i), C(i) the rows on s are −(J_B,a + J_C,a) diag(f̄_i)
+  (:meth:`DriveGraph.builtin_rows`);
 * in numpy (:meth:`DriveGraph.numpy_rows`): priors on the first bias and the calibration,
   zero-velocity priors at rest, and the GNSS error's first-order Gauss-Markov chain over
   all states, E_{i+1} − φE_i ~ N(0, σ²(1 − φ²)), φ = exp(−Δt/τ), E_0 ~ N(0, σ²) (a state
@@ -57,7 +64,16 @@ from numpy.typing import NDArray
 from gnss_ins.errors import SolverError
 from gnss_ins.graph.build import Problem
 from gnss_ins.graph.dense import corrected, increments
-from gnss_ins.graph.factors import ACCEL_BIAS, ARM, CALIB, GYRO_BIAS, Increments, gnss_residual
+from gnss_ins.graph.factors import (
+    ACCEL_BIAS,
+    ACCEL_SCALE,
+    ARM,
+    CALIB,
+    GYRO_BIAS,
+    Increments,
+    gnss_residual,
+    preintegration_bias,
+)
 from gnss_ins.smoother.config import GnssFactorConfig, SmootherConfig
 from gnss_ins.smoother.linear import (
     BIAS,
@@ -91,7 +107,8 @@ BoolArray = NDArray[np.bool_]
 
 X = gtsam.symbol_shorthand.X
 V = gtsam.symbol_shorthand.V
-B = gtsam.symbol_shorthand.B
+B = gtsam.symbol_shorthand.B  # interval i's bias at its start, as its preintegration sees it
+C = gtsam.symbol_shorthand.C  # interval i's bias at its end, on the same footing
 
 CONVERGED_COST = "converged: relative cost decrease below relative_tolerance"
 CONVERGED_STEP = "converged: scaled step below step_tolerance"
@@ -182,22 +199,29 @@ def initial_point(pb: Problem) -> Point:
     return Point(pb.init_R, pb.init_p, pb.init_v, bias, pb.calib_prior.copy(), np.zeros((n, 3)))
 
 
-def values_of(point: Point) -> gtsam.Values:
-    """The poses, velocities and biases of a point as GTSAM values (what GTSAM's factors
-    read; the calibration and the GNSS errors stay in numpy)."""
+def values_of(pb: Problem, point: Point) -> gtsam.Values:
+    """The poses, velocities and the IMU factors' biases of a point as GTSAM values (what
+    GTSAM's factors read: B(i), C(i) of the module docstring; the calibration and the GNSS
+    errors stay in numpy)."""
     vals = gtsam.Values()
     for i in range(len(point.p)):
         vals.insert(X(i), gtsam.Pose3(gtsam.Rot3(point.R[i]), point.p[i]))
         vals.insert(V(i), point.v[i])
-        vals.insert(B(i), gtsam.imuBias.ConstantBias(point.bias[i, :3], point.bias[i, 3:]))
+    scale = point.calib[ACCEL_SCALE]
+    start = preintegration_bias(point.bias[:-1], scale, pb.accel_mean_mps2)
+    end = preintegration_bias(point.bias[1:], scale, pb.accel_mean_mps2)
+    for i in range(len(point.p) - 1):
+        vals.insert(B(i), gtsam.imuBias.ConstantBias(start[i, :3], start[i, 3:]))
+        vals.insert(C(i), gtsam.imuBias.ConstantBias(end[i, :3], end[i, 3:]))
     return vals
 
 
 def imu_graph(pb: Problem) -> gtsam.NonlinearFactorGraph:
-    """GTSAM's IMU factors of the drive, in state order (module docstring)."""
+    """GTSAM's IMU factors of the drive, in state order, on the keys B(i), C(i) of the
+    module docstring."""
     g = gtsam.NonlinearFactorGraph()
     for i in range(len(pb.t_s) - 1):
-        g.add(gtsam.CombinedImuFactor(X(i), V(i), X(i + 1), V(i + 1), B(i), B(i + 1), pb.pims[i]))
+        g.add(gtsam.CombinedImuFactor(X(i), V(i), X(i + 1), V(i + 1), B(i), C(i), pb.pims[i]))
     return g
 
 
@@ -273,9 +297,10 @@ class DriveGraph:
         ss = pb.nhc_sub
         self._inc_ref: Increments | None = None
         self._inc_bias: FloatArray | None = None
+        self._inc_scale = self.start.calib[ACCEL_SCALE].copy()
         if ss is not None and ss.use.any():  # integrated once, corrected per evaluation
             b0 = self.start.bias
-            self._inc_ref = increments(ss, b0[:, ACCEL_BIAS], b0[:, GYRO_BIAS])
+            self._inc_ref = increments(ss, b0[:, ACCEL_BIAS], b0[:, GYRO_BIAS], self._inc_scale)
             self._inc_bias = b0[ss.state]
         self.phi, self.q, self.sigma0 = gauss_markov_terms(pb, cfg)
         nz = cfg.imu
@@ -287,11 +312,17 @@ class DriveGraph:
         self.zupt = np.flatnonzero(pb.stationary) if cfg.zupt.enabled else np.zeros(0, np.intp)
 
     # -- evaluation -------------------------------------------------------------------
-    def sub_increments(self, bias: FloatArray) -> Increments | None:
+    def sub_increments(self, point: Point) -> Increments | None:
         ss = self.problem.nhc_sub
         if ss is None or self._inc_ref is None or self._inc_bias is None:
             return None
-        return corrected(self._inc_ref, self._inc_bias, bias[ss.state])
+        return corrected(
+            self._inc_ref,
+            self._inc_bias,
+            point.bias[ss.state],
+            self._inc_scale,
+            point.calib[ACCEL_SCALE],
+        )
 
     def at(
         self,
@@ -309,7 +340,7 @@ class DriveGraph:
             point,
             fix_used,
             correlated=self.correlated,
-            sub_increments=self.sub_increments(point.bias),
+            sub_increments=self.sub_increments(point),
             jacobians=jacobians,
         )
         imu = float(self.imu.error(values)) / self.imu_scale**2
@@ -317,7 +348,7 @@ class DriveGraph:
         return Iterate(values, point, fix_used, ev, cost)
 
     def start_iterate(self, fix_used: BoolArray) -> Iterate:
-        return self.at(values_of(self.start), self.start, fix_used)
+        return self.at(values_of(self.problem, self.start), self.start, fix_used)
 
     def numpy_rows(self, point: Point) -> list[RowBlock]:
         """The rows of the priors, the zero-velocity states and the GNSS error's chain."""
@@ -382,7 +413,8 @@ class DriveGraph:
 
     def builtin_rows(self, values: gtsam.Values) -> list[RowBlock]:
         """GTSAM's factors linearised at ``values``: the IMU factors (keys x_i, v_i, x_j,
-        v_j, b_i, b_j) as one block on states i and i + 1, the first pose's prior."""
+        v_j, B(i), C(i)) as one block on states i and i + 1 and the accelerometer's scale
+        (module docstring), the first pose's prior."""
         n = self.n
         out = []
         if n > 1:
@@ -390,10 +422,16 @@ class DriveGraph:
             jac = [lin.at(k).jacobian() for k in range(n - 1)]
             J = np.stack([a for a, _ in jac]) / self.imu_scale  # (n − 1, 15, 30)
             b = np.stack([bb for _, bb in jac]) / self.imu_scale
-            # keys x_i, v_i, x_j, v_j, b_i, b_j → [pose, velocity, bias] of i and of j
+            # keys x_i, v_i, x_j, v_j, B(i), C(i) → [pose, velocity, bias] of i and of j
             A = np.concatenate([J[:, :, 0:9], J[:, :, 18:24]], axis=2)
             An = np.concatenate([J[:, :, 9:18], J[:, :, 24:30]], axis=2)
-            out.append(RowBlock("imu", np.arange(n - 1), A, b, A_next=An, cols=slice(0, 15)))
+            # B(i), C(i) both move by −δs ⊙ f̄_i in their accelerometer part
+            Ac = np.zeros((n - 1, 15, self.layout.c))
+            f_mean = self.problem.accel_mean_mps2
+            Ac[:, :, ACCEL_SCALE] = -(J[:, :, 18:21] + J[:, :, 24:27]) * f_mean[:, None, :]
+            out.append(
+                RowBlock("imu", np.arange(n - 1), A, b, A_next=An, A_calib=Ac, cols=slice(0, 15))
+            )
         Ap, bp = self.pose_prior.linearize(values).at(0).jacobian()
         out.append(RowBlock("prior", np.zeros(1, np.intp), Ap[None], bp[None], cols=POSE))
         return out
@@ -414,11 +452,16 @@ class DriveGraph:
         retraction for the poses, additive for the rest; the cost there (no rows)."""
         L = self.layout
         d = delta[: L.n_state].reshape(L.n, L.s)
+        d_scale = delta[L.n_state :][ACCEL_SCALE]
+        d_start = preintegration_bias(d[:-1, BIAS], d_scale, self.problem.accel_mean_mps2)
+        d_end = preintegration_bias(d[1:, BIAS], d_scale, self.problem.accel_mean_mps2)
         vv = gtsam.VectorValues()
         for i in range(L.n):
             vv.insert(X(i), d[i, POSE])
             vv.insert(V(i), d[i, VELOCITY])
-            vv.insert(B(i), d[i, BIAS])
+        for i in range(L.n - 1):  # the biases are additive: B(i), C(i) stay as defined
+            vv.insert(B(i), d_start[i])
+            vv.insert(C(i), d_end[i])
         values = it.values.retract(vv)
         poses = gtsam.utilities.extractPose3(values)  # (n, 12): R row-major, then t
         pt = it.point
@@ -825,7 +868,7 @@ def fitted_system(pb: Problem, cfg: SmootherConfig, sol: Solution) -> tuple[Labe
     if sol.system is not None:
         return labelled_system(sol.system.rows, sol.system.layout), sol.system.factor
     graph = DriveGraph(pb, cfg, sol.point)
-    it = graph.at(values_of(sol.point), sol.point, sol.fix_used, jacobians=True)
+    it = graph.at(values_of(pb, sol.point), sol.point, sol.fix_used, jacobians=True)
     _, normal = graph.normal(it)
     return labelled_system(normal.rows, graph.layout), factor_at_solution(graph, normal)[0]
 

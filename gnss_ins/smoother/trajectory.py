@@ -54,6 +54,7 @@ from gnss_ins.conventions import (
 from gnss_ins.errors import ConfigError
 from gnss_ins.graph.build import Problem
 from gnss_ins.graph.dense import propagate, so3_exp, sub_samples
+from gnss_ins.graph.factors import ACCEL_SCALE, preintegration_bias
 from gnss_ins.io.trajectory import output_grid
 from gnss_ins.series import ImuSeries, Trajectory
 from gnss_ins.smoother.solve import Solution
@@ -113,9 +114,10 @@ def _state_mismatch(pb: Problem, sol: Solution) -> tuple[FloatArray, FloatArray,
     dp = np.zeros((n - 1, 3))
     dv = np.zeros((n - 1, 3))
     dphi = np.zeros((n - 1, 3))
+    b_pre = preintegration_bias(sol.bias[:-1], sol.calib[ACCEL_SCALE], pb.accel_mean_mps2)
     for i in range(n - 1):
         start = gtsam.NavState(gtsam.Rot3(sol.R[i]), sol.p[i], sol.v[i])
-        bias = gtsam.imuBias.ConstantBias(sol.bias[i, 0:3], sol.bias[i, 3:6])
+        bias = gtsam.imuBias.ConstantBias(b_pre[i, 0:3], b_pre[i, 3:6])
         pred = pb.pims[i].predict(start, bias)
         dp[i] = sol.p[i + 1] - pred.position()
         dv[i] = sol.v[i + 1] - pred.velocity()
@@ -154,7 +156,7 @@ def rate_trajectory(pb: Problem, sol: Solution, imu: ImuSeries, rate_hz: float) 
     ss = sub_samples(
         imu_t, imu.gyro_radps, imu.accel_mps2, t, per_row * rate_hz, np.ones(n - 1, dtype=bool)
     )
-    dR, dV = propagate(ss, sol.bias[:, 0:3], sol.bias[:, 3:6])
+    dR, dV = propagate(ss, sol.bias[:, 0:3], sol.bias[:, 3:6], sol.calib[ACCEL_SCALE])
     i = ss.state
     dt = ss.dt_s
     gravity = np.array([0.0, 0.0, -pb.gravity_mps2])

@@ -7,7 +7,9 @@ import numpy as np
 import pytest
 
 from gnss_ins.graph.build import _preintegrate
-from gnss_ins.graph.dense import increments, so3_exp, so3_right_jacobian, sub_samples
+from gnss_ins.graph.dense import corrected, increments, so3_exp, so3_right_jacobian, sub_samples
+
+NO_SCALE = np.zeros(3)
 
 
 def _imu(seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -27,13 +29,13 @@ def test_increments_match_gtsam_preintegration(rate_hz: float) -> None:
     assert np.all((ss.dt_s > 0) & (ss.dt_s < 1.0))
     ba = np.tile([0.02, -0.01, 0.03], (len(t), 1))
     bg = np.tile([1e-3, -2e-3, 4e-4], (len(t), 1))
-    inc = increments(ss, ba, bg)
+    inc = increments(ss, ba, bg, NO_SCALE)
     dR, dV = inc.dR, inc.dV
     params = gtsam.PreintegrationCombinedParams.MakeSharedU(9.8)
 
     def pim(a: float, b: float, i: int) -> gtsam.PreintegratedCombinedMeasurements:
         bias = gtsam.imuBias.ConstantBias(ba[i], bg[i])
-        (out,), _ = _preintegrate(imu_t, gyro, accel, np.array([a, b]), params, bias)
+        (out,), _, _ = _preintegrate(imu_t, gyro, accel, np.array([a, b]), params, bias)
         return out
 
     for k in range(len(ss)):
@@ -77,19 +79,20 @@ def test_so3_exp_is_a_rotation_and_matches_gtsam() -> None:
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_increment_bias_jacobians_against_numerical_derivatives(seed: int) -> None:
-    """∂ΔR/∂b_g (right perturbation), ∂ΔV/∂b_a and ∂ΔV/∂b_g of every sub-sample."""
+    """∂ΔR/∂b_g (right perturbation), ∂ΔV/∂b_a, ∂ΔV/∂b_g and ∂ΔV/∂s of every sub-sample."""
     imu_t, gyro, accel = _imu(seed)
     t = np.arange(1.0, 8.0, 1.0)
     ss = sub_samples(imu_t, gyro, accel, t, 5.0, np.ones(len(t) - 1, dtype=bool))
     rng = np.random.default_rng(seed)
     ba = rng.normal(0, 0.05, (len(t), 3))
     bg = rng.normal(0, 3e-3, (len(t), 3))
-    inc = increments(ss, ba, bg)
+    s = rng.normal(0, 0.02, 3)
+    inc = increments(ss, ba, bg, s)
     h = 1e-6
     for k in range(3):
         d = np.zeros((len(t), 3))
         d[:, k] = h
-        up, dn = increments(ss, ba, bg + d), increments(ss, ba, bg - d)
+        up, dn = increments(ss, ba, bg + d, s), increments(ss, ba, bg - d, s)
         rot = np.stack(
             [
                 gtsam.Rot3.Logmap(gtsam.Rot3(a.T @ b)) / (2 * h)
@@ -98,8 +101,27 @@ def test_increment_bias_jacobians_against_numerical_derivatives(seed: int) -> No
         )
         assert np.allclose(inc.dR_dbg[:, :, k], rot, atol=1e-6)
         assert np.allclose(inc.dV_dbg[:, :, k], (up.dV - dn.dV) / (2 * h), atol=1e-6)
-        up, dn = increments(ss, ba + d, bg), increments(ss, ba - d, bg)
+        up, dn = increments(ss, ba + d, bg, s), increments(ss, ba - d, bg, s)
         assert np.allclose(inc.dV_dba[:, :, k], (up.dV - dn.dV) / (2 * h), atol=1e-6)
+        up, dn = increments(ss, ba, bg, s + d[0]), increments(ss, ba, bg, s - d[0])
+        assert np.allclose(inc.dV_ds[:, :, k], (up.dV - dn.dV) / (2 * h), atol=1e-6)
+    assert np.abs(inc.dV_ds[:, 2, 2]).max() > 1.0  # ≈ 9.8 m/s² × τ on the z axis
+
+
+def test_corrected_increments_follow_the_scale_exactly() -> None:
+    """ΔV is linear in b_a and s (ΔR does not depend on them): the first-order correction
+    to another scale is the re-integration there."""
+    imu_t, gyro, accel = _imu(3)
+    t = np.arange(1.0, 8.0, 1.0)
+    ss = sub_samples(imu_t, gyro, accel, t, 5.0, np.ones(len(t) - 1, dtype=bool))
+    b = np.zeros((len(t), 6))
+    b[:, 0:3] = [0.05, -0.02, 0.1]
+    s0, s1 = np.zeros(3), np.array([0.01, -0.005, -0.02])
+    ref = increments(ss, b[:, 0:3], b[:, 3:6], s0)
+    moved = corrected(ref, b[ss.state], b[ss.state], s0, s1)
+    exact = increments(ss, b[:, 0:3], b[:, 3:6], s1)
+    assert np.allclose(moved.dV, exact.dV, atol=1e-12)
+    assert np.allclose(moved.dR, exact.dR, atol=1e-12)
 
 
 def test_so3_right_jacobian_against_numerical_derivatives() -> None:

@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 
 import numpy as np
@@ -11,6 +10,7 @@ import pytest
 from gnss_ins.conventions import enu_R_flu_from_vn_ypr
 from gnss_ins.graph.dense import increments, sub_samples
 from gnss_ins.graph.factors import (
+    ACCEL_SCALE,
     N_CALIB,
     Increments,
     antenna_enu,
@@ -47,6 +47,7 @@ def _calib(seed: int) -> np.ndarray:
     c[5:7] = np.radians([6.0, -2.0])
     c[7:9] = rng.normal(0, 3e-6, 2)
     c[9:12] = rng.normal(0, 0.05, 3)
+    c[ACCEL_SCALE] = rng.normal(0, 0.02, 3)
     return c
 
 
@@ -134,11 +135,12 @@ def test_gnss_residual_is_the_antenna_prediction() -> None:
     b = _bias(5, 3)
     e = np.random.default_rng(4).normal(0, 1, p.shape)
     z = p + 1.0
-    omega, a = imu_rate_and_acceleration(R, w, f, b, 9.8)
+    omega, a = imu_rate_and_acceleration(R, w, f, b, 9.8, c[ACCEL_SCALE])
     ant = antenna_enu(R, p, v, omega, a, c[0:3], float(c[3]))
     r = gnss_residual(R, p, v, b, w, f, 9.8, z, c, e)[0]
     assert np.allclose(r, ant + e - z, atol=1e-12)
-    assert np.allclose(a, np.einsum("nij,nj->ni", R, f - b[:, 0:3]) - [0.0, 0.0, 9.8])
+    f_true = (1.0 + c[ACCEL_SCALE]) * f - b[:, 0:3]
+    assert np.allclose(a, np.einsum("nij,nj->ni", R, f_true) - [0.0, 0.0, 9.8])
 
 
 def test_gnss_residual_value() -> None:
@@ -249,12 +251,11 @@ def test_nhc_between_jacobians(seed: int) -> None:
     def f(RR: np.ndarray, vv: np.ndarray, bb: np.ndarray, cc: np.ndarray) -> np.ndarray:
         bfull = b.copy()
         bfull[st] = bb
-        inc = increments(ss, bfull[:, 0:3], bfull[:, 3:6])
-        sel = Increments(*(x[pick] for x in dataclasses.astuple(inc)))
-        return nhc_between_residual(RR, vv, bb, sel, ss.dt_s[pick], g, w, cc)[0]
+        inc = increments(ss, bfull[:, 0:3], bfull[:, 3:6], cc[ACCEL_SCALE])
+        return nhc_between_residual(RR, vv, bb, inc.select(pick), ss.dt_s[pick], g, w, cc)[0]
 
-    inc = increments(ss, b[:, 0:3], b[:, 3:6])
-    sel = Increments(*(x[pick] for x in dataclasses.astuple(inc)))
+    inc = increments(ss, b[:, 0:3], b[:, 3:6], c[ACCEL_SCALE])
+    sel = inc.select(pick)
     bs = b[st]
     _, Jp, Jv, Jb, Jc = nhc_between_residual(R, v, bs, sel, ss.dt_s[pick], g, w, c)
     num = _num_pose(lambda RR, pp: f(RR, v, bs, c), R, np.zeros((5, 3)))
@@ -264,6 +265,7 @@ def test_nhc_between_jacobians(seed: int) -> None:
     assert len(set(st.tolist())) == len(st)
     assert np.allclose(Jb, _num_bias(lambda bb: f(R, v, bb, c), bs, 5), atol=1e-5)
     assert np.abs(Jb[:, :, 0:3]).max() > 0.1  # the accelerometer bias moves v(τ)
+    assert np.abs(Jc[:, :, ACCEL_SCALE]).max() > 0.5  # so does the scale (through f_m ≈ g)
     h = 1e-6
     for k in range(N_CALIB):
         cp, cm = c.copy(), c.copy()
@@ -281,7 +283,7 @@ def test_nhc_between_equals_the_factor_at_the_propagated_state() -> None:
     g = np.array([0.0, 0.0, -9.8])
     zero = np.zeros((3, 3, 3))
     b = _bias(3, 4)
-    r, *_ = nhc_between_residual(R, v, b, Increments(dR, dV, zero, zero, zero), dt, g, w, c)
+    r, *_ = nhc_between_residual(R, v, b, Increments(dR, dV, zero, zero, zero, zero), dt, g, w, c)
     v_tau = v + 0.5 * g + np.einsum("nij,nj->ni", R, dV[0:3])
     r_ref, *_ = nhc_residual(R @ dR, v_tau, b, w, c)
     assert np.allclose(r, r_ref)

@@ -28,10 +28,15 @@ def test_a_level_city_drive_cannot_see_the_antenna_height() -> None:
     # The soft iron's scale is held by its prior: its shape is well determined (0.04-0.05).
     for name in ("soft_iron_dxx", "soft_iron_dyy", "soft_iron_dxy"):
         assert obs[name] < 0.2
+    # The accelerometer's scale: x and y show in speed changes and turns (measured 0.18,
+    # 0.20); z hardly (0.70): f_z ≈ g throughout, so b_z and s_z·g trade.
+    assert obs["accel_scale_x"] < 0.3 and obs["accel_scale_y"] < 0.3
+    assert 0.5 < obs["accel_scale_z"] < 0.9
     warned = [k for k, v in obs.items() if v is not None and v > OBSERVABILITY_LIMIT]
     texts = observability_warnings(pb, sol, obs)
     assert len(texts) == len(warned) and "arm_z_m" in warned
     assert any(t.startswith("antenna arm z") and "gnss.arm_prior_m[2]" in t for t in texts)
+    assert any(t.startswith("accelerometer scale error z") and "b_z − s_z·g" in t for t in texts)
     corr = {(c["a"], c["b"]): c["r"] for c in calibration_correlations(sol)}
     assert corr[("soft_iron_dxx", "soft_iron_dyy")] < -0.9  # the scale prior ties them (−0.97)
     assert -1.0 <= corr[("arm_z_m", "p_z_m")] < -0.3  # they trade (measured −0.52)

@@ -13,6 +13,7 @@ import pytest
 
 from gnss_ins.errors import SolverError
 from gnss_ins.graph.build import Problem, build_problem
+from gnss_ins.graph.factors import ACCEL_SCALE
 from gnss_ins.io.load import load_recording
 from gnss_ins.recording import Recording
 from gnss_ins.series import ImuSeries
@@ -43,6 +44,7 @@ CALIB_KINDS = {
     "mounting": (slice(5, 7), 1e-3),
     "hard iron": (slice(7, 9), 1e-7),
     "soft iron": (slice(9, 12), 1e-3),
+    "accel scale": (ACCEL_SCALE, 1e-3),
 }
 
 
@@ -133,13 +135,23 @@ def test_the_normal_equations_are_the_rows_products(problem: Problem) -> None:
         block = inv[k * s : (k + 1) * s, k * s : (k + 1) * s]
         np.testing.assert_allclose(cov.state[k], block, rtol=1e-5, atol=1e-6 * np.abs(block).max())
         np.testing.assert_allclose(
-            # measured 7e-6 at E_z × arm z: a pair only whose sum is seen (condition ~1e10)
+            # measured 7e-6 at E_z × arm z: a pair only whose sum is seen (condition ~1e10);
+            # 6.6e-5 at b_a,z × arm z (3e-7, 6 % of the block's largest): the z scale and
+            # the z bias are one effective bias but for the walk and f̄'s changes
             cov.state_calib[k],
             inv[k * s : (k + 1) * s, ns:],
             rtol=3e-5,
-            atol=1e-12,
+            atol=3e-6 * np.abs(inv[k * s : (k + 1) * s, ns:]).max(),
         )
-    np.testing.assert_allclose(cov.calib, inv[ns:, ns:], rtol=3e-5, atol=1e-20)  # arm z: 1.6e-5
+    np.testing.assert_allclose(
+        np.diag(cov.calib), np.diag(inv[ns:, ns:]), rtol=3e-5
+    )  # arm z: 1.6e-5
+    # off the diagonal in units of the σ products (correlations): 1.4e-4 relative at
+    # entries of 1e-9..4e-8, 4e-6 of their σ products (the scale with bias and arm)
+    sd = np.sqrt(np.diag(inv[ns:, ns:]))
+    np.testing.assert_allclose(
+        cov.calib / np.outer(sd, sd), inv[ns:, ns:] / np.outer(sd, sd), rtol=0, atol=2e-5
+    )
 
 
 def test_the_damped_step_does_not_depend_on_the_units(problem: Problem) -> None:

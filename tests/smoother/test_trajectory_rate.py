@@ -11,6 +11,7 @@ from gnss_ins.conventions import enu_R_flu_from_vn_ypr
 from gnss_ins.errors import ConfigError
 from gnss_ins.eval.metrics import trajectory_at
 from gnss_ins.graph.build import MagModel, Problem, build_problem
+from gnss_ins.graph.factors import N_CALIB
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.trajectory import output_grid
 from gnss_ins.recording import Recording
@@ -44,7 +45,7 @@ def _truth_solution(r: SimResult, pb: Problem) -> Solution:
         p,
         tr.vel_enu_mps[j],
         np.zeros((n, 6)),
-        np.zeros(12),
+        np.zeros(N_CALIB),
         np.zeros((n, 3)),
         np.column_stack([sig, 2 * sig, 3 * sig]),
         np.radians(sig),
