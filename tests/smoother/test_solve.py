@@ -385,3 +385,26 @@ def test_an_awkward_drive_returns_its_solution_and_its_sigma(
     assert np.isfinite(sol.sigma_p).all() and not sol.undetermined
     if outage is not None:  # the σ grows through the 270 s without GNSS (measured 1.7 → 4.6 m)
         assert sol.sigma_p[-1, :2].max() > 2.5 * sol.sigma_p[10, :2].max()
+
+
+def test_the_imu_rows_on_the_accelerometer_scale(problem: Problem) -> None:
+    """The IMU factors' rows on the scale, −(J_B,a + J_C,a) diag(f̄), against the central
+    difference of GTSAM's whitened residual with B(i), C(i) moved by the scale."""
+    graph = S.DriveGraph(problem, SIM_CFG)
+    pt = dataclasses.replace(graph.start, calib=graph.start.calib.copy())
+    pt.calib[ACCEL_SCALE] = [0.004, -0.003, -0.02]
+    imu = graph.builtin_rows(S.values_of(problem, pt))[0]
+    assert imu.group == "imu" and imu.A_calib is not None
+    h = 1e-6
+    for k in range(ACCEL_SCALE.start, ACCEL_SCALE.stop):
+        up, dn = pt.calib.copy(), pt.calib.copy()
+        up[k] += h
+        dn[k] -= h
+        r_up = -graph.builtin_rows(S.values_of(problem, dataclasses.replace(pt, calib=up)))[0].b
+        r_dn = -graph.builtin_rows(S.values_of(problem, dataclasses.replace(pt, calib=dn)))[0].b
+        num = (r_up - r_dn) / (2 * h)
+        scale = np.abs(num).max()
+        assert scale > 1.0  # the scale moves the IMU rows (f̄_z ≈ g on z)
+        np.testing.assert_allclose(imu.A_calib[:, :, k], num, atol=1e-5 * scale)
+    others = np.delete(imu.A_calib, np.r_[ACCEL_SCALE], axis=2)
+    assert not others.any()  # nothing else of the calibration enters GTSAM's factors
