@@ -20,7 +20,12 @@ from gnss_ins.graph.factors import ACCEL_SCALE
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, as_read, simulate
 from gnss_ins.smoother.config import SmootherConfig
-from gnss_ins.smoother.prior_check import prior_warning, prior_warnings
+from gnss_ins.smoother.noise_auto import AutoNoise, GroupScale
+from gnss_ins.smoother.prior_check import (
+    noise_scale_prior_warnings,
+    prior_warning,
+    prior_warnings,
+)
 from gnss_ins.smoother.run import _estimated, run_smooth, smooth_recording
 from tests.smoother.test_smoother import SIM_CFG
 
@@ -134,3 +139,23 @@ def test_the_summary_and_the_report_carry_the_scale(tmp_path: Path) -> None:
     assert res.out_dir is not None
     html = (res.out_dir / "report.html").read_text()
     assert "accelerometer scale error z" in html
+
+
+def test_noise_scales_near_their_clip_are_warned_by_the_same_rule() -> None:
+    """Noise auto's scales are bounded to ×0.1..×10 (no prior σ): warned within 0.5σ (their
+    relative standard error, in log scale) of a bound; a clipped one is said by its note."""
+
+    def group(g: str, se: float) -> GroupScale:
+        return GroupScale(g, 100, 50.0, 0.1, 1.2, 40.0, 1.0, 1.0, 1.0, se, 1.0)
+
+    auto = AutoNoise(
+        {"imu": 9.5, "nhc": 3.0, "gnss": 0.1},
+        {"imu": group("imu", 0.2), "nhc": group("nhc", 0.2), "gnss": group("gnss", 0.2)},
+        3,
+        True,
+        [],
+        {"gnss": "the data ask for ×0.05 of the starting σ, clipped to ×0.1"},
+    )
+    w = noise_scale_prior_warnings(auto)
+    assert len(w) == 1 and w[0].startswith("noise auto, imu") and "upper bound" in w[0], w
+    assert noise_scale_prior_warnings(None) == []

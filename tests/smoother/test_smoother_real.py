@@ -46,13 +46,17 @@ def test_drive1_outage_beats_the_baseline(real_dir: Path, tmp_path: Path) -> Non
     assert w["smoother"]["median"] < 3.0  # measured 0.82 m
     assert w["smoother"]["median"] < w["baseline"]["median"] / 3  # baseline: 14.5 m
     assert 0.0 < res.summary["x_c_m"] < 1.0
-    # Every estimate plausible; the one the drive cannot see is the antenna's height (only
-    # p_z + l_z shows on level roads): posterior σ 0.65 of the prior's.
+    # Every estimate plausible; the two the drive cannot see are the antenna's height (only
+    # p_z + l_z shows on level roads): posterior σ 0.65 of the prior's, and the
+    # accelerometer's z scale (only b_z − s_z·g shows: f_z ≈ g throughout), 0.67.
     warnings = res.summary["warnings"]
-    assert len(warnings) == 1 and warnings[0].startswith("antenna arm z"), warnings
+    assert len(warnings) == 2, warnings
+    assert warnings[0].startswith("antenna arm z"), warnings
+    assert warnings[1].startswith("accelerometer scale error z"), warnings
     obs = res.summary["calibration_observability"]
     assert obs["arm_z_m"] == pytest.approx(0.65, abs=0.05)
-    assert max(v for k, v in obs.items() if k != "arm_z_m") < 0.5
+    assert obs["accel_scale_z"] == pytest.approx(0.67, abs=0.05)
+    assert max(v for k, v in obs.items() if k not in ("arm_z_m", "accel_scale_z")) < 0.5
     corr = {(c["a"], c["b"]): c["r"] for c in res.summary["calibration_correlations"]}
     assert corr[("arm_z_m", "p_z_m")] < -0.3  # measured −0.43: they trade, their sum is seen
     assert ("arm_x_m", "latency_s") in corr and ("soft_iron_dxx", "soft_iron_dyy") in corr
