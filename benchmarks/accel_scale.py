@@ -9,6 +9,13 @@ the scale was an unknown) and with the default prior. Printed per run: the z sca
 ± σ against the truth (1/K_zz − 1), the drive-mean z accelerometer bias against the truth,
 the effective z bias b_z − s_z·g against the truth's, and the errors of x_c and the hard
 iron (x, y; σ in brackets). Measured with the solver's own marginals.
+
+Measured (10 min, seeds 1-4, true s_z −1.98/−1.96/−1.87/−1.88 %): held at zero the z bias
+takes 0.19-0.21 m/s² (truth −0.01..0.03); estimated, s_z −1.70/−1.79/−1.80/−2.01 ± 1.41 %,
+the z bias 0.022/0.024/0.032/−0.009 m/s², the effective bias b_z − s_z·g 4e-3 → ≤ 8e-4
+m/s² off; s_x, s_y within 1σ (σ 0.24-0.29 %) but s_x on seed 4 (−0.55 ± 0.25 %, true
+−0.04); x_c and the hard iron unchanged (x_c +0.2..+0.8 cm; hard iron x on seed 2 −0.149
+± 0.027 µT either way: that one is the gyro's scale and axis errors, −1.1σ without them).
 """
 
 from __future__ import annotations

@@ -16,7 +16,9 @@ report's table). ``--readme README.md`` writes it there, between the
 ``<!-- outage-table -->`` markers; ``--from STUDY`` reads a study folder this script (or
 ``gnss-ins study outage``) wrote instead of running the study again. ``--noise`` and
 ``--accel-scale-prior-sigma`` change the smoother's config (1e-8 holds the accelerometer's
-scale at zero: the model before it was an unknown).
+scale at zero: the model before it was an unknown). Measured at 30 s (places 70, 168, 301,
+486, 599 s): defaults 0.92 m held → 0.91 m estimated, ``--noise auto`` 0.65 → 0.69 m; x_c
+0.927-0.930 → 0.922-0.925 m and 1.193-1.218 → 1.199-1.223 m.
 """
 
 from __future__ import annotations

@@ -45,7 +45,10 @@ class ImuNoise:
     integration_sigma: float = field(default=1.0e-4, metadata=span(1e-10, 1.0))
     gyro_bias_prior_radps: float = field(default=5.0e-3, metadata=span(1e-7, 1.0))
     accel_bias_prior_mps2: float = field(default=0.2, metadata=span(1e-6, 10.0))
-    # the accelerometer's scale error s per axis (f = (1 + s) ⊙ f_m − b_a), prior N(0, σ²)
+    # the accelerometer's scale error s per axis (f = (1 + s) ⊙ f_m − b_a), prior N(0, σ²).
+    # A car drive determines x and y (speed changes, turns); on z, f ≈ g throughout, so only
+    # b_z − s_z·g is seen and the split between the two follows this σ and
+    # accel_bias_prior_mps2 (equal weight at 0.02 and 0.2 m/s²: 0.02 · 9.8 ≈ 0.2).
     accel_scale_prior_sigma: float = field(default=0.02, metadata=span(1e-8, 0.5))
 
 
