@@ -123,6 +123,19 @@ def smooth_text(s: dict[str, Any], out_dir: Path | None) -> str:
         + ", ".join(_pm(a, sd, 2, "") for a, sd in zip(arm, arm_sd, strict=True))
         + " m"
     )
+    scale = s.get("accel_scale")
+    if scale:
+        scale_sd = s.get("accel_scale_sigma") or [None] * 3
+        bias = s.get("imu_bias", {}).get("accel_mps2_mean", [])
+        lines.append(
+            "  accelerometer scale error (x, y, z) "
+            + ", ".join(
+                _pm(100 * a, None if sd is None else 100 * sd, 2, "")
+                for a, sd in zip(scale, scale_sd, strict=True)
+            )
+            + " %"
+            + (f"; mean bias {', '.join(f'{b:.3f}' for b in bias)} m/s²" if bias else "")
+        )
     comp = s.get("comparison", {})
     w = comp.get("withheld_fix_error_m")
     if w and w.get("n"):

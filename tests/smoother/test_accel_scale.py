@@ -139,6 +139,8 @@ def test_the_summary_and_the_report_carry_the_scale(tmp_path: Path) -> None:
     assert res.out_dir is not None
     html = (res.out_dir / "report.html").read_text()
     assert "accelerometer scale error z" in html
+    line = next(x for x in res.text().splitlines() if "accelerometer scale error (x, y, z)" in x)
+    assert f"{100 * s['accel_scale'][2]:.2f} ±" in line and "mean bias" in line
 
 
 def test_noise_scales_near_their_clip_are_warned_by_the_same_rule() -> None:
