@@ -134,6 +134,9 @@ class ImuConfig:
     glitch_count: int = field(default=0, metadata=span(0, 100000))
     glitch_accel_mps2: float = field(default=140.0, metadata=span(0.0, 156.0))
     glitch_gyro_radps: float = field(default=0.0, metadata=span(0.0, 34.0))
+    # A fixed accelerometer scale error per IMU axis (x, y, z; relative, 0.02 reads 2 %
+    # high), added to the drawn D; kept by a noiseless run (it is not random).
+    accel_scale_error: Vec3 = field(default=(0.0, 0.0, 0.0), metadata=span(-0.5, 0.5))
 
 
 @dataclass(frozen=True)
