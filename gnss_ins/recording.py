@@ -77,8 +77,9 @@ left off the console."""
 def reading_summary(report: ReadReport) -> dict[str, Any]:
     """Every count, note and warning of the read, for an estimator's ``summary.json``.
 
-    The one copy of a :class:`ReadReport` that ``smooth`` and ``baseline`` (and every study
-    run) carry: per stream its messages, samples, rate, time base and counts; ``dropped``
+    The one copy of a :class:`ReadReport` that every command using a recording carries
+    (``smooth``, ``baseline``, ``calibrate``, ``allan``, ``tune``, ``study``; ``eval`` from
+    the run's summary): per stream its messages, samples, rate, time base and counts; ``dropped``
     the messages or rows of each role that did not become samples (messages − samples:
     every count of a drop adds up to it); the reader's notes and warnings as they are.
     """
@@ -107,19 +108,27 @@ def reading_summary(report: ReadReport) -> dict[str, Any]:
     }
 
 
-def reading_lines(reading: dict[str, Any]) -> list[str]:
+def reading_dropped(reading: dict[str, Any]) -> int:
+    """The messages or rows of every role that did not become samples, in all (the sum of
+    :func:`reading_summary`'s ``dropped``): a study's ``read_dropped`` column."""
+    return int(sum(reading.get("dropped", {}).values()))
+
+
+def reading_lines(reading: dict[str, Any], of: str = "") -> list[str]:
     """The console's lines for :func:`reading_summary`: each stream with something counted,
-    and each note (the warnings go with the estimator's own)."""
+    and each note (the warnings go with the estimator's own). ``of``: the recording's name,
+    for a command that reads several one by one (``allan``, a study's drives)."""
     lines = []
+    where = f" (of {of})" if of else ""
     for s in reading.get("streams", []):
         shown = {k: v for k, v in s["counts"].items() if v and k not in INFORMATIVE_COUNTS}
         if shown:
             counts = ", ".join(f"{k} {v}" for k, v in sorted(shown.items()))
             lines.append(
-                f"  read {s['role']} {s['topic']}: {s['samples']} samples of {s['messages']} "
-                f"messages; {counts}"
+                f"  read {s['role']} {s['topic']}{where}: {s['samples']} samples of "
+                f"{s['messages']} messages; {counts}"
             )
-    lines += [f"  read note: {n}" for n in reading.get("notes", [])]
+    lines += [f"  read note{where}: {n}" for n in reading.get("notes", [])]
     return lines
 
 

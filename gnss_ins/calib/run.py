@@ -2,6 +2,9 @@
 
 One library call (:func:`run_calibrate`) for the command; it never prints. The figure
 (raw and corrected field with the fitted ellipse) goes to ``--plots DIR`` when asked.
+What the reader counted of the circles (dropped, repaired, suspicious; its notes and
+warnings: :func:`gnss_ins.recording.reading_summary`) is written in ``calib.json`` as
+``reading`` and printed as ``smooth`` prints it.
 """
 
 from __future__ import annotations
@@ -26,7 +29,7 @@ from gnss_ins.geomag import earth_field
 from gnss_ins.io.jsonfile import write_json
 from gnss_ins.io.output import StagedFiles, check_file_target
 from gnss_ins.progress import silent
-from gnss_ins.recording import Recording
+from gnss_ins.recording import Recording, reading_lines, reading_summary, reading_warnings
 from gnss_ins.report.settings import FigureSettings
 from gnss_ins.series import GnssSeries, ImuSeries
 from gnss_ins.stationary import stationary_mask
@@ -135,6 +138,7 @@ class CalibrateResult:
 
         lines = [
             f"magnetometer calibration ({c.method}) from {len(c.sources)} file(s) -> {self.output}",
+            *reading_lines(d.get("reading", {})),
             f"  hard iron [{pm(c.hard_iron_t[0], hs[0], 1e6, 2)}, "
             f"{pm(c.hard_iron_t[1], hs[1], 1e6, 2)}] µT; soft iron "
             f"[[{pm(c.soft_iron[0, 0], ss[0][0], 1, 3)}, {pm(c.soft_iron[0, 1], ss[0][1], 1, 3)}], "
@@ -166,6 +170,7 @@ class CalibrateResult:
         )
         if sg.get("method"):
             lines.append(f"  σ: {sg['method']}")
+        lines += [f"warning: {w}" for w in reading_warnings(d.get("reading", {}))]
         lines += [f"  figure: {p}" for p in self.figures]
         return "\n".join(lines)
 
@@ -213,6 +218,9 @@ def run_calibrate(
         )
         say(f"fitting the magnetometer ({len(rec.mag) if rec.mag is not None else 0} samples)")
         cal = calibrate_recording(rec, cfg.calib, cfg.stationary, [str(p) for p in paths])
+        cal = dataclasses.replace(
+            cal, details={**cal.details, "reading": reading_summary(rec.report)}
+        )
         field = rec.mag.field_t if rec.mag is not None else np.zeros((0, 3))
         with staged.writing() as tmp:
             write_json(tmp[0], cal.to_dict())

@@ -176,6 +176,7 @@ def _options(args: argparse.Namespace, default_smoother: Path | None):  # type: 
 
 def run(args: argparse.Namespace) -> int:
     from gnss_ins.errors import ConfigError
+    from gnss_ins.recording import reading_lines, reading_warnings
     from gnss_ins.study.engine import DaskEngine, LocalEngine
     from gnss_ins.study.run import (
         plan_montecarlo,
@@ -228,8 +229,20 @@ def run(args: argparse.Namespace) -> int:
         f"study {plan.kind}: {out.total} runs ({out.computed} computed now, {out.skipped} "
         f"already done, {out.failed_runs} failed) -> {out.folder}"
     )
+    several = len(out.reading) > 1
+    for drive, reading in out.reading.items():
+        for line in reading_lines(reading, drive if several else ""):
+            print(line)
+    if out.runs_with_drops:
+        print(
+            f"  read: the reader left messages or samples out of the drive of "
+            f"{out.runs_with_drops} run(s); results.csv's column read_dropped says how many"
+        )
     print(f"  results: {out.folder / 'results.csv'}; summary: {out.folder / 'summary.csv'}")
     print(f"  report: {out.folder / 'report.html'}")
+    for drive, reading in out.reading.items():
+        for w in reading_warnings(reading):
+            print(f"warning: {w}" + (f" ({drive})" if several else ""))
     if out.failed_runs:
         print(
             f"warning: {out.failed_runs} runs failed (the first: {out.first_error}); every "

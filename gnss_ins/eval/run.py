@@ -1,4 +1,9 @@
-"""``gnss-ins eval RUN_FOLDER --truth truth.csv``: errors against a simulated truth."""
+"""``gnss-ins eval RUN_FOLDER --truth truth.csv``: errors against a simulated truth.
+
+The run's ``reading`` (what the reader counted of the drive, from its ``summary.json``:
+:func:`gnss_ins.recording.reading_summary`) is carried into ``eval.json`` and printed as
+``smooth`` prints it: the errors are those of the data the reader kept.
+"""
 
 from __future__ import annotations
 
@@ -13,6 +18,7 @@ from gnss_ins.eval.metrics import check_overlap, same_drive_warnings, trajectory
 from gnss_ins.io.jsonfile import write_json
 from gnss_ins.io.output import StagedFiles, check_file_target
 from gnss_ins.io.trajectory import read_trajectory_csv
+from gnss_ins.recording import reading_lines, reading_warnings
 from gnss_ins.series import Trajectory
 
 
@@ -102,6 +108,8 @@ def run_eval(run_folder: Path, truth_csv: Path, *, overwrite: bool = False) -> s
             "error_fraction_of_field": float(np.linalg.norm((est_b - true_b)[:2]) / field),
         }
     ev["parameters"] = params
+    reading = summary.get("reading", {})
+    ev["reading"] = reading
     with StagedFiles([out], overwrite=overwrite) as staged, staged.writing() as tmp:
         write_json(tmp[0], ev)
     h = ev["horizontal"]
@@ -110,12 +118,13 @@ def run_eval(run_folder: Path, truth_csv: Path, *, overwrite: bool = False) -> s
         f"(max {h['max_m']:.2f} m), vertical RMSE {ev['vertical']['rmse_m']:.3f} m, "
         f"heading RMSE {ev['heading_rmse_deg']:.3f}°"
     ]
+    lines += reading_lines(reading)
     for w in ev["outages"]:
         lines.append(
             f"  outage {w['start_s']:g} s + {w['duration_s']:g} s: max {w['max_m']:.2f} m, "
             f"RMSE {w['rmse_m']:.2f} m"
         )
     lines += parameter_lines(params)
-    lines += [f"warning: {w}" for w in ev["warnings"]]
+    lines += [f"warning: {w}" for w in reading_warnings(reading) + ev["warnings"]]
     lines.append(f"wrote {out}")
     return "\n".join(lines)

@@ -4,6 +4,17 @@ Reads each stationary recording (the whole of it, which must be at rest) and the
 intervals of each drive given with ``--stationary-from``, pools their Allan variances
 (:mod:`gnss_ins.noise.allan`), and writes the ``[imu]`` section of the smoother config with
 each value's origin; with ``plots_dir`` also the log-log figures, ``allan.json`` and a report.
+
+What the reader counted of each recording (:func:`gnss_ins.recording.reading_summary`) is
+printed as ``smooth`` prints it and written in ``allan.json`` (``reading``, per file) and
+the report. A sample missing inside the rest data (dropped by the reader: a glitch, a
+non-finite row, a bad line; or never recorded) leaves a gap in the time series, and the
+Allan variance assumes uniform samples: computed over the gap it would take the samples on
+either side for neighbours and change the deviation. :func:`~gnss_ins.noise.allan.segments_of`
+splits every segment where an interval exceeds 1.5 sample intervals, so no deviation is
+computed across a gap; what a gap costs is length: the pieces are shorter (the longest τ,
+and so the bias walk, is seen less well) and a piece under 100 samples is not used. Each
+gap inside the rest data is counted and warned with its place (:func:`rest_gaps`).
 """
 
 from __future__ import annotations
@@ -32,6 +43,12 @@ from gnss_ins.noise.allan import (
     segments_of,
 )
 from gnss_ins.noise.inertial import ImuNoiseTerms, prediction
+from gnss_ins.recording import (
+    reading_dropped,
+    reading_lines,
+    reading_summary,
+    reading_warnings,
+)
 from gnss_ins.smoother.config import ImuNoise
 from gnss_ins.stationary import stationary_mask
 
@@ -76,11 +93,16 @@ class AllanResult:
     figures: tuple[Path, ...] = field(default_factory=tuple)
     shown: dict[str, tuple[float, float, float]] = field(default_factory=dict)
     kalibr: Path | None = None  # Kalibr's imu.yaml beside the TOML
+    reading: dict[str, dict[str, Any]] = field(default_factory=dict)  # file -> reading_summary
+    gaps: tuple[str, ...] = ()  # samples missing inside the rest data (:func:`rest_gaps`)
 
     @property
     def warnings(self) -> list[str]:
-        """The fits that miss their curve (:func:`gnss_ins.noise.allan.fit_axis`)."""
-        return [w for a in (*self.gyro, *self.accel) for w in a.warnings]
+        """The read's warnings, the gaps in the rest data, and the fits that miss their
+        curve (:func:`gnss_ins.noise.allan.fit_axis`)."""
+        read = [f"{w} ({src})" for src, r in self.reading.items() for w in reading_warnings(r)]
+        fits = [w for a in (*self.gyro, *self.accel) for w in a.warnings]
+        return [*read, *self.gaps, *fits]
 
     @property
     def total_s(self) -> float:
@@ -91,6 +113,9 @@ class AllanResult:
             f"gnss-ins allan: {self.total_s:.0f} s at rest in {len(self.segments)} segment(s) "
             f"at {self.rate_hz:.1f} Hz",
         ]
+        several = len(self.reading) > 1
+        for src, r in self.reading.items():
+            lines += reading_lines(r, Path(src).name if several else "")
         for key, value in self.imu.items():
             ci = self.shown.get(key)
             lines.append(
@@ -147,6 +172,52 @@ def _erode(mask: NDArray[np.bool_], n: int) -> NDArray[np.bool_]:
     return np.asarray((c[hi] - c[lo]) == (hi - lo), dtype=bool)
 
 
+def rest_gaps(
+    stamp_ns: NDArray[np.int64],
+    mask: NDArray[np.bool_] | None,
+    source: str,
+    read_dropped_imu: int = 0,
+) -> str | None:
+    """The warning for the samples missing inside the rest data (``mask``; None: all of it),
+    or None: where an interval between two samples at rest exceeds 1.5 median intervals
+    (as :func:`~gnss_ins.noise.allan.segments_of` splits), round(interval / median) − 1
+    samples are missing; the places (of each gap's first missing sample) are seconds from the
+    recording's first IMU sample. ``read_dropped_imu``: the IMU samples the reader dropped
+    of this recording (its ``reading.dropped``), to say where the missing ones went."""
+    if len(stamp_ns) < 3:
+        return None
+    dt = np.diff(stamp_ns)
+    med = float(np.median(dt))
+    keep = np.ones(len(stamp_ns), dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
+    at = np.flatnonzero((dt > 1.5 * med) & keep[:-1] & keep[1:])
+    if not at.size:
+        return None
+    missing = np.maximum(np.round(dt[at] / med).astype(np.int64) - 1, 1)
+    t_s = (stamp_ns[at] - stamp_ns[0] + med) / 1e9  # the first sample missing
+    where = ", ".join(f"{t:.2f}" for t in t_s[:10]) + (" …" if at.size > 10 else "")
+    cause = (
+        f"the reader dropped {read_dropped_imu} IMU samples of the recording, see its counts"
+        if read_dropped_imu
+        else "the reader dropped none: missing in the recording"
+    )
+    return (
+        f"{source}: {int(missing.sum())} IMU samples missing inside the rest data, in "
+        f"{at.size} gap(s) at {where} s ({cause}); the Allan deviation is not computed "
+        "across a gap: its segment is split there, so the pieces are shorter and one under "
+        "100 samples is not used"
+    )
+
+
+@dataclass(frozen=True)
+class RestRead:
+    """The rest segments of the inputs, what the reader counted of each file
+    (:func:`gnss_ins.recording.reading_summary`) and the gaps inside the rest data."""
+
+    segments: list[RestSegment]
+    reading: dict[str, dict[str, Any]]
+    gaps: list[str]
+
+
 def read_rest(
     stationary: Sequence[Path],
     drives: Sequence[Path],
@@ -156,13 +227,29 @@ def read_rest(
     progress: Callable[[str], None] | None = None,
 ) -> list[RestSegment]:
     """The rest segments of stationary recordings (whole) and of drives (their rest parts)."""
+    return read_rest_counted(stationary, drives, cfg, msg_dirs, topics, progress).segments
+
+
+def read_rest_counted(
+    stationary: Sequence[Path],
+    drives: Sequence[Path],
+    cfg: Config,
+    msg_dirs: Sequence[Path] = (),
+    topics: dict[str, str] | None = None,
+    progress: Callable[[str], None] | None = None,
+) -> RestRead:
+    """:func:`read_rest` with what the reader counted and the gaps at rest."""
     from gnss_ins.io.load import load_recording
 
     say = progress or (lambda _l: None)
     segments: list[RestSegment] = []
+    reading: dict[str, dict[str, Any]] = {}
+    gaps: list[str] = []
     for path, whole in [(p, True) for p in stationary] + [(p, False) for p in drives]:
         say(f"reading {path}")
         rec = load_recording([path], cfg, msg_dirs, topics, require=("imu",))
+        reading[str(path)] = reading_summary(rec.report)
+        dropped_imu = int(reading[str(path)]["dropped"].get("imu", 0))
         imu = rec.imu
         if imu is None:  # load_recording requires it; this narrows the type
             raise InputError(f"{path}: no IMU stream")
@@ -180,6 +267,7 @@ def read_rest(
                     f"--stationary-from {path} to use its rest intervals"
                 )
             segments += _rest_segments(imu, str(path), None)
+            gap = rest_gaps(imu.stamp_ns, None, str(path), dropped_imu)
         else:
             rest = stationary_mask(imu.stamp_ns, imu.accel_mps2, imu.gyro_radps, cfg.stationary)
             dt = float(np.median(np.diff(imu.stamp_ns))) / 1e9 if len(imu.stamp_ns) > 1 else 1.0
@@ -191,7 +279,9 @@ def read_rest(
                     "park for a minute or give a stationary recording"
                 )
             segments += found
-    return segments
+            gap = rest_gaps(imu.stamp_ns, mask, str(path), dropped_imu)
+        gaps += [gap] if gap else []
+    return RestRead(segments, reading, gaps)
 
 
 def _rate_of(segments: Sequence[RestSegment], sources: dict[str, float]) -> float:
@@ -403,7 +493,8 @@ def run_allan(
     cfg = cfg or Config()
     if output.exists() and not overwrite:
         raise OutputError(f"{output}: exists already; choose another name or pass --overwrite")
-    segments = read_rest(stationary, stationary_from, cfg, msg_dirs, topics, say)
+    read = read_rest_counted(stationary, stationary_from, cfg, msg_dirs, topics, say)
+    segments = read.segments
     total = sum(s.duration_s for s in segments)
     if total < MIN_TOTAL_S:
         raise InputError(
@@ -424,6 +515,14 @@ def run_allan(
     if kalibr.exists() and not overwrite:
         raise OutputError(f"{kalibr}: exists already; choose another -o folder or pass --overwrite")
     toml = imu_toml(values, why, total, len(segments), shown)
+    dropped = {src: reading_dropped(r) for src, r in read.reading.items()}
+    if any(dropped.values()):  # said where the values are used, beside them
+        left = "; ".join(f"{Path(src).name} {n}" for src, n in dropped.items() if n)
+        head, rest = toml.split("\n", 1)
+        toml = (
+            f"{head}\n# Reading left out messages or rows ({left}); the console and "
+            f"allan.json (--plots) give every count.\n{rest}"
+        )
     write_text_file(output, toml, overwrite=overwrite, create_folder=True)
     topic = (topics or {}).get("imu", "/imu")
     write_text_file(
@@ -440,6 +539,8 @@ def run_allan(
         output,
         shown=shown,
         kalibr=kalibr,
+        reading=read.reading,
+        gaps=tuple(read.gaps),
     )
     if plots_dir is None:
         return result
@@ -452,6 +553,7 @@ def write_allan_folder(res: AllanResult, folder: Path, overwrite: bool) -> tuple
     from gnss_ins.report.allan import allan_figure
     from gnss_ins.report.figures import save_figure
     from gnss_ins.report.html import Section, Table, write_report
+    from gnss_ins.report.reading import reading_section
 
     names = ("allan_gyro.png", "allan_accel.png", "allan.json", "report.html")
     clash = [n for n in names if (folder / n).exists()]
@@ -476,6 +578,8 @@ def write_allan_folder(res: AllanResult, folder: Path, overwrite: bool) -> tuple
             "free_inertial": res.free_inertial,
             "gyro": _fit_dict(res.gyro),
             "accel": _fit_dict(res.accel),
+            "reading": res.reading,
+            "warnings": res.warnings,
         }
         write_json(folder / names[2], doc)
     except OSError as err:
@@ -508,7 +612,9 @@ def write_allan_folder(res: AllanResult, folder: Path, overwrite: bool) -> tuple
                     for s in res.segments[:20]
                 )
             ],
+            warnings=res.gaps,
         ),
+        *(reading_section(r, src, warnings=True) for src, r in res.reading.items()),
         Section(
             "The [imu] section written",
             tables=[
@@ -530,7 +636,7 @@ def write_allan_folder(res: AllanResult, folder: Path, overwrite: bool) -> tuple
         ),
         Section(
             "Allan deviation",
-            warnings=res.warnings,
+            warnings=[w for f in (*res.gyro, *res.accel) for w in f.warnings],
             tables=[
                 Table("gyroscope", term_rows(res.gyro)),
                 Table("accelerometer", term_rows(res.accel)),

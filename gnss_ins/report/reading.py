@@ -3,7 +3,9 @@
 One section for both estimators' pages, from the ``reading`` entry of their
 ``summary.json`` (:func:`gnss_ins.recording.reading_summary`): per stream its messages,
 samples, rate, time base and every count; then the reader's notes. The reader's warnings
-are in the page's warning box with the estimator's own.
+are in the page's warning box with the estimator's own; a page without such a box
+(``allan``'s, a study's) asks for them in the section (``warnings=True``), and a page of
+several recordings has one section each (``of``: the recording).
 """
 
 from __future__ import annotations
@@ -13,8 +15,9 @@ from typing import Any
 from gnss_ins.report.html import Section, Table
 
 
-def reading_section(reading: dict[str, Any]) -> Section:
-    """The section of one run's ``reading`` summary."""
+def reading_section(reading: dict[str, Any], of: str = "", warnings: bool = False) -> Section:
+    """The section of one run's ``reading`` summary; ``of``: the recording, in the title;
+    ``warnings``: the read's warnings in the section's box."""
     rows = []
     for s in reading.get("streams", []):
         counts = ", ".join(f"{k} {v}" for k, v in sorted(s["counts"].items()) if v)
@@ -29,7 +32,7 @@ def reading_section(reading: dict[str, Any]) -> Section:
         )
     dropped = ", ".join(f"{role} {n}" for role, n in reading.get("dropped", {}).items() if n)
     return Section(
-        "Reading",
+        f"Reading: {of}" if of else "Reading",
         paragraphs=(
             "What the reader kept of each stream and every count of what it dropped, repaired "
             "or found suspicious (gnss-ins inspect shows the same with its evidence). Left out "
@@ -43,4 +46,5 @@ def reading_section(reading: dict[str, Any]) -> Section:
                 header=("stream", "samples of messages", "rate", "time base", "counts"),
             ),
         ),
+        warnings=tuple(reading.get("warnings", [])) if warnings else (),
     )

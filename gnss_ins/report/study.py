@@ -40,6 +40,7 @@ from gnss_ins.noise.inertial import (
 )
 from gnss_ins.report.figures import new_figure, plot, save_figure
 from gnss_ins.report.html import Section, Table, write_report
+from gnss_ins.report.reading import reading_section
 
 LABELS = {
     "withheld_median_m": "error at the withheld fixes, median per run (m)",
@@ -425,12 +426,14 @@ def write_study_report(
     info: dict[str, Any],
     terms: ImuNoiseTerms | None = None,
     speed_mps: float | None = None,
+    reading: dict[str, dict[str, Any]] | None = None,
 ) -> list[Path]:
     """The figures (``folder/figures``) and ``report.html``; returns the files written.
 
     ``terms``: the smoother's IMU noise model, for the free-inertial bounds of the headline
     figure; ``speed_mps``: the drives' median moving speed, for the non-holonomic one
-    (default :data:`DEFAULT_SPEED_MPS`).
+    (default :data:`DEFAULT_SPEED_MPS`); ``reading``: per drive read from files, what the
+    reader counted (:func:`gnss_ins.recording.reading_summary`): one section each.
     """
     figs_dir = folder / "figures"
     figs_dir.mkdir(exist_ok=True)
@@ -515,6 +518,20 @@ def write_study_report(
                     Table(
                         "errors", [(f"run {r['run']} {r['estimator']}", r["error"]) for r in errors]
                     )
+                ],
+            )
+        )
+    for drive, r in (reading or {}).items():
+        sections.append(reading_section(r, drive, warnings=True))
+    dropped = [r for r in rows if r.get("read_dropped") not in (None, "", "0")]
+    if dropped and not reading:
+        runs = len({r["run_id"] for r in dropped})
+        sections.append(
+            Section(
+                "Reading",
+                [
+                    f"The reader left messages or samples out of the drive of {runs} run(s): "
+                    "results.csv's column read_dropped gives how many per run."
                 ],
             )
         )

@@ -68,7 +68,7 @@ from gnss_ins.io.lines import format_gga, format_vnymr
 from gnss_ins.io.output import RunFolder
 from gnss_ins.io.trajectory import write_trajectory_csv
 from gnss_ins.io.writer import write_bag
-from gnss_ins.recording import ReadReport, Recording
+from gnss_ins.recording import ReadReport, Recording, StreamReport
 from gnss_ins.series import AttitudeSeries, GnssSeries, ImuSeries, MagSeries, Trajectory
 from gnss_ins.sim.config import ImuConfig, SimConfig
 from gnss_ins.sim.kinematics import Kinematics, Motion, point_kinematics
@@ -493,7 +493,9 @@ def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
 def as_read(result: SimResult) -> Recording:
     """The simulated recording as the reader gives it (body FLU, tesla), without a bag: its
     single-sample IMU glitches (:mod:`gnss_ins.glitches`) dropped, as the reader's default
-    ``read.imu_glitches = "drop"`` does, and said in a note."""
+    ``read.imu_glitches = "drop"`` does, said in a note and counted as the reader counts them
+    (an ``imu`` stream of the report with ``imu_glitches_dropped``: a study's
+    ``read_dropped``)."""
     rec = result.recording
     imu, mag = rec.imu, rec.mag
     if imu is None or mag is None:  # pragma: no cover (the simulator makes both)
@@ -505,8 +507,22 @@ def as_read(result: SimResult) -> Recording:
     report = rec.report
     if not keep.all():
         n = int(np.count_nonzero(~keep))
+        span_s = (int(imu.stamp_ns[-1]) - int(imu.stamp_ns[0])) / 1e9
+        stream = StreamReport(
+            "imu",
+            "simulator",
+            "simulated",
+            "",
+            messages=len(imu.stamp_ns),
+            samples=len(imu.stamp_ns) - n,
+            duration_s=span_s,
+            rate_hz=(len(imu.stamp_ns) - 1) / span_s if span_s > 0 else 0.0,
+            counts={"imu_glitches_dropped": n},
+        )
         report = dataclasses.replace(
-            report, notes=[*report.notes, f"simulator: {n} single-sample IMU glitches dropped"]
+            report,
+            streams=[*report.streams, stream],
+            notes=[*report.notes, f"simulator: {n} single-sample IMU glitches dropped"],
         )
     return dataclasses.replace(
         rec,

@@ -4,7 +4,10 @@ The folder::
 
     study.toml    the command, the kind, the resolved configs, the drives, the outage
                   windows or seeds, the package versions (written when the study starts)
-    results.csv   one row per run and estimator, streamed (gnss_ins.study.store)
+    results.csv   one row per run and estimator, streamed (gnss_ins.study.store); its
+                  column read_dropped: the messages or rows the reader left out of the drive
+    reading.json  per drive read from files, every count of the reader, its notes and
+                  warnings (gnss_ins.recording.reading_summary)
     summary.csv   per group: runs, failures, median, 95th percentile, smoother ÷ baseline
     calib.json    the magnetometer calibration every run used (with --calib/--calib-from)
     figures/*.png error vs outage duration, error CDFs, metric vs swept parameter
@@ -33,6 +36,7 @@ from gnss_ins.baseline.config import BaselineConfig
 from gnss_ins.calib.magcal import MagCalibration
 from gnss_ins.config import Config, config_to_dict, dict_to_toml, read_toml
 from gnss_ins.errors import InputError, OutputError
+from gnss_ins.io.jsonfile import write_json
 from gnss_ins.io.output import write_text_file
 from gnss_ins.progress import Progress
 from gnss_ins.sim.config import SimConfig
@@ -56,6 +60,7 @@ from gnss_ins.study.store import (
 )
 from gnss_ins.study.tasks import ESTIMATES, OUTAGE_METRICS, TRUTH_METRICS
 
+READING_JSON = "reading.json"
 SMOOTHER_PREFIX = "smoother."  # --vary keys with this prefix change the smoother config
 
 
@@ -85,7 +90,7 @@ class StudyPlan:
     @property
     def columns(self) -> list[str]:
         head = ["run", "run_id", "input", *self.params, "seed", "estimator", "status", "error"]
-        return [*head, *self.metrics, "runtime_s"]
+        return [*head, *self.metrics, "read_dropped", "runtime_s"]
 
 
 @dataclass(frozen=True)
@@ -97,6 +102,8 @@ class StudyOutcome:
     failed_runs: int
     files: tuple[Path, ...]
     first_error: str = ""  # the first failed run's error (results.csv holds them all)
+    reading: dict[str, dict[str, Any]] = field(default_factory=dict)  # drive -> reading_summary
+    runs_with_drops: int = 0  # runs whose drive the reader left messages or rows out of
 
 
 def _drive_spec(paths: Sequence[Path], opts: StudyOptions, truth: Path | None) -> DriveSpec:
@@ -356,6 +363,10 @@ def run_study(
             json.dumps(opts.calibration.to_dict(), indent=2) + "\n", encoding="utf-8"
         )
     results = ResultsFile(folder, plan.columns)
+    reading_path = folder / READING_JSON
+    reading: dict[str, dict[str, Any]] = {}
+    if reading_path.exists():  # a study continued: the drives read before
+        reading = json.loads(reading_path.read_text(encoding="utf-8"))
     if retry_failed:
         results.drop(results.failed)
     todo = [s for s in plan.specs if s.run_id not in results.done]
@@ -369,6 +380,9 @@ def run_study(
 
         def done(spec: RunSpec, rows: list[dict[str, Any]]) -> None:
             nonlocal computed
+            for r in rows:
+                if "reading" in r:
+                    reading[spec.drive.label] = r.pop("reading")
             if results.append(rows):
                 computed += 1
                 failed = any(r.get("status") != "ok" for r in rows)
@@ -380,6 +394,9 @@ def run_study(
     rows = results.finish()
     summary = summarize(rows, plan.columns, plan.metrics)
     files = [results.path, write_summary(folder / SUMMARY, summary), folder / STUDY_TOML]
+    if reading:
+        write_json(reading_path, reading)
+        files.append(reading_path)
     from gnss_ins.noise.run import noise_terms
     from gnss_ins.report.study import write_study_report
 
@@ -394,10 +411,28 @@ def run_study(
         plan.info,
         terms=noise_terms(None, None, opts.smoother.imu),
         speed_mps=float(np.median(speeds)) if speeds else None,
+        reading=reading,
     )
     failed = [r for r in rows if r["status"] != "ok"]
     failed_runs = len({r["run_id"] for r in failed})
     first_error = str(failed[0].get("error") or "") if failed else ""
+    dropped = {r["run_id"] for r in rows if _count(r.get("read_dropped"))}
     return StudyOutcome(
-        folder, len(plan.specs), computed, skipped, failed_runs, tuple(files), first_error
+        folder,
+        len(plan.specs),
+        computed,
+        skipped,
+        failed_runs,
+        tuple(files),
+        first_error,
+        reading,
+        len(dropped),
     )
+
+
+def _count(cell: str | None) -> int:
+    """A ``read_dropped`` cell of results.csv as a number (empty: the drive was not read)."""
+    try:
+        return int(float(cell or 0))
+    except ValueError:
+        return 0

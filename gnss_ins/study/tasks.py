@@ -9,6 +9,11 @@ many runs on one drive read it once per worker; simulated drives are made per ru
 seed is its own drive). Both estimators are scored by the project's one metric for the
 run's kind: the withheld fixes (:mod:`gnss_ins.eval.withheld`) when the run has outages on
 a drive without truth, the truth (:mod:`gnss_ins.eval.metrics`) when the drive has one.
+What the reader counted of the drive goes with every row: the messages or rows it left out
+in all as the column ``read_dropped`` (:func:`gnss_ins.recording.reading_dropped`) and, for
+a drive read from files, every count as ``reading``
+(:func:`gnss_ins.recording.reading_summary`), not a column: the study writes it once per
+drive in ``reading.json``.
 """
 
 from __future__ import annotations
@@ -27,7 +32,7 @@ from gnss_ins.calib.magcal import MagCalibration
 from gnss_ins.eval.metrics import trajectory_errors
 from gnss_ins.eval.withheld import WithheldScore, score_trajectory, score_withheld
 from gnss_ins.geo import LocalFrame
-from gnss_ins.recording import Recording
+from gnss_ins.recording import Recording, reading_dropped, reading_summary
 from gnss_ins.series import Trajectory
 from gnss_ins.study.spec import DriveSpec, RunSpec, first_message_ns
 
@@ -262,7 +267,7 @@ def _error_text(err: BaseException) -> str:
 
 def run_task(spec: RunSpec) -> list[dict[str, Any]]:
     """Run every estimator of ``spec``; one row each (see the module docstring)."""
-    base = {
+    base: dict[str, Any] = {
         "run": spec.index,
         "run_id": spec.run_id,
         "input": spec.drive.label,
@@ -276,6 +281,11 @@ def run_task(spec: RunSpec) -> list[dict[str, Any]]:
     except Exception as err:  # any failure is recorded with its run; the study goes on
         drive, drive_error = None, _error_text(err)
     read_s = time.perf_counter() - t
+    if drive is not None:
+        reading = reading_summary(drive.rec.report)
+        base["read_dropped"] = reading_dropped(reading)
+        if spec.drive.sim is None:
+            base["reading"] = reading
     rows = []
     for name in spec.estimators:
         t = time.perf_counter()

@@ -36,6 +36,12 @@ Level
 
 The search is :mod:`gnss_ins.tune.search` over :mod:`gnss_ins.tune.space`; the number of
 runs is fixed before the first one and printed.
+
+Reading
+    The drive is read once (:func:`gnss_ins.study.tasks.load_drive`); what the reader
+    counted (:func:`gnss_ins.recording.reading_summary`) is printed as ``smooth`` prints
+    it, written in ``report.json`` (``reading``) and, when something was dropped, said in
+    the tuned config's header.
 """
 
 from __future__ import annotations
@@ -54,11 +60,12 @@ from gnss_ins.config import config_to_toml
 from gnss_ins.errors import ConfigError, InputError, OutputError
 from gnss_ins.io.output import write_text_file
 from gnss_ins.progress import Progress
+from gnss_ins.recording import reading_dropped, reading_lines, reading_summary, reading_warnings
 from gnss_ins.smoother.config import SmootherConfig, config_value
 from gnss_ins.study.engine import Engine, LocalEngine
 from gnss_ins.study.run import StudyOptions
 from gnss_ins.study.spec import DriveSpec, RunSpec, place_windows
-from gnss_ins.study.tasks import run_task
+from gnss_ins.study.tasks import load_drive, run_task
 from gnss_ins.tune.search import REFINE_RUNS, SearchResult, run_count, search
 from gnss_ins.tune.space import BY_NAME, PARAMETERS, Parameter, config_at
 
@@ -116,6 +123,7 @@ class TuneResult:
     origins: Mapping[str, str]
     level: float = 1.0  # the common σ factor of the level step
     level_history: list[dict[str, float]] = field(default_factory=list)
+    reading: dict[str, Any] = field(default_factory=dict)  # the drive's reading_summary
 
     def text(self) -> str:
         s, t = self.held_out["start"], self.held_out["tuned"]
@@ -124,6 +132,7 @@ class TuneResult:
             f"{sum(map(len, self.choose))} windows, scored on {sum(map(len, self.report))} "
             "others",
         ]
+        lines += reading_lines(self.reading)
         for p in self.params:
             x = self.search.best.get(p.name, 0.0)
             lines.append(f"  {p.name:14s} × {math.exp(x):.3g}")
@@ -137,6 +146,7 @@ class TuneResult:
         for k in ("relative_10s_rms_m", "horizontal_rmse_m"):
             if k in t.truth:
                 lines.append(f"  {k}: start {s.truth[k]:.3f}, tuned {t.truth[k]:.3f}")
+        lines += [f"warning: {w}" for w in reading_warnings(self.reading)]
         return "\n".join(lines)
 
 
@@ -174,14 +184,7 @@ def folds(
     """The choosing sets of windows (``n_folds`` of ``windows`` each) and the reporting
     sets (``n_report``), module docstring: ``(n_folds + n_report) · windows`` outages placed
     by the study's rule, dealt in turn to the sets so that each spans the drive."""
-    from gnss_ins.io.load import load_recording
-
-    rec = load_recording(
-        [Path(p) for p in drive.paths],
-        drive.read,
-        [Path(p) for p in drive.msg_dirs],
-        dict(drive.topics),
-    )
+    rec = load_drive(drive).rec  # read once: kept for the held-out runs
     n_sets = n_folds + n_report
     n = n_sets * windows
     placed = place_windows(rec, [duration_s], n, drive.label)
@@ -209,7 +212,7 @@ def held_out(
     from gnss_ins.eval.metrics import trajectory_errors
     from gnss_ins.eval.withheld import WithheldScore
     from gnss_ins.smoother.run import mag_model_from, smooth_recording
-    from gnss_ins.study.tasks import load_drive, smoother_withheld
+    from gnss_ins.study.tasks import smoother_withheld
 
     drive = load_drive(drive_spec)
     cfg = replace(cfg, solver=replace(cfg.solver, marginals=True))
@@ -335,6 +338,7 @@ def run_tune(
     )
     start = opts.study.smoother
     choose, report = folds(drive, opts.windows, opts.duration_s, opts.folds, opts.report_folds)
+    reading = reading_summary(load_drive(drive).rec.report)
     n = run_count(len(opts.params), opts.refine_runs) * opts.folds
     prog(
         f"tune: at most {n} runs of the smoother ({len(opts.params)} parameters, "
@@ -374,6 +378,7 @@ def run_tune(
         opts.origins,
         math.exp(level),
         history,
+        reading,
     )
 
 
@@ -396,8 +401,15 @@ def tuned_toml(res: TuneResult, command: Sequence[str]) -> str:
         f"# Then every σ × {res.level:.3g} (level: error/σ on the choosing windows).",
         "# Origins: 'tuned (×s of ORIGIN)' = chosen by the search and the level; otherwise",
         "# where the starting value came from. Tuned values rounded to 4 digits.",
-        "",
     ]
+    dropped = reading_dropped(res.reading)
+    if dropped:
+        roles = ", ".join(f"{r} {n}" for r, n in res.reading["dropped"].items() if n)
+        head.append(
+            f"# Reading left out {dropped} messages or rows of the drive ({roles}); the "
+            "console and report.json (--report) give every count."
+        )
+    head.append("")
     out = []
     section = ""
     for line in config_to_toml(res.tuned).splitlines():
@@ -452,6 +464,7 @@ def tune_report(res: TuneResult) -> dict[str, Any]:
             for tr in res.search.trials
         ],
         "held_out": {k: v.to_dict() for k, v in res.held_out.items()},
+        "reading": res.reading,
     }
 
 
