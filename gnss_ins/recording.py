@@ -132,6 +132,16 @@ def reading_lines(reading: dict[str, Any], of: str = "") -> list[str]:
     return lines
 
 
+CIRCLES = "the circles"
+"""How the console and the reports name the circles a run calibrated from (``--calib-from``),
+whose read is ``calibration_reading`` beside the drive's ``reading``."""
+
+
+def circles_warnings(reading: dict[str, Any]) -> list[str]:
+    """:func:`reading_warnings` of the circles a run calibrated from."""
+    return [f"reading {CIRCLES}: {w}" for w in reading.get("warnings", [])]
+
+
 def reading_warnings(reading: dict[str, Any]) -> list[str]:
     """The reader's warnings, as an estimator's summary lists them (said to be the read's)."""
     return [f"reading: {w}" for w in reading.get("warnings", [])]

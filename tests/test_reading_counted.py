@@ -209,3 +209,26 @@ def test_eval_carries_the_runs_counts(
     assert _imu_line(2401) in text and "read note: 3 single-sample" in text
     assert "warning: reading: the field is 17 µT" in text
     assert json.loads((run / "eval.json").read_text())["reading"] == reading
+
+
+def test_smooth_calibrating_from_circles_carries_their_counts(
+    sims: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """``--calib-from``: the circles are read by ``smooth`` (and its baseline) too."""
+    out = tmp_path / "run"
+    argv = [
+        "smooth", str(sims / "city" / "drive.bag"), "--calib-from",
+        str(sims / "circles" / "drive.bag"), "-o", str(out), "--quiet", "--config", SIM_CONFIG,
+    ]  # fmt: skip
+    assert main(argv) == 0
+    text = capsys.readouterr().out
+    for folder in (out, out / "baseline"):
+        s = json.loads((folder / "summary.json").read_text())
+        assert s["reading"]["dropped"]["imu"] == GLITCHES  # the drive's
+        assert s["calibration_reading"]["dropped"]["imu"] == GLITCHES  # the circles'
+        page = (folder / "report.html").read_text(encoding="utf-8")
+        assert "Reading: the circles" in page
+    n = next(x["messages"] for x in s["calibration_reading"]["streams"] if x["role"] == "imu")
+    circles = _imu_line(n).replace("/imu/data:", "/imu/data (of the circles):")
+    assert circles in text and "read note (of the circles): " in text
+    assert json.loads((out / "calib.json").read_text())["reading"] == s["calibration_reading"]

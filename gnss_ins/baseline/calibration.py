@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 
 from gnss_ins.baseline.config import BaselineConfig
 from gnss_ins.calib.magcal import MagCalibration, load_calibration
-from gnss_ins.calib.run import calibrate_recording
+from gnss_ins.calib.run import calibrate_circles, calibrate_recording
 from gnss_ins.config import Config
 from gnss_ins.errors import InputError
 from gnss_ins.io.load import load_recording
@@ -52,7 +52,7 @@ def resolve_calibration(
         rec = load_recording(
             calib_from, Config(cfg.read, cfg.stationary), msg_dirs, topics, require=("mag",)
         )
-        cal = calibrate_recording(rec, cfg.calib, cfg.stationary, [str(p) for p in calib_from])
+        cal = calibrate_circles(rec, cfg.calib, cfg.stationary, [str(p) for p in calib_from])
         field = rec.mag.field_t if rec.mag is not None else None
         return CalibrationSource(
             cal, "circles", f"fitted to {', '.join(map(str, calib_from))}", field

@@ -21,7 +21,7 @@ from gnss_ins.baseline.deadreckon import interp_rows
 from gnss_ins.baseline.filters import lowpass, lowpass_gain, sample_rate_hz
 from gnss_ins.baseline.yaw import unwrap_deg, wrap180
 from gnss_ins.progress import silent
-from gnss_ins.recording import Recording
+from gnss_ins.recording import CIRCLES, Recording
 from gnss_ins.report import figures as fg
 from gnss_ins.report.html import Image, Section, Table, write_report
 from gnss_ins.report.inertial import free_inertial_section
@@ -539,6 +539,8 @@ def write_html(
         )
     )
     sections.append(reading_section(s.get("reading", {})))
+    if s.get("calibration_reading"):
+        sections.append(reading_section(s["calibration_reading"], CIRCLES))
     return write_report(
         path,
         "gnss-ins baseline: " + ", ".join(Path(p).name for p in s["inputs"]["drive"]),

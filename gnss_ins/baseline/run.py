@@ -47,7 +47,14 @@ from gnss_ins.io.output import RunFolder
 from gnss_ins.io.trajectory import fix_table, write_fixes_csv, write_trajectory_csv
 from gnss_ins.plausible import PLAUSIBLE, X_C_SIGMA_MAX_M, outside
 from gnss_ins.progress import silent
-from gnss_ins.recording import Recording, reading_lines, reading_summary, reading_warnings
+from gnss_ins.recording import (
+    CIRCLES,
+    Recording,
+    circles_warnings,
+    reading_lines,
+    reading_summary,
+    reading_warnings,
+)
 from gnss_ins.report.settings import FigureSettings
 
 FloatArray = NDArray[np.float64]
@@ -110,7 +117,9 @@ class BaselineRun:
             f"{f(within['time_s'], '.1f')} s ({f(within['after_first_motion_s'], '.1f')} s "
             f"after the first motion); end error {f(d['dead_reckoning']['end_error_m'], '.0f')} m",
         ]
-        lines[1:1] = reading_lines(s.get("reading", {}))
+        lines[1:1] = reading_lines(s.get("reading", {})) + reading_lines(
+            s.get("calibration_reading", {}), CIRCLES
+        )
         for o in s["gps_outages"]:
             lines.append(
                 f"  GPS outage {o['start_s']:g} s + {o['duration_s']:g} s: {o['fixes_withheld']} "
@@ -156,6 +165,7 @@ def build_summary(
     (:func:`gnss_ins.recording.reading_summary`)."""
     n = res.numbers
     reading = reading or {}
+    circles = cal.calibration.details.get("reading", {}) if cal.kind == "circles" else {}
     dr = n["dead_reckoning"]
     summary: dict[str, Any] = jsonable(
         {
@@ -187,8 +197,12 @@ def build_summary(
                 "calibration": {"kind": cal.kind, "description": cal.description},
                 "gps_outages": [f"{o.start_s:g}:{o.duration_s:g}" for o in outages],
             },
-            "warnings": reading_warnings(reading) + baseline_warnings(res) + list(n["warnings"]),
+            "warnings": reading_warnings(reading)
+            + circles_warnings(circles)
+            + baseline_warnings(res)
+            + list(n["warnings"]),
             "reading": reading,
+            **({"calibration_reading": circles} if circles else {}),
             "config": dataclasses.asdict(cfg),
             "details": n,
         }

@@ -115,6 +115,17 @@ def calibrate_recording(
     return dataclasses.replace(cal, details=details)
 
 
+def calibrate_circles(
+    rec: Recording, cfg: CalibConfig, stationary: StationaryConfig, sources: Sequence[str]
+) -> MagCalibration:
+    """:func:`calibrate_recording` of a circles drive read for it, with what the reader
+    counted of it in ``details["reading"]`` (:func:`gnss_ins.recording.reading_summary`):
+    ``calibrate``'s ``calib.json``, and ``--calib-from`` in ``smooth``, ``baseline`` and
+    ``study``."""
+    cal = calibrate_recording(rec, cfg, stationary, sources)
+    return dataclasses.replace(cal, details={**cal.details, "reading": reading_summary(rec.report)})
+
+
 @dataclass(frozen=True)
 class CalibrateResult:
     """What ``gnss-ins calibrate`` computed and wrote."""
@@ -217,10 +228,7 @@ def run_calibrate(
             paths, Config(cfg.read, cfg.stationary), msg_dirs, topics, require=("mag",)
         )
         say(f"fitting the magnetometer ({len(rec.mag) if rec.mag is not None else 0} samples)")
-        cal = calibrate_recording(rec, cfg.calib, cfg.stationary, [str(p) for p in paths])
-        cal = dataclasses.replace(
-            cal, details={**cal.details, "reading": reading_summary(rec.report)}
-        )
+        cal = calibrate_circles(rec, cfg.calib, cfg.stationary, [str(p) for p in paths])
         field = rec.mag.field_t if rec.mag is not None else np.zeros((0, 3))
         with staged.writing() as tmp:
             write_json(tmp[0], cal.to_dict())

@@ -153,13 +153,13 @@ def _options(args: argparse.Namespace, default_smoother: Path | None):  # type: 
 
         cal, source = load_calibration(args.calib), f"{args.calib}"
     elif args.calib_from:
-        from gnss_ins.calib.run import calibrate_recording
+        from gnss_ins.calib.run import calibrate_circles
         from gnss_ins.io.load import load_recording
 
         circles = load_recording(
             list(args.calib_from), rcfg, args.msg_dir, topics(args), require=("imu",)
         )
-        cal = calibrate_recording(
+        cal = calibrate_circles(
             circles, full.calib, rcfg.stationary, [str(c) for c in args.calib_from]
         )
         source = f"calibrated from {', '.join(map(str, args.calib_from))} ({cal.method})"

@@ -29,6 +29,7 @@ from gnss_ins.eval.metrics import trajectory_at
 from gnss_ins.graph.build import Problem
 from gnss_ins.graph.factors import CALIB
 from gnss_ins.progress import silent
+from gnss_ins.recording import CIRCLES
 from gnss_ins.report.comparison import (
     FixSets,
     bias_figure,
@@ -415,6 +416,8 @@ def write_smoother_report(
         sections.append(_noise_section(s["noise"]))
     sections.append(_solver_section(s))
     sections.append(reading_section(s.get("reading", {})))
+    if s.get("calibration_reading"):
+        sections.append(reading_section(s["calibration_reading"], CIRCLES))
     drive = ", ".join(Path(p).name for p in s["inputs"]["drive"])
     return write_report(
         out_dir / "report.html",

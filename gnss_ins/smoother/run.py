@@ -59,7 +59,14 @@ from gnss_ins.io.trajectory import (
 )
 from gnss_ins.outage import empty_window_warnings, outage
 from gnss_ins.plausible import PLAUSIBLE, X_C_SIGMA_MAX_M, outside
-from gnss_ins.recording import Recording, reading_lines, reading_summary, reading_warnings
+from gnss_ins.recording import (
+    CIRCLES,
+    Recording,
+    circles_warnings,
+    reading_lines,
+    reading_summary,
+    reading_warnings,
+)
 from gnss_ins.report.settings import FigureSettings
 from gnss_ins.series import Trajectory
 from gnss_ins.smoother.config import (
@@ -109,6 +116,7 @@ def smooth_text(s: dict[str, Any], out_dir: Path | None) -> str:
         f"{s['iterations']} iterations, {_stop_text(s)}",
     ]
     lines += reading_lines(s.get("reading", {}))
+    lines += reading_lines(s.get("calibration_reading", {}), CIRCLES)
     arm = s["gnss_antenna_lever_arm_m"]
     arm_sd = s.get("gnss_antenna_lever_arm_sigma_m") or [None] * 3
     rpy, rpy_sd = s["imu_mounting_rpy_deg"], s.get("imu_mounting_sigma_deg") or [None] * 3
@@ -662,10 +670,10 @@ def run_smooth(
             mc = load_calibration(calib)
             mag_model = mag_model_from(mc, cfg, f"{calib} ({mc.method})")
         elif calib_from:
-            from gnss_ins.calib.run import calibrate_recording
+            from gnss_ins.calib.run import calibrate_circles
 
             circles = load_recording(list(calib_from), rcfg, msg_dirs, topics, require=("imu",))
-            mc = calibrate_recording(
+            mc = calibrate_circles(
                 circles, full.calib, rcfg.stationary, [str(c) for c in calib_from]
             )
             mag_model = mag_model_from(
@@ -723,6 +731,9 @@ def run_smooth(
                 write_fixes_csv(fixes, stage / "gnss_fixes.csv")
             summary["reading"] = reading_summary(rec.report)
             summary["warnings"] = reading_warnings(summary["reading"]) + summary["warnings"]
+            if calib_data is not None:  # calibrated here from the circles: their read too
+                summary["calibration_reading"] = calib_data["reading"]
+                summary["warnings"] = circles_warnings(calib_data["reading"]) + summary["warnings"]
             timings["summary_s"] = time.perf_counter() - t
             if ev is not None:
                 write_json(stage / "eval.json", ev)

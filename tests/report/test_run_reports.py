@@ -103,6 +103,7 @@ SMOOTHER_SECTIONS = (
     "Against the truth (simulated drive)",
     "Solver",
     "Reading",  # what the reader counted and dropped (an appendix, as Solver)
+    "Reading: the circles",  # the same of the --calib-from circles
 )
 BASELINE_SECTIONS = (
     "Summary",
