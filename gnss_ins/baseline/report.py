@@ -195,6 +195,8 @@ def write_html(
     mc = s["mag_calibration"]
     fit = mc.get("fit", {})
     sig = mc.get("sigma", {})
+    # every soft-iron row's σ, empty where the calibration gives none
+    soft_sigma: list[list[float]] = [*sig.get("soft_iron", []), *[[]] * 3]
     h = d["heading_vs_gps_course"]
     dr = d["dead_reckoning"]
     xc = d["x_c"]
@@ -313,7 +315,7 @@ def write_html(
                                 )
                                 for row, srow in zip(
                                     mc["soft_iron"],
-                                    [*sig.get("soft_iron", []), *[[]] * 3][: len(mc["soft_iron"])],
+                                    soft_sigma[: len(mc["soft_iron"])],
                                     strict=True,
                                 )
                             ),

@@ -192,6 +192,19 @@ class Normal:
         g = np.r_[g_state.reshape(-1), g_c]
         return cls(layout, T_diag, T_next, B, Dc, g, half_bb, list(blocks))
 
+    def plus(self, other: Normal) -> Normal:
+        """The normal equations of both sets of rows (same layout): their sums."""
+        return Normal(
+            self.layout,
+            self.T_diag + other.T_diag,
+            self.T_next + other.T_next,
+            self.B + other.B,
+            self.Dc + other.Dc,
+            self.g + other.g,
+            self.half_bb + other.half_bb,
+            [*self.rows, *other.rows],
+        )
+
     def diagonal(self) -> FloatArray:
         out: FloatArray = np.r_[
             np.diagonal(self.T_diag, axis1=1, axis2=2).reshape(-1), np.diag(self.Dc)
@@ -367,6 +380,15 @@ class Factor:
         x1 = self._backward(z1 - self.F @ x2)
         out: FloatArray = np.concatenate([x1, x2])
         return out
+
+    def log_det(self) -> float:
+        """log det (N + μ diag N), unscaled: 2 Σ log L_jj of the banded factor and of the
+        border's Schur complement, plus Σ log N_jj (the Jacobi scaling)."""
+        return float(
+            2.0 * np.sum(np.log(self.cb[0]))
+            + 2.0 * np.sum(np.log(np.diag(self.S_cho[0])))
+            + 2.0 * np.sum(np.log(self.d))
+        )
 
     def solve(self, rhs: FloatArray) -> FloatArray:
         """(N + μ diag N)⁻¹ rhs for rhs (n s + c,) or (n s + c, k), unscaled."""

@@ -1,10 +1,12 @@
 r"""Noise scales estimated inside the solve (``smooth --noise auto``, ``[noise] mode``).
 
 The graph's factors fall into groups (:data:`GROUPS`: IMU, non-holonomic, magnetometer,
-GNSS white noise); each carries configured σ. A scale per group multiplies all its σ
-(:func:`scaled_config`). The scales are *variance components*: each round solves, reads
-every group's residuals and multiplies the scales by the round's estimate, until they
-settle (:func:`estimate_in_rounds`; then the caller solves once more, with marginals).
+GNSS white noise, the GNSS error's Gauss-Markov chain); each carries configured σ. A scale
+per group multiplies all its σ (:func:`scaled_config`). The scales are *variance
+components*: each round solves, reads every group's residuals and multiplies the scales by
+the round's estimate, until they settle (:func:`estimate_in_rounds`; then the caller
+solves once more, with marginals). The Gauss-Markov chain's σ and its correlation time τ
+are estimated together by their likelihood (below).
 
 Residuals are not errors
     At a solution the whitened residuals are ``r = (I − H)·e`` (H the hat matrix of the
@@ -58,11 +60,37 @@ The estimate: moments matched through the fit
     agrees with it (non-holonomic ×3.4 of the hand fit).
 
     The GNSS error's correlated part has states of its own (the Gauss-Markov chain), so the
-    white GNSS σ is the component at ρ = 0 (:data:`MODELLED_CORRELATION`); residual
-    correlation there is reported as a sign that the Gauss-Markov σ or τ is too small.
-    Reported per group: ρ̂, τ, the redundancy r_g and the effective sample size r_g / τ,
-    the scale without the correlation (the classic component) and the scale's relative
-    standard error √(1 / (2 n_eff)).
+    white GNSS σ is the component at ρ = 0 (:data:`MODELLED_CORRELATION`), and so is the
+    chain's (its rows are the innovations, white by the model); residual correlation
+    there is reported as a sign that the Gauss-Markov model does not fit. Reported per
+    group: ρ̂, τ, the redundancy r_g and the effective sample size r_g / τ, the scale
+    without the correlation (the classic component) and the scale's relative standard
+    error √(1 / (2 n_eff)).
+
+The Gauss-Markov part: σ and τ by the likelihood
+    At 1 Hz the white and the correlated GNSS error are confounded: with τ fixed (the
+    config's 60 s) the white σ ran to its ×0.1 clip on real drives, the slow error it could
+    not place going into a too-small white σ. So the chain's σ (both axes' together) and τ
+    are estimated, by the likelihood of the round's linearised system (Laplace's, exact
+    for a linear Gaussian model; :class:`ChainLikelihood`): with the chain's rows at
+    (σ, τ), E_0 ~ N(0, σ²), E_{k+1} − φ_k E_k ~ N(0, σ²(1 − φ_k²)), φ_k = exp(−Δt_k/τ),
+    and every other row as solved,
+
+        −2 log L(σ, τ) = min_δ ‖A δ − b‖² + log det AᵀA + 2 Σ_chain log σ_row  (+ const)
+
+    — the fit's cost, the volume of the unknowns it leaves (the banded factor's own
+    log-determinant) and the chain's normalisation; one banded factorisation (~50 ms on
+    drive1) per (σ, τ). Each round takes one Newton step in (log σ, log τ) (gradient and
+    Hessian by finite differences, 6 factorisations; at most ×3 either way), with a weak
+    prior on log τ at the config's (σ = 1 in log: :data:`TAU_PRIOR_SE`): where the drive
+    sees only σ²/τ — a correlated part slower than a good fraction of the drive, whose
+    error then grows like a random walk — the Hessian is a ridge (σ and τ correlated
+    beyond 0.99 on drive1) and τ would wander along it. 2 H⁻¹ of the data alone gives the
+    estimates' standard errors; τ known worse than ×1.65 (:data:`TAU_MAX_SE`) is said to be
+    undetermined, and τ is bounded by ``[noise] correlation_time_min_s`` and
+    ``correlation_time_max_s`` (at a bound: warned). The chain's variance component is
+    computed as for every group and reported; its σ step is the likelihood's (the two
+    agree where τ is right; the component alone cannot move τ).
 
 What it cannot tell
     A group with fewer than :data:`MIN_EFFECTIVE` effective samples, or whose residuals the
@@ -82,17 +110,19 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from gnss_ins.errors import ConfigError
 from gnss_ins.smoother.config import SmootherConfig, config_value, scaled_values
 from gnss_ins.smoother.redundancy import SEED, HatSolver, LabelledSystem
 
 if TYPE_CHECKING:
     from gnss_ins.graph.build import MagModel, Problem
+    from gnss_ins.smoother.linear import Layout, Normal, RowBlock
     from gnss_ins.smoother.rows import Point
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
-GROUPS = ("imu", "nhc", "mag", "gnss")
+GROUPS = ("imu", "nhc", "mag", "gnss", "gnss_gm")
 # lag-1 error correlations tried; the last, τ = 39 samples, bounds the inflation
 RHO_GRID = (0.0, 0.3, 0.5, 0.65, 0.8, 0.9, 0.95)
 DRAWS = 8  # Monte-Carlo draws of the errors per ρ (and for the other groups' part)
@@ -101,9 +131,21 @@ MIN_EFFECTIVE = 10.0  # effective samples below which a group's scale is not est
 MIN_REDUNDANCY = 0.02  # redundancy fraction below which it is not estimated either
 MAX_ROUNDS = 8
 WINDOW_S = 5.0  # the correlation is matched over the lags within this time (module doc)
-# Groups whose correlated error has states of its own (the GNSS error's Gauss-Markov part):
-# their white σ is the variance component at ρ = 0; residual correlation is reported.
-MODELLED_CORRELATION = frozenset({"gnss"})
+# Groups whose errors are white by the model (the GNSS error's white part beside its own
+# Gauss-Markov states, and that chain's innovations): their σ is the variance component at
+# ρ = 0; residual correlation is reported.
+MODELLED_CORRELATION = frozenset({"gnss", "gnss_gm"})
+CORRELATION_NOTE = {
+    "gnss": "beyond the modelled correlated part: its σ or correlation time may be too small",
+    "gnss_gm": "the Gauss-Markov chain's innovations are not white: its correlation time "
+    "or model may be wrong",
+}
+TAU_KEY = "gnss.correlation_time_s"  # the one number of the rounds that is not a scale
+CHAIN_STEP = 0.1  # the Gauss-Markov likelihood's finite differences, in log σ and log τ
+CHAIN_MAX_STEP = float(np.log(3.0))  # at most ×3 either way per round, σ and τ
+CHAIN_HALVINGS = 4  # a step that does not lower −2 log L is halved at most this often
+TAU_MAX_SE = 0.5  # τ known worse than this (log, ×1.65) is said to be undetermined
+TAU_PRIOR_SE = 1.0  # the weak prior on log τ at the config's (×2.7)
 RHO_WARN = 0.5
 TOLERANCE = 0.05
 ROUND_RELATIVE_TOLERANCE = 1e-4  # the rounds' solves stop here (the last one: the config's)
@@ -257,10 +299,7 @@ def estimate_group(group: str, mo: GroupMoments) -> GroupScale:
     note = ""
     if group in MODELLED_CORRELATION:
         if rho > RHO_WARN:
-            note = (
-                f"residuals correlated at lag 1 by {rho:.2f} beyond the modelled correlated "
-                "part: its σ or correlation time may be too small"
-            )
+            note = f"residuals correlated at lag 1 by {rho:.2f} {CORRELATION_NOTE[group]}"
         rho = 0.0
     own = float(np.interp(rho, mo.rhos, mo.a0))
     s2 = mo.c0 / max(own + mo.o0, 1e-300)
@@ -291,21 +330,191 @@ def estimate_group(group: str, mo: GroupMoments) -> GroupScale:
 
 
 @dataclass(frozen=True)
+class ChainLikelihood:
+    """The Gauss-Markov chain's likelihood at a round's solution (module docstring): the
+    linearised system's other rows as normal equations (``base``), the solution's GNSS
+    error states (N, 3) m, the state times (N,) s and the chain's σ per axis (3,) m and τ
+    (s) of the solve."""
+
+    base: Normal
+    t_s: FloatArray
+    e_m: FloatArray
+    sigma_m: FloatArray
+    tau_s: float
+
+    def minus_two_log_l(self, scale: float, tau_s: float) -> float:
+        """−2 log p(data | σ·``scale``, ``tau_s``) of the linear system, constants dropped:
+        the least squares' minimum, log det N and 2 Σ log σ of the chain's rows."""
+        from gnss_ins.smoother.linear import Normal
+        from gnss_ins.smoother.solve import gauss_markov_rows, undamped_factor
+
+        sigma = self.sigma_m * scale
+        rows = gauss_markov_rows(self.t_s, self.e_m, sigma, tau_s)
+        normal = self.base.plus(Normal.of(self.base.layout, rows))
+        fac, _ = undamped_factor(normal)
+        least = 2.0 * normal.half_bb - float(normal.g @ fac.solve(normal.g))
+        phi = np.exp(-np.diff(self.t_s) / tau_s)
+        log_sigma = float(np.sum(np.log(sigma))) * len(self.t_s)
+        log_sigma += 1.5 * float(np.sum(np.log(np.maximum(1.0 - phi**2, 1e-300))))
+        return least + fac.log_det() + 2.0 * log_sigma
+
+
+def chain_likelihood(
+    rows: Sequence[RowBlock],
+    layout: Layout,
+    t_s: FloatArray,
+    e_m: FloatArray,
+    sigma_m: FloatArray,
+    tau_s: float,
+) -> ChainLikelihood:
+    """:class:`ChainLikelihood` from a solution's linearised rows (the chain's left out)."""
+    from gnss_ins.smoother.linear import Normal
+
+    base = Normal.of(layout, [r for r in rows if r.group != "gnss_gm"])
+    return ChainLikelihood(
+        base, t_s, np.asarray(e_m, float), np.asarray(sigma_m, float), float(tau_s)
+    )
+
+
+@dataclass(frozen=True)
+class ChainFit:
+    """One round's Newton step on the chain's likelihood (:func:`estimate_chain`): the σ
+    step and τ̂, their standard errors at the solve, and whether τ was determined."""
+
+    scale: float  # the σ step (relative to the solve's σ)
+    tau_s: float  # τ̂ (the solve's when undetermined)
+    tau_solved_s: float  # τ of the solve
+    scale_relative_se: float  # from the likelihood's curvature at the solve (nan: none)
+    tau_relative_se: float
+    correlation: float  # of the two (in log); near ±1: only σ²/τ is seen
+    correlation_times: float  # the drive's duration / τ̂: how many independent stretches
+    tau_determined: bool = True
+    bound: str = ""  # "min" or "max" when τ̂ is at a bound
+
+    def to_dict(self) -> dict[str, float | str | bool]:
+        return {
+            "tau_s": self.tau_s,
+            "tau_solved_s": self.tau_solved_s,
+            "scale_step": self.scale,
+            "scale_relative_standard_error": self.scale_relative_se,
+            "tau_relative_standard_error": self.tau_relative_se,
+            "scale_tau_correlation": self.correlation,
+            "correlation_times": self.correlation_times,
+            "tau_determined": self.tau_determined,
+            "bound": self.bound,
+        }
+
+
+def estimate_chain(
+    chain: ChainLikelihood, tau_min_s: float, tau_max_s: float, tau_prior_s: float
+) -> ChainFit:
+    """The chain's σ scale and τ by one Newton step on −2 log L in (log scale, log τ) from
+    the solve's, gradient and Hessian by finite differences (:data:`CHAIN_STEP`, 6
+    evaluations; saddle-free where the surface is not convex, halved where it does not
+    lower −2 log L), with a weak prior on log τ at ``tau_prior_s`` (the config's; σ
+    :data:`TAU_PRIOR_SE`): where the drive sees only σ²/τ (a correlated part slower than a
+    fraction of the drive) τ stays near the config's instead of wandering along the ridge.
+    2 H⁻¹ of the data alone is the estimates' covariance; τ known worse than
+    :data:`TAU_MAX_SE` (log) is said to be undetermined. Steps are at most
+    :data:`CHAIN_MAX_STEP` (log) and τ stays within the bounds."""
+    h = CHAIN_STEP
+    x0 = np.array([0.0, np.log(chain.tau_s)])
+
+    def f(dx: FloatArray) -> float:
+        x = x0 + dx
+        return chain.minus_two_log_l(float(np.exp(x[0])), float(np.exp(x[1])))
+
+    e = np.eye(2) * h
+    f0 = f(np.zeros(2))
+    fp = [f(e[i]) for i in range(2)]
+    fm = [f(-e[i]) for i in range(2)]
+    grad = np.array([(fp[i] - fm[i]) / (2 * h) for i in range(2)])
+    H = np.diag([(fp[i] - 2 * f0 + fm[i]) / h**2 for i in range(2)])
+    H[0, 1] = H[1, 0] = (f(e[0] + e[1]) - fp[0] - fp[1] + f0) / h**2
+    nan = float("nan")
+    se, corr = np.full(2, nan), nan
+    if np.all(np.linalg.eigvalsh(H) > 0):
+        C = 2.0 * np.linalg.inv(H)
+        se = np.sqrt(np.diag(C))
+        corr = float(C[0, 1] / (se[0] * se[1]))
+    w = 2.0 / TAU_PRIOR_SE**2  # −2 log of the prior: ((log τ − log τ₀) / σ)²
+    grad_p = grad + np.array([0.0, w * (x0[1] - np.log(tau_prior_s))])
+    H_p = H + np.diag([0.0, w])
+    # Newton's step; where the surface is not convex (far from the maximum, the ridge
+    # curving) its curvatures taken by size ("saddle-free"), so that it goes downhill
+    lam, V = np.linalg.eigh(H_p)
+    step = -V @ ((V.T @ grad_p) / np.maximum(np.abs(lam), 1e-3 * np.abs(lam).max()))
+    step *= min(1.0, CHAIN_MAX_STEP / max(float(np.abs(step).max()), 1e-300))
+
+    def prior(x: FloatArray) -> float:
+        return float(w / 2 * (x0[1] + x[1] - np.log(tau_prior_s)) ** 2)
+
+    here = f0 + prior(np.zeros(2))
+    for _ in range(CHAIN_HALVINGS):  # a step that does not lower −2 log L is halved
+        if f(step) + prior(step) < here:
+            break
+        step = step / 2
+    else:
+        step = np.zeros(2)
+    tau = float(np.clip(chain.tau_s * np.exp(step[1]), tau_min_s, tau_max_s))
+    bound = ""
+    if tau <= tau_min_s * (1 + 1e-9):
+        bound = "min"
+    elif tau >= tau_max_s * (1 - 1e-9):
+        bound = "max"
+    return ChainFit(
+        float(np.exp(step[0])),
+        tau,
+        chain.tau_s,
+        float(se[0]),
+        float(se[1]),
+        corr,
+        float(chain.t_s[-1] - chain.t_s[0]) / tau,
+        bool(se[1] <= TAU_MAX_SE),
+        bound,
+    )
+
+
+@dataclass(frozen=True)
+class RoundFit:
+    """What one round's solve gives the estimate: every group's moments and, when the GNSS
+    error is modelled, its chain's moments."""
+
+    moments: dict[str, GroupMoments]
+    chain: ChainLikelihood | None = None
+
+
+@dataclass(frozen=True)
+class TauBounds:
+    """The correlation time's start and bounds (s): ``[noise] correlation_time_min_s``,
+    ``correlation_time_max_s``, the config's ``[gnss] correlation_time_s``."""
+
+    start_s: float
+    min_s: float
+    max_s: float
+
+
+@dataclass(frozen=True)
 class AutoNoise:
     """The outcome of :func:`estimate_in_rounds`: total scales (relative to the starting σ),
-    each round's, and the last round's estimate per group."""
+    each round's, and the last round's estimate per group; with the GNSS error modelled,
+    the Gauss-Markov correlation time and its last step."""
 
     scales: dict[str, float]
     groups: dict[str, GroupScale]
     rounds: int
     settled: bool
-    history: list[dict[str, float]]
-    notes: dict[str, str]  # clipped scales, in words
+    history: list[dict[str, float]]  # the scales (and TAU_KEY: τ) after each round
+    notes: dict[str, str]  # clipped scales, τ at a bound, in words
     last_point: Point | None = None  # the last round's solution (the final solve starts there)
+    correlation_time_s: float | None = None  # the Gauss-Markov τ to solve with
+    correlation: ChainFit | None = None  # the last round's σ and τ step of the chain
 
     def to_dict(self) -> dict[str, object]:
         return {
             "scales": self.scales,
+            "correlation_time_s": self.correlation_time_s,
+            "correlation_time": None if self.correlation is None else self.correlation.to_dict(),
             "rounds": self.rounds,
             "settled": self.settled,
             "history": self.history,
@@ -314,29 +523,38 @@ class AutoNoise:
         }
 
 
+def _damped(step: float, previous: float) -> float:
+    """A step that turns back is halved, in log-scale: no oscillation."""
+    return float(np.sqrt(step)) if (step - 1.0) * (previous - 1.0) < 0.0 else step
+
+
 def estimate_in_rounds(
-    solve_at: Callable[[Mapping[str, float]], dict[str, GroupMoments]],
+    solve_at: Callable[[Mapping[str, float], float | None], RoundFit],
     max_rounds: int = MAX_ROUNDS,
     tol: float = TOLERANCE,
+    tau: TauBounds | None = None,
 ) -> AutoNoise:
-    """Variance components by iteration: ``solve_at(scales)`` solves with every group's σ
-    multiplied by its scale and returns each group's moments there; the scales are
-    multiplied by each round's steps (clipped to the limits; a step that turns back is
-    halved, in log-scale) until none moves by more than ``tol`` (relative) or
-    ``max_rounds`` solves have been made. The last solve was at
-    the returned scales only when ``settled``."""
+    """Variance components by iteration: ``solve_at(scales, τ)`` solves with every group's σ
+    multiplied by its scale (and, with ``tau``, the Gauss-Markov correlation time τ) and
+    returns each group's moments there; the scales are multiplied by each round's steps
+    (clipped to the limits; a step that turns back is halved, in log-scale), τ moves to the
+    round's :func:`estimate_correlation_time` (within the bounds, damped alike) — unless
+    the Gauss-Markov group is undetermined — until none moves by more than ``tol``
+    (relative) or ``max_rounds`` solves have been made. The last solve was at the
+    returned scales and τ only when ``settled``."""
     scales: dict[str, float] = {}
     history: list[dict[str, float]] = []
     groups: dict[str, GroupScale] = {}
     notes: dict[str, str] = {}
     previous_step: dict[str, float] = {}
+    tau_s = None if tau is None else tau.start_s
+    corr: ChainFit | None = None
     for k in range(1, max_rounds + 1):
-        groups = {g: estimate_group(g, mo) for g, mo in solve_at(scales).items()}
+        fit = solve_at(scales, tau_s)
+        groups = {g: estimate_group(g, mo) for g, mo in fit.moments.items()}
         new, notes = {}, {}
         for g, gs in groups.items():
-            step = gs.scale
-            if (step - 1.0) * (previous_step.get(g, 1.0) - 1.0) < 0.0:
-                step = float(np.sqrt(step))  # it turned back: half the step (no oscillation)
+            step = _damped(gs.scale, previous_step.get(g, 1.0))
             previous_step[g] = step
             want = scales.get(g, 1.0) * step
             new[g] = float(np.clip(want, 1 / SCALE_LIMIT, SCALE_LIMIT))
@@ -346,16 +564,63 @@ def estimate_in_rounds(
                     f"(at most {SCALE_LIMIT:g}× either way): start from σ nearer the sensor's "
                     "(gnss-ins allan, gnss-ins tune) or check the group's model"
                 )
-        history.append(dict(new))
-        if settled({g: scales.get(g, 1.0) for g in new}, new, tol):  # a clipped scale stays
-            return AutoNoise({g: scales.get(g, 1.0) for g in new}, groups, k, True, history, notes)
-        scales = new
-    return AutoNoise(scales, groups, max_rounds, False, history, notes)
+        new_tau = tau_s
+        gm = groups.get("gnss_gm")
+        if tau is not None and tau_s is not None and fit.chain is not None and gm is not None:
+            if "scale kept" in gm.note:  # undetermined: σ and τ kept
+                corr = None
+            else:
+                corr = estimate_chain(fit.chain, tau.min_s, tau.max_s, tau.start_s)
+                step = _damped(corr.tau_s / tau_s, previous_step.get(TAU_KEY, 1.0))
+                previous_step[TAU_KEY] = step
+                new_tau = float(np.clip(tau_s * step, tau.min_s, tau.max_s))
+                # the σ step is the likelihood's, not the group's variance component
+                step = _damped(corr.scale, previous_step.get("gnss_gm", 1.0))
+                previous_step["gnss_gm"] = step
+                want = scales.get("gnss_gm", 1.0) * step
+                new["gnss_gm"] = float(np.clip(want, 1 / SCALE_LIMIT, SCALE_LIMIT))
+                notes.pop("gnss_gm", None)
+                if new["gnss_gm"] != want:
+                    notes["gnss_gm"] = (
+                        f"the data ask for ×{want:.3g} of the starting σ, clipped to "
+                        f"×{new['gnss_gm']:.3g} (at most {SCALE_LIMIT:g}× either way)"
+                    )
+            if corr is not None and not corr.tau_determined:
+                notes[TAU_KEY] = (
+                    f"the Gauss-Markov correlation time is not determined by the drive "
+                    f"(±{100 * corr.tau_relative_se:.0f} %"
+                    + (
+                        f", σ and τ correlated by {corr.correlation:.2f}: only σ²/τ is seen"
+                        if np.isfinite(corr.correlation)
+                        else ""
+                    )
+                    + f"): {new_tau:.3g} s, held near the config's by its weak prior"
+                )
+            if corr is not None and corr.bound:
+                notes[TAU_KEY] = (
+                    f"the Gauss-Markov correlation time runs to its bound, {new_tau:.3g} s "
+                    f"([noise] correlation_time_{corr.bound}_s): "
+                    + (
+                        "the correlated part is nearly white at the fixes' rate"
+                        if corr.bound == "min"
+                        else "the correlated part is nearly a random walk over the drive"
+                    )
+                )
+        history.append(dict(new) if new_tau is None else {**new, TAU_KEY: new_tau})
+        before = {g: scales.get(g, 1.0) for g in new}
+        if tau_s is not None and new_tau is not None:
+            before[TAU_KEY], new[TAU_KEY] = tau_s, new_tau
+        if settled(before, new, tol):  # a clipped scale stays
+            before.pop(TAU_KEY, None)
+            return AutoNoise(before, groups, k, True, history, notes, None, tau_s, corr)
+        new.pop(TAU_KEY, None)
+        scales, tau_s = new, new_tau
+    return AutoNoise(scales, groups, max_rounds, False, history, notes, None, tau_s, corr)
 
 
 # The config's σ of each group (imu: the white-noise densities and the bias walks; mag: σ,
 # its floor and the calibration factor, so that a σ from the calibration scales too, see
-# scaled_mag_model; gnss: the white σ — the Gauss-Markov part keeps its σ and τ).
+# scaled_mag_model; gnss: the white σ; gnss_gm: the Gauss-Markov part's σ, its τ apart).
 GROUP_KEYS = {
     "imu": (
         "imu.gyro_noise_density_radps_rthz",
@@ -366,15 +631,21 @@ GROUP_KEYS = {
     "nhc": ("nhc.sigma_lateral_mps", "nhc.sigma_vertical_mps"),
     "mag": ("mag.sigma_deg", "mag.sigma_deg_floor", "mag.sigma_calibration_factor"),
     "gnss": ("gnss.sigma_h_m", "gnss.sigma_v_m"),
+    "gnss_gm": ("gnss.correlated_sigma_h_m", "gnss.correlated_sigma_v_m"),
 }
 
 
-def scaled_config(cfg: SmootherConfig, scales: Mapping[str, float]) -> SmootherConfig:
+def scaled_config(
+    cfg: SmootherConfig, scales: Mapping[str, float], tau_s: float | None = None
+) -> SmootherConfig:
     """``cfg`` with every σ of each group (:data:`GROUP_KEYS`) multiplied by its scale
-    (groups left out: 1)."""
-    return scaled_values(
+    (groups left out: 1) and, when given, the Gauss-Markov correlation time ``tau_s``."""
+    out = scaled_values(
         cfg, {key: float(scales.get(g, 1.0)) for g in GROUPS for key in GROUP_KEYS[g]}
     )
+    if tau_s is None:
+        return out
+    return replace(out, gnss=replace(out.gnss, correlation_time_s=float(tau_s)))
 
 
 def settled(previous: Mapping[str, float], current: Mapping[str, float], tol: float = 0.05) -> bool:
@@ -395,9 +666,10 @@ def auto_noise(
     mag_model: MagModel | None,
     say: Callable[[str], None],
 ) -> tuple[SmootherConfig, MagModel | None, AutoNoise]:
-    """``[noise] mode = "auto"``: the scales by :func:`estimate_in_rounds`, each round one
-    solve (``build`` makes the problem for a config and magnetometer model) and the moments
-    of its linear system; the config and model at the scales found, to solve with."""
+    """``[noise] mode = "auto"``: the scales (and the Gauss-Markov τ) by
+    :func:`estimate_in_rounds`, each round one solve (``build`` makes the problem for a
+    config and magnetometer model) and the moments of its linear system; the config and
+    model at the scales found, to solve with."""
     from gnss_ins.smoother.solve import fitted_system, solve
 
     # The rounds only need the residuals at their scales: no marginals, a looser cost
@@ -406,25 +678,51 @@ def auto_noise(
     quick = replace(cfg, solver=replace(cfg.solver, marginals=False, relative_tolerance=tol))
     rounds = 0
     last: Point | None = None  # each round starts from the previous one's solution
+    tau = None
+    if cfg.gnss.correlated:
+        nz = cfg.noise
+        if not nz.correlation_time_min_s < nz.correlation_time_max_s:
+            raise ConfigError(
+                f"[noise] correlation_time_min_s = {nz.correlation_time_min_s:g} is not below "
+                f"correlation_time_max_s = {nz.correlation_time_max_s:g}: give min < max"
+            )
+        start = float(
+            np.clip(
+                cfg.gnss.correlation_time_s, nz.correlation_time_min_s, nz.correlation_time_max_s
+            )
+        )
+        tau = TauBounds(start, nz.correlation_time_min_s, nz.correlation_time_max_s)
     pb0 = build(quick, mag_model)
 
-    def solve_at(scales: Mapping[str, float]) -> dict[str, GroupMoments]:
+    def solve_at(scales: Mapping[str, float], tau_s: float | None) -> RoundFit:
         nonlocal rounds, last
         rounds += 1
-        c = scaled_config(quick, scales)
+        c = scaled_config(quick, scales, tau_s)
         pb = replace(pb0, mag_model=scaled_mag_model(pb0.mag_model, scales) or pb0.mag_model)
         imu = float(scales.get("imu", 1.0))
         sol = solve(pb, c, start=last, keep_system=True, imu_scale=imu)
         last = sol.point
         now = ", ".join(f"{g} ×{scales.get(g, 1.0):.3g}" for g in GROUPS)
+        if tau_s is not None:
+            now += f", τ {tau_s:.3g} s"
         say(f"noise auto, round {rounds}: solved at {now} ({sol.iterations} iterations)")
         system, factor = fitted_system(pb, c, sol)
-        return system_moments(system, duration_s=float(pb.t_s[-1] - pb.t_s[0]), solve=factor.solve)
+        duration = float(pb.t_s[-1] - pb.t_s[0])
+        moments = system_moments(system, duration_s=duration, solve=factor.solve)
+        if tau_s is None:
+            return RoundFit(moments)
+        assert sol.system is not None  # kept: keep_system
+        g = c.gnss
+        sigma = np.array([g.correlated_sigma_h_m, g.correlated_sigma_h_m, g.correlated_sigma_v_m])
+        chain = chain_likelihood(
+            sol.system.rows, sol.system.layout, pb.t_s, sol.point.gnss_error, sigma, tau_s
+        )
+        return RoundFit(moments, chain)
 
-    out = estimate_in_rounds(solve_at, cfg.noise.max_rounds, cfg.noise.tolerance)
+    out = estimate_in_rounds(solve_at, cfg.noise.max_rounds, cfg.noise.tolerance, tau)
     assert last is not None
     return (
-        scaled_config(cfg, out.scales),
+        scaled_config(cfg, out.scales, out.correlation_time_s),
         scaled_mag_model(mag_model, out.scales),
         replace(out, last_point=last),
     )
@@ -435,8 +733,10 @@ def noise_summary(cfg: SmootherConfig, auto: AutoNoise | None) -> dict[str, obje
     config's keys), each group's estimate with its effective sample size, and the rounds."""
     if auto is None:
         return {"mode": cfg.noise.mode}
-    used = scaled_config(cfg, auto.scales)
+    used = scaled_config(cfg, auto.scales, auto.correlation_time_s)
     sigma = {key: config_value(used, key) for g in GROUPS for key in GROUP_KEYS[g]}
+    if auto.correlation_time_s is not None:
+        sigma[TAU_KEY] = auto.correlation_time_s
     return {"mode": "auto", **auto.to_dict(), "sigma_used": sigma}
 
 
@@ -444,7 +744,7 @@ def noise_warnings(auto: AutoNoise | None) -> list[str]:
     """Clipped scales and groups whose residuals say their model is wrong."""
     if auto is None:
         return []
-    out = [f"noise auto, {g}: {note}" for g, note in auto.notes.items()]
+    out = [f"noise auto, {g.split('.')[0]}: {note}" for g, note in auto.notes.items()]
     out += [
         f"noise auto, {g}: {gs.note}"
         for g, gs in auto.groups.items()
@@ -474,4 +774,7 @@ def noise_text(summary_noise: Mapping[str, object]) -> str | None:
         elif gs.get("n_effective"):
             extra = f" (ρ {gs['error_lag1_correlation']:.2f}, n_eff {gs['n_effective']:.0f})"
         parts.append(f"{g} ×{sc:.3g}{extra}")
+    tau = summary_noise.get("correlation_time_s")
+    if isinstance(tau, float):
+        parts.append(f"Gauss-Markov τ {tau:.3g} s")
     return f"  noise auto ({summary_noise['rounds']} rounds): " + ", ".join(parts)

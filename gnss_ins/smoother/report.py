@@ -656,6 +656,10 @@ def _free_inertial_section(
     return free_inertial_section(ImuNoise(**imu), rows)
 
 
+def _percent(v: Any) -> float | None:
+    return None if v is None else 100 * float(v)
+
+
 def _noise_section(noise: dict[str, Any]) -> Section:
     """``--noise auto``: each group's scale, the σ it gave, and how well the drive knows it."""
     rows = []
@@ -671,6 +675,20 @@ def _noise_section(noise: dict[str, Any]) -> Section:
                 num(gs.get("n_effective"), 0),
                 num(100 * gs.get("relative_standard_error", float("nan")), 1, "%"),
                 str(gs.get("note", "")) or noise["notes"].get(g, ""),
+            )
+        )
+    corr = noise.get("correlation_time")
+    if isinstance(corr, dict):  # the Gauss-Markov τ: its own row (a time, not a scale)
+        rows.append(
+            (
+                "gnss_gm τ",
+                f"{noise['correlation_time_s']:.3g} s",
+                "",
+                "",
+                "",
+                f"{corr['correlation_times']:.1f} τ in the drive",
+                num(_percent(corr.get("tau_relative_standard_error")), 1, "%"),
+                noise["notes"].get("gnss.correlation_time_s", ""),
             )
         )
     used = [(k, f"{v:.4g}") for k, v in noise["sigma_used"].items()]

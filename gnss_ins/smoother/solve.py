@@ -228,6 +228,27 @@ def gauss_markov_terms(
     return phi, q, sig
 
 
+def gauss_markov_rows(
+    t_s: FloatArray, e_m: FloatArray, sigma_m: FloatArray, tau_s: float
+) -> list[RowBlock]:
+    """The GNSS error chain's whitened rows at the errors ``e_m`` (N, 3): E_0 ~ N(0, σ²) and
+    E_{i+1} − φE_i ~ N(0, σ²(1 − φ²)), φ = exp(−Δt/τ), per axis σ ``sigma_m`` (3,)."""
+    n = len(t_s)
+    A = np.diag(1.0 / sigma_m)[None]
+    out = [RowBlock("gnss_gm", np.zeros(1, np.intp), A, -(e_m[0] / sigma_m)[None], cols=GNSS_ERROR)]
+    if n > 1:
+        phi = np.exp(-np.diff(t_s) / tau_s)
+        q = sigma_m[None, :] * np.sqrt(np.maximum(1.0 - phi[:, None] ** 2, 1e-300))
+        A = np.zeros((n - 1, 3, 3))
+        An = np.zeros((n - 1, 3, 3))
+        ii = np.arange(3)
+        A[:, ii, ii] = -phi[:, None] / q
+        An[:, ii, ii] = 1.0 / q
+        r = (e_m[1:] - phi[:, None] * e_m[:-1]) / q
+        out.append(RowBlock("gnss_gm", np.arange(n - 1), A, -r, A_next=An, cols=GNSS_ERROR))
+    return out
+
+
 def _unit_sqrt(info: FloatArray) -> FloatArray:
     """U with UᵀU = info (symmetric, positive semi-definite)."""
     w, vec = np.linalg.eigh(info)
@@ -321,7 +342,7 @@ class DriveGraph:
 
     def numpy_rows(self, point: Point) -> list[RowBlock]:
         """The rows of the priors, the zero-velocity states and the GNSS error's chain."""
-        L, n = self.layout, self.n
+        L = self.layout
         c = L.c
         out = []
         # first bias
@@ -347,21 +368,10 @@ class DriveGraph:
             A = np.broadcast_to(np.eye(3) / sz, (k.size, 3, 3))
             out.append(RowBlock("zupt", k, A, -point.v[k] / sz, cols=VELOCITY))
         if self.correlated:
-            e = point.gnss_error
-            A = np.diag(1.0 / self.sigma0)[None]
-            out.append(
-                RowBlock(
-                    "gnss_gm", np.zeros(1, np.intp), A, -(e[0] / self.sigma0)[None], cols=GNSS_ERROR
-                )
+            g = self.cfg.gnss
+            out += gauss_markov_rows(
+                self.problem.t_s, point.gnss_error, self.sigma0, g.correlation_time_s
             )
-            if n > 1:
-                A = np.zeros((n - 1, 3, 3))
-                An = np.zeros((n - 1, 3, 3))
-                ii = np.arange(3)
-                A[:, ii, ii] = -self.phi[:, None] / self.q
-                An[:, ii, ii] = 1.0 / self.q
-                r = (e[1:] - self.phi[:, None] * e[:-1]) / self.q
-                out.append(RowBlock("gnss_gm", np.arange(n - 1), A, -r, A_next=An, cols=GNSS_ERROR))
         return out
 
     def numpy_cost(self, point: Point) -> float:

@@ -15,12 +15,18 @@ from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.smoother.noise_auto import (
     GROUPS,
     SCALE_LIMIT,
+    TAU_KEY,
+    AutoNoise,
+    ChainLikelihood,
     GroupMoments,
+    RoundFit,
+    TauBounds,
     ar1_draws,
     estimate_group,
     estimate_in_rounds,
     lag_sums,
     noise_text,
+    noise_warnings,
     scaled_config,
     settled,
     system_moments,
@@ -62,7 +68,7 @@ def _toy(
     sigma0: Mapping[str, float],
     groups: tuple[str, ...] = ("mag", "nhc"),
     seed: int = 0,
-) -> Callable[[Mapping[str, float]], dict[str, GroupMoments]]:
+) -> Callable[[Mapping[str, float], float | None], RoundFit]:
     """The track solved at σ0 × scales; the moments of ``groups`` (the others' σ stay)."""
     rng = np.random.default_rng(seed)
     n = len(z_err)
@@ -75,7 +81,7 @@ def _toy(
     series = np.r_[np.zeros(n, dtype=np.intp), np.ones(n - 1, dtype=np.intp)]
     series_group = np.array([ROW_GROUPS.index("mag"), ROW_GROUPS.index("nhc")])
 
-    def solve_at(scales: Mapping[str, float]) -> dict[str, GroupMoments]:
+    def solve_at(scales: Mapping[str, float], _tau_s: float | None = None) -> RoundFit:
         sz = sigma0["mag"] * scales.get("mag", 1.0)
         sd = sigma0["nhc"] * scales.get("nhc", 1.0)
         A = sp.vstack([I_n / sz, D / sd]).tocsr()
@@ -83,7 +89,7 @@ def _toy(
         xhat = sp.linalg.spsolve((A.T @ A).tocsc(), A.T @ y)
         b = -(A @ xhat - y)
         system = LabelledSystem(A, b, labels.astype(np.intp), series, series_group)
-        return system_moments(system, groups=groups)
+        return RoundFit(system_moments(system, groups=groups))
 
     return solve_at
 
@@ -129,7 +135,7 @@ def test_the_estimate_does_not_follow_the_sigma_it_was_solved_at() -> None:
     truth = 2.0 * np.sqrt(1.7 / 0.3)  # σ √τ
     totals = []
     for start in (0.5, 2.0, 8.0):
-        g = estimate_group("mag", solve_at({"mag": start})["mag"])
+        g = estimate_group("mag", solve_at({"mag": start}).moments["mag"])
         totals.append(start * g.scale)
         assert start * g.scale_white < 0.5 * truth  # the classic component: no correlation
     assert max(totals) / min(totals) < 1.2, totals  # measured 4.19, 4.84, 4.97
@@ -167,8 +173,12 @@ def test_scaled_config_multiplies_each_groups_sigma() -> None:
     assert out.nhc.sigma_vertical_mps == pytest.approx(0.3)
     assert out.mag.sigma_deg_floor == pytest.approx(6.0)
     assert out.gnss.sigma_v_m == pytest.approx(0.1)
-    assert out.gnss.correlated_sigma_h_m == cfg.gnss.correlated_sigma_h_m  # its own states
+    assert out.gnss.correlated_sigma_h_m == cfg.gnss.correlated_sigma_h_m  # its own group
+    assert out.gnss.correlation_time_s == cfg.gnss.correlation_time_s
     assert out.solver == cfg.solver
+    gm = scaled_config(cfg, {"gnss_gm": 0.5}, tau_s=20.0)
+    assert gm.gnss.correlated_sigma_v_m == pytest.approx(1.5)
+    assert gm.gnss.correlation_time_s == 20.0 and gm.gnss.sigma_h_m == cfg.gnss.sigma_h_m
 
 
 def test_settled() -> None:
@@ -230,11 +240,23 @@ def test_smooth_noise_auto_on_a_simulated_drive(sim_drive: Path, tmp_path: Path)
     g = noise["groups"]["nhc"]
     assert g["n_effective"] == pytest.approx(g["redundancy"] / g["tau_samples"])
     assert noise["sigma_used"]["nhc.sigma_lateral_mps"] == pytest.approx(0.15 * sc["nhc"])
+    # The Gauss-Markov σ and τ: used, the last step, every round's τ (the simulator's σ and
+    # τ are the config's here: 1.5 m, 60 s)
+    tau = noise["correlation_time_s"]
+    assert tau == noise["sigma_used"][TAU_KEY]
+    assert res.summary["config"]["gnss"]["correlation_time_s"] == 60.0  # the one given
+    assert 5.0 <= tau <= 1200.0
+    assert noise["sigma_used"]["gnss.correlated_sigma_h_m"] == pytest.approx(1.5 * sc["gnss_gm"])
+    corr = noise["correlation_time"]
+    assert set(corr) >= {"tau_s", "scale_step", "tau_relative_standard_error", "bound"}
+    assert [h[TAU_KEY] for h in noise["history"]][-1] == pytest.approx(corr["tau_s"], rel=0.2)
     text = noise_text(noise)
-    assert text is not None and "nhc ×" in text
+    assert text is not None and "nhc ×" in text and "gnss_gm ×" in text
+    assert "Gauss-Markov τ" in text
     assert res.summary["config"]["noise"]["mode"] == "auto"
     html = (tmp_path / "run" / "report.html").read_text(encoding="utf-8")
     assert "Noise scales (--noise auto" in html and "nhc.sigma_lateral_mps" in html
+    assert "gnss_gm τ" in html and "gnss.correlation_time_s" in html
 
 
 def test_the_config_mode_and_its_override() -> None:
@@ -251,11 +273,13 @@ def test_the_config_mode_and_its_override() -> None:
 
 @pytest.mark.real
 def test_drive1_noise_auto(real_dir: Path) -> None:
-    """drive1 from the shipped defaults, measured: imu ×0.57, nhc ×3.75 (its errors
-    correlated over seconds: ρ at the grid's end, 0.95, matched over 5 s), mag ×3.84 (ρ 0.82
-    at 1 Hz); the GNSS white σ runs to the clip (the Gauss-Markov part takes the fixes'
-    wander) and says its residuals are correlated. The looser non-holonomic σ moves x_c
-    from 0.93 m to 1.21 m."""
+    """drive1 from the shipped defaults, measured: imu ×0.75, nhc ×4.49 (its errors
+    correlated over seconds: ρ at the grid's end, 0.95, matched over 5 s), mag ×3.90 (ρ 0.82
+    at 1 Hz); the Gauss-Markov σ ×0.74 (1.12 m) and τ 119 s (±42 %, σ and τ correlated by
+    0.99: 11 minutes see σ²/τ). The GNSS white σ still runs to the clip (×0.093 asked) and
+    its residuals stay correlated (0.95 at lag 1): the puck's 1 Hz error is smoother than a
+    first-order Gauss-Markov process plus white noise, whatever its σ and τ. The looser
+    non-holonomic σ moves x_c from 0.93 m to 1.25 m."""
     from gnss_ins.calib.config import CalibConfig
     from gnss_ins.calib.run import calibrate_recording
     from gnss_ins.config import Config
@@ -273,12 +297,152 @@ def test_drive1_noise_auto(real_dir: Path) -> None:
     rec = load_recording([team / "drive1" / "drive1.bag"])
     _, sol, _, _ = smooth_recording(rec, cfg, mag_model=mag_model_from(cal, cfg, "circles"))
     auto = sol.noise
-    assert auto is not None and auto.settled and auto.rounds <= 5
-    assert auto.scales["imu"] == pytest.approx(0.57, abs=0.06)
-    assert auto.scales["nhc"] == pytest.approx(3.75, abs=0.35)
-    assert auto.scales["mag"] == pytest.approx(3.84, abs=0.35)
+    assert auto is not None and auto.settled and auto.rounds <= 6
+    assert auto.scales["imu"] == pytest.approx(0.75, abs=0.06)
+    assert auto.scales["nhc"] == pytest.approx(4.49, abs=0.35)
+    assert auto.scales["mag"] == pytest.approx(3.90, abs=0.35)
     assert auto.groups["nhc"].rho == RHO_GRID[-1]
     assert auto.groups["mag"].rho == pytest.approx(0.82, abs=0.04)
-    assert auto.scales["gnss"] == pytest.approx(1 / SCALE_LIMIT)
+    assert auto.scales["gnss_gm"] == pytest.approx(0.74, abs=0.07)
+    assert auto.correlation_time_s == pytest.approx(119.0, rel=0.15)
+    assert auto.correlation is not None and auto.correlation.correlation > 0.98
+    assert auto.scales["gnss"] == pytest.approx(1 / SCALE_LIMIT, rel=0.05)
     assert "correlated" in auto.groups["gnss"].note
-    assert sol.calib[4] == pytest.approx(1.21, abs=0.08)  # x_c
+    assert sol.calib[4] == pytest.approx(1.25, abs=0.08)  # x_c
+
+
+# --- The Gauss-Markov chain's σ and τ: a toy with the solve's layout --------------------
+
+
+def _chain_toy(
+    sigma_m: float, tau_s: float, white_m: float, n: int, seed: int
+) -> Callable[[float, float], ChainLikelihood]:
+    """n states at 1 Hz whose only observed unknowns are the GNSS error E (3 axes): fixes
+    y = E + white (σ ``white_m``), E a Gauss-Markov process (σ ``sigma_m``, τ ``tau_s``; the
+    vertical axis 2σ, as the config's); every other column held by a unit prior. Returns
+    the chain's likelihood at a chain σ scale (of σ_h 1.5 m, σ_v 3 m) and τ."""
+    from gnss_ins.smoother.linear import GNSS_ERROR, Layout, Normal, RowBlock
+
+    rng = np.random.default_rng(seed)
+    t = np.arange(n, dtype=float)
+    truth = np.array([sigma_m, sigma_m, 2 * sigma_m])
+    e = ar1_draws([n] * 3, float(np.exp(-1.0 / tau_s)), 1, rng).reshape(3, n).T * truth
+    y = e + rng.standard_normal((n, 3)) * white_m
+    L = Layout(n, 18, 1)
+    rows = [
+        RowBlock("prior", np.arange(n), np.broadcast_to(np.eye(15), (n, 15, 15)).copy(),
+                 np.zeros((n, 15)), cols=slice(0, 15)),
+        RowBlock("prior", np.zeros(1, np.intp), np.zeros((1, 1, 0)), np.zeros((1, 1)),
+                 A_calib=np.ones((1, 1, 1)), cols=slice(0, 0)),
+        RowBlock("gnss", np.arange(n), np.broadcast_to(np.eye(3) / white_m, (n, 3, 3)).copy(),
+                 y / white_m, cols=GNSS_ERROR),
+    ]  # fmt: skip
+    base = Normal.of(L, rows)  # linear: linearised at E = 0, the chain's rows have b = 0
+    sigma0 = np.array([1.5, 1.5, 3.0])
+    return lambda scale, tau: ChainLikelihood(base, t, np.zeros((n, 3)), sigma0 * scale, tau)
+
+
+def _chain_rounds(
+    at: Callable[[float, float], ChainLikelihood], bounds: TauBounds, max_rounds: int = 12
+) -> AutoNoise:
+    """:func:`estimate_in_rounds` on the toy: the chain's group always determined."""
+    white = GroupMoments(
+        2000, 1000.0, 1000.0, 0.0, np.array([0.0, 0.9]), np.array([1000.0, 900.0]),
+        np.array([0.0, 800.0]), 0.0, 0.0,
+    )  # fmt: skip
+    return estimate_in_rounds(
+        lambda scales, tau: RoundFit(
+            {"gnss_gm": white}, at(scales.get("gnss_gm", 1.0), float(tau or 60.0))
+        ),
+        max_rounds=max_rounds,
+        tol=0.01,
+        tau=bounds,
+    )
+
+
+def test_the_chains_likelihood_recovers_its_sigma_and_tau() -> None:
+    """40 min of fixes at 1 Hz, Gauss-Markov σ 1 m and τ 20 s (the config's: 1.5 m, 60 s)
+    plus white 0.3 m: measured σ ×0.665 (1.00 m), τ 19.3 s in 3 rounds, ±3.6 % and ±7.7 % by
+    the likelihood's curvature; started at τ 20 s or 180 s it ends within 3 %."""
+    at = _chain_toy(1.0, 20.0, 0.3, 2400, seed=3)
+    bounds = TauBounds(60.0, 5.0, 1200.0)
+    out = _chain_rounds(at, bounds)
+    assert out.settled and out.correlation is not None
+    sigma_h = 1.5 * out.scales["gnss_gm"]
+    tau = out.correlation_time_s
+    assert tau is not None
+    fit = out.correlation
+    assert fit.tau_determined and not fit.bound and TAU_KEY not in out.notes
+    assert fit.tau_relative_se == pytest.approx(0.077, abs=0.01)
+    assert fit.scale_relative_se == pytest.approx(0.036, abs=0.005)
+    assert sigma_h == pytest.approx(1.0, rel=2 * fit.scale_relative_se)
+    assert tau == pytest.approx(20.0, rel=2 * fit.tau_relative_se)
+    assert [TAU_KEY in h for h in out.history] == [True] * out.rounds
+    for start in (TauBounds(20.0, 5.0, 1200.0), TauBounds(180.0, 5.0, 1200.0)):
+        again = _chain_rounds(at, start)
+        assert again.correlation_time_s == pytest.approx(tau, rel=0.03)
+        assert again.scales["gnss_gm"] == pytest.approx(out.scales["gnss_gm"], rel=0.03)
+
+
+def test_tau_stays_within_its_bounds_and_says_so() -> None:
+    # Nearly white (τ 0.5 s at 1 Hz): τ runs down to correlation_time_min_s, warned.
+    out = _chain_rounds(_chain_toy(1.0, 0.5, 0.3, 1200, seed=4), TauBounds(60.0, 5.0, 1200.0))
+    assert out.correlation_time_s == 5.0
+    assert out.correlation is not None and out.correlation.bound == "min"
+    assert "correlation_time_min_s" in out.notes[TAU_KEY]
+    assert any("bound" in w for w in noise_warnings(out))
+    # A random walk over the drive (τ 10⁵ s): up to correlation_time_max_s at most.
+    out = _chain_rounds(_chain_toy(1.0, 1e5, 0.3, 600, seed=5), TauBounds(60.0, 5.0, 300.0))
+    assert out.correlation_time_s is not None and out.correlation_time_s <= 300.0
+
+
+def test_gauss_markov_sigma_and_tau_on_a_simulated_drive(tmp_path: Path) -> None:
+    """A 600 s city drive whose GNSS error is Gauss-Markov σ 1 m (2 m vertical), τ 20 s,
+    plus white 0.3 m (0.6 m), smoothed from the config's 1.5 m, 60 s, 0.5 m: measured σ_h
+    1.21 m, τ 30.0 s, their standard errors ±18 % and ±39 % (σ and τ correlated by 0.98:
+    ten minutes see σ²/τ far better than either), white σ 0.295 m — not clipped, as it was
+    on real drives with τ fixed."""
+    from gnss_ins.io.load import load_recording
+    from gnss_ins.sim.run import resolve_sim_config
+    from gnss_ins.sim.simulate import simulate, write_simulation
+    from gnss_ins.smoother.run import smooth_recording
+
+    sim = resolve_sim_config("city", duration_s=600.0, seed=5)
+    gnss = dataclasses.replace(
+        sim.gnss,
+        correlated_sigma_h_m=1.0,
+        correlated_sigma_v_m=2.0,
+        correlation_time_s=20.0,
+        white_sigma_h_m=0.3,
+        white_sigma_v_m=0.6,
+    )
+    write_simulation(simulate(dataclasses.replace(sim, gnss=gnss)), tmp_path)
+    cfg = SmootherConfig()
+    cfg = dataclasses.replace(cfg, noise=dataclasses.replace(cfg.noise, mode="auto"))
+    _, sol, _, _ = smooth_recording(
+        load_recording([tmp_path / "drive.bag"]), cfg, declination_deg=0.0
+    )
+    auto = sol.noise
+    assert auto is not None and auto.settled and auto.correlation is not None
+    fit, tau = auto.correlation, auto.correlation_time_s
+    assert tau is not None and fit.tau_determined and not fit.bound
+    sigma_h = cfg.gnss.correlated_sigma_h_m * auto.scales["gnss_gm"]
+    assert sigma_h == pytest.approx(1.21, rel=0.05)  # measured
+    assert tau == pytest.approx(30.0, rel=0.05)
+    assert fit.tau_relative_se == pytest.approx(0.39, abs=0.05)
+    assert abs(np.log(sigma_h / 1.0)) < 2 * fit.scale_relative_se  # the truth within 2σ
+    assert abs(np.log(tau / 20.0)) < 2 * fit.tau_relative_se
+    white_h = cfg.gnss.sigma_h_m * auto.scales["gnss"]
+    assert white_h == pytest.approx(0.3, rel=0.1) and "gnss" not in auto.notes
+
+
+def test_tau_bounds_must_be_ordered() -> None:
+    from gnss_ins.errors import ConfigError
+    from gnss_ins.smoother.noise_auto import auto_noise
+
+    cfg = SmootherConfig()
+    bad = dataclasses.replace(
+        cfg, noise=dataclasses.replace(cfg.noise, correlation_time_min_s=1500.0)
+    )
+    with pytest.raises(ConfigError, match="correlation_time_min_s = 1500 is not below"):
+        auto_noise(lambda _c, _m: pytest.fail("built"), bad, None, lambda _l: None)

@@ -112,7 +112,8 @@ def test_gradient_equals_finite_difference_of_the_cost(problem: Problem) -> None
 def test_the_normal_equations_are_the_rows_products(problem: Problem) -> None:
     """The block sums (normal equations, band, border) equal AᵀA and Aᵀb of the same rows
     as one sparse matrix; the damped step solves (AᵀA + λ diag AᵀA) δ = Aᵀb; the covariance
-    blocks are those of (AᵀA)⁻¹."""
+    blocks are those of (AᵀA)⁻¹, and so is the factor's log-determinant; the normal
+    equations of two sets of rows add up to those of both."""
     graph = S.DriveGraph(problem, SIM_CFG)
     _, normal = graph.normal(graph.start_iterate(problem.fix_used))
     A, b = sparse_rows(graph.layout, normal.rows)
@@ -125,7 +126,16 @@ def test_the_normal_equations_are_the_rows_products(problem: Problem) -> None:
     lhs = (N + 1e-3 * np.diag(np.diag(N))) @ step
     np.testing.assert_allclose(lhs, normal.g, rtol=1e-7, atol=1e-7 * np.abs(normal.g).max())
     assert predicted == pytest.approx(normal.half_bb - normal.error(step), rel=1e-6)
-    cov = normal.factor(0.0).covariance()
+    fac = normal.factor(0.0)
+    assert fac.log_det() == pytest.approx(np.linalg.slogdet(N)[1], rel=1e-9)
+    half = len(normal.rows) // 2  # the normal equations of two sets of rows add up
+    both = Normal.of(graph.layout, normal.rows[:half]).plus(
+        Normal.of(graph.layout, normal.rows[half:])
+    )
+    np.testing.assert_allclose(both.band(), normal.band(), rtol=1e-12, atol=1e-12)
+    np.testing.assert_allclose(both.g, normal.g, rtol=1e-12, atol=1e-12)
+    assert both.half_bb == pytest.approx(normal.half_bb, rel=1e-12)
+    cov = fac.covariance()
     d = np.sqrt(np.diag(N))  # the reference inverse in the same (Jacobi) scaling
     inv = np.linalg.inv(N / np.outer(d, d)) / np.outer(d, d)
     s, ns = graph.layout.s, graph.layout.n_state
