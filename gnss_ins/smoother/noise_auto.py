@@ -90,7 +90,14 @@ The Gauss-Markov part: σ and τ by the likelihood
     undetermined, and τ is bounded by ``[noise] correlation_time_min_s`` and
     ``correlation_time_max_s`` (at a bound: warned). The chain's variance component is
     computed as for every group and reported; its σ step is the likelihood's (the two
-    agree where τ is right; the component alone cannot move τ).
+    agree where τ is right; the component alone cannot move τ). ``[noise]
+    estimate_gauss_markov = false`` keeps σ and τ as configured.
+
+    Measured (README): on simulated 10-minute city drives τ 20 s comes back as 20-30 s
+    (±39 %), σ 1 m as 0.93-1.21 m, and the white σ is not clipped; τ to ±20 % takes about
+    40 minutes at τ 20 s, hours at 120 s. On drive1 the white σ still runs to its clip, its
+    residuals correlated by 0.95 at lag 1 whatever the chain's σ and τ: the puck's 1 Hz
+    error is smoother than a first-order Gauss-Markov process plus white noise.
 
 What it cannot tell
     A group with fewer than :data:`MIN_EFFECTIVE` effective samples, or whose residuals the
@@ -679,8 +686,9 @@ def auto_noise(
     rounds = 0
     last: Point | None = None  # each round starts from the previous one's solution
     tau = None
-    if cfg.gnss.correlated:
-        nz = cfg.noise
+    nz = cfg.noise
+    estimated = GROUPS if nz.estimate_gauss_markov else tuple(g for g in GROUPS if g != "gnss_gm")
+    if cfg.gnss.correlated and nz.estimate_gauss_markov:
         if not nz.correlation_time_min_s < nz.correlation_time_max_s:
             raise ConfigError(
                 f"[noise] correlation_time_min_s = {nz.correlation_time_min_s:g} is not below "
@@ -708,7 +716,7 @@ def auto_noise(
         say(f"noise auto, round {rounds}: solved at {now} ({sol.iterations} iterations)")
         system, factor = fitted_system(pb, c, sol)
         duration = float(pb.t_s[-1] - pb.t_s[0])
-        moments = system_moments(system, duration_s=duration, solve=factor.solve)
+        moments = system_moments(system, estimated, duration, solve=factor.solve)
         if tau_s is None:
             return RoundFit(moments)
         assert sol.system is not None  # kept: keep_system

@@ -259,6 +259,22 @@ def test_smooth_noise_auto_on_a_simulated_drive(sim_drive: Path, tmp_path: Path)
     assert "gnss_gm τ" in html and "gnss.correlation_time_s" in html
 
 
+def test_the_gauss_markov_part_as_configured(sim_drive: Path) -> None:
+    """``[noise] estimate_gauss_markov = false``: the Gauss-Markov σ and τ stay the config's."""
+    from gnss_ins.io.load import load_recording
+    from gnss_ins.smoother.run import smooth_recording
+
+    cfg = SmootherConfig()
+    cfg = dataclasses.replace(
+        cfg, noise=dataclasses.replace(cfg.noise, mode="auto", estimate_gauss_markov=False)
+    )
+    _, sol, _, _ = smooth_recording(load_recording([sim_drive / "drive.bag"]), cfg)
+    auto = sol.noise
+    assert auto is not None and "gnss_gm" not in auto.scales and "gnss" in auto.scales
+    assert auto.correlation_time_s is None and auto.correlation is None
+    assert all(TAU_KEY not in h for h in auto.history)
+
+
 def test_the_config_mode_and_its_override() -> None:
     from gnss_ins.config import dataclass_from_dict
     from gnss_ins.errors import ConfigError
