@@ -10,8 +10,8 @@ withheld-fix median, tune's score (the mean negative log-likelihood) and the pre
 RMS(error/σ); and on the simulator
 the relative 10 s error and horizontal RMSE against truth, and the states' horizontal
 RMS(error/σ) against the truth (:func:`gnss_ins.eval.consistency.state_consistency`).
-Configs: the shipped defaults, the defaults with ``[noise] mode = "auto"``, the
-simulator-matched config (simulator only) and the tuned one.
+Configs: the shipped defaults, the defaults with ``[noise] mode = "auto"`` (``auto+gm``:
+and ``estimate_gauss_markov``), the simulator-matched config (simulator only) and the tuned one.
 
     .venv/bin/python benchmarks/noise_auto.py [--seeds 41,42] [--drive1] [--tune]
 """
@@ -54,8 +54,9 @@ KEYS = (
 Window = tuple[float, float]
 
 
-def auto(cfg: SmootherConfig) -> SmootherConfig:
-    return dataclasses.replace(cfg, noise=dataclasses.replace(cfg.noise, mode="auto"))
+def auto(cfg: SmootherConfig, gauss_markov: bool = False) -> SmootherConfig:
+    noise = dataclasses.replace(cfg.noise, mode="auto", estimate_gauss_markov=gauss_markov)
+    return dataclasses.replace(cfg, noise=noise)
 
 
 def score(
@@ -92,7 +93,7 @@ def compare(
 ) -> None:
     """Defaults, auto, ``extra`` and (``tune``) the tuned config, on tune's held-out sets."""
     default = opts.smoother
-    configs = {"defaults": default, "auto": auto(default), **extra}
+    configs = {"defaults": default, "auto": auto(default), "auto+gm": auto(default, True), **extra}
     if tune:
         _, origins = starting_config(default, "default", None)
         truth = Path(ds.truth) if ds.truth else None

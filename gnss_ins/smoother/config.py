@@ -167,10 +167,11 @@ class NoiseConfig:
     mode: str = field(default="config", metadata={"choices": ("config", "auto")})
     max_rounds: int = field(default=8, metadata=span(1, 20))  # solves to estimate the scales
     tolerance: float = field(default=0.05, metadata=span(1e-4, 1.0))  # relative: settled
-    # "auto" also estimates the GNSS error's Gauss-Markov σ and correlation time (false:
-    # both as configured); the time stays within these (warned when it ends at one): below
-    # a few samples the correlated part is white noise, beyond the drive a random walk
-    estimate_gauss_markov: bool = True
+    # true: "auto" also estimates the GNSS error's Gauss-Markov σ and correlation time (off
+    # by default: on drive1 it leaves the white σ at its clip and the withheld fixes worse,
+    # README); the time stays within these (warned when it ends at one): below a few
+    # samples the correlated part is white noise, beyond the drive a random walk
+    estimate_gauss_markov: bool = False
     correlation_time_min_s: float = field(default=5.0, metadata=span(0.1, 1e6))
     correlation_time_max_s: float = field(default=1200.0, metadata=span(0.1, 1e6))
 

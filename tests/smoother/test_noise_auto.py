@@ -227,9 +227,16 @@ def test_hat_traces_match_the_exact_hat_matrix(sim_drive: Path) -> None:
 
 
 def test_smooth_noise_auto_on_a_simulated_drive(sim_drive: Path, tmp_path: Path) -> None:
+    from gnss_ins.smoother.config import SmoothConfig
     from gnss_ins.smoother.run import run_smooth
 
-    res = run_smooth([sim_drive / "drive.bag"], tmp_path / "run", noise="auto", baseline=False)
+    base = SmoothConfig()
+    config = dataclasses.replace(
+        base, noise=dataclasses.replace(base.noise, estimate_gauss_markov=True)
+    )
+    res = run_smooth(
+        [sim_drive / "drive.bag"], tmp_path / "run", config=config, noise="auto", baseline=False
+    )
     noise = res.summary["noise"]
     assert noise["mode"] == "auto" and noise["settled"]
     sc = noise["scales"]
@@ -260,14 +267,14 @@ def test_smooth_noise_auto_on_a_simulated_drive(sim_drive: Path, tmp_path: Path)
 
 
 def test_the_gauss_markov_part_as_configured(sim_drive: Path) -> None:
-    """``[noise] estimate_gauss_markov = false``: the Gauss-Markov σ and τ stay the config's."""
+    """``[noise] estimate_gauss_markov = false`` (the default): the Gauss-Markov σ and τ stay
+    the config's."""
     from gnss_ins.io.load import load_recording
     from gnss_ins.smoother.run import smooth_recording
 
     cfg = SmootherConfig()
-    cfg = dataclasses.replace(
-        cfg, noise=dataclasses.replace(cfg.noise, mode="auto", estimate_gauss_markov=False)
-    )
+    assert not cfg.noise.estimate_gauss_markov
+    cfg = dataclasses.replace(cfg, noise=dataclasses.replace(cfg.noise, mode="auto"))
     _, sol, _, _ = smooth_recording(load_recording([sim_drive / "drive.bag"]), cfg)
     auto = sol.noise
     assert auto is not None and "gnss_gm" not in auto.scales and "gnss" in auto.scales
@@ -289,11 +296,46 @@ def test_the_config_mode_and_its_override() -> None:
 
 @pytest.mark.real
 def test_drive1_noise_auto(real_dir: Path) -> None:
-    """drive1 from the shipped defaults, measured: imu ×0.75, nhc ×4.49 (its errors
-    correlated over seconds: ρ at the grid's end, 0.95, matched over 5 s), mag ×3.90 (ρ 0.82
-    at 1 Hz); the Gauss-Markov σ ×0.74 (1.12 m) and τ 119 s (±42 %, σ and τ correlated by
-    0.99: 11 minutes see σ²/τ). The GNSS white σ still runs to the clip (×0.093 asked) and
-    its residuals stay correlated (0.95 at lag 1): the puck's 1 Hz error is smoother than a
+    """drive1 from the shipped defaults, measured: imu ×0.57, nhc ×3.75 (its errors
+    correlated over seconds: ρ at the grid's end, 0.95, matched over 5 s), mag ×3.84 (ρ 0.82
+    at 1 Hz); the GNSS white σ runs to the clip (the Gauss-Markov part takes the fixes'
+    wander) and says its residuals are correlated. The looser non-holonomic σ moves x_c
+    from 0.93 m to 1.21 m."""
+    from gnss_ins.calib.config import CalibConfig
+    from gnss_ins.calib.run import calibrate_recording
+    from gnss_ins.config import Config
+    from gnss_ins.io.load import load_recording
+    from gnss_ins.smoother.noise_auto import RHO_GRID
+    from gnss_ins.smoother.run import mag_model_from, smooth_recording
+
+    team = real_dir / "freecode23-2024-03-24"
+    circles = [team / "circles" / "circle_imu.bag", team / "circles" / "circle_gps.bag"]
+    cal = calibrate_recording(
+        load_recording(circles, require=("imu",)), CalibConfig(), Config().stationary, []
+    )
+    cfg = SmootherConfig()
+    cfg = dataclasses.replace(cfg, noise=dataclasses.replace(cfg.noise, mode="auto"))
+    rec = load_recording([team / "drive1" / "drive1.bag"])
+    _, sol, _, _ = smooth_recording(rec, cfg, mag_model=mag_model_from(cal, cfg, "circles"))
+    auto = sol.noise
+    assert auto is not None and auto.settled and auto.rounds <= 5
+    assert auto.scales["imu"] == pytest.approx(0.57, abs=0.06)
+    assert auto.scales["nhc"] == pytest.approx(3.75, abs=0.35)
+    assert auto.scales["mag"] == pytest.approx(3.84, abs=0.35)
+    assert auto.groups["nhc"].rho == RHO_GRID[-1]
+    assert auto.groups["mag"].rho == pytest.approx(0.82, abs=0.04)
+    assert auto.scales["gnss"] == pytest.approx(1 / SCALE_LIMIT)
+    assert "correlated" in auto.groups["gnss"].note
+    assert sol.calib[4] == pytest.approx(1.21, abs=0.08)  # x_c
+
+
+@pytest.mark.real
+def test_drive1_noise_auto_with_the_gauss_markov_estimate(real_dir: Path) -> None:
+    """drive1 from the shipped defaults with ``estimate_gauss_markov``, measured: imu ×0.75,
+    nhc ×4.49 (ρ at the grid's end, 0.95, matched over 5 s), mag ×3.90 (ρ 0.82 at 1 Hz);
+    the Gauss-Markov σ ×0.74 (1.12 m) and τ 119 s (±42 %, σ and τ correlated by 0.99: 11
+    minutes see σ²/τ). The GNSS white σ still runs to the clip (×0.093 asked) and its
+    residuals stay correlated (0.95 at lag 1): the puck's 1 Hz error is smoother than a
     first-order Gauss-Markov process plus white noise, whatever its σ and τ. The looser
     non-holonomic σ moves x_c from 0.93 m to 1.25 m."""
     from gnss_ins.calib.config import CalibConfig
@@ -309,7 +351,8 @@ def test_drive1_noise_auto(real_dir: Path) -> None:
         load_recording(circles, require=("imu",)), CalibConfig(), Config().stationary, []
     )
     cfg = SmootherConfig()
-    cfg = dataclasses.replace(cfg, noise=dataclasses.replace(cfg.noise, mode="auto"))
+    on = dataclasses.replace(cfg.noise, mode="auto", estimate_gauss_markov=True)
+    cfg = dataclasses.replace(cfg, noise=on)
     rec = load_recording([team / "drive1" / "drive1.bag"])
     _, sol, _, _ = smooth_recording(rec, cfg, mag_model=mag_model_from(cal, cfg, "circles"))
     auto = sol.noise
@@ -434,7 +477,8 @@ def test_gauss_markov_sigma_and_tau_on_a_simulated_drive(tmp_path: Path) -> None
     )
     write_simulation(simulate(dataclasses.replace(sim, gnss=gnss)), tmp_path)
     cfg = SmootherConfig()
-    cfg = dataclasses.replace(cfg, noise=dataclasses.replace(cfg.noise, mode="auto"))
+    on = dataclasses.replace(cfg.noise, mode="auto", estimate_gauss_markov=True)
+    cfg = dataclasses.replace(cfg, noise=on)
     _, sol, _, _ = smooth_recording(
         load_recording([tmp_path / "drive.bag"]), cfg, declination_deg=0.0
     )
@@ -458,7 +502,10 @@ def test_tau_bounds_must_be_ordered() -> None:
 
     cfg = SmootherConfig()
     bad = dataclasses.replace(
-        cfg, noise=dataclasses.replace(cfg.noise, correlation_time_min_s=1500.0)
+        cfg,
+        noise=dataclasses.replace(
+            cfg.noise, estimate_gauss_markov=True, correlation_time_min_s=1500.0
+        ),
     )
     with pytest.raises(ConfigError, match="correlation_time_min_s = 1500 is not below"):
         auto_noise(lambda _c, _m: pytest.fail("built"), bad, None, lambda _l: None)
