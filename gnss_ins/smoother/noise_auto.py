@@ -537,6 +537,42 @@ def _damped(step: float, previous: float) -> float:
     return float(np.sqrt(step)) if (step - 1.0) * (previous - 1.0) < 0.0 else step
 
 
+def _chain_notes(corr: ChainFit, tau_s: float) -> str:
+    """The chain step's τ in words, when it is undetermined or at a bound ('' otherwise)."""
+    if corr.bound:
+        return (
+            f"the Gauss-Markov correlation time runs to its bound, {tau_s:.3g} s "
+            f"([noise] correlation_time_{corr.bound}_s): "
+            + (
+                "the correlated part is nearly white at the fixes' rate"
+                if corr.bound == "min"
+                else "the correlated part is nearly a random walk over the drive"
+            )
+        )
+    if not corr.tau_determined:
+        seen = ""
+        if np.isfinite(corr.correlation):
+            seen = f", σ and τ correlated by {corr.correlation:.2f}: only σ²/τ is seen"
+        return (
+            f"the Gauss-Markov correlation time is not determined by the drive "
+            f"(±{100 * corr.tau_relative_se:.0f} %{seen}): {tau_s:.3g} s, held near the "
+            "config's by its weak prior"
+        )
+    return ""
+
+
+def _clipped(want: float) -> tuple[float, str]:
+    """A total scale within ``[1/SCALE_LIMIT, SCALE_LIMIT]``, and the clip in words."""
+    got = float(np.clip(want, 1 / SCALE_LIMIT, SCALE_LIMIT))
+    if got == want:
+        return got, ""
+    return got, (
+        f"the data ask for ×{want:.3g} of the starting σ, clipped to ×{got:.3g} "
+        f"(at most {SCALE_LIMIT:g}× either way): start from σ nearer the sensor's "
+        "(gnss-ins allan, gnss-ins tune) or check the group's model"
+    )
+
+
 def estimate_in_rounds(
     solve_at: Callable[[Mapping[str, float], float | None], RoundFit],
     max_rounds: int = MAX_ROUNDS,
@@ -546,11 +582,11 @@ def estimate_in_rounds(
     """Variance components by iteration: ``solve_at(scales, τ)`` solves with every group's σ
     multiplied by its scale (and, with ``tau``, the Gauss-Markov correlation time τ) and
     returns each group's moments there; the scales are multiplied by each round's steps
-    (clipped to the limits; a step that turns back is halved, in log-scale), τ moves to the
-    round's :func:`estimate_correlation_time` (within the bounds, damped alike) — unless
-    the Gauss-Markov group is undetermined — until none moves by more than ``tol``
-    (relative) or ``max_rounds`` solves have been made. The last solve was at the
-    returned scales and τ only when ``settled``."""
+    (clipped to the limits; a step that turns back is halved, in log-scale). With ``tau``
+    the Gauss-Markov group's σ and τ take the steps of :func:`estimate_chain` instead (τ
+    within the bounds, damped alike; both kept while the group is undetermined). Until
+    none moves by more than ``tol`` (relative) or ``max_rounds`` solves have been made;
+    the last solve was at the returned scales and τ only when ``settled``."""
     scales: dict[str, float] = {}
     history: list[dict[str, float]] = []
     groups: dict[str, GroupScale] = {}
@@ -561,60 +597,26 @@ def estimate_in_rounds(
     for k in range(1, max_rounds + 1):
         fit = solve_at(scales, tau_s)
         groups = {g: estimate_group(g, mo) for g, mo in fit.moments.items()}
-        new, notes = {}, {}
-        for g, gs in groups.items():
-            step = _damped(gs.scale, previous_step.get(g, 1.0))
-            previous_step[g] = step
-            want = scales.get(g, 1.0) * step
-            new[g] = float(np.clip(want, 1 / SCALE_LIMIT, SCALE_LIMIT))
-            if new[g] != want:
-                notes[g] = (
-                    f"the data ask for ×{want:.3g} of the starting σ, clipped to ×{new[g]:.3g} "
-                    f"(at most {SCALE_LIMIT:g}× either way): start from σ nearer the sensor's "
-                    "(gnss-ins allan, gnss-ins tune) or check the group's model"
-                )
+        steps = {g: gs.scale for g, gs in groups.items()}
         new_tau = tau_s
         gm = groups.get("gnss_gm")
-        if tau is not None and tau_s is not None and fit.chain is not None and gm is not None:
-            if "scale kept" in gm.note:  # undetermined: σ and τ kept
-                corr = None
-            else:
-                corr = estimate_chain(fit.chain, tau.min_s, tau.max_s, tau.start_s)
-                step = _damped(corr.tau_s / tau_s, previous_step.get(TAU_KEY, 1.0))
-                previous_step[TAU_KEY] = step
-                new_tau = float(np.clip(tau_s * step, tau.min_s, tau.max_s))
-                # the σ step is the likelihood's, not the group's variance component
-                step = _damped(corr.scale, previous_step.get("gnss_gm", 1.0))
-                previous_step["gnss_gm"] = step
-                want = scales.get("gnss_gm", 1.0) * step
-                new["gnss_gm"] = float(np.clip(want, 1 / SCALE_LIMIT, SCALE_LIMIT))
-                notes.pop("gnss_gm", None)
-                if new["gnss_gm"] != want:
-                    notes["gnss_gm"] = (
-                        f"the data ask for ×{want:.3g} of the starting σ, clipped to "
-                        f"×{new['gnss_gm']:.3g} (at most {SCALE_LIMIT:g}× either way)"
-                    )
-            if corr is not None and not corr.tau_determined:
-                notes[TAU_KEY] = (
-                    f"the Gauss-Markov correlation time is not determined by the drive "
-                    f"(±{100 * corr.tau_relative_se:.0f} %"
-                    + (
-                        f", σ and τ correlated by {corr.correlation:.2f}: only σ²/τ is seen"
-                        if np.isfinite(corr.correlation)
-                        else ""
-                    )
-                    + f"): {new_tau:.3g} s, held near the config's by its weak prior"
-                )
-            if corr is not None and corr.bound:
-                notes[TAU_KEY] = (
-                    f"the Gauss-Markov correlation time runs to its bound, {new_tau:.3g} s "
-                    f"([noise] correlation_time_{corr.bound}_s): "
-                    + (
-                        "the correlated part is nearly white at the fixes' rate"
-                        if corr.bound == "min"
-                        else "the correlated part is nearly a random walk over the drive"
-                    )
-                )
+        # the chain determined (its group's gate): σ and τ by the likelihood
+        corr = None
+        if tau and tau_s and fit.chain and gm and "scale kept" not in gm.note:
+            corr = estimate_chain(fit.chain, tau.min_s, tau.max_s, tau.start_s)
+            steps["gnss_gm"] = corr.scale  # the likelihood's, not the group's component
+            step = _damped(corr.tau_s / tau_s, previous_step.get(TAU_KEY, 1.0))
+            previous_step[TAU_KEY] = step
+            new_tau = float(np.clip(tau_s * step, tau.min_s, tau.max_s))
+        new, notes = {}, {}
+        for g, step in steps.items():
+            step = _damped(step, previous_step.get(g, 1.0))
+            previous_step[g] = step
+            new[g], note = _clipped(scales.get(g, 1.0) * step)
+            if note:
+                notes[g] = note
+        if corr is not None and new_tau is not None and _chain_notes(corr, new_tau):
+            notes[TAU_KEY] = _chain_notes(corr, new_tau)
         history.append(dict(new) if new_tau is None else {**new, TAU_KEY: new_tau})
         before = {g: scales.get(g, 1.0) for g in new}
         if tau_s is not None and new_tau is not None:

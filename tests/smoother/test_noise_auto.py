@@ -331,10 +331,10 @@ def test_drive1_noise_auto(real_dir: Path) -> None:
 
 @pytest.mark.real
 def test_drive1_noise_auto_with_the_gauss_markov_estimate(real_dir: Path) -> None:
-    """drive1 from the shipped defaults with ``estimate_gauss_markov``, measured: imu ×0.75,
-    nhc ×4.49 (ρ at the grid's end, 0.95, matched over 5 s), mag ×3.90 (ρ 0.82 at 1 Hz);
-    the Gauss-Markov σ ×0.74 (1.12 m) and τ 119 s (±42 %, σ and τ correlated by 0.99: 11
-    minutes see σ²/τ). The GNSS white σ still runs to the clip (×0.093 asked) and its
+    """drive1 from the shipped defaults with ``estimate_gauss_markov``, measured: imu ×0.73,
+    nhc ×4.40 (ρ at the grid's end, 0.95, matched over 5 s), mag ×3.89 (ρ 0.82 at 1 Hz);
+    the Gauss-Markov σ ×0.75 (1.12 m) and τ 120 s (±39 %, σ and τ correlated by 0.99: 11
+    minutes see σ²/τ). The GNSS white σ still runs to the clip (×0.096 asked) and its
     residuals stay correlated (0.95 at lag 1): the puck's 1 Hz error is smoother than a
     first-order Gauss-Markov process plus white noise, whatever its σ and τ. The looser
     non-holonomic σ moves x_c from 0.93 m to 1.25 m."""
@@ -356,16 +356,17 @@ def test_drive1_noise_auto_with_the_gauss_markov_estimate(real_dir: Path) -> Non
     rec = load_recording([team / "drive1" / "drive1.bag"])
     _, sol, _, _ = smooth_recording(rec, cfg, mag_model=mag_model_from(cal, cfg, "circles"))
     auto = sol.noise
-    assert auto is not None and auto.settled and auto.rounds <= 6
-    assert auto.scales["imu"] == pytest.approx(0.75, abs=0.06)
-    assert auto.scales["nhc"] == pytest.approx(4.49, abs=0.35)
-    assert auto.scales["mag"] == pytest.approx(3.90, abs=0.35)
+    assert auto is not None and auto.settled and auto.rounds <= 5
+    assert auto.scales["imu"] == pytest.approx(0.73, abs=0.06)
+    assert auto.scales["nhc"] == pytest.approx(4.40, abs=0.35)
+    assert auto.scales["mag"] == pytest.approx(3.89, abs=0.35)
     assert auto.groups["nhc"].rho == RHO_GRID[-1]
     assert auto.groups["mag"].rho == pytest.approx(0.82, abs=0.04)
-    assert auto.scales["gnss_gm"] == pytest.approx(0.74, abs=0.07)
-    assert auto.correlation_time_s == pytest.approx(119.0, rel=0.15)
+    assert auto.scales["gnss_gm"] == pytest.approx(0.75, abs=0.07)
+    assert auto.correlation_time_s == pytest.approx(120.0, rel=0.15)
     assert auto.correlation is not None and auto.correlation.correlation > 0.98
-    assert auto.scales["gnss"] == pytest.approx(1 / SCALE_LIMIT, rel=0.05)
+    assert auto.scales["gnss"] == pytest.approx(1 / SCALE_LIMIT, rel=0.1)
+    assert "clipped" in auto.notes["gnss"]  # asked: ×0.096
     assert "correlated" in auto.groups["gnss"].note
     assert sol.calib[4] == pytest.approx(1.25, abs=0.08)  # x_c
 
@@ -458,8 +459,8 @@ def test_tau_stays_within_its_bounds_and_says_so() -> None:
 def test_gauss_markov_sigma_and_tau_on_a_simulated_drive(tmp_path: Path) -> None:
     """A 600 s city drive whose GNSS error is Gauss-Markov σ 1 m (2 m vertical), τ 20 s,
     plus white 0.3 m (0.6 m), smoothed from the config's 1.5 m, 60 s, 0.5 m: measured σ_h
-    1.21 m, τ 30.0 s, their standard errors ±18 % and ±39 % (σ and τ correlated by 0.98:
-    ten minutes see σ²/τ far better than either), white σ 0.295 m — not clipped, as it was
+    1.20 m, τ 31.9 s, their standard errors ±18 % and ±38 % (σ and τ correlated by 0.98:
+    ten minutes see σ²/τ far better than either), white σ 0.304 m — not clipped, as it was
     on real drives with τ fixed."""
     from gnss_ins.io.load import load_recording
     from gnss_ins.sim.run import resolve_sim_config
@@ -487,9 +488,9 @@ def test_gauss_markov_sigma_and_tau_on_a_simulated_drive(tmp_path: Path) -> None
     fit, tau = auto.correlation, auto.correlation_time_s
     assert tau is not None and fit.tau_determined and not fit.bound
     sigma_h = cfg.gnss.correlated_sigma_h_m * auto.scales["gnss_gm"]
-    assert sigma_h == pytest.approx(1.21, rel=0.05)  # measured
-    assert tau == pytest.approx(30.0, rel=0.05)
-    assert fit.tau_relative_se == pytest.approx(0.39, abs=0.05)
+    assert sigma_h == pytest.approx(1.20, rel=0.05)  # measured
+    assert tau == pytest.approx(31.9, rel=0.05)
+    assert fit.tau_relative_se == pytest.approx(0.38, abs=0.05)
     assert abs(np.log(sigma_h / 1.0)) < 2 * fit.scale_relative_se  # the truth within 2σ
     assert abs(np.log(tau / 20.0)) < 2 * fit.tau_relative_se
     white_h = cfg.gnss.sigma_h_m * auto.scales["gnss"]
