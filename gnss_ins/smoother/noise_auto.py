@@ -90,12 +90,16 @@ The Gauss-Markov part: σ and τ by the likelihood
     undetermined, and τ is bounded by ``[noise] correlation_time_min_s`` and
     ``correlation_time_max_s`` (at a bound: warned). The chain's variance component is
     computed as for every group and reported; its σ step is the likelihood's (the two
-    agree where τ is right; the component alone cannot move τ). Only with ``[noise]
+    agree where τ is right; the component alone cannot move τ). Tried first and dropped:
+    an EM step (τ and σ maximising the chain's expected log-likelihood under the states'
+    marginals, lag-one covariances by the Takahashi recursion) crept, as EM does where
+    most of the information is missing: drive1's τ 60 → 114 s in 8 rounds, not settled;
+    a 2-D bounded search per round took ~100 factorisations on the ridge. Only with ``[noise]
     estimate_gauss_markov = true``; by default σ and τ stay as configured (below).
 
-    Measured (README): on simulated 10-minute city drives τ 20 s comes back as 20-30 s
-    (±39 %), σ 1 m as 0.93-1.21 m, and the white σ is not clipped; τ to ±20 % takes about
-    40 minutes at τ 20 s, hours at 120 s. On drive1 the white σ still runs to its clip, its
+    Measured (README): on simulated 10-minute city drives τ 20 s comes back as 22-32 s
+    (±38-45 %), σ 1 m as 0.93-1.20 m, and the white σ is not clipped; τ to ±20 % takes
+    about 40 minutes at τ 20 s, hours at 120 s. On drive1 the white σ still runs to its clip, its
     residuals correlated by 0.95 at lag 1 whatever the chain's σ and τ: the puck's 1 Hz
     error is smoother than a first-order Gauss-Markov process plus white noise, and the
     withheld fixes get worse (30 s outages: median 0.81 m against 0.65 m with σ and τ as
