@@ -313,7 +313,9 @@ def write_html(
                                 )
                                 for row, srow in zip(
                                     mc["soft_iron"],
-                                    [*sig.get("soft_iron", []), *[[]] * 3][: len(mc["soft_iron"])],
+                                    [*sig.get("soft_iron", []), *[list[Any]() for _ in range(3)]][
+                                        : len(mc["soft_iron"])
+                                    ],
                                     strict=True,
                                 )
                             ),
