@@ -7,7 +7,8 @@ drive). Here:
 * states: east, north (the IMU position, from the marginal's ENU σ) and heading (the IMU's
   x axis) at every state, RMS(e/σ) per component;
 * calibration: each unknown of :data:`gnss_ins.graph.factors.CALIB` against its true value
-  from ``truth.json``: the antenna in the IMU's axes, the latency, x_c, the mounting in the
+  from ``truth.json``: the antenna in the IMU's axes, the latency, x_c, the rear-axle slip
+  (0 for drives simulated before it existed), the mounting in the
   estimators' convention (:func:`gnss_ins.conventions.mount_yaw_pitch_deg`), and the
   magnetometer correction that best explains the truth's noise-free field in the heading
   factor's own terms (fitted with the estimate's soft-iron scale: heading cannot see it).
@@ -31,6 +32,7 @@ from gnss_ins.graph.factors import (
     LATENCY,
     MOUNT,
     N_CALIB,
+    SLIP,
     SOFT,
     XC,
     mag_heading_residual,
@@ -116,6 +118,7 @@ def calibration_truth(
     c[ARM] = params["imu_p_antenna_m"]
     c[LATENCY] = params["gnss"]["latency_s"]
     c[XC] = params["x_c_m"]
+    c[SLIP] = params.get("rear_slip_s", 0.0)  # drives simulated before the slip had none
     m = params["imu_mounting"]
     c[MOUNT] = np.radians([m["mount_yaw_deg"], m["mount_pitch_deg"]])
     c[HARD.start : SOFT.stop] = _mag_truth(pb, sol, truth, params)

@@ -54,6 +54,12 @@ def parameter_lines(params: dict[str, Any]) -> list[str]:
             f"  x_c: estimated {_vec(v['estimated'], 1.0, 3)} m, true {_vec(v['true'], 1.0, 3)} m"
             + (f" (error {err:+.0f} mm)" if err is not None else "")
         )
+    if "rear_slip_s" in params:
+        v = params["rear_slip_s"]
+        out.append(
+            f"  rear-axle slip: estimated {_vec(v['estimated'], 1.0, 3)} s, true "
+            f"{_vec(v['true'], 1.0, 3)} s"
+        )
     if "gnss_antenna_lever_arm_m" in params:
         v = params["gnss_antenna_lever_arm_m"]
         out.append(
@@ -87,6 +93,9 @@ def run_eval(run_folder: Path, truth_csv: Path, *, overwrite: bool = False) -> s
     params: dict[str, Any] = {}
     if "x_c_m" in summary:
         params["x_c_m"] = {"estimated": summary["x_c_m"], "true": truth_json["x_c_m"]}
+    if "rear_slip_s" in summary:  # drives simulated before the slip existed had none
+        true_k = truth_json.get("rear_slip_s", 0.0)
+        params["rear_slip_s"] = {"estimated": summary["rear_slip_s"], "true": true_k}
     if "gnss_antenna_lever_arm_m" in summary:
         params["gnss_antenna_lever_arm_m"] = {
             "estimated": summary["gnss_antenna_lever_arm_m"],

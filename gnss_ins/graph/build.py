@@ -29,8 +29,8 @@ from gnss_ins.errors import InputError
 from gnss_ins.fixes import Outage, outside_imu_span, usable_fixes
 from gnss_ins.gaps import gnss_coverage_warnings, refuse_long_gaps, thin_to_rate
 from gnss_ins.geo import LocalFrame
-from gnss_ins.graph.dense import SubSamples, sub_samples
-from gnss_ins.graph.factors import N_CALIB, SOFT, wrap_rad
+from gnss_ins.graph.dense import SubSamples, sub_samples, window_mean
+from gnss_ins.graph.factors import ARM, HARD, LATENCY, MOUNT, N_CALIB, SLIP, SOFT, XC, wrap_rad
 from gnss_ins.noise.inertial import BRIDGE_LIMIT_M, bridge_time_s
 from gnss_ins.outage import check_within_drive
 from gnss_ins.recording import Recording
@@ -64,6 +64,9 @@ class Problem:
     fix_withheld: NDArray[np.bool_]  # (N,) a fix is there but withheld (outage)
     hdop: FloatArray  # (N,)
     omega_radps: FloatArray  # (N, 3) measured rate at the state (bias not removed)
+    # (N, 3) the rate of the non-holonomic rows at the state: the mean over ±½ sub-step, as
+    # the sub-samples' (vibration in ω would be an error in the variables of ω·(x_c − k·u_x))
+    nhc_omega_radps: FloatArray
     accel_mps2: FloatArray  # (N, 3) measured specific force at the state (bias not removed)
     moving: NDArray[np.bool_]  # (N,) for the non-holonomic factor
     nhc_sub: SubSamples | None  # non-holonomic sub-samples between states
@@ -384,16 +387,18 @@ def build_problem(
 
     mm = mag_model or MagModel()
     c_prior = np.zeros(N_CALIB)
-    c_prior[0:3] = arm
-    c_prior[3] = cfg.gnss.latency_prior_s
-    c_prior[4] = cfg.nhc.x_c_prior_m
+    c_prior[ARM] = arm
+    c_prior[LATENCY] = cfg.gnss.latency_prior_s
+    c_prior[XC] = cfg.nhc.x_c_prior_m
+    c_prior[SLIP] = cfg.nhc.rear_slip_prior_s
     c_sigma = np.ones(N_CALIB)
-    c_sigma[0:3] = cfg.gnss.arm_prior_sigma_m if cfg.gnss.estimate_arm else 1e-4
-    c_sigma[3] = cfg.gnss.latency_prior_sigma_s if cfg.gnss.estimate_latency else 1e-5
-    c_sigma[4] = cfg.nhc.x_c_prior_sigma_m
-    c_sigma[5:7] = np.radians(cfg.nhc.mount_prior_sigma_deg)
-    c_sigma[7:9] = cfg.mag.hard_iron_prior_sigma_t
-    c_sigma[9:12] = cfg.mag.soft_iron_prior_sigma
+    c_sigma[ARM] = cfg.gnss.arm_prior_sigma_m if cfg.gnss.estimate_arm else 1e-4
+    c_sigma[LATENCY] = cfg.gnss.latency_prior_sigma_s if cfg.gnss.estimate_latency else 1e-5
+    c_sigma[XC] = cfg.nhc.x_c_prior_sigma_m
+    c_sigma[MOUNT] = np.radians(cfg.nhc.mount_prior_sigma_deg)
+    c_sigma[HARD] = cfg.mag.hard_iron_prior_sigma_t
+    c_sigma[SOFT] = cfg.mag.soft_iron_prior_sigma
+    c_sigma[SLIP] = cfg.nhc.rear_slip_prior_sigma_s
     c_info, c_sigma = calib_prior_information(c_sigma, cfg.mag.soft_iron_scale_prior_sigma)
     return Problem(
         t0_ns=t0,
@@ -406,6 +411,9 @@ def build_problem(
         fix_withheld=withheld,
         hdop=hdop,
         omega_radps=omega,
+        nhc_omega_radps=window_mean(
+            imu_t, imu.gyro_radps, t, 0.5 / max(cfg.nhc.rate_hz, cfg.state_rate_hz)
+        ),
         accel_mps2=accel,
         moving=moving,
         nhc_sub=nhc_sub,

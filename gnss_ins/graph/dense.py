@@ -42,7 +42,7 @@ class SubSamples:
         return len(self.state)
 
 
-def _window_mean(x_t: FloatArray, x: FloatArray, t: FloatArray, half_s: float) -> FloatArray:
+def window_mean(x_t: FloatArray, x: FloatArray, t: FloatArray, half_s: float) -> FloatArray:
     """Mean of the samples of x within ±half_s of each t (the nearest sample if none)."""
     c = np.vstack([np.zeros((1, x.shape[1])), np.cumsum(x, axis=0)])
     lo = np.searchsorted(x_t, t - half_s)
@@ -106,7 +106,7 @@ def sub_samples(
     lo = np.where((j == 0) & (start[:, None] < imu_t[0]), start[:, None], lo)
     hi = np.where((j == nk - 1) & (tau[:, None] > imu_t[-1]), tau[:, None], hi)
     seg_dt = np.where(inside, np.maximum(hi - lo, 0.0), 0.0)
-    omega = _window_mean(imu_t, gyro, tau, step / 2)
+    omega = window_mean(imu_t, gyro, tau, step / 2)
     use = np.ones(len(state), dtype=bool)
     return SubSamples(state, dt, omega, use, prev, levels, g_mid[j], a_mid[j], seg_dt)
 

@@ -9,8 +9,9 @@ One global calibration vector ``c`` (:data:`CALIB`) holds everything constant ov
     c[0:3]  body_p_antenna (m, IMU frame)        c[3]  GNSS latency δ (s)
     c[4]    x_c (m)                              c[5:7] mounting yaw, pitch (rad)
     c[7:9]  hard-iron correction (T, body x, y)  c[9:12] soft-iron correction s_xx, s_yy, s_xy
+    c[12]   rear-axle slip k (s)
 
-Factors (residual r; Jacobians J_pose (m×6), J_vel (m×3), J_bias (m×6), J_calib (m×12),
+Factors (residual r; Jacobians J_pose (m×6), J_vel (m×3), J_bias (m×6), J_calib (m×N_CALIB),
 each row with a Jacobian for every variable it depends on):
 
 GNSS with lever arm and latency. A fix stamped t (bag receive time) describes the instant
@@ -20,11 +21,25 @@ the one antenna prediction); e is the fix's correlated GNSS error state:
 so ∂r/∂v = −δ I, ∂r/∂b_a = −½δ² R, ∂r/∂b_g = −δ R [l]×, ∂r/∂δθ = R (−[l]× + δ [ω × l]× −
 ½δ² [f]×) with f = f_m − b_a.
 
-Non-holonomic (no lateral skid, no lift at the centre of rotation). The vehicle frame is the
-IMU frame turned by M = (Rz(ψ_m)·Ry(θ_m))ᵀ; the IMU sits x_c ahead of the centre along the
-vehicle's x, so the centre's velocity in vehicle axes is M·u − (M·ω) × (x_c, 0, 0) with
-u = Rᵀ v; its y and z components are zero:
-    r = S (M Rᵀ v − (M ω) × x_c e_x),   S = rows y, z
+Non-holonomic (no lift at the centre of rotation; sideways only by the rear tyres' slip).
+The vehicle frame is the IMU frame turned by M = (Rz(ψ_m)·Ry(θ_m))ᵀ; the IMU sits x_c ahead
+of the centre along the vehicle's x, so the centre's velocity in vehicle axes is
+w = M·u − (M·ω) × (x_c, 0, 0) with u = Rᵀ v. Its z component is zero; its y component is
+the rear axle's slip outward of the turn, −k·a_lat, in proportion to the lateral acceleration
+a_lat (positive to the left, the way a left turn accelerates the car):
+    r = S (M Rᵀ v − (M ω) × x_c e_x) + k a_lat e_y,   S = rows y, z,
+    a_lat = (M u)_x (M ω)_z   (forward speed × yaw rate, vehicle axes)
+so the IMU's lateral velocity is (M ω)_z (x_c − k (M u)_x): a slip the model lacked would be
+an x_c falling with speed. The lateral acceleration is taken as forward speed × yaw rate
+rather than the measured lateral specific force: that one also holds gravity through roll
+and road camber, the accelerometer bias, ω̇ × r and the vibration (~0.25 m/s² per sample on
+drive1), while u_x ω_z is smooth, and k u_x ω_z is the slip k s²κ of a car on a path of
+curvature κ at speed s up to terms in k² (the body's yaw rate differs from the path's by the
+slip angle's rate, u_x from s by its cosine). Jacobians of the slip term, with A = M[0]·u
+and W = M[2]·ω:
+    ∂/∂δθ = k W M[0] [u]×,  ∂/∂v = k W M[0] Rᵀ,  ∂/∂b_g = −k A M[2],  ∂/∂k = A W
+(M[i] the i-th row of M), and the mounting angles through M (central differences, as for
+the rest of the factor).
 
 Non-holonomic between states (the same constraint at a time τ inside interval i): the IMU
 increments from t_i to τ (ΔR, ΔV, bias-corrected) carry state i forward,
@@ -60,10 +75,12 @@ CALIB = (
     "soft_iron_dxx",
     "soft_iron_dyy",
     "soft_iron_dxy",
+    "rear_slip_s",
 )
 N_CALIB = len(CALIB)
 ARM, LATENCY, XC, MOUNT, HARD, SOFT = slice(0, 3), 3, 4, slice(5, 7), slice(7, 9), slice(9, 12)
 MOUNT_YAW, MOUNT_PITCH = 5, 6
+SLIP = 12  # the rear axle's slip coefficient k (s): lateral velocity −k·a_lat
 # The IMU bias of a state, as GTSAM's ConstantBias vector: accelerometer, then gyro.
 ACCEL_BIAS, GYRO_BIAS = slice(0, 3), slice(3, 6)
 
@@ -189,7 +206,10 @@ def nhc_residual(
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
     """Non-holonomic factor for N states: (r (N,2), J_pose (N,2,6), J_vel, J_bias, J_calib).
 
-    ω = ω_m − b_g (``bias`` (N,6): accel, gyro).
+    ω = ω_m − b_g (``bias`` (N,6): accel, gyro); the lateral row holds the rear axle's slip
+    k·a_lat (module docstring). ω_m should be a rate averaged over a fraction of a second
+    (:func:`gnss_ins.graph.dense.window_mean`): vibration in one sample is an error in the
+    variables ω and u_x·ω that x_c and k are fitted on, and biases both.
     """
     n = len(v)
     RT = np.swapaxes(R, -1, -2)
@@ -199,7 +219,9 @@ def nhc_residual(
     def value(cc: FloatArray, uu: FloatArray) -> FloatArray:
         M = mount_matrix(cc[MOUNT_YAW], cc[MOUNT_PITCH])
         wv = omega @ M.T
-        cor = uu @ M.T - np.cross(wv, np.array([cc[XC], 0.0, 0.0]))
+        uv = uu @ M.T
+        cor = uv - np.cross(wv, np.array([cc[XC], 0.0, 0.0]))
+        cor[:, 1] += cc[SLIP] * uv[:, 0] * wv[:, 2]  # k a_lat, a_lat = (M u)_x (M ω)_z
         out: FloatArray = cor[:, 1:3]
         return out
 
@@ -213,10 +235,18 @@ def nhc_residual(
     J_bias = np.zeros((n, 2, 6))
     J_bias[:, 0, GYRO_BIAS] = c[XC] * M[2]
     J_bias[:, 1, GYRO_BIAS] = -c[XC] * M[1]
-    J_cal = np.zeros((n, 2, N_CALIB))
+    # The slip k (M u)_x (M ω)_z on the lateral row.
     wv = omega @ M.T
+    w_slip = wv[:, 2]
+    uv_x = u @ M[0]
+    slip = c[SLIP]
+    J_pose[:, 0, 0:3] += slip * w_slip[:, None] * (M[0] @ skew(u))
+    J_vel[:, 0, :] += slip * w_slip[:, None] * (M[0] @ RT)
+    J_bias[:, 0, GYRO_BIAS] -= slip * uv_x[:, None] * M[2]
+    J_cal = np.zeros((n, 2, N_CALIB))
     J_cal[:, 0, XC] = -wv[:, 2]
     J_cal[:, 1, XC] = wv[:, 1]
+    J_cal[:, 0, SLIP] = uv_x * w_slip
     for k in (MOUNT_YAW, MOUNT_PITCH):  # mounting angles: central differences
         h = 1e-6
         cp, cm = c.copy(), c.copy()
@@ -245,7 +275,7 @@ def nhc_between_residual(
         dt: τ − t_i (N,); gravity: the ENU gravity vector (3,); omega_meas_radps: the
             measured rate at τ (N,3).
 
-    Returns (r (N,2), J_pose (N,2,6), J_vel (N,2,3), J_bias (N,2,6), J_calib (N,2,12)).
+    Returns (r (N,2), J_pose (N,2,6), J_vel (N,2,3), J_bias (N,2,6), J_calib (N,2,N_CALIB)).
     """
     R_tau = R @ inc.dR
     v_tau = v + dt[:, None] * gravity[None, :] + _mv(R, inc.dV)
@@ -290,7 +320,8 @@ def mag_heading_residual(
     declination_rad: float,
     c: FloatArray,
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Magnetometer heading factor for N states: (r (N,), J_pose (N,1,6), J_calib (N,1,12))."""
+    """Magnetometer heading factor for N states: (r (N,), J_pose (N,1,6), J_calib
+    (N,1,N_CALIB))."""
     n = len(m_t)
     b = b_t + np.array([c[HARD][0], c[HARD][1], 0.0])
     K = soft_iron_correction(c) @ A_inv

@@ -46,6 +46,11 @@ class CityConfig:
     speed_max_mps: float = field(default=15.0, metadata=span(0.1, 100.0))
     turn_radius_m: float = field(default=10.0, metadata=span(1.0, 1000.0))
     turn_speed_mps: float = field(default=4.5, metadata=span(0.1, 100.0))
+    # Above turn_speed_mps: each turn at a speed drawn uniformly between the two (its own
+    # random stream: the blocks, cruise speeds and stops stay the seed's). 0 (or at most
+    # turn_speed_mps): every turn at turn_speed_mps, so x_c and the rear-axle slip, seen only
+    # as x_c − slip·speed in turns, cannot be told apart.
+    turn_speed_max_mps: float = field(default=0.0, metadata=span(0.0, 100.0))
     stop_probability: float = field(default=0.4, metadata={"max": 1.0})
     stop_min_s: float = field(default=5.0, metadata=span(0.0, 3600.0))
     stop_max_s: float = field(default=25.0, metadata=span(0.0, 3600.0))
@@ -86,6 +91,11 @@ class VehicleConfig:
     imu_y_m: float = field(default=0.0, metadata=SIGNED)  # IMU left of the car's centre line
     imu_z_m: float = field(default=0.0, metadata=SIGNED)  # IMU above the rear axle
     body_p_antenna_m: Vec3 = field(default=(-0.40, 0.0, 0.90), metadata=SIGNED)  # car axes
+    # Rear-axle slip (s): the rear tyres slide outward of a turn, the axle's lateral velocity
+    # being rear_slip_s × the lateral acceleration (speed² × curvature); 0: no slip, the
+    # centre of rotation moves straight ahead (gnss_ins.sim.kinematics). A few hundredths of
+    # a second is a car's: 0.03 s is 13 cm/s at 4.5 m/s on a 10 m turn radius.
+    rear_slip_s: float = field(default=0.0, metadata=span(0.0, 1.0))
     # Engine and road vibration felt by the IMU (per-sample std, per axis; oscillatory, so it
     # integrates to no velocity): the idle level at rest, rising linearly to the moving
     # level at vibration_full_speed_mps.

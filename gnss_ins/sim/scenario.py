@@ -280,6 +280,9 @@ def build_scenario(cfg: SimConfig) -> tuple[Path, SpeedPlan]:
     ramp = np.pi / 2 * ci.turn_radius_m  # a 90° turn that is all ramp: κ peaks mid-turn
     offset = _turn_offset(ci.turn_radius_m, ramp)
     t_total = sc.stationary_start_s
+    # The turns' speeds: one, or drawn from their own stream (the seed's blocks unchanged).
+    rng_turn = np.random.default_rng([sc.seed, 1])
+    varied = ci.turn_speed_max_mps > ci.turn_speed_mps
     while t_total < sc.duration_s:
         # A loop: E a1, (L) N b1, (R) E a2, (L) N b2, (L) W a1+a2, (L) S b1+b2, (L) back E.
         a1, a2, b1, b2 = rng.uniform(ci.block_min_m, ci.block_max_m, 4)
@@ -291,7 +294,10 @@ def build_scenario(cfg: SimConfig) -> tuple[Path, SpeedPlan]:
             v_c = float(rng.uniform(ci.speed_min_mps, ci.speed_max_mps))
             stop = (not last) and rng.random() < ci.stop_probability
             stop_s = float(rng.uniform(ci.stop_min_s, ci.stop_max_s)) if stop else 0.0
-            pl.straight(length, v_c, ci.turn_speed_mps, stop_s, ci.launch_m)
+            v_turn = ci.turn_speed_mps
+            if varied and not last:
+                v_turn = float(rng_turn.uniform(ci.turn_speed_mps, ci.turn_speed_max_mps))
+            pl.straight(length, v_c, v_turn, stop_s, ci.launch_m)
             if not last:
                 pl.curve(curve(turns[k] * np.pi / 2, ci.turn_radius_m, ramp))
         t_total = sum(p[0] for p in pl.phases)

@@ -378,6 +378,7 @@ def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
         "frames": "vectors in body FLU (x fwd, y left, z up), ENU navigation; bag IMU/mag in "
         f"{imu_c.output_frame.upper()}, mag unit {cfg.mag.unit}",
         "x_c_m": v.x_c_m,
+        "rear_slip_s": v.rear_slip_s,
         "body_p_imu_from_cor_m": r_imu.tolist(),
         "body_p_antenna_m": list(v.body_p_antenna_m),
         "imu_p_antenna_m": (car_R_imu.T @ np.array(v.body_p_antenna_m)).tolist(),

@@ -96,6 +96,10 @@ class NhcConfig:
     x_c_prior_m: float = field(default=0.0, metadata=span(-10.0, 10.0))
     x_c_prior_sigma_m: float = field(default=1.0, metadata=span(1e-3, 100.0))
     mount_prior_sigma_deg: float = field(default=10.0, metadata=span(1e-3, 180.0))
+    # The rear axle's slip outward of a turn, k × the lateral acceleration (k in s): a car's
+    # is a few hundredths of a second; seen in turns taken at different speeds.
+    rear_slip_prior_s: float = field(default=0.0, metadata=span(-1.0, 1.0))
+    rear_slip_prior_sigma_s: float = field(default=0.02, metadata=span(1e-6, 10.0))
 
 
 @dataclass(frozen=True)

@@ -2,7 +2,7 @@ r"""The drive's linear system in time order, and its one factorisation.
 
 Unknowns (tangent space, GTSAM's perturbations) in time order: per state k one block of
 ``s`` columns ``[δθ, δt (pose, 6) | δv (3) | δb (6) | δe (3, the GNSS error, when modelled)]``,
-then the calibration vector (``c`` = 12 columns) last. Every factor of the drive touches
+then the calibration vector (``c`` = N_CALIB columns) last. Every factor of the drive touches
 one state, or two consecutive ones (the IMU factor, the Gauss-Markov chain of the GNSS
 error), and perhaps the calibration, so its rows are a :class:`RowBlock`: ``A·δ ≈ b``
 (whitened) with one block on state k, an optional block on state k + 1 and an optional

@@ -27,7 +27,7 @@ from gnss_ins.baseline.velocity import gps_speed
 from gnss_ins.baseline.yaw import unwrap_deg, wrap180
 from gnss_ins.eval.metrics import trajectory_at
 from gnss_ins.graph.build import Problem
-from gnss_ins.graph.factors import CALIB
+from gnss_ins.graph.factors import CALIB, SLIP
 from gnss_ins.progress import silent
 from gnss_ins.report.comparison import (
     FixSets,
@@ -58,6 +58,7 @@ UT = 1e6
 # (index in CALIB, label, unit, scale from the state's unit, decimals)
 CALIB_ROWS = (
     (4, "x_c (IMU ahead of the centre of rotation)", "m", 1.0, 3),
+    (SLIP, "rear-axle slip (lateral velocity outward per lateral acceleration)", "s", 1.0, 3),
     (3, "GNSS latency", "s", 1.0, 3),
     (0, "antenna lever arm x (forward)", "m", 1.0, 3),
     (1, "antenna lever arm y (left)", "m", 1.0, 3),
@@ -83,6 +84,7 @@ SHORT = {  # the calibration's names (CALIB) as a reader says them
     "soft_iron_dxx": "soft iron s_xx",
     "soft_iron_dyy": "soft iron s_yy",
     "soft_iron_dxy": "soft iron s_xy",
+    "rear_slip_s": "rear slip",
     "p_z_m": "IMU height",
 }
 CORRELATION_SHOWN = 0.5  # |ρ| at or above this is listed
@@ -443,6 +445,10 @@ def _results_section(s: dict[str, Any]) -> Section:
         (
             "x_c (IMU ahead of the centre of rotation)",
             _pm(s["x_c_m"], s.get("x_c_sigma_m"), 3, "m"),
+        ),
+        (
+            "rear-axle slip (× lateral acceleration)",
+            _pm(s.get("rear_slip_s"), s.get("rear_slip_sigma_s"), 3, "s"),
         ),
         ("GNSS latency", _pm(s["gnss_latency_s"], s.get("gnss_latency_sigma_s"), 3, "s")),
         (

@@ -7,7 +7,9 @@ a :class:`Point` (every variable of the drive as arrays) each factor of
 
 * GNSS, one per used fix: r = antenna − z + e, whitened by σ = (σ_h, σ_h, σ_v), Huber
   on the whitened norm s: ρ(s) = ½s² (s ≤ k), k s − ½k² (s > k);
-* non-holonomic, at the moving states and at the sub-samples between them: quadratic;
+* non-holonomic, at the moving states (with the rate averaged over ±½ sub-step, as at the
+  sub-samples: :attr:`Problem.nhc_omega_radps`) and at the sub-samples between them:
+  quadratic;
 * magnetometer heading, at the states with a magnetometer sample: Cauchy,
   ρ(s) = ½k² log(1 + (s/k)²).
 
@@ -15,8 +17,8 @@ Robust factors enter the linear system as iteratively reweighted rows: √w·J, 
 w = ρ'(s)/s, so the rows' gradient Jᵀ w r is the robust cost's gradient exactly.
 
 Rows carry the layout of :mod:`gnss_ins.smoother.linear`: the state's pose (6), velocity
-(3), bias (6) and GNSS error (3, when modelled) in the state's block, the calibration (12)
-in its own.
+(3), bias (6) and GNSS error (3, when modelled) in the state's block, the calibration
+(N_CALIB) in its own.
 """
 
 from __future__ import annotations
@@ -203,7 +205,8 @@ def evaluate(
         parts = []
         ni = np.flatnonzero(pb.moving)
         if ni.size:
-            parts.append((ni, *nhc_residual(R[ni], v[ni], bias[ni], pb.omega_radps[ni], c)))
+            w_ni = pb.nhc_omega_radps[ni]
+            parts.append((ni, *nhc_residual(R[ni], v[ni], bias[ni], w_ni, c)))
         ss = pb.nhc_sub
         if ss is not None and ss.use.any():
             inc = sub_increments

@@ -43,6 +43,7 @@ from gnss_ins.graph.factors import (
     LATENCY,
     MOUNT_PITCH,
     MOUNT_YAW,
+    SLIP,
     SOFT,
     XC,
     soft_iron_correction,
@@ -116,6 +117,8 @@ def smooth_text(s: dict[str, Any], out_dir: Path | None) -> str:
         f"  x_c {pm('x_c_m', 3, 'm')}; GNSS latency {pm('gnss_latency_s', 3, 's')}; "
         f"IMU mounting yaw {_pm(rpy[2], rpy_sd[2], 2, '°')}, pitch {_pm(rpy[1], rpy_sd[1], 2, '°')}"
     )
+    if "rear_slip_s" in s:
+        lines.append(f"  rear-axle slip {pm('rear_slip_s', 3, 's')} × the lateral acceleration")
     lines.append(
         "  antenna lever arm (forward, left, up) "
         + ", ".join(_pm(a, sd, 2, "") for a, sd in zip(arm, arm_sd, strict=True))
@@ -316,6 +319,9 @@ def _summary(
         "first_message_ns": pb.first_message_ns,
         "x_c_m": float(c[XC]),
         "x_c_sigma_m": float(sc[XC]),
+        # the rear axle's lateral velocity outward of a turn per lateral acceleration
+        "rear_slip_s": float(c[SLIP]),
+        "rear_slip_sigma_s": float(sc[SLIP]),
         "gnss_antenna_lever_arm_m": c[ARM].tolist(),
         "gnss_antenna_lever_arm_sigma_m": sc[ARM].tolist(),
         "imu_mounting_yaw_deg": float(np.degrees(c[MOUNT_YAW])),
@@ -445,6 +451,9 @@ def solver_warnings(sol: Solution) -> list[str]:
     return out
 
 
+INWARD_SLIP_SIGMAS = 2.0  # a slip coefficient below −this × its σ: a warning
+
+
 def calibration_warnings(c: NDArray[np.float64], sigma: NDArray[np.float64]) -> list[str]:
     """Plain-language warnings for estimates outside :data:`PLAUSIBLE` or poorly observed.
 
@@ -472,6 +481,13 @@ def calibration_warnings(c: NDArray[np.float64], sigma: NDArray[np.float64]) -> 
             out.append(f"IMU mounting {label} {np.degrees(c[k]):.1f}° is beyond ±{limit:g}°")
     if np.isfinite(sigma[XC]) and sigma[XC] > X_C_SIGMA_MAX_M:
         out.append(f"x_c is poorly observed (σ {sigma[XC]:.2f} m): the drive needs turns")
+    if np.isfinite(sigma[SLIP]) and c[SLIP] < -INWARD_SLIP_SIGMAS * sigma[SLIP]:
+        out.append(
+            f"the rear-axle slip is estimated inward of the turns ({c[SLIP]:.3f} ± "
+            f"{sigma[SLIP]:.3f} s), which tyres do not do: something else makes the IMU's "
+            "lateral velocity in turns grow with speed (vibration in the gyro, a body that "
+            "rolls), and x_c moves with it; compare x_c with nhc.rear_slip_prior_sigma_s small"
+        )
     if out:
         out.append(
             "x_c, lever arm and latency are separated by turns and speed changes: "
@@ -494,6 +510,7 @@ CALIB_UNITS: dict[str, tuple[str, str, float]] = {
     "soft_iron_dxx": ("soft-iron correction s_xx", "", 1.0),
     "soft_iron_dyy": ("soft-iron correction s_yy", "", 1.0),
     "soft_iron_dxy": ("soft-iron correction s_xy", "", 1.0),
+    "rear_slip_s": ("rear-axle slip", "s", 1.0),
 }
 OBSERVABILITY_LIMIT = 0.5  # posterior σ above this fraction of the prior σ: a warning
 # What to do when an unknown is not determined by the drive.
@@ -503,11 +520,14 @@ OBSERVABILITY_HINTS = {
     "gnss.arm_prior_sigma_m",
     "latency_s": "latency shows in speed changes; set gnss.latency_prior_s if you know it",
     "x_c_m": "x_c shows in turns of changing rate",
+    "rear_slip_s": "the rear-axle slip shows against x_c only in turns taken at different "
+    "speeds (x_c·ω against k·speed·ω); at one speed they are one unknown",
 }
 NAMED_CORRELATIONS = (
     ("arm_x_m", "latency_s"),
     ("soft_iron_dxx", "soft_iron_dyy"),
     ("x_c_m", "mount_yaw_rad"),
+    ("x_c_m", "rear_slip_s"),
 )
 
 
@@ -520,7 +540,8 @@ def _estimated(pb: Problem, cfg: SmootherConfig) -> list[int]:
             continue
         if name == "latency_s" and not cfg.gnss.estimate_latency:
             continue
-        if name in ("x_c_m", "mount_yaw_rad", "mount_pitch_rad") and not cfg.nhc.enabled:
+        nhc_names = ("x_c_m", "mount_yaw_rad", "mount_pitch_rad", "rear_slip_s")
+        if name in nhc_names and not cfg.nhc.enabled:
             continue
         if name.startswith(("hard_iron", "soft_iron")) and not mag:
             continue

@@ -12,6 +12,8 @@ from gnss_ins.conventions import enu_R_flu_from_vn_ypr
 from gnss_ins.graph.dense import increments, sub_samples
 from gnss_ins.graph.factors import (
     N_CALIB,
+    SLIP,
+    XC,
     Increments,
     antenna_enu,
     gnss_residual,
@@ -22,6 +24,9 @@ from gnss_ins.graph.factors import (
     nhc_residual,
     wrap_rad,
 )
+from gnss_ins.sim.config import ScenarioConfig, SimConfig, VehicleConfig
+from gnss_ins.sim.kinematics import Kinematics, point_kinematics
+from gnss_ins.sim.scenario import build_scenario
 from tests.sim.strapdown import so3_exp
 
 YAWS = [0.0, 37.0, 179.9, -179.9, 90.0]  # VN yaw, degrees: includes the ±180° seam
@@ -47,6 +52,7 @@ def _calib(seed: int) -> np.ndarray:
     c[5:7] = np.radians([6.0, -2.0])
     c[7:9] = rng.normal(0, 3e-6, 2)
     c[9:12] = rng.normal(0, 0.05, 3)
+    c[SLIP] = 0.2  # s: ten times a car's, so that every slip term counts at the tolerances
     return c
 
 
@@ -189,6 +195,37 @@ def test_nhc_is_zero_for_a_car_that_does_not_skid() -> None:
     c[4], c[5] = x_c, yaw_m
     r, *_ = nhc_residual(R, (R[0] @ u_imu)[None], np.zeros((1, 6)), w_imu[None], c)
     assert np.abs(r).max() < 1e-12
+
+
+def _slipping_circle(slip_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """The simulator's car on its left circle (5 m/s, 20 m radius), the rear axle slipping
+    ``slip_s``: the IMU's (R, v, ω) at three instants of the steady part, and x_c."""
+    cfg = SimConfig(
+        scenario=dataclasses.replace(ScenarioConfig(), kind="circles", duration_s=150.0),
+        vehicle=dataclasses.replace(VehicleConfig(), x_c_m=0.4, rear_slip_s=slip_s),
+    )
+    path, plan = build_scenario(cfg)
+    m = Kinematics(cfg, path, plan).motion(np.array([60.0, 70.0, 80.0]))
+    _, v_imu, _ = point_kinematics(m, np.array([0.4, 0.0, 0.0]), 9.8)
+    return m.enu_R_body, v_imu, m.omega_body_radps, 0.4
+
+
+@pytest.mark.parametrize("slip_s", [0.0, 0.03, 0.1])
+def test_nhc_is_zero_for_the_simulated_car_whose_rear_axle_slips(slip_s: float) -> None:
+    """The factor with the true x_c and k vanishes on the simulator's slipping car (to the
+    k² of u_x = s cos χ); without k the lateral row is the rear axle's velocity −k s²κ
+    (−1.25·k m/s): negative y, to the right, outward of this left turn."""
+    R, v, w, x_c = _slipping_circle(slip_s)
+    c = np.zeros(N_CALIB)
+    c[XC], c[SLIP] = x_c, slip_s
+    r, *_ = nhc_residual(R, v, np.zeros((3, 6)), w, c)
+    s, kappa = 5.0, 1.0 / 20.0
+    chi = np.arcsin(slip_s * s * kappa)
+    assert np.abs(r).max() < slip_s * s**2 * kappa * (1 - np.cos(chi)) + 1e-9
+    c[SLIP] = 0.0
+    r0, *_ = nhc_residual(R, v, np.zeros((3, 6)), w, c)
+    np.testing.assert_allclose(r0[:, 0], -slip_s * s**2 * kappa, atol=1e-9)
+    np.testing.assert_allclose(r0[:, 1], 0.0, atol=1e-9)
 
 
 @pytest.mark.parametrize("seed", [0, 1, 2])

@@ -44,10 +44,17 @@ def _cfg(
 HILLY = TerrainConfig(grade_max_deg=2.0, roll_per_lateral_accel_deg=0.5)
 
 
-@pytest.mark.parametrize("terrain", [TerrainConfig(), HILLY], ids=["planar", "hilly"])
-def test_kinematics_are_self_consistent(terrain: TerrainConfig) -> None:
+SLIPPING = dataclasses.replace(VehicleConfig(), rear_slip_s=0.03)
+
+
+@pytest.mark.parametrize(
+    ("terrain", "vehicle"),
+    [(TerrainConfig(), VehicleConfig()), (HILLY, VehicleConfig()), (HILLY, SLIPPING)],
+    ids=["planar", "hilly", "hilly-slipping"],
+)
+def test_kinematics_are_self_consistent(terrain: TerrainConfig, vehicle: VehicleConfig) -> None:
     """v = dp/dt, R·f − g = dv/dt and ω = vee(Rᵀ dR/dt) at a lever-armed point."""
-    cfg = _cfg("city", 200.0, terrain=terrain)
+    cfg = _cfg("city", 200.0, terrain=terrain, vehicle=vehicle)
     path, plan = build_scenario(cfg)
     kin = Kinematics(cfg, path, plan)
     dt = 0.002
@@ -82,6 +89,34 @@ def test_steady_circle_has_the_lever_arm_terms() -> None:
     assert m.omega_body_radps[:, 2] == pytest.approx(w, abs=1e-12)
 
 
+def test_the_rear_axle_slips_outward_in_proportion_to_the_lateral_acceleration() -> None:
+    """City drive, 0.03 s of slip: the centre's lateral velocity in the car's axes is
+    −0.03 s × s²κ (to the right in left turns, ω_z > 0); without slip it is nil."""
+    for slip in (0.0, 0.03):
+        cfg = _cfg("city", 200.0, vehicle=dataclasses.replace(VehicleConfig(), rear_slip_s=slip))
+        path, plan = build_scenario(cfg)
+        kin = Kinematics(cfg, path, plan)
+        t = np.arange(0.0, 200.0, 0.05)
+        m = kin.motion(t)
+        u = np.einsum("nji,nj->ni", m.enu_R_body, m.v_cor_enu_mps)  # centre, car axes
+        sigma, s, _ = plan.evaluate(t)
+        _, kappa, _ = path.evaluate(sigma)
+        np.testing.assert_allclose(u[:, 1], -slip * s**2 * kappa, atol=1e-12)
+        np.testing.assert_allclose(np.hypot(u[:, 0], u[:, 1]), s, atol=1e-12)
+        turning = m.omega_body_radps[:, 2] > 0.2
+        assert turning.sum() > 50
+        if slip:
+            assert np.all(u[turning, 1] < -0.01)  # outward of the left turns
+        else:
+            assert np.abs(u[:, 1]).max() < 1e-12
+
+
+def test_a_slip_no_tyre_holds_is_one_line() -> None:
+    cfg = _cfg("city", 120.0, vehicle=dataclasses.replace(VehicleConfig(), rear_slip_s=0.9))
+    with pytest.raises(ConfigError, match=r"vehicle\.rear_slip_s = 0\.9 s .* hundredths"):
+        simulate(cfg)
+
+
 MOUNTED = dataclasses.replace(
     VehicleConfig(), imu_mount_yaw_deg=-7.0, imu_mount_pitch_deg=2.0, imu_mount_roll_deg=1.0
 )
@@ -89,8 +124,13 @@ MOUNTED = dataclasses.replace(
 
 @pytest.mark.parametrize(
     ("rate", "tol_m", "vehicle"),
-    [(100.0, 0.02, VehicleConfig()), (400.0, 0.002, VehicleConfig()), (100.0, 0.02, MOUNTED)],
-    ids=["100Hz", "400Hz", "100Hz-mounted"],
+    [
+        (100.0, 0.02, VehicleConfig()),
+        (400.0, 0.002, VehicleConfig()),
+        (100.0, 0.02, MOUNTED),
+        (100.0, 0.02, SLIPPING),
+    ],
+    ids=["100Hz", "400Hz", "100Hz-mounted", "100Hz-slipping"],
 )
 def test_noiseless_imu_integrates_to_the_truth(
     rate: float, tol_m: float, vehicle: VehicleConfig

@@ -13,6 +13,7 @@ import pytest
 
 from gnss_ins.errors import SolverError
 from gnss_ins.graph.build import Problem, build_problem
+from gnss_ins.graph.factors import SLIP
 from gnss_ins.io.load import load_recording
 from gnss_ins.recording import Recording
 from gnss_ins.series import ImuSeries
@@ -43,6 +44,7 @@ CALIB_KINDS = {
     "mounting": (slice(5, 7), 1e-3),
     "hard iron": (slice(7, 9), 1e-7),
     "soft iron": (slice(9, 12), 1e-3),
+    "rear slip": (slice(SLIP, SLIP + 1), 0.01),
 }
 
 
@@ -139,7 +141,13 @@ def test_the_normal_equations_are_the_rows_products(problem: Problem) -> None:
             rtol=3e-5,
             atol=1e-12,
         )
-    np.testing.assert_allclose(cov.calib, inv[ns:, ns:], rtol=3e-5, atol=1e-20)  # arm z: 1.6e-5
+    # In correlation units: the reference's own error on entries whose correlation is ~0 is
+    # of their size (arm z × soft iron: ρ 2e-5, the reference asymmetric by 2e-5 of it).
+    sd = np.sqrt(np.diag(inv[ns:, ns:]))
+    np.testing.assert_allclose(np.diag(cov.calib), sd**2, rtol=3e-5)  # arm z: 1.6e-5
+    np.testing.assert_allclose(
+        cov.calib / np.outer(sd, sd), inv[ns:, ns:] / np.outer(sd, sd), rtol=3e-5, atol=1e-8
+    )
 
 
 def test_the_damped_step_does_not_depend_on_the_units(problem: Problem) -> None:
@@ -365,6 +373,10 @@ def test_an_awkward_drive_returns_its_solution_and_its_sigma(
     return their solution; every σ is a number or named undetermined, never an error."""
     write_simulation(simulate(resolve_sim_config("city", duration_s=duration_s, seed=5)), tmp_path)
     cfg = dataclasses.replace(SIM_CFG, noise=dataclasses.replace(SIM_CFG.noise, mode=mode))
+    # The drive with GNSS in its first 30 s only creeps to its minimum: 39 iterations before
+    # the state rows' rate was averaged like the sub-samples' (gnss_ins.graph.build), 42
+    # after; this test is about its σ, the iteration limit has its own test.
+    cfg = dataclasses.replace(cfg, solver=dataclasses.replace(cfg.solver, max_iterations=60))
     rec = load_recording([tmp_path / "drive.bag"])
     _, sol, _, _ = smooth_recording(
         rec, cfg, outages_s=[outage] if outage else None, declination_deg=0.0
