@@ -510,7 +510,7 @@ CALIB_UNITS: dict[str, tuple[str, str, float]] = {
     "soft_iron_dxx": ("soft-iron correction s_xx", "", 1.0),
     "soft_iron_dyy": ("soft-iron correction s_yy", "", 1.0),
     "soft_iron_dxy": ("soft-iron correction s_xy", "", 1.0),
-    "rear_slip_s": ("rear-axle slip", "s", 1.0),
+    "rear_slip_s": ("rear-axle slip", "ms", 1e3),
 }
 OBSERVABILITY_LIMIT = 0.5  # posterior σ above this fraction of the prior σ: a warning
 # What to do when an unknown is not determined by the drive.

@@ -20,6 +20,7 @@ from typing import Any
 import numpy as np
 import pytest
 
+from gnss_ins.graph.factors import N_CALIB
 from gnss_ins.io.jsonfile import SUMMARY_KEYS, json_text
 from gnss_ins.report.settings import FigureSettings
 from gnss_ins.sim.run import resolve_sim_config
@@ -306,7 +307,7 @@ def test_console_last_lines(run: tuple[Path, SmoothResult]) -> None:
 
 
 def test_correlations_from_the_covariance_or_the_summary() -> None:
-    cov = np.eye(12)
+    cov = np.eye(N_CALIB)
     cov[3, 4] = cov[4, 3] = -0.8  # latency and x_c
     cov[0, 1] = cov[1, 0] = 0.2
     assert correlations({}, cov) == [("latency", "x_c", pytest.approx(-0.8))]

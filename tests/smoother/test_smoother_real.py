@@ -46,13 +46,20 @@ def test_drive1_outage_beats_the_baseline(real_dir: Path, tmp_path: Path) -> Non
     assert w["smoother"]["median"] < 3.0  # measured 0.82 m
     assert w["smoother"]["median"] < w["baseline"]["median"] / 3  # baseline: 14.5 m
     assert 0.0 < res.summary["x_c_m"] < 1.0
-    # Every estimate plausible; the one the drive cannot see is the antenna's height (only
-    # p_z + l_z shows on level roads): posterior σ 0.65 of the prior's.
+    # Every estimate plausible but two: the antenna's height, which the drive cannot see
+    # (only p_z + l_z shows on level roads: posterior σ 0.65 of the prior's), and the
+    # rear-axle slip, which comes out inward of the turns (measured −0.045 ± 0.012 s, σ 0.62
+    # of the prior's): not tyre slip, and said so.
     warnings = res.summary["warnings"]
-    assert len(warnings) == 1 and warnings[0].startswith("antenna arm z"), warnings
+    starts = ("the rear-axle slip is estimated inward", "x_c, lever arm", "antenna arm z")
+    assert len(warnings) == 4, warnings
+    assert all(w.startswith(t) for w, t in zip(warnings, starts, strict=False)), warnings
+    assert warnings[3].startswith("rear-axle slip") and "barely determined" in warnings[3]
+    assert res.summary["rear_slip_s"] < -2 * res.summary["rear_slip_sigma_s"]
     obs = res.summary["calibration_observability"]
     assert obs["arm_z_m"] == pytest.approx(0.65, abs=0.05)
-    assert max(v for k, v in obs.items() if k != "arm_z_m") < 0.5
+    assert obs["rear_slip_s"] == pytest.approx(0.62, abs=0.05)
+    assert max(v for k, v in obs.items() if k not in ("arm_z_m", "rear_slip_s")) < 0.5
     corr = {(c["a"], c["b"]): c["r"] for c in res.summary["calibration_correlations"]}
     assert corr[("arm_z_m", "p_z_m")] < -0.3  # measured −0.43: they trade, their sum is seen
     assert ("arm_x_m", "latency_s") in corr and ("soft_iron_dxx", "soft_iron_dyy") in corr
