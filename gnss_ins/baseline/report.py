@@ -313,7 +313,7 @@ def write_html(
                                 )
                                 for row, srow in zip(
                                     mc["soft_iron"],
-                                    [*sig.get("soft_iron", []), *[list[Any]() for _ in range(3)]][
+                                    [*sig.get("soft_iron", []), *[list[float]()] * 3][
                                         : len(mc["soft_iron"])
                                     ],
                                     strict=True,

@@ -186,6 +186,8 @@ class Normal:
                 if blk.A_calib is not None:
                     Ac = blk.A_calib[run]
                     B[st, cs] += At @ Ac
+                    if blk.A_next is not None:
+                        B[st1, cs] += Ant @ Ac
                     Ac2 = Ac.reshape(-1, c)
                     Dc += Ac2.T @ Ac2
                     g_c += Ac2.T @ b.reshape(-1)

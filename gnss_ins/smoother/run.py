@@ -37,6 +37,7 @@ from gnss_ins.fixes import Outage
 from gnss_ins.geomag import earth_field
 from gnss_ins.graph.build import MagModel, Problem, build_problem
 from gnss_ins.graph.factors import (
+    ACCEL_SCALE,
     ARM,
     CALIB,
     HARD,
@@ -70,6 +71,7 @@ from gnss_ins.smoother.config import (
     load_smooth_config,
 )
 from gnss_ins.smoother.noise_auto import auto_noise, noise_summary, noise_text, noise_warnings
+from gnss_ins.smoother.prior_check import CALIB_UNITS, prior_warnings
 from gnss_ins.smoother.solve import Solution, antenna_enu, solve
 from gnss_ins.smoother.trajectory import (
     check_rate,
@@ -124,6 +126,19 @@ def smooth_text(s: dict[str, Any], out_dir: Path | None) -> str:
         + ", ".join(_pm(a, sd, 2, "") for a, sd in zip(arm, arm_sd, strict=True))
         + " m"
     )
+    scale = s.get("accel_scale")
+    if scale:
+        scale_sd = s.get("accel_scale_sigma") or [None] * 3
+        bias = s.get("imu_bias", {}).get("accel_mps2_mean", [])
+        lines.append(
+            "  accelerometer scale error (x, y, z) "
+            + ", ".join(
+                _pm(100 * a, None if sd is None else 100 * sd, 2, "")
+                for a, sd in zip(scale, scale_sd, strict=True)
+            )
+            + " %"
+            + (f"; mean bias {', '.join(f'{b:.3f}' for b in bias)} m/s²" if bias else "")
+        )
     comp = s.get("comparison", {})
     w = comp.get("withheld_fix_error_m")
     if w and w.get("n"):
@@ -249,14 +264,18 @@ def smooth_recording(
         )
 
     auto = None
-    if cfg.noise.mode == "auto":
-        cfg, mag_model, auto = auto_noise(build, cfg, mag_model, say)
+    if cfg.noise.mode == "auto":  # the problem built (preintegrated) once, in the rounds
+        cfg, pb, auto = auto_noise(build, cfg, mag_model, say)
     t_auto = time.perf_counter() - t
     t = time.perf_counter()
-    pb = build(cfg, mag_model)
+    if auto is None:
+        pb = build(cfg, mag_model)
     t_pre = time.perf_counter() - t
     say(f"preintegrated {len(pb.pims)} intervals between {len(pb.t_s)} states")
-    sol = solve(pb, cfg, progress=say, start=None if auto is None else auto.last_point)
+    if auto is None:
+        sol = solve(pb, cfg, progress=say)
+    else:
+        sol = solve(pb, cfg, progress=say, start=auto.last_point, start_fixes=auto.last_fixes)
     sol.noise = auto
     timings = {"preintegration_s": t_pre, **sol.timings_s}
     if auto is not None:
@@ -355,6 +374,9 @@ def _summary(
             # (the calibration is its prior's mean); z is not estimated
             "hard_iron_sigma_t": [*(float(v) for v in sc[HARD]), None],
         },
+        # f = (1 + s) ⊙ f_measured − b_a per IMU axis (x, y, z)
+        "accel_scale": [float(v) for v in c[ACCEL_SCALE]],
+        "accel_scale_sigma": [float(v) for v in sc[ACCEL_SCALE]],
         "imu_bias": {
             "accel_mps2_mean": sol.bias[:, 0:3].mean(axis=0).tolist(),
             "gyro_radps_mean": sol.bias[:, 3:6].mean(axis=0).tolist(),
@@ -391,7 +413,8 @@ def _summary(
         + observability_warnings(pb, sol, obs)
         + _outage_warnings(pb, outages)
         + _rejected_warnings(pb, sol)
-        + noise_warnings(sol.noise),
+        + noise_warnings(sol.noise)
+        + prior_warnings(pb, sol, cfg, _estimated(pb, cfg)),
         "noise": noise_summary(cfg, sol.noise),
         "timings_s": timings,
         "iteration_history": sol.history,
@@ -497,21 +520,6 @@ def calibration_warnings(c: NDArray[np.float64], sigma: NDArray[np.float64]) -> 
 
 
 # How each calibration unknown is shown: (label, unit, factor from SI to the unit).
-CALIB_UNITS: dict[str, tuple[str, str, float]] = {
-    "arm_x_m": ("antenna arm x", "m", 1.0),
-    "arm_y_m": ("antenna arm y", "m", 1.0),
-    "arm_z_m": ("antenna arm z", "m", 1.0),
-    "latency_s": ("GNSS latency", "s", 1.0),
-    "x_c_m": ("x_c", "m", 1.0),
-    "mount_yaw_rad": ("IMU mounting yaw", "°", float(np.degrees(1.0))),
-    "mount_pitch_rad": ("IMU mounting pitch", "°", float(np.degrees(1.0))),
-    "hard_iron_dx_t": ("hard-iron correction x", "µT", 1e6),
-    "hard_iron_dy_t": ("hard-iron correction y", "µT", 1e6),
-    "soft_iron_dxx": ("soft-iron correction s_xx", "", 1.0),
-    "soft_iron_dyy": ("soft-iron correction s_yy", "", 1.0),
-    "soft_iron_dxy": ("soft-iron correction s_xy", "", 1.0),
-    "rear_slip_s": ("rear-axle slip", "ms", 1e3),
-}
 OBSERVABILITY_LIMIT = 0.5  # posterior σ above this fraction of the prior σ: a warning
 # What to do when an unknown is not determined by the drive.
 OBSERVABILITY_HINTS = {
@@ -522,6 +530,9 @@ OBSERVABILITY_HINTS = {
     "x_c_m": "x_c shows in turns of changing rate",
     "rear_slip_s": "the rear-axle slip shows against x_c only in turns taken at different "
     "speeds (x_c·ω against k·speed·ω); at one speed they are one unknown",
+    "accel_scale_z": "on a car the specific force's z is about g throughout, so the z scale and "
+    "the z bias are seen mostly as one effective bias b_z − s_z·g (well determined); their "
+    "split follows imu.accel_scale_prior_sigma and imu.accel_bias_prior_mps2",
 }
 NAMED_CORRELATIONS = (
     ("arm_x_m", "latency_s"),

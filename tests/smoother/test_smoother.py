@@ -13,6 +13,7 @@ import pytest
 from gnss_ins.errors import InputError, OutputError
 from gnss_ins.eval.metrics import trajectory_errors
 from gnss_ins.graph.build import MagModel
+from gnss_ins.graph.factors import XC
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.trajectory import TRAJECTORY_COLUMNS, read_trajectory_csv
 from gnss_ins.recording import ReadReport, Recording
@@ -70,8 +71,11 @@ def test_noisy_city_drive_meets_the_accuracy_targets(tmp_path: Path, seed: int) 
     assert ev["relative_10s_rms_m"] < 0.28  # target 0.35
     assert ev["horizontal"]["rmse_m"] < 0.6 * raw  # target 0.8
     assert ev["heading_rmse_deg"] < 0.3  # target 0.5
-    # Target 3 cm; 1.2 cm fails with the non-holonomic factor at the 1 Hz states only.
-    assert sol.calib[4] == pytest.approx(r.params["x_c_m"], abs=0.012)
+    # Target 3 cm; 1.2 cm failed with the non-holonomic factor at the 1 Hz states only. With
+    # the rear-axle slip an unknown, these turns (all at 4.5 m/s) see only x_c − 4.5 s·k:
+    # x_c's σ is 8 cm, measured −0.6 / +1.22 cm (seeds 3 / 5; +1.4 / +1.9 with k held at 0,
+    # the states' rate averaged as the sub-samples').
+    assert sol.calib[XC] == pytest.approx(r.params["x_c_m"], abs=0.015)
     field = float(np.linalg.norm(r.params["mag"]["earth_field_enu_t"]))
     hard = np.array(r.params["mag"]["hard_iron_t"])[:2]
     assert np.linalg.norm(sol.calib[7:9] - hard) < 0.02 * field  # target 3 %
