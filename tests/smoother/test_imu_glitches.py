@@ -90,6 +90,8 @@ def test_glitches_are_dropped_counted_and_cost_nothing(
     assert "imu_glitches_kept 8" in textk
     # Kept, the glitches cost metres and decimetres: the detector is what gives them back.
     assert evk["relative_10s_rms_m"] > 3 * ev0["relative_10s_rms_m"]
-    assert evk["heading_rmse_deg"] > 2 * ev0["heading_rmse_deg"]
+    # heading: 0.627° kept vs 0.179° before the rear-axle slip and the states' averaged rate
+    # in the non-holonomic rows; 0.33° vs 0.18° (1.8×) since
+    assert evk["heading_rmse_deg"] > 1.5 * ev0["heading_rmse_deg"]
     assert abs(sk["x_c_m"] - x_c) > 0.3
     assert abs(bk["x_c_m"] - x_c) > 1.0
