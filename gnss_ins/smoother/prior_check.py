@@ -42,6 +42,7 @@ CALIB_UNITS: dict[str, tuple[str, str, float]] = {
     "soft_iron_dxx": ("soft-iron correction s_xx", "", 1.0),
     "soft_iron_dyy": ("soft-iron correction s_yy", "", 1.0),
     "soft_iron_dxy": ("soft-iron correction s_xy", "", 1.0),
+    "rear_slip_s": ("rear-axle slip", "ms", 1e3),
     "accel_scale_x": ("accelerometer scale error x", "%", 100.0),
     "accel_scale_y": ("accelerometer scale error y", "%", 100.0),
     "accel_scale_z": ("accelerometer scale error z", "%", 100.0),

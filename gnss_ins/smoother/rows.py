@@ -7,7 +7,9 @@ a :class:`Point` (every variable of the drive as arrays) each factor of
 
 * GNSS, one per used fix: r = antenna − z + e, whitened by σ = (σ_h, σ_h, σ_v), Huber
   on the whitened norm s: ρ(s) = ½s² (s ≤ k), k s − ½k² (s > k);
-* non-holonomic, at the moving states and at the sub-samples between them: quadratic;
+* non-holonomic, at the moving states (with the rate averaged over ±½ sub-step, as at the
+  sub-samples: :attr:`Problem.nhc_omega_radps`) and at the sub-samples between them:
+  quadratic;
 * magnetometer heading, at the states with a magnetometer sample: Cauchy,
   ρ(s) = ½k² log(1 + (s/k)²).
 
@@ -204,7 +206,8 @@ def evaluate(
         parts = []
         ni = np.flatnonzero(pb.moving)
         if ni.size:
-            parts.append((ni, *nhc_residual(R[ni], v[ni], bias[ni], pb.omega_radps[ni], c)))
+            w_ni = pb.nhc_omega_radps[ni]
+            parts.append((ni, *nhc_residual(R[ni], v[ni], bias[ni], w_ni, c)))
         ss = pb.nhc_sub
         if ss is not None and ss.use.any():
             inc = sub_increments
