@@ -34,7 +34,7 @@ from gnss_ins.smoother.config import SmootherConfig, load_smoother_config
 from gnss_ins.smoother.run import smooth_recording
 
 SIM_TOML = Path(__file__).resolve().parents[1] / "configs" / "smoother-sim.toml"
-HELD = 1e-8  # the prior σ that holds the scale at zero
+HELD = (1e-8, 1e-8, 1e-8)  # the prior σ that holds the scale at zero
 
 
 def run(seed: int, minutes: float, scale_z: float, scfg: SmootherConfig) -> dict[str, float]:

@@ -45,11 +45,16 @@ class ImuNoise:
     integration_sigma: float = field(default=1.0e-4, metadata=span(1e-10, 1.0))
     gyro_bias_prior_radps: float = field(default=5.0e-3, metadata=span(1e-7, 1.0))
     accel_bias_prior_mps2: float = field(default=0.2, metadata=span(1e-6, 10.0))
-    # the accelerometer's scale error s per axis (f = (1 + s) ⊙ f_m − b_a), prior N(0, σ²).
-    # A car drive determines x and y (speed changes, turns); on z, f ≈ g throughout, so only
-    # b_z − s_z·g is seen and the split between the two follows this σ and
-    # accel_bias_prior_mps2 (equal weight at 0.02 and 0.2 m/s²: 0.02 · 9.8 ≈ 0.2).
-    accel_scale_prior_sigma: float = field(default=0.02, metadata=span(1e-8, 0.5))
+    # the accelerometer's scale error s per axis x, y, z (f = (1 + s) ⊙ f_m − b_a), prior
+    # N(0, σ²). A 10-min car drive sees x and y only to 0.25-0.4 % (speed changes, turns):
+    # with a loose prior (2 %) their estimates wander further than a VN-100's own error
+    # (~0.1 %) and the relative 10 s error gets worse (benchmarks/default_model.py, 0.165 ->
+    # 0.192 m on one car), hence 0.2 %. On z, f ≈ g throughout, so only b_z − s_z·g is seen
+    # and the split between the two follows this σ and accel_bias_prior_mps2 (equal weight
+    # at 0.02 and 0.2 m/s²: 0.02 · 9.8 ≈ 0.2).
+    accel_scale_prior_sigma: tuple[float, float, float] = field(
+        default=(0.002, 0.002, 0.02), metadata=span(1e-8, 0.5)
+    )
 
 
 @dataclass(frozen=True)

@@ -170,7 +170,8 @@ def starting_config(
     if bad:
         raise ConfigError(f"{imu_file}: unknown [imu] keys {', '.join(bad)}")
     try:
-        new_imu = replace(cfg.imu, **{k: float(v) for k, v in imu.items()})
+        values: dict[str, Any] = {k: float(v) for k, v in imu.items()}
+        new_imu = replace(cfg.imu, **values)
     except (TypeError, ValueError):
         raise ConfigError(f"{imu_file}: [imu] values must be numbers") from None
     for k in imu:

@@ -41,7 +41,7 @@ def _drive(scale_z: float, imu_errors: bool) -> SimResult:
     return simulate(dataclasses.replace(cfg, imu=imu))
 
 
-def _with_imu(cfg: SmootherConfig, **changes: float) -> SmootherConfig:
+def _with_imu(cfg: SmootherConfig, **changes: object) -> SmootherConfig:
     return dataclasses.replace(cfg, imu=dataclasses.replace(cfg.imu, **changes))
 
 
@@ -52,7 +52,10 @@ def scaled() -> SimResult:
 
 @pytest.fixture(scope="module")
 def scaled_solved(scaled: SimResult) -> tuple[Any, Any, np.ndarray]:
-    pb, sol, _, _ = smooth_recording(as_read(scaled), SIM_CFG)
+    # every axis at a 2 % prior, so what the drive itself determines shows (the shipped
+    # x, y prior is 0.2 %, tighter than the drive sees them)
+    cfg = _with_imu(SIM_CFG, accel_scale_prior_sigma=(0.02,) * 3)
+    pb, sol, _, _ = smooth_recording(as_read(scaled), cfg)
     return pb, sol, calibration_truth(pb, sol, scaled.truth, scaled.params)
 
 
@@ -100,7 +103,7 @@ def test_a_prior_far_from_the_truth_is_warned(scaled: SimResult) -> None:
     """The scale held at zero and a z bias prior of 0.05 m/s²: the z bias takes the scale's
     0.19 m/s² (measured 0.188 at its farthest, 3.8 prior σ); the warning names it, its
     value and its prior σ."""
-    cfg = _with_imu(SIM_CFG, accel_scale_prior_sigma=1e-8, accel_bias_prior_mps2=0.05)
+    cfg = _with_imu(SIM_CFG, accel_scale_prior_sigma=(1e-8,) * 3, accel_bias_prior_mps2=0.05)
     pb, sol, _, _ = smooth_recording(as_read(scaled), cfg)
     warnings = prior_warnings(pb, sol, cfg, _estimated(pb, cfg))
     z = [w for w in warnings if w.startswith("accelerometer bias z")]
