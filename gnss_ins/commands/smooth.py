@@ -68,7 +68,7 @@ def add_parser(sub: SubParsers) -> None:
         help="config: every σ as the config gives it; auto: scale each factor group's σ "
         "(IMU, non-holonomic, magnetometer, GNSS) by variance components estimated in the "
         "solve, the residuals' time correlation accounted for (default: the config's "
-        "[noise] mode, config)",
+        "[noise] mode, auto)",
     )
     p.add_argument("--overwrite", action="store_true", help="replace a non-empty run folder")
     add_read_options(p)

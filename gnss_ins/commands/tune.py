@@ -5,9 +5,13 @@ from __future__ import annotations
 import argparse
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from gnss_ins.commands.options import SubParsers, add_calib_options, add_read_options
 from gnss_ins.progress import Progress
+
+if TYPE_CHECKING:
+    from gnss_ins.smoother.config import SmootherConfig
 
 
 def add_parser(sub: SubParsers) -> None:
@@ -120,7 +124,9 @@ def run(args: argparse.Namespace) -> int:
     params = parameters(args.params)
     study_opts = _options(args, None)
     source = f"config {args.config}" if args.config else "default"
-    start, origins = starting_config(study_opts.smoother, source, args.imu_noise)
+    start, origins = starting_config(
+        tuned_noise_mode(study_opts.smoother, args.config), source, args.imu_noise
+    )
     from dataclasses import replace
 
     study_opts = replace(study_opts, smoother=start)
@@ -147,3 +153,17 @@ def run(args: argparse.Namespace) -> int:
     for f in files:
         print(f"  wrote {f}")
     return 0
+
+
+def tuned_noise_mode(cfg: SmootherConfig, path: Path | None) -> SmootherConfig:
+    """tune chooses the σ itself, so its runs use them as written (``[noise] mode =
+    "config"``) unless the file asks for "auto" in so many words (refused by run_tune:
+    the scales would undo every σ it tries); the shipped default, "auto", is not asked."""
+    from dataclasses import replace
+
+    from gnss_ins.config import read_toml
+
+    written = read_toml(path).get("noise", {}).get("mode") if path is not None else None
+    if written == "auto":
+        return cfg
+    return replace(cfg, noise=replace(cfg.noise, mode="config"))

@@ -172,8 +172,8 @@ class NoiseConfig:
     # "config": every σ as written here; "auto": each factor group's σ (IMU, non-holonomic,
     # magnetometer, GNSS white, GNSS Gauss-Markov) scaled by variance components estimated
     # in the solve, and the Gauss-Markov correlation time by its likelihood
-    # (gnss_ins/smoother/noise_auto.py; `smooth --noise auto`)
-    mode: str = field(default="config", metadata={"choices": ("config", "auto")})
+    # (gnss_ins/smoother/noise_auto.py; the default: the best estimate, README)
+    mode: str = field(default="auto", metadata={"choices": ("config", "auto")})
     max_rounds: int = field(default=8, metadata=span(1, 20))  # solves to estimate the scales
     tolerance: float = field(default=0.05, metadata=span(1e-4, 1.0))  # relative: settled
     # true: "auto" also estimates the GNSS error's Gauss-Markov σ and correlation time (off

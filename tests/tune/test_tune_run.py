@@ -102,6 +102,19 @@ def test_tune_refuses_a_config_that_scales_the_sigma_itself(
     assert 'mode = "auto"' in err and "Traceback" not in err and len(err.splitlines()) == 1
 
 
+def test_tune_runs_its_sigma_as_written_unless_the_file_asks_for_auto(tmp_path: Path) -> None:
+    from gnss_ins.commands.tune import tuned_noise_mode
+
+    assert SmootherConfig().noise.mode == "auto"  # the shipped default
+    plain = tmp_path / "plain.toml"
+    plain.write_text("[nhc]\nsigma_lateral_mps = 0.2\n", encoding="utf-8")
+    asked = tmp_path / "asked.toml"
+    asked.write_text('[noise]\nmode = "auto"\n', encoding="utf-8")
+    assert tuned_noise_mode(SmootherConfig(), None).noise.mode == "config"
+    assert tuned_noise_mode(SmootherConfig(), plain).noise.mode == "config"
+    assert tuned_noise_mode(SmootherConfig(), asked).noise.mode == "auto"  # refused: above
+
+
 def test_starting_config_takes_the_allan_imu_values(tmp_path: Path) -> None:
     f = tmp_path / "imu_noise.toml"
     f.write_text("[imu]\ngyro_noise_density_radps_rthz = 1e-4  # from allan\n")
