@@ -15,10 +15,11 @@ then the table of the README's "How long can the IMU bridge an outage on drive1?
 report's table). ``--readme README.md`` writes it there, between the
 ``<!-- outage-table -->`` markers; ``--from STUDY`` reads a study folder this script (or
 ``gnss-ins study outage``) wrote instead of running the study again. ``--noise`` and
-``--accel-scale-prior-sigma`` change the smoother's config (1e-8 holds the accelerometer's
-scale at zero: the model before it was an unknown). Measured at 30 s (places 70, 168, 301,
-486, 599 s): defaults 0.92 m held → 0.91 m estimated, ``--noise auto`` 0.65 → 0.69 m; x_c
-0.927-0.930 → 0.922-0.925 m and 1.193-1.218 → 1.199-1.223 m.
+``--accel-scale-prior-sigma`` change the smoother's config (one σ for the three axes; 1e-8
+holds the accelerometer's scale at zero: the model before it was an unknown). Measured at
+30 s (places 70, 168, 301, 486, 599 s): defaults 0.92 m held → 0.91 m estimated,
+``--noise auto`` 0.65 → 0.69 m; x_c 0.927-0.930 → 0.922-0.925 m and 1.193-1.218 →
+1.199-1.223 m. ``--noise`` defaults to the shipped mode (auto).
 """
 
 from __future__ import annotations
@@ -98,7 +99,7 @@ def main() -> None:
     ap.add_argument("-o", "--output", type=Path, help="keep the study folder here")
     ap.add_argument("--from", dest="source", type=Path, help="read this study folder instead")
     ap.add_argument("--readme", type=Path, help="write the table into this README")
-    ap.add_argument("--noise", choices=("config", "auto"), default="config")
+    ap.add_argument("--noise", choices=("config", "auto"), default=SmootherConfig().noise.mode)
     ap.add_argument("--accel-scale-prior-sigma", type=float, help="imu.accel_scale_prior_sigma")
     args = ap.parse_args()
     if args.source is not None:
@@ -125,8 +126,9 @@ def _run(args: argparse.Namespace) -> list[dict[str, str]]:
         noise=dataclasses.replace(smoother.noise, mode=args.noise),
         imu=dataclasses.replace(
             smoother.imu,
-            accel_scale_prior_sigma=args.accel_scale_prior_sigma
-            or smoother.imu.accel_scale_prior_sigma,
+            accel_scale_prior_sigma=(args.accel_scale_prior_sigma,) * 3
+            if args.accel_scale_prior_sigma
+            else smoother.imu.accel_scale_prior_sigma,
         ),
     )
     opts = StudyOptions(smoother=smoother, calibration=cal, calibration_source="the team's circles")
