@@ -538,9 +538,6 @@ OBSERVABILITY_HINTS = {
     "x_c_m": "x_c shows in turns of changing rate",
     "rear_slip_s": "the rear-axle slip shows against x_c only in turns taken at different "
     "speeds (x_c·ω against k·speed·ω); at one speed they are one unknown",
-    "accel_scale_z": "on a car the specific force's z is about g throughout, so the z scale and "
-    "the z bias are seen mostly as one effective bias b_z − s_z·g (well determined); their "
-    "split follows imu.accel_scale_prior_sigma and imu.accel_bias_prior_mps2",
 }
 NAMED_CORRELATIONS = (
     ("arm_x_m", "latency_s"),
@@ -579,11 +576,20 @@ def observability(pb: Problem, sol: Solution, cfg: SmootherConfig) -> dict[str, 
     return out
 
 
+# Unknowns whose prior is the sensor's own specification (a VN-100's scale errors): that
+# the drive adds little to it is expected, not something to act on; the ratio stays in
+# summary.json's calibration_observability and the report's table, without a warning.
+PRIOR_IS_THE_SPECIFICATION = frozenset({"accel_scale_x", "accel_scale_y", "accel_scale_z"})
+
+
 def observability_warnings(pb: Problem, sol: Solution, obs: dict[str, float | None]) -> list[str]:
-    """A warning for every unknown whose posterior σ exceeds half its prior σ."""
+    """A warning for every unknown whose posterior σ exceeds half its prior σ (but those of
+    :data:`PRIOR_IS_THE_SPECIFICATION`)."""
     out = []
     for name, ratio in obs.items():
         if ratio is None or ratio <= OBSERVABILITY_LIMIT or sol.sigma_calib is None:
+            continue
+        if name in PRIOR_IS_THE_SPECIFICATION:
             continue
         k = CALIB.index(name)
         label, unit, f = CALIB_UNITS[name]

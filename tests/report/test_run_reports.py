@@ -293,7 +293,7 @@ def test_console_last_lines(run: tuple[Path, SmoothResult]) -> None:
     )
     assert f"baseline {w['baseline']['median']:.2f}" in text
     assert "against the truth: horizontal RMSE smoother" in text
-    assert not any(re.search(r"\d\.\d{5,}", line) for line in lines)  # rounded
+    assert not [ln for ln in lines if re.search(r"\d\.\d{5,}", ln)]  # rounded
     # Why the solve stopped, said once ("converged: relative cost decrease ...").
     assert lines[0].count("converged") == 1 and s["stop_reason"] in lines[0]
     # Without an outage the baseline's numbers still show: its distance from the smoother,

@@ -20,9 +20,13 @@ def test_smoother_toml_is_the_defaults() -> None:
 
 
 def test_sim_toml_changes_only_noise_levels() -> None:
+    """The simulator's σ, used as written (the shipped default rescales them: auto)."""
     sim = load_smoother_config(CONFIGS / "smoother-sim.toml")
     default = SmootherConfig()
-    assert dataclasses.replace(sim, imu=default.imu, mag=default.mag, nhc=default.nhc) == default
+    assert default.noise.mode == "auto" and sim.noise.mode == "config"
+    assert sim.noise == dataclasses.replace(default.noise, mode="config")
+    same = dataclasses.replace(sim, imu=default.imu, mag=default.mag, nhc=default.nhc)
+    assert dataclasses.replace(same, noise=default.noise) == default
     assert sim.imu.accel_noise_density_mps2_rthz < default.imu.accel_noise_density_mps2_rthz
     assert sim.mag.sigma_deg < default.mag.sigma_deg
     same_sigma = dataclasses.replace(

@@ -16,7 +16,7 @@ from gnss_ins.cli import main
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
 
-# Measured on this drive (city, 150 s, seed 2, 8 glitches of 140 m/s², shipped defaults,
+# Measured on this drive (city, 150 s, seed 2, 8 glitches of 140 m/s², the config's σ,
 # calibrated from simulated circles): clean / dropped / kept: relative 10 s error
 # 0.519 / 0.520 / 3.47 m, heading RMSE 0.179 / 0.175 / 0.627°, x_c error +1.3 / +1.1 /
 # +140 cm; the baseline's x_c 0.303 / 0.306 / 2.57 m. Dropped against clean, with room
@@ -32,6 +32,9 @@ def _smooth(
 ) -> tuple[dict[str, Any], dict[str, Any], str]:
     argv = ["smooth", str(sim / "drive.bag"), "-o", str(out), "--truth", str(sim / "truth.csv")]
     circles = sim.parent / "circles" / "drive.bag"  # for the baseline (and the same for all)
+    # σ as written (--noise config): the default's estimated σ move with any change of the
+    # data (8 samples fewer), which is not what this compares
+    argv += ["--noise", "config"]
     assert main([*argv, "--calib-from", str(circles), "--quiet", *extra]) == 0
     text = capsys.readouterr().out
     summary = json.loads((out / "summary.json").read_text())

@@ -489,7 +489,7 @@ def test_gauss_markov_sigma_and_tau_on_a_simulated_drive(tmp_path: Path) -> None
     assert tau is not None and fit.tau_determined and not fit.bound
     sigma_h = cfg.gnss.correlated_sigma_h_m * auto.scales["gnss_gm"]
     assert sigma_h == pytest.approx(1.20, rel=0.05)  # measured
-    assert tau == pytest.approx(29.1, rel=0.05)  # measured (31.9 before the slip unknown)
+    assert tau == pytest.approx(31.1, rel=0.05)  # measured (31.9 before the slip unknown)
     assert fit.tau_relative_se == pytest.approx(0.38, abs=0.05)
     assert abs(np.log(sigma_h / 1.0)) < 2 * fit.scale_relative_se  # the truth within 2σ
     assert abs(np.log(tau / 20.0)) < 2 * fit.tau_relative_se

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -10,6 +12,7 @@ from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import as_read, simulate
 from gnss_ins.smoother.run import (
     OBSERVABILITY_LIMIT,
+    PRIOR_IS_THE_SPECIFICATION,
     calibration_correlations,
     observability,
     observability_warnings,
@@ -20,8 +23,12 @@ from tests.smoother.test_smoother import SIM_CFG
 
 def test_a_level_city_drive_cannot_see_the_antenna_height() -> None:
     r = simulate(resolve_sim_config("city", duration_s=300.0, seed=4))
-    pb, sol, _, _ = smooth_recording(as_read(r), SIM_CFG)
-    obs = observability(pb, sol, SIM_CFG)
+    # every accelerometer-scale axis at a 2 % prior, so what the drive itself sees shows (the
+    # shipped x, y prior, 0.2 %, is the sensor's class: tighter than a drive sees them)
+    imu = dataclasses.replace(SIM_CFG.imu, accel_scale_prior_sigma=(0.02, 0.02, 0.02))
+    cfg = dataclasses.replace(SIM_CFG, imu=imu)
+    pb, sol, _, _ = smooth_recording(as_read(r), cfg)
+    obs = observability(pb, sol, cfg)
     assert set(obs) == set(CALIB)  # everything is estimated with the sim config
     # Only p_z + l_z shows on level roads: the marginal is the prior's (measured 0.97).
     assert obs["arm_z_m"] == pytest.approx(1.0, abs=0.05)
@@ -34,9 +41,11 @@ def test_a_level_city_drive_cannot_see_the_antenna_height() -> None:
     assert 0.5 < obs["accel_scale_z"] < 0.9
     warned = [k for k, v in obs.items() if v is not None and v > OBSERVABILITY_LIMIT]
     texts = observability_warnings(pb, sol, obs)
-    assert len(texts) == len(warned) and "arm_z_m" in warned
+    assert "arm_z_m" in warned and "accel_scale_z" in warned
+    # an unknown whose prior is the sensor's specification is not warned about
+    assert len(texts) == len([k for k in warned if k not in PRIOR_IS_THE_SPECIFICATION])
     assert any(t.startswith("antenna arm z") and "gnss.arm_prior_m[2]" in t for t in texts)
-    assert any(t.startswith("accelerometer scale error z") and "b_z − s_z·g" in t for t in texts)
+    assert not any(t.startswith("accelerometer scale") for t in texts)
     corr = {(c["a"], c["b"]): c["r"] for c in calibration_correlations(sol)}
     assert corr[("soft_iron_dxx", "soft_iron_dyy")] < -0.9  # the scale prior ties them (−0.97)
     assert -1.0 <= corr[("arm_z_m", "p_z_m")] < -0.3  # they trade (measured −0.52)

@@ -4,6 +4,7 @@ does, and its σ describe its errors."""
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from dataclasses import replace
 from pathlib import Path
@@ -36,13 +37,18 @@ def test_the_score_prefers_the_simulator_matched_noise_model(
     city: tuple[Drive, list[tuple[float, float]]],
 ) -> None:
     """Measured (benchmarks/withheld_score_ranking.py, seed 3): NLL sim-matched 2.27,
-    defaults 2.49, GM σ/4 3.97, no GM 5.93 — the truth's order (rel. 10 s error 0.20, 0.65,
-    0.34, 0.52 m); the antenna's median error puts the sim-matched config last but one."""
+    the shipped σ as written 2.49, GM σ/4 3.97, no GM 5.93 — the truth's order (rel. 10 s
+    error 0.20, 0.65, 0.34, 0.52 m); the antenna's median error puts the sim-matched config
+    last but one. The default (the shipped σ scaled by --noise auto) 2.26."""
     drive, windows = city
     sim = load_smoother_config(SIM_CONFIG)
+    shipped = SmootherConfig()
     cfgs = {
         "sim": sim,
-        "defaults": SmootherConfig(),
+        "config": dataclasses.replace(
+            shipped, noise=dataclasses.replace(shipped.noise, mode="config")
+        ),
+        "defaults": shipped,
         "gm_sigma/4": config_at(sim, {"gnss_gm_sigma": -math.log(4.0)}),
     }
     scores = {}
@@ -50,7 +56,8 @@ def test_the_score_prefers_the_simulator_matched_noise_model(
         pb, sol, _, _ = smooth_recording(drive.rec, cfg, outages_s=windows)
         scores[name] = smoother_withheld(drive, pb, sol, drive.withheld(tuple(windows)))
     nll = {k: s.nll for k, s in scores.items()}
-    assert nll["sim"] < nll["defaults"] - 0.1
+    assert nll["sim"] < nll["config"] - 0.1
+    assert nll["defaults"] < nll["config"] - 0.1  # auto: from the shipped σ near the sim's
     assert nll["sim"] < nll["gm_sigma/4"] - 0.5
     assert 0.7 < scores["sim"].sigma_ratio_rms < 1.1  # measured 0.87
     assert scores["gm_sigma/4"].sigma_ratio_rms > 1.4  # overconfident: measured 1.80

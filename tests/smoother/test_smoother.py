@@ -20,7 +20,7 @@ from gnss_ins.recording import ReadReport, Recording
 from gnss_ins.series import GnssSeries
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, simulate, write_simulation
-from gnss_ins.smoother.config import SmootherConfig, load_smoother_config
+from gnss_ins.smoother.config import NoiseConfig, SmootherConfig, load_smoother_config
 from gnss_ins.smoother.run import run_smooth, smooth_recording
 
 
@@ -40,8 +40,11 @@ def _true_mag(r: SimResult) -> MagModel:
 
 def test_noiseless_drive_comes_back(tmp_path: Path) -> None:
     r, rec = _sim(tmp_path, "city", 300.0, 2, noiseless=True)
+    # σ as written: a noiseless drive has no noise for the default (auto) to estimate (its
+    # residuals are the model's own approximations; the scales run to their clip)
+    cfg = dataclasses.replace(SmootherConfig(), noise=NoiseConfig(mode="config"))
     _, sol, traj, _ = smooth_recording(
-        rec, SmootherConfig(), mag_model=_true_mag(r), declination_deg=r.params["declination_deg"]
+        rec, cfg, mag_model=_true_mag(r), declination_deg=r.params["declination_deg"]
     )
     assert sol.converged
     ev = trajectory_errors(traj, r.truth)
@@ -290,7 +293,9 @@ def test_gps_only_at_the_start_and_outage_at_the_end(tmp_path: Path) -> None:
     assert sol.converged and len(traj) >= 119  # states continue at 1 Hz without fixes
     assert sol.sigma_p is not None
     last_fix = int(np.flatnonzero(pb.fix_used)[-1])
-    assert sol.sigma_p[-1, 0] > 3 * sol.sigma_p[last_fix, 0]
+    # 80 s on the IMU alone: σ 1.69× the last fix's with the default's estimated σ (the
+    # simulated IMU is better than the shipped σ, which gave 3.4×)
+    assert sol.sigma_p[-1, 0] > 1.5 * sol.sigma_p[last_fix, 0]
     # The same as an outage covering the end, through the outage option.
     _, sol2, _, _ = smooth_recording(
         rec,

@@ -89,9 +89,11 @@ def test_drive1_outage_study_aligns_each_estimator(real_dir: Path, tmp_path: Pat
     assert int(s["withheld_n"]) == int(b["withheld_n"]) == 30
     # the smoother's own prediction of the withheld fixes is scored too (tune's score);
     # the baseline states no σ and no correlated error: no prediction
-    assert float(s["withheld_nll"]) == pytest.approx(2.31, abs=0.1)  # measured 2.306
-    assert float(s["prediction_median_m"]) == pytest.approx(0.94, abs=0.1)  # measured 0.939
-    assert float(s["error_over_sigma_rms"]) == pytest.approx(0.61, abs=0.06)  # measured 0.611
+    # (measured with the default, --noise auto; with the shipped σ as written 2.306 / 0.939
+    # m / 0.611)
+    assert float(s["withheld_nll"]) == pytest.approx(1.64, abs=0.1)  # measured 1.639
+    assert float(s["prediction_median_m"]) == pytest.approx(0.59, abs=0.06)  # measured 0.594
+    assert float(s["error_over_sigma_rms"]) == pytest.approx(0.50, abs=0.05)  # measured 0.497
     assert b["withheld_nll"] == "" and b["error_over_sigma_rms"] == ""
     study = tomllib.loads((out / "study.toml").read_text())
     (window,) = study["plan"]["placement"][0]["windows"]

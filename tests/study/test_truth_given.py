@@ -62,9 +62,9 @@ def test_failed_runs_show_the_first_reason(
     tune = ["tune", str(imu), str(gps), "-o", str(tmp_path / "t.toml"), "--truth", str(truth)]
     tune += ["--params", "nhc", "--windows", "1", "--folds", "1", "--refine-runs", "0"]
     tune += ["--duration", "10", "--workers", "1", "--quiet"]
-    assert main(tune) == 2
+    assert main(tune) == 2  # tune reads the drive (and its truth) once, before any run
     err = capsys.readouterr().err
-    assert f"every tuning run failed; the first: {first}" in err
+    assert err.startswith("gnss-ins: error: ") and first.split(": ", 1)[1] in err
     assert err.count("\n") == 1
 
 
