@@ -83,6 +83,7 @@ from gnss_ins.conventions import (
 from gnss_ins.errors import ConfigError, InputError, OutputError
 from gnss_ins.eval.metrics import trajectory_at
 from gnss_ins.geo import LocalFrame
+from gnss_ins.io.fixedtext import format_rows
 from gnss_ins.io.output import write_text_file
 from gnss_ins.io.trajectory import FixTable, read_fixes_csv, read_trajectory_csv
 from gnss_ins.series import Trajectory
@@ -402,17 +403,12 @@ def fixes_tum_text(run: Run) -> str:
         "(identity quaternion): compare positions only (evo_ape's default)",
         "# timestamp x y z qx qy qz qw",
     ]
-    for stamp, pi in zip(f.valid_ns.tolist(), p, strict=True):
-        lines.append(f"{_stamp_s(stamp)} {pi[0]:.4f} {pi[1]:.4f} {pi[2]:.4f} 0 0 0 1")
-    return "\n".join(lines) + "\n"
+    sec, ns = np.divmod(f.valid_ns, NS_PER_S)  # seconds.nanoseconds, floored
+    rows = format_rows("%d.%09d %.4f %.4f %.4f 0 0 0 1\n", [sec, ns, *p[:, :3].T])
+    return "\n".join(lines) + "\n" + rows
 
 
 # --- text formats --------------------------------------------------------------------------
-
-
-def _stamp_s(stamp_ns: int) -> str:
-    sec, ns = divmod(int(stamp_ns), NS_PER_S)
-    return f"{sec}.{ns:09d}"
 
 
 def tum_text(track: Track, frame: LocalFrame, frame_id: str = "imu_link") -> str:
@@ -426,11 +422,9 @@ def tum_text(track: Track, frame: LocalFrame, frame_id: str = "imu_link") -> str
         "in ENU",
         "# timestamp x y z qx qy qz qw",
     ]
-    sec, ns = np.divmod(track.trajectory.stamp_ns, NS_PER_S)  # the stamp as _stamp_s has it
-    row = "%d.%09d %.4f %.4f %.4f %.9f %.9f %.9f %.9f"  # one % per row: 10x faster
-    cols = np.column_stack([p[:, :3], q]).tolist()
-    lines += [row % (s, n, *c) for s, n, c in zip(sec.tolist(), ns.tolist(), cols, strict=True)]
-    return "\n".join(lines) + "\n"
+    sec, ns = np.divmod(track.trajectory.stamp_ns, NS_PER_S)  # seconds.nanoseconds, floored
+    row = "%d.%09d %.4f %.4f %.4f %.9f %.9f %.9f %.9f\n"
+    return "\n".join(lines) + "\n" + format_rows(row, [sec, ns, *p[:, :3].T, *q.T])
 
 
 def kitti_text(track: Track, frame: LocalFrame) -> str:
@@ -505,21 +499,9 @@ def kml_text(run: Run, tracks: list[Track]) -> str:
         style.linestyle.width = _KML_WIDTH.get(tr.name, 2)
         style.iconstyle.color = style.linestyle.color
         folder = kml.newfolder(name=tr.name)
-        t = tr.trajectory
-        track = folder.newgxtrack(name=f"{tr.name} trajectory")
+        track = folder.newgxtrack(name=f"{tr.name} trajectory")  # its points: below
         track.altitudemode = simplekml.AltitudeMode.clamptoground
         track.style = style
-        track.newwhen(_iso_all(t.stamp_ns))
-        track.newgxcoord(
-            list(
-                zip(
-                    np.round(t.lon_deg, 9).tolist(),
-                    np.round(t.lat_deg, 9).tolist(),
-                    np.round(t.alt_m, 3).tolist(),
-                    strict=True,
-                )
-            )
-        )
     marks = kml.newfolder(name="markers")
     for name, text, a, b in _markers(run):
         lon, lat, alt = _position_at(tracks[0], a)
@@ -530,10 +512,36 @@ def kml_text(run: Run, tracks: list[Track]) -> str:
             pt.timespan.begin, pt.timespan.end = _iso(a), _iso(b)
     # Not pretty-printed: simplekml does that through minidom, 3x slower than the rest.
     out: str = kml.kml(format=False)
+    # Each gx:Track's points go in as text, where simplekml writes them (right after the
+    # opening tag, one per track in the order of ``tracks``: simplekml escapes "<" in names).
+    parts = out.split(_GX_TRACK)
+    if len(parts) != len(tracks) + 1:
+        raise OutputError(f"KML: {len(parts) - 1} gx:Track elements for {len(tracks)} tracks")
+    out = parts[0] + "".join(
+        _GX_TRACK + _gx_track_points(tr.trajectory) + rest
+        for tr, rest in zip(tracks, parts[1:], strict=True)
+    )
     if run.fixes is not None:  # the fixes' own folder, written here: one Placemark a fix
         end = out.rindex("</Document>")
         out = out[:end] + _kml_fixes_folder(_reference_fixes(run)) + out[end:]
     return '<?xml version="1.0" encoding="UTF-8"?>\n' + out + "\n"
+
+
+_GX_TRACK = "<gx:Track>"
+
+
+def _gx_track_points(t: Trajectory) -> str:
+    """A gx:Track's ``<when>`` and ``<gx:coord>`` elements, as simplekml writes them (the
+    same text: lon and lat rounded to 9 decimals, alt to 3, each as Python prints it).
+    Formatted directly: through simplekml's objects 36 000 points cost 0.3 s, as text 40 ms."""
+    whens = "".join([f"<when>{w}</when>" for w in _iso_all(t.stamp_ns)])
+    lon_lat_alt = np.column_stack(
+        [np.round(t.lon_deg, 9), np.round(t.lat_deg, 9), np.round(t.alt_m, 3)]
+    )
+    coords = ("<gx:coord>%r %r %r</gx:coord>" * len(lon_lat_alt)) % tuple(
+        lon_lat_alt.ravel().tolist()
+    )
+    return whens + coords
 
 
 def _kml_fixes_folder(f: FixTable) -> str:
