@@ -40,6 +40,7 @@ from gnss_ins.baseline.core import BaselineResult, compute_baseline
 from gnss_ins.baseline.gps import Outage, parse_outage
 from gnss_ins.config import Config, config_to_toml
 from gnss_ins.errors import InputError
+from gnss_ins.heap import frozen_heap
 from gnss_ins.io.export import write_default_exports
 from gnss_ins.io.jsonfile import json_text, jsonable, write_summary
 from gnss_ins.io.load import load_recording
@@ -308,9 +309,10 @@ def write_run_folder(
     ):
         (stage / name).write_text(text, encoding="utf-8")
         files.append(stage / name)
-    images = write_figures(res, cal, drive, stage / "figures", cfg, figures, say)
-    files += sorted((stage / "figures").iterdir())  # a pdf's PNG copy too
-    files.append(write_html(stage / "report.html", res, summary, images))
-    say("writing the exports (TUM of the IMU and of base_link, KML)")
-    files += write_default_exports(stage)
+    with frozen_heap():
+        images = write_figures(res, cal, drive, stage / "figures", cfg, figures, say)
+        files += sorted((stage / "figures").iterdir())  # a pdf's PNG copy too
+        files.append(write_html(stage / "report.html", res, summary, images))
+        say("writing the exports (TUM of the IMU and of base_link, KML)")
+        files += write_default_exports(stage)
     return files

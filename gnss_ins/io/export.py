@@ -440,7 +440,8 @@ def _iso_all(stamp_ns: NDArray[np.int64]) -> list[str]:
     text = np.datetime_as_string(
         np.asarray(stamp_ns, dtype=np.int64).astype("datetime64[ns]"), unit="ms", timezone="UTC"
     )
-    return [str(x) for x in text]
+    out: list[str] = text.tolist()
+    return out
 
 
 def _iso(stamp_ns: int) -> str:

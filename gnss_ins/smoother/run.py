@@ -48,6 +48,7 @@ from gnss_ins.graph.factors import (
     XC,
     soft_iron_correction,
 )
+from gnss_ins.heap import frozen_heap
 from gnss_ins.io.export import write_default_exports
 from gnss_ins.io.jsonfile import write_json, write_summary
 from gnss_ins.io.load import load_recording
@@ -795,7 +796,7 @@ def run_smooth(
                     write_json(stage / "comparison.json", comparison)
         say("drawing the figures and the report")
         t = time.perf_counter()
-        with folder.writing():
+        with folder.writing(), frozen_heap():
             from gnss_ins.smoother.report import write_smoother_report
 
             write_smoother_report(
