@@ -175,3 +175,27 @@ def test_the_calibration_figure_marks_the_samples_left_out() -> None:
     assert len(marked.get_xdata(orig=True)) == 100
     every = fg.calibration_figure(field, field, ellipse, 20e-6, "t")  # no mask: all used
     assert not any(str(x.get_label()).startswith("left out") for x in every.axes[0].lines)
+
+
+def test_png_bytes_decode_to_the_same_pixels() -> None:
+    """The report's own PNG writer: RGB when opaque, RGBA otherwise, read back exactly."""
+    rng = np.random.default_rng(5)
+    rgba = rng.integers(0, 256, size=(7, 11, 4), dtype=np.uint8)
+    rgba[..., 3] = 255
+    opaque = PILImage.open(io.BytesIO(fg.png_bytes(rgba)))
+    assert opaque.mode == "RGB" and opaque.size == (11, 7)
+    assert np.array_equal(np.asarray(opaque), rgba[..., :3])
+    rgba[3, 4, 3] = 17
+    seen = PILImage.open(io.BytesIO(fg.png_bytes(rgba)))
+    assert seen.mode == "RGBA" and np.array_equal(np.asarray(seen), rgba)
+
+
+def test_a_saved_figure_has_the_pixels_savefig_draws(tmp_path: Path) -> None:
+    fig = fg.new_figure(6.0, 3.0)
+    plot(fig.subplots(), np.arange(1000.0), np.sin(np.arange(1000.0) / 30.0), lw=1.0)
+    ours = np.asarray(PILImage.open(fg.save_figure(fig, tmp_path / "f").path).convert("RGB"))
+    buf = io.BytesIO()
+    with fg._resolution(SCREEN_DPI):
+        fig.savefig(buf, dpi=SCREEN_DPI, format="png")
+    theirs = np.asarray(PILImage.open(buf).convert("RGB"))
+    assert np.array_equal(ours, theirs)
