@@ -14,7 +14,7 @@ import pytest
 import gnss_ins.io.output
 from gnss_ins.cli import main
 from gnss_ins.errors import OutputError
-from gnss_ins.io.output import RunFolder, StagedFiles
+from gnss_ins.io.output import RunFolder, StagedFiles, target_name
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
 
@@ -235,3 +235,10 @@ def test_run_folder_helper(tmp_path: Path) -> None:
     with pytest.raises(OutputError, match="exists already"), StagedFiles([tmp_path / "a.json"]):
         pass  # pragma: no cover
     _no_staging_left(tmp_path)
+
+
+def test_a_staging_folder_is_named_after_its_target(tmp_path: Path) -> None:
+    stage = gnss_ins.io.output._stage_beside(tmp_path / "run.v2")
+    assert stage.name.endswith(".partial") and target_name(stage) == "run.v2"
+    assert target_name(tmp_path / "run") == "run"
+    assert target_name(tmp_path / ".run.partial") == ".run.partial"  # not mkdtemp's form

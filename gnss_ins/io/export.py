@@ -84,7 +84,7 @@ from gnss_ins.errors import ConfigError, InputError, OutputError
 from gnss_ins.eval.metrics import trajectory_at
 from gnss_ins.geo import LocalFrame
 from gnss_ins.io.fixedtext import format_rows
-from gnss_ins.io.output import write_text_file
+from gnss_ins.io.output import target_name, write_text_file
 from gnss_ins.io.trajectory import FixTable, read_fixes_csv, read_trajectory_csv
 from gnss_ins.series import Trajectory
 
@@ -489,7 +489,7 @@ def kml_text(run: Run, tracks: list[Track]) -> str:
     """The tracks as one KML document (module docstring)."""
     import simplekml  # only the KML export needs it
 
-    kml = simplekml.Kml(name=f"gnss-ins: {run.folder.name}")
+    kml = simplekml.Kml(name=f"gnss-ins: {target_name(run.folder)}")
     kml.document.description = (
         f"{', '.join(t.name for t in tracks)}; the IMU's position, WGS-84 (altitude as "
         "the run has it, above mean sea level)"
@@ -577,7 +577,7 @@ def gpx_text(run: Run, tracks: list[Track]) -> str:
     import gpxpy.gpx  # only the GPX export needs it
 
     gpx = gpxpy.gpx.GPX()
-    gpx.name = f"gnss-ins: {run.folder.name}"
+    gpx.name = f"gnss-ins: {target_name(run.folder)}"
     gpx.creator = "gnss-ins"
     for name, text, a, _ in _markers(run):
         lon, lat, alt = _position_at(tracks[0], a)

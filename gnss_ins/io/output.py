@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import contextlib
 import errno
+import re
 import shutil
 import tempfile
 from collections.abc import Iterator, Sequence
@@ -55,6 +56,17 @@ def describe_os_error(err: OSError, target: Path, action: str = "cannot write") 
 def output_error(err: OSError, target: Path, action: str = "cannot write") -> OutputError:
     """:func:`describe_os_error` as an :class:`OutputError`."""
     return OutputError(describe_os_error(err, target, action))
+
+
+# mkdtemp's names: PREFIX + 8 of [a-z0-9_] + SUFFIX
+_STAGED = re.compile(r"\.(?P<name>.+)\.[a-z0-9_]{8}\.partial")
+
+
+def target_name(folder: Path) -> str:
+    """The name ``folder`` has once in place: ``NAME`` for a staging folder
+    (``.NAME.XXXX.partial``), else its own (what a file written inside may call the run)."""
+    m = _STAGED.fullmatch(folder.name)
+    return m.group("name") if m else folder.name
 
 
 def _stage_beside(target: Path) -> Path:

@@ -329,6 +329,8 @@ def test_kml_parses_with_namespaces_and_round_trips(run: RunFolder) -> None:
     and placemarks at the start, the end and the outage."""
     root = ET.parse(run.folder / "trajectory.kml").getroot()
     assert root.tag == f"{{{KML['kml']}}}kml"
+    # the run's name, not the staging folder's it was written in (.NAME.XXXX.partial)
+    assert root.findtext("kml:Document/kml:name", namespaces=KML) == f"gnss-ins: {run.folder.name}"
     marks = {}
     styles = {}
     for pm in root.iterfind(".//kml:Placemark", KML):
