@@ -1,6 +1,6 @@
 """Smoother speed: simulate a city drive, then time the whole `gnss-ins smooth` command.
 
-Usage: python benchmarks/smoother_speed.py [--minutes 60] [--minutes 15] [--noise auto]
+Usage: python benchmarks/smoother_speed.py [--minutes 60] [--minutes 15] [--noise config|auto]
        [--repeat 3] [--baseline] [--figure-dpi 300 --figure-format pdf]
 
 Runs the command as a user does (a new process, default outputs: trajectory.csv at 10 Hz,
@@ -48,7 +48,11 @@ def run_once(
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__)
     ap.add_argument("--minutes", type=float, action="append", default=[])
-    ap.add_argument("--noise", choices=("config", "auto"), help="the [noise] mode")
+    ap.add_argument(
+        "--noise",
+        choices=("config", "auto"),
+        help="the [noise] mode (default: the shipped one, auto)",
+    )
     ap.add_argument("--repeat", type=int, default=1, help="runs per drive")
     ap.add_argument("--baseline", action="store_true", help="run the baseline comparison too")
     ap.add_argument("--figure-dpi", type=int, help="passed to the command")
