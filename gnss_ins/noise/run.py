@@ -225,20 +225,9 @@ def read_rest(
     msg_dirs: Sequence[Path] = (),
     topics: dict[str, str] | None = None,
     progress: Callable[[str], None] | None = None,
-) -> list[RestSegment]:
-    """The rest segments of stationary recordings (whole) and of drives (their rest parts)."""
-    return read_rest_counted(stationary, drives, cfg, msg_dirs, topics, progress).segments
-
-
-def read_rest_counted(
-    stationary: Sequence[Path],
-    drives: Sequence[Path],
-    cfg: Config,
-    msg_dirs: Sequence[Path] = (),
-    topics: dict[str, str] | None = None,
-    progress: Callable[[str], None] | None = None,
 ) -> RestRead:
-    """:func:`read_rest` with what the reader counted and the gaps at rest."""
+    """The rest segments of stationary recordings (whole) and of drives (their rest parts),
+    with what the reader counted and the gaps at rest."""
     from gnss_ins.io.load import load_recording
 
     say = progress or (lambda _l: None)
@@ -493,7 +482,7 @@ def run_allan(
     cfg = cfg or Config()
     if output.exists() and not overwrite:
         raise OutputError(f"{output}: exists already; choose another name or pass --overwrite")
-    read = read_rest_counted(stationary, stationary_from, cfg, msg_dirs, topics, say)
+    read = read_rest(stationary, stationary_from, cfg, msg_dirs, topics, say)
     segments = read.segments
     total = sum(s.duration_s for s in segments)
     if total < MIN_TOTAL_S:

@@ -362,14 +362,14 @@ class ChainLikelihood:
         """−2 log p(data | σ·``scale``, ``tau_s``) of the linear system, constants dropped:
         the least squares' minimum, log det N and 2 Σ log σ of the chain's rows."""
         from gnss_ins.smoother.linear import Normal
-        from gnss_ins.smoother.solve import gauss_markov_rows, undamped_factor
+        from gnss_ins.smoother.solve import gauss_markov_chain, gauss_markov_rows, undamped_factor
 
         sigma = self.sigma_m * scale
-        rows = gauss_markov_rows(self.t_s, self.e_m, sigma, tau_s)
+        phi, q = gauss_markov_chain(self.t_s, sigma, tau_s)
+        rows = gauss_markov_rows(self.e_m, sigma, phi, q)
         normal = self.base.plus(Normal.of(self.base.layout, rows))
         fac, _ = undamped_factor(normal)
         least = 2.0 * normal.half_bb - float(normal.g @ fac.solve(normal.g))
-        phi = np.exp(-np.diff(self.t_s) / tau_s)
         log_sigma = float(np.sum(np.log(sigma))) * len(self.t_s)
         log_sigma += 1.5 * float(np.sum(np.log(np.maximum(1.0 - phi**2, 1e-300))))
         return least + fac.log_det() + 2.0 * log_sigma

@@ -272,23 +272,19 @@ def smooth_recording(
             rec, c, outages_s=outages_s, mag_model=mm, declination_deg=declination_deg
         )
 
-    auto = None
+    auto, extra = None, {}
     if cfg.noise.mode == "auto":  # the problem built (preintegrated) once, in the rounds
         cfg, pb, auto = auto_noise(build, cfg, mag_model, say)
-    t_auto = time.perf_counter() - t
-    t = time.perf_counter()
-    if auto is None:
-        pb = build(cfg, mag_model)
-    t_pre = time.perf_counter() - t
-    say(f"preintegrated {len(pb.pims)} intervals between {len(pb.t_s)} states")
-    if auto is None:
-        sol = solve(pb, cfg, progress=say)
+        extra = {"noise_auto_s": time.perf_counter() - t}
+        t_pre = 0.0
     else:
-        sol = solve(pb, cfg, progress=say, start=auto.last_point, start_fixes=auto.last_fixes)
+        pb = build(cfg, mag_model)
+        t_pre = time.perf_counter() - t
+    say(f"preintegrated {len(pb.pims)} intervals between {len(pb.t_s)} states")
+    start = (None, None) if auto is None else (auto.last_point, auto.last_fixes)
+    sol = solve(pb, cfg, progress=say, start=start[0], start_fixes=start[1])
     sol.noise = auto
-    timings = {"preintegration_s": t_pre, **sol.timings_s}
-    if auto is not None:
-        timings["noise_auto_s"] = t_auto
+    timings = {"preintegration_s": t_pre, **sol.timings_s, **extra}
     traj = solution_trajectory(pb, sol)
     return pb, sol, traj, timings
 

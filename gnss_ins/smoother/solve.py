@@ -240,29 +240,36 @@ def pose_prior_graph(pb: Problem, cfg: SmootherConfig) -> gtsam.NonlinearFactorG
     return g
 
 
+def gauss_markov_chain(
+    t_s: FloatArray, sigma_m: FloatArray, tau_s: float
+) -> tuple[FloatArray, FloatArray]:
+    """The chain E_{i+1} − φE_i ~ N(0, q²) over the times ``t_s`` (N,) for per-axis σ
+    ``sigma_m`` (3,) and correlation time ``tau_s``: φ (N − 1,) and q (N − 1, 3)."""
+    phi = np.exp(-np.diff(t_s) / tau_s)
+    q = sigma_m[None, :] * np.sqrt(np.maximum(1.0 - phi[:, None] ** 2, 1e-300))
+    return phi, q
+
+
 def gauss_markov_terms(
     pb: Problem, cfg: SmootherConfig
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """The GNSS error chain over the states: φ between consecutive states (N − 1,), the
+    """The GNSS error chain over the states at the config's σ and τ: φ (N − 1,), the
     per-axis innovation σ (N − 1, 3) and the first state's σ (3,)."""
     g = cfg.gnss
     sig = np.array([g.correlated_sigma_h_m, g.correlated_sigma_h_m, g.correlated_sigma_v_m])
-    phi = np.exp(-np.diff(pb.t_s) / g.correlation_time_s)
-    q = sig[None, :] * np.sqrt(np.maximum(1.0 - phi[:, None] ** 2, 1e-300))
+    phi, q = gauss_markov_chain(pb.t_s, sig, g.correlation_time_s)
     return phi, q, sig
 
 
 def gauss_markov_rows(
-    t_s: FloatArray, e_m: FloatArray, sigma_m: FloatArray, tau_s: float
+    e_m: FloatArray, sigma_m: FloatArray, phi: FloatArray, q: FloatArray
 ) -> list[RowBlock]:
-    """The GNSS error chain's whitened rows at the errors ``e_m`` (N, 3): E_0 ~ N(0, σ²) and
-    E_{i+1} − φE_i ~ N(0, σ²(1 − φ²)), φ = exp(−Δt/τ), per axis σ ``sigma_m`` (3,)."""
-    n = len(t_s)
+    """The GNSS error chain's whitened rows at the errors ``e_m`` (N, 3): E_0 ~ N(0, σ²) (per
+    axis σ ``sigma_m``) and E_{i+1} − φE_i ~ N(0, q²) (:func:`gauss_markov_chain`)."""
+    n = len(e_m)
     A = np.diag(1.0 / sigma_m)[None]
     out = [RowBlock("gnss_gm", np.zeros(1, np.intp), A, -(e_m[0] / sigma_m)[None], cols=GNSS_ERROR)]
     if n > 1:
-        phi = np.exp(-np.diff(t_s) / tau_s)
-        q = sigma_m[None, :] * np.sqrt(np.maximum(1.0 - phi[:, None] ** 2, 1e-300))
         A = np.zeros((n - 1, 3, 3))
         An = np.zeros((n - 1, 3, 3))
         ii = np.arange(3)
@@ -397,10 +404,7 @@ class DriveGraph:
             A = np.broadcast_to(np.eye(3) / sz, (k.size, 3, 3))
             out.append(RowBlock("zupt", k, A, -point.v[k] / sz, cols=VELOCITY))
         if self.correlated:
-            g = self.cfg.gnss
-            out += gauss_markov_rows(
-                self.problem.t_s, point.gnss_error, self.sigma0, g.correlation_time_s
-            )
+            out += gauss_markov_rows(point.gnss_error, self.sigma0, self.phi, self.q)
         return out
 
     def numpy_cost(self, point: Point) -> float:

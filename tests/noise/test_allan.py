@@ -289,7 +289,7 @@ def test_the_fit_matches_drive1s_stops(real_dir: Path) -> None:
     from gnss_ins.report.allan import allan_figure
 
     drive = real_dir / "freecode23-2024-03-24" / "drive1" / "drive1.bag"
-    gyro, accel = analyse(read_rest([], [drive], Config()), 40.0)
+    gyro, accel = analyse(read_rest([], [drive], Config()).segments, 40.0)
     worst = 1.0
     for fit in (*gyro, *accel):
         c = fit.curve

@@ -33,6 +33,7 @@ from gnss_ins.smoother.noise_auto import (
 )
 from gnss_ins.smoother.redundancy import GROUPS as ROW_GROUPS
 from gnss_ins.smoother.redundancy import HatSolver, LabelledSystem
+from gnss_ins.smoother.solve import Solution
 
 
 def ar1(n: int, rho: float, sigma: float, seed: int) -> np.ndarray:
@@ -294,18 +295,12 @@ def test_the_config_mode_and_its_override() -> None:
     assert dataclasses.replace(cfg.noise, mode="config").mode == "config"
 
 
-@pytest.mark.real
-def test_drive1_noise_auto(real_dir: Path) -> None:
-    """drive1 from the shipped defaults, measured: imu ×0.57, nhc ×3.75 (its errors
-    correlated over seconds: ρ at the grid's end, 0.95, matched over 5 s), mag ×3.84 (ρ 0.82
-    at 1 Hz); the GNSS white σ runs to the clip (the Gauss-Markov part takes the fixes'
-    wander) and says its residuals are correlated. The looser non-holonomic σ moves x_c
-    from 0.93 m to 1.21 m."""
+def _drive1_auto(real_dir: Path, *, estimate_gauss_markov: bool) -> Solution:
+    """drive1 smoothed with --noise auto, the magnetometer calibrated from the circles."""
     from gnss_ins.calib.config import CalibConfig
     from gnss_ins.calib.run import calibrate_recording
     from gnss_ins.config import Config
     from gnss_ins.io.load import load_recording
-    from gnss_ins.smoother.noise_auto import RHO_GRID
     from gnss_ins.smoother.run import mag_model_from, smooth_recording
 
     team = real_dir / "freecode23-2024-03-24"
@@ -314,9 +309,23 @@ def test_drive1_noise_auto(real_dir: Path) -> None:
         load_recording(circles, require=("imu",)), CalibConfig(), Config().stationary, []
     )
     cfg = SmootherConfig()
-    cfg = dataclasses.replace(cfg, noise=dataclasses.replace(cfg.noise, mode="auto"))
+    noise = dataclasses.replace(cfg.noise, mode="auto", estimate_gauss_markov=estimate_gauss_markov)
+    cfg = dataclasses.replace(cfg, noise=noise)
     rec = load_recording([team / "drive1" / "drive1.bag"])
     _, sol, _, _ = smooth_recording(rec, cfg, mag_model=mag_model_from(cal, cfg, "circles"))
+    return sol
+
+
+@pytest.mark.real
+def test_drive1_noise_auto(real_dir: Path) -> None:
+    """drive1 from the shipped defaults, measured: imu ×0.57, nhc ×3.75 (its errors
+    correlated over seconds: ρ at the grid's end, 0.95, matched over 5 s), mag ×3.84 (ρ 0.82
+    at 1 Hz); the GNSS white σ runs to the clip (the Gauss-Markov part takes the fixes'
+    wander) and says its residuals are correlated. The looser non-holonomic σ moves x_c
+    from 0.93 m to 1.21 m."""
+    from gnss_ins.smoother.noise_auto import RHO_GRID
+
+    sol = _drive1_auto(real_dir, estimate_gauss_markov=False)
     auto = sol.noise
     assert auto is not None and auto.settled and auto.rounds <= 5
     assert auto.scales["imu"] == pytest.approx(0.57, abs=0.06)
@@ -338,23 +347,9 @@ def test_drive1_noise_auto_with_the_gauss_markov_estimate(real_dir: Path) -> Non
     residuals stay correlated (0.95 at lag 1): the puck's 1 Hz error is smoother than a
     first-order Gauss-Markov process plus white noise, whatever its σ and τ. The looser
     non-holonomic σ moves x_c from 0.93 m to 1.25 m."""
-    from gnss_ins.calib.config import CalibConfig
-    from gnss_ins.calib.run import calibrate_recording
-    from gnss_ins.config import Config
-    from gnss_ins.io.load import load_recording
     from gnss_ins.smoother.noise_auto import RHO_GRID
-    from gnss_ins.smoother.run import mag_model_from, smooth_recording
 
-    team = real_dir / "freecode23-2024-03-24"
-    circles = [team / "circles" / "circle_imu.bag", team / "circles" / "circle_gps.bag"]
-    cal = calibrate_recording(
-        load_recording(circles, require=("imu",)), CalibConfig(), Config().stationary, []
-    )
-    cfg = SmootherConfig()
-    on = dataclasses.replace(cfg.noise, mode="auto", estimate_gauss_markov=True)
-    cfg = dataclasses.replace(cfg, noise=on)
-    rec = load_recording([team / "drive1" / "drive1.bag"])
-    _, sol, _, _ = smooth_recording(rec, cfg, mag_model=mag_model_from(cal, cfg, "circles"))
+    sol = _drive1_auto(real_dir, estimate_gauss_markov=True)
     auto = sol.noise
     assert auto is not None and auto.settled and auto.rounds <= 5
     assert auto.scales["imu"] == pytest.approx(0.73, abs=0.06)
