@@ -45,6 +45,9 @@ FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 PROBES = 16
+# Right-hand sides solved together at most this many entries (unknowns × columns, 8 bytes
+# each: 128 MB), so that a long drive's probes do not all sit in memory at once.
+SOLVE_ENTRIES = 16_000_000
 SEED = 20261215  # probes are drawn from a fixed seed: a run is repeatable
 # The factor groups of the solve's rows (gnss_ins.smoother.solve), the project's last.
 GROUPS = ("imu", "gnss_gm", "prior", "zupt", *ROW_KINDS)
@@ -115,8 +118,26 @@ class HatSolver:
     ) -> list[FloatArray]:
         """(H·E)[rows_out] for each (rows_in, E, rows_out), E the vectors' entries on
         rows_in (None: every row; the vectors are zero elsewhere): the products with A
-        restricted to those rows, and one solve for all of them."""
+        restricted to those rows, and one solve for as many of them as fit in
+        :data:`SOLVE_ENTRIES` (the fewer solves, the fewer passes over the factor)."""
         A = self.A if self.solve is not None else self.As
+        out: list[FloatArray] = []
+        batch: list[tuple[IntArray | None, FloatArray, IntArray | None]] = []
+        columns = 0
+        for part in [*parts, None]:
+            k = 0 if part is None else part[1].shape[1]
+            if batch and (part is None or (columns + k) * A.shape[1] > SOLVE_ENTRIES):
+                out += self._apply_batch(A, batch)
+                batch, columns = [], 0
+            if part is not None:
+                batch.append(part)
+                columns += k
+        return out
+
+    def _apply_batch(
+        self, A: sp.csr_matrix, parts: list[tuple[IntArray | None, FloatArray, IntArray | None]]
+    ) -> list[FloatArray]:
+        """:meth:`apply_parts` for parts solved together."""
         sub = [A if r is None else A[r] for r, _, _ in parts]
         X = np.column_stack(
             [np.asarray(Ai.T @ E) for Ai, (_, E, _) in zip(sub, parts, strict=True)]

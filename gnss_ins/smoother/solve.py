@@ -723,17 +723,23 @@ def levenberg_marquardt(
     graph: DriveGraph,
     start: Iterate,
     say: Callable[[str], None],
+    *,
+    warm: bool = False,
 ) -> LmResult:
     """Minimise the total cost from ``start`` (module docstring). Every fix of the problem
     is a candidate; those ``start`` does not use count as left out (a warm start may carry
-    a previous solve's) and are tested like the rest."""
+    a previous solve's) and are tested like the rest. ``warm``: ``start`` is the solution
+    of a nearby problem (the same drive at other σ), so λ begins at ``lambda_min``, not at
+    ``initial_lambda``: the linear model is good there, and from 1e-3 the damping took four
+    or five accepted steps (÷ 100 each) just to come down to where the steps of the weakly
+    determined directions are taken (``--noise auto``'s rounds: 5-7 iterations each)."""
     s = graph.cfg.solver
     gcfg = graph.cfg.gnss
     candidates = graph.problem.fix_used.copy()
     used = candidates & start.fix_used
     rejected = candidates & ~used
     current, normal = graph.normal(start)
-    lam = s.initial_lambda
+    lam = s.lambda_min if warm else s.initial_lambda
     history: list[dict[str, float]] = [{"iteration": 0, "cost": current.cost, "lambda": lam}]
     say(f"iteration 0: cost {current.cost:.6g}")
     checks_left = MAX_GROSS_CHECKS if gcfg.reject_sigma > 0 else 0
@@ -911,7 +917,7 @@ def solve(
     first = graph.start_iterate(pb.fix_used if start_fixes is None else pb.fix_used & start_fixes)
     timings["build_s"] = time.perf_counter() - t
     t = time.perf_counter()
-    lm = levenberg_marquardt(graph, first, say)
+    lm = levenberg_marquardt(graph, first, say, warm=start is not None)
     timings["optimize_s"] = time.perf_counter() - t
     final = lm.final
     unc = None
