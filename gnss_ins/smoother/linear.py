@@ -152,6 +152,7 @@ class Normal:
     _band: FloatArray | None = field(default=None, repr=False)
     _scaled: tuple[FloatArray, FloatArray] | None = field(default=None, repr=False)
     _scale: FloatArray | None = field(default=None, repr=False)
+    _undamped: Factor | None = field(default=None, repr=False)
 
     @classmethod
     def of(cls, layout: Layout, blocks: list[RowBlock]) -> Normal:
@@ -274,13 +275,19 @@ class Normal:
         return out
 
     def factor(self, lam: float = 0.0, ridge: float = 0.0) -> Factor:
-        """The Cholesky factor of the scaled Ñ + (λ + ridge)·I (module docstring)."""
-        return Factor(self, lam + ridge)
+        """The Cholesky factor of the scaled Ñ + (λ + ridge)·I (module docstring); the
+        undamped one (λ = ridge = 0) is made once and kept: the gradient test and the
+        marginals at the same point share it."""
+        if lam + ridge != 0.0:
+            return Factor(self, lam + ridge)
+        if self._undamped is None:
+            self._undamped = Factor(self, 0.0)
+        return self._undamped
 
     def step(self, lam: float) -> tuple[FloatArray, float]:
         """The damped step δ = (N + λ diag N)⁻¹ g (one banded solve with the border's) and
         the decrease of the linear model it predicts, gᵀδ − ½δᵀNδ = ½(gᵀδ + λ δᵀ diag(N) δ)."""
-        step = Factor(self, lam, self.g).x
+        step = self.factor().solve(self.g) if lam == 0.0 else Factor(self, lam, self.g).x
         assert step is not None
         predicted = 0.5 * float(self.g @ step + lam * np.sum(self.diagonal() * step**2))
         return step, predicted
@@ -293,6 +300,7 @@ class Factor:
         L = normal.layout
         self.layout = L
         self._blocks: tuple[FloatArray, FloatArray] | None = None
+        self._recursion: tuple[FloatArray, FloatArray, FloatArray] | None = None
         d = normal.scale()
         self.d = d
         ab, Bs = normal.scaled()
@@ -329,30 +337,44 @@ class Factor:
         """The factor's blocks: W_k = L_kk⁻¹ (n, s, s) and L_{k+1,k} (n − 1, s, s)."""
         if self._blocks is None:
             n, s = self.layout.n, self.layout.s
-            cb = self.cb
-            a, b = np.tril_indices(s)
-            base = (np.arange(n) * s)[:, None]
+            cb = self.cb.reshape(2 * s, n, s)  # [r, k, b] = L[ks + b + r, ks + b]
             Lkk = np.zeros((n, s, s))
-            Lkk[:, a, b] = cb[(a - b)[None, :], base + b[None, :]]
-            a2, b2 = np.meshgrid(np.arange(s), np.arange(s), indexing="ij")
-            # L_{k+1,k}[a, b] = L[(k+1)s + a, ks + b] = cb[s + a − b, ks + b]
-            Lnext: FloatArray = cb[(s + a2 - b2)[None], base[:-1, :, None] + b2[None]]
+            Lnext = np.zeros((max(n - 1, 0), s, s))
+            for r in range(2 * s):  # one diagonal (a = b + r of the band) at a time
+                if r < s:
+                    b = np.arange(s - r)
+                    Lkk[:, b + r, b] = cb[r, :, : s - r]
+                # L_{k+1,k}[a, b] = L[(k+1)s + a, ks + b]: a = b + r − s
+                lo, hi = max(s - r, 0), min(2 * s - r, s)
+                if lo < hi:
+                    b = np.arange(lo, hi)
+                    Lnext[:, b + r - s, b] = cb[r, :-1, lo:hi]
             W: FloatArray = np.linalg.inv(Lkk).astype(np.float64, copy=False)
             self._blocks = (W, Lnext)
         return self._blocks
 
+    def recursion(self) -> tuple[FloatArray, FloatArray, FloatArray]:
+        """The block recursions' matrices, made once: W_k (n, s, s) and G_k = W_k L_{k,k−1}
+        (n − 1, s, s: k = 1..n−1) of the forward solve y_k = W_k b_k − G_k y_{k−1}, and
+        M_k = W_kᵀ L_{k+1,k}ᵀ (n − 1, s, s) of the backward x_k = W_kᵀ y_k − M_k x_{k+1}
+        and of the covariance's Takahashi recursion."""
+        if self._recursion is None:
+            W, Lnext = self.blocks()
+            G = W[1:] @ Lnext
+            M = np.swapaxes(W[:-1], 1, 2) @ np.swapaxes(Lnext, 1, 2)
+            self._recursion = (W, G, M)
+        return self._recursion
+
     def _forward(self, rhs: FloatArray) -> FloatArray:
         """L⁻¹ rhs (the banded factor): LAPACK tbtrs for a few right-hand sides, block by
-        block (y_k = W_k (b_k − L_{k,k−1} y_{k−1}), one matrix product per state for all of
-        them) for many (tbtrs solves them one at a time)."""
+        block for many (:meth:`recursion`: every W_k b_k in one batched product, then one
+        product per state for all of them; tbtrs solves them one at a time)."""
         if rhs.ndim == 2 and rhs.shape[1] >= BLOCK_RHS:
             n, s = self.layout.n, self.layout.s
-            W, Lnext = self.blocks()
-            b = rhs.reshape(n, s, -1)
-            y = np.empty_like(b)
-            y[0] = W[0] @ b[0]
+            W, G, _ = self.recursion()
+            y = W @ rhs.reshape(n, s, -1)
             for k in range(1, n):
-                y[k] = W[k] @ (b[k] - Lnext[k - 1] @ y[k - 1])
+                y[k] -= G[k - 1] @ y[k - 1]
             return y.reshape(rhs.shape)
         out, info = dtbtrs(self.cb, rhs, uplo="L", trans="N")
         if info:
@@ -360,16 +382,13 @@ class Factor:
         return np.ascontiguousarray(out)
 
     def _backward(self, rhs: FloatArray) -> FloatArray:
-        """L⁻ᵀ rhs (x_k = W_kᵀ (y_k − L_{k+1,k}ᵀ x_{k+1}) for many right-hand sides)."""
+        """L⁻ᵀ rhs (for many right-hand sides x_k = W_kᵀ y_k − M_k x_{k+1}, as :meth:`_forward`)."""
         if rhs.ndim == 2 and rhs.shape[1] >= BLOCK_RHS:
             n, s = self.layout.n, self.layout.s
-            W, Lnext = self.blocks()
-            Wt, Lt = np.swapaxes(W, 1, 2), np.swapaxes(Lnext, 1, 2)
-            y = rhs.reshape(n, s, -1)
-            x = np.empty_like(y)
-            x[-1] = Wt[-1] @ y[-1]
+            W, _, M = self.recursion()
+            x = np.swapaxes(W, 1, 2) @ rhs.reshape(n, s, -1)
             for k in range(n - 2, -1, -1):
-                x[k] = Wt[k] @ (y[k] - Lt[k] @ x[k + 1])
+                x[k] -= M[k] @ x[k + 1]
             return x.reshape(rhs.shape)
         out, info = dtbtrs(self.cb, rhs, uplo="L", trans="T")
         if info:
@@ -377,10 +396,11 @@ class Factor:
         return np.ascontiguousarray(out)
 
     def _finish(self, z1: FloatArray, r2: FloatArray) -> FloatArray:
-        """The scaled solution from the forward-solved state part z1 and the border's r2."""
+        """The scaled solution from the forward-solved state part z1 (overwritten) and the
+        border's r2."""
         x2 = sl.cho_solve(self.S_cho, r2 - self.F.T @ z1, check_finite=False)
-        x1 = self._backward(z1 - self.F @ x2)
-        out: FloatArray = np.concatenate([x1, x2])
+        z1 -= self.F @ x2
+        out: FloatArray = np.concatenate([self._backward(z1), x2])
         return out
 
     def log_det(self) -> float:
@@ -397,20 +417,20 @@ class Factor:
         L = self.layout
         dd = self.d if rhs.ndim == 1 else self.d[:, None]
         r = rhs / dd
-        out: FloatArray = self._finish(self._forward(r[: L.n_state]), r[L.n_state :]) / dd
+        out: FloatArray = self._finish(self._forward(r[: L.n_state]), r[L.n_state :])
+        out /= dd
         return out
 
     def covariance(self) -> Covariance:
         """The diagonal blocks of the inverse (module docstring), unscaled."""
         L = self.layout
         n, s, c = L.n, L.s, L.c
-        W, Lnext = self.blocks()
+        W, _, M = self.recursion()
         Wt = np.swapaxes(W, 1, 2)
         P = Wt @ W
         Z = np.empty((n, s, s))
         Z[-1] = P[-1]
         if n > 1:
-            M = Wt[:-1] @ np.swapaxes(Lnext, 1, 2)
             for k in range(n - 2, -1, -1):
                 Mk = M[k]
                 Z[k] = P[k] + Mk @ Z[k + 1] @ Mk.T

@@ -118,21 +118,30 @@ class HatSolver:
     ) -> list[FloatArray]:
         """(H·E)[rows_out] for each (rows_in, E, rows_out), E the vectors' entries on
         rows_in (None: every row; the vectors are zero elsewhere): the products with A
-        restricted to those rows, and one solve for as many of them as fit in
-        :data:`SOLVE_ENTRIES` (the fewer solves, the fewer passes over the factor)."""
+        restricted to those rows, and one solve for as many columns as fit in
+        :data:`SOLVE_ENTRIES` (the fewer solves, the fewer passes over the factor; the
+        smaller the arrays, the more of them the allocator reuses instead of mapping fresh
+        pages: 124 MB ones cost the 60-minute drive's moments a third more CPU)."""
         A = self.A if self.solve is not None else self.As
-        out: list[FloatArray] = []
-        batch: list[tuple[IntArray | None, FloatArray, IntArray | None]] = []
+        width = max(1, SOLVE_ENTRIES // A.shape[1])  # columns per solve
+        pieces: list[list[FloatArray]] = [[] for _ in parts]
+        batch: list[tuple[int, tuple[IntArray | None, FloatArray, IntArray | None]]] = []
         columns = 0
-        for part in [*parts, None]:
-            k = 0 if part is None else part[1].shape[1]
-            if batch and (part is None or (columns + k) * A.shape[1] > SOLVE_ENTRIES):
-                out += self._apply_batch(A, batch)
-                batch, columns = [], 0
-            if part is not None:
-                batch.append(part)
-                columns += k
-        return out
+        for j, (rows_in, E, rows_out) in enumerate(parts):
+            for lo in range(0, E.shape[1], width):
+                piece = E[:, lo : lo + width]
+                if batch and columns + piece.shape[1] > width:
+                    for (i, _), Y in zip(
+                        batch, self._apply_batch(A, [p for _, p in batch]), strict=True
+                    ):
+                        pieces[i].append(Y)
+                    batch, columns = [], 0
+                batch.append((j, (rows_in, piece, rows_out)))
+                columns += piece.shape[1]
+        if batch:
+            for (i, _), Y in zip(batch, self._apply_batch(A, [p for _, p in batch]), strict=True):
+                pieces[i].append(Y)
+        return [Ys[0] if len(Ys) == 1 else np.hstack(Ys) for Ys in pieces]
 
     def _apply_batch(
         self, A: sp.csr_matrix, parts: list[tuple[IntArray | None, FloatArray, IntArray | None]]

@@ -52,6 +52,7 @@ fix prediction (:mod:`gnss_ins.smoother.predict`) and the redundancy probes
 
 from __future__ import annotations
 
+import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
@@ -202,7 +203,8 @@ def initial_point(pb: Problem) -> Point:
 def values_of(pb: Problem, point: Point) -> gtsam.Values:
     """The poses, velocities and the IMU factors' biases of a point as GTSAM values (what
     GTSAM's factors read: B(i), C(i) of the module docstring; the calibration and the GNSS
-    errors stay in numpy)."""
+    errors stay in numpy). The biases come as a retraction of :func:`zero_biases` (additive:
+    exactly the values)."""
     vals = gtsam.Values()
     for i in range(len(point.p)):
         vals.insert(X(i), gtsam.Pose3(gtsam.Rot3(point.R[i]), point.p[i]))
@@ -210,9 +212,25 @@ def values_of(pb: Problem, point: Point) -> gtsam.Values:
     scale = point.calib[ACCEL_SCALE]
     start = preintegration_bias(point.bias[:-1], scale, pb.accel_mean_mps2)
     end = preintegration_bias(point.bias[1:], scale, pb.accel_mean_mps2)
+    biases = gtsam.VectorValues()
     for i in range(len(point.p) - 1):
-        vals.insert(B(i), gtsam.imuBias.ConstantBias(start[i, :3], start[i, 3:]))
-        vals.insert(C(i), gtsam.imuBias.ConstantBias(end[i, :3], end[i, 3:]))
+        biases.insert(B(i), start[i])
+        biases.insert(C(i), end[i])
+    vals.insert(zero_biases(len(point.p) - 1).retract(biases))
+    return vals
+
+
+@functools.lru_cache(maxsize=2)
+def zero_biases(intervals: int) -> gtsam.Values:
+    """B(i), C(i) at zero for ``intervals`` IMU factors, made once per drive length: a
+    ConstantBias inserted into Values one by one costs ~30 µs (pybind tries 43 overloads of
+    ``insert`` first: 0.2 s for the 60-minute drive's 7200, per solve), a retraction of
+    these 1 µs. Never changed (``retract`` returns new values)."""
+    vals = gtsam.Values()
+    zero = gtsam.imuBias.ConstantBias()
+    for i in range(intervals):
+        vals.insert(B(i), constant_bias=zero)
+        vals.insert(C(i), constant_bias=zero)
     return vals
 
 
