@@ -239,6 +239,25 @@ def gnss_residual(
     return r, J_pose, J_vel, J_bias, J_cal
 
 
+def _nhc_value(u: FloatArray, omega: FloatArray, c: FloatArray) -> FloatArray:
+    """The non-holonomic residual (N, 2) from the body velocity u and rate ω (N, 3)."""
+    M = mount_matrix(c[MOUNT_YAW], c[MOUNT_PITCH])
+    wv = omega @ M.T
+    uv = u @ M.T
+    cor = uv - np.cross(wv, np.array([c[XC], 0.0, 0.0]))
+    cor[:, 1] += c[SLIP] * uv[:, 0] * wv[:, 2]  # k a_lat, a_lat = (M u)_x (M ω)_z
+    out: FloatArray = cor[:, 1:3]
+    return out
+
+
+def nhc_value(
+    R: FloatArray, v: FloatArray, bias: FloatArray, omega_meas_radps: FloatArray, c: FloatArray
+) -> FloatArray:
+    """:func:`nhc_residual`'s r alone (N, 2), without the Jacobians (a trial point's cost)."""
+    u = _mv(np.swapaxes(R, -1, -2), v)
+    return _nhc_value(u, omega_meas_radps - bias[:, GYRO_BIAS], c)
+
+
 def nhc_residual(
     R: FloatArray, v: FloatArray, bias: FloatArray, omega_meas_radps: FloatArray, c: FloatArray
 ) -> tuple[FloatArray, FloatArray, FloatArray, FloatArray, FloatArray]:
@@ -255,13 +274,7 @@ def nhc_residual(
     omega = omega_meas_radps - bias[:, GYRO_BIAS]
 
     def value(cc: FloatArray, uu: FloatArray) -> FloatArray:
-        M = mount_matrix(cc[MOUNT_YAW], cc[MOUNT_PITCH])
-        wv = omega @ M.T
-        uv = uu @ M.T
-        cor = uv - np.cross(wv, np.array([cc[XC], 0.0, 0.0]))
-        cor[:, 1] += cc[SLIP] * uv[:, 0] * wv[:, 2]  # k a_lat, a_lat = (M u)_x (M ω)_z
-        out: FloatArray = cor[:, 1:3]
-        return out
+        return _nhc_value(uu, omega, cc)
 
     r = value(c, u)
     M = mount_matrix(c[MOUNT_YAW], c[MOUNT_PITCH])
@@ -294,6 +307,16 @@ def nhc_residual(
     return r, J_pose, J_vel, J_bias, J_cal
 
 
+def nhc_between_state(
+    R: FloatArray, v: FloatArray, inc: Increments, dt: FloatArray, gravity: FloatArray
+) -> tuple[FloatArray, FloatArray]:
+    """R(τ) = R_i ΔR and v(τ) = v_i + Δt g + R_i ΔV at the sub-samples of
+    :func:`nhc_between_residual` (its arguments)."""
+    R_tau: FloatArray = R @ inc.dR
+    v_tau: FloatArray = v + dt[:, None] * gravity[None, :] + _mv(R, inc.dV)
+    return R_tau, v_tau
+
+
 def nhc_between_residual(
     R: FloatArray,
     v: FloatArray,
@@ -315,8 +338,7 @@ def nhc_between_residual(
 
     Returns (r (N,2), J_pose (N,2,6), J_vel (N,2,3), J_bias (N,2,6), J_calib (N,2,N_CALIB)).
     """
-    R_tau = R @ inc.dR
-    v_tau = v + dt[:, None] * gravity[None, :] + _mv(R, inc.dV)
+    R_tau, v_tau = nhc_between_state(R, v, inc, dt, gravity)
     r, Jp_tau, Jv_tau, Jb_tau, J_cal = nhc_residual(R_tau, v_tau, bias, omega_meas_radps, c)
     Jrot_tau = Jp_tau[:, :, 0:3]
     J_pose = np.zeros_like(Jp_tau)

@@ -137,6 +137,40 @@ def _unique_runs(idx: IntArray) -> list[NDArray[np.intp]]:
     return [np.flatnonzero(rank == r) for r in range(int(rank.max()) + 1)]
 
 
+def merged(blk: RowBlock) -> RowBlock:
+    """``blk`` with the instances of one state stacked into one (zero rows padding the
+    states with fewer: they add nothing to AᵀA or Aᵀb), when that pads less than the rows
+    it has: one batched product over the states instead of one per rank (the
+    non-holonomic sub-samples, ~4 per state: 23 → 11 ms of the 60-minute drive's 74)."""
+    st = blk.state
+    first = np.r_[True, st[1:] != st[:-1]]
+    if first.all():
+        return blk
+    starts = np.flatnonzero(first)
+    counts = np.diff(np.r_[starts, len(st)])
+    R, U = int(counts.max()), len(starts)
+    padded = R * U
+    if padded > 2 * len(st):  # a state with many more instances than most: as they are
+        return blk
+    which = np.repeat(np.arange(U), counts)
+    rank = np.arange(len(st)) - np.repeat(starts, counts)
+
+    def spread(X: FloatArray) -> FloatArray:
+        out = np.zeros((U, R, *X.shape[1:]))
+        out[which, rank] = X
+        return out.reshape(U, R * X.shape[1], *X.shape[2:])
+
+    return RowBlock(
+        blk.group,
+        st[starts],
+        spread(blk.A),
+        spread(blk.b),
+        None if blk.A_next is None else spread(blk.A_next),
+        None if blk.A_calib is None else spread(blk.A_calib),
+        blk.cols,
+    )
+
+
 @dataclass
 class Normal:
     """The normal equations N δ = g in blocks (module docstring), and ½‖b‖²."""
@@ -149,7 +183,6 @@ class Normal:
     g: FloatArray  # (n s + c,)
     half_bb: float
     rows: list[RowBlock] = field(default_factory=list, repr=False)  # what it was summed from
-    _band: FloatArray | None = field(default=None, repr=False)
     _scaled: tuple[FloatArray, FloatArray] | None = field(default=None, repr=False)
     _scale: FloatArray | None = field(default=None, repr=False)
     _undamped: Factor | None = field(default=None, repr=False)
@@ -164,7 +197,7 @@ class Normal:
         g_state = np.zeros((n, s))
         g_c = np.zeros(c)
         half_bb = 0.0
-        for blk in blocks:
+        for blk in map(merged, blocks):
             half_bb += 0.5 * float(np.sum(blk.b * blk.b))
             cs = blk.columns(s)
             for run in _unique_runs(blk.state):
@@ -224,22 +257,22 @@ class Normal:
     def band(self) -> FloatArray:
         """T (unscaled) in LAPACK's lower band storage, (2s, n s): ab[r, j] = T[j + r, j],
         filled one diagonal at a time (r < s: inside a state's block; r ≥ 1 also from the
-        block coupling state k to k + 1, T[(k+1)s + a, ks + b] = T_next[k][b, a])."""
-        if self._band is None:
-            n, s = self.layout.n, self.layout.s
-            ab = np.zeros((2 * s, n, s))  # [r, k, b] = ab[r, ks + b]
-            for r in range(s):
-                ab[r, :, : s - r] = np.diagonal(self.T_diag, offset=-r, axis1=1, axis2=2)
-            if n > 1:
-                for r in range(1, 2 * s):
-                    o = r - s  # a = b + o
-                    dg = np.diagonal(self.T_next, offset=o, axis1=1, axis2=2)
-                    if o >= 0:
-                        ab[r, :-1, : s - o] += dg
-                    else:
-                        ab[r, :-1, -o:] += dg
-            self._band = ab.reshape(2 * s, n * s)
-        return self._band
+        block coupling state k to k + 1, T[(k+1)s + a, ks + b] = T_next[k][b, a]); not kept
+        (:meth:`scaled` keeps its scaled copy)."""
+        n, s = self.layout.n, self.layout.s
+        ab = np.zeros((2 * s, n, s))  # [r, k, b] = ab[r, ks + b]
+        for r in range(s):
+            ab[r, :, : s - r] = np.diagonal(self.T_diag, offset=-r, axis1=1, axis2=2)
+        if n > 1:
+            for r in range(1, 2 * s):
+                o = r - s  # a = b + o
+                dg = np.diagonal(self.T_next, offset=o, axis1=1, axis2=2)
+                if o >= 0:
+                    ab[r, :-1, : s - o] += dg
+                else:
+                    ab[r, :-1, -o:] += dg
+        out: FloatArray = ab.reshape(2 * s, n * s)
+        return out
 
     def scaled(self) -> tuple[FloatArray, FloatArray]:
         """The band of T̃ = D^{-½} T D^{-½} and the border B̃ (n s × c), computed once."""
@@ -247,7 +280,7 @@ class Normal:
             L = self.layout
             d = self.scale()
             ds = d[: L.n_state]
-            ab = self.band().copy()
+            ab = self.band()
             w = ab.shape[0]
             dpad = np.r_[ds, np.ones(w)]
             for r in range(w):
@@ -299,7 +332,6 @@ class Factor:
     def __init__(self, normal: Normal, mu: float, rhs: FloatArray | None = None) -> None:
         L = normal.layout
         self.layout = L
-        self._blocks: tuple[FloatArray, FloatArray] | None = None
         self._recursion: tuple[FloatArray, FloatArray, FloatArray] | None = None
         d = normal.scale()
         self.d = d
@@ -334,24 +366,23 @@ class Factor:
             self.x = self._finish(z1, r[L.n_state :]) / d
 
     def blocks(self) -> tuple[FloatArray, FloatArray]:
-        """The factor's blocks: W_k = L_kk⁻¹ (n, s, s) and L_{k+1,k} (n − 1, s, s)."""
-        if self._blocks is None:
-            n, s = self.layout.n, self.layout.s
-            cb = self.cb.reshape(2 * s, n, s)  # [r, k, b] = L[ks + b + r, ks + b]
-            Lkk = np.zeros((n, s, s))
-            Lnext = np.zeros((max(n - 1, 0), s, s))
-            for r in range(2 * s):  # one diagonal (a = b + r of the band) at a time
-                if r < s:
-                    b = np.arange(s - r)
-                    Lkk[:, b + r, b] = cb[r, :, : s - r]
-                # L_{k+1,k}[a, b] = L[(k+1)s + a, ks + b]: a = b + r − s
-                lo, hi = max(s - r, 0), min(2 * s - r, s)
-                if lo < hi:
-                    b = np.arange(lo, hi)
-                    Lnext[:, b + r - s, b] = cb[r, :-1, lo:hi]
-            W: FloatArray = np.linalg.inv(Lkk).astype(np.float64, copy=False)
-            self._blocks = (W, Lnext)
-        return self._blocks
+        """The factor's blocks: W_k = L_kk⁻¹ (n, s, s) and L_{k+1,k} (n − 1, s, s); not
+        kept (:meth:`recursion` keeps what it makes of them)."""
+        n, s = self.layout.n, self.layout.s
+        cb = self.cb.reshape(2 * s, n, s)  # [r, k, b] = L[ks + b + r, ks + b]
+        Lkk = np.zeros((n, s, s))
+        Lnext = np.zeros((max(n - 1, 0), s, s))
+        for r in range(2 * s):  # one diagonal (a = b + r of the band) at a time
+            if r < s:
+                b = np.arange(s - r)
+                Lkk[:, b + r, b] = cb[r, :, : s - r]
+            # L_{k+1,k}[a, b] = L[(k+1)s + a, ks + b]: a = b + r − s
+            lo, hi = max(s - r, 0), min(2 * s - r, s)
+            if lo < hi:
+                b = np.arange(lo, hi)
+                Lnext[:, b + r - s, b] = cb[r, :-1, lo:hi]
+        W: FloatArray = np.linalg.inv(Lkk).astype(np.float64, copy=False)
+        return W, Lnext
 
     def recursion(self) -> tuple[FloatArray, FloatArray, FloatArray]:
         """The block recursions' matrices, made once: W_k (n, s, s) and G_k = W_k L_{k,k−1}

@@ -42,7 +42,9 @@ from gnss_ins.graph.factors import (
     imu_rate_and_acceleration,
     mag_heading_residual,
     nhc_between_residual,
+    nhc_between_state,
     nhc_residual,
+    nhc_value,
 )
 from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.smoother.linear import BIAS, GNSS_ERROR, POSE, VELOCITY, RowBlock
@@ -176,38 +178,51 @@ def evaluate(
 
     gi = np.flatnonzero(fix_used)
     if gi.size:
-        e = point.gnss_error[gi] if correlated else None
-        r, Jp, Jv, Jb, Jc = gnss_residual(
-            R[gi],
-            p[gi],
-            v[gi],
-            bias[gi],
-            pb.omega_radps[gi],
-            pb.accel_mps2[gi],
-            pb.gravity_mps2,
-            pb.z_enu[gi],
-            c,
-            e,
-        )
         sigma = gnss_sigma(cfg)
-        rw = r / sigma
-        cost, w = huber(np.linalg.norm(rw, axis=1), cfg.gnss.huber_k)
-        costs["gnss"] = float(np.sum(cost))
-        gnss_weight[gi] = w
-        scale = (np.sqrt(w)[:, None] / sigma)[:, :, None]  # √w / σ per row
-        blocks = [(POSE, Jp), (VELOCITY, Jv), (BIAS, Jb)]
-        if correlated:
-            blocks.append((GNSS_ERROR, np.broadcast_to(np.eye(3), Jv.shape)))
-        blocks = [(cols, J * scale) for cols, J in blocks]
-        out.add("gnss", gi, blocks, -rw * np.sqrt(w)[:, None], Jc * scale)
+        if not jacobians:  # the cost alone: the prediction, as gnss_residual makes it
+            r = antenna_at_states(pb, point, gi) - pb.z_enu[gi]
+            if correlated:
+                r = r + point.gnss_error[gi]
+            cost, w = huber(np.linalg.norm(r / sigma, axis=1), cfg.gnss.huber_k)
+            costs["gnss"] = float(np.sum(cost))
+            gnss_weight[gi] = w
+        else:
+            e = point.gnss_error[gi] if correlated else None
+            r, Jp, Jv, Jb, Jc = gnss_residual(
+                R[gi],
+                p[gi],
+                v[gi],
+                bias[gi],
+                pb.omega_radps[gi],
+                pb.accel_mps2[gi],
+                pb.gravity_mps2,
+                pb.z_enu[gi],
+                c,
+                e,
+            )
+            rw = r / sigma
+            cost, w = huber(np.linalg.norm(rw, axis=1), cfg.gnss.huber_k)
+            costs["gnss"] = float(np.sum(cost))
+            gnss_weight[gi] = w
+            scale = (np.sqrt(w)[:, None] / sigma)[:, :, None]  # √w / σ per row
+            blocks = [(POSE, Jp), (VELOCITY, Jv), (BIAS, Jb)]
+            if correlated:
+                blocks.append((GNSS_ERROR, np.broadcast_to(np.eye(3), Jv.shape)))
+            blocks = [(cols, J * scale) for cols, J in blocks]
+            out.add("gnss", gi, blocks, -rw * np.sqrt(w)[:, None], Jc * scale)
 
     if cfg.nhc.enabled:
         sigma_nhc = np.array([cfg.nhc.sigma_lateral_mps, cfg.nhc.sigma_vertical_mps])
-        parts = []
+        # (states, r, the Jacobians J_pose, J_vel, J_bias, J_calib or None for the cost)
+        parts: list[tuple[IntArray, FloatArray, list[FloatArray] | None]] = []
         ni = np.flatnonzero(pb.moving)
         if ni.size:
-            w_ni = pb.nhc_omega_radps[ni]
-            parts.append((ni, *nhc_residual(R[ni], v[ni], bias[ni], w_ni, c)))
+            args = (R[ni], v[ni], bias[ni], pb.nhc_omega_radps[ni], c)
+            if jacobians:
+                r, *J = nhc_residual(*args)
+                parts.append((ni, r, J))
+            else:
+                parts.append((ni, nhc_value(*args), None))
         ss = pb.nhc_sub
         if ss is not None and ss.use.any():
             inc = sub_increments
@@ -217,21 +232,27 @@ def evaluate(
             si = ss.state[u]
             gravity = np.array([0.0, 0.0, -pb.gravity_mps2])
             inc_u = inc.select(u)
-            parts.append(
-                (
-                    si,
-                    *nhc_between_residual(
-                        R[si], v[si], bias[si], inc_u, ss.dt_s[u], gravity, ss.omega_radps[u], c
-                    ),
+            if jacobians:
+                r, *J = nhc_between_residual(
+                    R[si], v[si], bias[si], inc_u, ss.dt_s[u], gravity, ss.omega_radps[u], c
                 )
-            )
+                parts.append((si, r, J))
+            else:
+                R_tau, v_tau = nhc_between_state(R[si], v[si], inc_u, ss.dt_s[u], gravity)
+                parts.append((si, nhc_value(R_tau, v_tau, bias[si], ss.omega_radps[u], c), None))
         costs["nhc"] = 0.0
         scale_nhc = (1.0 / sigma_nhc)[None, :, None]
-        for idx, r, Jp, Jv, Jb, Jc in parts:
+        for idx, r, Js in parts:
             rw = r / sigma_nhc
             costs["nhc"] += float(0.5 * np.sum(rw**2))
-            blocks = [(POSE, Jp * scale_nhc), (VELOCITY, Jv * scale_nhc), (BIAS, Jb * scale_nhc)]
-            out.add("nhc", idx, blocks, -rw, Jc * scale_nhc)
+            if Js is not None:
+                Jp, Jv, Jb, Jc = Js
+                blocks = [
+                    (POSE, Jp * scale_nhc),
+                    (VELOCITY, Jv * scale_nhc),
+                    (BIAS, Jb * scale_nhc),
+                ]
+                out.add("nhc", idx, blocks, -rw, Jc * scale_nhc)
 
     if cfg.mag.enabled:
         mi = np.flatnonzero(np.all(np.isfinite(pb.mag_t), axis=1))
