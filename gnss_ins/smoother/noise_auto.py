@@ -169,15 +169,38 @@ def ar1_draws(
 ) -> FloatArray:
     """Stationary AR(1) series of unit variance and lag-1 correlation ``rho``, one per
     length, concatenated: (Σ lengths, draws)."""
-    from scipy.signal import lfilter  # here: scipy.signal costs 0.6 s to import, every run
-
     out = []
     c = np.sqrt(1.0 - rho**2)
     for n in lengths:
         w = rng.standard_normal((n, draws))
         start = rng.standard_normal(draws)
-        out.append(lfilter([c], [1.0, -rho], w, axis=0, zi=(rho * start)[None, :])[0])
+        out.append(ar1_filter(c * w, rho, start))
     return np.concatenate(out) if out else np.zeros((0, draws))
+
+
+AR1_BLOCK = 64  # rows per block of ar1_filter (ρ^63 ≥ 0.04 on RHO_GRID: no underflow)
+
+
+def ar1_filter(u: FloatArray, rho: float, start: FloatArray) -> FloatArray:
+    """y_i = ρ y_{i−1} + u_i from y_{−1} = ``start`` (k,), for u (n, k): the recursion of
+    ``scipy.signal.lfilter([1], [1, −ρ], u, zi=ρ·start)`` (to rounding), in blocks of
+    :data:`AR1_BLOCK` rows — within a block y = T u + ρ^{i+1} y_before with T_ij = ρ^{i−j}
+    (i ≥ j), one product for all blocks, then the blocks' starts carried in order —
+    because scipy.signal costs 0.55 s of CPU to import, a sixth of a round."""
+    n, k = u.shape
+    nb = -(-n // AR1_BLOCK)
+    pad = np.zeros((nb * AR1_BLOCK, k))
+    pad[:n] = u
+    i = np.arange(AR1_BLOCK)
+    T = np.tril(rho ** np.maximum(i[:, None] - i[None, :], 0))
+    y = T @ pad.reshape(nb, AR1_BLOCK, k)  # each block from a zero start
+    decay = (rho ** (i + 1))[:, None]
+    before = start
+    for b in range(nb):
+        y[b] += decay * before
+        before = y[b, -1]
+    out: FloatArray = y.reshape(-1, k)[:n]
+    return out
 
 
 def lag_sums(

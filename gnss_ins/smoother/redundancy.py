@@ -39,15 +39,18 @@ from numpy.typing import NDArray
 from scipy.sparse.linalg import splu
 
 from gnss_ins.errors import SolverError
+from gnss_ins.smoother.linear import BLOCK_RHS
 from gnss_ins.smoother.rows import ROW_KINDS
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 PROBES = 16
-# Right-hand sides solved together at most this many entries (unknowns × columns, 8 bytes
-# each: 128 MB), so that a long drive's probes do not all sit in memory at once.
-SOLVE_ENTRIES = 16_000_000
+# Right-hand sides solved together: at most this many entries (unknowns × columns, 8 bytes
+# each: 32 MB arrays, which the allocator reuses instead of mapping fresh pages; the
+# 60-minute drive's moments took a third more CPU at 124 MB), but at least BLOCK_RHS
+# columns (the banded solves' block path).
+SOLVE_ENTRIES = 4_000_000
 SEED = 20261215  # probes are drawn from a fixed seed: a run is repeatable
 # The factor groups of the solve's rows (gnss_ins.smoother.solve), the project's last.
 GROUPS = ("imu", "gnss_gm", "prior", "zupt", *ROW_KINDS)
@@ -119,11 +122,9 @@ class HatSolver:
         """(H·E)[rows_out] for each (rows_in, E, rows_out), E the vectors' entries on
         rows_in (None: every row; the vectors are zero elsewhere): the products with A
         restricted to those rows, and one solve for as many columns as fit in
-        :data:`SOLVE_ENTRIES` (the fewer solves, the fewer passes over the factor; the
-        smaller the arrays, the more of them the allocator reuses instead of mapping fresh
-        pages: 124 MB ones cost the 60-minute drive's moments a third more CPU)."""
+        :data:`SOLVE_ENTRIES`."""
         A = self.A if self.solve is not None else self.As
-        width = max(1, SOLVE_ENTRIES // A.shape[1])  # columns per solve
+        width = max(BLOCK_RHS, SOLVE_ENTRIES // A.shape[1])  # columns per solve
         pieces: list[list[FloatArray]] = [[] for _ in parts]
         batch: list[tuple[int, tuple[IntArray | None, FloatArray, IntArray | None]]] = []
         columns = 0
