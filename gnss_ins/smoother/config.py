@@ -157,6 +157,7 @@ class SolverConfig:
     relative_tolerance: float = field(default=1.0e-5, metadata=span(1e-15, 1.0))
     step_tolerance: float = 1.0e-7
     gradient_tolerance: float = 1.0e-6
+    # a warm start (another solve's solution: --noise auto's rounds) begins at lambda_min
     initial_lambda: float = field(default=1.0e-3, metadata=span(1e-15, 1e15))
     lambda_factor: float = 10.0  # λ × this after a rejected step, ÷ this after an accepted one
     # scaled (Marquardt) damping: a direction only a pair of unknowns together determines
