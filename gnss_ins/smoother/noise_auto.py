@@ -251,8 +251,7 @@ def system_moments(
     rng = np.random.default_rng(seed)
     m = system.A.shape[0]
     K = len(RHO_GRID)
-    drawn = []  # per group: rows, series lengths, lags, c₀, c₁, its AR(1) draws, probes
-    parts: list[tuple[IntArray | None, FloatArray, IntArray | None]] = []
+    out = {}
     for g in groups:
         series = system.series_of(g)
         if not series:
@@ -264,17 +263,14 @@ def system_moments(
             lags = max(1, round(WINDOW_S * max(lengths) / duration_s))
         c0, c1 = lag_sums(system.residuals, series, lags)
         # AR(1) errors in g for each ρ and the trace probes (on g's rows), white errors
-        # elsewhere (zero on g's rows): H of all of them, read on g's rows
+        # elsewhere (zero on g's rows): H of all of them in one solve, read on g's rows.
         ar = np.column_stack([ar1_draws(lengths, rho, draws, rng) for rho in RHO_GRID])
         other = rng.standard_normal((m, draws))
         other[rows] = 0.0
         Z = hat.probes(rows, seed=seed)[rows]
-        parts += [(rows, np.column_stack([ar, Z]), rows), (None, other, rows)]
-        drawn.append((g, rows, lengths, lags, c0, c1, ar, Z))
-    applied = hat.apply_parts(parts)  # every group's in one solve
-    out = {}
-    for j, (g, rows, lengths, lags, c0, c1, ar, Z) in enumerate(drawn):
-        H_arZ, H_other = applied[2 * j], applied[2 * j + 1]
+        H_arZ, H_other = hat.apply_parts(
+            [(rows, np.column_stack([ar, Z]), rows), (None, other, rows)]
+        )
         R = np.column_stack([ar - H_arZ[:, : K * draws], -H_other])  # (I − H)·e on g's rows
         local = np.split(np.arange(len(rows)), np.cumsum(lengths)[:-1])  # the series in R
         k0, k1 = lag_sums(R, local, lags)
