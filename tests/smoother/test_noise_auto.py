@@ -22,6 +22,7 @@ from gnss_ins.smoother.noise_auto import (
     RoundFit,
     TauBounds,
     ar1_draws,
+    ar1_filter,
     estimate_group,
     estimate_in_rounds,
     lag_sums,
@@ -47,6 +48,17 @@ def test_ar1_draws_have_unit_variance_and_their_lag1_correlation() -> None:
     assert np.var(x) == pytest.approx(1.0, abs=0.04)
     c0, c1 = lag_sums(x, [np.arange(20000), np.arange(20000, 40000)])
     assert np.mean(c1 / c0) == pytest.approx(0.8, abs=0.01)
+
+
+@pytest.mark.parametrize("rho", [0.0, 0.5, 0.95])
+@pytest.mark.parametrize("n", [1, 63, 64, 65, 1000])
+def test_ar1_filter_is_lfilters_recursion(rho: float, n: int) -> None:
+    from scipy.signal import lfilter
+
+    rng = np.random.default_rng(n)
+    u, start = rng.standard_normal((n, 3)), rng.standard_normal(3)
+    want = lfilter([1.0], [1.0, -rho], u, axis=0, zi=(rho * start)[None, :])[0]
+    np.testing.assert_allclose(ar1_filter(u, rho, start), want, rtol=0, atol=1e-13)
 
 
 def test_lag_sums() -> None:

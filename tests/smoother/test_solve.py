@@ -13,7 +13,7 @@ import pytest
 
 from gnss_ins.errors import SolverError
 from gnss_ins.graph.build import Problem, build_problem
-from gnss_ins.graph.factors import ACCEL_SCALE, SLIP
+from gnss_ins.graph.factors import ACCEL_SCALE, SLIP, preintegration_bias
 from gnss_ins.io.load import load_recording
 from gnss_ins.recording import Recording
 from gnss_ins.series import ImuSeries
@@ -21,7 +21,7 @@ from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
 from gnss_ins.smoother import solve as S  # noqa: N812 (the solve's names, as GTSAM's X, V)
 from gnss_ins.smoother.config import SmootherConfig, load_smoother_config
-from gnss_ins.smoother.linear import Layout, Normal, RowBlock, sparse_rows
+from gnss_ins.smoother.linear import BLOCK_RHS, Layout, Normal, RowBlock, sparse_rows
 from gnss_ins.smoother.run import run_smooth, smooth_recording, solver_warnings
 
 SIM_CFG = load_smoother_config(
@@ -423,3 +423,46 @@ def test_the_imu_rows_on_the_accelerometer_scale(problem: Problem) -> None:
         np.testing.assert_allclose(imu.A_calib[:, :, k], num, atol=1e-5 * scale)
     others = np.delete(imu.A_calib, np.r_[ACCEL_SCALE], axis=2)
     assert not others.any()  # nothing else of the calibration enters GTSAM's factors
+
+
+def test_many_right_hand_sides_solve_as_one(problem: Problem) -> None:
+    """The block path of the banded solves (≥ BLOCK_RHS columns) gives LAPACK's solution
+    of each column alone, and the undamped factor is made once per linearisation."""
+    graph = S.DriveGraph(problem, SIM_CFG)
+    _, normal = graph.normal(graph.start_iterate(problem.fix_used))
+    fac = normal.factor()
+    assert normal.factor() is fac and normal.factor(1e-3) is not fac
+    X = np.random.default_rng(5).normal(size=(graph.layout.size, BLOCK_RHS + 3))
+    many = fac.solve(X)
+    for j in (0, BLOCK_RHS + 2):
+        one = fac.solve(X[:, j])
+        np.testing.assert_allclose(many[:, j], one, rtol=1e-9, atol=1e-9 * np.abs(one).max())
+
+
+def test_a_trial_cost_is_the_linearised_cost(problem: Problem) -> None:
+    """The cost at a trial point (no Jacobians) is the cost the rows are made at, to the
+    bit, and the GTSAM values hold the point's biases exactly (a zero template retracted)."""
+    graph = S.DriveGraph(problem, SIM_CFG)
+    start = graph.start_iterate(problem.fix_used)
+    _, normal = graph.normal(start)
+    trial = graph.retract(start, normal.step(1e-3)[0], start.fix_used)
+    rows = graph.at(trial.values, trial.point, trial.fix_used, jacobians=True)
+    assert trial.cost == rows.cost
+    assert trial.evaluation.costs == rows.evaluation.costs
+    pt = trial.point
+    scale = pt.calib[ACCEL_SCALE]
+    start_bias = preintegration_bias(pt.bias[:-1], scale, problem.accel_mean_mps2)
+    vals = S.values_of(problem, pt)
+    got = np.array([vals.atConstantBias(S.B(i)).vector() for i in range(graph.n - 1)])
+    np.testing.assert_array_equal(got, start_bias)
+
+
+def test_a_warm_start_begins_undamped(problem: Problem) -> None:
+    """A solve started from another's solution begins at lambda_min (and converges there
+    in a step or two); a cold one at initial_lambda."""
+    cfg = dataclasses.replace(SIM_CFG, solver=dataclasses.replace(SIM_CFG.solver, marginals=False))
+    cold = S.solve(problem, cfg)
+    assert cold.history[0]["lambda"] == cfg.solver.initial_lambda
+    warm = S.solve(problem, cfg, start=cold.point, start_fixes=cold.fix_used)
+    assert warm.history[0]["lambda"] == cfg.solver.lambda_min
+    assert warm.iterations <= 2
