@@ -20,7 +20,6 @@ import sys
 from collections.abc import Callable, Sequence
 from typing import Any, TextIO
 
-import gnss_ins.threads  # noqa: F401  (first: one BLAS thread, before numpy loads)
 from gnss_ins import __version__
 from gnss_ins.commands import (
     allan,

@@ -29,13 +29,13 @@ from typing import Any, Protocol
 
 from gnss_ins.study.spec import RunSpec
 from gnss_ins.study.tasks import run_task
-from gnss_ins.threads import SINGLE_THREAD_ENV
 
 Rows = list[dict[str, Any]]
 Done = Callable[[RunSpec, Rows], None]
 MAX_ATTEMPTS = 3
-# One thread per worker process for the numeric libraries (SINGLE_THREAD_ENV), as dask's
-# nanny sets for its workers: N processes on N cores, not N × (cores) threads fighting.
+# One thread per worker process for the numeric libraries, as dask's nanny sets for its
+# workers: N processes on N cores, not N × (cores) threads fighting over them.
+SINGLE_THREAD_ENV = {"OMP_NUM_THREADS": "1", "OPENBLAS_NUM_THREADS": "1", "MKL_NUM_THREADS": "1"}
 # distributed ships without type hints: its calls below carry type: ignore[no-untyped-call]
 
 
