@@ -37,6 +37,7 @@ from gnss_ins.graph.factors import (
     LATENCY,
     MOUNT,
     N_CALIB,
+    PITCH_CENTRE,
     SLIP,
     SOFT,
     XC,
@@ -414,6 +415,7 @@ def build_problem(
     c_prior[LATENCY] = cfg.gnss.latency_prior_s
     c_prior[XC] = cfg.nhc.x_c_prior_m
     c_prior[SLIP] = cfg.nhc.rear_slip_prior_s
+    c_prior[PITCH_CENTRE] = cfg.nhc.pitch_centre_prior_m
     c_sigma = np.ones(N_CALIB)
     c_sigma[ARM] = cfg.gnss.arm_prior_sigma_m if cfg.gnss.estimate_arm else 1e-4
     c_sigma[LATENCY] = cfg.gnss.latency_prior_sigma_s if cfg.gnss.estimate_latency else 1e-5
@@ -422,6 +424,9 @@ def build_problem(
     c_sigma[HARD] = cfg.mag.hard_iron_prior_sigma_t
     c_sigma[SOFT] = cfg.mag.soft_iron_prior_sigma
     c_sigma[SLIP] = cfg.nhc.rear_slip_prior_sigma_s
+    c_sigma[PITCH_CENTRE] = (
+        cfg.nhc.pitch_centre_prior_sigma_m if cfg.nhc.estimate_pitch_centre else 1e-5
+    )
     c_sigma[ACCEL_SCALE] = cfg.imu.accel_scale_prior_sigma
     c_info, c_sigma = calib_prior_information(c_sigma, cfg.mag.soft_iron_scale_prior_sigma)
     return Problem(

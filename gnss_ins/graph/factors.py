@@ -11,6 +11,7 @@ One global calibration vector ``c`` (:data:`CALIB`) holds everything constant ov
     c[7:9]  hard-iron correction (T, body x, y)  c[9:12] soft-iron correction s_xx, s_yy, s_xy
     c[12]   rear-axle slip k (s; SLIP)           c[13:16] accelerometer scale error s per
                                                          IMU axis (ACCEL_SCALE, by name)
+    c[16]   pitch centre d (m ahead of the rear axle; PITCH_CENTRE, by name)
 
 The accelerometer's scale: the true specific force is f = (1 + s) ⊙ f_m − b_a, so wherever
 the specific force enters (the antenna prediction's ½δ² a, the increments to the
@@ -37,9 +38,15 @@ a_lat (positive to the left, the way a left turn accelerates the car):
     r = S (M Rᵀ v − (M ω) × x_c e_x) + k a_lat e_y,   S = rows y, z,
     a_lat = (M u)_x (M ω)_z   (forward speed × yaw rate, vehicle axes)
 so the IMU's lateral velocity is (M ω)_z (x_c − k (M u)_x): a slip the model lacked would be
-an x_c falling with speed. The lateral acceleration is taken as forward speed × yaw rate
-rather than the measured lateral specific force: that one also holds gravity through roll
-and road camber, the accelerometer bias, ω̇ × r and the vibration (~0.25 m/s² per sample on
+an x_c falling with speed. The vertical row's lever is x_c − d: the body pitches about a
+point d ahead of the rear axle (d = 0 where only the road's grade pitches the car; on its
+springs it pitches about a point between the axles), so its z component is
+    r_z = (M u)_z + (M ω)_y (x_c − d)
+with ∂r_z/∂x_c = (M ω)_y, ∂r_z/∂d = −(M ω)_y, ∂r_z/∂b_g = −(x_c − d) M[1]. d is held at 0
+unless ``nhc.estimate_pitch_centre``; estimated, x_c is seen by the lateral row alone and d
+by the vertical row. The lateral acceleration is taken as forward speed × yaw rate rather
+than the measured lateral specific force: that one also holds gravity through roll and road
+camber, the accelerometer bias, ω̇ × r and the vibration (~0.25 m/s² per sample on
 drive1), while u_x ω_z is smooth, and k u_x ω_z is the slip k s²κ of a car on a path of
 curvature κ at speed s up to terms in k² (the body's yaw rate differs from the path's by the
 slip angle's rate, u_x from s by its cosine). Jacobians of the slip term, with A = M[0]·u
@@ -88,6 +95,7 @@ CALIB = (
     "accel_scale_x",
     "accel_scale_y",
     "accel_scale_z",
+    "pitch_centre_m",
 )
 N_CALIB = len(CALIB)
 ARM, LATENCY, XC, MOUNT, HARD, SOFT = slice(0, 3), 3, 4, slice(5, 7), slice(7, 9), slice(9, 12)
@@ -96,6 +104,9 @@ SLIP = 12  # the rear axle's slip coefficient k (s): lateral velocity −k·a_la
 # The accelerometer's scale error per IMU axis (x, y, z), found by name (entries may be
 # appended before it).
 ACCEL_SCALE = slice(CALIB.index("accel_scale_x"), CALIB.index("accel_scale_z") + 1)
+# The point the body pitches about, d m ahead of the rear axle (the non-holonomic factor's
+# vertical row: the IMU is x_c − d ahead of it); 0 where only the road pitches the car.
+PITCH_CENTRE = CALIB.index("pitch_centre_m")
 # The IMU bias of a state, as GTSAM's ConstantBias vector: accelerometer, then gyro.
 ACCEL_BIAS, GYRO_BIAS = slice(0, 3), slice(3, 6)
 
@@ -259,6 +270,7 @@ def nhc_residual(
         wv = omega @ M.T
         uv = uu @ M.T
         cor = uv - np.cross(wv, np.array([cc[XC], 0.0, 0.0]))
+        cor[:, 2] -= wv[:, 1] * cc[PITCH_CENTRE]  # the vertical row: about the pitch centre
         cor[:, 1] += cc[SLIP] * uv[:, 0] * wv[:, 2]  # k a_lat, a_lat = (M u)_x (M ω)_z
         out: FloatArray = cor[:, 1:3]
         return out
@@ -272,7 +284,7 @@ def nhc_residual(
     # −(M ω) × x_c e_x = x_c [e_x]× M ω, rows y, z: x_c (−(M ω)_z, (M ω)_y).
     J_bias = np.zeros((n, 2, 6))
     J_bias[:, 0, GYRO_BIAS] = c[XC] * M[2]
-    J_bias[:, 1, GYRO_BIAS] = -c[XC] * M[1]
+    J_bias[:, 1, GYRO_BIAS] = -(c[XC] - c[PITCH_CENTRE]) * M[1]
     # The slip k (M u)_x (M ω)_z on the lateral row.
     wv = omega @ M.T
     w_slip = wv[:, 2]
@@ -284,6 +296,7 @@ def nhc_residual(
     J_cal = np.zeros((n, 2, N_CALIB))
     J_cal[:, 0, XC] = -wv[:, 2]
     J_cal[:, 1, XC] = wv[:, 1]
+    J_cal[:, 1, PITCH_CENTRE] = -wv[:, 1]
     J_cal[:, 0, SLIP] = uv_x * w_slip
     for k in (MOUNT_YAW, MOUNT_PITCH):  # mounting angles: central differences
         h = 1e-6

@@ -105,6 +105,13 @@ class NhcConfig:
     rate_hz: float = field(default=5.0, metadata=span(0.0, 100.0))
     x_c_prior_m: float = field(default=0.0, metadata=span(-10.0, 10.0))
     x_c_prior_sigma_m: float = field(default=1.0, metadata=span(1e-3, 100.0))
+    # The point the body pitches about, this far ahead of the rear axle (the vertical row:
+    # the IMU's vertical velocity is its pitch rate × its distance ahead of that point). On
+    # the road's grade alone the car pitches about the rear axle (0); on its springs about a
+    # point between the axles. Held at the prior's mean unless estimate_pitch_centre.
+    estimate_pitch_centre: bool = False
+    pitch_centre_prior_m: float = field(default=0.0, metadata=span(-10.0, 10.0))
+    pitch_centre_prior_sigma_m: float = field(default=1.5, metadata=span(1e-3, 100.0))
     mount_prior_sigma_deg: float = field(default=10.0, metadata=span(1e-3, 180.0))
     # The rear axle's slip outward of a turn, k × the lateral acceleration (k in s): a car's
     # is a few hundredths of a second; seen in turns taken at different speeds.

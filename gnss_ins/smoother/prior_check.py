@@ -46,6 +46,7 @@ CALIB_UNITS: dict[str, tuple[str, str, float]] = {
     "accel_scale_x": ("accelerometer scale error x", "%", 100.0),
     "accel_scale_y": ("accelerometer scale error y", "%", 100.0),
     "accel_scale_z": ("accelerometer scale error z", "%", 100.0),
+    "pitch_centre_m": ("pitch centre ahead of the rear axle", "m", 1.0),
 }
 BIAS_NAMES = tuple(f"{k} bias {a}" for k in ("accelerometer", "gyro") for a in "xyz")
 BIAS_UNITS = (("m/s²", 1.0),) * 3 + (("°/s", float(np.degrees(1.0))),) * 3

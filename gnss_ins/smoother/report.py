@@ -27,7 +27,7 @@ from gnss_ins.baseline.velocity import gps_speed
 from gnss_ins.baseline.yaw import unwrap_deg, wrap180
 from gnss_ins.eval.metrics import trajectory_at
 from gnss_ins.graph.build import Problem
-from gnss_ins.graph.factors import ACCEL_SCALE, CALIB, SLIP
+from gnss_ins.graph.factors import ACCEL_SCALE, CALIB, PITCH_CENTRE, SLIP
 from gnss_ins.progress import silent
 from gnss_ins.recording import CIRCLES
 from gnss_ins.report.comparison import (
@@ -60,6 +60,7 @@ UT = 1e6
 CALIB_ROWS = (
     (4, "x_c (IMU ahead of the centre of rotation)", "m", 1.0, 3),
     (SLIP, "rear-axle slip (lateral velocity outward per lateral acceleration)", "s", 1.0, 3),
+    (PITCH_CENTRE, "pitch centre (ahead of the rear axle: the vertical row's pivot)", "m", 1.0, 3),
     (3, "GNSS latency", "s", 1.0, 3),
     (0, "antenna lever arm x (forward)", "m", 1.0, 3),
     (1, "antenna lever arm y (left)", "m", 1.0, 3),
@@ -93,6 +94,7 @@ SHORT = {  # the calibration's names (CALIB) as a reader says them
     "accel_scale_x": "accel scale x",
     "accel_scale_y": "accel scale y",
     "accel_scale_z": "accel scale z",
+    "pitch_centre_m": "pitch centre",
     "p_z_m": "IMU height",
 }
 CORRELATION_SHOWN = 0.5  # |ρ| at or above this is listed

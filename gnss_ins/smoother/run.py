@@ -44,6 +44,7 @@ from gnss_ins.graph.factors import (
     LATENCY,
     MOUNT_PITCH,
     MOUNT_YAW,
+    PITCH_CENTRE,
     SLIP,
     SOFT,
     XC,
@@ -130,6 +131,8 @@ def smooth_text(s: dict[str, Any], out_dir: Path | None) -> str:
     )
     if "rear_slip_s" in s:
         lines.append(f"  rear-axle slip {pm('rear_slip_s', 3, 's')} × the lateral acceleration")
+    if s.get("pitch_centre_sigma_m") is not None:
+        lines.append(f"  pitch centre {pm('pitch_centre_m', 3, 'm')} ahead of the rear axle")
     lines.append(
         "  antenna lever arm (forward, left, up) "
         + ", ".join(_pm(a, sd, 2, "") for a, sd in zip(arm, arm_sd, strict=True))
@@ -346,6 +349,9 @@ def _summary(
         # the rear axle's lateral velocity outward of a turn per lateral acceleration
         "rear_slip_s": float(c[SLIP]),
         "rear_slip_sigma_s": float(sc[SLIP]),
+        # the point the body pitches about, ahead of the rear axle (held: no σ)
+        "pitch_centre_m": float(c[PITCH_CENTRE]),
+        "pitch_centre_sigma_m": float(sc[PITCH_CENTRE]) if cfg.nhc.estimate_pitch_centre else None,
         "gnss_antenna_lever_arm_m": c[ARM].tolist(),
         "gnss_antenna_lever_arm_sigma_m": sc[ARM].tolist(),
         "imu_mounting_yaw_deg": float(np.degrees(c[MOUNT_YAW])),
@@ -535,6 +541,7 @@ OBSERVABILITY_HINTS = {
     "x_c_m": "x_c shows in turns of changing rate",
     "rear_slip_s": "the rear-axle slip shows against x_c only in turns taken at different "
     "speeds (x_c·ω against k·speed·ω); at one speed they are one unknown",
+    "pitch_centre_m": "the pitch centre shows where the body pitches (braking, bumps)",
 }
 NAMED_CORRELATIONS = (
     ("arm_x_m", "latency_s"),
@@ -553,8 +560,10 @@ def _estimated(pb: Problem, cfg: SmootherConfig) -> list[int]:
             continue
         if name == "latency_s" and not cfg.gnss.estimate_latency:
             continue
-        nhc_names = ("x_c_m", "mount_yaw_rad", "mount_pitch_rad", "rear_slip_s")
+        nhc_names = ("x_c_m", "mount_yaw_rad", "mount_pitch_rad", "rear_slip_s", "pitch_centre_m")
         if name in nhc_names and not cfg.nhc.enabled:
+            continue
+        if name == "pitch_centre_m" and not cfg.nhc.estimate_pitch_centre:
             continue
         if name.startswith(("hard_iron", "soft_iron")) and not mag:
             continue

@@ -13,6 +13,7 @@ from gnss_ins.graph.dense import increments, sub_samples
 from gnss_ins.graph.factors import (
     ACCEL_SCALE,
     N_CALIB,
+    PITCH_CENTRE,
     SLIP,
     XC,
     Increments,
@@ -55,6 +56,7 @@ def _calib(seed: int) -> np.ndarray:
     c[9:12] = rng.normal(0, 0.05, 3)
     c[SLIP] = 0.2  # s: ten times a car's, so that every slip term counts at the tolerances
     c[ACCEL_SCALE] = rng.normal(0, 0.02, 3)
+    c[PITCH_CENTRE] = 1.1  # m: the vertical row's lever x_c − d differs from x_c
     return c
 
 
@@ -198,6 +200,24 @@ def test_nhc_is_zero_for_a_car_that_does_not_skid() -> None:
     c[4], c[5] = x_c, yaw_m
     r, *_ = nhc_residual(R, (R[0] @ u_imu)[None], np.zeros((1, 6)), w_imu[None], c)
     assert np.abs(r).max() < 1e-12
+
+
+def test_nhc_vertical_row_pivots_about_the_pitch_centre() -> None:
+    """A body pitching at ω_y about a point d ahead of the rear axle (on its springs): the
+    IMU, x_c ahead, moves vertically by −ω_y (x_c − d); with c[PITCH_CENTRE] = d the
+    vertical row vanishes, held at 0 (pitching about the rear axle) it is off by −ω_y d."""
+    s, w_y, x_c, d = 8.0, 0.05, 1.4, 1.2
+    u = np.array([s, 0.0, -w_y * (x_c - d)])  # (ω × (x_c − d) e_x)_z = −ω_y (x_c − d)
+    w = np.array([0.0, w_y, 0.0])
+    R = enu_R_flu_from_vn_ypr(-21.0, 0.5, 1.0)[None]
+    c = np.zeros(N_CALIB)
+    c[XC], c[PITCH_CENTRE] = x_c, d
+    r, *_ = nhc_residual(R, (R[0] @ u)[None], np.zeros((1, 6)), w[None], c)
+    assert np.abs(r).max() < 1e-12
+    c[PITCH_CENTRE] = 0.0
+    r0, *_ = nhc_residual(R, (R[0] @ u)[None], np.zeros((1, 6)), w[None], c)
+    assert r0[0, 1] == pytest.approx(w_y * d)
+    assert r0[0, 0] == pytest.approx(0.0, abs=1e-12)
 
 
 def _slipping_circle(slip_s: float) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:

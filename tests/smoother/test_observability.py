@@ -29,7 +29,9 @@ def test_a_level_city_drive_cannot_see_the_antenna_height() -> None:
     cfg = dataclasses.replace(SIM_CFG, imu=imu)
     pb, sol, _, _ = smooth_recording(as_read(r), cfg)
     obs = observability(pb, sol, cfg)
-    assert set(obs) == set(CALIB)  # everything is estimated with the sim config
+    # everything is estimated with the sim config but the pitch centre (held at the rear
+    # axle unless nhc.estimate_pitch_centre)
+    assert set(obs) == set(CALIB) - {"pitch_centre_m"}
     # Only p_z + l_z shows on level roads: the marginal is the prior's (measured 0.97).
     assert obs["arm_z_m"] == pytest.approx(1.0, abs=0.05)
     # The soft iron's scale is held by its prior: its shape is well determined (0.04-0.05).

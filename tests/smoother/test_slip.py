@@ -88,7 +88,7 @@ def test_turns_at_one_speed_cannot_tell_the_slip_from_x_c() -> None:
     _, rec = _drive(SLIP_S, varied_turns=False)
     pb, sol, _, _ = smooth_recording(rec, SIM_CFG)
     obs = observability(pb, sol, SIM_CFG)
-    assert set(obs) == set(CALIB)
+    assert set(obs) == set(CALIB) - {"pitch_centre_m"}  # the pitch centre is held
     ratio = obs["rear_slip_s"]
     assert ratio is not None and ratio > OBSERVABILITY_LIMIT
     texts = observability_warnings(pb, sol, obs)
