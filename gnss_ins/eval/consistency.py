@@ -8,7 +8,8 @@ drive). Here:
   x axis) at every state, RMS(e/σ) per component;
 * calibration: each unknown of :data:`gnss_ins.graph.factors.CALIB` against its true value
   from ``truth.json``: the antenna in the IMU's axes, the latency, x_c, the rear-axle slip
-  (0 for drives simulated before it existed), the mounting in the
+  (0 for drives simulated before it existed), the pitch centre (0: the simulated body
+  pitches with the road's grade only, about the rear axle), the mounting in the
   estimators' convention (:func:`gnss_ins.conventions.mount_yaw_pitch_deg`), and the
   magnetometer correction that best explains the truth's noise-free field in the heading
   factor's own terms (fitted with the estimate's soft-iron scale: heading cannot see it),
@@ -35,6 +36,7 @@ from gnss_ins.graph.factors import (
     LATENCY,
     MOUNT,
     N_CALIB,
+    PITCH_CENTRE,
     SLIP,
     SOFT,
     XC,
@@ -122,6 +124,7 @@ def calibration_truth(
     c[LATENCY] = params["gnss"]["latency_s"]
     c[XC] = params["x_c_m"]
     c[SLIP] = params.get("rear_slip_s", 0.0)  # drives simulated before the slip had none
+    c[PITCH_CENTRE] = 0.0  # the simulated body pitches with the road only: about the rear axle
     m = params["imu_mounting"]
     c[MOUNT] = np.radians([m["mount_yaw_deg"], m["mount_pitch_deg"]])
     c[HARD.start : SOFT.stop] = _mag_truth(pb, sol, truth, params)
