@@ -20,14 +20,19 @@ Measured (2026-12-25; x_c ± σ in m, k in ms, outage median in m; config / auto
 | base (nhc.rate_hz 5) | 0.765 ± 0.073 / 1.172 ± 0.142 | −45 / −10 | 0.844 / 0.657 |
 | gyro read 40 ms earlier / later | 0.663 / 1.027; 0.866 / 1.317 | −23 / −4; −66 / −16 | |
 | rate averaged ±0.2 / ±0.3 s | 0.949 / 1.241; 1.132 / 1.296 | | 0.85 / 0.68; 0.85 / 0.69 |
-| vertical row off (σ 1.5 m/s) | 1.404 ± 0.105 / 1.569 ± 0.042 | +28 / +55 | – / 1.278 |
-| lateral row off | 0.156 ± 0.102 / 0.122 ± 0.015 | | – / 2.020 |
+| vertical row off (σ 10 m/s) | 1.404 ± 0.105 / 1.569 ± 0.042 | +28 / +55 | – / 1.278 |
+| lateral row off (σ 10 m/s) | 0.156 ± 0.102 / 0.122 ± 0.015 | | – / 2.020 |
 | pitch centre estimated (d) | 1.389 ± 0.104 / 1.336 ± 0.148 | +27 / +3 | 0.919 / 0.706 |
 | d, its rate lagged by 50 / 100 / 200 ms | 1.39 / 1.35 (each) | | – / 0.70, 0.70, 0.69 |
 | nhc.rate_hz 2.5 | 1.051 ± 0.095 / 1.267 ± 0.170 | −14 / −4 | 0.839 / 0.583 |
 | nhc.rate_hz 2.5, d estimated | 1.370 ± 0.113 / 1.329 ± 0.181 | +21 / 0 | 0.943 / 0.579 |
 | nhc.rate_hz 10 | – / 1.022 ± 0.104 | – / −23 | – / 0.829 |
+| rate_hz 3.33 / 2 | – / 1.215 ± 0.159; 1.275 ± 0.184 | – / −7; −3 | – / 0.622; 0.559 |
+| rate_hz 3.33 / 2, d | – / 1.332 ± 0.164; 1.321 ± 0.191 | – / +1; −1 | – / 0.648; 0.611 |
 
+Per place (auto, held) at 5 / 3.33 / 2.5 / 2 Hz: 301 s 0.66 / 0.62 / 0.58 / 0.54 m, but 70 s
+1.07 / 1.15 / 1.22 / 1.23 and 168 s 0.41 / 0.45 / 0.48 / 0.50 m: the mean over the places
+1.14 / 1.15 / 1.16 / 1.16 m — fewer rows move the median's place, they do not help overall.
 d came out 1.23 ± 0.15 m (config) and 1.13 ± 0.37 m (auto) ahead of the rear axle with the
 rate at 5 Hz. The vertical row's ω_y·x_c term pulled x_c towards the point about which the
 IMU's vertical velocity follows its pitch rate (0.12-0.16 m from the IMU on its own); the
