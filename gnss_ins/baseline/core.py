@@ -1,6 +1,6 @@
 """The baseline on one read drive: every step of the classic pipeline, no files touched.
 
-In order (each step's maths is in its module):
+In order, each step a function returning its record (its maths in its module):
 
 1. stationary intervals (:mod:`gnss_ins.stationary`) → gyro and accelerometer biases, the
    vertical (mean specific force at rest), the start position (:mod:`.gps`);
@@ -18,6 +18,7 @@ integer-nanosecond stamps.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -29,6 +30,7 @@ from numpy.typing import NDArray
 from gnss_ins.baseline.config import BaselineConfig, GpsConfig
 from gnss_ins.baseline.deadreckon import (
     Alignment,
+    Fused,
     align_first_straight,
     dead_reckon,
     fuse_with_gps,
@@ -54,6 +56,8 @@ from gnss_ins.baseline.gps import (
     prepare_gps,
 )
 from gnss_ins.baseline.velocity import (
+    RobustBias,
+    Runs,
     corrected_velocity,
     gps_speed,
     held_bias,
@@ -169,13 +173,94 @@ def _declination(cfg: BaselineConfig, frame: LocalFrame, t0_ns: int) -> tuple[fl
     return f.declination_deg, f"World Magnetic Model ({f.model}) at the start on {when.date()}"
 
 
+@dataclass(frozen=True)
+class _Clock:
+    """The drive's time base: IMU seconds since its first message, and the IMU's rate."""
+
+    t0_ns: int
+    t: FloatArray
+    fs: float
+
+
+@dataclass(frozen=True)
+class _Rest:
+    """Step 1: where the car stands, the biases measured there, the vertical."""
+
+    runs: Runs  # trimmed, quiet stationary intervals (IMU indices)
+    mask: BoolArray
+    starts_at_rest: bool
+    up: FloatArray  # the vertical in the body frame
+    rate_bias: RobustBias  # of the yaw rate
+    omega: FloatArray  # bias-free yaw rate
+    accel_xy: FloatArray  # horizontal specific force, held biases removed
+
+
+@dataclass(frozen=True)
+class _Gps:
+    """Step 1 (GPS): the fixes, the frame, the latency, the GPS speed at the IMU times."""
+
+    fixes: GpsFixes
+    frame: LocalFrame
+    latency_s: float
+    latency_corr: float
+    outside: BoolArray  # over the fixes: outside the IMU's span
+    in_span: BoolArray  # available and inside the span
+    warnings: list[str]
+    speed_t_s: FloatArray
+    speed_mps: FloatArray
+    speed_at_imu: FloatArray
+
+
+@dataclass(frozen=True)
+class _Yaw:
+    """Step 2: the headings and the filtered yaw rate."""
+
+    declination_deg: float
+    declination_source: str
+    heading: HeadingSeries  # ``aligned`` is the complementary one until step 5 turns it
+    omega_lp: FloatArray
+    omega_dot: FloatArray
+
+
+@dataclass(frozen=True)
+class _Dynamics:
+    """Steps 3-4: the forward speed, ω·Ẋ against ÿ_obs, x_c and the mounting yaw."""
+
+    mount: MountYaw
+    x_c: XcFit
+    lateral_bias: RobustBias  # of the lateral specific force
+    y_obs: FloatArray
+    v_int: FloatArray
+    v_corr: FloatArray
+    omega_xdot: FloatArray
+    used: BoolArray
+    agreement: Agreement
+
+
+@dataclass(frozen=True)
+class _Reckoning:
+    """Step 5: the gate, the alignment, dead reckoning and the usable estimate."""
+
+    used: BoolArray  # over the fixes: what the estimate uses
+    reference: BoolArray  # over the fixes: what it is checked against
+    reacquired_at_s: tuple[float, ...]
+    alignment: Alignment
+    heading_aligned: FloatArray
+    speed: FloatArray  # the dead reckoning's speed (scaled when the alignment says so)
+    dr_en_m: FloatArray
+    dr_error_m: FloatArray  # at the reference fixes
+    within_s: float
+    first_motion_s: float
+    fused: Fused
+
+
 def compute_baseline(
     rec: Recording,
     cal: MagCalibration,
     cfg: BaselineConfig,
     outages: Sequence[Outage] = (),
 ) -> BaselineResult:
-    """Run the baseline on a read drive (see the module docstring).
+    """Run the baseline on a read drive (see the module docstring): its steps in order.
 
     Raises:
         InputError: no IMU, magnetometer or usable GPS.
@@ -184,23 +269,89 @@ def compute_baseline(
     imu, mag = rec.imu, rec.mag
     if imu is None or mag is None or len(imu) < 10 or len(mag) < 10:
         raise InputError("the baseline needs the IMU and magnetometer streams of the drive")
-    firsts = [int(imu.stamp_ns[0]), int(mag.stamp_ns[0])]
-    if rec.gnss is not None and len(rec.gnss):
-        firsts.append(int(rec.gnss.stamp_ns[0]))
-    t0_ns = min(firsts)
-    dcfg = cfg.dead_reckoning
-    refuse_long_gaps(
-        imu.stamp_ns, dcfg.max_imu_gap_s, t0_ns, "the baseline", "dead_reckoning.max_imu_gap_s"
+    clock = _clock(rec, cfg, outages)
+    rest = _rest(rec, clock, cfg)
+    gps = _gps(rec, clock, rest, cfg, outages)
+    yaw = _yaw(rec, clock, rest, gps.frame, cal, cfg)
+    dyn = _dynamics(rec, clock, rest, gps, yaw, cfg)
+    reck = _reckoning(clock, rest, gps, yaw, dyn, cfg)
+    c_t, c_deg = course_deg(
+        gps.fixes.t_s[reck.used],
+        gps.fixes.enu_m[reck.used, :2],
+        cfg.gps.course_min_speed_mps,
+        cfg.gps.max_gap_s,
     )
+    heading = dataclasses.replace(yaw.heading, aligned=reck.heading_aligned)
+    traj, dr_traj = _trajectories(rec, clock, gps, yaw, dyn, reck, cfg)
+    vs_course = _heading_vs_course(clock.t, heading, dyn.mount.yaw_deg, c_t, c_deg)
+    numbers = _numbers(clock, rest, gps, dyn, reck, vs_course, cfg, outages)
+    numbers["warnings"] = (
+        gps.warnings
+        + gps_heading_warnings(numbers, cfg.gps)
+        + empty_window_warnings(outages, [o["fixes_withheld"] for o in numbers["gps_outages"]])
+    )
+    return BaselineResult(
+        imu.stamp_ns,
+        clock.t,
+        clock.t0_ns,
+        gps.frame,
+        rest.mask,
+        heading,
+        rest.omega,
+        yaw.declination_deg,
+        yaw.declination_source,
+        dyn.mount,
+        dyn.v_int,
+        dyn.v_corr,
+        gps.fixes,
+        gps.speed_t_s,
+        gps.speed_mps,
+        c_t,
+        c_deg,
+        dyn.omega_xdot,
+        dyn.y_obs,
+        yaw.omega_dot,
+        dyn.used,
+        dyn.agreement,
+        dyn.x_c,
+        reck.alignment,
+        reck.dr_en_m,
+        reck.fused.en_m,
+        reck.used,
+        reck.reference,
+        traj,
+        dr_traj,
+        numbers,
+    )
+
+
+def _clock(rec: Recording, cfg: BaselineConfig, outages: Sequence[Outage]) -> _Clock:
+    """The time base; refuses IMU gaps longer than configured and outages past the drive."""
+    imu, mag = rec.imu, rec.mag
+    assert imu is not None and mag is not None
+    firsts = [int(imu.stamp_ns[0]), int(mag.stamp_ns[0])]
     lasts = [int(imu.stamp_ns[-1]), int(mag.stamp_ns[-1])]
     if rec.gnss is not None and len(rec.gnss):
+        firsts.append(int(rec.gnss.stamp_ns[0]))
         lasts.append(int(rec.gnss.stamp_ns[-1]))
+    t0_ns = min(firsts)
+    refuse_long_gaps(
+        imu.stamp_ns,
+        cfg.dead_reckoning.max_imu_gap_s,
+        t0_ns,
+        "the baseline",
+        "dead_reckoning.max_imu_gap_s",
+    )
     check_within_drive(outages, (max(lasts) - t0_ns) / NS_PER_S)
     t = (imu.stamp_ns - t0_ns).astype(np.float64) / NS_PER_S
-    fs = sample_rate_hz(t)
+    return _Clock(t0_ns, t, sample_rate_hz(t))
 
-    # 1. rest, biases, vertical, start --------------------------------------------------
-    st = cfg.stationary
+
+def _rest(rec: Recording, clock: _Clock, cfg: BaselineConfig) -> _Rest:
+    """Step 1: stationary intervals, the yaw-rate and horizontal biases, the vertical."""
+    imu = rec.imu
+    assert imu is not None
+    t, fs, st = clock.t, clock.fs, cfg.stationary
     rest_detected = stationary_mask(imu.stamp_ns, imu.accel_mps2, imu.gyro_radps, st)
     rest_runs = trim_runs(t, runs(rest_detected), cfg.velocity.rest_trim_s)
     rest_runs = quiet_runs(
@@ -210,9 +361,6 @@ def compute_baseline(
         cfg.velocity.rest_accel_tol_mps2,
         min_s=cfg.velocity.rest_min_s,
     )
-    rest = np.zeros(len(t), dtype=bool)
-    for s, e in rest_runs:
-        rest[s:e] = True
     if not rest_runs:
         raise CalibrationError(
             f"no stationary interval in the drive (at rest for ≥ {st.min_duration_s:g} s: mean "
@@ -220,29 +368,45 @@ def compute_baseline(
             "m/s²); the baseline measures the gyro and accelerometer biases at rest: record a "
             "few seconds standing still, or relax the [stationary] thresholds"
         )
+    rest = np.zeros(len(t), dtype=bool)
+    for s, e in rest_runs:
+        rest[s:e] = True
     up = imu.accel_mps2[rest].mean(axis=0)
     up = up / np.linalg.norm(up)
     rate_raw = imu.gyro_radps @ up
     rate_bias = robust_bias(rate_raw, rest_runs)
-    omega = rate_raw - rate_bias.bias
-    accel_xy = imu.accel_mps2[:, :2] - held_bias(imu.accel_mps2[:, :2], rest_runs)
     raw_runs = runs(rest_detected)
     starts_at_rest = bool(raw_runs) and t[raw_runs[0][0]] - t[0] <= START_AT_REST_S
-    first_rest = (float(t[rest_runs[0][0]]), float(t[rest_runs[0][1] - 1]))
-    window = first_rest if starts_at_rest else None
-    gcfg = cfg.gps
+    return _Rest(
+        rest_runs,
+        rest,
+        starts_at_rest,
+        up,
+        rate_bias,
+        rate_raw - rate_bias.bias,
+        imu.accel_mps2[:, :2] - held_bias(imu.accel_mps2[:, :2], rest_runs),
+    )
+
+
+def _gps(
+    rec: Recording, clock: _Clock, rest: _Rest, cfg: BaselineConfig, outages: Sequence[Outage]
+) -> _Gps:
+    """Step 1 (GPS): the fixes (latency estimated when asked), what the IMU's span holds."""
+    t, gcfg = clock.t, cfg.gps
+    first_rest = (float(t[rest.runs[0][0]]), float(t[rest.runs[0][1] - 1]))
+    window = first_rest if rest.starts_at_rest else None
     latency = gcfg.latency_s if gcfg.latency == "config" else 0.0
-    gps, frame = prepare_gps(rec.gnss, t0_ns, gcfg, outages, window, latency)
+    gps, frame = prepare_gps(rec.gnss, clock.t0_ns, gcfg, outages, window, latency)
     latency_corr = float("nan")
     if gcfg.latency == "estimate":
         a = gps.available
         gs_t, gs_v = gps_speed(gps.t_s[a], gps.enu_m[a, :2], gcfg.max_gap_s)
-        a_x = lowpass(accel_xy[:, 0], fs, cfg.dynamics.lowpass_hz, order=2)
+        a_x = lowpass(rest.accel_xy[:, 0], clock.fs, cfg.dynamics.lowpass_hz, order=2)
         latency, latency_corr = estimate_latency_s(t, a_x, gs_t, gs_v, gcfg.max_gap_s)
-        gps, frame = prepare_gps(rec.gnss, t0_ns, gcfg, outages, window, latency)
+        gps, frame = prepare_gps(rec.gnss, clock.t0_ns, gcfg, outages, window, latency)
     avail = gps.available
-    outside, span_warnings = outside_imu_span(gps.t_s, gps.valid, float(t[0]), float(t[-1]))
-    span_warnings += gnss_coverage_warnings(
+    outside, warnings = outside_imu_span(gps.t_s, gps.valid, float(t[0]), float(t[-1]))
+    warnings += gnss_coverage_warnings(
         gps.t_s[gps.valid],
         float(t[0]),
         float(t[-1]),
@@ -257,52 +421,72 @@ def compute_baseline(
             f"{t[0]:.1f}-{t[-1]:.1f} s, usable fixes {_span_text(gps.t_s[avail])}); check that "
             "the IMU and GPS files belong to the same drive, and the --gps-outage windows"
         )
-    fix_t, fix_en = gps.t_s[avail], gps.enu_m[avail, :2]
-    gs_t, gs_v = gps_speed(fix_t, fix_en, gcfg.max_gap_s)
-    gps_speed_imu = np.interp(t, gs_t, gs_v) if gs_t.size else np.zeros_like(t)
+    gs_t, gs_v = gps_speed(gps.t_s[avail], gps.enu_m[avail, :2], gcfg.max_gap_s)
+    at_imu = np.interp(t, gs_t, gs_v) if gs_t.size else np.zeros_like(t)
+    return _Gps(gps, frame, latency, latency_corr, outside, in_span, warnings, gs_t, gs_v, at_imu)
 
-    # 2. yaw ---------------------------------------------------------------------------
-    decl, decl_source = _declination(cfg, frame, t0_ns)
+
+def _yaw(
+    rec: Recording,
+    clock: _Clock,
+    rest: _Rest,
+    frame: LocalFrame,
+    cal: MagCalibration,
+    cfg: BaselineConfig,
+) -> _Yaw:
+    """Step 2: raw and calibrated magnetometer, gyro and complementary headings."""
+    imu, mag = rec.imu, rec.mag
+    assert imu is not None and mag is not None
+    t, fs = clock.t, clock.fs
+    decl, decl_source = _declination(cfg, frame, clock.t0_ns)
     mag_imu = _interp_vec(imu.stamp_ns, mag.stamp_ns, mag.field_t)
     h_raw = magnetic_heading_deg(mag_imu) + decl
     h_cal = cal.heading_deg(mag_imu) + decl
-    s0, e0 = rest_runs[0] if starts_at_rest else (0, max(1, int(fs * 2)))
-    h0 = _circular_mean_deg(h_cal[s0:e0])
-    h_gyro = gyro_heading_deg(t, omega, h0)
+    s0, e0 = rest.runs[0] if rest.starts_at_rest else (0, max(1, int(fs * 2)))
+    h_gyro = gyro_heading_deg(t, rest.omega, _circular_mean_deg(h_cal[s0:e0]))
     h_comp = complementary_heading_deg(
         h_cal, h_gyro, fs, cfg.yaw.mag_lowpass_hz, cfg.yaw.gyro_highpass_hz
     )
-    dyn = cfg.dynamics
-    omega_lp = lowpass(omega, fs, dyn.lowpass_hz, order=2)
-    rate_degps = np.degrees(omega_lp)
-    omega_dot = np.gradient(omega_lp, t)
-    # 3. forward velocity and 4. ω·Ẋ, x_c ----------------------------------------------------
-    # The IMU x_c ahead of the axle feels ẍ_obs = Ẍ − ω²·x_c and ÿ_obs = ωẊ + ω̇·x_c: the
-    # speed integrates ẍ_obs + ω²·x_c with x_c from the previous pass, and each pass turns
-    # the car frame by the mounting-yaw correction fitted with x_c (XC_PASSES, from 0; the
-    # last pass fits x_c alone in the final frame).
-    # Forward accel is biased per stop (the zero-velocity update absorbs what is left);
-    # lateral by one robust value (the camber at a stop says nothing about the road).
-    v_start = 0.0 if starts_at_rest else float(gps_speed_imu[0])
+    omega_lp = lowpass(rest.omega, fs, cfg.dynamics.lowpass_hz, order=2)
+    heading = HeadingSeries(h_raw, h_cal, h_gyro, h_comp, h_comp)
+    return _Yaw(decl, decl_source, heading, omega_lp, np.gradient(omega_lp, t))
+
+
+def _dynamics(
+    rec: Recording, clock: _Clock, rest: _Rest, gps: _Gps, yaw: _Yaw, cfg: BaselineConfig
+) -> _Dynamics:
+    """Steps 3-4: forward velocity, then ω·Ẋ against ÿ_obs for x_c and the mounting yaw.
+
+    The IMU x_c ahead of the axle feels ẍ_obs = Ẍ − ω²·x_c and ÿ_obs = ωẊ + ω̇·x_c: the
+    speed integrates ẍ_obs + ω²·x_c with x_c from the previous pass, and each pass turns
+    the car frame by the mounting-yaw correction fitted with x_c (XC_PASSES, from 0; the
+    last pass fits x_c alone in the final frame). Forward accel is biased per stop (the
+    zero-velocity update absorbs what is left); lateral by one robust value (the camber at
+    a stop says nothing about the road).
+    """
+    imu = rec.imu
+    assert imu is not None
+    t, fs, dyn = clock.t, clock.fs, cfg.dynamics
+    omega, omega_lp = rest.omega, yaw.omega_lp
+    v_start = 0.0 if rest.starts_at_rest else float(gps.speed_at_imu[0])
     lag = round(dyn.se_lag_s * fs)
     estimate_mount = cfg.yaw.mount_yaw == "estimate"
     mount_deg = 0.0 if estimate_mount else cfg.yaw.mount_yaw_deg
     x_c_used, mount_se = 0.0, float("nan")
     for k in range(XC_PASSES):
-        a_car = to_car_frame(accel_xy, mount_deg)
-        a_fwd = a_car[:, 0]
+        a_fwd = to_car_frame(rest.accel_xy, mount_deg)[:, 0]
         lat_raw = to_car_frame(imu.accel_mps2[:, :2], mount_deg)[:, 1]
-        lat_bias = robust_bias(lat_raw, rest_runs, floor=LATERAL_BIAS_FLOOR_MPS2)
+        lat_bias = robust_bias(lat_raw, rest.runs, floor=LATERAL_BIAS_FLOOR_MPS2)
         y_obs = lowpass(lat_raw - lat_bias.bias, fs, dyn.lowpass_hz, order=2)
         a_axle = a_fwd + omega_lp**2 * x_c_used
         v_int = integrated_velocity(t, a_axle)
-        v_corr = corrected_velocity(t, a_axle, rest_runs, v_start)
-        xdot = v_corr if dyn.velocity == "imu" else gps_speed_imu
+        v_corr = corrected_velocity(t, a_axle, rest.runs, v_start)
+        xdot = v_corr if dyn.velocity == "imu" else gps.speed_at_imu
         omega_xdot = lowpass(omega * xdot, fs, dyn.lowpass_hz, order=2)
-        use = (xdot >= dyn.min_speed_mps) & ~rest
+        use = (xdot >= dyn.min_speed_mps) & ~rest.mask
         last = k == XC_PASSES - 1
         fwd_lp = lowpass(a_fwd, fs, dyn.lowpass_hz, order=2) if estimate_mount else None
-        xc = fit_x_c(y_obs - omega_xdot, omega_dot, use, lag, None if last else fwd_lp)
+        xc = fit_x_c(y_obs - omega_xdot, yaw.omega_dot, use, lag, None if last else fwd_lp)
         if not np.isfinite(xc.x_c_m):
             break
         x_c_used = xc.x_c_m
@@ -316,10 +500,19 @@ def compute_baseline(
     else:
         mount = MountYaw(mount_deg, False, float("nan"), "config (yaw.mount_yaw_deg)")
     agree = agreement(omega_xdot, y_obs, use)
+    return _Dynamics(mount, xc, lat_bias, y_obs, v_int, v_corr, omega_xdot, use, agree)
 
-    # 5. dead reckoning -------------------------------------------------------------------
+
+def _reckoning(
+    clock: _Clock, rest: _Rest, gps: _Gps, yaw: _Yaw, dyn: _Dynamics, cfg: BaselineConfig
+) -> _Reckoning:
+    """Step 5: gate the fixes on dead reckoning, align it on the first straight stretch,
+    dead-reckon again aligned, measure how long it stays within ``within_m``, fuse."""
+    t, fixes, dcfg, gcfg = clock.t, gps.fixes, cfg.dead_reckoning, cfg.gps
+    v_corr, mount_yaw = dyn.v_corr, dyn.mount.yaw_deg
     start_en = np.zeros(2)  # the origin: where the car stands, or the first fix
-    t_start = float(t[0]) if starts_at_rest else float(max(t[0], fix_t[0]))
+    fix_t0 = float(fixes.t_s[fixes.available][0])
+    t_start = float(t[0]) if rest.starts_at_rest else float(max(t[0], fix_t0))
 
     def reckon(speed: FloatArray, heading_deg: FloatArray) -> FloatArray:
         """Dead reckoning that is at the origin at ``t_start``."""
@@ -327,144 +520,169 @@ def compute_baseline(
         out: FloatArray = en - interp_rows(np.array([t_start]), t, en)[0]
         return out
 
-    dr0 = reckon(v_corr, h_comp - mount.yaw_deg)
+    dr0 = reckon(v_corr, yaw.heading.complementary - mount_yaw)
 
     def gated(mask: BoolArray) -> tuple[BoolArray, tuple[float, ...]]:
         """The fixes of ``mask`` that pass the gate (their own chain from the start)."""
-        idx = np.flatnonzero(mask & (gps.t_s >= t[0]) & (gps.t_s <= t[-1]))
+        idx = np.flatnonzero(mask & (fixes.t_s >= t[0]) & (fixes.t_s <= t[-1]))
         gate = gate_fixes(
             t,
             dr0,
-            gps.t_s[idx],
-            gps.enu_m[idx, :2],
+            fixes.t_s[idx],
+            fixes.enu_m[idx, :2],
             t_start,
             start_en,
             gcfg.gate_m,
             gcfg.gate_mps,
             gcfg.reacquire_fixes,
         )
-        out = np.zeros(len(gps.t_s), dtype=bool)
+        out = np.zeros(len(fixes.t_s), dtype=bool)
         out[idx[gate.accepted]] = True
         return out, gate.reacquired_at_s
 
-    used, reacquired = gated(gps.available)  # what the estimate uses
-    reference, _ = gated(gps.valid)  # what it is checked against (withheld fixes included)
-    use_t, use_en = gps.t_s[used], gps.enu_m[used, :2]
+    used, reacquired = gated(fixes.available)  # what the estimate uses
+    reference, _ = gated(fixes.valid)  # what it is checked against (withheld fixes included)
+    use_t, use_en = fixes.t_s[used], fixes.enu_m[used, :2]
     segments = straight_runs(
         t,
         v_corr,
-        rate_degps,
+        np.degrees(yaw.omega_lp),
         dcfg.straight_min_speed_mps,
         cfg.yaw.straight_max_rate_degps,
         dcfg.straight_min_s,
     )
     align = align_first_straight(t, dr0, segments, use_t, use_en)
     scale = align.scale if (dcfg.apply_scale and align.found) else 1.0
-    h_aligned = h_comp + align.rotation_deg
-    speed_dr = v_corr * scale
-    dr = reckon(speed_dr, h_aligned - mount.yaw_deg)
-    ref_t, ref_en = gps.t_s[reference], gps.enu_m[reference, :2]
+    h_aligned = yaw.heading.complementary + align.rotation_deg
+    speed = v_corr * scale
+    dr = reckon(speed, h_aligned - mount_yaw)
+    ref_t, ref_en = fixes.t_s[reference], fixes.enu_m[reference, :2]
     dr_err = np.linalg.norm(interp_rows(ref_t, t, dr) - ref_en, axis=1)
     within = within_time_s(ref_t, dr_err, dcfg.within_m, float(t[-1]))
     moving_idx = np.flatnonzero(v_corr > cfg.velocity.moving_min_speed_mps)
     first_move = float(t[moving_idx[0]]) if moving_idx.size else float(t[-1])
     fused = fuse_with_gps(t, dr, use_t, use_en, t_start, start_en)
+    return _Reckoning(
+        used, reference, reacquired, align, h_aligned, speed, dr, dr_err, within, first_move, fused
+    )
 
-    # Heading against GPS course while moving -------------------------------------------
-    c_t, c_deg = course_deg(use_t, use_en, gcfg.course_min_speed_mps, gcfg.max_gap_s)
+
+def _heading_vs_course(
+    t: FloatArray, heading: HeadingSeries, mount_yaw_deg: float, c_t: FloatArray, c_deg: FloatArray
+) -> dict[str, dict[str, float | int]]:
+    """Each heading against the GPS course while moving (the car's axis: minus the mount)."""
 
     def vs_course(h: FloatArray, minus_mount: bool = True) -> dict[str, float | int]:
-        hh = h - (mount.yaw_deg if minus_mount else 0.0)
+        hh = h - (mount_yaw_deg if minus_mount else 0.0)
         return _heading_stats(np.interp(c_t, t, hh) - c_deg)
 
-    heading = HeadingSeries(h_raw, h_cal, h_gyro, h_comp, h_aligned)
-    heading_vs_course = {
-        "raw_mag": vs_course(unwrap_deg(h_raw)),
-        "calibrated_mag": vs_course(unwrap_deg(h_cal)),
-        "gyro": vs_course(h_gyro),
-        "complementary": vs_course(h_comp),
-        "complementary_imu_axis": vs_course(h_comp, minus_mount=False),
-        "aligned": vs_course(h_aligned),
+    return {
+        "raw_mag": vs_course(unwrap_deg(heading.raw_mag)),
+        "calibrated_mag": vs_course(unwrap_deg(heading.calibrated_mag)),
+        "gyro": vs_course(heading.gyro),
+        "complementary": vs_course(heading.complementary),
+        "complementary_imu_axis": vs_course(heading.complementary, minus_mount=False),
+        "aligned": vs_course(heading.aligned),
     }
 
-    # The outputs -------------------------------------------------------------------------
-    alt_fix = gps.enu_m[used, 2]
-    up_now = np.where(fused.last_fix >= 0, alt_fix[np.maximum(fused.last_fix, 0)], 0.0)
-    h_rad = np.radians(h_aligned - mount.yaw_deg)
-    vel_enu = np.stack([speed_dr * np.sin(h_rad), speed_dr * np.cos(h_rad), np.zeros_like(t)], 1)
+
+def _trajectories(
+    rec: Recording,
+    clock: _Clock,
+    gps: _Gps,
+    yaw: _Yaw,
+    dyn: _Dynamics,
+    reck: _Reckoning,
+    cfg: BaselineConfig,
+) -> tuple[Trajectory, Trajectory]:
+    """The usable estimate and pure dead reckoning on the output grid (the height: the last
+    used fix's, dead reckoning at 0)."""
+    imu = rec.imu
+    assert imu is not None
+    t, mount_yaw = clock.t, dyn.mount.yaw_deg
+    alt_fix = gps.fixes.enu_m[reck.used, 2]
+    last_fix = reck.fused.last_fix
+    up_now = np.where(last_fix >= 0, alt_fix[np.maximum(last_fix, 0)], 0.0)
+    h_rad = np.radians(reck.heading_aligned - mount_yaw)
+    speed = reck.speed
+    vel_enu = np.stack([speed * np.sin(h_rad), speed * np.cos(h_rad), np.zeros_like(t)], 1)
     pitch, roll = _pitch_roll(
-        imu.accel_mps2, omega_lp, v_corr, t, fs, mount.yaw_deg, dyn.lowpass_hz
+        imu.accel_mps2, yaw.omega_lp, dyn.v_corr, t, clock.fs, mount_yaw, cfg.dynamics.lowpass_hz
     )
     grid = output_grid(imu.stamp_ns, cfg.output.rate_hz)
-    traj = _trajectory(
-        grid,
-        imu.stamp_ns,
-        frame,
-        np.column_stack([fused.en_m, up_now]),
-        vel_enu,
-        h_aligned,
-        pitch,
-        roll,
-    )
-    dr_traj = _trajectory(
-        grid,
-        imu.stamp_ns,
-        frame,
-        np.column_stack([dr, np.zeros_like(t)]),
-        vel_enu,
-        h_aligned,
-        pitch,
-        roll,
-    )
 
-    outage_report = _outages(outages, gps, reference, t, fused.en_m)
-    # Both at the reference fixes: the end error is the one at the last of them.
-    dr_end_err = float(dr_err[-1]) if dr_err.size else float("nan")
-    numbers: dict[str, Any] = {
+    def on_grid(en: FloatArray, up: FloatArray) -> Trajectory:
+        enu = np.column_stack([en, up])
+        return _trajectory(
+            grid, imu.stamp_ns, gps.frame, enu, vel_enu, reck.heading_aligned, pitch, roll
+        )
+
+    return on_grid(reck.fused.en_m, up_now), on_grid(reck.dr_en_m, np.zeros_like(t))
+
+
+def _numbers(
+    clock: _Clock,
+    rest: _Rest,
+    gps: _Gps,
+    dyn: _Dynamics,
+    reck: _Reckoning,
+    heading_vs_course: dict[str, dict[str, float | int]],
+    cfg: BaselineConfig,
+    outages: Sequence[Outage],
+) -> dict[str, Any]:
+    """The summary's numbers (the warnings are added after: some read these)."""
+    t, fixes, gcfg, dcfg = clock.t, gps.fixes, cfg.gps, cfg.dead_reckoning
+    used, reference, dr_err, xc = reck.used, reck.reference, reck.dr_error_m, dyn.x_c
+    use_t, use_en = fixes.t_s[used], fixes.enu_m[used, :2]
+    outage_report = _outages(outages, fixes, reference, t, reck.fused.en_m)
+    dist_gps = _moving_distance(use_t, use_en, cfg.velocity.moving_min_speed_mps)
+    dist_dr = float(np.sum(np.linalg.norm(np.diff(reck.dr_en_m, axis=0), axis=1)))
+    align = reck.alignment
+    return {
         "duration_s": float(t[-1] - t[0]),
-        "distance_gps_m": _moving_distance(use_t, use_en, cfg.velocity.moving_min_speed_mps),
-        "distance_dead_reckoning_m": float(np.sum(np.linalg.norm(np.diff(dr, axis=0), axis=1))),
+        "distance_gps_m": dist_gps,
+        "distance_dead_reckoning_m": dist_dr,
         "stationary_intervals": [
-            {"start_s": float(t[s]), "end_s": float(t[e - 1])} for s, e in rest_runs
+            {"start_s": float(t[s]), "end_s": float(t[e - 1])} for s, e in rest.runs
         ],
-        "starts_at_rest": bool(starts_at_rest),
-        "vertical_in_body": up.tolist(),
+        "starts_at_rest": bool(rest.starts_at_rest),
+        "vertical_in_body": rest.up.tolist(),
         "lateral_accel_bias": {
-            "bias_mps2": lat_bias.bias,
-            "intervals_left_out": list(lat_bias.rejected),
+            "bias_mps2": dyn.lateral_bias.bias,
+            "intervals_left_out": list(dyn.lateral_bias.rejected),
         },
         "yaw_rate_bias": {
-            "bias_radps": rate_bias.bias,
-            "interval_means_radps": list(rate_bias.interval_means),
-            "intervals_left_out": list(rate_bias.rejected),
+            "bias_radps": rest.rate_bias.bias,
+            "interval_means_radps": list(rest.rate_bias.interval_means),
+            "intervals_left_out": list(rest.rate_bias.rejected),
         },
         "gps": {
-            "latency_s": latency,
+            "latency_s": gps.latency_s,
             "latency_source": gcfg.latency,
-            "latency_correlation": latency_corr,
-            "messages": len(gps.t_s),
-            "valid": int(gps.valid.sum()),
-            "left_out_quality_or_position": int((~gps.valid & ~gps.thinned).sum()),
-            "left_out_thinned": int(gps.thinned.sum()),
+            "latency_correlation": gps.latency_corr,
+            "messages": len(fixes.t_s),
+            "valid": int(fixes.valid.sum()),
+            "left_out_quality_or_position": int((~fixes.valid & ~fixes.thinned).sum()),
+            "left_out_thinned": int(fixes.thinned.sum()),
             "max_rate_hz": gcfg.max_rate_hz,
-            "withheld_by_outages": int(gps.withheld.sum()),
-            "outside_imu_span": int((avail & outside).sum()),
-            "left_out_by_gate": int(in_span.sum() - used.sum()),
-            "reacquired_at_s": list(reacquired),
-            "withheld_left_out_by_gate": int((gps.withheld & ~reference).sum()),
+            "withheld_by_outages": int(fixes.withheld.sum()),
+            "outside_imu_span": int((fixes.available & gps.outside).sum()),
+            "left_out_by_gate": int(gps.in_span.sum() - used.sum()),
+            "reacquired_at_s": list(reck.reacquired_at_s),
+            "withheld_left_out_by_gate": int((fixes.withheld & ~reference).sum()),
             "used": int(used.sum()),
         },
         "heading_vs_gps_course": heading_vs_course,
         "mount_yaw": {
-            "yaw_deg": mount.yaw_deg,
-            "estimated": mount.estimated,
-            "se_deg": mount.se_deg,
-            "note": mount.note,
+            "yaw_deg": dyn.mount.yaw_deg,
+            "estimated": dyn.mount.estimated,
+            "se_deg": dyn.mount.se_deg,
+            "note": dyn.mount.note,
         },
         "velocity": {
-            "integrated_end_mps": float(v_int[-1]),
-            "corrected_vs_gps_rms_mps": _speed_rms(t, v_corr, gs_t, gs_v),
-            "integrated_vs_gps_rms_mps": _speed_rms(t, v_int, gs_t, gs_v),
+            "integrated_end_mps": float(dyn.v_int[-1]),
+            "corrected_vs_gps_rms_mps": _speed_rms(t, dyn.v_corr, gps.speed_t_s, gps.speed_mps),
+            "integrated_vs_gps_rms_mps": _speed_rms(t, dyn.v_int, gps.speed_t_s, gps.speed_mps),
         },
         "alignment": {
             "found": align.found,
@@ -478,12 +696,13 @@ def compute_baseline(
         },
         "dead_reckoning": {
             "within_m": dcfg.within_m,
-            "within_s": within,
-            "within_after_first_motion_s": max(within - first_move, 0.0),
-            "first_motion_s": first_move,
-            "end_error_m": dr_end_err,
+            "within_s": reck.within_s,
+            "within_after_first_motion_s": max(reck.within_s - reck.first_motion_s, 0.0),
+            "first_motion_s": reck.first_motion_s,
+            # Both at the reference fixes: the end error is the one at the last of them.
+            "end_error_m": float(dr_err[-1]) if dr_err.size else float("nan"),
             "max_error_m": float(dr_err.max()) if dr_err.size else float("nan"),
-            "distance_ratio_gps_over_dr": None,
+            "distance_ratio_gps_over_dr": dist_gps / dist_dr if dist_dr > 0 else None,
         },
         "x_c": {
             "x_c_m": xc.x_c_m,
@@ -491,52 +710,10 @@ def compute_baseline(
             "se_independent_samples_m": xc.se_naive_m,
             "intercept_mps2": xc.intercept_mps2,
             "samples": xc.samples,
-            "velocity": dyn.velocity,
+            "velocity": cfg.dynamics.velocity,
         },
         "gps_outages": outage_report,
     }
-    numbers["warnings"] = (
-        span_warnings
-        + gps_heading_warnings(numbers, gcfg)
-        + empty_window_warnings(outages, [o["fixes_withheld"] for o in outage_report])
-    )
-    dist_dr = numbers["distance_dead_reckoning_m"]
-    numbers["dead_reckoning"]["distance_ratio_gps_over_dr"] = (
-        numbers["distance_gps_m"] / dist_dr if dist_dr > 0 else None
-    )
-    return BaselineResult(
-        imu.stamp_ns,
-        t,
-        t0_ns,
-        frame,
-        rest,
-        heading,
-        omega,
-        decl,
-        decl_source,
-        mount,
-        v_int,
-        v_corr,
-        gps,
-        gs_t,
-        gs_v,
-        c_t,
-        c_deg,
-        omega_xdot,
-        y_obs,
-        omega_dot,
-        use,
-        agree,
-        xc,
-        align,
-        dr,
-        fused.en_m,
-        used,
-        reference,
-        traj,
-        dr_traj,
-        numbers,
-    )
 
 
 def _span_text(t_s: FloatArray) -> str:
