@@ -22,8 +22,9 @@ lint: $(STAMP)
 	$(BIN)/ruff check gnss_ins drivers tests benchmarks
 	$(BIN)/mypy
 
+# Two workers (the machine's two cores); the 15 slowest cases printed at the end.
 test: lint
-	$(BIN)/python -m pytest
+	$(BIN)/python -m pytest -n 2 --dist worksteal --durations=15
 
 clean:
 	rm -rf $(VENV) .mypy_cache .pytest_cache .ruff_cache

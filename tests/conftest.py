@@ -7,6 +7,8 @@ from pathlib import Path
 
 import pytest
 
+from tests.drives import Drives
+
 REAL_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"
 
 
@@ -18,3 +20,9 @@ def real_dir() -> Path:
             pytest.fail(f"CI is set but the real recordings are missing at {REAL_DIR}")
         pytest.skip(f"real recordings not found at {REAL_DIR}")
     return REAL_DIR
+
+
+@pytest.fixture(scope="session")
+def drives(tmp_path_factory: pytest.TempPathFactory) -> Drives:
+    """Simulated drives written once per session (:mod:`tests.drives`)."""
+    return Drives(tmp_path_factory.mktemp("drives"))

@@ -55,6 +55,7 @@ def test_bad_config_is_one_line(tmp_path: Path, capsys: pytest.CaptureFixture[st
     assert err.count("\n") == 1 and "unknown key read.bogus" in err
 
 
+@pytest.mark.slow
 def test_console_script_demo_runs(tmp_path: Path) -> None:
     def demo(*extra: str) -> subprocess.CompletedProcess[str]:
         cmd = [sys.executable, "-m", "gnss_ins.cli", "demo", *extra]

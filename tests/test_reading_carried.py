@@ -108,6 +108,7 @@ def circles_calib(real_dir: Path, tmp_path_factory: pytest.TempPathFactory) -> P
     return out
 
 
+@pytest.mark.slow
 def test_fixes_after_the_imu_ends_are_named_as_such(
     real_dir: Path, tmp_path: Path, circles_calib: Path
 ) -> None:
@@ -137,6 +138,7 @@ def test_fixes_after_the_imu_ends_are_named_as_such(
     assert not any("the gate left out" in w for w in b["warnings"])
 
 
+@pytest.mark.slow
 def test_a_drive_mostly_without_gnss_is_warned(real_dir: Path, tmp_path: Path) -> None:
     """drive1 with its GPS cut after 30 s: smoothed without a word (σ grew to 59 m)."""
     src = real_dir / "freecode23-2024-03-24" / "drive1" / "drive1.bag"

@@ -330,6 +330,7 @@ def test_eval_against_another_drives_truth(
 # The README's simulated chain, as written ------------------------------------------------------
 
 
+@pytest.mark.slow
 def test_readme_simulated_chain_runs_as_written(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:

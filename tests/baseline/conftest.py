@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
@@ -13,12 +14,14 @@ from gnss_ins.calib.run import calibrate_recording
 from gnss_ins.io.load import load_recording
 from gnss_ins.recording import Recording
 from tests.baseline.simdata import sim_config, write_sim
+from tests.drives import Drives
 
 
 @pytest.fixture(scope="session")
-def sim_circles_bl(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
+def sim_circles_bl(drives: Drives) -> tuple[Path, dict[str, Any]]:
     """150 s of left circles: the calibration drive of the simulated city drive."""
-    return write_sim(tmp_path_factory.mktemp("circles_bl"), sim_config("circles", 150.0))
+    folder = drives.folder("circles", 150.0)
+    return folder / "drive.bag", json.loads((folder / "truth.json").read_text(encoding="utf-8"))
 
 
 @pytest.fixture(scope="session")

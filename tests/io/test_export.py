@@ -27,9 +27,8 @@ from gnss_ins.geo import LocalFrame
 from gnss_ins.io.export import Mount, Track, export_run, frame_track, read_run, truth_path
 from gnss_ins.io.trajectory import read_trajectory_csv
 from gnss_ins.series import Trajectory
-from gnss_ins.sim.run import resolve_sim_config
-from gnss_ins.sim.simulate import simulate, write_simulation
 from gnss_ins.smoother.run import run_smooth
+from tests.drives import Drives
 
 KML = {"kml": "http://www.opengis.net/kml/2.2", "gx": "http://www.google.com/kml/ext/2.2"}
 GPX = {"gpx": "http://www.topografix.com/GPX/1/1"}
@@ -47,18 +46,17 @@ class RunFolder:
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory: pytest.TempPathFactory) -> RunFolder:
+def run(tmp_path_factory: pytest.TempPathFactory, drives: Drives) -> RunFolder:
     """A smoothed city drive with its baseline, a GPS outage and a truth."""
     tmp = tmp_path_factory.mktemp("export")
-    write_simulation(simulate(resolve_sim_config("circles", duration_s=150.0, seed=1)), tmp / "cal")
-    write_simulation(simulate(resolve_sim_config("city", duration_s=150.0, seed=1)), tmp / "sim")
+    sim = drives.folder("city", 150.0)
     out = tmp / "run"
     run_smooth(
-        [tmp / "sim" / "drive.bag"],
+        [sim / "drive.bag"],
         out,
-        calib_from=[tmp / "cal" / "drive.bag"],
+        calib_from=[drives.bag("circles", 150.0)],
         outages=[OUTAGE],
-        truth=tmp / "sim" / "truth.csv",
+        truth=sim / "truth.csv",
     )
     s = json.loads((out / "summary.json").read_text())
     o = s["origin"]
@@ -69,9 +67,7 @@ def run(tmp_path_factory: pytest.TempPathFactory) -> RunFolder:
     baseline, _ = read_trajectory_csv(
         out / "baseline" / "trajectory.csv", (bo["lat_deg"], bo["lon_deg"], bo["alt_m"])
     )
-    return RunFolder(
-        out, tmp / "sim" / "truth.csv", smoother, sigma, baseline, s["first_message_ns"]
-    )
+    return RunFolder(out, sim / "truth.csv", smoother, sigma, baseline, s["first_message_ns"])
 
 
 def _stamp_ns(iso: str) -> int:

@@ -26,6 +26,7 @@ from gnss_ins.sim.config import SimConfig
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
 from gnss_ins.smoother.config import ImuNoise, load_smoother_config
+from tests.drives import Drives
 
 WHITE_TOL = 0.03  # measured ≤ 1.2 % per axis over 4 h (seeds 11, 12)
 WALK_TOL = 0.30  # measured ≤ 25 % per axis over 4 h; the target
@@ -241,10 +242,10 @@ def test_command_on_a_simulated_stationary_bag(tmp_path: Path, capsys) -> None:
     assert "exists already" in capsys.readouterr().err
 
 
-def test_command_refuses_a_drive_as_a_stationary_recording(tmp_path: Path, capsys) -> None:
-    sim = simulate(resolve_sim_config("circles", duration_s=150.0, seed=1))
-    write_simulation(sim, tmp_path / "circles")
-    bag = str(tmp_path / "circles" / "drive.bag")
+def test_command_refuses_a_drive_as_a_stationary_recording(
+    tmp_path: Path, capsys, drives: Drives
+) -> None:
+    bag = str(drives.bag("circles", 150.0))
     assert main(["allan", bag, "-o", str(tmp_path / "x.toml"), "--quiet"]) == 2
     err = capsys.readouterr().err
     assert "turns" in err and "--stationary-from" in err and err.count("\n") == 1

@@ -42,6 +42,7 @@ def _smooth(
     return summary, ev, text
 
 
+@pytest.mark.slow
 def test_glitches_are_dropped_counted_and_cost_nothing(
     tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

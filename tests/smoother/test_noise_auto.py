@@ -200,13 +200,18 @@ def sim_drive(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return root
 
 
-def test_hat_traces_match_the_exact_hat_matrix(sim_drive: Path) -> None:
+def test_hat_traces_match_the_exact_hat_matrix(tmp_path: Path) -> None:
     from gnss_ins.graph.build import build_problem
     from gnss_ins.io.load import load_recording
+    from gnss_ins.sim.run import resolve_sim_config
+    from gnss_ins.sim.simulate import simulate, write_simulation
     from gnss_ins.smoother.solve import fitted_system, solve
 
+    # A 120 s drive: the exact hat matrix is a dense QR, cubic in the drive's length (the
+    # 240 s drive of the other tests took 65 s for the same identity)
+    write_simulation(simulate(resolve_sim_config("city", duration_s=120.0, seed=4)), tmp_path)
     cfg = SmootherConfig()
-    pb = build_problem(load_recording([sim_drive / "drive.bag"]), cfg, declination_deg=0.0)
+    pb = build_problem(load_recording([tmp_path / "drive.bag"]), cfg, declination_deg=0.0)
     system, factor = fitted_system(pb, cfg, solve(pb, cfg))
     m, p = system.A.shape
     assert len(system.group) == m and np.all(system.group >= 0)
@@ -227,6 +232,7 @@ def test_hat_traces_match_the_exact_hat_matrix(sim_drive: Path) -> None:
         assert sum(len(s) for s in system.series_of(g)) == len(system.rows_of(g)) > 0
 
 
+@pytest.mark.slow
 def test_smooth_noise_auto_on_a_simulated_drive(sim_drive: Path, tmp_path: Path) -> None:
     from gnss_ins.smoother.config import SmoothConfig
     from gnss_ins.smoother.run import run_smooth
@@ -338,6 +344,7 @@ def test_drive1_noise_auto(real_dir: Path) -> None:
     assert sol.calib[4] == pytest.approx(1.21, abs=0.08)  # x_c
 
 
+@pytest.mark.slow
 @pytest.mark.real
 def test_drive1_noise_auto_with_the_gauss_markov_estimate(real_dir: Path) -> None:
     """drive1 from the shipped defaults with ``estimate_gauss_markov``, measured: imu ×0.73,
@@ -415,6 +422,7 @@ def _chain_rounds(
     )
 
 
+@pytest.mark.slow
 def test_the_chains_likelihood_recovers_its_sigma_and_tau() -> None:
     """40 min of fixes at 1 Hz, Gauss-Markov σ 1 m and τ 20 s (the config's: 1.5 m, 60 s)
     plus white 0.3 m: measured σ ×0.665 (1.00 m), τ 19.3 s in 3 rounds, ±3.6 % and ±7.7 % by

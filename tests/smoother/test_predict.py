@@ -33,6 +33,7 @@ def city(tmp_path_factory: pytest.TempPathFactory) -> tuple[Drive, list[tuple[fl
     return load_drive(spec), choose
 
 
+@pytest.mark.slow
 def test_the_score_prefers_the_simulator_matched_noise_model(
     city: tuple[Drive, list[tuple[float, float]]],
 ) -> None:

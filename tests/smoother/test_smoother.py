@@ -22,6 +22,7 @@ from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, simulate, write_simulation
 from gnss_ins.smoother.config import NoiseConfig, SmootherConfig, load_smoother_config
 from gnss_ins.smoother.run import run_smooth, smooth_recording
+from tests.drives import Drives
 
 
 def _sim(
@@ -93,6 +94,7 @@ def test_sixty_second_outage_is_bridged(tmp_path: Path) -> None:
     assert ev["outages"][0]["max_m"] < 2.5  # target 3 m (the car drives 370 m in it)
 
 
+@pytest.mark.slow
 def test_shipped_defaults_beat_raw_gps_on_a_simulated_drive(tmp_path: Path) -> None:
     """configs/smoother.toml (tuned on real drive1) is pessimistic here but still sound."""
     r, rec = _sim(tmp_path, "city", 400.0, 4, noiseless=False)
@@ -104,15 +106,15 @@ def test_shipped_defaults_beat_raw_gps_on_a_simulated_drive(tmp_path: Path) -> N
     assert ev["heading_rmse_deg"] < 0.6
 
 
-def test_run_folder_contract(tmp_path: Path) -> None:
-    r = simulate(resolve_sim_config("city", duration_s=150.0, seed=1))
-    write_simulation(r, tmp_path / "sim")
+@pytest.mark.slow
+def test_run_folder_contract(tmp_path: Path, drives: Drives) -> None:
+    sim = drives.folder("city", 150.0)
     out = tmp_path / "run"
     res = run_smooth(
-        [tmp_path / "sim" / "drive.bag"],
+        [sim / "drive.bag"],
         out,
         outages=[(60.0, 20.0)],
-        truth=tmp_path / "sim" / "truth.csv",
+        truth=sim / "truth.csv",
     )
     header = (out / "trajectory.csv").read_text().split("\n", 1)[0].split(",")
     assert tuple(header[:13]) == TRAJECTORY_COLUMNS
@@ -150,9 +152,10 @@ def test_run_folder_contract(tmp_path: Path) -> None:
     assert json.loads((out / "eval.json").read_text())["outages"][0]["n"] >= 19
     assert res.summary["converged"]
     with pytest.raises(OutputError, match="not empty"):
-        run_smooth([tmp_path / "sim" / "drive.bag"], out)
+        run_smooth([sim / "drive.bag"], out)
 
 
+@pytest.mark.slow
 def test_cold_start_fixes_are_rejected(tmp_path: Path) -> None:
     """The first three fixes are 64 m off (a cold start): the second pass leaves them out."""
     r, rec = _sim(tmp_path, "city", 300.0, 6, noiseless=False)
@@ -328,10 +331,7 @@ def test_imu_gap_is_bridged_and_reported(tmp_path: Path) -> None:
     assert ev["horizontal"]["max_m"] < 15.0  # GNSS holds the gap
 
 
-def test_comparison_with_the_baseline_and_report(tmp_path: Path) -> None:
-    write_simulation(
-        simulate(resolve_sim_config("circles", duration_s=150.0, seed=1)), tmp_path / "cal"
-    )
+def test_comparison_with_the_baseline_and_report(tmp_path: Path, drives: Drives) -> None:
     write_simulation(
         simulate(resolve_sim_config("city", duration_s=240.0, seed=2)), tmp_path / "sim"
     )
@@ -339,7 +339,7 @@ def test_comparison_with_the_baseline_and_report(tmp_path: Path) -> None:
     res = run_smooth(
         [tmp_path / "sim" / "drive.bag"],
         out,
-        calib_from=[tmp_path / "cal" / "drive.bag"],
+        calib_from=[drives.bag("circles", 150.0)],
         outages=[(120.0, 30.0)],
         truth=tmp_path / "sim" / "truth.csv",
     )
@@ -368,6 +368,7 @@ def test_comparison_with_the_baseline_and_report(tmp_path: Path) -> None:
     assert res.summary["mag_calibration"]["source"].startswith("calibrated from")
 
 
+@pytest.mark.slow
 def test_magnetometer_calibration_fitted_in_the_graph(tmp_path: Path) -> None:
     """No calib.json: the hard iron and the soft iron's shape come out of the graph."""
     from gnss_ins.graph.factors import soft_iron_correction

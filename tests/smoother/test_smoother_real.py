@@ -12,6 +12,7 @@ from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.smoother.run import smooth_recording, withheld_score
 
 
+@pytest.mark.slow
 @pytest.mark.real
 def test_drive1_outage_and_calibration(real_dir: Path) -> None:
     rec = load_recording([real_dir / "freecode23-2024-03-24" / "drive1" / "drive1.bag"])
@@ -32,6 +33,7 @@ def test_drive1_outage_and_calibration(real_dir: Path) -> None:
     assert -9.0 < np.degrees(c[5]) < -5.0  # mounting yaw
 
 
+@pytest.mark.slow
 @pytest.mark.real
 def test_drive1_outage_beats_the_baseline(real_dir: Path, tmp_path: Path) -> None:
     """The whole command, as a user runs it: calibrated from the circles, baseline alongside."""

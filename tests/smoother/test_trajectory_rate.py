@@ -160,6 +160,7 @@ def test_the_grid_trajectory_is_the_propagated_one_on_the_common_grid(
     assert s.min() >= sol.sigma_p[:, 1].min() and s.max() <= sol.sigma_p[:, 1].max()
 
 
+@pytest.mark.slow
 def test_both_estimators_write_one_grid(tmp_path: Path) -> None:
     """trajectory.csv of the smoother and of its baseline share their stamps (--rate 20);
     states.csv keeps the states."""

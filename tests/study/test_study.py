@@ -39,9 +39,10 @@ def plan() -> StudyPlan:
     from gnss_ins.calib.config import CalibConfig
     from gnss_ins.calib.run import calibrate_recording
     from gnss_ins.config import StationaryConfig
-    from gnss_ins.sim.simulate import as_read, simulate
+    from gnss_ins.sim.simulate import as_read
+    from tests.drives import simulated
 
-    circles = as_read(simulate(resolve_sim_config("circles", duration_s=150.0)))
+    circles = as_read(simulated("circles", 150.0))
     cal = calibrate_recording(circles, CalibConfig(), StationaryConfig(), ["circles"])
     opts = StudyOptions(smoother=load_smoother_config(SIM_SMOOTHER), calibration=cal)
     sim = resolve_sim_config("city", duration_s=120.0)
@@ -80,6 +81,7 @@ def test_local_study_writes_every_output(local_result: Path) -> None:
     assert "run_seeds = [11, 12, 13, 14]" in toml and "[versions]" in toml
 
 
+@pytest.mark.slow
 def test_dask_localcluster_gives_the_same_results(
     plan: StudyPlan, local_result: Path, tmp_path: Path
 ) -> None:
@@ -88,6 +90,7 @@ def test_dask_localcluster_gives_the_same_results(
     assert rows(out) == rows(local_result)
 
 
+@pytest.mark.slow
 def test_interrupted_study_resumes_without_recomputing(
     plan: StudyPlan, local_result: Path, tmp_path: Path
 ) -> None:
@@ -131,6 +134,7 @@ def test_another_study_in_the_same_folder_is_refused(plan: StudyPlan, local_resu
         run_study(other, local_result, LocalEngine(1), opts=StudyOptions())
 
 
+@pytest.mark.slow
 def test_killed_dask_worker_loses_and_duplicates_no_row(
     plan: StudyPlan, local_result: Path, tmp_path: Path
 ) -> None:
@@ -167,6 +171,7 @@ def test_killed_dask_worker_loses_and_duplicates_no_row(
     assert rows(out) == rows(local_result)
 
 
+@pytest.mark.slow
 def test_killed_local_worker_loses_and_duplicates_no_row(
     plan: StudyPlan, local_result: Path, tmp_path: Path
 ) -> None:

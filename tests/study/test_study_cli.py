@@ -69,6 +69,7 @@ def test_bad_input_is_one_line_exit_2(
     assert message in err and err.count("\n") == 1
 
 
+@pytest.mark.slow
 @pytest.mark.real
 def test_drive1_outage_study_aligns_each_estimator(real_dir: Path, tmp_path: Path) -> None:
     """drive1's puck delivers fixes ~0.6 s late: the baseline (IMU time, no latency model)
@@ -114,6 +115,7 @@ def test_a_drive_is_read_once_per_worker(sim_drives: Path) -> None:
     assert load_drive(DriveSpec(paths=spec.paths)) is not first  # other options: read
 
 
+@pytest.mark.slow
 def test_smooth_takes_a_read_recording(sim_drives: Path, tmp_path: Path) -> None:
     """The smoother and its baseline comparison run on one read recording, as from files."""
     import json

@@ -28,6 +28,7 @@ def circles(real_dir: Path, tmp_path: Path) -> tuple[Path, Path, Path]:
     return imu, gps, truth
 
 
+@pytest.mark.slow
 def test_a_truth_csv_beside_the_drive_is_not_read(
     circles: tuple[Path, Path, Path], tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

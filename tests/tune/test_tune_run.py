@@ -23,6 +23,7 @@ def city(tmp_path_factory: pytest.TempPathFactory) -> Path:
     return root / "city" / "drive.bag"
 
 
+@pytest.mark.slow
 def test_tune_on_a_simulated_drive(
     city: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

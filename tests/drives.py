@@ -1,0 +1,50 @@
+"""Simulated drives shared by the whole test session, keyed by scenario, length and seed.
+
+A drive is simulated once per test process and written once (ROS1 bag, ``truth.csv``,
+``truth.json``, ``config.toml``); every test that asks for the same key gets the same drive.
+The written folders are shared: read them, write outputs elsewhere (``tmp_path``). The
+simulated result is handed out as a copy, so a test may change it.
+"""
+
+from __future__ import annotations
+
+import copy
+import functools
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from gnss_ins.sim.run import resolve_sim_config
+from gnss_ins.sim.simulate import SimResult, simulate, write_simulation
+
+
+@functools.cache
+def _simulated(kind: str, duration_s: float, seed: int, noiseless: bool) -> SimResult:
+    return simulate(resolve_sim_config(kind, duration_s=duration_s, seed=seed), noiseless=noiseless)
+
+
+def simulated(kind: str, duration_s: float, seed: int = 1, *, noiseless: bool = False) -> SimResult:
+    """The built-in scenario ``kind``'s drive (a copy of the session's one)."""
+    return copy.deepcopy(_simulated(kind, float(duration_s), seed, noiseless))
+
+
+@dataclass
+class Drives:
+    """The session's written drives, in folders under ``root`` named by their key."""
+
+    root: Path
+    _folders: dict[tuple[str, float, int, bool], Path] = field(default_factory=dict)
+
+    def folder(
+        self, kind: str, duration_s: float, seed: int = 1, *, noiseless: bool = False
+    ) -> Path:
+        """The folder of the drive as ``gnss-ins simulate`` writes it (read only)."""
+        key = (kind, float(duration_s), seed, noiseless)
+        if key not in self._folders:
+            name = f"{kind}-{duration_s:g}s-seed{seed}" + ("-noiseless" if noiseless else "")
+            write_simulation(_simulated(*key), self.root / name)
+            self._folders[key] = self.root / name
+        return self._folders[key]
+
+    def bag(self, kind: str, duration_s: float, seed: int = 1, *, noiseless: bool = False) -> Path:
+        """The drive's ``drive.bag``."""
+        return self.folder(kind, duration_s, seed, noiseless=noiseless) / "drive.bag"
