@@ -51,6 +51,7 @@ from gnss_ins.smoother.run import trajectory_withheld_score, withheld_score
 from gnss_ins.smoother.solve import Solution, antenna_enu
 
 FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
 
 ZOOM_HALF_WINDOW_S = 20.0  # the zoom shows ±20 s around the largest difference
 DOWNWEIGHTED = 0.5  # a robust weight below this: the fix was down-weighted
@@ -190,33 +191,86 @@ def write_smoother_report(
     folder = out_dir / "figures"
     folder.mkdir(exist_ok=True)
     s = summary
-    shift = (pb.t0_ns - pb.first_message_ns) / 1e9
-    t = pb.t_s + shift
-    fx = _fixes(pb, sol, t)
-    by_kind = {k: fx.idx[np.array([x == k for x in fx.kind], dtype=bool)] for k in set(fx.kind)}
-
-    def en_of(kind: str) -> FloatArray:
-        i = by_kind.get(kind, np.zeros(0, dtype=np.intp))
-        out: FloatArray = pb.z_enu[i][:, :2]
-        return out
-
-    fixsets = FixSets(en_of("used"), en_of("withheld"), en_of("rejected"), en_of("down-weighted"))
-    base_en = _en(pb, base) if base is not None else None
-    base_t = (base.stamp_ns - pb.first_message_ns) / 1e9 if base is not None else None
-    truth_en = _en(pb, truth) if truth is not None else None
+    t = pb.t_s + (pb.t0_ns - pb.first_message_ns) / 1e9
 
     def save(name: str, fig: Any) -> Image:
         say(f"figure {name}")
         return save_figure(fig, folder / name, figures)
 
-    sections: list[Section] = [_results_section(s), _drive_section(pb, sol, s, fx)]
+    page = _Page(pb, sol, traj, base, truth, t, _fixes(pb, sol, t), outages, save, base_summary)
+    sections: list[Section] = [_results_section(s), _drive_section(pb, sol, s, page.fx)]
     sections.append(_calibration_section(sol, s, base_summary))
+    sections.append(_trajectory_section(page, s))
+    sections.append(_residuals_section(page))
+    sections.append(_bias_section(page))
+    sections.append(_speed_section(page))
+    sections.append(_heading_section(page))
+    # -- outages, and how long the IMU alone was predicted to last
+    if outages:
+        sections.append(_outage_section(pb, sol, traj, base, t, outages, save))
+    sections.append(_free_inertial_section(pb, sol, base, s, t, outages))
+    if truth is not None:
+        sections.append(_truth_section(page, truth))
+    if s.get("noise", {}).get("mode") == "auto":
+        sections.append(_noise_section(s["noise"]))
+    sections.append(_solver_section(s))
+    sections.append(reading_section(s.get("reading", {})))
+    if s.get("calibration_reading"):
+        sections.append(reading_section(s["calibration_reading"], CIRCLES))
+    drive = ", ".join(Path(p).name for p in s["inputs"]["drive"])
+    return write_report(
+        out_dir / "report.html",
+        f"gnss-ins smoother: {drive}",
+        sections,
+        f"Written by gnss-ins {__version__}; the configuration is in config.toml, every number "
+        "in summary.json (and comparison.json).",
+    )
 
-    # -- trajectories, with a zoom on the largest difference
+
+@dataclass(frozen=True)
+class _Page:
+    """What the page's sections draw from: the solve, both estimators, the fixes, the clock."""
+
+    pb: Problem
+    sol: Solution
+    traj: Trajectory
+    base: Trajectory | None
+    truth: Trajectory | None
+    t: FloatArray  # the states' times, seconds since the drive's first message
+    fx: _Fixes
+    outages: list[tuple[float, float]]
+    save: Callable[[str, Any], Image]
+    base_summary: dict[str, Any] | None
+
+    @property
+    def base_t(self) -> FloatArray | None:
+        """The baseline's times on the same clock."""
+        if self.base is None:
+            return None
+        out: FloatArray = (self.base.stamp_ns - self.pb.first_message_ns) / 1e9
+        return out
+
+    @property
+    def used(self) -> BoolArray:
+        """Over the fixes of :class:`_Fixes`: the ones the solve used."""
+        return np.array([k == "used" for k in self.fx.kind], dtype=bool)
+
+    def fixes_en(self, kind: str) -> FloatArray:
+        """East and north of the fixes of one kind (used, withheld, rejected, ...)."""
+        i = self.fx.idx[np.array([x == kind for x in self.fx.kind], dtype=bool)]
+        out: FloatArray = self.pb.z_enu[i][:, :2]
+        return out
+
+
+def _trajectory_section(page: _Page, s: dict[str, Any]) -> Section:
+    """Every track and the fixes, with a zoom on where smoother and baseline differ most."""
+    pb, sol, traj, base, t = page.pb, page.sol, page.traj, page.base, page.t
+    kinds = ("used", "withheld", "rejected", "down-weighted")
+    fixsets = FixSets(*(page.fixes_en(k) for k in kinds))
     tracks: list[tuple[str, FloatArray]] = [("smoother", sol.p[:, :2])]
     zoom_c, zoom_half, zoom_title = None, 0.0, ""
-    if base is not None and base_en is not None:
-        tracks.append(("baseline", base_en[:, :2]))
+    if base is not None:
+        tracks.append(("baseline", _en(pb, base)[:, :2]))
         inside = (traj.stamp_ns >= base.stamp_ns[0]) & (traj.stamp_ns <= base.stamp_ns[-1])
         if inside.any():
             bp, _ = trajectory_at(base, traj.stamp_ns[inside], pb.frame)
@@ -232,126 +286,133 @@ def write_smoother_report(
                 f"Zoom: the largest difference, {float(d.max()):.1f} m at {t[k]:.0f} s "
                 f"(±{ZOOM_HALF_WINDOW_S:g} s shown)"
             )
-    if truth_en is not None:
-        tracks.append(("truth", truth_en[:, :2]))
-    traj_fig = save(
+    if page.truth is not None:
+        tracks.append(("truth", _en(pb, page.truth)[:, :2]))
+    traj_fig = page.save(
         "trajectory", trajectory_zoom_figure(tracks, fixsets, zoom_c, zoom_half, zoom_title)
     )
     rows = comparison_rows(s["comparison"]) if "comparison" in s else []
-    sections.append(
-        Section(
-            "Trajectory",
-            paragraphs=[
-                "Positions of the IMU in the local ENU frame (origin: the first fix). The "
-                "smoother ties every state to the fixes through the antenna lever arm and "
-                "the latency; rejected fixes (gross errors, circled) had no influence, "
-                "down-weighted ones (diamonds) little."
-            ],
-            tables=[Table("Smoother and baseline", rows, ("", "smoother", "baseline"))]
-            if rows
-            else [],
-            figures=[(traj_fig, "Left: the whole drive; right: the zoom (box on the left).")],
-        )
+    return Section(
+        "Trajectory",
+        paragraphs=[
+            "Positions of the IMU in the local ENU frame (origin: the first fix). The "
+            "smoother ties every state to the fixes through the antenna lever arm and "
+            "the latency; rejected fixes (gross errors, circled) had no influence, "
+            "down-weighted ones (diamonds) little."
+        ],
+        tables=[Table("Smoother and baseline", rows, ("", "smoother", "baseline"))] if rows else [],
+        figures=[(traj_fig, "Left: the whole drive; right: the zoom (box on the left).")],
     )
 
-    # -- GNSS residuals
-    res_fig = save("gnss_residuals", residuals_figure(fx.t_s, fx.residual_enu_m, fx.kind, outages))
-    used = np.array([k == "used" for k in fx.kind], dtype=bool)
+
+def _residuals_section(page: _Page) -> Section:
+    """Each fix minus the smoothed antenna, and the used fixes' residual statistics."""
+    fx = page.fx
+    res_fig = page.save(
+        "gnss_residuals", residuals_figure(fx.t_s, fx.residual_enu_m, fx.kind, page.outages)
+    )
+    used = page.used
     h = np.hypot(fx.residual_enu_m[used, 0], fx.residual_enu_m[used, 1])
-    sections.append(
-        Section(
-            "GNSS residuals",
-            paragraphs=[
-                "Each fix minus the smoothed antenna at its instant. White-looking residuals "
-                "of a metre or two are the receiver's noise; slow wander is its correlated "
-                "error (the smoother models it as a Gauss-Markov state); at a withheld fix "
-                "this is the prediction error of the outage."
-            ],
-            tables=[
-                Table(
-                    "Residuals of the used fixes",
-                    [
-                        (
-                            "horizontal RMS",
-                            num(float(np.sqrt(np.mean(h**2))) if h.size else None, 2, "m"),
+    return Section(
+        "GNSS residuals",
+        paragraphs=[
+            "Each fix minus the smoothed antenna at its instant. White-looking residuals "
+            "of a metre or two are the receiver's noise; slow wander is its correlated "
+            "error (the smoother models it as a Gauss-Markov state); at a withheld fix "
+            "this is the prediction error of the outage."
+        ],
+        tables=[
+            Table(
+                "Residuals of the used fixes",
+                [
+                    (
+                        "horizontal RMS",
+                        num(float(np.sqrt(np.mean(h**2))) if h.size else None, 2, "m"),
+                    ),
+                    (
+                        "horizontal 95th percentile",
+                        num(float(np.percentile(h, 95)) if h.size else None, 2, "m"),
+                    ),
+                    (
+                        "vertical RMS",
+                        num(
+                            float(np.sqrt(np.nanmean(fx.residual_enu_m[used, 2] ** 2)))
+                            if used.any()
+                            else None,
+                            2,
+                            "m",
                         ),
-                        (
-                            "horizontal 95th percentile",
-                            num(float(np.percentile(h, 95)) if h.size else None, 2, "m"),
-                        ),
-                        (
-                            "vertical RMS",
-                            num(
-                                float(np.sqrt(np.nanmean(fx.residual_enu_m[used, 2] ** 2)))
-                                if used.any()
-                                else None,
-                                2,
-                                "m",
-                            ),
-                        ),
-                        *(
-                            (f"{k} fixes", str(fx.kind.count(k)))
-                            for k in ("used", "down-weighted", "rejected", "withheld")
-                        ),
-                    ],
-                )
-            ],
-            figures=[(res_fig, "East and north (top) and up (bottom) residuals; outages shaded.")],
-        )
+                    ),
+                    *(
+                        (f"{k} fixes", str(fx.kind.count(k)))
+                        for k in ("used", "down-weighted", "rejected", "withheld")
+                    ),
+                ],
+            )
+        ],
+        figures=[(res_fig, "East and north (top) and up (bottom) residuals; outages shaded.")],
     )
 
-    # -- IMU biases
+
+def _bias_section(page: _Page) -> Section:
+    """The IMU biases of every state with their ±1σ bands."""
+    sol = page.sol
     sb = sol.sigma_bias
-    bias_fig = save(
+    bias_fig = page.save(
         "imu_biases",
         bias_figure(
-            t,
+            page.t,
             sol.bias[:, 0:3],
             sb[:, 0:3] if sb is not None else None,
             np.degrees(sol.bias[:, 3:6]),
             np.degrees(sb[:, 3:6]) if sb is not None else None,
         ),
     )
-    sections.append(
-        Section(
-            "IMU biases",
-            paragraphs=[
-                "The accelerometer and gyro biases of every state (a random walk between "
-                "states), in the IMU's axes, with ±1σ from the marginals. A band that does "
-                "not shrink over the drive means that axis is not observed by it."
-            ],
-            figures=[(bias_fig, "Accelerometer (top) and gyro (bottom) biases with ±1σ.")],
-        )
+    return Section(
+        "IMU biases",
+        paragraphs=[
+            "The accelerometer and gyro biases of every state (a random walk between "
+            "states), in the IMU's axes, with ±1σ from the marginals. A band that does "
+            "not shrink over the drive means that axis is not observed by it."
+        ],
+        figures=[(bias_fig, "Accelerometer (top) and gyro (bottom) biases with ±1σ.")],
     )
 
-    # -- speed and heading against the GPS course
-    fix_t = t[fx.idx[used]]
-    fix_en = pb.z_enu[fx.idx[used]]
-    gcfg = GpsConfig()
-    gs_t, gs_v = gps_speed(fix_t, fix_en[:, :2], gcfg.max_gap_s)
+
+def _speed_section(page: _Page) -> Section:
+    """Both estimators' horizontal speed against the fix-to-fix GNSS speed."""
+    t, sol, base, base_t = page.t, page.sol, page.base, page.base_t
+    used_idx = page.fx.idx[page.used]
+    gs_t, gs_v = gps_speed(t[used_idx], page.pb.z_enu[used_idx][:, :2], GpsConfig().max_gap_s)
     speeds = [("smoother", t, np.hypot(sol.v[:, 0], sol.v[:, 1]))]
     if base is not None and base_t is not None:
         speeds.append(
             ("baseline", base_t, np.hypot(base.vel_enu_mps[:, 0], base.vel_enu_mps[:, 1]))
         )
-    speed_fig = save("speed", speed_figure(t, speeds, gs_t, gs_v, outages))
-    sections.append(
-        Section(
-            "Speed",
-            paragraphs=["Horizontal speed of the IMU; the GNSS points are fix-to-fix speeds."],
-            figures=[(speed_fig, "Speed; outages shaded.")],
-        )
+    speed_fig = page.save("speed", speed_figure(t, speeds, gs_t, gs_v, page.outages))
+    return Section(
+        "Speed",
+        paragraphs=["Horizontal speed of the IMU; the GNSS points are fix-to-fix speeds."],
+        figures=[(speed_fig, "Speed; outages shaded.")],
     )
+
+
+def _heading_section(page: _Page) -> Section:
+    """Both estimators' car heading against the GPS course while moving; the uncertainty."""
+    t, sol, base, base_t = page.t, page.sol, page.base, page.base_t
+    used_idx = page.fx.idx[page.used]
+    fix_t, fix_en = t[used_idx], page.pb.z_enu[used_idx]
+    gcfg = GpsConfig()
     latency = float(sol.calib[3])
     c_t, c_deg = course_deg(fix_t - latency, fix_en, gcfg.course_min_speed_mps, gcfg.max_gap_s)
     mount = float(np.degrees(sol.calib[5]))
     errors = {}
     head_rows = []
     if c_t.size:
-        h_s = np.interp(c_t, t, unwrap_deg(traj.heading_deg)) - mount
+        h_s = np.interp(c_t, t, unwrap_deg(page.traj.heading_deg)) - mount
         errors["smoother"] = wrap180(h_s - c_deg)
         if base is not None and base_t is not None:
-            b_mount = (base_summary or {}).get("imu_mounting_yaw_deg") or 0.0
+            b_mount = (page.base_summary or {}).get("imu_mounting_yaw_deg") or 0.0
             h_b = np.interp(c_t, base_t, unwrap_deg(base.heading_deg)) - float(b_mount)
             errors["baseline"] = wrap180(h_b - c_deg)
         for name, e in errors.items():
@@ -368,72 +429,52 @@ def write_smoother_report(
     if errors:
         head_figs.append(
             (
-                save("heading_error", heading_error_figure(c_t, errors, 20.0)),
+                page.save("heading_error", heading_error_figure(c_t, errors, 20.0)),
                 "Estimate (car axis) − GPS course.",
             )
         )
     if sol.sigma_p is not None and sol.sigma_heading_rad is not None:
-        unc = uncertainty_figure(t, sol.sigma_p[:, :2], np.degrees(sol.sigma_heading_rad), outages)
-        head_figs.append((save("uncertainty", unc), "Per-state 1σ of position and heading."))
-    sections.append(
-        Section(
-            "Heading",
-            paragraphs=[
-                "The car's heading (the IMU's minus the mounting yaw of each estimator) against "
-                "the GPS course between successive used fixes while moving faster than "
-                f"{gcfg.course_min_speed_mps:g} m/s, the fix times taken back by the smoother's "
-                f"latency ({latency:.3f} s). Both estimators against the same reference; the "
-                "course itself is noisy at low speed."
-            ],
-            tables=[
-                Table(
-                    "Heading − GPS course while moving",
-                    head_rows,
-                    ("", "RMS", "mean", "std", "samples"),
-                )
-            ]
-            if head_rows
-            else [],
-            figures=head_figs,
+        unc = uncertainty_figure(
+            t, sol.sigma_p[:, :2], np.degrees(sol.sigma_heading_rad), page.outages
         )
+        head_figs.append((page.save("uncertainty", unc), "Per-state 1σ of position and heading."))
+    return Section(
+        "Heading",
+        paragraphs=[
+            "The car's heading (the IMU's minus the mounting yaw of each estimator) against "
+            "the GPS course between successive used fixes while moving faster than "
+            f"{gcfg.course_min_speed_mps:g} m/s, the fix times taken back by the smoother's "
+            f"latency ({latency:.3f} s). Both estimators against the same reference; the "
+            "course itself is noisy at low speed."
+        ],
+        tables=[
+            Table(
+                "Heading − GPS course while moving",
+                head_rows,
+                ("", "RMS", "mean", "std", "samples"),
+            )
+        ]
+        if head_rows
+        else [],
+        figures=head_figs,
     )
 
-    # -- outages, and how long the IMU alone was predicted to last
-    if outages:
-        sections.append(_outage_section(pb, sol, traj, base, t, outages, save))
-    sections.append(_free_inertial_section(pb, sol, base, s, t, outages))
 
-    # -- truth
-    if truth is not None:
-        truth_p = trajectory_at(truth, traj.stamp_ns, pb.frame)[0][:, :2]
-        errs = [("smoother", np.hypot(*(sol.p[:, :2] - truth_p).T))]
-        if base is not None:
-            bp = trajectory_at(base, traj.stamp_ns, pb.frame)[0][:, :2]
-            errs.append(("baseline", np.hypot(*(bp - truth_p).T)))
-        p = save(
-            "error_vs_truth",
-            series_figure(t, errs, "horizontal error, m", "Error against the truth", outages),
-        )
-        sections.append(
-            Section(
-                "Against the truth (simulated drive)",
-                figures=[(p, "Horizontal error of the IMU position; outages shaded.")],
-            )
-        )
-
-    if s.get("noise", {}).get("mode") == "auto":
-        sections.append(_noise_section(s["noise"]))
-    sections.append(_solver_section(s))
-    sections.append(reading_section(s.get("reading", {})))
-    if s.get("calibration_reading"):
-        sections.append(reading_section(s["calibration_reading"], CIRCLES))
-    drive = ", ".join(Path(p).name for p in s["inputs"]["drive"])
-    return write_report(
-        out_dir / "report.html",
-        f"gnss-ins smoother: {drive}",
-        sections,
-        f"Written by gnss-ins {__version__}; the configuration is in config.toml, every number "
-        "in summary.json (and comparison.json).",
+def _truth_section(page: _Page, truth: Trajectory) -> Section:
+    """Both estimators' horizontal error against the simulator's truth."""
+    pb, traj, base = page.pb, page.traj, page.base
+    truth_p = trajectory_at(truth, traj.stamp_ns, pb.frame)[0][:, :2]
+    errs = [("smoother", np.hypot(*(page.sol.p[:, :2] - truth_p).T))]
+    if base is not None:
+        bp = trajectory_at(base, traj.stamp_ns, pb.frame)[0][:, :2]
+        errs.append(("baseline", np.hypot(*(bp - truth_p).T)))
+    p = page.save(
+        "error_vs_truth",
+        series_figure(page.t, errs, "horizontal error, m", "Error against the truth", page.outages),
+    )
+    return Section(
+        "Against the truth (simulated drive)",
+        figures=[(p, "Horizontal error of the IMU position; outages shaded.")],
     )
 
 
