@@ -535,6 +535,8 @@ def _glitches(
 def _imu(
     imu: NativeImu, cfg: Config, report: ReadReport
 ) -> tuple[ImuSeries, MagSeries | None, AttitudeSeries | None, str, Decision | None]:
+    """The IMU stream: ordered, unusable samples dropped and counted, glitches, the frame,
+    the raw lines checked against the decoded fields, the magnetometer and attitude in it."""
     label = imu.origin.label()
     counts: Counter[str] = Counter(imu.skipped)
     stamps, tdec = choose_time_base(label, imu.recv_ns, imu.header_ns, cfg)
@@ -542,7 +544,68 @@ def _imu(
     mag = imu.mag if imu.mag is not None else np.full((n_msgs, 3), np.nan)
     ypr = imu.ypr_deg if imu.ypr_deg is not None else np.full((n_msgs, 3), np.nan)
     rows = np.hstack([imu.accel, imu.gyro, mag, ypr])
-    idx = order_index(label, stamps, rows, cfg, counts)
+    idx = _usable_imu(label, imu, order_index(label, stamps, rows, cfg, counts), counts, report)
+    st = stamps[idx]
+    accel, gyro = imu.accel[idx], imu.gyro[idx]
+    raw = [imu.raw[i] for i in idx] if imu.raw is not None else None
+    keep = _glitches(label, st, accel, gyro, cfg, counts, report)
+
+    frame, fdec = _decide_frame(label, st[keep], accel[keep], gyro[keep], cfg)
+
+    # Raw lines: parse, count, and convert the decoded values to the file's frame.
+    lines = unwrap_raw_many(raw) if raw is not None else []
+    raw_vals, statuses = parse_vnymr_many(lines)
+    if raw is None:
+        raw_vals = np.full((len(idx), 12), np.nan)
+    counts.update(_raw_status_counts(statuses))
+    good = np.array([s.usable for s in statuses], dtype=bool)
+    n_raw = int(sum(1 for s in statuses if s != LineStatus.EMPTY))
+    _check_fraction(
+        label,
+        "fail their checksum",
+        counts["raw_bad_checksum"],
+        n_raw,
+        cfg.read.max_bad_checksum_fraction,
+        "max_bad_checksum_fraction",
+    )
+    mag_out, mdec = None, None
+    if imu.mag is not None:
+        mag_out, mdec = _imu_mag(label, mag[idx], st, frame, raw_vals, good, cfg, counts, report)
+    if good.any():
+        _check_raw_motion(label, accel, gyro, frame, raw_vals[good], good, cfg, counts)
+    att, att_src = _imu_attitude(imu, idx, st, raw_vals, good)
+
+    accel_flu = accel if frame == "flu" else frd_to_flu(accel)
+    gyro_flu = gyro if frame == "flu" else frd_to_flu(gyro)
+    raw_kept = tuple(line for line, k in zip(lines, keep, strict=True) if k) if lines else ()
+    series = ImuSeries(st[keep], accel_flu[keep], gyro_flu[keep], raw_kept)
+    report.streams.append(
+        stream_report(
+            "imu",
+            imu.origin,
+            n_msgs + sum(imu.skipped.values()),
+            series.stamp_ns,
+            cfg,
+            counts,
+            [tdec, fdec],
+            imu.raw_field,
+        )
+    )
+    if mag_out is not None and mdec is not None:
+        mag_counts = {k: v for k, v in counts.items() if k.startswith(("mag", "raw_mismatch_mag"))}
+        report.streams.append(
+            stream_report(
+                "mag", imu.origin, n_msgs, mag_out.stamp_ns, cfg, mag_counts, [tdec, fdec, mdec]
+            )
+        )
+    return series, mag_out, att, att_src, fdec
+
+
+def _usable_imu(
+    label: str, imu: NativeImu, idx: NDArray[np.intp], counts: Counter[str], report: ReadReport
+) -> NDArray[np.intp]:
+    """``idx`` without the samples no IMU reads: non-finite, all zero (a driver's failed
+    parse), beyond the sensor's range (each kind counted, the last one noted)."""
     finite = np.all(np.isfinite(imu.accel[idx]), axis=1) & np.all(
         np.isfinite(imu.gyro[idx]), axis=1
     )
@@ -573,105 +636,90 @@ def _imu(
             f"{label}: no IMU sample has finite, non-zero accel and gyro values within the "
             "sensor's range"
         )
-    st = stamps[idx]
-    accel, gyro = imu.accel[idx], imu.gyro[idx]
-    raw = [imu.raw[i] for i in idx] if imu.raw is not None else None
-    keep = _glitches(label, st, accel, gyro, cfg, counts, report)
+    out: NDArray[np.intp] = idx
+    return out
 
-    frame, fdec = _decide_frame(label, st[keep], accel[keep], gyro[keep], cfg)
 
-    # Raw lines: parse, count, and convert the decoded values to the file's frame.
-    lines = unwrap_raw_many(raw) if raw is not None else []
-    raw_vals, statuses = parse_vnymr_many(lines)
-    if raw is None:
-        raw_vals = np.full((len(idx), 12), np.nan)
-    counts.update(_raw_status_counts(statuses))
-    good = np.array([s.usable for s in statuses], dtype=bool)
-    n_raw = int(sum(1 for s in statuses if s != LineStatus.EMPTY))
+def _to_file_frame(v: FloatArray, frame: str) -> FloatArray:
+    """Values decoded from the raw (FRD) lines in the frame of the file's fields."""
+    return v if frame == "frd" else frd_to_flu(v)
+
+
+def _imu_mag(
+    label: str,
+    m: FloatArray,
+    st: NDArray[np.int64],
+    frame: str,
+    raw_vals: FloatArray,
+    good: NDArray[np.bool_],
+    cfg: Config,
+    counts: Counter[str],
+    report: ReadReport,
+) -> tuple[MagSeries, Decision]:
+    """The magnetometer carried in the IMU messages: its unit decided, checked against the
+    raw lines, non-finite and out-of-range samples dropped and counted, in FLU tesla."""
+    mfin = np.all(np.isfinite(m), axis=1)
+    raw_g = _to_file_frame(raw_vals[good, 3:6], frame) if good.any() else None
+    mdec = _decide_mag_unit(label, m[mfin], raw_g, cfg, report)
+    m_t = m * (GAUSS_TO_TESLA if mdec.value == "gauss" else 1.0)
+    if good.any():
+        msg_g = m_t[good] / GAUSS_TO_TESLA
+        bad_mag = np.any(
+            np.abs(msg_g - _to_file_frame(raw_vals[good, 3:6], frame)) > _TOL_MAG_G, axis=1
+        )
+        counts["raw_mismatch_mag"] += int(np.count_nonzero(bad_mag))
+    if not mfin.all():
+        counts["mag_nonfinite_dropped"] += int(np.count_nonzero(~mfin))
+    mfin &= _mag_in_range(label, m_t, counts, report, "mag_beyond_range_dropped")
+    m_flu = m_t[mfin] if frame == "flu" else frd_to_flu(m_t[mfin])
+    return MagSeries(st[mfin], m_flu), mdec
+
+
+def _check_raw_motion(
+    label: str,
+    accel: FloatArray,
+    gyro: FloatArray,
+    frame: str,
+    raw_good: FloatArray,
+    good: NDArray[np.bool_],
+    cfg: Config,
+    counts: Counter[str],
+) -> None:
+    """Count the messages whose accel/gyro fields disagree with their raw line; refuse the
+    file when too many of any field do (``read.max_raw_mismatch_fraction``)."""
+    da = np.abs(accel[good] - _to_file_frame(raw_good[:, 6:9], frame)) > _TOL_ACCEL
+    dg = np.abs(gyro[good] - _to_file_frame(raw_good[:, 9:12], frame)) > _TOL_GYRO
+    counts["raw_mismatch_accel"] += int(np.count_nonzero(np.any(da, axis=1)))
+    counts["raw_mismatch_gyro"] += int(np.count_nonzero(np.any(dg, axis=1)))
+    worst = max(
+        counts["raw_mismatch_accel"], counts["raw_mismatch_gyro"], counts["raw_mismatch_mag"]
+    )
     _check_fraction(
         label,
-        "fail their checksum",
-        counts["raw_bad_checksum"],
-        n_raw,
-        cfg.read.max_bad_checksum_fraction,
-        "max_bad_checksum_fraction",
+        "disagree with the decoded accel/gyro/mag fields",
+        worst,
+        int(good.sum()),
+        cfg.read.max_raw_mismatch_fraction,
+        "max_raw_mismatch_fraction",
     )
 
-    def to_file_frame(v: FloatArray) -> FloatArray:
-        return v if frame == "frd" else frd_to_flu(v)
 
-    mag_out: MagSeries | None = None
-    mdec: Decision | None = None
-    if imu.mag is not None:
-        m = mag[idx]
-        mfin = np.all(np.isfinite(m), axis=1)
-        raw_g = to_file_frame(raw_vals[good, 3:6]) if good.any() else None
-        mdec = _decide_mag_unit(label, m[mfin], raw_g, cfg, report)
-        m_t = m * (GAUSS_TO_TESLA if mdec.value == "gauss" else 1.0)
-        if good.any():
-            msg_g = m_t[good] / GAUSS_TO_TESLA
-            bad_mag = np.any(
-                np.abs(msg_g - to_file_frame(raw_vals[good, 3:6])) > _TOL_MAG_G, axis=1
-            )
-            counts["raw_mismatch_mag"] += int(np.count_nonzero(bad_mag))
-        if not mfin.all():
-            counts["mag_nonfinite_dropped"] += int(np.count_nonzero(~mfin))
-        mfin &= _mag_in_range(label, m_t, counts, report, "mag_beyond_range_dropped")
-        m_flu = m_t[mfin] if frame == "flu" else frd_to_flu(m_t[mfin])
-        mag_out = MagSeries(st[mfin], m_flu)
-    if good.any():
-        da = np.abs(accel[good] - to_file_frame(raw_vals[good, 6:9])) > _TOL_ACCEL
-        dg = np.abs(gyro[good] - to_file_frame(raw_vals[good, 9:12])) > _TOL_GYRO
-        counts["raw_mismatch_accel"] += int(np.count_nonzero(np.any(da, axis=1)))
-        counts["raw_mismatch_gyro"] += int(np.count_nonzero(np.any(dg, axis=1)))
-        worst = max(
-            counts["raw_mismatch_accel"], counts["raw_mismatch_gyro"], counts["raw_mismatch_mag"]
-        )
-        _check_fraction(
-            label,
-            "disagree with the decoded accel/gyro/mag fields",
-            worst,
-            int(good.sum()),
-            cfg.read.max_raw_mismatch_fraction,
-            "max_raw_mismatch_fraction",
-        )
-
-    # The sensor's own attitude: from the raw lines, else from yaw/pitch/roll columns.
-    att: AttitudeSeries | None = None
-    att_src = ""
+def _imu_attitude(
+    imu: NativeImu,
+    idx: NDArray[np.intp],
+    st: NDArray[np.int64],
+    raw_vals: FloatArray,
+    good: NDArray[np.bool_],
+) -> tuple[AttitudeSeries | None, str]:
+    """The sensor's own attitude: from the raw lines, else from yaw/pitch/roll columns."""
     if good.any():
         att = AttitudeSeries(st[good], raw_vals[good, 0], raw_vals[good, 1], raw_vals[good, 2])
-        att_src = f"raw $VNYMR ({imu.raw_field})"
-    elif imu.ypr_deg is not None:
+        return att, f"raw $VNYMR ({imu.raw_field})"
+    if imu.ypr_deg is not None:
         y = imu.ypr_deg[idx]
         ok = np.all(np.isfinite(y), axis=1)
-        att = AttitudeSeries(st[ok], y[ok, 0], y[ok, 1], y[ok, 2])
-        att_src = "yaw/pitch/roll columns"
-
-    accel_flu = accel if frame == "flu" else frd_to_flu(accel)
-    gyro_flu = gyro if frame == "flu" else frd_to_flu(gyro)
-    raw_kept = tuple(line for line, k in zip(lines, keep, strict=True) if k) if lines else ()
-    series = ImuSeries(st[keep], accel_flu[keep], gyro_flu[keep], raw_kept)
-    report.streams.append(
-        stream_report(
-            "imu",
-            imu.origin,
-            n_msgs + sum(imu.skipped.values()),
-            series.stamp_ns,
-            cfg,
-            counts,
-            [tdec, fdec],
-            imu.raw_field,
-        )
-    )
-    if mag_out is not None and mdec is not None:
-        mag_counts = {k: v for k, v in counts.items() if k.startswith(("mag", "raw_mismatch_mag"))}
-        report.streams.append(
-            stream_report(
-                "mag", imu.origin, n_msgs, mag_out.stamp_ns, cfg, mag_counts, [tdec, fdec, mdec]
-            )
-        )
-    return series, mag_out, att, att_src, fdec
+        return AttitudeSeries(st[ok], y[ok, 0], y[ok, 1], y[ok, 2]), "yaw/pitch/roll columns"
+    return None, ""
 
 
 def _mag(
