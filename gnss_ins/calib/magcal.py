@@ -313,20 +313,8 @@ def calibrate_magnetometer(
     """
     m_all = np.asarray(field_t, dtype=np.float64)
     sel = np.ones(len(m_all), dtype=bool) if use is None else np.asarray(use, dtype=bool)
-    if rotation_deg is not None and rotation_deg < cfg.min_rotation_deg:
-        shown = math.floor(rotation_deg * 10.0) / 10.0  # never rounded up to the limit
-        raise CalibrationError(
-            f"the calibration data turn through only {shown:.1f}° (the gyro's yaw rate "
-            f"integrated over the IMU time stamps, max − min) but at least "
-            f"{cfg.min_rotation_deg:g}° is needed (calib.min_rotation_deg): drive at least one "
-            "full circle"
-        )
     m = m_all[sel]
-    if len(m) < MIN_SAMPLES:
-        raise CalibrationError(
-            f"only {len(m)} magnetometer samples while moving (need {MIN_SAMPLES}); record "
-            "the circles drive for longer, or set calib.moving_only = false"
-        )
+    _refuse_too_little(rotation_deg, len(m), cfg)
     fit, keep = _robust_fit(m[:, :2], cfg.outlier_mad)
     kept = m[keep]
     simple = fit_min_max(kept[:, :2])
@@ -359,22 +347,9 @@ def calibrate_magnetometer(
             f"{cfg.min_coverage:.0%}): the data hold less than a full turn; drive full circles"
         )
     heading_raw = magnetic_heading_deg(kept)
-    others = {"ellipse": fit, "min-max": simple}
-    comparison: dict[str, Any] = {}
-    for name, other in others.items():
-        h, s = _planar(other, radius)
-        oc = MagCalibration(h, s, name, 0.0, float(radius))
-        c = oc.correct(kept)
-        comparison[name] = {
-            "hard_iron_t": [float(other.centre[0]), float(other.centre[1])],
-            "semi_axes_t": list(other.semi_axes),
-            "axis_ratio": other.axis_ratio,
-            "rotation_deg": other.rotation_deg,
-            "residual_rms_t": float(
-                np.sqrt(np.mean((np.linalg.norm(c[:, :2], axis=1) - radius) ** 2))
-            ),
-            "heading_difference_to_chosen": _heading_stats(magnetic_heading_deg(c) - heading_cal),
-        }
+    comparison = _compare_methods(
+        {"ellipse": fit, "min-max": simple}, kept, float(radius), heading_cal
+    )
     refit = fit_ellipse(horiz[:, :2]) if cfg.method != "ellipsoid" else None
 
     def refit_2d(xy: FloatArray) -> tuple[FloatArray, FloatArray]:
@@ -419,6 +394,46 @@ def calibrate_magnetometer(
         tuple(sources),
         used_in_fit=_used_in_fit(sel, keep),
     )
+
+
+def _refuse_too_little(rotation_deg: float | None, n_samples: int, cfg: CalibConfig) -> None:
+    """A calibration needs the data to turn through ``calib.min_rotation_deg`` (None: no IMU
+    to tell) and :data:`MIN_SAMPLES` samples while moving."""
+    if rotation_deg is not None and rotation_deg < cfg.min_rotation_deg:
+        shown = math.floor(rotation_deg * 10.0) / 10.0  # never rounded up to the limit
+        raise CalibrationError(
+            f"the calibration data turn through only {shown:.1f}° (the gyro's yaw rate "
+            f"integrated over the IMU time stamps, max − min) but at least "
+            f"{cfg.min_rotation_deg:g}° is needed (calib.min_rotation_deg): drive at least one "
+            "full circle"
+        )
+    if n_samples < MIN_SAMPLES:
+        raise CalibrationError(
+            f"only {n_samples} magnetometer samples while moving (need {MIN_SAMPLES}); record "
+            "the circles drive for longer, or set calib.moving_only = false"
+        )
+
+
+def _compare_methods(
+    others: dict[str, EllipseFit], kept: FloatArray, radius: float, heading_cal: FloatArray
+) -> dict[str, Any]:
+    """Each planar method's fit of the same samples, its residual and how far its heading
+    is from the chosen calibration's."""
+    comparison: dict[str, Any] = {}
+    for name, other in others.items():
+        h, s = _planar(other, radius)
+        c = MagCalibration(h, s, name, 0.0, radius).correct(kept)
+        comparison[name] = {
+            "hard_iron_t": [float(other.centre[0]), float(other.centre[1])],
+            "semi_axes_t": list(other.semi_axes),
+            "axis_ratio": other.axis_ratio,
+            "rotation_deg": other.rotation_deg,
+            "residual_rms_t": float(
+                np.sqrt(np.mean((np.linalg.norm(c[:, :2], axis=1) - radius) ** 2))
+            ),
+            "heading_difference_to_chosen": _heading_stats(magnetic_heading_deg(c) - heading_cal),
+        }
+    return comparison
 
 
 SIGMA_PARAMS = ("hard_iron_x", "hard_iron_y", "soft_iron_xx", "soft_iron_xy", "soft_iron_yy")
