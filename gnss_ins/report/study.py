@@ -445,15 +445,7 @@ def write_study_report(
     )
     cdf = cdf_figure(rows, metric, figs_dir / "error_cdf.png") if metric is not None else None
     worst = worst_fix_figure(rows, figs_dir / "worst_fix.png") if table else None
-    param_figs: list[tuple[Path, str]] = []
-    if metric is not None:
-        for p in params:
-            if p in OUTAGE_AXES:
-                continue
-            safe = re.sub(r"[^A-Za-z0-9_]+", "_", p)
-            made = parameter_figure(rows, p, metric, figs_dir / f"{metric}_vs_{safe}.png")
-            if made is not None:
-                param_figs.append((made, f"{metric} vs {p}"))
+    param_figs = _parameter_figures(rows, params, metric, figs_dir)
     runs = len({r["run_id"] for r in rows})
     failed = len({r["run_id"] for r in rows if r["status"] != "ok"})
     inputs = sorted({r["input"] for r in rows if r.get("input")})
@@ -462,53 +454,99 @@ def write_study_report(
         "summary.csv."
         + (f" Drive{'s' * (len(inputs) > 1)}: {'; '.join(inputs)}." if inputs else ""),
     ]
-    sections = []
     if headline is not None:
-        physics = (
-            f"Grey: the 1-σ horizontal error of the smoother's IMU noise model alone (free "
-            f"inertial, dashed) and held to the road by the non-holonomic constraint (dotted, "
-            f"at the drives' median moving speed {speed:.1f} m/s; gnss_ins/noise/inertial.py)."
-            if terms is not None
-            else "No IMU noise model given: the free-inertial bounds are not drawn."
-        )
-        sections.append(
-            Section(
-                f"Study: {kind}: error vs outage duration",
-                [
-                    *intro,
-                    "Each dot is one run's median error at its withheld fixes: the distance "
-                    "from each withheld fix to the estimate's antenna at the fix's time of "
-                    "validity, each run aligned in time on the fixes it saw (time_offset_s in "
-                    "results.csv). " + physics,
-                ],
-                figures=[(headline, "error vs outage duration, every run")],
-            )
-        )
-        sentence = consistency_sentence(table)
-        sections.append(
-            Section(
-                "By estimator and duration",
-                [
-                    "median: over the runs of each run's median; worst fix: the largest error "
-                    "at any withheld fix of any run.",
-                    *([sentence] if sentence else []),
-                ],
-                [Table("withheld-fix error", duration_table_rows(table), DURATION_HEADER)],
-            )
-        )
-        detail = [(f, c) for f, c in ((cdf, "distribution over runs"), (worst, "worst fix"))]
-        sections.append(
-            Section(
-                "Distribution and worst fixes",
-                figures=[(f, c) for f, c in detail if f is not None] + param_figs,
-            )
+        sections = _duration_sections(
+            kind, intro, table, (headline, cdf, worst), param_figs, terms, speed
         )
     else:
         first = [(cdf, f"distribution of {metric}")] if cdf is not None else []
-        sections.append(Section(f"Study: {kind}", intro, figures=first))
-        sections.append(Section("Summary", tables=[_summary_table(summary, metric)]))
+        sections = [
+            Section(f"Study: {kind}", intro, figures=first),
+            Section("Summary", tables=[_summary_table(summary, metric)]),
+        ]
         if param_figs:
             sections.append(Section("Against the parameters", figures=param_figs))
+    sections += _failure_and_reading_sections(rows, reading)
+    plan = Section(
+        "Plan", [f"{k}: {v}" for k, v in info.items() if k not in ("simulator", "placement")]
+    )
+    sections.append(plan)
+    report = write_report(folder / "report.html", f"gnss-ins study {kind}", sections)
+    figures = [f for f in (headline, cdf, worst) if f is not None] + [p for p, _ in param_figs]
+    return [*figures, report]
+
+
+def _parameter_figures(
+    rows: Sequence[dict[str, str]], params: Sequence[str], metric: str | None, figs_dir: Path
+) -> list[tuple[Path, str]]:
+    """The main metric against each swept parameter (not the outage's own axes)."""
+    out: list[tuple[Path, str]] = []
+    if metric is None:
+        return out
+    for p in params:
+        if p in OUTAGE_AXES:
+            continue
+        safe = re.sub(r"[^A-Za-z0-9_]+", "_", p)
+        made = parameter_figure(rows, p, metric, figs_dir / f"{metric}_vs_{safe}.png")
+        if made is not None:
+            out.append((made, f"{metric} vs {p}"))
+    return out
+
+
+def _duration_sections(
+    kind: str,
+    intro: list[str],
+    table: list[DurationRow],
+    figures: tuple[Path, Path | None, Path | None],
+    param_figs: list[tuple[Path, str]],
+    terms: ImuNoiseTerms | None,
+    speed: float,
+) -> list[Section]:
+    """An outage study's page: error vs duration with the physics, the table by estimator
+    and duration, the distribution and the worst fixes."""
+    headline, cdf, worst = figures
+    physics = (
+        f"Grey: the 1-σ horizontal error of the smoother's IMU noise model alone (free "
+        f"inertial, dashed) and held to the road by the non-holonomic constraint (dotted, "
+        f"at the drives' median moving speed {speed:.1f} m/s; gnss_ins/noise/inertial.py)."
+        if terms is not None
+        else "No IMU noise model given: the free-inertial bounds are not drawn."
+    )
+    sentence = consistency_sentence(table)
+    detail = [(f, c) for f, c in ((cdf, "distribution over runs"), (worst, "worst fix"))]
+    return [
+        Section(
+            f"Study: {kind}: error vs outage duration",
+            [
+                *intro,
+                "Each dot is one run's median error at its withheld fixes: the distance "
+                "from each withheld fix to the estimate's antenna at the fix's time of "
+                "validity, each run aligned in time on the fixes it saw (time_offset_s in "
+                "results.csv). " + physics,
+            ],
+            figures=[(headline, "error vs outage duration, every run")],
+        ),
+        Section(
+            "By estimator and duration",
+            [
+                "median: over the runs of each run's median; worst fix: the largest error "
+                "at any withheld fix of any run.",
+                *([sentence] if sentence else []),
+            ],
+            [Table("withheld-fix error", duration_table_rows(table), DURATION_HEADER)],
+        ),
+        Section(
+            "Distribution and worst fixes",
+            figures=[(f, c) for f, c in detail if f is not None] + param_figs,
+        ),
+    ]
+
+
+def _failure_and_reading_sections(
+    rows: Sequence[dict[str, str]], reading: dict[str, dict[str, Any]] | None
+) -> list[Section]:
+    """The first 20 failed runs, and what the reader left out of each drive."""
+    sections: list[Section] = []
     errors = [r for r in rows if r["status"] != "ok"][:20]
     if errors:
         sections.append(
@@ -535,10 +573,4 @@ def write_study_report(
                 ],
             )
         )
-    plan = Section(
-        "Plan", [f"{k}: {v}" for k, v in info.items() if k not in ("simulator", "placement")]
-    )
-    sections.append(plan)
-    report = write_report(folder / "report.html", f"gnss-ins study {kind}", sections)
-    figures = [f for f in (headline, cdf, worst) if f is not None] + [p for p, _ in param_figs]
-    return [*figures, report]
+    return sections
