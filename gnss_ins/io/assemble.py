@@ -486,7 +486,7 @@ def _mag_in_range(
     return out
 
 
-def _glitches(
+def imu_glitches(
     label: str,
     stamp_ns: Int64Array,
     accel: FloatArray,
@@ -548,7 +548,7 @@ def _imu(
     st = stamps[idx]
     accel, gyro = imu.accel[idx], imu.gyro[idx]
     raw = [imu.raw[i] for i in idx] if imu.raw is not None else None
-    keep = _glitches(label, st, accel, gyro, cfg, counts, report)
+    keep = imu_glitches(label, st, accel, gyro, cfg, counts, report)
 
     frame, fdec = _decide_frame(label, st[keep], accel[keep], gyro[keep], cfg)
 

@@ -38,6 +38,7 @@ from __future__ import annotations
 
 import dataclasses
 import json
+from collections import Counter
 from dataclasses import dataclass
 from datetime import UTC, datetime
 from pathlib import Path
@@ -48,7 +49,7 @@ from numpy.typing import NDArray
 from scipy.signal import lfilter
 
 from gnss_ins import __version__
-from gnss_ins.config import config_to_toml
+from gnss_ins.config import Config, config_to_toml
 from gnss_ins.conventions import (
     GAUSS_TO_TESLA,
     NS_PER_S,
@@ -63,7 +64,7 @@ from gnss_ins.conventions import (
 from gnss_ins.errors import ConfigError
 from gnss_ins.geo import LocalFrame
 from gnss_ins.geomag import EarthField, earth_field
-from gnss_ins.glitches import imu_glitch_mask
+from gnss_ins.io.assemble import imu_glitches
 from gnss_ins.io.lines import format_gga, format_vnymr
 from gnss_ins.io.output import RunFolder
 from gnss_ins.io.trajectory import write_trajectory_csv
@@ -493,21 +494,23 @@ def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
 
 def as_read(result: SimResult) -> Recording:
     """The simulated recording as the reader gives it (body FLU, tesla), without a bag: its
-    single-sample IMU glitches (:mod:`gnss_ins.glitches`) dropped, as the reader's default
-    ``read.imu_glitches = "drop"`` does, said in a note and counted as the reader counts them
-    (an ``imu`` stream of the report with ``imu_glitches_dropped``: a study's
-    ``read_dropped``)."""
+    single-sample IMU glitches dropped by the reader's own step
+    (:func:`gnss_ins.io.assemble.imu_glitches`, the default ``read.imu_glitches = "drop"``),
+    noted and counted as the reader counts them (an ``imu`` stream of the report with
+    ``imu_glitches_dropped``: a study's ``read_dropped``)."""
     rec = result.recording
     imu, mag = rec.imu, rec.mag
     if imu is None or mag is None:  # pragma: no cover (the simulator makes both)
         raise RuntimeError("simulator produced no IMU or magnetometer series")
     to_flu = frd_to_flu if result.cfg.imu.output_frame == "frd" else (lambda x: x)
     unit = GAUSS_TO_TESLA if result.cfg.mag.unit == "gauss" else 1.0
-    acc, gyr = imu_glitch_mask(imu.accel_mps2, imu.gyro_radps)
-    keep = ~(acc | gyr)
+    counts: Counter[str] = Counter()
+    notes = dataclasses.replace(rec.report, notes=[])
+    keep = imu_glitches(
+        "simulator", imu.stamp_ns, imu.accel_mps2, imu.gyro_radps, Config(), counts, notes
+    )
     report = rec.report
-    if not keep.all():
-        n = int(np.count_nonzero(~keep))
+    if counts:
         span_s = (int(imu.stamp_ns[-1]) - int(imu.stamp_ns[0])) / 1e9
         stream = StreamReport(
             "imu",
@@ -515,15 +518,13 @@ def as_read(result: SimResult) -> Recording:
             "simulated",
             "",
             messages=len(imu.stamp_ns),
-            samples=len(imu.stamp_ns) - n,
+            samples=int(np.count_nonzero(keep)),
             duration_s=span_s,
             rate_hz=(len(imu.stamp_ns) - 1) / span_s if span_s > 0 else 0.0,
-            counts={"imu_glitches_dropped": n},
+            counts=dict(counts),
         )
         report = dataclasses.replace(
-            report,
-            streams=[*report.streams, stream],
-            notes=[*report.notes, f"simulator: {n} single-sample IMU glitches dropped"],
+            report, streams=[*report.streams, stream], notes=[*report.notes, *notes.notes]
         )
     return dataclasses.replace(
         rec,

@@ -470,7 +470,10 @@ def test_in_range_glitches_change_only_their_samples(tmp_path: Path) -> None:
     assert not np.isin(rec.imu.stamp_ns, [g["stamp_ns"] for g in listed]).any()
     direct = as_read(b)  # without a bag: the same samples left out
     assert direct.imu is not None and np.array_equal(direct.imu.stamp_ns, rec.imu.stamp_ns)
-    assert "simulator: 8 single-sample IMU glitches dropped" in direct.report.notes
+    # the reader's own note, the source named "simulator"
+    (bag_note,) = [n for n in rec.report.notes if "single-sample IMU glitches" in n]
+    said = bag_note[bag_note.index("8 single-sample IMU glitches dropped") :]
+    assert direct.report.notes[-1] == f"simulator: {said}"
     report = inspect_inputs([bag])
     streams = {s["role"]: s for s in report["inputs"][0]["streams"]}
     assert streams["imu"]["counts"]["imu_glitches_dropped"] == 8
