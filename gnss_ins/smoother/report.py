@@ -27,7 +27,7 @@ from gnss_ins.baseline.velocity import gps_speed
 from gnss_ins.baseline.yaw import unwrap_deg, wrap180
 from gnss_ins.eval.metrics import trajectory_at
 from gnss_ins.graph.build import Problem
-from gnss_ins.graph.factors import ACCEL_SCALE, CALIB, SLIP
+from gnss_ins.graph.factors import ACCEL_SCALE, CALIB, LATENCY, MOUNT_YAW, SLIP
 from gnss_ins.progress import silent
 from gnss_ins.recording import CIRCLES
 from gnss_ins.report.comparison import (
@@ -403,9 +403,9 @@ def _heading_section(page: _Page) -> Section:
     used_idx = page.fx.idx[page.used]
     fix_t, fix_en = t[used_idx], page.pb.z_enu[used_idx]
     gcfg = GpsConfig()
-    latency = float(sol.calib[3])
+    latency = float(sol.calib[LATENCY])
     c_t, c_deg = course_deg(fix_t - latency, fix_en, gcfg.course_min_speed_mps, gcfg.max_gap_s)
-    mount = float(np.degrees(sol.calib[5]))
+    mount = float(np.degrees(sol.calib[MOUNT_YAW]))
     errors = {}
     head_rows = []
     if c_t.size:
