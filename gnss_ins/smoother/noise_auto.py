@@ -125,6 +125,7 @@ from numpy.typing import NDArray
 
 from gnss_ins.errors import ConfigError
 from gnss_ins.smoother.config import SmootherConfig, config_value, scaled_values
+from gnss_ins.smoother.groups import GROUP_KEYS, NOISE_GROUPS
 from gnss_ins.smoother.redundancy import SEED, HatSolver, LabelledSystem
 
 if TYPE_CHECKING:
@@ -135,7 +136,7 @@ if TYPE_CHECKING:
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
-GROUPS = ("imu", "nhc", "mag", "gnss", "gnss_gm")
+GROUPS = tuple(g.name for g in NOISE_GROUPS)  # each σ of a group: smoother/groups.py
 # lag-1 error correlations tried; the last, τ = 39 samples, bounds the inflation
 RHO_GRID = (0.0, 0.3, 0.5, 0.65, 0.8, 0.9, 0.95)
 DRAWS = 8  # Monte-Carlo draws of the errors per ρ (and for the other groups' part)
@@ -635,23 +636,6 @@ def estimate_in_rounds(
         new.pop(TAU_KEY, None)
         scales, tau_s = new, new_tau
     return AutoNoise(scales, groups, max_rounds, False, history, notes, None, tau_s, corr)
-
-
-# The config's σ of each group (imu: the white-noise densities and the bias walks; mag: σ,
-# its floor and the calibration factor, so that a σ from the calibration scales too, see
-# scaled_mag_model; gnss: the white σ; gnss_gm: the Gauss-Markov part's σ, its τ apart).
-GROUP_KEYS = {
-    "imu": (
-        "imu.gyro_noise_density_radps_rthz",
-        "imu.accel_noise_density_mps2_rthz",
-        "imu.gyro_bias_walk_radps_rts",
-        "imu.accel_bias_walk_mps2_rts",
-    ),
-    "nhc": ("nhc.sigma_lateral_mps", "nhc.sigma_vertical_mps"),
-    "mag": ("mag.sigma_deg", "mag.sigma_deg_floor", "mag.sigma_calibration_factor"),
-    "gnss": ("gnss.sigma_h_m", "gnss.sigma_v_m"),
-    "gnss_gm": ("gnss.correlated_sigma_h_m", "gnss.correlated_sigma_v_m"),
-}
 
 
 def scaled_config(

@@ -39,15 +39,18 @@ from numpy.typing import NDArray
 from scipy.sparse.linalg import splu
 
 from gnss_ins.errors import SolverError
-from gnss_ins.smoother.rows import ROW_KINDS
+from gnss_ins.smoother.groups import OTHER_ROWS
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
 
 PROBES = 16
 SEED = 20261215  # probes are drawn from a fixed seed: a run is repeatable
-# The factor groups of the solve's rows (gnss_ins.smoother.solve), the project's last.
-GROUPS = ("imu", "gnss_gm", "prior", "zupt", *ROW_KINDS)
+# The labels of the solve's rows (gnss_ins.smoother.solve): the noise groups (their names
+# from gnss_ins.smoother.groups) and the other rows. The order is the labelled system's row
+# order, and so fixes which random probes and draws meet which rows: kept as it was measured
+# (tests/smoother/test_groups.py checks that it names every group).
+GROUPS = ("imu", "gnss_gm", *OTHER_ROWS, "gnss", "nhc", "mag")
 
 
 @dataclass(frozen=True)

@@ -64,10 +64,6 @@ class Point:
     gnss_error: FloatArray  # (N, 3) correlated GNSS error (m; zero when not modelled)
 
 
-# The factor kinds of the project's rows (each a factor group of the redundancy labels).
-ROW_KINDS = ("gnss", "nhc", "mag")
-
-
 @dataclass(frozen=True)
 class Evaluation:
     """The project's factors at a point: robust cost (by factor kind), weights and rows."""

@@ -5,17 +5,9 @@ config (the shipped defaults, or those with the ``[imu]`` section from ``gnss-in
 Working in log-scales makes "half" and "double" equally far, keeps every σ positive and
 lets the search (scipy) use one step size for all parameters.
 
-=============  ==========================================================  ===========
-parameter      multiplies                                                  bounds
-=============  ==========================================================  ===========
-imu_white      [imu] gyro/accel noise densities                            1/10 .. 10
-imu_walk       [imu] gyro/accel bias walks                                 1/10 .. 10
-nhc            [nhc] sigma_lateral_mps, sigma_vertical_mps                 1/10 .. 10
-mag            [mag] sigma_deg, sigma_deg_floor, sigma_calibration_factor  1/10 .. 10
-gnss_white     [gnss] sigma_h_m, sigma_v_m                                 1/10 .. 10
-gnss_gm_sigma  [gnss] correlated_sigma_h_m, correlated_sigma_v_m           1/10 .. 10
-gnss_gm_tau    [gnss] correlation_time_s                                   1/10 .. 10
-=============  ==========================================================  ===========
+The parameters are the parts of the noise groups (:mod:`gnss_ins.smoother.groups`: which
+σ each multiplies; the README's table of the groups lists them) and the Gauss-Markov τ,
+each within 1/10 .. 10.
 
 ``level`` (not searched: set after the search, see :mod:`gnss_ins.tune.run`) multiplies
 every σ above except τ, and the rest factor's σ.
@@ -29,6 +21,7 @@ from dataclasses import dataclass
 
 from gnss_ins.errors import ConfigError
 from gnss_ins.smoother.config import SmootherConfig, config_value, scaled_values
+from gnss_ins.smoother.groups import CORRELATION_TIME, NOISE_GROUPS
 
 LOG_BOUND = math.log(10.0)
 
@@ -41,16 +34,10 @@ class Parameter:
     high: float = LOG_BOUND
 
 
+# One per part of each noise group (gnss_ins/smoother/groups.py), then the chain's τ.
 PARAMETERS = (
-    Parameter(
-        "imu_white", ("imu.gyro_noise_density_radps_rthz", "imu.accel_noise_density_mps2_rthz")
-    ),
-    Parameter("imu_walk", ("imu.gyro_bias_walk_radps_rts", "imu.accel_bias_walk_mps2_rts")),
-    Parameter("nhc", ("nhc.sigma_lateral_mps", "nhc.sigma_vertical_mps")),
-    Parameter("mag", ("mag.sigma_deg", "mag.sigma_deg_floor", "mag.sigma_calibration_factor")),
-    Parameter("gnss_white", ("gnss.sigma_h_m", "gnss.sigma_v_m")),
-    Parameter("gnss_gm_sigma", ("gnss.correlated_sigma_h_m", "gnss.correlated_sigma_v_m")),
-    Parameter("gnss_gm_tau", ("gnss.correlation_time_s",)),
+    *(Parameter(part.name, part.keys) for g in NOISE_GROUPS for part in g.parts),
+    Parameter(CORRELATION_TIME.name, CORRELATION_TIME.keys),
 )
 BY_NAME = {p.name: p for p in PARAMETERS}
 
@@ -58,7 +45,7 @@ BY_NAME = {p.name: p for p in PARAMETERS}
 # priors and the robust kernels' thresholds stay) and scale its σ (the ``level`` step).
 LEVEL = Parameter(
     "level",
-    (*(k for p in PARAMETERS if p.name != "gnss_gm_tau" for k in p.keys), "zupt.sigma_mps"),
+    (*(k for g in NOISE_GROUPS for k in g.keys), "zupt.sigma_mps"),
 )
 BY_NAME["level"] = LEVEL
 
