@@ -25,10 +25,18 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from gnss_ins.eval.withheld import GaussMarkov, Predictive, bridge_weights
+from gnss_ins.eval.withheld import (
+    GaussMarkov,
+    Predictive,
+    WithheldScore,
+    bridge_weights,
+    score_trajectory,
+    score_withheld,
+)
 from gnss_ins.graph.build import Problem
+from gnss_ins.series import Trajectory
 from gnss_ins.smoother.linear import GNSS_ERROR
-from gnss_ins.smoother.solve import Solution
+from gnss_ins.smoother.solve import Solution, antenna_enu
 
 FloatArray = NDArray[np.float64]
 
@@ -63,3 +71,31 @@ def withheld_predictive(pb: Problem, sol: Solution) -> Predictive | None:
             var = var - g.correlated_sigma_h_m**2 * bw.var_factor[:, None]
             sigma[k] = np.sqrt(np.clip(var, 0.0, None))
     return Predictive(sigma, g.sigma_h_m, gm)
+
+
+def antenna_track(pb: Problem, sol: Solution) -> tuple[NDArray[np.int64], FloatArray]:
+    """The smoothed antenna at every state's fix instant (the one antenna prediction), ENU
+    in the problem's frame, with the state stamps."""
+    stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
+    return stamps, antenna_enu(pb, sol, np.arange(len(pb.t_s)))
+
+
+def fixes_of(pb: Problem) -> tuple[NDArray[np.int64], FloatArray, NDArray[np.bool_]]:
+    """The problem's fixes: stamps, ENU (problem frame), and which were withheld."""
+    stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
+    has = np.isfinite(pb.z_enu[:, 0])
+    return stamps[has], pb.z_enu[has], pb.fix_withheld[has]
+
+
+def withheld_score(pb: Problem, sol: Solution) -> WithheldScore:
+    """The smoother at its withheld fixes: :func:`gnss_ins.eval.withheld.score_withheld`."""
+    stamps, ant = antenna_track(pb, sol)
+    fs, fe, fw = fixes_of(pb)
+    return score_withheld(stamps, ant, fs, fe, fw, track_vel_enu_mps=sol.v)
+
+
+def trajectory_withheld_score(pb: Problem, traj: Trajectory) -> WithheldScore:
+    """Another estimate (the baseline: no lever arm, its IMU position) at the problem's
+    withheld fixes: :func:`gnss_ins.eval.withheld.score_trajectory`."""
+    fs, fe, fw = fixes_of(pb)
+    return score_trajectory(traj, pb.frame, fs, fe, fw)

@@ -47,7 +47,7 @@ from gnss_ins.report.reading import reading_section
 from gnss_ins.report.settings import FigureSettings
 from gnss_ins.series import Trajectory
 from gnss_ins.smoother.config import ImuNoise
-from gnss_ins.smoother.run import trajectory_withheld_score, withheld_score
+from gnss_ins.smoother.predict import trajectory_withheld_score, withheld_score
 from gnss_ins.smoother.solve import Solution, antenna_enu
 
 FloatArray = NDArray[np.float64]

@@ -32,7 +32,6 @@ from gnss_ins.eval.metrics import (
     trajectory_errors,
 )
 from gnss_ins.eval.run import load_truth
-from gnss_ins.eval.withheld import WithheldScore, score_trajectory, score_withheld
 from gnss_ins.fixes import Outage
 from gnss_ins.geomag import earth_field
 from gnss_ins.graph.build import MagModel, Problem, build_problem
@@ -79,8 +78,9 @@ from gnss_ins.smoother.config import (
     load_smooth_config,
 )
 from gnss_ins.smoother.noise_auto import auto_noise, noise_summary, noise_text, noise_warnings
+from gnss_ins.smoother.predict import trajectory_withheld_score, withheld_score
 from gnss_ins.smoother.prior_check import CALIB_UNITS, prior_warnings
-from gnss_ins.smoother.solve import Solution, antenna_enu, solve
+from gnss_ins.smoother.solve import Solution, solve
 from gnss_ins.smoother.trajectory import (
     check_rate,
     grid_trajectory,
@@ -287,34 +287,6 @@ def smooth_recording(
     timings = {"preintegration_s": t_pre, **sol.timings_s, **extra}
     traj = solution_trajectory(pb, sol)
     return pb, sol, traj, timings
-
-
-def antenna_track(pb: Problem, sol: Solution) -> tuple[NDArray[np.int64], FloatArray]:
-    """The smoothed antenna at every state's fix instant (the one antenna prediction), ENU
-    in the problem's frame, with the state stamps."""
-    stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
-    return stamps, antenna_enu(pb, sol, np.arange(len(pb.t_s)))
-
-
-def fixes_of(pb: Problem) -> tuple[NDArray[np.int64], FloatArray, NDArray[np.bool_]]:
-    """The problem's fixes: stamps, ENU (problem frame), and which were withheld."""
-    stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
-    has = np.isfinite(pb.z_enu[:, 0])
-    return stamps[has], pb.z_enu[has], pb.fix_withheld[has]
-
-
-def withheld_score(pb: Problem, sol: Solution) -> WithheldScore:
-    """The smoother at its withheld fixes: :func:`gnss_ins.eval.withheld.score_withheld`."""
-    stamps, ant = antenna_track(pb, sol)
-    fs, fe, fw = fixes_of(pb)
-    return score_withheld(stamps, ant, fs, fe, fw, track_vel_enu_mps=sol.v)
-
-
-def trajectory_withheld_score(pb: Problem, traj: Trajectory) -> WithheldScore:
-    """Another estimate (the baseline: no lever arm, its IMU position) at the problem's
-    withheld fixes: :func:`gnss_ins.eval.withheld.score_trajectory`."""
-    fs, fe, fw = fixes_of(pb)
-    return score_trajectory(traj, pb.frame, fs, fe, fw)
 
 
 def _summary(

@@ -159,8 +159,7 @@ def smoother_withheld(
 ) -> WithheldScore:
     """The smoother's solve at the drive's ``withheld`` fixes (in the drive's frame), with
     its prediction of them when the solve has marginals (:mod:`gnss_ins.eval.withheld`)."""
-    from gnss_ins.smoother.predict import withheld_predictive
-    from gnss_ins.smoother.run import antenna_track
+    from gnss_ins.smoother.predict import antenna_track, withheld_predictive
 
     stamps, ant = antenna_track(pb, sol)
     ant_here = drive.frame.to_enu(*pb.frame.to_geodetic(ant))

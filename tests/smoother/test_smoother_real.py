@@ -9,7 +9,8 @@ import pytest
 
 from gnss_ins.io.load import load_recording
 from gnss_ins.smoother.config import SmootherConfig
-from gnss_ins.smoother.run import smooth_recording, withheld_score
+from gnss_ins.smoother.predict import withheld_score
+from gnss_ins.smoother.run import smooth_recording
 
 
 @pytest.mark.slow
