@@ -32,7 +32,6 @@ from gnss_ins.eval.metrics import (
     trajectory_errors,
 )
 from gnss_ins.eval.run import load_truth
-from gnss_ins.eval.withheld import WithheldScore, score_trajectory, score_withheld
 from gnss_ins.fixes import Outage
 from gnss_ins.geomag import earth_field
 from gnss_ins.graph.build import MagModel, Problem, build_problem
@@ -44,6 +43,7 @@ from gnss_ins.graph.factors import (
     LATENCY,
     MOUNT_PITCH,
     MOUNT_YAW,
+    PITCH_CENTRE,
     SLIP,
     SOFT,
     XC,
@@ -79,8 +79,9 @@ from gnss_ins.smoother.config import (
     load_smooth_config,
 )
 from gnss_ins.smoother.noise_auto import auto_noise, noise_summary, noise_text, noise_warnings
+from gnss_ins.smoother.predict import trajectory_withheld_score, withheld_score
 from gnss_ins.smoother.prior_check import CALIB_UNITS, prior_warnings
-from gnss_ins.smoother.solve import Solution, antenna_enu, solve
+from gnss_ins.smoother.solve import Solution, solve
 from gnss_ins.smoother.trajectory import (
     check_rate,
     grid_trajectory,
@@ -130,6 +131,8 @@ def smooth_text(s: dict[str, Any], out_dir: Path | None) -> str:
     )
     if "rear_slip_s" in s:
         lines.append(f"  rear-axle slip {pm('rear_slip_s', 3, 's')} × the lateral acceleration")
+    if s.get("pitch_centre_sigma_m") is not None:
+        lines.append(f"  pitch centre {pm('pitch_centre_m', 3, 'm')} ahead of the rear axle")
     lines.append(
         "  antenna lever arm (forward, left, up) "
         + ", ".join(_pm(a, sd, 2, "") for a, sd in zip(arm, arm_sd, strict=True))
@@ -289,34 +292,6 @@ def smooth_recording(
     return pb, sol, traj, timings
 
 
-def antenna_track(pb: Problem, sol: Solution) -> tuple[NDArray[np.int64], FloatArray]:
-    """The smoothed antenna at every state's fix instant (the one antenna prediction), ENU
-    in the problem's frame, with the state stamps."""
-    stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
-    return stamps, antenna_enu(pb, sol, np.arange(len(pb.t_s)))
-
-
-def fixes_of(pb: Problem) -> tuple[NDArray[np.int64], FloatArray, NDArray[np.bool_]]:
-    """The problem's fixes: stamps, ENU (problem frame), and which were withheld."""
-    stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
-    has = np.isfinite(pb.z_enu[:, 0])
-    return stamps[has], pb.z_enu[has], pb.fix_withheld[has]
-
-
-def withheld_score(pb: Problem, sol: Solution) -> WithheldScore:
-    """The smoother at its withheld fixes: :func:`gnss_ins.eval.withheld.score_withheld`."""
-    stamps, ant = antenna_track(pb, sol)
-    fs, fe, fw = fixes_of(pb)
-    return score_withheld(stamps, ant, fs, fe, fw, track_vel_enu_mps=sol.v)
-
-
-def trajectory_withheld_score(pb: Problem, traj: Trajectory) -> WithheldScore:
-    """Another estimate (the baseline: no lever arm, its IMU position) at the problem's
-    withheld fixes: :func:`gnss_ins.eval.withheld.score_trajectory`."""
-    fs, fe, fw = fixes_of(pb)
-    return score_trajectory(traj, pb.frame, fs, fe, fw)
-
-
 def _summary(
     pb: Problem,
     sol: Solution,
@@ -346,6 +321,9 @@ def _summary(
         # the rear axle's lateral velocity outward of a turn per lateral acceleration
         "rear_slip_s": float(c[SLIP]),
         "rear_slip_sigma_s": float(sc[SLIP]),
+        # the point the body pitches about, ahead of the rear axle (held: no σ)
+        "pitch_centre_m": float(c[PITCH_CENTRE]),
+        "pitch_centre_sigma_m": float(sc[PITCH_CENTRE]) if cfg.nhc.estimate_pitch_centre else None,
         "gnss_antenna_lever_arm_m": c[ARM].tolist(),
         "gnss_antenna_lever_arm_sigma_m": sc[ARM].tolist(),
         "imu_mounting_yaw_deg": float(np.degrees(c[MOUNT_YAW])),
@@ -535,6 +513,7 @@ OBSERVABILITY_HINTS = {
     "x_c_m": "x_c shows in turns of changing rate",
     "rear_slip_s": "the rear-axle slip shows against x_c only in turns taken at different "
     "speeds (x_c·ω against k·speed·ω); at one speed they are one unknown",
+    "pitch_centre_m": "the pitch centre shows where the body pitches (braking, bumps)",
 }
 NAMED_CORRELATIONS = (
     ("arm_x_m", "latency_s"),
@@ -553,8 +532,10 @@ def _estimated(pb: Problem, cfg: SmootherConfig) -> list[int]:
             continue
         if name == "latency_s" and not cfg.gnss.estimate_latency:
             continue
-        nhc_names = ("x_c_m", "mount_yaw_rad", "mount_pitch_rad", "rear_slip_s")
+        nhc_names = ("x_c_m", "mount_yaw_rad", "mount_pitch_rad", "rear_slip_s", "pitch_centre_m")
         if name in nhc_names and not cfg.nhc.enabled:
+            continue
+        if name == "pitch_centre_m" and not cfg.nhc.estimate_pitch_centre:
             continue
         if name.startswith(("hard_iron", "soft_iron")) and not mag:
             continue
