@@ -19,6 +19,7 @@ from __future__ import annotations
 
 import dataclasses
 from dataclasses import dataclass, field
+from typing import Any
 
 import gtsam
 import numpy as np
@@ -50,6 +51,7 @@ from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.stationary import stationary_mask
 
 FloatArray = NDArray[np.float64]
+BoolArray = NDArray[np.bool_]
 
 
 @dataclass(frozen=True)
@@ -226,7 +228,122 @@ def build_problem(
     mag_model: MagModel | None = None,
     declination_deg: float = 0.0,
 ) -> Problem:
-    """Turn a read recording into a :class:`Problem` (see module docstring)."""
+    """Turn a read recording into a :class:`Problem` (see module docstring): the fixes, the
+    state times and their fixes, the vertical and the rest, the start heading, the IMU at the
+    states and between them, the magnetometer, the preintegration, the calibration prior."""
+    imu = rec.imu
+    fx = _fixes(rec, cfg, outages_s)
+    assert imu is not None
+    notes = fx.notes
+    t = _state_times(fx.t_s, fx.t_end, cfg.state_rate_hz)
+    n = len(t)
+    idx = np.clip(np.searchsorted(fx.t_s, t), 0, len(fx.t_s) - 1)
+    at_fix = np.abs(fx.t_s[idx] - t) < 1e-9
+    z = np.full((n, 3), np.nan)
+    z[at_fix] = fx.enu[idx[at_fix]]
+    used = at_fix & ~fx.withheld[idx]
+    withheld = at_fix & fx.withheld[idx]
+    hdop = np.where(at_fix, fx.hdop[idx], np.nan)
+
+    g = normal_gravity_mps2(fx.frame.lat_deg, fx.frame.alt_m)
+    # GNSS velocity from fix differences (withheld fixes left out).
+    good = ~fx.withheld
+    ft, fe = fx.t_s[good], fx.enu[good]
+    vel_fix = np.gradient(fe, ft, axis=0) if len(ft) > 2 else np.zeros_like(fe)
+    speed_fix = np.linalg.norm(vel_fix[:, :2], axis=1)
+    lv = _level(rec, fx.imu_t, ft, fe, cfg)
+    init_R = _start_heading(imu.gyro_radps, fx.imu_t, t, ft, vel_fix, lv, cfg, notes) @ lv.R_tilt
+    p_state = np.column_stack([np.interp(t, ft, fe[:, k]) for k in range(3)])
+    v_state = np.column_stack([np.interp(t, ft, vel_fix[:, k]) for k in range(3)])
+    arm = np.array(cfg.gnss.arm_prior_m)
+    p_state = p_state - np.einsum("nij,j->ni", init_R, arm)
+    speed_state = np.interp(t, ft, speed_fix)
+    core_f, rest_state = _rest_at_states(lv, fx.imu_t, t, ft, cfg)
+    imu_t = fx.imu_t
+    omega = np.column_stack([np.interp(t, imu_t, imu.gyro_radps[:, k]) for k in range(3)])
+    accel = np.column_stack([np.interp(t, imu_t, imu.accel_mps2[:, k]) for k in range(3)])
+    moving = (speed_state > cfg.nhc.min_speed_mps) & ~rest_state
+    nhc_sub = None
+    if cfg.nhc.enabled and cfg.nhc.rate_hz > cfg.state_rate_hz and n > 1:
+        ss = sub_samples(
+            imu_t, imu.gyro_radps, imu.accel_mps2, t, cfg.nhc.rate_hz, moving[:-1] | moving[1:]
+        )
+        tau = t[ss.state] + ss.dt_s
+        ok = (np.interp(tau, ft, speed_fix) > cfg.nhc.min_speed_mps) & (
+            np.interp(tau, imu_t, core_f) < 0.01
+        )
+        nhc_sub = dataclasses.replace(ss, use=ok)
+    params = _imu_params(g, cfg)
+    bias0 = gtsam.imuBias.ConstantBias(np.zeros(3), lv.gyro_bias)
+    pims, accel_mean, gaps = _preintegrate(imu_t, imu.gyro_radps, imu.accel_mps2, t, params, bias0)
+    if gaps:
+        notes.append(
+            f"{len(gaps)} IMU gaps over 0.5 s (longest {max(gp[1] for gp in gaps):.2f} s): "
+            "bridged by holding the last sample"
+        )
+    c_prior, c_sigma, c_info = _calib_prior(cfg, arm)
+    return Problem(
+        t0_ns=fx.t0_ns,
+        first_message_ns=fx.first_ns,
+        t_s=t,
+        frame=fx.frame,
+        gravity_mps2=g,
+        z_enu=z,
+        fix_used=used,
+        fix_withheld=withheld,
+        hdop=hdop,
+        omega_radps=omega,
+        nhc_omega_radps=window_mean(
+            imu_t, imu.gyro_radps, t, 0.5 / max(cfg.nhc.rate_hz, cfg.state_rate_hz)
+        ),
+        accel_mps2=accel,
+        moving=moving,
+        nhc_sub=nhc_sub,
+        stationary=rest_state,
+        mag_t=_mag_at_states(rec, fx.t0_ns, t, cfg),
+        mag_model=mag_model or MagModel(),
+        declination_rad=float(np.radians(declination_deg)),
+        pims=pims,
+        accel_mean_mps2=accel_mean,
+        imu_gaps=gaps,
+        init_R=init_R,
+        init_p=p_state,
+        init_v=v_state,
+        init_gyro_bias=lv.gyro_bias,
+        calib_prior=c_prior,
+        calib_prior_sigma=c_sigma,
+        calib_prior_information=c_info,
+        notes=notes,
+        fixes_unusable=fx.unusable,
+        fixes_outside_imu=fx.outside,
+        warnings=fx.warnings,
+    )
+
+
+@dataclass(frozen=True)
+class _FixSet:
+    """The fixes the solve may use, in the local frame, and what was said about the rest."""
+
+    t0_ns: int  # the IMU's first stamp: the states' time origin
+    first_ns: int  # the drive's first message
+    imu_t: FloatArray  # IMU seconds from t0
+    t_end: float
+    t_s: FloatArray  # the fixes kept (usable, inside the IMU's span, thinned)
+    enu: FloatArray
+    hdop: FloatArray
+    withheld: BoolArray  # over t_s: inside a GPS outage
+    frame: LocalFrame  # at the first kept fix
+    notes: list[str]
+    warnings: list[str]
+    unusable: int
+    outside: int
+
+
+def _fixes(
+    rec: Recording, cfg: SmootherConfig, outages_s: list[tuple[float, float]] | None
+) -> _FixSet:
+    """The usable fixes inside the IMU's span (at most gnss.max_rate_hz), the outages'
+    withheld ones, the local frame; refuses a drive the smoother cannot solve."""
     imu, gnss = rec.imu, rec.gnss
     if imu is None or len(imu) < 10:
         raise InputError("the smoother needs an IMU stream (at least 10 samples)")
@@ -255,8 +372,8 @@ def build_problem(
             "files belong to the same drive"
         )
     unusable = int(np.count_nonzero(inside & ~usable))
-    shift_s = (t0 - first_ns) / 1e9
-    outside, span_warnings = outside_imu_span(fix_t_all + shift_s, usable, shift_s, t_end + shift_s)
+    shift = (t0 - first_ns) / 1e9  # outage windows are in seconds from the first message
+    outside, span_warnings = outside_imu_span(fix_t_all + shift, usable, shift, t_end + shift)
     inside &= usable
     notes: list[str] = []
     if outside.any() and not span_warnings:
@@ -266,17 +383,15 @@ def build_problem(
             f"{unusable} GNSS fixes left out: no position or fix quality below "
             f"{cfg.gnss.min_fix_quality} (gnss.min_fix_quality)"
         )
-    bridge = bridge_time_s(cfg.imu)
     span_warnings += gnss_coverage_warnings(
-        fix_t_all[inside] + shift_s,
-        shift_s,
-        t_end + shift_s,
-        bridge,
+        fix_t_all[inside] + shift,
+        shift,
+        t_end + shift,
+        bridge_time_s(cfg.imu),
         f"free-inertial within {BRIDGE_LIMIT_M:g} m from the [imu] noise",
     )
     inside &= _thinned(fix_t_all, inside, cfg.gnss.max_rate_hz, notes)
     fix_t = fix_t_all[inside]
-    shift = (t0 - first_ns) / 1e9  # outage windows are in seconds from the first message
     last_s = max(t_end + shift, float(gnss.stamp_ns[-1] - first_ns) / 1e9)
     check_within_drive([Outage(a, b) for a, b in outages_s or []], last_s)
     withheld_fix = np.zeros(len(fix_t), dtype=bool)
@@ -291,28 +406,42 @@ def build_problem(
     )
     alt = np.nan_to_num(gnss.alt_m[inside], nan=frame.alt_m)
     fix_enu = frame.to_enu(gnss.lat_deg[inside], gnss.lon_deg[inside], alt)
+    return _FixSet(
+        t0,
+        first_ns,
+        imu_t,
+        t_end,
+        fix_t,
+        fix_enu,
+        gnss.hdop[inside],
+        withheld_fix,
+        frame,
+        notes,
+        span_warnings,
+        unusable,
+        int(outside.sum()),
+    )
 
-    t = _state_times(fix_t, t_end, cfg.state_rate_hz)
-    n = len(t)
-    idx = np.searchsorted(fix_t, t)
-    idx = np.clip(idx, 0, len(fix_t) - 1)
-    at_fix = np.abs(fix_t[idx] - t) < 1e-9
-    z = np.full((n, 3), np.nan)
-    z[at_fix] = fix_enu[idx[at_fix]]
-    used = at_fix & ~withheld_fix[idx]
-    withheld = at_fix & withheld_fix[idx]
-    hdop_all = gnss.hdop[inside]
-    hdop = np.where(at_fix, hdop_all[idx], np.nan)
 
-    g = normal_gravity_mps2(frame.lat_deg, frame.alt_m)
-    # GNSS velocity from fix differences (withheld fixes left out).
-    good = ~withheld_fix
-    ft, fe = fix_t[good], fix_enu[good]
-    vel_fix = np.gradient(fe, ft, axis=0) if len(ft) > 2 else np.zeros_like(fe)
-    speed_fix = np.linalg.norm(vel_fix[:, :2], axis=1)
-    # At rest by the IMU *and* by GNSS: a car cruising on a smooth road can look still to
-    # the IMU alone. The GNSS speed for this gate is the displacement over a window (a
-    # difference of consecutive fixes is too noisy to tell rest from creeping).
+@dataclass(frozen=True)
+class _Level:
+    """Where the car stands (IMU and GNSS agree), the gyro bias there, the IMU's tilt."""
+
+    rest: BoolArray  # over the IMU samples
+    gate_speed: FloatArray  # over the used fixes: displacement speed over a window
+    gyro_bias: FloatArray
+    R_tilt: FloatArray  # the level frame's pitch and roll of the IMU at rest
+
+
+def _level(
+    rec: Recording, imu_t: FloatArray, ft: FloatArray, fe: FloatArray, cfg: SmootherConfig
+) -> _Level:
+    """At rest by the IMU *and* by GNSS (a car cruising on a smooth road can look still to
+    the IMU alone; the GNSS speed for this gate is the displacement over a window, a
+    difference of consecutive fixes being too noisy to tell rest from creeping); the
+    gyro bias and the tilt from the specific force there."""
+    imu = rec.imu
+    assert imu is not None
     zc = cfg.zupt
     gate_speed = _window_speed(ft, fe, zc.gnss_speed_window_s)
     rest = stationary_mask(imu.stamp_ns, imu.accel_mps2, imu.gyro_radps, cfg.stationary)
@@ -325,13 +454,26 @@ def build_problem(
     cb, sb, ca, sa = np.cos(beta), np.sin(beta), np.cos(roll), np.sin(roll)
     Ry = np.array([[cb, 0, sb], [0, 1, 0], [-sb, 0, cb]])
     Rx = np.array([[1, 0, 0], [0, ca, -sa], [0, sa, ca]])
-    R_tilt = Ry @ Rx
+    return _Level(rest, gate_speed, gyro_bias, Ry @ Rx)
 
-    # Heading: gyro-propagated, anchored to GPS course.
-    w_up = (imu.gyro_radps - gyro_bias) @ R_tilt.T
+
+def _start_heading(
+    gyro: FloatArray,
+    imu_t: FloatArray,
+    t: FloatArray,
+    ft: FloatArray,
+    vel_fix: FloatArray,
+    lv: _Level,
+    cfg: SmootherConfig,
+    notes: list[str],
+) -> FloatArray:
+    """Rz(ψ) (n, 3, 3) of every state: the gyro-propagated heading anchored to the GPS
+    course, the anchors' offsets averaged with a Gaussian (σ 20 s) around each state."""
+    n = len(t)
+    w_up = (gyro - lv.gyro_bias) @ lv.R_tilt.T
     psi_g = np.concatenate([[0.0], np.cumsum((w_up[1:, 2] + w_up[:-1, 2]) / 2 * np.diff(imu_t))])
     course = np.arctan2(vel_fix[:, 1], vel_fix[:, 0])
-    anchor = speed_fix > cfg.heading_anchor_speed_mps
+    anchor = np.linalg.norm(vel_fix[:, :2], axis=1) > cfg.heading_anchor_speed_mps
     psi_g_state = np.interp(t, imu_t, psi_g)
     if anchor.any():
         off = wrap_rad(course[anchor] - np.interp(ft[anchor], imu_t, psi_g))
@@ -353,15 +495,15 @@ def build_problem(
     cp, sp = np.cos(psi), np.sin(psi)
     Rz = np.zeros((n, 3, 3))
     Rz[:, 0, 0], Rz[:, 0, 1], Rz[:, 1, 0], Rz[:, 1, 1], Rz[:, 2, 2] = cp, -sp, sp, cp, 1.0
-    init_R = Rz @ R_tilt
+    return Rz
 
-    p_state = np.column_stack([np.interp(t, ft, fe[:, k]) for k in range(3)])
-    v_state = np.column_stack([np.interp(t, ft, vel_fix[:, k]) for k in range(3)])
-    arm = np.array(cfg.gnss.arm_prior_m)
-    p_state = p_state - np.einsum("nij,j->ni", init_R, arm)
-    speed_state = np.interp(t, ft, speed_fix)
 
-    # The rest mask is eroded by one window at each end: the car creeps at the edges.
+def _rest_at_states(
+    lv: _Level, imu_t: FloatArray, t: FloatArray, ft: FloatArray, cfg: SmootherConfig
+) -> tuple[FloatArray, BoolArray]:
+    """The IMU's rest mask eroded by one window at each end (the car creeps at the edges),
+    as floats over the IMU samples, and the states at rest by it and by the GNSS gate."""
+    rest = lv.rest
     edge = max(1, round(cfg.stationary.window_s / max(float(np.median(np.diff(imu_t))), 1e-3)))
     core = rest.copy()
     for shift in range(1, edge + 1):
@@ -369,31 +511,27 @@ def build_problem(
         core[:-shift] &= rest[shift:]
     core_f = core.astype(float)
     rest_state = (np.interp(t, imu_t, core_f) > 0.99) & (
-        np.interp(t, ft, gate_speed) < zc.gnss_speed_max_mps
+        np.interp(t, ft, lv.gate_speed) < cfg.zupt.gnss_speed_max_mps
     )
-    omega = np.column_stack([np.interp(t, imu_t, imu.gyro_radps[:, k]) for k in range(3)])
-    accel = np.column_stack([np.interp(t, imu_t, imu.accel_mps2[:, k]) for k in range(3)])
-    moving = (speed_state > cfg.nhc.min_speed_mps) & ~rest_state
-    nhc_sub = None
-    if cfg.nhc.enabled and cfg.nhc.rate_hz > cfg.state_rate_hz and n > 1:
-        ss = sub_samples(
-            imu_t, imu.gyro_radps, imu.accel_mps2, t, cfg.nhc.rate_hz, moving[:-1] | moving[1:]
-        )
-        tau = t[ss.state] + ss.dt_s
-        ok = (np.interp(tau, ft, speed_fix) > cfg.nhc.min_speed_mps) & (
-            np.interp(tau, imu_t, core_f) < 0.01
-        )
-        nhc_sub = dataclasses.replace(ss, use=ok)
+    return core_f, rest_state
 
+
+def _mag_at_states(rec: Recording, t0_ns: int, t: FloatArray, cfg: SmootherConfig) -> FloatArray:
+    """The magnetometer averaged over ``mag.average_s`` around each state (NaN: none)."""
+    n = len(t)
     mag_t = np.full((n, 3), np.nan)
     if rec.mag is not None and len(rec.mag):
-        mt = (rec.mag.stamp_ns - t0) / 1e9
+        mt = (rec.mag.stamp_ns - t0_ns) / 1e9
         lo = np.searchsorted(mt, t - cfg.mag.average_s / 2)
         hi = np.searchsorted(mt, t + cfg.mag.average_s / 2)
         c = np.vstack([np.zeros((1, 3)), np.cumsum(rec.mag.field_t, axis=0)])
         have = hi > lo
         mag_t[have] = (c[hi[have]] - c[lo[have]]) / (hi[have] - lo[have])[:, None]
+    return mag_t
 
+
+def _imu_params(g: float, cfg: SmootherConfig) -> Any:
+    """GTSAM's preintegration parameters from the ``[imu]`` noise (gravity ``g`` down)."""
     params = gtsam.PreintegrationCombinedParams.MakeSharedU(g)
     nz = cfg.imu
     params.setGyroscopeCovariance(np.eye(3) * nz.gyro_noise_density_radps_rthz**2)
@@ -401,15 +539,12 @@ def build_problem(
     params.setIntegrationCovariance(np.eye(3) * nz.integration_sigma**2)
     params.setBiasOmegaCovariance(np.eye(3) * nz.gyro_bias_walk_radps_rts**2)
     params.setBiasAccCovariance(np.eye(3) * nz.accel_bias_walk_mps2_rts**2)
-    bias0 = gtsam.imuBias.ConstantBias(np.zeros(3), gyro_bias)
-    pims, accel_mean, gaps = _preintegrate(imu_t, imu.gyro_radps, imu.accel_mps2, t, params, bias0)
-    if gaps:
-        notes.append(
-            f"{len(gaps)} IMU gaps over 0.5 s (longest {max(gp[1] for gp in gaps):.2f} s): "
-            "bridged by holding the last sample"
-        )
+    return params
 
-    mm = mag_model or MagModel()
+
+def _calib_prior(cfg: SmootherConfig, arm: FloatArray) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """The calibration's prior mean, σ and information (CALIB's layout; an unknown the
+    config holds fixed gets a σ that pins it)."""
     c_prior = np.zeros(N_CALIB)
     c_prior[ARM] = arm
     c_prior[LATENCY] = cfg.gnss.latency_prior_s
@@ -429,39 +564,4 @@ def build_problem(
     )
     c_sigma[ACCEL_SCALE] = cfg.imu.accel_scale_prior_sigma
     c_info, c_sigma = calib_prior_information(c_sigma, cfg.mag.soft_iron_scale_prior_sigma)
-    return Problem(
-        t0_ns=t0,
-        first_message_ns=first_ns,
-        t_s=t,
-        frame=frame,
-        gravity_mps2=g,
-        z_enu=z,
-        fix_used=used,
-        fix_withheld=withheld,
-        hdop=hdop,
-        omega_radps=omega,
-        nhc_omega_radps=window_mean(
-            imu_t, imu.gyro_radps, t, 0.5 / max(cfg.nhc.rate_hz, cfg.state_rate_hz)
-        ),
-        accel_mps2=accel,
-        moving=moving,
-        nhc_sub=nhc_sub,
-        stationary=rest_state,
-        mag_t=mag_t,
-        mag_model=mm,
-        declination_rad=float(np.radians(declination_deg)),
-        pims=pims,
-        accel_mean_mps2=accel_mean,
-        imu_gaps=gaps,
-        init_R=init_R,
-        init_p=p_state,
-        init_v=v_state,
-        init_gyro_bias=gyro_bias,
-        calib_prior=c_prior,
-        calib_prior_sigma=c_sigma,
-        calib_prior_information=c_info,
-        notes=notes,
-        fixes_unusable=unusable,
-        fixes_outside_imu=int(outside.sum()),
-        warnings=span_warnings,
-    )
+    return c_prior, c_sigma, c_info
