@@ -654,11 +654,7 @@ def run_smooth(
     """
     t_start = time.perf_counter()
     check_rate(rate_hz)
-    full = config if isinstance(config, SmoothConfig) else load_smooth_config(config)
-    if time_order:
-        full = dataclasses.replace(full, read=dataclasses.replace(full.read, time_order=time_order))
-    if noise:
-        full = dataclasses.replace(full, noise=dataclasses.replace(full.noise, mode=noise))
+    full = _smooth_config(config, time_order, noise)
     cfg = full.smoother
     rcfg = Config(full.read, full.stationary)
     outages = [(o.start_s, o.duration_s) for o in (outage(a, b) for a, b in outages)]
@@ -666,36 +662,11 @@ def run_smooth(
     with RunFolder(out_dir, overwrite=overwrite, marker="summary.json") as folder:
         stage = folder.path
         t = time.perf_counter()
-        if isinstance(inputs, Recording):
-            rec, names = inputs, list(inputs.report.sources)
-        else:
-            rec = load_recording(list(inputs), rcfg, msg_dirs, topics)
-            names = [str(p) for p in inputs]
+        rec, names = _read_drive(inputs, rcfg, msg_dirs, topics)
         t_read = time.perf_counter() - t
         n_imu = len(rec.imu) if rec.imu else 0
         say(f"read {n_imu} IMU samples and {len(rec.gnss) if rec.gnss else 0} fixes")
-        mag_model = None
-        calib_data: dict[str, Any] | None = None
-        if calib is not None:
-            from gnss_ins.calib.magcal import load_calibration
-
-            mc = load_calibration(calib)
-            mag_model = mag_model_from(mc, cfg, f"{calib} ({mc.method})")
-        elif calib_from:
-            from gnss_ins.calib.run import calibrate_circles
-
-            circles = load_recording(list(calib_from), rcfg, msg_dirs, topics, require=("imu",))
-            mc = calibrate_circles(
-                circles, full.calib, rcfg.stationary, [str(c) for c in calib_from]
-            )
-            mag_model = mag_model_from(
-                mc, cfg, f"calibrated from {', '.join(map(str, calib_from))} ({mc.method})"
-            )
-            calib_data = mc.to_dict()
-            say(
-                f"magnetometer calibrated from the circles: {mc.method}, "
-                f"residual {mc.residual_rms_t * 1e6:.2f} µT"
-            )
+        mag_model, calib_data = _magnetometer(full, calib, calib_from, msg_dirs, topics, say)
         t_calib = time.perf_counter() - t - t_read
         pb, sol, traj, timings = smooth_recording(
             rec, cfg, outages_s=list(outages), mag_model=mag_model, progress=say
@@ -711,15 +682,7 @@ def run_smooth(
         say(f"the trajectory at {rate_hz:g} Hz on the output grid")
         dense = grid_trajectory(pb, sol, rec.imu, rate_hz)
         timings["trajectory_s"] = time.perf_counter() - t
-        truth_traj = None
-        ev: dict[str, Any] | None = None
-        if truth is not None:
-            t = time.perf_counter()
-            truth_traj, _ = load_truth(truth)
-            overlap = check_overlap(dense.trajectory, truth_traj, "the smoothed run", str(truth))
-            ev = trajectory_errors(dense.trajectory, truth_traj, list(outages), pb.first_message_ns)
-            ev["warnings"] = same_drive_warnings(ev, overlap)
-            timings["truth_s"] = time.perf_counter() - t
+        truth_traj, ev = _against_truth(truth, dense.trajectory, pb, outages, timings)
         with folder.writing():
             t = time.perf_counter()
             say(f"writing trajectory.csv ({len(dense.trajectory)} rows) and states.csv")
@@ -731,78 +694,38 @@ def run_smooth(
             timings["writing_s"] = time.perf_counter() - t
             t = time.perf_counter()
             summary = _summary(pb, sol, cfg, names, list(outages), timings, rcfg)
-            if rec.gnss is not None:
-                fixes = fix_table(
-                    rec.gnss,
-                    summary["gnss_latency_s"],
-                    cfg.gnss.min_fix_quality,
-                    [Outage(a, b) for a, b in outages],
-                    pb.first_message_ns,
-                    summary["gps_fixes_rejected"],
-                )
-                write_fixes_csv(fixes, stage / "gnss_fixes.csv")
-            summary["reading"] = reading_summary(rec.report)
-            summary["warnings"] = reading_warnings(summary["reading"]) + summary["warnings"]
-            if calib_data is not None:  # calibrated here from the circles: their read too
-                summary["calibration_reading"] = calib_data["reading"]
-                summary["warnings"] = circles_warnings(calib_data["reading"]) + summary["warnings"]
+            _add_reading(summary, rec, pb, cfg, outages, calib_data, stage)
             timings["summary_s"] = time.perf_counter() - t
             if ev is not None:
                 write_json(stage / "eval.json", ev)
                 summary["eval"] = ev
                 summary["warnings"] += ev["warnings"]
-        base_traj = None
-        base_summary: dict[str, Any] | None = None
+        base_traj, base_summary = None, None
         if baseline:
-            from gnss_ins.baseline.run import run_baseline
-
-            say("running the complementary baseline on the same data")
-            t = time.perf_counter()
-            try:
-                brun = run_baseline(
-                    rec,
-                    stage / "baseline",
-                    calib=calib,  # or the same circles (a path in the staging folder
-                    calib_from=calib_from,  # would be recorded in its summary)
-                    config=_baseline_on_grid(full.baseline, rate_hz),
-                    gps_outages=[Outage(a, b) for a, b in outages],
-                    msg_dirs=msg_dirs,
-                    topics=topics,
-                    figures=figures,
-                    progress=lambda line: say(f"baseline: {line}"),
-                )
-            except OutputError:
-                raise
-            except GnssInsError as err:  # the smoother's result stands without its comparison
-                summary["baseline_error"] = str(err)
-                say(f"baseline not run: {err}")
+            base = _baseline_beside(
+                rec,
+                stage,
+                full,
+                calib,
+                calib_from,
+                outages,
+                msg_dirs,
+                topics,
+                figures,
+                rate_hz,
+                say,
+            )
+            if isinstance(base, str):  # the smoother's result stands without its comparison
+                summary["baseline_error"] = base
             else:
-                base_summary = brun.summary
-                bo = base_summary["origin"]
-                base_traj, _ = read_trajectory_csv(
-                    stage / "baseline" / "trajectory.csv",
-                    (bo["lat_deg"], bo["lon_deg"], bo["alt_m"]),
-                )
-                summary["timings_s"]["baseline_s"] = time.perf_counter() - t
+                base_traj, base_summary, baseline_s = base
+                summary["timings_s"]["baseline_s"] = baseline_s
                 comparison = compare_runs(pb, sol, traj, base_traj, truth_traj, list(outages))
-                summary["comparison"] = comparison
-                summary["baseline"] = {  # what the console prints beside the smoother's
-                    k: base_summary.get(k)
-                    for k in (
-                        "x_c_m",
-                        "x_c_sigma_m",
-                        "imu_mounting_yaw_deg",
-                        "imu_mounting_yaw_sigma_deg",
-                    )
-                }
+                _add_comparison(summary, comparison, base_summary)
                 with folder.writing():
                     write_json(stage / "comparison.json", comparison)
-        say("drawing the figures and the report")
-        t = time.perf_counter()
         with folder.writing(), frozen_heap():
-            from gnss_ins.smoother.report import write_smoother_report
-
-            write_smoother_report(
+            _report_and_exports(
                 stage,
                 pb,
                 sol,
@@ -810,20 +733,212 @@ def run_smooth(
                 base_traj,
                 truth_traj,
                 summary,
-                list(outages),
+                outages,
                 figures,
                 base_summary,
-                progress=say,
+                say,
             )
-            timings["report_s"] = time.perf_counter() - t
-            t = time.perf_counter()
-            say("writing the exports (TUM of the IMU and of base_link, KML)")
-            write_summary(stage / "summary.json", summary)  # the exports read it
-            write_default_exports(stage)
-            timings["exports_s"] = time.perf_counter() - t
             timings["total_s"] = time.perf_counter() - t_start
             write_summary(stage / "summary.json", summary)  # with every stage's time
     return SmoothResult(pb, sol, traj, summary, out_dir)
+
+
+def _read_drive(
+    inputs: Sequence[Path] | Recording,
+    rcfg: Config,
+    msg_dirs: Sequence[Path],
+    topics: dict[str, str] | None,
+) -> tuple[Recording, list[str]]:
+    """The drive (read here, or as given) and the names of its sources."""
+    if isinstance(inputs, Recording):
+        return inputs, list(inputs.report.sources)
+    return load_recording(list(inputs), rcfg, msg_dirs, topics), [str(p) for p in inputs]
+
+
+def _smooth_config(
+    config: Path | SmoothConfig | None, time_order: str | None, noise: str | None
+) -> SmoothConfig:
+    """The configuration with the command line's ``--time-order`` and ``--noise`` on it."""
+    full = config if isinstance(config, SmoothConfig) else load_smooth_config(config)
+    if time_order:
+        full = dataclasses.replace(full, read=dataclasses.replace(full.read, time_order=time_order))
+    if noise:
+        full = dataclasses.replace(full, noise=dataclasses.replace(full.noise, mode=noise))
+    return full
+
+
+def _magnetometer(
+    full: SmoothConfig,
+    calib: Path | None,
+    calib_from: Sequence[Path],
+    msg_dirs: Sequence[Path],
+    topics: dict[str, str] | None,
+    say: Callable[[str], None],
+) -> tuple[MagModel | None, dict[str, Any] | None]:
+    """The magnetometer model from calib.json or from circles read here (then also the
+    calibration to write beside the run); None: the graph fits it."""
+    cfg, rcfg = full.smoother, Config(full.read, full.stationary)
+    if calib is not None:
+        from gnss_ins.calib.magcal import load_calibration
+
+        mc = load_calibration(calib)
+        return mag_model_from(mc, cfg, f"{calib} ({mc.method})"), None
+    if not calib_from:
+        return None, None
+    from gnss_ins.calib.run import calibrate_circles
+
+    circles = load_recording(list(calib_from), rcfg, msg_dirs, topics, require=("imu",))
+    mc = calibrate_circles(circles, full.calib, rcfg.stationary, [str(c) for c in calib_from])
+    model = mag_model_from(
+        mc, cfg, f"calibrated from {', '.join(map(str, calib_from))} ({mc.method})"
+    )
+    say(
+        f"magnetometer calibrated from the circles: {mc.method}, "
+        f"residual {mc.residual_rms_t * 1e6:.2f} µT"
+    )
+    return model, mc.to_dict()
+
+
+def _against_truth(
+    truth: Path | None,
+    dense: Trajectory,
+    pb: Problem,
+    outages: list[tuple[float, float]],
+    timings: dict[str, float],
+) -> tuple[Trajectory | None, dict[str, Any] | None]:
+    """The truth (``--truth``) and the errors against it, with the same-drive warnings."""
+    if truth is None:
+        return None, None
+    t = time.perf_counter()
+    truth_traj, _ = load_truth(truth)
+    overlap = check_overlap(dense, truth_traj, "the smoothed run", str(truth))
+    ev = trajectory_errors(dense, truth_traj, list(outages), pb.first_message_ns)
+    ev["warnings"] = same_drive_warnings(ev, overlap)
+    timings["truth_s"] = time.perf_counter() - t
+    return truth_traj, ev
+
+
+def _add_reading(
+    summary: dict[str, Any],
+    rec: Recording,
+    pb: Problem,
+    cfg: SmootherConfig,
+    outages: list[tuple[float, float]],
+    calib_data: dict[str, Any] | None,
+    stage: Path,
+) -> None:
+    """gnss_fixes.csv, and what the reader counted (the drive's, the circles') with its
+    warnings first."""
+    if rec.gnss is not None:
+        fixes = fix_table(
+            rec.gnss,
+            summary["gnss_latency_s"],
+            cfg.gnss.min_fix_quality,
+            [Outage(a, b) for a, b in outages],
+            pb.first_message_ns,
+            summary["gps_fixes_rejected"],
+        )
+        write_fixes_csv(fixes, stage / "gnss_fixes.csv")
+    summary["reading"] = reading_summary(rec.report)
+    summary["warnings"] = reading_warnings(summary["reading"]) + summary["warnings"]
+    if calib_data is not None:  # calibrated here from the circles: their read too
+        summary["calibration_reading"] = calib_data["reading"]
+        summary["warnings"] = circles_warnings(calib_data["reading"]) + summary["warnings"]
+
+
+def _baseline_beside(
+    rec: Recording,
+    stage: Path,
+    full: SmoothConfig,
+    calib: Path | None,
+    calib_from: Sequence[Path],
+    outages: list[tuple[float, float]],
+    msg_dirs: Sequence[Path],
+    topics: dict[str, str] | None,
+    figures: FigureSettings | None,
+    rate_hz: float,
+    say: Callable[[str], None],
+) -> tuple[Trajectory, dict[str, Any], float] | str:
+    """The baseline on the same recording into ``stage/baseline``: its trajectory, summary
+    and time, or why it could not run (a failure to write is raised)."""
+    from gnss_ins.baseline.run import run_baseline
+
+    say("running the complementary baseline on the same data")
+    t = time.perf_counter()
+    try:
+        brun = run_baseline(
+            rec,
+            stage / "baseline",
+            calib=calib,  # or the same circles (a path in the staging folder
+            calib_from=calib_from,  # would be recorded in its summary)
+            config=_baseline_on_grid(full.baseline, rate_hz),
+            gps_outages=[Outage(a, b) for a, b in outages],
+            msg_dirs=msg_dirs,
+            topics=topics,
+            figures=figures,
+            progress=lambda line: say(f"baseline: {line}"),
+        )
+    except OutputError:
+        raise
+    except GnssInsError as err:
+        say(f"baseline not run: {err}")
+        return str(err)
+    bo = brun.summary["origin"]
+    base_traj, _ = read_trajectory_csv(
+        stage / "baseline" / "trajectory.csv", (bo["lat_deg"], bo["lon_deg"], bo["alt_m"])
+    )
+    return base_traj, brun.summary, time.perf_counter() - t
+
+
+def _report_and_exports(
+    stage: Path,
+    pb: Problem,
+    sol: Solution,
+    traj: Trajectory,
+    base_traj: Trajectory | None,
+    truth_traj: Trajectory | None,
+    summary: dict[str, Any],
+    outages: list[tuple[float, float]],
+    figures: FigureSettings | None,
+    base_summary: dict[str, Any] | None,
+    say: Callable[[str], None],
+) -> None:
+    """The figures and report.html, then summary.json and the default exports (which read
+    it), each stage's time into the summary's timings."""
+    from gnss_ins.smoother.report import write_smoother_report
+
+    timings = summary["timings_s"]
+    say("drawing the figures and the report")
+    t = time.perf_counter()
+    write_smoother_report(
+        stage,
+        pb,
+        sol,
+        traj,
+        base_traj,
+        truth_traj,
+        summary,
+        list(outages),
+        figures,
+        base_summary,
+        progress=say,
+    )
+    timings["report_s"] = time.perf_counter() - t
+    t = time.perf_counter()
+    say("writing the exports (TUM of the IMU and of base_link, KML)")
+    write_summary(stage / "summary.json", summary)  # the exports read it
+    write_default_exports(stage)
+    timings["exports_s"] = time.perf_counter() - t
+
+
+def _add_comparison(
+    summary: dict[str, Any], comparison: dict[str, Any], base_summary: dict[str, Any]
+) -> None:
+    """The comparison with the baseline, and the baseline's numbers the console prints
+    beside the smoother's."""
+    summary["comparison"] = comparison
+    keys = ("x_c_m", "x_c_sigma_m", "imu_mounting_yaw_deg", "imu_mounting_yaw_sigma_deg")
+    summary["baseline"] = {k: base_summary.get(k) for k in keys}
 
 
 def compare_runs(
