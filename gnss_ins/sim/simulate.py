@@ -194,7 +194,9 @@ def _rms_h(err: FloatArray, outliers: NDArray[np.int64], first: int) -> float:
 
 
 def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
-    """Simulate the configured drive (see module docstring)."""
+    """Simulate the configured drive (see module docstring): the vehicle's motion, then
+    each sensor (IMU, magnetometer, the VN-100's attitude, GNSS), the recording as the
+    drivers write it, the truth and truth.json's parameters."""
     sc, imu_c, gn = cfg.scenario, cfg.imu, cfg.gnss
     if sc.duration_s <= 0 or imu_c.rate_hz <= 0 or gn.rate_hz <= 0:
         raise ConfigError("scenario.duration_s, imu.rate_hz and gnss.rate_hz must be positive")
@@ -205,40 +207,114 @@ def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
     field: EarthField = earth_field(sc.start_lat_deg, sc.start_lon_deg, sc.start_alt_m, when)
     g = normal_gravity_mps2(sc.start_lat_deg, sc.start_alt_m)
     seeds = np.random.SeedSequence(sc.seed).spawn(7)  # (the first 6 as spawn(6) gives)
-    rng_imu, rng_mag, rng_gnss, rng_ahrs, rng_cal, rng_dist, rng_glitch = (
-        np.random.default_rng(s) for s in seeds
-    )
+    rngs = _Rngs(*(np.random.default_rng(s) for s in seeds))
     v = cfg.vehicle
     r_imu = np.array([v.x_c_m, v.imu_y_m, v.imu_z_m])
-    r_ant = r_imu + np.array(v.body_p_antenna_m)
     car_R_imu = car_R_imu_from_mounting(
         v.imu_mount_yaw_deg, v.imu_mount_pitch_deg, v.imu_mount_roll_deg
     )
     K_g = _sensor_matrix(
-        rng_cal, imu_c.gyro_scale_sigma, imu_c.gyro_misalignment_sigma_deg, noiseless
+        rngs.cal, imu_c.gyro_scale_sigma, imu_c.gyro_misalignment_sigma_deg, noiseless
     )
     K_a = _sensor_matrix(
-        rng_cal, imu_c.accel_scale_sigma, imu_c.accel_misalignment_sigma_deg, noiseless
+        rngs.cal, imu_c.accel_scale_sigma, imu_c.accel_misalignment_sigma_deg, noiseless
     ) + np.diag(imu_c.accel_scale_error)
-
-    # --- IMU and truth -------------------------------------------------------------------
     n = int(np.floor(sc.duration_s * imu_c.rate_hz)) + 1
     k = np.arange(n)
     t = k / imu_c.rate_hz
     stamps = t0_ns + np.round(k * (NS_PER_S / imu_c.rate_hz)).astype(np.int64)
-    m: Motion = kin.motion(t)
+    imu = _imu(cfg, kin.motion(t), r_imu, car_R_imu, K_g, K_a, g, rngs, noiseless)
+    mag_clean, mag, disturbance = _magnetometer(cfg, field, imu.enu_R_imu, rngs, noiseless)
+    att = _attitude(cfg, imu.enu_R_imu, field, rngs.ahrs, noiseless)
+    fixes = _gnss(
+        cfg, kin, r_imu + np.array(v.body_p_antenna_m), g, frame, t0_ns, rngs.gnss, noiseless
+    )
+    recording = _recording(cfg, stamps, imu, mag, att, fixes.series)
+    tlat, tlon, talt = frame.to_geodetic(imu.p_imu)
+    heading = heading_deg_from_enu_yaw(np.radians(90.0 - att.yaw_true))
+    truth = Trajectory(
+        stamps,
+        imu.p_imu,
+        tlat,
+        tlon,
+        talt,
+        imu.v_imu,
+        heading,
+        att.pitch_true,
+        att.roll_true,
+        (sc.start_lat_deg, sc.start_lon_deg, sc.start_alt_m),
+    )
+    clean = CleanSensors(
+        imu.gyro_true, imu.f_imu, mag_clean, imu.b_g, imu.b_a, fixes.p_ant, fixes.err, disturbance
+    )
+    glitches = [
+        g_ | {"stamp_ns": int(stamps[g_["sample"]]), "t_s": float(t[g_["sample"]])}
+        for g_ in imu.glitches
+    ]
+    errors = {"gyro_K": K_g, "accel_K": K_a}
+    params = _params(cfg, noiseless, when, r_imu, car_R_imu, errors, g, field, imu, fixes, glitches)
+    return SimResult(cfg, truth, recording, clean, params)
+
+
+@dataclass(frozen=True)
+class _Rngs:
+    """One generator per error source, from the scenario's seed (their order is the
+    SeedSequence's spawn order: a drive is the same whatever else is simulated)."""
+
+    imu: np.random.Generator
+    mag: np.random.Generator
+    gnss: np.random.Generator
+    ahrs: np.random.Generator
+    cal: np.random.Generator
+    dist: np.random.Generator
+    glitch: np.random.Generator
+
+
+@dataclass(frozen=True)
+class _ImuSamples:
+    """The IMU at its sample times: truth, the errors drawn, and what it measures (FLU)."""
+
+    enu_R_imu: FloatArray
+    v_imu: FloatArray
+    p_imu: FloatArray
+    f_imu: FloatArray  # specific force in the IMU's axes, after its scale and axis errors
+    gyro_true: FloatArray
+    b_g: FloatArray
+    b_a: FloatArray
+    gyro: FloatArray
+    accel: FloatArray
+    glitches: list[dict[str, Any]]
+
+
+def _imu(
+    cfg: SimConfig,
+    m: Motion,
+    r_imu: FloatArray,
+    car_R_imu: FloatArray,
+    K_g: FloatArray,
+    K_a: FloatArray,
+    g: float,
+    rngs: _Rngs,
+    noiseless: bool,
+) -> _ImuSamples:
+    """The IMU at x_c on the moving car: its axis and scale errors, biases (a random walk
+    from a random start), white noise, the car's vibration (growing with speed, see
+    VehicleConfig) and the configured single-sample glitches."""
+    imu_c, v = cfg.imu, cfg.vehicle
+    n = len(m.speed_mps)
     f_car, v_imu, p_imu = point_kinematics(m, r_imu, g)
     # In the IMU's axes: x_imu = car_R_imuᵀ x_car; then the sensor's scale and axis errors.
     f_imu = f_car @ car_R_imu @ K_a.T
     gyro_true = m.omega_body_radps @ car_R_imu @ K_g.T
     enu_R_imu = m.enu_R_body @ car_R_imu
     dt = 1.0 / imu_c.rate_hz
+    rng = rngs.imu
 
     def bias(sigma0: float, walk: float) -> FloatArray:
         if noiseless:
             return np.zeros((n, 3))
-        b0 = rng_imu.normal(0.0, sigma0, 3)
-        steps = rng_imu.normal(0.0, walk * np.sqrt(dt), (n, 3))
+        b0 = rng.normal(0.0, sigma0, 3)
+        steps = rng.normal(0.0, walk * np.sqrt(dt), (n, 3))
         steps[0] = 0.0
         return b0 + np.cumsum(steps, axis=0)
 
@@ -246,30 +322,61 @@ def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
     b_a = bias(imu_c.accel_bias_sigma_mps2, imu_c.accel_bias_walk_mps2_rts)
     sg = 0.0 if noiseless else imu_c.gyro_noise_density_radps_rthz * np.sqrt(imu_c.rate_hz)
     sa = 0.0 if noiseless else imu_c.accel_noise_density_mps2_rthz * np.sqrt(imu_c.rate_hz)
-    gyro = gyro_true + b_g + rng_imu.normal(0.0, 1.0, (n, 3)) * sg
-    accel = f_imu + b_a + rng_imu.normal(0.0, 1.0, (n, 3)) * sa
+    gyro = gyro_true + b_g + rng.normal(0.0, 1.0, (n, 3)) * sg
+    accel = f_imu + b_a + rng.normal(0.0, 1.0, (n, 3)) * sa
     if not noiseless:  # vehicle vibration, growing with speed (see VehicleConfig)
         level = np.clip(m.speed_mps / max(v.vibration_full_speed_mps, 1e-9), 0.0, 1.0)[:, None]
         idle_a, moving_a = v.vibration_idle_accel_mps2, v.vibration_moving_accel_mps2
         idle_g, moving_g = v.vibration_idle_gyro_radps, v.vibration_moving_gyro_radps
-        accel = accel + _oscillation(rng_imu, n) * (idle_a + (moving_a - idle_a) * level)
-        gyro = gyro + _oscillation(rng_imu, n) * (idle_g + (moving_g - idle_g) * level)
-    glitches = [] if noiseless else _glitches(rng_glitch, imu_c, n, accel, gyro)
+        accel = accel + _oscillation(rng, n) * (idle_a + (moving_a - idle_a) * level)
+        gyro = gyro + _oscillation(rng, n) * (idle_g + (moving_g - idle_g) * level)
+    glitches = [] if noiseless else _glitches(rngs.glitch, imu_c, n, accel, gyro)
+    return _ImuSamples(enu_R_imu, v_imu, p_imu, f_imu, gyro_true, b_g, b_a, gyro, accel, glitches)
 
-    # --- magnetometer --------------------------------------------------------------------
+
+def _magnetometer(
+    cfg: SimConfig, field: EarthField, enu_R_imu: FloatArray, rngs: _Rngs, noiseless: bool
+) -> tuple[FloatArray, FloatArray, FloatArray]:
+    """(clean, measured, disturbance) in the IMU's axes, tesla: the Earth's field through the
+    soft and hard iron, white noise and the car's own slowly varying field."""
+    n = len(enu_R_imu)
+    dt = 1.0 / cfg.imu.rate_hz
     RT = np.swapaxes(enu_R_imu, -1, -2)
     mag_body = (RT @ field.enu_t[:, None])[..., 0]
     A, b_hi = np.array(cfg.mag.soft_iron), np.array(cfg.mag.hard_iron_t)
     mag_clean = mag_body @ A.T + b_hi
-    sm = 0.0 if noiseless else cfg.mag.noise_density_t_rthz * np.sqrt(imu_c.rate_hz)
-    mag = mag_clean + rng_mag.normal(0.0, 1.0, (n, 3)) * sm
+    sm = 0.0 if noiseless else cfg.mag.noise_density_t_rthz * np.sqrt(cfg.imu.rate_hz)
+    mag = mag_clean + rngs.mag.normal(0.0, 1.0, (n, 3)) * sm
     mc = cfg.mag
     disturbance = _gauss_markov(
-        rng_dist, n, dt, 0.0 if noiseless else mc.disturbance_sigma_t, mc.disturbance_time_s, 3
+        rngs.dist, n, dt, 0.0 if noiseless else mc.disturbance_sigma_t, mc.disturbance_time_s, 3
     )
-    mag = mag + disturbance
+    return mag_clean, mag + disturbance, disturbance
 
-    # --- the sensor's own attitude --------------------------------------------------------
+
+@dataclass(frozen=True)
+class _Attitude:
+    """The IMU's true yaw/pitch/roll (VN-100 convention) and what the sensor reports."""
+
+    yaw_true: FloatArray
+    pitch_true: FloatArray
+    roll_true: FloatArray
+    yaw_vn: FloatArray
+    pitch_vn: FloatArray
+    roll_vn: FloatArray
+
+
+def _attitude(
+    cfg: SimConfig,
+    enu_R_imu: FloatArray,
+    field: EarthField,
+    rng: np.random.Generator,
+    noiseless: bool,
+) -> _Attitude:
+    """The VN-100's own attitude: magnetic yaw with a slowly wandering heading error and
+    white noise on each angle."""
+    n = len(enu_R_imu)
+    dt = 1.0 / cfg.imu.rate_hz
     yaw_true, pitch_true, roll_true = vn_ypr_from_enu_R_flu(enu_R_imu)
     a_c = cfg.ahrs
     if noiseless:
@@ -278,14 +385,48 @@ def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
     else:
         herr = (
             a_c.heading_offset_deg
-            + _gauss_markov(rng_ahrs, n, dt, a_c.heading_sigma_deg, a_c.heading_time_s, 1)[:, 0]
+            + _gauss_markov(rng, n, dt, a_c.heading_sigma_deg, a_c.heading_time_s, 1)[:, 0]
         )
-        anoise = rng_ahrs.normal(0.0, a_c.noise_deg, (n, 3))
+        anoise = rng.normal(0.0, a_c.noise_deg, (n, 3))
     yaw_mag = yaw_true - field.declination_deg + herr + anoise[:, 0]
     yaw_vn = (yaw_mag + 180.0) % 360.0 - 180.0
-    pitch_vn, roll_vn = pitch_true + anoise[:, 1], roll_true + anoise[:, 2]
+    return _Attitude(
+        yaw_true,
+        pitch_true,
+        roll_true,
+        yaw_vn,
+        pitch_true + anoise[:, 1],
+        roll_true + anoise[:, 2],
+    )
 
-    # --- GNSS ----------------------------------------------------------------------------
+
+@dataclass(frozen=True)
+class _Fixes:
+    """The receiver's fixes: the series written, and what truth.json says of them."""
+
+    series: GnssSeries
+    tf: FloatArray  # every fix's time of validity, s
+    p_ant: FloatArray  # the antenna's true position at each
+    err: FloatArray  # each fix's error (Gauss-Markov + white + outliers + cold start)
+    outlier_idx: NDArray[np.int64]
+    fix_stamps: NDArray[np.int64]  # when each fix is delivered (latency and jitter)
+    keep: NDArray[np.bool_]  # outside the configured outages
+    n_fix: int
+
+
+def _gnss(
+    cfg: SimConfig,
+    kin: Kinematics,
+    r_ant: FloatArray,
+    g: float,
+    frame: LocalFrame,
+    t0_ns: int,
+    rng: np.random.Generator,
+    noiseless: bool,
+) -> _Fixes:
+    """The antenna's fixes: Gauss-Markov and white error, outliers, the cold start's offset,
+    HDOP and satellites, the latency and its jitter, as $GPGGA lines too."""
+    sc, gn = cfg.scenario, cfg.gnss
     n_fix = int(np.floor(sc.duration_s * gn.rate_hz)) + 1
     tf = np.arange(n_fix) / gn.rate_hz
     mf = kin.motion(tf)
@@ -296,30 +437,25 @@ def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
         outlier_idx = np.zeros(0, dtype=np.int64)
         jitter = np.zeros(n_fix)
     else:
-        gm_h = _gauss_markov(
-            rng_gnss, n_fix, dtf, gn.correlated_sigma_h_m, gn.correlation_time_s, 2
-        )
-        gm_v = _gauss_markov(
-            rng_gnss, n_fix, dtf, gn.correlated_sigma_v_m, gn.correlation_time_s, 1
-        )
-        white = rng_gnss.standard_normal((n_fix, 3)) * [
+        gm_h = _gauss_markov(rng, n_fix, dtf, gn.correlated_sigma_h_m, gn.correlation_time_s, 2)
+        gm_v = _gauss_markov(rng, n_fix, dtf, gn.correlated_sigma_v_m, gn.correlation_time_s, 1)
+        white = rng.standard_normal((n_fix, 3)) * [
             gn.white_sigma_h_m,
             gn.white_sigma_h_m,
             gn.white_sigma_v_m,
         ]
         err = np.hstack([gm_h, gm_v]) + white
-        is_out = rng_gnss.random(n_fix) < gn.outlier_probability
+        is_out = rng.random(n_fix) < gn.outlier_probability
         is_out[: gn.first_fix_count] = False
         outlier_idx = np.flatnonzero(is_out)
-        mag_o = rng_gnss.uniform(gn.outlier_min_m, gn.outlier_max_m, outlier_idx.size)
-        ang = rng_gnss.uniform(0, 2 * np.pi, outlier_idx.size)
+        mag_o = rng.uniform(gn.outlier_min_m, gn.outlier_max_m, outlier_idx.size)
+        ang = rng.uniform(0, 2 * np.pi, outlier_idx.size)
         err[outlier_idx, 0] += mag_o * np.cos(ang)
         err[outlier_idx, 1] += mag_o * np.sin(ang)
         err[: gn.first_fix_count] += np.array(gn.first_fix_offset_m)
-        jitter = rng_gnss.uniform(-gn.latency_jitter_s, gn.latency_jitter_s, n_fix)
+        jitter = rng.uniform(-gn.latency_jitter_s, gn.latency_jitter_s, n_fix)
     hdop = np.clip(
-        gn.hdop_mean
-        + _gauss_markov(rng_gnss, n_fix, dtf, 0.0 if noiseless else 0.2, 120.0, 1)[:, 0],
+        gn.hdop_mean + _gauss_markov(rng, n_fix, dtf, 0.0 if noiseless else 0.2, 120.0, 1)[:, 0],
         0.6,
         9.9,
     )
@@ -328,11 +464,11 @@ def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
     keep = np.ones(n_fix, dtype=bool)
     for start, length in gn.outages:
         keep &= ~((tf >= start) & (tf < start + length))
-    meas = p_ant + err
-    lat, lon, alt = frame.to_geodetic(meas)
+    lat, lon, alt = frame.to_geodetic(p_ant + err)
     fix_stamps = t0_ns + np.round((tf + gn.latency_s + jitter) * NS_PER_S).astype(np.int64)
     utc0 = (t0_ns // NS_PER_S) % 86400
-    gga = [
+    kj = np.flatnonzero(keep)
+    gga = tuple(
         format_gga(
             float(utc0 + tf[j]),
             float(lat[j]),
@@ -344,10 +480,9 @@ def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
             gn.geoid_separation_m,
             minute_decimals=5,
         )
-        for j in range(n_fix)
-    ]
-    kj = np.flatnonzero(keep)
-    gnss = GnssSeries(
+        for j in kj
+    )
+    series = GnssSeries(
         fix_stamps[kj],
         lat[kj],
         lon[kj],
@@ -355,52 +490,66 @@ def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
         np.full(kj.size, gn.fix_quality, dtype=np.int64),
         hdop[kj],
         sats[kj],
-        tuple(gga[j] for j in kj),
+        gga,
     )
+    return _Fixes(series, tf, p_ant, err, outlier_idx, fix_stamps, keep, n_fix)
 
-    # --- sensor output (VN-100 frame and units) -------------------------------------------
+
+def _recording(
+    cfg: SimConfig,
+    stamps: NDArray[np.int64],
+    imu: _ImuSamples,
+    mag: FloatArray,
+    att: _Attitude,
+    gnss: GnssSeries,
+) -> Recording:
+    """What the drivers write: the IMU and magnetometer in the VN-100's frame and unit (as
+    configured), each sample's $VNYMR line, the GNSS fixes."""
+    imu_c = cfg.imu
     out = (lambda x: x) if imu_c.output_frame == "flu" else flu_to_frd
     mag_scale = 1.0 / GAUSS_TO_TESLA if cfg.mag.unit == "gauss" else 1.0
     acc_frd, gyr_frd, mag_frd_g = (
-        flu_to_frd(accel),
-        flu_to_frd(gyro),
+        flu_to_frd(imu.accel),
+        flu_to_frd(imu.gyro),
         flu_to_frd(mag) / GAUSS_TO_TESLA,
     )
     raw = tuple(
         format_vnymr(
-            (float(yaw_vn[i]), float(pitch_vn[i]), float(roll_vn[i])),
+            (float(att.yaw_vn[i]), float(att.pitch_vn[i]), float(att.roll_vn[i])),
             tuple(mag_frd_g[i]),
             tuple(acc_frd[i]),
             tuple(gyr_frd[i]),
         )
-        for i in range(n)
+        for i in range(len(stamps))
     )
-    recording = Recording(
-        imu=ImuSeries(stamps, out(accel), out(gyro), raw),
+    return Recording(
+        imu=ImuSeries(stamps, out(imu.accel), out(imu.gyro), raw),
         mag=MagSeries(stamps, out(mag) * mag_scale),
         gnss=gnss,
-        attitude=AttitudeSeries(stamps, yaw_vn, pitch_vn, roll_vn),
+        attitude=AttitudeSeries(stamps, att.yaw_vn, att.pitch_vn, att.roll_vn),
         report=ReadReport(sources=["simulator"]),
     )
 
-    # --- truth ---------------------------------------------------------------------------
-    tlat, tlon, talt = frame.to_geodetic(p_imu)
-    heading = heading_deg_from_enu_yaw(np.radians(90.0 - yaw_true))
-    truth = Trajectory(
-        stamps,
-        p_imu,
-        tlat,
-        tlon,
-        talt,
-        v_imu,
-        heading,
-        pitch_true,
-        roll_true,
-        (sc.start_lat_deg, sc.start_lon_deg, sc.start_alt_m),
-    )
-    clean = CleanSensors(gyro_true, f_imu, mag_clean, b_g, b_a, p_ant, err, disturbance)
+
+def _params(
+    cfg: SimConfig,
+    noiseless: bool,
+    when: datetime,
+    r_imu: FloatArray,
+    car_R_imu: FloatArray,
+    errors: dict[str, FloatArray],
+    g: float,
+    field: EarthField,
+    imu: _ImuSamples,
+    fixes: _Fixes,
+    glitches: list[dict[str, Any]],
+) -> dict[str, Any]:
+    """truth.json: every parameter of the drive that an estimator could be checked on."""
+    sc, imu_c, gn, v, mc = cfg.scenario, cfg.imu, cfg.gnss, cfg.vehicle, cfg.mag
     mount_yaw, mount_pitch = mount_yaw_pitch_deg(car_R_imu)
-    params: dict[str, Any] = {
+    err, outlier_idx = fixes.err, fixes.outlier_idx
+    b_g, b_a = imu.b_g, imu.b_a
+    return {
         "gnss_ins_version": __version__,
         "seed": sc.seed,
         "noiseless": noiseless,
@@ -435,22 +584,13 @@ def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
             "of it), see gnss_ins/conventions.py",
         },
         "imu_errors": {
-            "gyro_K": K_g.tolist(),
-            "accel_K": K_a.tolist(),
+            "gyro_K": errors["gyro_K"].tolist(),
+            "accel_K": errors["accel_K"].tolist(),
             "model": "measured = K @ true + bias + noise, K = I + scale (diagonal) + "
             "non-orthogonality (off-diagonal), IMU axes",
         },
         "gravity_mps2": g,
-        **(
-            {
-                "imu_glitches": [
-                    g_ | {"stamp_ns": int(stamps[g_["sample"]]), "t_s": float(t[g_["sample"]])}
-                    for g_ in glitches
-                ]
-            }
-            if glitches
-            else {}
-        ),
+        **({"imu_glitches": glitches} if glitches else {}),
         "mag": {
             "hard_iron_t": list(cfg.mag.hard_iron_t),
             "soft_iron": [list(r) for r in cfg.mag.soft_iron],
@@ -471,14 +611,14 @@ def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
         "gnss": {
             "latency_s": gn.latency_s,
             "outages": [{"start_s": s, "duration_s": d} for s, d in gn.outages],
-            "fixes_total": int(n_fix),
-            "fixes_written": int(kj.size),
+            "fixes_total": int(fixes.n_fix),
+            "fixes_written": int(np.count_nonzero(fixes.keep)),
             "outliers": [
                 {
-                    "fix_time_s": float(tf[j]),
-                    "stamp_ns": int(fix_stamps[j]),
+                    "fix_time_s": float(fixes.tf[j]),
+                    "stamp_ns": int(fixes.fix_stamps[j]),
                     "error_enu_m": err[j].round(3).tolist(),
-                    "written": bool(keep[j]),
+                    "written": bool(fixes.keep[j]),
                 }
                 for j in outlier_idx
             ],
@@ -489,7 +629,6 @@ def simulate(cfg: SimConfig, noiseless: bool = False) -> SimResult:
         },
         "config": dataclasses.asdict(cfg),
     }
-    return SimResult(cfg, truth, recording, clean, params)
 
 
 def as_read(result: SimResult) -> Recording:
