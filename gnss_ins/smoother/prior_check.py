@@ -22,7 +22,8 @@ import numpy as np
 from gnss_ins.graph.build import Problem
 from gnss_ins.graph.factors import CALIB
 from gnss_ins.smoother.config import SmootherConfig
-from gnss_ins.smoother.noise_auto import SCALE_LIMIT, AutoNoise
+from gnss_ins.smoother.noise_auto import SCALE_LIMIT
+from gnss_ins.smoother.noise_result import AutoNoise
 from gnss_ins.smoother.solve import Solution
 
 TAIL_SIGMA = 2.0  # an estimate beyond this many prior σ from the prior's mean is warned

@@ -100,7 +100,7 @@ from gnss_ins.smoother.rows import (
 )
 
 if TYPE_CHECKING:
-    from gnss_ins.smoother.noise_auto import AutoNoise
+    from gnss_ins.smoother.noise_result import AutoNoise
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]

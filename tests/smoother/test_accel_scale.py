@@ -20,7 +20,7 @@ from gnss_ins.graph.factors import ACCEL_SCALE
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, as_read, simulate
 from gnss_ins.smoother.config import SmootherConfig
-from gnss_ins.smoother.noise_auto import AutoNoise, GroupScale
+from gnss_ins.smoother.noise_result import AutoNoise, GroupScale
 from gnss_ins.smoother.prior_check import (
     noise_scale_prior_warnings,
     prior_warning,

@@ -16,7 +16,6 @@ from gnss_ins.smoother.noise_auto import (
     GROUPS,
     SCALE_LIMIT,
     TAU_KEY,
-    AutoNoise,
     ChainLikelihood,
     GroupMoments,
     RoundFit,
@@ -32,6 +31,7 @@ from gnss_ins.smoother.noise_auto import (
     settled,
     system_moments,
 )
+from gnss_ins.smoother.noise_result import AutoNoise
 from gnss_ins.smoother.redundancy import GROUPS as ROW_GROUPS
 from gnss_ins.smoother.redundancy import HatSolver, LabelledSystem
 from gnss_ins.smoother.solve import Solution
