@@ -18,7 +18,6 @@ integer-nanosecond stamps.
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Sequence
 from dataclasses import dataclass, field
 from datetime import UTC, datetime
@@ -217,7 +216,10 @@ class _Yaw:
 
     declination_deg: float
     declination_source: str
-    heading: HeadingSeries  # ``aligned`` is the complementary one until step 5 turns it
+    raw_mag: FloatArray
+    calibrated_mag: FloatArray
+    gyro: FloatArray
+    complementary: FloatArray  # step 5 turns it (HeadingSeries.aligned)
     omega_lp: FloatArray
     omega_dot: FloatArray
 
@@ -281,7 +283,9 @@ def compute_baseline(
         cfg.gps.course_min_speed_mps,
         cfg.gps.max_gap_s,
     )
-    heading = dataclasses.replace(yaw.heading, aligned=reck.heading_aligned)
+    heading = HeadingSeries(
+        yaw.raw_mag, yaw.calibrated_mag, yaw.gyro, yaw.complementary, reck.heading_aligned
+    )
     traj, dr_traj = _trajectories(rec, clock, gps, yaw, dyn, reck, cfg)
     vs_course = _heading_vs_course(clock.t, heading, dyn.mount.yaw_deg, c_t, c_deg)
     numbers = _numbers(clock, rest, gps, dyn, reck, vs_course, cfg, outages)
@@ -448,8 +452,7 @@ def _yaw(
         h_cal, h_gyro, fs, cfg.yaw.mag_lowpass_hz, cfg.yaw.gyro_highpass_hz
     )
     omega_lp = lowpass(rest.omega, fs, cfg.dynamics.lowpass_hz, order=2)
-    heading = HeadingSeries(h_raw, h_cal, h_gyro, h_comp, h_comp)
-    return _Yaw(decl, decl_source, heading, omega_lp, np.gradient(omega_lp, t))
+    return _Yaw(decl, decl_source, h_raw, h_cal, h_gyro, h_comp, omega_lp, np.gradient(omega_lp, t))
 
 
 def _dynamics(
@@ -520,7 +523,7 @@ def _reckoning(
         out: FloatArray = en - interp_rows(np.array([t_start]), t, en)[0]
         return out
 
-    dr0 = reckon(v_corr, yaw.heading.complementary - mount_yaw)
+    dr0 = reckon(v_corr, yaw.complementary - mount_yaw)
 
     def gated(mask: BoolArray) -> tuple[BoolArray, tuple[float, ...]]:
         """The fixes of ``mask`` that pass the gate (their own chain from the start)."""
@@ -553,7 +556,7 @@ def _reckoning(
     )
     align = align_first_straight(t, dr0, segments, use_t, use_en)
     scale = align.scale if (dcfg.apply_scale and align.found) else 1.0
-    h_aligned = yaw.heading.complementary + align.rotation_deg
+    h_aligned = yaw.complementary + align.rotation_deg
     speed = v_corr * scale
     dr = reckon(speed, h_aligned - mount_yaw)
     ref_t, ref_en = fixes.t_s[reference], fixes.enu_m[reference, :2]

@@ -57,7 +57,7 @@ def state_consistency(pb: Problem, sol: Solution, truth: Trajectory) -> dict[str
     """RMS(error/σ) of east, north and heading over the states (and the RMS errors)."""
     if sol.sigma_p is None or sol.sigma_heading_rad is None:
         raise ValueError("the solution has no marginals (solver.marginals = false)")
-    stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
+    stamps = pb.stamps_ns
     inside = (stamps >= truth.stamp_ns[0]) & (stamps <= truth.stamp_ns[-1])
     pos, head = trajectory_at(truth, stamps[inside], pb.frame)
     e = sol.p[inside, :2] - pos[:, :2]
@@ -87,7 +87,7 @@ def _mag_truth(pb: Problem, sol: Solution, truth: Trajectory, params: dict[str, 
     """(hard x, hard y, s_xx, s_yy, s_xy) that make the truth's noise-free field point to
     magnetic north in the heading factor, at the estimate's soft-iron scale s_xx + s_yy."""
     mag = params["mag"]
-    stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
+    stamps = pb.stamps_ns
     k = np.searchsorted(truth.stamp_ns, stamps).clip(0, len(truth.stamp_ns) - 1)
     R = enu_R_flu_from_vn_ypr(truth.heading_deg[k], truth.pitch_deg[k], truth.roll_deg[k])
     field = np.array(mag["earth_field_enu_t"])

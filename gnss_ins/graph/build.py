@@ -25,7 +25,7 @@ import gtsam
 import numpy as np
 from numpy.typing import NDArray
 
-from gnss_ins.conventions import normal_gravity_mps2
+from gnss_ins.conventions import NS_PER_S, normal_gravity_mps2
 from gnss_ins.errors import InputError
 from gnss_ins.fixes import Outage, outside_imu_span, usable_fixes
 from gnss_ins.gaps import gnss_coverage_warnings, refuse_long_gaps, thin_to_rate
@@ -107,6 +107,12 @@ class Problem:
     # the IMU factors' σ times this without preintegrating again (--noise auto's scale; the
     # integration σ, 1e-4 against noise of 1e-2, is scaled with them)
     imu_sigma_scale: float = 1.0
+
+    @property
+    def stamps_ns(self) -> NDArray[np.int64]:
+        """The states' stamps, ns since the epoch."""
+        out: NDArray[np.int64] = self.t0_ns + np.round(self.t_s * NS_PER_S).astype(np.int64)
+        return out
 
 
 def calib_prior_information(

@@ -644,9 +644,9 @@ def as_read(result: SimResult) -> Recording:
     to_flu = frd_to_flu if result.cfg.imu.output_frame == "frd" else (lambda x: x)
     unit = GAUSS_TO_TESLA if result.cfg.mag.unit == "gauss" else 1.0
     counts: Counter[str] = Counter()
-    notes = dataclasses.replace(rec.report, notes=[])
+    said = ReadReport(sources=[])  # the reader's note on the glitches, to add below
     keep = imu_glitches(
-        "simulator", imu.stamp_ns, imu.accel_mps2, imu.gyro_radps, Config(), counts, notes
+        "simulator", imu.stamp_ns, imu.accel_mps2, imu.gyro_radps, Config(), counts, said
     )
     report = rec.report
     if counts:
@@ -663,7 +663,7 @@ def as_read(result: SimResult) -> Recording:
             counts=dict(counts),
         )
         report = dataclasses.replace(
-            report, streams=[*report.streams, stream], notes=[*report.notes, *notes.notes]
+            report, streams=[*report.streams, stream], notes=[*report.notes, *said.notes]
         )
     return dataclasses.replace(
         rec,

@@ -76,13 +76,13 @@ def withheld_predictive(pb: Problem, sol: Solution) -> Predictive | None:
 def antenna_track(pb: Problem, sol: Solution) -> tuple[NDArray[np.int64], FloatArray]:
     """The smoothed antenna at every state's fix instant (the one antenna prediction), ENU
     in the problem's frame, with the state stamps."""
-    stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
+    stamps = pb.stamps_ns
     return stamps, antenna_enu(pb, sol, np.arange(len(pb.t_s)))
 
 
 def fixes_of(pb: Problem) -> tuple[NDArray[np.int64], FloatArray, NDArray[np.bool_]]:
     """The problem's fixes: stamps, ENU (problem frame), and which were withheld."""
-    stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
+    stamps = pb.stamps_ns
     has = np.isfinite(pb.z_enu[:, 0])
     return stamps[has], pb.z_enu[has], pb.fix_withheld[has]
 

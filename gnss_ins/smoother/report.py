@@ -14,6 +14,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
+from functools import cached_property
 from pathlib import Path
 from typing import Any
 
@@ -252,9 +253,9 @@ class _Page:
         out: FloatArray = (self.base.stamp_ns - self.pb.first_message_ns) / 1e9
         return out
 
-    @property
+    @cached_property
     def used(self) -> BoolArray:
-        """Over the fixes of :class:`_Fixes`: the ones the solve used."""
+        """Over the fixes of :class:`_Fixes`: the ones the solve used (made once)."""
         return np.array([k == "used" for k in self.fx.kind], dtype=bool)
 
     def fixes_en(self, kind: str) -> FloatArray:

@@ -86,7 +86,6 @@ from gnss_ins.smoother.trajectory import (
     check_rate,
     grid_trajectory,
     state_sigmas,
-    state_stamps,
     trajectory_of,
 )
 
@@ -244,7 +243,7 @@ def _pm(value: Any, sigma: Any, decimals: int, unit: str) -> str:
 
 def solution_trajectory(pb: Problem, sol: Solution) -> Trajectory:
     """The optimised states as a trajectory of the IMU (heading of the IMU's x axis)."""
-    return trajectory_of(pb, state_stamps(pb), sol.R, sol.p, sol.v)
+    return trajectory_of(pb, pb.stamps_ns, sol.R, sol.p, sol.v)
 
 
 def smooth_recording(
@@ -304,7 +303,7 @@ def _summary(
     c = sol.calib
     sc = sol.sigma_calib if sol.sigma_calib is not None else np.full(len(CALIB), np.nan)
     down = np.flatnonzero(sol.fix_used & (sol.gnss_weight < 0.5))
-    stamps = pb.t0_ns + np.round(pb.t_s * 1e9).astype(np.int64)
+    stamps = pb.stamps_ns
     werr = withheld_score(pb, sol)
     obs = observability(pb, sol, cfg)
     return {
@@ -666,7 +665,7 @@ def run_smooth(
         t_read = time.perf_counter() - t
         n_imu = len(rec.imu) if rec.imu else 0
         say(f"read {n_imu} IMU samples and {len(rec.gnss) if rec.gnss else 0} fixes")
-        mag_model, calib_data = _magnetometer(full, calib, calib_from, msg_dirs, topics, say)
+        mag_model, calib_data = _magnetometer(full, rcfg, calib, calib_from, msg_dirs, topics, say)
         t_calib = time.perf_counter() - t - t_read
         pb, sol, traj, timings = smooth_recording(
             rec, cfg, outages_s=list(outages), mag_model=mag_model, progress=say
@@ -769,6 +768,7 @@ def _smooth_config(
 
 def _magnetometer(
     full: SmoothConfig,
+    rcfg: Config,
     calib: Path | None,
     calib_from: Sequence[Path],
     msg_dirs: Sequence[Path],
@@ -777,7 +777,7 @@ def _magnetometer(
 ) -> tuple[MagModel | None, dict[str, Any] | None]:
     """The magnetometer model from calib.json or from circles read here (then also the
     calibration to write beside the run); None: the graph fits it."""
-    cfg, rcfg = full.smoother, Config(full.read, full.stationary)
+    cfg = full.smoother
     if calib is not None:
         from gnss_ins.calib.magcal import load_calibration
 

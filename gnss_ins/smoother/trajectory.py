@@ -74,12 +74,6 @@ def trajectory_of(
     return Trajectory(stamp_ns, p, lat, lon, alt, v, heading, pitch, roll, origin)
 
 
-def state_stamps(pb: Problem) -> NDArray[np.int64]:
-    """The states' stamps, ns since the epoch."""
-    out: NDArray[np.int64] = pb.t0_ns + np.round(pb.t_s * NS_PER_S).astype(np.int64)
-    return out
-
-
 def state_sigmas(sol: Solution) -> dict[str, FloatArray]:
     """The σ columns of trajectory.csv at the states (empty without marginals)."""
     if sol.sigma_p is None or sol.sigma_heading_rad is None:
@@ -145,7 +139,7 @@ def rate_trajectory(pb: Problem, sol: Solution, imu: ImuSeries, rate_hz: float) 
     if n < 2 or rate_hz * float(np.max(gaps)) < 1.25:  # no room for a row between states
         idx = np.arange(n)
         return RateTrajectory(
-            trajectory_of(pb, state_stamps(pb), sol.R, sol.p, sol.v),
+            trajectory_of(pb, pb.stamps_ns, sol.R, sol.p, sol.v),
             sig_states,
             idx,
             np.ones(n, dtype=bool),

@@ -20,7 +20,7 @@ from gnss_ins.sim.simulate import SimResult, simulate, write_simulation
 from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.smoother.run import smooth_recording
 from gnss_ins.smoother.solve import Solution
-from gnss_ins.smoother.trajectory import grid_trajectory, rate_trajectory, state_stamps
+from gnss_ins.smoother.trajectory import grid_trajectory, rate_trajectory
 
 
 @pytest.fixture(scope="module")
@@ -34,8 +34,8 @@ def noiseless(tmp_path_factory: pytest.TempPathFactory) -> tuple[SimResult, Reco
 def _truth_solution(r: SimResult, pb: Problem) -> Solution:
     """A solution that is the truth at the states (zero bias: the drive is noiseless)."""
     tr = r.truth
-    j = np.searchsorted(tr.stamp_ns, state_stamps(pb))
-    assert np.array_equal(tr.stamp_ns[j], state_stamps(pb))  # states on IMU samples
+    j = np.searchsorted(tr.stamp_ns, pb.stamps_ns)
+    assert np.array_equal(tr.stamp_ns[j], pb.stamps_ns)  # states on IMU samples
     n = len(j)
     R = enu_R_flu_from_vn_ypr(tr.heading_deg[j], tr.pitch_deg[j], tr.roll_deg[j])
     p = pb.frame.to_enu(tr.lat_deg[j], tr.lon_deg[j], tr.alt_m[j])
@@ -72,7 +72,7 @@ def test_the_imu_gives_the_truth_between_exact_states(
     between = ~rt.at_state
     assert between.sum() >= (rate_hz - 1.5) * (len(pb.t_s) - 1)
     # At the states: the states themselves.
-    assert np.array_equal(t.stamp_ns[rt.at_state], state_stamps(pb))
+    assert np.array_equal(t.stamp_ns[rt.at_state], pb.stamps_ns)
     assert np.array_equal(t.enu_m[rt.at_state], sol.p)
     # Between them (rows on IMU samples, so the truth there is exact): mm level.
     j = np.searchsorted(r.truth.stamp_ns, t.stamp_ns)
@@ -85,7 +85,7 @@ def test_the_imu_gives_the_truth_between_exact_states(
     assert np.abs(dh).max() < 1e-3
     assert np.abs(t.vel_enu_mps - r.truth.vel_enu_mps[j]).max() < 2e-3
     # The same rows from the states by linear interpolation are decimetres off in turns.
-    st = state_stamps(pb)
+    st = pb.stamps_ns
     lin = np.column_stack([np.interp(t.stamp_ns, st, sol.p[:, k]) for k in range(3)])
     assert np.linalg.norm(lin - truth_p, axis=1).max() > 0.2
     # σ: interpolated linearly between the states' values.
@@ -129,7 +129,7 @@ def test_rate_at_most_the_state_rate_gives_the_states(
     pb = build_problem(rec, SmootherConfig())
     sol = _truth_solution(r, pb)
     rt = rate_trajectory(pb, sol, rec.imu, 1.0)
-    assert rt.at_state.all() and np.array_equal(rt.trajectory.stamp_ns, state_stamps(pb))
+    assert rt.at_state.all() and np.array_equal(rt.trajectory.stamp_ns, pb.stamps_ns)
     for bad in (0.0, -5.0, float("nan")):
         with pytest.raises(ConfigError, match="--rate"):
             rate_trajectory(pb, sol, rec.imu, bad)
@@ -149,7 +149,7 @@ def test_the_grid_trajectory_is_the_propagated_one_on_the_common_grid(
     gt = grid_trajectory(pb, sol, rec.imu, rate_hz)
     t = gt.trajectory
     grid = output_grid(rec.imu.stamp_ns, rate_hz)
-    st = state_stamps(pb)
+    st = pb.stamps_ns
     assert np.array_equal(t.stamp_ns, grid[(grid >= st[0]) & (grid <= st[-1])])
     truth_p, truth_h = trajectory_at(r.truth, t.stamp_ns, pb.frame)
     err = np.linalg.norm(t.enu_m - truth_p, axis=1)
