@@ -285,10 +285,7 @@ def nhc_residual(
     u = _mv(RT, v)
     omega = omega_meas_radps - bias[:, GYRO_BIAS]
 
-    def value(cc: FloatArray, uu: FloatArray) -> FloatArray:
-        return _nhc_value(uu, omega, cc)
-
-    r = value(c, u)
+    r = _nhc_value(u, omega, c)
     M = mount_matrix(c[MOUNT_YAW], c[MOUNT_PITCH])
     SM = M[1:3]
     J_pose = np.zeros((n, 2, 6))
@@ -316,7 +313,7 @@ def nhc_residual(
         cp, cm = c.copy(), c.copy()
         cp[k] += h
         cm[k] -= h
-        J_cal[:, :, k] = (value(cp, u) - value(cm, u)) / (2 * h)
+        J_cal[:, :, k] = (_nhc_value(u, omega, cp) - _nhc_value(u, omega, cm)) / (2 * h)
     return r, J_pose, J_vel, J_bias, J_cal
 
 

@@ -534,7 +534,7 @@ def imu_glitches(
 
 def _imu(
     imu: NativeImu, cfg: Config, report: ReadReport
-) -> tuple[ImuSeries, MagSeries | None, AttitudeSeries | None, str, Decision | None]:
+) -> tuple[ImuSeries, MagSeries | None, AttitudeSeries | None, Decision | None]:
     """The IMU stream: ordered, unusable samples dropped and counted, glitches, the frame,
     the raw lines checked against the decoded fields, the magnetometer and attitude in it."""
     label = imu.origin.label()
@@ -598,7 +598,12 @@ def _imu(
                 "mag", imu.origin, n_msgs, mag_out.stamp_ns, cfg, mag_counts, [tdec, fdec, mdec]
             )
         )
-    return series, mag_out, att, att_src, fdec
+    if att is not None:  # every usable sample's (the attitude is not glitched)
+        source = Decision("attitude_source", att_src, "VN-100 yaw/pitch/roll, NED, magnetic north")
+        report.streams.append(
+            stream_report("attitude", imu.origin, len(st), att.stamp_ns, cfg, {}, [source])
+        )
+    return series, mag_out, att, fdec
 
 
 def _usable_imu(
@@ -662,11 +667,9 @@ def _imu_mag(
     raw_g = _to_file_frame(raw_vals[good, 3:6], frame) if good.any() else None
     mdec = _decide_mag_unit(label, m[mfin], raw_g, cfg, report)
     m_t = m * (GAUSS_TO_TESLA if mdec.value == "gauss" else 1.0)
-    if good.any():
+    if raw_g is not None:
         msg_g = m_t[good] / GAUSS_TO_TESLA
-        bad_mag = np.any(
-            np.abs(msg_g - _to_file_frame(raw_vals[good, 3:6], frame)) > _TOL_MAG_G, axis=1
-        )
+        bad_mag = np.any(np.abs(msg_g - raw_g) > _TOL_MAG_G, axis=1)
         counts["raw_mismatch_mag"] += int(np.count_nonzero(bad_mag))
     if not mfin.all():
         counts["mag_nonfinite_dropped"] += int(np.count_nonzero(~mfin))
@@ -1028,20 +1031,10 @@ def assemble(
     frame = "flu"
     if imu_n is not None:
         used = _attach_raw(imu_n, vn_raws)
-        imu, mag, att, att_src, fdec = _imu(imu_n, cfg, report)
+        imu, mag, att, fdec = _imu(imu_n, cfg, report)
         frame = fdec.value if fdec else "flu"
         if used:
             report.notes.append(f"IMU raw lines taken from {used}")
-        if att is not None:
-            source = Decision(
-                "attitude_source", att_src, "VN-100 yaw/pitch/roll, NED, magnetic north"
-            )
-            rep = report.stream("imu")
-            # (the IMU's samples before its glitches left: the attitude is not glitched)
-            n_att = len(imu) + (rep.counts.get("imu_glitches_dropped", 0) if rep else 0)
-            report.streams.append(
-                stream_report("attitude", imu_n.origin, n_att, att.stamp_ns, cfg, {}, [source])
-            )
     if isinstance(mag_n, NativeMag):
         mag = _mag(mag_n, frame, fdec, cfg, report)
     report.nmea.extend(

@@ -191,12 +191,15 @@ class AxisFit:
         return out
 
 
+SEGMENT_BREAK = 1.5  # a run of samples breaks where an interval exceeds this many medians
+
+
 def segments_of(
     stamp_ns: NDArray[np.int64], mask: NDArray[np.bool_] | None = None
 ) -> list[tuple[int, int]]:
     """[start, end) index runs that are contiguous in time (and inside ``mask``).
 
-    A run breaks where the interval between samples exceeds 1.5 median intervals.
+    A run breaks where the interval between samples exceeds :data:`SEGMENT_BREAK` medians.
     """
     n = len(stamp_ns)
     if n == 0:
@@ -204,7 +207,7 @@ def segments_of(
     keep = np.ones(n, dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
     dt = np.diff(stamp_ns)
     med = float(np.median(dt)) if dt.size else 0.0
-    breaks = np.concatenate([[True], dt > 1.5 * med]) if dt.size else np.array([True])
+    breaks = np.concatenate([[True], dt > SEGMENT_BREAK * med]) if dt.size else np.array([True])
     runs: list[tuple[int, int]] = []
     start = None
     for i in range(n):

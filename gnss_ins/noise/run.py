@@ -35,6 +35,7 @@ from gnss_ins.errors import InputError, OutputError
 from gnss_ins.io.jsonfile import write_json
 from gnss_ins.io.output import write_text_file
 from gnss_ins.noise.allan import (
+    SEGMENT_BREAK,
     TERM_NAMES,
     AxisFit,
     combined,
@@ -101,8 +102,12 @@ class AllanResult:
         """The read's warnings, the gaps in the rest data, and the fits that miss their
         curve (:func:`gnss_ins.noise.allan.fit_axis`)."""
         read = [f"{w} ({src})" for src, r in self.reading.items() for w in reading_warnings(r)]
-        fits = [w for a in (*self.gyro, *self.accel) for w in a.warnings]
-        return [*read, *self.gaps, *fits]
+        return [*read, *self.gaps, *self.fit_warnings]
+
+    @property
+    def fit_warnings(self) -> list[str]:
+        """The fits that miss their curve (:func:`gnss_ins.noise.allan.fit_axis`)."""
+        return [w for a in (*self.gyro, *self.accel) for w in a.warnings]
 
     @property
     def total_s(self) -> float:
@@ -179,7 +184,7 @@ def rest_gaps(
     read_dropped_imu: int = 0,
 ) -> str | None:
     """The warning for the samples missing inside the rest data (``mask``; None: all of it),
-    or None: where an interval between two samples at rest exceeds 1.5 median intervals
+    or None: where an interval between two samples at rest exceeds SEGMENT_BREAK medians
     (as :func:`~gnss_ins.noise.allan.segments_of` splits), round(interval / median) − 1
     samples are missing; the places (of each gap's first missing sample) are seconds from the
     recording's first IMU sample. ``read_dropped_imu``: the IMU samples the reader dropped
@@ -189,7 +194,7 @@ def rest_gaps(
     dt = np.diff(stamp_ns)
     med = float(np.median(dt))
     keep = np.ones(len(stamp_ns), dtype=bool) if mask is None else np.asarray(mask, dtype=bool)
-    at = np.flatnonzero((dt > 1.5 * med) & keep[:-1] & keep[1:])
+    at = np.flatnonzero((dt > SEGMENT_BREAK * med) & keep[:-1] & keep[1:])
     if not at.size:
         return None
     missing = np.maximum(np.round(dt[at] / med).astype(np.int64) - 1, 1)
@@ -625,7 +630,7 @@ def write_allan_folder(res: AllanResult, folder: Path, overwrite: bool) -> tuple
         ),
         Section(
             "Allan deviation",
-            warnings=[w for f in (*res.gyro, *res.accel) for w in f.warnings],
+            warnings=res.fit_warnings,
             tables=[
                 Table("gyroscope", term_rows(res.gyro)),
                 Table("accelerometer", term_rows(res.accel)),

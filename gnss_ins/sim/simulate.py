@@ -411,7 +411,6 @@ class _Fixes:
     outlier_idx: NDArray[np.int64]
     fix_stamps: NDArray[np.int64]  # when each fix is delivered (latency and jitter)
     keep: NDArray[np.bool_]  # outside the configured outages
-    n_fix: int
 
 
 def _gnss(
@@ -492,7 +491,7 @@ def _gnss(
         sats[kj],
         gga,
     )
-    return _Fixes(series, tf, p_ant, err, outlier_idx, fix_stamps, keep, n_fix)
+    return _Fixes(series, tf, p_ant, err, outlier_idx, fix_stamps, keep)
 
 
 def _recording(
@@ -611,8 +610,8 @@ def _params(
         "gnss": {
             "latency_s": gn.latency_s,
             "outages": [{"start_s": s, "duration_s": d} for s, d in gn.outages],
-            "fixes_total": int(fixes.n_fix),
-            "fixes_written": int(np.count_nonzero(fixes.keep)),
+            "fixes_total": len(fixes.tf),
+            "fixes_written": len(fixes.series),
             "outliers": [
                 {
                     "fix_time_s": float(fixes.tf[j]),

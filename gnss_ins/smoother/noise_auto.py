@@ -315,7 +315,8 @@ def estimate_group(group: str, mo: GroupMoments) -> GroupScale:
     tau = (1.0 + rho) / (1.0 - rho)
     n_eff = max(mo.redundancy, 0.0) / tau
     scale = float(np.sqrt(s2 * tau))
-    if mo.redundancy / mo.n < MIN_REDUNDANCY or n_eff < MIN_EFFECTIVE:
+    determined = not (mo.redundancy / mo.n < MIN_REDUNDANCY or n_eff < MIN_EFFECTIVE)
+    if not determined:
         note = (
             f"redundancy {mo.redundancy:.0f} of {mo.n} rows, errors correlated at lag 1 by "
             f"{rho:.2f}: {n_eff:.0f} effective samples, too few: scale kept"
@@ -334,6 +335,7 @@ def estimate_group(group: str, mo: GroupMoments) -> GroupScale:
         float(np.sqrt(1.0 / (2.0 * max(n_eff, 1e-300)))),
         share,
         note,
+        determined,
     )
 
 
@@ -543,7 +545,7 @@ def estimate_in_rounds(
         gm = groups.get("gnss_gm")
         # the chain determined (its group's gate): σ and τ by the likelihood
         corr = None
-        if tau and tau_s and fit.chain and gm and "scale kept" not in gm.note:
+        if tau and tau_s and fit.chain and gm and gm.determined:
             corr = estimate_chain(fit.chain, tau.min_s, tau.max_s, tau.start_s)
             steps["gnss_gm"] = corr.scale  # the likelihood's, not the group's component
             step = _damped(corr.tau_s / tau_s, previous_step.get(TAU_KEY, 1.0))
@@ -693,9 +695,7 @@ def noise_warnings(auto: AutoNoise | None) -> list[str]:
         return []
     out = [f"noise auto, {g.split('.')[0]}: {note}" for g, note in auto.notes.items()]
     out += [
-        f"noise auto, {g}: {gs.note}"
-        for g, gs in auto.groups.items()
-        if gs.note and "scale kept" not in gs.note
+        f"noise auto, {g}: {gs.note}" for g, gs in auto.groups.items() if gs.note and gs.determined
     ]
     if not auto.settled:
         out.append(
@@ -716,7 +716,7 @@ def noise_text(summary_noise: Mapping[str, object]) -> str | None:
     for g, sc in scales.items():
         gs = groups.get(g, {})
         extra = ""
-        if gs.get("note") and "scale kept" in str(gs["note"]):
+        if gs.get("scale_determined") is False:
             extra = " (undetermined)"
         elif gs.get("n_effective"):
             extra = f" (ρ {gs['error_lag1_correlation']:.2f}, n_eff {gs['n_effective']:.0f})"

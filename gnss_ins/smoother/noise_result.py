@@ -32,6 +32,7 @@ class GroupScale:
     relative_se: float  # of the scale: √(1 / (2 n_eff))
     own_share: float  # of the residuals' lag-0 sum expected from the group's own errors
     note: str = ""  # undetermined, in words
+    determined: bool = True  # False: too few effective samples, the scale kept at 1
 
     def to_dict(self) -> dict[str, float | int | str]:
         return {
@@ -46,6 +47,7 @@ class GroupScale:
             "relative_standard_error": self.relative_se,
             "own_share": self.own_share,
             "note": self.note,
+            "scale_determined": self.determined,
         }
 
 

@@ -131,20 +131,21 @@ class HatSolver:
         pieces: list[list[FloatArray]] = [[] for _ in parts]
         batch: list[tuple[int, tuple[IntArray | None, FloatArray, IntArray | None]]] = []
         columns = 0
+
+        def flush() -> None:
+            for (i, _), Y in zip(batch, self._apply_batch(A, [p for _, p in batch]), strict=True):
+                pieces[i].append(Y)
+
         for j, (rows_in, E, rows_out) in enumerate(parts):
             for lo in range(0, E.shape[1], width):
                 piece = E[:, lo : lo + width]
                 if batch and columns + piece.shape[1] > width:
-                    for (i, _), Y in zip(
-                        batch, self._apply_batch(A, [p for _, p in batch]), strict=True
-                    ):
-                        pieces[i].append(Y)
+                    flush()
                     batch, columns = [], 0
                 batch.append((j, (rows_in, piece, rows_out)))
                 columns += piece.shape[1]
         if batch:
-            for (i, _), Y in zip(batch, self._apply_batch(A, [p for _, p in batch]), strict=True):
-                pieces[i].append(Y)
+            flush()
         return [Ys[0] if len(Ys) == 1 else np.hstack(Ys) for Ys in pieces]
 
     def _apply_batch(

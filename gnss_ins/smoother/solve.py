@@ -56,7 +56,7 @@ import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import gtsam
 import numpy as np
@@ -209,15 +209,23 @@ def values_of(pb: Problem, point: Point) -> gtsam.Values:
     for i in range(len(point.p)):
         vals.insert(X(i), gtsam.Pose3(gtsam.Rot3(point.R[i]), point.p[i]))
         vals.insert(V(i), point.v[i])
-    scale = point.calib[ACCEL_SCALE]
-    start = preintegration_bias(point.bias[:-1], scale, pb.accel_mean_mps2)
-    end = preintegration_bias(point.bias[1:], scale, pb.accel_mean_mps2)
     biases = gtsam.VectorValues()
-    for i in range(len(point.p) - 1):
-        biases.insert(B(i), start[i])
-        biases.insert(C(i), end[i])
+    interval_biases(biases, point.bias, point.calib[ACCEL_SCALE], pb.accel_mean_mps2)
     vals.insert(zero_biases(len(point.p) - 1).retract(biases))
     return vals
+
+
+def interval_biases(
+    into: Any, bias: FloatArray, scale: FloatArray, accel_mean_mps2: FloatArray
+) -> None:
+    """Insert B(i), C(i) (the module docstring: each interval's bias at its start and end
+    as its preintegration sees it) of the state biases ``bias`` (or a step of them:
+    additive) into the VectorValues ``into``."""
+    start = preintegration_bias(bias[:-1], scale, accel_mean_mps2)
+    end = preintegration_bias(bias[1:], scale, accel_mean_mps2)
+    for i in range(len(bias) - 1):
+        into.insert(B(i), start[i])
+        into.insert(C(i), end[i])
 
 
 @functools.lru_cache(maxsize=2)
@@ -482,16 +490,13 @@ class DriveGraph:
         retraction for the poses, additive for the rest; the cost there (no rows)."""
         L = self.layout
         d = delta[: L.n_state].reshape(L.n, L.s)
-        d_scale = delta[L.n_state :][ACCEL_SCALE]
-        d_start = preintegration_bias(d[:-1, BIAS], d_scale, self.problem.accel_mean_mps2)
-        d_end = preintegration_bias(d[1:, BIAS], d_scale, self.problem.accel_mean_mps2)
         vv = gtsam.VectorValues()
         for i in range(L.n):
             vv.insert(X(i), d[i, POSE])
             vv.insert(V(i), d[i, VELOCITY])
-        for i in range(L.n - 1):  # the biases are additive: B(i), C(i) stay as defined
-            vv.insert(B(i), d_start[i])
-            vv.insert(C(i), d_end[i])
+        # the biases are additive: B(i), C(i) stay as defined
+        d_scale = delta[L.n_state :][ACCEL_SCALE]
+        interval_biases(vv, d[:, BIAS], d_scale, self.problem.accel_mean_mps2)
         values = it.values.retract(vv)
         poses = gtsam.utilities.extractPose3(values)  # (n, 12): R row-major, then t
         pt = it.point
