@@ -52,14 +52,14 @@ from typing import Any
 
 import numpy as np
 
-from gnss_ins.calib.config import CalibConfig
 from gnss_ins.calib.run import calibrate_recording
-from gnss_ins.config import Config
+from gnss_ins.config.calib import CalibConfig
+from gnss_ins.config.common import Config
+from gnss_ins.config.smoother import SmootherConfig, scaled_values
 from gnss_ins.graph import build, dense
 from gnss_ins.graph.factors import CALIB, LATENCY, PITCH_CENTRE, SLIP, XC
 from gnss_ins.io.load import load_recording
 from gnss_ins.recording import Recording
-from gnss_ins.smoother.config import SmootherConfig, scaled_values
 from gnss_ins.smoother.run import mag_model_from, smooth_recording
 from gnss_ins.study.tasks import _make_drive, smoother_withheld
 

@@ -26,14 +26,14 @@ from pathlib import Path
 
 import numpy as np
 
-from gnss_ins.calib.config import CalibConfig
 from gnss_ins.calib.run import calibrate_recording
-from gnss_ins.config import Config
+from gnss_ins.config.calib import CalibConfig
+from gnss_ins.config.common import Config
+from gnss_ins.config.smoother import SmootherConfig, load_smoother_config
 from gnss_ins.eval.consistency import state_consistency
 from gnss_ins.eval.run import load_truth
 from gnss_ins.io.load import load_recording
 from gnss_ins.sim.run import simulate_command
-from gnss_ins.smoother.config import SmootherConfig, load_smoother_config
 from gnss_ins.smoother.run import smooth_recording
 from gnss_ins.study.engine import LocalEngine
 from gnss_ins.study.run import StudyOptions

@@ -17,7 +17,7 @@ import time
 from collections.abc import Callable
 from pathlib import Path
 
-from gnss_ins.config import Config
+from gnss_ins.config.common import Config
 from gnss_ins.io.assemble import assemble
 from gnss_ins.io.bagread import read_bag
 from gnss_ins.io.load import load_recording

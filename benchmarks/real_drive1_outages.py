@@ -32,13 +32,13 @@ import tempfile
 from collections.abc import Sequence
 from pathlib import Path
 
-from gnss_ins.calib.config import CalibConfig
 from gnss_ins.calib.run import calibrate_recording
-from gnss_ins.config import Config
+from gnss_ins.config.calib import CalibConfig
+from gnss_ins.config.common import Config
+from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.io.load import load_recording
 from gnss_ins.progress import Progress
 from gnss_ins.report.study import DurationRow, duration_table
-from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.study.engine import LocalEngine
 from gnss_ins.study.run import StudyOptions, plan_outage, run_study
 from gnss_ins.study.spec import parse_durations

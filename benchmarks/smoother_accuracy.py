@@ -23,18 +23,18 @@ from pathlib import Path
 
 import numpy as np
 
-from gnss_ins.baseline.config import BaselineConfig
 from gnss_ins.baseline.core import compute_baseline
 from gnss_ins.baseline.gps import Outage
-from gnss_ins.calib.config import CalibConfig
 from gnss_ins.calib.magcal import MagCalibration
 from gnss_ins.calib.run import calibrate_recording
-from gnss_ins.config import StationaryConfig
+from gnss_ins.config.baseline import BaselineConfig
+from gnss_ins.config.calib import CalibConfig
+from gnss_ins.config.common import StationaryConfig
+from gnss_ins.config.sim import SimConfig
+from gnss_ins.config.smoother import SmootherConfig, load_smoother_config
 from gnss_ins.eval.metrics import trajectory_errors
-from gnss_ins.sim.config import SimConfig
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import as_read, simulate
-from gnss_ins.smoother.config import SmootherConfig, load_smoother_config
 from gnss_ins.smoother.run import mag_model_from, smooth_recording
 
 SIM_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "smoother-sim.toml"

@@ -17,9 +17,9 @@ from __future__ import annotations
 import argparse
 from pathlib import Path
 
+from gnss_ins.config.smoother import load_smoother_config
 from gnss_ins.eval.consistency import pooled, simulated_consistency
 from gnss_ins.graph.factors import CALIB
-from gnss_ins.smoother.config import load_smoother_config
 
 SIM_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "smoother-sim.toml"
 

@@ -16,16 +16,16 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from gnss_ins.calib.config import CalibConfig
 from gnss_ins.calib.run import calibrate_recording
-from gnss_ins.config import Config
+from gnss_ins.config.calib import CalibConfig
+from gnss_ins.config.common import Config
+from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.graph.build import MagModel
 from gnss_ins.graph.factors import SLIP, XC
 from gnss_ins.io.load import load_recording
 from gnss_ins.recording import Recording
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import as_read, simulate
-from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.smoother.run import mag_model_from, smooth_recording
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "freecode23-2024-03-24"

@@ -17,11 +17,11 @@ from pathlib import Path
 
 import numpy as np
 
+from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.errors import GnssInsError
 from gnss_ins.io.load import load_recording
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
-from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.smoother.run import smooth_recording
 
 DRIVES = {  # name: (duration s, noiseless, GNSS rate Hz, outage (start, length) or None)

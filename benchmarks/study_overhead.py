@@ -25,7 +25,7 @@ import time
 from pathlib import Path
 
 from gnss_ins.calib.magcal import MagCalibration
-from gnss_ins.smoother.config import load_smoother_config
+from gnss_ins.config.smoother import load_smoother_config
 from gnss_ins.study.engine import DaskEngine, Engine, LocalEngine
 from gnss_ins.study.run import StudyOptions, StudyPlan, plan_montecarlo, run_study
 from gnss_ins.study.spec import DriveSpec
@@ -36,9 +36,9 @@ SIM_SMOOTHER = Path(__file__).resolve().parents[1] / "configs" / "smoother-sim.t
 
 def circles_calibration() -> MagCalibration:
     """The magnetometer calibrated from a simulated circles drive (as a user would)."""
-    from gnss_ins.calib.config import CalibConfig
     from gnss_ins.calib.run import calibrate_recording
-    from gnss_ins.config import StationaryConfig
+    from gnss_ins.config.calib import CalibConfig
+    from gnss_ins.config.common import StationaryConfig
     from gnss_ins.sim.run import resolve_sim_config
     from gnss_ins.sim.simulate import as_read, simulate
 

@@ -19,11 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from gnss_ins.calib.config import CalibConfig
 from gnss_ins.calib.run import calibrate_recording
-from gnss_ins.config import Config
+from gnss_ins.config.calib import CalibConfig
+from gnss_ins.config.common import Config
+from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.io.load import load_recording
-from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.study.engine import LocalEngine
 from gnss_ins.study.run import StudyOptions
 from gnss_ins.study.spec import DriveSpec, place_windows

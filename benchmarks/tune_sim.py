@@ -19,8 +19,8 @@ import tempfile
 import time
 from pathlib import Path
 
+from gnss_ins.config.smoother import SmootherConfig, load_smoother_config
 from gnss_ins.sim.run import simulate_command
-from gnss_ins.smoother.config import SmootherConfig, load_smoother_config
 from gnss_ins.study.engine import LocalEngine
 from gnss_ins.study.run import StudyOptions
 from gnss_ins.study.spec import DriveSpec

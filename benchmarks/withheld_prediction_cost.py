@@ -15,8 +15,8 @@ import time
 from dataclasses import replace
 from pathlib import Path
 
+from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.sim.run import simulate_command
-from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.smoother.predict import withheld_predictive
 from gnss_ins.smoother.run import smooth_recording
 from gnss_ins.study.spec import DriveSpec

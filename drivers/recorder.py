@@ -47,7 +47,7 @@ from drivers.nmea_gps import NmeaDecoder, NmeaGps
 from drivers.serial_link import STANDARD_BAUD_RATES, SerialDevice, check_baud, check_positive
 from drivers.timing import HostClock, TimedLine
 from drivers.vn100 import Vn100, Vn100Config, VnymrDecoder
-from gnss_ins.config import ReadConfig
+from gnss_ins.config.common import ReadConfig
 from gnss_ins.conventions import NS_PER_S
 from gnss_ins.errors import DriverError, InputError, OutputError, OutputWriteError
 from gnss_ins.io.writer import BagStreamWriter

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from gnss_ins import __version__
-from gnss_ins.config import Config
+from gnss_ins.config.common import Config
 from gnss_ins.errors import TopicError
 from gnss_ins.io.assemble import ROLE_OPTION
 from gnss_ins.io.lines import fix_quality_text

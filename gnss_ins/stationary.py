@@ -12,7 +12,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from gnss_ins.config import StationaryConfig
+from gnss_ins.config.common import StationaryConfig
 
 
 def _centred_mean(x: NDArray[np.float64], n: int) -> NDArray[np.float64]:

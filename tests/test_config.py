@@ -6,7 +6,7 @@ from pathlib import Path
 
 import pytest
 
-from gnss_ins.config import Config, config_to_toml, load_config
+from gnss_ins.config.common import Config, config_to_toml, load_config
 from gnss_ins.errors import ConfigError
 
 DEFAULT = Path(__file__).resolve().parents[1] / "configs" / "default.toml"
@@ -87,10 +87,10 @@ def test_read_values_out_of_range(tmp_path: Path, text: str, match: str) -> None
 
 def test_nan_and_inf_refused_in_every_config() -> None:
     """The rule lives in the one validator every config (reader, baseline, smoother, sim) uses."""
-    from gnss_ins.baseline.config import BaselineConfig
-    from gnss_ins.config import dataclass_from_dict
-    from gnss_ins.sim.config import SimConfig
-    from gnss_ins.smoother.config import SmootherConfig
+    from gnss_ins.config.baseline import BaselineConfig
+    from gnss_ins.config.common import dataclass_from_dict
+    from gnss_ins.config.sim import SimConfig
+    from gnss_ins.config.smoother import SmootherConfig
 
     for cls in (Config, BaselineConfig, SmootherConfig, SimConfig):
         for section, key in _float_keys(cls):

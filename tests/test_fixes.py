@@ -8,16 +8,16 @@ import dataclasses
 import numpy as np
 import pytest
 
-from gnss_ins.baseline.config import GpsConfig
 from gnss_ins.baseline.gps import valid_fixes
 from gnss_ins.cli import build_parser
+from gnss_ins.config.baseline import GpsConfig
+from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.errors import InputError
 from gnss_ins.fixes import OUTAGE_HELP, parse_outage, usable_fixes
 from gnss_ins.graph.build import build_problem
 from gnss_ins.series import FIX_UNKNOWN, GnssSeries
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate
-from gnss_ins.smoother.config import SmootherConfig
 from tests.smoother.test_smoother import SIM_CFG
 
 

@@ -13,27 +13,27 @@ from typing import Any
 import numpy as np
 import pytest
 
-from gnss_ins.baseline.config import BaselineConfig, load_baseline_config
 from gnss_ins.baseline.core import compute_baseline, gps_heading_warnings
 from gnss_ins.baseline.deadreckon import dead_reckon, gate_fixes
-from gnss_ins.calib.config import load_calibrate_config
 from gnss_ins.calib.magcal import MagCalibration
 from gnss_ins.calib.run import calibrate_recording
 from gnss_ins.cli import main
+from gnss_ins.config.baseline import BaselineConfig, load_baseline_config
+from gnss_ins.config.calib import load_calibrate_config
+from gnss_ins.config.sim import load_sim_config
+from gnss_ins.config.smoother import (
+    SmoothConfig,
+    SmootherConfig,
+    load_smooth_config,
+)
 from gnss_ins.errors import ConfigError, InputError, OutputError
 from gnss_ins.fixes import Outage, parse_outage
 from gnss_ins.graph.build import build_problem
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.writer import write_bag
 from gnss_ins.recording import Recording
-from gnss_ins.sim.config import load_sim_config
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, simulate, write_simulation
-from gnss_ins.smoother.config import (
-    SmoothConfig,
-    SmootherConfig,
-    load_smooth_config,
-)
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"

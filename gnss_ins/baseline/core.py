@@ -26,7 +26,6 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gnss_ins.baseline.config import BaselineConfig, GpsConfig
 from gnss_ins.baseline.deadreckon import (
     Alignment,
     Fused,
@@ -73,6 +72,7 @@ from gnss_ins.baseline.yaw import (
     wrap180,
 )
 from gnss_ins.calib.magcal import MagCalibration, magnetic_heading_deg
+from gnss_ins.config.baseline import BaselineConfig, GpsConfig
 from gnss_ins.conventions import NS_PER_S
 from gnss_ins.errors import CalibrationError, InputError
 from gnss_ins.eval.withheld import score_withheld

@@ -19,8 +19,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from gnss_ins.baseline.config import GpsConfig
 from gnss_ins.baseline.yaw import integrate
+from gnss_ins.config.baseline import GpsConfig
 from gnss_ins.conventions import NS_PER_S
 from gnss_ins.errors import InputError
 from gnss_ins.fixes import Outage, parse_outage, usable_fixes

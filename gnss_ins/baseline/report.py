@@ -15,18 +15,18 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gnss_ins.baseline.calibration import CalibrationSource
-from gnss_ins.baseline.config import BaselineConfig
 from gnss_ins.baseline.core import BaselineResult
 from gnss_ins.baseline.deadreckon import interp_rows
 from gnss_ins.baseline.filters import lowpass, lowpass_gain, sample_rate_hz
 from gnss_ins.baseline.yaw import unwrap_deg, wrap180
+from gnss_ins.config.baseline import BaselineConfig
+from gnss_ins.config.smoother import ImuNoise
 from gnss_ins.progress import silent
 from gnss_ins.recording import CIRCLES, Recording
 from gnss_ins.report import figures as fg
 from gnss_ins.report.html import Image, Section, Table, write_report
 from gnss_ins.report.inertial import free_inertial_section
 from gnss_ins.report.reading import reading_section
-from gnss_ins.smoother.config import ImuNoise
 
 FloatArray = NDArray[np.float64]
 

@@ -35,10 +35,10 @@ from numpy.typing import NDArray
 
 from gnss_ins import __version__
 from gnss_ins.baseline.calibration import CalibrationSource, resolve_calibration
-from gnss_ins.baseline.config import BaselineConfig, load_baseline_config, with_time_order
 from gnss_ins.baseline.core import BaselineResult, compute_baseline
 from gnss_ins.baseline.gps import Outage, parse_outage
-from gnss_ins.config import Config, config_to_toml
+from gnss_ins.config.baseline import BaselineConfig, load_baseline_config, with_time_order
+from gnss_ins.config.common import Config, config_to_toml
 from gnss_ins.errors import InputError
 from gnss_ins.heap import frozen_heap
 from gnss_ins.io.export import write_default_exports

@@ -30,7 +30,6 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gnss_ins import __version__
-from gnss_ins.calib.config import CALIB_METHODS, CalibConfig
 from gnss_ins.calib.ellipse import (
     EllipseFit,
     fit_ellipse,
@@ -38,6 +37,7 @@ from gnss_ins.calib.ellipse import (
     fit_min_max,
     spread_ratio,
 )
+from gnss_ins.config.calib import CALIB_METHODS, CalibConfig
 from gnss_ins.errors import CalibrationError, InputError
 from gnss_ins.hac import sandwich_covariance
 from gnss_ins.limits import MAX_FIELD_T

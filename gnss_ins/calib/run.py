@@ -20,9 +20,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gnss_ins.calib.config import CalibConfig, load_calibrate_config
 from gnss_ins.calib.magcal import MagCalibration, calibrate_magnetometer
-from gnss_ins.config import Config, StationaryConfig
+from gnss_ins.config.calib import CalibConfig, load_calibrate_config
+from gnss_ins.config.common import Config, StationaryConfig
 from gnss_ins.conventions import NS_PER_S
 from gnss_ins.errors import CalibrationError, OutputError
 from gnss_ins.geomag import earth_field

@@ -12,7 +12,7 @@ import dataclasses
 from pathlib import Path
 from typing import TypeAlias
 
-from gnss_ins.config import Config, load_config
+from gnss_ins.config.common import Config, load_config
 from gnss_ins.progress import Progress
 from gnss_ins.report.settings import DEFAULT_DPI, FIGURE_FORMATS, FigureSettings
 

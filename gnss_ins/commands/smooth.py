@@ -16,7 +16,7 @@ from gnss_ins.commands.options import (
     progress_of,
     topics,
 )
-from gnss_ins.smoother.config import TRAJECTORY_RATE_HZ
+from gnss_ins.config.smoother import TRAJECTORY_RATE_HZ
 
 
 def add_parser(sub: SubParsers) -> None:

@@ -138,8 +138,8 @@ def add_parser(sub: SubParsers) -> None:
 
 def _options(args: argparse.Namespace, default_smoother: Path | None):  # type: ignore[no-untyped-def]
     """The study's options from the one ``--config`` (a smooth config) and the others."""
-    from gnss_ins.config import Config
-    from gnss_ins.smoother.config import load_smooth_config
+    from gnss_ins.config.common import Config
+    from gnss_ins.config.smoother import load_smooth_config
     from gnss_ins.study.run import StudyOptions
 
     full = load_smooth_config(args.config or default_smoother)

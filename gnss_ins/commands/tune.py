@@ -11,7 +11,7 @@ from gnss_ins.commands.options import SubParsers, add_calib_options, add_read_op
 from gnss_ins.progress import Progress
 
 if TYPE_CHECKING:
-    from gnss_ins.smoother.config import SmootherConfig
+    from gnss_ins.config.smoother import SmootherConfig
 
 
 def add_parser(sub: SubParsers) -> None:
@@ -161,7 +161,7 @@ def tuned_noise_mode(cfg: SmootherConfig, path: Path | None) -> SmootherConfig:
     the scales would undo every σ it tries); the shipped default, "auto", is not asked."""
     from dataclasses import replace
 
-    from gnss_ins.config import read_toml
+    from gnss_ins.config.common import read_toml
 
     written = read_toml(path).get("noise", {}).get("mode") if path is not None else None
     if written == "auto":

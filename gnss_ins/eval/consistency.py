@@ -25,6 +25,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from gnss_ins.config.sim import SimConfig
+from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.conventions import enu_R_flu_from_vn_ypr
 from gnss_ins.eval.metrics import trajectory_at
 from gnss_ins.graph.build import Problem
@@ -43,10 +45,8 @@ from gnss_ins.graph.factors import (
     mag_heading_residual,
 )
 from gnss_ins.series import Trajectory
-from gnss_ins.sim.config import SimConfig
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import as_read, simulate
-from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.smoother.run import smooth_recording
 from gnss_ins.smoother.solve import Solution
 

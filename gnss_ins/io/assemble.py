@@ -36,7 +36,7 @@ from typing import TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from gnss_ins.config import Config
+from gnss_ins.config.common import Config
 from gnss_ins.conventions import GAUSS_TO_TESLA, frd_to_flu
 from gnss_ins.errors import InputError, RawLineError, TimestampError, TopicError
 from gnss_ins.glitches import imu_glitch_mask

@@ -15,7 +15,7 @@ from __future__ import annotations
 from collections.abc import Sequence
 from pathlib import Path
 
-from gnss_ins.config import Config
+from gnss_ins.config.common import Config
 from gnss_ins.errors import InputError, TopicError
 from gnss_ins.io.assemble import ROLE_OPTION, assemble
 from gnss_ins.io.bagread import read_bag

@@ -43,7 +43,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from gnss_ins.smoother.config import ImuNoise
+from gnss_ins.config.smoother import ImuNoise
 
 G_MPS2 = 9.80665
 

@@ -30,7 +30,8 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gnss_ins import __version__
-from gnss_ins.config import Config
+from gnss_ins.config.common import Config
+from gnss_ins.config.smoother import ImuNoise
 from gnss_ins.errors import InputError, OutputError
 from gnss_ins.io.jsonfile import write_json
 from gnss_ins.io.output import write_text_file
@@ -50,7 +51,6 @@ from gnss_ins.recording import (
     reading_summary,
     reading_warnings,
 )
-from gnss_ins.smoother.config import ImuNoise
 from gnss_ins.stationary import stationary_mask
 
 FloatArray = NDArray[np.float64]

@@ -15,11 +15,11 @@ from typing import cast
 import numpy as np
 from numpy.typing import NDArray
 
+from gnss_ins.config.smoother import ImuNoise
 from gnss_ins.noise.allan import AxisFit
 from gnss_ins.noise.inertial import prediction
 from gnss_ins.noise.run import noise_terms
 from gnss_ins.report.html import Section, Table
-from gnss_ins.smoother.config import ImuNoise
 
 LIMITS_M = (2.0, 10.0)
 

@@ -34,8 +34,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from gnss_ins.config.sim import SimConfig
 from gnss_ins.errors import ConfigError
-from gnss_ins.sim.config import SimConfig
 from gnss_ins.sim.scenario import Path, SpeedPlan
 
 FloatArray = NDArray[np.float64]

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import numpy as np
 
+from gnss_ins.config.sim import SimConfig, load_sim_config
 from gnss_ins.io.output import check_folder_target
 from gnss_ins.progress import silent
-from gnss_ins.sim.config import SimConfig, load_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
 
 

@@ -23,8 +23,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from gnss_ins.config.sim import SimConfig
 from gnss_ins.errors import ConfigError
-from gnss_ins.sim.config import SimConfig
 
 FloatArray = NDArray[np.float64]
 

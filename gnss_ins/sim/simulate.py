@@ -49,7 +49,8 @@ from numpy.typing import NDArray
 from scipy.signal import lfilter
 
 from gnss_ins import __version__
-from gnss_ins.config import Config, config_to_toml
+from gnss_ins.config.common import Config, config_to_toml
+from gnss_ins.config.sim import ImuConfig, SimConfig
 from gnss_ins.conventions import (
     GAUSS_TO_TESLA,
     NS_PER_S,
@@ -71,7 +72,6 @@ from gnss_ins.io.trajectory import write_trajectory_csv
 from gnss_ins.io.writer import write_bag
 from gnss_ins.recording import ReadReport, Recording, StreamReport
 from gnss_ins.series import AttitudeSeries, GnssSeries, ImuSeries, MagSeries, Trajectory
-from gnss_ins.sim.config import ImuConfig, SimConfig
 from gnss_ins.sim.kinematics import Kinematics, Motion, point_kinematics
 from gnss_ins.sim.scenario import build_scenario
 

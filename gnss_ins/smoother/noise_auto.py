@@ -123,8 +123,8 @@ from typing import TYPE_CHECKING
 import numpy as np
 from numpy.typing import NDArray
 
+from gnss_ins.config.smoother import SmootherConfig, config_value, scaled_values
 from gnss_ins.errors import ConfigError
-from gnss_ins.smoother.config import SmootherConfig, config_value, scaled_values
 from gnss_ins.smoother.groups import GROUP_KEYS, NOISE_GROUPS
 from gnss_ins.smoother.noise_result import AutoNoise, ChainFit, GroupScale
 from gnss_ins.smoother.redundancy import SEED, HatSolver, LabelledSystem

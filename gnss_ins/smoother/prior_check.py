@@ -19,9 +19,9 @@ from __future__ import annotations
 
 import numpy as np
 
+from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.graph.build import Problem
 from gnss_ins.graph.factors import CALIB
-from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.smoother.noise_auto import SCALE_LIMIT
 from gnss_ins.smoother.noise_result import AutoNoise
 from gnss_ins.smoother.solve import Solution

@@ -22,10 +22,11 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gnss_ins import __version__
-from gnss_ins.baseline.config import GpsConfig
 from gnss_ins.baseline.gps import course_deg
 from gnss_ins.baseline.velocity import gps_speed
 from gnss_ins.baseline.yaw import unwrap_deg, wrap180
+from gnss_ins.config.baseline import GpsConfig
+from gnss_ins.config.smoother import ImuNoise
 from gnss_ins.eval.metrics import trajectory_at
 from gnss_ins.graph.build import Problem
 from gnss_ins.graph.factors import ACCEL_SCALE, CALIB, LATENCY, MOUNT_YAW, PITCH_CENTRE, SLIP
@@ -47,7 +48,6 @@ from gnss_ins.report.inertial import free_inertial_section, outage_rows
 from gnss_ins.report.reading import reading_section
 from gnss_ins.report.settings import FigureSettings
 from gnss_ins.series import Trajectory
-from gnss_ins.smoother.config import ImuNoise
 from gnss_ins.smoother.predict import trajectory_withheld_score, withheld_score
 from gnss_ins.smoother.solve import Solution, antenna_enu
 

@@ -28,6 +28,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.graph.build import Problem
 from gnss_ins.graph.dense import increments
 from gnss_ins.graph.factors import (
@@ -46,7 +47,6 @@ from gnss_ins.graph.factors import (
     nhc_residual,
     nhc_value,
 )
-from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.smoother.linear import BIAS, GNSS_ERROR, POSE, VELOCITY, RowBlock
 
 FloatArray = NDArray[np.float64]

@@ -23,7 +23,13 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gnss_ins import __version__
-from gnss_ins.config import Config, config_to_toml
+from gnss_ins.config.common import Config, config_to_toml
+from gnss_ins.config.smoother import (
+    TRAJECTORY_RATE_HZ,
+    SmoothConfig,
+    SmootherConfig,
+    load_smooth_config,
+)
 from gnss_ins.errors import GnssInsError, InputError, OutputError
 from gnss_ins.eval.metrics import (
     check_overlap,
@@ -72,12 +78,6 @@ from gnss_ins.recording import (
 )
 from gnss_ins.report.settings import FigureSettings
 from gnss_ins.series import Trajectory
-from gnss_ins.smoother.config import (
-    TRAJECTORY_RATE_HZ,
-    SmoothConfig,
-    SmootherConfig,
-    load_smooth_config,
-)
 from gnss_ins.smoother.noise_auto import auto_noise, noise_summary, noise_text, noise_warnings
 from gnss_ins.smoother.predict import trajectory_withheld_score, withheld_score
 from gnss_ins.smoother.prior_check import CALIB_UNITS, prior_warnings
@@ -90,8 +90,8 @@ from gnss_ins.smoother.trajectory import (
 )
 
 if TYPE_CHECKING:
-    from gnss_ins.baseline.config import BaselineConfig
     from gnss_ins.calib.magcal import MagCalibration
+    from gnss_ins.config.baseline import BaselineConfig
 
 FloatArray = NDArray[np.float64]
 

@@ -62,6 +62,7 @@ import gtsam
 import numpy as np
 from numpy.typing import NDArray
 
+from gnss_ins.config.smoother import GnssFactorConfig, SmootherConfig
 from gnss_ins.errors import SolverError
 from gnss_ins.graph.build import Problem
 from gnss_ins.graph.dense import corrected, increments
@@ -75,7 +76,6 @@ from gnss_ins.graph.factors import (
     gnss_residual,
     preintegration_bias,
 )
-from gnss_ins.smoother.config import GnssFactorConfig, SmootherConfig
 from gnss_ins.smoother.linear import (
     BIAS,
     GNSS_ERROR,

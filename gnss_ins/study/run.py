@@ -32,15 +32,15 @@ from typing import Any
 import numpy as np
 
 from gnss_ins import __version__
-from gnss_ins.baseline.config import BaselineConfig
 from gnss_ins.calib.magcal import MagCalibration
-from gnss_ins.config import Config, config_to_dict, dict_to_toml, read_toml
+from gnss_ins.config.baseline import BaselineConfig
+from gnss_ins.config.common import Config, config_to_dict, dict_to_toml, read_toml
+from gnss_ins.config.sim import SimConfig
+from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.errors import InputError, OutputError
 from gnss_ins.io.jsonfile import write_json
 from gnss_ins.io.output import write_text_file
 from gnss_ins.progress import Progress
-from gnss_ins.sim.config import SimConfig
-from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.study.engine import Engine
 from gnss_ins.study.spec import (
     DriveSpec,

@@ -26,14 +26,14 @@ from typing import Any, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
-from gnss_ins.baseline.config import BaselineConfig
 from gnss_ins.calib.magcal import MagCalibration
-from gnss_ins.config import Config, config_to_toml, dataclass_from_dict
+from gnss_ins.config.baseline import BaselineConfig
+from gnss_ins.config.common import Config, config_to_toml, dataclass_from_dict
+from gnss_ins.config.sim import SimConfig
+from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.errors import ConfigError, InputError
 from gnss_ins.eval.withheld import MARGIN_S
 from gnss_ins.recording import Recording
-from gnss_ins.sim.config import SimConfig
-from gnss_ins.smoother.config import SmootherConfig
 
 T = TypeVar("T")
 Value = str | float | int | bool
@@ -148,7 +148,7 @@ def parse_vary(items: Sequence[str]) -> dict[str, list[Value]]:
 
 def read_grid(path: str) -> dict[str, list[Value]]:
     """A sweep's GRID.toml: dotted smoother keys (or nested tables) with lists of values."""
-    from gnss_ins.config import read_toml
+    from gnss_ins.config.common import read_toml
 
     data = read_toml(path)
     out: dict[str, list[Value]] = {}

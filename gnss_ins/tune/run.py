@@ -56,12 +56,12 @@ from typing import Any
 import numpy as np
 
 from gnss_ins import __version__
-from gnss_ins.config import config_to_toml
+from gnss_ins.config.common import config_to_toml
+from gnss_ins.config.smoother import SmootherConfig, config_value
 from gnss_ins.errors import ConfigError, InputError, OutputError
 from gnss_ins.io.output import write_text_file
 from gnss_ins.progress import Progress
 from gnss_ins.recording import reading_dropped, reading_lines, reading_summary, reading_warnings
-from gnss_ins.smoother.config import SmootherConfig, config_value
 from gnss_ins.study.engine import Engine, LocalEngine
 from gnss_ins.study.run import StudyOptions
 from gnss_ins.study.spec import DriveSpec, RunSpec, place_windows

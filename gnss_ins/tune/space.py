@@ -19,8 +19,8 @@ import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 
+from gnss_ins.config.smoother import SmootherConfig, config_value, scaled_values
 from gnss_ins.errors import ConfigError
-from gnss_ins.smoother.config import SmootherConfig, config_value, scaled_values
 from gnss_ins.smoother.groups import CORRELATION_TIME, NOISE_GROUPS
 
 LOG_BOUND = math.log(10.0)

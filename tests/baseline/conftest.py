@@ -8,9 +8,9 @@ from typing import Any
 
 import pytest
 
-from gnss_ins.baseline.config import BaselineConfig
 from gnss_ins.calib.magcal import MagCalibration
 from gnss_ins.calib.run import calibrate_recording
+from gnss_ins.config.baseline import BaselineConfig
 from gnss_ins.io.load import load_recording
 from gnss_ins.recording import Recording
 from tests.baseline.simdata import sim_config, write_sim

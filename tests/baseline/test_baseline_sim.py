@@ -17,12 +17,12 @@ import numpy as np
 import pytest
 
 from gnss_ins.baseline.calibration import resolve_calibration
-from gnss_ins.baseline.config import BaselineConfig
 from gnss_ins.baseline.core import BaselineResult, compute_baseline
 from gnss_ins.baseline.gps import Outage
 from gnss_ins.baseline.run import FIGURES, run_baseline
 from gnss_ins.baseline.yaw import wrap180
 from gnss_ins.calib.magcal import MagCalibration
+from gnss_ins.config.baseline import BaselineConfig
 from gnss_ins.errors import CalibrationError, InputError, OutputError, TopicError
 from gnss_ins.io.trajectory import TRAJECTORY_COLUMNS, read_trajectory_csv
 from gnss_ins.recording import Recording

@@ -7,8 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from gnss_ins.baseline.config import BaselineConfig, load_baseline_config, with_time_order
-from gnss_ins.config import Config, config_to_toml
+from gnss_ins.config.baseline import BaselineConfig, load_baseline_config, with_time_order
+from gnss_ins.config.common import Config, config_to_toml
 from gnss_ins.errors import ConfigError
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
@@ -29,8 +29,8 @@ def _keys(table: dict[str, object], prefix: str = "") -> set[str]:
 @pytest.mark.parametrize(
     ("name", "cls_path"),
     [
-        ("baseline.toml", "gnss_ins.baseline.config.BaselineConfig"),
-        ("smoother.toml", "gnss_ins.smoother.config.SmootherConfig"),
+        ("baseline.toml", "gnss_ins.config.baseline.BaselineConfig"),
+        ("smoother.toml", "gnss_ins.config.smoother.SmootherConfig"),
     ],
 )
 def test_documented_files_hold_every_key(name: str, cls_path: str) -> None:

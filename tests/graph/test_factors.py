@@ -8,6 +8,7 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
+from gnss_ins.config.sim import ScenarioConfig, SimConfig, VehicleConfig
 from gnss_ins.conventions import enu_R_flu_from_vn_ypr
 from gnss_ins.graph.dense import increments, sub_samples
 from gnss_ins.graph.factors import (
@@ -26,7 +27,6 @@ from gnss_ins.graph.factors import (
     nhc_residual,
     wrap_rad,
 )
-from gnss_ins.sim.config import ScenarioConfig, SimConfig, VehicleConfig
 from gnss_ins.sim.kinematics import Kinematics, point_kinematics
 from gnss_ins.sim.scenario import build_scenario
 from tests.sim.strapdown import so3_exp

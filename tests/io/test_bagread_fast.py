@@ -16,7 +16,7 @@ import pytest
 from rosbags.rosbag1 import Writer as Ros1Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
-from gnss_ins.config import Config
+from gnss_ins.config.common import Config
 from gnss_ins.errors import BagError
 from gnss_ins.io import bagread
 from gnss_ins.io.assemble import assemble

@@ -10,7 +10,7 @@ import pytest
 from rosbags.rosbag1 import Writer
 from rosbags.typesys import Stores, get_typestore
 
-from gnss_ins.config import Config, ReadConfig
+from gnss_ins.config.common import Config, ReadConfig
 from gnss_ins.errors import BagError, InputError, RawLineError, TimestampError, TopicError
 from gnss_ins.io.lines import with_checksum
 from gnss_ins.io.load import load_recording

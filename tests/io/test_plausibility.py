@@ -9,7 +9,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gnss_ins.config import Config, ReadConfig
+from gnss_ins.config.common import Config, ReadConfig
 from gnss_ins.errors import InputError
 from gnss_ins.io.csvread import read_csv
 from gnss_ins.io.load import load_recording

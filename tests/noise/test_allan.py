@@ -13,6 +13,8 @@ import numpy as np
 import pytest
 
 from gnss_ins.cli import main
+from gnss_ins.config.sim import SimConfig
+from gnss_ins.config.smoother import ImuNoise, load_smoother_config
 from gnss_ins.noise.allan import AxisFit, combined, fit_axis, segments_of
 from gnss_ins.noise.inertial import (
     G_MPS2,
@@ -22,10 +24,8 @@ from gnss_ins.noise.inertial import (
     time_within_s,
 )
 from gnss_ins.noise.run import RestSegment, analyse, imu_section, imu_toml
-from gnss_ins.sim.config import SimConfig
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
-from gnss_ins.smoother.config import ImuNoise, load_smoother_config
 from tests.drives import Drives
 
 WHITE_TOL = 0.03  # measured ≤ 1.2 % per axis over 4 h (seeds 11, 12)
@@ -285,7 +285,7 @@ def test_the_fit_matches_drive1s_stops(real_dir: Path) -> None:
     makes the whole curve (no jump where short stops drop out), the model with its
     Gauss-Markov humps stays within 1.5× of the curve over τ 0.05-2 s on every axis (the
     four lines alone missed by 3-10×), and the figure's legend names only drawn lines."""
-    from gnss_ins.config import Config
+    from gnss_ins.config.common import Config
     from gnss_ins.noise.run import read_rest
     from gnss_ins.report.allan import allan_figure
 

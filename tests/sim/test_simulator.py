@@ -9,13 +9,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gnss_ins.config import dataclass_from_dict
-from gnss_ins.conventions import GAUSS_TO_TESLA, enu_R_flu_from_vn_ypr, frd_to_flu
-from gnss_ins.errors import ConfigError, OutputError
-from gnss_ins.inspect import format_text, inspect_inputs
-from gnss_ins.io.load import load_recording
-from gnss_ins.io.trajectory import TRAJECTORY_COLUMNS, read_trajectory_csv
-from gnss_ins.sim.config import (
+from gnss_ins.config.common import dataclass_from_dict
+from gnss_ins.config.sim import (
     GnssConfig,
     ImuConfig,
     ScenarioConfig,
@@ -24,6 +19,11 @@ from gnss_ins.sim.config import (
     VehicleConfig,
     load_sim_config,
 )
+from gnss_ins.conventions import GAUSS_TO_TESLA, enu_R_flu_from_vn_ypr, frd_to_flu
+from gnss_ins.errors import ConfigError, OutputError
+from gnss_ins.inspect import format_text, inspect_inputs
+from gnss_ins.io.load import load_recording
+from gnss_ins.io.trajectory import TRAJECTORY_COLUMNS, read_trajectory_csv
 from gnss_ins.sim.kinematics import Kinematics, point_kinematics
 from gnss_ins.sim.run import simulate_command
 from gnss_ins.sim.scenario import build_scenario
@@ -357,7 +357,7 @@ def test_configs_load_and_reject_unknown_keys(tmp_path: Path) -> None:
 
 def test_flu_tesla_output_reads_back_the_same(tmp_path: Path) -> None:
     """A bag in FLU / tesla (ROS conventions) reads to the same series as the FRD / gauss one."""
-    from gnss_ins.sim.config import MagConfig
+    from gnss_ins.config.sim import MagConfig
     from gnss_ins.sim.simulate import write_simulation
 
     base = _cfg("circles", 40.0)

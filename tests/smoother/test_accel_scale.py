@@ -15,11 +15,11 @@ from typing import Any
 import numpy as np
 import pytest
 
+from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.eval.consistency import calibration_truth, without_imu_errors
 from gnss_ins.graph.factors import ACCEL_SCALE
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, as_read, simulate
-from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.smoother.noise_result import AutoNoise, GroupScale
 from gnss_ins.smoother.prior_check import (
     noise_scale_prior_warnings,

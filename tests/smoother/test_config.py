@@ -8,9 +8,9 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gnss_ins.config.smoother import SmootherConfig, load_smoother_config
 from gnss_ins.errors import ConfigError
 from gnss_ins.graph.build import _state_times
-from gnss_ins.smoother.config import SmootherConfig, load_smoother_config
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 

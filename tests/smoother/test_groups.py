@@ -5,7 +5,7 @@ from __future__ import annotations
 import tomllib
 from pathlib import Path
 
-from gnss_ins.smoother.config import SmootherConfig, config_value
+from gnss_ins.config.smoother import SmootherConfig, config_value
 from gnss_ins.smoother.groups import (
     CORRELATION_TIME,
     GROUP_KEYS,

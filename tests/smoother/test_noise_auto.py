@@ -11,7 +11,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
-from gnss_ins.smoother.config import SmootherConfig
+from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.smoother.noise_auto import (
     GROUPS,
     SCALE_LIMIT,
@@ -246,7 +246,7 @@ def test_hat_traces_match_the_exact_hat_matrix(tmp_path: Path) -> None:
 
 @pytest.mark.slow
 def test_smooth_noise_auto_on_a_simulated_drive(sim_drive: Path, tmp_path: Path) -> None:
-    from gnss_ins.smoother.config import SmoothConfig
+    from gnss_ins.config.smoother import SmoothConfig
     from gnss_ins.smoother.run import run_smooth
 
     base = SmoothConfig()
@@ -302,9 +302,9 @@ def test_the_gauss_markov_part_as_configured(sim_drive: Path) -> None:
 
 
 def test_the_config_mode_and_its_override() -> None:
-    from gnss_ins.config import dataclass_from_dict
+    from gnss_ins.config.common import dataclass_from_dict
+    from gnss_ins.config.smoother import SmoothConfig
     from gnss_ins.errors import ConfigError
-    from gnss_ins.smoother.config import SmoothConfig
 
     cfg = dataclass_from_dict(SmoothConfig, {"noise": {"mode": "auto"}}, "t.toml")
     assert cfg.smoother.noise.mode == "auto"
@@ -315,9 +315,9 @@ def test_the_config_mode_and_its_override() -> None:
 
 def _drive1_auto(real_dir: Path, *, estimate_gauss_markov: bool) -> Solution:
     """drive1 smoothed with --noise auto, the magnetometer calibrated from the circles."""
-    from gnss_ins.calib.config import CalibConfig
     from gnss_ins.calib.run import calibrate_recording
-    from gnss_ins.config import Config
+    from gnss_ins.config.calib import CalibConfig
+    from gnss_ins.config.common import Config
     from gnss_ins.io.load import load_recording
     from gnss_ins.smoother.run import mag_model_from, smooth_recording
 

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gnss_ins.config.smoother import NoiseConfig, SmootherConfig, load_smoother_config
 from gnss_ins.errors import InputError, OutputError
 from gnss_ins.eval.metrics import trajectory_errors
 from gnss_ins.graph.build import MagModel
@@ -20,7 +21,6 @@ from gnss_ins.recording import ReadReport, Recording
 from gnss_ins.series import GnssSeries
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, simulate, write_simulation
-from gnss_ins.smoother.config import NoiseConfig, SmootherConfig, load_smoother_config
 from gnss_ins.smoother.run import run_smooth, smooth_recording
 from tests.drives import Drives
 
@@ -391,12 +391,12 @@ def test_magnetometer_calibration_fitted_in_the_graph(tmp_path: Path) -> None:
 
 def test_sixty_second_outage_on_hills_beats_the_baseline_fivefold(tmp_path: Path) -> None:
     """On graded roads the baseline's planar dead reckoning drifts; the graph's does not."""
-    from gnss_ins.baseline.config import BaselineConfig
     from gnss_ins.baseline.core import compute_baseline
     from gnss_ins.baseline.gps import Outage
-    from gnss_ins.calib.config import CalibConfig
     from gnss_ins.calib.run import calibrate_recording
-    from gnss_ins.config import StationaryConfig
+    from gnss_ins.config.baseline import BaselineConfig
+    from gnss_ins.config.calib import CalibConfig
+    from gnss_ins.config.common import StationaryConfig
 
     _, circles_rec = _sim(tmp_path / "c", "circles", 150.0, 7, noiseless=False)
     cal = calibrate_recording(circles_rec, CalibConfig(), StationaryConfig(), ["circles"])

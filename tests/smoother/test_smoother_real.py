@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.io.load import load_recording
-from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.smoother.predict import withheld_score
 from gnss_ins.smoother.run import smooth_recording
 

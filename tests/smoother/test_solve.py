@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gnss_ins.config.smoother import SmootherConfig, load_smoother_config
 from gnss_ins.errors import SolverError
 from gnss_ins.graph.build import Problem, build_problem
 from gnss_ins.graph.factors import ACCEL_SCALE, SLIP, preintegration_bias
@@ -20,7 +21,6 @@ from gnss_ins.series import ImuSeries
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
 from gnss_ins.smoother import solve as S  # noqa: N812 (the solve's names, as GTSAM's X, V)
-from gnss_ins.smoother.config import SmootherConfig, load_smoother_config
 from gnss_ins.smoother.linear import BLOCK_RHS, Layout, Normal, RowBlock, sparse_rows
 from gnss_ins.smoother.run import run_smooth, smooth_recording, solver_warnings
 

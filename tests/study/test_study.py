@@ -15,8 +15,8 @@ from typing import Any
 
 import pytest
 
+from gnss_ins.config.smoother import load_smoother_config
 from gnss_ins.sim.run import resolve_sim_config
-from gnss_ins.smoother.config import load_smoother_config
 from gnss_ins.study.engine import DaskEngine, LocalEngine
 from gnss_ins.study.run import StudyOptions, StudyPlan, plan_montecarlo, run_study
 from gnss_ins.study.spec import DriveSpec, RunSpec
@@ -36,9 +36,9 @@ def rows(folder: Path) -> list[dict[str, str]]:
 @pytest.fixture(scope="module")
 def plan() -> StudyPlan:
     """Monte-Carlo over short city drives, calibrated from a simulated circles drive."""
-    from gnss_ins.calib.config import CalibConfig
     from gnss_ins.calib.run import calibrate_recording
-    from gnss_ins.config import StationaryConfig
+    from gnss_ins.config.calib import CalibConfig
+    from gnss_ins.config.common import StationaryConfig
     from gnss_ins.sim.simulate import as_read
     from tests.drives import simulated
 

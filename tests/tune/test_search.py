@@ -7,8 +7,8 @@ from collections.abc import Mapping, Sequence
 
 import pytest
 
+from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.errors import ConfigError
-from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.tune.search import GRID, run_count, search
 from gnss_ins.tune.space import BY_NAME, PARAMETERS, config_at, parameters, tuned_values
 

@@ -9,9 +9,9 @@ from pathlib import Path
 import pytest
 
 from gnss_ins.cli import main
+from gnss_ins.config.smoother import SmootherConfig, load_smoother_config
 from gnss_ins.errors import ConfigError
 from gnss_ins.sim.run import simulate_command
-from gnss_ins.smoother.config import SmootherConfig, load_smoother_config
 from gnss_ins.tune.run import starting_config
 from gnss_ins.tune.search import run_count
 

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from gnss_ins.config import dataclass_from_dict, read_toml
+from gnss_ins.config.common import dataclass_from_dict, read_toml
 
 SIGNED: dict[str, Any] = {"signed": True}
 

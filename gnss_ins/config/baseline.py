@@ -4,7 +4,7 @@ One file configures ``gnss-ins calibrate`` and ``gnss-ins baseline``. It is a su
 ``configs/default.toml``: the ``[read]`` and ``[stationary]`` sections mean the same there,
 so any file valid for ``inspect`` is valid here. Unknown keys and bad values are
 :class:`~gnss_ins.errors.ConfigError`\\ s naming the file and the key (via
-:func:`gnss_ins.config.dataclass_from_dict`).
+:func:`gnss_ins.config.common.dataclass_from_dict`).
 """
 
 from __future__ import annotations
@@ -14,8 +14,8 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from gnss_ins.calib.config import CalibConfig
-from gnss_ins.config import ReadConfig, StationaryConfig, dataclass_from_dict, read_toml
+from gnss_ins.config.calib import CalibConfig
+from gnss_ins.config.common import ReadConfig, StationaryConfig, dataclass_from_dict, read_toml
 
 
 def span(lo: float, hi: float) -> dict[str, Any]:

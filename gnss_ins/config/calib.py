@@ -10,7 +10,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from gnss_ins.config import ReadConfig, StationaryConfig, dataclass_from_dict, read_toml
+from gnss_ins.config.common import ReadConfig, StationaryConfig, dataclass_from_dict, read_toml
 
 CALIB_METHODS = ("ellipse", "min-max", "ellipsoid")
 

@@ -17,7 +17,7 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
-from gnss_ins.baseline.config import (
+from gnss_ins.config.baseline import (
     BaselineConfig,
     DeadReckoningConfig,
     DynamicsConfig,
@@ -26,8 +26,8 @@ from gnss_ins.baseline.config import (
     VelocityConfig,
     YawConfig,
 )
-from gnss_ins.calib.config import CalibConfig
-from gnss_ins.config import ReadConfig, StationaryConfig, dataclass_from_dict, read_toml
+from gnss_ins.config.calib import CalibConfig
+from gnss_ins.config.common import ReadConfig, StationaryConfig, dataclass_from_dict, read_toml
 
 
 def span(lo: float, hi: float, **more: Any) -> dict[str, Any]:
