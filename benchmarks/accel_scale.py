@@ -28,7 +28,7 @@ import numpy as np
 
 from gnss_ins.config.smoother import SmootherConfig, load_smoother_config
 from gnss_ins.eval.consistency import calibration_truth
-from gnss_ins.graph.factors import ACCEL_SCALE, HARD, XC
+from gnss_ins.factors.residuals import ACCEL_SCALE, HARD, XC
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import as_read, simulate
 from gnss_ins.smoother.run import smooth_recording

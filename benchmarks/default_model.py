@@ -36,7 +36,7 @@ from gnss_ins.config.sim import SimConfig
 from gnss_ins.config.smoother import SmootherConfig, load_smoother_config
 from gnss_ins.eval.consistency import state_consistency
 from gnss_ins.eval.metrics import trajectory_errors
-from gnss_ins.graph.factors import XC
+from gnss_ins.factors.residuals import XC
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import as_read, simulate
 from gnss_ins.smoother.run import smooth_recording

@@ -56,8 +56,8 @@ from gnss_ins.calib.run import calibrate_recording
 from gnss_ins.config.calib import CalibConfig
 from gnss_ins.config.common import Config
 from gnss_ins.config.smoother import SmootherConfig, scaled_values
-from gnss_ins.graph import build, dense
-from gnss_ins.graph.factors import CALIB, LATENCY, PITCH_CENTRE, SLIP, XC
+from gnss_ins.factors import dense, problem
+from gnss_ins.factors.residuals import CALIB, LATENCY, PITCH_CENTRE, SLIP, XC
 from gnss_ins.io.load import load_recording
 from gnss_ins.recording import Recording
 from gnss_ins.smoother.run import mag_model_from, smooth_recording
@@ -148,7 +148,7 @@ def _task(
     rec, cal = _CACHE["drive"]
     _CACHE["lag"] = LAG_S.get(variant, 0.0)
     _CACHE["window"] = WINDOW.get(variant, 1.0)
-    for module in (dense, build):  # the states' and the sub-samples' rates
+    for module in (dense, problem):  # the states' and the sub-samples' rates
         setattr(module, "window_mean", _lagged_window_mean)  # noqa: B010 (mypy: not exported)
     change_rec, change_cfg = VARIANTS[variant]
     cfg = scaled_values(SmootherConfig(), scale)

@@ -19,7 +19,7 @@ from pathlib import Path
 
 from gnss_ins.config.smoother import load_smoother_config
 from gnss_ins.eval.consistency import pooled, simulated_consistency
-from gnss_ins.graph.factors import CALIB
+from gnss_ins.factors.residuals import CALIB
 
 SIM_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "smoother-sim.toml"
 

@@ -20,8 +20,8 @@ from gnss_ins.calib.run import calibrate_recording
 from gnss_ins.config.calib import CalibConfig
 from gnss_ins.config.common import Config
 from gnss_ins.config.smoother import SmootherConfig
-from gnss_ins.graph.build import MagModel
-from gnss_ins.graph.factors import SLIP, XC
+from gnss_ins.factors.problem import MagModel
+from gnss_ins.factors.residuals import SLIP, XC
 from gnss_ins.io.load import load_recording
 from gnss_ins.recording import Recording
 from gnss_ins.sim.run import resolve_sim_config

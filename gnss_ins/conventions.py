@@ -136,6 +136,18 @@ def mount_yaw_pitch_deg(car_R_imu: NDArray[np.float64]) -> tuple[float, float]:
     return yaw, pitch
 
 
+def mount_matrix(yaw_rad: float, pitch_rad: float) -> NDArray[np.float64]:
+    """M = (Rz(yaw)·Ry(pitch))ᵀ: IMU-frame vectors to vehicle axes (the estimators' mounting).
+
+    Yaw and pitch in radians as :func:`mount_yaw_pitch_deg` reads them back.
+    """
+    cy, sy, cp, sp = np.cos(yaw_rad), np.sin(yaw_rad), np.cos(pitch_rad), np.sin(pitch_rad)
+    Rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
+    Ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
+    out: NDArray[np.float64] = (Rz @ Ry).T
+    return out
+
+
 def heading_deg_from_enu_yaw(enu_yaw_rad: ArrayLike) -> NDArray[np.float64]:
     """Heading (degrees clockwise from north, [0, 360)) from ENU yaw (rad, CCW from east)."""
     return np.mod(90.0 - np.degrees(np.asarray(enu_yaw_rad, dtype=np.float64)), 360.0)

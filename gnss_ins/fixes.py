@@ -4,7 +4,7 @@ A fix is *usable* when it has a finite latitude and longitude and a fix quality 
 ``min_fix_quality`` (GGA quality: 0 no fix, 1 GPS, 2 DGPS, 4/5 RTK; a NavSatFix status of
 −1, NO_FIX, reads as quality 0). A recording that does not say (``FIX_UNKNOWN``, −1) is
 given the benefit of the doubt. The baseline (:mod:`gnss_ins.baseline.gps`) and the
-smoother (:mod:`gnss_ins.graph.build`) both call :func:`usable_fixes` and count what it
+smoother (:mod:`gnss_ins.factors.problem`) both call :func:`usable_fixes` and count what it
 leaves out.
 
 An outage window ``START_S:DURATION_S`` withholds the usable fixes whose receive stamps

@@ -27,8 +27,8 @@ from gnss_ins.config.smoother import (
     load_smooth_config,
 )
 from gnss_ins.errors import ConfigError, InputError, OutputError
+from gnss_ins.factors.problem import build_problem
 from gnss_ins.fixes import Outage, parse_outage
-from gnss_ins.graph.build import build_problem
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.writer import write_bag
 from gnss_ins.recording import Recording

@@ -6,7 +6,7 @@ drive). Here:
 
 * states: east, north (the IMU position, from the marginal's ENU σ) and heading (the IMU's
   x axis) at every state, RMS(e/σ) per component;
-* calibration: each unknown of :data:`gnss_ins.graph.factors.CALIB` against its true value
+* calibration: each unknown of :data:`gnss_ins.factors.residuals.CALIB` against its true value
   from ``truth.json``: the antenna in the IMU's axes, the latency, x_c, the rear-axle slip
   (0 for drives simulated before it existed), the pitch centre (0: the simulated body
   pitches with the road's grade only, about the rear axle), the mounting in the
@@ -29,8 +29,8 @@ from gnss_ins.config.sim import SimConfig
 from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.conventions import enu_R_flu_from_vn_ypr
 from gnss_ins.eval.metrics import trajectory_at
-from gnss_ins.graph.build import Problem
-from gnss_ins.graph.factors import (
+from gnss_ins.factors.problem import Problem
+from gnss_ins.factors.residuals import (
     ACCEL_SCALE,
     ARM,
     CALIB,

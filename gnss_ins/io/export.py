@@ -52,7 +52,7 @@ Formats (:data:`FORMATS`):
 Frames (:data:`FRAMES`): ``imu_link`` the IMU (the estimators' body); ``base_link`` the car
 (REP 105): the rear-axle centre — the centre of rotation x_c behind the IMU along the car's
 forward axis, at the IMU's height — with the car's heading (the IMU turned by the estimated
-mounting yaw and pitch: :func:`gnss_ins.graph.factors.mount_matrix`); ``antenna`` the GNSS
+mounting yaw and pitch: :func:`gnss_ins.conventions.mount_matrix`); ``antenna`` the GNSS
 antenna (the IMU + the estimated lever arm, the IMU's attitude). The baseline estimates no
 lever arm and no mounting pitch (0).
 
@@ -141,7 +141,7 @@ class Mount:
 
     def car_R_imu(self) -> FloatArray:
         """IMU (FLU) vectors to car axes: the smoother's mounting matrix."""
-        from gnss_ins.graph.factors import mount_matrix
+        from gnss_ins.conventions import mount_matrix
 
         return mount_matrix(math.radians(self.yaw_deg), math.radians(self.pitch_deg))
 

@@ -62,7 +62,7 @@ To GTSAM: ``PreintegrationParams`` takes continuous-time covariances, gyroscopeC
 N_g²·I (rad²/s²/Hz), accelerometerCovariance = N_a²·I, biasOmegaCovariance = K_g²·I and
 biasAccCovariance = K_a²·I (per second: a bias increment over Δt has variance K²·Δt). The
 smoother config stores N and K themselves (``gyro_noise_density_radps_rthz = N_g``,
-``gyro_bias_walk_radps_rts = K_g``, ...), and :mod:`gnss_ins.graph.build` squares them.
+``gyro_bias_walk_radps_rts = K_g``, ...), and :mod:`gnss_ins.factors.problem` squares them.
 """
 
 from __future__ import annotations

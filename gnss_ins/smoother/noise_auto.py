@@ -130,7 +130,7 @@ from gnss_ins.smoother.noise_result import AutoNoise, ChainFit, GroupScale
 from gnss_ins.smoother.redundancy import SEED, HatSolver, LabelledSystem
 
 if TYPE_CHECKING:
-    from gnss_ins.graph.build import MagModel, Problem
+    from gnss_ins.factors.problem import MagModel, Problem
     from gnss_ins.smoother.linear import Layout, Normal, RowBlock
     from gnss_ins.smoother.rows import Point
 

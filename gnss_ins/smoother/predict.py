@@ -33,7 +33,7 @@ from gnss_ins.eval.withheld import (
     score_trajectory,
     score_withheld,
 )
-from gnss_ins.graph.build import Problem
+from gnss_ins.factors.problem import Problem
 from gnss_ins.series import Trajectory
 from gnss_ins.smoother.linear import GNSS_ERROR
 from gnss_ins.smoother.solve import Solution, antenna_enu

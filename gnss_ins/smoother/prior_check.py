@@ -5,7 +5,7 @@ prior is wrong (drive1's z accelerometer bias at its prior's edge was a scale er
 model had no unknown for). :func:`prior_warning` is the one rule; it is applied to
 
 * every calibration unknown the run estimates (prior mean and marginal prior σ of
-  :func:`gnss_ins.graph.build.calib_prior_information`);
+  :func:`gnss_ins.factors.problem.calib_prior_information`);
 * the IMU bias, accelerometer and gyro per axis, at every state against the first state's
   prior (N(0, accel_bias_prior_mps2²) and N(the rest estimate, gyro_bias_prior_radps²)):
   the state farthest out is named;
@@ -20,8 +20,8 @@ from __future__ import annotations
 import numpy as np
 
 from gnss_ins.config.smoother import SmootherConfig
-from gnss_ins.graph.build import Problem
-from gnss_ins.graph.factors import CALIB
+from gnss_ins.factors.problem import Problem
+from gnss_ins.factors.residuals import CALIB
 from gnss_ins.smoother.noise_auto import SCALE_LIMIT
 from gnss_ins.smoother.noise_result import AutoNoise
 from gnss_ins.smoother.solve import Solution

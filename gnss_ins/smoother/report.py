@@ -28,8 +28,8 @@ from gnss_ins.baseline.yaw import unwrap_deg, wrap180
 from gnss_ins.config.baseline import GpsConfig
 from gnss_ins.config.smoother import ImuNoise
 from gnss_ins.eval.metrics import trajectory_at
-from gnss_ins.graph.build import Problem
-from gnss_ins.graph.factors import ACCEL_SCALE, CALIB, LATENCY, MOUNT_YAW, PITCH_CENTRE, SLIP
+from gnss_ins.factors.problem import Problem
+from gnss_ins.factors.residuals import ACCEL_SCALE, CALIB, LATENCY, MOUNT_YAW, PITCH_CENTRE, SLIP
 from gnss_ins.progress import silent
 from gnss_ins.recording import CIRCLES
 from gnss_ins.report.comparison import (

@@ -3,7 +3,7 @@ r"""The project's factors over a whole drive: robust cost and whitened rows, sta
 Pure numpy (no gtsam): the rows are :class:`~gnss_ins.smoother.linear.RowBlock` s of
 the drive's linear system (:mod:`gnss_ins.smoother.solve` adds GTSAM's IMU factors). At
 a :class:`Point` (every variable of the drive as arrays) each factor of
-:mod:`gnss_ins.graph.factors` is evaluated for all its instants at once:
+:mod:`gnss_ins.factors.residuals` is evaluated for all its instants at once:
 
 * GNSS, one per used fix: r = antenna − z + e, whitened by σ = (σ_h, σ_h, σ_v), Huber
   on the whitened norm s: ρ(s) = ½s² (s ≤ k), k s − ½k² (s > k);
@@ -29,9 +29,9 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gnss_ins.config.smoother import SmootherConfig
-from gnss_ins.graph.build import Problem
-from gnss_ins.graph.dense import increments
-from gnss_ins.graph.factors import (
+from gnss_ins.factors.dense import increments
+from gnss_ins.factors.problem import Problem
+from gnss_ins.factors.residuals import (
     ACCEL_BIAS,
     ACCEL_SCALE,
     ARM,
@@ -62,7 +62,7 @@ class Point:
     p: FloatArray  # (N, 3) IMU position, ENU (m)
     v: FloatArray  # (N, 3) IMU velocity, ENU (m/s)
     bias: FloatArray  # (N, 6) accelerometer (m/s²), gyro (rad/s)
-    calib: FloatArray  # (N_CALIB,) see gnss_ins.graph.factors.CALIB
+    calib: FloatArray  # (N_CALIB,) see gnss_ins.factors.residuals.CALIB
     gnss_error: FloatArray  # (N, 3) correlated GNSS error (m; zero when not modelled)
 
 
@@ -99,7 +99,7 @@ def gnss_sigma(cfg: SmootherConfig) -> FloatArray:
 
 def antenna_at_states(pb: Problem, point: Point, idx: IntArray) -> FloatArray:
     """The predicted antenna (ENU) at the fix instants of states ``idx`` (the one prediction,
-    :func:`gnss_ins.graph.factors.antenna_enu`, with the rate and acceleration at the state)."""
+    :func:`gnss_ins.factors.residuals.antenna_enu`, with the rate and acceleration at the state)."""
     R = point.R[idx]
     c = point.calib
     omega, accel = imu_rate_and_acceleration(
@@ -163,7 +163,7 @@ def evaluate(
 
     ``correlated``: the GNSS rows include the GNSS error state e (its column block).
     ``sub_increments``: the IMU increments to the non-holonomic sub-samples at the point's
-    biases (:func:`gnss_ins.graph.dense.corrected`); None integrates them here.
+    biases (:func:`gnss_ins.factors.dense.corrected`); None integrates them here.
     ``jacobians``: False gives the cost alone (no rows), for a trial point.
     """
     R, p, v, bias, c = point.R, point.p, point.v, point.bias, point.calib

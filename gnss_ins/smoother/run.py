@@ -38,10 +38,8 @@ from gnss_ins.eval.metrics import (
     trajectory_errors,
 )
 from gnss_ins.eval.run import load_truth
-from gnss_ins.fixes import Outage
-from gnss_ins.geomag import earth_field
-from gnss_ins.graph.build import MagModel, Problem, build_problem
-from gnss_ins.graph.factors import (
+from gnss_ins.factors.problem import MagModel, Problem, build_problem
+from gnss_ins.factors.residuals import (
     ACCEL_SCALE,
     ARM,
     CALIB,
@@ -55,6 +53,8 @@ from gnss_ins.graph.factors import (
     XC,
     soft_iron_correction,
 )
+from gnss_ins.fixes import Outage
+from gnss_ins.geomag import earth_field
 from gnss_ins.heap import frozen_heap
 from gnss_ins.io.export import write_default_exports
 from gnss_ins.io.jsonfile import write_json, write_summary

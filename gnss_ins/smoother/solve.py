@@ -2,7 +2,7 @@ r"""The solve: Levenberg-Marquardt over the drive's factor graph, driven from Py
 
 Variables: per state i the IMU pose X_i (Pose3), velocity V_i and bias B_i (ConstantBias:
 accelerometer, gyro) and, when the GNSS error is modelled, its correlated part E_i (a
-3-vector at every state); one calibration vector C (:data:`gnss_ins.graph.factors.CALIB`).
+3-vector at every state); one calibration vector C (:data:`gnss_ins.factors.residuals.CALIB`).
 
 Factors:
 
@@ -64,9 +64,9 @@ from numpy.typing import NDArray
 
 from gnss_ins.config.smoother import GnssFactorConfig, SmootherConfig
 from gnss_ins.errors import SolverError
-from gnss_ins.graph.build import Problem
-from gnss_ins.graph.dense import corrected, increments
-from gnss_ins.graph.factors import (
+from gnss_ins.factors.dense import corrected, increments
+from gnss_ins.factors.problem import Problem
+from gnss_ins.factors.residuals import (
     ACCEL_BIAS,
     ACCEL_SCALE,
     ARM,
@@ -184,7 +184,7 @@ class Solution:
 
 def antenna_enu(pb: Problem, sol: Solution, idx: IntArray) -> FloatArray:
     """The smoothed antenna (ENU) at the fix instants of states ``idx``: the factor's own
-    prediction (:func:`gnss_ins.graph.factors.antenna_enu`)."""
+    prediction (:func:`gnss_ins.factors.residuals.antenna_enu`)."""
     return antenna_at_states(pb, sol.point, idx)
 
 

@@ -2,7 +2,7 @@ r"""The smoothed trajectory: the states as a :class:`Trajectory`, and the pose b
 
 States sit at the fixes (1 Hz); ``smooth --rate HZ`` writes the trajectory at HZ. Between
 state i (time t_i) and state i+1, the pose at τ comes from state i through the IMU
-increments ΔR(τ), ΔV(τ) of :mod:`gnss_ins.graph.dense` (the propagation the
+increments ΔR(τ), ΔV(τ) of :mod:`gnss_ins.factors.dense` (the propagation the
 non-holonomic rows use, with state i's optimised bias):
 
 .. math::
@@ -52,9 +52,9 @@ from gnss_ins.conventions import (
     vn_ypr_from_enu_R_flu,
 )
 from gnss_ins.errors import ConfigError
-from gnss_ins.graph.build import Problem
-from gnss_ins.graph.dense import propagate, so3_exp, sub_samples
-from gnss_ins.graph.factors import ACCEL_SCALE, preintegration_bias
+from gnss_ins.factors.dense import propagate, so3_exp, sub_samples
+from gnss_ins.factors.problem import Problem
+from gnss_ins.factors.residuals import ACCEL_SCALE, preintegration_bias
 from gnss_ins.io.trajectory import output_grid
 from gnss_ins.series import ImuSeries, Trajectory
 from gnss_ins.smoother.solve import Solution

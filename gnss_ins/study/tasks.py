@@ -37,7 +37,7 @@ from gnss_ins.series import Trajectory
 from gnss_ins.study.spec import DriveSpec, RunSpec, first_message_ns
 
 if TYPE_CHECKING:  # gtsam is imported by the workers only when they smooth
-    from gnss_ins.graph.build import Problem
+    from gnss_ins.factors.problem import Problem
     from gnss_ins.smoother.solve import Solution
 
 CACHE_SIZE = 2  # drives kept per worker process
@@ -203,7 +203,7 @@ def _truth_metrics(
 
 
 def _run_smoother(spec: RunSpec, drive: Drive) -> dict[str, Any]:
-    from gnss_ins.graph.factors import ARM, HARD, LATENCY, XC
+    from gnss_ins.factors.residuals import ARM, HARD, LATENCY, XC
     from gnss_ins.smoother.run import mag_model_from, smooth_recording
 
     cfg = spec.smoother

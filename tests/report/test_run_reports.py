@@ -20,7 +20,7 @@ from typing import Any
 import numpy as np
 import pytest
 
-from gnss_ins.graph.factors import CALIB
+from gnss_ins.factors.residuals import CALIB
 from gnss_ins.io.jsonfile import SUMMARY_KEYS, json_text
 from gnss_ins.report.settings import FigureSettings
 from gnss_ins.sim.run import resolve_sim_config

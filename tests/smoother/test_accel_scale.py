@@ -17,7 +17,7 @@ import pytest
 
 from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.eval.consistency import calibration_truth, without_imu_errors
-from gnss_ins.graph.factors import ACCEL_SCALE
+from gnss_ins.factors.residuals import ACCEL_SCALE
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, as_read, simulate
 from gnss_ins.smoother.noise_result import AutoNoise, GroupScale

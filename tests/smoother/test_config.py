@@ -10,7 +10,7 @@ import pytest
 
 from gnss_ins.config.smoother import SmootherConfig, load_smoother_config
 from gnss_ins.errors import ConfigError
-from gnss_ins.graph.build import _state_times
+from gnss_ins.factors.problem import _state_times
 
 CONFIGS = Path(__file__).resolve().parents[2] / "configs"
 
@@ -59,7 +59,7 @@ def test_state_times_hold_every_fix_and_fill_gaps(rate_hz: float) -> None:
 
 
 def test_calibration_warnings_flag_implausible_and_unobserved_values() -> None:
-    from gnss_ins.graph.factors import N_CALIB
+    from gnss_ins.factors.residuals import N_CALIB
     from gnss_ins.smoother.run import calibration_warnings
 
     c = np.zeros(N_CALIB)

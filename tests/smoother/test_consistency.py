@@ -15,7 +15,7 @@ import numpy as np
 import pytest
 
 from gnss_ins.eval.consistency import pooled, simulated_consistency
-from gnss_ins.graph.factors import CALIB
+from gnss_ins.factors.residuals import CALIB
 from tests.smoother.test_smoother import SIM_CFG
 
 SEEDS = (1, 2, 3, 4)

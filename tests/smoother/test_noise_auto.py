@@ -213,7 +213,7 @@ def sim_drive(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_hat_traces_match_the_exact_hat_matrix(tmp_path: Path) -> None:
-    from gnss_ins.graph.build import build_problem
+    from gnss_ins.factors.problem import build_problem
     from gnss_ins.io.load import load_recording
     from gnss_ins.sim.run import resolve_sim_config
     from gnss_ins.sim.simulate import simulate, write_simulation

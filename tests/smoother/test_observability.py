@@ -7,7 +7,7 @@ import dataclasses
 import numpy as np
 import pytest
 
-from gnss_ins.graph.factors import CALIB
+from gnss_ins.factors.residuals import CALIB
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import as_read, simulate
 from gnss_ins.smoother.run import (

@@ -16,7 +16,7 @@ import dataclasses
 
 import pytest
 
-from gnss_ins.graph.factors import PITCH_CENTRE, XC
+from gnss_ins.factors.residuals import PITCH_CENTRE, XC
 from gnss_ins.recording import Recording
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import as_read, simulate

@@ -13,8 +13,8 @@ import pytest
 from gnss_ins.config.smoother import NoiseConfig, SmootherConfig, load_smoother_config
 from gnss_ins.errors import InputError, OutputError
 from gnss_ins.eval.metrics import trajectory_errors
-from gnss_ins.graph.build import MagModel
-from gnss_ins.graph.factors import XC
+from gnss_ins.factors.problem import MagModel
+from gnss_ins.factors.residuals import XC
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.trajectory import TRAJECTORY_COLUMNS, read_trajectory_csv
 from gnss_ins.recording import ReadReport, Recording
@@ -371,7 +371,7 @@ def test_comparison_with_the_baseline_and_report(tmp_path: Path, drives: Drives)
 @pytest.mark.slow
 def test_magnetometer_calibration_fitted_in_the_graph(tmp_path: Path) -> None:
     """No calib.json: the hard iron and the soft iron's shape come out of the graph."""
-    from gnss_ins.graph.factors import soft_iron_correction
+    from gnss_ins.factors.residuals import soft_iron_correction
 
     r, rec = _sim(tmp_path, "city", 600.0, 3, noiseless=False)
     _, sol, _, _ = smooth_recording(

@@ -13,8 +13,8 @@ import pytest
 
 from gnss_ins.config.smoother import SmootherConfig, load_smoother_config
 from gnss_ins.errors import SolverError
-from gnss_ins.graph.build import Problem, build_problem
-from gnss_ins.graph.factors import ACCEL_SCALE, SLIP, preintegration_bias
+from gnss_ins.factors.problem import Problem, build_problem
+from gnss_ins.factors.residuals import ACCEL_SCALE, SLIP, preintegration_bias
 from gnss_ins.io.load import load_recording
 from gnss_ins.recording import Recording
 from gnss_ins.series import ImuSeries
@@ -389,7 +389,7 @@ def test_an_awkward_drive_returns_its_solution_and_its_sigma(
     write_simulation(simulate(resolve_sim_config("city", duration_s=duration_s, seed=5)), tmp_path)
     cfg = dataclasses.replace(SIM_CFG, noise=dataclasses.replace(SIM_CFG.noise, mode=mode))
     # The drive with GNSS in its first 30 s only creeps to its minimum: 39 iterations before
-    # the state rows' rate was averaged like the sub-samples' (gnss_ins.graph.build), 42
+    # the state rows' rate was averaged like the sub-samples' (gnss_ins.factors.problem), 42
     # after; this test is about its σ, the iteration limit has its own test.
     cfg = dataclasses.replace(cfg, solver=dataclasses.replace(cfg.solver, max_iterations=60))
     rec = load_recording([tmp_path / "drive.bag"])

@@ -11,8 +11,8 @@ from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.conventions import enu_R_flu_from_vn_ypr
 from gnss_ins.errors import ConfigError
 from gnss_ins.eval.metrics import trajectory_at
-from gnss_ins.graph.build import MagModel, Problem, build_problem
-from gnss_ins.graph.factors import N_CALIB
+from gnss_ins.factors.problem import MagModel, Problem, build_problem
+from gnss_ins.factors.residuals import N_CALIB
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.trajectory import output_grid
 from gnss_ins.recording import Recording

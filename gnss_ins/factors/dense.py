@@ -18,7 +18,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from gnss_ins.graph.factors import Increments, skew
+from gnss_ins.factors.residuals import Increments, skew
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]

@@ -75,6 +75,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
+from gnss_ins.conventions import mount_matrix
+
 FloatArray = NDArray[np.float64]
 IndexArray = NDArray[np.intp] | NDArray[np.bool_]
 
@@ -129,15 +131,6 @@ def skew(v: FloatArray) -> FloatArray:
 
 def _mv(M: FloatArray, v: FloatArray) -> FloatArray:
     out: FloatArray = (M @ v[..., None])[..., 0]
-    return out
-
-
-def mount_matrix(yaw_rad: float, pitch_rad: float) -> FloatArray:
-    """M = (Rz(yaw)·Ry(pitch))ᵀ: IMU-frame vectors to vehicle axes."""
-    cy, sy, cp, sp = np.cos(yaw_rad), np.sin(yaw_rad), np.cos(pitch_rad), np.sin(pitch_rad)
-    Rz = np.array([[cy, -sy, 0.0], [sy, cy, 0.0], [0.0, 0.0, 1.0]])
-    Ry = np.array([[cp, 0.0, sp], [0.0, 1.0, 0.0], [-sp, 0.0, cp]])
-    out: FloatArray = (Rz @ Ry).T
     return out
 
 
@@ -277,7 +270,7 @@ def nhc_residual(
 
     ω = ω_m − b_g (``bias`` (N,6): accel, gyro); the lateral row holds the rear axle's slip
     k·a_lat (module docstring). ω_m should be a rate averaged over a fraction of a second
-    (:func:`gnss_ins.graph.dense.window_mean`): vibration in one sample is an error in the
+    (:func:`gnss_ins.factors.dense.window_mean`): vibration in one sample is an error in the
     variables ω and u_x·ω that x_c and k are fitted on, and biases both.
     """
     n = len(v)

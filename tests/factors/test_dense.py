@@ -6,8 +6,8 @@ import gtsam
 import numpy as np
 import pytest
 
-from gnss_ins.graph.build import _preintegrate
-from gnss_ins.graph.dense import corrected, increments, so3_exp, so3_right_jacobian, sub_samples
+from gnss_ins.factors.dense import corrected, increments, so3_exp, so3_right_jacobian, sub_samples
+from gnss_ins.factors.problem import _preintegrate
 
 NO_SCALE = np.zeros(3)
 

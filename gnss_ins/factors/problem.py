@@ -28,11 +28,8 @@ from numpy.typing import NDArray
 from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.conventions import NS_PER_S, normal_gravity_mps2
 from gnss_ins.errors import InputError
-from gnss_ins.fixes import Outage, outside_imu_span, usable_fixes
-from gnss_ins.gaps import gnss_coverage_warnings, refuse_long_gaps, thin_to_rate
-from gnss_ins.geo import LocalFrame
-from gnss_ins.graph.dense import SubSamples, sub_samples, window_mean
-from gnss_ins.graph.factors import (
+from gnss_ins.factors.dense import SubSamples, sub_samples, window_mean
+from gnss_ins.factors.residuals import (
     ACCEL_SCALE,
     ARM,
     HARD,
@@ -45,6 +42,9 @@ from gnss_ins.graph.factors import (
     XC,
     wrap_rad,
 )
+from gnss_ins.fixes import Outage, outside_imu_span, usable_fixes
+from gnss_ins.gaps import gnss_coverage_warnings, refuse_long_gaps, thin_to_rate
+from gnss_ins.geo import LocalFrame
 from gnss_ins.noise.inertial import BRIDGE_LIMIT_M, bridge_time_s
 from gnss_ins.outage import check_within_drive
 from gnss_ins.recording import Recording

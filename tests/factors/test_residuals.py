@@ -9,9 +9,9 @@ import numpy as np
 import pytest
 
 from gnss_ins.config.sim import ScenarioConfig, SimConfig, VehicleConfig
-from gnss_ins.conventions import enu_R_flu_from_vn_ypr
-from gnss_ins.graph.dense import increments, sub_samples
-from gnss_ins.graph.factors import (
+from gnss_ins.conventions import enu_R_flu_from_vn_ypr, mount_matrix
+from gnss_ins.factors.dense import increments, sub_samples
+from gnss_ins.factors.residuals import (
     ACCEL_SCALE,
     N_CALIB,
     PITCH_CENTRE,
@@ -22,7 +22,6 @@ from gnss_ins.graph.factors import (
     gnss_residual,
     imu_rate_and_acceleration,
     mag_heading_residual,
-    mount_matrix,
     nhc_between_residual,
     nhc_residual,
     wrap_rad,
