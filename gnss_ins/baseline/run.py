@@ -286,7 +286,7 @@ def write_run_folder(
 ) -> list[Path]:
     """Write every file of the run folder into ``stage``; returns their paths. ``progress``
     gets a line per figure and for the exports."""
-    from gnss_ins.baseline.report import write_figures, write_html
+    from gnss_ins.report.baseline import write_figures, write_html
 
     say = progress or silent
     (stage / "figures").mkdir(parents=True, exist_ok=True)

@@ -905,7 +905,7 @@ def _report_and_exports(
 ) -> None:
     """The figures and report.html, then summary.json and the default exports (which read
     it), each stage's time into the summary's timings."""
-    from gnss_ins.smoother.report import write_smoother_report
+    from gnss_ins.report.smoother import write_smoother_report
 
     timings = summary["timings_s"]
     say("drawing the figures and the report")
