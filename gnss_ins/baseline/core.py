@@ -26,6 +26,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
+from gnss_ins.allan.inertial import BRIDGE_LIMIT_M, bridge_time_s
 from gnss_ins.baseline.deadreckon import (
     Alignment,
     Fused,
@@ -81,7 +82,6 @@ from gnss_ins.gaps import gnss_coverage_warnings, refuse_long_gaps
 from gnss_ins.geo import LocalFrame
 from gnss_ins.geomag import earth_field
 from gnss_ins.io.trajectory import output_grid
-from gnss_ins.noise.inertial import BRIDGE_LIMIT_M, bridge_time_s
 from gnss_ins.outage import check_within_drive, empty_window_warnings
 from gnss_ins.recording import Recording
 from gnss_ins.series import Trajectory

@@ -58,7 +58,7 @@ def add_parser(sub: SubParsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gnss_ins.noise.run import run_allan
+    from gnss_ins.runs.allan import run_allan
 
     res = run_allan(
         args.files,

@@ -25,6 +25,7 @@ import gtsam
 import numpy as np
 from numpy.typing import NDArray
 
+from gnss_ins.allan.inertial import BRIDGE_LIMIT_M, bridge_time_s
 from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.conventions import NS_PER_S, normal_gravity_mps2
 from gnss_ins.errors import InputError
@@ -45,7 +46,6 @@ from gnss_ins.factors.residuals import (
 from gnss_ins.fixes import Outage, outside_imu_span, usable_fixes
 from gnss_ins.gaps import gnss_coverage_warnings, refuse_long_gaps, thin_to_rate
 from gnss_ins.geo import LocalFrame
-from gnss_ins.noise.inertial import BRIDGE_LIMIT_M, bridge_time_s
 from gnss_ins.outage import check_within_drive
 from gnss_ins.recording import Recording
 from gnss_ins.stationary import stationary_mask

@@ -10,7 +10,7 @@ from collections.abc import Sequence
 import numpy as np
 from matplotlib.figure import Figure
 
-from gnss_ins.noise.allan import AxisFit
+from gnss_ins.allan.deviation import AxisFit
 from gnss_ins.report.figures import new_figure
 
 _COLORS = ("tab:red", "tab:green", "tab:blue")

@@ -1,8 +1,8 @@
 """The reports' free-inertial section: predicted time within 2 m / 10 m beside the outages'.
 
-The prediction is :func:`gnss_ins.noise.inertial.prediction` of the IMU noise model (the
+The prediction is :func:`gnss_ins.allan.inertial.prediction` of the IMU noise model (the
 Allan terms of ``gnss-ins allan`` where given, else the config's ``[imu]`` values, through
-:func:`gnss_ins.noise.run.noise_terms`). The measured time of an outage run is the time
+:func:`gnss_ins.allan.model.noise_terms`). The measured time of an outage run is the time
 from the outage's start until its error at the withheld fixes first exceeds the limit
 ("> D s" when it never does within the outage's D seconds).
 """
@@ -15,10 +15,10 @@ from typing import cast
 import numpy as np
 from numpy.typing import NDArray
 
+from gnss_ins.allan.deviation import AxisFit
+from gnss_ins.allan.inertial import prediction
+from gnss_ins.allan.model import noise_terms
 from gnss_ins.config.smoother import ImuNoise
-from gnss_ins.noise.allan import AxisFit
-from gnss_ins.noise.inertial import prediction
-from gnss_ins.noise.run import noise_terms
 from gnss_ins.report.html import Section, Table
 
 LIMITS_M = (2.0, 10.0)

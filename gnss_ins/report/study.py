@@ -7,8 +7,8 @@ detail figures, the failures and the plan (each drive's path once).
   run's median over its withheld fixes) against the outage duration, every run's point per
   estimator and the median over runs as a line; beside them the physics: the 1-σ
   horizontal error of free inertial navigation with the smoother's IMU noise model
-  (:func:`gnss_ins.noise.inertial.horizontal_error_m`) and the same IMU held to the road by
-  the non-holonomic constraint (:func:`gnss_ins.noise.inertial.horizontal_error_nhc_m`, at
+  (:func:`gnss_ins.allan.inertial.horizontal_error_m`) and the same IMU held to the road by
+  the non-holonomic constraint (:func:`gnss_ins.allan.inertial.horizontal_error_nhc_m`, at
   the drives' median moving speed).
 * :func:`duration_table`: per estimator and duration the median over runs, the worst fix
   (the largest error at any withheld fix of any run), the runs, and error/σ (the RMS of
@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gnss_ins.noise.inertial import (
+from gnss_ins.allan.inertial import (
     ImuNoiseTerms,
     horizontal_error_m,
     horizontal_error_nhc_m,
@@ -508,7 +508,7 @@ def _duration_sections(
     physics = (
         f"Grey: the 1-σ horizontal error of the smoother's IMU noise model alone (free "
         f"inertial, dashed) and held to the road by the non-holonomic constraint (dotted, "
-        f"at the drives' median moving speed {speed:.1f} m/s; gnss_ins/noise/inertial.py)."
+        f"at the drives' median moving speed {speed:.1f} m/s; gnss_ins/allan/inertial.py)."
         if terms is not None
         else "No IMU noise model given: the free-inertial bounds are not drawn."
     )

@@ -397,7 +397,7 @@ def run_study(
     if reading:
         write_json(reading_path, reading)
         files.append(reading_path)
-    from gnss_ins.noise.run import noise_terms
+    from gnss_ins.allan.model import noise_terms
     from gnss_ins.report.study import write_study_report
 
     speeds = [p.get("moving_speed_mps") for p in plan.info.get("placement", [])]

@@ -4,8 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from gnss_ins.allan.inertial import ImuNoiseTerms, time_within_s
 from gnss_ins.config.smoother import ImuNoise
-from gnss_ins.noise.inertial import ImuNoiseTerms, time_within_s
 from gnss_ins.report.html import render_report
 from gnss_ins.report.inertial import free_inertial_section, measured_time_within_s, outage_rows
 

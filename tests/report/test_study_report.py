@@ -15,7 +15,7 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 
-from gnss_ins.noise.inertial import ImuNoiseTerms, horizontal_error_m, horizontal_error_nhc_m
+from gnss_ins.allan.inertial import ImuNoiseTerms, horizontal_error_m, horizontal_error_nhc_m
 from gnss_ins.report.study import duration_table, write_study_report
 from tests.report.test_run_reports import CHECK_IMAGES, _browser, _chromium
 

@@ -138,7 +138,7 @@ def prediction(
         "budget_at_first_limit_m": budget(terms, first),
         "bias_included": bool(terms.gyro_bias_radps > 0 or terms.accel_bias_mps2 > 0),
         "model": "1-σ horizontal radius; white noise, bias walk and residual bias "
-        "(gnss_ins/noise/inertial.py)",
+        "(gnss_ins/allan/inertial.py)",
     }
 
 

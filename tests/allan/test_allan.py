@@ -12,18 +12,18 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gnss_ins.cli import main
-from gnss_ins.config.sim import SimConfig
-from gnss_ins.config.smoother import ImuNoise, load_smoother_config
-from gnss_ins.noise.allan import AxisFit, combined, fit_axis, segments_of
-from gnss_ins.noise.inertial import (
+from gnss_ins.allan.deviation import AxisFit, combined, fit_axis, segments_of
+from gnss_ins.allan.inertial import (
     G_MPS2,
     ImuNoiseTerms,
     horizontal_error_m,
     horizontal_error_nhc_m,
     time_within_s,
 )
-from gnss_ins.noise.run import RestSegment, analyse, imu_section, imu_toml
+from gnss_ins.allan.model import RestSegment, analyse, imu_section, imu_toml
+from gnss_ins.cli import main
+from gnss_ins.config.sim import SimConfig
+from gnss_ins.config.smoother import ImuNoise, load_smoother_config
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
 from tests.drives import Drives
@@ -285,8 +285,8 @@ def test_the_fit_matches_drive1s_stops(real_dir: Path) -> None:
     makes the whole curve (no jump where short stops drop out), the model with its
     Gauss-Markov humps stays within 1.5× of the curve over τ 0.05-2 s on every axis (the
     four lines alone missed by 3-10×), and the figure's legend names only drawn lines."""
+    from gnss_ins.allan.model import read_rest
     from gnss_ins.config.common import Config
-    from gnss_ins.noise.run import read_rest
     from gnss_ins.report.allan import allan_figure
 
     drive = real_dir / "freecode23-2024-03-24" / "drive1" / "drive1.bag"
@@ -333,7 +333,7 @@ def test_a_hump_the_four_lines_cannot_draw_is_fitted_and_a_poor_fit_warned() -> 
 def test_the_command_says_each_axis_and_the_report(tmp_path: Path) -> None:
     """Hours at rest take seconds per axis: a progress line before each, and before the
     figures and the report (the command is never silent for long)."""
-    from gnss_ins.noise.run import run_allan
+    from gnss_ins.runs.allan import run_allan
 
     write_simulation(simulate(static_config(300.0, 5)), tmp_path / "rest")
     lines: list[str] = []
