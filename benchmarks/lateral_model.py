@@ -52,7 +52,7 @@ from typing import Any
 
 import numpy as np
 
-from gnss_ins.calib.run import calibrate_recording
+from gnss_ins.calib.drive import calibrate_recording
 from gnss_ins.config.calib import CalibConfig
 from gnss_ins.config.common import Config
 from gnss_ins.config.smoother import SmootherConfig, scaled_values

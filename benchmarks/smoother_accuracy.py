@@ -25,8 +25,8 @@ import numpy as np
 
 from gnss_ins.baseline.core import compute_baseline
 from gnss_ins.baseline.gps import Outage
+from gnss_ins.calib.drive import calibrate_recording
 from gnss_ins.calib.magcal import MagCalibration
-from gnss_ins.calib.run import calibrate_recording
 from gnss_ins.config.baseline import BaselineConfig
 from gnss_ins.config.calib import CalibConfig
 from gnss_ins.config.common import StationaryConfig

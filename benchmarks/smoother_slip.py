@@ -16,7 +16,7 @@ import argparse
 import dataclasses
 from pathlib import Path
 
-from gnss_ins.calib.run import calibrate_recording
+from gnss_ins.calib.drive import calibrate_recording
 from gnss_ins.config.calib import CalibConfig
 from gnss_ins.config.common import Config
 from gnss_ins.config.smoother import SmootherConfig

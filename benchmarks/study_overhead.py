@@ -36,7 +36,7 @@ SIM_SMOOTHER = Path(__file__).resolve().parents[1] / "configs" / "smoother-sim.t
 
 def circles_calibration() -> MagCalibration:
     """The magnetometer calibrated from a simulated circles drive (as a user would)."""
-    from gnss_ins.calib.run import calibrate_recording
+    from gnss_ins.calib.drive import calibrate_recording
     from gnss_ins.config.calib import CalibConfig
     from gnss_ins.config.common import StationaryConfig
     from gnss_ins.sim.run import resolve_sim_config

@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from gnss_ins.calib.run import calibrate_recording
+from gnss_ins.calib.drive import calibrate_recording
 from gnss_ins.config.calib import CalibConfig
 from gnss_ins.config.common import Config
 from gnss_ins.config.smoother import SmootherConfig

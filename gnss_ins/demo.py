@@ -21,9 +21,9 @@ from pathlib import Path
 
 import numpy as np
 
-from gnss_ins.calib.run import run_calibrate
 from gnss_ins.io.output import check_folder_target, output_error
 from gnss_ins.progress import silent
+from gnss_ins.runs.calibrate import run_calibrate
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
 from gnss_ins.smoother.run import run_smooth

@@ -15,8 +15,8 @@ import pytest
 
 from gnss_ins.baseline.core import compute_baseline, gps_heading_warnings
 from gnss_ins.baseline.deadreckon import dead_reckon, gate_fixes
+from gnss_ins.calib.drive import calibrate_recording
 from gnss_ins.calib.magcal import MagCalibration
-from gnss_ins.calib.run import calibrate_recording
 from gnss_ins.cli import main
 from gnss_ins.config.baseline import BaselineConfig, load_baseline_config
 from gnss_ins.config.calib import load_calibrate_config

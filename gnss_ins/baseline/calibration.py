@@ -9,8 +9,8 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
+from gnss_ins.calib.drive import calibrate_circles, calibrate_recording
 from gnss_ins.calib.magcal import MagCalibration, load_calibration
-from gnss_ins.calib.run import calibrate_circles, calibrate_recording
 from gnss_ins.config.baseline import BaselineConfig
 from gnss_ins.config.common import Config
 from gnss_ins.errors import InputError

@@ -43,7 +43,7 @@ def add_parser(sub: SubParsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gnss_ins.calib.run import run_calibrate
+    from gnss_ins.runs.calibrate import run_calibrate
 
     result = run_calibrate(
         args.files,

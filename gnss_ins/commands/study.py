@@ -153,7 +153,7 @@ def _options(args: argparse.Namespace, default_smoother: Path | None):  # type: 
 
         cal, source = load_calibration(args.calib), f"{args.calib}"
     elif args.calib_from:
-        from gnss_ins.calib.run import calibrate_circles
+        from gnss_ins.calib.drive import calibrate_circles
         from gnss_ins.io.load import load_recording
 
         circles = load_recording(

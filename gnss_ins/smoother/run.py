@@ -785,7 +785,7 @@ def _magnetometer(
         return mag_model_from(mc, cfg, f"{calib} ({mc.method})"), None
     if not calib_from:
         return None, None
-    from gnss_ins.calib.run import calibrate_circles
+    from gnss_ins.calib.drive import calibrate_circles
 
     circles = load_recording(list(calib_from), rcfg, msg_dirs, topics, require=("imu",))
     mc = calibrate_circles(circles, full.calib, rcfg.stationary, [str(c) for c in calib_from])

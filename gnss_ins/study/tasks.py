@@ -235,7 +235,7 @@ def _run_baseline(spec: RunSpec, drive: Drive) -> dict[str, Any]:
     cal = spec.calibration
     if cal is None:  # the drive calibrates itself (the baseline's reported fallback)
         if not drive.self_calibration:
-            from gnss_ins.calib.run import calibrate_recording
+            from gnss_ins.calib.drive import calibrate_recording
 
             sources = [str(s) for s in drive.rec.report.sources]
             drive.self_calibration.append(

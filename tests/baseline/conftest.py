@@ -8,8 +8,8 @@ from typing import Any
 
 import pytest
 
+from gnss_ins.calib.drive import calibrate_recording
 from gnss_ins.calib.magcal import MagCalibration
-from gnss_ins.calib.run import calibrate_recording
 from gnss_ins.config.baseline import BaselineConfig
 from gnss_ins.io.load import load_recording
 from gnss_ins.recording import Recording

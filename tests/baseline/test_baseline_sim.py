@@ -198,7 +198,7 @@ def test_run_folder_is_not_overwritten(
     with pytest.raises(OutputError, match=r"not empty.*--overwrite"):
         run_baseline([sim_city[0]], out)
     cal = tmp_path / "calib.json"
-    from gnss_ins.calib.run import run_calibrate
+    from gnss_ins.runs.calibrate import run_calibrate
 
     run_calibrate([sim_circles_bl[0]], cal)
     # --overwrite replaces previous run folders only: a folder of one's own files is kept.

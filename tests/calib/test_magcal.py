@@ -17,9 +17,9 @@ from gnss_ins.calib.magcal import (
     magnetic_heading_deg,
     wrap_deg,
 )
-from gnss_ins.calib.run import run_calibrate
 from gnss_ins.config.calib import CalibConfig
 from gnss_ins.errors import CalibrationError, InputError, OutputError
+from gnss_ins.runs.calibrate import run_calibrate
 from tests.baseline.simdata import sim_config, write_sim
 
 H_T = 19.6e-6
@@ -314,7 +314,7 @@ def test_calibration_sigma_matches_the_errors_on_simulated_circles(tmp_path: Pat
     the simulator's truth on 8 circles drives of 150 s (its slow field disturbance on):
     error/σ is about 1. Measured over 12 seeds: RMS 1.22 over the five parameters (hard iron
     1.81 / 1.49, soft iron 0.72 / 1.02 / 0.67), 68 % of |error/σ| below 1."""
-    from gnss_ins.calib.run import calibrate_recording
+    from gnss_ins.calib.drive import calibrate_recording
     from gnss_ins.config.calib import CalibConfig
     from gnss_ins.config.common import Config
     from gnss_ins.io.load import load_recording

@@ -315,7 +315,7 @@ def test_the_config_mode_and_its_override() -> None:
 
 def _drive1_auto(real_dir: Path, *, estimate_gauss_markov: bool) -> Solution:
     """drive1 smoothed with --noise auto, the magnetometer calibrated from the circles."""
-    from gnss_ins.calib.run import calibrate_recording
+    from gnss_ins.calib.drive import calibrate_recording
     from gnss_ins.config.calib import CalibConfig
     from gnss_ins.config.common import Config
     from gnss_ins.io.load import load_recording

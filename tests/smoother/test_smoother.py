@@ -393,7 +393,7 @@ def test_sixty_second_outage_on_hills_beats_the_baseline_fivefold(tmp_path: Path
     """On graded roads the baseline's planar dead reckoning drifts; the graph's does not."""
     from gnss_ins.baseline.core import compute_baseline
     from gnss_ins.baseline.gps import Outage
-    from gnss_ins.calib.run import calibrate_recording
+    from gnss_ins.calib.drive import calibrate_recording
     from gnss_ins.config.baseline import BaselineConfig
     from gnss_ins.config.calib import CalibConfig
     from gnss_ins.config.common import StationaryConfig

@@ -36,7 +36,7 @@ def rows(folder: Path) -> list[dict[str, str]]:
 @pytest.fixture(scope="module")
 def plan() -> StudyPlan:
     """Monte-Carlo over short city drives, calibrated from a simulated circles drive."""
-    from gnss_ins.calib.run import calibrate_recording
+    from gnss_ins.calib.drive import calibrate_recording
     from gnss_ins.config.calib import CalibConfig
     from gnss_ins.config.common import StationaryConfig
     from gnss_ins.sim.simulate import as_read
