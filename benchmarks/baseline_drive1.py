@@ -17,9 +17,9 @@ from pathlib import Path
 
 import numpy as np
 
-from gnss_ins.baseline.run import run_baseline
 from gnss_ins.calib.ellipse import fit_ellipse
 from gnss_ins.io.load import load_recording
+from gnss_ins.runs.baseline import run_baseline
 from gnss_ins.runs.calibrate import run_calibrate
 
 DEFAULT_DATA = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"

@@ -725,7 +725,7 @@ def _span_text(t_s: FloatArray) -> str:
 
 def gps_heading_warnings(n: dict[str, Any], gcfg: GpsConfig) -> list[str]:
     """Warnings for suspect GPS use and headings (x_c, mounting and latency:
-    :func:`gnss_ins.baseline.run.baseline_warnings`)."""
+    :func:`gnss_ins.runs.baseline.baseline_warnings`)."""
     out: list[str] = []
     g = n["gps"]
     available = g["valid"] - g["withheld_by_outages"] - g.get("outside_imu_span", 0)

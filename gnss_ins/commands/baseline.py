@@ -50,7 +50,7 @@ def add_parser(sub: SubParsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gnss_ins.baseline.run import run_baseline
+    from gnss_ins.runs.baseline import run_baseline
 
     result = run_baseline(
         args.files,

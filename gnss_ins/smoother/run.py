@@ -861,7 +861,7 @@ def _baseline_beside(
 ) -> tuple[Trajectory, dict[str, Any], float] | str:
     """The baseline on the same recording into ``stage/baseline``: its trajectory, summary
     and time, or why it could not run (a failure to write is raised)."""
-    from gnss_ins.baseline.run import run_baseline
+    from gnss_ins.runs.baseline import run_baseline
 
     say("running the complementary baseline on the same data")
     t = time.perf_counter()

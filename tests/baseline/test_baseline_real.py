@@ -16,12 +16,12 @@ from typing import Any
 import numpy as np
 import pytest
 
-from gnss_ins.baseline.run import FIGURES
 from gnss_ins.calib.ellipse import fit_ellipse
 from gnss_ins.calib.magcal import load_calibration
 from gnss_ins.cli import main
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.trajectory import TRAJECTORY_COLUMNS, read_trajectory_csv
+from gnss_ins.runs.baseline import FIGURES
 
 pytestmark = pytest.mark.real
 

@@ -19,13 +19,13 @@ import pytest
 from gnss_ins.baseline.calibration import resolve_calibration
 from gnss_ins.baseline.core import BaselineResult, compute_baseline
 from gnss_ins.baseline.gps import Outage
-from gnss_ins.baseline.run import FIGURES, run_baseline
 from gnss_ins.baseline.yaw import wrap180
 from gnss_ins.calib.magcal import MagCalibration
 from gnss_ins.config.baseline import BaselineConfig
 from gnss_ins.errors import CalibrationError, InputError, OutputError, TopicError
 from gnss_ins.io.trajectory import TRAJECTORY_COLUMNS, read_trajectory_csv
 from gnss_ins.recording import Recording
+from gnss_ins.runs.baseline import FIGURES, run_baseline
 from gnss_ins.series import GnssSeries, ImuSeries, MagSeries, Trajectory
 
 X_C_TOL_M = 0.02  # |x_c − 0.30|: 0.2949-0.3007 m (SE 0.0014-0.013) over seeds 1-5
