@@ -31,7 +31,7 @@ from gnss_ins.eval.consistency import calibration_truth
 from gnss_ins.factors.residuals import ACCEL_SCALE, HARD, XC
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import as_read, simulate
-from gnss_ins.smoother.run import smooth_recording
+from gnss_ins.smoother.drive import smooth_recording
 
 SIM_TOML = Path(__file__).resolve().parents[1] / "configs" / "smoother-sim.toml"
 HELD = (1e-8, 1e-8, 1e-8)  # the prior σ that holds the scale at zero

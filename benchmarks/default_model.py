@@ -39,7 +39,7 @@ from gnss_ins.eval.metrics import trajectory_errors
 from gnss_ins.factors.residuals import XC
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import as_read, simulate
-from gnss_ins.smoother.run import smooth_recording
+from gnss_ins.smoother.drive import smooth_recording
 
 SHIPPED = Path(__file__).resolve().parents[1] / "configs" / "smoother.toml"
 SLIP_S = 0.03

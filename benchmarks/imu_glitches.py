@@ -25,7 +25,7 @@ from gnss_ins.eval.metrics import trajectory_errors
 from gnss_ins.io.load import load_recording
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, simulate, write_simulation
-from gnss_ins.smoother.run import smooth_recording
+from gnss_ins.smoother.drive import smooth_recording
 
 
 def run(result: SimResult, bag: Path, scfg: SmootherConfig, glitches: str) -> dict[str, float]:

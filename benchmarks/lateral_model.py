@@ -60,7 +60,7 @@ from gnss_ins.factors import dense, problem
 from gnss_ins.factors.residuals import CALIB, LATENCY, PITCH_CENTRE, SLIP, XC
 from gnss_ins.io.load import load_recording
 from gnss_ins.recording import Recording
-from gnss_ins.smoother.run import mag_model_from, smooth_recording
+from gnss_ins.smoother.drive import mag_model_from, smooth_recording
 from gnss_ins.study.tasks import _make_drive, smoother_withheld
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real"

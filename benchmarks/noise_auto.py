@@ -34,7 +34,7 @@ from gnss_ins.eval.consistency import state_consistency
 from gnss_ins.eval.run import load_truth
 from gnss_ins.io.load import load_recording
 from gnss_ins.sim.run import simulate_command
-from gnss_ins.smoother.run import smooth_recording
+from gnss_ins.smoother.drive import smooth_recording
 from gnss_ins.study.engine import LocalEngine
 from gnss_ins.study.run import StudyOptions
 from gnss_ins.study.spec import DriveSpec

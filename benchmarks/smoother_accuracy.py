@@ -35,7 +35,7 @@ from gnss_ins.config.smoother import SmootherConfig, load_smoother_config
 from gnss_ins.eval.metrics import trajectory_errors
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import as_read, simulate
-from gnss_ins.smoother.run import mag_model_from, smooth_recording
+from gnss_ins.smoother.drive import mag_model_from, smooth_recording
 
 SIM_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "smoother-sim.toml"
 

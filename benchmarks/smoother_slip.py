@@ -26,7 +26,7 @@ from gnss_ins.io.load import load_recording
 from gnss_ins.recording import Recording
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import as_read, simulate
-from gnss_ins.smoother.run import mag_model_from, smooth_recording
+from gnss_ins.smoother.drive import mag_model_from, smooth_recording
 
 REAL = Path(__file__).resolve().parents[2] / "shared" / "data" / "real" / "freecode23-2024-03-24"
 SLIP_S = 0.03

@@ -22,7 +22,7 @@ from gnss_ins.errors import GnssInsError
 from gnss_ins.io.load import load_recording
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
-from gnss_ins.smoother.run import smooth_recording
+from gnss_ins.smoother.drive import smooth_recording
 
 DRIVES = {  # name: (duration s, noiseless, GNSS rate Hz, outage (start, length) or None)
     "60 s": (60.0, False, 1.0, None),

@@ -74,7 +74,7 @@ def load() -> str:
 def smoothing_time_300s() -> float:
     from gnss_ins.sim.run import resolve_sim_config
     from gnss_ins.sim.simulate import as_read, simulate
-    from gnss_ins.smoother.run import smooth_recording
+    from gnss_ins.smoother.drive import smooth_recording
 
     rec = as_read(simulate(resolve_sim_config("city", duration_s=300.0, seed=1)))
     cfg = load_smoother_config(SIM_SMOOTHER)

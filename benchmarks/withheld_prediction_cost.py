@@ -17,8 +17,8 @@ from pathlib import Path
 
 from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.sim.run import simulate_command
+from gnss_ins.smoother.drive import smooth_recording
 from gnss_ins.smoother.predict import withheld_predictive
-from gnss_ins.smoother.run import smooth_recording
 from gnss_ins.study.spec import DriveSpec
 from gnss_ins.study.tasks import load_drive
 

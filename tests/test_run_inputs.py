@@ -505,7 +505,7 @@ def test_dead_reckoning_end_and_max_errors_agree(
 def test_smoother_says_when_it_left_out_many_fixes() -> None:
     from types import SimpleNamespace
 
-    from gnss_ins.smoother.run import _rejected_warnings
+    from gnss_ins.smoother.drive import _rejected_warnings
 
     pb = SimpleNamespace(fix_used=np.ones(100, dtype=bool))
     none = SimpleNamespace(fix_rejected=np.zeros(100, dtype=bool))

@@ -79,7 +79,7 @@ def add_parser(sub: SubParsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from gnss_ins.fixes import parse_outage
-    from gnss_ins.smoother.run import run_smooth
+    from gnss_ins.runs.smooth import run_smooth
 
     res = run_smooth(
         args.files,

@@ -47,7 +47,7 @@ from gnss_ins.factors.residuals import (
 from gnss_ins.series import Trajectory
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import as_read, simulate
-from gnss_ins.smoother.run import smooth_recording
+from gnss_ins.smoother.drive import smooth_recording
 from gnss_ins.smoother.solve import Solution
 
 FloatArray = NDArray[np.float64]

@@ -204,7 +204,7 @@ def _truth_metrics(
 
 def _run_smoother(spec: RunSpec, drive: Drive) -> dict[str, Any]:
     from gnss_ins.factors.residuals import ARM, HARD, LATENCY, XC
-    from gnss_ins.smoother.run import mag_model_from, smooth_recording
+    from gnss_ins.smoother.drive import mag_model_from, smooth_recording
 
     cfg = spec.smoother
     mag = None

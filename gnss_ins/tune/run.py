@@ -212,7 +212,7 @@ def held_out(
     pooled into one score and consistency, the truth errors averaged over the runs."""
     from gnss_ins.eval.metrics import trajectory_errors
     from gnss_ins.eval.withheld import WithheldScore
-    from gnss_ins.smoother.run import mag_model_from, smooth_recording
+    from gnss_ins.smoother.drive import mag_model_from, smooth_recording
     from gnss_ins.study.tasks import smoother_withheld
 
     drive = load_drive(drive_spec)

@@ -26,8 +26,8 @@ from gnss_ins.eval.run import load_truth, run_eval
 from gnss_ins.geo import LocalFrame
 from gnss_ins.io.export import Mount, Track, export_run, frame_track, read_run, truth_path
 from gnss_ins.io.trajectory import read_trajectory_csv
+from gnss_ins.runs.smooth import run_smooth
 from gnss_ins.series import Trajectory
-from gnss_ins.smoother.run import run_smooth
 from tests.drives import Drives
 
 KML = {"kml": "http://www.opengis.net/kml/2.2", "gx": "http://www.google.com/kml/ext/2.2"}

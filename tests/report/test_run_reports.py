@@ -24,9 +24,9 @@ from gnss_ins.factors.residuals import CALIB
 from gnss_ins.io.jsonfile import SUMMARY_KEYS, json_text
 from gnss_ins.report.settings import FigureSettings
 from gnss_ins.report.smoother import correlations, write_smoother_report
+from gnss_ins.runs.smooth import SmoothResult, run_smooth, smooth_text
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
-from gnss_ins.smoother.run import SmoothResult, run_smooth, smooth_text
 
 OUTAGE = (80.0, 20.0)
 SIM_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "smoother-sim.toml"

@@ -18,15 +18,16 @@ import pytest
 from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.eval.consistency import calibration_truth, without_imu_errors
 from gnss_ins.factors.residuals import ACCEL_SCALE
+from gnss_ins.runs.smooth import run_smooth
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, as_read, simulate
+from gnss_ins.smoother.drive import _estimated, smooth_recording
 from gnss_ins.smoother.noise_result import AutoNoise, GroupScale
 from gnss_ins.smoother.prior_check import (
     noise_scale_prior_warnings,
     prior_warning,
     prior_warnings,
 )
-from gnss_ins.smoother.run import _estimated, run_smooth, smooth_recording
 from tests.smoother.test_smoother import SIM_CFG
 
 SIM_TOML = Path(__file__).resolve().parents[2] / "configs" / "smoother-sim.toml"

@@ -60,7 +60,7 @@ def test_state_times_hold_every_fix_and_fill_gaps(rate_hz: float) -> None:
 
 def test_calibration_warnings_flag_implausible_and_unobserved_values() -> None:
     from gnss_ins.factors.residuals import N_CALIB
-    from gnss_ins.smoother.run import calibration_warnings
+    from gnss_ins.smoother.drive import calibration_warnings
 
     c = np.zeros(N_CALIB)
     c[0:3] = [0.3, 0.0, 0.5]

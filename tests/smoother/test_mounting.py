@@ -10,7 +10,7 @@ import pytest
 from gnss_ins.eval.metrics import trajectory_at
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import as_read, simulate
-from gnss_ins.smoother.run import smooth_recording
+from gnss_ins.smoother.drive import smooth_recording
 from tests.smoother.test_smoother import SIM_CFG
 
 MOUNT_TOL_DEG = 0.1  # measured: within 0.07° over seeds 1-3 at ±5° yaw, 3° pitch

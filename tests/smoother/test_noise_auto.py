@@ -247,7 +247,7 @@ def test_hat_traces_match_the_exact_hat_matrix(tmp_path: Path) -> None:
 @pytest.mark.slow
 def test_smooth_noise_auto_on_a_simulated_drive(sim_drive: Path, tmp_path: Path) -> None:
     from gnss_ins.config.smoother import SmoothConfig
-    from gnss_ins.smoother.run import run_smooth
+    from gnss_ins.runs.smooth import run_smooth
 
     base = SmoothConfig()
     config = dataclasses.replace(
@@ -289,7 +289,7 @@ def test_the_gauss_markov_part_as_configured(sim_drive: Path) -> None:
     """``[noise] estimate_gauss_markov = false`` (the default): the Gauss-Markov σ and τ stay
     the config's."""
     from gnss_ins.io.load import load_recording
-    from gnss_ins.smoother.run import smooth_recording
+    from gnss_ins.smoother.drive import smooth_recording
 
     cfg = SmootherConfig()
     assert not cfg.noise.estimate_gauss_markov
@@ -319,7 +319,7 @@ def _drive1_auto(real_dir: Path, *, estimate_gauss_markov: bool) -> Solution:
     from gnss_ins.config.calib import CalibConfig
     from gnss_ins.config.common import Config
     from gnss_ins.io.load import load_recording
-    from gnss_ins.smoother.run import mag_model_from, smooth_recording
+    from gnss_ins.smoother.drive import mag_model_from, smooth_recording
 
     team = real_dir / "freecode23-2024-03-24"
     circles = [team / "circles" / "circle_imu.bag", team / "circles" / "circle_gps.bag"]
@@ -480,7 +480,7 @@ def test_gauss_markov_sigma_and_tau_on_a_simulated_drive(tmp_path: Path) -> None
     from gnss_ins.io.load import load_recording
     from gnss_ins.sim.run import resolve_sim_config
     from gnss_ins.sim.simulate import simulate, write_simulation
-    from gnss_ins.smoother.run import smooth_recording
+    from gnss_ins.smoother.drive import smooth_recording
 
     sim = resolve_sim_config("city", duration_s=600.0, seed=5)
     gnss = dataclasses.replace(

@@ -10,7 +10,7 @@ import pytest
 from gnss_ins.factors.residuals import CALIB
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import as_read, simulate
-from gnss_ins.smoother.run import (
+from gnss_ins.smoother.drive import (
     OBSERVABILITY_LIMIT,
     PRIOR_IS_THE_SPECIFICATION,
     calibration_correlations,

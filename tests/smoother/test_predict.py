@@ -14,8 +14,8 @@ import pytest
 
 from gnss_ins.config.smoother import SmootherConfig, load_smoother_config
 from gnss_ins.sim.run import simulate_command
+from gnss_ins.smoother.drive import smooth_recording
 from gnss_ins.smoother.predict import withheld_predictive
-from gnss_ins.smoother.run import smooth_recording
 from gnss_ins.study.spec import DriveSpec
 from gnss_ins.study.tasks import Drive, load_drive, smoother_withheld
 from gnss_ins.tune.run import folds

@@ -21,7 +21,7 @@ from gnss_ins.factors.residuals import CALIB, N_CALIB, SLIP, XC
 from gnss_ins.recording import Recording
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, as_read, simulate
-from gnss_ins.smoother.run import (
+from gnss_ins.smoother.drive import (
     OBSERVABILITY_LIMIT,
     calibration_correlations,
     calibration_warnings,

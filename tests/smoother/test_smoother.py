@@ -18,10 +18,11 @@ from gnss_ins.factors.residuals import XC
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.trajectory import TRAJECTORY_COLUMNS, read_trajectory_csv
 from gnss_ins.recording import ReadReport, Recording
+from gnss_ins.runs.smooth import run_smooth
 from gnss_ins.series import GnssSeries
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, simulate, write_simulation
-from gnss_ins.smoother.run import run_smooth, smooth_recording
+from gnss_ins.smoother.drive import smooth_recording
 from tests.drives import Drives
 
 

@@ -9,8 +9,8 @@ import pytest
 
 from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.io.load import load_recording
+from gnss_ins.smoother.drive import smooth_recording
 from gnss_ins.smoother.predict import withheld_score
-from gnss_ins.smoother.run import smooth_recording
 
 
 @pytest.mark.slow
@@ -38,7 +38,7 @@ def test_drive1_outage_and_calibration(real_dir: Path) -> None:
 @pytest.mark.real
 def test_drive1_outage_beats_the_baseline(real_dir: Path, tmp_path: Path) -> None:
     """The whole command, as a user runs it: calibrated from the circles, baseline alongside."""
-    from gnss_ins.smoother.run import run_smooth
+    from gnss_ins.runs.smooth import run_smooth
 
     team = real_dir / "freecode23-2024-03-24"
     res = run_smooth(

@@ -17,12 +17,13 @@ from gnss_ins.factors.problem import Problem, build_problem
 from gnss_ins.factors.residuals import ACCEL_SCALE, SLIP, preintegration_bias
 from gnss_ins.io.load import load_recording
 from gnss_ins.recording import Recording
+from gnss_ins.runs.smooth import run_smooth
 from gnss_ins.series import ImuSeries
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
 from gnss_ins.smoother import solve as S  # noqa: N812 (the solve's names, as GTSAM's X, V)
+from gnss_ins.smoother.drive import smooth_recording, solver_warnings
 from gnss_ins.smoother.linear import BLOCK_RHS, Layout, Normal, RowBlock, sparse_rows
-from gnss_ins.smoother.run import run_smooth, smooth_recording, solver_warnings
 
 SIM_CFG = load_smoother_config(
     Path(__file__).resolve().parents[2] / "configs" / "smoother-sim.toml"

@@ -18,7 +18,7 @@ from gnss_ins.io.trajectory import output_grid
 from gnss_ins.recording import Recording
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, simulate, write_simulation
-from gnss_ins.smoother.run import smooth_recording
+from gnss_ins.smoother.drive import smooth_recording
 from gnss_ins.smoother.solve import Solution
 from gnss_ins.smoother.trajectory import grid_trajectory, rate_trajectory
 
@@ -165,7 +165,7 @@ def test_both_estimators_write_one_grid(tmp_path: Path) -> None:
     """trajectory.csv of the smoother and of its baseline share their stamps (--rate 20);
     states.csv keeps the states."""
     from gnss_ins.io.trajectory import read_trajectory_csv
-    from gnss_ins.smoother.run import run_smooth
+    from gnss_ins.runs.smooth import run_smooth
 
     sim = resolve_sim_config("circles", duration_s=90.0, seed=3)  # the baseline needs a circle
     write_simulation(simulate(sim), tmp_path / "s")

@@ -121,7 +121,7 @@ def test_smooth_takes_a_read_recording(sim_drives: Path, tmp_path: Path) -> None
     import json
 
     from gnss_ins.io.load import load_recording
-    from gnss_ins.smoother.run import run_smooth
+    from gnss_ins.runs.smooth import run_smooth
 
     bag = sim_drives / "city" / "drive.bag"
     kw = {"calib_from": [sim_drives / "circles" / "drive.bag"], "outages": [(60.0, 20.0)]}
