@@ -26,11 +26,11 @@ from pathlib import Path
 
 import numpy as np
 
+from gnss_ins.config.sim import resolve_sim_config
 from gnss_ins.config.smoother import SmootherConfig, load_smoother_config
-from gnss_ins.eval.consistency import calibration_truth
 from gnss_ins.factors.residuals import ACCEL_SCALE, HARD, XC
-from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import as_read, simulate
+from gnss_ins.smoother.consistency import calibration_truth
 from gnss_ins.smoother.drive import smooth_recording
 
 SIM_TOML = Path(__file__).resolve().parents[1] / "configs" / "smoother-sim.toml"

@@ -18,7 +18,7 @@ Per drive (no calibration file: hard and soft iron fitted in the graph; the IMU'
 scale and axis errors on, as the simulator makes them): relative error over 10 s,
 horizontal RMSE as a multiple of the raw fixes' (first fixes excluded), heading RMSE,
 |x_c − truth|, and RMS(error/σ) of east and north pooled and of heading
-(:func:`gnss_ins.eval.consistency.state_consistency`), then every column pooled over the
+(:func:`gnss_ins.smoother.consistency.state_consistency`), then every column pooled over the
 drives (RMS for the ratios of error to σ, mean otherwise). Targets (issue 19): relative
 10 s ≤ 0.25 m, RMSE ≤ 0.5× raw, heading ≤ 0.15°, x_c within 3 cm, error/σ 0.7–1.4.
 """
@@ -32,13 +32,12 @@ from pathlib import Path
 
 import numpy as np
 
-from gnss_ins.config.sim import SimConfig
+from gnss_ins.config.sim import SimConfig, resolve_sim_config
 from gnss_ins.config.smoother import SmootherConfig, load_smoother_config
-from gnss_ins.eval.consistency import state_consistency
 from gnss_ins.eval.metrics import trajectory_errors
 from gnss_ins.factors.residuals import XC
-from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import as_read, simulate
+from gnss_ins.smoother.consistency import state_consistency
 from gnss_ins.smoother.drive import smooth_recording
 
 SHIPPED = Path(__file__).resolve().parents[1] / "configs" / "smoother.toml"

@@ -20,10 +20,10 @@ import tempfile
 from pathlib import Path
 
 from gnss_ins.config.common import Config, ReadConfig
+from gnss_ins.config.sim import resolve_sim_config
 from gnss_ins.config.smoother import SmootherConfig, load_smoother_config
 from gnss_ins.eval.metrics import trajectory_errors
 from gnss_ins.io.load import load_recording
-from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, simulate, write_simulation
 from gnss_ins.smoother.drive import smooth_recording
 

@@ -9,7 +9,7 @@ a row) and scored by :func:`gnss_ins.tune.run.held_out`: the antenna's and the p
 withheld-fix median, tune's score (the mean negative log-likelihood) and the prediction's
 RMS(error/σ); and on the simulator
 the relative 10 s error and horizontal RMSE against truth, and the states' horizontal
-RMS(error/σ) against the truth (:func:`gnss_ins.eval.consistency.state_consistency`).
+RMS(error/σ) against the truth (:func:`gnss_ins.smoother.consistency.state_consistency`).
 Configs: the shipped defaults, the defaults with ``[noise] mode = "auto"`` (``auto+gm``:
 and ``estimate_gauss_markov``), the simulator-matched config (simulator only) and the tuned one.
 
@@ -30,10 +30,10 @@ from gnss_ins.calib.drive import calibrate_recording
 from gnss_ins.config.calib import CalibConfig
 from gnss_ins.config.common import Config
 from gnss_ins.config.smoother import SmootherConfig, load_smoother_config
-from gnss_ins.eval.consistency import state_consistency
-from gnss_ins.eval.run import load_truth
 from gnss_ins.io.load import load_recording
-from gnss_ins.sim.run import simulate_command
+from gnss_ins.io.trajectory import load_truth
+from gnss_ins.runs.simulate import simulate_command
+from gnss_ins.smoother.consistency import state_consistency
 from gnss_ins.smoother.drive import smooth_recording
 from gnss_ins.study.engine import LocalEngine
 from gnss_ins.study.run import StudyOptions

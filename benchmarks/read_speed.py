@@ -18,11 +18,11 @@ from collections.abc import Callable
 from pathlib import Path
 
 from gnss_ins.config.common import Config
+from gnss_ins.config.sim import resolve_sim_config
 from gnss_ins.io.assemble import assemble
 from gnss_ins.io.bagread import read_bag
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.writer import write_bag
-from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
 
 

@@ -30,10 +30,9 @@ from gnss_ins.calib.magcal import MagCalibration
 from gnss_ins.config.baseline import BaselineConfig
 from gnss_ins.config.calib import CalibConfig
 from gnss_ins.config.common import StationaryConfig
-from gnss_ins.config.sim import SimConfig
+from gnss_ins.config.sim import SimConfig, resolve_sim_config
 from gnss_ins.config.smoother import SmootherConfig, load_smoother_config
 from gnss_ins.eval.metrics import trajectory_errors
-from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import as_read, simulate
 from gnss_ins.smoother.drive import mag_model_from, smooth_recording
 

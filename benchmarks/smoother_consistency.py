@@ -5,7 +5,7 @@ Usage: python benchmarks/smoother_consistency.py [--seeds 1 2 3 4 5 6 7 8] [--mi
 
 Per seed (level ``city`` drive, no calibration file: hard and soft iron fitted in the graph):
 RMS(e/σ) of east, north and heading over the states, and (estimate − truth)/σ of every
-calibration unknown (:mod:`gnss_ins.eval.consistency`); then the values pooled over the
+calibration unknown (:mod:`gnss_ins.smoother.consistency`); then the values pooled over the
 seeds (the GNSS error wanders with a 60 s correlation time, so one 10-min drive holds only
 a handful of independent position errors: a single drive's RMS(e/σ) scatters by ±40 %).
 Without ``--imu-errors`` the IMU's scale-factor and axis errors are switched off: the
@@ -18,8 +18,8 @@ import argparse
 from pathlib import Path
 
 from gnss_ins.config.smoother import load_smoother_config
-from gnss_ins.eval.consistency import pooled, simulated_consistency
 from gnss_ins.factors.residuals import CALIB
+from gnss_ins.smoother.consistency import pooled, simulated_consistency
 
 SIM_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "smoother-sim.toml"
 

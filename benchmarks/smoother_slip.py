@@ -19,12 +19,12 @@ from pathlib import Path
 from gnss_ins.calib.drive import calibrate_recording
 from gnss_ins.config.calib import CalibConfig
 from gnss_ins.config.common import Config
+from gnss_ins.config.sim import resolve_sim_config
 from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.factors.problem import MagModel
 from gnss_ins.factors.residuals import SLIP, XC
 from gnss_ins.io.load import load_recording
 from gnss_ins.recording import Recording
-from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import as_read, simulate
 from gnss_ins.smoother.drive import mag_model_from, smooth_recording
 

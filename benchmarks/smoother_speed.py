@@ -25,7 +25,7 @@ import tempfile
 import time
 from pathlib import Path
 
-from gnss_ins.sim.run import resolve_sim_config
+from gnss_ins.config.sim import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
 
 

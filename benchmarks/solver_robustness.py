@@ -17,10 +17,10 @@ from pathlib import Path
 
 import numpy as np
 
+from gnss_ins.config.sim import resolve_sim_config
 from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.errors import GnssInsError
 from gnss_ins.io.load import load_recording
-from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
 from gnss_ins.smoother.drive import smooth_recording
 

@@ -39,7 +39,7 @@ def circles_calibration() -> MagCalibration:
     from gnss_ins.calib.drive import calibrate_recording
     from gnss_ins.config.calib import CalibConfig
     from gnss_ins.config.common import StationaryConfig
-    from gnss_ins.sim.run import resolve_sim_config
+    from gnss_ins.config.sim import resolve_sim_config
     from gnss_ins.sim.simulate import as_read, simulate
 
     rec = as_read(simulate(resolve_sim_config("circles", duration_s=150.0)))
@@ -47,7 +47,7 @@ def circles_calibration() -> MagCalibration:
 
 
 def plan(runs: int, duration_s: float, cal: MagCalibration) -> StudyPlan:
-    from gnss_ins.sim.run import resolve_sim_config
+    from gnss_ins.config.sim import resolve_sim_config
 
     opts = StudyOptions(smoother=load_smoother_config(SIM_SMOOTHER), calibration=cal)
     return plan_montecarlo(resolve_sim_config("city", duration_s=duration_s), runs, 1, {}, opts)
@@ -72,7 +72,7 @@ def load() -> str:
 
 
 def smoothing_time_300s() -> float:
-    from gnss_ins.sim.run import resolve_sim_config
+    from gnss_ins.config.sim import resolve_sim_config
     from gnss_ins.sim.simulate import as_read, simulate
     from gnss_ins.smoother.drive import smooth_recording
 

@@ -20,7 +20,7 @@ import time
 from pathlib import Path
 
 from gnss_ins.config.smoother import SmootherConfig, load_smoother_config
-from gnss_ins.sim.run import simulate_command
+from gnss_ins.runs.simulate import simulate_command
 from gnss_ins.study.engine import LocalEngine
 from gnss_ins.study.run import StudyOptions
 from gnss_ins.study.spec import DriveSpec

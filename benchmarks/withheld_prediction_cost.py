@@ -16,7 +16,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from gnss_ins.config.smoother import SmootherConfig
-from gnss_ins.sim.run import simulate_command
+from gnss_ins.runs.simulate import simulate_command
 from gnss_ins.smoother.drive import smooth_recording
 from gnss_ins.smoother.predict import withheld_predictive
 from gnss_ins.study.spec import DriveSpec

@@ -21,7 +21,7 @@ from dataclasses import replace
 from pathlib import Path
 
 from gnss_ins.config.smoother import SmootherConfig, load_smoother_config
-from gnss_ins.sim.run import simulate_command
+from gnss_ins.runs.simulate import simulate_command
 from gnss_ins.study.run import StudyOptions
 from gnss_ins.study.spec import DriveSpec
 from gnss_ins.tune.run import folds, held_out

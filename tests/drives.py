@@ -13,7 +13,7 @@ import functools
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from gnss_ins.sim.run import resolve_sim_config
+from gnss_ins.config.sim import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, simulate, write_simulation
 
 

@@ -11,12 +11,12 @@ import pytest
 from gnss_ins.baseline.gps import valid_fixes
 from gnss_ins.cli import build_parser
 from gnss_ins.config.baseline import GpsConfig
+from gnss_ins.config.sim import resolve_sim_config
 from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.errors import InputError
 from gnss_ins.factors.problem import build_problem
 from gnss_ins.fixes import OUTAGE_HELP, parse_outage, usable_fixes
 from gnss_ins.series import FIX_UNKNOWN, GnssSeries
-from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate
 from tests.smoother.test_smoother import SIM_CFG
 

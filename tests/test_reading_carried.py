@@ -165,10 +165,10 @@ def test_gnss_only_at_the_start_of_a_simulated_drive_is_warned(tmp_path: Path) -
     """300 s of city with fixes only in the first 30 s (a simulated outage to the end)."""
     import dataclasses
 
+    from gnss_ins.config.sim import resolve_sim_config
     from gnss_ins.config.smoother import SmootherConfig
     from gnss_ins.factors.problem import build_problem
     from gnss_ins.io.load import load_recording
-    from gnss_ins.sim.run import resolve_sim_config
     from gnss_ins.sim.simulate import simulate, write_simulation
 
     def problem(cfg: Any, name: str) -> Any:

@@ -18,8 +18,8 @@ import pytest
 from gnss_ins.allan.model import rest_gaps
 from gnss_ins.calib.magcal import load_calibration
 from gnss_ins.cli import main
+from gnss_ins.config.sim import resolve_sim_config
 from gnss_ins.recording import reading_summary
-from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import as_read, simulate, write_simulation
 from tests.bagfactory import ImuRow, lab_rows, write_lab_bag
 

@@ -20,7 +20,7 @@ from gnss_ins.calib.magcal import MagCalibration
 from gnss_ins.cli import main
 from gnss_ins.config.baseline import BaselineConfig, load_baseline_config
 from gnss_ins.config.calib import load_calibrate_config
-from gnss_ins.config.sim import load_sim_config
+from gnss_ins.config.sim import load_sim_config, resolve_sim_config
 from gnss_ins.config.smoother import (
     SmoothConfig,
     SmootherConfig,
@@ -32,7 +32,6 @@ from gnss_ins.fixes import Outage, parse_outage
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.writer import write_bag
 from gnss_ins.recording import Recording
-from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, simulate, write_simulation
 
 ROOT = Path(__file__).resolve().parents[1]

@@ -13,9 +13,9 @@ import pytest
 
 import gnss_ins.io.output
 from gnss_ins.cli import main
+from gnss_ins.config.sim import resolve_sim_config
 from gnss_ins.errors import OutputError
 from gnss_ins.io.output import RunFolder, StagedFiles, target_name
-from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
 
 

@@ -28,7 +28,7 @@ def add_parser(sub: SubParsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gnss_ins.demo import run_demo
+    from gnss_ins.runs.demo import run_demo
 
     print(run_demo(args.output, overwrite=args.overwrite, progress=progress_of(args)))
     return 0

@@ -33,7 +33,7 @@ def add_parser(sub: SubParsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gnss_ins.eval.run import run_eval
+    from gnss_ins.runs.eval import run_eval
 
     print(run_eval(args.run_folder, args.truth, overwrite=args.overwrite))
     return 0

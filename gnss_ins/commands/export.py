@@ -72,8 +72,8 @@ def add_parser(sub: SubParsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gnss_ins.eval.run import load_truth
     from gnss_ins.io.export import export_run
+    from gnss_ins.io.trajectory import load_truth
 
     truth = load_truth(args.truth)[0] if args.truth is not None else None
     res = export_run(

@@ -29,7 +29,7 @@ def add_parser(sub: SubParsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gnss_ins.inspect import format_text, inspect_inputs
+    from gnss_ins.runs.inspect import format_text, inspect_inputs
 
     report = inspect_inputs(args.files, read_config(args), args.msg_dir, topics(args))
     print(json.dumps(report, indent=2) if args.json else format_text(report))

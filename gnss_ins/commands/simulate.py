@@ -52,7 +52,7 @@ def add_parser(sub: SubParsers) -> None:
 
 
 def run(args: argparse.Namespace) -> int:
-    from gnss_ins.sim.run import simulate_command
+    from gnss_ins.runs.simulate import simulate_command
 
     summary = simulate_command(
         args.output,

@@ -192,7 +192,7 @@ def run(args: argparse.Namespace) -> int:
     if args.scheduler and args.engine != "dask":
         raise ConfigError("--scheduler needs --engine dask")
     if args.study == "montecarlo":
-        from gnss_ins.sim.run import resolve_sim_config
+        from gnss_ins.config.sim import resolve_sim_config
 
         if args.runs < 1:
             raise ConfigError(f"--runs {args.runs}: give at least 1")

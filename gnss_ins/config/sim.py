@@ -8,6 +8,7 @@ Defaults are VN-100 datasheet-class values (``../shared/docs/SENSORS.md``).
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -227,3 +228,21 @@ def load_sim_config(path: Path | None = None, scenario: str | None = None) -> Si
             return dataclass_from_dict(SimConfig, read_toml(builtin), str(builtin))
         return dataclass_from_dict(SimConfig, {"scenario": {"kind": name}}, "<defaults>")
     return dataclass_from_dict(SimConfig, read_toml(path), str(path))
+
+
+def resolve_sim_config(
+    scenario: str | None = None,
+    config: Path | None = None,
+    duration_s: float | None = None,
+    seed: int | None = None,
+) -> SimConfig:
+    """The scenario's config file (or ``config``) with the command-line overrides applied."""
+    cfg = load_sim_config(config, scenario)
+    changes: dict[str, object] = {}
+    if duration_s is not None:
+        changes["duration_s"] = duration_s
+    if seed is not None:
+        changes["seed"] = seed
+    if changes:
+        cfg = dataclasses.replace(cfg, scenario=dataclasses.replace(cfg.scenario, **changes))  # type: ignore[arg-type]
+    return cfg

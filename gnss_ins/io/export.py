@@ -964,7 +964,7 @@ def export_run(
         folder: the run folder.
         fmt: one of :data:`FORMATS`.
         output: the file (a bag folder for ``mcap``); default: :func:`default_output`.
-        truth: a simulated drive's truth (``gnss_ins.eval.run.load_truth``): also exported,
+        truth: a simulated drive's truth (``gnss_ins.io.trajectory.load_truth``): also exported,
             at the run's stamps and in its frame (TUM / KITTI: to :func:`truth_path`).
         frame_id: tum / kitti: the car's frame to give (:data:`FRAMES`).
         fixes: tum: the GNSS fixes instead of the estimate (a reference for evo).

@@ -16,6 +16,8 @@ from typing import Any
 
 import numpy as np
 
+from gnss_ins.errors import InputError
+
 
 def jsonable(value: Any) -> Any:
     """Plain JSON data: numpy scalars and arrays to Python, NaN and infinities to None."""
@@ -72,3 +74,18 @@ def write_summary(path: Path, summary: dict[str, Any]) -> Path:
     if missing:  # a programming error, not bad input
         raise ValueError(f"summary for {path} lacks {', '.join(missing)}")
     return write_json(path, summary)
+
+
+def read_json_object(path: Path) -> dict[str, Any]:
+    """A JSON file holding one object; unreadable, invalid or other JSON is an InputError."""
+    try:
+        data = json.loads(path.read_text(encoding="utf-8"))
+    except OSError as err:
+        raise InputError(f"{path}: cannot read ({err.strerror}); check the path") from None
+    except json.JSONDecodeError as err:
+        raise InputError(f"{path}: not valid JSON ({err})") from None
+    except UnicodeDecodeError as err:
+        raise InputError(f"{path}: not a JSON text file (byte {err.start} is not UTF-8)") from None
+    if not isinstance(data, dict):
+        raise InputError(f"{path}: expected a JSON object")
+    return data

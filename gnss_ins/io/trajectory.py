@@ -13,6 +13,7 @@ import io
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -20,6 +21,7 @@ from numpy.typing import NDArray
 from gnss_ins.conventions import NS_PER_S
 from gnss_ins.errors import CsvError, OutputError
 from gnss_ins.fixes import Outage, usable_fixes
+from gnss_ins.io.jsonfile import read_json_object
 from gnss_ins.series import GnssSeries, Trajectory
 
 TRAJECTORY_COLUMNS = (
@@ -291,3 +293,11 @@ def read_fixes_csv(path: Path) -> FixTable:
     return FixTable(
         stamps[:, 0], stamps[:, 1], geo[:, 0], geo[:, 1], geo[:, 2], stamps[:, 2], status
     )
+
+
+def load_truth(truth_csv: Path) -> tuple[Trajectory, dict[str, Any]]:
+    """A simulated truth: ``truth.csv`` with its origin from the ``truth.json`` beside it."""
+    truth_json = read_json_object(truth_csv.parent / "truth.json")
+    o = truth_json["origin"]
+    truth, _ = read_trajectory_csv(truth_csv, (o["lat_deg"], o["lon_deg"], o["alt_m"]))
+    return truth, truth_json

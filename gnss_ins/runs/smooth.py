@@ -34,7 +34,6 @@ from gnss_ins.eval.metrics import (
     trajectory_at,
     trajectory_errors,
 )
-from gnss_ins.eval.run import load_truth
 from gnss_ins.factors.problem import MagModel, Problem
 from gnss_ins.fixes import Outage
 from gnss_ins.heap import frozen_heap
@@ -44,6 +43,7 @@ from gnss_ins.io.load import load_recording
 from gnss_ins.io.output import RunFolder
 from gnss_ins.io.trajectory import (
     fix_table,
+    load_truth,
     read_trajectory_csv,
     write_fixes_csv,
     write_trajectory_csv,

@@ -129,7 +129,7 @@ def load_drive(spec: DriveSpec) -> Drive:
     )
     truth = params = None
     if spec.truth is not None:
-        from gnss_ins.eval.run import load_truth
+        from gnss_ins.io.trajectory import load_truth
 
         truth, params = load_truth(Path(spec.truth))
     drive = _make_drive(rec, truth, params)

@@ -22,9 +22,8 @@ from gnss_ins.allan.inertial import (
 )
 from gnss_ins.allan.model import RestSegment, analyse, imu_section, imu_toml
 from gnss_ins.cli import main
-from gnss_ins.config.sim import SimConfig
+from gnss_ins.config.sim import SimConfig, resolve_sim_config
 from gnss_ins.config.smoother import ImuNoise, load_smoother_config
-from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
 from tests.drives import Drives
 

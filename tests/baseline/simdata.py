@@ -11,8 +11,7 @@ import json
 from pathlib import Path
 from typing import Any
 
-from gnss_ins.config.sim import SimConfig
-from gnss_ins.sim.run import resolve_sim_config
+from gnss_ins.config.sim import SimConfig, resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
 
 

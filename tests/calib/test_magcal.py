@@ -317,8 +317,8 @@ def test_calibration_sigma_matches_the_errors_on_simulated_circles(tmp_path: Pat
     from gnss_ins.calib.drive import calibrate_recording
     from gnss_ins.config.calib import CalibConfig
     from gnss_ins.config.common import Config
+    from gnss_ins.config.sim import resolve_sim_config
     from gnss_ins.io.load import load_recording
-    from gnss_ins.sim.run import resolve_sim_config
     from gnss_ins.sim.simulate import simulate, write_simulation
 
     z, removed = [], []

@@ -11,8 +11,8 @@ import numpy as np
 
 from drivers.emulator import LineEmulator, PtyPort, PuckSecond, puck_script
 from drivers.recorder import RecordOptions
-from gnss_ins.inspect import format_text, inspect_inputs
 from gnss_ins.io.load import load_recording
+from gnss_ins.runs.inspect import format_text, inspect_inputs
 from tests.drivers.conftest import Harness
 
 MakeHarness = Callable[[RecordOptions], Harness]

@@ -17,6 +17,7 @@ from rosbags.rosbag1 import Writer as Ros1Writer
 from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from gnss_ins.config.common import Config
+from gnss_ins.config.sim import resolve_sim_config
 from gnss_ins.errors import BagError
 from gnss_ins.io import bagread
 from gnss_ins.io.assemble import assemble
@@ -25,7 +26,6 @@ from gnss_ins.io.columnar import FastPathError, MessageBatch, decode_columns
 from gnss_ins.io.ros1raw import read_ros1
 from gnss_ins.io.sample import make_sample_recording
 from gnss_ins.io.writer import write_bag
-from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
 
 from .test_real_bags import BAGS, _msg_dirs

@@ -22,10 +22,10 @@ from gnss_ins.conventions import (
     vn_ypr_from_enu_R_flu,
 )
 from gnss_ins.errors import ConfigError, InputError, OutputError
-from gnss_ins.eval.run import load_truth, run_eval
 from gnss_ins.geo import LocalFrame
 from gnss_ins.io.export import Mount, Track, export_run, frame_track, read_run, truth_path
-from gnss_ins.io.trajectory import read_trajectory_csv
+from gnss_ins.io.trajectory import load_truth, read_trajectory_csv
+from gnss_ins.runs.eval import run_eval
 from gnss_ins.runs.smooth import run_smooth
 from gnss_ins.series import Trajectory
 from tests.drives import Drives

@@ -7,8 +7,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from gnss_ins.inspect import inspect_inputs
 from gnss_ins.io.load import load_recording
+from gnss_ins.runs.inspect import inspect_inputs
 
 # name: (paths relative to the real folder, IMU messages, GPS messages), from its README.
 BAGS: dict[str, tuple[list[str], int, int]] = {

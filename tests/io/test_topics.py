@@ -8,8 +8,8 @@ import pytest
 
 from gnss_ins.cli import main
 from gnss_ins.errors import InputError, TopicError
-from gnss_ins.inspect import inspect_inputs
 from gnss_ins.io.load import load_recording
+from gnss_ins.runs.inspect import inspect_inputs
 from tests.bagfactory import lab_rows, write_lab_bag
 
 

@@ -8,9 +8,8 @@ from pathlib import Path
 import pytest
 
 from gnss_ins.errors import CsvError, InputError
-from gnss_ins.eval.run import load_truth
 from gnss_ins.io.sample import make_sample_recording
-from gnss_ins.io.trajectory import TRAJECTORY_COLUMNS, read_trajectory_csv
+from gnss_ins.io.trajectory import TRAJECTORY_COLUMNS, load_truth, read_trajectory_csv
 from gnss_ins.io.writer import write_bag
 
 ROW = "1000," + ",".join(["0.5"] * (len(TRAJECTORY_COLUMNS) - 1))

@@ -20,12 +20,12 @@ from typing import Any
 import numpy as np
 import pytest
 
+from gnss_ins.config.sim import resolve_sim_config
 from gnss_ins.factors.residuals import CALIB
 from gnss_ins.io.jsonfile import SUMMARY_KEYS, json_text
 from gnss_ins.report.settings import FigureSettings
 from gnss_ins.report.smoother import correlations, write_smoother_report
 from gnss_ins.runs.smooth import SmoothResult, run_smooth, smooth_text
-from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
 
 OUTAGE = (80.0, 20.0)

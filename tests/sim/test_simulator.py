@@ -21,11 +21,11 @@ from gnss_ins.config.sim import (
 )
 from gnss_ins.conventions import GAUSS_TO_TESLA, enu_R_flu_from_vn_ypr, frd_to_flu
 from gnss_ins.errors import ConfigError, OutputError
-from gnss_ins.inspect import format_text, inspect_inputs
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.trajectory import TRAJECTORY_COLUMNS, read_trajectory_csv
+from gnss_ins.runs.inspect import format_text, inspect_inputs
+from gnss_ins.runs.simulate import simulate_command
 from gnss_ins.sim.kinematics import Kinematics, point_kinematics
-from gnss_ins.sim.run import simulate_command
 from gnss_ins.sim.scenario import build_scenario
 from gnss_ins.sim.simulate import as_read, simulate, write_simulation
 from tests.sim.strapdown import integrate

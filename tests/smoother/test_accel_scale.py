@@ -15,12 +15,12 @@ from typing import Any
 import numpy as np
 import pytest
 
+from gnss_ins.config.sim import resolve_sim_config
 from gnss_ins.config.smoother import SmootherConfig
-from gnss_ins.eval.consistency import calibration_truth, without_imu_errors
 from gnss_ins.factors.residuals import ACCEL_SCALE
 from gnss_ins.runs.smooth import run_smooth
-from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, as_read, simulate
+from gnss_ins.smoother.consistency import calibration_truth, without_imu_errors
 from gnss_ins.smoother.drive import _estimated, smooth_recording
 from gnss_ins.smoother.noise_result import AutoNoise, GroupScale
 from gnss_ins.smoother.prior_check import (

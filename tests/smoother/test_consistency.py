@@ -14,8 +14,8 @@ from typing import Any
 import numpy as np
 import pytest
 
-from gnss_ins.eval.consistency import pooled, simulated_consistency
 from gnss_ins.factors.residuals import CALIB
+from gnss_ins.smoother.consistency import pooled, simulated_consistency
 from tests.smoother.test_smoother import SIM_CFG
 
 SEEDS = (1, 2, 3, 4)

@@ -13,7 +13,7 @@ from typing import Any
 import pytest
 
 from gnss_ins.cli import main
-from gnss_ins.sim.run import resolve_sim_config
+from gnss_ins.config.sim import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
 
 # Measured on this drive (city, 150 s, seed 2, 8 glitches of 140 m/s², the config's σ,

@@ -7,8 +7,8 @@ import dataclasses
 import numpy as np
 import pytest
 
+from gnss_ins.config.sim import resolve_sim_config
 from gnss_ins.eval.metrics import trajectory_at
-from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import as_read, simulate
 from gnss_ins.smoother.drive import smooth_recording
 from tests.smoother.test_smoother import SIM_CFG

@@ -204,7 +204,7 @@ def test_settled() -> None:
 
 @pytest.fixture(scope="module")
 def sim_drive(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    from gnss_ins.sim.run import resolve_sim_config
+    from gnss_ins.config.sim import resolve_sim_config
     from gnss_ins.sim.simulate import simulate, write_simulation
 
     root = tmp_path_factory.mktemp("auto")
@@ -213,9 +213,9 @@ def sim_drive(tmp_path_factory: pytest.TempPathFactory) -> Path:
 
 
 def test_hat_traces_match_the_exact_hat_matrix(tmp_path: Path) -> None:
+    from gnss_ins.config.sim import resolve_sim_config
     from gnss_ins.factors.problem import build_problem
     from gnss_ins.io.load import load_recording
-    from gnss_ins.sim.run import resolve_sim_config
     from gnss_ins.sim.simulate import simulate, write_simulation
     from gnss_ins.smoother.solve import fitted_system, solve
 
@@ -477,8 +477,8 @@ def test_gauss_markov_sigma_and_tau_on_a_simulated_drive(tmp_path: Path) -> None
     1.20 m, τ 31.9 s, their standard errors ±18 % and ±38 % (σ and τ correlated by 0.98:
     ten minutes see σ²/τ far better than either), white σ 0.304 m — not clipped, as it was
     on real drives with τ fixed."""
+    from gnss_ins.config.sim import resolve_sim_config
     from gnss_ins.io.load import load_recording
-    from gnss_ins.sim.run import resolve_sim_config
     from gnss_ins.sim.simulate import simulate, write_simulation
     from gnss_ins.smoother.drive import smooth_recording
 

@@ -16,9 +16,9 @@ import dataclasses
 
 import pytest
 
+from gnss_ins.config.sim import resolve_sim_config
 from gnss_ins.factors.residuals import PITCH_CENTRE, XC
 from gnss_ins.recording import Recording
-from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import as_read, simulate
 from gnss_ins.smoother.drive import smooth_recording
 from tests.smoother.test_smoother import SIM_CFG

@@ -13,7 +13,7 @@ import numpy as np
 import pytest
 
 from gnss_ins.config.smoother import SmootherConfig, load_smoother_config
-from gnss_ins.sim.run import simulate_command
+from gnss_ins.runs.simulate import simulate_command
 from gnss_ins.smoother.drive import smooth_recording
 from gnss_ins.smoother.predict import withheld_predictive
 from gnss_ins.study.spec import DriveSpec

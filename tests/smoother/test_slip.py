@@ -16,10 +16,10 @@ import dataclasses
 import numpy as np
 import pytest
 
+from gnss_ins.config.sim import resolve_sim_config
 from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.factors.residuals import CALIB, N_CALIB, SLIP, XC
 from gnss_ins.recording import Recording
-from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, as_read, simulate
 from gnss_ins.smoother.drive import (
     OBSERVABILITY_LIMIT,

@@ -10,6 +10,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gnss_ins.config.sim import resolve_sim_config
 from gnss_ins.config.smoother import NoiseConfig, SmootherConfig, load_smoother_config
 from gnss_ins.errors import InputError, OutputError
 from gnss_ins.eval.metrics import trajectory_errors
@@ -20,7 +21,6 @@ from gnss_ins.io.trajectory import TRAJECTORY_COLUMNS, read_trajectory_csv
 from gnss_ins.recording import ReadReport, Recording
 from gnss_ins.runs.smooth import run_smooth
 from gnss_ins.series import GnssSeries
-from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, simulate, write_simulation
 from gnss_ins.smoother.drive import smooth_recording
 from tests.drives import Drives

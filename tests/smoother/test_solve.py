@@ -11,6 +11,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gnss_ins.config.sim import resolve_sim_config
 from gnss_ins.config.smoother import SmootherConfig, load_smoother_config
 from gnss_ins.errors import SolverError
 from gnss_ins.factors.problem import Problem, build_problem
@@ -19,7 +20,6 @@ from gnss_ins.io.load import load_recording
 from gnss_ins.recording import Recording
 from gnss_ins.runs.smooth import run_smooth
 from gnss_ins.series import ImuSeries
-from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import simulate, write_simulation
 from gnss_ins.smoother import solve as S  # noqa: N812 (the solve's names, as GTSAM's X, V)
 from gnss_ins.smoother.drive import smooth_recording, solver_warnings

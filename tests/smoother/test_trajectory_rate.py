@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gnss_ins.config.sim import resolve_sim_config
 from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.conventions import enu_R_flu_from_vn_ypr
 from gnss_ins.errors import ConfigError
@@ -16,7 +17,6 @@ from gnss_ins.factors.residuals import N_CALIB
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.trajectory import output_grid
 from gnss_ins.recording import Recording
-from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, simulate, write_simulation
 from gnss_ins.smoother.drive import smooth_recording
 from gnss_ins.smoother.solve import Solution

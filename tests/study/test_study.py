@@ -15,8 +15,8 @@ from typing import Any
 
 import pytest
 
+from gnss_ins.config.sim import resolve_sim_config
 from gnss_ins.config.smoother import load_smoother_config
-from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.study.engine import DaskEngine, LocalEngine
 from gnss_ins.study.run import StudyOptions, StudyPlan, plan_montecarlo, run_study
 from gnss_ins.study.spec import DriveSpec, RunSpec

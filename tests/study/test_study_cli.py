@@ -9,7 +9,7 @@ from pathlib import Path
 import pytest
 
 from gnss_ins.cli import main
-from gnss_ins.sim.run import simulate_command
+from gnss_ins.runs.simulate import simulate_command
 
 
 def results(folder: Path) -> list[dict[str, str]]:

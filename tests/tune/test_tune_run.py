@@ -11,7 +11,7 @@ import pytest
 from gnss_ins.cli import main
 from gnss_ins.config.smoother import SmootherConfig, load_smoother_config
 from gnss_ins.errors import ConfigError
-from gnss_ins.sim.run import simulate_command
+from gnss_ins.runs.simulate import simulate_command
 from gnss_ins.tune.run import starting_config
 from gnss_ins.tune.search import run_count
 

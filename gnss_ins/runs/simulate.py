@@ -2,34 +2,15 @@
 
 from __future__ import annotations
 
-import dataclasses
 from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
-from gnss_ins.config.sim import SimConfig, load_sim_config
+from gnss_ins.config.sim import resolve_sim_config
 from gnss_ins.io.output import check_folder_target
 from gnss_ins.progress import silent
 from gnss_ins.sim.simulate import simulate, write_simulation
-
-
-def resolve_sim_config(
-    scenario: str | None = None,
-    config: Path | None = None,
-    duration_s: float | None = None,
-    seed: int | None = None,
-) -> SimConfig:
-    """The scenario's config file (or ``config``) with the command-line overrides applied."""
-    cfg = load_sim_config(config, scenario)
-    changes: dict[str, object] = {}
-    if duration_s is not None:
-        changes["duration_s"] = duration_s
-    if seed is not None:
-        changes["seed"] = seed
-    if changes:
-        cfg = dataclasses.replace(cfg, scenario=dataclasses.replace(cfg.scenario, **changes))  # type: ignore[arg-type]
-    return cfg
 
 
 def simulate_command(

@@ -7,41 +7,16 @@ The run's ``reading`` (what the reader counted of the drive, from its ``summary.
 
 from __future__ import annotations
 
-import json
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 
-from gnss_ins.errors import InputError
 from gnss_ins.eval.metrics import check_overlap, same_drive_warnings, trajectory_errors
-from gnss_ins.io.jsonfile import write_json
+from gnss_ins.io.jsonfile import read_json_object, write_json
 from gnss_ins.io.output import StagedFiles, check_file_target
-from gnss_ins.io.trajectory import read_trajectory_csv
+from gnss_ins.io.trajectory import load_truth, read_trajectory_csv
 from gnss_ins.recording import reading_lines, reading_warnings
-from gnss_ins.series import Trajectory
-
-
-def _read_json(path: Path) -> dict[str, Any]:
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except OSError as err:
-        raise InputError(f"{path}: cannot read ({err.strerror}); check the path") from None
-    except json.JSONDecodeError as err:
-        raise InputError(f"{path}: not valid JSON ({err})") from None
-    except UnicodeDecodeError as err:
-        raise InputError(f"{path}: not a JSON text file (byte {err.start} is not UTF-8)") from None
-    if not isinstance(data, dict):
-        raise InputError(f"{path}: expected a JSON object")
-    return data
-
-
-def load_truth(truth_csv: Path) -> tuple[Trajectory, dict[str, Any]]:
-    """A simulated truth: ``truth.csv`` with its origin from the ``truth.json`` beside it."""
-    truth_json = _read_json(truth_csv.parent / "truth.json")
-    o = truth_json["origin"]
-    truth, _ = read_trajectory_csv(truth_csv, (o["lat_deg"], o["lon_deg"], o["alt_m"]))
-    return truth, truth_json
 
 
 def _vec(v: Any, scale: float, decimals: int) -> str:
@@ -83,7 +58,7 @@ def parameter_lines(params: dict[str, Any]) -> list[str]:
 
 def run_eval(run_folder: Path, truth_csv: Path, *, overwrite: bool = False) -> str:
     """Compare ``run_folder/trajectory.csv`` with the truth; write ``eval.json``; return text."""
-    summary = _read_json(run_folder / "summary.json")
+    summary = read_json_object(run_folder / "summary.json")
     o = summary["origin"]
     est, _ = read_trajectory_csv(
         run_folder / "trajectory.csv", (o["lat_deg"], o["lon_deg"], o["alt_m"])

@@ -25,7 +25,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from gnss_ins.config.sim import SimConfig
+from gnss_ins.config.sim import SimConfig, resolve_sim_config
 from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.conventions import enu_R_flu_from_vn_ypr
 from gnss_ins.eval.metrics import trajectory_at
@@ -45,7 +45,6 @@ from gnss_ins.factors.residuals import (
     mag_heading_residual,
 )
 from gnss_ins.series import Trajectory
-from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import as_read, simulate
 from gnss_ins.smoother.drive import smooth_recording
 from gnss_ins.smoother.solve import Solution
