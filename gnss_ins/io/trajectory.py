@@ -21,6 +21,7 @@ from numpy.typing import NDArray
 from gnss_ins.conventions import NS_PER_S
 from gnss_ins.errors import CsvError, OutputError
 from gnss_ins.fixes import Outage, usable_fixes
+from gnss_ins.io.fixedtext import format_rows
 from gnss_ins.io.jsonfile import read_json_object
 from gnss_ins.series import GnssSeries, Trajectory
 
@@ -82,13 +83,12 @@ def write_trajectory_csv(
         traj.roll_deg,
         *extra.values(),
     ]
-    fmts = ["%.4f"] * 3 + ["%.9f", "%.9f", "%.4f"] + ["%.4f"] * 3 + ["%.4f"] * 3
-    fmts += ["%.6g"] * len(extra)
-    row_format = "%d," + ",".join(fmts) + "\n"  # one % per row: 40x faster than per value
-    body = np.column_stack(cols).tolist()
-    text = "".join(
-        row_format % (stamp, *row) for stamp, row in zip(traj.stamp_ns.tolist(), body, strict=True)
-    )
+    fixed = "%d," + ",".join(["%.4f"] * 3 + ["%.9f", "%.9f", "%.4f"] + ["%.4f"] * 6) + "\n"
+    text = format_rows(fixed, [traj.stamp_ns, *cols[:12]])
+    if extra:  # the σ columns in %.6g (a general format: per value), appended to each row
+        shown = [[f"{v:.6g}" for v in c.tolist()] for c in cols[12:]]
+        rows = text.split("\n")[:-1]
+        text = "".join(f"{','.join(r)}\n" for r in zip(rows, *shown, strict=True))
     with path.open("w", newline="", encoding="utf-8") as f:
         f.write(",".join([*TRAJECTORY_COLUMNS, *extra]) + "\n")
         f.write(text)

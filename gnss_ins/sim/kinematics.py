@@ -113,10 +113,10 @@ class Kinematics:
         return p
 
     def _attitude_and_rate(
-        self, t: FloatArray
+        self, t: FloatArray, path_frame: bool = True
     ) -> tuple[NDArray[np.float64], FloatArray, dict[str, FloatArray]]:
-        """Body attitude R and rate ω_b at t; ``aux`` holds σ, s, ṡ and, with slip, the
-        path's frame P and rate ω_P (module docstring)."""
+        """Body attitude R and rate ω_b at t; ``aux`` holds σ, s, ṡ and, with slip and
+        ``path_frame``, the path's frame P and rate ω_P (module docstring)."""
         sigma, s, sdot = self.plan.evaluate(t)
         psi, kappa, dkappa = self.path.evaluate(sigma)
         theta, dtheta = self._grade(sigma)
@@ -139,21 +139,22 @@ class Kinematics:
         chi = -np.arcsin(ks)
         chidot = -self.slip_s * (sdot * kappa + s**2 * dkappa) / np.sqrt(1.0 - ks**2)
         R, w = _euler_attitude_and_rate(psi - chi, psidot - chidot, theta, thetadot, phi, phidot)
-        P, w_path = _euler_attitude_and_rate(psi, psidot, theta, thetadot, phi, phidot)
-        aux.update(path_R=P, path_omega=w_path)
+        if path_frame:
+            P, w_path = _euler_attitude_and_rate(psi, psidot, theta, thetadot, phi, phidot)
+            aux.update(path_R=P, path_omega=w_path)
         return R, w, aux
 
     def motion(self, t_s: FloatArray) -> Motion:
         t = np.asarray(t_s, dtype=np.float64)
         R, w, aux = self._attitude_and_rate(t)
-        _, w_plus, _ = self._attitude_and_rate(t + _H_S)
-        _, w_minus, _ = self._attitude_and_rate(t - _H_S)
+        _, w_plus, _ = self._attitude_and_rate(t + _H_S, path_frame=False)  # ω̇ by differences
+        _, w_minus, _ = self._attitude_and_rate(t - _H_S, path_frame=False)
         wdot = (w_plus - w_minus) / (2 * _H_S)
         s, sdot = aux["s"], aux["sdot"]
         ex = np.zeros_like(w)
         ex[:, 0] = 1.0
         p = self._position(aux["sigma"])
-        if "path_R" not in aux:  # no slip: the body is the path's frame
+        if self.slip_s == 0.0:  # no slip: the body is the path's frame
             accel_body = sdot[:, None] * ex + s[:, None] * np.cross(w, ex)
             v = s[:, None] * R[:, :, 0]
             return Motion(t, R, w, wdot, p, v, s, accel_body)
