@@ -6,6 +6,7 @@ import argparse
 import dataclasses
 import sys
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 from gnss_ins.commands.options import (
     HelpFormatter,
@@ -16,6 +17,9 @@ from gnss_ins.commands.options import (
     progress_of,
     topics,
 )
+
+if TYPE_CHECKING:
+    from gnss_ins.config.smoother import SmoothConfig
 
 SIM_SMOOTHER_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "smoother-sim.toml"
 
@@ -136,13 +140,12 @@ def add_parser(sub: SubParsers) -> None:
     p.set_defaults(func=run)
 
 
-def _options(args: argparse.Namespace, default_smoother: Path | None):  # type: ignore[no-untyped-def]
-    """The study's options from the one ``--config`` (a smooth config) and the others."""
+def _options(args: argparse.Namespace, full: SmoothConfig):  # type: ignore[no-untyped-def]
+    """The study's options from the one smooth config (``--config``, read by the caller once)
+    and the other arguments."""
     from gnss_ins.config.common import Config
-    from gnss_ins.config.smoother import load_smooth_config
     from gnss_ins.study.run import StudyOptions
 
-    full = load_smooth_config(args.config or default_smoother)
     read = full.read
     if args.time_order:
         read = dataclasses.replace(read, time_order=args.time_order)
@@ -175,6 +178,7 @@ def _options(args: argparse.Namespace, default_smoother: Path | None):  # type: 
 
 
 def run(args: argparse.Namespace) -> int:
+    from gnss_ins.config.smoother import load_smooth_config
     from gnss_ins.errors import ConfigError
     from gnss_ins.recording import reading_lines, reading_warnings
     from gnss_ins.study.engine import DaskEngine, LocalEngine
@@ -196,13 +200,13 @@ def run(args: argparse.Namespace) -> int:
 
         if args.runs < 1:
             raise ConfigError(f"--runs {args.runs}: give at least 1")
-        opts = _options(args, SIM_SMOOTHER_CONFIG)
+        opts = _options(args, load_smooth_config(args.config or SIM_SMOOTHER_CONFIG))
         sim = resolve_sim_config(args.scenario, args.sim_config, args.duration, args.seed)
         plan = plan_montecarlo(sim, args.runs, args.seed, parse_vary(args.vary), opts)
     else:
         if args.windows < 1:
             raise ConfigError(f"--windows {args.windows}: give at least 1")
-        opts = _options(args, None)
+        opts = _options(args, load_smooth_config(args.config))
         drives = [[Path(p) for p in f.split("+")] for f in args.files]
         truths = truths_for(drives, args.truth)
         durations = parse_durations(args.durations)

@@ -4,8 +4,9 @@ from __future__ import annotations
 
 import argparse
 import sys
+from collections.abc import Mapping
 from pathlib import Path
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 from gnss_ins.commands.options import SubParsers, add_calib_options, add_read_options
 from gnss_ins.progress import Progress
@@ -108,6 +109,7 @@ def add_parser(sub: SubParsers) -> None:
 
 def run(args: argparse.Namespace) -> int:
     from gnss_ins.commands.study import _options
+    from gnss_ins.config.smoother import read_smooth_config
     from gnss_ins.errors import ConfigError, OutputError
     from gnss_ins.study.engine import DaskEngine, LocalEngine
     from gnss_ins.tune.run import TuneOptions, run_tune, starting_config, write_tune
@@ -122,10 +124,11 @@ def run(args: argparse.Namespace) -> int:
     if args.output.exists() and not args.overwrite:
         raise OutputError(f"{args.output}: exists; give --overwrite or another path")
     params = parameters(args.params)
-    study_opts = _options(args, None)
+    full, written = read_smooth_config(args.config)
+    study_opts = _options(args, full)
     source = f"config {args.config}" if args.config else "default"
     start, origins = starting_config(
-        tuned_noise_mode(study_opts.smoother, args.config), source, args.imu_noise
+        tuned_noise_mode(study_opts.smoother, written), source, args.imu_noise
     )
     from dataclasses import replace
 
@@ -155,15 +158,13 @@ def run(args: argparse.Namespace) -> int:
     return 0
 
 
-def tuned_noise_mode(cfg: SmootherConfig, path: Path | None) -> SmootherConfig:
+def tuned_noise_mode(cfg: SmootherConfig, written: Mapping[str, Any]) -> SmootherConfig:
     """tune chooses the σ itself, so its runs use them as written (``[noise] mode =
-    "config"``) unless the file asks for "auto" in so many words (refused by run_tune:
-    the scales would undo every σ it tries); the shipped default, "auto", is not asked."""
+    "config"``) unless the file (its TOML as ``written``) asks for "auto" in so many words
+    (refused by run_tune: the scales would undo every σ it tries); the shipped default,
+    "auto", is not asked."""
     from dataclasses import replace
 
-    from gnss_ins.config.common import read_toml
-
-    written = read_toml(path).get("noise", {}).get("mode") if path is not None else None
-    if written == "auto":
+    if written.get("noise", {}).get("mode") == "auto":
         return cfg
     return replace(cfg, noise=replace(cfg.noise, mode="config"))

@@ -270,9 +270,16 @@ class SmoothConfig(SmootherConfig):
 
 def load_smooth_config(path: Path | None) -> SmoothConfig:
     """Load a ``smooth`` config file (None: the built-in defaults)."""
+    return read_smooth_config(path)[0]
+
+
+def read_smooth_config(path: Path | None) -> tuple[SmoothConfig, dict[str, Any]]:
+    """A ``smooth`` config file loaded, with its TOML as written (which keys it sets: a
+    default and a value written equal to it differ there); None: the defaults, ``{}``."""
     if path is None:
-        return SmoothConfig()
-    return dataclass_from_dict(SmoothConfig, read_toml(path), str(path))
+        return SmoothConfig(), {}
+    data = read_toml(path)
+    return dataclass_from_dict(SmoothConfig, data, str(path)), data
 
 
 TRAJECTORY_RATE_HZ = 10.0

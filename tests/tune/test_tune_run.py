@@ -105,15 +105,18 @@ def test_tune_refuses_a_config_that_scales_the_sigma_itself(
 
 def test_tune_runs_its_sigma_as_written_unless_the_file_asks_for_auto(tmp_path: Path) -> None:
     from gnss_ins.commands.tune import tuned_noise_mode
+    from gnss_ins.config.smoother import read_smooth_config
 
     assert SmootherConfig().noise.mode == "auto"  # the shipped default
     plain = tmp_path / "plain.toml"
     plain.write_text("[nhc]\nsigma_lateral_mps = 0.2\n", encoding="utf-8")
     asked = tmp_path / "asked.toml"
     asked.write_text('[noise]\nmode = "auto"\n', encoding="utf-8")
-    assert tuned_noise_mode(SmootherConfig(), None).noise.mode == "config"
-    assert tuned_noise_mode(SmootherConfig(), plain).noise.mode == "config"
-    assert tuned_noise_mode(SmootherConfig(), asked).noise.mode == "auto"  # refused: above
+    assert tuned_noise_mode(SmootherConfig(), read_smooth_config(None)[1]).noise.mode == "config"
+    for path, mode in ((plain, "config"), (asked, "auto")):  # "auto" refused: above
+        full, written = read_smooth_config(path)
+        assert full.noise.mode == "auto"  # the same loaded value: the TOML says who wrote it
+        assert tuned_noise_mode(full.smoother, written).noise.mode == mode
 
 
 def test_starting_config_takes_the_allan_imu_values(tmp_path: Path) -> None:
