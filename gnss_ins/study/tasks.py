@@ -12,8 +12,9 @@ a drive without truth, the truth (:mod:`gnss_ins.eval.metrics`) when the drive h
 What the reader counted of the drive goes with every row: the messages or rows it left out
 in all as the column ``read_dropped`` (:func:`gnss_ins.recording.reading_dropped`) and, for
 a drive read from files, every count as ``reading``
-(:func:`gnss_ins.recording.reading_summary`), not a column: the study writes it once per
-drive in ``reading.json``.
+(:func:`gnss_ins.recording.reading_summary`, made once per drive read), not a column: the
+first run of each worker on a drive carries it back, in its first row only, and the study
+writes it once per drive in ``reading.json``.
 """
 
 from __future__ import annotations
@@ -79,6 +80,8 @@ class Drive:
     truth: Trajectory | None = None
     truth_params: dict[str, Any] | None = None
     self_calibration: list[MagCalibration] = field(default_factory=list)  # lazily, once
+    reading: dict[str, Any] = field(default_factory=dict)  # reading_summary, made once
+    reading_sent: bool = False  # a run of this worker has carried ``reading`` back
 
     def withheld(self, outages: tuple[tuple[float, float], ...]) -> NDArray[np.bool_]:
         """The fixes inside the outage windows (seconds from the first message)."""
@@ -105,7 +108,16 @@ def _make_drive(rec: Recording, truth: Trajectory | None, params: dict[str, Any]
     frame = LocalFrame(float(g.lat_deg[i0]), float(g.lon_deg[i0]), float(alt[i0]))
     enu = np.full((len(g), 3), np.nan)
     enu[ok] = frame.to_enu(g.lat_deg[ok], g.lon_deg[ok], alt[ok])
-    return Drive(rec, first_message_ns(rec), frame, g.stamp_ns, enu, truth, params)
+    return Drive(
+        rec,
+        first_message_ns(rec),
+        frame,
+        g.stamp_ns,
+        enu,
+        truth,
+        params,
+        reading=reading_summary(rec.report),
+    )
 
 
 def load_drive(spec: DriveSpec) -> Drive:
@@ -280,11 +292,12 @@ def run_task(spec: RunSpec) -> list[dict[str, Any]]:
     except Exception as err:  # any failure is recorded with its run; the study goes on
         drive, drive_error = None, _error_text(err)
     read_s = time.perf_counter() - t
+    reading = None  # a file drive's counts go back once per drive and worker (reading.json)
     if drive is not None:
-        reading = reading_summary(drive.rec.report)
-        base["read_dropped"] = reading_dropped(reading)
-        if spec.drive.sim is None:
-            base["reading"] = reading
+        base["read_dropped"] = reading_dropped(drive.reading)
+        with _LOCK:
+            if spec.drive.sim is None and not drive.reading_sent:
+                reading, drive.reading_sent = drive.reading, True
     rows = []
     for name in spec.estimators:
         t = time.perf_counter()
@@ -298,4 +311,6 @@ def run_task(spec: RunSpec) -> list[dict[str, Any]]:
                 row |= {"status": "failed", "error": _error_text(err)}
         row["runtime_s"] = time.perf_counter() - t + read_s / len(spec.estimators)
         rows.append(row)
+    if reading is not None and rows:
+        rows[0]["reading"] = reading
     return rows

@@ -190,3 +190,32 @@ def test_killed_local_worker_loses_and_duplicates_no_row(
     res = run_study(plan, out, LocalEngine(2), opts=StudyOptions(), on_result=kill_one)
     assert killed and res.failed_runs == 0
     assert rows(out) == rows(local_result)
+
+
+def test_a_file_drive_s_reading_goes_back_once_per_worker(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The reader's counts of a drive read from files come back with the first run of a
+    worker on it, in one row; later runs on the cached drive carry only read_dropped."""
+    from gnss_ins.config.baseline import BaselineConfig
+    from gnss_ins.io.sample import make_sample_recording
+    from gnss_ins.io.writer import write_bag
+    from gnss_ins.study import tasks
+
+    bag = tmp_path / "d.bag"
+    write_bag(make_sample_recording(20.0), bag, "ros1")
+    monkeypatch.setattr(tasks, "_CACHE", type(tasks._CACHE)())
+    monkeypatch.setitem(tasks.ESTIMATORS, "smoother", lambda _s, _d: {"x": 1})
+    monkeypatch.setitem(tasks.ESTIMATORS, "baseline", lambda _s, _d: {"x": 2})
+    drive = DriveSpec(paths=(str(bag),))
+    specs = [
+        RunSpec(
+            i, "outage", drive, (), None, (), load_smoother_config(None), BaselineConfig(), None
+        )
+        for i in range(3)
+    ]
+    runs = [tasks.run_task(s) for s in specs]
+    carried = [[("reading" in r) for r in rows] for rows in runs]
+    assert carried == [[True, False], [False, False], [False, False]]
+    assert runs[0][0]["reading"]["streams"][0]["role"] in {"imu", "gnss", "mag"}
+    assert all(r["read_dropped"] == 0 and r["status"] == "ok" for rows in runs for r in rows)
