@@ -176,6 +176,21 @@ def test_a_simulated_drive_read_without_a_bag_counts_its_glitches() -> None:
     assert rec.imu is not None and reading["streams"][0]["samples"] == len(rec.imu)
 
 
+def test_a_simulated_drive_read_with_keep_keeps_its_glitches() -> None:
+    """``read.imu_glitches = "keep"`` holds for a study's simulated drives too (the run's
+    read config reaches as_read): every sample kept, the glitches counted as kept."""
+    from gnss_ins.config.common import Config, ReadConfig
+
+    cfg = resolve_sim_config("city", duration_s=20.0, seed=5)
+    result = simulate(dataclasses.replace(cfg, imu=dataclasses.replace(cfg.imu, glitch_count=2)))
+    rec = as_read(result, Config(read=ReadConfig(imu_glitches="keep")))
+    reading = reading_summary(rec.report)
+    assert reading["dropped"] == {"imu": 0}
+    assert reading["streams"][0]["counts"] == {"imu_glitches_kept": 2}
+    assert rec.imu is not None and result.recording.imu is not None
+    assert len(rec.imu) == len(result.recording.imu)
+
+
 def test_eval_carries_the_runs_counts(
     sims: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
 ) -> None:

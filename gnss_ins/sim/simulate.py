@@ -630,12 +630,13 @@ def _params(
     }
 
 
-def as_read(result: SimResult) -> Recording:
+def as_read(result: SimResult, read: Config | None = None) -> Recording:
     """The simulated recording as the reader gives it (body FLU, tesla), without a bag: its
     single-sample IMU glitches dropped by the reader's own step
-    (:func:`gnss_ins.io.assemble.imu_glitches`, the default ``read.imu_glitches = "drop"``),
-    noted and counted as the reader counts them (an ``imu`` stream of the report with
-    ``imu_glitches_dropped``: a study's ``read_dropped``)."""
+    (:func:`gnss_ins.io.assemble.imu_glitches`, as ``read`` says: by default
+    ``read.imu_glitches = "drop"``), noted and counted as the reader counts them (an ``imu``
+    stream of the report with ``imu_glitches_dropped`` or ``imu_glitches_kept``: a study's
+    ``read_dropped``)."""
     rec = result.recording
     imu, mag = rec.imu, rec.mag
     if imu is None or mag is None:  # pragma: no cover (the simulator makes both)
@@ -645,7 +646,7 @@ def as_read(result: SimResult) -> Recording:
     counts: Counter[str] = Counter()
     said = ReadReport(sources=[])  # the reader's note on the glitches, to add below
     keep = imu_glitches(
-        "simulator", imu.stamp_ns, imu.accel_mps2, imu.gyro_radps, Config(), counts, said
+        "simulator", imu.stamp_ns, imu.accel_mps2, imu.gyro_radps, read or Config(), counts, said
     )
     report = rec.report
     if counts:

@@ -231,7 +231,7 @@ def plan_montecarlo(
                 RunSpec(
                     len(specs),
                     "montecarlo",
-                    DriveSpec(sim=sc),
+                    DriveSpec(read=opts.read, sim=sc),
                     tuple(point.items()),
                     s,
                     (),

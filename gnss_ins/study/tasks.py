@@ -126,7 +126,7 @@ def load_drive(spec: DriveSpec) -> Drive:
         from gnss_ins.sim.simulate import as_read, simulate
 
         result = simulate(spec.sim)
-        return _make_drive(as_read(result), result.truth, result.params)
+        return _make_drive(as_read(result, spec.read), result.truth, result.params)
     with _LOCK:
         if spec in _CACHE:
             _CACHE.move_to_end(spec)
