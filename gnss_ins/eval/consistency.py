@@ -96,22 +96,26 @@ def _mag_truth(pb: Problem, sol: Solution, truth: Trajectory, params: dict[str, 
     )
     A_inv: FloatArray = np.linalg.inv(pb.mag_model.soft_iron).astype(np.float64)
     c = sol.calib.copy()
-    scale = c[SOFT][0] + c[SOFT][1]
+    hx, hy = range(HARD.start, HARD.stop)
+    sxx, syy, sxy = range(SOFT.start, SOFT.stop)
+    scale = c[sxx] + c[syy]
     # Unknowns: hard x, hard y, the soft-iron difference d = s_xx − s_yy, and s_xy.
     for _ in range(20):
         r, _, J = mag_heading_residual(
             R, m_true, A_inv, pb.mag_model.hard_iron_t, pb.declination_rad, c
         )
-        Jd = np.column_stack([J[:, 0, 7], J[:, 0, 8], (J[:, 0, 9] - J[:, 0, 10]) / 2, J[:, 0, 11]])
+        Jd = np.column_stack(
+            [J[:, 0, hx], J[:, 0, hy], (J[:, 0, sxx] - J[:, 0, syy]) / 2, J[:, 0, sxy]]
+        )
         step = np.linalg.lstsq(Jd, -r, rcond=None)[0]
-        c[7] += step[0]
-        c[8] += step[1]
-        d = c[9] - c[10] + step[2]
-        c[9], c[10] = (scale + d) / 2, (scale - d) / 2
-        c[11] += step[3]
+        c[hx] += step[0]
+        c[hy] += step[1]
+        d = c[sxx] - c[syy] + step[2]
+        c[sxx], c[syy] = (scale + d) / 2, (scale - d) / 2
+        c[sxy] += step[3]
         if np.abs(step).max() < 1e-12:
             break
-    out: FloatArray = c[7:12]
+    out: FloatArray = c[HARD.start : SOFT.stop]
     return out
 
 

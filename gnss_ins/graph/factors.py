@@ -4,7 +4,8 @@ Each state i holds the IMU's pose (R_i = enu_R_imu, p_i in ENU) and ENU velocity
 GTSAM's perturbations R ← R·Exp(δθ), p ← p + R·δt, v ← v + δv (Pose3 tangent [δθ, δt]),
 and the IMU bias b = (b_a, b_g) (GTSAM's ConstantBias, b ← b + δb): the body rate is
 ω = ω_m − b_g and the ENU acceleration a = R (f_m − b_a) + g for the measured ω_m, f_m.
-One global calibration vector ``c`` (:data:`CALIB`) holds everything constant over a drive:
+One global calibration vector ``c`` (:data:`CALIB_LAYOUT`: names, units and labels; the names
+:data:`CALIB`) holds everything constant over a drive:
 
     c[0:3]  body_p_antenna (m, IMU frame)        c[3]  GNSS latency δ (s)
     c[4]    x_c (m)                              c[5:7] mounting yaw, pitch (rad)
@@ -78,32 +79,113 @@ from numpy.typing import NDArray
 FloatArray = NDArray[np.float64]
 IndexArray = NDArray[np.intp] | NDArray[np.bool_]
 
-CALIB = (
-    "arm_x_m",
-    "arm_y_m",
-    "arm_z_m",
-    "latency_s",
-    "x_c_m",
-    "mount_yaw_rad",
-    "mount_pitch_rad",
-    "hard_iron_dx_t",
-    "hard_iron_dy_t",
-    "soft_iron_dxx",
-    "soft_iron_dyy",
-    "soft_iron_dxy",
-    "rear_slip_s",
-    "accel_scale_x",
-    "accel_scale_y",
-    "accel_scale_z",
-    "pitch_centre_m",
+
+@dataclass(frozen=True)
+class CalibUnknown:
+    """One entry of the calibration vector: its name, unit, how it is shown and written.
+
+    ``name`` is the vector's name for it, the state's unit as its suffix (the keys of
+    summary.json's ``calibration_observability`` and ``calibration_correlations``); ``unit``
+    that unit ("" for a pure number). Shown, it is ``scale`` × the state's value in
+    ``shown`` ("°", "µT", "%"), with ``decimals`` in a table. ``label`` names it in a
+    sentence (the warnings), ``short`` in a correlated pair, ``row`` in the report's
+    calibration table (:attr:`table_row`: the label where empty). ``summary``: summary.json's
+    key for it (σ under :func:`sigma_key`), its value ``summary_scale`` × the state's in the
+    key's unit; "" where summary.json writes it inside a vector.
+    """
+
+    name: str
+    unit: str
+    shown: str
+    scale: float
+    decimals: int
+    label: str
+    short: str
+    row: str = ""
+    summary: str = ""
+    summary_scale: float = 1.0
+
+    @property
+    def table_row(self) -> str:
+        """Its row's text in the report's calibration table."""
+        return self.row or self.label
+
+    def shown_from_summary(self, value: object) -> object:
+        """A value read at its summary key, in the shown unit (anything not a number as is)."""
+        if isinstance(value, bool) or not isinstance(value, int | float):
+            return value
+        ratio = self.scale / self.summary_scale
+        return value if ratio == 1.0 else value * ratio
+
+
+_DEG = float(np.degrees(1.0))
+_U = CalibUnknown
+# The calibration vector c, in order (name, unit, shown unit, scale, decimals, label, short):
+# every reader of c takes its layout, names, units and labels here.
+# fmt: off
+CALIB_LAYOUT = (
+    *(_U(f"arm_{a}_m", "m", "m", 1.0, 3, f"antenna arm {a}", f"lever arm {a}",
+         row=f"antenna lever arm {a} ({d})")
+      for a, d in zip("xyz", ("forward", "left", "up"), strict=True)),
+    _U("latency_s", "s", "s", 1.0, 3, "GNSS latency", "latency", summary="gnss_latency_s"),
+    _U("x_c_m", "m", "m", 1.0, 3, "x_c", "x_c", summary="x_c_m",
+       row="x_c (IMU ahead of the centre of rotation)"),
+    _U("mount_yaw_rad", "rad", "°", _DEG, 2, "IMU mounting yaw", "mounting yaw",
+       summary="imu_mounting_yaw_deg", summary_scale=_DEG),
+    _U("mount_pitch_rad", "rad", "°", _DEG, 2, "IMU mounting pitch", "mounting pitch"),
+    *(_U(f"hard_iron_d{a}_t", "T", "µT", 1e6, 3, f"hard-iron correction {a}", f"hard iron {a}")
+      for a in "xy"),
+    *(_U(f"soft_iron_d{a}", "", "", 1.0, 4, f"soft-iron correction s_{a}", f"soft iron s_{a}")
+      for a in ("xx", "yy", "xy")),
+    _U("rear_slip_s", "s", "ms", 1e3, 1, "rear-axle slip", "rear slip", summary="rear_slip_s",
+       row="rear-axle slip (lateral velocity outward per lateral acceleration)"),
+    *(_U(f"accel_scale_{a}", "", "%", 100.0, 2, f"accelerometer scale error {a}",
+         f"accel scale {a}") for a in "xyz"),
+    _U("pitch_centre_m", "m", "m", 1.0, 3, "pitch centre ahead of the rear axle", "pitch centre",
+       summary="pitch_centre_m",
+       row="pitch centre (ahead of the rear axle: the vertical row's pivot)"),
 )
+# fmt: on
+CALIB = tuple(u.name for u in CALIB_LAYOUT)
 N_CALIB = len(CALIB)
-ARM, LATENCY, XC, MOUNT, HARD, SOFT = slice(0, 3), 3, 4, slice(5, 7), slice(7, 9), slice(9, 12)
-MOUNT_YAW, MOUNT_PITCH = 5, 6
-SLIP = 12  # the rear axle's slip coefficient k (s): lateral velocity −k·a_lat
-# The accelerometer's scale error per IMU axis (x, y, z), found by name (entries may be
-# appended before it).
-ACCEL_SCALE = slice(CALIB.index("accel_scale_x"), CALIB.index("accel_scale_z") + 1)
+CALIB_UNKNOWN = {u.name: u for u in CALIB_LAYOUT}
+
+
+def sigma_key(key: str) -> str:
+    """summary.json's key for the σ of the value under ``key``: "x_c_m" -> "x_c_sigma_m"."""
+    stem, _, unit = key.rpartition("_")
+    return f"{stem}_sigma_{unit}"
+
+
+def calib_summary(
+    c: FloatArray, sigma: FloatArray, names: tuple[str, ...], held: tuple[str, ...] = ()
+) -> dict[str, float | None]:
+    """summary.json's entries of the named unknowns: value and σ (None for one ``held``)
+    under their :attr:`CalibUnknown.summary` keys, in those keys' units."""
+    out: dict[str, float | None] = {}
+    for name in names:
+        u, k = CALIB_UNKNOWN[name], CALIB.index(name)
+        f = u.summary_scale
+        out[u.summary] = float(c[k] * f)
+        out[sigma_key(u.summary)] = None if name in held else float(sigma[k] * f)
+    return out
+
+
+def _span(first: str, last: str) -> slice:
+    return slice(CALIB.index(first), CALIB.index(last) + 1)
+
+
+ARM = _span("arm_x_m", "arm_z_m")  # body_p_antenna (m, IMU frame)
+LATENCY = CALIB.index("latency_s")  # the GNSS latency δ (s)
+XC = CALIB.index("x_c_m")  # x_c (m)
+MOUNT = _span("mount_yaw_rad", "mount_pitch_rad")  # the IMU's mounting yaw, pitch (rad)
+MOUNT_YAW, MOUNT_PITCH = MOUNT.start, MOUNT.start + 1
+HARD = _span("hard_iron_dx_t", "hard_iron_dy_t")  # hard-iron correction (T, body x, y)
+SOFT = _span("soft_iron_dxx", "soft_iron_dxy")  # soft-iron correction s_xx, s_yy, s_xy
+# The rear axle's slip coefficient k (s): lateral velocity −k·a_lat.
+SLIP = CALIB.index("rear_slip_s")
+# The accelerometer's scale error per IMU axis (x, y, z).
+ACCEL_SCALE = _span("accel_scale_x", "accel_scale_z")
 # The point the body pitches about, d m ahead of the rear axle (the non-holonomic factor's
 # vertical row: the IMU is x_c − d ahead of it); 0 where only the road pitches the car.
 PITCH_CENTRE = CALIB.index("pitch_centre_m")

@@ -20,7 +20,7 @@ from __future__ import annotations
 import numpy as np
 
 from gnss_ins.graph.build import Problem
-from gnss_ins.graph.factors import CALIB
+from gnss_ins.graph.factors import CALIB_LAYOUT
 from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.smoother.noise_auto import SCALE_LIMIT
 from gnss_ins.smoother.noise_result import AutoNoise
@@ -29,26 +29,6 @@ from gnss_ins.smoother.solve import Solution
 TAIL_SIGMA = 2.0  # an estimate beyond this many prior σ from the prior's mean is warned
 BOUND_MARGIN_SIGMA = 0.5  # ... and one within this many σ of a bound of its prior
 
-# (label, unit, factor from the state's unit) per calibration unknown
-CALIB_UNITS: dict[str, tuple[str, str, float]] = {
-    "arm_x_m": ("antenna arm x", "m", 1.0),
-    "arm_y_m": ("antenna arm y", "m", 1.0),
-    "arm_z_m": ("antenna arm z", "m", 1.0),
-    "latency_s": ("GNSS latency", "s", 1.0),
-    "x_c_m": ("x_c", "m", 1.0),
-    "mount_yaw_rad": ("IMU mounting yaw", "°", float(np.degrees(1.0))),
-    "mount_pitch_rad": ("IMU mounting pitch", "°", float(np.degrees(1.0))),
-    "hard_iron_dx_t": ("hard-iron correction x", "µT", 1e6),
-    "hard_iron_dy_t": ("hard-iron correction y", "µT", 1e6),
-    "soft_iron_dxx": ("soft-iron correction s_xx", "", 1.0),
-    "soft_iron_dyy": ("soft-iron correction s_yy", "", 1.0),
-    "soft_iron_dxy": ("soft-iron correction s_xy", "", 1.0),
-    "rear_slip_s": ("rear-axle slip", "ms", 1e3),
-    "accel_scale_x": ("accelerometer scale error x", "%", 100.0),
-    "accel_scale_y": ("accelerometer scale error y", "%", 100.0),
-    "accel_scale_z": ("accelerometer scale error z", "%", 100.0),
-    "pitch_centre_m": ("pitch centre ahead of the rear axle", "m", 1.0),
-}
 BIAS_NAMES = tuple(f"{k} bias {a}" for k in ("accelerometer", "gyro") for a in "xyz")
 BIAS_UNITS = (("m/s²", 1.0),) * 3 + (("°/s", float(np.degrees(1.0))),) * 3
 
@@ -109,13 +89,14 @@ def calibration_prior_warnings(pb: Problem, sol: Solution, estimated: list[int])
     """:func:`prior_warning` for each estimated calibration unknown (indices of CALIB)."""
     out = []
     for k in estimated:
-        label, unit, f = CALIB_UNITS[CALIB[k]]
+        u = CALIB_LAYOUT[k]
+        f = u.scale
         w = prior_warning(
-            label,
+            u.label,
             float(sol.calib[k] * f),
             float(pb.calib_prior[k] * f),
             float(pb.calib_prior_sigma[k] * f),
-            unit,
+            u.shown,
         )
         if w is not None:
             out.append(w)

@@ -28,7 +28,18 @@ from gnss_ins.baseline.velocity import gps_speed
 from gnss_ins.baseline.yaw import unwrap_deg, wrap180
 from gnss_ins.eval.metrics import trajectory_at
 from gnss_ins.graph.build import Problem
-from gnss_ins.graph.factors import ACCEL_SCALE, CALIB, LATENCY, MOUNT_YAW, PITCH_CENTRE, SLIP
+from gnss_ins.graph.factors import (
+    ACCEL_SCALE,
+    ARM,
+    CALIB,
+    CALIB_LAYOUT,
+    CALIB_UNKNOWN,
+    HARD,
+    LATENCY,
+    MOUNT_YAW,
+    SOFT,
+    sigma_key,
+)
 from gnss_ins.progress import silent
 from gnss_ins.recording import CIRCLES
 from gnss_ins.report.comparison import (
@@ -58,47 +69,21 @@ ZOOM_HALF_WINDOW_S = 20.0  # the zoom shows ±20 s around the largest difference
 DOWNWEIGHTED = 0.5  # a robust weight below this: the fix was down-weighted
 UT = 1e6
 
-# (index in CALIB, label, unit, scale from the state's unit, decimals)
-CALIB_ROWS = (
-    (4, "x_c (IMU ahead of the centre of rotation)", "m", 1.0, 3),
-    (SLIP, "rear-axle slip (lateral velocity outward per lateral acceleration)", "s", 1.0, 3),
-    (PITCH_CENTRE, "pitch centre (ahead of the rear axle: the vertical row's pivot)", "m", 1.0, 3),
-    (3, "GNSS latency", "s", 1.0, 3),
-    (0, "antenna lever arm x (forward)", "m", 1.0, 3),
-    (1, "antenna lever arm y (left)", "m", 1.0, 3),
-    (2, "antenna lever arm z (up)", "m", 1.0, 3),
-    (5, "IMU mounting yaw", "°", float(np.degrees(1.0)), 2),
-    (6, "IMU mounting pitch", "°", float(np.degrees(1.0)), 2),
-    (7, "hard-iron correction x", "µT", UT, 3),
-    (8, "hard-iron correction y", "µT", UT, 3),
-    (9, "soft-iron correction s_xx", "", 1.0, 4),
-    (10, "soft-iron correction s_yy", "", 1.0, 4),
-    (11, "soft-iron correction s_xy", "", 1.0, 4),
-    *(
-        (k, f"accelerometer scale error {axis}", "%", 100.0, 2)
-        for k, axis in zip(range(ACCEL_SCALE.start, ACCEL_SCALE.stop), "xyz", strict=True)
-    ),
+# The calibration table's rows, in the order a reader meets them (CALIB_LAYOUT's names)
+CALIB_TABLE = (
+    "x_c_m",
+    "rear_slip_s",
+    "pitch_centre_m",
+    "latency_s",
+    *CALIB[ARM],
+    "mount_yaw_rad",
+    "mount_pitch_rad",
+    *CALIB[HARD],
+    *CALIB[SOFT],
+    *CALIB[ACCEL_SCALE],
 )
-SHORT = {  # the calibration's names (CALIB) as a reader says them
-    "arm_x_m": "lever arm x",
-    "arm_y_m": "lever arm y",
-    "arm_z_m": "lever arm z",
-    "latency_s": "latency",
-    "x_c_m": "x_c",
-    "mount_yaw_rad": "mounting yaw",
-    "mount_pitch_rad": "mounting pitch",
-    "hard_iron_dx_t": "hard iron x",
-    "hard_iron_dy_t": "hard iron y",
-    "soft_iron_dxx": "soft iron s_xx",
-    "soft_iron_dyy": "soft iron s_yy",
-    "soft_iron_dxy": "soft iron s_xy",
-    "rear_slip_s": "rear slip",
-    "accel_scale_x": "accel scale x",
-    "accel_scale_y": "accel scale y",
-    "accel_scale_z": "accel scale z",
-    "pitch_centre_m": "pitch centre",
-    "p_z_m": "IMU height",
-}
+# the calibration's names (CALIB) as a reader says them, and the IMU's height beside them
+SHORT = {u.name: u.short for u in CALIB_LAYOUT} | {"p_z_m": "IMU height"}
 CORRELATION_SHOWN = 0.5  # |ρ| at or above this is listed
 
 
@@ -489,6 +474,14 @@ def _pm(value: Any, sigma: Any, decimals: int, unit: str = "") -> str:
     return text + ("" if not unit else unit if unit == "°" else f" {unit}")
 
 
+def _headline(s: dict[str, Any], name: str, text: str = "") -> tuple[str, str]:
+    """A calibration unknown's row of the results: its table row's text (or ``text``) and
+    summary.json's value ± σ in its shown unit."""
+    u = CALIB_UNKNOWN[name]
+    value, sigma = (u.shown_from_summary(s.get(k)) for k in (u.summary, sigma_key(u.summary)))
+    return text or u.table_row, _pm(value, sigma, u.decimals, u.shown)
+
+
 def _results_section(s: dict[str, Any]) -> Section:
     """The headline numbers (the console's), then every warning of the run."""
     rpy, rpy_sd = s["imu_mounting_rpy_deg"], s.get("imu_mounting_sigma_deg") or [None] * 3
@@ -496,15 +489,9 @@ def _results_section(s: dict[str, Any]) -> Section:
     arm_sd = s.get("gnss_antenna_lever_arm_sigma_m") or [None] * 3
     stop = s.get("stop_reason")
     rows: list[tuple[str, ...]] = [
-        (
-            "x_c (IMU ahead of the centre of rotation)",
-            _pm(s["x_c_m"], s.get("x_c_sigma_m"), 3, "m"),
-        ),
-        (
-            "rear-axle slip (× lateral acceleration)",
-            _pm(s.get("rear_slip_s"), s.get("rear_slip_sigma_s"), 3, "s"),
-        ),
-        ("GNSS latency", _pm(s["gnss_latency_s"], s.get("gnss_latency_sigma_s"), 3, "s")),
+        _headline(s, "x_c_m"),
+        _headline(s, "rear_slip_s", "rear-axle slip (× lateral acceleration)"),
+        _headline(s, "latency_s"),
         (
             "IMU mounting yaw, pitch",
             f"{_pm(rpy[2], rpy_sd[2], 2, '°')}, {_pm(rpy[1], rpy_sd[1], 2, '°')}",
@@ -611,26 +598,24 @@ def _calibration_section(
     c = sol.calib
     sc = sol.sigma_calib if sol.sigma_calib is not None else np.full(len(CALIB), np.nan)
     b = base_summary or {}
-    base_val = {
-        4: (b.get("x_c_m"), b.get("x_c_sigma_m")),
-        3: (b.get("gnss_latency_s"), None),
-        5: (b.get("imu_mounting_yaw_deg"), b.get("imu_mounting_yaw_sigma_deg")),
-    }
     obs = s.get("calibration_observability") or {}
     rows = []
-    for k, label, unit, scale, dec in CALIB_ROWS:
-        bv, bs = base_val.get(k, (None, None))
+    for name in CALIB_TABLE:
+        u, k = CALIB_UNKNOWN[name], CALIB.index(name)
+        # the baseline's summary writes the unknowns it estimates under the same keys
+        keys = (u.summary, sigma_key(u.summary)) if u.summary else ()
+        bv, bs = (u.shown_from_summary(b.get(k)) for k in keys) if keys else (None, None)
+        dec = u.decimals
         baseline = "" if bv is None else num(bv, dec) + (f" ± {num(bs, dec)}" if bs else "")
         row = [
-            f"{label}{f', {unit}' if unit else ''}",
-            num(c[k] * scale, dec),
-            num(sc[k] * scale, dec),
+            f"{u.table_row}{f', {u.shown}' if u.shown else ''}",
+            num(c[k] * u.scale, dec),
+            num(sc[k] * u.scale, dec),
         ]
         if obs:
-            ratio = obs.get(CALIB[k])
-            row.append("fixed" if CALIB[k] not in obs else num(ratio, 2))
+            row.append("fixed" if name not in obs else num(obs.get(name), 2))
         rows.append([*row, baseline])
-    arm = float(np.linalg.norm(c[0:3]))
+    arm = float(np.linalg.norm(c[ARM]))
     rows.append(["antenna distance from the IMU, m", num(arm, 3), "", *([""] * bool(obs)), ""])
     header = ("", "estimate", "±1σ", *(["σ / prior σ"] * bool(obs)), "baseline")
     corr = correlations(s, sol.calib_covariance)

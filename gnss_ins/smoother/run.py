@@ -39,14 +39,16 @@ from gnss_ins.graph.factors import (
     ACCEL_SCALE,
     ARM,
     CALIB,
+    CALIB_LAYOUT,
+    CALIB_UNKNOWN,
     HARD,
-    LATENCY,
     MOUNT_PITCH,
     MOUNT_YAW,
-    PITCH_CENTRE,
     SLIP,
     SOFT,
     XC,
+    calib_summary,
+    sigma_key,
     soft_iron_correction,
 )
 from gnss_ins.heap import frozen_heap
@@ -80,7 +82,7 @@ from gnss_ins.smoother.config import (
 )
 from gnss_ins.smoother.noise_auto import auto_noise, noise_summary, noise_text, noise_warnings
 from gnss_ins.smoother.predict import trajectory_withheld_score, withheld_score
-from gnss_ins.smoother.prior_check import CALIB_UNITS, prior_warnings
+from gnss_ins.smoother.prior_check import prior_warnings
 from gnss_ins.smoother.solve import Solution, solve
 from gnss_ins.smoother.trajectory import (
     check_rate,
@@ -112,8 +114,8 @@ class SmoothResult:
 def smooth_text(s: dict[str, Any], out_dir: Path | None) -> str:
     """The console's summary of a smoother run (from its ``summary.json`` content)."""
 
-    def pm(key: str, dec: int, unit: str) -> str:
-        return _pm(s.get(key), s.get(_sigma_key(key)), dec, unit)
+    def pm(name: str) -> str:
+        return _pm_of(s, name)
 
     lines = [
         f"smoothed {', '.join(s['inputs']['drive'])}: {s['states']} states, "
@@ -125,13 +127,13 @@ def smooth_text(s: dict[str, Any], out_dir: Path | None) -> str:
     arm_sd = s.get("gnss_antenna_lever_arm_sigma_m") or [None] * 3
     rpy, rpy_sd = s["imu_mounting_rpy_deg"], s.get("imu_mounting_sigma_deg") or [None] * 3
     lines.append(
-        f"  x_c {pm('x_c_m', 3, 'm')}; GNSS latency {pm('gnss_latency_s', 3, 's')}; "
+        f"  x_c {pm('x_c_m')}; GNSS latency {pm('latency_s')}; "
         f"IMU mounting yaw {_pm(rpy[2], rpy_sd[2], 2, '°')}, pitch {_pm(rpy[1], rpy_sd[1], 2, '°')}"
     )
     if "rear_slip_s" in s:
-        lines.append(f"  rear-axle slip {pm('rear_slip_s', 3, 's')} × the lateral acceleration")
+        lines.append(f"  rear-axle slip {pm('rear_slip_s')} × the lateral acceleration")
     if s.get("pitch_centre_sigma_m") is not None:
-        lines.append(f"  pitch centre {pm('pitch_centre_m', 3, 'm')} ahead of the rear axle")
+        lines.append(f"  pitch centre {pm('pitch_centre_m')} ahead of the rear axle")
     lines.append(
         "  antenna lever arm (forward, left, up) "
         + ", ".join(_pm(a, sd, 2, "") for a, sd in zip(arm, arm_sd, strict=True))
@@ -215,17 +217,16 @@ def _baseline_line(s: dict[str, Any], comp: dict[str, Any]) -> str:
         "from the smoother"
     )
     if b:
-        text += (
-            f"; its x_c {_pm(b.get('x_c_m'), b.get('x_c_sigma_m'), 3, 'm')}, IMU mounting yaw "
-            f"{_pm(b.get('imu_mounting_yaw_deg'), b.get('imu_mounting_yaw_sigma_deg'), 2, '°')}"
-        )
+        text += f"; its x_c {_pm_of(b, 'x_c_m')}, IMU mounting yaw {_pm_of(b, 'mount_yaw_rad')}"
     return text
 
 
-def _sigma_key(key: str) -> str:
-    """``x_c_m`` -> ``x_c_sigma_m``: the σ beside a value in ``summary.json``."""
-    stem, unit = key.rsplit("_", 1)
-    return f"{stem}_sigma_{unit}"
+def _pm_of(s: dict[str, Any], name: str) -> str:
+    """:func:`_pm` of a calibration unknown (by its CALIB name) in a summary: its value and σ
+    under the unknown's summary keys, in its shown unit and decimals."""
+    u = CALIB_UNKNOWN[name]
+    value, sigma = (u.shown_from_summary(s.get(k)) for k in (u.summary, sigma_key(u.summary)))
+    return _pm(value, sigma, u.decimals, u.shown)
 
 
 def _pm(value: Any, sigma: Any, decimals: int, unit: str) -> str:
@@ -306,6 +307,7 @@ def _summary(
     stamps = pb.stamps_ns
     werr = withheld_score(pb, sol)
     obs = observability(pb, sol, cfg)
+    held = () if cfg.nhc.estimate_pitch_centre else ("pitch_centre_m",)
     return {
         "estimator": "smoother",
         "version": __version__,
@@ -315,18 +317,12 @@ def _summary(
             "alt_m": pb.frame.alt_m,
         },
         "first_message_ns": pb.first_message_ns,
-        "x_c_m": float(c[XC]),
-        "x_c_sigma_m": float(sc[XC]),
-        # the rear axle's lateral velocity outward of a turn per lateral acceleration
-        "rear_slip_s": float(c[SLIP]),
-        "rear_slip_sigma_s": float(sc[SLIP]),
+        # x_c; the rear axle's lateral velocity outward of a turn per lateral acceleration;
         # the point the body pitches about, ahead of the rear axle (held: no σ)
-        "pitch_centre_m": float(c[PITCH_CENTRE]),
-        "pitch_centre_sigma_m": float(sc[PITCH_CENTRE]) if cfg.nhc.estimate_pitch_centre else None,
+        **calib_summary(c, sc, ("x_c_m", "rear_slip_s", "pitch_centre_m"), held),
         "gnss_antenna_lever_arm_m": c[ARM].tolist(),
         "gnss_antenna_lever_arm_sigma_m": sc[ARM].tolist(),
-        "imu_mounting_yaw_deg": float(np.degrees(c[MOUNT_YAW])),
-        "imu_mounting_yaw_sigma_deg": float(np.degrees(sc[MOUNT_YAW])),
+        **calib_summary(c, sc, ("mount_yaw_rad",)),
         "imu_mounting_rpy_deg": [
             0.0,
             float(np.degrees(c[MOUNT_PITCH])),
@@ -338,8 +334,7 @@ def _summary(
             float(np.degrees(sc[MOUNT_PITCH])),
             float(np.degrees(sc[MOUNT_YAW])),
         ],
-        "gnss_latency_s": float(c[LATENCY]),
-        "gnss_latency_sigma_s": float(sc[LATENCY]),
+        **calib_summary(c, sc, ("latency_s",)),
         "mag_calibration": {
             "source": pb.mag_model.source,
             "heading_sigma_deg": pb.mag_model.sigma_deg
@@ -467,31 +462,35 @@ def calibration_warnings(c: NDArray[np.float64], sigma: NDArray[np.float64]) -> 
     converges, but these numbers then mean little.
     """
     out = []
-    if outside("x_c_m", float(c[XC])):
-        out.append(f"x_c {c[XC]:.2f} m is outside the plausible {PLAUSIBLE['x_c_m']} m")
-    if outside("gnss_latency_s", float(c[LATENCY])):
-        out.append(
-            f"GNSS latency {c[LATENCY]:.2f} s is outside the plausible "
-            f"{PLAUSIBLE['gnss_latency_s']} s"
-        )
+    for name in ("x_c_m", "latency_s"):  # PLAUSIBLE by summary key, in the shown unit
+        u = CALIB_UNKNOWN[name]
+        value = float(c[CALIB.index(name)] * u.scale)
+        if outside(u.summary, value):
+            out.append(
+                f"{u.label} {value:.2f} {u.shown} is outside the plausible "
+                f"{PLAUSIBLE[u.summary]} {u.shown}"
+            )
     arm = float(np.linalg.norm(c[ARM]))
     if outside("antenna_distance_m", arm):
         limit = PLAUSIBLE["antenna_distance_m"][1]
         out.append(
             f"the antenna is {arm:.1f} m from the IMU (more than {limit:g} m is implausible)"
         )
-    for label, k in (("yaw", MOUNT_YAW), ("pitch", MOUNT_PITCH)):
-        if outside("mount_deg", float(np.degrees(c[k]))):
+    for k in (MOUNT_YAW, MOUNT_PITCH):
+        u = CALIB_LAYOUT[k]
+        if outside("mount_deg", float(c[k] * u.scale)):
             limit = PLAUSIBLE["mount_deg"][1]
-            out.append(f"IMU mounting {label} {np.degrees(c[k]):.1f}° is beyond ±{limit:g}°")
+            out.append(f"{u.label} {c[k] * u.scale:.1f}{u.shown} is beyond ±{limit:g}{u.shown}")
     if np.isfinite(sigma[XC]) and sigma[XC] > X_C_SIGMA_MAX_M:
         out.append(f"x_c is poorly observed (σ {sigma[XC]:.2f} m): the drive needs turns")
     if np.isfinite(sigma[SLIP]) and c[SLIP] < -INWARD_SLIP_SIGMAS * sigma[SLIP]:
+        u = CALIB_LAYOUT[SLIP]
         out.append(
-            f"the rear-axle slip is estimated inward of the turns ({c[SLIP]:.3f} ± "
-            f"{sigma[SLIP]:.3f} s), which tyres do not do: something else makes the IMU's "
-            "lateral velocity in turns grow with speed (vibration in the gyro, a body that "
-            "rolls), and x_c moves with it; compare x_c with nhc.rear_slip_prior_sigma_s small"
+            f"the {u.label} is estimated inward of the turns ({c[SLIP] * u.scale:.1f} ± "
+            f"{sigma[SLIP] * u.scale:.1f} {u.shown}), which tyres do not do: something else "
+            "makes the IMU's lateral velocity in turns grow with speed (vibration in the gyro, "
+            "a body that rolls), and x_c moves with it; compare x_c with "
+            "nhc.rear_slip_prior_sigma_s small"
         )
     if out:
         out.append(
@@ -568,11 +567,11 @@ def observability_warnings(pb: Problem, sol: Solution, obs: dict[str, float | No
             continue
         if name in PRIOR_IS_THE_SPECIFICATION:
             continue
-        k = CALIB.index(name)
-        label, unit, f = CALIB_UNITS[name]
+        k, entry = CALIB.index(name), CALIB_UNKNOWN[name]
+        f, unit = entry.scale, entry.shown
         u = f" {unit}" if unit and unit != "°" else unit
         text = (
-            f"{label} {sol.calib[k] * f:.3g}{u} is barely determined by this drive: its σ "
+            f"{entry.label} {sol.calib[k] * f:.3g}{u} is barely determined by this drive: its σ "
             f"{sol.sigma_calib[k] * f:.2g}{u} is {ratio:.0%} of the prior's "
             f"{pb.calib_prior_sigma[k] * f:.2g}{u}, so it mostly repeats the prior "
             f"({pb.calib_prior[k] * f:.3g}{u})"

@@ -12,9 +12,15 @@ from gnss_ins.conventions import enu_R_flu_from_vn_ypr
 from gnss_ins.graph.dense import increments, sub_samples
 from gnss_ins.graph.factors import (
     ACCEL_SCALE,
+    ARM,
+    HARD,
+    LATENCY,
+    MOUNT,
+    MOUNT_YAW,
     N_CALIB,
     PITCH_CENTRE,
     SLIP,
+    SOFT,
     XC,
     Increments,
     antenna_enu,
@@ -48,12 +54,12 @@ def _states(n: int, seed: int) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.n
 def _calib(seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed)
     c = np.zeros(N_CALIB)
-    c[0:3] = rng.normal(0, 0.8, 3)
-    c[3] = 0.3
-    c[4] = 0.35
-    c[5:7] = np.radians([6.0, -2.0])
-    c[7:9] = rng.normal(0, 3e-6, 2)
-    c[9:12] = rng.normal(0, 0.05, 3)
+    c[ARM] = rng.normal(0, 0.8, 3)
+    c[LATENCY] = 0.3
+    c[XC] = 0.35
+    c[MOUNT] = np.radians([6.0, -2.0])
+    c[HARD] = rng.normal(0, 3e-6, 2)
+    c[SOFT] = rng.normal(0, 0.05, 3)
     c[SLIP] = 0.2  # s: ten times a car's, so that every slip term counts at the tolerances
     c[ACCEL_SCALE] = rng.normal(0, 0.02, 3)
     c[PITCH_CENTRE] = 1.1  # m: the vertical row's lever x_c − d differs from x_c
@@ -112,7 +118,7 @@ def test_gnss_jacobians(seed: int) -> None:
     """Pose, velocity (−δ·I), bias (½δ²a and ω), calibration: all against numerics."""
     R, p, v, w = _states(5, seed)
     c = _calib(seed)
-    c[3] = 0.64  # drive1's latency: the velocity block is 64 % of the position block
+    c[LATENCY] = 0.64  # drive1's latency: the velocity block is 64 % of the position block
     z = p + np.random.default_rng(seed).normal(0, 2, p.shape)
     f = np.random.default_rng(seed + 9).normal(0, 3, p.shape) + np.array([0.0, 0.0, 9.8])
     b = _bias(5, seed)
@@ -145,7 +151,7 @@ def test_gnss_residual_is_the_antenna_prediction() -> None:
     e = np.random.default_rng(4).normal(0, 1, p.shape)
     z = p + 1.0
     omega, a = imu_rate_and_acceleration(R, w, f, b, 9.8, c[ACCEL_SCALE])
-    ant = antenna_enu(R, p, v, omega, a, c[0:3], float(c[3]))
+    ant = antenna_enu(R, p, v, omega, a, c[ARM], float(c[LATENCY]))
     r = gnss_residual(R, p, v, b, w, f, 9.8, z, c, e)[0]
     assert np.allclose(r, ant + e - z, atol=1e-12)
     f_true = (1.0 + c[ACCEL_SCALE]) * f - b[:, 0:3]
@@ -156,12 +162,12 @@ def test_gnss_residual_value() -> None:
     """Antenna 1 m above a level IMU, no latency: the residual is p + (0,0,1) − z."""
     R = np.eye(3)[None]
     c = np.zeros(N_CALIB)
-    c[0:3] = [0.0, 0.0, 1.0]
+    c[ARM] = [0.0, 0.0, 1.0]
     z3, b6, still = np.zeros((1, 3)), np.zeros((1, 6)), np.array([[0.0, 0.0, 9.8]])
     r, *_ = gnss_residual(R, z3, z3, b6, z3, still, 9.8, z3, c)
     assert r.tolist() == [[0.0, 0.0, 1.0]]
     # With latency δ the fix shows where the antenna was δ earlier: p − δ v.
-    c[3] = 0.5
+    c[LATENCY] = 0.5
     r, *_ = gnss_residual(R, z3, np.array([[10.0, 0, 0]]), b6, z3, still, 9.8, z3, c)
     assert r[0] == pytest.approx([-5.0, 0.0, 1.0])
 
@@ -197,7 +203,7 @@ def test_nhc_is_zero_for_a_car_that_does_not_skid() -> None:
     w_imu = M.T @ np.array([0.0, 0.0, w_z])
     R = enu_R_flu_from_vn_ypr(33.0, 1.0, -2.0)[None]
     c = np.zeros(N_CALIB)
-    c[4], c[5] = x_c, yaw_m
+    c[XC], c[MOUNT_YAW] = x_c, yaw_m
     r, *_ = nhc_residual(R, (R[0] @ u_imu)[None], np.zeros((1, 6)), w_imu[None], c)
     assert np.abs(r).max() < 1e-12
 
@@ -345,3 +351,30 @@ def test_nhc_between_equals_the_factor_at_the_propagated_state() -> None:
     v_tau = v + 0.5 * g + np.einsum("nij,nj->ni", R, dV[0:3])
     r_ref, *_ = nhc_residual(R @ dR, v_tau, b, w, c)
     assert np.allclose(r, r_ref)
+
+
+def test_calibration_layout_names_units_and_blocks() -> None:
+    """One layout: each name ends in its unit, the blocks are the names' spans (the vector's
+    order unchanged), and the report's table and summary keys cover it."""
+    from gnss_ins.graph.factors import CALIB, CALIB_LAYOUT, MOUNT_PITCH, sigma_key
+    from gnss_ins.smoother.report import CALIB_TABLE, SHORT
+
+    suffix = {"m": "_m", "s": "_s", "rad": "_rad", "T": "_t"}
+    for u in CALIB_LAYOUT:
+        assert u.name.endswith(suffix[u.unit]) if u.unit else not u.name.endswith("_m"), u
+        assert u.scale > 0 and u.label and u.short and u.table_row
+    blocks = [ARM, LATENCY, XC, MOUNT, HARD, SOFT, MOUNT_YAW, MOUNT_PITCH, SLIP, ACCEL_SCALE]
+    before = [slice(0, 3), 3, 4, slice(5, 7), slice(7, 9), slice(9, 12), 5, 6, 12, slice(13, 16)]
+    assert blocks == before
+    assert (PITCH_CENTRE, N_CALIB) == (16, 17)
+    assert sorted(CALIB_TABLE) == sorted(CALIB)
+    assert set(CALIB) <= set(SHORT)
+    summary = {u.summary for u in CALIB_LAYOUT if u.summary}
+    assert summary == {
+        "x_c_m",
+        "rear_slip_s",
+        "pitch_centre_m",
+        "gnss_latency_s",
+        "imu_mounting_yaw_deg",
+    }
+    assert sigma_key("imu_mounting_yaw_deg") == "imu_mounting_yaw_sigma_deg"

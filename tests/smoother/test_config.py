@@ -59,19 +59,19 @@ def test_state_times_hold_every_fix_and_fill_gaps(rate_hz: float) -> None:
 
 
 def test_calibration_warnings_flag_implausible_and_unobserved_values() -> None:
-    from gnss_ins.graph.factors import N_CALIB
+    from gnss_ins.graph.factors import ARM, LATENCY, MOUNT_YAW, N_CALIB, XC
     from gnss_ins.smoother.run import calibration_warnings
 
     c = np.zeros(N_CALIB)
-    c[0:3] = [0.3, 0.0, 0.5]
-    c[3], c[4] = 0.3, 0.9
+    c[ARM] = [0.3, 0.0, 0.5]
+    c[LATENCY], c[XC] = 0.3, 0.9
     sigma = np.full(N_CALIB, 0.01)
     assert calibration_warnings(c, sigma) == []
     bad = c.copy()
-    bad[0], bad[3], bad[4], bad[5] = -10.0, -0.8, -2.0, np.radians(51.0)
+    bad[ARM.start], bad[LATENCY], bad[XC], bad[MOUNT_YAW] = -10.0, -0.8, -2.0, np.radians(51.0)
     text = " ".join(calibration_warnings(bad, sigma))
     for part in ("x_c -2.00", "latency -0.80", "10.0 m from the IMU", "yaw 51.0°"):
         assert part in text
     loose = sigma.copy()
-    loose[4] = 0.4
+    loose[XC] = 0.4
     assert any("poorly observed" in w for w in calibration_warnings(c, loose))

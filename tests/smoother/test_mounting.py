@@ -8,6 +8,7 @@ import numpy as np
 import pytest
 
 from gnss_ins.eval.metrics import trajectory_at
+from gnss_ins.graph.factors import MOUNT_PITCH, MOUNT_YAW
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import as_read, simulate
 from gnss_ins.smoother.run import smooth_recording
@@ -23,7 +24,7 @@ def test_a_turned_imu_is_found(yaw_deg: float) -> None:
     r = simulate(dataclasses.replace(cfg, vehicle=vehicle))
     _, sol, traj, _ = smooth_recording(as_read(r), SIM_CFG)
     mount = r.params["imu_mounting"]
-    yaw, pitch = np.degrees(sol.calib[5]), np.degrees(sol.calib[6])
+    yaw, pitch = np.degrees(sol.calib[MOUNT_YAW]), np.degrees(sol.calib[MOUNT_PITCH])
     assert yaw == pytest.approx(mount["mount_yaw_deg"], abs=MOUNT_TOL_DEG)
     assert pitch == pytest.approx(mount["mount_pitch_deg"], abs=MOUNT_TOL_DEG)
     # The sign means what the conventions say: IMU x clockwise of the car's axis for yaw > 0.

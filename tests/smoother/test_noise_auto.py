@@ -11,6 +11,7 @@ import numpy as np
 import pytest
 import scipy.sparse as sp
 
+from gnss_ins.graph.factors import XC
 from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.smoother.noise_auto import (
     GROUPS,
@@ -353,7 +354,7 @@ def test_drive1_noise_auto(real_dir: Path) -> None:
     assert auto.groups["mag"].rho == pytest.approx(0.82, abs=0.04)
     assert auto.scales["gnss"] == pytest.approx(1 / SCALE_LIMIT)
     assert "correlated" in auto.groups["gnss"].note
-    assert sol.calib[4] == pytest.approx(1.21, abs=0.08)  # x_c
+    assert sol.calib[XC] == pytest.approx(1.21, abs=0.08)  # x_c
 
 
 @pytest.mark.slow
@@ -382,7 +383,7 @@ def test_drive1_noise_auto_with_the_gauss_markov_estimate(real_dir: Path) -> Non
     assert auto.scales["gnss"] == pytest.approx(1 / SCALE_LIMIT, rel=0.1)
     assert "clipped" in auto.notes["gnss"]  # asked: ×0.096
     assert "correlated" in auto.groups["gnss"].note
-    assert sol.calib[4] == pytest.approx(1.25, abs=0.08)  # x_c
+    assert sol.calib[XC] == pytest.approx(1.25, abs=0.08)  # x_c
 
 
 # --- The Gauss-Markov chain's σ and τ: a toy with the solve's layout --------------------

@@ -113,4 +113,6 @@ def test_a_slip_inward_of_the_turns_is_a_warning(k_s: float, warned: bool) -> No
     inward = [t for t in texts if "inward" in t]
     assert bool(inward) == warned
     if warned:
-        assert "−0.065" in inward[0].replace("-", "−") and "rear_slip_prior_sigma_s" in inward[0]
+        # in ms, as every warning, table and console line shows the slip (CALIB_LAYOUT)
+        assert "(−65.0 ± 15.0 ms)" in inward[0].replace("-", "−")
+        assert "rear_slip_prior_sigma_s" in inward[0]

@@ -13,7 +13,7 @@ import pytest
 from gnss_ins.errors import InputError, OutputError
 from gnss_ins.eval.metrics import trajectory_errors
 from gnss_ins.graph.build import MagModel
-from gnss_ins.graph.factors import XC
+from gnss_ins.graph.factors import ARM, HARD, LATENCY, XC
 from gnss_ins.io.load import load_recording
 from gnss_ins.io.trajectory import TRAJECTORY_COLUMNS, read_trajectory_csv
 from gnss_ins.recording import ReadReport, Recording
@@ -52,9 +52,9 @@ def test_noiseless_drive_comes_back(tmp_path: Path) -> None:
     # Limited by the 1 Hz preintegration of a 40 Hz IMU and the first-order latency model.
     assert ev["horizontal"]["rmse_m"] < 0.05
     assert ev["heading_rmse_deg"] < 0.05
-    assert sol.calib[4] == pytest.approx(r.params["x_c_m"], abs=0.01)  # x_c
-    assert sol.calib[3] == pytest.approx(0.25, abs=0.015)  # latency
-    assert sol.calib[0:2] == pytest.approx(r.params["body_p_antenna_m"][0:2], abs=0.06)
+    assert sol.calib[XC] == pytest.approx(r.params["x_c_m"], abs=0.01)  # x_c
+    assert sol.calib[LATENCY] == pytest.approx(0.25, abs=0.015)  # latency
+    assert sol.calib[ARM][0:2] == pytest.approx(r.params["body_p_antenna_m"][0:2], abs=0.06)
 
 
 SIM_CFG = load_smoother_config(
@@ -82,7 +82,7 @@ def test_noisy_city_drive_meets_the_accuracy_targets(tmp_path: Path, seed: int) 
     assert sol.calib[XC] == pytest.approx(r.params["x_c_m"], abs=0.015)
     field = float(np.linalg.norm(r.params["mag"]["earth_field_enu_t"]))
     hard = np.array(r.params["mag"]["hard_iron_t"])[:2]
-    assert np.linalg.norm(sol.calib[7:9] - hard) < 0.02 * field  # target 3 %
+    assert np.linalg.norm(sol.calib[HARD] - hard) < 0.02 * field  # target 3 %
 
 
 def test_sixty_second_outage_is_bridged(tmp_path: Path) -> None:
@@ -379,7 +379,7 @@ def test_magnetometer_calibration_fitted_in_the_graph(tmp_path: Path) -> None:
     )
     field = float(np.linalg.norm(r.params["mag"]["earth_field_enu_t"]))
     hard = np.array(r.params["mag"]["hard_iron_t"][:2])
-    assert np.linalg.norm(sol.calib[7:9] - hard) < 0.01 * field
+    assert np.linalg.norm(sol.calib[HARD] - hard) < 0.01 * field
 
     def shape(A: np.ndarray) -> np.ndarray:
         a = A[:2, :2]

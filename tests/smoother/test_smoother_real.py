@@ -7,6 +7,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 
+from gnss_ins.graph.factors import ARM, LATENCY, MOUNT_YAW, XC
 from gnss_ins.io.load import load_recording
 from gnss_ins.smoother.config import SmootherConfig
 from gnss_ins.smoother.predict import withheld_score
@@ -28,10 +29,10 @@ def test_drive1_outage_and_calibration(real_dir: Path) -> None:
     # Physically plausible, and the ~7° mounting the data README reports.
     # x_c: ahead of the rear axle, inside a car's wheelbase (about 2.7 m); measured 1.18 m
     # with the default (auto), 0.76 m with the shipped σ as written (the README's drive1)
-    assert 0.0 < c[4] < 2.5
-    assert np.linalg.norm(c[0:3]) < 2.5  # antenna arm
-    assert 0.0 < c[3] < 1.5  # GNSS latency
-    assert -9.0 < np.degrees(c[5]) < -5.0  # mounting yaw
+    assert 0.0 < c[XC] < 2.5
+    assert np.linalg.norm(c[ARM]) < 2.5  # antenna arm
+    assert 0.0 < c[LATENCY] < 1.5  # GNSS latency
+    assert -9.0 < np.degrees(c[MOUNT_YAW]) < -5.0  # mounting yaw
 
 
 @pytest.mark.slow

@@ -13,7 +13,17 @@ import pytest
 
 from gnss_ins.errors import SolverError
 from gnss_ins.graph.build import Problem, build_problem
-from gnss_ins.graph.factors import ACCEL_SCALE, SLIP, preintegration_bias
+from gnss_ins.graph.factors import (
+    ACCEL_SCALE,
+    ARM,
+    HARD,
+    LATENCY,
+    MOUNT,
+    SLIP,
+    SOFT,
+    XC,
+    preintegration_bias,
+)
 from gnss_ins.io.load import load_recording
 from gnss_ins.recording import Recording
 from gnss_ins.series import ImuSeries
@@ -38,12 +48,12 @@ KINDS = {
     "gnss error": (15, 3, 0.1),
 }
 CALIB_KINDS = {
-    "lever arm": (slice(0, 3), 0.05),
-    "latency": (slice(3, 4), 0.01),
-    "x_c": (slice(4, 5), 0.05),
-    "mounting": (slice(5, 7), 1e-3),
-    "hard iron": (slice(7, 9), 1e-7),
-    "soft iron": (slice(9, 12), 1e-3),
+    "lever arm": (ARM, 0.05),
+    "latency": (slice(LATENCY, LATENCY + 1), 0.01),
+    "x_c": (slice(XC, XC + 1), 0.05),
+    "mounting": (MOUNT, 1e-3),
+    "hard iron": (HARD, 1e-7),
+    "soft iron": (SOFT, 1e-3),
     "rear slip": (slice(SLIP, SLIP + 1), 0.01),
     "accel scale": (ACCEL_SCALE, 1e-3),
 }
