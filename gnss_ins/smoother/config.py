@@ -32,16 +32,26 @@ from gnss_ins.config import ReadConfig, StationaryConfig, dataclass_from_dict, r
 
 def span(lo: float, hi: float, **more: Any) -> dict[str, Any]:
     """Field metadata: the sane range of a number (a rate, σ or time constant outside it is
-    a typo or a unit mistake, and 0 would divide by zero or allocate without bound)."""
+    a typo or a unit mistake, and 0 would divide by zero or allocate without bound).
+    ``noise="part"`` in ``more`` makes a σ one of a noise group's (the part ``tune`` scales
+    it in; :mod:`gnss_ins.smoother.groups` collects them)."""
     return {"min": lo, "max": hi, **more}
 
 
 @dataclass(frozen=True)
 class ImuNoise:
-    gyro_noise_density_radps_rthz: float = field(default=2.0e-3, metadata=span(1e-7, 1.0))
-    accel_noise_density_mps2_rthz: float = field(default=0.04, metadata=span(1e-6, 10.0))
-    gyro_bias_walk_radps_rts: float = field(default=2.0e-5, metadata=span(1e-10, 0.1))
-    accel_bias_walk_mps2_rts: float = field(default=5.0e-4, metadata=span(1e-9, 1.0))
+    gyro_noise_density_radps_rthz: float = field(
+        default=2.0e-3, metadata=span(1e-7, 1.0, noise="imu_white")
+    )
+    accel_noise_density_mps2_rthz: float = field(
+        default=0.04, metadata=span(1e-6, 10.0, noise="imu_white")
+    )
+    gyro_bias_walk_radps_rts: float = field(
+        default=2.0e-5, metadata=span(1e-10, 0.1, noise="imu_walk")
+    )
+    accel_bias_walk_mps2_rts: float = field(
+        default=5.0e-4, metadata=span(1e-9, 1.0, noise="imu_walk")
+    )
     integration_sigma: float = field(default=1.0e-4, metadata=span(1e-10, 1.0))
     gyro_bias_prior_radps: float = field(default=5.0e-3, metadata=span(1e-7, 1.0))
     accel_bias_prior_mps2: float = field(default=0.2, metadata=span(1e-6, 10.0))
@@ -66,12 +76,16 @@ class GnssFactorConfig:
     # are left out and counted: the rule of gnss_ins.fixes, the baseline's too.
     min_fix_quality: int = 1
     # white part, per horizontal axis
-    sigma_h_m: float = field(default=0.5, metadata=span(1e-3, 1e3))
-    sigma_v_m: float = field(default=1.0, metadata=span(1e-3, 1e3))
+    sigma_h_m: float = field(default=0.5, metadata=span(1e-3, 1e3, noise="gnss_white"))
+    sigma_v_m: float = field(default=1.0, metadata=span(1e-3, 1e3, noise="gnss_white"))
     correlated: bool = True
-    correlated_sigma_h_m: float = field(default=1.5, metadata=span(1e-3, 1e3))
-    correlated_sigma_v_m: float = field(default=3.0, metadata=span(1e-3, 1e3))
-    correlation_time_s: float = field(default=60.0, metadata=span(0.1, 1e6))
+    correlated_sigma_h_m: float = field(
+        default=1.5, metadata=span(1e-3, 1e3, noise="gnss_gm_sigma")
+    )
+    correlated_sigma_v_m: float = field(
+        default=3.0, metadata=span(1e-3, 1e3, noise="gnss_gm_sigma")
+    )
+    correlation_time_s: float = field(default=60.0, metadata=span(0.1, 1e6, noise="gnss_gm_tau"))
     # on the whitened residual norm
     huber_k: float = field(default=2.0, metadata=span(0.1, 1e3))
     # Gross errors (cold-start jumps, multipath): a fix whose horizontal residual, normalised
@@ -97,8 +111,10 @@ class GnssFactorConfig:
 @dataclass(frozen=True)
 class NhcConfig:
     enabled: bool = True
-    sigma_lateral_mps: float = field(default=0.15, metadata=span(1e-4, 10.0))  # per sample
-    sigma_vertical_mps: float = field(default=0.15, metadata=span(1e-4, 10.0))
+    sigma_lateral_mps: float = field(
+        default=0.15, metadata=span(1e-4, 10.0, noise="nhc")
+    )  # per sample
+    sigma_vertical_mps: float = field(default=0.15, metadata=span(1e-4, 10.0, noise="nhc"))
     min_speed_mps: float = field(default=1.0, metadata=span(0.0, 100.0))
     # Also between states, at this rate (turns last seconds: x_c is seen through ω·x_c);
     # at or below the state rate, only at the states.
@@ -122,7 +138,7 @@ class NhcConfig:
 @dataclass(frozen=True)
 class MagFactorConfig:
     enabled: bool = True
-    sigma_deg: float = field(default=5.0, metadata=span(1e-3, 180.0))
+    sigma_deg: float = field(default=5.0, metadata=span(1e-3, 180.0, noise="mag"))
     # on the whitened residual
     cauchy_k: float = field(default=1.0, metadata=span(1e-3, 1e3))
     hard_iron_prior_sigma_t: float = field(default=5.0e-6, metadata=span(1e-10, 1e-2))
@@ -135,8 +151,8 @@ class MagFactorConfig:
     # With a calibration, σ = max(sigma_deg_floor, factor × its relative fit residual in
     # degrees) instead of sigma_deg.
     sigma_from_calibration: bool = True
-    sigma_deg_floor: float = field(default=2.0, metadata=span(1e-3, 180.0))
-    sigma_calibration_factor: float = field(default=2.0, metadata=span(1e-3, 1e3))
+    sigma_deg_floor: float = field(default=2.0, metadata=span(1e-3, 180.0, noise="mag"))
+    sigma_calibration_factor: float = field(default=2.0, metadata=span(1e-3, 1e3, noise="mag"))
     # magnetometer samples averaged around each state
     average_s: float = field(default=0.5, metadata=span(1e-3, 60.0))
 

@@ -125,7 +125,7 @@ from numpy.typing import NDArray
 
 from gnss_ins.errors import ConfigError
 from gnss_ins.smoother.config import SmootherConfig, config_value, scaled_values
-from gnss_ins.smoother.groups import GROUP_KEYS, NOISE_GROUPS
+from gnss_ins.smoother.groups import CORRELATION_TIME, GROUP_KEYS, NOISE_GROUPS, row_sigma
 from gnss_ins.smoother.noise_result import AutoNoise, ChainFit, GroupScale
 from gnss_ins.smoother.redundancy import SEED, HatSolver, LabelledSystem
 
@@ -155,7 +155,7 @@ CORRELATION_NOTE = {
     "gnss_gm": "the Gauss-Markov chain's innovations are not white: its correlation time "
     "or model may be wrong",
 }
-TAU_KEY = "gnss.correlation_time_s"  # the one number of the rounds that is not a scale
+TAU_KEY = CORRELATION_TIME.keys[0]  # the one number of the rounds that is not a scale
 CHAIN_STEP = 0.1  # the Gauss-Markov likelihood's finite differences, in log σ and log τ
 CHAIN_MAX_STEP = float(np.log(3.0))  # at most ×3 either way per round, σ and τ
 CHAIN_HALVINGS = 4  # a step that does not lower −2 log L is halved at most this often
@@ -661,8 +661,7 @@ def auto_noise(
         if tau_s is None:
             return RoundFit(moments)
         assert sol.system is not None  # kept: keep_system
-        g = c.gnss
-        sigma = np.array([g.correlated_sigma_h_m, g.correlated_sigma_h_m, g.correlated_sigma_v_m])
+        sigma = row_sigma(c, "gnss_gm")
         chain = chain_likelihood(
             sol.system.rows, sol.system.layout, pb.t_s, sol.point.gnss_error, sigma, tau_s
         )

@@ -59,6 +59,7 @@ from gnss_ins.report.reading import reading_section
 from gnss_ins.report.settings import FigureSettings
 from gnss_ins.series import Trajectory
 from gnss_ins.smoother.config import ImuNoise
+from gnss_ins.smoother.groups import CORRELATION_TIME
 from gnss_ins.smoother.predict import trajectory_withheld_score, withheld_score
 from gnss_ins.smoother.solve import Solution, antenna_enu
 
@@ -733,7 +734,7 @@ def _noise_section(noise: dict[str, Any]) -> Section:
                 "",
                 f"{corr['correlation_times']:.1f} τ in the drive",
                 num(_percent(corr.get("tau_relative_standard_error")), 1, "%"),
-                noise["notes"].get("gnss.correlation_time_s", ""),
+                noise["notes"].get(CORRELATION_TIME.keys[0], ""),
             )
         )
     used = [(k, f"{v:.4g}") for k, v in noise["sigma_used"].items()]

@@ -47,6 +47,7 @@ from gnss_ins.graph.factors import (
     nhc_value,
 )
 from gnss_ins.smoother.config import SmootherConfig
+from gnss_ins.smoother.groups import row_sigma
 from gnss_ins.smoother.linear import BIAS, GNSS_ERROR, POSE, VELOCITY, RowBlock
 
 FloatArray = NDArray[np.float64]
@@ -92,9 +93,8 @@ def cauchy(s: FloatArray, k: float) -> tuple[FloatArray, FloatArray]:
 
 
 def gnss_sigma(cfg: SmootherConfig) -> FloatArray:
-    """The white GNSS noise σ per ENU axis (m)."""
-    g = cfg.gnss
-    return np.array([g.sigma_h_m, g.sigma_h_m, g.sigma_v_m])
+    """The white GNSS noise σ per ENU axis (m): the gnss group's row σ."""
+    return row_sigma(cfg, "gnss")
 
 
 def antenna_at_states(pb: Problem, point: Point, idx: IntArray) -> FloatArray:
@@ -208,7 +208,7 @@ def evaluate(
             out.add("gnss", gi, blocks, -rw * np.sqrt(w)[:, None], Jc * scale)
 
     if cfg.nhc.enabled:
-        sigma_nhc = np.array([cfg.nhc.sigma_lateral_mps, cfg.nhc.sigma_vertical_mps])
+        sigma_nhc = row_sigma(cfg, "nhc")  # lateral, vertical
         # (states, r, the Jacobians J_pose, J_vel, J_bias, J_calib or None for the cost)
         parts: list[tuple[IntArray, FloatArray, list[FloatArray] | None]] = []
         ni = np.flatnonzero(pb.moving)

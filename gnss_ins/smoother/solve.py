@@ -76,6 +76,7 @@ from gnss_ins.graph.factors import (
     preintegration_bias,
 )
 from gnss_ins.smoother.config import GnssFactorConfig, SmootherConfig
+from gnss_ins.smoother.groups import row_sigma
 from gnss_ins.smoother.linear import (
     BIAS,
     GNSS_ERROR,
@@ -281,9 +282,8 @@ def gauss_markov_terms(
 ) -> tuple[FloatArray, FloatArray, FloatArray]:
     """The GNSS error chain over the states at the config's σ and τ: φ (N − 1,), the
     per-axis innovation σ (N − 1, 3) and the first state's σ (3,)."""
-    g = cfg.gnss
-    sig = np.array([g.correlated_sigma_h_m, g.correlated_sigma_h_m, g.correlated_sigma_v_m])
-    phi, q = gauss_markov_chain(pb.t_s, sig, g.correlation_time_s)
+    sig = row_sigma(cfg, "gnss_gm")
+    phi, q = gauss_markov_chain(pb.t_s, sig, cfg.gnss.correlation_time_s)
     return phi, q, sig
 
 
