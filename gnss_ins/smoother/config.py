@@ -17,17 +17,8 @@ from dataclasses import dataclass, field, fields, replace
 from pathlib import Path
 from typing import Any
 
-from gnss_ins.baseline.config import (
-    BaselineConfig,
-    DeadReckoningConfig,
-    DynamicsConfig,
-    GpsConfig,
-    OutputConfig,
-    VelocityConfig,
-    YawConfig,
-)
-from gnss_ins.calib.config import CalibConfig
-from gnss_ins.config import ReadConfig, StationaryConfig, dataclass_from_dict, read_toml
+from gnss_ins.baseline.config import BaselineConfig
+from gnss_ins.config import StationaryConfig, dataclass_from_dict, read_toml
 
 
 def span(lo: float, hi: float, **more: Any) -> dict[str, Any]:
@@ -256,24 +247,16 @@ def load_smoother_config(path: Path | None) -> SmootherConfig:
 
 
 @dataclass(frozen=True)
-class SmoothConfig(SmootherConfig):
+class SmoothConfig(BaselineConfig, SmootherConfig):
     """Everything ``gnss-ins smooth`` uses, from its one ``--config`` file.
 
-    The smoother's keys and sections (inherited from :class:`SmootherConfig`), the reader's
-    ``[read]``, ``[calib]`` (for ``--calib-from``), and the sections of the complementary
-    baseline it runs for comparison (as in ``configs/baseline.toml``). ``[stationary]`` is
-    shared by all. So ``configs/smoother.toml``, ``configs/smoother-sim.toml`` and
-    ``configs/baseline.toml`` are all valid here.
+    The smoother's keys and sections (:class:`SmootherConfig`'s), then the baseline's
+    (:class:`BaselineConfig`'s: the reader's ``[read]``, ``[calib]`` for ``--calib-from``,
+    and the sections of the complementary baseline it runs for comparison, as in
+    ``configs/baseline.toml``), inherited from both. ``[stationary]`` is shared by all. So
+    ``configs/smoother.toml``, ``configs/smoother-sim.toml`` and ``configs/baseline.toml``
+    are all valid here.
     """
-
-    read: ReadConfig = field(default_factory=ReadConfig)
-    calib: CalibConfig = field(default_factory=CalibConfig)
-    yaw: YawConfig = field(default_factory=YawConfig)
-    velocity: VelocityConfig = field(default_factory=VelocityConfig)
-    dynamics: DynamicsConfig = field(default_factory=DynamicsConfig)
-    gps: GpsConfig = field(default_factory=GpsConfig)
-    dead_reckoning: DeadReckoningConfig = field(default_factory=DeadReckoningConfig)
-    output: OutputConfig = field(default_factory=OutputConfig)
 
     @property
     def smoother(self) -> SmootherConfig:
