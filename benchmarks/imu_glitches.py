@@ -21,6 +21,7 @@ from pathlib import Path
 
 from gnss_ins.config import Config, ReadConfig
 from gnss_ins.eval.metrics import trajectory_errors
+from gnss_ins.graph.factors import XC
 from gnss_ins.io.load import load_recording
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, simulate, write_simulation
@@ -39,7 +40,7 @@ def run(result: SimResult, bag: Path, scfg: SmootherConfig, glitches: str) -> di
         "rel10": ev["relative_10s_rms_m"],
         "rmse": ev["horizontal"]["rmse_m"],
         "heading": ev["heading_rmse_deg"],
-        "x_c_err": float(sol.calib[4]) - result.params["x_c_m"],
+        "x_c_err": float(sol.calib[XC]) - result.params["x_c_m"],
         "counted": counted,
     }
 

@@ -31,6 +31,7 @@ from gnss_ins.calib.magcal import MagCalibration
 from gnss_ins.calib.run import calibrate_recording
 from gnss_ins.config import StationaryConfig
 from gnss_ins.eval.metrics import trajectory_errors
+from gnss_ins.graph.factors import HARD, XC
 from gnss_ins.sim.config import SimConfig
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import as_read, simulate
@@ -83,8 +84,8 @@ def accuracy(
         "ratio": ev["horizontal"]["rmse_m"] / raw,
         "rel10": ev["relative_10s_rms_m"],
         "heading": ev["heading_rmse_deg"],
-        "x_c_err": abs(float(sol.calib[4]) - r.params["x_c_m"]),
-        "hard_frac": float(np.linalg.norm(sol.calib[7:9] - hard) / field),
+        "x_c_err": abs(float(sol.calib[XC]) - r.params["x_c_m"]),
+        "hard_frac": float(np.linalg.norm(sol.calib[HARD] - hard) / field),
     }
 
 
