@@ -91,7 +91,9 @@ class CalibUnknown:
     sentence (the warnings), ``short`` in a correlated pair, ``row`` in the report's
     calibration table (:attr:`table_row`: the label where empty). ``summary``: summary.json's
     key for it (σ under :func:`sigma_key`), its value ``summary_scale`` × the state's in the
-    key's unit; "" where summary.json writes it inside a vector.
+    key's unit; "" where summary.json writes it inside a vector. ``switches``: the smoother
+    config's booleans (dotted keys) that must all be on for a run to estimate it (the
+    magnetometer's unknowns also need its samples).
     """
 
     name: str
@@ -104,6 +106,7 @@ class CalibUnknown:
     row: str = ""
     summary: str = ""
     summary_scale: float = 1.0
+    switches: tuple[str, ...] = ()
 
     @property
     def table_row(self) -> str:
@@ -120,30 +123,34 @@ class CalibUnknown:
 
 _DEG = float(np.degrees(1.0))
 _U = CalibUnknown
+_NHC, _MAG = ("nhc.enabled",), ("mag.enabled",)
 # The calibration vector c, in order (name, unit, shown unit, scale, decimals, label, short):
 # every reader of c takes its layout, names, units and labels here.
 # fmt: off
 CALIB_LAYOUT = (
     *(_U(f"arm_{a}_m", "m", "m", 1.0, 3, f"antenna arm {a}", f"lever arm {a}",
-         row=f"antenna lever arm {a} ({d})")
+         row=f"antenna lever arm {a} ({d})", switches=("gnss.estimate_arm",))
       for a, d in zip("xyz", ("forward", "left", "up"), strict=True)),
-    _U("latency_s", "s", "s", 1.0, 3, "GNSS latency", "latency", summary="gnss_latency_s"),
+    _U("latency_s", "s", "s", 1.0, 3, "GNSS latency", "latency", summary="gnss_latency_s",
+       switches=("gnss.estimate_latency",)),
     _U("x_c_m", "m", "m", 1.0, 3, "x_c", "x_c", summary="x_c_m",
-       row="x_c (IMU ahead of the centre of rotation)"),
+       row="x_c (IMU ahead of the centre of rotation)", switches=_NHC),
     _U("mount_yaw_rad", "rad", "°", _DEG, 2, "IMU mounting yaw", "mounting yaw",
-       summary="imu_mounting_yaw_deg", summary_scale=_DEG),
-    _U("mount_pitch_rad", "rad", "°", _DEG, 2, "IMU mounting pitch", "mounting pitch"),
-    *(_U(f"hard_iron_d{a}_t", "T", "µT", 1e6, 3, f"hard-iron correction {a}", f"hard iron {a}")
-      for a in "xy"),
-    *(_U(f"soft_iron_d{a}", "", "", 1.0, 4, f"soft-iron correction s_{a}", f"soft iron s_{a}")
-      for a in ("xx", "yy", "xy")),
+       summary="imu_mounting_yaw_deg", summary_scale=_DEG, switches=_NHC),
+    _U("mount_pitch_rad", "rad", "°", _DEG, 2, "IMU mounting pitch", "mounting pitch",
+       switches=_NHC),
+    *(_U(f"hard_iron_d{a}_t", "T", "µT", 1e6, 3, f"hard-iron correction {a}", f"hard iron {a}",
+         switches=_MAG) for a in "xy"),
+    *(_U(f"soft_iron_d{a}", "", "", 1.0, 4, f"soft-iron correction s_{a}", f"soft iron s_{a}",
+         switches=_MAG) for a in ("xx", "yy", "xy")),
     _U("rear_slip_s", "s", "ms", 1e3, 1, "rear-axle slip", "rear slip", summary="rear_slip_s",
-       row="rear-axle slip (lateral velocity outward per lateral acceleration)"),
+       row="rear-axle slip (lateral velocity outward per lateral acceleration)", switches=_NHC),
     *(_U(f"accel_scale_{a}", "", "%", 100.0, 2, f"accelerometer scale error {a}",
          f"accel scale {a}") for a in "xyz"),
     _U("pitch_centre_m", "m", "m", 1.0, 3, "pitch centre ahead of the rear axle", "pitch centre",
        summary="pitch_centre_m",
-       row="pitch centre (ahead of the rear axle: the vertical row's pivot)"),
+       row="pitch centre (ahead of the rear axle: the vertical row's pivot)",
+       switches=(*_NHC, "nhc.estimate_pitch_centre")),
 )
 # fmt: on
 CALIB = tuple(u.name for u in CALIB_LAYOUT)

@@ -522,23 +522,26 @@ NAMED_CORRELATIONS = (
 
 
 def _estimated(pb: Problem, cfg: SmootherConfig) -> list[int]:
-    """Indices of the calibration unknowns this run estimates (not fixed, not unused)."""
+    """Indices of the calibration unknowns this run estimates: those whose config switches
+    (:attr:`CalibUnknown.switches`) are all on, the magnetometer's only with its samples."""
+    mag_samples = bool(np.isfinite(pb.mag_t).all(axis=1).any())
     out = []
-    mag = cfg.mag.enabled and bool(np.isfinite(pb.mag_t).all(axis=1).any())
-    for k, name in enumerate(CALIB):
-        if name.startswith("arm_") and not cfg.gnss.estimate_arm:
+    for k, u in enumerate(CALIB_LAYOUT):
+        if not all(_switch(cfg, key) for key in u.switches):
             continue
-        if name == "latency_s" and not cfg.gnss.estimate_latency:
-            continue
-        nhc_names = ("x_c_m", "mount_yaw_rad", "mount_pitch_rad", "rear_slip_s", "pitch_centre_m")
-        if name in nhc_names and not cfg.nhc.enabled:
-            continue
-        if name == "pitch_centre_m" and not cfg.nhc.estimate_pitch_centre:
-            continue
-        if name.startswith(("hard_iron", "soft_iron")) and not mag:
+        if "mag.enabled" in u.switches and not mag_samples:
             continue
         out.append(k)
     return out
+
+
+def _switch(cfg: SmootherConfig, dotted: str) -> bool:
+    """The boolean at a dotted key (``"nhc.enabled"``) of a smoother config."""
+    section, leaf = dotted.split(".")
+    value = getattr(getattr(cfg, section), leaf)
+    if not isinstance(value, bool):
+        raise TypeError(f"{dotted} is not a switch of the smoother's config")
+    return value
 
 
 def observability(pb: Problem, sol: Solution, cfg: SmootherConfig) -> dict[str, float | None]:

@@ -378,3 +378,10 @@ def test_calibration_layout_names_units_and_blocks() -> None:
         "imu_mounting_yaw_deg",
     }
     assert sigma_key("imu_mounting_yaw_deg") == "imu_mounting_yaw_sigma_deg"
+    from gnss_ins.smoother.config import SmootherConfig
+
+    cfg = SmootherConfig()
+    for u in CALIB_LAYOUT:  # every switch is a boolean of the smoother's config
+        for key in u.switches:
+            section, leaf = key.split(".")
+            assert isinstance(getattr(getattr(cfg, section), leaf), bool), key
