@@ -23,6 +23,7 @@ from gnss_ins.config.common import Config, ReadConfig
 from gnss_ins.config.sim import resolve_sim_config
 from gnss_ins.config.smoother import SmootherConfig, load_smoother_config
 from gnss_ins.eval.metrics import trajectory_errors
+from gnss_ins.factors.residuals import XC
 from gnss_ins.io.load import load_recording
 from gnss_ins.sim.simulate import SimResult, simulate, write_simulation
 from gnss_ins.smoother.drive import smooth_recording
@@ -39,7 +40,7 @@ def run(result: SimResult, bag: Path, scfg: SmootherConfig, glitches: str) -> di
         "rel10": ev["relative_10s_rms_m"],
         "rmse": ev["horizontal"]["rmse_m"],
         "heading": ev["heading_rmse_deg"],
-        "x_c_err": float(sol.calib[4]) - result.params["x_c_m"],
+        "x_c_err": float(sol.calib[XC]) - result.params["x_c_m"],
         "counted": counted,
     }
 

@@ -33,6 +33,7 @@ from gnss_ins.config.common import StationaryConfig
 from gnss_ins.config.sim import SimConfig, resolve_sim_config
 from gnss_ins.config.smoother import SmootherConfig, load_smoother_config
 from gnss_ins.eval.metrics import trajectory_errors
+from gnss_ins.factors.residuals import HARD, XC
 from gnss_ins.sim.simulate import as_read, simulate
 from gnss_ins.smoother.drive import mag_model_from, smooth_recording
 
@@ -82,8 +83,8 @@ def accuracy(
         "ratio": ev["horizontal"]["rmse_m"] / raw,
         "rel10": ev["relative_10s_rms_m"],
         "heading": ev["heading_rmse_deg"],
-        "x_c_err": abs(float(sol.calib[4]) - r.params["x_c_m"]),
-        "hard_frac": float(np.linalg.norm(sol.calib[7:9] - hard) / field),
+        "x_c_err": abs(float(sol.calib[XC]) - r.params["x_c_m"]),
+        "hard_frac": float(np.linalg.norm(sol.calib[HARD] - hard) / field),
     }
 
 

@@ -35,6 +35,10 @@ from gnss_ins.eval.metrics import (
     trajectory_errors,
 )
 from gnss_ins.factors.problem import MagModel, Problem
+from gnss_ins.factors.residuals import (
+    CALIB_UNKNOWN,
+    sigma_key,
+)
 from gnss_ins.fixes import Outage
 from gnss_ins.heap import frozen_heap
 from gnss_ins.io.export import write_default_exports
@@ -89,8 +93,8 @@ class SmoothResult:
 def smooth_text(s: dict[str, Any], out_dir: Path | None) -> str:
     """The console's summary of a smoother run (from its ``summary.json`` content)."""
 
-    def pm(key: str, dec: int, unit: str) -> str:
-        return _pm(s.get(key), s.get(_sigma_key(key)), dec, unit)
+    def pm(name: str) -> str:
+        return _pm_of(s, name)
 
     lines = [
         f"smoothed {', '.join(s['inputs']['drive'])}: {s['states']} states, "
@@ -102,13 +106,13 @@ def smooth_text(s: dict[str, Any], out_dir: Path | None) -> str:
     arm_sd = s.get("gnss_antenna_lever_arm_sigma_m") or [None] * 3
     rpy, rpy_sd = s["imu_mounting_rpy_deg"], s.get("imu_mounting_sigma_deg") or [None] * 3
     lines.append(
-        f"  x_c {pm('x_c_m', 3, 'm')}; GNSS latency {pm('gnss_latency_s', 3, 's')}; "
+        f"  x_c {pm('x_c_m')}; GNSS latency {pm('latency_s')}; "
         f"IMU mounting yaw {_pm(rpy[2], rpy_sd[2], 2, '°')}, pitch {_pm(rpy[1], rpy_sd[1], 2, '°')}"
     )
     if "rear_slip_s" in s:
-        lines.append(f"  rear-axle slip {pm('rear_slip_s', 3, 's')} × the lateral acceleration")
+        lines.append(f"  rear-axle slip {pm('rear_slip_s')} × the lateral acceleration")
     if s.get("pitch_centre_sigma_m") is not None:
-        lines.append(f"  pitch centre {pm('pitch_centre_m', 3, 'm')} ahead of the rear axle")
+        lines.append(f"  pitch centre {pm('pitch_centre_m')} ahead of the rear axle")
     lines.append(
         "  antenna lever arm (forward, left, up) "
         + ", ".join(_pm(a, sd, 2, "") for a, sd in zip(arm, arm_sd, strict=True))
@@ -192,17 +196,16 @@ def _baseline_line(s: dict[str, Any], comp: dict[str, Any]) -> str:
         "from the smoother"
     )
     if b:
-        text += (
-            f"; its x_c {_pm(b.get('x_c_m'), b.get('x_c_sigma_m'), 3, 'm')}, IMU mounting yaw "
-            f"{_pm(b.get('imu_mounting_yaw_deg'), b.get('imu_mounting_yaw_sigma_deg'), 2, '°')}"
-        )
+        text += f"; its x_c {_pm_of(b, 'x_c_m')}, IMU mounting yaw {_pm_of(b, 'mount_yaw_rad')}"
     return text
 
 
-def _sigma_key(key: str) -> str:
-    """``x_c_m`` -> ``x_c_sigma_m``: the σ beside a value in ``summary.json``."""
-    stem, unit = key.rsplit("_", 1)
-    return f"{stem}_sigma_{unit}"
+def _pm_of(s: dict[str, Any], name: str) -> str:
+    """:func:`_pm` of a calibration unknown (by its CALIB name) in a summary: its value and σ
+    under the unknown's summary keys, in its shown unit and decimals."""
+    u = CALIB_UNKNOWN[name]
+    value, sigma = (u.shown_from_summary(s.get(k)) for k in (u.summary, sigma_key(u.summary)))
+    return _pm(value, sigma, u.decimals, u.shown)
 
 
 def _pm(value: Any, sigma: Any, decimals: int, unit: str) -> str:

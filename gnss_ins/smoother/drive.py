@@ -28,14 +28,15 @@ from gnss_ins.factors.residuals import (
     ACCEL_SCALE,
     ARM,
     CALIB,
+    CALIB_LAYOUT,
+    CALIB_UNKNOWN,
     HARD,
-    LATENCY,
     MOUNT_PITCH,
     MOUNT_YAW,
-    PITCH_CENTRE,
     SLIP,
     SOFT,
     XC,
+    calib_summary,
     soft_iron_correction,
 )
 from gnss_ins.fixes import Outage
@@ -48,7 +49,7 @@ from gnss_ins.recording import (
 from gnss_ins.series import Trajectory
 from gnss_ins.smoother.noise_auto import auto_noise, noise_summary, noise_warnings
 from gnss_ins.smoother.predict import withheld_score
-from gnss_ins.smoother.prior_check import CALIB_UNITS, prior_warnings
+from gnss_ins.smoother.prior_check import prior_warnings
 from gnss_ins.smoother.solve import Solution, solve
 from gnss_ins.smoother.trajectory import (
     trajectory_of,
@@ -125,6 +126,7 @@ def smooth_summary(
     stamps = pb.stamps_ns
     werr = withheld_score(pb, sol)
     obs = observability(pb, sol, cfg)
+    held = () if cfg.nhc.estimate_pitch_centre else ("pitch_centre_m",)
     return {
         "estimator": "smoother",
         "version": __version__,
@@ -134,18 +136,12 @@ def smooth_summary(
             "alt_m": pb.frame.alt_m,
         },
         "first_message_ns": pb.first_message_ns,
-        "x_c_m": float(c[XC]),
-        "x_c_sigma_m": float(sc[XC]),
-        # the rear axle's lateral velocity outward of a turn per lateral acceleration
-        "rear_slip_s": float(c[SLIP]),
-        "rear_slip_sigma_s": float(sc[SLIP]),
+        # x_c; the rear axle's lateral velocity outward of a turn per lateral acceleration;
         # the point the body pitches about, ahead of the rear axle (held: no σ)
-        "pitch_centre_m": float(c[PITCH_CENTRE]),
-        "pitch_centre_sigma_m": float(sc[PITCH_CENTRE]) if cfg.nhc.estimate_pitch_centre else None,
+        **calib_summary(c, sc, ("x_c_m", "rear_slip_s", "pitch_centre_m"), held),
         "gnss_antenna_lever_arm_m": c[ARM].tolist(),
         "gnss_antenna_lever_arm_sigma_m": sc[ARM].tolist(),
-        "imu_mounting_yaw_deg": float(np.degrees(c[MOUNT_YAW])),
-        "imu_mounting_yaw_sigma_deg": float(np.degrees(sc[MOUNT_YAW])),
+        **calib_summary(c, sc, ("mount_yaw_rad",)),
         "imu_mounting_rpy_deg": [
             0.0,
             float(np.degrees(c[MOUNT_PITCH])),
@@ -157,8 +153,7 @@ def smooth_summary(
             float(np.degrees(sc[MOUNT_PITCH])),
             float(np.degrees(sc[MOUNT_YAW])),
         ],
-        "gnss_latency_s": float(c[LATENCY]),
-        "gnss_latency_sigma_s": float(sc[LATENCY]),
+        **calib_summary(c, sc, ("latency_s",)),
         "mag_calibration": {
             "source": pb.mag_model.source,
             "heading_sigma_deg": pb.mag_model.sigma_deg
@@ -286,31 +281,35 @@ def calibration_warnings(c: NDArray[np.float64], sigma: NDArray[np.float64]) -> 
     converges, but these numbers then mean little.
     """
     out = []
-    if outside("x_c_m", float(c[XC])):
-        out.append(f"x_c {c[XC]:.2f} m is outside the plausible {PLAUSIBLE['x_c_m']} m")
-    if outside("gnss_latency_s", float(c[LATENCY])):
-        out.append(
-            f"GNSS latency {c[LATENCY]:.2f} s is outside the plausible "
-            f"{PLAUSIBLE['gnss_latency_s']} s"
-        )
+    for name in ("x_c_m", "latency_s"):  # PLAUSIBLE by summary key, in the shown unit
+        u = CALIB_UNKNOWN[name]
+        value = float(c[CALIB.index(name)] * u.scale)
+        if outside(u.summary, value):
+            out.append(
+                f"{u.label} {value:.2f} {u.shown} is outside the plausible "
+                f"{PLAUSIBLE[u.summary]} {u.shown}"
+            )
     arm = float(np.linalg.norm(c[ARM]))
     if outside("antenna_distance_m", arm):
         limit = PLAUSIBLE["antenna_distance_m"][1]
         out.append(
             f"the antenna is {arm:.1f} m from the IMU (more than {limit:g} m is implausible)"
         )
-    for label, k in (("yaw", MOUNT_YAW), ("pitch", MOUNT_PITCH)):
-        if outside("mount_deg", float(np.degrees(c[k]))):
+    for k in (MOUNT_YAW, MOUNT_PITCH):
+        u = CALIB_LAYOUT[k]
+        if outside("mount_deg", float(c[k] * u.scale)):
             limit = PLAUSIBLE["mount_deg"][1]
-            out.append(f"IMU mounting {label} {np.degrees(c[k]):.1f}° is beyond ±{limit:g}°")
+            out.append(f"{u.label} {c[k] * u.scale:.1f}{u.shown} is beyond ±{limit:g}{u.shown}")
     if np.isfinite(sigma[XC]) and sigma[XC] > X_C_SIGMA_MAX_M:
         out.append(f"x_c is poorly observed (σ {sigma[XC]:.2f} m): the drive needs turns")
     if np.isfinite(sigma[SLIP]) and c[SLIP] < -INWARD_SLIP_SIGMAS * sigma[SLIP]:
+        u = CALIB_LAYOUT[SLIP]
         out.append(
-            f"the rear-axle slip is estimated inward of the turns ({c[SLIP]:.3f} ± "
-            f"{sigma[SLIP]:.3f} s), which tyres do not do: something else makes the IMU's "
-            "lateral velocity in turns grow with speed (vibration in the gyro, a body that "
-            "rolls), and x_c moves with it; compare x_c with nhc.rear_slip_prior_sigma_s small"
+            f"the {u.label} is estimated inward of the turns ({c[SLIP] * u.scale:.1f} ± "
+            f"{sigma[SLIP] * u.scale:.1f} {u.shown}), which tyres do not do: something else "
+            "makes the IMU's lateral velocity in turns grow with speed (vibration in the gyro, "
+            "a body that rolls), and x_c moves with it; compare x_c with "
+            "nhc.rear_slip_prior_sigma_s small"
         )
     if out:
         out.append(
@@ -342,23 +341,26 @@ NAMED_CORRELATIONS = (
 
 
 def _estimated(pb: Problem, cfg: SmootherConfig) -> list[int]:
-    """Indices of the calibration unknowns this run estimates (not fixed, not unused)."""
+    """Indices of the calibration unknowns this run estimates: those whose config switches
+    (:attr:`CalibUnknown.switches`) are all on, the magnetometer's only with its samples."""
+    mag_samples = bool(np.isfinite(pb.mag_t).all(axis=1).any())
     out = []
-    mag = cfg.mag.enabled and bool(np.isfinite(pb.mag_t).all(axis=1).any())
-    for k, name in enumerate(CALIB):
-        if name.startswith("arm_") and not cfg.gnss.estimate_arm:
+    for k, u in enumerate(CALIB_LAYOUT):
+        if not all(_switch(cfg, key) for key in u.switches):
             continue
-        if name == "latency_s" and not cfg.gnss.estimate_latency:
-            continue
-        nhc_names = ("x_c_m", "mount_yaw_rad", "mount_pitch_rad", "rear_slip_s", "pitch_centre_m")
-        if name in nhc_names and not cfg.nhc.enabled:
-            continue
-        if name == "pitch_centre_m" and not cfg.nhc.estimate_pitch_centre:
-            continue
-        if name.startswith(("hard_iron", "soft_iron")) and not mag:
+        if "mag.enabled" in u.switches and not mag_samples:
             continue
         out.append(k)
     return out
+
+
+def _switch(cfg: SmootherConfig, dotted: str) -> bool:
+    """The boolean at a dotted key (``"nhc.enabled"``) of a smoother config."""
+    section, leaf = dotted.split(".")
+    value = getattr(getattr(cfg, section), leaf)
+    if not isinstance(value, bool):
+        raise TypeError(f"{dotted} is not a switch of the smoother's config")
+    return value
 
 
 def observability(pb: Problem, sol: Solution, cfg: SmootherConfig) -> dict[str, float | None]:
@@ -387,11 +389,11 @@ def observability_warnings(pb: Problem, sol: Solution, obs: dict[str, float | No
             continue
         if name in PRIOR_IS_THE_SPECIFICATION:
             continue
-        k = CALIB.index(name)
-        label, unit, f = CALIB_UNITS[name]
+        k, entry = CALIB.index(name), CALIB_UNKNOWN[name]
+        f, unit = entry.scale, entry.shown
         u = f" {unit}" if unit and unit != "°" else unit
         text = (
-            f"{label} {sol.calib[k] * f:.3g}{u} is barely determined by this drive: its σ "
+            f"{entry.label} {sol.calib[k] * f:.3g}{u} is barely determined by this drive: its σ "
             f"{sol.sigma_calib[k] * f:.2g}{u} is {ratio:.0%} of the prior's "
             f"{pb.calib_prior_sigma[k] * f:.2g}{u}, so it mostly repeats the prior "
             f"({pb.calib_prior[k] * f:.3g}{u})"
