@@ -21,8 +21,6 @@ from gnss_ins.commands.options import (
 if TYPE_CHECKING:
     from gnss_ins.config.smoother import SmoothConfig
 
-SIM_SMOOTHER_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "smoother-sim.toml"
-
 
 def _common(p: argparse.ArgumentParser) -> None:
     p.add_argument(
@@ -178,6 +176,7 @@ def _options(args: argparse.Namespace, full: SmoothConfig):  # type: ignore[no-u
 
 
 def run(args: argparse.Namespace) -> int:
+    from gnss_ins.config.sim import SIM_SMOOTHER_CONFIG
     from gnss_ins.config.smoother import load_smooth_config
     from gnss_ins.errors import ConfigError
     from gnss_ins.recording import reading_lines, reading_warnings

@@ -210,7 +210,9 @@ class SimConfig:
     ahrs: AhrsConfig = field(default_factory=AhrsConfig)
 
 
-SCENARIO_DIR = Path(__file__).resolve().parents[2] / "configs" / "sim"
+CONFIGS_DIR = Path(__file__).resolve().parents[2] / "configs"  # the shipped config files
+SCENARIO_DIR = CONFIGS_DIR / "sim"
+SIM_SMOOTHER_CONFIG = CONFIGS_DIR / "smoother-sim.toml"  # the smoother's σ for simulated drives
 
 
 def load_sim_config(path: Path | None = None, scenario: str | None = None) -> SimConfig:

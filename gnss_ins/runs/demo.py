@@ -21,14 +21,13 @@ from pathlib import Path
 
 import numpy as np
 
-from gnss_ins.config.sim import resolve_sim_config
+from gnss_ins.config.sim import SIM_SMOOTHER_CONFIG, resolve_sim_config
 from gnss_ins.io.output import check_folder_target, output_error
 from gnss_ins.progress import silent
 from gnss_ins.runs.calibrate import run_calibrate
 from gnss_ins.runs.smooth import run_smooth
 from gnss_ins.sim.simulate import simulate, write_simulation
 
-SIM_SMOOTHER_CONFIG = Path(__file__).resolve().parents[1] / "configs" / "smoother-sim.toml"
 CIRCLES_S = 150.0
 CITY_S = 300.0
 OUTAGE = (150.0, 30.0)
