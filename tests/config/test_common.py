@@ -9,7 +9,7 @@ import pytest
 from gnss_ins.config.common import Config, config_to_toml, load_config
 from gnss_ins.errors import ConfigError
 
-DEFAULT = Path(__file__).resolve().parents[1] / "configs" / "default.toml"
+DEFAULT = Path(__file__).resolve().parents[2] / "configs" / "default.toml"
 
 
 def test_default_file_equals_builtin_defaults() -> None:
