@@ -7,7 +7,8 @@ from pathlib import Path
 
 import pytest
 
-from tests.drives import Drives
+from tests.drives import CITY_RUN_OUTAGE, Drives
+from tests.once import built_once
 
 REAL_DIR = Path(__file__).resolve().parents[1].parent / "shared" / "data" / "real"
 
@@ -26,3 +27,25 @@ def real_dir() -> Path:
 def drives(tmp_path_factory: pytest.TempPathFactory) -> Drives:
     """Simulated drives written once per session (:mod:`tests.drives`)."""
     return Drives(tmp_path_factory.mktemp("drives"))
+
+
+@pytest.fixture(scope="session")
+def city_run(tmp_path_factory: pytest.TempPathFactory, drives: Drives) -> Path:
+    """The run folder of ``smooth`` on the 150 s city drive (seed 1): calibrated from the
+    150 s circles, :data:`CITY_RUN_OUTAGE` withheld, its truth given, the baseline beside.
+    Made once for all the xdist workers (:func:`tests.once.built_once`): read it; a test that
+    writes into a run folder copies it first."""
+
+    def build(folder: Path) -> None:
+        from gnss_ins.smoother.run import run_smooth
+
+        sim = drives.folder("city", 150.0)
+        run_smooth(
+            [sim / "drive.bag"],
+            folder / "run",
+            calib_from=[drives.bag("circles", 150.0)],
+            outages=[CITY_RUN_OUTAGE],
+            truth=sim / "truth.csv",
+        )
+
+    return built_once(tmp_path_factory, "smooth-city-150s-circles-150s-outage-60-20", build) / "run"

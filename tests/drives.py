@@ -16,6 +16,9 @@ from pathlib import Path
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, simulate, write_simulation
 
+# The GPS outage of the session's smoothed city run (``city_run`` in conftest.py).
+CITY_RUN_OUTAGE = (60.0, 20.0)
+
 
 @functools.cache
 def _simulated(kind: str, duration_s: float, seed: int, noiseless: bool) -> SimResult:

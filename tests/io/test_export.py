@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import json
 import re
+import shutil
 import xml.etree.ElementTree as ET
 from dataclasses import dataclass
 from datetime import datetime
@@ -27,8 +28,7 @@ from gnss_ins.geo import LocalFrame
 from gnss_ins.io.export import Mount, Track, export_run, frame_track, read_run, truth_path
 from gnss_ins.io.trajectory import read_trajectory_csv
 from gnss_ins.series import Trajectory
-from gnss_ins.smoother.run import run_smooth
-from tests.drives import Drives
+from tests.drives import CITY_RUN_OUTAGE, Drives
 
 KML = {"kml": "http://www.opengis.net/kml/2.2", "gx": "http://www.google.com/kml/ext/2.2"}
 GPX = {"gpx": "http://www.topografix.com/GPX/1/1"}
@@ -46,18 +46,12 @@ class RunFolder:
 
 
 @pytest.fixture(scope="module")
-def run(tmp_path_factory: pytest.TempPathFactory, drives: Drives) -> RunFolder:
-    """A smoothed city drive with its baseline, a GPS outage and a truth."""
-    tmp = tmp_path_factory.mktemp("export")
+def run(drives: Drives, city_run: Path) -> RunFolder:
+    """A smoothed city drive with its baseline, a GPS outage and a truth (the session's
+    ``city_run``: read only)."""
+    assert OUTAGE == CITY_RUN_OUTAGE
     sim = drives.folder("city", 150.0)
-    out = tmp / "run"
-    run_smooth(
-        [sim / "drive.bag"],
-        out,
-        calib_from=[drives.bag("circles", 150.0)],
-        outages=[OUTAGE],
-        truth=sim / "truth.csv",
-    )
+    out = city_run
     s = json.loads((out / "summary.json").read_text())
     o = s["origin"]
     smoother, sigma = read_trajectory_csv(
@@ -100,7 +94,9 @@ def test_evo_ape_against_the_truth_export_gives_the_eval_rmse(
     from evo.main_ape import ape
     from evo.tools.file_interface import read_tum_trajectory_file
 
-    folder = run.folder if which == "smoother" else run.folder / "baseline"
+    own = tmp_path / "run"  # run_eval writes eval.json: into a copy of the shared folder
+    shutil.copytree(run.folder, own)
+    folder = own if which == "smoother" else own / "baseline"
     out = tmp_path / "est.tum"
     res = export_run(folder, "tum", out, truth=load_truth(run.truth_csv)[0])
     assert res.paths == [out, truth_path(out)] == [out, tmp_path / "est_truth.tum"]

@@ -107,15 +107,11 @@ def test_shipped_defaults_beat_raw_gps_on_a_simulated_drive(tmp_path: Path) -> N
 
 
 @pytest.mark.slow
-def test_run_folder_contract(tmp_path: Path, drives: Drives) -> None:
+def test_run_folder_contract(drives: Drives, city_run: Path) -> None:
+    """The session's smoothed city run (``city_run``: its 60 s + 20 s outage, its truth),
+    shared and read only: a second run into it is refused."""
     sim = drives.folder("city", 150.0)
-    out = tmp_path / "run"
-    res = run_smooth(
-        [sim / "drive.bag"],
-        out,
-        outages=[(60.0, 20.0)],
-        truth=sim / "truth.csv",
-    )
+    out = city_run
     header = (out / "trajectory.csv").read_text().split("\n", 1)[0].split(",")
     assert tuple(header[:13]) == TRAJECTORY_COLUMNS
     assert header[13:] == ["sigma_east_m", "sigma_north_m", "sigma_up_m", "sigma_heading_deg"]
@@ -150,7 +146,7 @@ def test_run_folder_contract(tmp_path: Path, drives: Drives) -> None:
     ]
     assert s["withheld_fix_error_m"]["n"] == 20
     assert json.loads((out / "eval.json").read_text())["outages"][0]["n"] >= 19
-    assert res.summary["converged"]
+    assert s["converged"]  # the result's summary, as written
     with pytest.raises(OutputError, match="not empty"):
         run_smooth([sim / "drive.bag"], out)
 

@@ -51,10 +51,14 @@ def plan() -> StudyPlan:
 
 @pytest.fixture(scope="module")
 def local_result(plan: StudyPlan, tmp_path_factory: pytest.TempPathFactory) -> Path:
-    out = tmp_path_factory.mktemp("local") / "study"
-    res = run_study(plan, out, LocalEngine(2), opts=StudyOptions())
-    assert res.computed == RUNS and res.failed_runs == 0
-    return out
+    """The plan run on two local processes, once for both xdist workers (read only)."""
+    from tests.once import built_once
+
+    def build(folder: Path) -> None:
+        res = run_study(plan, folder / "study", LocalEngine(2), opts=StudyOptions())
+        assert res.computed == RUNS and res.failed_runs == 0
+
+    return built_once(tmp_path_factory, "study-city-120s-seeds-11-14", build) / "study"
 
 
 def test_local_study_writes_every_output(local_result: Path) -> None:

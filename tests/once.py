@@ -1,0 +1,56 @@
+"""Results built once per test session and shared by the pytest-xdist workers.
+
+Each xdist worker has its own session, so a session or module fixture is built once per
+worker. :func:`built_once` builds a folder once for the whole ``pytest`` run instead: under
+a file lock in the run's base temporary folder (shared by the workers, new for every run),
+the first worker to ask builds it and the others wait and read it. The folder is shared:
+read it, and write outputs elsewhere (``tmp_path``).
+"""
+
+from __future__ import annotations
+
+import fcntl
+import os
+import shutil
+from collections.abc import Callable, Iterator
+from contextlib import contextmanager
+from pathlib import Path
+
+import pytest
+
+
+def _run_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The folder of this ``pytest`` run: the workers' base folders are inside it."""
+    base = tmp_path_factory.getbasetemp()
+    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+
+
+@contextmanager
+def _locked(path: Path) -> Iterator[None]:
+    with path.open("a") as f:
+        fcntl.flock(f, fcntl.LOCK_EX)
+        try:
+            yield
+        finally:
+            fcntl.flock(f, fcntl.LOCK_UN)
+
+
+def built_once(
+    tmp_path_factory: pytest.TempPathFactory, name: str, build: Callable[[Path], None]
+) -> Path:
+    """The folder ``name``, made by ``build(folder)`` once per run of the tests (read only).
+
+    ``name`` is the key: one name, one way of building it. A build that raised is not
+    kept: the next test that asks builds it again (and sees the same error).
+    """
+    root = _run_root(tmp_path_factory) / "built-once"
+    root.mkdir(exist_ok=True)
+    folder, done = root / name, root / f"{name}.done"
+    with _locked(root / f"{name}.lock"):
+        if not done.exists():
+            if folder.exists():
+                shutil.rmtree(folder)
+            folder.mkdir()
+            build(folder)
+            done.touch()
+    return folder
