@@ -25,8 +25,8 @@ def real_dir() -> Path:
 
 @pytest.fixture(scope="session")
 def drives(tmp_path_factory: pytest.TempPathFactory) -> Drives:
-    """Simulated drives written once per session (:mod:`tests.drives`)."""
-    return Drives(tmp_path_factory.mktemp("drives"))
+    """Simulated drives written once per run of the tests (:mod:`tests.drives`)."""
+    return Drives(tmp_path_factory)
 
 
 @pytest.fixture(scope="session")

@@ -1,7 +1,8 @@
 """Simulated drives shared by the whole test session, keyed by scenario, length and seed.
 
-A drive is simulated once per test process and written once (ROS1 bag, ``truth.csv``,
-``truth.json``, ``config.toml``); every test that asks for the same key gets the same drive.
+A drive is simulated once per test process and written once per run of the tests, for all
+the xdist workers (ROS1 bag, ``truth.csv``, ``truth.json``, ``config.toml``); every test
+that asks for the same key gets the same drive.
 The written folders are shared: read them, write outputs elsewhere (``tmp_path``). The
 simulated result is handed out as a copy, so a test may change it.
 """
@@ -13,8 +14,11 @@ import functools
 from dataclasses import dataclass, field
 from pathlib import Path
 
+import pytest
+
 from gnss_ins.sim.run import resolve_sim_config
 from gnss_ins.sim.simulate import SimResult, simulate, write_simulation
+from tests.once import built_once
 
 # The GPS outage of the session's smoothed city run (``city_run`` in conftest.py).
 CITY_RUN_OUTAGE = (60.0, 20.0)
@@ -32,9 +36,10 @@ def simulated(kind: str, duration_s: float, seed: int = 1, *, noiseless: bool = 
 
 @dataclass
 class Drives:
-    """The session's written drives, in folders under ``root`` named by their key."""
+    """The session's written drives, each in a folder named by its key, written once for
+    all the xdist workers (:func:`tests.once.built_once`)."""
 
-    root: Path
+    tmp_path_factory: pytest.TempPathFactory
     _folders: dict[tuple[str, float, int, bool], Path] = field(default_factory=dict)
 
     def folder(
@@ -44,8 +49,11 @@ class Drives:
         key = (kind, float(duration_s), seed, noiseless)
         if key not in self._folders:
             name = f"{kind}-{duration_s:g}s-seed{seed}" + ("-noiseless" if noiseless else "")
-            write_simulation(_simulated(*key), self.root / name)
-            self._folders[key] = self.root / name
+
+            def build(folder: Path) -> None:
+                write_simulation(_simulated(*key), folder / "drive")
+
+            self._folders[key] = built_once(self.tmp_path_factory, name, build) / "drive"
         return self._folders[key]
 
     def bag(self, kind: str, duration_s: float, seed: int = 1, *, noiseless: bool = False) -> Path:
