@@ -13,7 +13,6 @@ from gnss_ins.calib.magcal import MagCalibration
 from gnss_ins.calib.run import calibrate_recording
 from gnss_ins.io.load import load_recording
 from gnss_ins.recording import Recording
-from tests.baseline.simdata import sim_config, write_sim
 from tests.drives import Drives
 
 
@@ -25,9 +24,10 @@ def sim_circles_bl(drives: Drives) -> tuple[Path, dict[str, Any]]:
 
 
 @pytest.fixture(scope="session")
-def sim_city(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
+def sim_city(drives: Drives) -> tuple[Path, dict[str, Any]]:
     """600 s of city blocks (turns, stops, 15 m/s), x_c = 0.30 m, GPS latency 0.25 s."""
-    return write_sim(tmp_path_factory.mktemp("city"), sim_config("city", 600.0))
+    folder = drives.folder("city", 600.0)
+    return folder / "drive.bag", json.loads((folder / "truth.json").read_text(encoding="utf-8"))
 
 
 @pytest.fixture(scope="session")

@@ -2,15 +2,18 @@
 
 from __future__ import annotations
 
+import json
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-from tests.baseline.simdata import sim_config, write_sim
+from tests.drives import Drives
 
 
 @pytest.fixture(scope="session")
-def sim_circles(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, dict[str, Any]]:
-    """150 s of left circles (4-5 turns) with the simulator's hard and soft iron."""
-    return write_sim(tmp_path_factory.mktemp("circles"), sim_config("circles", 150.0))
+def sim_circles(drives: Drives) -> tuple[Path, dict[str, Any]]:
+    """150 s of left circles (4-5 turns) with the simulator's hard and soft iron (the
+    session's drive: read only)."""
+    folder = drives.folder("circles", 150.0)
+    return folder / "drive.bag", json.loads((folder / "truth.json").read_text(encoding="utf-8"))
