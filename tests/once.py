@@ -4,19 +4,24 @@ Each xdist worker has its own session, so a session or module fixture is built o
 worker. :func:`built_once` builds a folder once for the whole ``pytest`` run instead: under
 a file lock in the run's base temporary folder (shared by the workers, new for every run),
 the first worker to ask builds it and the others wait and read it. The folder is shared:
-read it, and write outputs elsewhere (``tmp_path``).
+read it, and write outputs elsewhere (``tmp_path``). :func:`computed_once` does the same for
+a value (pickled): each worker reads its own copy.
 """
 
 from __future__ import annotations
 
 import fcntl
 import os
+import pickle
 import shutil
 from collections.abc import Callable, Iterator
 from contextlib import contextmanager
 from pathlib import Path
+from typing import TypeVar
 
 import pytest
+
+T = TypeVar("T")
 
 
 def _run_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
@@ -54,3 +59,17 @@ def built_once(
             build(folder)
             done.touch()
     return folder
+
+
+def computed_once(
+    tmp_path_factory: pytest.TempPathFactory, name: str, compute: Callable[[], T]
+) -> T:
+    """``compute()`` once per run of the tests, for all the xdist workers: the value is
+    pickled into :func:`built_once`'s folder ``name`` and read back (a copy per worker)."""
+
+    def build(folder: Path) -> None:
+        (folder / "value.pickle").write_bytes(pickle.dumps(compute()))
+
+    data = (built_once(tmp_path_factory, name, build) / "value.pickle").read_bytes()
+    value: T = pickle.loads(data)  # written by this run of the tests
+    return value

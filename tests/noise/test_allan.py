@@ -39,7 +39,16 @@ def static_config(duration_s: float, seed: int) -> SimConfig:
 
 
 @pytest.fixture(scope="module")
-def four_hours() -> tuple[SimConfig, list[AxisFit], list[AxisFit]]:
+def four_hours(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> tuple[SimConfig, list[AxisFit], list[AxisFit]]:
+    """Four hours at rest (seed 12) and their fits, computed once for both xdist workers."""
+    from tests.once import computed_once
+
+    return computed_once(tmp_path_factory, "allan-static-4h-seed12", _four_hours)
+
+
+def _four_hours() -> tuple[SimConfig, list[AxisFit], list[AxisFit]]:
     cfg = static_config(4 * 3600.0, 12)
     imu = simulate(cfg).recording.imu
     assert imu is not None

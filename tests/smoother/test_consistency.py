@@ -24,8 +24,16 @@ CONSISTENT = (0.7, 1.4)  # RMS(e/σ) of a consistent estimator, with the seeds' 
 
 
 @pytest.fixture(scope="module")
-def runs() -> list[tuple[dict[str, float], dict[str, float]]]:
-    return [simulated_consistency(seed, 10.0, SIM_CFG) for seed in SEEDS]
+def runs(
+    tmp_path_factory: pytest.TempPathFactory,
+) -> list[tuple[dict[str, float], dict[str, float]]]:
+    """The four drives' consistency, computed once for both xdist workers."""
+    from tests.once import computed_once
+
+    def compute() -> list[tuple[dict[str, float], dict[str, float]]]:
+        return [simulated_consistency(seed, 10.0, SIM_CFG) for seed in SEEDS]
+
+    return computed_once(tmp_path_factory, "consistency-city-10min-seeds-1-4", compute)
 
 
 def test_position_and_heading_sigma_are_honest(runs: list[Any]) -> None:
