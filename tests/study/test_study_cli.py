@@ -10,6 +10,7 @@ import pytest
 
 from gnss_ins.cli import main
 from gnss_ins.sim.run import simulate_command
+from tests.drives import CITY_RUN_OUTAGE, Drives
 
 
 def results(folder: Path) -> list[dict[str, str]]:
@@ -116,19 +117,24 @@ def test_a_drive_is_read_once_per_worker(sim_drives: Path) -> None:
 
 
 @pytest.mark.slow
-def test_smooth_takes_a_read_recording(sim_drives: Path, tmp_path: Path) -> None:
-    """The smoother and its baseline comparison run on one read recording, as from files."""
+def test_smooth_takes_a_read_recording(drives: Drives, city_run: Path, tmp_path: Path) -> None:
+    """The smoother and its baseline comparison run on one read recording, as from files
+    (the session's ``city_run``, read only)."""
     import json
 
     from gnss_ins.io.load import load_recording
     from gnss_ins.smoother.run import run_smooth
 
-    bag = sim_drives / "city" / "drive.bag"
-    kw = {"calib_from": [sim_drives / "circles" / "drive.bag"], "outages": [(60.0, 20.0)]}
-    a = run_smooth([bag], tmp_path / "a", **kw)  # type: ignore[arg-type]
+    bag = drives.bag("city", 150.0)
+    kw = {
+        "calib_from": [drives.bag("circles", 150.0)],
+        "outages": [CITY_RUN_OUTAGE],
+        "truth": drives.folder("city", 150.0) / "truth.csv",
+    }  # as city_run was made from the files
+    a = json.loads((city_run / "summary.json").read_text())
     b = run_smooth(load_recording([bag]), tmp_path / "b", **kw)  # type: ignore[arg-type]
-    ca = json.loads((tmp_path / "a" / "comparison.json").read_text())
+    ca = json.loads((city_run / "comparison.json").read_text())
     cb = json.loads((tmp_path / "b" / "comparison.json").read_text())
     assert ca == cb and ca["withheld_fix_error_m"]["n"] == 20
-    assert a.summary["x_c_m"] == b.summary["x_c_m"]
-    assert b.summary["inputs"]["drive"] == a.summary["inputs"]["drive"] == [str(bag)]
+    assert a["x_c_m"] == b.summary["x_c_m"]
+    assert b.summary["inputs"]["drive"] == a["inputs"]["drive"] == [str(bag)]
