@@ -34,6 +34,7 @@ from gnss_ins.smoother.config import (
     SmootherConfig,
     load_smooth_config,
 )
+from tests.drives import Drives
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
@@ -46,9 +47,10 @@ def city() -> SimResult:
 
 
 @pytest.fixture(scope="module")
-def city_files(city: SimResult, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    paths = write_simulation(city, tmp_path_factory.mktemp("city") / "sim")
-    return {"bag": paths["bag"], "truth": paths["truth_csv"]}
+def city_files(drives: Drives) -> dict[str, Path]:
+    """``city`` as written (the session's drive, shared: read only)."""
+    folder = drives.folder("city", 150.0, 5)
+    return {"bag": folder / "drive.bag", "truth": folder / "truth.csv"}
 
 
 @pytest.fixture(scope="module")
