@@ -8,6 +8,7 @@ import dataclasses
 import math
 from dataclasses import replace
 from pathlib import Path
+from typing import Any
 
 import numpy as np
 import pytest
@@ -21,6 +22,8 @@ from gnss_ins.study.tasks import Drive, load_drive, smoother_withheld
 from gnss_ins.tune.run import folds
 from gnss_ins.tune.space import config_at
 
+Solved = tuple[Any, Any]  # (Problem, Solution) of smooth_recording
+
 SIM_CONFIG = Path(__file__).resolve().parents[2] / "configs" / "smoother-sim.toml"
 
 
@@ -33,9 +36,17 @@ def city(tmp_path_factory: pytest.TempPathFactory) -> tuple[Drive, list[tuple[fl
     return load_drive(spec), choose
 
 
+@pytest.fixture(scope="module")
+def sim_solved(city: tuple[Drive, list[tuple[float, float]]]) -> Solved:
+    """The drive smoothed with the sim-matched config, the first fold withheld (read only)."""
+    drive, windows = city
+    pb, sol, _, _ = smooth_recording(drive.rec, load_smoother_config(SIM_CONFIG), outages_s=windows)
+    return pb, sol
+
+
 @pytest.mark.slow
 def test_the_score_prefers_the_simulator_matched_noise_model(
-    city: tuple[Drive, list[tuple[float, float]]],
+    city: tuple[Drive, list[tuple[float, float]]], sim_solved: Solved
 ) -> None:
     """Measured (benchmarks/withheld_score_ranking.py, seed 3): NLL sim-matched 2.27,
     the shipped σ as written 2.49, GM σ/4 3.97, no GM 5.93 — the truth's order (rel. 10 s
@@ -54,7 +65,10 @@ def test_the_score_prefers_the_simulator_matched_noise_model(
     }
     scores = {}
     for name, cfg in cfgs.items():
-        pb, sol, _, _ = smooth_recording(drive.rec, cfg, outages_s=windows)
+        if name == "sim":  # the module's: the same config and windows
+            pb, sol = sim_solved
+        else:
+            pb, sol, _, _ = smooth_recording(drive.rec, cfg, outages_s=windows)
         scores[name] = smoother_withheld(drive, pb, sol, drive.withheld(tuple(windows)))
     nll = {k: s.nll for k, s in scores.items()}
     assert nll["sim"] < nll["config"] - 0.1
@@ -66,14 +80,14 @@ def test_the_score_prefers_the_simulator_matched_noise_model(
 
 
 def test_the_joint_sigma_is_below_the_position_marginal_where_fixes_are_withheld(
-    city: tuple[Drive, list[tuple[float, float]]],
+    city: tuple[Drive, list[tuple[float, float]]], sim_solved: Solved
 ) -> None:
     """At the withheld fixes the position and the two error states the bridge uses are
     anti-correlated (only their sum is measured at the seen fixes): the σ of the sum is
     smaller than the position's; elsewhere the position's σ is kept."""
     drive, windows = city
     cfg = load_smoother_config(SIM_CONFIG)
-    pb, sol, _, _ = smooth_recording(drive.rec, cfg, outages_s=windows)
+    pb, sol = sim_solved  # smooth_recording(drive.rec, cfg, outages_s=windows)
     pr = withheld_predictive(pb, sol)
     assert pr is not None and pr.gm is not None and sol.sigma_p is not None
     w = pb.fix_withheld

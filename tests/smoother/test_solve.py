@@ -56,6 +56,13 @@ def problem(tmp_path_factory: pytest.TempPathFactory) -> Problem:
     return build_problem(load_recording([root / "drive.bag"]), SIM_CFG, declination_deg=0.0)
 
 
+@pytest.fixture(scope="module")
+def solved(problem: Problem) -> S.Solution:
+    """``problem`` solved with the sim-matched config, no marginals (shared: read only)."""
+    base = dataclasses.replace(SIM_CFG, solver=dataclasses.replace(SIM_CFG.solver, marginals=False))
+    return S.solve(problem, base)
+
+
 def _direction(graph: S.DriveGraph, kind: str, rng: np.random.Generator) -> np.ndarray:
     """A random tangent direction (the linear system's layout) moving one kind only."""
     L = graph.layout
@@ -206,7 +213,7 @@ def test_an_undetermined_unknown_is_named_not_raised() -> None:
     np.testing.assert_array_equal(bad, expect)
 
 
-def test_every_stop_reason_is_reached(problem: Problem) -> None:
+def test_every_stop_reason_is_reached(problem: Problem, solved: S.Solution) -> None:
     """Each stop reason from a configuration that must reach it first."""
     base = dataclasses.replace(SIM_CFG, solver=dataclasses.replace(SIM_CFG.solver, marginals=False))
 
@@ -219,7 +226,7 @@ def test_every_stop_reason_is_reached(problem: Problem) -> None:
     sol = stop(max_iterations=1)
     assert sol.stop_reason == S.ITERATION_LIMIT and sol.iterations == 1
     # From the solution with the cost and step tests off: nothing is left to gain.
-    done = S.solve(problem, base)
+    done = solved  # S.solve(problem, base), the module's
     cfg = dataclasses.replace(
         base, solver=dataclasses.replace(base.solver, relative_tolerance=0.0, step_tolerance=0.0)
     )
@@ -228,7 +235,7 @@ def test_every_stop_reason_is_reached(problem: Problem) -> None:
     assert again.final_cost == pytest.approx(done.final_cost, rel=1e-6)
 
 
-def test_a_large_damping_is_not_a_zero_gradient(problem: Problem) -> None:
+def test_a_large_damping_is_not_a_zero_gradient(problem: Problem, solved: S.Solution) -> None:
     """Five iterations in (the cost still falling), at λ = lambda_max the damped model
     predicts almost nothing (≈ ‖g‖²/λ): the old test took that for a zero gradient. The
     gradient test looks at the undamped step, so the solve goes on to the solution."""
@@ -245,16 +252,16 @@ def test_a_large_damping_is_not_a_zero_gradient(problem: Problem) -> None:
     assert normal.step(1e5)[1] < tol  # what the old test took for a zero gradient
     assert S._gauss_newton_decrease(normal) > 100 * tol  # the gradient is not zero
     lm = S.levenberg_marquardt(graph, start, lambda _l: None)
-    ref = S.solve(problem, base)
+    ref = solved  # S.solve(problem, base), the module's
     assert lm.stop_reason != S.CONVERGED_GRADIENT or lm.iterations > 1
     assert lm.final.cost == pytest.approx(ref.final_cost, rel=1e-4)
 
 
-def test_a_fix_left_out_that_fits_comes_back(problem: Problem) -> None:
+def test_a_fix_left_out_that_fits_comes_back(problem: Problem, solved: S.Solution) -> None:
     """A warm start that leaves out good fixes (as a solve that rejected them early would):
     the gross-error test at the settled point finds them consistent and uses them again."""
     base = dataclasses.replace(SIM_CFG, solver=dataclasses.replace(SIM_CFG.solver, marginals=False))
-    ref = S.solve(problem, base)
+    ref = solved  # S.solve(problem, base), the module's
     good = np.flatnonzero(ref.fix_used)[40:45]
     graph = S.DriveGraph(problem, base)
     start = graph.start_iterate(ref.fix_used & ~np.isin(np.arange(graph.n), good))
@@ -457,11 +464,11 @@ def test_a_trial_cost_is_the_linearised_cost(problem: Problem) -> None:
     np.testing.assert_array_equal(got, start_bias)
 
 
-def test_a_warm_start_begins_undamped(problem: Problem) -> None:
+def test_a_warm_start_begins_undamped(problem: Problem, solved: S.Solution) -> None:
     """A solve started from another's solution begins at lambda_min (and converges there
     in a step or two); a cold one at initial_lambda."""
     cfg = dataclasses.replace(SIM_CFG, solver=dataclasses.replace(SIM_CFG.solver, marginals=False))
-    cold = S.solve(problem, cfg)
+    cold = solved  # S.solve(problem, cfg), the module's
     assert cold.history[0]["lambda"] == cfg.solver.initial_lambda
     warm = S.solve(problem, cfg, start=cold.point, start_fixes=cold.fix_used)
     assert warm.history[0]["lambda"] == cfg.solver.lambda_min
