@@ -2,10 +2,11 @@
 
 Each xdist worker has its own session, so a session or module fixture is built once per
 worker. :func:`built_once` builds a folder once for the whole ``pytest`` run instead: under
-a file lock in the run's base temporary folder (shared by the workers, new for every run),
-the first worker to ask builds it and the others wait and read it. The folder is shared:
-read it, and write outputs elsewhere (``tmp_path``). :func:`computed_once` does the same for
-a value (pickled): each worker reads its own copy.
+a file lock in a folder of the run (beside the workers' base temporary folders, named by
+xdist's id of the run), the first worker to ask builds it and the others wait and read it.
+The folder is shared: read it, and write outputs elsewhere (``tmp_path``).
+:func:`computed_once` does the same for a value (pickled): each worker reads its own copy.
+The lock is ``fcntl.flock`` (POSIX, as the rest of the suite's signals and processes).
 """
 
 from __future__ import annotations
@@ -25,9 +26,12 @@ T = TypeVar("T")
 
 
 def _run_root(tmp_path_factory: pytest.TempPathFactory) -> Path:
-    """The folder of this ``pytest`` run: the workers' base folders are inside it."""
+    """This ``pytest`` run's folder of shared results: beside the workers' base folders,
+    named by the run's id (new for every run, even with a ``--basetemp`` kept from one run
+    to the next); without xdist, in the session's base folder."""
     base = tmp_path_factory.getbasetemp()
-    return base.parent if os.environ.get("PYTEST_XDIST_WORKER") else base
+    run_id = os.environ.get("PYTEST_XDIST_TESTRUNUID")
+    return base.parent / f"built-once-{run_id}" if run_id else base / "built-once"
 
 
 @contextmanager
@@ -48,7 +52,7 @@ def built_once(
     ``name`` is the key: one name, one way of building it. A build that raised is not
     kept: the next test that asks builds it again (and sees the same error).
     """
-    root = _run_root(tmp_path_factory) / "built-once"
+    root = _run_root(tmp_path_factory)
     root.mkdir(exist_ok=True)
     folder, done = root / name, root / f"{name}.done"
     with _locked(root / f"{name}.lock"):
