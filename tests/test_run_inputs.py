@@ -33,6 +33,7 @@ from gnss_ins.io.load import load_recording
 from gnss_ins.io.writer import write_bag
 from gnss_ins.recording import Recording
 from gnss_ins.sim.simulate import SimResult, simulate, write_simulation
+from tests.drives import Drives
 
 ROOT = Path(__file__).resolve().parents[1]
 CONFIGS = ROOT / "configs"
@@ -45,9 +46,10 @@ def city() -> SimResult:
 
 
 @pytest.fixture(scope="module")
-def city_files(city: SimResult, tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
-    paths = write_simulation(city, tmp_path_factory.mktemp("city") / "sim")
-    return {"bag": paths["bag"], "truth": paths["truth_csv"]}
+def city_files(drives: Drives) -> dict[str, Path]:
+    """``city`` as written (the session's drive, shared: read only)."""
+    folder = drives.folder("city", 150.0, 5)
+    return {"bag": folder / "drive.bag", "truth": folder / "truth.csv"}
 
 
 @pytest.fixture(scope="module")
