@@ -41,7 +41,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 from rosbags.typesys.base import TypesysError
 
 from gnss_ins.errors import BagError
-from gnss_ins.io.columnar import FastPathError, MessageBatch, decode_columns
+from gnss_ins.io.columnar import Column, FastPathError, Int64Array, MessageBatch, decode_columns
 from gnss_ins.io.native import (
     NativeGps,
     NativeImu,
@@ -50,7 +50,7 @@ from gnss_ins.io.native import (
     NativeStream,
     StreamOrigin,
 )
-from gnss_ins.io.ros1raw import Ros1Connection, read_ros1
+from gnss_ins.io.ros1raw import Ros1Bag, Ros1Connection, read_ros1
 
 if TYPE_CHECKING:
     from rosbags.typesys.store import Typestore
@@ -508,23 +508,23 @@ def _stamp_column(
     return out
 
 
-def _columnar_native(
+def _wanted(plan: _Plan) -> list[str]:
+    """The fields :func:`decode_columns` must return for a plan's columns."""
+    want = [f"{h}.stamp.{f}" for h in (plan.header, plan.alt_header) if h for f in STAMP_FIELDS]
+    for key, path in _value_paths(plan).items():
+        want += [f"{path}.{a}" for a in "xyz"] if key in _VECTORS else [path]
+    return want
+
+
+def _columns_native(
     plan: _Plan,
     origin: StreamOrigin,
-    defs: Fielddefs,
     recv: np.ndarray[Any, np.dtype[np.int64]],
-    batch: MessageBatch,
-    cdr: bool,
-    max_sequence: int,
+    got: dict[str, Column],
 ) -> NativeStream:
-    """Decode one connection with :func:`decode_columns`; :class:`FastPathError` if it can't."""
-    paths = _value_paths(plan)
-    want = [f"{h}.stamp.{f}" for h in (plan.header, plan.alt_header) if h for f in STAMP_FIELDS]
-    for key, path in paths.items():
-        want += [f"{path}.{a}" for a in "xyz"] if key in _VECTORS else [path]
-    got = decode_columns(defs, origin.msgtype, batch, cdr=cdr, want=want, max_sequence=max_sequence)
+    """A stream from :func:`decode_columns`' columns; :class:`FastPathError` if it can't."""
     cols: dict[str, Any] = {}
-    for key, path in paths.items():
+    for key, path in _value_paths(plan).items():
         if key in _VECTORS:
             cols[key] = np.column_stack([_exact_floats(got[f"{path}.{a}"]) for a in "xyz"])
         elif key == "raw" or (key == "alt" and isinstance(got[path], list)):
@@ -540,6 +540,34 @@ def _columnar_native(
                 cols[key] = cols[key].tolist()
     header = _pick_header(_stamp_column(got, plan.header), _stamp_column(got, plan.alt_header))
     return _native(plan, origin, recv, header, cols)
+
+
+def _columnar_native(
+    plan: _Plan,
+    origin: StreamOrigin,
+    defs: Fielddefs,
+    recv: np.ndarray[Any, np.dtype[np.int64]],
+    batch: MessageBatch,
+    cdr: bool,
+    max_sequence: int,
+) -> NativeStream:
+    """Decode one connection with :func:`decode_columns`; :class:`FastPathError` if it can't."""
+    want = _wanted(plan)
+    got = decode_columns(defs, origin.msgtype, batch, cdr=cdr, want=want, max_sequence=max_sequence)
+    return _columns_native(plan, origin, recv, got)
+
+
+def _in_order(parts: list[dict[str, Column]], order: Int64Array) -> dict[str, Column]:
+    """Columns decoded run by run (file order), joined and put in ``order``."""
+    out: dict[str, Column] = {}
+    for key in parts[0]:
+        pieces = [p[key] for p in parts]
+        if isinstance(pieces[0], list):
+            flat = [x for piece in pieces for x in piece]
+            out[key] = [flat[i] for i in order.tolist()]
+        else:
+            out[key] = np.concatenate(pieces)[order]
+    return out
 
 
 STAMP_FIELDS = ("sec", "nanosec")
@@ -763,29 +791,59 @@ def _ros1_typestore(connections: Sequence[Ros1Connection]) -> Typestore:
     return store
 
 
+def _decode_runs(
+    bag: Ros1Bag, planned: Sequence[tuple[Ros1Connection, _Plan]], store: Typestore
+) -> dict[int, dict[str, Column] | None]:
+    """Each planned connection's columns in rosbags' order, decoded a run of chunks at a
+    time (only the columns are kept); None for a connection the columnar decoder cannot
+    take."""
+    wants = {c.id: (c.msgtype, _wanted(p)) for c, p in planned if len(bag.recv_ns[c.id])}
+    parts: dict[int, list[dict[str, Column]] | None] = {i: [] for i in wants}
+    for segment in bag.segments():
+        for conn_id, (msgtype, want) in wants.items():
+            mine, batch = parts[conn_id], segment.get(conn_id)
+            if mine is None or batch is None:
+                continue
+            try:
+                mine.append(
+                    decode_columns(
+                        store.fielddefs,
+                        msgtype,
+                        batch,
+                        cdr=False,
+                        want=want,
+                        max_sequence=store.max_sequence_length,
+                    )
+                )
+            except FastPathError:
+                parts[conn_id] = None
+    return {i: _in_order(p, bag.order[i]) if p else None for i, p in parts.items()}
+
+
 def _read_ros1_raw(path: Path, target: Path, topics: dict[str, str]) -> BagContents:
     """Way 1 of :func:`read_bag`: no rosbags reader at all."""
     bag = read_ros1(target)
     if not bag.connections:
         raise FastPathError("no connections")
     store = _ros1_typestore(bag.connections)
-    defs: Fielddefs = store.fielddefs
-    planned, other, missing = _plan_all(path, bag.connections, defs, topics)
+    planned, other, missing = _plan_all(path, bag.connections, store.fielddefs, topics)
     if missing or not any(len(r) for r in bag.recv_ns.values()):
         raise FastPathError("missing definitions or no messages: rosbags reports those")
+    decoded = _decode_runs(bag, planned, store)
     streams: list[NativeStream] = []
     for conn, plan in planned:
-        recv, batch = bag.recv_ns[conn.id], bag.messages[conn.id]
+        recv = bag.recv_ns[conn.id]
         if not len(recv):
             continue
         origin = StreamOrigin(str(path), conn.topic, conn.msgtype)
+        got = decoded[conn.id]
         try:
-            streams.append(
-                _columnar_native(plan, origin, defs, recv, batch, False, store.max_sequence_length)
-            )
+            if got is None:
+                raise FastPathError("decoded message by message")
+            streams.append(_columns_native(plan, origin, recv, got))
         except FastPathError:
             deserialize = functools.partial(store.deserialize_ros1, typename=conn.msgtype)
-            streams.append(_one_by_one(plan, origin, recv, batch, deserialize))
+            streams.append(_one_by_one(plan, origin, recv, bag.batch(conn.id), deserialize))
     return BagContents(streams, other)
 
 

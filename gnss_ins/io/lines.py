@@ -189,6 +189,10 @@ def _plain_vnymr(line: str) -> tuple[str, int] | None:
     return (body, cs) if cs >= 0 else None
 
 
+VNYMR_BLOCK = 1 << 16
+"""Lines :func:`parse_vnymr_many` splits into fields at once (its memory is a block's)."""
+
+
 def parse_vnymr_many(lines: Sequence[str]) -> tuple[NDArray[np.float64], list[LineStatus]]:
     """:func:`parse_vnymr` of each line, for a whole recording at once.
 
@@ -200,10 +204,21 @@ def parse_vnymr_many(lines: Sequence[str]) -> tuple[NDArray[np.float64], list[Li
     n = len(lines)
     values = np.full((n, 12), np.nan)
     statuses = [LineStatus.EMPTY] * n
+    for first in range(0, n, VNYMR_BLOCK):
+        _parse_vnymr_block(lines, range(first, min(n, first + VNYMR_BLOCK)), values, statuses)
+    return values, statuses
+
+
+def _parse_vnymr_block(
+    lines: Sequence[str], block: range, values: NDArray[np.float64], statuses: list[LineStatus]
+) -> None:
+    """:func:`parse_vnymr_many` of the lines ``block``, written to ``values`` and
+    ``statuses``: plain lines together (one split, one ``float`` map), others one by one."""
     rows: list[int] = []
     bodies: list[str] = []
     sums: list[int] = []
-    for i, line in enumerate(lines):
+    for i in block:
+        line = lines[i]
         plain = _plain_vnymr(line) if isinstance(line, str) else None
         if plain is None:
             statuses[i] = _parse_one_vnymr(line, values[i])
@@ -212,14 +227,15 @@ def parse_vnymr_many(lines: Sequence[str]) -> tuple[NDArray[np.float64], list[Li
             bodies.append(plain[0])
             sums.append(plain[1])
     if not rows:
-        return values, statuses
+        return
     try:
         fields = ",".join(b[6:] for b in bodies).split(",")  # the 12 numbers after VNYMR,
         nums = np.fromiter(map(float, fields), dtype=np.float64, count=len(fields))
     except ValueError:  # some field is not a number: let the line parser say which
         for i in rows:
             statuses[i] = _parse_one_vnymr(lines[i], values[i])
-        return values, statuses
+        return
+    del fields
     nums = nums.reshape(-1, 12)
     finite = np.all(np.isfinite(nums), axis=1)
     data = np.frombuffer("".join(bodies).encode("ascii"), dtype=np.uint8)
@@ -233,7 +249,6 @@ def parse_vnymr_many(lines: Sequence[str]) -> tuple[NDArray[np.float64], list[Li
         statuses[i] = (
             LineStatus.MALFORMED if not fin else LineStatus.OK if good else LineStatus.BAD_CHECKSUM
         )
-    return values, statuses
 
 
 def _parse_one_vnymr(line: str | bytes, out: NDArray[np.float64]) -> LineStatus:

@@ -18,7 +18,7 @@ from rosbags.typesys import Stores, get_types_from_msg, get_typestore
 
 from gnss_ins.config import Config
 from gnss_ins.errors import BagError
-from gnss_ins.io import bagread
+from gnss_ins.io import bagread, ros1raw
 from gnss_ins.io.assemble import assemble
 from gnss_ins.io.bagread import read_bag
 from gnss_ins.io.columnar import FastPathError, MessageBatch, decode_columns
@@ -123,20 +123,30 @@ def test_topic_choice(sim_dir: Path) -> None:
     assert any("imu not chosen" in t for t in fast.other_topics)
 
 
-def _ros1_bag(path: Path, compression: str | None, frame_ids: list[str]) -> None:
-    """A ROS1 bag of MagneticField messages with the given frame ids (their lengths vary)."""
+def _ros1_bag(
+    path: Path,
+    compression: str | None,
+    frame_ids: list[str],
+    *,
+    chunk_bytes: int = 1 << 20,
+    slots: list[int] | None = None,
+) -> None:
+    """A ROS1 bag of MagneticField messages with the given frame ids (their lengths vary),
+    in chunks of about ``chunk_bytes``; message ``i`` at time slot ``slots[i]`` (default
+    ``i``: in time order)."""
     store = get_typestore(Stores.ROS1_NOETIC)
     Mag = store.types["sensor_msgs/msg/MagneticField"]
     Header = store.types["std_msgs/msg/Header"]
     Time = store.types["builtin_interfaces/msg/Time"]
     Vec = store.types["geometry_msgs/msg/Vector3"]
     writer = Ros1Writer(path)
+    writer.chunk_threshold = chunk_bytes
     if compression:
         writer.set_compression(getattr(Ros1Writer.CompressionFormat, compression))
     with writer:
         conn = writer.add_connection("/mag", Mag.__msgtype__, typestore=store)
         for i, frame in enumerate(frame_ids):
-            t = 1_700_000_000 * 10**9 + i * 25_000_000
+            t = 1_700_000_000 * 10**9 + (slots[i] if slots else i) * 25_000_000
             msg = Mag(
                 Header(i, Time(t // 10**9, t % 10**9), frame),
                 Vec(0.2 + i * 1e-3, -0.1, 0.4),
@@ -155,6 +165,24 @@ def test_ros1_compression_and_varying_strings(tmp_path: Path, compression: str |
     else:
         assert len(read_ros1(bag).recv_ns) == 1
     _check([bag])
+
+
+@pytest.mark.parametrize("compression", [None, "BZ2"])
+def test_ros1_read_a_run_of_chunks_at_a_time(
+    tmp_path: Path, compression: str | None, monkeypatch: pytest.MonkeyPatch, no_fallback: None
+) -> None:
+    """Way 1 decodes the chunks a run at a time: one chunk per run, messages out of time
+    order across the chunks (rosbags sorts them), gives what the reference reads."""
+    bag = tmp_path / "m.bag"
+    slots = np.random.default_rng(3).permutation(400).tolist()
+    slots[5] = slots[6]  # two messages at the same time keep their order in the file
+    frames = [f"mag{'x' * (i % 5)}" for i in range(400)]
+    _ros1_bag(bag, compression, frames, chunk_bytes=2_000, slots=slots)
+    assert len(read_ros1(bag).chunks) > 20
+    slow = read_bag(bag, fast=False)
+    for run_bytes in (1, 7_000):
+        monkeypatch.setattr(ros1raw, "SEGMENT_BYTES", run_bytes)
+        assert_same(read_bag(bag), slow, f"runs of {run_bytes} bytes")
 
 
 def _non_utf8(bag: Path, messages: int, damaged: int) -> None:
