@@ -266,14 +266,20 @@ def system_moments(
         c0, c1 = lag_sums(system.residuals, series, lags)
         # AR(1) errors in g for each ρ and the trace probes (on g's rows), white errors
         # elsewhere (zero on g's rows): H of all of them in one solve, read on g's rows.
-        ar = np.column_stack([ar1_draws(lengths, rho, draws, rng) for rho in RHO_GRID])
+        # (written into one array: a group's columns are the largest arrays of the drive)
+        Z = hat.probes(rows, seed=seed)[rows]
+        arZ = np.empty((len(rows), K * draws + Z.shape[1]))
+        for j, rho in enumerate(RHO_GRID):
+            arZ[:, j * draws : (j + 1) * draws] = ar1_draws(lengths, rho, draws, rng)
+        arZ[:, K * draws :] = Z
         other = rng.standard_normal((m, draws))
         other[rows] = 0.0
-        Z = hat.probes(rows, seed=seed)[rows]
-        H_arZ, H_other = hat.apply_parts(
-            [(rows, np.column_stack([ar, Z]), rows), (None, other, rows)]
-        )
-        R = np.column_stack([ar - H_arZ[:, : K * draws], -H_other])  # (I − H)·e on g's rows
+        H_arZ, H_other = hat.apply_parts([(rows, arZ, rows), (None, other, rows)])
+        del other
+        ar = arZ[:, : K * draws]
+        ar -= H_arZ[:, : K * draws]
+        R = np.column_stack([ar, -H_other])  # (I − H)·e on g's rows
+        del arZ, ar, H_other
         local = np.split(np.arange(len(rows)), np.cumsum(lengths)[:-1])  # the series in R
         k0, k1 = lag_sums(R, local, lags)
         k0, k1 = k0.reshape(K + 1, draws).mean(axis=1), k1.reshape(K + 1, draws).mean(axis=1)
