@@ -506,30 +506,34 @@ def _leading_minor(err: np.linalg.LinAlgError) -> int:
 
 
 def sparse_rows(layout: Layout, blocks: list[RowBlock]) -> tuple[sp.csr_matrix, FloatArray]:
-    """The rows of ``blocks`` (in order, instance by instance) as one sparse matrix and b."""
-    s, c = layout.s, layout.c
-    rows_i, cols_i, vals = [], [], []
-    row0 = 0
-    for blk in blocks:
-        P, m = blk.b.shape
-        r = row0 + np.arange(P * m).reshape(P, m)
-        cs = blk.columns(s)
-        parts = [(blk.A, blk.state * s + cs.start)]
-        if blk.A_next is not None:
-            parts.append((blk.A_next, (blk.state + 1) * s + cs.start))
-        for A, col0 in parts:
-            cc = col0[:, None, None] + np.arange(A.shape[2])[None, None, :]
-            rows_i.append(np.broadcast_to(r[:, :, None], A.shape).ravel())
-            cols_i.append(np.broadcast_to(cc, A.shape).ravel())
-            vals.append(A.ravel())
-        if blk.A_calib is not None:
-            cc = layout.n_state + np.arange(c)
-            rows_i.append(np.broadcast_to(r[:, :, None], blk.A_calib.shape).ravel())
-            cols_i.append(np.broadcast_to(cc, blk.A_calib.shape).ravel())
-            vals.append(blk.A_calib.ravel())
-        row0 += P * m
-    ri, ci, v = np.concatenate(rows_i), np.concatenate(cols_i), np.concatenate(vals)
-    keep = v != 0.0
-    A = sp.csr_matrix((v[keep], (ri[keep], ci[keep])), shape=(row0, layout.size))
+    """The rows of ``blocks`` (in order, instance by instance) as one sparse matrix and b
+    (made block by block and stacked: the whole drive's triplets are never held at once)."""
+    mats = [_block_rows(layout, blk) for blk in blocks]
+    A = sp.vstack(mats, format="csr")
     b = np.concatenate([blk.b.reshape(-1) for blk in blocks])
     return A, b
+
+
+def _block_rows(layout: Layout, blk: RowBlock) -> sp.csr_matrix:
+    """One block's rows of :func:`sparse_rows` (its explicit zeros left out)."""
+    s, c = layout.s, layout.c
+    rows_i, cols_i, vals = [], [], []
+    P, m = blk.b.shape
+    r = np.arange(P * m).reshape(P, m)
+    cs = blk.columns(s)
+    parts = [(blk.A, blk.state * s + cs.start)]
+    if blk.A_next is not None:
+        parts.append((blk.A_next, (blk.state + 1) * s + cs.start))
+    for A, col0 in parts:
+        cc = col0[:, None, None] + np.arange(A.shape[2])[None, None, :]
+        rows_i.append(np.broadcast_to(r[:, :, None], A.shape).ravel())
+        cols_i.append(np.broadcast_to(cc, A.shape).ravel())
+        vals.append(A.ravel())
+    if blk.A_calib is not None:
+        cc = layout.n_state + np.arange(c)
+        rows_i.append(np.broadcast_to(r[:, :, None], blk.A_calib.shape).ravel())
+        cols_i.append(np.broadcast_to(cc, blk.A_calib.shape).ravel())
+        vals.append(blk.A_calib.ravel())
+    ri, ci, v = np.concatenate(rows_i), np.concatenate(cols_i), np.concatenate(vals)
+    keep = v != 0.0
+    return sp.csr_matrix((v[keep], (ri[keep], ci[keep])), shape=(P * m, layout.size))
