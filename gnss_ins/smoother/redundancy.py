@@ -128,13 +128,15 @@ class HatSolver:
         :data:`SOLVE_ENTRIES`."""
         A = self.A if self.solve is not None else self.As
         width = max(BLOCK_RHS, SOLVE_ENTRIES // A.shape[1])  # columns per solve
-        pieces: list[list[FloatArray]] = [[] for _ in parts]
-        batch: list[tuple[int, tuple[IntArray | None, FloatArray, IntArray | None]]] = []
+        # each part's result filled in place, batch by batch (not stacked from its pieces)
+        out = [np.empty((A.shape[0] if ro is None else len(ro), E.shape[1])) for _, E, ro in parts]
+        batch: list[tuple[int, int, tuple[IntArray | None, FloatArray, IntArray | None]]] = []
         columns = 0
 
         def flush() -> None:
-            for (i, _), Y in zip(batch, self._apply_batch(A, [p for _, p in batch]), strict=True):
-                pieces[i].append(Y)
+            solved = self._apply_batch(A, [p for _, _, p in batch])
+            for (i, lo, _), Y in zip(batch, solved, strict=True):
+                out[i][:, lo : lo + Y.shape[1]] = Y
 
         for j, (rows_in, E, rows_out) in enumerate(parts):
             for lo in range(0, E.shape[1], width):
@@ -142,11 +144,11 @@ class HatSolver:
                 if batch and columns + piece.shape[1] > width:
                     flush()
                     batch, columns = [], 0
-                batch.append((j, (rows_in, piece, rows_out)))
+                batch.append((j, lo, (rows_in, piece, rows_out)))
                 columns += piece.shape[1]
         if batch:
             flush()
-        return [Ys[0] if len(Ys) == 1 else np.hstack(Ys) for Ys in pieces]
+        return out
 
     def _apply_batch(
         self, A: sp.csr_matrix, parts: list[tuple[IntArray | None, FloatArray, IntArray | None]]
