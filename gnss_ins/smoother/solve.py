@@ -783,6 +783,7 @@ def levenberg_marquardt(
         else:
             rel = (current.cost - trial.cost) / max(current.cost, 1e-300)
             step = float(np.max(np.abs(delta * normal.scale())))
+            del current, normal  # the old rows and factors: not held while the new are made
             current, normal = graph.normal(trial)
             marg = None
             # a model that predicted the decrease well (gain ratio > 0.75): λ falls faster
@@ -814,7 +815,9 @@ def levenberg_marquardt(
                 readmitted += int(back.sum())
                 rejected = new_rejected
                 used = candidates & ~rejected
-                current, normal = graph.normal(graph.at(current.values, current.point, used))
+                again = graph.at(current.values, current.point, used)
+                del current, normal, marg
+                current, normal = graph.normal(again)
                 history[-1]["cost_after_rejection"] = current.cost
                 say(
                     f"{_rejection_line(int(out.sum()), int(back.sum()), gcfg)}: the cost with "
