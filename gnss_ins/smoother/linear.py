@@ -448,7 +448,10 @@ class Factor:
         L = self.layout
         dd = self.d if rhs.ndim == 1 else self.d[:, None]
         r = rhs / dd
-        out: FloatArray = self._finish(self._forward(r[: L.n_state]), r[L.n_state :])
+        r_calib = r[L.n_state :].copy()
+        z1 = self._forward(r[: L.n_state])
+        del r  # (many right-hand sides: the largest arrays of the solve, not held longer)
+        out: FloatArray = self._finish(z1, r_calib)
         out /= dd
         return out
 

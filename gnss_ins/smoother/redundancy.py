@@ -158,7 +158,9 @@ class HatSolver:
         X = np.column_stack(
             [np.asarray(Ai.T @ E) for Ai, (_, E, _) in zip(sub, parts, strict=True)]
         )
+        del sub  # (the rows' matrices and the right-hand sides: not held longer than used)
         Y = self.solve(X) if self.solve is not None else self.lu.solve(X)
+        del X
         out, col = [], 0
         for _, E, rows_out in parts:
             k = E.shape[1]
