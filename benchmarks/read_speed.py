@@ -4,14 +4,17 @@ Usage: python benchmarks/read_speed.py [--minutes 15] [--minutes 60] [--formats]
                                       [--bag PATH ...]
 Prints, per drive, the best of three reads on the fast paths and one read on the reference
 path (rosbags deserializing message by message, ``read_bag(..., fast=False)``), which must
-give the same recording. ``--formats`` also times the drive rewritten as mcap and sqlite3;
-``--bag`` times existing bags (e.g. the real drive1.bag). Timings depend on the machine:
-run on an idle one.
+give the same recording, and the peak resident memory of a new process that only reads the
+drive (the fast paths: Linux's ``ru_maxrss``). ``--formats`` also times the drive rewritten
+as mcap and sqlite3; ``--bag`` times existing bags (e.g. the real drive1.bag). Timings
+depend on the machine: run on an idle one.
 """
 
 from __future__ import annotations
 
 import argparse
+import subprocess
+import sys
 import tempfile
 import time
 from collections.abc import Callable
@@ -40,10 +43,29 @@ def _reference(path: Path) -> None:
     assemble(contents.streams, Config(), [str(path)], contents.other_topics)
 
 
+_PEAK = """
+import resource, sys
+from gnss_ins.io.load import load_recording
+load_recording([sys.argv[1]])
+print(resource.getrusage(resource.RUSAGE_SELF).ru_maxrss)
+"""
+
+
+def _peak_mb(path: Path) -> float:
+    """Peak resident memory (MB) of a new process that reads ``path`` and nothing else."""
+    run = subprocess.run(
+        [sys.executable, "-c", _PEAK, str(path)], check=True, capture_output=True, text=True
+    )
+    return int(run.stdout.split()[-1]) / 1024  # ru_maxrss: kB on Linux
+
+
 def _report(label: str, path: Path) -> None:
     fast = _best(lambda: load_recording([path]), 3)
     slow = _best(lambda: _reference(path), 1)
-    print(f"{label:<34} fast {fast:6.2f} s   reference {slow:6.2f} s   x{slow / fast:4.1f}")
+    print(
+        f"{label:<34} fast {fast:6.2f} s   reference {slow:6.2f} s   x{slow / fast:4.1f}   "
+        f"peak RSS {_peak_mb(path):5.0f} MB"
+    )
 
 
 def main() -> None:
