@@ -3,7 +3,9 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 
+from gnss_ins.io import lines as lines_module
 from gnss_ins.io.lines import (
     LineStatus,
     format_vnymr,
@@ -77,6 +79,18 @@ def test_batch_equals_line_by_line() -> None:
         LineStatus.WRONG_TYPE,
         LineStatus.EMPTY,
     }
+
+
+@pytest.mark.parametrize("block", [1, 2, 5])
+def test_blocks_equal_line_by_line(monkeypatch: pytest.MonkeyPatch, block: int) -> None:
+    """Parsed a block at a time (a non-number in one block sends only that block through
+    the line parser), the result is the same."""
+    monkeypatch.setattr(lines_module, "VNYMR_BLOCK", block)
+    lines = [GOOD] * 4 + LINES + [GOOD] * 3
+    values, statuses = parse_vnymr_many(lines)
+    ref_values, ref_statuses = _reference(lines)
+    assert statuses == ref_statuses
+    assert np.array_equal(values, ref_values, equal_nan=True)
 
 
 def test_empty_batch() -> None:
