@@ -528,9 +528,11 @@ def calibration_sigma(
             thetas.append(t)
             removed.append(_removed_rms_deg(t, part))
         # With K − 1 degrees of freedom ±σ holds 68 % when scaled by Student's t.
-        from scipy.stats import t as student_t  # here: scipy.stats costs ~1 s to import
+        # Student's t quantile: scipy.special's (what scipy.stats.t.ppf calls; scipy.stats
+        # itself costs ~0.8 s CPU to import, in every process that calibrates)
+        from scipy.special import stdtrit
 
-        t68 = float(student_t.ppf(0.8413, k_parts - 1) / 0.9998)  # → 1 for many parts
+        t68 = float(stdtrit(k_parts - 1, 0.8413) / 0.9998)  # → 1 for many parts
         sd_parts = t68 * np.std(np.array(thetas), axis=0, ddof=1) / np.sqrt(k_parts)
         removed_parts = t68 * float(np.std(removed, ddof=1) / np.sqrt(k_parts))
     sd = np.fmax(sd_fit, sd_parts)
