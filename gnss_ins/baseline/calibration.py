@@ -30,6 +30,14 @@ class CalibrationSource:
     fitted_field_t: FloatArray | None  # the samples (N, 3) when fitted here
 
 
+def circles_source(
+    cal: MagCalibration, calib_from: Sequence[Path], circles: Recording
+) -> CalibrationSource:
+    """A calibration fitted to circles files (``calib_from``, read as ``circles``)."""
+    field = circles.mag.field_t if circles.mag is not None else None
+    return CalibrationSource(cal, "circles", f"fitted to {', '.join(map(str, calib_from))}", field)
+
+
 def resolve_calibration(
     drive: Recording,
     cfg: BaselineConfig,
@@ -53,10 +61,7 @@ def resolve_calibration(
             calib_from, Config(cfg.read, cfg.stationary), msg_dirs, topics, require=("mag",)
         )
         cal = calibrate_circles(rec, cfg.calib, cfg.stationary, [str(p) for p in calib_from])
-        field = rec.mag.field_t if rec.mag is not None else None
-        return CalibrationSource(
-            cal, "circles", f"fitted to {', '.join(map(str, calib_from))}", field
-        )
+        return circles_source(cal, calib_from, rec)
     sources = [str(s) for s in drive.report.sources]
     cal = calibrate_recording(drive, cfg.calib, cfg.stationary, sources)
     field = drive.mag.field_t if drive.mag is not None else None

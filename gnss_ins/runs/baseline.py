@@ -225,6 +225,7 @@ def run_baseline(
     overwrite: bool = False,
     figures: FigureSettings | None = None,
     progress: Callable[[str], None] | None = None,
+    calibration: CalibrationSource | None = None,
 ) -> BaselineRun:
     """``gnss-ins baseline``: the classic pipeline on a drive, written to a run folder.
 
@@ -242,6 +243,8 @@ def run_baseline(
         overwrite: replace the outputs of a previous run in ``out_dir``.
         figures: how the figures are written (format, DPI).
         progress: called with a line at each stage (the command prints it on stderr).
+        calibration: ``calib_from``'s fit made already by the caller (``smooth`` fits the
+            same circles with the same settings): used instead of reading them again.
     """
     say = progress or silent
     base = config if isinstance(config, BaselineConfig) else load_baseline_config(config)
@@ -262,8 +265,11 @@ def run_baseline(
                 require=("imu", "mag", "gps"),
             )
             names = list(paths)
-        say("calibrating the magnetometer" if calib is None else f"reading {calib}")
-        cal = resolve_calibration(drive, cfg, calib, calib_from, msg_dirs, topics)
+        if calibration is not None:  # fitted by the caller to the same files (smooth's)
+            cal = calibration
+        else:
+            say("calibrating the magnetometer" if calib is None else f"reading {calib}")
+            cal = resolve_calibration(drive, cfg, calib, calib_from, msg_dirs, topics)
         say("heading, forward velocity, dead reckoning and x_c")
         res = compute_baseline(drive, cal.calibration, cfg, outages)
         summary = build_summary(res, cal, cfg, names, outages, reading_summary(drive.report))

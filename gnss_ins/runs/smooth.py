@@ -20,6 +20,7 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
+from gnss_ins.baseline.calibration import CalibrationSource, circles_source
 from gnss_ins.config.common import Config, config_to_toml
 from gnss_ins.config.smoother import (
     TRAJECTORY_RATE_HZ,
@@ -263,7 +264,9 @@ def run_smooth(
         t_read = time.perf_counter() - t
         n_imu = len(rec.imu) if rec.imu else 0
         say(f"read {n_imu} IMU samples and {len(rec.gnss) if rec.gnss else 0} fixes")
-        mag_model, calib_data = _magnetometer(full, rcfg, calib, calib_from, msg_dirs, topics, say)
+        mag_model, calib_data, cal_source = _magnetometer(
+            full, rcfg, calib, calib_from, msg_dirs, topics, say
+        )
         t_calib = time.perf_counter() - t - t_read
         pb, sol, traj, timings = smooth_recording(
             rec, cfg, outages_s=list(outages), mag_model=mag_model, progress=say
@@ -303,8 +306,7 @@ def run_smooth(
                 rec,
                 stage,
                 full,
-                calib,
-                calib_from,
+                (calib, calib_from, cal_source),
                 outages,
                 msg_dirs,
                 topics,
@@ -372,17 +374,18 @@ def _magnetometer(
     msg_dirs: Sequence[Path],
     topics: dict[str, str] | None,
     say: Callable[[str], None],
-) -> tuple[MagModel | None, dict[str, Any] | None]:
+) -> tuple[MagModel | None, dict[str, Any] | None, CalibrationSource | None]:
     """The magnetometer model from calib.json or from circles read here (then also the
-    calibration to write beside the run); None: the graph fits it."""
+    calibration to write beside the run, and the circles' fit as the baseline beside takes
+    it, so it does not read and fit them again); None: the graph fits it."""
     cfg = full.smoother
     if calib is not None:
         from gnss_ins.calib.magcal import load_calibration
 
         mc = load_calibration(calib)
-        return mag_model_from(mc, cfg, f"{calib} ({mc.method})"), None
+        return mag_model_from(mc, cfg, f"{calib} ({mc.method})"), None, None
     if not calib_from:
-        return None, None
+        return None, None, None
     from gnss_ins.calib.drive import calibrate_circles
 
     circles = load_recording(list(calib_from), rcfg, msg_dirs, topics, require=("imu",))
@@ -394,7 +397,8 @@ def _magnetometer(
         f"magnetometer calibrated from the circles: {mc.method}, "
         f"residual {mc.residual_rms_t * 1e6:.2f} µT"
     )
-    return model, mc.to_dict()
+    source = circles_source(mc, calib_from, circles)
+    return model, mc.to_dict(), source
 
 
 def _against_truth(
@@ -448,8 +452,7 @@ def _baseline_beside(
     rec: Recording,
     stage: Path,
     full: SmoothConfig,
-    calib: Path | None,
-    calib_from: Sequence[Path],
+    magnetometer: tuple[Path | None, Sequence[Path], CalibrationSource | None],
     outages: list[tuple[float, float]],
     msg_dirs: Sequence[Path],
     topics: dict[str, str] | None,
@@ -458,9 +461,11 @@ def _baseline_beside(
     say: Callable[[str], None],
 ) -> tuple[Trajectory, dict[str, Any], float] | str:
     """The baseline on the same recording into ``stage/baseline``: its trajectory, summary
-    and time, or why it could not run (a failure to write is raised)."""
+    and time, or why it could not run (a failure to write is raised). ``magnetometer``:
+    ``--calib``, ``--calib-from`` and the circles' fit made already (or None)."""
     from gnss_ins.runs.baseline import run_baseline
 
+    calib, calib_from, fitted = magnetometer
     say("running the complementary baseline on the same data")
     t = time.perf_counter()
     try:
@@ -469,6 +474,7 @@ def _baseline_beside(
             stage / "baseline",
             calib=calib,  # or the same circles (a path in the staging folder
             calib_from=calib_from,  # would be recorded in its summary)
+            calibration=fitted,
             config=_baseline_on_grid(full.baseline, rate_hz),
             gps_outages=[Outage(a, b) for a, b in outages],
             msg_dirs=msg_dirs,
