@@ -4,7 +4,8 @@
 Python's ``json`` writes ``NaN`` and ``Infinity`` by default, which are not JSON (RFC 8259)
 and which ``jq``, JavaScript and many other readers refuse. Here numpy values become plain
 Python values, every non-finite float becomes ``null``, and ``allow_nan=False`` makes a
-missed case an error instead of a silently invalid file.
+missed case an error instead of a silently invalid file. :func:`read_json_object` reads one
+back (a run's ``summary.json``, a truth's ``truth.json``), every failure one InputError.
 """
 
 from __future__ import annotations

@@ -3,7 +3,8 @@
 ``trajectory.csv`` starts with exactly :data:`TRAJECTORY_COLUMNS` (position of the IMU; ENU
 relative to the origin given beside it; heading clockwise from true north in [0, 360));
 estimators may append columns (e.g. ``sigma_east_m``). Both estimators write their rows on
-one grid, :func:`output_grid` (so evo associates them pose for pose).
+one grid, :func:`output_grid` (so evo associates them pose for pose). A simulated truth is
+``truth.csv`` with its origin in the ``truth.json`` beside it (:func:`load_truth`).
 """
 
 from __future__ import annotations
