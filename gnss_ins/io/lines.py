@@ -342,6 +342,13 @@ def with_checksum(body: str) -> str:
     return f"${body}*{xor_checksum(body):02X}"
 
 
+# The sensor's fixed-width fields: yaw, pitch, roll (deg), magnetic (gauss), acceleration
+# (m/s²), angular rate (rad/s), each signed and zero-padded.
+VNYMR_BODY = "VNYMR," + ",".join(
+    ["%+08.3f"] * 3 + ["%+08.4f"] * 3 + ["%+07.3f"] * 3 + ["%+010.6f"] * 3
+)
+
+
 def format_vnymr(
     ypr_deg: tuple[float, float, float],
     mag_gauss: tuple[float, float, float],
@@ -349,12 +356,26 @@ def format_vnymr(
     gyro_radps: tuple[float, float, float],
 ) -> str:
     """A ``$VNYMR`` line in the sensor's fixed-width format, FRD frame, gauss."""
-    y, p, r = ypr_deg
-    parts = [f"{y:+08.3f}", f"{p:+08.3f}", f"{r:+08.3f}"]
-    parts += [f"{m:+08.4f}" for m in mag_gauss]
-    parts += [f"{a:+07.3f}" for a in accel_mps2]
-    parts += [f"{g:+010.6f}" for g in gyro_radps]
-    return with_checksum("VNYMR," + ",".join(parts))
+    return with_checksum(VNYMR_BODY % (*ypr_deg, *mag_gauss, *accel_mps2, *gyro_radps))
+
+
+def format_vnymr_many(
+    ypr_deg: NDArray[np.float64],
+    mag_gauss: NDArray[np.float64],
+    accel_mps2: NDArray[np.float64],
+    gyro_radps: NDArray[np.float64],
+) -> list[str]:
+    """:func:`format_vnymr` of every row of (N, 3) arrays: one ``%`` per line and the
+    checksums XOR-reduced over all lines at once (the same lines, character for character)."""
+    rows = np.hstack([ypr_deg, mag_gauss, accel_mps2, gyro_radps]).tolist()
+    bodies = [VNYMR_BODY % tuple(r) for r in rows]
+    if not bodies:
+        return []
+    data = np.frombuffer("\n".join(bodies).encode("ascii"), dtype=np.uint8).copy()
+    data[data == ord("\n")] = 0  # the separators XOR as nothing
+    starts = np.cumsum([0] + [len(b) + 1 for b in bodies[:-1]])
+    sums = np.bitwise_xor.reduceat(data, starts).tolist()
+    return [f"${b}*{c:02X}" for b, c in zip(bodies, sums, strict=True)]
 
 
 def _nmea_angle(deg: float, deg_digits: int, pos: str, neg: str, decimals: int) -> tuple[str, str]:

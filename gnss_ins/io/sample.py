@@ -19,7 +19,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gnss_ins.conventions import GAUSS_TO_TESLA, NS_PER_S, STANDARD_GRAVITY_MPS2, flu_to_frd
-from gnss_ins.io.lines import format_gga, format_vnymr
+from gnss_ins.io.lines import format_gga, format_vnymr_many
 from gnss_ins.io.writer import write_bag
 from gnss_ins.recording import ReadReport, Recording
 from gnss_ins.series import AttitudeSeries, GnssSeries, ImuSeries, MagSeries
@@ -37,10 +37,6 @@ EARTH_RADIUS_M = 6_378_137.0
 
 def _cumtrapz(y: NDArray[np.float64], dt: float) -> NDArray[np.float64]:
     return np.concatenate([[0.0], np.cumsum((y[1:] + y[:-1]) * dt / 2.0)])
-
-
-def _vec(v: NDArray[np.float64]) -> tuple[float, float, float]:
-    return float(v[0]), float(v[1]), float(v[2])
 
 
 def make_sample_recording(duration_s: float = 60.0, seed: int = 0) -> Recording:
@@ -85,12 +81,8 @@ def make_sample_recording(duration_s: float = 60.0, seed: int = 0) -> Recording:
     # The sensor's own lines: FRD frame, gauss.
     mag_frd_g = flu_to_frd(field) / GAUSS_TO_TESLA
     accel_frd, gyro_frd = flu_to_frd(accel), flu_to_frd(gyro)
-    raw_imu = tuple(
-        format_vnymr(
-            (float(yaw_deg[i]), 0.0, 0.0), _vec(mag_frd_g[i]), _vec(accel_frd[i]), _vec(gyro_frd[i])
-        )
-        for i in range(n)
-    )
+    ypr = np.column_stack([yaw_deg, np.zeros(n), np.zeros(n)])
+    raw_imu = tuple(format_vnymr_many(ypr, mag_frd_g, accel_frd, gyro_frd))
 
     # GPS at 1 Hz, on the IMU's time grid, with ~1 m of horizontal noise.
     k = np.arange(0, n, IMU_RATE_HZ)

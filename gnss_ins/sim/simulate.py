@@ -66,7 +66,7 @@ from gnss_ins.errors import ConfigError
 from gnss_ins.geo import LocalFrame
 from gnss_ins.geomag import EarthField, earth_field
 from gnss_ins.io.assemble import imu_glitches
-from gnss_ins.io.lines import format_gga, format_vnymr
+from gnss_ins.io.lines import format_gga, format_vnymr_many
 from gnss_ins.io.output import RunFolder
 from gnss_ins.io.trajectory import write_trajectory_csv
 from gnss_ins.io.writer import write_bag
@@ -512,15 +512,8 @@ def _recording(
         flu_to_frd(imu.gyro),
         flu_to_frd(mag) / GAUSS_TO_TESLA,
     )
-    raw = tuple(
-        format_vnymr(
-            (float(att.yaw_vn[i]), float(att.pitch_vn[i]), float(att.roll_vn[i])),
-            tuple(mag_frd_g[i]),
-            tuple(acc_frd[i]),
-            tuple(gyr_frd[i]),
-        )
-        for i in range(len(stamps))
-    )
+    ypr = np.column_stack([att.yaw_vn, att.pitch_vn, att.roll_vn])
+    raw = tuple(format_vnymr_many(ypr, mag_frd_g, acc_frd, gyr_frd))
     return Recording(
         imu=ImuSeries(stamps, out(imu.accel), out(imu.gyro), raw),
         mag=MagSeries(stamps, out(mag) * mag_scale),

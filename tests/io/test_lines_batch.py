@@ -109,3 +109,19 @@ def test_unwrap_many_equals_unwrap() -> None:
         b"\xff$VN",
     ]
     assert unwrap_raw_many(values) == [unwrap_raw(v) for v in values]
+
+
+def test_formatting_many_lines_gives_the_one_line_format() -> None:
+    """format_vnymr_many: the same characters as format_vnymr row by row, at the fields'
+    edges too (-0, values wider than the field, nan, inf), and each line parses back."""
+    from gnss_ins.io.lines import format_vnymr_many
+
+    rng = np.random.default_rng(4)
+    cols = [rng.normal(0.0, s, (400, 3)) for s in (120.0, 0.5, 20.0, 2.0)]
+    for c in cols:
+        c[:3] = [[-0.0, 0.0, np.nan], [np.inf, -np.inf, 1e6], [-0.00049, 0.00051, -999.9996]]
+    many = format_vnymr_many(*cols)
+    one = [format_vnymr(*(tuple(c[i]) for c in cols)) for i in range(400)]
+    assert many == one
+    assert [parse_vnymr(line)[1] for line in many[3:6]] == [LineStatus.OK] * 3
+    assert format_vnymr_many(*(np.zeros((0, 3)) for _ in range(4))) == []
