@@ -34,6 +34,7 @@ import heapq
 import math
 import shutil
 import sqlite3
+import struct
 import tempfile
 from collections.abc import Callable, Iterator
 from dataclasses import dataclass
@@ -232,7 +233,8 @@ class BagTopic:
 
     name: str
     msgtype: str
-    messages: Iterator[tuple[int, Msg]]  # (stamp_ns, message), stamps increasing
+    # (stamp_ns, message), stamps increasing; a ROS1 message may come serialised already
+    messages: Iterator[tuple[int, Msg | bytes]]
 
 
 def _topics(recording: Recording, msgs: BagMessages) -> list[BagTopic]:
@@ -262,10 +264,12 @@ def _topics(recording: Recording, msgs: BagMessages) -> list[BagTopic]:
     return topics
 
 
-def _in_time_order(topics: list[BagTopic]) -> Iterator[tuple[int, int, Msg]]:
+def _in_time_order(topics: list[BagTopic]) -> Iterator[tuple[int, int, Msg | bytes]]:
     """(stamp_ns, topic index, message) of all topics, merged by stamp."""
 
-    def tagged(i: int, messages: Iterator[tuple[int, Msg]]) -> Iterator[tuple[int, int, Msg]]:
+    def tagged(
+        i: int, messages: Iterator[tuple[int, Msg | bytes]]
+    ) -> Iterator[tuple[int, int, Msg | bytes]]:
         for stamp_ns, msg in messages:
             yield stamp_ns, i, msg
 
@@ -277,7 +281,10 @@ def _write_ros1(path: Path, topics: list[BagTopic], typestore: Typestore) -> Non
     with Ros1Writer(path) as writer:
         conns = [writer.add_connection(t.name, t.msgtype, typestore=typestore) for t in topics]
         for stamp_ns, i, msg in _in_time_order(topics):
-            writer.write(conns[i], stamp_ns, typestore.serialize_ros1(msg, topics[i].msgtype))
+            data = (
+                msg if isinstance(msg, bytes) else typestore.serialize_ros1(msg, topics[i].msgtype)
+            )
+            writer.write(conns[i], stamp_ns, data)
 
 
 def _write_ros2(
@@ -313,8 +320,17 @@ class BagMessages:
         x, y, z = (float(c) for c in v)
         return self.types["geometry_msgs/msg/Vector3"](x=x, y=y, z=z)
 
-    def imu(self, imu: ImuSeries, attitude: AttitudeSeries | None) -> Iterator[tuple[int, Msg]]:
+    def imu(
+        self, imu: ImuSeries, attitude: AttitudeSeries | None
+    ) -> Iterator[tuple[int, Msg | bytes]]:
         quat, has_att = _orientation_at(imu.stamp_ns, attitude)
+        if self.header_has_seq:  # ROS1: every message packed at once (_ros1_fixed)
+            cov = np.zeros((len(imu), 9))
+            cov[~has_att, 0] = -1.0  # orientation unknown where the attitude has none
+            zeros = np.zeros((len(imu), 9))
+            blocks = [quat, cov, imu.gyro_radps, zeros, imu.accel_mps2, zeros]
+            yield from _ros1_fixed(imu.stamp_ns, IMU_FRAME_ID, blocks)
+            return
         quaternion = self.types["geometry_msgs/msg/Quaternion"]
         no_orientation = np.zeros(9)
         no_orientation[0] = -1.0
@@ -334,7 +350,12 @@ class BagMessages:
                 ),
             )
 
-    def mag(self, mag: MagSeries) -> Iterator[tuple[int, Msg]]:
+    def mag(self, mag: MagSeries) -> Iterator[tuple[int, Msg | bytes]]:
+        if self.header_has_seq:
+            yield from _ros1_fixed(
+                mag.stamp_ns, IMU_FRAME_ID, [mag.field_t, np.zeros((len(mag), 9))]
+            )
+            return
         unknown = np.zeros(9)
         for i, stamp in enumerate(mag.stamp_ns.tolist()):
             yield (
@@ -373,13 +394,57 @@ class BagMessages:
 
     def raw(
         self, stamp_ns: NDArray[np.int64], lines: tuple[str, ...], frame_id: str
-    ) -> Iterator[tuple[int, Msg]]:
+    ) -> Iterator[tuple[int, Msg | bytes]]:
+        if self.header_has_seq:
+            yield from _ros1_raw(stamp_ns, lines, frame_id)
+            return
         seq = 0
         for stamp, line in zip(stamp_ns.tolist(), lines, strict=True):
             if line:
                 header = self.header(stamp, frame_id, seq)
                 yield stamp, self.types[RAW_LINE_MSGTYPE](header=header, line=line)
                 seq += 1
+
+
+def _ros1_header(n: int) -> list[tuple[str, str]]:
+    """The numpy fields of a ROS1 ``std_msgs/Header`` (seq, stamp, frame_id) of ``n`` bytes."""
+    return [("seq", "<u4"), ("sec", "<u4"), ("nsec", "<u4"), ("flen", "<u4"), ("frame", f"S{n}")]
+
+
+def _ros1_fixed(
+    stamp_ns: NDArray[np.int64], frame_id: str, blocks: list[NDArray[np.float64]]
+) -> Iterator[tuple[int, bytes]]:
+    """ROS1 messages of a header (seq = index, stamp, ``frame_id``) then float64 fields, the
+    columns of ``blocks`` (each (N, k)) in order, as ``serialize_ros1`` writes them
+    (little-endian, packed, fixed arrays without a length): all N packed in one array."""
+    fid = frame_id.encode("utf-8")
+    fields: list[Any] = _ros1_header(len(fid))
+    fields += [(f"b{k}", "<f8", (b.shape[1],)) for k, b in enumerate(blocks)]
+    out = np.zeros(len(stamp_ns), dtype=np.dtype(fields))
+    sec, nsec = np.divmod(stamp_ns, NS_PER_S)
+    out["seq"], out["sec"], out["nsec"] = np.arange(len(stamp_ns)), sec, nsec
+    out["flen"], out["frame"] = len(fid), fid
+    for k, b in enumerate(blocks):
+        out[f"b{k}"] = b
+    data, size = out.tobytes(), out.dtype.itemsize
+    for i, stamp in enumerate(stamp_ns.tolist()):
+        yield stamp, data[i * size : (i + 1) * size]
+
+
+def _ros1_raw(
+    stamp_ns: NDArray[np.int64], lines: tuple[str, ...], frame_id: str
+) -> Iterator[tuple[int, bytes]]:
+    """ROS1 ``RawLine`` messages (header, then the line as uint32 length + UTF-8) of the
+    non-empty lines, seq counting those written."""
+    fid = frame_id.encode("utf-8")
+    seq = 0
+    for stamp, line in zip(stamp_ns.tolist(), lines, strict=True):
+        if line:
+            sec, nsec = divmod(stamp, NS_PER_S)
+            text = line.encode("utf-8")
+            head = struct.pack("<IIII", seq, sec, nsec, len(fid))
+            yield stamp, head + fid + struct.pack("<I", len(text)) + text
+            seq += 1
 
 
 def _orientation_at(

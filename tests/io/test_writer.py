@@ -8,7 +8,6 @@ from typing import Any
 import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
-from rosbags.typesys.store import Typestore
 
 from gnss_ins.conventions import GAUSS_TO_TESLA, enu_R_flu_from_vn_ypr, frd_to_flu
 from gnss_ins.errors import OutputError
@@ -243,16 +242,19 @@ def test_failure_midway_removes_partial_output(
     write_bag(make_sample_recording(2), path, fmt)
     before = read_back(path)
     calls = {"n": 0}
-    name = "serialize_ros1" if fmt == "ros1" else "serialize_cdr"
-    original = getattr(Typestore, name)
+    from rosbags.rosbag1 import Writer as Ros1Writer
+    from rosbags.rosbag2 import Writer as Ros2Writer
 
-    def failing(self: Typestore, message: object, typename: str) -> memoryview:
+    writer: Any = Ros1Writer if fmt == "ros1" else Ros2Writer  # the bag's own writer fails
+    original = writer.write
+
+    def failing(self: Any, connection: Any, timestamp: int, data: bytes) -> None:
         calls["n"] += 1
         if calls["n"] > 100:
             raise RuntimeError("disk full (simulated)")
-        return original(self, message, typename)  # type: ignore[no-any-return]  # getattr: Any
+        original(self, connection, timestamp, data)
 
-    monkeypatch.setattr(Typestore, name, failing)
+    monkeypatch.setattr(writer, "write", failing)
     with pytest.raises(RuntimeError, match="disk full"):
         write_bag(sample, path, fmt, overwrite=True)
     with pytest.raises(RuntimeError, match="disk full"):
@@ -361,3 +363,48 @@ def test_overwrite_replaces_only_bags(tmp_path: Path) -> None:
     write_bag(rec, bag, "mcap")
     write_bag(rec, bag, "mcap", overwrite=True)  # a ROS2 bag folder is replaced
     assert (bag / "metadata.yaml").is_file()
+
+
+def test_ros1_messages_packed_at_once_are_what_rosbags_serialises() -> None:
+    """The batch writer's ROS1 Imu, MagneticField and RawLine messages (packed with numpy,
+    not built one by one): each deserialises to the series' values and serialises back to
+    the same bytes; an IMU sample without an attitude of its stamp says orientation unknown."""
+    import dataclasses
+
+    from rosbags.typesys import Stores, get_types_from_msg, get_typestore
+
+    from gnss_ins.io.writer import RAW_LINE_MSGDEF, BagMessages
+
+    rec = make_sample_recording(2.0)
+    assert rec.imu is not None and rec.mag is not None and rec.attitude is not None
+    att = rec.attitude
+    keep = np.arange(len(att)) % 3 != 0  # every third sample has no attitude of its stamp
+    att = dataclasses.replace(
+        att,
+        stamp_ns=att.stamp_ns[keep],
+        yaw_deg=att.yaw_deg[keep],
+        pitch_deg=att.pitch_deg[keep],
+        roll_deg=att.roll_deg[keep],
+    )
+    store = get_typestore(Stores.ROS1_NOETIC)
+    store.register(get_types_from_msg(RAW_LINE_MSGDEF, RAW_LINE_MSGTYPE))
+    msgs = BagMessages(store)
+    topics = [
+        ("sensor_msgs/msg/Imu", msgs.imu(rec.imu, att)),
+        ("sensor_msgs/msg/MagneticField", msgs.mag(rec.mag)),
+        (RAW_LINE_MSGTYPE, msgs.raw(rec.imu.stamp_ns, rec.imu.raw, "imu_link")),
+    ]
+    for msgtype, messages in topics:
+        for i, (stamp, data) in enumerate(messages):
+            assert isinstance(data, bytes)
+            m = store.deserialize_ros1(data, msgtype)
+            assert store.serialize_ros1(m, msgtype) == data
+            assert (m.header.seq, m.header.frame_id) == (i, "imu_link")
+            assert m.header.stamp.sec * 10**9 + m.header.stamp.nanosec == stamp
+            if msgtype == "sensor_msgs/msg/Imu":
+                w = m.angular_velocity
+                assert [w.x, w.y, w.z] == list(rec.imu.gyro_radps[i])
+                unknown = m.orientation_covariance[0] == -1.0
+                assert unknown == (i % 3 == 0)
+            elif msgtype == RAW_LINE_MSGTYPE:
+                assert m.line == rec.imu.raw[i]
