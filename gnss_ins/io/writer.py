@@ -302,6 +302,9 @@ class BagMessages:
     """Builds the messages of one typestore (ROS1 headers have ``seq``, ROS2 ones do not).
 
     ``types`` holds the typestore's message classes by name (``nav_msgs/msg/Odometry``, ...).
+    For ROS1 (``header_has_seq``) the high-rate topics (:meth:`imu`, :meth:`mag`, :meth:`raw`)
+    come as serialised bytes, packed for all messages at once (:func:`_ros1_fixed`,
+    :func:`_ros1_raw`); the other topics and ROS2 as messages for the typestore to serialise.
     """
 
     def __init__(self, typestore: Typestore) -> None:
@@ -406,11 +409,6 @@ class BagMessages:
                 seq += 1
 
 
-def _ros1_header(n: int) -> list[tuple[str, str]]:
-    """The numpy fields of a ROS1 ``std_msgs/Header`` (seq, stamp, frame_id) of ``n`` bytes."""
-    return [("seq", "<u4"), ("sec", "<u4"), ("nsec", "<u4"), ("flen", "<u4"), ("frame", f"S{n}")]
-
-
 def _ros1_fixed(
     stamp_ns: NDArray[np.int64], frame_id: str, blocks: list[NDArray[np.float64]]
 ) -> Iterator[tuple[int, bytes]]:
@@ -418,7 +416,8 @@ def _ros1_fixed(
     columns of ``blocks`` (each (N, k)) in order, as ``serialize_ros1`` writes them
     (little-endian, packed, fixed arrays without a length): all N packed in one array."""
     fid = frame_id.encode("utf-8")
-    fields: list[Any] = _ros1_header(len(fid))
+    header = [("seq", "<u4"), ("sec", "<u4"), ("nsec", "<u4"), ("flen", "<u4")]
+    fields: list[Any] = [*header, ("frame", f"S{len(fid)}")]  # std_msgs/Header
     fields += [(f"b{k}", "<f8", (b.shape[1],)) for k, b in enumerate(blocks)]
     out = np.zeros(len(stamp_ns), dtype=np.dtype(fields))
     sec, nsec = np.divmod(stamp_ns, NS_PER_S)

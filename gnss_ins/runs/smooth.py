@@ -264,9 +264,8 @@ def run_smooth(
         t_read = time.perf_counter() - t
         n_imu = len(rec.imu) if rec.imu else 0
         say(f"read {n_imu} IMU samples and {len(rec.gnss) if rec.gnss else 0} fixes")
-        mag_model, calib_data, cal_source = _magnetometer(
-            full, rcfg, calib, calib_from, msg_dirs, topics, say
-        )
+        mag_model, cal_source = _magnetometer(full, rcfg, calib, calib_from, msg_dirs, topics, say)
+        calib_data = None if cal_source is None else cal_source.calibration.to_dict()
         t_calib = time.perf_counter() - t - t_read
         pb, sol, traj, timings = smooth_recording(
             rec, cfg, outages_s=list(outages), mag_model=mag_model, progress=say
@@ -374,18 +373,18 @@ def _magnetometer(
     msg_dirs: Sequence[Path],
     topics: dict[str, str] | None,
     say: Callable[[str], None],
-) -> tuple[MagModel | None, dict[str, Any] | None, CalibrationSource | None]:
-    """The magnetometer model from calib.json or from circles read here (then also the
-    calibration to write beside the run, and the circles' fit as the baseline beside takes
-    it, so it does not read and fit them again); None: the graph fits it."""
+) -> tuple[MagModel | None, CalibrationSource | None]:
+    """The magnetometer model from calib.json or from circles read here (then also their fit,
+    written beside the run as calib.json and taken by the baseline beside, so it does not
+    read and fit them again); None: the graph fits it."""
     cfg = full.smoother
     if calib is not None:
         from gnss_ins.calib.magcal import load_calibration
 
         mc = load_calibration(calib)
-        return mag_model_from(mc, cfg, f"{calib} ({mc.method})"), None, None
+        return mag_model_from(mc, cfg, f"{calib} ({mc.method})"), None
     if not calib_from:
-        return None, None, None
+        return None, None
     from gnss_ins.calib.drive import calibrate_circles
 
     circles = load_recording(list(calib_from), rcfg, msg_dirs, topics, require=("imu",))
@@ -397,8 +396,7 @@ def _magnetometer(
         f"magnetometer calibrated from the circles: {mc.method}, "
         f"residual {mc.residual_rms_t * 1e6:.2f} µT"
     )
-    source = circles_source(mc, calib_from, circles)
-    return model, mc.to_dict(), source
+    return model, circles_source(mc, calib_from, circles)
 
 
 def _against_truth(
