@@ -8,6 +8,13 @@ Simulates a city drive per GNSS rate (states at every fix; faster fixes than
 no magnetometer calibration given: the graph fits it, as ``solver_robustness.py`` does) and
 prints the rounds taken and each group's final scale. On a consistent model the scales do
 not depend on the rate. ``--no-vibration`` switches the simulated engine/road vibration off.
+
+The declination is the WMM's at the first fix, as ``gnss-ins smooth`` takes it. Left at 0
+(the simulated city's is −14°) the magnetometer's heading is 14° off everywhere; its rows,
+one per state, weigh that error five or six times over at 5-6 Hz, and the scales ran away
+(5 Hz: IMU ×0.55, magnetometer at its ×10 clip) — what this script first measured.
+Measured (seed 5, 300 s): nhc ×0.10-0.106, mag ×0.18-0.28, gnss ×0.57-0.62 at 1, 2, 5, 6
+and 20 Hz; the IMU ×0.1 (the clip) at 1-2 Hz, ×0.18-0.23 from 5 Hz, vibration or not.
 """
 
 from __future__ import annotations
@@ -49,7 +56,7 @@ def main() -> None:
         with tempfile.TemporaryDirectory() as tmp:
             write_simulation(simulate(cfg), Path(tmp))
             rec = load_recording([Path(tmp) / "drive.bag"])
-        _, sol, _, _ = smooth_recording(rec, SmootherConfig(), declination_deg=0.0)
+        _, sol, _, _ = smooth_recording(rec, SmootherConfig())  # WMM declination, as `smooth`
         ns = noise_summary(SmootherConfig(), sol.noise)
         found = ns["scales"]
         assert isinstance(found, dict)

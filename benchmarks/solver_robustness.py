@@ -57,9 +57,8 @@ def main() -> None:
                 t = time.perf_counter()
                 try:
                     _, sol, _, _ = smooth_recording(
-                        rec, smoother, outages_s=[outage] if outage else None,
-                        declination_deg=0.0,
-                    )  # fmt: skip
+                        rec, smoother, outages_s=[outage] if outage else None
+                    )  # the declination from the WMM at the first fix, as `smooth` does
                 except GnssInsError as err:
                     lost += 1
                     print(f"{name:26s} {mode:6s} LOST: {err}")

@@ -526,3 +526,30 @@ def test_tau_bounds_must_be_ordered() -> None:
     )
     with pytest.raises(ConfigError, match="correlation_time_min_s = 1500 is not below"):
         auto_noise(lambda _c, _m: pytest.fail("built"), bad, None, lambda _l: None)
+
+
+def test_the_scales_do_not_depend_on_the_receivers_rate(tmp_path: Path) -> None:
+    """The same simulated drive with its fixes at 1 Hz and at 5 Hz (states at every fix):
+    the non-holonomic, magnetometer and GNSS scales settle at the same values, measured
+    within 3 %, 25 % and 6 % of each other (benchmarks/noise_auto_rates.py; the IMU's is at
+    its ×0.1 clip at 1 Hz and ×0.18 at 5 Hz). With the declination left at 0 (the sim's is
+    −14°) the 5 Hz magnetometer ran to its ×10 clip and dragged the IMU to ×0.55: a heading
+    error the magnetometer's per-state rows weigh five times over."""
+    from gnss_ins.config.sim import resolve_sim_config
+    from gnss_ins.io.load import load_recording
+    from gnss_ins.sim.simulate import simulate, write_simulation
+    from gnss_ins.smoother.drive import smooth_recording
+
+    scales = {}
+    for rate in (1.0, 5.0):
+        cfg = resolve_sim_config("city", duration_s=300.0, seed=5)
+        cfg = dataclasses.replace(cfg, gnss=dataclasses.replace(cfg.gnss, rate_hz=rate))
+        root = tmp_path / f"{rate:g}hz"
+        write_simulation(simulate(cfg), root)
+        _, sol, _, _ = smooth_recording(load_recording([root / "drive.bag"]), SmootherConfig())
+        assert sol.noise is not None
+        scales[rate] = sol.noise.scales
+    slow, fast = scales[1.0], scales[5.0]
+    for group, within in (("nhc", 0.1), ("mag", 0.4), ("gnss", 0.1)):
+        assert fast[group] == pytest.approx(slow[group], rel=within), group
+    assert fast["imu"] < 0.3 and slow["imu"] < 0.3

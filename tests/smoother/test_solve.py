@@ -406,14 +406,10 @@ def test_an_awkward_drive_returns_its_solution_and_its_sigma(
     return their solution; every σ is a number or named undetermined, never an error."""
     write_simulation(simulate(resolve_sim_config("city", duration_s=duration_s, seed=5)), tmp_path)
     cfg = dataclasses.replace(SIM_CFG, noise=dataclasses.replace(SIM_CFG.noise, mode=mode))
-    # The drive with GNSS in its first 30 s only creeps to its minimum: 39 iterations before
-    # the state rows' rate was averaged like the sub-samples' (gnss_ins.factors.problem), 42
-    # after; this test is about its σ, the iteration limit has its own test.
-    cfg = dataclasses.replace(cfg, solver=dataclasses.replace(cfg.solver, max_iterations=60))
+    # the declination from the WMM, as `smooth` does (the sim's is -14°); the drive with GNSS
+    # in its first 30 s takes 14 iterations (40 is the limit)
     rec = load_recording([tmp_path / "drive.bag"])
-    _, sol, _, _ = smooth_recording(
-        rec, cfg, outages_s=[outage] if outage else None, declination_deg=0.0
-    )
+    _, sol, _, _ = smooth_recording(rec, cfg, outages_s=[outage] if outage else None)
     assert sol.converged and sol.sigma_p is not None and sol.sigma_calib is not None
     assert np.isfinite(sol.sigma_p).all() and not sol.undetermined
     if outage is not None:  # the σ grows through the 270 s without GNSS (measured 1.7 → 4.6 m)
