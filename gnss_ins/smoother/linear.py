@@ -124,16 +124,17 @@ class RowBlock:
         return slice(0, s) if self.cols is None else self.cols
 
 
-def _unique_runs(idx: IntArray) -> list[NDArray[np.intp]]:
+def _unique_runs(idx: IntArray) -> list[NDArray[np.intp]] | list[slice]:
     """Positions of ``idx`` (non-decreasing) split into runs of distinct values: the r-th
-    entry of each value in run r (so ``target[idx[run]] += …`` never repeats an index)."""
+    entry of each value in run r (so ``target[idx[run]] += …`` never repeats an index).
+    Distinct values already: one slice over all (a view: no copy of the block's arrays)."""
     if not len(idx):
         return []
     first = np.r_[True, idx[1:] != idx[:-1]]
     starts = np.flatnonzero(first)
     rank = np.arange(len(idx)) - np.repeat(starts, np.diff(np.r_[starts, len(idx)]))
     if not rank.any():
-        return [np.arange(len(idx))]
+        return [slice(0, len(idx))]
     return [np.flatnonzero(rank == r) for r in range(int(rank.max()) + 1)]
 
 
