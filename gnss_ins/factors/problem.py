@@ -30,6 +30,7 @@ from gnss_ins.config.smoother import SmootherConfig
 from gnss_ins.conventions import NS_PER_S, normal_gravity_mps2
 from gnss_ins.errors import InputError
 from gnss_ins.factors.dense import SubSamples, sub_samples, window_mean
+from gnss_ins.factors.imu import ImuDeltas, imu_deltas
 from gnss_ins.factors.residuals import (
     ACCEL_SCALE,
     ARM,
@@ -89,6 +90,7 @@ class Problem:
     mag_model: MagModel
     declination_rad: float
     pims: list[gtsam.PreintegratedCombinedMeasurements]
+    imu_deltas: ImuDeltas  # the same as arrays: what the solve's IMU factor reads
     # (N − 1, 3) each interval's mean measured specific force (m/s², IMU frame; what the
     # preintegration integrated): the accelerometer scale's effective bias −s ⊙ f̄
     accel_mean_mps2: FloatArray
@@ -310,6 +312,7 @@ def build_problem(
         mag_model=mag_model or MagModel(),
         declination_rad=float(np.radians(declination_deg)),
         pims=pims,
+        imu_deltas=imu_deltas(pims, g),
         accel_mean_mps2=accel_mean,
         imu_gaps=gaps,
         init_R=init_R,

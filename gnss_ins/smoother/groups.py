@@ -84,7 +84,7 @@ NOISE_GROUPS = (
         "imu",
         "preintegrated IMU between states, and the bias random walk",
         "gtsam",
-        "gnss_ins.smoother.solve:imu_graph",  # on GTSAM's preintegration (graph.build)
+        "gnss_ins.factors.imu:imu_residual",  # on GTSAM's preintegration
         (_part("imu_white"), _part("imu_walk")),
     ),
     NoiseGroup(

@@ -6,16 +6,18 @@ accelerometer, gyro) and, when the GNSS error is modelled, its correlated part E
 
 Factors:
 
-* GTSAM's own, in C++ (:func:`imu_graph`, :func:`pose_prior_graph`): CombinedImuFactor
-  between consecutive states and a weak prior on the first pose; linearised by GTSAM
-  (``graph.linearize``). The accelerometer's scale error s (in C) enters interval i's
+* the preintegrated IMU factor between consecutive states (GTSAM's CombinedImuFactor,
+  its measurements preintegrated by GTSAM, evaluated for all intervals at once in numpy with
+  its exact Jacobians: :mod:`gnss_ins.factors.imu`) and GTSAM's weak prior on the first pose
+  (:func:`pose_prior_graph`). The accelerometer's scale error s (in C) enters interval i's
   preintegration as the effective bias b_a,i − s ⊙ f̄_i (f̄_i the interval's mean measured
   specific force; exact for a constant f, first order like GTSAM's own bias correction),
-  while the bias walk stays b_i − b_{i+1}. So factor i has its own two bias keys,
+  while the bias walk stays b_i − b_{i+1}. So factor i reads its own two biases,
   B(i) = b_i − s ⊙ f̄_i and C(i) = b_{i+1} − s ⊙ f̄_i (their difference is the walk's,
-  the preintegration reads B(i) alone): GTSAM evaluates the model exactly, and with
+  the preintegration reads B(i) alone): the model is evaluated exactly, and with
   J_B, J_C its whitened Jacobians on B(i), C(i) the rows on s are −(J_B,a + J_C,a) diag(f̄_i)
-  (:meth:`DriveGraph.builtin_rows`);
+  (:meth:`DriveGraph.builtin_rows`). No GTSAM values are kept: the poses retract as
+  GTSAM's Pose3 does (:func:`pose_retract`);
 * in numpy (:meth:`DriveGraph.numpy_rows`): priors on the first bias and the calibration,
   zero-velocity priors at rest, and the GNSS error's first-order Gauss-Markov chain over
   all states, E_{i+1} − φE_i ~ N(0, σ²(1 − φ²)), φ = exp(−Δt/τ), E_0 ~ N(0, σ²) (a state
@@ -52,11 +54,10 @@ fix prediction (:mod:`gnss_ins.smoother.predict`) and the redundancy probes
 
 from __future__ import annotations
 
-import functools
 import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING
 
 import gtsam
 import numpy as np
@@ -64,7 +65,8 @@ from numpy.typing import NDArray
 
 from gnss_ins.config.smoother import GnssFactorConfig, SmootherConfig
 from gnss_ins.errors import SolverError
-from gnss_ins.factors.dense import corrected, increments
+from gnss_ins.factors.dense import corrected, increments, so3_exp_and_right_jacobian
+from gnss_ins.factors.imu import ImuRows, imu_residual
 from gnss_ins.factors.problem import Problem
 from gnss_ins.factors.residuals import (
     ACCEL_BIAS,
@@ -201,55 +203,12 @@ def initial_point(pb: Problem) -> Point:
     return Point(pb.init_R, pb.init_p, pb.init_v, bias, pb.calib_prior.copy(), np.zeros((n, 3)))
 
 
-def values_of(pb: Problem, point: Point) -> gtsam.Values:
-    """The poses, velocities and the IMU factors' biases of a point as GTSAM values (what
-    GTSAM's factors read: B(i), C(i) of the module docstring; the calibration and the GNSS
-    errors stay in numpy). The biases come as a retraction of :func:`zero_biases` (additive:
-    exactly the values)."""
-    vals = gtsam.Values()
-    for i in range(len(point.p)):
-        vals.insert(X(i), gtsam.Pose3(gtsam.Rot3(point.R[i]), point.p[i]))
-        vals.insert(V(i), point.v[i])
-    biases = gtsam.VectorValues()
-    interval_biases(biases, point.bias, point.calib[ACCEL_SCALE], pb.accel_mean_mps2)
-    vals.insert(zero_biases(len(point.p) - 1).retract(biases))
-    return vals
-
-
-def interval_biases(
-    into: Any, bias: FloatArray, scale: FloatArray, accel_mean_mps2: FloatArray
-) -> None:
-    """Insert B(i), C(i) (the module docstring: each interval's bias at its start and end
-    as its preintegration sees it) of the state biases ``bias`` (or a step of them:
-    additive) into the VectorValues ``into``."""
-    start = preintegration_bias(bias[:-1], scale, accel_mean_mps2)
-    end = preintegration_bias(bias[1:], scale, accel_mean_mps2)
-    for i in range(len(bias) - 1):
-        into.insert(B(i), start[i])
-        into.insert(C(i), end[i])
-
-
-@functools.lru_cache(maxsize=2)
-def zero_biases(intervals: int) -> gtsam.Values:
-    """B(i), C(i) at zero for ``intervals`` IMU factors, made once per drive length: a
-    ConstantBias inserted into Values one by one costs ~30 µs (pybind tries 43 overloads of
-    ``insert`` first: 0.2 s for the 60-minute drive's 7200, per solve), a retraction of
-    these 1 µs. Never changed (``retract`` returns new values)."""
-    vals = gtsam.Values()
-    zero = gtsam.imuBias.ConstantBias()
-    for i in range(intervals):
-        vals.insert(B(i), constant_bias=zero)
-        vals.insert(C(i), constant_bias=zero)
-    return vals
-
-
-def imu_graph(pb: Problem) -> gtsam.NonlinearFactorGraph:
-    """GTSAM's IMU factors of the drive, in state order, on the keys B(i), C(i) of the
-    module docstring."""
-    g = gtsam.NonlinearFactorGraph()
-    for i in range(len(pb.t_s) - 1):
-        g.add(gtsam.CombinedImuFactor(X(i), V(i), X(i + 1), V(i + 1), B(i), C(i), pb.pims[i]))
-    return g
+def pose_retract(R: FloatArray, p: FloatArray, d: FloatArray) -> tuple[FloatArray, FloatArray]:
+    """Poses (R (N, 3, 3), p (N, 3)) moved by tangent steps d (N, 6: rotation, translation)
+    as GTSAM's Pose3 retracts them (its exponential map): R Exp(ω), p + R J_l(ω) u."""
+    step, jr = so3_exp_and_right_jacobian(d[:, 0:3])
+    u = (np.swapaxes(jr, 1, 2) @ d[:, 3:6, None])[..., 0]  # J_l(ω) = J_r(ω)ᵀ
+    return R @ step, p + (R @ u[..., None])[..., 0]
 
 
 def pose_prior_graph(pb: Problem, cfg: SmootherConfig) -> gtsam.NonlinearFactorGraph:
@@ -315,11 +274,9 @@ def _unit_sqrt(info: FloatArray) -> FloatArray:
 
 @dataclass(frozen=True)
 class Iterate:
-    """A point of the solve: GTSAM's values (poses, velocities, biases), every variable as
-    arrays, the fixes used, the project's factors there (rows only where linearised) and
-    the total cost."""
+    """A point of the solve: every variable as arrays, the fixes used, the project's factors
+    there (rows only where linearised) and the total cost."""
 
-    values: gtsam.Values
     point: Point
     fix_used: BoolArray
     evaluation: Evaluation
@@ -342,7 +299,6 @@ class DriveGraph:
         self.n = len(pb.t_s)
         self.correlated = cfg.gnss.correlated
         self.layout = Layout(self.n, 18 if self.correlated else 15, pb.calib_prior.size)
-        self.imu = imu_graph(pb)
         self.pose_prior = pose_prior_graph(pb, cfg)
         self.imu_scale = pb.imu_sigma_scale
         self.start = initial_point(pb) if start is None else start
@@ -376,16 +332,38 @@ class DriveGraph:
             point.calib[ACCEL_SCALE],
         )
 
+    def imu_rows(self, point: Point, *, jacobians: bool = False) -> ImuRows:
+        """The IMU factors at a point (:mod:`gnss_ins.factors.imu`), whitened with the
+        problem's ``imu_sigma_scale``: each interval reads its bias at both ends as its
+        preintegration sees it (B(i), C(i) of the module docstring)."""
+        scale = point.calib[ACCEL_SCALE]
+        f_mean = self.problem.accel_mean_mps2
+        rows = imu_residual(
+            point.R,
+            point.p,
+            point.v,
+            preintegration_bias(point.bias[:-1], scale, f_mean),
+            preintegration_bias(point.bias[1:], scale, f_mean),
+            self.problem.imu_deltas,
+            jacobians=jacobians,
+        )
+        return ImuRows(rows.r / self.imu_scale, None if rows.J is None else rows.J / self.imu_scale)
+
+    def first_pose(self, point: Point) -> gtsam.Values:
+        """The first pose as GTSAM values (what its prior factor reads)."""
+        vals = gtsam.Values()
+        vals.insert(X(0), gtsam.Pose3(gtsam.Rot3(point.R[0]), point.p[0]))
+        return vals
+
     def at(
         self,
-        values: gtsam.Values,
         point: Point,
         fix_used: BoolArray,
         *,
         jacobians: bool = False,
     ) -> Iterate:
-        """Evaluate everything at a point (``values`` its GTSAM part) with the fixes
-        ``fix_used``; the project's rows only with ``jacobians``."""
+        """Evaluate everything at a point with the fixes ``fix_used``; the project's rows
+        only with ``jacobians``."""
         ev = evaluate(
             self.problem,
             self.cfg,
@@ -395,12 +373,13 @@ class DriveGraph:
             sub_increments=self.sub_increments(point),
             jacobians=jacobians,
         )
-        imu = float(self.imu.error(values)) / self.imu_scale**2
-        cost = imu + float(self.pose_prior.error(values)) + ev.cost + self.numpy_cost(point)
-        return Iterate(values, point, fix_used, ev, cost)
+        imu = 0.5 * float(np.sum(self.imu_rows(point).r ** 2)) if self.n > 1 else 0.0
+        prior = float(self.pose_prior.error(self.first_pose(point)))
+        cost = imu + prior + ev.cost + self.numpy_cost(point)
+        return Iterate(point, fix_used, ev, cost)
 
     def start_iterate(self, fix_used: BoolArray) -> Iterate:
-        return self.at(values_of(self.problem, self.start), self.start, fix_used)
+        return self.at(self.start, fix_used)
 
     def numpy_rows(self, point: Point) -> list[RowBlock]:
         """The rows of the priors, the zero-velocity states and the GNSS error's chain."""
@@ -449,17 +428,16 @@ class DriveGraph:
             cost += 0.5 * float(np.sum(((e[1:] - self.phi[:, None] * e[:-1]) / self.q) ** 2))
         return cost
 
-    def builtin_rows(self, values: gtsam.Values) -> list[RowBlock]:
-        """GTSAM's factors linearised at ``values``: the IMU factors (keys x_i, v_i, x_j,
-        v_j, B(i), C(i)) as one block on states i and i + 1 and the accelerometer's scale
-        (module docstring), the first pose's prior."""
+    def builtin_rows(self, point: Point) -> list[RowBlock]:
+        """The IMU factors linearised at ``point`` (keys x_i, v_i, x_j, v_j, B(i), C(i)) as
+        one block on states i and i + 1 and the accelerometer's scale (module docstring),
+        and GTSAM's prior on the first pose."""
         n = self.n
         out = []
         if n > 1:
-            lin = self.imu.linearize(values)
-            jac = [lin.at(k).jacobian() for k in range(n - 1)]
-            J = np.stack([a for a, _ in jac]) / self.imu_scale  # (n − 1, 15, 30)
-            b = np.stack([bb for _, bb in jac]) / self.imu_scale
+            imu = self.imu_rows(point, jacobians=True)
+            assert imu.J is not None
+            J, b = imu.J, -imu.r  # (n − 1, 15, 30), (n − 1, 15)
             # keys x_i, v_i, x_j, v_j, B(i), C(i) → [pose, velocity, bias] of i and of j
             A = np.concatenate([J[:, :, 0:9], J[:, :, 18:24]], axis=2)
             An = np.concatenate([J[:, :, 9:18], J[:, :, 24:30]], axis=2)
@@ -470,15 +448,15 @@ class DriveGraph:
             out.append(
                 RowBlock("imu", np.arange(n - 1), A, b, A_next=An, A_calib=Ac, cols=slice(0, 15))
             )
-        Ap, bp = self.pose_prior.linearize(values).at(0).jacobian()
+        Ap, bp = self.pose_prior.linearize(self.first_pose(point)).at(0).jacobian()
         out.append(RowBlock("prior", np.zeros(1, np.intp), Ap[None], bp[None], cols=POSE))
         return out
 
     def linearize(self, it: Iterate) -> tuple[Iterate, list[RowBlock]]:
         """Every factor's whitened rows at ``it`` (the project's evaluated with Jacobians)."""
         if not it.evaluation.blocks:
-            it = self.at(it.values, it.point, it.fix_used, jacobians=True)
-        rows = [*self.builtin_rows(it.values), *self.numpy_rows(it.point), *it.evaluation.blocks]
+            it = self.at(it.point, it.fix_used, jacobians=True)
+        rows = [*self.builtin_rows(it.point), *self.numpy_rows(it.point), *it.evaluation.blocks]
         return it, rows
 
     def normal(self, it: Iterate) -> tuple[Iterate, Normal]:
@@ -487,29 +465,22 @@ class DriveGraph:
 
     def retract(self, it: Iterate, delta: FloatArray, fix_used: BoolArray) -> Iterate:
         """The point ``it`` moved by the tangent step ``delta`` (layout order): GTSAM's
-        retraction for the poses, additive for the rest; the cost there (no rows)."""
+        retraction for the poses (:func:`pose_retract`), additive for the rest; the cost
+        there (no rows)."""
         L = self.layout
         d = delta[: L.n_state].reshape(L.n, L.s)
-        vv = gtsam.VectorValues()
-        for i in range(L.n):
-            vv.insert(X(i), d[i, POSE])
-            vv.insert(V(i), d[i, VELOCITY])
-        # the biases are additive: B(i), C(i) stay as defined
-        d_scale = delta[L.n_state :][ACCEL_SCALE]
-        interval_biases(vv, d[:, BIAS], d_scale, self.problem.accel_mean_mps2)
-        values = it.values.retract(vv)
-        poses = gtsam.utilities.extractPose3(values)  # (n, 12): R row-major, then t
         pt = it.point
+        R, p = pose_retract(pt.R, pt.p, d[:, POSE])
         e = pt.gnss_error + d[:, GNSS_ERROR] if self.correlated else pt.gnss_error
         point = Point(
-            poses[:, 0:9].reshape(L.n, 3, 3),
-            poses[:, 9:12].copy(),
+            R,
+            p,
             pt.v + d[:, VELOCITY],
             pt.bias + d[:, BIAS],
             pt.calib + delta[L.n_state :],
             e,
         )
-        return self.at(values, point, fix_used)
+        return self.at(point, fix_used)
 
     # -- what a singular system means -------------------------------------------------
     def describe_column(self, column: int) -> str:
@@ -815,7 +786,7 @@ def levenberg_marquardt(
                 readmitted += int(back.sum())
                 rejected = new_rejected
                 used = candidates & ~rejected
-                again = graph.at(current.values, current.point, used)
+                again = graph.at(current.point, used)
                 del current, normal, marg
                 current, normal = graph.normal(again)
                 history[-1]["cost_after_rejection"] = current.cost
@@ -912,7 +883,7 @@ def fitted_system(pb: Problem, cfg: SmootherConfig, sol: Solution) -> tuple[Labe
     if sol.system is not None:
         return labelled_system(sol.system.rows, sol.system.layout), sol.system.factor
     graph = DriveGraph(pb, cfg, sol.point)
-    it = graph.at(values_of(pb, sol.point), sol.point, sol.fix_used, jacobians=True)
+    it = graph.at(sol.point, sol.fix_used, jacobians=True)
     _, normal = graph.normal(it)
     return labelled_system(normal.rows, graph.layout), factor_at_solution(graph, normal)[0]
 

@@ -24,7 +24,6 @@ from gnss_ins.factors.residuals import (
     SLIP,
     SOFT,
     XC,
-    preintegration_bias,
 )
 from gnss_ins.io.load import load_recording
 from gnss_ins.recording import Recording
@@ -418,19 +417,19 @@ def test_an_awkward_drive_returns_its_solution_and_its_sigma(
 
 def test_the_imu_rows_on_the_accelerometer_scale(problem: Problem) -> None:
     """The IMU factors' rows on the scale, −(J_B,a + J_C,a) diag(f̄), against the central
-    difference of GTSAM's whitened residual with B(i), C(i) moved by the scale."""
+    difference of the whitened residual with B(i), C(i) moved by the scale."""
     graph = S.DriveGraph(problem, SIM_CFG)
     pt = dataclasses.replace(graph.start, calib=graph.start.calib.copy())
     pt.calib[ACCEL_SCALE] = [0.004, -0.003, -0.02]
-    imu = graph.builtin_rows(S.values_of(problem, pt))[0]
+    imu = graph.builtin_rows(pt)[0]
     assert imu.group == "imu" and imu.A_calib is not None
     h = 1e-6
     for k in range(ACCEL_SCALE.start, ACCEL_SCALE.stop):
         up, dn = pt.calib.copy(), pt.calib.copy()
         up[k] += h
         dn[k] -= h
-        r_up = -graph.builtin_rows(S.values_of(problem, dataclasses.replace(pt, calib=up)))[0].b
-        r_dn = -graph.builtin_rows(S.values_of(problem, dataclasses.replace(pt, calib=dn)))[0].b
+        r_up = -graph.builtin_rows(dataclasses.replace(pt, calib=up))[0].b
+        r_dn = -graph.builtin_rows(dataclasses.replace(pt, calib=dn))[0].b
         num = (r_up - r_dn) / (2 * h)
         scale = np.abs(num).max()
         assert scale > 1.0  # the scale moves the IMU rows (f̄_z ≈ g on z)
@@ -455,20 +454,14 @@ def test_many_right_hand_sides_solve_as_one(problem: Problem) -> None:
 
 def test_a_trial_cost_is_the_linearised_cost(problem: Problem) -> None:
     """The cost at a trial point (no Jacobians) is the cost the rows are made at, to the
-    bit, and the GTSAM values hold the point's biases exactly (a zero template retracted)."""
+    bit."""
     graph = S.DriveGraph(problem, SIM_CFG)
     start = graph.start_iterate(problem.fix_used)
     _, normal = graph.normal(start)
     trial = graph.retract(start, normal.step(1e-3)[0], start.fix_used)
-    rows = graph.at(trial.values, trial.point, trial.fix_used, jacobians=True)
+    rows = graph.at(trial.point, trial.fix_used, jacobians=True)
     assert trial.cost == rows.cost
     assert trial.evaluation.costs == rows.evaluation.costs
-    pt = trial.point
-    scale = pt.calib[ACCEL_SCALE]
-    start_bias = preintegration_bias(pt.bias[:-1], scale, problem.accel_mean_mps2)
-    vals = S.values_of(problem, pt)
-    got = np.array([vals.atConstantBias(S.B(i)).vector() for i in range(graph.n - 1)])
-    np.testing.assert_array_equal(got, start_bias)
 
 
 def test_a_warm_start_begins_undamped(problem: Problem, solved: S.Solution) -> None:
