@@ -109,7 +109,9 @@ class Layout:
 class RowBlock:
     """P instances of m whitened rows each, A·δ ≈ b: ``A`` (P, m, w) on the columns
     ``cols`` (w of them; None: all s) of state ``state[p]``, ``A_next`` (P, m, w) on the
-    same columns of state ``state[p] + 1``, ``A_calib`` (P, m, c) on the calibration.
+    same columns of state ``state[p] + 1``, ``A_calib`` (P, m, k) on the calibration's
+    columns ``calib_cols`` (k of them; None: all c — a factor that touches a few passes only
+    those: the Gram's products on the calibration were three quarters of its cost).
     ``group`` names the factor group (for the redundancy labels)."""
 
     group: str
@@ -119,9 +121,21 @@ class RowBlock:
     A_next: FloatArray | None = None
     A_calib: FloatArray | None = None
     cols: slice | None = None  # the state columns A covers (None: all)
+    calib_cols: IntArray | None = None  # the calibration columns A_calib covers (None: all)
 
     def columns(self, s: int) -> slice:
         return slice(0, s) if self.cols is None else self.cols
+
+    def calib_columns(self, c: int) -> IntArray:
+        out: IntArray = np.arange(c) if self.calib_cols is None else self.calib_cols
+        return out
+
+
+def narrowed(calib: FloatArray) -> tuple[FloatArray, IntArray]:
+    """A calibration block (P, m, c) cut to its columns that are not zero in every row, and
+    those columns (what :class:`RowBlock` takes as ``A_calib``, ``calib_cols``)."""
+    cols = np.flatnonzero(np.any(calib != 0.0, axis=(0, 1)))
+    return np.ascontiguousarray(calib[:, :, cols]), cols
 
 
 def _unique_runs(idx: IntArray) -> list[NDArray[np.intp]] | list[slice]:
@@ -169,7 +183,21 @@ def merged(blk: RowBlock) -> RowBlock:
         None if blk.A_next is None else spread(blk.A_next),
         None if blk.A_calib is None else spread(blk.A_calib),
         blk.cols,
+        blk.calib_cols,
     )
+
+
+def _add_border(
+    B: FloatArray, st: IntArray | slice, cs: slice, cc: IntArray, whole: bool, Y: FloatArray
+) -> None:
+    """B[states st, state columns cs, calibration columns cc] += Y (cc distinct)."""
+    if whole:
+        B[st, cs] += Y
+    elif isinstance(st, slice):
+        B[st, cs, cc] += Y
+    else:
+        rows = np.arange(cs.start, cs.stop)
+        B[st[:, None, None], rows[None, :, None], cc[None, None, :]] += Y
 
 
 @dataclass
@@ -220,12 +248,18 @@ class Normal:
                     g_state[st1, cs] += (Ant @ b)[..., 0]
                 if blk.A_calib is not None:
                     Ac = blk.A_calib[run]
-                    B[st, cs] += At @ Ac
+                    cc = blk.calib_columns(c)
+                    whole = blk.calib_cols is None
+                    _add_border(B, st, cs, cc, whole, At @ Ac)
                     if blk.A_next is not None:
-                        B[st1, cs] += Ant @ Ac
-                    Ac2 = Ac.reshape(-1, c)
-                    Dc += Ac2.T @ Ac2
-                    g_c += Ac2.T @ b.reshape(-1)
+                        _add_border(B, st1, cs, cc, whole, Ant @ Ac)
+                    Ac2 = Ac.reshape(-1, len(cc))
+                    if whole:
+                        Dc += Ac2.T @ Ac2
+                        g_c += Ac2.T @ b.reshape(-1)
+                    else:
+                        Dc[np.ix_(cc, cc)] += Ac2.T @ Ac2
+                        g_c[cc] += Ac2.T @ b.reshape(-1)
         g = np.r_[g_state.reshape(-1), g_c]
         return cls(layout, T_diag, T_next, B, Dc, g, half_bb, list(blocks))
 
@@ -534,7 +568,7 @@ def _block_rows(layout: Layout, blk: RowBlock) -> sp.csr_matrix:
         cols_i.append(np.broadcast_to(cc, A.shape).ravel())
         vals.append(A.ravel())
     if blk.A_calib is not None:
-        cc = layout.n_state + np.arange(c)
+        cc = layout.n_state + blk.calib_columns(c)
         rows_i.append(np.broadcast_to(r[:, :, None], blk.A_calib.shape).ravel())
         cols_i.append(np.broadcast_to(cc, blk.A_calib.shape).ravel())
         vals.append(blk.A_calib.ravel())

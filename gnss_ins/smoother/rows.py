@@ -48,7 +48,7 @@ from gnss_ins.factors.residuals import (
     nhc_value,
 )
 from gnss_ins.smoother.groups import row_sigma
-from gnss_ins.smoother.linear import BIAS, GNSS_ERROR, POSE, VELOCITY, RowBlock
+from gnss_ins.smoother.linear import BIAS, GNSS_ERROR, POSE, VELOCITY, RowBlock, narrowed
 
 FloatArray = NDArray[np.float64]
 IntArray = NDArray[np.intp]
@@ -137,14 +137,16 @@ class _RowCollector:
         for cols, J in blocks:
             A[:, :, cols.start - lo : cols.stop - lo] = J
         order = np.argsort(idx, kind="stable")
+        A_calib, calib_cols = (None, None) if calib is None else narrowed(calib[order])
         self.blocks.append(
             RowBlock(
                 kind,
                 idx[order],
                 A[order],
                 b[order],
-                A_calib=None if calib is None else np.ascontiguousarray(calib[order]),
+                A_calib=A_calib,
                 cols=slice(lo, hi),
+                calib_cols=calib_cols,
             )
         )
 

@@ -441,12 +441,22 @@ class DriveGraph:
             # keys x_i, v_i, x_j, v_j, B(i), C(i) → [pose, velocity, bias] of i and of j
             A = np.concatenate([J[:, :, 0:9], J[:, :, 18:24]], axis=2)
             An = np.concatenate([J[:, :, 9:18], J[:, :, 24:30]], axis=2)
-            # B(i), C(i) both move by −δs ⊙ f̄_i in their accelerometer part
-            Ac = np.zeros((n - 1, 15, self.layout.c))
+            # B(i), C(i) both move by −δs ⊙ f̄_i in their accelerometer part (the only
+            # calibration columns these rows touch)
             f_mean = self.problem.accel_mean_mps2
-            Ac[:, :, ACCEL_SCALE] = -(J[:, :, 18:21] + J[:, :, 24:27]) * f_mean[:, None, :]
+            Ac = -(J[:, :, 18:21] + J[:, :, 24:27]) * f_mean[:, None, :]
+            scale_cols = np.arange(ACCEL_SCALE.start, ACCEL_SCALE.stop)
             out.append(
-                RowBlock("imu", np.arange(n - 1), A, b, A_next=An, A_calib=Ac, cols=slice(0, 15))
+                RowBlock(
+                    "imu",
+                    np.arange(n - 1),
+                    A,
+                    b,
+                    A_next=An,
+                    A_calib=Ac,
+                    cols=slice(0, 15),
+                    calib_cols=scale_cols,
+                )
             )
         Ap, bp = self.pose_prior.linearize(self.first_pose(point)).at(0).jacobian()
         out.append(RowBlock("prior", np.zeros(1, np.intp), Ap[None], bp[None], cols=POSE))

@@ -194,7 +194,7 @@ def test_the_damped_step_does_not_depend_on_the_units(problem: Problem) -> None:
     for blk in normal.rows:
         if blk.A_calib is not None:
             Ac = blk.A_calib.copy()
-            Ac[:, :, 7:9] *= k
+            Ac[:, :, np.isin(blk.calib_columns(L.c), [7, 8])] *= k
             blk = dataclasses.replace(blk, A_calib=Ac)
         rows.append(blk)
     micro = Normal.of(L, rows)
@@ -423,8 +423,12 @@ def test_the_imu_rows_on_the_accelerometer_scale(problem: Problem) -> None:
     pt.calib[ACCEL_SCALE] = [0.004, -0.003, -0.02]
     imu = graph.builtin_rows(pt)[0]
     assert imu.group == "imu" and imu.A_calib is not None
+    # nothing else of the calibration enters the IMU factors
+    assert imu.calib_columns(graph.layout.c).tolist() == list(
+        range(ACCEL_SCALE.start, ACCEL_SCALE.stop)
+    )
     h = 1e-6
-    for k in range(ACCEL_SCALE.start, ACCEL_SCALE.stop):
+    for j, k in enumerate(range(ACCEL_SCALE.start, ACCEL_SCALE.stop)):
         up, dn = pt.calib.copy(), pt.calib.copy()
         up[k] += h
         dn[k] -= h
@@ -433,9 +437,7 @@ def test_the_imu_rows_on_the_accelerometer_scale(problem: Problem) -> None:
         num = (r_up - r_dn) / (2 * h)
         scale = np.abs(num).max()
         assert scale > 1.0  # the scale moves the IMU rows (f̄_z ≈ g on z)
-        np.testing.assert_allclose(imu.A_calib[:, :, k], num, atol=1e-5 * scale)
-    others = np.delete(imu.A_calib, np.r_[ACCEL_SCALE], axis=2)
-    assert not others.any()  # nothing else of the calibration enters GTSAM's factors
+        np.testing.assert_allclose(imu.A_calib[:, :, j], num, atol=1e-5 * scale)
 
 
 def test_many_right_hand_sides_solve_as_one(problem: Problem) -> None:
