@@ -193,6 +193,33 @@ def _mv(M: FloatArray, v: FloatArray) -> FloatArray:
 
 
 @dataclass(frozen=True)
+class Prediction:
+    """Each interval's end state predicted from its start (module docstring), with the
+    bias-corrected increments δ (N, 9), ΔR = Exp(θ) and J_r(θ)."""
+
+    R: FloatArray
+    p: FloatArray
+    v: FloatArray
+    delta: FloatArray
+    dR: FloatArray
+    jr_theta: FloatArray
+
+
+def imu_prediction(
+    R: FloatArray, p: FloatArray, v: FloatArray, b_start: FloatArray, d: ImuDeltas
+) -> Prediction:
+    """The state at each interval's end predicted from the state at its start (R (N, 3, 3),
+    p, v (N, 3)) and the interval's bias ``b_start`` (N, 6): GTSAM's ``predict``."""
+    dt = d.dt[:, None]
+    corr = d.delta + _mv(d.H, b_start - d.bias_hat)
+    dR, jr_theta = so3_exp_and_right_jacobian(corr[:, 0:3])
+    Rp = R @ dR
+    pp = p + v * dt + 0.5 * d.gravity * dt**2 + _mv(R, corr[:, 3:6])
+    vp = v + d.gravity * dt + _mv(R, corr[:, 6:9])
+    return Prediction(Rp, pp, vp, corr, dR, jr_theta)
+
+
+@dataclass(frozen=True)
 class ImuRows:
     """The IMU factors' whitened residuals (N, 15) and, when asked, Jacobians (N, 15, 30)
     in GTSAM's key order (pose i, velocity i, pose j, velocity j, b_i, b_j)."""
@@ -214,14 +241,11 @@ def imu_residual(
     """Every IMU factor (module docstring) for the states' attitudes R (n, 3, 3), positions
     p and velocities v (n, 3), and each interval's bias at its start ``b_start`` and at its
     end ``b_end`` (n − 1, 6: accelerometer, gyro), whitened by the factor's own noise."""
-    Ri, pi, vi, Rj, pj, vj = R[:-1], p[:-1], v[:-1], R[1:], p[1:], v[1:]
+    pr = imu_prediction(R[:-1], p[:-1], v[:-1], b_start, d)
+    Rp, pp, vp, dR, jr_theta = pr.R, pr.p, pr.v, pr.dR, pr.jr_theta
+    dp, dv = pr.delta[:, 3:6], pr.delta[:, 6:9]
+    Rj, pj, vj = R[1:], p[1:], v[1:]
     dt = d.dt[:, None]
-    corr = d.delta + _mv(d.H, b_start - d.bias_hat)
-    dR, jr_theta = so3_exp_and_right_jacobian(corr[:, 0:3])
-    dp, dv = corr[:, 3:6], corr[:, 6:9]
-    Rp = Ri @ dR
-    pp = pi + vi * dt + 0.5 * d.gravity * dt**2 + _mv(Ri, dp)
-    vp = vi + d.gravity * dt + _mv(Ri, dv)
     RjT = np.swapaxes(Rj, 1, 2)
     phi = so3_log(RjT @ Rp)
     W = skew(phi)

@@ -40,7 +40,6 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 
-import gtsam
 import numpy as np
 from numpy.typing import NDArray
 
@@ -53,6 +52,7 @@ from gnss_ins.conventions import (
 )
 from gnss_ins.errors import ConfigError
 from gnss_ins.factors.dense import propagate, so3_exp, sub_samples
+from gnss_ins.factors.imu import imu_prediction, so3_log
 from gnss_ins.factors.problem import Problem
 from gnss_ins.factors.residuals import ACCEL_SCALE, preintegration_bias
 from gnss_ins.io.trajectory import output_grid
@@ -103,20 +103,12 @@ class RateTrajectory:
 
 
 def _state_mismatch(pb: Problem, sol: Solution) -> tuple[FloatArray, FloatArray, FloatArray]:
-    """Δp, Δv, δφ of each interval: state i+1 against its prediction from state i."""
-    n = len(pb.t_s)
-    dp = np.zeros((n - 1, 3))
-    dv = np.zeros((n - 1, 3))
-    dphi = np.zeros((n - 1, 3))
+    """Δp, Δv, δφ of each interval: state i+1 against its prediction from state i
+    (:func:`gnss_ins.factors.imu.imu_prediction`, GTSAM's ``predict``)."""
     b_pre = preintegration_bias(sol.bias[:-1], sol.calib[ACCEL_SCALE], pb.accel_mean_mps2)
-    for i in range(n - 1):
-        start = gtsam.NavState(gtsam.Rot3(sol.R[i]), sol.p[i], sol.v[i])
-        bias = gtsam.imuBias.ConstantBias(b_pre[i, 0:3], b_pre[i, 3:6])
-        pred = pb.pims[i].predict(start, bias)
-        dp[i] = sol.p[i + 1] - pred.position()
-        dv[i] = sol.v[i + 1] - pred.velocity()
-        dphi[i] = gtsam.Rot3.Logmap(pred.attitude().between(gtsam.Rot3(sol.R[i + 1])))
-    return dp, dv, dphi
+    pred = imu_prediction(sol.R[:-1], sol.p[:-1], sol.v[:-1], b_pre, pb.imu_deltas)
+    dphi = so3_log(np.swapaxes(pred.R, 1, 2) @ sol.R[1:])
+    return sol.p[1:] - pred.p, sol.v[1:] - pred.v, dphi
 
 
 def rate_trajectory(pb: Problem, sol: Solution, imu: ImuSeries, rate_hz: float) -> RateTrajectory:
