@@ -52,6 +52,7 @@ from gnss_ins.recording import Recording
 from gnss_ins.stationary import stationary_mask
 
 FloatArray = NDArray[np.float64]
+IntArray = NDArray[np.intp]
 BoolArray = NDArray[np.bool_]
 
 
@@ -176,40 +177,34 @@ def _preintegrate(
     integrated (N − 1, 3) and the IMU gaps."""
     g_mid = (gyro[:-1] + gyro[1:]) / 2
     a_mid = (accel[:-1] + accel[1:]) / 2
-    pims = []
-    mean = np.zeros((max(len(t) - 1, 0), 3))
     gaps = [
         (float(imu_t[k]), float(imu_t[k + 1] - imu_t[k]))
         for k in np.flatnonzero(np.diff(imu_t) > 0.5)
     ]
-    k = 0
-    nk = len(imu_t) - 1
-    for i in range(len(t) - 1):
-        pim = gtsam.PreintegratedCombinedMeasurements(params, bias)
-        a, b = t[i], t[i + 1]
-        while k < nk - 1 and imu_t[k + 1] <= a:
-            k += 1
-        j = k
-        cur = a
-        while cur < b - 1e-12:
-            if j >= nk:  # past the last sample: hold the last pair
-                end = b
-                gm, am = g_mid[-1], a_mid[-1]
-            elif imu_t[j] > cur:  # before the first sample: hold the first pair
-                end = min(imu_t[j], b)
-                gm, am = g_mid[j], a_mid[j]
-            else:
-                end = min(imu_t[j + 1], b)
-                gm, am = g_mid[j], a_mid[j]
-            if end - cur > 1e-9:
-                pim.integrateMeasurement(am, gm, end - cur)
-                mean[i] += am * (end - cur)
-            cur = end
-            if j < nk and imu_t[j + 1] <= cur + 1e-12:
-                j += 1
-        pims.append(pim)
-        mean[i] /= max(b - a, 1e-12)
+    interval, pair, dt = _pieces(imu_t, t)
+    mean = np.zeros((max(len(t) - 1, 0), 3))
+    np.add.at(mean, interval, a_mid[pair] * dt[:, None])
+    mean /= np.maximum(np.diff(t), 1e-12)[:, None]
+    pims = [gtsam.PreintegratedCombinedMeasurements(params, bias) for _ in range(len(t) - 1)]
+    for i, a, g, h in zip(interval.tolist(), a_mid[pair], g_mid[pair], dt.tolist(), strict=True):
+        pims[i].integrateMeasurement(a, g, h)
     return pims, mean, gaps
+
+
+def _pieces(imu_t: FloatArray, t: FloatArray) -> tuple[IntArray, IntArray, FloatArray]:
+    """What each state interval integrates, in time order: pieces between consecutive
+    instants of the IMU samples and the states, each with its interval, the IMU sample pair
+    it lies in (the first pair held before the first sample, the last after the last) and
+    its duration; pieces under 1 ns left out."""
+    if len(t) < 2:
+        return np.zeros(0, np.intp), np.zeros(0, np.intp), np.zeros(0)
+    inside = imu_t[(imu_t > t[0]) & (imu_t < t[-1])]
+    edges = np.union1d(t, inside)
+    lo, dt = edges[:-1], np.diff(edges)
+    interval = np.clip(np.searchsorted(t, lo, side="right") - 1, 0, len(t) - 2)
+    pair = np.clip(np.searchsorted(imu_t, lo, side="right") - 1, 0, len(imu_t) - 2)
+    keep = dt > 1e-9
+    return interval[keep], pair[keep], dt[keep]
 
 
 def _window_speed(ft: FloatArray, fe: FloatArray, window_s: float) -> FloatArray:

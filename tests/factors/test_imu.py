@@ -114,3 +114,32 @@ def test_pose_retract_is_gtsams() -> None:
         ref = gtsam.Pose3(gtsam.Rot3(R[i]), p[i]).retract(d[i])
         np.testing.assert_allclose(R2[i], ref.rotation().matrix(), atol=1e-15)
         np.testing.assert_allclose(p2[i], ref.translation(), atol=1e-12)
+
+
+def test_the_pieces_each_interval_integrates() -> None:
+    """Irregular IMU times with a gap, states before the first sample, on a sample and past
+    the last: the pieces cover every interval exactly, in time order, each inside its sample
+    pair (the first pair held before the first sample, the last after the last)."""
+    from gnss_ins.factors.problem import _pieces
+
+    rng = np.random.default_rng(2)
+    imu_t = np.cumsum(rng.uniform(0.01, 0.04, 400))
+    imu_t[200:] += 0.8  # a gap
+    t = np.r_[
+        imu_t[0] - 0.05, np.sort(rng.uniform(imu_t[0], imu_t[-1], 30)), imu_t[100], imu_t[-1] + 0.1
+    ]
+    t = np.unique(t)
+    interval, pair, dt = _pieces(imu_t, t)
+    np.testing.assert_allclose(
+        np.bincount(interval, dt, minlength=len(t) - 1), np.diff(t), rtol=1e-12
+    )
+    start = (
+        t[interval] + np.r_[0.0, np.cumsum(dt)[:-1]] - np.r_[0.0, np.cumsum(np.diff(t))][interval]
+    )
+    end = start + dt
+    assert np.all(np.diff(interval) >= 0) and np.all(dt > 0)
+    inner = (pair > 0) & (pair < len(imu_t) - 2)
+    assert np.all(imu_t[pair[inner]] <= start[inner] + 1e-12)
+    assert np.all(end[inner] <= imu_t[pair[inner] + 1] + 1e-12)
+    assert pair[0] == 0 and start[0] < imu_t[0]  # held before the first sample
+    assert pair[-1] == len(imu_t) - 2 and end[-1] > imu_t[-1]  # and after the last
