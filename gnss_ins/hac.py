@@ -20,15 +20,30 @@ FloatArray = NDArray[np.float64]
 
 
 def newey_west_meat(u: FloatArray, lag_samples: int) -> FloatArray:
-    """S of the module docstring for scores ``u`` (N, P) in time order, up to ``lag_samples``."""
+    """S of the module docstring for scores ``u`` (N, P) in time order, up to ``lag_samples``.
+
+    S_ab = Σ_{|k| ≤ L} w_|k| c_ab(k), c_ab(k) = Σ_i u_{i+k,a} u_{i,b}: the Bartlett-weighted
+    sum of every pair's cross-correlation, by Parseval from one FFT of the scores (zero
+    padded past N + L, so no lag wraps round): O(N log N P + N P²) where the sum over lags is
+    O(N P² L) — a 60-minute drive's magnetometer fit has L ≈ 3600 samples."""
     u = np.asarray(u, dtype=np.float64)
     n = len(u)
-    S: FloatArray = u.T @ u
-    for lag in range(1, min(lag_samples, n - 1) + 1):
-        w = 1.0 - lag / (lag_samples + 1.0)
-        G = u[lag:].T @ u[:-lag]
-        S = S + w * (G + G.T)
-    return S
+    lags = min(lag_samples, n - 1)
+    if lags < 1:
+        S0: FloatArray = u.T @ u
+        return S0
+    size = 1 << int(np.ceil(np.log2(n + lags + 1)))
+    k = np.arange(lags + 1)
+    v = np.zeros(size)
+    v[k] = 1.0 - k / (lag_samples + 1.0)
+    v[size - k[1:]] = v[k[1:]]
+    V = np.fft.rfft(v).real  # v is even: its transform is real
+    F = np.fft.rfft(u, size, axis=0)
+    m = np.full(len(V), 2.0)  # each bin stands for itself and its mirror, but 0 and size/2
+    m[0] = 1.0
+    m[-1] = 1.0
+    S: FloatArray = ((F * (m * V)[:, None]).T @ np.conj(F)).real / size
+    return 0.5 * (S + S.T)
 
 
 def sandwich_covariance(J: FloatArray, r: FloatArray, lag_samples: int) -> FloatArray:
