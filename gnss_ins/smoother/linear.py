@@ -190,14 +190,18 @@ def merged(blk: RowBlock) -> RowBlock:
 def _add_border(
     B: FloatArray, st: IntArray | slice, cs: slice, cc: IntArray, whole: bool, Y: FloatArray
 ) -> None:
-    """B[states st, state columns cs, calibration columns cc] += Y (cc distinct)."""
+    """B[states st, state columns cs, calibration columns cc] += Y (cc increasing), a view
+    per run of consecutive columns (fancy-indexed += copies the block out and back)."""
     if whole:
         B[st, cs] += Y
-    elif isinstance(st, slice):
-        B[st, cs, cc] += Y
-    else:
-        rows = np.arange(cs.start, cs.stop)
-        B[st[:, None, None], rows[None, :, None], cc[None, None, :]] += Y
+        return
+    breaks = np.flatnonzero(np.diff(cc) != 1) + 1
+    for lo, hi in zip(np.r_[0, breaks].tolist(), np.r_[breaks, len(cc)].tolist(), strict=True):
+        cols = slice(int(cc[lo]), int(cc[hi - 1]) + 1)
+        if isinstance(st, slice):
+            B[st, cs, cols] += Y[:, :, lo:hi]
+        else:
+            B[st, cs.start : cs.stop, cols] += Y[:, :, lo:hi]
 
 
 @dataclass
