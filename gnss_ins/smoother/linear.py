@@ -32,9 +32,16 @@ and, at λ = 0, gives the marginal covariances (:meth:`Factor.covariance`):
 * the border: with Y = T̃⁻¹B̃, Σ̃_kk = Z_k + Y_k S⁻¹ Y_kᵀ, Σ̃_kc = −Y_k S⁻¹, Σ̃_cc = S⁻¹.
 
 In the scaled system (Ñ⁻¹)_jj is the variance inflation factor of unknown j, 1/(1 − R_j²)
-with R_j the multiple correlation of its column with all the others: above
-:data:`UNDETERMINED_VIF` the unknown is not determined by the data and priors (collinear
-with others to 1e-8); its σ is then reported as undetermined, not as a number.
+with R_j the multiple correlation of its column with all the others. A large VIF alone is
+no sign of an undetermined unknown: tight relative constraints make it large (the
+positions of states 0.15 s apart, each tied to the next by the IMU to a millimetre, have
+VIF ~1e8-1e9 with σ of 2 m). An unknown is undetermined when its variance is the ridge's
+(:data:`MARGINAL_RIDGES`, taken where the undamped system is singular): the marginals are
+then also taken at ten times the ridge μ, and a variance v(μ) ∝ 1/(λ + μ) of a direction
+of curvature λ moves by q = v(μ)/v(10μ) = (λ + 10μ)/(λ + μ), so the ridge's share of it is
+μ/(λ + μ) = (q − 1)/9; above :data:`RIDGE_SHARE` its σ is reported as undetermined, not as
+a number. Without a ridge, a VIF above :data:`UNDETERMINED_VIF` (where the factor's
+rounding reaches the variance) is.
 """
 
 from __future__ import annotations
@@ -60,11 +67,12 @@ STATE_NAMES = (
     ("gyro bias", 12, 15),
     ("GNSS error", 15, 18),
 )
-UNDETERMINED_VIF = 1.0e8  # (Ñ⁻¹)_jj above this: not determined (module docstring)
 # When the undamped system is singular, the marginals are taken with the first of these
 # ridges on the unit diagonal that factors: a direction nothing determines then shows a VIF
-# of ~1/ridge ≥ 1e10 ≫ UNDETERMINED_VIF, while a determined one is unchanged.
+# of ~1/ridge, while a determined one is unchanged.
 MARGINAL_RIDGES = (0.0, 1.0e-12, 1.0e-10)
+RIDGE_SHARE = 0.5  # a variance more than this share the ridge's is undetermined
+UNDETERMINED_VIF = 1.0e12  # without a ridge: (Ñ⁻¹)_jj above this is rounding's
 BLOCK_RHS = 32  # from this many right-hand sides on, the triangular solves go block by block
 
 
@@ -533,11 +541,30 @@ class Covariance:
     state_calib: FloatArray
     calib: FloatArray
     vif: FloatArray  # (n s + c,)
+    # the ridge's share of each variance (module docstring; None: no ridge was needed)
+    ridge_share: FloatArray | None = None
 
     @property
     def undetermined(self) -> NDArray[np.bool_]:
-        out: NDArray[np.bool_] = ~(self.vif < UNDETERMINED_VIF)
+        """Unknowns the data and priors do not determine (module docstring)."""
+        if self.ridge_share is not None:
+            out: NDArray[np.bool_] = ~(self.ridge_share <= RIDGE_SHARE)
+        else:
+            out = ~(self.vif < UNDETERMINED_VIF)
         return out
+
+
+def ridged_covariance(normal: Normal, factor: Factor, ridge: float) -> Covariance:
+    """The marginals from ``factor``, ``normal``'s with the ridge μ it needed (0: none),
+    and, with one, the ridge's share of each variance from the marginals at 10μ (module
+    docstring)."""
+    cov = factor.covariance()
+    if ridge == 0.0:
+        return cov
+    wider = Factor(normal, 10.0 * ridge).covariance()
+    q = cov.vif / np.where(wider.vif > 0, wider.vif, np.inf)
+    share = np.clip((q - 1.0) / 9.0, 0.0, 1.0)
+    return Covariance(cov.layout, cov.state, cov.state_calib, cov.calib, cov.vif, share)
 
 
 def _leading_minor(err: np.linalg.LinAlgError) -> int:

@@ -91,6 +91,7 @@ from gnss_ins.smoother.linear import (
     Normal,
     RowBlock,
     SingularError,
+    ridged_covariance,
     sparse_rows,
 )
 from gnss_ins.smoother.redundancy import GROUPS, LabelledSystem
@@ -562,7 +563,7 @@ def factor_at_solution(graph: DriveGraph, normal: Normal) -> tuple[Factor, float
 
 def marginals_of(graph: DriveGraph, normal: Normal) -> Marginals:
     fac, ridge = factor_at_solution(graph, normal)
-    return Marginals(fac, fac.covariance(), ridge)
+    return Marginals(fac, ridged_covariance(normal, fac, ridge), ridge)
 
 
 def undetermined_names(graph: DriveGraph, cov: Covariance) -> list[str]:

@@ -32,7 +32,14 @@ from gnss_ins.series import ImuSeries
 from gnss_ins.sim.simulate import simulate, write_simulation
 from gnss_ins.smoother import solve as S  # noqa: N812 (the solve's names, as GTSAM's X, V)
 from gnss_ins.smoother.drive import smooth_recording, solver_warnings
-from gnss_ins.smoother.linear import BLOCK_RHS, Layout, Normal, RowBlock, sparse_rows
+from gnss_ins.smoother.linear import (
+    BLOCK_RHS,
+    Layout,
+    Normal,
+    RowBlock,
+    ridged_covariance,
+    sparse_rows,
+)
 
 SIM_CFG = load_smoother_config(
     Path(__file__).resolve().parents[2] / "configs" / "smoother-sim.toml"
@@ -217,10 +224,75 @@ def test_an_undetermined_unknown_is_named_not_raised() -> None:
     normal = Normal.of(layout, rows)
     fac, ridge = S.undamped_factor(normal)
     assert ridge > 0
-    bad = fac.covariance().undetermined
+    bad = ridged_covariance(normal, fac, ridge).undetermined
     expect = np.zeros(47, dtype=bool)
     expect[[3, 4, 18, 19, 33, 34]] = True
     np.testing.assert_array_equal(bad, expect)
+
+
+def test_tightly_chained_unknowns_are_determined() -> None:
+    """Unknowns tied to their neighbours to 1e-5 and each known to 1 alone (as the positions
+    of dense states are by the IMU and the fixes): their VIF is large (1.6e8 inside the
+    chain, above the old rule's 1e8) but they are determined: none undetermined, the σ that
+    of the dense inverse."""
+    n, s = 120, 15
+    e0 = np.eye(s)[0]
+    alone = np.broadcast_to(np.eye(s), (n, s, s)).copy()  # every unknown known to 1 alone
+    chain = -e0[None, None, :] / 1e-5 * np.ones((n - 1, 1, 1))
+    layout = Layout(n, s, 1)
+    rows = [
+        RowBlock("prior", np.arange(n), alone, np.zeros((n, s))),
+        RowBlock("prior", np.arange(n - 1), chain, np.zeros((n - 1, 1)), A_next=-chain),
+        RowBlock(
+            "prior",
+            np.zeros(1, np.intp),
+            np.zeros((1, 1, s)),
+            np.ones((1, 1)),
+            A_calib=np.ones((1, 1, 1)),
+        ),
+    ]
+    normal = Normal.of(layout, rows)
+    fac, ridge = S.undamped_factor(normal)
+    cov = ridged_covariance(normal, fac, ridge)
+    x = np.arange(n) * s
+    assert ridge == 0.0 and cov.vif[x].max() > 1e8
+    assert not cov.undetermined.any()
+    A_dense = sparse_rows(layout, rows)[0].toarray()[:, x]
+    want = np.diag(np.linalg.inv(A_dense.T @ A_dense))
+    np.testing.assert_allclose(cov.state[:, 0, 0], want, rtol=1e-5)  # cond 4e10: 7e-7 seen
+
+
+def test_a_weak_chain_beside_an_undetermined_unknown() -> None:
+    """The chain above, but each unknown known to 0.01 alone (its curvature ~50× the
+    smallest ridge), beside a column nothing touches (the system singular: a ridge): the
+    untouched unknowns are undetermined, the chain's are not, though the ridge moves their
+    variance by 2 % (measured)."""
+    n, s = 120, 15
+    e0 = np.eye(s)[0]
+    alone = np.zeros((n, s - 1, s))
+    alone[:, :, : s - 1] = np.eye(s - 1)
+    alone[:, 0, 0] = 1.0  # the chained unknown: known to 1 alone
+    chain = -e0[None, None, :] / 1e-5 * np.ones((n - 1, 1, 1))
+    layout = Layout(n, s, 1)
+    rows = [
+        RowBlock("prior", np.arange(n), alone, np.zeros((n, s - 1))),
+        RowBlock("prior", np.arange(n - 1), chain, np.zeros((n - 1, 1)), A_next=-chain),
+        RowBlock(
+            "prior",
+            np.zeros(1, np.intp),
+            np.zeros((1, 1, s)),
+            np.ones((1, 1)),
+            A_calib=np.ones((1, 1, 1)),
+        ),
+    ]
+    normal = Normal.of(layout, rows)
+    fac, ridge = S.undamped_factor(normal)
+    cov = ridged_covariance(normal, fac, ridge)
+    x = np.arange(n) * s
+    assert ridge > 0 and cov.ridge_share is not None
+    assert 0.005 < cov.ridge_share[x].max() < 0.05  # the ridge's share of the chain's
+    bad = cov.undetermined
+    assert not bad[x].any() and bad[x + s - 1].all() and bad.sum() == n
 
 
 def test_every_stop_reason_is_reached(problem: Problem, solved: S.Solution) -> None:
@@ -413,6 +485,21 @@ def test_an_awkward_drive_returns_its_solution_and_its_sigma(
     assert np.isfinite(sol.sigma_p).all() and not sol.undetermined
     if outage is not None:  # the σ grows through the 270 s without GNSS (measured 1.7 → 4.6 m)
         assert sol.sigma_p[-1, :2].max() > 2.5 * sol.sigma_p[10, :2].max()
+
+
+def test_a_20_hz_receiver_under_noise_auto_has_every_sigma(tmp_path: Path) -> None:
+    """Fixes at 20 Hz (states at 6.67 Hz, gnss.max_rate_hz), the default config, ``--noise
+    auto``: the positions' VIF passes 1e8 (tied to each other by the IMU to a millimetre; a
+    300 s drive's median 1.8e8, max 8.4e8), yet every σ is a number. Under the old rule
+    (VIF over 1e8: undetermined) all the positions were named undetermined."""
+    cfg = resolve_sim_config("city", duration_s=120.0, seed=1)
+    cfg = dataclasses.replace(cfg, gnss=dataclasses.replace(cfg.gnss, rate_hz=20.0))
+    write_simulation(simulate(cfg), tmp_path)
+    _, sol, _, _ = smooth_recording(load_recording([tmp_path / "drive.bag"]), SmootherConfig())
+    assert sol.noise is not None and sol.converged
+    assert sol.sigma_p is not None and np.isfinite(sol.sigma_p).all() and not sol.undetermined
+    assert sol.covariance is not None and sol.covariance.vif.max() > 1e8
+    assert sol.sigma_p[:, :2].max() < 3.0
 
 
 def test_the_imu_rows_on_the_accelerometer_scale(problem: Problem) -> None:
