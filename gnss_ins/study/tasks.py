@@ -21,6 +21,7 @@ from __future__ import annotations
 
 import threading
 import time
+import traceback
 from collections import OrderedDict
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -30,6 +31,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gnss_ins.calib.magcal import MagCalibration
+from gnss_ins.errors import GnssInsError
 from gnss_ins.eval.metrics import trajectory_errors
 from gnss_ins.eval.withheld import WithheldScore, score_trajectory, score_withheld
 from gnss_ins.geo import LocalFrame
@@ -272,8 +274,17 @@ def _run_baseline(spec: RunSpec, drive: Drive) -> dict[str, Any]:
 ESTIMATORS = {"smoother": _run_smoother, "baseline": _run_baseline}
 
 
-def _error_text(err: BaseException) -> str:
-    return f"{type(err).__name__}: {err}".replace("\n", " ")[:500]
+def error_text(err: BaseException) -> str:
+    """A failed row's ``error``: the exception's class and message, and for one that is not
+    the tool's own (a bug or a library's failure) where it was raised, file, line and
+    function, so a row read later says where to look."""
+    text = f"{type(err).__name__}: {err}"
+    if not isinstance(err, GnssInsError):
+        frames = traceback.extract_tb(err.__traceback__)
+        if frames:
+            last = frames[-1]
+            text += f" (at {Path(last.filename).name}:{last.lineno} in {last.name})"
+    return text.replace("\n", " ")[:500]
 
 
 def run_task(spec: RunSpec) -> list[dict[str, Any]]:
@@ -290,7 +301,7 @@ def run_task(spec: RunSpec) -> list[dict[str, Any]]:
         drive = load_drive(spec.drive)
         drive_error = ""
     except Exception as err:  # any failure is recorded with its run; the study goes on
-        drive, drive_error = None, _error_text(err)
+        drive, drive_error = None, error_text(err)
     read_s = time.perf_counter() - t
     reading = None  # a file drive's counts go back once per drive and worker (reading.json)
     if drive is not None:
@@ -308,7 +319,7 @@ def run_task(spec: RunSpec) -> list[dict[str, Any]]:
             try:
                 row |= ESTIMATORS[name](spec, drive)
             except Exception as err:  # recorded, as above
-                row |= {"status": "failed", "error": _error_text(err)}
+                row |= {"status": "failed", "error": error_text(err)}
         row["runtime_s"] = time.perf_counter() - t + read_s / len(spec.estimators)
         rows.append(row)
     if reading is not None and rows:

@@ -223,3 +223,21 @@ def test_a_file_drive_s_reading_goes_back_once_per_worker(
     assert carried == [[True, False], [False, False], [False, False]]
     assert runs[0][0]["reading"]["streams"][0]["role"] in {"imu", "gnss", "mag"}
     assert all(r["read_dropped"] == 0 and r["status"] == "ok" for rows in runs for r in rows)
+
+
+def test_a_failed_rows_error_says_where_an_unexpected_one_was_raised() -> None:
+    """The tool's own errors (bad input, a singular system) by their message alone; any
+    other by its class, message and the file, line and function that raised it."""
+    from gnss_ins.errors import InputError
+    from gnss_ins.study.tasks import error_text
+
+    def broken() -> None:
+        raise RuntimeError("an event bound to a different loop\nsecond line")
+
+    try:
+        broken()
+    except RuntimeError as err:
+        text = error_text(err)
+    assert text.startswith("RuntimeError: an event bound to a different loop second line (at ")
+    assert "test_study.py:" in text and text.endswith(" in broken)")
+    assert error_text(InputError("no such file: x.bag")) == "InputError: no such file: x.bag"
