@@ -91,6 +91,8 @@ def main() -> None:
     ap.add_argument("--mc-runs", type=int, default=100)
     ap.add_argument("--skip-mc", action="store_true")
     args = ap.parse_args()
+    if args.small_runs <= FEW:
+        ap.error(f"--small-runs must be more than {FEW} (the slope is taken from {FEW} runs on)")
     print(load())
     smooth_s = smoothing_time_300s()
     print(f"smoothing a 300 s drive (in process): {smooth_s:.2f} s")
