@@ -180,6 +180,33 @@ def vn_ypr_from_enu_R_flu(
     return yaw, pitch, roll
 
 
+def so3_log(R: NDArray[np.float64]) -> NDArray[np.float64]:
+    """Log of rotation matrices (N, 3, 3) → rotation vectors (N, 3); NaN in, NaN out.
+
+    θ = atan2(|w|, c) from w = vee(R − Rᵀ)/2 = sin θ·a and c = (tr R − 1)/2; the axis from w
+    (θ/sin θ by its series near 0), near π (c < −0.5, where w is small) from the symmetric
+    part (R + Rᵀ)/2 − c·I = (1 − c)·a aᵀ, its largest column, signed by w."""
+    w = 0.5 * np.stack(
+        [R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=-1
+    )
+    c = 0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0)
+    s = np.linalg.norm(w, axis=-1)
+    theta = np.arctan2(s, c)
+    small = theta < 1e-4
+    k = np.where(small, 1.0 + theta**2 / 6.0, theta / np.where(small, 1.0, s))
+    out: NDArray[np.float64] = k[:, None] * w
+    far = np.flatnonzero(c < -0.5)
+    if far.size:
+        Rf = R[far]
+        Bm = 0.5 * (Rf + np.swapaxes(Rf, 1, 2)) - c[far, None, None] * np.eye(3)
+        col = np.argmax(np.diagonal(Bm, axis1=1, axis2=2), axis=1)
+        a = Bm[np.arange(far.size), :, col]
+        a /= np.linalg.norm(a, axis=-1, keepdims=True)
+        a *= np.where(np.sum(a * w[far], axis=-1) < 0, -1.0, 1.0)[:, None]
+        out[far] = theta[far, None] * a
+    return out
+
+
 def quat_xyzw_from_matrix(R: NDArray[np.float64]) -> NDArray[np.float64]:
     """Unit quaternions (x, y, z, w), w >= 0, of rotation matrices of shape (N, 3, 3).
 

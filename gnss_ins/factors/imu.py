@@ -40,8 +40,9 @@ import gtsam
 import numpy as np
 from numpy.typing import NDArray
 
+from gnss_ins.conventions import so3_log
 from gnss_ins.factors.dense import so3_exp_and_right_jacobian
-from gnss_ins.factors.residuals import skew
+from gnss_ins.factors.residuals import mv, skew
 
 FloatArray = NDArray[np.float64]
 
@@ -105,33 +106,6 @@ def imu_deltas(pims: list[Any], gravity_mps2: float) -> ImuDeltas:
 # SO(3) and SE₂(3) pieces (rotation vectors (N, 3); matrices (N, 3, 3))
 
 
-def so3_log(R: FloatArray) -> FloatArray:
-    """Log of rotation matrices (N, 3, 3) → rotation vectors (N, 3); NaN in, NaN out.
-
-    θ = atan2(|w|, c) from w = vee(R − Rᵀ)/2 = sin θ·a and c = (tr R − 1)/2; the axis from w
-    (θ/sin θ by its series near 0), near π (c < −0.5, where w is small) from the symmetric
-    part (R + Rᵀ)/2 − c·I = (1 − c)·a aᵀ, its largest column, signed by w."""
-    w = 0.5 * np.stack(
-        [R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], axis=-1
-    )
-    c = 0.5 * (np.trace(R, axis1=1, axis2=2) - 1.0)
-    s = np.linalg.norm(w, axis=-1)
-    theta = np.arctan2(s, c)
-    small = theta < 1e-4
-    k = np.where(small, 1.0 + theta**2 / 6.0, theta / np.where(small, 1.0, s))
-    out: FloatArray = k[:, None] * w
-    far = np.flatnonzero(c < -0.5)
-    if far.size:
-        Rf = R[far]
-        Bm = 0.5 * (Rf + np.swapaxes(Rf, 1, 2)) - c[far, None, None] * np.eye(3)
-        col = np.argmax(np.diagonal(Bm, axis1=1, axis2=2), axis=1)
-        a = Bm[np.arange(far.size), :, col]
-        a /= np.linalg.norm(a, axis=-1, keepdims=True)
-        a *= np.where(np.sum(a * w[far], axis=-1) < 0, -1.0, 1.0)[:, None]
-        out[far] = theta[far, None] * a
-    return out
-
-
 def _coefficients(phi: FloatArray) -> tuple[FloatArray, ...]:
     """The angle's coefficients of SO(3)'s J_l⁻¹ (c0) and of Barfoot's Q (a1, a2, a3: State
     Estimation for Robotics, eq. 7.86), by their series below :data:`SERIES_BELOW_RAD`."""
@@ -149,6 +123,12 @@ def _coefficients(phi: FloatArray) -> tuple[FloatArray, ...]:
         (2 * t - 3 * s + t * c) / (2 * t2 * t2 * t),
     )
     return c0, a1, a2, a3
+
+
+def _jl_inverse(W: FloatArray, c0: FloatArray) -> FloatArray:
+    """SO(3)'s J_l(φ)⁻¹ = I − ½[φ]× + c0 [φ]×² from W = [φ]× and its coefficient c0."""
+    out: FloatArray = np.eye(3)[None] - 0.5 * W + c0[:, None, None] * (W @ W)
+    return out
 
 
 def _q(W: FloatArray, P: FloatArray, a1: FloatArray, a2: FloatArray, a3: FloatArray) -> FloatArray:
@@ -173,18 +153,13 @@ def se23_right_jacobian_inverse(xi: FloatArray) -> FloatArray:
     m = -xi
     W = skew(m[:, 0:3])
     c0, a1, a2, a3 = _coefficients(m[:, 0:3])
-    Ji = np.eye(3)[None] - 0.5 * W + c0[:, None, None] * (W @ W)
+    Ji = _jl_inverse(W, c0)
     out = np.zeros((len(xi), 9, 9))
     for k in range(3):
         out[:, 3 * k : 3 * k + 3, 3 * k : 3 * k + 3] = Ji
     for k in (1, 2):
         Q = _q(W, skew(m[:, 3 * k : 3 * k + 3]), a1, a2, a3)
         out[:, 3 * k : 3 * k + 3, 0:3] = -Ji @ Q @ Ji
-    return out
-
-
-def _mv(M: FloatArray, v: FloatArray) -> FloatArray:
-    out: FloatArray = (M @ v[..., None])[..., 0]
     return out
 
 
@@ -211,11 +186,11 @@ def imu_prediction(
     """The state at each interval's end predicted from the state at its start (R (N, 3, 3),
     p, v (N, 3)) and the interval's bias ``b_start`` (N, 6): GTSAM's ``predict``."""
     dt = d.dt[:, None]
-    corr = d.delta + _mv(d.H, b_start - d.bias_hat)
+    corr = d.delta + mv(d.H, b_start - d.bias_hat)
     dR, jr_theta = so3_exp_and_right_jacobian(corr[:, 0:3])
     Rp = R @ dR
-    pp = p + v * dt + 0.5 * d.gravity * dt**2 + _mv(R, corr[:, 3:6])
-    vp = v + d.gravity * dt + _mv(R, corr[:, 6:9])
+    pp = p + v * dt + 0.5 * d.gravity * dt**2 + mv(R, corr[:, 3:6])
+    vp = v + d.gravity * dt + mv(R, corr[:, 6:9])
     return Prediction(Rp, pp, vp, corr, dR, jr_theta)
 
 
@@ -248,14 +223,12 @@ def imu_residual(
     dt = d.dt[:, None]
     RjT = np.swapaxes(Rj, 1, 2)
     phi = so3_log(RjT @ Rp)
-    W = skew(phi)
-    c0 = _coefficients(phi)[0]
-    jl_inv = np.eye(3)[None] - 0.5 * W + c0[:, None, None] * (W @ W)
+    jl_inv = _jl_inverse(skew(phi), _coefficients(phi)[0])
     r = np.concatenate(
-        [phi, _mv(jl_inv, _mv(RjT, pp - pj)), _mv(jl_inv, _mv(RjT, vp - vj)), b_start - b_end],
+        [phi, mv(jl_inv, mv(RjT, pp - pj)), mv(jl_inv, mv(RjT, vp - vj)), b_start - b_end],
         axis=1,
     )
-    rw = _mv(d.sqrt_info, r)
+    rw = mv(d.sqrt_info, r)
     if not jacobians:
         return ImuRows(rw, None)
     n = len(r)

@@ -218,7 +218,8 @@ def skew(v: FloatArray) -> FloatArray:
     )
 
 
-def _mv(M: FloatArray, v: FloatArray) -> FloatArray:
+def mv(M: FloatArray, v: FloatArray) -> FloatArray:
+    """M·v for stacks of matrices (..., 3, 3) and vectors (..., 3)."""
     out: FloatArray = (M @ v[..., None])[..., 0]
     return out
 
@@ -237,7 +238,7 @@ def imu_rate_and_acceleration(
     f = (1 + s) ⊙ f_m − b_a (:func:`specific_force`, s = ``accel_scale`` (3,)).
     """
     omega: FloatArray = omega_meas_radps - bias[:, GYRO_BIAS]
-    accel: FloatArray = _mv(R, specific_force(accel_meas_mps2, bias, accel_scale))
+    accel: FloatArray = mv(R, specific_force(accel_meas_mps2, bias, accel_scale))
     accel[:, 2] -= gravity_mps2
     return omega, accel
 
@@ -282,8 +283,8 @@ def antenna_enu(
     wxl = np.cross(omega_radps, body_p_antenna_m)
     out: FloatArray = (
         p
-        + _mv(R, np.broadcast_to(body_p_antenna_m, p.shape))
-        - latency_s * (v + _mv(R, wxl))
+        + mv(R, np.broadcast_to(body_p_antenna_m, p.shape))
+        - latency_s * (v + mv(R, wxl))
         + 0.5 * latency_s**2 * accel_enu_mps2
     )
     return out
@@ -327,7 +328,7 @@ def gnss_residual(
     J_bias[:, :, GYRO_BIAS] = -lat * (R @ skew(np.broadcast_to(arm, (n, 3))))  # ω = ω_m − b_g
     J_cal = np.zeros((n, 3, N_CALIB))
     J_cal[:, :, ARM] = R - lat * (R @ skew(omega))
-    J_cal[:, :, LATENCY] = -(v + _mv(R, wxl)) + lat * a_nav
+    J_cal[:, :, LATENCY] = -(v + mv(R, wxl)) + lat * a_nav
     J_cal[:, :, ACCEL_SCALE] = 0.5 * lat**2 * R * accel_meas_mps2[:, None, :]  # R diag(f_m)
     return r, J_pose, J_vel, J_bias, J_cal
 
@@ -348,7 +349,7 @@ def nhc_value(
     R: FloatArray, v: FloatArray, bias: FloatArray, omega_meas_radps: FloatArray, c: FloatArray
 ) -> FloatArray:
     """:func:`nhc_residual`'s r alone (N, 2), without the Jacobians (a trial point's cost)."""
-    u = _mv(np.swapaxes(R, -1, -2), v)
+    u = mv(np.swapaxes(R, -1, -2), v)
     return _nhc_value(u, omega_meas_radps - bias[:, GYRO_BIAS], c)
 
 
@@ -364,7 +365,7 @@ def nhc_residual(
     """
     n = len(v)
     RT = np.swapaxes(R, -1, -2)
-    u = _mv(RT, v)
+    u = mv(RT, v)
     omega = omega_meas_radps - bias[:, GYRO_BIAS]
 
     r = _nhc_value(u, omega, c)
@@ -405,7 +406,7 @@ def nhc_between_state(
     """R(τ) = R_i ΔR and v(τ) = v_i + Δt g + R_i ΔV at the sub-samples of
     :func:`nhc_between_residual` (its arguments)."""
     R_tau: FloatArray = R @ inc.dR
-    v_tau: FloatArray = v + dt[:, None] * gravity[None, :] + _mv(R, inc.dV)
+    v_tau: FloatArray = v + dt[:, None] * gravity[None, :] + mv(R, inc.dV)
     return R_tau, v_tau
 
 
@@ -491,7 +492,7 @@ def mag_heading_residual(
     b = b_t + np.array([c[HARD][0], c[HARD][1], 0.0])
     K = soft_iron_correction(c) @ A_inv
     mc = (m_t - b) @ K.T
-    nav = _mv(R, mc)
+    nav = mv(R, mc)
     e, nn = nav[:, 0], nav[:, 1]
     r = wrap_rad(np.arctan2(e, nn) - declination_rad)
     h2 = e**2 + nn**2
@@ -508,6 +509,6 @@ def mag_heading_residual(
         (10, [[0, 0, 0], [0, 1, 0], [0, 0, 0]]),
         (11, [[0, 1, 0], [1, 0, 0], [0, 0, 0]]),
     ):
-        dn = _mv(R, u @ np.array(dS, dtype=np.float64).T)
+        dn = mv(R, u @ np.array(dS, dtype=np.float64).T)
         J_cal[:, 0, k] = np.sum(g * dn, axis=1)
     return r, J_pose, J_cal

@@ -78,6 +78,7 @@ from gnss_ins.conventions import (
     NS_PER_S,
     enu_R_flu_from_vn_ypr,
     quat_xyzw_from_matrix,
+    so3_log,
     vn_ypr_from_enu_R_flu,
 )
 from gnss_ins.errors import ConfigError, InputError, OutputError
@@ -716,15 +717,8 @@ def _angular_rate_body(R: FloatArray, stamp_ns: NDArray[np.int64]) -> FloatArray
     if n < 2:
         return np.zeros((n, 3))
     rel = np.swapaxes(R[:-1], 1, 2) @ R[1:]  # R_kᵀ R_{k+1}
-    cos = np.clip((np.trace(rel, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
-    th = np.arccos(cos)
-    vee = np.stack(
-        [rel[:, 2, 1] - rel[:, 1, 2], rel[:, 0, 2] - rel[:, 2, 0], rel[:, 1, 0] - rel[:, 0, 1]],
-        axis=1,
-    )
-    scale = np.where(th < 1e-8, 0.5, th / (2.0 * np.sin(np.maximum(th, 1e-8))))
     dt = np.diff(stamp_ns).astype(np.float64) / NS_PER_S
-    w = vee * (scale / dt)[:, None]  # the rate over each gap between rows
+    w = so3_log(rel) / dt[:, None]  # the rate over each gap between rows
     out = np.empty((n, 3))
     out[0], out[-1] = w[0], w[-1]
     out[1:-1] = 0.5 * (w[:-1] + w[1:])

@@ -46,6 +46,7 @@ rounding reaches the variance) is.
 
 from __future__ import annotations
 
+import dataclasses
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -196,13 +197,10 @@ def merged(blk: RowBlock) -> RowBlock:
 
 
 def _add_border(
-    B: FloatArray, st: IntArray | slice, cs: slice, cc: IntArray, whole: bool, Y: FloatArray
+    B: FloatArray, st: IntArray | slice, cs: slice, cc: IntArray, Y: FloatArray
 ) -> None:
     """B[states st, state columns cs, calibration columns cc] += Y (cc increasing), a view
     per run of consecutive columns (fancy-indexed += copies the block out and back)."""
-    if whole:
-        B[st, cs] += Y
-        return
     breaks = np.flatnonzero(np.diff(cc) != 1) + 1
     for lo, hi in zip(np.r_[0, breaks].tolist(), np.r_[breaks, len(cc)].tolist(), strict=True):
         cols = slice(int(cc[lo]), int(cc[hi - 1]) + 1)
@@ -261,17 +259,12 @@ class Normal:
                 if blk.A_calib is not None:
                     Ac = blk.A_calib[run]
                     cc = blk.calib_columns(c)
-                    whole = blk.calib_cols is None
-                    _add_border(B, st, cs, cc, whole, At @ Ac)
+                    _add_border(B, st, cs, cc, At @ Ac)
                     if blk.A_next is not None:
-                        _add_border(B, st1, cs, cc, whole, Ant @ Ac)
+                        _add_border(B, st1, cs, cc, Ant @ Ac)
                     Ac2 = Ac.reshape(-1, len(cc))
-                    if whole:
-                        Dc += Ac2.T @ Ac2
-                        g_c += Ac2.T @ b.reshape(-1)
-                    else:
-                        Dc[np.ix_(cc, cc)] += Ac2.T @ Ac2
-                        g_c[cc] += Ac2.T @ b.reshape(-1)
+                    Dc[np.ix_(cc, cc)] += Ac2.T @ Ac2
+                    g_c[cc] += Ac2.T @ b.reshape(-1)
         g = np.r_[g_state.reshape(-1), g_c]
         return cls(layout, T_diag, T_next, B, Dc, g, half_bb, list(blocks))
 
@@ -564,7 +557,7 @@ def ridged_covariance(normal: Normal, factor: Factor, ridge: float) -> Covarianc
     wider = Factor(normal, 10.0 * ridge).covariance()
     q = cov.vif / np.where(wider.vif > 0, wider.vif, np.inf)
     share = np.clip((q - 1.0) / 9.0, 0.0, 1.0)
-    return Covariance(cov.layout, cov.state, cov.state_calib, cov.calib, cov.vif, share)
+    return dataclasses.replace(cov, ridge_share=share)
 
 
 def _leading_minor(err: np.linalg.LinAlgError) -> int:

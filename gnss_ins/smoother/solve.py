@@ -511,7 +511,8 @@ class DriveGraph:
         if pb.imu_gaps:
             at, length = max(pb.imu_gaps, key=lambda g: g[1])
             causes.append(f"an IMU gap of {length:.1f} s at {at:.1f} s")
-        dv = np.array([np.linalg.norm(p.deltaVij()) / max(p.deltaTij(), 1e-9) for p in pb.pims])
+        d = pb.imu_deltas
+        dv = np.linalg.norm(d.delta[:, 6:9], axis=1) / np.maximum(d.dt, 1e-9)
         bad = np.flatnonzero(~np.isfinite(dv) | (dv > ABSURD_ACCEL_MPS2))
         if bad.size:
             i = int(bad[0])

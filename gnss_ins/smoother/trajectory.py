@@ -48,11 +48,12 @@ from gnss_ins.conventions import (
     enu_R_flu_from_vn_ypr,
     heading_deg_from_enu_yaw,
     seconds_since,
+    so3_log,
     vn_ypr_from_enu_R_flu,
 )
 from gnss_ins.errors import ConfigError
 from gnss_ins.factors.dense import propagate, so3_exp, sub_samples
-from gnss_ins.factors.imu import imu_prediction, so3_log
+from gnss_ins.factors.imu import imu_prediction
 from gnss_ins.factors.problem import Problem
 from gnss_ins.factors.residuals import ACCEL_SCALE, preintegration_bias
 from gnss_ins.io.trajectory import output_grid
@@ -187,16 +188,6 @@ def rate_trajectory(pb: Problem, sol: Solution, imu: ImuSeries, rate_hz: float) 
     )
 
 
-def _so3_log(R: FloatArray) -> FloatArray:
-    """Log of rotations (N, 3, 3) → rotation vectors (N, 3) (angles well below π)."""
-    cos = np.clip((np.trace(R, axis1=1, axis2=2) - 1.0) / 2.0, -1.0, 1.0)
-    th = np.arccos(cos)
-    vee = np.stack([R[:, 2, 1] - R[:, 1, 2], R[:, 0, 2] - R[:, 2, 0], R[:, 1, 0] - R[:, 0, 1]], 1)
-    scale = np.where(th < 1e-8, 0.5, th / (2.0 * np.sin(np.maximum(th, 1e-8))))
-    out: FloatArray = vee * scale[:, None]
-    return out
-
-
 @dataclass(frozen=True)
 class GridTrajectory:
     """The smoothed trajectory on the output grid, with its σ columns."""
@@ -233,6 +224,6 @@ def grid_trajectory(pb: Problem, sol: Solution, imu: ImuSeries, rate_hz: float) 
     )
     vel = (1.0 - s)[:, None] * v[a] + s[:, None] * v[b]
     R = enu_R_flu_from_vn_ypr(ft.heading_deg, ft.pitch_deg, ft.roll_deg)  # heading = VN yaw
-    Rg = R[a] @ so3_exp(s[:, None] * _so3_log(np.swapaxes(R[a], 1, 2) @ R[b]))
+    Rg = R[a] @ so3_exp(s[:, None] * so3_log(np.swapaxes(R[a], 1, 2) @ R[b]))
     sigma = {k: (1.0 - s) * col[a] + s * col[b] for k, col in fine.sigma.items()}
     return GridTrajectory(trajectory_of(pb, grid, Rg, pos, vel), sigma)

@@ -10,8 +10,9 @@ import pytest
 from scipy.spatial.transform import Rotation
 
 from gnss_ins.config.smoother import SmootherConfig
+from gnss_ins.conventions import so3_log
 from gnss_ins.factors.dense import so3_exp
-from gnss_ins.factors.imu import imu_residual, se23_right_jacobian_inverse, so3_log
+from gnss_ins.factors.imu import imu_residual, se23_right_jacobian_inverse
 from gnss_ins.factors.problem import Problem, build_problem
 from gnss_ins.factors.residuals import preintegration_bias
 from gnss_ins.io.load import load_recording

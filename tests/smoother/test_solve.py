@@ -230,18 +230,14 @@ def test_an_undetermined_unknown_is_named_not_raised() -> None:
     np.testing.assert_array_equal(bad, expect)
 
 
-def test_tightly_chained_unknowns_are_determined() -> None:
-    """Unknowns tied to their neighbours to 1e-5 and each known to 1 alone (as the positions
-    of dense states are by the IMU and the fixes): their VIF is large (1.6e8 inside the
-    chain, above the old rule's 1e8) but they are determined: none undetermined, the σ that
-    of the dense inverse."""
-    n, s = 120, 15
-    e0 = np.eye(s)[0]
-    alone = np.broadcast_to(np.eye(s), (n, s, s)).copy()  # every unknown known to 1 alone
-    chain = -e0[None, None, :] / 1e-5 * np.ones((n - 1, 1, 1))
-    layout = Layout(n, s, 1)
+def _chain_rows(alone: np.ndarray) -> tuple[Layout, list[RowBlock]]:
+    """120 states of 15 unknowns: ``alone`` (n, k, 15) each state's own rows, the first
+    unknown of each state tied to the next state's to 1e-5, and one calibration unknown known
+    to 1 (as the positions of dense states are tied by the IMU and known by the fixes)."""
+    n, s = alone.shape[0], alone.shape[2]
+    chain = -np.eye(s)[0][None, None, :] / 1e-5 * np.ones((n - 1, 1, 1))
     rows = [
-        RowBlock("prior", np.arange(n), alone, np.zeros((n, s))),
+        RowBlock("prior", np.arange(n), alone, np.zeros(alone.shape[:2])),
         RowBlock("prior", np.arange(n - 1), chain, np.zeros((n - 1, 1)), A_next=-chain),
         RowBlock(
             "prior",
@@ -251,6 +247,16 @@ def test_tightly_chained_unknowns_are_determined() -> None:
             A_calib=np.ones((1, 1, 1)),
         ),
     ]
+    return Layout(n, s, 1), rows
+
+
+def test_tightly_chained_unknowns_are_determined() -> None:
+    """Unknowns tied to their neighbours to 1e-5 and each known to 1 alone (as the positions
+    of dense states are by the IMU and the fixes): their VIF is large (1.6e8 inside the
+    chain, above the old rule's 1e8) but they are determined: none undetermined, the σ that
+    of the dense inverse."""
+    n, s = 120, 15
+    layout, rows = _chain_rows(np.broadcast_to(np.eye(s), (n, s, s)).copy())
     normal = Normal.of(layout, rows)
     fac, ridge = S.undamped_factor(normal)
     cov = ridged_covariance(normal, fac, ridge)
@@ -263,28 +269,13 @@ def test_tightly_chained_unknowns_are_determined() -> None:
 
 
 def test_a_weak_chain_beside_an_undetermined_unknown() -> None:
-    """The chain above, but each unknown known to 0.01 alone (its curvature ~50× the
-    smallest ridge), beside a column nothing touches (the system singular: a ridge): the
-    untouched unknowns are undetermined, the chain's are not, though the ridge moves their
-    variance by 2 % (measured)."""
+    """The chain above beside a column nothing touches (the last of each state: the system
+    singular, so the marginals need a ridge): the untouched unknowns are undetermined, the
+    chain's are not, though the ridge moves their variance by 2 % (measured)."""
     n, s = 120, 15
-    e0 = np.eye(s)[0]
     alone = np.zeros((n, s - 1, s))
-    alone[:, :, : s - 1] = np.eye(s - 1)
-    alone[:, 0, 0] = 1.0  # the chained unknown: known to 1 alone
-    chain = -e0[None, None, :] / 1e-5 * np.ones((n - 1, 1, 1))
-    layout = Layout(n, s, 1)
-    rows = [
-        RowBlock("prior", np.arange(n), alone, np.zeros((n, s - 1))),
-        RowBlock("prior", np.arange(n - 1), chain, np.zeros((n - 1, 1)), A_next=-chain),
-        RowBlock(
-            "prior",
-            np.zeros(1, np.intp),
-            np.zeros((1, 1, s)),
-            np.ones((1, 1)),
-            A_calib=np.ones((1, 1, 1)),
-        ),
-    ]
+    alone[:, :, : s - 1] = np.eye(s - 1)  # every unknown but the last known to 1 alone
+    layout, rows = _chain_rows(alone)
     normal = Normal.of(layout, rows)
     fac, ridge = S.undamped_factor(normal)
     cov = ridged_covariance(normal, fac, ridge)
