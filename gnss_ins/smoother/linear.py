@@ -28,8 +28,13 @@ and, at λ = 0, gives the marginal covariances (:meth:`Factor.covariance`):
 * the diagonal blocks Z_k of T̃⁻¹ by the block Takahashi recursion on the Cholesky factor
   L (blocks L_kk, L_{k+1,k}): with W_k = L_kk⁻¹, P_k = W_kᵀW_k, M_k = W_kᵀ L_{k+1,k}ᵀ,
   Z_{n−1} = P_{n−1}, Z_k = P_k + M_k Z_{k+1} M_kᵀ (Takahashi, Fagan & Chen 1973; the
-  Rauch-Tung-Striebel smoother in information form);
-* the border: with Y = T̃⁻¹B̃, Σ̃_kk = Z_k + Y_k S⁻¹ Y_kᵀ, Σ̃_kc = −Y_k S⁻¹, Σ̃_cc = S⁻¹.
+  Rauch-Tung-Striebel smoother in information form), and those of consecutive states,
+  (T̃⁻¹)_{k,k+1} = −M_k Z_{k+1} (from T̃⁻¹L = L⁻ᵀ, upper triangular);
+* the border: with Y = T̃⁻¹B̃, Σ̃_kk = Z_k + Y_k S⁻¹ Y_kᵀ, Σ̃_{k,k+1} = (T̃⁻¹)_{k,k+1} +
+  Y_k S⁻¹ Y_{k+1}ᵀ, Σ̃_kc = −Y_k S⁻¹, Σ̃_cc = S⁻¹.
+
+These are the blocks of Σ that any row's aᵢᵀ Σ aᵢ meets, so tr H over any of the rows is
+exact (:meth:`Covariance.hat_trace`; the redundancy of :mod:`gnss_ins.smoother.noise_auto`).
 
 In the scaled system (Ñ⁻¹)_jj is the variance inflation factor of unknown j, 1/(1 − R_j²)
 with R_j the multiple correlation of its column with all the others. A large VIF alone is
@@ -75,6 +80,7 @@ MARGINAL_RIDGES = (0.0, 1.0e-12, 1.0e-10)
 RIDGE_SHARE = 0.5  # a variance more than this share the ridge's is undetermined
 UNDETERMINED_VIF = 1.0e12  # without a ridge: (Ñ⁻¹)_jj above this is rounding's
 BLOCK_RHS = 32  # from this many right-hand sides on, the triangular solves go block by block
+TRACE_CHUNK = 2048  # row instances per product of Covariance.hat_trace (bounds its temporaries)
 
 
 class SingularError(Exception):
@@ -508,16 +514,19 @@ class Factor:
             for k in range(n - 2, -1, -1):
                 Mk = M[k]
                 Z[k] = P[k] + Mk @ Z[k + 1] @ Mk.T
+        Z_next = -(M @ Z[1:])  # (T̃⁻¹)_{k,k+1} = −M_k Z_{k+1} (module docstring)
         S_inv = sl.cho_solve(self.S_cho, np.eye(c), check_finite=False)
         Yk = self._backward(self.F).reshape(n, s, c)  # Y = T̃⁻¹B̃
         YS = Yk @ S_inv
         Z += YS @ np.swapaxes(Yk, 1, 2)
+        Z_next += YS[:-1] @ np.swapaxes(Yk[1:], 1, 2)
         ds = self.d[: L.n_state].reshape(n, s)
         dc = self.d[L.n_state :]
         vif = np.r_[np.diagonal(Z, axis1=1, axis2=2).reshape(-1), np.diag(S_inv)]
         return Covariance(
             layout=L,
             state=Z / (ds[:, :, None] * ds[:, None, :]),
+            state_next=Z_next / (ds[:-1, :, None] * ds[1:, None, :]),
             state_calib=-YS / (ds[:, :, None] * dc[None, None, :]),
             calib=S_inv / np.outer(dc, dc),
             vif=vif,
@@ -526,16 +535,46 @@ class Factor:
 
 @dataclass(frozen=True)
 class Covariance:
-    """Marginal covariances: per state (n, s, s), state–calibration (n, s, c), calibration
-    (c, c), and every unknown's variance inflation factor (module docstring)."""
+    """Marginal covariances: per state (n, s, s), of consecutive states (n − 1, s, s: state
+    k against k + 1), state–calibration (n, s, c), calibration (c, c), and every unknown's
+    variance inflation factor (module docstring)."""
 
     layout: Layout
     state: FloatArray
+    state_next: FloatArray
     state_calib: FloatArray
     calib: FloatArray
     vif: FloatArray  # (n s + c,)
     # the ridge's share of each variance (module docstring; None: no ridge was needed)
     ridge_share: FloatArray | None = None
+
+    def hat_trace(self, blocks: list[RowBlock]) -> float:
+        """Σ aᵢᵀ Σ aᵢ over the rows aᵢ of ``blocks`` (rows of the system Σ is the inverse of:
+        tr H over them, :mod:`gnss_ins.smoother.redundancy`, exactly). A row touches a
+        state, the next and the border, whose blocks of Σ are all here; instances are taken
+        :data:`TRACE_CHUNK` at a time (their blocks of Σ gathered)."""
+        s, c = self.layout.s, self.layout.c
+        total = 0.0
+        for blk in blocks:
+            cs = blk.columns(s)
+            cc = blk.calib_columns(c)
+            for lo in range(0, len(blk.state), TRACE_CHUNK):
+                part = slice(lo, lo + TRACE_CHUNK)
+                st = blk.state[part]
+                A = blk.A[part]
+                total += np.sum((A @ self.state[st][:, cs, cs]) * A)
+                An = None if blk.A_next is None else blk.A_next[part]
+                if An is not None:
+                    total += 2.0 * np.sum((A @ self.state_next[st][:, cs, cs]) * An)
+                    total += np.sum((An @ self.state[st + 1][:, cs, cs]) * An)
+                if blk.A_calib is None:
+                    continue
+                Ac = blk.A_calib[part]
+                total += 2.0 * np.sum((A @ self.state_calib[st][:, cs][:, :, cc]) * Ac)
+                if An is not None:
+                    total += 2.0 * np.sum((An @ self.state_calib[st + 1][:, cs][:, :, cc]) * Ac)
+                total += np.sum((Ac @ self.calib[np.ix_(cc, cc)]) * Ac)
+        return float(total)
 
     @property
     def undetermined(self) -> NDArray[np.bool_]:

@@ -245,10 +245,14 @@ def system_moments(
     draws: int = DRAWS,
     seed: int = SEED,
     solve: Callable[[FloatArray], FloatArray] | None = None,
+    traces: Mapping[str, float] | None = None,
 ) -> dict[str, GroupMoments]:
     """:class:`GroupMoments` of every group with rows, from one factorisation (``solve``:
     the solve's own, :class:`~gnss_ins.smoother.redundancy.HatSolver`); the lag sums run
-    over :data:`WINDOW_S` of the drive's ``duration_s`` (None: one lag)."""
+    over :data:`WINDOW_S` of the drive's ``duration_s`` (None: one lag). ``traces``: a
+    group's tr H_gg exactly (from the solve's covariance,
+    :meth:`~gnss_ins.smoother.solve.FinalSystem.group_traces`), else
+    Hutchinson's estimate from probes solved with the draws."""
     hat = HatSolver(system, solve)
     rng = np.random.default_rng(seed)
     m = system.A.shape[0]
@@ -267,7 +271,8 @@ def system_moments(
         # AR(1) errors in g for each ρ and the trace probes (on g's rows), white errors
         # elsewhere (zero on g's rows): H of all of them in one solve, read on g's rows.
         # (written into one array: a group's columns are the largest arrays of the drive)
-        Z = hat.probes(rows, seed=seed)[rows]
+        exact = None if traces is None else traces.get(g)
+        Z = hat.probes(rows, seed=seed)[rows] if exact is None else np.zeros((len(rows), 0))
         arZ = np.empty((len(rows), K * draws + Z.shape[1]))
         for j, rho in enumerate(RHO_GRID):
             arZ[:, j * draws : (j + 1) * draws] = ar1_draws(lengths, rho, draws, rng)
@@ -283,10 +288,11 @@ def system_moments(
         local = np.split(np.arange(len(rows)), np.cumsum(lengths)[:-1])  # the series in R
         k0, k1 = lag_sums(R, local, lags)
         k0, k1 = k0.reshape(K + 1, draws).mean(axis=1), k1.reshape(K + 1, draws).mean(axis=1)
-        local_rows = np.arange(len(rows))
+        if exact is None:
+            exact = hat.trace_of(np.arange(len(rows)), Z, H_arZ[:, K * draws :])[0]
         out[g] = GroupMoments(
             len(rows),
-            len(rows) - hat.trace_of(local_rows, Z, H_arZ[:, K * draws :])[0],
+            len(rows) - exact,
             float(c0),
             float(c1),
             np.array(RHO_GRID),
@@ -661,9 +667,15 @@ def auto_noise(
         if tau_s is not None:
             now += f", τ {tau_s:.3g} s"
         say(f"noise auto, round {rounds}: solved at {now} ({sol.iterations} iterations)")
-        system, factor = fitted_system(pb, c, sol)
+        system, final = fitted_system(pb, c, sol)
         duration = float(pb.t_s[-1] - pb.t_s[0])
-        moments = system_moments(system, estimated, duration, solve=factor.solve)
+        moments = system_moments(
+            system,
+            estimated,
+            duration,
+            solve=final.marginals.factor.solve,
+            traces=final.group_traces(),
+        )
         if tau_s is None:
             return RoundFit(moments)
         assert sol.system is not None  # kept: keep_system

@@ -131,11 +131,20 @@ ABSURD_ACCEL_MPS2 = 200.0
 
 @dataclass(frozen=True)
 class FinalSystem:
-    """The solve's linear system at its solution and the one undamped factorisation."""
+    """The solve's linear system at its solution, its one undamped factorisation and the
+    covariance blocks that gives (``marginals``)."""
 
     layout: Layout
     rows: list[RowBlock]
-    factor: Factor
+    marginals: Marginals
+
+    def group_traces(self) -> dict[str, float]:
+        """tr H_gg of every factor group's rows from the covariance
+        (:meth:`~gnss_ins.smoother.linear.Covariance.hat_trace`): exactly what the
+        Hutchinson probes of :mod:`gnss_ins.smoother.redundancy` estimate."""
+        cov = self.marginals.covariance
+        names = dict.fromkeys(blk.group for blk in self.rows)
+        return {g: cov.hat_trace([b for b in self.rows if b.group == g]) for g in names}
 
 
 @dataclass
@@ -888,16 +897,20 @@ def labelled_system(rows: list[RowBlock], layout: Layout) -> LabelledSystem:
     )
 
 
-def fitted_system(pb: Problem, cfg: SmootherConfig, sol: Solution) -> tuple[LabelledSystem, Factor]:
+def fitted_system(
+    pb: Problem, cfg: SmootherConfig, sol: Solution
+) -> tuple[LabelledSystem, FinalSystem]:
     """The whitened linear system at the solution, every row labelled by its factor group
-    and series (:mod:`gnss_ins.smoother.redundancy`), and its undamped factorisation: the
-    solve's own when it kept them (``keep_system``), else linearised and factored here."""
-    if sol.system is not None:
-        return labelled_system(sol.system.rows, sol.system.layout), sol.system.factor
-    graph = DriveGraph(pb, cfg, sol.point)
-    it = graph.at(sol.point, sol.fix_used, jacobians=True)
-    _, normal = graph.normal(it)
-    return labelled_system(normal.rows, graph.layout), factor_at_solution(graph, normal)[0]
+    and series (:mod:`gnss_ins.smoother.redundancy`), and its rows with their undamped
+    factorisation and covariance: the solve's own when it kept them (``keep_system``), else
+    linearised and factored here."""
+    final = sol.system
+    if final is None:
+        graph = DriveGraph(pb, cfg, sol.point)
+        it = graph.at(sol.point, sol.fix_used, jacobians=True)
+        _, normal = graph.normal(it)
+        final = FinalSystem(graph.layout, normal.rows, marginals_of(graph, normal))
+    return labelled_system(final.rows, final.layout), final
 
 
 # ---------------------------------------------------------------------------------------
@@ -938,8 +951,7 @@ def solve(
         unc = marginal_sigmas(graph, final, marg)
         timings["marginals_s"] = time.perf_counter() - t
     if keep_system:
-        fac = marg.factor if marg is not None else factor_at_solution(graph, lm.normal)[0]
-        kept = FinalSystem(graph.layout, lm.normal.rows, fac)
+        kept = FinalSystem(graph.layout, lm.normal.rows, marg or marginals_of(graph, lm.normal))
     pt = final.point
     return Solution(
         R=pt.R,

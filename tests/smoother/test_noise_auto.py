@@ -225,16 +225,20 @@ def test_hat_traces_match_the_exact_hat_matrix(tmp_path: Path) -> None:
     write_simulation(simulate(resolve_sim_config("city", duration_s=120.0, seed=4)), tmp_path)
     cfg = SmootherConfig()
     pb = build_problem(load_recording([tmp_path / "drive.bag"]), cfg, declination_deg=0.0)
-    system, factor = fitted_system(pb, cfg, solve(pb, cfg))
+    system, final = fitted_system(pb, cfg, solve(pb, cfg))
     m, p = system.A.shape
     assert len(system.group) == m and np.all(system.group >= 0)
-    hat = HatSolver(system, factor.solve)  # the solve's own factorisation
+    hat = HatSolver(system, final.marginals.factor.solve)  # the solve's own factorisation
     own = HatSolver(system)  # SuperLU on AᵀA: the same projection
     Z = hat.probes(system.rows_of("nhc"), probes=4)
     np.testing.assert_allclose(hat.apply(Z), own.apply(Z), rtol=1e-6, atol=1e-8)
     q, _ = np.linalg.qr(system.A.toarray())
     leverage = np.sum(q * q, axis=1)  # diag(H), exactly
     assert leverage.sum() == pytest.approx(p, rel=1e-9)  # a projection on p unknowns
+    exact = final.group_traces()  # from the covariance blocks: the same traces (4e-12)
+    assert set(exact) == {ROW_GROUPS[i] for i in np.unique(system.group)}
+    for g in exact:
+        assert exact[g] == pytest.approx(leverage[system.rows_of(g)].sum(), rel=1e-10, abs=1e-12), g
     for g in ROW_GROUPS:
         rows = system.rows_of(g)
         if len(rows) < 10:

@@ -169,6 +169,11 @@ def test_the_normal_equations_are_the_rows_products(problem: Problem) -> None:
     for k in (0, 17, graph.n - 1):
         block = inv[k * s : (k + 1) * s, k * s : (k + 1) * s]
         np.testing.assert_allclose(cov.state[k], block, rtol=1e-5, atol=1e-6 * np.abs(block).max())
+        if k + 1 < graph.n:  # state k against k + 1
+            block = inv[k * s : (k + 1) * s, (k + 1) * s : (k + 2) * s]
+            np.testing.assert_allclose(
+                cov.state_next[k], block, rtol=1e-5, atol=1e-6 * np.abs(block).max()
+            )
         np.testing.assert_allclose(
             # measured 7e-6 at E_z × arm z: a pair only whose sum is seen (condition ~1e10);
             # 6.6e-5 at b_a,z × arm z (3e-7, 6 % of the block's largest): the z scale and
@@ -181,6 +186,11 @@ def test_the_normal_equations_are_the_rows_products(problem: Problem) -> None:
     np.testing.assert_allclose(
         np.diag(cov.calib), np.diag(inv[ns:, ns:]), rtol=3e-5
     )  # arm z: 1.6e-5
+    # Σ aᵢᵀΣaᵢ over some of the rows: the trace of the inverse against their AᵀA (3e-11)
+    some = [blk for blk in normal.rows if blk.group in ("nhc", "mag")]
+    A_some, _ = sparse_rows(graph.layout, some)
+    want = float(np.sum(inv * (A_some.T @ A_some).toarray()))
+    assert cov.hat_trace(some) == pytest.approx(want, rel=1e-10)
     # off the diagonal in units of the σ products (correlations): 1.4e-4 relative at
     # entries of 1e-9..4e-8, 4e-6 of their σ products (the scale with bias and arm)
     sd = np.sqrt(np.diag(inv[ns:, ns:]))
