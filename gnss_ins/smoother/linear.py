@@ -287,6 +287,21 @@ class Normal:
             [*self.rows, *other.rows],
         )
 
+    def replaced(self, old: RowBlock, new: RowBlock) -> Normal:
+        """The normal equations with the rows ``old`` (one of :attr:`rows`) in place of
+        ``new`` (on the same unknowns): ``old``'s sums taken off, ``new``'s added."""
+        a, b = Normal.of(self.layout, [old]), Normal.of(self.layout, [new])
+        return Normal(
+            self.layout,
+            self.T_diag + (b.T_diag - a.T_diag),
+            self.T_next + (b.T_next - a.T_next),
+            self.B + (b.B - a.B),
+            self.Dc + (b.Dc - a.Dc),
+            self.g + (b.g - a.g),
+            self.half_bb + (b.half_bb - a.half_bb),
+            [new if blk is old else blk for blk in self.rows],
+        )
+
     def diagonal(self) -> FloatArray:
         out: FloatArray = np.r_[
             np.diagonal(self.T_diag, axis1=1, axis2=2).reshape(-1), np.diag(self.Dc)

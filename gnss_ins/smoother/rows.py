@@ -14,7 +14,17 @@ a :class:`Point` (every variable of the drive as arrays) each factor of
   ρ(s) = ½k² log(1 + (s/k)²).
 
 Robust factors enter the linear system as iteratively reweighted rows: √w·J, −√w·r with
-w = ρ'(s)/s, so the rows' gradient Jᵀ w r is the robust cost's gradient exactly.
+w = ρ'(s)/s, so the rows' gradient Jᵀ w r is the robust cost's gradient exactly. Near the
+minimum the solve may ask for the magnetometer's rows with the Cauchy loss's own curvature
+instead (``curvature``): c = max(ρ''(s), :data:`CURVATURE_FLOOR`·w) in place of w, the
+residual scaled to w/√c so the gradient stays exact. Reweighted rows overstate the
+curvature of every residual in the loss's tails (where ρ'' < w), and the solve then creeps:
+drive1's cold solve took 24 iterations, 5 with the loss made quadratic, 14 with this from
+the point the cost falls by less than :data:`~gnss_ins.smoother.solve.CURVATURE_FROM` an
+iteration (the simulated drives unchanged); from the start it cost the simulated drives
+twice the iterations (their large first residuals). The floor keeps the model convex.
+The same rows reweighted are made beside them (:attr:`Evaluation.swaps`): the marginals,
+the gross-error tests and the redundancy read the reweighted system, as without.
 
 Rows carry the layout of :mod:`gnss_ins.smoother.linear`: the state's pose (6), velocity
 (3), bias (6) and GNSS error (3, when modelled) in the state's block, the calibration (N_CALIB)
@@ -23,7 +33,7 @@ in its own.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 
 import numpy as np
 from numpy.typing import NDArray
@@ -76,6 +86,11 @@ class Evaluation:
     gnss_weight: FloatArray  # (N,) robust weight of each state's fix (1: full; 1 where none)
     # the whitened rows (:mod:`gnss_ins.smoother.linear`); empty when evaluated for the cost
     blocks: list[RowBlock]
+    # (block of ``blocks`` with the loss's curvature, the same rows reweighted): ``curvature``
+    swaps: list[tuple[RowBlock, RowBlock]] = field(default_factory=list)
+
+
+CURVATURE_FLOOR = 0.25  # of the reweighted curvature w, where the loss's own is below it
 
 
 def huber(s: FloatArray, k: float) -> tuple[FloatArray, FloatArray]:
@@ -125,11 +140,26 @@ class _RowCollector:
         blocks: list[tuple[slice, FloatArray]],
         b: FloatArray,
         calib: FloatArray | None = None,
-    ) -> None:
+    ) -> RowBlock | None:
         """m rows of factor ``kind`` per state for the states ``idx``: (state columns, J
-        (n, m, width)), b (n, m); ``calib`` (n, m, N_CALIB) the calibration's block."""
+        (n, m, width)), b (n, m); ``calib`` (n, m, N_CALIB) the calibration's block. The
+        block made (None without Jacobians) is kept, and returned."""
+        blk = self.block(kind, idx, blocks, b, calib)
+        if blk is not None:
+            self.blocks.append(blk)
+        return blk
+
+    def block(
+        self,
+        kind: str,
+        idx: IntArray,
+        blocks: list[tuple[slice, FloatArray]],
+        b: FloatArray,
+        calib: FloatArray | None = None,
+    ) -> RowBlock | None:
+        """:meth:`add`'s block, not kept."""
         if not self.jacobians:
-            return
+            return None
         n, m = b.shape
         lo = min(cols.start for cols, _ in blocks)
         hi = max(cols.stop for cols, _ in blocks)
@@ -138,16 +168,14 @@ class _RowCollector:
             A[:, :, cols.start - lo : cols.stop - lo] = J
         order = np.argsort(idx, kind="stable")
         A_calib, calib_cols = (None, None) if calib is None else narrowed(calib[order])
-        self.blocks.append(
-            RowBlock(
-                kind,
-                idx[order],
-                A[order],
-                b[order],
-                A_calib=A_calib,
-                cols=slice(lo, hi),
-                calib_cols=calib_cols,
-            )
+        return RowBlock(
+            kind,
+            idx[order],
+            A[order],
+            b[order],
+            A_calib=A_calib,
+            cols=slice(lo, hi),
+            calib_cols=calib_cols,
         )
 
 
@@ -160,6 +188,7 @@ def evaluate(
     correlated: bool,
     sub_increments: Increments | None = None,
     jacobians: bool = True,
+    curvature: bool = False,
 ) -> Evaluation:
     """The project's factors at ``point`` with the fixes ``fix_used`` (see module docstring).
 
@@ -167,12 +196,14 @@ def evaluate(
     ``sub_increments``: the IMU increments to the non-holonomic sub-samples at the point's
     biases (:func:`gnss_ins.factors.dense.corrected`); None integrates them here.
     ``jacobians``: False gives the cost alone (no rows), for a trial point.
+    ``curvature``: the magnetometer's rows with the loss's curvature (module docstring).
     """
     R, p, v, bias, c = point.R, point.p, point.v, point.bias, point.calib
     n = len(pb.t_s)
     costs: dict[str, float] = {}
     gnss_weight = np.ones(n)
     out = _RowCollector(18 if correlated else 15, jacobians)
+    swaps: list[tuple[RowBlock, RowBlock]] = []
 
     gi = np.flatnonzero(fix_used)
     if gi.size:
@@ -253,19 +284,48 @@ def evaluate(
                 out.add("nhc", idx, blocks, -rw, Jc * scale_nhc)
 
     if cfg.mag.enabled:
-        mi = np.flatnonzero(np.all(np.isfinite(pb.mag_t), axis=1))
-        if mi.size:
-            A_inv: FloatArray = np.linalg.inv(pb.mag_model.soft_iron).astype(np.float64)
-            r, Jp, Jc = mag_heading_residual(
-                R[mi], pb.mag_t[mi], A_inv, pb.mag_model.hard_iron_t, pb.declination_rad, c
-            )
-            sigma_deg = pb.mag_model.sigma_deg
-            sigma_mag = float(np.radians(sigma_deg if sigma_deg is not None else cfg.mag.sigma_deg))
-            rw = r / sigma_mag
-            cost, w = cauchy(rw, cfg.mag.cauchy_k)
-            costs["mag"] = float(np.sum(cost))
-            scale_mag = (np.sqrt(w) / sigma_mag)[:, None, None]
-            out.add(
-                "mag", mi, [(POSE, Jp * scale_mag)], -(rw * np.sqrt(w))[:, None], Jc * scale_mag
-            )
-    return Evaluation(float(sum(costs.values())), costs, gnss_weight, out.blocks)
+        costs["mag"] = _mag_rows(pb, cfg, R, c, out, swaps, curvature=curvature)
+    return Evaluation(float(sum(costs.values())), costs, gnss_weight, out.blocks, swaps)
+
+
+def _mag_rows(
+    pb: Problem,
+    cfg: SmootherConfig,
+    R: FloatArray,
+    c: FloatArray,
+    out: _RowCollector,
+    swaps: list[tuple[RowBlock, RowBlock]],
+    *,
+    curvature: bool,
+) -> float:
+    """The magnetometer heading factors' Cauchy cost, their rows added to ``out`` (with
+    ``curvature`` the loss's, their reweighted form in ``swaps``: module docstring)."""
+    mi = np.flatnonzero(np.all(np.isfinite(pb.mag_t), axis=1))
+    if not mi.size:
+        return 0.0
+    A_inv: FloatArray = np.linalg.inv(pb.mag_model.soft_iron).astype(np.float64)
+    r, Jp, Jc = mag_heading_residual(
+        R[mi], pb.mag_t[mi], A_inv, pb.mag_model.hard_iron_t, pb.declination_rad, c
+    )
+    sigma_deg = pb.mag_model.sigma_deg
+    sigma_mag = float(np.radians(sigma_deg if sigma_deg is not None else cfg.mag.sigma_deg))
+    rw = r / sigma_mag
+    cost, w = cauchy(rw, cfg.mag.cauchy_k)
+
+    def rows(curv: FloatArray | None) -> RowBlock | None:
+        """The rows reweighted (None), or with curvature ``curv`` instead of w."""
+        root = np.sqrt(w if curv is None else curv)
+        scale = (root / sigma_mag)[:, None, None]
+        b = -(rw * root if curv is None else rw * w / root)[:, None]
+        return out.block("mag", mi, [(POSE, Jp * scale)], b, Jc * scale)
+
+    plain = rows(None)  # None: the cost alone
+    if plain is not None and curvature:  # ρ'' of ½k² log(1 + q), q = (r/k)²: (1 − q)/(1 + q)²
+        q = (rw / cfg.mag.cauchy_k) ** 2
+        used = rows(np.maximum((1.0 - q) / (1.0 + q) ** 2, CURVATURE_FLOOR * w))
+        assert used is not None
+        out.blocks.append(used)
+        swaps.append((used, plain))
+    elif plain is not None:
+        out.blocks.append(plain)
+    return float(np.sum(cost))

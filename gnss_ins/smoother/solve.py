@@ -123,6 +123,10 @@ STALLED = "stalled: no step lowers the cost even at lambda_max"
 STOP_REASONS = (CONVERGED_COST, CONVERGED_STEP, CONVERGED_GRADIENT, ITERATION_LIMIT, STALLED)
 
 MAX_GROSS_CHECKS = 4  # gross-error tests per solve (the last one that changes nothing ends it)
+# From an accepted step that lowers the cost by less than this (relative) on, the solve's
+# magnetometer rows carry the Cauchy loss's own curvature (gnss_ins.smoother.rows); the
+# marginals, the gross-error tests and the system kept are made from the reweighted rows.
+CURVATURE_FROM = 0.1
 
 # A mean acceleration between two states above this (m/s², ~20 g) names absurd IMU samples
 # as the likely cause of a singular system.
@@ -328,6 +332,7 @@ class DriveGraph:
         self.bias_prior_mean = np.r_[np.zeros(3), pb.init_gyro_bias]
         self.calib_sqrt_info = _unit_sqrt(pb.calib_prior_information)
         self.zupt = np.flatnonzero(pb.stationary) if cfg.zupt.enabled else np.zeros(0, np.intp)
+        self.curvature = False  # the magnetometer rows with the loss's curvature (rows.py)
 
     # -- evaluation -------------------------------------------------------------------
     def sub_increments(self, point: Point) -> Increments | None:
@@ -373,7 +378,8 @@ class DriveGraph:
         jacobians: bool = False,
     ) -> Iterate:
         """Evaluate everything at a point with the fixes ``fix_used``; the project's rows
-        only with ``jacobians``."""
+        only with ``jacobians`` (the magnetometer's with the loss's curvature once the solve
+        has switched :attr:`curvature` on)."""
         ev = evaluate(
             self.problem,
             self.cfg,
@@ -382,6 +388,7 @@ class DriveGraph:
             correlated=self.correlated,
             sub_increments=self.sub_increments(point),
             jacobians=jacobians,
+            curvature=self.curvature,
         )
         imu = 0.5 * float(np.sum(self.imu_rows(point).r ** 2)) if self.n > 1 else 0.0
         prior = float(self.pose_prior.error(self.first_pose(point)))
@@ -482,6 +489,14 @@ class DriveGraph:
     def normal(self, it: Iterate) -> tuple[Iterate, Normal]:
         it, rows = self.linearize(it)
         return it, Normal.of(self.layout, rows)
+
+    def reweighted(self, it: Iterate, normal: Normal) -> Normal:
+        """``normal`` (at ``it``) as the reweighted rows make it: itself, or with the
+        blocks that carried the loss's curvature swapped for their reweighted rows
+        (:attr:`~gnss_ins.smoother.rows.Evaluation.swaps`)."""
+        for used, plain in it.evaluation.swaps:
+            normal = normal.replaced(used, plain)
+        return normal
 
     def retract(self, it: Iterate, delta: FloatArray, fix_used: BoolArray) -> Iterate:
         """The point ``it`` moved by the tangent step ``delta`` (layout order): GTSAM's
@@ -761,6 +776,7 @@ def levenberg_marquardt(
     settle_pending = checks_left > 0
     readmitted = 0
     marg: Marginals | None = None
+    checked: Normal | None = None  # the reweighted system marg was made from
     it = 0
     stop: str | None = ITERATION_LIMIT
 
@@ -776,8 +792,10 @@ def levenberg_marquardt(
             rel = (current.cost - trial.cost) / max(current.cost, 1e-300)
             step = float(np.max(np.abs(delta * normal.scale())))
             del current, normal  # the old rows and factors: not held while the new are made
+            if rel < CURVATURE_FROM and graph.cfg.mag.enabled:
+                graph.curvature = True  # near the minimum: the loss's own curvature
             current, normal = graph.normal(trial)
-            marg = None
+            marg = checked = None
             # a model that predicted the decrease well (gain ratio > 0.75): λ falls faster
             down = s.lambda_factor ** (2 if gain > 0.75 else 1)
             lam = max(lam / down, s.lambda_min)
@@ -800,7 +818,8 @@ def levenberg_marquardt(
         if checks_left:
             checks_left -= 1
             settle_pending = False
-            marg = marginals_of(graph, normal)
+            checked = graph.reweighted(current, normal)
+            marg = marginals_of(graph, checked)
             new_rejected = candidates & gross_error_test(graph, current, marg.covariance)
             if not np.array_equal(new_rejected, rejected):
                 back, out = rejected & ~new_rejected, new_rejected & ~rejected
@@ -808,14 +827,14 @@ def levenberg_marquardt(
                 rejected = new_rejected
                 used = candidates & ~rejected
                 again = graph.at(current.point, used)
-                del current, normal, marg
+                del current, normal, marg, checked
                 current, normal = graph.normal(again)
                 history[-1]["cost_after_rejection"] = current.cost
                 say(
                     f"{_rejection_line(int(out.sum()), int(back.sum()), gcfg)}: the cost with "
                     f"the fixes used now {current.cost:.6g} (the next decrease is from it)"
                 )
-                lam, marg = max(lam, s.initial_lambda * 1e-3), None
+                lam, marg, checked = max(lam, s.initial_lambda * 1e-3), None, None
                 continue
         if stop is None:
             continue  # the settle test changed nothing: iterate on
@@ -823,7 +842,10 @@ def levenberg_marquardt(
     assert stop is not None
     if stop not in (CONVERGED_COST, CONVERGED_STEP):
         say(f"iteration {it}: {stop}")
-    return LmResult(current, normal, it, stop, used, rejected, history, marg, readmitted)
+    # the system the marginals and the redundancy read: the reweighted rows' (the last
+    # gross-error test's when it was at this point)
+    final = checked if checked is not None else graph.reweighted(current, normal)
+    return LmResult(current, final, it, stop, used, rejected, history, marg, readmitted)
 
 
 def _rejection_line(out: int, back: int, g: GnssFactorConfig) -> str:

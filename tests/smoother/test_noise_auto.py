@@ -235,10 +235,12 @@ def test_hat_traces_match_the_exact_hat_matrix(tmp_path: Path) -> None:
     q, _ = np.linalg.qr(system.A.toarray())
     leverage = np.sum(q * q, axis=1)  # diag(H), exactly
     assert leverage.sum() == pytest.approx(p, rel=1e-9)  # a projection on p unknowns
-    exact = final.group_traces()  # from the covariance blocks: the same traces (4e-12)
+    # from the covariance blocks: the same traces (measured 4e-12 relative for the IMU,
+    # 2.3e-10 for the priors: the calibration's, condition ~1e10)
+    exact = final.group_traces()
     assert set(exact) == {ROW_GROUPS[i] for i in np.unique(system.group)}
     for g in exact:
-        assert exact[g] == pytest.approx(leverage[system.rows_of(g)].sum(), rel=1e-10, abs=1e-12), g
+        assert exact[g] == pytest.approx(leverage[system.rows_of(g)].sum(), rel=1e-9), g
     for g in ROW_GROUPS:
         rows = system.rows_of(g)
         if len(rows) < 10:

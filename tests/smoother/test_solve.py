@@ -121,18 +121,28 @@ def test_gradient_equals_finite_difference_of_the_cost(problem: Problem) -> None
     """At the initial point and at the converged one, for every kind of variable: the
     assembled linear system's gradient is the derivative of the total cost (GTSAM's factors,
     the numpy priors and chain, and the project's robust rows together). Measured worst:
-    0.36 of the bound initially; converged, where every gradient is ~1e-6 of the initial
-    one, 0.57 of a bound with a 5e-8 floor (velocity: 4.612e-6 vs 4.651e-6); without the
-    GNSS rows' velocity and bias blocks the converged velocity gradient is 5e-5 against a
-    true 0.07 (350 times)."""
+    0.36 of the bound initially; converged (11 iterations, the magnetometer's rows with the
+    loss's curvature from the 5th: :data:`~gnss_ins.smoother.solve.CURVATURE_FROM`), where
+    the gradients are 1e-8-1e-3 of the initial ones, 0.005 of a bound with a 5e-8 floor;
+    without the GNSS rows' velocity and bias blocks the converged velocity gradient was
+    5e-5 against a true 0.07 (350 times; measured before the curvature switch)."""
     graph = S.DriveGraph(problem, SIM_CFG)
     start = graph.start_iterate(problem.fix_used)
-    initial = _mismatch(_gradients(graph, start))
+    g0 = _gradients(graph, start)
+    initial = _mismatch(g0)
     assert max(initial.values()) < 1.0, initial
     lm = S.levenberg_marquardt(graph, start, lambda _l: None)
     assert lm.stop_reason.startswith("converged")
-    assert np.abs(_gradients(graph, lm.final)["velocity"][1]) < 1e-3  # at a minimum
-    final = _mismatch(_gradients(graph, lm.final), floor=5e-8)
+    g1 = _gradients(graph, lm.final)
+    # at a minimum: along the velocities the derivative fell ×1e-8 (1.1e-8 of the start's),
+    # and a Gauss-Newton step of the reweighted rows, linearised again there, would gain
+    # 3.2e-7 of the cost (the solver's zero gradient: below gradient_tolerance, 1e-6)
+    assert abs(g1["velocity"][1]) < 1e-7 * abs(g0["velocity"][1])
+    graph.curvature = False
+    _, normal = graph.normal(graph.at(lm.final.point, lm.fix_used, jacobians=True))
+    gain = S._gauss_newton_decrease(normal)
+    assert gain < SIM_CFG.solver.gradient_tolerance * lm.final.cost
+    final = _mismatch(g1, floor=5e-8)
     assert max(final.values()) < 1.0, final
 
 
@@ -196,6 +206,41 @@ def test_the_normal_equations_are_the_rows_products(problem: Problem) -> None:
     sd = np.sqrt(np.diag(inv[ns:, ns:]))
     np.testing.assert_allclose(
         cov.calib / np.outer(sd, sd), inv[ns:, ns:] / np.outer(sd, sd), rtol=0, atol=2e-5
+    )
+
+
+def test_the_curvature_rows_change_the_model_not_the_gradient_nor_the_marginals(
+    problem: Problem,
+) -> None:
+    """Near the minimum the magnetometer's rows carry the Cauchy loss's own curvature
+    (rows.py): the gradient is the reweighted rows' (to rounding), each row's curvature
+    max(ρ'', ¼w) is at most its weight w and below it in the loss's tails (this drive,
+    solved with the declination at 0 instead of −14°, has many there), and the system the
+    solve returns for the marginals is the reweighted rows' — the blocks swapped in the
+    normal equations as if summed from those rows."""
+    graph = S.DriveGraph(problem, SIM_CFG)
+    lm = S.levenberg_marquardt(graph, graph.start_iterate(problem.fix_used), lambda _l: None)
+    assert graph.curvature  # switched on during the solve
+    at = graph.at(lm.final.point, lm.fix_used, jacobians=True)
+    _, curved = graph.normal(at)
+    ((used, plain),) = at.evaluation.swaps
+    assert used.group == plain.group == "mag" and used in curved.rows
+    graph.curvature = False
+    _, reweighted = graph.normal(graph.at(lm.final.point, lm.fix_used, jacobians=True))
+    # the gradient: 1.4e-14 of its largest entry
+    np.testing.assert_allclose(curved.g, reweighted.g, rtol=0, atol=1e-13 * np.abs(curved.g).max())
+    ratio = (used.A[:, 0, :] ** 2).sum(axis=1) / (plain.A[:, 0, :] ** 2).sum(axis=1)  # c / w
+    assert ratio.max() <= 1.0 + 1e-12 and ratio.min() == pytest.approx(0.25)
+    assert np.mean(ratio < 0.99) > 0.5  # many rows in the tails (measured 87 %)
+    swapped = graph.reweighted(at, curved)
+    for name in ("T_diag", "T_next", "B", "Dc", "g"):
+        a, b = getattr(swapped, name), getattr(reweighted, name)
+        # measured: 1e-20 of the largest entry, or less
+        np.testing.assert_allclose(a, b, rtol=0, atol=1e-15 * np.abs(b).max(), err_msg=name)
+    assert swapped.half_bb == pytest.approx(reweighted.half_bb, rel=1e-12)
+    kept = lm.normal  # what the marginals were taken from
+    np.testing.assert_allclose(
+        kept.band(), reweighted.band(), rtol=0, atol=1e-15 * np.abs(reweighted.band()).max()
     )
 
 
