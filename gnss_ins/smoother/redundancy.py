@@ -15,7 +15,10 @@ H is never formed: :class:`HatSolver` applies it to any vectors (one sparse solv
 AᵀA per vector), which is all the estimates need — Hutchinson's trace estimator with
 Rademacher probes z (±1 per row of a group), ``E[zᵀ H z] = tr H_gg``, whose standard
 deviation per probe is at most √(2·tr H_gg) (H is a projection), and the Monte-Carlo
-moments of :mod:`gnss_ins.smoother.noise_auto`.
+moments of :mod:`gnss_ins.smoother.noise_auto`. (With the solve's covariance at hand the
+trace is exact instead, Σ aᵢᵀΣaᵢ over the rows,
+:meth:`gnss_ins.smoother.linear.Covariance.hat_trace`; the probes serve systems given
+without it.)
 
 The system is solved with the solve's own factorisation at the solution (the banded
 Cholesky of :mod:`gnss_ins.smoother.linear`, which also gave the step and the marginals);

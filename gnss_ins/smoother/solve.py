@@ -37,9 +37,13 @@ the units of every unknown — and evaluates the cost alone at the trial point; 
 accepted when the cost drops (λ ÷ 10, not below ``lambda_min``), else λ × 10 until
 ``lambda_max``. The stop is explicit (:data:`STOP_REASONS`): the relative cost decrease,
 the scaled step (max_j |δ_j|·√N_jj: the step's effect on the whitened residuals), a zero
-gradient (the undamped Gauss-Newton step would lower the cost by less than
-``gradient_tolerance`` relative — tested only where the damped model predicts little, so
-a large λ never passes for a zero gradient), the iteration limit, or a stall.
+gradient (the undamped Gauss-Newton step of the reweighted rows would lower the cost by
+less than ``gradient_tolerance`` relative — tested only where the damped model predicts
+little, so a large λ never passes for a zero gradient), the iteration limit, or a stall.
+Near the minimum the magnetometer's rows carry the Cauchy loss's own curvature
+(:data:`CURVATURE_FROM`, :mod:`gnss_ins.smoother.rows`): the steps are taken on that
+model; the zero-gradient test, the gross-error tests, the marginals and the system kept
+read the reweighted rows (one undamped factorisation for all of them, as without).
 
 Gross GNSS errors (cold-start fixes, multipath jumps) are tested inside the loop, once the
 relative decrease falls below ``reject_settle_tolerance`` and at each convergence, by the
@@ -333,6 +337,7 @@ class DriveGraph:
         self.calib_sqrt_info = _unit_sqrt(pb.calib_prior_information)
         self.zupt = np.flatnonzero(pb.stationary) if cfg.zupt.enabled else np.zeros(0, np.intp)
         self.curvature = False  # the magnetometer rows with the loss's curvature (rows.py)
+        self._reweighted: tuple[Normal, Normal] | None = None  # (normal, reweighted)
 
     # -- evaluation -------------------------------------------------------------------
     def sub_increments(self, point: Point) -> Increments | None:
@@ -487,16 +492,23 @@ class DriveGraph:
         return it, rows
 
     def normal(self, it: Iterate) -> tuple[Iterate, Normal]:
+        self._reweighted = None  # (the last one's: not held while the new one is made)
         it, rows = self.linearize(it)
         return it, Normal.of(self.layout, rows)
 
     def reweighted(self, it: Iterate, normal: Normal) -> Normal:
         """``normal`` (at ``it``) as the reweighted rows make it: itself, or with the
         blocks that carried the loss's curvature swapped for their reweighted rows
-        (:attr:`~gnss_ins.smoother.rows.Evaluation.swaps`)."""
-        for used, plain in it.evaluation.swaps:
-            normal = normal.replaced(used, plain)
-        return normal
+        (:attr:`~gnss_ins.smoother.rows.Evaluation.swaps`); made once per linearisation
+        (the zero-gradient test and the marginals share it and its undamped factor)."""
+        if not it.evaluation.swaps:
+            return normal
+        if self._reweighted is None or self._reweighted[0] is not normal:
+            out = normal
+            for used, plain in it.evaluation.swaps:
+                out = out.replaced(used, plain)
+            self._reweighted = (normal, out)
+        return self._reweighted[1]
 
     def retract(self, it: Iterate, delta: FloatArray, fix_used: BoolArray) -> Iterate:
         """The point ``it`` moved by the tangent step ``delta`` (layout order): GTSAM's
@@ -762,7 +774,9 @@ def levenberg_marquardt(
     of a nearby problem (the same drive at other σ), so λ begins at ``lambda_min``, not at
     ``initial_lambda``: the linear model is good there, and from 1e-3 the damping took four
     or five accepted steps (÷ 100 each) just to come down to where the steps of the weakly
-    determined directions are taken (``--noise auto``'s rounds: 5-7 iterations each)."""
+    determined directions are taken (``--noise auto``'s rounds: 5-7 iterations each); its
+    first gross-error test is at convergence (none on the way: the start's fixes were
+    tested at its own solution)."""
     s = graph.cfg.solver
     gcfg = graph.cfg.gnss
     candidates = graph.problem.fix_used.copy()
@@ -773,7 +787,9 @@ def levenberg_marquardt(
     history: list[dict[str, float]] = [{"iteration": 0, "cost": current.cost, "lambda": lam}]
     say(f"iteration 0: cost {current.cost:.6g}")
     checks_left = MAX_GROSS_CHECKS if gcfg.reject_sigma > 0 else 0
-    settle_pending = checks_left > 0
+    # a warm start's fixes were tested at its own solution: the first test is at
+    # convergence (measured: the same fixes, scales and σ in --noise auto's rounds)
+    settle_pending = checks_left > 0 and not warm
     readmitted = 0
     marg: Marginals | None = None
     checked: Normal | None = None  # the reweighted system marg was made from
@@ -875,7 +891,8 @@ def _lm_try(
             raise graph.indeterminate(err.column, "linear system of the solve") from None
         if not gradient_checked and predicted <= s.gradient_tolerance * current.cost:
             gradient_checked = True  # little to gain here: is the gradient zero?
-            if _gauss_newton_decrease(normal) <= s.gradient_tolerance * current.cost:
+            gn = _gauss_newton_decrease(graph.reweighted(current, normal))
+            if gn <= s.gradient_tolerance * current.cost:
                 return None, lam, CONVERGED_GRADIENT, delta, 0.0
         candidate = graph.retract(current, delta, used)
         if np.isfinite(candidate.cost) and candidate.cost < current.cost:

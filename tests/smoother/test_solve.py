@@ -599,12 +599,31 @@ def test_a_trial_cost_is_the_linearised_cost(problem: Problem) -> None:
     assert trial.evaluation.costs == rows.evaluation.costs
 
 
-def test_a_warm_start_begins_undamped(problem: Problem, solved: S.Solution) -> None:
+def test_a_warm_start_begins_undamped(
+    problem: Problem, solved: S.Solution, monkeypatch: pytest.MonkeyPatch
+) -> None:
     """A solve started from another's solution begins at lambda_min (and converges there
-    in a step or two); a cold one at initial_lambda."""
+    in a step or two); a cold one at initial_lambda. Warm at other σ (the magnetometer's
+    halved, as a --noise auto round) it tests its fixes for gross errors once, at
+    convergence (the start's were tested at its own solution; a test one iteration in,
+    where the cost fell 0.5 %, made two), and leaves out the same."""
+    from gnss_ins.smoother.noise_auto import scaled_config, scaled_problem
+
     cfg = dataclasses.replace(SIM_CFG, solver=dataclasses.replace(SIM_CFG.solver, marginals=False))
     cold = solved  # S.solve(problem, cfg), the module's
     assert cold.history[0]["lambda"] == cfg.solver.initial_lambda
     warm = S.solve(problem, cfg, start=cold.point, start_fixes=cold.fix_used)
     assert warm.history[0]["lambda"] == cfg.solver.lambda_min
     assert warm.iterations <= 2
+    tests = []
+    test = S.gross_error_test
+    monkeypatch.setattr(S, "gross_error_test", lambda *a: tests.append(1) or test(*a))
+    half = {"mag": 0.5}
+    warm = S.solve(
+        scaled_problem(problem, half),
+        scaled_config(cfg, half),
+        start=cold.point,
+        start_fixes=cold.fix_used,
+    )
+    assert warm.iterations == 3 and warm.history[1]["relative_decrease"] < 0.01
+    assert len(tests) == 1 and np.array_equal(warm.fix_rejected, cold.fix_rejected)
