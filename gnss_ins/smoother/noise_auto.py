@@ -210,12 +210,10 @@ def lag_sums(
 ) -> tuple[FloatArray, FloatArray]:
     """c₀ = Σ r_i² and c₁ = Σ_{k=1..lags} Σ r_i r_{i+k} over the series (rows in time order)
     of ``r`` (m,) or (m, k): arrays of shape () or (k,)."""
-    c0 = sum(np.sum(r[s] ** 2, axis=0) for s in series)
+    taken = [r[s] for s in series]  # each series gathered once; its lags are views
+    c0 = sum(np.sum(rs**2, axis=0) for rs in taken)
     c1 = sum(
-        np.sum(r[s[k:]] * r[s[:-k]], axis=0)
-        for s in series
-        for k in range(1, lags + 1)
-        if len(s) > k
+        np.sum(rs[k:] * rs[:-k], axis=0) for rs in taken for k in range(1, lags + 1) if len(rs) > k
     )
     return np.asarray(c0, dtype=float), np.asarray(c1, dtype=float)
 
