@@ -216,6 +216,55 @@ def _add_border(
             B[st, cs.start : cs.stop, cols] += Y[:, :, lo:hi]
 
 
+@dataclass(frozen=True)
+class _Sums:
+    """The arrays of :class:`Normal` (g in its state and calibration parts, views) that
+    row blocks are summed into."""
+
+    T_diag: FloatArray
+    T_next: FloatArray
+    B: FloatArray
+    Dc: FloatArray
+    g_state: FloatArray  # (n, s)
+    g_c: FloatArray  # (c,)
+
+    def add(self, blk: RowBlock, sign: float = 1.0) -> float:
+        """AᵀA and Aᵀb of ``blk`` added (``sign`` −1: taken off); returns its ±½‖b‖²."""
+        s, c = self.T_diag.shape[1], self.Dc.shape[0]
+
+        def signed(X: FloatArray) -> FloatArray:
+            return X if sign > 0 else -X
+
+        T_diag, T_next, g_state = self.T_diag, self.T_next, self.g_state
+        blk = merged(blk)
+        cs = blk.columns(s)
+        for run in _unique_runs(blk.state):
+            st_i, A, b = blk.state[run], blk.A[run], blk.b[run][..., None]
+            st: IntArray | slice = st_i
+            if len(st_i) and st_i[-1] - st_i[0] == len(st_i) - 1:  # contiguous: a view
+                st = slice(int(st_i[0]), int(st_i[-1]) + 1)
+            At = np.swapaxes(A, 1, 2)
+            T_diag[st, cs, cs] += signed(At @ A)
+            g_state[st, cs] += signed((At @ b)[..., 0])
+            if blk.A_next is not None:
+                An = blk.A_next[run]
+                Ant = np.swapaxes(An, 1, 2)
+                st1 = st_i + 1 if isinstance(st, np.ndarray) else slice(st.start + 1, st.stop + 1)
+                T_diag[st1, cs, cs] += signed(Ant @ An)
+                T_next[st, cs, cs] += signed(At @ An)
+                g_state[st1, cs] += signed((Ant @ b)[..., 0])
+            if blk.A_calib is not None:
+                Ac = blk.A_calib[run]
+                cc = blk.calib_columns(c)
+                _add_border(self.B, st, cs, cc, signed(At @ Ac))
+                if blk.A_next is not None:
+                    _add_border(self.B, st1, cs, cc, signed(Ant @ Ac))
+                Ac2 = Ac.reshape(-1, len(cc))
+                self.Dc[np.ix_(cc, cc)] += signed(Ac2.T @ Ac2)
+                self.g_c[cc] += signed(Ac2.T @ b.reshape(-1))
+        return sign * 0.5 * float(np.sum(blk.b * blk.b))
+
+
 @dataclass
 class Normal:
     """The normal equations N δ = g in blocks (module docstring), and ½‖b‖²."""
@@ -239,39 +288,11 @@ class Normal:
         T_next = np.zeros((max(n - 1, 0), s, s))
         B = np.zeros((n, s, c))
         Dc = np.zeros((c, c))
-        g_state = np.zeros((n, s))
-        g_c = np.zeros(c)
+        g = np.zeros(n * s + c)
+        sums = _Sums(T_diag, T_next, B, Dc, g[: n * s].reshape(n, s), g[n * s :])
         half_bb = 0.0
-        for blk in map(merged, blocks):
-            half_bb += 0.5 * float(np.sum(blk.b * blk.b))
-            cs = blk.columns(s)
-            for run in _unique_runs(blk.state):
-                st_i, A, b = blk.state[run], blk.A[run], blk.b[run][..., None]
-                st: IntArray | slice = st_i
-                if len(st_i) and st_i[-1] - st_i[0] == len(st_i) - 1:  # contiguous: a view
-                    st = slice(int(st_i[0]), int(st_i[-1]) + 1)
-                At = np.swapaxes(A, 1, 2)
-                T_diag[st, cs, cs] += At @ A
-                g_state[st, cs] += (At @ b)[..., 0]
-                if blk.A_next is not None:
-                    An = blk.A_next[run]
-                    Ant = np.swapaxes(An, 1, 2)
-                    st1 = (
-                        st_i + 1 if isinstance(st, np.ndarray) else slice(st.start + 1, st.stop + 1)
-                    )
-                    T_diag[st1, cs, cs] += Ant @ An
-                    T_next[st, cs, cs] += At @ An
-                    g_state[st1, cs] += (Ant @ b)[..., 0]
-                if blk.A_calib is not None:
-                    Ac = blk.A_calib[run]
-                    cc = blk.calib_columns(c)
-                    _add_border(B, st, cs, cc, At @ Ac)
-                    if blk.A_next is not None:
-                        _add_border(B, st1, cs, cc, Ant @ Ac)
-                    Ac2 = Ac.reshape(-1, len(cc))
-                    Dc[np.ix_(cc, cc)] += Ac2.T @ Ac2
-                    g_c[cc] += Ac2.T @ b.reshape(-1)
-        g = np.r_[g_state.reshape(-1), g_c]
+        for blk in blocks:
+            half_bb += sums.add(blk)
         return cls(layout, T_diag, T_next, B, Dc, g, half_bb, list(blocks))
 
     def plus(self, other: Normal) -> Normal:
@@ -288,19 +309,16 @@ class Normal:
         )
 
     def replaced(self, old: RowBlock, new: RowBlock) -> Normal:
-        """The normal equations with the rows ``old`` (one of :attr:`rows`) in place of
-        ``new`` (on the same unknowns): ``old``'s sums taken off, ``new``'s added."""
-        a, b = Normal.of(self.layout, [old]), Normal.of(self.layout, [new])
-        return Normal(
-            self.layout,
-            self.T_diag + (b.T_diag - a.T_diag),
-            self.T_next + (b.T_next - a.T_next),
-            self.B + (b.B - a.B),
-            self.Dc + (b.Dc - a.Dc),
-            self.g + (b.g - a.g),
-            self.half_bb + (b.half_bb - a.half_bb),
-            [new if blk is old else blk for blk in self.rows],
+        """The normal equations with the rows ``new`` in place of ``old`` (one of
+        :attr:`rows`): ``old``'s sums taken off a copy, ``new``'s added."""
+        n, s = self.layout.n, self.layout.s
+        T_diag, T_next, B, Dc, g = (
+            x.copy() for x in (self.T_diag, self.T_next, self.B, self.Dc, self.g)
         )
+        sums = _Sums(T_diag, T_next, B, Dc, g[: n * s].reshape(n, s), g[n * s :])
+        half_bb = self.half_bb + sums.add(old, sign=-1.0) + sums.add(new)
+        rows = [new if blk is old else blk for blk in self.rows]
+        return Normal(self.layout, T_diag, T_next, B, Dc, g, half_bb, rows)
 
     def diagonal(self) -> FloatArray:
         out: FloatArray = np.r_[
