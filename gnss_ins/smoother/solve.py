@@ -46,14 +46,15 @@ model; the zero-gradient test, the gross-error tests, the marginals and the syst
 read the reweighted rows (one undamped factorisation for all of them, as without).
 
 Gross GNSS errors (cold-start fixes, multipath jumps) are tested inside the loop, once the
-relative decrease falls below ``reject_settle_tolerance`` and at each convergence, by the
-normalised residual of every fix of the problem against its σ from the marginals at that
-point (:func:`gross_error_test`): a fix beyond ``reject_sigma`` (and ``reject_min_m``) is
-left out; a fix left out earlier that is consistent now comes back. The problem given is
-never changed: the fixes used, rejected and readmitted are in the :class:`Solution`. The
-factorisation at the solution gives the marginals (:func:`marginal_sigmas`), the withheld-
-fix prediction (:mod:`gnss_ins.smoother.predict`) and the redundancy probes
-(:mod:`gnss_ins.smoother.redundancy`).
+relative decrease falls below ``reject_settle_tolerance`` (not in a warm start) and at each
+convergence, by the normalised residual of every fix of the problem against its σ from the
+marginals at that point (:func:`gross_error_test`): a fix beyond ``reject_sigma`` (and
+``reject_min_m``) is left out; a fix left out earlier that is consistent now comes back.
+The problem given is never changed: the fixes used, rejected and readmitted are in the
+:class:`Solution`. The factorisation at the solution gives the marginals
+(:func:`marginal_sigmas`), the withheld-fix prediction (:mod:`gnss_ins.smoother.predict`)
+and the redundancy (:mod:`gnss_ins.smoother.redundancy`: its solves; the traces from the
+covariance).
 """
 
 from __future__ import annotations
@@ -792,7 +793,6 @@ def levenberg_marquardt(
     settle_pending = checks_left > 0 and not warm
     readmitted = 0
     marg: Marginals | None = None
-    checked: Normal | None = None  # the reweighted system marg was made from
     it = 0
     stop: str | None = ITERATION_LIMIT
 
@@ -811,7 +811,7 @@ def levenberg_marquardt(
             if rel < CURVATURE_FROM and graph.cfg.mag.enabled:
                 graph.curvature = True  # near the minimum: the loss's own curvature
             current, normal = graph.normal(trial)
-            marg = checked = None
+            marg = None
             # a model that predicted the decrease well (gain ratio > 0.75): λ falls faster
             down = s.lambda_factor ** (2 if gain > 0.75 else 1)
             lam = max(lam / down, s.lambda_min)
@@ -834,8 +834,7 @@ def levenberg_marquardt(
         if checks_left:
             checks_left -= 1
             settle_pending = False
-            checked = graph.reweighted(current, normal)
-            marg = marginals_of(graph, checked)
+            marg = marginals_of(graph, graph.reweighted(current, normal))
             new_rejected = candidates & gross_error_test(graph, current, marg.covariance)
             if not np.array_equal(new_rejected, rejected):
                 back, out = rejected & ~new_rejected, new_rejected & ~rejected
@@ -843,14 +842,14 @@ def levenberg_marquardt(
                 rejected = new_rejected
                 used = candidates & ~rejected
                 again = graph.at(current.point, used)
-                del current, normal, marg, checked
+                del current, normal, marg
                 current, normal = graph.normal(again)
                 history[-1]["cost_after_rejection"] = current.cost
                 say(
                     f"{_rejection_line(int(out.sum()), int(back.sum()), gcfg)}: the cost with "
                     f"the fixes used now {current.cost:.6g} (the next decrease is from it)"
                 )
-                lam, marg, checked = max(lam, s.initial_lambda * 1e-3), None, None
+                lam, marg = max(lam, s.initial_lambda * 1e-3), None
                 continue
         if stop is None:
             continue  # the settle test changed nothing: iterate on
@@ -858,9 +857,9 @@ def levenberg_marquardt(
     assert stop is not None
     if stop not in (CONVERGED_COST, CONVERGED_STEP):
         say(f"iteration {it}: {stop}")
-    # the system the marginals and the redundancy read: the reweighted rows' (the last
-    # gross-error test's when it was at this point)
-    final = checked if checked is not None else graph.reweighted(current, normal)
+    # the system the marginals and the redundancy read: the reweighted rows' (made once:
+    # the last gross-error test's when it was at this point)
+    final = graph.reweighted(current, normal)
     return LmResult(current, final, it, stop, used, rejected, history, marg, readmitted)
 
 
