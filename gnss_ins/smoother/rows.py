@@ -133,21 +133,10 @@ class _RowCollector:
         self.jacobians = jacobians
         self.blocks: list[RowBlock] = []
 
-    def add(
-        self,
-        kind: str,
-        idx: IntArray,
-        blocks: list[tuple[slice, FloatArray]],
-        b: FloatArray,
-        calib: FloatArray | None = None,
-    ) -> RowBlock | None:
-        """m rows of factor ``kind`` per state for the states ``idx``: (state columns, J
-        (n, m, width)), b (n, m); ``calib`` (n, m, N_CALIB) the calibration's block. The
-        block made (None without Jacobians) is kept, and returned."""
-        blk = self.block(kind, idx, blocks, b, calib)
+    def add(self, blk: RowBlock | None) -> None:
+        """Keep a block of :meth:`block` (None: none was made)."""
         if blk is not None:
             self.blocks.append(blk)
-        return blk
 
     def block(
         self,
@@ -157,7 +146,9 @@ class _RowCollector:
         b: FloatArray,
         calib: FloatArray | None = None,
     ) -> RowBlock | None:
-        """:meth:`add`'s block, not kept."""
+        """m rows of factor ``kind`` per state for the states ``idx``: (state columns, J
+        (n, m, width)), b (n, m); ``calib`` (n, m, N_CALIB) the calibration's block. None
+        without Jacobians (a trial point's cost); :meth:`add` keeps it."""
         if not self.jacobians:
             return None
         n, m = b.shape
@@ -238,7 +229,7 @@ def evaluate(
             if correlated:
                 blocks.append((GNSS_ERROR, np.broadcast_to(np.eye(3), Jv.shape)))
             blocks = [(cols, J * scale) for cols, J in blocks]
-            out.add("gnss", gi, blocks, -rw * np.sqrt(w)[:, None], Jc * scale)
+            out.add(out.block("gnss", gi, blocks, -rw * np.sqrt(w)[:, None], Jc * scale))
 
     if cfg.nhc.enabled:
         sigma_nhc = row_sigma(cfg, "nhc")  # lateral, vertical
@@ -281,7 +272,7 @@ def evaluate(
                     (VELOCITY, Jv * scale_nhc),
                     (BIAS, Jb * scale_nhc),
                 ]
-                out.add("nhc", idx, blocks, -rw, Jc * scale_nhc)
+                out.add(out.block("nhc", idx, blocks, -rw, Jc * scale_nhc))
 
     if cfg.mag.enabled:
         costs["mag"] = _mag_rows(pb, cfg, R, c, out, swaps, curvature=curvature)
@@ -324,8 +315,8 @@ def _mag_rows(
         q = (rw / cfg.mag.cauchy_k) ** 2
         used = rows(np.maximum((1.0 - q) / (1.0 + q) ** 2, CURVATURE_FLOOR * w))
         assert used is not None
-        out.blocks.append(used)
+        out.add(used)
         swaps.append((used, plain))
-    elif plain is not None:
-        out.blocks.append(plain)
+    else:
+        out.add(plain)
     return float(np.sum(cost))
