@@ -70,6 +70,18 @@ def xor_checksum(body: str | bytes) -> int:
     return cs
 
 
+def xor_checksums(bodies: Sequence[str]) -> NDArray[np.uint8]:
+    """:func:`xor_checksum` of each (ASCII) body, all at once: the bodies joined by NULs
+    (which XOR as nothing) and XOR-reduced from each body's start."""
+    if not bodies:
+        return np.zeros(0, dtype=np.uint8)
+    data = np.frombuffer("\0".join(bodies).encode("ascii"), dtype=np.uint8)
+    size = np.fromiter(map(len, bodies), dtype=np.int64, count=len(bodies))
+    starts = np.concatenate(([0], np.cumsum(size + 1)[:-1]))
+    out: NDArray[np.uint8] = np.bitwise_xor.reduceat(data, starts)
+    return out
+
+
 def vn_crc16(body: str | bytes) -> int:
     """VectorNav 16-bit CRC (CRC-16-CCITT as in the VN-100 manual) of ``body``."""
     data = body.encode("ascii") if isinstance(body, str) else body
@@ -238,10 +250,7 @@ def _parse_vnymr_block(
     del fields
     nums = nums.reshape(-1, 12)
     finite = np.all(np.isfinite(nums), axis=1)
-    data = np.frombuffer("".join(bodies).encode("ascii"), dtype=np.uint8)
-    size = np.fromiter(map(len, bodies), dtype=np.int64, count=len(bodies))
-    start = np.concatenate(([0], np.cumsum(size)[:-1]))
-    good_sum = np.bitwise_xor.reduceat(data, start) == np.asarray(sums)
+    good_sum = xor_checksums(bodies) == np.asarray(sums)
     at = np.asarray(rows)
     use = finite & good_sum
     values[at[use]] = nums[use]
@@ -366,15 +375,11 @@ def format_vnymr_many(
     gyro_radps: NDArray[np.float64],
 ) -> list[str]:
     """:func:`format_vnymr` of every row of (N, 3) arrays: one ``%`` per line and the
-    checksums XOR-reduced over all lines at once (the same lines, character for character)."""
+    checksums of all lines at once (:func:`xor_checksums`; the same lines, character for
+    character)."""
     rows = np.hstack([ypr_deg, mag_gauss, accel_mps2, gyro_radps]).tolist()
     bodies = [VNYMR_BODY % tuple(r) for r in rows]
-    if not bodies:
-        return []
-    data = np.frombuffer("\n".join(bodies).encode("ascii"), dtype=np.uint8).copy()
-    data[data == ord("\n")] = 0  # the separators XOR as nothing
-    starts = np.cumsum([0] + [len(b) + 1 for b in bodies[:-1]])
-    sums = np.bitwise_xor.reduceat(data, starts).tolist()
+    sums = xor_checksums(bodies).tolist()
     return [f"${b}*{c:02X}" for b, c in zip(bodies, sums, strict=True)]
 
 

@@ -125,3 +125,11 @@ def test_formatting_many_lines_gives_the_one_line_format() -> None:
     assert many == one
     assert [parse_vnymr(line)[1] for line in many[3:6]] == [LineStatus.OK] * 3
     assert format_vnymr_many(*(np.zeros((0, 3)) for _ in range(4))) == []
+
+
+def test_checksums_of_many_bodies_are_each_ones() -> None:
+    from gnss_ins.io.lines import xor_checksum, xor_checksums
+
+    bodies = [BODY, "", "GPGGA,1,2", "A", BODY.lower(), ",,,"]
+    assert xor_checksums(bodies).tolist() == [xor_checksum(b) for b in bodies]
+    assert xor_checksums([]).tolist() == []
