@@ -85,6 +85,7 @@ from gnss_ins.errors import ConfigError, InputError, OutputError
 from gnss_ins.eval.metrics import trajectory_at
 from gnss_ins.geo import LocalFrame
 from gnss_ins.io.fixedtext import format_rows
+from gnss_ins.io.jsonfile import read_json_object
 from gnss_ins.io.output import target_name, write_text_file
 from gnss_ins.io.trajectory import FixTable, read_fixes_csv, read_trajectory_csv
 from gnss_ins.series import Trajectory
@@ -208,18 +209,13 @@ class Exported:
 
 def _read_summary(folder: Path) -> dict[str, Any]:
     path = folder / "summary.json"
-    try:
-        data = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
+    if not path.exists():
         raise InputError(
             f"{folder}: not a run folder (no summary.json); give the folder that "
             "`gnss-ins smooth` or `gnss-ins baseline` wrote"
-        ) from None
-    except OSError as err:
-        raise InputError(f"{path}: cannot read ({err.strerror})") from None
-    except json.JSONDecodeError as err:
-        raise InputError(f"{path}: not valid JSON ({err}); rerun the estimator") from None
-    if not isinstance(data, dict) or not isinstance(data.get("origin"), dict):
+        )
+    data = read_json_object(path)
+    if not isinstance(data.get("origin"), dict):
         raise InputError(f"{path}: has no origin; rerun the estimator that wrote {folder}")
     return data
 

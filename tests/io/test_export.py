@@ -544,6 +544,12 @@ def test_bad_run_folders_and_existing_outputs(run: RunFolder, tmp_path: Path) ->
     (tmp_path / "summary.json").write_text("{not json")
     with pytest.raises(InputError, match="not valid JSON"):
         read_run(tmp_path)
+    (tmp_path / "summary.json").write_bytes(b"\xff\xfe{}")
+    with pytest.raises(InputError, match="not a JSON text file"):
+        read_run(tmp_path)
+    (tmp_path / "summary.json").write_text("[1, 2]")
+    with pytest.raises(InputError, match="expected a JSON object"):
+        read_run(tmp_path)
     (tmp_path / "summary.json").write_text('{"origin": {"lat_deg": 1, "lon_deg": 2, "alt_m": 0}}')
     with pytest.raises(InputError, match=r"no trajectory\.csv"):
         read_run(tmp_path)
