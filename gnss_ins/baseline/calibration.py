@@ -38,6 +38,13 @@ def circles_source(
     return CalibrationSource(cal, "circles", f"fitted to {', '.join(map(str, calib_from))}", field)
 
 
+def check_one_source(calib: Path | None, calib_from: Sequence[Path]) -> None:
+    """A calibration comes from calib.json or from circles, not both (the one check, made
+    before a run folder is opened)."""
+    if calib is not None and calib_from:
+        raise InputError("give either --calib FILE or --calib-from FILES, not both")
+
+
 def resolve_calibration(
     drive: Recording,
     cfg: BaselineConfig,
@@ -52,8 +59,7 @@ def resolve_calibration(
     every heading calibrates itself (less well: it is not level circles); one that does not
     is refused by the calibration's rotation and coverage checks.
     """
-    if calib is not None and calib_from:
-        raise InputError("give either --calib FILE or --calib-from FILES, not both")
+    check_one_source(calib, calib_from)
     if calib is not None:
         return CalibrationSource(load_calibration(calib), "file", f"from {calib}", None)
     if calib_from:

@@ -34,12 +34,15 @@ import numpy as np
 from numpy.typing import NDArray
 
 from gnss_ins import __version__
-from gnss_ins.baseline.calibration import CalibrationSource, resolve_calibration
+from gnss_ins.baseline.calibration import (
+    CalibrationSource,
+    check_one_source,
+    resolve_calibration,
+)
 from gnss_ins.baseline.core import BaselineResult, compute_baseline
 from gnss_ins.baseline.gps import Outage, parse_outage
 from gnss_ins.config.baseline import BaselineConfig, load_baseline_config, with_time_order
 from gnss_ins.config.common import Config, config_to_toml
-from gnss_ins.errors import InputError
 from gnss_ins.heap import frozen_heap
 from gnss_ins.io.export import write_default_exports
 from gnss_ins.io.jsonfile import json_text, jsonable, write_summary
@@ -250,8 +253,7 @@ def run_baseline(
     base = config if isinstance(config, BaselineConfig) else load_baseline_config(config)
     cfg = with_time_order(base, time_order)
     outages = [o if isinstance(o, Outage) else parse_outage(o) for o in gps_outages]
-    if calib is not None and calib_from:
-        raise InputError("give either --calib FILE or --calib-from FILES, not both")
+    check_one_source(calib, calib_from)
     with RunFolder(out_dir, overwrite=overwrite, marker=RUN_MARKER) as folder:
         if isinstance(paths, Recording):
             drive, names = paths, [Path(s) for s in paths.report.sources]

@@ -212,6 +212,10 @@ def test_run_folder_is_not_overwritten(
     assert (run / "trajectory.csv").read_text() != "stale"
     assert json.loads((run / "summary.json").read_text())["inputs"]["calibration"]["kind"] == "file"
     assert [p.name for p in tmp_path.iterdir() if p.name.startswith(".")] == []  # no staging
+    both = tmp_path / "both"
+    with pytest.raises(InputError, match="either --calib FILE or --calib-from FILES, not both"):
+        run_baseline([sim_city[0]], both, calib=cal, calib_from=[sim_circles_bl[0]])
+    assert not both.exists()  # refused before a run folder is made
 
 
 def test_without_a_calibration_the_drive_calibrates_itself(
