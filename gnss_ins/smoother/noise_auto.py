@@ -666,22 +666,20 @@ def auto_noise(
             now += f", τ {tau_s:.3g} s"
         say(f"noise auto, round {rounds}: solved at {now} ({sol.iterations} iterations)")
         system, final = fitted_system(pb, c, sol)
+        traces = final.group_traces()
+        factor = final.marginals.factor
+        # the chain's likelihood reads the rows; without it they (and the covariance) are
+        # not held through the moments (the 4-hour drive's largest arrays there)
+        chain_rows = None if tau_s is None else (final.rows, final.layout, sol.point.gnss_error)
+        del sol, final
         duration = float(pb.t_s[-1] - pb.t_s[0])
-        moments = system_moments(
-            system,
-            estimated,
-            duration,
-            solve=final.marginals.factor.solve,
-            traces=final.group_traces(),
-        )
-        if tau_s is None:
+        moments = system_moments(system, estimated, duration, solve=factor.solve, traces=traces)
+        if chain_rows is None or tau_s is None:
             return RoundFit(moments)
-        assert sol.system is not None  # kept: keep_system
+        del system, factor
+        rows, layout, gnss_error = chain_rows
         sigma = row_sigma(c, "gnss_gm")
-        chain = chain_likelihood(
-            sol.system.rows, sol.system.layout, pb.t_s, sol.point.gnss_error, sigma, tau_s
-        )
-        return RoundFit(moments, chain)
+        return RoundFit(moments, chain_likelihood(rows, layout, pb.t_s, gnss_error, sigma, tau_s))
 
     out = estimate_in_rounds(solve_at, cfg.noise.max_rounds, cfg.noise.tolerance, tau)
     assert last is not None
