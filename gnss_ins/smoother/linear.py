@@ -312,9 +312,10 @@ class Normal:
         """The normal equations with the rows ``new`` in place of ``old`` (one of
         :attr:`rows`): ``old``'s sums taken off a copy, ``new``'s added."""
         n, s = self.layout.n, self.layout.s
-        T_diag, T_next, B, Dc, g = (
-            x.copy() for x in (self.T_diag, self.T_next, self.B, self.Dc, self.g)
-        )
+        T_diag, B, Dc, g = (x.copy() for x in (self.T_diag, self.B, self.Dc, self.g))
+        # rows on one state each leave the coupling of consecutive states as it is: shared
+        coupled = old.A_next is not None or new.A_next is not None
+        T_next = self.T_next.copy() if coupled else self.T_next
         sums = _Sums(T_diag, T_next, B, Dc, g[: n * s].reshape(n, s), g[n * s :])
         half_bb = self.half_bb + sums.add(old, sign=-1.0) + sums.add(new)
         rows = [new if blk is old else blk for blk in self.rows]
