@@ -369,6 +369,12 @@ class Normal:
             self._scaled = (ab, Bs)
         return self._scaled
 
+    def forget_scaled(self) -> None:
+        """Let the scaled copy go (made again if asked): it serves the damped tries of one
+        iteration; held beside the factors at the solution it was the 4-hour drive's
+        largest spare arrays."""
+        self._scaled = None
+
     def error(self, delta: FloatArray) -> float:
         """½‖A δ − b‖² = ½ δᵀNδ − gᵀδ + ½‖b‖²."""
         return 0.5 * float(delta @ self.multiply(delta)) - float(self.g @ delta) + self.half_bb

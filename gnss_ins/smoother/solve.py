@@ -880,6 +880,15 @@ def _lm_try(
 ) -> tuple[Iterate | None, float, str, FloatArray, float]:
     """Damped tries from ``current`` until one lowers the cost: (trial or None, λ, the
     stop reason when none does, the step, the gain ratio actual / predicted decrease)."""
+    try:
+        return _damped_tries(graph, current, normal, lam, used)
+    finally:
+        normal.forget_scaled()  # the tries' scaled copy: not held past them
+
+
+def _damped_tries(
+    graph: DriveGraph, current: Iterate, normal: Normal, lam: float, used: BoolArray
+) -> tuple[Iterate | None, float, str, FloatArray, float]:
     s = graph.cfg.solver
     gradient_checked = False
     delta = np.zeros(graph.layout.size)
