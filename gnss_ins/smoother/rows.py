@@ -18,11 +18,12 @@ w = ρ'(s)/s, so the rows' gradient Jᵀ w r is the robust cost's gradient exact
 minimum the solve may ask for the magnetometer's rows with the Cauchy loss's own curvature
 instead (``curvature``): c = max(ρ''(s), :data:`CURVATURE_FLOOR`·w) in place of w, the
 residual scaled to w/√c so the gradient stays exact. Reweighted rows overstate the
-curvature of every residual in the loss's tails (where ρ'' < w), and the solve then creeps:
-drive1's cold solve took 24 iterations, 5 with the loss made quadratic, 14 with this from
-the point the cost falls by less than :data:`~gnss_ins.smoother.solve.CURVATURE_FROM` an
-iteration (the simulated drives unchanged); from the start it cost the simulated drives
-twice the iterations (their large first residuals). The floor keeps the model convex.
+curvature of every residual in the loss's tails (where ρ'' < w), and the solve then creeps
+(measured: drive1's solve at the shipped σ took 12 iterations, 11 with its circles'
+calibration; with this from the point the cost falls by less than
+:data:`~gnss_ins.smoother.solve.CURVATURE_FROM` an iteration, 8 and 8, each to a lower
+cost, the simulated drives unchanged); from the start it cost the simulated drives twice
+the iterations (their large first residuals). The floor keeps the model convex.
 The same rows reweighted are made beside them (:attr:`Evaluation.swaps`): the marginals,
 the gross-error tests and the redundancy read the reweighted system, as without.
 
