@@ -674,9 +674,10 @@ def auto_noise(
         del sol, final
         duration = float(pb.t_s[-1] - pb.t_s[0])
         moments = system_moments(system, estimated, duration, solve=factor.solve, traces=traces)
-        if chain_rows is None or tau_s is None:
+        if tau_s is None:
             return RoundFit(moments)
         del system, factor
+        assert chain_rows is not None  # kept for the chain: tau_s
         rows, layout, gnss_error = chain_rows
         sigma = row_sigma(c, "gnss_gm")
         return RoundFit(moments, chain_likelihood(rows, layout, pb.t_s, gnss_error, sigma, tau_s))

@@ -384,9 +384,18 @@ class DriveGraph:
         jacobians: bool = False,
     ) -> Iterate:
         """Evaluate everything at a point with the fixes ``fix_used``; the project's rows
-        only with ``jacobians`` (the magnetometer's with the loss's curvature once the solve
-        has switched :attr:`curvature` on)."""
-        ev = evaluate(
+        only with ``jacobians`` (:meth:`project`)."""
+        ev = self.project(point, fix_used, jacobians=jacobians)
+        imu = 0.5 * float(np.sum(self.imu_rows(point).r ** 2)) if self.n > 1 else 0.0
+        prior = float(self.pose_prior.error(self.first_pose(point)))
+        cost = imu + prior + ev.cost + self.numpy_cost(point)
+        return Iterate(point, fix_used, ev, cost)
+
+    def project(self, point: Point, fix_used: BoolArray, *, jacobians: bool) -> Evaluation:
+        """The project's factors at a point (:func:`~gnss_ins.smoother.rows.evaluate`; the
+        magnetometer's rows with the loss's curvature once the solve has switched
+        :attr:`curvature` on)."""
+        return evaluate(
             self.problem,
             self.cfg,
             point,
@@ -396,10 +405,6 @@ class DriveGraph:
             jacobians=jacobians,
             curvature=self.curvature,
         )
-        imu = 0.5 * float(np.sum(self.imu_rows(point).r ** 2)) if self.n > 1 else 0.0
-        prior = float(self.pose_prior.error(self.first_pose(point)))
-        cost = imu + prior + ev.cost + self.numpy_cost(point)
-        return Iterate(point, fix_used, ev, cost)
 
     def start_iterate(self, fix_used: BoolArray) -> Iterate:
         return self.at(self.start, fix_used)
@@ -487,8 +492,9 @@ class DriveGraph:
 
     def linearize(self, it: Iterate) -> tuple[Iterate, list[RowBlock]]:
         """Every factor's whitened rows at ``it`` (the project's evaluated with Jacobians)."""
-        if not it.evaluation.blocks:
-            it = self.at(it.point, it.fix_used, jacobians=True)
+        if not it.evaluation.blocks:  # a trial point: its cost is known, its rows are made
+            ev = self.project(it.point, it.fix_used, jacobians=True)
+            it = Iterate(it.point, it.fix_used, ev, it.cost)
         rows = [*self.builtin_rows(it.point), *self.numpy_rows(it.point), *it.evaluation.blocks]
         return it, rows
 
